@@ -1,0 +1,1 @@
+"""eBert quadruped stack."""

@@ -1,0 +1,180 @@
+"""Locating and loading the validated YAML files of config/.
+
+The files are found, in order: in $EBERT_CONFIG_DIR; in the source tree beside this
+package (a checkout or an editable install); in share/ebert_control/config of an ament
+prefix on AMENT_PREFIX_PATH (a colcon install or the robot's apt Jazzy workspace).
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .schema import Bool, ConfigError, List, Map, Num, Spec, Str, Table, Vec
+
+MODES = (1, 2, 3, 4, 5, 6)
+POSTURES = ("standing", "stepping")
+PROFILES = ("sim", "hardware")
+DOMINANT_AXES = ("x", "y", "z", "roll", "pitch", "yaw")
+VELOCITY_LIMIT_MAX = 5.0  # rad/s, the hardware's capability for commanded motor velocity
+
+_LEG_TRIPLE = Vec(3, -3.2, 3.2, "rad")
+
+ROBOT_SCHEMA = Map({
+    "name": Str(),
+    "frames": Map({"base": Str(), "odom": Str(), "imu": Str()}),
+    "legs": List(Str(("fr", "fl", "hr", "hl")), length=4),
+    "leg_joints": List(Str(("shoulder", "hip", "knee")), length=3),
+    "geometry": Map({
+        "shoulder_x": Num(0.01, 1.0, unit="m"),
+        "shoulder_y": Num(0.01, 1.0, unit="m"),
+        "shoulder_z": Num(-0.5, 0.5, unit="m"),
+        "hip_offset": Num(0.0, 0.2, unit="m"),
+        "thigh_length": Num(0.01, 1.0, unit="m"),
+        "shank_length": Num(0.01, 1.0, unit="m"),
+        "standing_height": Num(0.01, 1.0, unit="m"),
+        "max_height": Num(0.01, 1.0, unit="m"),
+        "min_height": Num(0.0, 1.0, unit="m"),
+    }),
+    "trunk": Map({
+        "mass": Num(0.1, 100.0, unit="kg"),
+        "com": Vec(3, -0.5, 0.5, "m"),
+        "inertia": Vec(3, 1e-6, 10.0, "kg m^2"),
+        "sim_segment_mass": Num(0.0, 0.05, unit="kg"),
+    }),
+    "springs": Map({
+        "shoulder": Num(0.1, 1000.0, unit="N m/rad"),
+        "hip_knee": List(Vec(2, -1000.0, 1000.0, "N m/rad"), length=2),
+    }),
+    "motor": Map({"max_velocity": Num(0.1, 100.0, unit="rad/s"), "max_torque": Num(0.1, 100.0, unit="N m")}),
+    "joint_max_torque": Num(0.1, 100.0, unit="N m"),
+    "postures": Table(POSTURES, Map({"front": _LEG_TRIPLE, "hind": _LEG_TRIPLE})),
+    "gravity": Num(0.0, 20.0, unit="m/s^2"),
+})
+
+_VEL = Num(0.0, VELOCITY_LIMIT_MAX, unit="rad/s")
+_THETA_HAT = Num(0.0, 1.0, unit="rad")
+_EPS = Num(0.0, 5.0, unit="N m")
+_STEP = List(Vec(2, -1.0, 1.0, "rad"), length=4)  # [FR, FL, HR, HL] x [hip, knee]
+
+CONTROLLER_SCHEMA = Map({
+    "common": Map({
+        "rate_hz": Num(1.0, 10000.0, unit="Hz"),
+        "ramp_time": Num(0.0, 600.0, unit="s"),
+        "stop_rate": Num(0.01, VELOCITY_LIMIT_MAX, unit="rad/s"),
+        "input_timeout": Num(0.001, 10.0, unit="s"),
+        "joy_timeout": Num(0.01, 10.0, unit="s"),
+    }),
+    "profiles": Table(PROFILES, Map({
+        "excitation": Table(MODES, Map({"velocity_limit": _VEL, "theta_hat": _THETA_HAT, "eps_tau": _EPS})),
+        "locomotion": Table(MODES, Map({
+            "velocity_limit": _VEL, "theta_hat": _THETA_HAT, "eps_tau": _EPS, "step": _STEP}), partial=True),
+    })),
+})
+
+BRIDGE_SCHEMA = Map({
+    "rate_hz": Num(1.0, 10000.0, unit="Hz"),
+    "transport": Str(("loopback", "can", "ethercat")),
+    "plant": Str(("rigid", "sim")),
+    "safety": Map({
+        "velocity_limit": _VEL,
+        "deflection_limit": Num(0.0, 5.0, unit="N m"),
+        "command_timeout": Num(0.001, 1.0, unit="s"),
+        "disable_timeout": Num(0.001, 10.0, unit="s"),
+        "sensor_timeout": Num(0.001, 1.0, unit="s"),
+        "position_limits": Map({j: Vec(2, -3.2, 3.2, "rad") for j in ("shoulder", "hip", "knee")}),
+    }),
+    "can": Map({
+        "interface": Str(("virtual", "socketcan", "pcan", "kvaser", "slcan")),
+        "bitrate": Num(10_000, 1_000_000, integer=True, unit="bit/s"),
+        "fd": Bool(),
+        "data_bitrate": Num(10_000, 8_000_000, integer=True, unit="bit/s"),
+        "max_bus_load": Num(0.05, 1.0),
+        "heartbeat_timeout": Num(0.001, 10.0, unit="s"),
+        "buses": List(Map({"channel": Str(), "legs": List(Str(("fr", "fl", "hr", "hl")), min_len=1)}), min_len=1),
+        "node_id_base": Num(1, 127, integer=True),
+    }),
+    "ethercat": Map({
+        "ifname": Str(),
+        "expected_slaves": Num(1, 64, integer=True),
+        "working_counter_misses": Num(1, 1000, integer=True),
+    }),
+    "sensor_board": Map({"port": Str(), "baudrate": Num(9600, 12_000_000, integer=True)}),
+})
+
+_MODE_ENTRY = Map({
+    "frequency_hz": Num(0.0, 1000.0, unit="Hz"),
+    "dominant": Str(DOMINANT_AXES),
+    "v": Vec(6),
+    "w": Vec(12),
+}, optional=frozenset({"frequency_hz", "dominant", "v"}))
+
+MODES_SCHEMA = Map({
+    "source": Str(("computed", "published")),
+    "description": Str(),
+    "postures": Table(POSTURES, Map({
+        "equilibrium": Map({"x": Vec(6), "q": Vec(12), "tau": Vec(12)}),
+        "modes": Table(MODES, _MODE_ENTRY),
+    }, optional=frozenset({"equilibrium"})), partial=True),
+})
+
+SCHEMAS: dict[str, Spec] = {
+    "robot": ROBOT_SCHEMA,
+    "controller": CONTROLLER_SCHEMA,
+    "bridge": BRIDGE_SCHEMA,
+    "modes": MODES_SCHEMA,
+    "modes_published": MODES_SCHEMA,
+}
+
+
+def config_dir() -> Path:
+    """The directory holding the YAML files (see module docstring for the search order)."""
+    env = os.environ.get("EBERT_CONFIG_DIR")
+    if env:
+        path = Path(env)
+        if not path.is_dir():
+            raise ConfigError(env, "", "EBERT_CONFIG_DIR is not a directory")
+        return path
+    source = Path(__file__).resolve().parent.parent / "config"
+    if (source / "robot.yaml").is_file():
+        return source
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        candidate = Path(prefix) / "share" / "ebert_control" / "config"
+        if (candidate / "robot.yaml").is_file():
+            return candidate
+    raise ConfigError("config", "", "cannot find the config directory: set EBERT_CONFIG_DIR")
+
+
+def _read_yaml(path: Path) -> Any:
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(str(path), "", f"cannot read file: {exc.strerror}") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(str(path), "", f"not valid YAML: {exc}") from None
+
+
+def load(kind: str, path: str | os.PathLike | None = None) -> dict:
+    """Load and validate config file `kind` (robot, controller, bridge, modes, ...).
+
+    `path` overrides the file location. Raises ConfigError on any problem.
+    """
+    if kind not in SCHEMAS:
+        raise ConfigError(str(path or kind), "", f"unknown config kind {kind!r} (known: {list(SCHEMAS)})")
+    file = Path(path) if path is not None else config_dir() / f"{kind}.yaml"
+    data = _read_yaml(file)
+    if data is None:
+        raise ConfigError(str(file), "", "file is empty")
+    return SCHEMAS[kind].check(data, "", str(file))
+
+
+def write_yaml(path: Path, data: dict, header: str = "") -> None:
+    """Write data as YAML (atomically: a crash never leaves a half-written config)."""
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    body = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=120)
+    tmp.write_text(header + body)
+    os.replace(tmp, path)

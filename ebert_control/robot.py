@@ -1,0 +1,158 @@
+"""The eBert robot description, loaded once from config/robot.yaml.
+
+Joint naming and order live here and nowhere else: the canonical order of the 12 joints
+is [FR, FL, HR, HL] x [shoulder, hip, knee]. The hip and knee coordinates are the thigh
+and shank angles relative to the trunk (ROBOT.md); their zeros are *derived* from the
+standing fact (theta0 relaxed at a level trunk standing_height above the ground with
+every foot under its hip axis) and computed here, not stored.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from . import config
+
+LEGS = ("fr", "fl", "hr", "hl")
+LEG_JOINTS = ("shoulder", "hip", "knee")
+JOINT_NAMES = tuple(f"{leg}_{joint}" for leg in LEGS for joint in LEG_JOINTS)
+N_JOINTS = len(JOINT_NAMES)
+
+# Other leg orders used by METHOD.md: the stepping pattern b_step is written [HL, FL, FR, HR].
+B_STEP_ORDER = ("hl", "fl", "fr", "hr")
+
+
+def reorder(values, from_order, to_order=LEGS):
+    """Reorder per-leg values given in `from_order` into `to_order` (default canonical)."""
+    lookup = dict(zip(from_order, values))
+    return [lookup[leg] for leg in to_order]
+
+
+def leg_slice(leg: str) -> slice:
+    i = LEGS.index(leg)
+    return slice(3 * i, 3 * i + 3)
+
+
+@dataclass(frozen=True)
+class LegGeometry:
+    name: str
+    shoulder: np.ndarray     # shoulder axis point in the trunk frame
+    side: float              # +1 right leg, -1 left leg: shoulder angles are mirrored
+    front: bool
+
+
+@dataclass(frozen=True)
+class Robot:
+    """Immutable robot description shared by every consumer."""
+
+    name: str
+    frames: dict
+    legs: tuple[LegGeometry, ...]
+    hip_offset: float
+    thigh: float
+    shank: float
+    standing_height: float
+    trunk_mass: float
+    trunk_com: np.ndarray
+    trunk_inertia_origin: np.ndarray   # 3x3 about the trunk frame origin
+    sim_segment_mass: float
+    k_shoulder: float
+    k_hip_knee: np.ndarray             # 2x2 in (thigh, shank) angle coordinates
+    motor_max_velocity: float
+    motor_max_torque: float
+    joint_max_torque: float
+    postures: dict                     # posture -> theta0 (12,)
+    gravity: float
+    zero_offset: np.ndarray            # (3,) physical angle = coordinate + offset, per leg joint
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return JOINT_NAMES
+
+    @property
+    def trunk_inertia_com(self) -> np.ndarray:
+        """Inertia about the COM (parallel-axis theorem from the origin values)."""
+        c = self.trunk_com
+        return self.trunk_inertia_origin - self.trunk_mass * (c @ c * np.eye(3) - np.outer(c, c))
+
+    @property
+    def radius_of_gyration(self) -> np.ndarray:
+        """Per-axis radius of gyration about the COM, used to scale rotations against translations."""
+        return np.sqrt(np.diag(self.trunk_inertia_com) / self.trunk_mass)
+
+    def leg_stiffness(self) -> np.ndarray:
+        k = np.zeros((3, 3))
+        k[0, 0] = self.k_shoulder
+        k[1:, 1:] = self.k_hip_knee
+        return k
+
+    def stiffness(self) -> np.ndarray:
+        """12x12 joint stiffness K_q, block diagonal per leg in [shoulder | hip, knee]."""
+        return np.kron(np.eye(4), self.leg_stiffness())
+
+    def theta0(self, posture: str) -> np.ndarray:
+        try:
+            return self.postures[posture].copy()
+        except KeyError:
+            raise ValueError(f"unknown posture {posture!r} (known: {sorted(self.postures)})") from None
+
+
+def _zero_offsets(hip_offset: float, thigh: float, shank: float, shoulder_z: float,
+                  height: float, standing: np.ndarray) -> np.ndarray:
+    """Offsets from the standing fact: level trunk at `height`, feet under the hip axes."""
+    drop = height + shoulder_z - hip_offset          # hip axis above the ground
+    reach = thigh + shank
+    if not 0.0 < drop < reach:
+        raise config.ConfigError("robot.yaml", "geometry.standing_height",
+                                 f"a hip {drop:.3f} m above ground is unreachable with legs of {reach:.3f} m")
+    # Two-link triangle with the foot straight below the hip: thigh angle a > 0 (back), shank b < 0.
+    a = math.acos((thigh**2 + drop**2 - shank**2) / (2 * thigh * drop))
+    b = -math.acos((shank**2 + drop**2 - thigh**2) / (2 * shank * drop))
+    return np.array([0.0 - standing[0], a - standing[1], b - standing[2]])
+
+
+def from_dict(d: dict) -> Robot:
+    if tuple(d["legs"]) != LEGS or tuple(d["leg_joints"]) != LEG_JOINTS:
+        raise config.ConfigError("robot.yaml", "legs", f"the canonical order is legs {list(LEGS)} "
+                                 f"x joints {list(LEG_JOINTS)}; the file says {d['legs']} x {d['leg_joints']}")
+    g = d["geometry"]
+    legs = []
+    for name in LEGS:
+        sx = g["shoulder_x"] if name[0] == "f" else -g["shoulder_x"]
+        sy = -g["shoulder_y"] if name[1] == "r" else g["shoulder_y"]
+        legs.append(LegGeometry(name, np.array([sx, sy, g["shoulder_z"]]),
+                                1.0 if name[1] == "r" else -1.0, name[0] == "f"))
+    postures = {}
+    for pname, p in d["postures"].items():
+        postures[pname] = np.array(p["front"] + p["front"] + p["hind"] + p["hind"], dtype=float)
+    standing = np.array(d["postures"]["standing"]["front"])
+    if not np.allclose(d["postures"]["standing"]["front"], d["postures"]["standing"]["hind"]):
+        raise config.ConfigError("robot.yaml", "postures.standing",
+                                 "front and hind must match: the joint zeros are defined by the standing pose")
+    t = d["trunk"]
+    return Robot(
+        name=d["name"], frames=dict(d["frames"]), legs=tuple(legs),
+        hip_offset=g["hip_offset"], thigh=g["thigh_length"], shank=g["shank_length"],
+        standing_height=g["standing_height"],
+        trunk_mass=t["mass"], trunk_com=np.array(t["com"]), trunk_inertia_origin=np.diag(t["inertia"]),
+        sim_segment_mass=t["sim_segment_mass"],
+        k_shoulder=d["springs"]["shoulder"], k_hip_knee=np.array(d["springs"]["hip_knee"]),
+        motor_max_velocity=d["motor"]["max_velocity"], motor_max_torque=d["motor"]["max_torque"],
+        joint_max_torque=d["joint_max_torque"], postures=postures, gravity=d["gravity"],
+        zero_offset=_zero_offsets(g["hip_offset"], g["thigh_length"], g["shank_length"],
+                                  g["shoulder_z"], g["standing_height"], standing),
+    )
+
+
+def load(path=None) -> Robot:
+    """Load the robot description (config/robot.yaml unless `path` is given)."""
+    return from_dict(config.load("robot", path))
+
+
+@lru_cache(maxsize=1)
+def default() -> Robot:
+    """The robot description from the default config directory, loaded once."""
+    return load()

@@ -1,0 +1,32 @@
+"""ament_python package ebert_control (the root of the repository).
+
+Console scripts are listed in ENTRY_POINTS; each exists only once its issue builds it.
+"""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "ebert_control"
+
+ENTRY_POINTS = [
+    "ebert-modes = ebert_control.cli.modes:main",
+    "ebert-bench = ebert_control.cli.bench:main",
+]
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=[PACKAGE, PACKAGE + ".*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
+        ("share/" + PACKAGE, ["package.xml"]),
+        ("share/" + PACKAGE + "/config", sorted(glob("config/*.yaml") + glob("config/*.xml"))),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="eBert developers",
+    maintainer_email="ebert-dev@example.org",
+    description="eBert quadruped stack (nodes, control laws, modal analysis, simulation, analysis)",
+    license="Apache-2.0",
+    entry_points={"console_scripts": ENTRY_POINTS},
+)

@@ -1,0 +1,50 @@
+"""The colcon install tree has what `ros2 run` needs; the venv has the console scripts."""
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+INSTALL = REPO / "install"
+# Console scripts that exist today (each issue adds its own).
+EXECUTABLES = ["ebert-modes", "ebert-bench"]
+
+pytestmark = pytest.mark.skipif(not INSTALL.is_dir(), reason="workspace not built (run make setup)")
+
+
+def test_ament_index_markers():
+    for pkg in ("ebert_control", "ebert_msgs", "ebert_bringup"):
+        marker = INSTALL / pkg / "share" / "ament_index" / "resource_index" / "packages" / pkg
+        assert marker.is_file(), marker
+        assert (INSTALL / pkg / "share" / pkg / "package.xml").is_file()
+
+
+def test_executables_in_lib_package():
+    lib = INSTALL / "ebert_control" / "lib" / "ebert_control"
+    for name in EXECUTABLES:
+        path = lib / name
+        assert path.is_file() and os.access(path, os.X_OK), path
+        # what `ros2 run ebert_control <name>` would execute must run in this environment
+        proc = subprocess.run([str(path), "--help"], capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, proc.stderr
+        assert proc.stdout.startswith("usage: " + name)
+
+
+def test_config_installed_to_share():
+    share = INSTALL / "ebert_control" / "share" / "ebert_control" / "config"
+    for name in ("robot.yaml", "controller.yaml", "bridge.yaml", "modes.yaml", "fastdds_shm_only.xml"):
+        assert (share / name).exists(), name
+
+
+def test_generated_interfaces_installed():
+    share = INSTALL / "ebert_msgs" / "share" / "ebert_msgs" / "msg"
+    for name in ("ControlSignal", "ControllerState", "ModeProjection", "SeaPower"):
+        assert (share / f"{name}.msg").is_file()
+        assert (share / f"{name}.idl").is_file()
+
+
+def test_console_scripts_in_venv():
+    venv_bin = REPO / ".venv" / "bin"
+    for name in EXECUTABLES:
+        assert (venv_bin / name).is_file(), name
