@@ -1,0 +1,1 @@
+"""Robot models: leg kinematics, the conservative pinned-feet model, URDF generation."""

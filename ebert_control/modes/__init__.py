@@ -1,0 +1,1 @@
+"""Modal analysis: linear modes and nonlinear normal modes (brake orbits)."""
