@@ -9,6 +9,7 @@ from setuptools import find_packages, setup
 PACKAGE = "ebert_control"
 
 ENTRY_POINTS = [
+    "hardware_bridge = ebert_control.nodes.hardware_bridge:main",
     "ebert-modes = ebert_control.cli.modes:main",
     "ebert-bench = ebert_control.cli.bench:main",
 ]

@@ -8,7 +8,8 @@ safety:
   deflection_limit: 5.0    # N m, |K (theta_cmd - q)| per joint
   command_timeout: 0.02    # s without a fresh command -> hold the last safe position
   disable_timeout: 0.5     # s without a fresh command -> quick stop, then disable
-  sensor_timeout: 0.01     # s without a sensor-board frame -> safe state
+  sensor_timeout: 0.01     # s without a sensor-board frame or drive feedback -> safe state
+  safe_hold_time: 0.2      # s holding the last safe position before quick stop and disable
   # Software position limits per joint type [lower, upper] rad (motor and link side).
   # Conservative defaults, not measured on the robot: confirm before hardware runs.
   position_limits:
@@ -22,7 +23,7 @@ can:
   fd: false
   data_bitrate: 5000000    # CAN FD data phase, used only when fd is true
   max_bus_load: 0.8        # refuse a PDO map above this share of the bus
-  heartbeat_timeout: 0.1   # s
+  heartbeat_timeout: 0.25  # s, consumer side; drives produce every 100 ms
   # One bus per leg: 3 drives each at 1 kHz fits a classic 1 Mbit/s bus.
   buses:
     - {channel: can0, legs: [fr]}

@@ -84,6 +84,7 @@ BRIDGE_SCHEMA = Map({
         "command_timeout": Num(0.001, 1.0, unit="s"),
         "disable_timeout": Num(0.001, 10.0, unit="s"),
         "sensor_timeout": Num(0.001, 1.0, unit="s"),
+        "safe_hold_time": Num(0.0, 5.0, unit="s"),
         "position_limits": Map({j: Vec(2, -3.2, 3.2, "rad") for j in ("shoulder", "hip", "knee")}),
     }),
     "can": Map({

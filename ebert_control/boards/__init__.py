@@ -1,0 +1,1 @@
+"""Sensor boards: framed serial protocol, parser, pseudo-terminal emulator."""

@@ -1,0 +1,117 @@
+"""Sensor-board serial protocol (spec: docs/sensor_board_protocol.md).
+
+Frame: SYNC1 0xEB, SYNC2 0x5A, type u8, seq u16, len u8, payload[len], crc u16; all little
+endian; CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF) over type..payload.
+
+Type 0x01, sensor sample (1 kHz), 41 bytes:
+  t_us u32          board time stamp, microseconds (wraps)
+  q i16 x 12        link positions, 14-bit hall counts (16384 per revolution), canonical order
+  gyro i16 x 3      IMU angular rate, 1/900 rad/s per LSB (BNO055 16 LSB/dps), IMU frame
+  accel i16 x 3     IMU specific force, 0.01 m/s^2 per LSB, IMU frame
+  flags u8          bit 0 IMU valid, bit 1 link sensors valid
+"""
+from __future__ import annotations
+
+import binascii
+import math
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+
+SYNC = b"\xEB\x5A"
+HEADER = struct.Struct("<BHB")          # type, seq, len
+CRC = struct.Struct("<H")
+TYPE_SAMPLE = 0x01
+SAMPLE = struct.Struct("<I12h3h3hB")
+Q_COUNTS_PER_RAD = 16384 / (2 * math.pi)
+GYRO_LSB = 1.0 / 900.0
+ACCEL_LSB = 0.01
+FLAG_IMU_VALID, FLAG_LINK_VALID = 0x01, 0x02
+MAX_PAYLOAD = 64
+
+
+def crc16(data: bytes) -> int:
+    return binascii.crc_hqx(data, 0xFFFF)
+
+
+@dataclass
+class Sample:
+    seq: int
+    t_us: int
+    q: np.ndarray          # rad
+    gyro: np.ndarray       # rad/s
+    accel: np.ndarray      # m/s^2
+    flags: int
+
+
+def _sat(v) -> list[int]:
+    return [max(-32768, min(32767, int(round(x)))) for x in v]
+
+
+def encode_sample(seq: int, t_us: int, q, gyro, accel, flags: int = FLAG_IMU_VALID | FLAG_LINK_VALID) -> bytes:
+    payload = SAMPLE.pack(t_us & 0xFFFFFFFF, *_sat(np.asarray(q) * Q_COUNTS_PER_RAD),
+                          *_sat(np.asarray(gyro) / GYRO_LSB), *_sat(np.asarray(accel) / ACCEL_LSB), flags)
+    body = HEADER.pack(TYPE_SAMPLE, seq & 0xFFFF, len(payload)) + payload
+    return SYNC + body + CRC.pack(crc16(body))
+
+
+def decode_sample(seq: int, payload: bytes) -> Sample:
+    v = SAMPLE.unpack(payload)
+    return Sample(seq, v[0], np.array(v[1:13]) / Q_COUNTS_PER_RAD, np.array(v[13:16]) * GYRO_LSB,
+                  np.array(v[16:19]) * ACCEL_LSB, v[19])
+
+
+class StreamParser:
+    """Incremental parser: feed bytes, get samples; resynchronises after garbage or a bad CRC."""
+
+    def __init__(self):
+        self.buf = bytearray()
+        self.crc_errors = 0
+        self.framing_errors = 0
+        self.lost = 0                 # sequence numbers skipped
+        self.frames = 0
+        self._last_seq: int | None = None
+
+    def feed(self, data: bytes) -> list[Sample]:
+        self.buf += data
+        out = []
+        buf = self.buf
+        while True:
+            start = buf.find(SYNC)
+            if start < 0:
+                # keep a trailing 0xEB: it may be the first half of the next sync
+                keep = 1 if buf[-1:] == SYNC[:1] else 0
+                if len(buf) > keep:
+                    self.framing_errors += 1
+                del buf[:len(buf) - keep]
+                break
+            if start:
+                self.framing_errors += 1
+                del buf[:start]
+            if len(buf) < 2 + HEADER.size:
+                break
+            ftype, seq, length = HEADER.unpack_from(buf, 2)
+            if length > MAX_PAYLOAD:
+                self.framing_errors += 1
+                del buf[:1]
+                continue
+            total = 2 + HEADER.size + length + CRC.size
+            if len(buf) < total:
+                break
+            body = bytes(buf[2:2 + HEADER.size + length])
+            (crc,) = CRC.unpack_from(buf, total - CRC.size)
+            if crc != crc16(body):
+                self.crc_errors += 1
+                del buf[:1]               # resync: the real frame may start inside this one
+                continue
+            del buf[:total]
+            if ftype != TYPE_SAMPLE or length != SAMPLE.size:
+                self.framing_errors += 1
+                continue
+            if self._last_seq is not None:
+                self.lost += (seq - self._last_seq - 1) & 0xFFFF
+            self._last_seq = seq
+            self.frames += 1
+            out.append(decode_sample(seq, body[HEADER.size:]))
+        return out

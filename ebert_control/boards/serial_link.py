@@ -1,0 +1,69 @@
+"""The sensor board on a serial port (pyserial), and an emulated board on a pseudo-terminal."""
+from __future__ import annotations
+
+import os
+import termios
+import tty
+
+import serial
+
+from .protocol import Sample, StreamParser, encode_sample
+
+
+class BoardReader:
+    """Non-blocking reader: `poll()` returns the samples that arrived since the last call."""
+
+    def __init__(self, port: str, baudrate: int = 2_000_000):
+        try:
+            self.serial = serial.Serial(port, baudrate=baudrate, timeout=0)
+        except serial.SerialException as exc:
+            raise OSError(f"sensor board port {port}: {exc}") from exc
+        self.port = port
+        self.parser = StreamParser()
+
+    def poll(self) -> list[Sample]:
+        try:
+            n = self.serial.in_waiting
+            data = self.serial.read(n) if n else b""
+        except (serial.SerialException, OSError) as exc:
+            raise OSError(f"sensor board port {self.port}: read failed: {exc}") from exc
+        return self.parser.feed(data) if data else []
+
+    def close(self) -> None:
+        self.serial.close()
+
+
+class BoardEmulator:
+    """A sensor board behind a pseudo-terminal pair: the bridge opens `port` like a real one."""
+
+    def __init__(self):
+        self.master_fd, slave_fd = os.openpty()
+        tty.setraw(slave_fd)
+        attrs = termios.tcgetattr(slave_fd)
+        attrs[3] &= ~termios.ECHO
+        termios.tcsetattr(slave_fd, termios.TCSANOW, attrs)
+        self.port = os.ttyname(slave_fd)
+        self._slave_fd = slave_fd        # kept open so the pty survives reopen by the reader
+        self.seq = 0
+        self.alive = True                # False: the board stops sending (dropout test)
+        self.corrupt_next = False        # flip one payload bit of the next frame (CRC test)
+
+    def send(self, t_us: int, q, gyro, accel) -> None:
+        if not self.alive:
+            return
+        frame = bytearray(encode_sample(self.seq, t_us, q, gyro, accel))
+        if self.corrupt_next:
+            frame[10] ^= 0x01
+            self.corrupt_next = False
+        self.seq = (self.seq + 1) & 0xFFFF
+        os.write(self.master_fd, bytes(frame))
+
+    def write_raw(self, data: bytes) -> None:
+        os.write(self.master_fd, data)
+
+    def close(self) -> None:
+        for fd in (self.master_fd, self._slave_fd):
+            try:
+                os.close(fd)
+            except OSError:
+                pass

@@ -1,0 +1,1 @@
+"""rclpy nodes: thin adapters from topics and parameters to the ROS-free core."""

@@ -1,0 +1,119 @@
+"""What every eBert node shares: config loading that fails before anything starts, QoS,
+JointState helpers, and a main() that spins on the EventsExecutor and shuts down cleanly."""
+from __future__ import annotations
+
+import array
+import signal
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from .. import config
+from ..robot import JOINT_NAMES
+from ..schema import ConfigError
+
+# 1 kHz streams: the newest sample is what matters; a late one is worth nothing.
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                        durability=DurabilityPolicy.VOLATILE)
+# State topics: late joiners get the last value.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class StartupError(RuntimeError):
+    """A node cannot start (bad configuration); main() reports it and exits with status 2."""
+
+
+def load_config(node, kind: str, parameter: str):
+    """Load config `kind` from the file named by string parameter `parameter` ('' = default)."""
+    path = node.get_parameter(parameter).value or None
+    try:
+        return config.load(kind, path)
+    except ConfigError as exc:
+        raise StartupError(str(exc)) from None
+
+
+def joint_state(names=JOINT_NAMES) -> JointState:
+    msg = JointState()
+    msg.name = list(names)
+    return msg
+
+
+def fill(msg: JointState, stamp, position=None, velocity=None, effort=None) -> JointState:
+    msg.header.stamp = stamp
+    if position is not None:
+        msg.position = array.array("d", position)
+    if velocity is not None:
+        msg.velocity = array.array("d", velocity)
+    if effort is not None:
+        msg.effort = array.array("d", effort)
+    return msg
+
+
+def check_joint_names(msg: JointState) -> str | None:
+    """A JointState must name the canonical joints in order (or name none)."""
+    if msg.name and list(msg.name) != list(JOINT_NAMES):
+        return f"joint names {list(msg.name)[:3]}... differ from the canonical order"
+    return None
+
+
+def make_executor(kind: str = "events"):
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    if kind == "single":
+        return SingleThreadedExecutor()
+    raise ValueError(f"unknown executor {kind!r} (events, single)")
+
+
+class ShutdownFlag:
+    """SIGINT/SIGTERM set it; the spin loop checks it between callbacks.
+
+    rclpy's own signal handling does not stop the EventsExecutor here (measured: spin()
+    ignores SIGINT and shutdown() hangs), so we install Python handlers and spin_once.
+    """
+
+    def __init__(self):
+        self.set = False
+        signal.signal(signal.SIGINT, self._handler)
+        signal.signal(signal.SIGTERM, self._handler)
+
+    def _handler(self, *_):
+        self.set = True
+
+
+def spin_until_shutdown(executor, flag: ShutdownFlag, until=None) -> None:
+    while not flag.set and rclpy.ok() and (until is None or not until()):
+        executor.spin_once(timeout_sec=0.05)
+
+
+def run(node_factory, args=None, executor: str = "events") -> int:
+    """Create the node, spin until Ctrl-C / SIGTERM, call node.on_shutdown(), exit status."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    flag = ShutdownFlag()
+    node = None
+    status = 0
+    try:
+        node = node_factory()
+        ex = make_executor(executor)
+        ex.add_node(node)
+        spin_until_shutdown(ex, flag)
+    except StartupError as exc:
+        print(f"{getattr(node_factory, '__name__', 'node')}: {exc}", file=sys.stderr)
+        status = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            shutdown = getattr(node, "on_shutdown", None)
+            if shutdown is not None:
+                shutdown()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return status

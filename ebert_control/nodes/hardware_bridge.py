@@ -1,0 +1,198 @@
+"""hardware_bridge: the only node that touches hardware (or its loopback fake).
+
+Publishes motor_states, link_states, imu/data_raw at the bridge rate and /diagnostics at
+10 Hz; subscribes motor_commands and e_stop; serves ~/enable, ~/disable, ~/e_stop,
+~/reset_e_stop (std_srvs/Trigger). Parameters: robot_config, bridge_config (YAML paths,
+'' = config/), transport and plant (override the YAML), velocity_limit (rad/s, <= 5).
+"""
+from __future__ import annotations
+
+import sys
+
+import can
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+
+from ..bridge.core import Bridge, Mode, check_bus_load, make_loopback
+from ..config import VELOCITY_LIMIT_MAX
+from ..plants import make_plant
+from ..robot import from_dict as robot_from_dict
+from ..schema import ConfigError
+from .common import STREAM_QOS, StartupError, check_joint_names, fill, joint_state, load_config, run
+
+
+def build_bridge(robot, settings, transport: str, plant: str, node_logger=None):
+    """The Bridge for a transport; the loopback returns its emulator too (for the sim plant)."""
+    if transport == "loopback":
+        lb = make_loopback(robot, settings, make_plant(plant, robot))
+        return lb.bridge, lb
+    if transport == "can":
+        from ..boards.serial_link import BoardReader
+        from ..drives.canopen import CanOpenMaster, assign_nodes
+
+        cfg = settings["can"]
+        check_bus_load(settings)
+        kwargs = {"fd": True, "data_bitrate": cfg["data_bitrate"]} if cfg["fd"] else {}
+        buses = [can.Bus(interface=cfg["interface"], channel=b["channel"], bitrate=cfg["bitrate"], **kwargs)
+                 for b in cfg["buses"]]
+        master = CanOpenMaster(buses, assign_nodes(cfg["buses"], cfg["node_id_base"]), settings["rate_hz"],
+                               cfg["heartbeat_timeout"])
+        master.configure()
+        board = BoardReader(settings["sensor_board"]["port"], settings["sensor_board"]["baudrate"])
+        return Bridge(robot, settings, master, board), None
+    if transport == "ethercat":
+        from ..boards.serial_link import BoardReader
+        from ..drives.ethercat import EtherCatMaster
+
+        cfg = settings["ethercat"]
+        master = EtherCatMaster(cfg["ifname"], cfg["expected_slaves"], cfg["working_counter_misses"])
+        master.configure()
+        board = BoardReader(settings["sensor_board"]["port"], settings["sensor_board"]["baudrate"])
+        return Bridge(robot, settings, master, board), None
+    raise StartupError(f"unknown transport {transport!r} (loopback, can, ethercat)")
+
+
+class HardwareBridgeNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("hardware_bridge", **kwargs)
+        self.declare_parameter("robot_config", "", ParameterDescriptor(description="robot YAML ('' = config/)"))
+        self.declare_parameter("bridge_config", "", ParameterDescriptor(description="bridge YAML ('' = config/)"))
+        self.declare_parameter("transport", "", ParameterDescriptor(description="loopback | can | ethercat"))
+        self.declare_parameter("plant", "", ParameterDescriptor(description="loopback plant: rigid | sim"))
+        robot = robot_from_dict(load_config(self, "robot", "robot_config"))
+        settings = load_config(self, "bridge", "bridge_config")
+        transport = self.get_parameter("transport").value or settings["transport"]
+        plant = self.get_parameter("plant").value or settings["plant"]
+        self.declare_parameter("velocity_limit", settings["safety"]["velocity_limit"],
+                               ParameterDescriptor(description=f"motor velocity limiter, rad/s, (0, {VELOCITY_LIMIT_MAX}]"))
+        self.robot, self.settings = robot, settings
+        try:
+            self.bridge, self.loopback = build_bridge(robot, settings, transport, plant)
+        except (ConfigError, ValueError, OSError) as exc:
+            raise StartupError(f"{transport}: {exc}") from None
+        self.bridge.set_velocity_limit(self.get_parameter("velocity_limit").value)
+        self.add_on_set_parameters_callback(self._on_parameters)
+        self.transport_name = transport
+
+        self.pub_motor = self.create_publisher(JointState, "motor_states", STREAM_QOS)
+        self.pub_link = self.create_publisher(JointState, "link_states", STREAM_QOS)
+        self.pub_imu = self.create_publisher(Imu, "imu/data_raw", STREAM_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(JointState, "motor_commands", self._on_command, STREAM_QOS)
+        self.create_subscription(Bool, "e_stop", self._on_estop_topic, 10)
+        self.create_service(Trigger, "~/enable", self._srv_enable)
+        self.create_service(Trigger, "~/disable", self._srv_disable)
+        self.create_service(Trigger, "~/e_stop", self._srv_estop)
+        self.create_service(Trigger, "~/reset_e_stop", self._srv_reset)
+        self._motor_msg, self._link_msg = joint_state(), joint_state()
+        self._imu_msg = Imu()
+        self._imu_msg.header.frame_id = robot.frames["imu"]
+        self._imu_msg.orientation_covariance[0] = -1.0          # raw IMU: no orientation
+        self._last_reject = ""
+        self.create_timer(1.0 / settings["rate_hz"], self._cycle)
+        self.create_timer(0.1, self._diagnostics)
+        self.get_logger().info(f"bridge up: transport {transport}, plant {plant}, drives disabled "
+                               "(call ~/enable to enable)")
+
+    # ---- callbacks ----------------------------------------------------------------------------
+    def _on_parameters(self, params):
+        for p in params:
+            if p.name == "velocity_limit":
+                try:
+                    self.bridge.set_velocity_limit(float(p.value))
+                except (ValueError, TypeError) as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+            elif p.name in ("robot_config", "bridge_config", "transport", "plant"):
+                return SetParametersResult(successful=False, reason=f"{p.name} is read at start-up only")
+        return SetParametersResult(successful=True)
+
+    def _on_command(self, msg: JointState):
+        reason = check_joint_names(msg) or self.bridge.set_command(msg.position)
+        if reason is not None:
+            if reason != self._last_reject:
+                self.get_logger().warning(f"motor command rejected: {reason} (last safe command kept)")
+                self._last_reject = reason
+
+    def _on_estop_topic(self, msg: Bool):
+        if msg.data:
+            self.bridge.e_stop("e-stop (topic)")
+
+    def _srv_enable(self, _req, resp):
+        resp.success, resp.message = self.bridge.request_enable()
+        return resp
+
+    def _srv_disable(self, _req, resp):
+        self.bridge.request_disable()
+        resp.success, resp.message = True, f"{self.bridge.mode.value}: hold, quick stop, disable"
+        return resp
+
+    def _srv_estop(self, _req, resp):
+        self.bridge.e_stop("e-stop (service)")
+        resp.success, resp.message = True, "e-stop latched"
+        return resp
+
+    def _srv_reset(self, _req, resp):
+        resp.success, resp.message = self.bridge.reset_e_stop()
+        return resp
+
+    def _cycle(self):
+        r = self.bridge.cycle()
+        stamp = self.get_clock().now().to_msg()
+        self.pub_motor.publish(fill(self._motor_msg, stamp, r.theta, r.thetad, r.torque))
+        self.pub_link.publish(fill(self._link_msg, stamp, r.q, r.qd))
+        imu = self._imu_msg
+        imu.header.stamp = stamp
+        imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = (float(v) for v in r.gyro)
+        imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = (float(v) for v in r.accel)
+        self.pub_imu.publish(imu)
+        for event in self.bridge.events:
+            self.get_logger().warning(event) if "fault" in event or "safe" in event else self.get_logger().info(event)
+        self.bridge.events.clear()
+
+    def _diagnostics(self):
+        b = self.bridge
+        status = DiagnosticStatus(name="hardware_bridge: drives", hardware_id=self.transport_name)
+        if b.mode is Mode.ACTIVE:
+            status.level, status.message = DiagnosticStatus.OK, "active"
+        elif b.mode is Mode.DISABLED and not b.cause:
+            status.level, status.message = DiagnosticStatus.OK, "disabled"
+        elif b.mode in (Mode.SAFE_HOLD, Mode.STOPPING) or b.estop_latched:
+            status.level, status.message = DiagnosticStatus.ERROR, f"{b.mode.value}: {b.cause}"
+        else:
+            status.level, status.message = DiagnosticStatus.WARN, f"{b.mode.value}: {b.cause}"
+        c = b.counters
+        values = {"mode": b.mode.value, "cause": b.cause, "e_stop_latched": str(b.estop_latched),
+                  "cycles": str(c.cycles), "commands_accepted": str(c.commands_accepted),
+                  "commands_rejected": str(c.commands_rejected), "feedback_frames_lost": str(c.feedback_frames_lost),
+                  "watchdog_holds": str(c.watchdog_holds),
+                  **{f"limiter_{k}": str(v) for k, v in c.limiter.items()}}
+        parser = getattr(b.board, "parser", None)
+        if parser is not None:
+            values.update(board_frames=str(parser.frames), board_crc_errors=str(parser.crc_errors),
+                          board_lost=str(parser.lost))
+        for name, state in zip(self.robot.joint_names, b.transport.states()):
+            values[f"drive_{name}"] = state.value
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(msg)
+
+    def on_shutdown(self):
+        """Drives are disabled before the process exits."""
+        ok = self.bridge.shutdown()
+        if self.loopback is not None:
+            self.loopback.emulator.close()
+        print(f"hardware_bridge: drives {'disabled' if ok else 'NOT confirmed disabled'} at shutdown",
+              file=sys.stderr)
+
+
+def main(args=None) -> int:
+    return run(HardwareBridgeNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
