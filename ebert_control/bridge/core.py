@@ -55,7 +55,8 @@ class CycleResult:
 
 
 class Bridge:
-    def __init__(self, robot: Robot, settings: dict, transport: DriveInterface, board, clock=time.monotonic):
+    def __init__(self, robot: Robot, settings: dict, transport: DriveInterface, board, clock=time.monotonic,
+                 sleep=time.sleep):
         self.robot = robot
         self.settings = settings
         safety = settings["safety"]
@@ -63,6 +64,8 @@ class Bridge:
         self.transport = transport
         self.board = board
         self.clock = clock
+        self.sleep = sleep
+        self._closed = False
         self.limiter = CommandLimiter(robot, safety["position_limits"], safety["velocity_limit"],
                                       safety["deflection_limit"], self.dt)
         self.command_timeout = safety["command_timeout"]
@@ -265,15 +268,18 @@ class Bridge:
 
     def shutdown(self, max_cycles: int = 2000) -> bool:
         """Disable the drives before the process exits; True when all report disabled."""
+        if self._closed:
+            return self._shutdown_ok
         self.request_disable("shutdown")
         for _ in range(max_cycles):
             if self.mode is Mode.DISABLED:
                 break
             self.cycle()
-            time.sleep(self.dt)
+            self.sleep(self.dt)
         ok = all(s in (State.SWITCH_ON_DISABLED, State.FAULT) for s in self.transport.states())
         self.transport.close()
         self.board.close()
+        self._closed, self._shutdown_ok = True, ok
         return ok
 
 
@@ -311,7 +317,8 @@ class Loopback:
         self.emulator.close()
 
 
-def make_loopback(robot: Robot, settings: dict, plant, initial_theta=None, clock=time.monotonic) -> Loopback:
+def make_loopback(robot: Robot, settings: dict, plant, initial_theta=None, clock=time.monotonic,
+                  sleep=time.sleep) -> Loopback:
     """Bridge + 12 emulated drives on python-can virtual buses + an emulated board on a pty."""
     import can
 
@@ -334,4 +341,4 @@ def make_loopback(robot: Robot, settings: dict, plant, initial_theta=None, clock
                               after_send=emulator.poll, clock=clock)
     transport.configure()
     reader = BoardReader(board_emu.port, settings["sensor_board"]["baudrate"])
-    return Loopback(Bridge(robot, settings, transport, reader, clock), emulator, board_emu, transport)
+    return Loopback(Bridge(robot, settings, transport, reader, clock, sleep), emulator, board_emu, transport)

@@ -17,6 +17,7 @@ import numpy as np
 
 from . import cia402, pdo
 from .cia402 import State
+from ..robot import JOINT_NAMES
 from .interface import DriveError, DriveInterface, Feedback
 
 NMT, SYNC = 0x000, 0x080
@@ -137,7 +138,7 @@ class CanOpenMaster(DriveInterface):
         elif func == EMCY and node != 0:
             code, reg = struct.unpack_from("<HB", bytes(msg.data).ljust(3, b"\0"))
             if code != 0:
-                self._faults.append(f"drive {slot.joint} (node {node}): emergency 0x{code:04X}, error register 0x{reg:02X}")
+                self._faults.append(f"drive {JOINT_NAMES[slot.joint]} (node {node}): emergency 0x{code:04X}, error register 0x{reg:02X}")
 
     # ---- SDO (expedited) -----------------------------------------------------------------------
     def _sdo(self, slot: DriveSlot, request: bytes, timeout: float = 0.1) -> bytes:
@@ -221,7 +222,7 @@ class CanOpenMaster(DriveInterface):
             fb.statusword[slot.joint] = slot.statusword
             fb.error_code[slot.joint] = slot.error_code
             if now - slot.last_heartbeat > self.heartbeat_timeout:
-                self._faults.append(f"drive {slot.joint} (node {slot.node_id}): heartbeat lost "
+                self._faults.append(f"drive {JOINT_NAMES[slot.joint]} (node {slot.node_id}): heartbeat lost "
                                     f"({(now - slot.last_heartbeat) * 1e3:.0f} ms)")
                 slot.last_heartbeat = now           # report once per timeout period
         return fb

@@ -1,0 +1,192 @@
+"""The bridge on its loopback fake: 12 emulated CiA 402 drives on python-can virtual buses
+and an emulated sensor board on a pty. Time is a step clock: deterministic, no sleeping."""
+import can
+import numpy as np
+import pytest
+
+from ebert_control import config
+from ebert_control.bridge.core import Mode, make_loopback
+from ebert_control.drives.cia402 import State
+from ebert_control.plants import RigidPlant
+
+
+class StepClock:
+    def __init__(self):
+        self.t = 1000.0
+
+    def __call__(self):
+        self.t += 1e-6                 # every look at the clock costs a microsecond
+        return self.t
+
+    def advance(self, dt):
+        self.t += dt
+
+
+@pytest.fixture
+def rig(robot):
+    clock = StepClock()
+    settings = config.load("bridge")
+    lb = make_loopback(robot, settings, RigidPlant(), clock=clock, sleep=clock.advance)
+    lb.clock = clock
+    yield lb
+    lb.close()
+
+
+def run(lb, n, command=None):
+    results = []
+    for k in range(n):
+        lb.clock.advance(0.001)
+        if command is not None:
+            c = command(k)
+            if c is not None:
+                lb.bridge.set_command(c)
+        results.append(lb.bridge.cycle())
+    return results
+
+
+def enable(lb):
+    run(lb, 5)                                   # first sensor frames and drive states
+    ok, msg = lb.bridge.request_enable()
+    assert ok, msg
+    run(lb, 10)
+    assert lb.bridge.mode is Mode.ACTIVE
+
+
+def test_drives_stay_disabled_until_enable_is_requested(rig, robot):
+    theta0 = robot.theta0("standing")
+    res = run(rig, 100, lambda k: theta0 + 0.2)
+    assert rig.bridge.mode is Mode.DISABLED
+    assert all(s is State.SWITCH_ON_DISABLED for s in rig.transport.states())
+    np.testing.assert_allclose(res[-1].theta, theta0, atol=2e-3)     # commands did not move anything
+    np.testing.assert_allclose(res[-1].q, theta0, atol=2e-3)
+    assert rig.bridge.counters.feedback_frames_lost == 0
+
+
+def test_trajectory_is_followed_within_limits(rig, robot):
+    enable(rig)
+    theta0 = robot.theta0("standing")
+    amp, f = 0.2, 0.5                                                # peak 0.63 rad/s < 1 rad/s
+    cmd = lambda k: theta0 + amp * np.sin(2 * np.pi * f * k * 1e-3)  # noqa: E731
+    res = run(rig, 2000, cmd)
+    sent = np.array([r.command for r in res])
+    theta = np.array([r.theta for r in res])
+    q = np.array([r.q for r in res])
+    assert np.abs(np.diff(sent, axis=0)).max() <= 1.0 * 1e-3 + 1e-12   # velocity limiter
+    assert np.abs(theta[200:] - sent[200:]).max() < 0.02                # motors track the target
+    assert np.abs(q[200:] - theta[200:]).max() < 2e-3                   # rigid plant: links follow
+    assert np.abs(np.array([r.thetad for r in res])).max() <= 1.05      # motor speed within the limit
+    assert rig.bridge.counters.feedback_frames_lost == 0
+    assert rig.bridge.board.parser.crc_errors == 0 and rig.bridge.board.parser.lost == 0
+
+
+def test_step_command_is_rate_limited(rig, robot):
+    enable(rig)
+    start = rig.bridge.feedback.theta.copy()
+    res = run(rig, 100, lambda k: start + 0.3)
+    np.testing.assert_allclose(res[-1].command - start, 0.1, atol=1.5e-3)
+    assert rig.bridge.counters.limiter["velocity"] >= 99
+
+
+def test_nan_and_wrong_length_commands_rejected_last_safe_kept(rig, robot):
+    enable(rig)
+    theta0 = robot.theta0("standing")
+    run(rig, 50, lambda k: theta0)
+    bad = theta0.copy()
+    bad[4] = np.nan
+    assert "non-finite" in rig.bridge.set_command(bad)
+    assert "expected 12" in rig.bridge.set_command(theta0[:6])
+    res = run(rig, 5)
+    assert rig.bridge.counters.commands_rejected == 2
+    assert rig.bridge.mode is Mode.ACTIVE
+    assert np.all(np.isfinite(res[-1].command))
+    np.testing.assert_allclose(res[-1].command, theta0, atol=1e-9)
+
+
+def test_watchdog_holds_then_disables(rig, robot):
+    enable(rig)
+    theta0 = robot.theta0("standing")
+    run(rig, 50, lambda k: theta0 + 0.02)
+    held = rig.bridge._output.copy()
+    s = rig.bridge.settings["safety"]
+    res = run(rig, int(s["command_timeout"] * 1000) + 5)
+    assert res[-1].holding and rig.bridge.mode is Mode.ACTIVE
+    np.testing.assert_allclose(res[-1].command, held)
+    run(rig, int((s["disable_timeout"] - s["command_timeout"]) * 1000) + 5)
+    assert rig.bridge.mode is Mode.SAFE_HOLD
+    assert "command watchdog" in rig.bridge.cause
+    run(rig, int(s["safe_hold_time"] * 1000) + 200)
+    assert rig.bridge.mode is Mode.DISABLED
+    assert all(st is State.SWITCH_ON_DISABLED for st in rig.transport.states())
+
+
+def test_drive_fault_leads_to_safe_state_with_cause(rig, robot):
+    enable(rig)
+    theta0 = robot.theta0("standing")
+    rig.emulator.inject_fault(4, 0x2310)                       # fl_hip over-current
+    run(rig, 5, lambda k: theta0)
+    assert rig.bridge.mode is Mode.SAFE_HOLD
+    assert "fl_hip" in rig.bridge.cause and "0x2310" in rig.bridge.cause
+    run(rig, 500, lambda k: theta0)
+    assert rig.bridge.mode is Mode.DISABLED
+    states = rig.transport.states()
+    assert states[4] is State.FAULT
+    assert all(s is State.SWITCH_ON_DISABLED for j, s in enumerate(states) if j != 4)
+
+
+def test_e_stop_latches_and_disables(rig, robot):
+    enable(rig)
+    theta0 = robot.theta0("standing")
+    rig.bridge.e_stop("e-stop (test)")
+    run(rig, 500, lambda k: theta0)
+    assert rig.bridge.mode is Mode.DISABLED and rig.bridge.estop_latched
+    assert all(s is State.SWITCH_ON_DISABLED for s in rig.transport.states())
+    ok, msg = rig.bridge.request_enable()
+    assert not ok and "e-stop latched" in msg
+    assert rig.bridge.reset_e_stop()[0]
+    enable(rig)
+
+
+def test_one_corrupted_serial_frame_is_counted_not_fatal(rig, robot):
+    enable(rig)
+    theta0 = robot.theta0("standing")
+    rig.board.corrupt_next = True
+    run(rig, 20, lambda k: theta0)
+    assert rig.bridge.board.parser.crc_errors == 1
+    assert rig.bridge.mode is Mode.ACTIVE
+
+
+def test_sensor_board_dropout_leads_to_safe_state(rig, robot):
+    enable(rig)
+    theta0 = robot.theta0("standing")
+    rig.board.alive = False
+    run(rig, int(rig.bridge.sensor_timeout * 1000) + 3, lambda k: theta0)
+    assert rig.bridge.mode is Mode.SAFE_HOLD and "sensor board dropout" in rig.bridge.cause
+
+
+def test_silent_drive_leads_to_safe_state(rig, robot):
+    enable(rig)
+    theta0 = robot.theta0("standing")
+    rig.emulator.silence(7)
+    run(rig, int(rig.bridge.sensor_timeout * 1000) + 3, lambda k: theta0)
+    assert rig.bridge.mode is Mode.SAFE_HOLD and "hr_hip" in rig.bridge.cause and "no feedback" in rig.bridge.cause
+    assert rig.bridge.counters.feedback_frames_lost > 0
+
+
+def test_bus_off_leads_to_safe_state(rig, robot, monkeypatch):
+    enable(rig)
+    theta0 = robot.theta0("standing")
+
+    def bus_off(*_a, **_k):
+        raise can.CanOperationError("bus-off")
+
+    monkeypatch.setattr(rig.transport.buses[2], "send", bus_off)
+    res = run(rig, 3, lambda k: theta0)
+    assert rig.bridge.mode is Mode.SAFE_HOLD and "bus-off" in rig.bridge.cause
+    assert np.all(np.isfinite(res[-1].command))
+
+
+def test_shutdown_disables_every_drive(rig, robot):
+    enable(rig)
+    run(rig, 20, lambda k: robot.theta0("standing"))
+    assert rig.bridge.shutdown()
+    assert rig.bridge.mode is Mode.DISABLED

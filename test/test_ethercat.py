@@ -1,0 +1,141 @@
+"""EtherCAT master against a stand-in at the pysoem API boundary (no EtherCAT hardware here)."""
+import struct
+import types
+
+import numpy as np
+import pytest
+
+from ebert_control.drives import cia402, pdo
+from ebert_control.drives.cia402 import DriveStateMachine, State
+from ebert_control.drives.ethercat import RXPDO_ENTRIES, TXPDO_ENTRIES, EtherCatMaster
+from ebert_control.drives.interface import DriveError
+
+
+class StandInSlave:
+    """A CoE CiA 402 slave as pysoem exposes it: sdo_read/sdo_write, output/input images."""
+
+    def __init__(self, pos):
+        self.name = f"ebert-drive-{pos}"
+        self.sdo_writes = []
+        self.sm = DriveStateMachine()
+        self.sm.initialise()
+        self.output = bytes(pdo.ECAT_RX.size)
+        self.theta = 0.1 * pos
+        self.mode = 0
+
+    def sdo_read(self, index, sub):
+        if (index, sub) == (cia402.OD_DEVICE_TYPE, 0):
+            return struct.pack("<I", cia402.DEVICE_TYPE_SERVO)
+        raise AssertionError(f"unexpected SDO read 0x{index:04X}:{sub}")
+
+    def sdo_write(self, index, sub, data):
+        self.sdo_writes.append((index, sub, bytes(data)))
+        if index == cia402.OD_MODES_OF_OPERATION:
+            self.mode = struct.unpack("<b", data)[0]
+
+    def cycle(self):
+        cw, target, _v, _t, _m = pdo.ECAT_RX.unpack(self.output)
+        self.sm.apply(cw)
+        if self.sm.state is State.OPERATION_ENABLED:
+            self.theta = pdo.counts_to_rad(target)
+
+    @property
+    def input(self):
+        return pdo.ECAT_TX.pack(self.sm.statusword(), pdo.rad_to_counts(self.theta), 0, 0, self.mode, 0)
+
+
+def stand_in_pysoem(n_slaves=12):
+    mod = types.SimpleNamespace(INIT_STATE=1, PREOP_STATE=2, SAFEOP_STATE=4, OP_STATE=8)
+
+    class Master:
+        def __init__(self):
+            self.slaves = []
+            self.expected_wkc = 3 * n_slaves
+            self.state = mod.INIT_STATE
+            self.drop = 0                      # next cycles whose frame is lost
+            self.opened = None
+
+        def open(self, ifname):
+            self.opened = ifname
+
+        def config_init(self):
+            self.slaves = [StandInSlave(i) for i in range(n_slaves)]
+            return n_slaves
+
+        def config_map(self):
+            return 28 * n_slaves
+
+        def state_check(self, state, timeout):
+            return state
+
+        def write_state(self):
+            pass
+
+        def send_processdata(self):
+            if self.drop == 0:
+                for s in self.slaves:
+                    s.cycle()
+
+        def receive_processdata(self, timeout):
+            if self.drop:
+                self.drop -= 1
+                return 0
+            return self.expected_wkc
+
+        def close(self):
+            self.opened = None
+
+    mod.Master = Master
+    return mod
+
+
+def test_configure_maps_pdos_byte_exact_and_sets_csp():
+    m = EtherCatMaster("eth0", pysoem_module=stand_in_pysoem())
+    m.configure()
+    slave = m.master.slaves[3]
+    rx_writes = [w for w in slave.sdo_writes if w[0] == 0x1600]
+    assert rx_writes[0] == (0x1600, 0, b"\x00")
+    assert [w[2] for w in rx_writes[1:-1]] == [struct.pack("<I", e) for e in RXPDO_ENTRIES]
+    assert rx_writes[-1] == (0x1600, 0, bytes([len(RXPDO_ENTRIES)]))
+    tx_entries = [w[2] for w in slave.sdo_writes if w[0] == 0x1A00][1:-1]
+    assert tx_entries == [struct.pack("<I", e) for e in TXPDO_ENTRIES]
+    assert (0x1C12, 1, struct.pack("<H", 0x1600)) in slave.sdo_writes
+    assert slave.mode == cia402.OpMode.CSP
+    # mapping sizes agree with the process image layouts
+    assert sum(e & 0xFF for e in RXPDO_ENTRIES) // 8 == pdo.ECAT_RX.size
+    assert sum(e & 0xFF for e in TXPDO_ENTRIES) // 8 == pdo.ECAT_TX.size
+    np.testing.assert_allclose(m._feedback.theta[:3], [0.0, 0.1, 0.2], atol=1e-3)
+
+
+def test_wrong_slave_count_refused():
+    with pytest.raises(DriveError, match="found 11 slaves"):
+        EtherCatMaster("eth0", 12, pysoem_module=stand_in_pysoem(11)).configure()
+
+
+def test_cyclic_enable_and_position_exchange():
+    m = EtherCatMaster("eth0", pysoem_module=stand_in_pysoem())
+    m.configure()
+    targets = np.full(12, 0.25)
+    for _ in range(5):
+        cw = np.array([cia402.controlword_towards(s, State.OPERATION_ENABLED) for s in m.states()])
+        fb = m.exchange(targets, cw)
+    assert all(s is State.OPERATION_ENABLED for s in m.states())
+    assert fb.fresh.all()
+    np.testing.assert_allclose(fb.theta, 0.25, atol=1e-3)
+    assert m.master.slaves[0].output[2:6] == struct.pack("<i", pdo.rad_to_counts(0.25))
+
+
+def test_working_counter_misses():
+    m = EtherCatMaster("eth0", wkc_misses=3, pysoem_module=stand_in_pysoem())
+    m.configure()
+    m.master.drop = 2
+    for _ in range(2):
+        fb = m.exchange(np.zeros(12), np.zeros(12))
+        assert not fb.fresh.any() and fb.lost_frames == 12
+    fb = m.exchange(np.zeros(12), np.zeros(12))                 # frame back: counter reset
+    assert fb.fresh.all()
+    m.master.drop = 3
+    m.exchange(np.zeros(12), np.zeros(12))
+    m.exchange(np.zeros(12), np.zeros(12))
+    with pytest.raises(DriveError, match="working counter 0 != expected 36 for 3 cycles"):
+        m.exchange(np.zeros(12), np.zeros(12))

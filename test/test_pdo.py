@@ -1,0 +1,82 @@
+"""Byte-exact PDO layouts, unit scaling, and the CAN bus-load budget."""
+import math
+
+import pytest
+
+from ebert_control import config
+from ebert_control.bridge.core import check_bus_load
+from ebert_control.drives import pdo
+from ebert_control.schema import ConfigError
+
+
+def test_rpdo1_target_position_bytes():
+    # 1 rad = 16384 / 2 pi = 2607.59 -> 2608 counts = 0x00000A30, little endian
+    assert pdo.pack_rpdo1(1.0) == bytes([0x30, 0x0A, 0x00, 0x00])
+    assert pdo.pack_rpdo1(-1.0) == bytes([0xD0, 0xF5, 0xFF, 0xFF])
+    assert pdo.unpack_rpdo1(pdo.pack_rpdo1(0.4)) == pytest.approx(0.4, abs=0.5 / pdo.COUNTS_PER_RAD)
+
+
+def test_rpdo2_controlword_and_mode_bytes():
+    assert pdo.pack_rpdo2(0x000F, 8) == bytes([0x0F, 0x00, 0x08])
+    assert pdo.unpack_rpdo2(bytes([0x86, 0x00, 0x08])) == (0x0086, 8)
+
+
+def test_tpdo1_layout():
+    # position 16384 counts (2 pi rad), velocity -1.5 rad/s = -1500 mrad/s, torque 1.5 N m = 500 per mille
+    data = pdo.pack_tpdo1(2 * math.pi, -1.5, 1.5)
+    assert data == bytes([0x00, 0x40, 0x00, 0x00, 0x24, 0xFA, 0xF4, 0x01])
+    theta, vel, tq = pdo.unpack_tpdo1(data)
+    assert theta == pytest.approx(2 * math.pi) and vel == pytest.approx(-1.5) and tq == pytest.approx(1.5)
+    assert len(data) == 8
+
+
+def test_tpdo1_saturates_instead_of_wrapping():
+    _, vel, tq = pdo.unpack_tpdo1(pdo.pack_tpdo1(0.0, 100.0, -1e3))
+    assert vel == pytest.approx(32.767) and tq == pytest.approx(-32.768 * 3.0)
+
+
+def test_tpdo2_layout():
+    assert pdo.pack_tpdo2(0x0237, 8, 0x2310) == bytes([0x37, 0x02, 0x08, 0x10, 0x23])
+
+
+def test_mapping_entries_match_layouts():
+    # index << 16 | subindex << 8 | bits; the byte sizes add up to the struct sizes
+    assert sum(e & 0xFF for e in pdo.TPDO1_MAPPING) // 8 == pdo.TPDO1.size
+    assert sum(e & 0xFF for e in pdo.RPDO1_MAPPING) // 8 == pdo.RPDO1.size
+    assert [e >> 16 for e in pdo.TPDO1_MAPPING] == [0x6064, 0x606C, 0x6077]
+
+
+def test_ethercat_process_image():
+    rx = pdo.pack_ecat_rx(0x000F, 1.0, 0.5, 0.3, 8)
+    assert len(rx) == 13
+    assert rx == bytes([0x0F, 0x00, 0x30, 0x0A, 0, 0, 0x20, 0xA1, 0x07, 0x00, 0x64, 0x00, 0x08])
+    tx = pdo.ECAT_TX.pack(0x0237, 2608, -500000, -100, 8, 0)
+    sw, theta, vel, tq, mode, err = pdo.unpack_ecat_tx(tx)
+    assert (sw, mode, err) == (0x0237, 8, 0) and len(tx) == 15
+    assert theta == pytest.approx(1.0, abs=1e-3) and vel == pytest.approx(-0.5) and tq == pytest.approx(-0.3)
+
+
+def test_frame_bits():
+    assert pdo.can_frame_bits(0) == 55            # SYNC: 47 + 8 worst-case stuff bits
+    assert pdo.can_frame_bits(8) == 135
+    with pytest.raises(ValueError):
+        pdo.can_frame_bits(9)
+
+
+def test_one_bus_per_leg_fits_and_one_bus_for_all_is_refused():
+    settings = config.load("bridge")
+    loads = check_bus_load(settings)
+    assert len(loads) == 4
+    for load in loads:
+        # SYNC + 3 x (RPDO1 95 bits + TPDO1 135 bits) + heartbeats, per millisecond at 1 Mbit/s
+        assert load.load == pytest.approx((55 + 3 * (95 + 135) + 3 * 63 * 0.01) / 1000, rel=1e-3)
+        assert load.load < 0.8
+    settings["can"]["buses"] = [{"channel": "can0", "legs": ["fr", "fl", "hr", "hl"]}]
+    with pytest.raises(ConfigError) as exc:
+        check_bus_load(settings)
+    assert "can.buses[0]" in str(exc.value) and "above the 80% limit" in str(exc.value)
+    # CAN FD's fast data phase shortens the same frames
+    classic = loads[0].load
+    settings = config.load("bridge")
+    settings["can"]["fd"] = True
+    assert all(ld.load < classic for ld in check_bus_load(settings))
