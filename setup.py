@@ -10,6 +10,9 @@ PACKAGE = "ebert_control"
 
 ENTRY_POINTS = [
     "hardware_bridge = ebert_control.nodes.hardware_bridge:main",
+    "controller = ebert_control.nodes.controller:main",
+    "teleop = ebert_control.nodes.teleop:main",
+    "joy_evdev = ebert_control.nodes.joy_evdev:main",
     "ebert-modes = ebert_control.cli.modes:main",
     "ebert-bench = ebert_control.cli.bench:main",
 ]

@@ -121,7 +121,20 @@ MODES_SCHEMA = Map({
     }, optional=frozenset({"equilibrium"})), partial=True),
 })
 
+_BUTTON = Num(0, 31, integer=True)
+TELEOP_SCHEMA = Map({
+    "joy_timeout": Num(0.01, 10.0, unit="s"),
+    "require_deadman": Bool(),
+    "deadman_button": _BUTTON,
+    "buttons": Map({k: _BUTTON for k in ("excite", "step", "ramp", "stop", "e_stop", "eps_modifier",
+                                         "velocity_down", "velocity_up")}),
+    "axes": Map({"mode_select": Num(0, 15, integer=True), "amplitude": Num(0, 15, integer=True)}),
+    "increments": Map({"theta_hat": Num(0.0001, 0.5, unit="rad"), "eps_tau": Num(0.0001, 1.0, unit="N m"),
+                       "velocity_limit": Num(0.01, 5.0, unit="rad/s")}),
+})
+
 SCHEMAS: dict[str, Spec] = {
+    "teleop": TELEOP_SCHEMA,
     "robot": ROBOT_SCHEMA,
     "controller": CONTROLLER_SCHEMA,
     "bridge": BRIDGE_SCHEMA,

@@ -77,6 +77,10 @@ class CanOpenMaster(DriveInterface):
         self.frames_sent = 0
         self.frames_received = 0
         self._msg = can.Message(is_extended_id=False)
+        self._bus_slots = [[s for s in self.slots if s.bus == b] for b in range(len(buses))]
+        self._raw: list = [None] * 12              # this cycle's TPDO1 tuples per joint
+        self._pending = [0] * len(buses)           # TPDO1s still expected per bus this cycle
+        self._rpdo2_mode = int(cia402.OpMode.CSP)
 
     # ---- low level -----------------------------------------------------------------------
     def _send(self, bus: int, cob_id: int, data: bytes) -> None:
@@ -119,9 +123,9 @@ class CanOpenMaster(DriveInterface):
                 self._faults.append(f"node {node}: TPDO1 of {len(msg.data)} bytes, expected {pdo.TPDO1.size}")
                 return
             j = slot.joint
-            fb = self._feedback
-            fb.theta[j], fb.thetad[j], fb.torque[j] = pdo.unpack_tpdo1(bytes(msg.data))
-            fb.fresh[j] = True
+            if self._raw[j] is None:
+                self._pending[bus] -= 1
+            self._raw[j] = pdo.TPDO1.unpack(msg.data)      # scaled to SI once per cycle, vectorised
         elif func == TPDO2:
             if len(msg.data) != pdo.TPDO2.size:
                 self._faults.append(f"node {node}: TPDO2 of {len(msg.data)} bytes, expected {pdo.TPDO2.size}")
@@ -202,21 +206,39 @@ class CanOpenMaster(DriveInterface):
 
     def exchange(self, targets: np.ndarray, controlwords: np.ndarray) -> Feedback:
         fb = self._feedback
-        fb.fresh[:] = False
-        for slot in self.slots:
-            cw = int(controlwords[slot.joint])
-            if cw != slot.last_controlword:
-                self._send(slot.bus, RPDO2 + slot.node_id, pdo.pack_rpdo2(cw, int(cia402.OpMode.CSP)))
-                slot.last_controlword = cw
-            self._send(slot.bus, RPDO1 + slot.node_id, pdo.pack_rpdo1(float(targets[slot.joint])))
-        for b in range(len(self.buses)):
+        raw = self._raw
+        for j in range(12):
+            raw[j] = None
+        counts = np.rint(np.asarray(targets) * pdo.COUNTS_PER_RAD).astype(np.int64).tolist()
+        cws = np.asarray(controlwords).tolist()
+        pack1, pack2 = pdo.RPDO1.pack, pdo.RPDO2.pack
+        for b, slots in enumerate(self._bus_slots):
+            self._pending[b] = len(slots)
+            for slot in slots:
+                cw = cws[slot.joint]
+                if cw != slot.last_controlword:
+                    self._send(b, RPDO2 + slot.node_id, pack2(cw, self._rpdo2_mode))
+                    slot.last_controlword = cw
+                self._send(b, RPDO1 + slot.node_id, pack1(counts[slot.joint]))
             self._send(b, SYNC, b"")
         if self.after_send is not None:
             self.after_send()
+        pending = self._pending
         for b in range(len(self.buses)):
-            joints = [s.joint for s in self.slots if s.bus == b]
-            self._drain(b, self._handle, until=lambda js=joints: bool(fb.fresh[js].all()), timeout=self.feedback_timeout)
-        fb.lost_frames = int(np.count_nonzero(~fb.fresh))
+            self._drain(b, self._handle, until=lambda b=b: pending[b] <= 0, timeout=self.feedback_timeout)
+        fresh = [r is not None for r in raw]
+        fb.fresh[:] = fresh
+        if all(fresh):
+            arr = np.array(raw, dtype=float)
+            fb.theta[:] = arr[:, 0] / pdo.COUNTS_PER_RAD
+            fb.thetad[:] = arr[:, 1] * pdo.VELOCITY_UNIT
+            fb.torque[:] = arr[:, 2] * (pdo.RATED_TORQUE / 1000.0)
+        else:
+            for j, r in enumerate(raw):
+                if r is not None:
+                    fb.theta[j], fb.thetad[j], fb.torque[j] = (r[0] / pdo.COUNTS_PER_RAD, r[1] * pdo.VELOCITY_UNIT,
+                                                               r[2] * pdo.RATED_TORQUE / 1000.0)
+        fb.lost_frames = 12 - sum(fresh)
         now = self.clock()
         for slot in self.slots:
             fb.statusword[slot.joint] = slot.statusword

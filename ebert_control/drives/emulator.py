@@ -100,13 +100,16 @@ class CanDriveEmulator:
         self.torque = np.zeros(12)
         self.target = self.theta.copy()
         self.link = plant.reset(self.theta)
+        self._msg = can.Message(is_extended_id=False)
         self.cycles = 0
         self.t_us = 0
         for d in self.drives:                 # boot-up messages
             self._send(d.bus, HEARTBEAT + d.node_id, bytes([0x00]))
 
     def _send(self, bus: int, cob: int, data: bytes) -> None:
-        self.buses[bus].send(can.Message(arbitration_id=cob, data=data, is_extended_id=False))
+        msg = self._msg
+        msg.arbitration_id, msg.data, msg.dlc = cob, data, len(data)
+        self.buses[bus].send(msg)                   # python-can copies the frame
 
     def close(self) -> None:
         for bus in self.buses:
@@ -135,10 +138,14 @@ class CanDriveEmulator:
                     synced.add(b)
         if synced:
             self._step()
+            pos = np.rint(self.theta * pdo.COUNTS_PER_RAD).astype(np.int64).tolist()
+            vel = np.clip(np.rint(self.thetad / pdo.VELOCITY_UNIT), -32768, 32767).astype(np.int64).tolist()
+            tq = np.clip(np.rint(self.torque * (1000.0 / pdo.RATED_TORQUE)), -32768, 32767).astype(np.int64).tolist()
+            pack = pdo.TPDO1.pack
             for d in self.drives:
                 if d.bus in synced and d.nmt == HB_OPERATIONAL and not d.silent:
                     j = d.joint
-                    self._send(d.bus, TPDO1 + d.node_id, pdo.pack_tpdo1(self.theta[j], self.thetad[j], self.torque[j]))
+                    self._send(d.bus, TPDO1 + d.node_id, pack(pos[j], vel[j], tq[j]))
         for d in self.drives:
             if d.silent:
                 continue

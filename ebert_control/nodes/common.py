@@ -6,6 +6,7 @@ import array
 import signal
 import sys
 
+import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
@@ -43,14 +44,21 @@ def joint_state(names=JOINT_NAMES) -> JointState:
     return msg
 
 
+def as_doubles(values) -> array.array:
+    """float64[] field value from a numpy array or sequence (array('d') skips per-item checks)."""
+    out = array.array("d")
+    out.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
+    return out
+
+
 def fill(msg: JointState, stamp, position=None, velocity=None, effort=None) -> JointState:
     msg.header.stamp = stamp
     if position is not None:
-        msg.position = array.array("d", position)
+        msg.position = as_doubles(position)
     if velocity is not None:
-        msg.velocity = array.array("d", velocity)
+        msg.velocity = as_doubles(velocity)
     if effort is not None:
-        msg.effort = array.array("d", effort)
+        msg.effort = as_doubles(effort)
     return msg
 
 

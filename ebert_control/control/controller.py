@@ -1,0 +1,197 @@
+"""The controller's state machine and parameters (no ROS): operating modes HOLD, EXCITE,
+STEP, RAMP, STOP on top of the switching and stepping laws, with validated parameters.
+
+Parameters come from config/controller.yaml: the excitation table for EXCITE and RAMP, the
+locomotion table for STEP, per profile (sim / hardware) and mode. Every change goes
+through `set()`, which refuses an unknown name, a wrong type or an unsafe value with the
+reason, and never leaves the controller half-updated.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from enum import IntEnum
+
+import numpy as np
+
+from ..config import MODES, POSTURES, PROFILES, VELOCITY_LIMIT_MAX
+from .laws import SteppingLaw, SwitchingLaw, SwitchState, compose, rate_limit
+
+
+class OpMode(IntEnum):      # values equal ebert_msgs/ControllerState constants
+    HOLD = 0
+    EXCITE = 1
+    STEP = 2
+    RAMP = 3
+    STOP = 4
+
+
+OP_NAMES = {m.name.lower(): m for m in OpMode}
+
+
+@dataclass(frozen=True)
+class Params:
+    operating_mode: str = "hold"
+    mode: int = 3
+    posture: str = "standing"
+    profile: str = "sim"
+    theta_hat: float = 0.05          # rad
+    eps_tau: float = 0.05            # N m
+    velocity_limit: float = 1.0      # rad/s
+    step: tuple = (0.0,) * 8         # [FR, FL, HR, HL] x [hip, knee], rad
+    ramp_time: float = 4.0           # s
+    stop_rate: float = 0.5           # rad/s
+    input_timeout: float = 0.02      # s
+
+
+# name -> (type, check returning a reason or None)
+def _range(lo, hi, unit, open_lo=False):
+    def check(v):
+        if not math.isfinite(v):
+            return f"{v} is not a finite number"
+        if (v <= lo if open_lo else v < lo) or v > hi:
+            return f"{v} {unit} outside {'(' if open_lo else '['}{lo}, {hi}]"
+        return None
+    return check
+
+
+CHECKS = {
+    "operating_mode": (str, lambda v: None if v in OP_NAMES else f"unknown operating mode {v!r} ({', '.join(OP_NAMES)})"),
+    "mode": (int, lambda v: None if v in MODES else f"unknown mode {v} (1..6)"),
+    "posture": (str, lambda v: None if v in POSTURES else f"unknown posture {v!r} ({', '.join(POSTURES)})"),
+    "profile": (str, lambda v: None if v in PROFILES else f"unknown profile {v!r} ({', '.join(PROFILES)})"),
+    "theta_hat": (float, _range(0.0, 1.0, "rad")),
+    "eps_tau": (float, _range(0.0, 5.0, "N m")),
+    "velocity_limit": (float, _range(0.0, VELOCITY_LIMIT_MAX, "rad/s (the hardware maximum is 5)", open_lo=True)),
+    "step": (tuple, lambda v: None if len(v) == 8 and all(math.isfinite(x) and abs(x) <= 1.0 for x in v)
+             else "step needs 8 finite values within +-1 rad ([FR, FL, HR, HL] x [hip, knee])"),
+    "ramp_time": (float, _range(0.0, 600.0, "s")),
+    "stop_rate": (float, _range(0.0, VELOCITY_LIMIT_MAX, "rad/s", open_lo=True)),
+    "input_timeout": (float, _range(0.001, 10.0, "s")),
+}
+
+
+def validate(name: str, value):
+    """Normalised value, or raise ValueError naming the parameter and the reason."""
+    if name not in CHECKS:
+        raise ValueError(f"unknown parameter {name!r}")
+    kind, check = CHECKS[name]
+    try:
+        if kind is float and not isinstance(value, bool):
+            value = float(value)
+        elif kind is int and not isinstance(value, bool) and float(value) == int(value):
+            value = int(value)
+        elif kind is tuple:
+            value = tuple(float(v) for v in value)
+        elif not isinstance(value, kind) or isinstance(value, bool):
+            raise TypeError
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected {kind.__name__}, got {value!r}") from None
+    reason = check(value)
+    if reason:
+        raise ValueError(f"{name}: {reason}")
+    return value
+
+
+def table_values(controller_cfg: dict, profile: str, mode: int, stepping: bool) -> dict:
+    """The published parameter set for a profile, mode and excitation/locomotion."""
+    prof = controller_cfg["profiles"][profile]
+    if stepping:
+        row = prof["locomotion"].get(mode)
+        if row is None:
+            raise ValueError(f"profile {profile} has no locomotion parameters for mode {mode}")
+        return {"theta_hat": row["theta_hat"], "eps_tau": row["eps_tau"], "velocity_limit": row["velocity_limit"],
+                "step": tuple(v for pair in row["step"] for v in pair)}
+    row = prof["excitation"][mode]
+    return {"theta_hat": row["theta_hat"], "eps_tau": row["eps_tau"], "velocity_limit": row["velocity_limit"]}
+
+
+@dataclass
+class Output:
+    theta: np.ndarray
+    theta_z: float
+    s_feet: np.ndarray
+    switch_state: SwitchState
+    theta_hat_now: float
+    hold_reason: str = ""
+
+
+@dataclass
+class Controller:
+    """One instance per robot; call update() once per control cycle."""
+
+    modes: dict                   # posture -> {mode: {"w": (12,)}} and "tau_eq" per posture
+    theta0: dict                  # posture -> (12,)
+    params: Params = field(default_factory=Params)
+    dt: float = 0.001
+
+    def __post_init__(self):
+        self._out = self.theta0[self.params.posture].copy()
+        self._ramp_t = 0.0
+        self._rebuild_laws(kick=False)
+
+    # ---- parameters ---------------------------------------------------------------------
+    def set(self, **changes) -> Params:
+        """Validate and apply parameter changes atomically; raises ValueError with the reason."""
+        clean = {k: validate(k, v) for k, v in changes.items()}
+        new = replace(self.params, **clean)
+        if OP_NAMES[new.operating_mode] is OpMode.STEP and new.posture != "stepping":
+            raise ValueError("operating_mode: step needs posture 'stepping'")
+        old = self.params
+        self.params = new
+        if new.operating_mode != old.operating_mode:
+            op = OP_NAMES[new.operating_mode]
+            self._ramp_t = 0.0
+            self._rebuild_laws(kick=op in (OpMode.EXCITE, OpMode.STEP, OpMode.RAMP)
+                               and OP_NAMES[old.operating_mode] not in (OpMode.EXCITE, OpMode.STEP, OpMode.RAMP))
+        elif new.mode != old.mode or new.posture != old.posture:
+            self._rebuild_laws(kick=False)
+        else:
+            self.switching.eps_tau = new.eps_tau
+            self.stepping.eps_tau = new.eps_tau
+            self.stepping.matrix = SteppingLaw(new.mode, new.eps_tau, new.step).matrix
+        return new
+
+    @property
+    def op(self) -> OpMode:
+        return OP_NAMES[self.params.operating_mode]
+
+    def _rebuild_laws(self, kick: bool) -> None:
+        p = self.params
+        self.w = np.asarray(self.modes[p.posture][p.mode], dtype=float)
+        self.switching = SwitchingLaw(p.eps_tau, p.theta_hat)
+        self.stepping = SteppingLaw(p.mode, p.eps_tau, p.step)
+        if kick:
+            self.switching.kick()
+
+    # ---- the cycle ----------------------------------------------------------------------------
+    def update(self, tau_z: float, xd_b: float, stale: bool = False) -> Output:
+        p = self.params
+        theta0 = self.theta0[p.posture]
+        op = self.op
+        reason = ""
+        theta_hat = p.theta_hat
+        if op is OpMode.RAMP:
+            self._ramp_t += self.dt
+            theta_hat = p.theta_hat * min(1.0, self._ramp_t / p.ramp_time) if p.ramp_time > 0 else p.theta_hat
+        self.switching.theta_hat = theta_hat
+        theta_z = 0.0
+        if stale or not (math.isfinite(tau_z) and math.isfinite(xd_b)):
+            reason = "input stale" if stale else "input not finite"
+            target, rate = theta0, p.stop_rate
+            self.switching.reset()
+        elif op in (OpMode.EXCITE, OpMode.RAMP, OpMode.STEP):
+            theta_z = self.switching.update(tau_z, xd_b)
+            step = None
+            if op is OpMode.STEP:
+                self.stepping.update(tau_z)
+                step = self.stepping.theta_step()
+            target, rate = compose(theta0, self.w, theta_z, step), p.velocity_limit
+        elif op is OpMode.STOP:
+            target, rate = theta0, p.stop_rate
+            if np.allclose(self._out, theta0, atol=1e-9):
+                self.params = replace(p, operating_mode="hold")
+        else:
+            target, rate = theta0, p.stop_rate
+        self._out = rate_limit(target, self._out, rate, self.dt)
+        return Output(self._out.copy(), theta_z, self.stepping.s_feet.copy(), self.switching.state, theta_hat, reason)

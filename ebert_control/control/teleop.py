@@ -1,0 +1,88 @@
+"""Gamepad mapping (no ROS): Joy axes/buttons -> controller parameter changes and e-stop.
+
+Edge-triggered: a button acts when pressed, a d-pad axis when it moves from 0 to +-1.
+Everything but the e-stop needs the deadman button held (when required); releasing the
+deadman while the robot moves asks for a smooth stop.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ..config import VELOCITY_LIMIT_MAX
+
+MOVING = ("excite", "step", "ramp")
+
+
+@dataclass
+class Action:
+    kind: str                  # "set" | "e_stop"
+    params: dict = field(default_factory=dict)
+    why: str = ""
+
+
+@dataclass
+class Current:
+    """What the teleop knows of the controller (from controller_state)."""
+
+    operating_mode: str = "hold"
+    mode: int = 3
+    theta_hat: float = 0.05
+    eps_tau: float = 0.05
+    velocity_limit: float = 1.0
+
+
+class TeleopMapper:
+    def __init__(self, mapping: dict):
+        self.m = mapping
+        self._buttons: list[int] = []
+        self._axes: list[float] = []
+
+    def _pressed(self, buttons, index) -> bool:
+        now = index < len(buttons) and buttons[index] == 1
+        before = index < len(self._buttons) and self._buttons[index] == 1
+        return now and not before
+
+    def _axis_edge(self, axes, index) -> int:
+        now = round(axes[index]) if index < len(axes) else 0
+        before = round(self._axes[index]) if index < len(self._axes) else 0
+        return int(now) if now != 0 and before == 0 else 0
+
+    def update(self, axes, buttons, cur: Current) -> list[Action]:
+        m, b = self.m, self.m["buttons"]
+        out: list[Action] = []
+        if self._pressed(buttons, b["e_stop"]):
+            out.append(Action("e_stop", why="e-stop button"))
+        deadman = (not m["require_deadman"]) or (m["deadman_button"] < len(buttons) and buttons[m["deadman_button"]] == 1)
+        was_deadman = (not m["require_deadman"]) or (m["deadman_button"] < len(self._buttons)
+                                                     and self._buttons[m["deadman_button"]] == 1)
+        if deadman:
+            for name in ("excite", "step", "ramp", "stop"):
+                if self._pressed(buttons, b[name]):
+                    params = {"operating_mode": name}
+                    if name == "step":
+                        params["posture"] = "stepping"
+                    out.append(Action("set", params, f"{name} button"))
+            d = self._axis_edge(axes, m["axes"]["mode_select"])
+            if d:
+                # d-pad left is +1 in the joy driver: left = previous mode
+                mode = (cur.mode - 1 - d) % 6 + 1
+                out.append(Action("set", {"mode": mode}, "mode select"))
+            a = self._axis_edge(axes, m["axes"]["amplitude"])
+            if a:
+                inc = m["increments"]
+                eps_mod = b["eps_modifier"] < len(buttons) and buttons[b["eps_modifier"]] == 1
+                if eps_mod:
+                    out.append(Action("set", {"eps_tau": round(max(0.0, cur.eps_tau + a * inc["eps_tau"]), 6)},
+                                      "eps_tau step"))
+                else:
+                    out.append(Action("set", {"theta_hat": round(max(0.0, cur.theta_hat + a * inc["theta_hat"]), 6)},
+                                      "theta_hat step"))
+            for name, sign in (("velocity_up", 1), ("velocity_down", -1)):
+                if self._pressed(buttons, b[name]):
+                    v = cur.velocity_limit + sign * m["increments"]["velocity_limit"]
+                    out.append(Action("set", {"velocity_limit": round(min(VELOCITY_LIMIT_MAX, max(0.1, v)), 6)},
+                                      name.replace("_", " ")))
+        elif was_deadman and cur.operating_mode in MOVING:
+            out.append(Action("set", {"operating_mode": "stop"}, "deadman released"))
+        self._buttons, self._axes = list(buttons), list(axes)
+        return out

@@ -1,0 +1,66 @@
+"""joy_evdev: a sensor_msgs/Joy publisher reading a Linux gamepad with python-evdev, for
+machines without the `joy` driver. Axes and buttons in the joy driver's F710 (XInput) order.
+
+Parameters: device ('' = the first gamepad found), rate (Hz, Joy republished at least this
+often while the pad is connected), deadzone.
+"""
+from __future__ import annotations
+
+import sys
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from sensor_msgs.msg import Joy
+
+from ..control.joystick import JoyState, find_gamepad
+from .common import StartupError, run
+
+
+class JoyEvdevNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("joy_evdev", **kwargs)
+        self.declare_parameter("device", "", ParameterDescriptor(description="/dev/input/eventN ('' = find)"))
+        self.declare_parameter("rate", 50.0, ParameterDescriptor(description="Hz"))
+        self.declare_parameter("deadzone", 0.05, ParameterDescriptor(description="axis deadzone, 0..1"))
+        import evdev
+
+        path = self.get_parameter("device").value or find_gamepad()
+        if not path:
+            raise StartupError("no gamepad found under /dev/input (set the device parameter)")
+        try:
+            self.device = evdev.InputDevice(path)
+        except OSError as exc:
+            raise StartupError(f"cannot open {path}: {exc}") from None
+        absinfo = {code: (info.min, info.max) for code, info in self.device.capabilities().get(evdev.ecodes.EV_ABS, [])}
+        self.state = JoyState(absinfo, self.get_parameter("deadzone").value)
+        self.pub = self.create_publisher(Joy, "joy", 10)
+        self.create_timer(0.002, self._poll)
+        self.create_timer(1.0 / self.get_parameter("rate").value, self._publish)
+        self.get_logger().info(f"reading {path} ({self.device.name})")
+
+    def _poll(self):
+        try:
+            changed = False
+            while True:
+                event = self.device.read_one()
+                if event is None:
+                    break
+                changed |= self.state.apply(event.type, event.code, event.value)
+        except OSError as exc:
+            self.get_logger().error(f"gamepad lost: {exc}")
+            raise SystemExit(1)
+        if changed:
+            self._publish()
+
+    def _publish(self):
+        msg = Joy(axes=self.state.axes(), buttons=self.state.buttons())
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub.publish(msg)
+
+
+def main(args=None) -> int:
+    return run(JoyEvdevNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
