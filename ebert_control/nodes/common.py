@@ -69,6 +69,67 @@ def check_joint_names(msg: JointState) -> str | None:
     return None
 
 
+class FreshInput:
+    """The latest message of a stream and its age by header stamp."""
+
+    def __init__(self):
+        self.msg = None
+
+    def set(self, msg, _now=None) -> None:
+        self.msg = msg
+
+    @staticmethod
+    def age(msg, now) -> float:
+        st = msg.header.stamp
+        return (now.nanoseconds - (st.sec * 1_000_000_000 + st.nanosec)) * 1e-9
+
+    def get(self, now, max_age: float):
+        """The message, or None when missing or older than max_age seconds."""
+        if self.msg is None or self.age(self.msg, now) > max_age:
+            return None
+        return self.msg
+
+
+class StaleReporter:
+    """Counts stale outputs, logs transitions, publishes a 1 Hz DiagnosticStatus."""
+
+    def __init__(self, node, name: str, inputs):
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.node, self.name, self.inputs = node, name, inputs
+        self.stale = False
+        self.stale_count = 0
+        self.ok_count = 0
+        self.cause = ""
+        self.pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        node.create_timer(1.0, self.publish)
+
+    def update(self, stale: bool, cause: str = "") -> None:
+        if stale:
+            self.stale_count += 1
+        else:
+            self.ok_count += 1
+        if stale != self.stale:
+            if stale:
+                self.node.get_logger().warning(f"input stale ({cause}): output marked stale")
+            else:
+                self.node.get_logger().info("inputs fresh again")
+            self.stale, self.cause = stale, cause if stale else ""
+
+    def publish(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+        st = DiagnosticStatus(name=f"{self.name}: inputs", hardware_id="")
+        st.level = DiagnosticStatus.WARN if self.stale else DiagnosticStatus.OK
+        st.message = f"stale: {self.cause}" if self.stale else "fresh"
+        st.values = [KeyValue(key="inputs", value=", ".join(self.inputs)),
+                     KeyValue(key="stale_outputs", value=str(self.stale_count)),
+                     KeyValue(key="fresh_outputs", value=str(self.ok_count))]
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        self.pub.publish(msg)
+
+
 def make_executor(kind: str = "events"):
     if kind == "events":
         from rclpy.experimental import EventsExecutor

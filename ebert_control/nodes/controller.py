@@ -2,8 +2,8 @@
 
 Subscribes mode_projection (ebert_msgs/ModeProjection) and publishes motor_commands
 (sensor_msgs/JointState, positions) on every input, plus control_signal (ControlSignal)
-and controller_state (ControllerState, on change and at 10 Hz). A 1 kHz timer keeps
-commands flowing (hold) when the input goes stale. Every parameter is declared, loaded
+and controller_state (ControllerState, on change and at 10 Hz). A 100 Hz timer keeps
+hold commands flowing when the input goes stale. Every parameter is declared, loaded
 from config/controller.yaml and validated on change; a refused change says why.
 """
 from __future__ import annotations
@@ -79,7 +79,8 @@ class ControllerNode(Node):
         self._last_input = 0.0
         self._last_state_key = None
         self._stale_reported = False
-        self.create_timer(1.0 / common["rate_hz"], self._watchdog)
+        # Stale input: hold commands at 100 Hz keep the bridge's 20 ms command watchdog satisfied.
+        self.create_timer(0.01, self._watchdog)
         self.create_timer(0.1, self._publish_state)
         self.get_logger().info(f"controller up: mode {p0.mode}, posture {p0.posture}, profile {p0.profile}, hold")
 
@@ -149,8 +150,10 @@ class ControllerNode(Node):
         s.step_bits = [bool(b) for b in out.s_feet]
         self.pub_signal.publish(s)
         if stale != self._stale_reported:
-            (self.get_logger().warning if stale else self.get_logger().info)(
-                f"holding: {reason}" if stale else "input back: control resumes")
+            if stale:
+                self.get_logger().warning(f"holding: {reason}")
+            else:
+                self.get_logger().info("input back: control resumes")
             self._stale_reported = stale
             self._hold_reason = reason if stale else ""
             self._publish_state()

@@ -150,7 +150,10 @@ class HardwareBridgeNode(Node):
         imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = (float(v) for v in r.accel)
         self.pub_imu.publish(imu)
         for event in self.bridge.events:
-            self.get_logger().warning(event) if "fault" in event or "safe" in event else self.get_logger().info(event)
+            if "fault" in event or "safe" in event:
+                self.get_logger().warning(event)
+            else:
+                self.get_logger().info(event)
         self.bridge.events.clear()
 
     def _diagnostics(self):

@@ -1,0 +1,60 @@
+"""The node graph of the stack and its parameters, shared by ebert-up, the benchmarks and tests."""
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+
+from rclpy.parameter import Parameter
+
+# executable name -> (module, class)
+NODES = {
+    "hardware_bridge": ("ebert_control.nodes.hardware_bridge", "HardwareBridgeNode"),
+    "sea_torque": ("ebert_control.nodes.sea_torque", "SeaTorqueNode"),
+    "imu_fusion": ("ebert_control.nodes.imu_fusion", "ImuFusionNode"),
+    "tau_z": ("ebert_control.nodes.tau_z", "TauZNode"),
+    "controller": ("ebert_control.nodes.controller", "ControllerNode"),
+    "teleop": ("ebert_control.nodes.teleop", "TeleopNode"),
+    "recorder": ("ebert_control.nodes.recorder", "RecorderNode"),
+}
+
+CONTROL_CHAIN = ["hardware_bridge", "sea_torque", "imu_fusion", "tau_z", "controller"]
+
+
+@dataclass
+class NodeSpec:
+    name: str
+    params: dict = field(default_factory=dict)
+
+    def node_class(self):
+        module, cls = NODES[self.name]
+        return getattr(importlib.import_module(module), cls)
+
+    def create(self):
+        overrides = [Parameter(k, value=v) for k, v in self.params.items()]
+        return self.node_class()(parameter_overrides=overrides)
+
+    def ros_args(self) -> list[str]:
+        out = ["--ros-args"]
+        for k, v in self.params.items():
+            out += ["-p", f"{k}:={_param_text(v)}"]
+        return out
+
+
+def _param_text(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ",".join(_param_text(x) for x in v) + "]"
+    return str(v)
+
+
+def chain_specs(mode: int = 3, posture: str = "standing", profile: str = "sim", velocity_limit: float | None = None,
+                plant: str = "", extra: tuple = ()) -> list[NodeSpec]:
+    """The control chain (bridge .. controller) for one mode, posture and profile."""
+    bridge = {"plant": plant} if plant else {}
+    if velocity_limit is not None:
+        bridge["velocity_limit"] = velocity_limit
+    specs = [NodeSpec("hardware_bridge", bridge), NodeSpec("sea_torque"), NodeSpec("imu_fusion"),
+             NodeSpec("tau_z", {"mode": mode, "posture": posture}),
+             NodeSpec("controller", {"mode": mode, "posture": posture, "profile": profile})]
+    return specs + [NodeSpec(n) for n in extra]

@@ -1,0 +1,147 @@
+"""ebert-up: the venv-native launcher (launch/launch_ros are not installable from PyPI).
+
+Starts the same graph as ebert_bringup's launch files, from the same YAML:
+  ebert-up                      composed: every node in this process on the EventsExecutor
+  ebert-up --processes          one process per node (each on its EventsExecutor)
+Options: --mode, --posture, --profile, --plant, --excite S (enable, excite for S seconds,
+then stop), --duration S (exit after S seconds). Ctrl-C / SIGTERM: controller to hold, drives
+disabled, every process stopped.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from ..bringup.graph import NODES, chain_specs
+
+
+def _client_calls(node, ex, flag):
+    """Helpers that talk to the graph through ROS only (same in both modes)."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    from std_srvs.srv import Trigger
+
+    def wait(future, timeout=10.0):
+        end = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < end and not flag.set:
+            ex.spin_once(timeout_sec=0.01)
+        return future.result() if future.done() else None
+
+    def trigger(name):
+        cli = node.create_client(Trigger, name)
+        end = time.monotonic() + 30
+        while not cli.service_is_ready() and time.monotonic() < end and not flag.set:
+            ex.spin_once(timeout_sec=0.05)
+        return wait(cli.call_async(Trigger.Request()))
+
+    def set_params(target, **params):
+        cli = node.create_client(SetParameters, f"{target}/set_parameters")
+        end = time.monotonic() + 30
+        while not cli.service_is_ready() and time.monotonic() < end and not flag.set:
+            ex.spin_once(timeout_sec=0.05)
+        req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in params.items()])
+        res = wait(cli.call_async(req))
+        return res is not None and all(r.successful for r in res.results), res
+
+    return trigger, set_params
+
+
+def run_graph(args) -> int:
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from ..nodes.common import ShutdownFlag, make_executor
+
+    specs = chain_specs(args.mode, args.posture, args.profile, args.velocity_limit, args.plant,
+                        extra=tuple(args.extra))
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    flag = ShutdownFlag()
+    procs: list[subprocess.Popen] = []
+    nodes = []
+    status = 0
+    ex = make_executor(args.executor)
+    client = rclpy.create_node("ebert_up")
+    ex.add_node(client)
+    try:
+        if args.processes:
+            for s in specs:
+                module = NODES[s.name][0]
+                procs.append(subprocess.Popen([sys.executable, "-m", module] + s.ros_args(), env=dict(os.environ)))
+        else:
+            for s in specs:
+                n = s.create()
+                nodes.append(n)
+                ex.add_node(n)
+        trigger, set_params = _client_calls(client, ex, flag)
+        res = trigger("hardware_bridge/enable")
+        if res is None or not res.success:
+            print(f"ebert-up: bridge did not enable: {res.message if res else 'no answer'}", file=sys.stderr)
+            status = 1
+        else:
+            print("ebert-up: drives enabled", file=sys.stderr)
+            start = time.monotonic()
+            if args.excite:
+                ok, res = set_params("controller", operating_mode="excite")
+                print(f"ebert-up: excite mode {args.mode}: {'ok' if ok else res}", file=sys.stderr)
+            while not flag.set:
+                ex.spin_once(timeout_sec=0.01)
+                elapsed = time.monotonic() - start
+                if args.excite and elapsed > args.excite:
+                    set_params("controller", operating_mode="stop")
+                    args.excite = 0
+                if args.duration and elapsed > args.duration:
+                    break
+    finally:
+        # Ctrl-C: controller to hold, then the bridge disables the drives as it shuts down
+        flag.set = False                      # let the last calls through
+        try:
+            _client_calls(client, ex, flag)[1]("controller", operating_mode="hold")
+        except Exception:  # noqa: BLE001 - the graph may already be gone; shutdown goes on
+            pass
+        for n in nodes:
+            if hasattr(n, "on_shutdown"):
+                n.on_shutdown()
+            ex.remove_node(n)
+            n.destroy_node()
+        for p in procs:
+            p.send_signal(signal.SIGINT)
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                status = 1
+        client.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return status
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="ebert-up", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--composed", action="store_true", help="all nodes in this process (default)")
+    g.add_argument("--processes", action="store_true", help="one process per node")
+    p.add_argument("--mode", type=int, default=3, choices=range(1, 7))
+    p.add_argument("--posture", default="standing", choices=("standing", "stepping"))
+    p.add_argument("--profile", default="sim", choices=("sim", "hardware"))
+    p.add_argument("--plant", default="", help="loopback plant (default: bridge.yaml)")
+    p.add_argument("--velocity-limit", type=float, default=None, help="bridge velocity limiter, rad/s")
+    p.add_argument("--executor", default="events", choices=("events", "single"))
+    p.add_argument("--excite", type=float, default=0.0, help="excite for S seconds after enabling")
+    p.add_argument("--duration", type=float, default=0.0, help="exit after S seconds (0: until Ctrl-C)")
+    p.add_argument("--extra", action="append", default=[], choices=sorted(set(NODES) - {"hardware_bridge"}),
+                   help="more nodes (teleop, ...)")
+    return p
+
+
+def main(argv=None) -> int:
+    return run_graph(build_parser().parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,107 @@
+"""Trunk twist from leg kinematics with the feet assumed in contact (Pinocchio leg model).
+
+A pinned foot i has zero velocity: v + omega x r_i + J_i qd_i = 0 in base_link, with r_i
+the foot position and J_i the foot Jacobian of the leg joints. Stacked over the four legs
+that is 12 equations in the 6 unknowns (v, omega); with the gyro's omega given, v is the
+least-squares solution of the remaining 12 x 3 system.
+
+Two kinematics backends give the same feet and Jacobians (tested to 1e-12): `pinocchio`
+(the generated URDF) and `analytic` (closed form, model/kinematics.py). The nodes use the
+analytic one at 1 kHz: from Python, Pinocchio's per-call overhead makes one twist cost about
+220 us against about 30 us.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..model.kinematics import skew
+from ..model.urdf import pinocchio_model
+from ..robot import JOINT_NAMES, LEGS, Robot
+
+
+class LegOdometry:
+    def __init__(self, robot: Robot, backend: str = "analytic"):
+        if backend not in ("analytic", "pinocchio"):
+            raise ValueError(f"unknown kinematics backend {backend!r} (analytic, pinocchio)")
+        self.robot = robot
+        self.backend = backend
+        self.shoulders = np.array([leg.shoulder for leg in robot.legs])
+        import pinocchio as pin
+
+        self.pin = pin
+        self.model, self.data = pinocchio_model(robot, floating=False)
+        self.frames = [self.model.getFrameId(f"{leg}_foot") for leg in LEGS]
+        self.idx = np.array([self.model.joints[self.model.getJointId(n)].idx_q for n in JOINT_NAMES])
+        # robot coordinates -> URDF (anatomical knee = shank - thigh)
+        t = np.eye(12)
+        for leg in range(4):
+            t[3 * leg + 2, 3 * leg + 1] = -1.0
+        self.to_urdf = t
+
+    def feet_and_jacobians(self, q: np.ndarray):
+        if self.backend == "analytic":
+            from ..model.kinematics import leg_fk
+
+            r, jac = leg_fk(self.robot, q)
+            return self.shoulders + r, jac
+        pin = self.pin
+        qu = np.zeros(self.model.nq)
+        qu[self.idx] = self.to_urdf @ q
+        pin.computeJointJacobians(self.model, self.data, qu)
+        pin.updateFramePlacements(self.model, self.data)
+        feet, jacs = [], []
+        for leg, fid in enumerate(self.frames):
+            feet.append(self.data.oMf[fid].translation.copy())
+            j = pin.getFrameJacobian(self.model, self.data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+            # columns in robot coordinates, only this leg's three joints
+            jr = j[:, self.idx] @ self.to_urdf
+            jacs.append(jr[:, 3 * leg:3 * leg + 3])
+        return np.array(feet), np.array(jacs)
+
+    def _velocity_scalar(self, q, qd, omega):
+        """The analytic backend with the gyro's omega, in scalar arithmetic (hot path, 1 kHz)."""
+        rb = self.robot
+        l1, l2, h0 = rb.thigh, rb.shank, rb.hip_offset
+        o0, o1, o2 = rb.zero_offset
+        wx, wy, wz = omega
+        sx = sy = sz = 0.0
+        for i, leg in enumerate(rb.legs):
+            qs, qh, qk = q[3 * i], q[3 * i + 1], q[3 * i + 2]
+            ds, dh, dk = qd[3 * i], qd[3 * i + 1], qd[3 * i + 2]
+            side = leg.side
+            phi, a, b = side * (qs + o0), qh + o1, qk + o2
+            sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
+            sp, cp = math.sin(phi), math.cos(phi)
+            ux = -l1 * sa - l2 * sb
+            uz = -h0 - l1 * ca - l2 * cb
+            # foot velocity relative to the trunk: J qd (columns as in kinematics.leg_fk)
+            fvx = -l1 * ca * dh - l2 * cb * dk
+            fvy = side * (-cp * uz) * ds - sp * (l1 * sa * dh + l2 * sb * dk)
+            fvz = side * (-sp * uz) * ds + cp * (l1 * sa * dh + l2 * sb * dk)
+            px, py, pz = leg.shoulder[0] + ux, leg.shoulder[1] - sp * uz, leg.shoulder[2] + cp * uz
+            # v = -(J qd + omega x r)
+            sx -= fvx + (wy * pz - wz * py)
+            sy -= fvy + (wz * px - wx * pz)
+            sz -= fvz + (wx * py - wy * px)
+        return np.array([sx / 4, sy / 4, sz / 4])
+
+    def twist(self, q: np.ndarray, qd: np.ndarray, omega: np.ndarray | None = None):
+        """(v, omega) of the trunk in base_link. omega from the gyro if given, else from the legs."""
+        if omega is not None and self.backend == "analytic":
+            w = [float(c) for c in omega]
+            return self._velocity_scalar([float(c) for c in q], [float(c) for c in qd], w), np.array(w)
+        feet, jacs = self.feet_and_jacobians(q)
+        rhs = -np.einsum("lij,lj->li", jacs, np.asarray(qd).reshape(4, 3)).reshape(12)
+        if omega is None:
+            a = np.zeros((12, 6))
+            for i in range(4):
+                a[3 * i:3 * i + 3, :3] = np.eye(3)
+                a[3 * i:3 * i + 3, 3:] = -skew(feet[i])
+            sol = np.linalg.lstsq(a, rhs, rcond=None)[0]
+            return sol[:3], sol[3:]
+        omega = np.asarray(omega, dtype=float)
+        corr = np.cross(omega, feet)                     # (4, 3)
+        v = (rhs.reshape(4, 3) - corr).mean(axis=0)
+        return v, omega

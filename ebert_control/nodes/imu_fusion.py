@@ -1,0 +1,122 @@
+"""imu_fusion: trunk orientation, twist and pose from the IMU and the leg kinematics.
+
+Subscribes imu/data_raw and link_states. The Mahony filter (estimation/attitude.py) turns
+gyro + accelerometer into orientation; the feet-in-contact leg odometry (Pinocchio leg
+model) gives the linear velocity with the filter's bias-corrected angular rate. Publishes
+imu/data (orientation filled, covariances from the stated error bounds), trunk/twist
+(base_link) at 1 kHz and trunk/pose (odom, position integrated from the twist: it
+drifts) at 100 Hz.
+"""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from sensor_msgs.msg import Imu, JointState
+
+from ..estimation.attitude import Mahony, quat_to_matrix
+from ..estimation.trunk_velocity import LegOdometry
+from ..robot import from_dict as robot_from_dict
+from .common import STREAM_QOS, FreshInput, StaleReporter, load_config, run
+
+
+class ImuFusionNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("imu_fusion", **kwargs)
+        self.declare_parameter("robot_config", "", ParameterDescriptor(description="YAML path", read_only=True))
+        self.declare_parameter("max_age", 0.005, ParameterDescriptor(description="s: older inputs are stale"))
+        self.declare_parameter("kp", 2.0, ParameterDescriptor(description="Mahony proportional gain, 1/s"))
+        self.declare_parameter("ki", 1.0, ParameterDescriptor(description="Mahony integral gain, 1/s^2"))
+        # 1-sigma figures behind the published covariances
+        self.declare_parameter("tilt_stddev", 0.01, ParameterDescriptor(description="rad, roll/pitch"))
+        self.declare_parameter("yaw_stddev", 1.0, ParameterDescriptor(description="rad: yaw is not observed"))
+        self.declare_parameter("gyro_stddev", 0.01, ParameterDescriptor(description="rad/s"))
+        self.declare_parameter("accel_stddev", 0.1, ParameterDescriptor(description="m/s^2"))
+        robot = robot_from_dict(load_config(self, "robot", "robot_config"))
+        self.frames = robot.frames
+        self.filter = Mahony(self.get_parameter("kp").value, self.get_parameter("ki").value)
+        self.odometry = LegOdometry(robot)
+        self.position = np.array([0.0, 0.0, robot.standing_height])
+        self.imu = FreshInput()
+        self._last_imu_t = None
+        self._last_link_t = None
+        self._omega = np.zeros(3)
+        self.pub_imu = self.create_publisher(Imu, "imu/data", STREAM_QOS)
+        self.pub_twist = self.create_publisher(TwistStamped, "trunk/twist", STREAM_QOS)
+        self.pub_pose = self.create_publisher(PoseStamped, "trunk/pose", STREAM_QOS)
+        self.create_subscription(Imu, "imu/data_raw", self._on_imu, STREAM_QOS)
+        self.create_subscription(JointState, "link_states", self._on_link, STREAM_QOS)
+        self._imu_out = Imu()
+        self._imu_out.header.frame_id = robot.frames["imu"]
+        g = self.get_parameter
+        self._imu_out.orientation_covariance = [g("tilt_stddev").value ** 2, 0.0, 0.0, 0.0, g("tilt_stddev").value ** 2,
+                                                0.0, 0.0, 0.0, g("yaw_stddev").value ** 2]
+        self._imu_out.angular_velocity_covariance = [g("gyro_stddev").value ** 2 if i % 4 == 0 else 0.0 for i in range(9)]
+        self._imu_out.linear_acceleration_covariance = [g("accel_stddev").value ** 2 if i % 4 == 0 else 0.0
+                                                        for i in range(9)]
+        self._twist = TwistStamped()
+        self._twist.header.frame_id = robot.frames["base"]
+        self._pose = PoseStamped()
+        self._pose.header.frame_id = robot.frames["odom"]
+        self.reporter = StaleReporter(self, "imu_fusion", ("imu/data_raw", "link_states"))
+        self._pose_count = 0
+        self._pose_every = 10            # trunk/pose at 100 Hz: it drifts anyway, nobody closes a loop on it
+        self._max_age = self.get_parameter("max_age").value
+
+    @staticmethod
+    def _t(msg) -> float:
+        return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+    def _on_imu(self, msg: Imu):
+        t = self._t(msg)
+        dt = 0.001 if self._last_imu_t is None else min(max(t - self._last_imu_t, 0.0), 0.02)
+        self._last_imu_t = t
+        g, a = msg.angular_velocity, msg.linear_acceleration
+        gyro = np.array([g.x, g.y, g.z])
+        q = self.filter.update(gyro, [a.x, a.y, a.z], dt)
+        self._omega = gyro - self.filter.bias
+        self.imu.set(msg)
+        out = self._imu_out
+        out.header.stamp = msg.header.stamp
+        out.orientation.w, out.orientation.x, out.orientation.y, out.orientation.z = (float(v) for v in q)
+        out.angular_velocity.x, out.angular_velocity.y, out.angular_velocity.z = (float(v) for v in self._omega)
+        out.linear_acceleration = msg.linear_acceleration
+        self.pub_imu.publish(out)
+
+    def _on_link(self, msg: JointState):
+        now = self.get_clock().now()
+        imu = self.imu.get(now, self._max_age)
+        stale = imu is None or len(msg.position) != 12 or len(msg.velocity) != 12
+        self.reporter.update(stale, "imu/data_raw" if imu is None else "link_states")
+        if stale:
+            return                                   # no twist from data we cannot trust
+        v, w = self.odometry.twist(np.array(msg.position), np.array(msg.velocity), self._omega)
+        tw = self._twist
+        tw.header.stamp = msg.header.stamp
+        tw.twist.linear.x, tw.twist.linear.y, tw.twist.linear.z = (float(c) for c in v)
+        tw.twist.angular.x, tw.twist.angular.y, tw.twist.angular.z = (float(c) for c in w)
+        self.pub_twist.publish(tw)
+        t = self._t(msg)
+        if self._last_link_t is not None:
+            self.position += quat_to_matrix(self.filter.q) @ v * min(max(t - self._last_link_t, 0.0), 0.02)
+        self._last_link_t = t
+        self._pose_count += 1
+        if self._pose_count % self._pose_every:
+            return
+        ps = self._pose
+        ps.header.stamp = msg.header.stamp
+        ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = (float(c) for c in self.position)
+        qw, qx, qy, qz = (float(c) for c in self.filter.q)
+        ps.pose.orientation.w, ps.pose.orientation.x, ps.pose.orientation.y, ps.pose.orientation.z = qw, qx, qy, qz
+        self.pub_pose.publish(ps)
+
+
+def main(args=None) -> int:
+    return run(ImuFusionNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,107 @@
+"""tau_z: the active mode's 1-D control signal (METHOD.md section 2).
+
+Subscribes joint_torques and trunk/twist; on each joint_torques publishes mode_projection
+(ebert_msgs/ModeProjection): tau_z = w^T (tau - tau_eq) / ||w|| and xd_b, the trunk velocity
+along the mode's task-space direction. w, v and tau_eq come from config/modes.yaml.
+Parameters: mode (1..6) and posture, validated and switchable at run time; with
+follow_controller (default true) both follow controller_state so the two never disagree.
+Inputs older than max_age: stale=true and tau_z = xd_b = 0.
+"""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from ebert_msgs.msg import ControllerState, ModeProjection
+from geometry_msgs.msg import TwistStamped
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from ..config import MODES, POSTURES
+from ..estimation.projection import projector_from_modes
+from ..robot import from_dict as robot_from_dict
+from .common import LATCHED_QOS, STREAM_QOS, FreshInput, StaleReporter, StartupError, load_config, run
+
+
+class TauZNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("tau_z", **kwargs)
+        for name in ("robot_config", "modes_config"):
+            self.declare_parameter(name, "", ParameterDescriptor(description="YAML path", read_only=True))
+        self.declare_parameter("mode", 3, ParameterDescriptor(description="active mode 1..6"))
+        self.declare_parameter("posture", "standing", ParameterDescriptor(description="standing|stepping"))
+        self.declare_parameter("follow_controller", True, ParameterDescriptor(description="track controller_state"))
+        self.declare_parameter("max_age", 0.005, ParameterDescriptor(description="s: older inputs are stale"))
+        self.robot = robot_from_dict(load_config(self, "robot", "robot_config"))
+        self.modes_cfg = load_config(self, "modes", "modes_config")
+        try:
+            self.projector = self._projector(self.get_parameter("posture").value, self.get_parameter("mode").value)
+        except ValueError as exc:
+            raise StartupError(str(exc)) from None
+        self.add_on_set_parameters_callback(self._on_parameters)
+        self.twist = FreshInput()
+        self.pub = self.create_publisher(ModeProjection, "mode_projection", STREAM_QOS)
+        self.create_subscription(JointState, "joint_torques", self._on_torques, STREAM_QOS)
+        self.create_subscription(TwistStamped, "trunk/twist", lambda m: self.twist.set(m), STREAM_QOS)
+        self.create_subscription(ControllerState, "controller_state", self._on_controller, LATCHED_QOS)
+        self._out = ModeProjection()
+        self.reporter = StaleReporter(self, "tau_z", ("joint_torques", "trunk/twist"))
+        self._mode = int(self.get_parameter("mode").value)
+        self._max_age = self.get_parameter("max_age").value
+
+    def _projector(self, posture, mode):
+        if posture not in POSTURES:
+            raise ValueError(f"unknown posture {posture!r}")
+        if mode not in MODES:
+            raise ValueError(f"unknown mode {mode} (1..6)")
+        return projector_from_modes(self.modes_cfg, posture, mode, self.robot)
+
+    def _on_parameters(self, params):
+        values = {p.name: p.value for p in params}
+        if "mode" in values or "posture" in values:
+            mode = values.get("mode", self.get_parameter("mode").value)
+            posture = values.get("posture", self.get_parameter("posture").value)
+            try:
+                self.projector = self._projector(posture, mode)
+            except ValueError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            self._mode = int(mode)
+            self.get_logger().info(f"projecting on mode {mode} at {posture}")
+        if "max_age" in values:
+            self._max_age = float(values["max_age"])
+        return SetParametersResult(successful=True)
+
+    def _on_controller(self, msg: ControllerState):
+        if not self.get_parameter("follow_controller").value:
+            return
+        if msg.mode != self.get_parameter("mode").value or msg.posture != self.get_parameter("posture").value:
+            self.set_parameters([Parameter("mode", value=int(msg.mode)), Parameter("posture", value=msg.posture)])
+
+    def _on_torques(self, msg: JointState):
+        now = self.get_clock().now()
+        max_age = self._max_age
+        twist = self.twist.get(now, max_age)
+        stale = twist is None or FreshInput.age(msg, now) > max_age or len(msg.effort) != 12
+        self.reporter.update(stale, "trunk/twist" if twist is None else "joint_torques")
+        out = self._out
+        out.header.stamp = msg.header.stamp
+        out.mode = self._mode
+        out.stale = bool(stale)
+        if stale:
+            out.tau_z = out.xd_b = 0.0
+        else:
+            t = twist.twist
+            out.tau_z = self.projector.tau_z(np.array(msg.effort))
+            out.xd_b = self.projector.xd_b(np.array([t.linear.x, t.linear.y, t.linear.z,
+                                                     t.angular.x, t.angular.y, t.angular.z]))
+        self.pub.publish(out)
+
+
+def main(args=None) -> int:
+    return run(TauZNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

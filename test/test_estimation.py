@@ -1,0 +1,100 @@
+"""SEA torques, the tau_z projection, the attitude filter and leg odometry, on synthetic data."""
+import numpy as np
+import pytest
+
+from ebert_control import config
+from ebert_control.estimation.attitude import Mahony, quat_angle, quat_from_rpy, quat_to_matrix
+from ebert_control.estimation.projection import ModeProjector, projector_from_modes
+from ebert_control.estimation.sea import joint_torques, power_terms
+from ebert_control.estimation.trunk_velocity import LegOdometry
+from ebert_control.model.conservative import PinnedTrunkModel
+from ebert_control.model.kinematics import body_rate_matrix, rot_rpy
+
+
+def test_torques_by_hand_with_coupling(robot):
+    theta = np.zeros(12)
+    q = np.zeros(12)
+    theta[0], q[0] = 0.1, 0.0          # fr shoulder: 13.0 * 0.1
+    theta[1], q[1] = 0.2, 0.1          # fr hip   deflection 0.1
+    theta[2], q[2] = -0.3, -0.25       # fr knee  deflection -0.05
+    tau = joint_torques(robot.leg_stiffness(), theta, q)
+    assert tau[0] == pytest.approx(1.3)
+    assert tau[1] == pytest.approx(13.1 * 0.1 - 6.55 * -0.05)          # 1.6375
+    assert tau[2] == pytest.approx(-6.55 * 0.1 + 6.55 * -0.05)         # -0.9825
+    assert np.all(tau[3:] == 0)
+    assert power_terms(np.ones(12), 2 * np.ones(12), tau) == pytest.approx((tau.sum(), 2 * tau.sum()))
+
+
+def test_tau_z_for_a_known_w():
+    w = np.zeros(12)
+    w[1], w[4] = 3.0, 4.0                                    # ||w|| = 5
+    tau_eq = np.full(12, 0.5)
+    p = ModeProjector(w, np.array([0, 0, 1.0, 0, 0, 0]), tau_eq, np.ones(6))
+    tau = tau_eq.copy()
+    tau[1] += 1.0
+    tau[4] += 2.0
+    assert p.tau_z(tau) == pytest.approx((3 * 1 + 4 * 2) / 5)
+    assert p.tau_z(tau_eq) == 0.0                            # zero at the static equilibrium
+    assert p.xd_b(np.array([0, 0, 0.2, 0, 0, 0])) == pytest.approx(0.2)
+
+
+def test_projector_from_the_modes_file(robot, standing):
+    p = projector_from_modes(config.load("modes"), "standing", 4, robot)
+    m = standing.modes[3]
+    # a trunk velocity along the mode's own direction gives xd_b = its scaled length
+    assert p.xd_b(0.1 * m.v) == pytest.approx(0.1, rel=1e-6)
+    assert p.tau_z(standing.tau_eq) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_attitude_filter_converges_with_noise_and_bias():
+    rng = np.random.default_rng(0)
+    truth = quat_from_rpy(0.2, -0.15, 0.0)
+    r = quat_to_matrix(truth)
+    bias = np.array([0.02, -0.015, 0.01])                    # rad/s
+    f = Mahony(kp=2.0, ki=1.0)
+    dt = 0.001
+    for _ in range(20000):                                    # 20 s at 1 kHz
+        gyro = bias + rng.normal(0, 0.01, 3)
+        accel = r.T @ np.array([0, 0, 9.81]) + rng.normal(0, 0.1, 3)
+        f.update(gyro, accel, dt)
+    est = quat_to_matrix(f.q)
+    tilt_error = np.arccos(np.clip(est[2] @ r[2], -1, 1))   # angle between estimated and true "up"
+    assert tilt_error < np.deg2rad(0.2)                       # bound: 0.2 degree of tilt after 20 s
+    # the gyro bias is observable across gravity only: that part must be learned (to 3 mrad/s)
+    up = r[2]
+    e = f.bias - bias
+    assert np.linalg.norm(e - (e @ up) * up) < 0.003
+
+
+def test_kinematics_backends_agree(robot):
+    rng = np.random.default_rng(2)
+    a, p = LegOdometry(robot, "analytic"), LegOdometry(robot, "pinocchio")
+    for _ in range(5):
+        q = robot.theta0("stepping") + 0.2 * rng.standard_normal(12)
+        fa, ja = a.feet_and_jacobians(q)
+        fp, jp = p.feet_and_jacobians(q)
+        np.testing.assert_allclose(fa, fp, atol=1e-12)
+        np.testing.assert_allclose(ja, jp, atol=1e-12)
+
+
+@pytest.mark.parametrize("backend", ["analytic", "pinocchio"])
+def test_leg_odometry_matches_a_pinned_feet_motion(robot, backend):
+    model = PinnedTrunkModel.for_posture(robot, "standing")
+    x_eq = model.equilibrium()
+    odo = LegOdometry(robot, backend)
+    direction = np.array([0.01, 0.008, 0.006, 0.05, -0.04, 0.06])
+    worst_v = worst_w = 0.0
+    for t in np.linspace(0, 0.5, 26):
+        x = x_eq + np.sin(2 * np.pi * 2 * t) * direction
+        xd = 2 * np.pi * 2 * np.cos(2 * np.pi * 2 * t) * direction
+        q = model.joints(x)
+        qd = model.ik_jacobian(x, q) @ xd
+        rot = rot_rpy(x[3:])
+        v_true = rot.T @ xd[:3]                             # trunk origin velocity in base_link
+        w_true = body_rate_matrix(x[3:]) @ xd[3:]
+        v, w = odo.twist(q, qd)                              # legs only
+        worst_v = max(worst_v, np.abs(v - v_true).max())
+        worst_w = max(worst_w, np.abs(w - w_true).max())
+        v2, _ = odo.twist(q, qd, omega=w_true)               # with the gyro's omega
+        assert np.abs(v2 - v_true).max() < 1e-9
+    assert worst_v < 1e-9 and worst_w < 1e-9                 # bound: exact kinematics, 1e-9 m/s, rad/s

@@ -1,0 +1,90 @@
+"""The estimation nodes and the controller on the loopback fake (rigid plant), composed in one
+process on the EventsExecutor: topics flow at 1 kHz; excite-mode commands stay within the
+velocity and deflection limits."""
+import time
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from ebert_msgs.msg import ControlSignal, ModeProjection, SeaPower  # noqa: E402
+from geometry_msgs.msg import TwistStamped  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import Imu, JointState  # noqa: E402
+
+from ebert_control.bringup.graph import chain_specs  # noqa: E402
+from ebert_control.nodes.common import STREAM_QOS, make_executor  # noqa: E402
+
+
+@pytest.fixture
+def stack():
+    rclpy.init()
+    nodes = [s.create() for s in chain_specs(mode=3, posture="standing", profile="sim")]
+    probe = rclpy.create_node("stack_probe")
+    ex = make_executor("events")
+    for n in nodes + [probe]:
+        ex.add_node(n)
+    yield {n.get_name(): n for n in nodes}, probe, ex
+    for n in nodes:
+        if hasattr(n, "on_shutdown"):
+            n.on_shutdown()
+        n.destroy_node()
+    probe.destroy_node()
+    rclpy.shutdown()
+
+
+def spin(ex, seconds):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.01)
+
+
+def test_chain_runs_and_excite_commands_stay_within_limits(stack, robot):
+    nodes, probe, ex = stack
+    rec = {k: [] for k in ("cmd", "link", "tau", "power", "proj", "twist", "imu", "signal")}
+    stamp = lambda m: m.header.stamp.sec + m.header.stamp.nanosec * 1e-9  # noqa: E731
+    probe.create_subscription(JointState, "motor_commands", lambda m: rec["cmd"].append((time.monotonic(), np.array(m.position))), STREAM_QOS)
+    probe.create_subscription(JointState, "link_states", lambda m: rec["link"].append((time.monotonic(), np.array(m.position))), STREAM_QOS)
+    probe.create_subscription(JointState, "joint_torques", lambda m: rec["tau"].append(stamp(m)), STREAM_QOS)
+    probe.create_subscription(SeaPower, "sea_power", lambda m: rec["power"].append(m.stale), STREAM_QOS)
+    probe.create_subscription(ModeProjection, "mode_projection", lambda m: rec["proj"].append((stamp(m), m.stale)), STREAM_QOS)
+    probe.create_subscription(TwistStamped, "trunk/twist", lambda m: rec["twist"].append(stamp(m)), STREAM_QOS)
+    probe.create_subscription(Imu, "imu/data", lambda m: rec["imu"].append(m), STREAM_QOS)
+    probe.create_subscription(ControlSignal, "control_signal", lambda m: rec["signal"].append(m), STREAM_QOS)
+
+    spin(ex, 0.5)
+    ok, why = nodes["hardware_bridge"].bridge.request_enable()
+    assert ok, why
+    spin(ex, 0.3)
+    res = nodes["controller"].set_parameters([Parameter("operating_mode", value="excite")])
+    assert res[0].successful, res[0].reason
+    for v in rec.values():
+        v.clear()
+    spin(ex, 3.0)
+
+    # every stage produced its stream at about 1 kHz (by stamps: what was published)
+    for key in ("tau", "twist"):
+        period = np.median(np.diff(rec[key]))
+        assert period == pytest.approx(1e-3, rel=0.05), key
+    proj_t = np.array([t for t, _ in rec["proj"]])
+    assert np.median(np.diff(proj_t)) == pytest.approx(1e-3, rel=0.05)
+    fresh = 1 - np.mean([s for _, s in rec["proj"]])
+    assert fresh > 0.95, f"only {fresh:.1%} of mode projections fresh"
+    assert len(rec["imu"]) > 1000 and rec["imu"][-1].orientation.w > 0.99     # standing still: level
+    assert rec["imu"][-1].orientation_covariance[8] > rec["imu"][-1].orientation_covariance[0]
+
+    # commands: jumps bounded by the controller's velocity limit (1 rad/s in the sim profile)
+    cmds = np.array([c for _, c in rec["cmd"]])
+    assert len(cmds) > 2000
+    steps = np.abs(np.diff(cmds, axis=0)).max(axis=1)
+    assert steps.max() <= 1.0 * 1e-3 * 1.0001
+    # and the spring deflection K (theta_cmd - q) within 5 N m against the link state of the moment
+    link_t = np.array([t for t, _ in rec["link"]])
+    links = np.array([q for _, q in rec["link"]])
+    k_leg = robot.leg_stiffness()
+    for t, c in rec["cmd"][::10]:
+        q = links[min(np.searchsorted(link_t, t), len(links) - 1)]
+        tau = ((c - q).reshape(4, 3) @ k_leg.T)
+        assert np.abs(tau).max() <= 5.0
+    assert any(abs(s.theta_z) > 0 for s in rec["signal"])          # the excitation did push
+    assert nodes["hardware_bridge"].bridge.mode.value == "active"
