@@ -18,6 +18,7 @@ ENTRY_POINTS = [
     "joy_evdev = ebert_control.nodes.joy_evdev:main",
     "ebert-modes = ebert_control.cli.modes:main",
     "ebert-bench = ebert_control.cli.bench:main",
+    "ebert-up = ebert_control.cli.up:main",
 ]
 
 setup(

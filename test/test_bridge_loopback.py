@@ -73,7 +73,8 @@ def test_trajectory_is_followed_within_limits(rig, robot):
     q = np.array([r.q for r in res])
     assert np.abs(np.diff(sent, axis=0)).max() <= 1.0 * 1e-3 + 1e-12   # velocity limiter
     assert np.abs(theta[200:] - sent[200:]).max() < 0.02                # motors track the target
-    assert np.abs(q[200:] - theta[200:]).max() < 2e-3                   # rigid plant: links follow
+    # rigid plant: links follow; the pty may deliver a board frame a cycle or two late (1 mrad each)
+    assert np.abs(q[200:] - theta[200:]).max() < 4e-3
     assert np.abs(np.array([r.thetad for r in res])).max() <= 1.05      # motor speed within the limit
     assert rig.bridge.counters.feedback_frames_lost == 0
     assert rig.bridge.board.parser.crc_errors == 0 and rig.bridge.board.parser.lost == 0

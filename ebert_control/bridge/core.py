@@ -336,7 +336,7 @@ def make_loopback(robot: Robot, settings: dict, plant, initial_theta=None, clock
     theta0 = robot.theta0("standing") if initial_theta is None else np.asarray(initial_theta, float)
     board_emu = BoardEmulator()
     emulator = CanDriveEmulator(drive_buses, assignment, robot, plant, theta0, 1.0 / settings["rate_hz"],
-                                board=board_emu)
+                                board=board_emu, clock=clock)
     transport = CanOpenMaster(master_buses, assignment, settings["rate_hz"], cfg["heartbeat_timeout"],
                               after_send=emulator.poll, clock=clock)
     transport.configure()

@@ -49,12 +49,17 @@ def _param_text(v) -> str:
 
 
 def chain_specs(mode: int = 3, posture: str = "standing", profile: str = "sim", velocity_limit: float | None = None,
-                plant: str = "", extra: tuple = ()) -> list[NodeSpec]:
-    """The control chain (bridge .. controller) for one mode, posture and profile."""
+                plant: str = "", extra: tuple = (), overrides: dict | None = None) -> list[NodeSpec]:
+    """The control chain (bridge .. controller) for one mode, posture and profile.
+
+    overrides: node name -> {parameter: value}, applied last."""
     bridge = {"plant": plant} if plant else {}
     if velocity_limit is not None:
         bridge["velocity_limit"] = velocity_limit
     specs = [NodeSpec("hardware_bridge", bridge), NodeSpec("sea_torque"), NodeSpec("imu_fusion"),
              NodeSpec("tau_z", {"mode": mode, "posture": posture}),
              NodeSpec("controller", {"mode": mode, "posture": posture, "profile": profile})]
-    return specs + [NodeSpec(n) for n in extra]
+    specs += [NodeSpec(n) for n in extra]
+    for spec in specs:
+        spec.params.update((overrides or {}).get(spec.name, {}))
+    return specs

@@ -2,6 +2,7 @@
 
   ebert-bench modes [--energies N] [--workers W] [--json]
   ebert-bench bridge [--duration S] [--json]
+  ebert-bench estimation [--duration S] [--json]
 """
 from __future__ import annotations
 
@@ -159,6 +160,93 @@ def cmd_bridge(args) -> int:
     return 0
 
 
+def cmd_estimation(args) -> int:
+    """The three estimation nodes composed in this process, the bridge (loopback) in its own."""
+    import os
+    import resource
+    import signal
+    import subprocess
+
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from ..bringup.graph import NodeSpec
+    from ..nodes.common import make_executor
+
+    bridge = subprocess.Popen([sys.executable, "-m", "ebert_control.nodes.hardware_bridge"], env=dict(os.environ),
+                              stderr=subprocess.DEVNULL)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    times: dict = {}
+    counts: dict = {}
+    try:
+        # callbacks are bound at subscription time: instrument before they are created
+        import ebert_control.nodes.imu_fusion as imf
+        import ebert_control.nodes.sea_torque as sea
+        import ebert_control.nodes.tau_z as tz
+
+        originals = {}
+        for cls, names in ((sea.SeaTorqueNode, ("_on_motor", "_on_link")), (imf.ImuFusionNode, ("_on_imu", "_on_link")),
+                           (tz.TauZNode, ("_on_torques",))):
+            for name in names:
+                fn = getattr(cls, name)
+                originals[(cls, name)] = fn
+
+                def timed(self, *a, _fn=fn):
+                    t0 = time.perf_counter()
+                    _fn(self, *a)
+                    times.setdefault(self.get_name(), []).append(time.perf_counter() - t0)
+
+                setattr(cls, name, timed)
+        nodes = [NodeSpec(n).create() for n in ("sea_torque", "imu_fusion", "tau_z")]
+        for (cls, name), fn in originals.items():
+            setattr(cls, name, fn)
+        ex = make_executor("events")
+        for n in nodes:
+            ex.add_node(n)
+        end = time.perf_counter() + 3.0                       # discovery and warm-up
+        while time.perf_counter() < end:
+            ex.spin_once(timeout_sec=0.01)
+        times.clear()
+        c0 = {n.get_name(): n.reporter.ok_count + n.reporter.stale_count for n in nodes}
+        s0 = {n.get_name(): n.reporter.stale_count for n in nodes}
+        ru0, w0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+        end = w0 + args.duration
+        while time.perf_counter() < end:
+            ex.spin_once(timeout_sec=0.01)
+        ru1, w1 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+        wall = w1 - w0
+        cpu = 100.0 * ((ru1.ru_utime + ru1.ru_stime) - (ru0.ru_utime + ru0.ru_stime)) / wall
+        rows = []
+        for n in nodes:
+            name = n.get_name()
+            d = np.array(times.get(name, [0.0])) * 1e6
+            outputs = n.reporter.ok_count + n.reporter.stale_count - c0[name]
+            rows.append({"node": name, "callbacks": len(times.get(name, [])), "output_rate_hz": outputs / wall,
+                         "stale_share": (n.reporter.stale_count - s0[name]) / max(outputs, 1),
+                         "callback_us": {"p50": float(np.percentile(d, 50)), "p99": float(np.percentile(d, 99))},
+                         "cpu_share_percent": 100.0 * d.sum() * 1e-6 / wall})
+        counts = {"process_cpu_percent": cpu, "duration_s": wall, "nodes": rows}
+        for n in nodes:
+            n.destroy_node()
+    finally:
+        bridge.send_signal(signal.SIGINT)
+        bridge.wait(timeout=30)
+        rclpy.shutdown()
+    if args.json:
+        json.dump(counts, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
+    print(f"estimation nodes composed (EventsExecutor), hardware_bridge on the loopback fake in its own process, "
+          f"{counts['duration_s']:.0f} s")
+    print(f"{'node':>11} {'callbacks':>9} {'out Hz':>8} {'stale':>6} {'cb p50 us':>9} {'cb p99 us':>9} {'CPU %':>6}")
+    for r in counts["nodes"]:
+        print(f"{r['node']:>11} {r['callbacks']:9d} {r['output_rate_hz']:8.1f} {r['stale_share']:6.1%} "
+              f"{r['callback_us']['p50']:9.1f} {r['callback_us']['p99']:9.1f} {r['cpu_share_percent']:6.1f}")
+    print(f"whole estimation process CPU: {counts['process_cpu_percent']:.1f} % of one core "
+          "(callbacks plus executor, DDS and message (de)serialisation)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ebert-bench", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -172,6 +260,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--duration", type=float, default=60.0, help="seconds per executor")
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bridge)
+    e = sub.add_parser("estimation", help="sea_torque, imu_fusion, tau_z callback times and CPU share")
+    e.add_argument("--duration", type=float, default=30.0)
+    e.add_argument("--json", action="store_true")
+    e.set_defaults(func=cmd_estimation)
     return p
 
 

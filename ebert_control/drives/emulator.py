@@ -86,7 +86,7 @@ class EmulatedDrive:
 
 class CanDriveEmulator:
     def __init__(self, buses: list[can.BusABC], assignment, robot, plant: Plant, initial_theta: np.ndarray,
-                 dt: float = 0.001, board=None):
+                 dt: float = 0.001, board=None, clock=None):
         self.buses = buses
         self.drives = [EmulatedDrive(node, joint, b) for b, node, joint in assignment]
         self.by_node = [{d.node_id: d for d in self.drives if d.bus == b} for b in range(len(buses))]
@@ -101,6 +101,10 @@ class CanDriveEmulator:
         self.target = self.theta.copy()
         self.link = plant.reset(self.theta)
         self._msg = can.Message(is_extended_id=False)
+        import time
+
+        self.clock = clock or time.monotonic          # the drives' own clock: heartbeats run on it
+        self._last_heartbeat = self.clock()
         self.cycles = 0
         self.t_us = 0
         for d in self.drives:                 # boot-up messages
@@ -159,8 +163,13 @@ class CanDriveEmulator:
                     if sw != d.last_status:
                         self._send(d.bus, TPDO2 + d.node_id, pdo.pack_tpdo2(sw, d.mode, d.error_code))
                         d.last_status = sw
-            if synced and d.heartbeat_ms and self.cycles % max(1, round(d.heartbeat_ms * 1e-3 / self.dt)) == 0:
-                self._send(d.bus, HEARTBEAT + d.node_id, bytes([d.nmt]))
+        now = self.clock()
+        period = max((d.heartbeat_ms for d in self.drives), default=0) * 1e-3
+        if period and now - self._last_heartbeat >= period:
+            self._last_heartbeat = now
+            for d in self.drives:
+                if d.heartbeat_ms and not d.silent:
+                    self._send(d.bus, HEARTBEAT + d.node_id, bytes([d.nmt]))
 
     def _handle(self, b: int, msg: can.Message) -> bool:
         cob = msg.arbitration_id
