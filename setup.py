@@ -16,9 +16,11 @@ ENTRY_POINTS = [
     "imu_fusion = ebert_control.nodes.imu_fusion:main",
     "teleop = ebert_control.nodes.teleop:main",
     "joy_evdev = ebert_control.nodes.joy_evdev:main",
+    "recorder = ebert_control.nodes.recorder:main",
     "ebert-modes = ebert_control.cli.modes:main",
     "ebert-bench = ebert_control.cli.bench:main",
     "ebert-up = ebert_control.cli.up:main",
+    "ebert-analyze = ebert_control.cli.analyze:main",
 ]
 
 setup(

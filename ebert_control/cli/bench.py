@@ -3,13 +3,16 @@
   ebert-bench modes [--energies N] [--workers W] [--json]
   ebert-bench bridge [--duration S] [--json]
   ebert-bench estimation [--duration S] [--json]
+  ebert-bench recorder [--duration S] [--json]
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -247,6 +250,73 @@ def cmd_estimation(args) -> int:
     return 0
 
 
+def _proc_cpu_seconds(pid: int) -> float:
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def cmd_recorder(args) -> int:
+    """Recorder CPU share and write throughput at 1 kHz, against a subscriber that only counts."""
+    import shutil
+    import signal
+    import subprocess
+    import tempfile
+    import textwrap
+
+    counter = textwrap.dedent("""
+        import sys, rclpy
+        from rclpy.signals import SignalHandlerOptions
+        from ebert_control.nodes.common import ShutdownFlag, make_executor, spin_until_shutdown
+        from ebert_control.nodes.recorder import RECORD_QOS, message_class
+        from ebert_control.recording.bag import STACK_TOPICS
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+        flag = ShutdownFlag()
+        node = rclpy.create_node("count_only")
+        n = [0]
+        for t in ["motor_states", "link_states", "mode_projection", "control_signal"]:
+            node.create_subscription(message_class(STACK_TOPICS[t]), t, lambda d: n.__setitem__(0, n[0] + 1),
+                                     RECORD_QOS, raw=True)
+        ex = make_executor("events"); ex.add_node(node)
+        spin_until_shutdown(ex, flag)
+        print(n[0], file=sys.stderr)
+    """)
+    tmp = tempfile.mkdtemp(prefix="ebert-bench-rec-")
+    results = {}
+    try:
+        for name, cmd in (("count_only", [sys.executable, "-c", counter]),
+                          ("recorder", [sys.executable, "-m", "ebert_control.nodes.recorder", "--ros-args", "-p",
+                                        f"output:={tmp}/bag", "-p",
+                                        "topics:=[motor_states,link_states,mode_projection,control_signal]"])):
+            proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+            time.sleep(2.0)
+            c0, w0 = _proc_cpu_seconds(proc.pid), time.perf_counter()
+            pub = subprocess.run([sys.executable, "-m", "ebert_control.recording.synthetic_publisher", str(args.duration)], capture_output=True,
+                                 text=True, timeout=args.duration + 120)
+            c1, w1 = _proc_cpu_seconds(proc.pid), time.perf_counter()
+            proc.send_signal(signal.SIGINT)
+            err = proc.communicate(timeout=60)[1]
+            published = sum(int(kv.split("=")[1]) for kv in pub.stdout.split())
+            results[name] = {"cpu_percent": 100.0 * (c1 - c0) / (w1 - w0), "published": published, "stderr": err[-300:]}
+        bag_bytes = sum(f.stat().st_size for f in Path(tmp, "bag").glob("*"))
+        rec = results["recorder"]
+        rec["bag_bytes"] = bag_bytes
+        rec["write_throughput_msgs_per_s"] = rec["published"] / args.duration
+        rec["write_throughput_mb_per_s"] = bag_bytes / args.duration / 1e6
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    ratio = results["recorder"]["cpu_percent"] / max(results["count_only"]["cpu_percent"], 1e-6)
+    if args.json:
+        json.dump({"runs": results, "cpu_ratio_recorder_over_count_only": ratio}, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
+    r, c = results["recorder"], results["count_only"]
+    print(f"4 topics at 1 kHz for {args.duration:.0f} s ({r['published']} messages)")
+    print(f"  subscriber that only counts (baseline): {c['cpu_percent']:5.1f} % CPU")
+    print(f"  recorder (rosbags, MCAP):               {r['cpu_percent']:5.1f} % CPU  ({ratio:.2f}x the baseline), "
+          f"{r['write_throughput_msgs_per_s']:.0f} msg/s, {r['write_throughput_mb_per_s']:.2f} MB/s")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ebert-bench", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -264,6 +334,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--duration", type=float, default=30.0)
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_estimation)
+    r = sub.add_parser("recorder", help="recorder CPU share and write throughput at 1 kHz")
+    r.add_argument("--duration", type=float, default=20.0)
+    r.add_argument("--json", action="store_true")
+    r.set_defaults(func=cmd_recorder)
     return p
 
 

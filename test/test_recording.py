@@ -1,0 +1,172 @@
+"""Recorder: lossless at 1 kHz, readable by rosbags and by the independent mcap readers,
+finalised on SIGTERM, refusing an unwritable path; analysis of a synthetic bag."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ebert_control.recording.bag import BagRecorder, typestore
+
+PUBLISHER = ["-m", "ebert_control.recording.synthetic_publisher"]
+
+RECORDER = [sys.executable, "-m", "ebert_control.nodes.recorder"]
+TOPICS = ["motor_states", "link_states", "mode_projection", "control_signal"]
+
+
+def _start_recorder(bag, topics=TOPICS):
+    args = RECORDER + ["--ros-args", "-p", f"output:={bag}", "-p", f"topics:=[{','.join(topics)}]"]
+    return subprocess.Popen(args, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_started(proc, bag):
+    end = time.monotonic() + 30
+    while not Path(bag).exists() and time.monotonic() < end:
+        time.sleep(0.05)
+    assert Path(bag).exists(), "recorder did not create its bag"
+
+
+def _rosbags_counts(bag):
+    from rosbags.highlevel import AnyReader
+
+    out, last = {}, {}
+    with AnyReader([Path(bag)], default_typestore=typestore()) as r:
+        for conn, _t, raw in r.messages():
+            out[conn.topic] = out.get(conn.topic, 0) + 1
+            last[conn.topic] = r.deserialize(raw, conn.msgtype)
+    return out, last
+
+
+def _mcap_counts(bag):
+    from mcap_ros2.reader import read_ros2_messages
+
+    files = sorted(Path(bag).glob("*.mcap"))
+    out, last = {}, {}
+    for f in files:
+        for m in read_ros2_messages(str(f)):
+            out[m.channel.topic] = out.get(m.channel.topic, 0) + 1
+            last[m.channel.topic] = m.ros_msg
+    return out, last
+
+
+def test_one_kilohertz_for_30_s_loses_nothing(tmp_path):
+    bag = tmp_path / "lossless"
+    rec = _start_recorder(bag)
+    try:
+        _wait_started(rec, bag)
+        pub = subprocess.run([sys.executable, *PUBLISHER, "30"], capture_output=True, text=True, timeout=120)
+        assert pub.returncode == 0, pub.stderr[-2000:]
+        published = dict(kv.split("=") for kv in pub.stdout.split())
+        time.sleep(0.5)                                    # let the recorder drain its queues
+    finally:
+        rec.send_signal(signal.SIGINT)
+        err = rec.communicate(timeout=60)[1]
+    assert rec.returncode == 0, err[-2000:]
+    counts, last = _rosbags_counts(bag)
+    for topic in TOPICS:
+        assert int(published[topic]) >= 29000
+        assert counts[topic] == int(published[topic]), f"{topic}: {counts[topic]} of {published[topic]} recorded"
+    mcounts, mlast = _mcap_counts(bag)
+    assert mcounts == counts                                # the independent reader agrees
+    n = int(published["motor_states"]) - 1
+    assert last["motor_states"].position[0] == n and mlast["motor_states"].position[0] == n
+    assert mlast["control_signal"].tau_z == last["control_signal"].tau_z
+
+
+def test_sigterm_leaves_a_readable_bag(tmp_path):
+    bag = tmp_path / "interrupted"
+    rec = _start_recorder(bag, ["motor_states"])
+    pub = subprocess.Popen([sys.executable, *PUBLISHER, "20"], stdout=subprocess.PIPE, text=True)
+    try:
+        _wait_started(rec, bag)
+        time.sleep(4.0)
+        rec.send_signal(signal.SIGTERM)                   # interrupted mid-stream
+        err = rec.communicate(timeout=60)[1]
+    finally:
+        pub.kill()
+        pub.wait()
+    assert rec.returncode == 0, err[-2000:]
+    assert (bag / "metadata.yaml").is_file()
+    counts, _ = _rosbags_counts(bag)
+    assert counts["motor_states"] > 500
+    assert _mcap_counts(bag)[0] == counts
+
+
+def test_unwritable_path_refused(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    if os.access(ro, os.W_OK):                             # root ignores permissions
+        target = Path("/proc/ebert_cannot_write/bag")
+    else:
+        target = ro / "bag"
+    proc = subprocess.run(RECORDER + ["--ros-args", "-p", f"output:={target}"], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2
+    assert str(target.parent) in proc.stderr
+
+
+def test_split_by_size_gives_complete_bags(tmp_path):
+    store = typestore()
+    JointState = store.types["sensor_msgs/msg/JointState"]
+    Header = store.types["std_msgs/msg/Header"]
+    Time = store.types["builtin_interfaces/msg/Time"]
+    rec = BagRecorder(tmp_path / "split", {"motor_states": "sensor_msgs/msg/JointState"}, split_bytes=20_000,
+                      store=store)
+    for k in range(1000):
+        msg = JointState(Header(Time(k, 0), ""), [], np.full(12, float(k)), np.zeros(0), np.zeros(0))
+        rec.write("motor_states", k * 1_000_000, store.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+    rec.close()
+    assert len(rec.paths) > 3
+    total = sum(_rosbags_counts(p)[0]["motor_states"] for p in rec.paths)
+    assert total == 1000
+
+
+def _synthetic_bag(path, f=2.5, seconds=10.0, eta_true=0.7, amp_theta=0.05, amp_q=0.075):
+    store = typestore()
+    T = store.types
+    Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
+    topics = {"mode_projection": "ebert_msgs/msg/ModeProjection", "sea_power": "ebert_msgs/msg/SeaPower",
+              "motor_states": "sensor_msgs/msg/JointState", "link_states": "sensor_msgs/msg/JointState"}
+    rec = BagRecorder(path, topics, store=store)
+    for k in range(int(seconds * 1000)):
+        t = k * 1e-3
+        hdr = Header(Time(int(t), int(round((t % 1) * 1e9))), "")
+        ns = int(t * 1e9)
+        xd = 0.1 * np.sin(2 * np.pi * f * t) + 0.02 * np.sin(2 * np.pi * 2 * f * t)
+        rec.write("mode_projection", ns, store.serialize_cdr(
+            T["ebert_msgs/msg/ModeProjection"](hdr, 3, 0.0, xd, False), topics["mode_projection"]))
+        link_p = 2.0 * np.sin(2 * np.pi * f * t)           # the springs' power, positive half each cycle
+        rec.write("sea_power", ns, store.serialize_cdr(
+            T["ebert_msgs/msg/SeaPower"](hdr, (1 - eta_true) * link_p, link_p, False), topics["sea_power"]))
+        th = np.full(12, amp_theta * np.sin(2 * np.pi * f * t))
+        q = np.full(12, amp_q * np.sin(2 * np.pi * f * t - 0.3))
+        for topic, pos in (("motor_states", th), ("link_states", q)):
+            rec.write(topic, ns, store.serialize_cdr(T["sensor_msgs/msg/JointState"](hdr, [], pos, np.zeros(12),
+                                                                                     np.zeros(0)), topics[topic]))
+    rec.close()
+
+
+def test_analysis_of_a_synthetic_bag(tmp_path):
+    bag = tmp_path / "synthetic"
+    _synthetic_bag(bag)
+    proc = subprocess.run([sys.executable, "-m", "ebert_control.cli.analyze", str(bag), "--json"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    r = json.loads(proc.stdout)
+    assert r["dominant_frequency_hz"] == pytest.approx(2.5, rel=0.01)
+    assert r["secondary_frequency_hz"] == pytest.approx(5.0, rel=0.01)
+    assert r["eta"] == pytest.approx(0.7, abs=1e-3)
+    assert all(v == pytest.approx(1.5, rel=0.01) for v in r["amplification"].values())
+    assert Path(r["report"]).is_file() and len(r["plots"]) >= 2
+
+
+def test_analyze_refuses_missing_bag(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "ebert_control.cli.analyze", str(tmp_path / "none")],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "no such bag" in proc.stderr
