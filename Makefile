@@ -18,11 +18,16 @@ export ROS_DOMAIN_ID
 # (colcon's setup scripts read unset variables: source them with nounset off)
 ENV := set +u && source $(VENV)/bin/activate && export AMENT_PREFIX_PATH=$(VENV) CMAKE_PREFIX_PATH=$(VENV) && source $(CURDIR)/install/setup.bash && set -u
 
+RUN_DIR ?= runs/main_$(shell date -u +%Y%m%d_%H%M%S)
+EXCITE ?= 10
+
 .PHONY: help setup build test bench run clean
 
 help:
 	@echo "make setup   create .venv, install ROS 2 Jazzy wheels + deps, build the workspace"
 	@echo "make test    run the test suite (pytest over test/)"
+	@echo "make run     the main job: the stack on the fake hardware, mode 3 excited, recorded, summarised"
+	@echo "make bench   the benchmarks (prints figures; several minutes)"
 	@echo "make clean   remove build/, install/, log/ (keeps .venv)"
 
 setup: $(VENV)/.ros-stamp $(VENV)/.py-stamp build
@@ -54,6 +59,14 @@ build: $(VENV)/.ros-stamp $(VENV)/.py-stamp
 
 test:
 	$(ENV) && python -m pytest -q test
+
+run:
+	$(ENV) && ebert-up --processes --mode 3 --posture standing --excite $(EXCITE) \
+	  --duration $$(( $(EXCITE) + 2 )) --record $(RUN_DIR)
+
+bench:
+	$(ENV) && ebert-bench modes && ebert-bench bridge --duration 60 && ebert-bench estimation --duration 30 \
+	  && ebert-bench recorder --duration 20
 
 clean:
 	rm -rf build install log

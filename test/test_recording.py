@@ -170,3 +170,30 @@ def test_analyze_refuses_missing_bag(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "ebert_control.cli.analyze", str(tmp_path / "none")],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "no such bag" in proc.stderr
+
+
+def test_full_disk_stops_cleanly_and_keeps_what_was_written(tmp_path, monkeypatch):
+    import errno
+
+    store = typestore()
+    T = store.types
+    rec = BagRecorder(tmp_path / "full", {"motor_states": "sensor_msgs/msg/JointState"}, store=store)
+    msg = T["sensor_msgs/msg/JointState"](T["std_msgs/msg/Header"](T["builtin_interfaces/msg/Time"](0, 0), ""), [],
+                                          np.zeros(12), np.zeros(0), np.zeros(0))
+    data = store.serialize_cdr(msg, "sensor_msgs/msg/JointState")
+    for k in range(300):
+        rec.write("motor_states", k * 1_000_000, data)
+    real_write = rec.writer.write
+
+    def disk_full(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(rec.writer, "write", disk_full)
+    with pytest.raises(Exception) as exc:
+        rec.write("motor_states", 301_000_000, data)
+    assert "No space left on device" in str(exc.value) and "full" in str(exc.value)
+    assert rec.writer is None and rec.failed
+    rec.write("motor_states", 302_000_000, data)             # further messages are ignored, no crash
+    del real_write
+    counts, _ = _rosbags_counts(tmp_path / "full")
+    assert counts["motor_states"] == 300

@@ -46,7 +46,7 @@ class Sample:
 
 
 def _sat(v) -> list[int]:
-    return [max(-32768, min(32767, int(round(x)))) for x in v]
+    return np.clip(np.rint(np.asarray(v, dtype=float)), -32768, 32767).astype(np.int64).tolist()
 
 
 def encode_sample(seq: int, t_us: int, q, gyro, accel, flags: int = FLAG_IMU_VALID | FLAG_LINK_VALID) -> bytes:

@@ -90,6 +90,9 @@ class Bridge:
         self._last_sample_time = clock()
         self._last_feedback = np.full(12, clock())
         self._have_sample = False
+        self._missed_samples = 0
+        self._missed_feedback = np.zeros(12, dtype=np.int64)
+        self._timeout_cycles = max(1, int(round(self.sensor_timeout / self.dt)))
         self.events: list[str] = []             # human-readable log, drained by the node
 
     # ---- requests ------------------------------------------------------------------------------
@@ -206,14 +209,19 @@ class Bridge:
             fb = self.feedback
         self.counters.feedback_frames_lost += fb.lost_frames
         self._last_feedback[fb.fresh] = now
+        self._missed_feedback[fb.fresh] = 0
+        self._missed_feedback[~fb.fresh] += 1
         for cause in self.transport.faults():
             self._fault(cause)
-        stale = now - self._last_feedback > self.sensor_timeout
+        # A dropout is timeout seconds *and* as many cycles without data: a late cycle of our
+        # own (the process was not scheduled) is not a lost frame.
+        stale = (now - self._last_feedback > self.sensor_timeout) & (self._missed_feedback >= self._timeout_cycles)
         if stale.any():
             j = int(np.argmax(stale))
             self._fault(f"drive {self.robot.joint_names[j]}: no feedback for "
                         f"{(now - self._last_feedback[j]) * 1e3:.0f} ms")
             self._last_feedback[stale] = now     # report once per timeout period
+            self._missed_feedback[stale] = 0
         states = self.transport.states()
         faulted = [self.robot.joint_names[j] for j, s in enumerate(states) if s is State.FAULT]
         if faulted and self.mode in (Mode.ACTIVE, Mode.ENABLING):
@@ -246,10 +254,14 @@ class Bridge:
             self._gyro, self._accel = s.gyro, s.accel
             self._imu_valid = bool(s.flags & 0x01)
             self._last_sample_time = now
+            self._missed_samples = 0
             self._have_sample = True
-        elif now - self._last_sample_time > self.sensor_timeout:
-            self._fault(f"sensor board dropout: no frame for {(now - self._last_sample_time) * 1e3:.0f} ms")
-            self._last_sample_time = now
+        else:
+            self._missed_samples += 1
+            if now - self._last_sample_time > self.sensor_timeout and self._missed_samples >= self._timeout_cycles:
+                self._fault(f"sensor board dropout: no frame for {(now - self._last_sample_time) * 1e3:.0f} ms")
+                self._last_sample_time = now
+                self._missed_samples = 0
 
     def _advance(self, now: float, states: list[State]) -> None:
         if self.mode is Mode.ENABLING:

@@ -66,17 +66,38 @@ def cmd_modes(args) -> int:
     return 0
 
 
+COMMANDER = """
+import sys, time, numpy as np, rclpy
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
+from ebert_control.nodes.common import STREAM_QOS, ShutdownFlag, make_executor, spin_until_shutdown
+from ebert_control.robot import JOINT_NAMES, default
+rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+flag = ShutdownFlag()
+node = rclpy.create_node("bench_commander")
+pub = node.create_publisher(JointState, "motor_commands", STREAM_QOS)
+theta0 = default().theta0("standing")
+msg = JointState(name=list(JOINT_NAMES))
+t0 = time.perf_counter()
+def tick():
+    msg.position = (theta0 + 0.05 * np.sin(2 * np.pi * (time.perf_counter() - t0))).tolist()
+    pub.publish(msg)
+node.create_timer(0.001, tick)
+ex = make_executor("events"); ex.add_node(node)
+spin_until_shutdown(ex, flag)
+"""
+
+
 def _bridge_run(duration: float, executor_kind: str) -> dict:
-    """The hardware_bridge node on the loopback fake with a 1 kHz commander in the same executor."""
+    """The hardware_bridge node on the loopback fake in this process; a 1 kHz commander in another."""
     import resource
+    import signal
+    import subprocess
 
-    import rclpy
-    from sensor_msgs.msg import JointState
-
-    from ..nodes.common import STREAM_QOS, make_executor
+    from ..nodes.common import make_executor
     from ..nodes.hardware_bridge import HardwareBridgeNode
-    from ..robot import JOINT_NAMES, default
 
+    commander = subprocess.Popen([sys.executable, "-c", COMMANDER], env=dict(os.environ))
     node = HardwareBridgeNode()
     stamps = []
     inner = node._cycle
@@ -85,39 +106,32 @@ def _bridge_run(duration: float, executor_kind: str) -> dict:
         stamps.append(time.perf_counter())
         inner()
 
-    node._cycle = timed_cycle
     for t in list(node.timers):                      # re-point the 1 kHz timer at the timed cycle
         if abs(t.timer_period_ns - 1e9 / node.settings["rate_hz"]) < 1:
             t.callback = timed_cycle
-    commander = rclpy.create_node("bench_commander")
-    pub = commander.create_publisher(JointState, "motor_commands", STREAM_QOS)
-    theta0 = default().theta0("standing")
-    msg = JointState(name=list(JOINT_NAMES))
-    t_start = time.perf_counter()
-
-    def command():
-        msg.position = (theta0 + 0.05 * np.sin(2 * np.pi * (time.perf_counter() - t_start))).tolist()
-        pub.publish(msg)
-
-    commander.create_timer(0.001, command)
     ex = make_executor(executor_kind)
     ex.add_node(node)
-    ex.add_node(commander)
-    for _ in range(200):
-        ex.spin_once(timeout_sec=0.01)
-    ok, why = node.bridge.request_enable()
-    if not ok:
-        raise RuntimeError(f"bridge did not enable: {why}")
-    for _ in range(100):
-        ex.spin_once(timeout_sec=0.01)
-    stamps.clear()
-    lost0 = node.bridge.counters.feedback_frames_lost
-    board0 = node.bridge.board.parser.lost + node.bridge.board.parser.crc_errors
-    ru0, w0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
-    end = w0 + duration
-    while time.perf_counter() < end:
-        ex.spin_once(timeout_sec=0.01)
-    ru1, w1 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+    try:
+        end = time.perf_counter() + 2.0
+        while time.perf_counter() < end:
+            ex.spin_once(timeout_sec=0.01)
+        ok, why = node.bridge.request_enable()
+        if not ok:
+            raise RuntimeError(f"bridge did not enable: {why}")
+        for _ in range(100):
+            ex.spin_once(timeout_sec=0.01)
+        stamps.clear()
+        lost0 = node.bridge.counters.feedback_frames_lost
+        board0 = node.bridge.board.parser.lost + node.bridge.board.parser.crc_errors
+        cmd0 = node.bridge.counters.commands_accepted
+        ru0, w0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+        end = w0 + duration
+        while time.perf_counter() < end:
+            ex.spin_once(timeout_sec=0.01)
+        ru1, w1 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+    finally:
+        commander.send_signal(signal.SIGINT)
+        commander.wait(timeout=20)
     periods = np.diff(stamps) * 1e3
     result = {
         "executor": executor_kind, "duration_s": w1 - w0, "cycles": len(stamps),
@@ -126,14 +140,13 @@ def _bridge_run(duration: float, executor_kind: str) -> dict:
                       "max": float(periods.max())},
         "feedback_frames_lost": node.bridge.counters.feedback_frames_lost - lost0,
         "board_frames_lost": node.bridge.board.parser.lost + node.bridge.board.parser.crc_errors - board0,
+        "commands_per_s": (node.bridge.counters.commands_accepted - cmd0) / (w1 - w0),
         "mode_at_end": node.bridge.mode.value,
         "cpu_percent": 100.0 * ((ru1.ru_utime + ru1.ru_stime) - (ru0.ru_utime + ru0.ru_stime)) / (w1 - w0),
     }
     node.on_shutdown()
     ex.remove_node(node)
-    ex.remove_node(commander)
     node.destroy_node()
-    commander.destroy_node()
     return result
 
 
@@ -151,7 +164,8 @@ def cmd_bridge(args) -> int:
         json.dump(record, sys.stdout, indent=2)
         sys.stdout.write("\n")
         return 0
-    print(f"hardware_bridge on the loopback fake, {args.duration:.0f} s per executor, commander at 1 kHz")
+    print(f"hardware_bridge on the loopback fake, {args.duration:.0f} s per executor, "
+          "commander at 1 kHz in another process")
     print(f"{'executor':>8} {'rate Hz':>9} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7} {'fb lost':>8} "
           f"{'board lost':>10} {'CPU %':>6}  mode")
     for r in runs:

@@ -56,8 +56,13 @@ def run_graph(args) -> int:
 
     from ..nodes.common import ShutdownFlag, make_executor
 
+    extra = list(args.extra)
+    overrides = {}
+    if args.record:
+        extra.append("recorder")
+        overrides["recorder"] = {"output": str(args.record)}
     specs = chain_specs(args.mode, args.posture, args.profile, args.velocity_limit, args.plant,
-                        extra=tuple(args.extra))
+                        extra=tuple(dict.fromkeys(extra)), overrides=overrides)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     flag = ShutdownFlag()
     procs: list[subprocess.Popen] = []
@@ -66,6 +71,17 @@ def run_graph(args) -> int:
     ex = make_executor(args.executor)
     client = rclpy.create_node("ebert_up")
     ex.add_node(client)
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    diag: dict = {}
+
+    def on_diag(msg):
+        for st in msg.status:
+            if st.name.startswith("hardware_bridge"):
+                diag.update({kv.key: kv.value for kv in st.values}, _t=time.monotonic())
+
+    client.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
+    stats = {}
     try:
         if args.processes:
             for s in specs:
@@ -84,6 +100,9 @@ def run_graph(args) -> int:
         else:
             print("ebert-up: drives enabled", file=sys.stderr)
             start = time.monotonic()
+            while "cycles" not in diag and time.monotonic() - start < 5 and not flag.set:
+                ex.spin_once(timeout_sec=0.01)
+            first = dict(diag)
             if args.excite:
                 ok, res = set_params("controller", operating_mode="excite")
                 print(f"ebert-up: excite mode {args.mode}: {'ok' if ok else res}", file=sys.stderr)
@@ -95,6 +114,12 @@ def run_graph(args) -> int:
                     args.excite = 0
                 if args.duration and elapsed > args.duration:
                     break
+            if "cycles" in first and "cycles" in diag and diag["_t"] > first["_t"]:
+                stats = {"bridge_rate_hz": (int(diag["cycles"]) - int(first["cycles"])) / (diag["_t"] - first["_t"]),
+                         "feedback_frames_lost": int(diag["feedback_frames_lost"]) - int(first["feedback_frames_lost"]),
+                         "watchdog_holds": int(diag["watchdog_holds"]) - int(first["watchdog_holds"]),
+                         "commands_accepted": int(diag["commands_accepted"]) - int(first["commands_accepted"]),
+                         "seconds": diag["_t"] - first["_t"], "bridge_mode": diag.get("mode", "?")}
     finally:
         # Ctrl-C: controller to hold, then the bridge disables the drives as it shuts down
         flag.set = False                      # let the last calls through
@@ -118,7 +143,42 @@ def run_graph(args) -> int:
         client.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+    if args.record and status == 0:
+        summarise(args, stats)
     return status
+
+
+def summarise(args, stats: dict) -> None:
+    """The main job's summary: mode, frequency, amplitude, eta, loop statistics, where things are."""
+    from pathlib import Path
+
+    from ..analysis.run import analyse, read_bag
+    from .analyze import plots, report
+
+    bag = Path(args.record)
+    data = read_bag(bag)
+    r = analyse(data)
+    out = Path(str(bag) + "_analysis")
+    out.mkdir(parents=True, exist_ok=True)
+    pngs = plots(data, out)
+    rep = report(r, pngs, out, [bag])
+    fmt = lambda v, unit="": "n/a" if v is None else f"{v:.4g}{unit}"  # noqa: E731
+    print("")
+    print(f"eBert main job: mode {args.mode} excited for {args.excite_requested:g} s, posture {args.posture}, "
+          f"profile {args.profile}, plant {args.plant or 'bridge.yaml'}, {'processes' if args.processes else 'composed'}")
+    print(f"  dominant frequency   {fmt(r.get('dominant_frequency_hz'), ' Hz')}"
+          f" (secondary {fmt(r.get('secondary_frequency_hz'), ' Hz')})")
+    print(f"  amplitude of xd_b    {fmt(r.get('xd_b_amplitude'), ' m/s')}")
+    print(f"  eta                  {fmt(r.get('eta'))}")
+    print(f"  bang-bang firings    {len(r.get('firing_times_s', []))}")
+    if stats:
+        print(f"  loop                 bridge {stats['bridge_rate_hz']:.1f} cycles/s over {stats['seconds']:.1f} s, "
+              f"{stats['commands_accepted']} commands, {stats['watchdog_holds']} watchdog holds, "
+              f"{stats['feedback_frames_lost']} feedback frames lost; bridge {stats['bridge_mode']}")
+    counts = r["topics"]
+    print(f"  recorded             {sum(counts.values())} messages: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+    print(f"  bag                  {bag}")
+    print(f"  report and plots     {rep} ({len(pngs)} PNGs)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -134,13 +194,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--executor", default="events", choices=("events", "single"))
     p.add_argument("--excite", type=float, default=0.0, help="excite for S seconds after enabling")
     p.add_argument("--duration", type=float, default=0.0, help="exit after S seconds (0: until Ctrl-C)")
+    p.add_argument("--record", default="", help="record the run to this bag and print the summary")
     p.add_argument("--extra", action="append", default=[], choices=sorted(set(NODES) - {"hardware_bridge"}),
                    help="more nodes (teleop, ...)")
     return p
 
 
 def main(argv=None) -> int:
-    return run_graph(build_parser().parse_args(argv))
+    args = build_parser().parse_args(argv)
+    args.excite_requested = args.excite
+    return run_graph(args)
 
 
 if __name__ == "__main__":

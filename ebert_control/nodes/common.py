@@ -5,6 +5,7 @@ from __future__ import annotations
 import array
 import signal
 import sys
+import time
 
 import numpy as np
 import rclpy
@@ -100,6 +101,8 @@ class StaleReporter:
         self.stale = False
         self.stale_count = 0
         self.ok_count = 0
+        self.transitions = 0
+        self._last_log = 0.0
         self.cause = ""
         self.pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
         node.create_timer(1.0, self.publish)
@@ -110,10 +113,15 @@ class StaleReporter:
         else:
             self.ok_count += 1
         if stale != self.stale:
-            if stale:
-                self.node.get_logger().warning(f"input stale ({cause}): output marked stale")
-            else:
-                self.node.get_logger().info("inputs fresh again")
+            self.transitions += 1
+            now = time.monotonic()
+            if now - self._last_log > 1.0:           # a flapping input logs once a second, not per flip
+                self._last_log = now
+                if stale:
+                    self.node.get_logger().warning(f"input stale ({cause}): output marked stale "
+                                                   f"({self.transitions} changes so far)")
+                else:
+                    self.node.get_logger().info("inputs fresh again")
             self.stale, self.cause = stale, cause if stale else ""
 
     def publish(self) -> None:
