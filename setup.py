@@ -21,6 +21,7 @@ ENTRY_POINTS = [
     "ebert-bench = ebert_control.cli.bench:main",
     "ebert-up = ebert_control.cli.up:main",
     "ebert-analyze = ebert_control.cli.analyze:main",
+    "ebert-sim = ebert_control.cli.sim:main",
 ]
 
 setup(

@@ -180,3 +180,13 @@ def test_table_values_follow_method_tables():
     assert t["velocity_limit"] == 3.0 and t["step"] == (-0.07, -0.07, -0.15, -0.15, -0.07, -0.07, -0.25, -0.25)
     with pytest.raises(ValueError, match="no locomotion parameters for mode 2"):
         table_values(cfg, "hardware", 2, True)
+
+
+def test_kick_survives_stale_input_until_inputs_arrive(robot):
+    from ebert_control.control.laws import SwitchState
+
+    c = _controller(robot)
+    c.set(operating_mode="excite")
+    c.update(0.0, 0.0, stale=True)                       # excite requested before the inputs flow
+    assert c.switching.state is SwitchState.KICK
+    assert c.update(0.0, 0.0).theta_z == c.params.theta_hat

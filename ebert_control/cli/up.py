@@ -63,6 +63,11 @@ def run_graph(args) -> int:
         overrides["recorder"] = {"output": str(args.record)}
     specs = chain_specs(args.mode, args.posture, args.profile, args.velocity_limit, args.plant,
                         extra=tuple(dict.fromkeys(extra)), overrides=overrides)
+    if args.plant == "sim":
+        # the bridge publishes /clock from the physics: everything else runs on it
+        for spec in specs:
+            if spec.name != "hardware_bridge":
+                spec.params["use_sim_time"] = True
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     flag = ShutdownFlag()
     procs: list[subprocess.Popen] = []

@@ -179,7 +179,8 @@ class Controller:
         if stale or not (math.isfinite(tau_z) and math.isfinite(xd_b)):
             reason = "input stale" if stale else "input not finite"
             target, rate = theta0, p.stop_rate
-            self.switching.reset()
+            if self.switching.state is not SwitchState.KICK:   # a pending kick waits for fresh input
+                self.switching.reset()
         elif op in (OpMode.EXCITE, OpMode.RAMP, OpMode.STEP):
             theta_z = self.switching.update(tau_z, xd_b)
             step = None

@@ -254,7 +254,10 @@ class CanDriveEmulator:
             u = np.where(stopping, -KD * 4 * self.thetad, u)       # quick stop: brake to rest
             u = np.clip(u, -tmax, tmax)
             acc = (u - load - FRICTION * self.thetad) / ROTOR_INERTIA
-            self.thetad = np.clip(self.thetad + h * acc, -vmax, vmax)
+            # Disabled drives hold their shaft with the holding brake (assumed: the real drives'
+            # brake behaviour is not documented); the spring load then acts on the brake.
+            braked = ~(active | stopping)
+            self.thetad = np.where(braked, 0.0, np.clip(self.thetad + h * acc, -vmax, vmax))
             self.theta = self.theta + h * self.thetad
             self.torque = u
         self.link = self.plant.step(self.theta, self.thetad, self.dt)

@@ -130,15 +130,17 @@ class ControllerNode(Node):
         self._last_input = time.monotonic()
         stale = msg.stale or msg.mode != self.core.params.mode
         self._step(msg.tau_z, msg.xd_b, stale, "input stale" if msg.stale else
-                   (f"input is for mode {msg.mode}, controller at {self.core.params.mode}" if stale else ""))
+                   (f"input is for mode {msg.mode}, controller at {self.core.params.mode}" if stale else ""),
+                   msg.header.stamp)
 
     def _watchdog(self):
-        if time.monotonic() - self._last_input > self.core.params.input_timeout:
+        if time.monotonic() - self._last_input > max(self.core.params.input_timeout, 0.01):
             self._step(0.0, 0.0, True, "no mode_projection input")
 
-    def _step(self, tau_z, xd_b, stale, reason):
+    def _step(self, tau_z, xd_b, stale, reason, stamp=None):
         out = self.core.update(tau_z, xd_b, stale)
-        stamp = self.get_clock().now().to_msg()
+        # the command carries the stamp of the sensor cycle it answers (latency is measurable)
+        stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
         self.pub_cmd.publish(fill(self._cmd, stamp, out.theta))
         s = self._signal
         s.header.stamp = stamp

@@ -93,7 +93,21 @@ class HardwareBridgeNode(Node):
         self._imu_msg.header.frame_id = robot.frames["imu"]
         self._imu_msg.orientation_covariance[0] = -1.0          # raw IMU: no orientation
         self._last_reject = ""
-        self.create_timer(1.0 / settings["rate_hz"], self._cycle)
+        # With the physics plant the simulation is the time base: every cycle advances it by
+        # one period, the bridge publishes /clock and stamps with it, and the other nodes run
+        # with use_sim_time. Then a graph slower than real time still measures true frequencies.
+        self.sim_time = plant == "sim" and transport == "loopback"
+        self._sim_ns = self.get_clock().now().nanoseconds
+        self._period_ns = int(round(1e9 / settings["rate_hz"]))
+        timer_clock = None
+        if self.sim_time:
+            from rclpy.clock import Clock, ClockType
+            from rosgraph_msgs.msg import Clock as ClockMsg
+
+            self.pub_clock = self.create_publisher(ClockMsg, "/clock", 10)
+            self._clock_msg = ClockMsg()
+            timer_clock = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0 / settings["rate_hz"], self._cycle, clock=timer_clock)
         self.create_timer(0.1, self._diagnostics)
         self.get_logger().info(f"bridge up: transport {transport}, plant {plant}, drives disabled "
                                "(call ~/enable to enable)")
@@ -139,9 +153,20 @@ class HardwareBridgeNode(Node):
         resp.success, resp.message = self.bridge.reset_e_stop()
         return resp
 
+    def _stamp(self):
+        if not self.sim_time:
+            return self.get_clock().now().to_msg()
+        self._sim_ns += self._period_ns
+        from builtin_interfaces.msg import Time
+
+        stamp = Time(sec=self._sim_ns // 1_000_000_000, nanosec=self._sim_ns % 1_000_000_000)
+        self._clock_msg.clock = stamp
+        self.pub_clock.publish(self._clock_msg)
+        return stamp
+
     def _cycle(self):
         r = self.bridge.cycle()
-        stamp = self.get_clock().now().to_msg()
+        stamp = self._stamp()
         self.pub_motor.publish(fill(self._motor_msg, stamp, r.theta, r.thetad, r.torque))
         self.pub_link.publish(fill(self._link_msg, stamp, r.q, r.qd))
         imu = self._imu_msg

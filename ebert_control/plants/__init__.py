@@ -48,7 +48,34 @@ class RigidPlant(Plant):
         return self._out(theta, thetad)
 
 
-PLANTS = {"rigid": RigidPlant}
+class SimPlant(Plant):
+    """The MuJoCo model (pinned feet, standing posture) behind the emulated drives: the motor
+    positions drive the SEA actuators, the links and the trunk answer with real physics."""
+
+    name = "sim"
+
+    def __init__(self, robot, posture: str = "standing", feet: str = "pinned"):
+        from ..sim.simulator import Simulation
+
+        self.sim = Simulation(robot, posture, feet=feet)
+        self.sim.settle(0.5)
+
+    def _out(self) -> PlantOutput:
+        q, qd = self.sim.joints()
+        gyro, accel = self.sim.imu()
+        return PlantOutput(q, qd, gyro, accel)
+
+    def reset(self, theta):
+        self.sim.apply(theta)
+        return self._out()
+
+    def step(self, theta, thetad, dt):
+        self.sim.apply(theta)
+        self.sim.step()
+        return self._out()
+
+
+PLANTS = {"rigid": RigidPlant, "sim": SimPlant}
 
 
 def make_plant(name: str, robot) -> Plant:

@@ -1,0 +1,1 @@
+"""MuJoCo simulation of eBert: model generation, headless runs, experiments."""

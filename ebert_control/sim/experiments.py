@@ -1,0 +1,71 @@
+"""Simulation experiments of METHOD.md section 7 (headless, as fast as possible)."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .. import config
+from ..analysis.run import amplitude, eta, peaks, spectrum, whole_cycles
+from ..control.controller import Controller, Params, table_values
+from ..estimation.projection import projector_from_modes
+from ..robot import Robot
+from .simulator import Simulation
+
+# The fast modes need a higher motor velocity limit than the published 1 rad/s to push at
+# their own frequency (ENVIRONMENT.md: at 1 rad/s M5 and M6 lock at 4-5 Hz); 5 rad/s is the
+# hardware maximum.
+FAST_MODE_VELOCITY = {5: 5.0, 6: 5.0}
+
+
+def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim", posture: str = "standing",
+           velocity_limit: float | None = None, controller_on: bool = True, settle: float = 1.0) -> dict:
+    """Bang-bang excitation from rest with pinned feet; returns the record (and the log)."""
+    cfg = config.load("controller")
+    modes = config.load("modes")
+    table = table_values(cfg, profile, mode, stepping=False)
+    if velocity_limit is None:
+        velocity_limit = FAST_MODE_VELOCITY.get(mode, table["velocity_limit"])
+    sim = Simulation(robot, posture, feet="pinned")
+    sim.settle(settle)
+    proj = projector_from_modes(modes, posture, mode, robot)
+    w = {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes["postures"].items()}
+    ctl = Controller(w, {p: robot.theta0(p) for p in robot.postures},
+                     Params(mode=mode, posture=posture, profile=profile, theta_hat=table["theta_hat"],
+                            eps_tau=table["eps_tau"], velocity_limit=velocity_limit), sim.dt)
+    if controller_on:
+        ctl.set(operating_mode="excite")
+    wall = time.perf_counter()
+    log = sim.run(ctl, proj, seconds)
+    wall = time.perf_counter() - wall
+    a = log.arrays()
+    half = a["t"] >= seconds / 2                      # the sustained part
+    f, p = spectrum(a["t"][half], a["xd_b"][half])
+    pk = peaks(f, p, n=2, f_min=0.3)
+    lin = sim.analysis.modes[mode - 1]
+    # amplitude along the mode: displacement projected on the unit (scaled) mode direction
+    sv = sim.scale * lin.v
+    disp = ((a["x"] - sim.analysis.x_eq) * sim.scale) @ (sv / np.linalg.norm(sv))
+    window = whole_cycles(a["t"][half], a["xd_b"][half])
+    motor_p = np.einsum("ij,ij->i", a["thetad"], a["tau"])
+    link_p = np.einsum("ij,ij->i", a["qd"], a["tau"])
+    eta_v = eta(a["t"], motor_p, link_p, window)
+    q_amp = amplitude(a["q"][half] - a["q"][half].mean(axis=0))
+    th_amp = amplitude(a["theta"][half] - a["theta"][half].mean(axis=0))
+    fired = np.array(a["state"]) == 2
+    starts = np.nonzero(fired[1:] & ~fired[:-1])[0] + 1
+    xd_amp = amplitude(a["xd_b"][half]) if half.any() else 0.0
+    at_fire = np.abs(a["xd_b"][starts]) / max(xd_amp, 1e-12) if len(starts) else np.zeros(0)
+    return {
+        "mode": mode, "posture": posture, "profile": profile, "velocity_limit": velocity_limit,
+        "controller": controller_on, "seconds": seconds,
+        "frequency_hz": pk[0] if pk else None, "secondary_frequency_hz": pk[1] if len(pk) > 1 else None,
+        "predicted_frequency_hz": lin.frequency_hz,
+        "amplitude": float(amplitude(disp[half])), "amplitude_first_second": float(amplitude(disp[a["t"] < 1.0])),
+        "eta": eta_v,
+        "amplification": {n: (float(q_amp[i] / th_amp[i]) if th_amp[i] > 1e-6 else None)
+                          for i, n in enumerate(sim.robot.joint_names)},
+        "firings": int(len(starts)), "xd_b_at_firing_over_amplitude_median": float(np.median(at_fire)) if len(at_fire) else None,
+        "realtime_factor": seconds / wall,
+        "_log": a, "_displacement": disp,
+    }

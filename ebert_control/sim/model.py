@@ -1,0 +1,102 @@
+"""MuJoCo model of eBert generated from the robot description (config/robot.yaml).
+
+SEA joints as METHOD.md section 7 says: a `general` actuator per joint with
+gain k and bias (0, -k, -0.02 k), i.e. torque k (theta - q) - 0.02 k qd on the link, where
+theta is the (velocity-limited) motor position set as the actuator's control. The coupled
+hip-knee stiffness of ROBOT.md is exactly a 6.55 N m/rad spring on the anatomical hip and
+one on the anatomical knee, so the MJCF joints are anatomical (knee = shank - thigh, as in
+the URDF) and `motor_controls` maps robot-coordinate motor positions onto them.
+
+Leg segments get `segment_mass` kg each (MuJoCo needs mass on moving bodies; ROBOT.md allows
+at most 0.05 kg; the analysis model keeps the legs massless). Feet: pinned by `connect`
+equality constraints between a shank-tip site and a world site, stiff (solref 0.002 1), or
+free with point contact on a plane.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..model.conservative import standing_footprint
+from ..robot import LEGS, Robot
+
+DAMPING_RATIO = 0.02          # D gain = 0.02 k (METHOD.md section 7)
+
+
+def mjcf(robot: Robot, feet: str = "pinned", segment_mass: float = 0.02, timestep: float = 2e-4,
+         damping: bool = True) -> str:
+    if feet not in ("pinned", "free"):
+        raise ValueError(f"feet must be 'pinned' or 'free', not {feet!r}")
+    if not 0.0 < segment_mass <= 0.05:
+        raise ValueError("segment_mass must be in (0, 0.05] kg (ROBOT.md)")
+    off = robot.zero_offset
+    ic = np.diag(robot.trunk_inertia_com)
+    c = robot.trunk_com
+    m = segment_mass
+    i_thigh = m * robot.thigh ** 2 / 12
+    i_shank = m * robot.shank ** 2 / 12
+    k_s, k_hk = robot.k_shoulder, float(robot.k_hip_knee[1, 1])   # anatomical hip and knee springs
+    out = [f'<mujoco model="{robot.name}">',
+           '  <compiler angle="radian"/>',
+           f'  <option timestep="{timestep:g}" gravity="0 0 {-robot.gravity:g}" integrator="implicitfast"/>',
+           '  <default><geom contype="0" conaffinity="0"/></default>',
+           '  <worldbody>',
+           '    <geom name="floor" type="plane" size="5 5 0.1" contype="1" conaffinity="1" friction="1 0.01 0.001"/>']
+    for leg, foot in zip(LEGS, standing_footprint(robot)):
+        out.append(f'    <site name="{leg}_anchor" pos="{foot[0]:.9g} {foot[1]:.9g} {foot[2]:.9g}" size="0.005"/>')
+    out.append(f'    <body name="{robot.frames["base"]}" pos="0 0 {robot.standing_height:g}">')
+    out.append('      <freejoint name="trunk"/>')
+    out.append(f'      <inertial pos="{c[0]:.9g} {c[1]:.9g} {c[2]:.9g}" mass="{robot.trunk_mass:.9g}" '
+               f'diaginertia="{ic[0]:.9g} {ic[1]:.9g} {ic[2]:.9g}"/>')
+    out.append('      <geom type="box" size="0.2 0.1 0.03" mass="0" rgba="0.3 0.5 0.8 0.6"/>')
+    out.append(f'      <site name="{robot.frames["imu"]}" pos="0 0 0" size="0.005"/>')
+    for leg, geo in zip(LEGS, robot.legs):
+        s = geo.shoulder
+        out += [
+            f'      <body name="{leg}_shoulder_link" pos="{s[0]:.9g} {s[1]:.9g} {s[2]:.9g}">',
+            f'        <joint name="{leg}_shoulder" type="hinge" axis="{geo.side:g} 0 0"/>',
+            f'        <inertial pos="0 0 0" mass="{m:g}" diaginertia="1e-6 1e-6 1e-6"/>',
+            f'        <body name="{leg}_thigh" pos="0 0 {-robot.hip_offset:.9g}" euler="0 {off[1]:.12g} 0">',
+            f'          <joint name="{leg}_hip" type="hinge" axis="0 1 0"/>',
+            f'          <inertial pos="0 0 {-robot.thigh / 2:.9g}" mass="{m:g}" diaginertia="{i_thigh:.6g} {i_thigh:.6g} 1e-7"/>',
+            f'          <geom type="capsule" fromto="0 0 0 0 0 {-robot.thigh:.9g}" size="0.01" mass="0"/>',
+            f'          <body name="{leg}_shank" pos="0 0 {-robot.thigh:.9g}" euler="0 {off[2] - off[1]:.12g} 0">',
+            f'            <joint name="{leg}_knee" type="hinge" axis="0 1 0"/>',
+            f'            <inertial pos="0 0 {-robot.shank / 2:.9g}" mass="{m:g}" diaginertia="{i_shank:.6g} {i_shank:.6g} 1e-7"/>',
+            f'            <geom type="capsule" fromto="0 0 0 0 0 {-robot.shank:.9g}" size="0.008" mass="0"/>',
+            f'            <site name="{leg}_foot" pos="0 0 {-robot.shank:.9g}" size="0.005"/>',
+            f'            <geom name="{leg}_foot" type="sphere" pos="0 0 {-robot.shank:.9g}" size="0.001" mass="0" '
+            'contype="1" conaffinity="1" condim="3" friction="1 0.01 0.001"/>',
+            '          </body>',
+            '        </body>',
+            '      </body>']
+    out.append('    </body>')
+    out.append('  </worldbody>')
+    if feet == "pinned":
+        out.append('  <equality>')
+        for leg in LEGS:
+            out.append(f'    <connect site1="{leg}_foot" site2="{leg}_anchor" solref="0.002 1"/>')
+        out.append('  </equality>')
+    out.append('  <actuator>')
+    for leg in LEGS:
+        for joint, k in (("shoulder", k_s), ("hip", k_hk), ("knee", k_hk)):
+            d = DAMPING_RATIO * k if damping else 0.0
+            out.append(f'    <general name="{leg}_{joint}_sea" joint="{leg}_{joint}" gainprm="{k:g}" '
+                       f'biastype="affine" biasprm="0 {-k:g} {-d:g}" ctrllimited="false"/>')
+    out.append('  </actuator>')
+    imu = robot.frames["imu"]
+    out.append(f'  <sensor><gyro name="gyro" site="{imu}"/><accelerometer name="accel" site="{imu}"/></sensor>')
+    out.append('</mujoco>')
+    return "\n".join(out) + "\n"
+
+
+def anatomical(q: np.ndarray) -> np.ndarray:
+    """Robot coordinates (thigh, shank angles) -> MJCF joint angles (anatomical knee), 12 each."""
+    a = np.asarray(q, dtype=float).reshape(4, 3).copy()
+    a[:, 2] -= a[:, 1]
+    return a.reshape(12)
+
+
+def robot_coords(a: np.ndarray) -> np.ndarray:
+    q = np.asarray(a, dtype=float).reshape(4, 3).copy()
+    q[:, 2] += q[:, 1]
+    return q.reshape(12)

@@ -1,0 +1,74 @@
+"""MuJoCo, pinned feet: each mode excited from rest with the published simulation parameters
+(the fast modes' velocity limit raised to 5 rad/s) settles into an oscillation at its linear
+frequency; the bang-bang fires at turning points; without the controller it decays."""
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+from ebert_control.analysis.run import amplitude  # noqa: E402
+from ebert_control.control.controller import Controller, Params  # noqa: E402
+from ebert_control.sim.experiments import excite  # noqa: E402
+from ebert_control.sim.model import anatomical, mjcf, robot_coords  # noqa: E402
+
+
+def test_model_generation_refuses_bad_options(robot):
+    with pytest.raises(ValueError, match="segment_mass"):
+        mjcf(robot, segment_mass=0.1)
+    with pytest.raises(ValueError, match="feet"):
+        mjcf(robot, feet="glued")
+    q = np.arange(12.0)
+    np.testing.assert_allclose(robot_coords(anatomical(q)), q)
+
+
+@pytest.mark.parametrize("mode", [1, 2, 3, 4, 5, 6])
+def test_mode_excitation_from_rest(robot, mode):
+    r = excite(robot, mode, seconds=8.0)
+    assert r["frequency_hz"] == pytest.approx(r["predicted_frequency_hz"], rel=0.10)
+    # sustained: the oscillation in the second half is at least as large as after one second
+    assert r["amplitude"] >= 0.9 * r["amplitude_first_second"] > 0
+    # pushes start at turning points: the mode velocity is near zero when the push fires
+    assert r["firings"] >= 4 * 4 * r["predicted_frequency_hz"] / 5          # about two per cycle
+    assert r["xd_b_at_firing_over_amplitude_median"] < 0.1
+    if mode <= 5:
+        assert 0.0 < r["eta"] < 1.0
+    else:
+        # M6 (roll, 8.6 Hz) is half critically damped with D = 0.02 k (ratio ~ 0.01 omega):
+        # the springs return almost nothing, eta sits at zero (measured -0.04 .. 0.00).
+        assert abs(r["eta"]) < 0.1
+
+
+def test_without_the_controller_the_oscillation_decays(robot):
+    from ebert_control import config
+    from ebert_control.estimation.projection import projector_from_modes
+    from ebert_control.sim.simulator import Simulation
+
+    sim = Simulation(robot, "standing")
+    sim.settle(0.5)
+    modes = config.load("modes")
+    w = {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes["postures"].items()}
+    ctl = Controller(w, {p: robot.theta0(p) for p in robot.postures},
+                     Params(mode=4, theta_hat=0.1, eps_tau=0.05, velocity_limit=1.0), sim.dt)
+    proj = projector_from_modes(modes, "standing", 4, robot)
+    ctl.set(operating_mode="excite")
+    a = sim.run(ctl, proj, 4.0).arrays()
+    ctl.set(operating_mode="stop")                       # motors back to theta0 and held there
+    b = sim.run(ctl, proj, 3.0).arrays()
+    excited = amplitude(a["xd_b"][a["t"] > 3.0])
+    left = amplitude(b["xd_b"][b["t"] > b["t"][0] + 2.0])
+    assert excited > 0.01
+    assert left < 0.1 * excited
+
+
+def test_cli_excite_json(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "ebert_control.cli.sim", "excite", "--mode", "4", "--seconds", "4",
+                           "--out", str(tmp_path), "--json"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    r = json.loads(proc.stdout)
+    assert r["mode"] == 4 and set(r) >= {"frequency_hz", "predicted_frequency_hz", "amplitude", "eta"}
+    assert r["frequency_hz"] == pytest.approx(r["predicted_frequency_hz"], rel=0.1)
+    assert (tmp_path / "excite_mode4.json").is_file() and (tmp_path / "excite_mode4.png").is_file()
