@@ -49,3 +49,13 @@ def test_console_scripts_in_venv():
     venv_bin = REPO / ".venv" / "bin"
     for name in EXECUTABLES:
         assert (venv_bin / name).is_file(), name
+
+
+def test_launch_files_installed_and_compile():
+    import py_compile
+
+    launch = INSTALL / "ebert_bringup" / "share" / "ebert_bringup" / "launch"
+    names = sorted(p.name for p in launch.glob("*.launch.py"))
+    assert names == ["fake.launch.py", "record.launch.py", "robot.launch.py", "teleop.launch.py"]
+    for p in launch.glob("*.launch.py"):
+        py_compile.compile(str(p), doraise=True)
