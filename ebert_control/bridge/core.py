@@ -93,6 +93,8 @@ class Bridge:
         self._missed_samples = 0
         self._missed_feedback = np.zeros(12, dtype=np.int64)
         self._timeout_cycles = max(1, int(round(self.sensor_timeout / self.dt)))
+        self._cw_key = None
+        self._cw_last = np.zeros(12, dtype=np.int64)
         self.events: list[str] = []             # human-readable log, drained by the node
 
     # ---- requests ------------------------------------------------------------------------------
@@ -156,6 +158,15 @@ class Bridge:
         self._set_mode(Mode.SAFE_HOLD, cause)
 
     def _controlwords(self, states: list[State]) -> np.ndarray:
+        # Steady state (all drives as they should be in this mode): the same words as last cycle.
+        key = (self.mode, tuple(states))
+        if key == self._cw_key and self.mode in (Mode.ACTIVE, Mode.DISABLED) and State.FAULT not in states:
+            return self._cw_last
+        self._cw_key = key
+        self._cw_last = self._controlwords_for(states)
+        return self._cw_last
+
+    def _controlwords_for(self, states: list[State]) -> np.ndarray:
         self._reset_toggle = not self._reset_toggle
         if self.mode is Mode.ENABLING:
             goal = State.OPERATION_ENABLED
@@ -332,8 +343,6 @@ class Loopback:
 def make_loopback(robot: Robot, settings: dict, plant, initial_theta=None, clock=time.monotonic,
                   sleep=time.sleep) -> Loopback:
     """Bridge + 12 emulated drives on python-can virtual buses + an emulated board on a pty."""
-    import can
-
     from ..boards.serial_link import BoardEmulator, BoardReader
     from ..drives.canopen import CanOpenMaster, assign_nodes
     from ..drives.emulator import CanDriveEmulator
@@ -343,8 +352,10 @@ def make_loopback(robot: Robot, settings: dict, plant, initial_theta=None, clock
     tag = uuid.uuid4().hex[:8]           # private channels: parallel fakes never meet
     channels = [f"{b['channel']}-{tag}" for b in cfg["buses"]]
     assignment = assign_nodes(cfg["buses"], cfg["node_id_base"])
-    master_buses = [can.Bus(interface="virtual", channel=c) for c in channels]
-    drive_buses = [can.Bus(interface="virtual", channel=c) for c in channels]
+    from ..drives.loopback_bus import LoopbackBus
+
+    master_buses = [LoopbackBus(channel=c) for c in channels]
+    drive_buses = [LoopbackBus(channel=c) for c in channels]
     theta0 = robot.theta0("standing") if initial_theta is None else np.asarray(initial_theta, float)
     board_emu = BoardEmulator()
     emulator = CanDriveEmulator(drive_buses, assignment, robot, plant, theta0, 1.0 / settings["rate_hz"],
