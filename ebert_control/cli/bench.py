@@ -4,6 +4,8 @@
   ebert-bench bridge [--duration S] [--json]
   ebert-bench estimation [--duration S] [--json]
   ebert-bench recorder [--duration S] [--json]
+  ebert-bench loop [--duration S] [--json]
+  ebert-bench soak [--minutes N] [--json]
 """
 from __future__ import annotations
 
@@ -331,6 +333,181 @@ def cmd_recorder(args) -> int:
     return 0
 
 
+def _loop_setup(name: str, duration: float) -> dict:
+    """bridge -> sea_torque -> imu_fusion -> tau_z -> controller -> bridge on the loopback fake."""
+    import resource
+    import signal
+    import subprocess
+
+    from rclpy.parameter import Parameter
+
+    from ..bringup.graph import NODES, chain_specs
+    from ..nodes.common import make_executor
+
+    specs = chain_specs(mode=3, posture="standing", profile="sim")
+    executor = "single" if name == "baseline" else "events"
+    ex = make_executor(executor)
+    nodes, procs = [], []
+    bridge = specs[0].create()
+    ex.add_node(bridge)
+    for s in specs[1:]:
+        if name == "processes":
+            procs.append((s.name, subprocess.Popen([sys.executable, "-m", NODES[s.name][0]] + s.ros_args(),
+                                                   env=dict(os.environ), stderr=subprocess.DEVNULL)))
+        else:
+            n = s.create()
+            nodes.append(n)
+            ex.add_node(n)
+
+    def spin(seconds):
+        end = time.perf_counter() + seconds
+        while time.perf_counter() < end:
+            ex.spin_once(timeout_sec=0.01)
+
+    try:
+        spin(3.0 if name == "processes" else 1.0)
+        ok, why = bridge.bridge.request_enable()
+        if not ok:
+            raise RuntimeError(f"{name}: bridge did not enable: {why}")
+        spin(0.5)
+        if nodes:
+            nodes[-1].set_parameters([Parameter("operating_mode", value="excite")])
+        spin(1.0)
+        bridge.loop_cycles = bridge.loop_fresh = 0
+        bridge.loop_latency.clear()
+        cpu0 = {"bridge" + ("" if name == "processes" else "+graph"): resource.getrusage(resource.RUSAGE_SELF)}
+        pcpu0 = {n: _proc_cpu_seconds(p.pid) for n, p in procs}
+        w0 = time.perf_counter()
+        spin(duration)
+        wall = time.perf_counter() - w0
+        ru = resource.getrusage(resource.RUSAGE_SELF)
+        r0 = next(iter(cpu0.values()))
+        cpu = {next(iter(cpu0)): 100.0 * ((ru.ru_utime + ru.ru_stime) - (r0.ru_utime + r0.ru_stime)) / wall}
+        for n, p in procs:
+            cpu[n] = 100.0 * (_proc_cpu_seconds(p.pid) - pcpu0[n]) / wall
+        lat = bridge.loop_latency.values() * 1e6
+        return {"name": name, "executor": executor, "cycles": int(bridge.loop_cycles),
+                "cycles_per_s": bridge.loop_cycles / wall,
+                "fresh_command_ratio": bridge.loop_fresh / max(bridge.loop_cycles, 1),
+                "latency_us": {"p50": float(np.percentile(lat, 50)) if len(lat) else None,
+                               "p99": float(np.percentile(lat, 99)) if len(lat) else None,
+                               "max": float(lat.max()) if len(lat) else None},
+                "cpu_percent": cpu, "bridge_mode": bridge.bridge.mode.value}
+    finally:
+        for n in nodes:
+            if hasattr(n, "on_shutdown"):
+                n.on_shutdown()
+            ex.remove_node(n)
+            n.destroy_node()
+        for _, p in procs:
+            p.send_signal(signal.SIGINT)
+        for _, p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        bridge.on_shutdown()
+        ex.remove_node(bridge)
+        bridge.destroy_node()
+
+
+def _rss_mb() -> float:
+    for line in open("/proc/self/status"):
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def cmd_soak(args) -> int:
+    """The composed graph on the fake for N minutes: memory, command gaps, missed cycles."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
+
+    from ..bringup.graph import chain_specs
+    from ..nodes.common import make_executor
+
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    nodes = [s.create() for s in chain_specs(mode=3)]
+    bridge = nodes[0]
+    ex = make_executor("events")
+    for n in nodes:
+        ex.add_node(n)
+
+    def spin(seconds):
+        end = time.perf_counter() + seconds
+        while time.perf_counter() < end:
+            ex.spin_once(timeout_sec=0.01)
+
+    minutes = []
+    try:
+        spin(1.0)
+        bridge.bridge.request_enable()
+        spin(0.5)
+        nodes[-1].set_parameters([Parameter("operating_mode", value="excite")])
+        spin(args.warmup)
+        rss_start = _rss_mb()
+        bridge.max_command_gap = 0.0
+        for m in range(args.minutes):
+            c0, t0 = bridge.loop_cycles, time.perf_counter()
+            spin(60.0)
+            rate = (bridge.loop_cycles - c0) / (time.perf_counter() - t0)
+            minutes.append({"minute": m + 1, "rss_mb": _rss_mb(), "cycles_missed": max(0.0, 60.0 * (1000.0 - rate)),
+                            "max_command_gap_ms": bridge.max_command_gap * 1e3})
+            print(f"  minute {m + 1}: RSS {minutes[-1]['rss_mb']:.1f} MB, cycles missed {minutes[-1]['cycles_missed']:.0f}, "
+                  f"largest command gap so far {bridge.max_command_gap * 1e3:.1f} ms", file=sys.stderr)
+        rss_end = _rss_mb()
+    finally:
+        for n in nodes:
+            if hasattr(n, "on_shutdown"):
+                n.on_shutdown()
+            n.destroy_node()
+        rclpy.shutdown()
+    record = {"rss_start_mb": rss_start, "rss_end_mb": rss_end,
+              "rss_growth_percent": 100.0 * (rss_end - rss_start) / rss_start,
+              "max_command_gap_ms": bridge.max_command_gap * 1e3, "minutes": minutes}
+    if args.json:
+        json.dump(record, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        print(f"soak, composed graph on the loopback fake, {args.minutes} min after {args.warmup:.0f} s warm-up")
+        print(f"  resident memory {rss_start:.1f} -> {rss_end:.1f} MB ({record['rss_growth_percent']:+.1f} %)")
+        print(f"  largest gap between two commands {record['max_command_gap_ms']:.1f} ms")
+        print("  cycles missed per minute " + ", ".join(f"{m['cycles_missed']:.0f}" for m in minutes))
+    return 0
+
+
+def cmd_loop(args) -> int:
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        setups = [_loop_setup(n, args.duration) for n in ("composed", "processes", "baseline")]
+    finally:
+        rclpy.shutdown()
+    record = {"setups": setups}
+    if args.json:
+        json.dump(record, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
+    print(f"closed loop bridge -> sea_torque -> imu_fusion -> tau_z -> controller -> bridge, loopback fake, "
+          f"{args.duration:.0f} s each")
+    print(f"{'setup':>10} {'cycles':>7} {'per s':>7} {'fresh':>7} {'lat p50':>8} {'p99':>8} {'max':>8}  CPU %")
+    for s in setups:
+        la = s["latency_us"]
+        f = lambda v: "   -" if v is None else f"{v:8.0f}"  # noqa: E731
+        print(f"{s['name']:>10} {s['cycles']:7d} {s['cycles_per_s']:7.1f} {s['fresh_command_ratio']:7.1%} "
+              f"{f(la['p50'])} {f(la['p99'])} {f(la['max'])}  " +
+              ", ".join(f"{k} {v:.0f}" for k, v in s["cpu_percent"].items()))
+    base = setups[2]["latency_us"]["p99"]
+    for s in setups[:2]:
+        p99 = s["latency_us"]["p99"]
+        if p99 and base:
+            print(f"  {s['name']}: p99 latency {base / p99:.1f}x better than the stock-executor baseline")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ebert-bench", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -352,6 +529,15 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--duration", type=float, default=20.0)
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=cmd_recorder)
+    lp = sub.add_parser("loop", help="the closed 1 kHz loop: composed, processes, stock-executor baseline")
+    lp.add_argument("--duration", type=float, default=60.0, help="seconds per setup")
+    lp.add_argument("--json", action="store_true")
+    lp.set_defaults(func=cmd_loop)
+    so = sub.add_parser("soak", help="the composed graph for N minutes: memory, command gaps, missed cycles")
+    so.add_argument("--minutes", type=int, default=30)
+    so.add_argument("--warmup", type=float, default=30.0, help="seconds before the first memory sample")
+    so.add_argument("--json", action="store_true")
+    so.set_defaults(func=cmd_soak)
     return p
 
 

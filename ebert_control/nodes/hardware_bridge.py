@@ -8,8 +8,10 @@ Publishes motor_states, link_states, imu/data_raw at the bridge rate and /diagno
 from __future__ import annotations
 
 import sys
+import time
 
 import can
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
@@ -56,6 +58,24 @@ def build_bridge(robot, settings, transport: str, plant: str, node_logger=None):
     raise StartupError(f"unknown transport {transport!r} (loopback, can, ethercat)")
 
 
+class LatencyRing:
+    """The last `size` latencies (s) in a fixed array: constant memory for soak runs."""
+
+    def __init__(self, size: int = 120_000):
+        self.buf = np.zeros(size)
+        self.n = 0
+
+    def append(self, v: float) -> None:
+        self.buf[self.n % len(self.buf)] = v
+        self.n += 1
+
+    def values(self) -> np.ndarray:
+        return self.buf[:min(self.n, len(self.buf))].copy()
+
+    def clear(self) -> None:
+        self.n = 0
+
+
 class HardwareBridgeNode(Node):
     def __init__(self, **kwargs):
         super().__init__("hardware_bridge", **kwargs)
@@ -93,6 +113,16 @@ class HardwareBridgeNode(Node):
         self._imu_msg.header.frame_id = robot.frames["imu"]
         self._imu_msg.orientation_covariance[0] = -1.0          # raw IMU: no orientation
         self._last_reject = ""
+        # loop statistics (ebert-bench loop): cycles, cycles whose command answered the
+        # previous cycle's sensor data, sensor-to-command latencies (s)
+        self.loop_cycles = 0
+        self.loop_fresh = 0
+        self.loop_latency = LatencyRing()
+        self._published: dict[int, float] = {}
+        self._last_stamp_ns = -1
+        self._answered = False
+        self.max_command_gap = 0.0
+        self._last_command_at = None
         # With the physics plant the simulation is the time base: every cycle advances it by
         # one period, the bridge publishes /clock and stamps with it, and the other nodes run
         # with use_sim_time. Then a graph slower than real time still measures true frequencies.
@@ -125,6 +155,19 @@ class HardwareBridgeNode(Node):
         return SetParametersResult(successful=True)
 
     def _on_command(self, msg: JointState):
+        # loop statistics: a command stamped with the cycle it answers gives the
+        # sensor-to-command latency; one answering the latest cycle counts as fresh
+        st = msg.header.stamp
+        ns = st.sec * 1_000_000_000 + st.nanosec
+        sent = self._published.get(ns)
+        if sent is not None:
+            self.loop_latency.append(time.perf_counter() - sent)
+            if ns == self._last_stamp_ns:
+                self._answered = True
+        now = time.perf_counter()
+        if self._last_command_at is not None:
+            self.max_command_gap = max(self.max_command_gap, now - self._last_command_at)
+        self._last_command_at = now
         reason = check_joint_names(msg) or self.bridge.set_command(msg.position)
         if reason is not None:
             if reason != self._last_reject:
@@ -165,8 +208,17 @@ class HardwareBridgeNode(Node):
         return stamp
 
     def _cycle(self):
+        self.loop_cycles += 1
+        if self._answered:
+            self.loop_fresh += 1
+        self._answered = False
         r = self.bridge.cycle()
         stamp = self._stamp()
+        ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        self._published[ns] = time.perf_counter()
+        self._last_stamp_ns = ns
+        if len(self._published) > 64:
+            self._published.pop(next(iter(self._published)))
         self.pub_motor.publish(fill(self._motor_msg, stamp, r.theta, r.thetad, r.torque))
         self.pub_link.publish(fill(self._link_msg, stamp, r.q, r.qd))
         imu = self._imu_msg
