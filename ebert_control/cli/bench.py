@@ -508,36 +508,33 @@ def cmd_loop(args) -> int:
     return 0
 
 
+# subcommand -> (function, help, {option: (type, default, help)})
+SUBCOMMANDS = {
+    "modes": (cmd_modes, "time of the linear analysis and of a 6-mode NNM run",
+              {"--energies": (int, 20, "energy levels per mode"), "--workers": (int, 2, "processes")}),
+    "bridge": (cmd_bridge, "hardware_bridge rate, jitter and frame loss on the loopback fake",
+               {"--duration": (float, 60.0, "seconds per executor")}),
+    "estimation": (cmd_estimation, "sea_torque, imu_fusion, tau_z callback times and CPU share",
+                   {"--duration": (float, 30.0, "seconds")}),
+    "recorder": (cmd_recorder, "recorder CPU share and write throughput at 1 kHz",
+                 {"--duration": (float, 20.0, "seconds")}),
+    "loop": (cmd_loop, "the closed 1 kHz loop: composed, processes, stock-executor baseline",
+             {"--duration": (float, 60.0, "seconds per setup")}),
+    "soak": (cmd_soak, "the composed graph for N minutes: memory, command gaps, missed cycles",
+             {"--minutes": (int, 30, "minutes"), "--warmup": (float, 30.0, "seconds before the first sample")}),
+}
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ebert-bench", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
-    m = sub.add_parser("modes", help="time of the linear analysis and of a 6-mode NNM run")
-    m.add_argument("--energies", type=int, default=20)
-    m.add_argument("--workers", type=int, default=2)
-    m.add_argument("--json", action="store_true")
-    m.set_defaults(func=cmd_modes)
-    b = sub.add_parser("bridge", help="hardware_bridge rate, jitter and frame loss on the loopback fake")
-    b.add_argument("--duration", type=float, default=60.0, help="seconds per executor")
-    b.add_argument("--json", action="store_true")
-    b.set_defaults(func=cmd_bridge)
-    e = sub.add_parser("estimation", help="sea_torque, imu_fusion, tau_z callback times and CPU share")
-    e.add_argument("--duration", type=float, default=30.0)
-    e.add_argument("--json", action="store_true")
-    e.set_defaults(func=cmd_estimation)
-    r = sub.add_parser("recorder", help="recorder CPU share and write throughput at 1 kHz")
-    r.add_argument("--duration", type=float, default=20.0)
-    r.add_argument("--json", action="store_true")
-    r.set_defaults(func=cmd_recorder)
-    lp = sub.add_parser("loop", help="the closed 1 kHz loop: composed, processes, stock-executor baseline")
-    lp.add_argument("--duration", type=float, default=60.0, help="seconds per setup")
-    lp.add_argument("--json", action="store_true")
-    lp.set_defaults(func=cmd_loop)
-    so = sub.add_parser("soak", help="the composed graph for N minutes: memory, command gaps, missed cycles")
-    so.add_argument("--minutes", type=int, default=30)
-    so.add_argument("--warmup", type=float, default=30.0, help="seconds before the first memory sample")
-    so.add_argument("--json", action="store_true")
-    so.set_defaults(func=cmd_soak)
+    for name, (func, text, options) in SUBCOMMANDS.items():
+        sp = sub.add_parser(name, help=text)
+        for opt, (kind, default, helptext) in options.items():
+            sp.add_argument(opt, type=kind, default=default, help=helptext)
+        sp.add_argument("--json", action="store_true", help="print the record as JSON on stdout")
+        sp.set_defaults(func=func)
     return p
 
 
