@@ -60,8 +60,21 @@ def _spin(node, seconds, each=None):
         rclpy.spin_once(node, timeout_sec=0.002)
 
 
-def test_bridge_node_end_to_end(client):
-    proc = subprocess.Popen(CMD, stderr=subprocess.PIPE, text=True)
+def _start(tmp_path):
+    """The bridge with its log in a file: an unread pipe would fill and stall it."""
+    log = open(tmp_path / "bridge.log", "w+")
+    return subprocess.Popen(CMD, stderr=log, text=True), log
+
+
+def _stop(proc, log):
+    proc.send_signal(signal.SIGINT)
+    proc.wait(timeout=30)
+    log.seek(0)
+    return log.read()
+
+
+def test_bridge_node_end_to_end(client, tmp_path):
+    proc, log = _start(tmp_path)
     try:
         stamps, link, imu, diags = [], [], [], []
         client.create_subscription(JointState, "motor_states",
@@ -101,7 +114,8 @@ def test_bridge_node_end_to_end(client):
         nan = JointState(name=list(JOINT_NAMES), position=[float("nan")] * 12)
         _spin(client, 0.15, lambda: cmd_pub.publish(nan))      # only NaN for 150 ms: the bridge holds
         _spin(client, 0.3, send)
-        assert int(values()["commands_rejected"]) >= 1 and values()["mode"] == "active"
+        v = values()
+        assert int(v["commands_rejected"]) >= 1 and v["mode"] == "active", (v["cause"], open(log.name).read()[-1500:])
         assert int(values()["watchdog_holds"]) >= 1
 
         estop_pub.publish(Bool(data=True))
@@ -112,19 +126,17 @@ def test_bridge_node_end_to_end(client):
         refused = _call(client, "hardware_bridge/enable")
         assert not refused.success and "e-stop latched" in refused.message
     finally:
-        proc.send_signal(signal.SIGINT)
-        err = proc.communicate(timeout=30)[1]
+        err = _stop(proc, log)
     assert proc.returncode == 0, err[-2000:]
     assert "drives disabled at shutdown" in err
 
 
-def test_sigint_while_active_disables_drives(client):
-    proc = subprocess.Popen(CMD, stderr=subprocess.PIPE, text=True)
+def test_sigint_while_active_disables_drives(client, tmp_path):
+    proc, log = _start(tmp_path)
     try:
         assert _call(client, "hardware_bridge/enable").success
         _spin(client, 0.2)
     finally:
-        proc.send_signal(signal.SIGINT)
-        err = proc.communicate(timeout=30)[1]
+        err = _stop(proc, log)
     assert proc.returncode == 0
     assert "drives disabled at shutdown" in err
