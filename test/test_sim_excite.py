@@ -72,3 +72,20 @@ def test_cli_excite_json(tmp_path):
     assert r["mode"] == 4 and set(r) >= {"frequency_hz", "predicted_frequency_hz", "amplitude", "eta"}
     assert r["frequency_hz"] == pytest.approx(r["predicted_frequency_hz"], rel=0.1)
     assert (tmp_path / "excite_mode4.json").is_file() and (tmp_path / "excite_mode4.png").is_file()
+
+
+def test_step_free_feet_record(tmp_path):
+    """Stepping on free feet runs and reports; M1 (pace-like) stays upright with the published
+    starting values. (Forward locomotion needs the CMA-ES optimisation, not built yet.)"""
+    import json
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "ebert_control.cli.sim", "step", "--mode", "1", "--excite", "2",
+                           "--seconds", "3", "--out", str(tmp_path), "--json"], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    r = json.loads(proc.stdout)
+    assert r["mode"] == 1 and isinstance(r["forward_velocity_mps"], float)
+    assert r["upright"] and r["min_height_m"] > 0.1
+    assert r["params"]["step"] == [-0.25, -0.25, -0.30, -0.30, -0.07, -0.07, -0.13, -0.13]

@@ -2,7 +2,9 @@
 
   ebert-sim excite --mode 1..6 [--seconds S] [--velocity-limit V] [--out DIR] [--json]
 
-Prints a table, writes PNG plots and a JSON record. (step, optimise and grid: not yet.)
+  ebert-sim step --mode 1..6 [--excite S] [--seconds S] [--out DIR] [--json]
+
+Prints a table, writes a JSON record (excite also a PNG). (optimise and grid: not yet.)
 """
 from __future__ import annotations
 
@@ -65,6 +67,29 @@ def cmd_excite(args) -> int:
     return 0
 
 
+def cmd_step(args) -> int:
+    from ..robot import default
+    from ..sim.experiments import step
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    r = step(default(), args.mode, excite_seconds=args.excite, step_seconds=args.seconds, profile=args.profile)
+    path = out / f"step_mode{args.mode}.json"
+    path.write_text(json.dumps(r, indent=2))
+    if args.json:
+        json.dump(r, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
+    print(f"step mode {args.mode} (stepping posture, free feet; {args.excite:g} s excitation, then "
+          f"{args.seconds:g} s stepping; published {args.profile} parameters)")
+    print(f"  forward velocity   {r['forward_velocity_mps']:+.4f} m/s (lateral drift {r['lateral_drift_mps']:+.4f} m/s)")
+    print(f"  gait frequency     " + ", ".join(f"{f:.2f} Hz" for f in r["gait_frequency_peaks_hz"]))
+    print(f"  upright            {r['upright']} (lowest trunk height {r['min_height_m']:.3f} m)")
+    print(f"  speed              {r['realtime_factor']:.1f}x real time")
+    print(f"  wrote {path}")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="ebert-sim", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)
@@ -77,6 +102,14 @@ def main(argv=None) -> int:
     e.add_argument("--out", default="out/sim")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_excite)
+    st = sub.add_parser("step", help="excitation then stepping, free feet, stepping posture")
+    st.add_argument("--mode", type=int, required=True, choices=range(1, 7))
+    st.add_argument("--excite", type=float, default=3.0, help="seconds of excitation before stepping")
+    st.add_argument("--seconds", type=float, default=8.0, help="seconds of stepping")
+    st.add_argument("--profile", default="sim", choices=("sim", "hardware"))
+    st.add_argument("--out", default="out/sim")
+    st.add_argument("--json", action="store_true")
+    st.set_defaults(func=cmd_step)
     args = ap.parse_args(argv)
     if getattr(args, "velocity_limit", None) is not None and not 0 < args.velocity_limit <= 5.0:
         print("ebert-sim: --velocity-limit must be in (0, 5] rad/s", file=sys.stderr)

@@ -69,3 +69,39 @@ def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim",
         "realtime_factor": seconds / wall,
         "_log": a, "_displacement": disp,
     }
+
+
+def step(robot: Robot, mode: int, excite_seconds: float = 3.0, step_seconds: float = 8.0, profile: str = "sim",
+         params: dict | None = None, settle: float = 1.0) -> dict:
+    """Stepping posture, free feet on a friction plane: excite the mode, then stepping on for
+    step_seconds; forward velocity = trunk x displacement over the stepping time."""
+    cfg = config.load("controller")
+    modes = config.load("modes")
+    table = table_values(cfg, profile, mode, stepping=True)
+    table.update(params or {})
+    sim = Simulation(robot, "stepping", feet="free")
+    sim.settle(settle)
+    proj = projector_from_modes(modes, "stepping", mode, robot)
+    w = {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes["postures"].items()}
+    ctl = Controller(w, {p: robot.theta0(p) for p in robot.postures},
+                     Params(mode=mode, posture="stepping", profile=profile, theta_hat=table["theta_hat"],
+                            eps_tau=table["eps_tau"], velocity_limit=table["velocity_limit"],
+                            step=tuple(table["step"])), sim.dt)
+    wall = time.perf_counter()
+    ctl.set(operating_mode="excite")
+    sim.run(ctl, proj, excite_seconds)
+    x0 = sim.pose()
+    ctl.set(operating_mode="step")
+    log = sim.run(ctl, proj, step_seconds)
+    wall = time.perf_counter() - wall
+    a = log.arrays()
+    x1 = sim.pose()
+    f, p = spectrum(a["t"], a["xd_b"])
+    pk = peaks(f, p, n=2, f_min=0.3)
+    upright = bool(np.all(np.abs(a["x"][:, 3:5]) < 0.8))     # roll and pitch stayed within 45 degrees
+    return {"mode": mode, "profile": profile, "params": {k: (list(v) if isinstance(v, tuple) else v)
+                                                         for k, v in table.items()},
+            "forward_velocity_mps": float((x1[0] - x0[0]) / step_seconds),
+            "lateral_drift_mps": float((x1[1] - x0[1]) / step_seconds),
+            "gait_frequency_peaks_hz": pk, "upright": upright, "min_height_m": float(a["x"][:, 2].min()),
+            "realtime_factor": (excite_seconds + step_seconds) / wall}

@@ -47,7 +47,8 @@ def mjcf(robot: Robot, feet: str = "pinned", segment_mass: float = 0.02, timeste
     out.append('      <freejoint name="trunk"/>')
     out.append(f'      <inertial pos="{c[0]:.9g} {c[1]:.9g} {c[2]:.9g}" mass="{robot.trunk_mass:.9g}" '
                f'diaginertia="{ic[0]:.9g} {ic[1]:.9g} {ic[2]:.9g}"/>')
-    out.append('      <geom type="box" size="0.2 0.1 0.03" mass="0" rgba="0.3 0.5 0.8 0.6"/>')
+    # the trunk collides with the floor only (a fall lands), never with its own legs
+    out.append('      <geom type="box" size="0.2 0.1 0.03" mass="0" rgba="0.3 0.5 0.8 0.6" contype="2" conaffinity="1"/>')
     out.append(f'      <site name="{robot.frames["imu"]}" pos="0 0 0" size="0.005"/>')
     for leg, geo in zip(LEGS, robot.legs):
         s = geo.shoulder
