@@ -8,7 +8,9 @@ safety:
   deflection_limit: 5.0    # N m, |K (theta_cmd - q)| per joint
   command_timeout: 0.02    # s without a fresh command -> hold the last safe position
   disable_timeout: 0.5     # s without a fresh command -> quick stop, then disable
-  sensor_timeout: 0.01     # s without a sensor-board frame or drive feedback -> safe state
+  # s (and as many cycles) without a sensor-board frame or drive feedback -> safe state. USB CDC
+  # and pty delivery come in bursts when the host is loaded (11 ms gaps seen on a pty): 50 ms.
+  sensor_timeout: 0.05
   safe_hold_time: 0.2      # s holding the last safe position before quick stop and disable
   # Software position limits per joint type [lower, upper] rad (motor and link side).
   # Conservative defaults, not measured on the robot: confirm before hardware runs.
