@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from ebert_control import config
-from ebert_control.estimation.attitude import Mahony, quat_angle, quat_from_rpy, quat_to_matrix
+from ebert_control.estimation.attitude import Mahony, quat_from_rpy, quat_to_matrix
 from ebert_control.estimation.projection import ModeProjector, projector_from_modes
 from ebert_control.estimation.sea import joint_torques, power_terms
 from ebert_control.estimation.trunk_velocity import LegOdometry

@@ -1,5 +1,4 @@
 """The hardware_bridge node on the loopback fake, as a separate process, through ROS only."""
-import os
 import signal
 import subprocess
 import sys

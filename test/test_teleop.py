@@ -1,6 +1,5 @@
 """Gamepad mapping: synthetic Joy messages -> parameter changes; evdev events -> Joy."""
 import os
-import struct
 
 import pytest
 

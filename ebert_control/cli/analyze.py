@@ -6,11 +6,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
+
+from . import print_json
 
 from ..analysis.run import analyse, read_bag, spectrum
 
@@ -118,8 +119,7 @@ def main(argv=None) -> int:
     result["report"] = str(rep)
     result["plots"] = [str(p) for p in pngs]
     if args.json:
-        json.dump(result, sys.stdout, indent=2, default=lambda o: float(o) if isinstance(o, np.floating) else str(o))
-        sys.stdout.write("\n")
+        print_json(result, default=lambda o: float(o) if isinstance(o, np.floating) else str(o))
     else:
         print(rep.read_text())
     return 0

@@ -10,13 +10,14 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from . import print_json
 
 
 def bench_modes(args) -> dict:
@@ -56,8 +57,7 @@ def bench_modes(args) -> dict:
 def cmd_modes(args) -> int:
     r = bench_modes(args)
     if args.json:
-        json.dump(r, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        print_json(r)
         return 0
     print("modal analysis benchmark")
     print(f"  linear analysis (equilibrium + eigenproblem), per posture: {r['linear_analysis_s'] * 1e3:8.1f} ms")
@@ -163,8 +163,7 @@ def cmd_bridge(args) -> int:
     record = {"runs": runs, "jitter_p99_ratio_single_over_events":
               (runs[1]["period_ms"]["p99"] - 1.0) / max(runs[0]["period_ms"]["p99"] - 1.0, 1e-6)}
     if args.json:
-        json.dump(record, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        print_json(record)
         return 0
     print(f"hardware_bridge on the loopback fake, {args.duration:.0f} s per executor, "
           "commander at 1 kHz in another process")
@@ -252,8 +251,7 @@ def cmd_estimation(args) -> int:
         bridge.wait(timeout=30)
         rclpy.shutdown()
     if args.json:
-        json.dump(counts, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        print_json(counts)
         return 0
     print(f"estimation nodes composed (EventsExecutor), hardware_bridge on the loopback fake in its own process, "
           f"{counts['duration_s']:.0f} s")
@@ -322,8 +320,7 @@ def cmd_recorder(args) -> int:
         shutil.rmtree(tmp, ignore_errors=True)
     ratio = results["recorder"]["cpu_percent"] / max(results["count_only"]["cpu_percent"], 1e-6)
     if args.json:
-        json.dump({"runs": results, "cpu_ratio_recorder_over_count_only": ratio}, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        print_json({"runs": results, "cpu_ratio_recorder_over_count_only": ratio})
         return 0
     r, c = results["recorder"], results["count_only"]
     print(f"4 topics at 1 kHz for {args.duration:.0f} s ({r['published']} messages)")
@@ -467,8 +464,7 @@ def cmd_soak(args) -> int:
               "rss_growth_percent": 100.0 * (rss_end - rss_start) / rss_start,
               "max_command_gap_ms": bridge.max_command_gap * 1e3, "minutes": minutes}
     if args.json:
-        json.dump(record, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        print_json(record)
     else:
         print(f"soak, composed graph on the loopback fake, {args.minutes} min after {args.warmup:.0f} s warm-up")
         print(f"  resident memory {rss_start:.1f} -> {rss_end:.1f} MB ({record['rss_growth_percent']:+.1f} %)")
@@ -488,8 +484,7 @@ def cmd_loop(args) -> int:
         rclpy.shutdown()
     record = {"setups": setups}
     if args.json:
-        json.dump(record, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        print_json(record)
         return 0
     print(f"closed loop bridge -> sea_torque -> imu_fusion -> tau_z -> controller -> bridge, loopback fake, "
           f"{args.duration:.0f} s each")

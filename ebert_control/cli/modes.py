@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import print_json
+
 from .. import config
 from ..robot import JOINT_NAMES, load as load_robot
 from ..schema import ConfigError
@@ -86,8 +88,7 @@ def cmd_linear(args) -> int:
     results = [analyse(robot, p) for p in postures]
     if args.json:
         payload = linear_json(results[0]) if len(results) == 1 else {r.posture: linear_json(r) for r in results}
-        json.dump(payload, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        print_json(payload)
     else:
         for r in results:
             print_linear_table(r, robot)
@@ -168,8 +169,7 @@ def cmd_nnm(args) -> int:
               "wall_time_s": time.monotonic() - start, "output": str(out)}
     (out / f"nnm_{args.posture}.json").write_text(json.dumps(record, indent=2))
     if args.json:
-        json.dump(record, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        print_json(record)
     else:
         print(f"Nonlinear normal modes, {args.posture} posture (brake orbits, {args.energies} energies per mode)")
         print(f"{'mode':>4} {'dom':>5} {'E_max [J]':>10} {'T(E_max)/T0':>12} {'max resid':>10}  singular values (normalised)")
@@ -244,8 +244,7 @@ def cmd_plot(args) -> int:
     written.append(_save(fig, out / f"singular_values_{args.posture}.png"))
 
     if args.json:
-        json.dump({"plots": [str(p) for p in written]}, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        print_json({"plots": [str(p) for p in written]})
     else:
         for p in written:
             print(f"wrote {p}")

@@ -13,7 +13,7 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
+from . import print_json
 
 
 def cmd_excite(args) -> int:
@@ -50,8 +50,7 @@ def cmd_excite(args) -> int:
     r["plots"] = [str(png)]
     record_path.write_text(json.dumps(r, indent=2))
     if args.json:
-        json.dump(r, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        print_json(r)
         return 0
     print(f"excite mode {args.mode} ({args.seconds:g} s, pinned feet, velocity limit {r['velocity_limit']:g} rad/s)")
     print(f"  frequency      {r['frequency_hz']:.3f} Hz   (linear prediction {r['predicted_frequency_hz']:.3f} Hz, "
@@ -77,13 +76,12 @@ def cmd_step(args) -> int:
     path = out / f"step_mode{args.mode}.json"
     path.write_text(json.dumps(r, indent=2))
     if args.json:
-        json.dump(r, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        print_json(r)
         return 0
     print(f"step mode {args.mode} (stepping posture, free feet; {args.excite:g} s excitation, then "
           f"{args.seconds:g} s stepping; published {args.profile} parameters)")
     print(f"  forward velocity   {r['forward_velocity_mps']:+.4f} m/s (lateral drift {r['lateral_drift_mps']:+.4f} m/s)")
-    print(f"  gait frequency     " + ", ".join(f"{f:.2f} Hz" for f in r["gait_frequency_peaks_hz"]))
+    print("  gait frequency     " + ", ".join(f"{f:.2f} Hz" for f in r["gait_frequency_peaks_hz"]))
     print(f"  upright            {r['upright']} (lowest trunk height {r['min_height_m']:.3f} m)")
     print(f"  speed              {r['realtime_factor']:.1f}x real time")
     print(f"  wrote {path}")
