@@ -81,7 +81,7 @@ def test_one_kilohertz_for_30_s_loses_nothing(tmp_path):
 def test_sigterm_leaves_a_readable_bag(tmp_path):
     bag = tmp_path / "interrupted"
     rec = _start_recorder(bag, ["motor_states"])
-    pub = subprocess.Popen([sys.executable, *PUBLISHER, "20"], stdout=subprocess.PIPE, text=True)
+    pub = subprocess.Popen([sys.executable, *PUBLISHER, "20", "motor_states"], stdout=subprocess.PIPE, text=True)
     try:
         _wait_started(rec, bag)
         time.sleep(4.0)

@@ -1,13 +1,14 @@
 """A 1 kHz publisher of four stack topics with a counter in each payload, for the recorder's
 lossless test and benchmark: `python -m ebert_control.recording.synthetic_publisher SECONDS`
-prints `topic=count ...` when done."""
+prints `topic=count ...` when done. Further arguments: the topics whose subscribers it waits for."""
 from __future__ import annotations
 
 import sys
 import time
 
 
-def main(duration: float) -> str:
+def main(duration: float, wait_for=None) -> str:
+    """Publish for `duration` s once the topics in `wait_for` (default: all four) have subscribers."""
     import rclpy
     from ebert_msgs.msg import ControlSignal, ModeProjection
     from rclpy.signals import SignalHandlerOptions
@@ -21,7 +22,15 @@ def main(duration: float) -> str:
             (("motor_states", JointState), ("link_states", JointState), ("mode_projection", ModeProjection),
              ("control_signal", ControlSignal))}
     counts = {k: 0 for k in pubs}
-    time.sleep(2.0)                       # discovery before the first message
+    ex = make_executor("events")
+    ex.add_node(node)
+    # Start only once every topic has its subscriber (discovery can take seconds on a
+    # loaded host; a fixed sleep lost the first messages once). No subscriber: start anyway.
+    end = time.monotonic() + 20.0
+    waited = [pubs[t][0] for t in (wait_for or pubs)]
+    while time.monotonic() < end and not all(p.get_subscription_count() > 0 for p in waited):
+        ex.spin_once(timeout_sec=0.05)
+    time.sleep(0.5)                       # let the subscriber's side finish matching too
 
     def tick():
         for k, (p, cls) in pubs.items():
@@ -34,8 +43,6 @@ def main(duration: float) -> str:
             counts[k] += 1
 
     node.create_timer(0.001, tick)
-    ex = make_executor("events")
-    ex.add_node(node)
     end = time.monotonic() + duration
     while time.monotonic() < end:
         ex.spin_once(timeout_sec=0.01)
@@ -45,4 +52,4 @@ def main(duration: float) -> str:
 
 
 if __name__ == "__main__":
-    print(main(float(sys.argv[1])), flush=True)
+    print(main(float(sys.argv[1]), sys.argv[2:] or None), flush=True)
