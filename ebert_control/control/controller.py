@@ -15,7 +15,7 @@ from enum import IntEnum
 import numpy as np
 
 from ..config import MODES, POSTURES, PROFILES, VELOCITY_LIMIT_MAX
-from .laws import SteppingLaw, SwitchingLaw, SwitchState, compose, rate_limit
+from .laws import SteppingLaw, SwitchingLaw, SwitchState, compose, rate_limit, step_matrix
 
 
 class OpMode(IntEnum):      # values equal ebert_msgs/ControllerState constants
@@ -149,7 +149,7 @@ class Controller:
         else:
             self.switching.eps_tau = new.eps_tau
             self.stepping.eps_tau = new.eps_tau
-            self.stepping.matrix = SteppingLaw(new.mode, new.eps_tau, new.step).matrix
+            self.stepping.matrix = step_matrix(new.step)
         return new
 
     @property

@@ -164,7 +164,6 @@ class DriveStateMachine:
                 self._go(State.SWITCHED_ON, 3)
             elif enable_op:
                 self._go(State.OPERATION_ENABLED, 4)   # 3 then 4 in one command
-                self.last_transition = 4
             elif disable_voltage or quick_stop:
                 self._go(State.SWITCH_ON_DISABLED, 7)
         elif s is State.SWITCHED_ON:

@@ -105,6 +105,7 @@ class CanDriveEmulator:
 
         self.clock = clock or time.monotonic          # the drives' own clock: heartbeats run on it
         self._last_heartbeat = self.clock()
+        self._heartbeat_period = 0.0                  # s, the longest producer time set over SDO
         self.cycles = 0
         self.t_us = 0
         for d in self.drives:                 # boot-up messages
@@ -164,7 +165,7 @@ class CanDriveEmulator:
                         self._send(d.bus, TPDO2 + d.node_id, pdo.pack_tpdo2(sw, d.mode, d.error_code))
                         d.last_status = sw
         now = self.clock()
-        period = max((d.heartbeat_ms for d in self.drives), default=0) * 1e-3
+        period = self._heartbeat_period
         if period and now - self._last_heartbeat >= period:
             self._last_heartbeat = now
             for d in self.drives:
@@ -226,6 +227,7 @@ class CanDriveEmulator:
             size = {0x2F: 1, 0x2B: 2, 0x23: 4}[ccs]
             value = int.from_bytes(data[4:4 + size], "little")
             abort = d.write(index, sub, value)
+            self._heartbeat_period = max(dr.heartbeat_ms for dr in self.drives) * 1e-3
             if abort:
                 self._send(d.bus, cob, struct.pack("<BHBI", 0x80, index, sub, abort))
             else:

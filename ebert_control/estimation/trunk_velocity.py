@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from ..model.kinematics import skew
+from ..model.kinematics import leg_fk, skew
 from ..model.urdf import pinocchio_model
 from ..robot import JOINT_NAMES, LEGS, Robot
 
@@ -42,8 +42,6 @@ class LegOdometry:
 
     def feet_and_jacobians(self, q: np.ndarray):
         if self.backend == "analytic":
-            from ..model.kinematics import leg_fk
-
             r, jac = leg_fk(self.robot, q)
             return self.shoulders + r, jac
         pin = self.pin

@@ -12,6 +12,7 @@ import time
 
 import can
 import numpy as np
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
@@ -200,8 +201,6 @@ class HardwareBridgeNode(Node):
         if not self.sim_time:
             return self.get_clock().now().to_msg()
         self._sim_ns += self._period_ns
-        from builtin_interfaces.msg import Time
-
         stamp = Time(sec=self._sim_ns // 1_000_000_000, nanosec=self._sim_ns % 1_000_000_000)
         self._clock_msg.clock = stamp
         self.pub_clock.publish(self._clock_msg)
