@@ -73,8 +73,12 @@ def test_trajectory_is_followed_within_limits(rig, robot):
     q = np.array([r.q for r in res])
     assert np.abs(np.diff(sent, axis=0)).max() <= 1.0 * 1e-3 + 1e-12   # velocity limiter
     assert np.abs(theta[200:] - sent[200:]).max() < 0.02                # motors track the target
-    # rigid plant: links follow; the pty may deliver a board frame a cycle or two late (1 mrad each)
-    assert np.abs(q[200:] - theta[200:]).max() < 4e-3
+    # rigid plant: the links are the motors, one 14-bit count (0.38 mrad) apart at most, seen
+    # through the board's pty, which delivers a frame up to a few cycles late when cycles run
+    # back to back (the kernel passes pty data on asynchronously): each q equals the theta of
+    # one of the last 8 cycles
+    err = np.min([np.abs(q[200:] - theta[200 - d:len(theta) - d]).max(axis=1) for d in range(9)], axis=0)
+    assert err.max() < 4e-4
     assert np.abs(np.array([r.thetad for r in res])).max() <= 1.05      # motor speed within the limit
     assert rig.bridge.counters.feedback_frames_lost == 0
     assert rig.bridge.board.parser.crc_errors == 0 and rig.bridge.board.parser.lost == 0

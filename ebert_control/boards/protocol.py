@@ -45,21 +45,22 @@ class Sample:
     flags: int
 
 
-def _sat(v) -> list[int]:
-    return np.clip(np.rint(np.asarray(v, dtype=float)), -32768, 32767).astype(np.int64).tolist()
+_SCALE = np.concatenate((np.full(12, Q_COUNTS_PER_RAD), np.full(3, 1.0 / GYRO_LSB), np.full(3, 1.0 / ACCEL_LSB)))
+_UNSCALE = 1.0 / _SCALE
 
 
 def encode_sample(seq: int, t_us: int, q, gyro, accel, flags: int = FLAG_IMU_VALID | FLAG_LINK_VALID) -> bytes:
-    payload = SAMPLE.pack(t_us & 0xFFFFFFFF, *_sat(np.asarray(q) * Q_COUNTS_PER_RAD),
-                          *_sat(np.asarray(gyro) / GYRO_LSB), *_sat(np.asarray(accel) / ACCEL_LSB), flags)
+    raw = np.concatenate((q, gyro, accel)) * _SCALE          # one pass: these run every millisecond
+    counts = np.minimum(np.maximum(np.rint(raw), -32768.0), 32767.0).astype(np.int64).tolist()
+    payload = SAMPLE.pack(t_us & 0xFFFFFFFF, *counts, flags)
     body = HEADER.pack(TYPE_SAMPLE, seq & 0xFFFF, len(payload)) + payload
     return SYNC + body + CRC.pack(crc16(body))
 
 
 def decode_sample(seq: int, payload: bytes) -> Sample:
     v = SAMPLE.unpack(payload)
-    return Sample(seq, v[0], np.array(v[1:13]) / Q_COUNTS_PER_RAD, np.array(v[13:16]) * GYRO_LSB,
-                  np.array(v[16:19]) * ACCEL_LSB, v[19])
+    x = np.array(v[1:19], dtype=float) * _UNSCALE
+    return Sample(seq, v[0], x[:12], x[12:15], x[15:18], v[19])
 
 
 class StreamParser:

@@ -19,12 +19,18 @@ class BoardReader:
         except serial.SerialException as exc:
             raise OSError(f"sensor board port {port}: {exc}") from exc
         self.port = port
+        self._fd = self.serial.fd
         self.parser = StreamParser()
 
     def poll(self) -> list[Sample]:
+        # pyserial opened and configured the port; the 1 kHz read asks how much is waiting
+        # (one ioctl) and reads exactly that with one os.read: serial.read() adds a select
+        # per call, and a read with nothing flushed yet waits on the tty layer (60 us here)
         try:
             n = self.serial.in_waiting
-            data = self.serial.read(n) if n else b""
+            data = os.read(self._fd, n) if n else b""
+        except BlockingIOError:
+            return []
         except (serial.SerialException, OSError) as exc:
             raise OSError(f"sensor board port {self.port}: read failed: {exc}") from exc
         return self.parser.feed(data) if data else []

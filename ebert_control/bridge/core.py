@@ -109,6 +109,11 @@ class Bridge:
         self.counters.commands_accepted += 1
         return None
 
+    def reject_command(self, reason: str) -> str:
+        """Count a command refused before it reached set_command (undecodable); returns the reason."""
+        self.counters.commands_rejected += 1
+        return reason
+
     def request_enable(self) -> tuple[bool, str]:
         if self.estop_latched:
             return False, f"e-stop latched ({self.cause}): reset it first"
@@ -218,12 +223,30 @@ class Bridge:
         except DriveError as exc:
             self._fault(f"bus: {exc.cause}")
             fb = self.feedback
+        if fb.lost_frames == 0:                  # the usual cycle: every drive answered
+            self._last_feedback.fill(now)
+            self._missed_feedback.fill(0)
+        else:
+            self._missing_feedback(fb, now)
+        for cause in self.transport.faults():
+            self._fault(cause)
+        states = self.transport.states()
+        faulted = [self.robot.joint_names[j] for j, s in enumerate(states) if s is State.FAULT] \
+            if State.FAULT in states else None
+        if faulted and self.mode in (Mode.ACTIVE, Mode.ENABLING):
+            self._safe_state(f"drive fault: {', '.join(faulted)} "
+                             f"(error 0x{int(fb.error_code[self.robot.joint_names.index(faulted[0])]):04X})")
+        self._read_board(now)
+        self._advance(now, states)
+        return CycleResult(self.mode, fb.theta.copy(), fb.thetad.copy(), fb.torque.copy(), self._q.copy(),
+                           self._qd.copy(), self._gyro.copy(), self._accel.copy(), self._imu_valid,
+                           target.copy(), holding)
+
+    def _missing_feedback(self, fb: Feedback, now: float) -> None:
         self.counters.feedback_frames_lost += fb.lost_frames
         self._last_feedback[fb.fresh] = now
         self._missed_feedback[fb.fresh] = 0
         self._missed_feedback[~fb.fresh] += 1
-        for cause in self.transport.faults():
-            self._fault(cause)
         # A dropout is timeout seconds *and* as many cycles without data: a late cycle of our
         # own (the process was not scheduled) is not a lost frame.
         stale = (now - self._last_feedback > self.sensor_timeout) & (self._missed_feedback >= self._timeout_cycles)
@@ -233,16 +256,6 @@ class Bridge:
                         f"{(now - self._last_feedback[j]) * 1e3:.0f} ms")
             self._last_feedback[stale] = now     # report once per timeout period
             self._missed_feedback[stale] = 0
-        states = self.transport.states()
-        faulted = [self.robot.joint_names[j] for j, s in enumerate(states) if s is State.FAULT]
-        if faulted and self.mode in (Mode.ACTIVE, Mode.ENABLING):
-            self._safe_state(f"drive fault: {', '.join(faulted)} "
-                             f"(error 0x{int(fb.error_code[self.robot.joint_names.index(faulted[0])]):04X})")
-        self._read_board(now)
-        self._advance(now, states)
-        return CycleResult(self.mode, fb.theta.copy(), fb.thetad.copy(), fb.torque.copy(), self._q.copy(),
-                           self._qd.copy(), self._gyro.copy(), self._accel.copy(), self._imu_valid,
-                           target.copy(), holding)
 
     def _fault(self, cause: str) -> None:
         self.events.append(f"fault: {cause}")

@@ -7,8 +7,6 @@ velocity limiter |theta_out - theta_prev| <= v_max dt. Malformed commands never 
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ..config import VELOCITY_LIMIT_MAX
@@ -18,14 +16,15 @@ from ..robot import LEG_JOINTS, Robot
 def validate_command(positions, n: int = 12) -> str | None:
     """Reason a command is refused, or None when it is usable."""
     try:
-        values = [float(p) for p in positions]
+        values = np.asarray(positions, dtype=float)
     except (TypeError, ValueError):
         return "positions are not numbers"
-    if len(values) != n:
-        return f"expected {n} positions, got {len(values)}"
-    bad = [i for i, v in enumerate(values) if not math.isfinite(v)]
-    if bad:
-        return f"non-finite position at joint index {bad[0]} ({values[bad[0]]})"
+    if values.shape != (n,):
+        return f"expected {n} positions, got {values.size}"
+    finite = np.isfinite(values)
+    if not finite.all():
+        i = int(np.argmin(finite))
+        return f"non-finite position at joint index {i} ({values[i]})"
     return None
 
 
@@ -52,22 +51,26 @@ class CommandLimiter:
         return bool(np.all(theta >= self.lower) and np.all(theta <= self.upper))
 
     def limit(self, target: np.ndarray, previous: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, dict]:
-        """Safe output for this cycle and which limits acted (joint index lists)."""
+        """Safe output for this cycle and which limits acted (joint index lists).
+
+        np.minimum/np.maximum instead of np.clip and one test per rule: this runs every
+        millisecond on 12 values, where numpy's per-call overhead is the whole cost."""
         flags = {}
-        t = np.clip(target, self.lower, self.upper)
-        if np.any(t != target):
+        t = np.minimum(np.maximum(target, self.lower), self.upper)
+        if not np.array_equal(t, target):
             flags["position"] = np.nonzero(t != target)[0].tolist()
         # deflection: torques of each leg clamped to the box, mapped back to motor positions
         delta = (t - q).reshape(4, 3)
         tau = delta @ self.k_leg.T
-        tau_c = np.clip(tau, -self.deflection_limit, self.deflection_limit)
-        clipped = np.any(tau_c != tau, axis=1)
-        if clipped.any():
+        lim = self.deflection_limit
+        if np.abs(tau).max() > lim:
+            clipped = np.abs(tau).max(axis=1) > lim
+            tau_c = np.clip(tau, -lim, lim)
             delta = np.where(clipped[:, None], tau_c @ self.k_leg_inv.T, delta)
             t = q + delta.reshape(12)
             flags["deflection"] = np.nonzero(np.repeat(clipped, 3))[0].tolist()
         step = self.velocity_limit * self.dt
-        out = np.clip(t, previous - step, previous + step)
-        if np.any(out != t):
+        out = np.minimum(np.maximum(t, previous - step), previous + step)
+        if not np.array_equal(out, t):
             flags["velocity"] = np.nonzero(out != t)[0].tolist()
         return out, flags

@@ -132,6 +132,7 @@ class CanOpenMaster(DriveInterface):
                 return
             sw, _mode, err = pdo.unpack_tpdo2(bytes(msg.data))
             slot.statusword, slot.error_code = sw, err
+            self._feedback.statusword[slot.joint], self._feedback.error_code[slot.joint] = sw, err
             try:
                 slot.state = cia402.decode_statusword(sw)
             except ValueError as exc:
@@ -200,6 +201,7 @@ class CanOpenMaster(DriveInterface):
             self.sdo_write(slot, cia402.OD_HEARTBEAT_PRODUCER, 0, 100, 2)
             slot.statusword = self.sdo_read(slot, cia402.OD_STATUSWORD, 0)
             slot.state = cia402.decode_statusword(slot.statusword)
+            self._feedback.statusword[slot.joint] = slot.statusword
             slot.last_heartbeat = self.clock()
         for b in range(len(self.buses)):
             self._send(b, NMT, bytes([NMT_START, 0]))
@@ -240,9 +242,7 @@ class CanOpenMaster(DriveInterface):
                                                                r[2] * pdo.RATED_TORQUE / 1000.0)
         fb.lost_frames = 12 - sum(fresh)
         now = self.clock()
-        for slot in self.slots:
-            fb.statusword[slot.joint] = slot.statusword
-            fb.error_code[slot.joint] = slot.error_code
+        for slot in self.slots:                    # (statusword and error code: set when TPDO2 arrives)
             if now - slot.last_heartbeat > self.heartbeat_timeout:
                 self._faults.append(f"drive {JOINT_NAMES[slot.joint]} (node {slot.node_id}): heartbeat lost "
                                     f"({(now - slot.last_heartbeat) * 1e3:.0f} ms)")

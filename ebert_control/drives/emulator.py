@@ -101,6 +101,11 @@ class CanDriveEmulator:
         self.target = self.theta.copy()
         self.link = plant.reset(self.theta)
         self._msg = can.Message(is_extended_id=False)
+        self._raw = np.zeros((3, 12))
+        self._raw_lo = np.array([[-2.0 ** 31], [-32768.0], [-32768.0]])
+        self._raw_hi = np.array([[2.0 ** 31 - 1], [32767.0], [32767.0]])
+        self._mask_key = None
+        self._all_active = False
         import time
 
         self.clock = clock or time.monotonic          # the drives' own clock: heartbeats run on it
@@ -143,9 +148,15 @@ class CanDriveEmulator:
                     synced.add(b)
         if synced:
             self._step()
-            pos = np.rint(self.theta * pdo.COUNTS_PER_RAD).astype(np.int64).tolist()
-            vel = np.clip(np.rint(self.thetad / pdo.VELOCITY_UNIT), -32768, 32767).astype(np.int64).tolist()
-            tq = np.clip(np.rint(self.torque * (1000.0 / pdo.RATED_TORQUE)), -32768, 32767).astype(np.int64).tolist()
+            # motor feedback in PDO units, all joints in one pass: position counts, velocity
+            # mrad/s and torque per mille (both int16-saturated)
+            raw = self._raw
+            np.multiply(self.theta, pdo.COUNTS_PER_RAD, out=raw[0])
+            np.multiply(self.thetad, 1.0 / pdo.VELOCITY_UNIT, out=raw[1])
+            np.multiply(self.torque, 1000.0 / pdo.RATED_TORQUE, out=raw[2])
+            np.rint(raw, out=raw)
+            np.minimum(np.maximum(raw, self._raw_lo, out=raw), self._raw_hi, out=raw)
+            pos, vel, tq = raw.astype(np.int64).tolist()
             pack = pdo.TPDO1.pack
             for d in self.drives:
                 if d.bus in synced and d.nmt == HB_OPERATIONAL and not d.silent:
@@ -236,31 +247,46 @@ class CanDriveEmulator:
             self._send(d.bus, cob, struct.pack("<BHBI", 0x80, index, sub, 0x05040001))
 
     # ---- physics ---------------------------------------------------------------------------------
-    def _step(self) -> None:
+    def _masks(self) -> None:
+        """Which drives track their target (CSP, operation enabled), brake to rest (quick stop)
+        or hold the shaft (anything else); re-derived only when a drive's state changes."""
+        key = tuple((d.sm.state, d.mode, d.silent) for d in self.drives)
+        if key == self._mask_key:
+            return
+        self._mask_key = key
         active = np.zeros(12, dtype=bool)
         stopping = np.zeros(12, dtype=bool)
         for d in self.drives:
-            if d.silent:
-                continue
+            if not d.silent:
+                active[d.joint] = d.sm.state is State.OPERATION_ENABLED and d.mode == OpMode.CSP
+                stopping[d.joint] = d.sm.state is State.QUICK_STOP_ACTIVE
+        self._active, self._stopping, self._braked = active, stopping, ~(active | stopping)
+        self._all_active = bool(active.all())
+
+    def _step(self) -> None:
+        for d in self.drives:
             if d.pending_target is not None:
-                if d.sm.state is State.OPERATION_ENABLED:
+                if d.sm.state is State.OPERATION_ENABLED and not d.silent:
                     self.target[d.joint] = d.pending_target
                 d.pending_target = None
-            active[d.joint] = d.sm.state is State.OPERATION_ENABLED and d.mode == OpMode.CSP
-            stopping[d.joint] = d.sm.state is State.QUICK_STOP_ACTIVE
+        self._masks()
         h = self.dt / SUBSTEPS
         vmax, tmax = self.robot.motor_max_velocity, self.robot.motor_max_torque
         for _ in range(SUBSTEPS):
             load = self.k @ (self.theta - self.link.q)
-            u = np.where(active, KP * (self.target - self.theta) - KD * self.thetad, 0.0)
-            u = np.where(stopping, -KD * 4 * self.thetad, u)       # quick stop: brake to rest
-            u = np.clip(u, -tmax, tmax)
+            u = KP * (self.target - self.theta) - KD * self.thetad
+            if not self._all_active:
+                u = np.where(self._active, u, 0.0)
+                u = np.where(self._stopping, -KD * 4 * self.thetad, u)       # quick stop: brake to rest
+            u = np.minimum(np.maximum(u, -tmax), tmax)
             acc = (u - load - FRICTION * self.thetad) / ROTOR_INERTIA
-            # Disabled drives hold their shaft with the holding brake (assumed: the real drives'
-            # brake behaviour is not documented); the spring load then acts on the brake.
-            braked = ~(active | stopping)
-            self.thetad = np.where(braked, 0.0, np.clip(self.thetad + h * acc, -vmax, vmax))
-            self.theta = self.theta + h * self.thetad
+            thetad = np.minimum(np.maximum(self.thetad + h * acc, -vmax), vmax)
+            if not self._all_active:
+                # Disabled drives hold their shaft with the holding brake (assumed: the real
+                # drives' brake behaviour is not documented); the spring load acts on the brake.
+                thetad[self._braked] = 0.0
+            self.thetad = thetad
+            self.theta = self.theta + h * thetad
             self.torque = u
         self.link = self.plant.step(self.theta, self.thetad, self.dt)
         self.cycles += 1
