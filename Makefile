@@ -58,7 +58,7 @@ build: $(VENV)/.ros-stamp $(VENV)/.py-stamp
 	$(VPY) -m pip install --quiet --no-deps --no-build-isolation -e .
 
 test:
-	$(ENV) && python -m pytest -q test
+	$(ENV) && python -m pytest -q $(or $(TESTS),test)
 
 run:
 	$(ENV) && ebert-up --processes --plant sim --mode 3 --posture standing --excite $(EXCITE) \

@@ -96,7 +96,7 @@ def _bridge_run(duration: float, executor_kind: str) -> dict:
     import signal
     import subprocess
 
-    from ..nodes.common import make_executor
+    from ..nodes.common import make_executor, spin_for
     from ..nodes.hardware_bridge import HardwareBridgeNode
 
     commander = subprocess.Popen([sys.executable, "-c", COMMANDER], env=dict(os.environ))
@@ -114,22 +114,17 @@ def _bridge_run(duration: float, executor_kind: str) -> dict:
     ex = make_executor(executor_kind)
     ex.add_node(node)
     try:
-        end = time.perf_counter() + 2.0
-        while time.perf_counter() < end:
-            ex.spin_once(timeout_sec=0.01)
+        spin_for(ex, 2.0)
         ok, why = node.bridge.request_enable()
         if not ok:
             raise RuntimeError(f"bridge did not enable: {why}")
-        for _ in range(100):
-            ex.spin_once(timeout_sec=0.01)
+        spin_for(ex, 0.1)
         stamps.clear()
         lost0 = node.bridge.counters.feedback_frames_lost
         board0 = node.bridge.board.parser.lost + node.bridge.board.parser.crc_errors
         cmd0 = node.bridge.counters.commands_accepted
         ru0, w0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
-        end = w0 + duration
-        while time.perf_counter() < end:
-            ex.spin_once(timeout_sec=0.01)
+        spin_for(ex, duration)
         ru1, w1 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
     finally:
         commander.send_signal(signal.SIGINT)
@@ -189,7 +184,7 @@ def cmd_estimation(args) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from ..bringup.graph import NodeSpec
-    from ..nodes.common import make_executor
+    from ..nodes.common import make_executor, spin_for
 
     bridge = subprocess.Popen([sys.executable, "-m", "ebert_control.nodes.hardware_bridge"], env=dict(os.environ),
                               stderr=subprocess.DEVNULL)
@@ -221,16 +216,12 @@ def cmd_estimation(args) -> int:
         ex = make_executor("events")
         for n in nodes:
             ex.add_node(n)
-        end = time.perf_counter() + 3.0                       # discovery and warm-up
-        while time.perf_counter() < end:
-            ex.spin_once(timeout_sec=0.01)
+        spin_for(ex, 3.0)                                     # discovery and warm-up
         times.clear()
         c0 = {n.get_name(): n.reporter.ok_count + n.reporter.stale_count for n in nodes}
         s0 = {n.get_name(): n.reporter.stale_count for n in nodes}
         ru0, w0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
-        end = w0 + args.duration
-        while time.perf_counter() < end:
-            ex.spin_once(timeout_sec=0.01)
+        spin_for(ex, args.duration)
         ru1, w1 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
         wall = w1 - w0
         cpu = 100.0 * ((ru1.ru_utime + ru1.ru_stime) - (ru0.ru_utime + ru0.ru_stime)) / wall
@@ -339,7 +330,7 @@ def _loop_setup(name: str, duration: float) -> dict:
     from rclpy.parameter import Parameter
 
     from ..bringup.graph import NODES, chain_specs
-    from ..nodes.common import make_executor
+    from ..nodes.common import make_executor, spin_for
 
     specs = chain_specs(mode=3, posture="standing", profile="sim")
     executor = "single" if name == "baseline" else "events"
@@ -357,9 +348,7 @@ def _loop_setup(name: str, duration: float) -> dict:
             ex.add_node(n)
 
     def spin(seconds):
-        end = time.perf_counter() + seconds
-        while time.perf_counter() < end:
-            ex.spin_once(timeout_sec=0.01)
+        spin_for(ex, seconds)
 
     try:
         spin(3.0 if name == "processes" else 1.0)
@@ -422,7 +411,7 @@ def cmd_soak(args) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from ..bringup.graph import chain_specs
-    from ..nodes.common import make_executor
+    from ..nodes.common import make_executor, spin_for
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     nodes = [s.create() for s in chain_specs(mode=3)]
@@ -432,9 +421,7 @@ def cmd_soak(args) -> int:
         ex.add_node(n)
 
     def spin(seconds):
-        end = time.perf_counter() + seconds
-        while time.perf_counter() < end:
-            ex.spin_once(timeout_sec=0.01)
+        spin_for(ex, seconds)
 
     minutes = []
     try:

@@ -54,7 +54,7 @@ def run_graph(args) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from ..nodes.common import ShutdownFlag, make_executor
+    from ..nodes.common import ShutdownFlag, make_executor, spin_for
 
     extra = list(args.extra)
     overrides = {}
@@ -112,7 +112,7 @@ def run_graph(args) -> int:
                 ok, res = set_params("controller", operating_mode="excite")
                 print(f"ebert-up: excite mode {args.mode}: {'ok' if ok else res}", file=sys.stderr)
             while not flag.set:
-                ex.spin_once(timeout_sec=0.01)
+                spin_for(ex, 0.02, flag)
                 elapsed = time.monotonic() - start
                 if args.excite and elapsed > args.excite:
                     set_params("controller", operating_mode="stop")

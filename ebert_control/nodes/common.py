@@ -1,21 +1,17 @@
 """What every eBert node shares: config loading that fails before anything starts, QoS,
-JointState helpers, and a main() that spins on the EventsExecutor and shuts down cleanly."""
+the latest-sample holder, and a main() that spins on the EventsExecutor and shuts down cleanly."""
 from __future__ import annotations
 
-import array
 import signal
 import sys
 import time
 
-import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
 
 from .. import config
-from ..robot import JOINT_NAMES
 from ..schema import ConfigError
 
 # 1 kHz streams: the newest sample is what matters; a late one is worth nothing.
@@ -39,56 +35,23 @@ def load_config(node, kind: str, parameter: str):
         raise StartupError(str(exc)) from None
 
 
-def joint_state(names=JOINT_NAMES) -> JointState:
-    msg = JointState()
-    msg.name = list(names)
-    return msg
+class Latest:
+    """The newest sample of a stream (decoded fields) and its header stamp in nanoseconds."""
 
-
-def as_doubles(values) -> array.array:
-    """float64[] field value from a numpy array or sequence (array('d') skips per-item checks)."""
-    out = array.array("d")
-    out.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
-    return out
-
-
-def fill(msg: JointState, stamp, position=None, velocity=None, effort=None) -> JointState:
-    msg.header.stamp = stamp
-    if position is not None:
-        msg.position = as_doubles(position)
-    if velocity is not None:
-        msg.velocity = as_doubles(velocity)
-    if effort is not None:
-        msg.effort = as_doubles(effort)
-    return msg
-
-
-def check_joint_names(msg: JointState) -> str | None:
-    """A JointState must name the canonical joints in order (or name none)."""
-    if msg.name and list(msg.name) != list(JOINT_NAMES):
-        return f"joint names {list(msg.name)[:3]}... differ from the canonical order"
-    return None
-
-
-class FreshInput:
-    """The latest message of a stream and its age by header stamp."""
+    __slots__ = ("stamp_ns", "values")
 
     def __init__(self):
-        self.msg = None
+        self.stamp_ns = 0
+        self.values = None
 
-    def set(self, msg, _now=None) -> None:
-        self.msg = msg
+    def set(self, stamp_ns: int, values) -> None:
+        self.stamp_ns, self.values = stamp_ns, values
 
-    @staticmethod
-    def age(msg, now) -> float:
-        st = msg.header.stamp
-        return (now.nanoseconds - (st.sec * 1_000_000_000 + st.nanosec)) * 1e-9
-
-    def get(self, now, max_age: float):
-        """The message, or None when missing or older than max_age seconds."""
-        if self.msg is None or self.age(self.msg, now) > max_age:
+    def get(self, now_ns: int, max_age_ns: int):
+        """The values, or None when missing or older than max_age_ns."""
+        if self.values is None or now_ns - self.stamp_ns > max_age_ns:
             return None
-        return self.msg
+        return self.values
 
 
 class StaleReporter:
@@ -164,9 +127,27 @@ class ShutdownFlag:
         self.set = True
 
 
-def spin_until_shutdown(executor, flag: ShutdownFlag, until=None) -> None:
+def spin_until_shutdown(executor, flag: ShutdownFlag, until=None, period: float = 0.05) -> None:
+    """Spin until the flag (or `until()`) is set, looking every `period` seconds.
+
+    spin_until_future_complete on a future that never completes, with a timeout, lets the
+    executor handle every event in between without coming back to Python: spin_once would
+    return after each event (measured: about 10 us of Python per event at 10 events/ms)."""
+    from rclpy.task import Future
+
+    never = Future()
     while not flag.set and rclpy.ok() and (until is None or not until()):
-        executor.spin_once(timeout_sec=0.05)
+        executor.spin_until_future_complete(never, timeout_sec=period)
+
+
+def spin_for(executor, seconds: float, flag: ShutdownFlag | None = None, step: float = 0.05) -> None:
+    """Spin for `seconds` (or until the flag is set), the executor handling events in between."""
+    from rclpy.task import Future
+
+    never = Future()
+    end = time.perf_counter() + seconds
+    while (left := end - time.perf_counter()) > 0 and not (flag is not None and flag.set):
+        executor.spin_until_future_complete(never, timeout_sec=min(step, left))
 
 
 def run(node_factory, args=None, executor: str = "events") -> int:

@@ -19,7 +19,8 @@ from sensor_msgs.msg import JointState
 
 from ..control.controller import OP_NAMES, Controller, OpMode, Params, table_values, validate
 from ..robot import from_dict as robot_from_dict
-from .common import LATCHED_QOS, STREAM_QOS, StartupError, fill, joint_state, load_config, run
+from .common import LATCHED_QOS, STREAM_QOS, StartupError, load_config, run
+from .wire import WireError, control_signal_codec, joint_state_codec, mode_projection_codec
 
 TUNABLE = ("operating_mode", "mode", "posture", "profile", "theta_hat", "eps_tau", "velocity_limit", "step",
            "ramp_time", "stop_rate", "input_timeout")
@@ -73,9 +74,11 @@ class ControllerNode(Node):
         self.pub_cmd = self.create_publisher(JointState, "motor_commands", STREAM_QOS)
         self.pub_signal = self.create_publisher(ControlSignal, "control_signal", STREAM_QOS)
         self.pub_state = self.create_publisher(ControllerState, "controller_state", LATCHED_QOS)
-        self.create_subscription(ModeProjection, "mode_projection", self._on_input, STREAM_QOS)
-        self._cmd = joint_state()
-        self._signal = ControlSignal()
+        # 1 kHz topics as serialized bytes (nodes/wire.py says why)
+        self._c_input = mode_projection_codec()
+        self._c_cmd = joint_state_codec(velocity=False, effort=False)
+        self._c_signal = control_signal_codec()
+        self.create_subscription(ModeProjection, "mode_projection", self._on_input, STREAM_QOS, raw=True)
         self._last_input = 0.0
         self._last_state_key = None
         self._stale_reported = False
@@ -126,12 +129,16 @@ class ControllerNode(Node):
             self.set_parameters([Parameter(k, value=list(v) if k == "step" else v) for k, v in table.items()])
 
     # ---- the cycle ---------------------------------------------------------------------------
-    def _on_input(self, msg: ModeProjection):
+    def _on_input(self, data: bytes):
+        try:
+            sec, nanosec, mode, tau_z, xd_b, in_stale = self._c_input.decode(data)
+        except WireError:
+            return                             # unusable input: the watchdog holds
         self._last_input = time.monotonic()
-        stale = msg.stale or msg.mode != self.core.params.mode
-        self._step(msg.tau_z, msg.xd_b, stale, "input stale" if msg.stale else
-                   (f"input is for mode {msg.mode}, controller at {self.core.params.mode}" if stale else ""),
-                   msg.header.stamp)
+        stale = in_stale or mode != self.core.params.mode
+        self._step(tau_z, xd_b, stale, "input stale" if in_stale else
+                   (f"input is for mode {mode}, controller at {self.core.params.mode}" if stale else ""),
+                   (sec, nanosec))
 
     def _watchdog(self):
         if time.monotonic() - self._last_input > max(self.core.params.input_timeout, 0.01):
@@ -140,17 +147,11 @@ class ControllerNode(Node):
     def _step(self, tau_z, xd_b, stale, reason, stamp=None):
         out = self.core.update(tau_z, xd_b, stale)
         # the command carries the stamp of the sensor cycle it answers (latency is measurable)
-        stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
-        self.pub_cmd.publish(fill(self._cmd, stamp, out.theta))
-        s = self._signal
-        s.header.stamp = stamp
-        s.mode = self.core.params.mode
-        s.tau_z, s.xd_b = float(tau_z), float(xd_b)
-        s.armed = out.switch_state in (1, 2)
-        s.fired = out.switch_state == 2
-        s.theta_z = float(out.theta_z)
-        s.step_bits = [bool(b) for b in out.s_feet]
-        self.pub_signal.publish(s)
+        sec, nanosec = stamp if stamp is not None else divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
+        self.pub_cmd.publish(self._c_cmd.encode(sec, nanosec, out.theta))
+        state = int(out.switch_state)
+        self.pub_signal.publish(self._c_signal.encode(sec, nanosec, self.core.params.mode, float(tau_z), float(xd_b),
+                                                      state in (1, 2), state == 2, float(out.theta_z), out.s_feet))
         if stale != self._stale_reported:
             if stale:
                 self.get_logger().warning(f"holding: {reason}")

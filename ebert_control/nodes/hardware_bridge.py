@@ -12,7 +12,6 @@ import time
 
 import can
 import numpy as np
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
@@ -25,7 +24,8 @@ from ..config import VELOCITY_LIMIT_MAX
 from ..plants import make_plant
 from ..robot import from_dict as robot_from_dict
 from ..schema import ConfigError
-from .common import STREAM_QOS, StartupError, check_joint_names, fill, joint_state, load_config, run
+from .common import STREAM_QOS, StartupError, load_config, run
+from .wire import WireError, joint_state_codec, raw_imu_codec
 
 
 def build_bridge(robot, settings, transport: str, plant: str, node_logger=None):
@@ -103,16 +103,17 @@ class HardwareBridgeNode(Node):
         self.pub_link = self.create_publisher(JointState, "link_states", STREAM_QOS)
         self.pub_imu = self.create_publisher(Imu, "imu/data_raw", STREAM_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(JointState, "motor_commands", self._on_command, STREAM_QOS)
+        self.create_subscription(JointState, "motor_commands", self._on_command, STREAM_QOS, raw=True)
         self.create_subscription(Bool, "e_stop", self._on_estop_topic, 10)
         self.create_service(Trigger, "~/enable", self._srv_enable)
         self.create_service(Trigger, "~/disable", self._srv_disable)
         self.create_service(Trigger, "~/e_stop", self._srv_estop)
         self.create_service(Trigger, "~/reset_e_stop", self._srv_reset)
-        self._motor_msg, self._link_msg = joint_state(), joint_state()
-        self._imu_msg = Imu()
-        self._imu_msg.header.frame_id = robot.frames["imu"]
-        self._imu_msg.orientation_covariance[0] = -1.0          # raw IMU: no orientation
+        # 1 kHz topics go out and come in as serialized bytes (nodes/wire.py says why)
+        self._c_motor = joint_state_codec()
+        self._c_link = joint_state_codec(effort=False)
+        self._c_imu = raw_imu_codec(robot.frames["imu"])
+        self._c_command = joint_state_codec(velocity=False, effort=False, check_lengths=False)
         self._last_reject = ""
         # loop statistics (ebert-bench loop): cycles, cycles whose command answered the
         # previous cycle's sensor data, sensor-to-command latencies (s)
@@ -155,11 +156,15 @@ class HardwareBridgeNode(Node):
                 return SetParametersResult(successful=False, reason=f"{p.name} is read at start-up only")
         return SetParametersResult(successful=True)
 
-    def _on_command(self, msg: JointState):
+    def _on_command(self, data: bytes):
+        try:
+            sec, nanosec, position = self._c_command.decode(data)
+            reason = None
+        except WireError as exc:
+            sec, nanosec, position, reason = 0, 0, None, str(exc)
         # loop statistics: a command stamped with the cycle it answers gives the
         # sensor-to-command latency; one answering the latest cycle counts as fresh
-        st = msg.header.stamp
-        ns = st.sec * 1_000_000_000 + st.nanosec
+        ns = sec * 1_000_000_000 + nanosec
         sent = self._published.get(ns)
         if sent is not None:
             self.loop_latency.append(time.perf_counter() - sent)
@@ -169,7 +174,7 @@ class HardwareBridgeNode(Node):
         if self._last_command_at is not None:
             self.max_command_gap = max(self.max_command_gap, now - self._last_command_at)
         self._last_command_at = now
-        reason = check_joint_names(msg) or self.bridge.set_command(msg.position)
+        reason = self.bridge.reject_command(reason) if reason else self.bridge.set_command(position)
         if reason is not None:
             if reason != self._last_reject:
                 self.get_logger().warning(f"motor command rejected: {reason} (last safe command kept)")
@@ -197,14 +202,15 @@ class HardwareBridgeNode(Node):
         resp.success, resp.message = self.bridge.reset_e_stop()
         return resp
 
-    def _stamp(self):
+    def _stamp(self) -> int:
+        """This cycle's stamp, ns: the ROS clock, or the simulation's (then published on /clock)."""
         if not self.sim_time:
-            return self.get_clock().now().to_msg()
+            return self.get_clock().now().nanoseconds
         self._sim_ns += self._period_ns
-        stamp = Time(sec=self._sim_ns // 1_000_000_000, nanosec=self._sim_ns % 1_000_000_000)
-        self._clock_msg.clock = stamp
+        clock = self._clock_msg.clock
+        clock.sec, clock.nanosec = divmod(self._sim_ns, 1_000_000_000)
         self.pub_clock.publish(self._clock_msg)
-        return stamp
+        return self._sim_ns
 
     def _cycle(self):
         self.loop_cycles += 1
@@ -212,19 +218,16 @@ class HardwareBridgeNode(Node):
             self.loop_fresh += 1
         self._answered = False
         r = self.bridge.cycle()
-        stamp = self._stamp()
-        ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        ns = self._stamp()
         self._published[ns] = time.perf_counter()
         self._last_stamp_ns = ns
         if len(self._published) > 64:
             self._published.pop(next(iter(self._published)))
-        self.pub_motor.publish(fill(self._motor_msg, stamp, r.theta, r.thetad, r.torque))
-        self.pub_link.publish(fill(self._link_msg, stamp, r.q, r.qd))
-        imu = self._imu_msg
-        imu.header.stamp = stamp
-        imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = (float(v) for v in r.gyro)
-        imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = (float(v) for v in r.accel)
-        self.pub_imu.publish(imu)
+        sec, nanosec = divmod(ns, 1_000_000_000)
+        self.pub_motor.publish(self._c_motor.encode(sec, nanosec, r.theta, r.thetad, r.torque))
+        self.pub_link.publish(self._c_link.encode(sec, nanosec, r.q, r.qd))
+        g, a = r.gyro.tolist(), r.accel.tolist()
+        self.pub_imu.publish(self._c_imu.encode(sec, nanosec, g[0], g[1], g[2], a[0], a[1], a[2]))
         for event in self.bridge.events:
             if "fault" in event or "safe" in event:
                 self.get_logger().warning(event)

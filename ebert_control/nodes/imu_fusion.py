@@ -20,7 +20,8 @@ from sensor_msgs.msg import Imu, JointState
 from ..estimation.attitude import Mahony, quat_to_matrix
 from ..estimation.trunk_velocity import LegOdometry
 from ..robot import from_dict as robot_from_dict
-from .common import STREAM_QOS, FreshInput, StaleReporter, load_config, run
+from .common import STREAM_QOS, Latest, StaleReporter, load_config, run
+from .wire import WireError, imu_codec, joint_state_codec, raw_imu_codec, twist_codec
 
 
 class ImuFusionNode(Node):
@@ -40,66 +41,66 @@ class ImuFusionNode(Node):
         self.filter = Mahony(self.get_parameter("kp").value, self.get_parameter("ki").value)
         self.odometry = LegOdometry(robot)
         self.position = np.array([0.0, 0.0, robot.standing_height])
-        self.imu = FreshInput()
+        self.imu = Latest()
         self._last_imu_t = None
         self._last_link_t = None
         self._omega = np.zeros(3)
         self.pub_imu = self.create_publisher(Imu, "imu/data", STREAM_QOS)
         self.pub_twist = self.create_publisher(TwistStamped, "trunk/twist", STREAM_QOS)
         self.pub_pose = self.create_publisher(PoseStamped, "trunk/pose", STREAM_QOS)
-        self.create_subscription(Imu, "imu/data_raw", self._on_imu, STREAM_QOS)
-        self.create_subscription(JointState, "link_states", self._on_link, STREAM_QOS)
-        self._imu_out = Imu()
-        self._imu_out.header.frame_id = robot.frames["imu"]
+        self.create_subscription(Imu, "imu/data_raw", self._on_imu, STREAM_QOS, raw=True)
+        self.create_subscription(JointState, "link_states", self._on_link, STREAM_QOS, raw=True)
         g = self.get_parameter
-        self._imu_out.orientation_covariance = [g("tilt_stddev").value ** 2, 0.0, 0.0, 0.0, g("tilt_stddev").value ** 2,
-                                                0.0, 0.0, 0.0, g("yaw_stddev").value ** 2]
-        self._imu_out.angular_velocity_covariance = [g("gyro_stddev").value ** 2 if i % 4 == 0 else 0.0 for i in range(9)]
-        self._imu_out.linear_acceleration_covariance = [g("accel_stddev").value ** 2 if i % 4 == 0 else 0.0
-                                                        for i in range(9)]
-        self._twist = TwistStamped()
-        self._twist.header.frame_id = robot.frames["base"]
+        diag = lambda v: [v if i % 4 == 0 else 0.0 for i in range(9)]  # noqa: E731
+        covariances = {"orientation_covariance": [g("tilt_stddev").value ** 2, 0.0, 0.0, 0.0,
+                                                  g("tilt_stddev").value ** 2, 0.0, 0.0, 0.0, g("yaw_stddev").value ** 2],
+                       "angular_velocity_covariance": diag(g("gyro_stddev").value ** 2),
+                       "linear_acceleration_covariance": diag(g("accel_stddev").value ** 2)}
+        # 1 kHz topics as serialized bytes (nodes/wire.py says why)
+        self._c_raw = raw_imu_codec(robot.frames["imu"])
+        self._c_link = joint_state_codec(effort=False)
+        self._c_imu = imu_codec(robot.frames["imu"], covariances)
+        self._c_twist = twist_codec(robot.frames["base"])
         self._pose = PoseStamped()
         self._pose.header.frame_id = robot.frames["odom"]
         self.reporter = StaleReporter(self, "imu_fusion", ("imu/data_raw", "link_states"))
         self._pose_count = 0
         self._pose_every = 10            # trunk/pose at 100 Hz: it drifts anyway, nobody closes a loop on it
-        self._max_age = self.get_parameter("max_age").value
+        self._max_age_ns = int(self.get_parameter("max_age").value * 1e9)
 
-    @staticmethod
-    def _t(msg) -> float:
-        return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-
-    def _on_imu(self, msg: Imu):
-        t = self._t(msg)
+    def _on_imu(self, data: bytes):
+        try:
+            sec, nanosec, gx, gy, gz, ax, ay, az = self._c_raw.decode(data)
+        except WireError:
+            return
+        t = sec + nanosec * 1e-9
         dt = 0.001 if self._last_imu_t is None else min(max(t - self._last_imu_t, 0.0), 0.02)
         self._last_imu_t = t
-        g, a = msg.angular_velocity, msg.linear_acceleration
-        gyro = np.array([g.x, g.y, g.z])
-        q = self.filter.update(gyro, [a.x, a.y, a.z], dt)
+        gyro = np.array([gx, gy, gz])
+        q = self.filter.update(gyro, [ax, ay, az], dt)
         self._omega = gyro - self.filter.bias
-        self.imu.set(msg)
-        out = self._imu_out
-        out.header.stamp = msg.header.stamp
-        out.orientation.w, out.orientation.x, out.orientation.y, out.orientation.z = (float(v) for v in q)
-        out.angular_velocity.x, out.angular_velocity.y, out.angular_velocity.z = (float(v) for v in self._omega)
-        out.linear_acceleration = msg.linear_acceleration
-        self.pub_imu.publish(out)
+        self.imu.set(sec * 1_000_000_000 + nanosec, True)
+        qw, qx, qy, qz = q.tolist()
+        wx, wy, wz = self._omega.tolist()
+        self.pub_imu.publish(self._c_imu.encode(sec, nanosec, qx, qy, qz, qw, wx, wy, wz, ax, ay, az))
 
-    def _on_link(self, msg: JointState):
-        now = self.get_clock().now()
-        imu = self.imu.get(now, self._max_age)
-        stale = imu is None or len(msg.position) != 12 or len(msg.velocity) != 12
+    def _on_link(self, data: bytes):
+        now = self.get_clock().now().nanoseconds
+        imu = self.imu.get(now, self._max_age_ns)
+        try:
+            sec, nanosec, q, qd = self._c_link.decode(data)
+            link_ok = True
+        except WireError:
+            link_ok = False
+        stale = imu is None or not link_ok
         self.reporter.update(stale, "imu/data_raw" if imu is None else "link_states")
         if stale:
             return                                   # no twist from data we cannot trust
-        v, w = self.odometry.twist(np.array(msg.position), np.array(msg.velocity), self._omega)
-        tw = self._twist
-        tw.header.stamp = msg.header.stamp
-        tw.twist.linear.x, tw.twist.linear.y, tw.twist.linear.z = (float(c) for c in v)
-        tw.twist.angular.x, tw.twist.angular.y, tw.twist.angular.z = (float(c) for c in w)
-        self.pub_twist.publish(tw)
-        t = self._t(msg)
+        v, w = self.odometry.twist(q, qd, self._omega)
+        vx, vy, vz = v.tolist()
+        wx, wy, wz = w.tolist()
+        self.pub_twist.publish(self._c_twist.encode(sec, nanosec, vx, vy, vz, wx, wy, wz))
+        t = sec + nanosec * 1e-9
         if self._last_link_t is not None:
             self.position += quat_to_matrix(self.filter.q) @ v * min(max(t - self._last_link_t, 0.0), 0.02)
         self._last_link_t = t
@@ -107,7 +108,7 @@ class ImuFusionNode(Node):
         if self._pose_count % self._pose_every:
             return
         ps = self._pose
-        ps.header.stamp = msg.header.stamp
+        ps.header.stamp.sec, ps.header.stamp.nanosec = sec, nanosec
         ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = (float(c) for c in self.position)
         qw, qx, qy, qz = (float(c) for c in self.filter.q)
         ps.pose.orientation.w, ps.pose.orientation.x, ps.pose.orientation.y, ps.pose.orientation.z = qw, qx, qy, qz

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import sys
 
-import numpy as np
 from ebert_msgs.msg import SeaPower
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
@@ -17,7 +16,8 @@ from sensor_msgs.msg import JointState
 
 from ..estimation.sea import joint_torques, power_terms
 from ..robot import from_dict as robot_from_dict
-from .common import STREAM_QOS, FreshInput, StaleReporter, check_joint_names, fill, joint_state, load_config, run
+from .common import STREAM_QOS, Latest, StaleReporter, load_config, run
+from .wire import WireError, joint_state_codec, sea_power_codec
 
 
 class SeaTorqueNode(Node):
@@ -27,41 +27,47 @@ class SeaTorqueNode(Node):
         self.declare_parameter("max_age", 0.005, ParameterDescriptor(description="s: older inputs are stale"))
         robot = robot_from_dict(load_config(self, "robot", "robot_config"))
         self.k_leg = robot.leg_stiffness()
-        self.motor = FreshInput()
+        self.motor = Latest()
+        # 1 kHz topics as serialized bytes (nodes/wire.py says why)
+        self._c_motor = joint_state_codec()
+        self._c_link = joint_state_codec(effort=False)
+        self._c_tau = joint_state_codec(position=False, velocity=False)
+        self._c_power = sea_power_codec()
         self.pub_tau = self.create_publisher(JointState, "joint_torques", STREAM_QOS)
         self.pub_power = self.create_publisher(SeaPower, "sea_power", STREAM_QOS)
-        self.create_subscription(JointState, "motor_states", self._on_motor, STREAM_QOS)
-        self.create_subscription(JointState, "link_states", self._on_link, STREAM_QOS)
-        self._tau = joint_state()
-        self._power = SeaPower()
+        self.create_subscription(JointState, "motor_states", self._on_motor, STREAM_QOS, raw=True)
+        self.create_subscription(JointState, "link_states", self._on_link, STREAM_QOS, raw=True)
         self.reporter = StaleReporter(self, "sea_torque", ("motor_states", "link_states"))
-        self._max_age = self.get_parameter("max_age").value
+        self._max_age_ns = int(self.get_parameter("max_age").value * 1e9)
 
-    def _on_motor(self, msg: JointState):
-        if check_joint_names(msg) is None and len(msg.position) == 12:
-            self.motor.set(msg, self.get_clock().now())
+    def _on_motor(self, data: bytes):
+        try:
+            sec, nanosec, theta, thetad, _ = self._c_motor.decode(data)
+        except WireError:
+            return                                   # unusable: the stream goes stale
+        self.motor.set(sec * 1_000_000_000 + nanosec, (theta, thetad))
 
-    def _on_link(self, msg: JointState):
-        now = self.get_clock().now()
-        max_age = self._max_age
-        motor = self.motor.get(now, max_age)
-        link_age = FreshInput.age(msg, now)
-        stale = motor is None or link_age > max_age or len(msg.position) != 12 or check_joint_names(msg) is not None
+    def _on_link(self, data: bytes):
+        now = self.get_clock().now().nanoseconds
+        motor = self.motor.get(now, self._max_age_ns)
+        try:
+            sec, nanosec, q, qd = self._c_link.decode(data)
+            stamp = sec * 1_000_000_000 + nanosec
+            link_ok = now - stamp <= self._max_age_ns
+        except WireError:
+            sec = nanosec = 0
+            link_ok = False
+        stale = motor is None or not link_ok
         self.reporter.update(stale, "motor_states" if motor is None else "link_states")
-        p = self._power
-        p.header.stamp = msg.header.stamp
         if stale:
-            p.motor_power = p.link_power = 0.0
-            p.stale = True
-            self.pub_power.publish(p)
+            # no torque from data we cannot trust: only the stale power record goes out
+            self.pub_power.publish(self._c_power.encode(sec, nanosec, 0.0, 0.0, True))
             return
-        theta = np.array(motor.position)
-        q = np.array(msg.position)
+        theta, thetad = motor
         tau = joint_torques(self.k_leg, theta, q)
-        p.motor_power, p.link_power = power_terms(np.array(motor.velocity), np.array(msg.velocity), tau)
-        p.stale = False
-        self.pub_tau.publish(fill(self._tau, msg.header.stamp, effort=tau))
-        self.pub_power.publish(p)
+        motor_power, link_power = power_terms(thetad, qd, tau)
+        self.pub_tau.publish(self._c_tau.encode(sec, nanosec, tau))
+        self.pub_power.publish(self._c_power.encode(sec, nanosec, motor_power, link_power, False))
 
 
 def main(args=None) -> int:

@@ -22,7 +22,8 @@ from sensor_msgs.msg import JointState
 from ..config import MODES, POSTURES
 from ..estimation.projection import projector_from_modes
 from ..robot import from_dict as robot_from_dict
-from .common import LATCHED_QOS, STREAM_QOS, FreshInput, StaleReporter, StartupError, load_config, run
+from .common import LATCHED_QOS, STREAM_QOS, Latest, StaleReporter, StartupError, load_config, run
+from .wire import WireError, joint_state_codec, mode_projection_codec, twist_codec
 
 
 class TauZNode(Node):
@@ -41,15 +42,18 @@ class TauZNode(Node):
         except ValueError as exc:
             raise StartupError(str(exc)) from None
         self.add_on_set_parameters_callback(self._on_parameters)
-        self.twist = FreshInput()
+        self.twist = Latest()
+        # 1 kHz topics as serialized bytes (nodes/wire.py says why)
+        self._c_tau = joint_state_codec(position=False, velocity=False)
+        self._c_twist = twist_codec(self.robot.frames["base"])
+        self._c_out = mode_projection_codec()
         self.pub = self.create_publisher(ModeProjection, "mode_projection", STREAM_QOS)
-        self.create_subscription(JointState, "joint_torques", self._on_torques, STREAM_QOS)
-        self.create_subscription(TwistStamped, "trunk/twist", lambda m: self.twist.set(m), STREAM_QOS)
+        self.create_subscription(JointState, "joint_torques", self._on_torques, STREAM_QOS, raw=True)
+        self.create_subscription(TwistStamped, "trunk/twist", self._on_twist, STREAM_QOS, raw=True)
         self.create_subscription(ControllerState, "controller_state", self._on_controller, LATCHED_QOS)
-        self._out = ModeProjection()
         self.reporter = StaleReporter(self, "tau_z", ("joint_torques", "trunk/twist"))
         self._mode = int(self.get_parameter("mode").value)
-        self._max_age = self.get_parameter("max_age").value
+        self._max_age_ns = int(self.get_parameter("max_age").value * 1e9)
 
     def _projector(self, posture, mode):
         if posture not in POSTURES:
@@ -70,7 +74,7 @@ class TauZNode(Node):
             self._mode = int(mode)
             self.get_logger().info(f"projecting on mode {mode} at {posture}")
         if "max_age" in values:
-            self._max_age = float(values["max_age"])
+            self._max_age_ns = int(float(values["max_age"]) * 1e9)
         return SetParametersResult(successful=True)
 
     def _on_controller(self, msg: ControllerState):
@@ -79,24 +83,30 @@ class TauZNode(Node):
         if msg.mode != self.get_parameter("mode").value or msg.posture != self.get_parameter("posture").value:
             self.set_parameters([Parameter("mode", value=int(msg.mode)), Parameter("posture", value=msg.posture)])
 
-    def _on_torques(self, msg: JointState):
-        now = self.get_clock().now()
-        max_age = self._max_age
-        twist = self.twist.get(now, max_age)
-        stale = twist is None or FreshInput.age(msg, now) > max_age or len(msg.effort) != 12
+    def _on_twist(self, data: bytes):
+        try:
+            sec, nanosec, *twist = self._c_twist.decode(data)
+        except WireError:
+            return
+        self.twist.set(sec * 1_000_000_000 + nanosec, twist)
+
+    def _on_torques(self, data: bytes):
+        now = self.get_clock().now().nanoseconds
+        twist = self.twist.get(now, self._max_age_ns)
+        try:
+            sec, nanosec, tau = self._c_tau.decode(data)
+            tau_ok = now - (sec * 1_000_000_000 + nanosec) <= self._max_age_ns
+        except WireError:
+            sec = nanosec = 0
+            tau_ok = False
+        stale = twist is None or not tau_ok
         self.reporter.update(stale, "trunk/twist" if twist is None else "joint_torques")
-        out = self._out
-        out.header.stamp = msg.header.stamp
-        out.mode = self._mode
-        out.stale = bool(stale)
         if stale:
-            out.tau_z = out.xd_b = 0.0
+            tau_z = xd_b = 0.0
         else:
-            t = twist.twist
-            out.tau_z = self.projector.tau_z(np.array(msg.effort))
-            out.xd_b = self.projector.xd_b(np.array([t.linear.x, t.linear.y, t.linear.z,
-                                                     t.angular.x, t.angular.y, t.angular.z]))
-        self.pub.publish(out)
+            tau_z = self.projector.tau_z(tau)
+            xd_b = self.projector.xd_b(np.array(twist))
+        self.pub.publish(self._c_out.encode(sec, nanosec, self._mode, tau_z, xd_b, stale))
 
 
 def main(args=None) -> int:

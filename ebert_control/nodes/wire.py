@@ -1,0 +1,282 @@
+"""Serialized-message codecs for the 1 kHz topics: publish and take CDR bytes directly.
+
+Measured on these machines (one process, EventsExecutor): a typed sensor_msgs/JointState
+costs about 25 us to publish and 45 us to take (rclpy converts every field between Python
+and C, and builds a new Python message per take); the same message published as bytes and
+taken with a raw subscription costs 4 + 8 us. At ten topics a millisecond that difference is
+the whole loop budget.
+
+A `Codec` serves one message type whose layout is fixed by a prototype: the frame_id, the
+joint names and the array lengths are those of the stack's own messages, and only chosen
+numeric fields change. The layout walker below follows the CDR rules (little endian, XCDR1
+as rmw_fastrtps writes it: each primitive aligned to its size, at most 8, counted from the
+end of the 4-byte encapsulation header; strings and sequences as uint32 length + data);
+the tests check every codec against rclpy's own serializer both ways.
+- encode: the fields are written into a copy of the serialized prototype; the bytes are a
+  normal message on the wire (any subscriber, the recorder, ros2 topic echo see it typed).
+- decode: bytes of exactly the prototype's layout (same length; same frame id, names and
+  sequence lengths; padding is not compared: serializers leave it uninitialised) are read
+  in place; anything else (a foreign publisher's frame_id, other names, other lengths)
+  goes through rclpy's full deserialization, then the codec's `check`.
+"""
+from __future__ import annotations
+
+import re
+import struct
+from typing import Callable
+
+import numpy as np
+from rclpy.serialization import deserialize_message, serialize_message
+
+_DTYPE = {"d": "<f8", "i": "<i4", "I": "<u4", "B": "u1", "?": "?"}
+_PRIMITIVE = {"boolean": 1, "byte": 1, "char": 1, "octet": 1, "uint8": 1, "int8": 1, "int16": 2, "uint16": 2,
+              "int32": 4, "uint32": 4, "float": 4, "int64": 8, "uint64": 8, "double": 8}
+_HEADER = 4                                   # encapsulation: 0x00 0x01 (CDR_LE), 2 option bytes
+
+
+def cdr_layout(msg) -> tuple[dict, list]:
+    """Offsets (into the serialized bytes) of every primitive of `msg` as serialized, by dotted
+    path (array elements as path[i]), and the byte spans that carry data (not padding)."""
+    offsets: dict[str, int] = {}
+    spans: list[tuple[int, int]] = []
+    pos = 0                                   # relative to the end of the encapsulation header
+
+    def put(size: int, path: str | None = None) -> None:
+        nonlocal pos
+        pos += (-pos) % min(size, 8)
+        if path is not None:
+            offsets[path] = _HEADER + pos
+        spans.append((_HEADER + pos, _HEADER + pos + size))
+        pos += size
+
+    def string(value: str) -> None:
+        nonlocal pos
+        put(4)
+        n = len(value.encode()) + 1
+        spans.append((_HEADER + pos, _HEADER + pos + n))
+        pos += n
+
+    def element(kind: str, value, path: str) -> None:
+        if kind in _PRIMITIVE:
+            put(_PRIMITIVE[kind], path)
+        elif kind == "string":
+            string(value)
+        else:
+            walk(value, path + ".")
+
+    def walk(m, prefix: str) -> None:
+        for name, kind in m.get_fields_and_field_types().items():
+            value = getattr(m, name)
+            path = prefix + name
+            seq = re.fullmatch(r"sequence<([\w/]+)(?:, \d+)?>", kind)
+            arr = re.fullmatch(r"([\w/]+)\[(\d+)\]", kind)
+            if seq:
+                put(4, path + ".__len__")
+                for i, v in enumerate(value):
+                    element(seq.group(1), v, f"{path}[{i}]")
+            elif arr:
+                for i, v in enumerate(value):
+                    element(arr.group(1), v, f"{path}[{i}]")
+            elif kind.startswith(("wstring", "bounded")):
+                raise ValueError(f"{path}: {kind} is not supported")
+            else:
+                element(kind, value, path)
+
+    walk(msg, "")
+    return offsets, spans
+
+
+class WireError(ValueError):
+    """A message that decodes but is not usable (names, lengths): the reason says why."""
+
+
+def _get(msg, path: str):
+    for part in path.split("."):
+        msg = getattr(msg, part)
+    return msg
+
+
+class Codec:
+    def __init__(self, msg_type, prototype, fields: dict[str, tuple[str, int]],
+                 check: Callable[[object], str | None] | None = None):
+        """fields: dotted path -> (struct code d|i|I|B|?, count); count 0 = scalar.
+        decode() returns the fields in this order (arrays as numpy arrays)."""
+        self.msg_type = msg_type
+        self.check = check
+        self.fast = self.slow = 0             # decodes by path (tests and diagnostics)
+        template = bytearray(serialize_message(prototype))
+        if template[:2] != b"\x00\x01":
+            raise ValueError("expected little-endian CDR (encapsulation 0x0001)")
+        offsets, spans = cdr_layout(prototype)
+        # rclpy's buffer may be longer than the data: its size estimate pads every double
+        # sequence to 8 even when empty; the slack at the end is never read
+        if spans[-1][1] > len(template):
+            raise ValueError(f"{msg_type.__name__}: layout walk ends at {spans[-1][1]}, "
+                             f"rclpy wrote {len(template)} bytes")
+        data_bytes = np.zeros(len(template), dtype=bool)
+        for lo, hi in spans:
+            data_bytes[lo:hi] = True
+        template[4:] = bytes(np.where(data_bytes, np.frombuffer(template, np.uint8), 0)[4:])   # padding zeroed
+        self.template = bytes(template)
+        varying = np.zeros(len(template), dtype=bool)
+        self._layout = []
+        for path, (code, count) in fields.items():
+            key = f"{path}[0]" if count else path
+            if key not in offsets:
+                raise ValueError(f"{msg_type.__name__}: no field {key} in the prototype")
+            off, size = offsets[key], struct.calcsize("<" + code)
+            if count and offsets.get(f"{path}[{count - 1}]") != off + size * (count - 1):
+                raise ValueError(f"{msg_type.__name__}.{path}: prototype does not hold {count} packed values")
+            self._layout.append((path, code, count, off))
+            varying[off:off + size * max(count, 1)] = True
+        # constant data bytes (frame id, names, lengths): the decode fast path needs them unchanged
+        const = data_bytes & ~varying
+        edges = np.flatnonzero(np.diff(np.concatenate(([0], const.astype(np.int8), [0]))))
+        self._const = [(int(lo), int(hi), self.template[lo:hi]) for lo, hi in zip(edges[::2], edges[1::2])]
+        self._buf = bytearray(self.template)
+        self._writers = []
+        self._readers = []
+        for path, code, count, off in self._layout:
+            if count:
+                self._writers.append(np.frombuffer(self._buf, _DTYPE[code], count, off))
+                self._readers.append((True, _DTYPE[code], count, off))
+            else:
+                self._writers.append((struct.Struct("<" + code), off))
+                self._readers.append((False, struct.Struct("<" + code), 0, off))
+
+    # ---- encode ------------------------------------------------------------------------------
+    def encode(self, *values) -> bytes:
+        """The serialized message with the fields set, in the constructor's order."""
+        buf = self._buf
+        for w, v in zip(self._writers, values):
+            if type(w) is tuple:
+                w[0].pack_into(buf, w[1], v)
+            else:
+                w[:] = v
+        return bytes(buf)
+
+    # ---- decode ------------------------------------------------------------------------------
+    def decode(self, data: bytes) -> list:
+        """The fields of a serialized message; WireError when the message is not usable."""
+        if len(data) == len(self.template) and all(data[lo:hi] == c for lo, hi, c in self._const):
+            self.fast += 1
+            out = []
+            for is_array, fmt, count, off in self._readers:
+                if is_array:
+                    out.append(np.frombuffer(data, fmt, count, off))
+                else:
+                    out.append(fmt.unpack_from(data, off)[0])
+            return out
+        return self.decode_slow(data)
+
+    def decode_slow(self, data: bytes) -> list:
+        self.slow += 1
+        msg = deserialize_message(data, self.msg_type)
+        if self.check is not None:
+            reason = self.check(msg)
+            if reason:
+                raise WireError(reason)
+        out = []
+        for path, code, count, _off in self._layout:
+            v = _get(msg, path)
+            out.append(np.asarray(v, dtype=_DTYPE[code]) if count else v)
+        return out
+
+
+STAMP = {"header.stamp.sec": ("i", 0), "header.stamp.nanosec": ("I", 0)}
+
+
+def stamp_ns(sec: int, nanosec: int) -> int:
+    return sec * 1_000_000_000 + nanosec
+
+
+# ---- the stack's 1 kHz message layouts --------------------------------------------------------
+
+def joint_state_codec(position: bool = True, velocity: bool = True, effort: bool = True, names=None,
+                      check_lengths: bool = True) -> Codec:
+    """JointState with the canonical joint names and 12-element arrays for the chosen fields;
+    decode gives sec, nanosec, then the chosen arrays. A message naming other joints (it may
+    name none) is refused; so is one with other array lengths unless check_lengths is off
+    (the receiver then reports the length itself)."""
+    from sensor_msgs.msg import JointState
+
+    from ..robot import JOINT_NAMES
+
+    names = list(JOINT_NAMES if names is None else names)
+    proto = JointState(name=names)
+    fields = dict(STAMP)
+    for field, on in (("position", position), ("velocity", velocity), ("effort", effort)):
+        if on:
+            setattr(proto, field, [0.0] * len(names))
+            fields[field] = ("d", len(names))
+
+    def check(msg):
+        if msg.name and list(msg.name) != names:
+            return f"joint names {list(msg.name)[:3]}... differ from the canonical order"
+        for field, on in (("position", position), ("velocity", velocity), ("effort", effort)):
+            if on and check_lengths and len(getattr(msg, field)) != len(names):
+                return f"{field} has {len(getattr(msg, field))} values, expected {len(names)}"
+        return None
+
+    return Codec(JointState, proto, fields, check)
+
+
+def imu_codec(frame_id: str, covariances: dict | None = None, orientation: bool = True) -> Codec:
+    """Imu: sec, nanosec, [orientation x, y, z, w,] angular_velocity x y z, linear_acceleration x y z."""
+    from sensor_msgs.msg import Imu
+
+    proto = Imu()
+    proto.header.frame_id = frame_id
+    for k, v in (covariances or {}).items():
+        setattr(proto, k, v)
+    fields = dict(STAMP)
+    for group, axes in (("orientation", "xyzw"), ("angular_velocity", "xyz"), ("linear_acceleration", "xyz")):
+        if group == "orientation" and not orientation:
+            continue
+        for a in axes:
+            fields[f"{group}.{a}"] = ("d", 0)
+    return Codec(Imu, proto, fields)
+
+
+def raw_imu_codec(frame_id: str) -> Codec:
+    """imu/data_raw as the bridge publishes it: no orientation (covariance[0] = -1, REP 145),
+    decode gives sec, nanosec, angular_velocity x y z, linear_acceleration x y z."""
+    return imu_codec(frame_id, {"orientation_covariance": [-1.0] + [0.0] * 8}, orientation=False)
+
+
+def twist_codec(frame_id: str) -> Codec:
+    """TwistStamped: sec, nanosec, linear x y z, angular x y z."""
+    from geometry_msgs.msg import TwistStamped
+
+    proto = TwistStamped()
+    proto.header.frame_id = frame_id
+    fields = dict(STAMP)
+    for group in ("linear", "angular"):
+        for a in "xyz":
+            fields[f"twist.{group}.{a}"] = ("d", 0)
+    return Codec(TwistStamped, proto, fields)
+
+
+def mode_projection_codec() -> Codec:
+    """ModeProjection: sec, nanosec, mode, tau_z, xd_b, stale."""
+    from ebert_msgs.msg import ModeProjection
+
+    return Codec(ModeProjection, ModeProjection(), {**STAMP, "mode": ("B", 0), "tau_z": ("d", 0),
+                                                     "xd_b": ("d", 0), "stale": ("?", 0)})
+
+
+def sea_power_codec() -> Codec:
+    """SeaPower: sec, nanosec, motor_power, link_power, stale."""
+    from ebert_msgs.msg import SeaPower
+
+    return Codec(SeaPower, SeaPower(), {**STAMP, "motor_power": ("d", 0), "link_power": ("d", 0),
+                                         "stale": ("?", 0)})
+
+
+def control_signal_codec() -> Codec:
+    """ControlSignal: sec, nanosec, mode, tau_z, xd_b, armed, fired, theta_z, step_bits[4]."""
+    from ebert_msgs.msg import ControlSignal
+
+    return Codec(ControlSignal, ControlSignal(), {**STAMP, "mode": ("B", 0), "tau_z": ("d", 0), "xd_b": ("d", 0),
+                                                   "armed": ("?", 0), "fired": ("?", 0), "theta_z": ("d", 0),
+                                                   "step_bits": ("?", 4)})
