@@ -66,7 +66,8 @@ run:
 
 bench:
 	$(ENV) && ebert-bench modes && ebert-bench bridge --duration 60 && ebert-bench estimation --duration 30 \
-	  && ebert-bench recorder --duration 20 && ebert-bench loop --duration 60 && ebert-bench soak --minutes 5
+	  && ebert-bench recorder --duration 20 && ebert-bench loop --duration 60 && ebert-bench sim \
+	  && ebert-bench soak --minutes 5
 
 clean:
 	rm -rf build install log

@@ -490,6 +490,60 @@ def cmd_loop(args) -> int:
     return 0
 
 
+def cmd_sim(args) -> int:
+    """Headless simulation speed (controller in the loop, one core) and the optimisation's wall time."""
+    import tempfile
+
+    from ..robot import default
+    from ..sim import experiments
+    from ..sim import optimise as opt
+    from ..sim.simulator import Simulation
+
+    robot = default()
+    rec = {"seconds": args.seconds}
+    # physics alone: the ceiling for any controller in the loop
+    sim = Simulation(robot, "standing", feet="pinned")
+    w0 = time.perf_counter()
+    for _ in range(int(args.seconds / sim.dt)):
+        sim.step()
+    rec["physics_only_x"] = args.seconds / (time.perf_counter() - w0)
+    speeds = {}
+    for dt in (1e-3, 2e-4):                      # the default step, and the 0.2 ms step as the baseline
+        orig = experiments.Simulation
+        experiments.Simulation = lambda *a, _dt=dt, **k: orig(*a, physics_dt=_dt, **k)   # noqa: E731
+        try:
+            speeds[dt] = experiments.excite(robot, 3, seconds=args.seconds)["realtime_factor"]
+        finally:
+            experiments.Simulation = orig
+    rec["excite_x"], rec["excite_baseline_0p2ms_x"] = speeds[1e-3], speeds[2e-4]
+    rec["step_x"] = experiments.step(robot, 3, excite_seconds=args.seconds / 4,
+                                     step_seconds=args.seconds * 3 / 4)["realtime_factor"]
+    if args.trials:
+        with tempfile.TemporaryDirectory() as tmp:
+            base_trials = max(2, args.trials // 10)
+            one = opt.optimise(3, base_trials, opt.default_storage(Path(tmp) / "one"), workers=1, progress=False)
+            many = opt.optimise(3, args.trials, opt.default_storage(Path(tmp) / "many"), workers=args.workers,
+                                progress=False)
+        rec["optimise"] = {"trials": args.trials, "workers": args.workers, "wall_s": many["wall_s"],
+                           "baseline_trials": base_trials, "baseline_wall_s": one["wall_s"],
+                           "speedup_vs_one_worker": (one["wall_s"] / base_trials) / (many["wall_s"] / args.trials)}
+    if args.json:
+        print_json(rec)
+        return 0
+    print(f"headless simulation, one core, {args.seconds:g} s of simulated time per run")
+    print(f"  physics only (1 ms step)                    {rec['physics_only_x']:6.1f}x real time")
+    print(f"  excite mode 3, controller in the loop       {rec['excite_x']:6.1f}x real time (target 20x)")
+    print(f"  same with the 0.2 ms physics step (baseline) {rec['excite_baseline_0p2ms_x']:5.1f}x  "
+          f"-> {rec['excite_x'] / rec['excite_baseline_0p2ms_x']:.1f}x faster")
+    print(f"  step mode 3, free feet                      {rec['step_x']:6.1f}x real time")
+    if args.trials:
+        o = rec["optimise"]
+        print(f"  optimisation: {o['trials']} trials on {o['workers']} workers {o['wall_s']:.0f} s "
+              f"({o['wall_s'] / o['trials']:.2f} s/trial); one worker {o['baseline_wall_s'] / o['baseline_trials']:.2f} "
+              f"s/trial -> {o['speedup_vs_one_worker']:.2f}x")
+    return 0
+
+
 # subcommand -> (function, help, {option: (type, default, help)})
 SUBCOMMANDS = {
     "modes": (cmd_modes, "time of the linear analysis and of a 6-mode NNM run",
@@ -502,6 +556,9 @@ SUBCOMMANDS = {
                  {"--duration": (float, 20.0, "seconds")}),
     "loop": (cmd_loop, "the closed 1 kHz loop: composed, processes, stock-executor baseline",
              {"--duration": (float, 60.0, "seconds per setup")}),
+    "sim": (cmd_sim, "headless simulation speed and a 150-trial optimisation's wall time",
+            {"--seconds": (float, 20.0, "simulated seconds per speed run"),
+             "--trials": (int, 150, "optimisation trials (0: skip)"), "--workers": (int, 2, "optimisation workers")}),
     "soak": (cmd_soak, "the composed graph for N minutes: memory, command gaps, missed cycles",
              {"--minutes": (int, 30, "minutes"), "--warmup": (float, 30.0, "seconds before the first sample")}),
 }

@@ -159,6 +159,7 @@ class Controller:
     def _rebuild_laws(self, kick: bool) -> None:
         p = self.params
         self.w = np.asarray(self.modes[p.posture][p.mode], dtype=float)
+        self.w_unit = self.w / np.linalg.norm(self.w)
         self.switching = SwitchingLaw(p.eps_tau, p.theta_hat)
         self.stepping = SteppingLaw(p.mode, p.eps_tau, p.step)
         if kick:
@@ -187,7 +188,10 @@ class Controller:
             if op is OpMode.STEP:
                 self.stepping.update(tau_z)
                 step = self.stepping.theta_step()
-            target, rate = compose(theta0, self.w, theta_z, step), p.velocity_limit
+            target = theta0 + self.w_unit * theta_z          # compose(), with ||w|| taken once
+            if step is not None:
+                target = target + step
+            rate = p.velocity_limit
         elif op is OpMode.STOP:
             target, rate = theta0, p.stop_rate
             if np.allclose(self._out, theta0, atol=1e-9):

@@ -115,4 +115,4 @@ def compose(theta0: np.ndarray, w: np.ndarray, theta_z: float, theta_step: np.nd
 
 def rate_limit(target: np.ndarray, previous: np.ndarray, v_max: float, dt: float) -> np.ndarray:
     step = v_max * dt
-    return np.clip(target, previous - step, previous + step)
+    return np.minimum(np.maximum(target, previous - step), previous + step)   # np.clip is 3x slower on 12 values

@@ -88,8 +88,9 @@ class LegOdometry:
     def twist(self, q: np.ndarray, qd: np.ndarray, omega: np.ndarray | None = None):
         """(v, omega) of the trunk in base_link. omega from the gyro if given, else from the legs."""
         if omega is not None and self.backend == "analytic":
-            w = [float(c) for c in omega]
-            return self._velocity_scalar([float(c) for c in q], [float(c) for c in qd], w), np.array(w)
+            w = np.asarray(omega, dtype=float).tolist()
+            return (self._velocity_scalar(np.asarray(q, dtype=float).tolist(), np.asarray(qd, dtype=float).tolist(), w),
+                    np.array(w))
         feet, jacs = self.feet_and_jacobians(q)
         rhs = -np.einsum("lij,lj->li", jacs, np.asarray(qd).reshape(4, 3)).reshape(12)
         if omega is None:

@@ -89,10 +89,10 @@ def step(robot: Robot, mode: int, excite_seconds: float = 3.0, step_seconds: flo
                             step=tuple(table["step"])), sim.dt)
     wall = time.perf_counter()
     ctl.set(operating_mode="excite")
-    sim.run(ctl, proj, excite_seconds)
+    sim.run(ctl, proj, excite_seconds, record=())
     x0 = sim.pose()
     ctl.set(operating_mode="step")
-    log = sim.run(ctl, proj, step_seconds)
+    log = sim.run(ctl, proj, step_seconds, record=("t", "x", "xd_b"))
     wall = time.perf_counter() - wall
     a = log.arrays()
     x1 = sim.pose()
@@ -105,3 +105,80 @@ def step(robot: Robot, mode: int, excite_seconds: float = 3.0, step_seconds: flo
             "lateral_drift_mps": float((x1[1] - x0[1]) / step_seconds),
             "gait_frequency_peaks_hz": pk, "upright": upright, "min_height_m": float(a["x"][:, 2].min()),
             "realtime_factor": (excite_seconds + step_seconds) / wall}
+
+
+# ---- posture grid search (METHOD.md section 7) ------------------------------------------------
+
+GRID = [(i, j, k, l) for i in (0, 1) for j in (0, 1) for k in (0, 1) for l in (0, 1)]
+
+
+def grid_posture(robot: Robot, i: int, j: int, k: int, l: int) -> tuple[str, Robot]:
+    """hip_F = 0.4 + 0.1 i, knee_F = -0.4 - 0.1 j, hip_H = 0.4 - 0.1 k, knee_H = -0.4 + 0.1 l, shoulders
+    as standing; returns the posture's name and a Robot that knows it."""
+    import dataclasses
+
+    name = f"grid_{i}{j}{k}{l}"
+    s = robot.theta0("standing")
+    front = [s[0], 0.4 + 0.1 * i, -0.4 - 0.1 * j]
+    hind = [s[6], 0.4 - 0.1 * k, -0.4 + 0.1 * l]
+    theta0 = np.array(front + front + hind + hind, dtype=float)
+    return name, dataclasses.replace(robot, postures={**robot.postures, name: theta0})
+
+
+def roam(robot: Robot, ijkl: tuple, mode: int, seconds: float = 40.0, profile: str = "sim", settle: float = 1.0) -> dict:
+    """One grid cell: bang-bang excitation only (no steps), free feet, `seconds` long; the trunk's
+    displacement in the xy-plane scores the posture."""
+    from ..modes.linear import analyse, modes_file_entry
+
+    name, rob = grid_posture(robot, *ijkl)
+    analysis = analyse(rob, name)
+    modes_cfg = {"postures": {name: modes_file_entry(analysis)}}
+    table = table_values(config.load("controller"), profile, mode, stepping=False)
+    velocity_limit = FAST_MODE_VELOCITY.get(mode, table["velocity_limit"])
+    sim = Simulation(rob, name, feet="free")
+    sim.settle(settle)
+    proj = projector_from_modes(modes_cfg, name, mode, rob)
+    w = {name: {m: e["w"] for m, e in modes_cfg["postures"][name]["modes"].items()}}
+    ctl = Controller(w, {name: rob.theta0(name)},
+                     Params(mode=mode, posture=name, profile=profile, theta_hat=table["theta_hat"],
+                            eps_tau=table["eps_tau"], velocity_limit=velocity_limit), sim.dt)
+    ctl.set(operating_mode="excite")
+    x0 = sim.pose()
+    wall = time.perf_counter()
+    log = sim.run(ctl, proj, seconds, record=("x",))
+    wall = time.perf_counter() - wall
+    x = np.array(log.x)
+    x1 = sim.pose()
+    dx, dy = float(x1[0] - x0[0]), float(x1[1] - x0[1])
+    return {"posture": name, "ijkl": list(ijkl), "mode": mode, "seconds": seconds, "dx_m": dx, "dy_m": dy,
+            "distance_m": float(np.hypot(dx, dy)), "path_m": float(np.sum(np.hypot(*np.diff(x[:, :2], axis=0).T))),
+            "forward": dx > 0, "upright": bool(np.all(np.abs(x[:, 3:5]) < 0.8)),
+            "frequency_hz": analysis.modes[mode - 1].frequency_hz, "realtime_factor": seconds / wall}
+
+
+def _roam_cell(args):
+    from ..robot import default
+
+    ijkl, mode, seconds, profile = args
+    return roam(default(), ijkl, mode, seconds, profile)
+
+
+def grid(modes=(1, 2, 3, 4, 5, 6), seconds: float = 40.0, workers: int = 2, profile: str = "sim",
+         progress=None) -> dict:
+    """Every grid posture x mode; cells run in `workers` processes. progress(done, total) is called."""
+    import multiprocessing as mp
+
+    cells = [(ijkl, m, seconds, profile) for ijkl in GRID for m in modes]
+    out = []
+    wall = time.perf_counter()
+    with mp.get_context("spawn").Pool(workers) as pool:
+        for r in pool.imap_unordered(_roam_cell, cells):
+            out.append(r)
+            if progress is not None:
+                progress(len(out), len(cells))
+    wall = time.perf_counter() - wall
+    out.sort(key=lambda r: (r["ijkl"], r["mode"]))
+    winners = [name for name in sorted({r["posture"] for r in out})
+               if all(r["forward"] and r["upright"] for r in out if r["posture"] == name)]
+    return {"modes": list(modes), "seconds": seconds, "workers": workers, "wall_s": wall, "cells": out,
+            "forward_in_all_modes": winners}

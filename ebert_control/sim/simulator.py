@@ -1,11 +1,14 @@
 """Headless MuJoCo simulation of eBert with the ROS-free controller core in the loop.
 
-Control at 1 kHz, physics at 0.2 ms. The motors are ideal position sources behind the
+Control at 1 kHz, physics at 1 ms by default: the six excited modes' frequencies, eta and
+amplitudes agree with a 0.5 ms step to 0.6 % (mode 6), 0.1 % for the others, and one
+physics step per control cycle makes the run 5x cheaper than the 0.2 ms step. The motors are ideal position sources behind the
 velocity limiter (the controller's); the deflection limiter of the bridge is applied too.
 The trunk starts at the static equilibrium of the posture and settles before an experiment.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import mujoco
@@ -25,10 +28,10 @@ def _quat_from_matrix(r) -> np.ndarray:
 
 
 def _rpy_from_quat(q) -> np.ndarray:
-    w, x, y, z = q
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1, 1))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    w, x, y, z = q.tolist()                     # scalar math: numpy ufuncs on scalars cost ~1 us each
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return np.array([roll, pitch, yaw])
 
 
@@ -53,7 +56,7 @@ class Log:
 
 class Simulation:
     def __init__(self, robot: Robot, posture: str = "standing", feet: str = "pinned", segment_mass: float = 0.02,
-                 physics_dt: float = 2e-4, control_dt: float = 1e-3, damping: bool = True):
+                 physics_dt: float = 1e-3, control_dt: float = 1e-3, damping: bool = True):
         self.robot = robot
         self.posture = posture
         self.model = mujoco.MjModel.from_xml_string(mjcf(robot, feet, segment_mass, physics_dt, damping))
@@ -98,7 +101,7 @@ class Simulation:
         return robot_coords(self.data.qpos[self.jq]), robot_coords(self.data.qvel[self.jv])
 
     def apply(self, theta: np.ndarray) -> None:
-        self.theta = np.asarray(theta, dtype=float)
+        self.theta = np.array(theta, dtype=float)
         self.data.ctrl[:] = anatomical(self.theta)
 
     def step(self) -> None:
@@ -117,36 +120,42 @@ class Simulation:
         return joint_torques(self.k_leg, self.theta, q)
 
     # ---- experiments --------------------------------------------------------------------------
-    def run(self, controller, projector, seconds: float, deflection_limit: float = 5.0, log: Log | None = None):
-        """Closed loop: read, project, control, limit, apply, step. Returns the log."""
+    def run(self, controller, projector, seconds: float, deflection_limit: float = 5.0, log: Log | None = None,
+            record=None):
+        """Closed loop: read, project, control, limit, apply, step. Returns the log.
+
+        record: the Log fields to keep (default all); experiments that need only the trunk
+        path pass ("x", "xd_b") and run faster."""
         log = log or Log()
-        theta_prev = self.theta.copy()
-        k_inv = np.linalg.inv(self.k_leg)
+        keep = set(Log.__dataclass_fields__) if record is None else set(record)
+        theta_prev = self.theta
+        k_leg_t = self.k_leg.T
+        k_inv_t = np.linalg.inv(self.k_leg).T
+        data, jq, jv = self.data, self.jq, self.jv
+        lists = {k: getattr(log, k) for k in keep}
         for _ in range(int(round(seconds / self.dt))):
-            q, qd = self.joints()
-            tau = joint_torques(self.k_leg, self.theta, q)
+            q = robot_coords(data.qpos[jq])
+            tau = ((self.theta - q).reshape(4, 3) @ k_leg_t).reshape(12)
             tw = self.twist()
             tz, xb = projector.tau_z(tau), projector.xd_b(tw)
             out = controller.update(tz, xb)
             theta = out.theta
             # the bridge's spring-deflection limiter, as on the robot
-            d = (theta - q).reshape(4, 3)
-            t_leg = d @ self.k_leg.T
-            if np.any(np.abs(t_leg) > deflection_limit):
-                theta = q + (np.clip(t_leg, -deflection_limit, deflection_limit) @ k_inv.T).reshape(12)
-            log.t.append(self.time)
-            log.x.append(self.pose())
-            log.twist.append(tw)
-            log.q.append(q)
-            log.qd.append(qd)
-            log.theta.append(self.theta.copy())
-            log.thetad.append((self.theta - theta_prev) / self.dt)
-            log.tau.append(tau)
-            log.tau_z.append(tz)
-            log.xd_b.append(xb)
-            log.theta_z.append(out.theta_z)
-            log.state.append(int(out.switch_state))
-            theta_prev = self.theta.copy()
-            self.apply(theta)
+            t_leg = (theta - q).reshape(4, 3) @ k_leg_t
+            if np.abs(t_leg).max() > deflection_limit:
+                theta = q + (np.clip(t_leg, -deflection_limit, deflection_limit) @ k_inv_t).reshape(12)
+            if keep:
+                row = {"t": self.time, "twist": tw, "q": q, "tau": tau, "tau_z": tz, "xd_b": xb,
+                       "theta_z": out.theta_z, "state": int(out.switch_state), "theta": self.theta}
+                if "x" in keep:
+                    row["x"] = self.pose()
+                if "qd" in keep:
+                    row["qd"] = robot_coords(data.qvel[jv])
+                if "thetad" in keep:
+                    row["thetad"] = (self.theta - theta_prev) / self.dt
+                for k, lst in lists.items():
+                    lst.append(row[k])
+            theta_prev = self.theta
+            self.apply(theta)             # a new array: logged thetas are never overwritten
             self.step()
         return log

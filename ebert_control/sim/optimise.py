@@ -1,0 +1,183 @@
+"""Step-length optimisation (METHOD.md section 7): Optuna's CMA-ES over the front and hind
+hip and knee steps (left = right) and theta_hat; each trial excites the mode, then steps for
+8 s with free feet; the objective is the forward velocity.
+
+The study lives in an Optuna RDB storage (SQLite file by default, any Optuna URL such as
+postgresql://... so that several machines share one study). Workers are processes (the
+simulation is Python-bound: threads would share one core), each pulling trials from the
+same study; the parent shows one progress bar over all of them.
+"""
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .. import config
+from ..control.controller import table_values
+
+PARAMS = ("front_hip", "front_knee", "hind_hip", "hind_knee", "theta_hat")
+STEP_RANGE = 0.3          # rad: each step searched within +-0.3 of its published value
+STEP_BOUND = 0.6          # rad: and never beyond +-0.6 (the published steps reach 0.40)
+THETA_HAT_OCTAVES = 1.5   # theta_hat searched from x0 / 2**1.5 to x0 * 2**1.5 (log scale)
+FALLEN_PENALTY = -1.0     # m/s: a trial that falls over scores below any upright one
+
+
+def start_point(mode: int, profile: str = "sim") -> dict:
+    """The published locomotion row as the optimiser's x0 (left and right averaged)."""
+    t = table_values(config.load("controller"), profile, mode, stepping=True)
+    s = t["step"]                        # FR hip, FR knee, FL hip, FL knee, HR hip, HR knee, HL hip, HL knee
+    return {"front_hip": (s[0] + s[2]) / 2, "front_knee": (s[1] + s[3]) / 2, "hind_hip": (s[4] + s[6]) / 2,
+            "hind_knee": (s[5] + s[7]) / 2, "theta_hat": t["theta_hat"]}
+
+
+def as_controller_params(p: dict) -> dict:
+    """Trial parameters -> controller step tuple [FR, FL, HR, HL] x [hip, knee] and theta_hat."""
+    front, hind = (p["front_hip"], p["front_knee"]), (p["hind_hip"], p["hind_knee"])
+    return {"step": (*front, *front, *hind, *hind), "theta_hat": p["theta_hat"]}
+
+
+def evaluate(mode: int, p: dict, excite_seconds: float = 3.0, step_seconds: float = 8.0, profile: str = "sim") -> dict:
+    from ..robot import default
+    from .experiments import step
+
+    r = step(default(), mode, excite_seconds=excite_seconds, step_seconds=step_seconds, profile=profile,
+             params=as_controller_params(p))
+    r["objective"] = r["forward_velocity_mps"] if r["upright"] else FALLEN_PENALTY
+    return r
+
+
+def search_space(mode: int, profile: str = "sim") -> dict:
+    """(low, high) per searched variable, centred on the published values: CMA-ES starts
+    at the centre of the box (Optuna 4.9 deprecated x0/sigma0; sigma0 is a sixth of the range)."""
+    x0 = start_point(mode, profile)
+    space = {}
+    for k in PARAMS[:4]:
+        c = min(max(x0[k], -STEP_BOUND + STEP_RANGE), STEP_BOUND - STEP_RANGE)
+        space[k] = (c - STEP_RANGE, c + STEP_RANGE)
+    space["theta_hat_log2"] = (np.log2(x0["theta_hat"]) - THETA_HAT_OCTAVES, np.log2(x0["theta_hat"]) + THETA_HAT_OCTAVES)
+    return space
+
+
+def trial_params(values: dict) -> dict:
+    """Searched variables -> step and theta_hat parameters."""
+    p = {k: float(values[k]) for k in PARAMS[:4]}
+    p["theta_hat"] = float(2.0 ** values["theta_hat_log2"])
+    return p
+
+
+def _objective(trial, mode, excite_seconds, step_seconds, profile):
+    values = {k: trial.suggest_float(k, lo, hi) for k, (lo, hi) in search_space(mode, profile).items()}
+    p = trial_params(values)
+    r = evaluate(mode, p, excite_seconds, step_seconds, profile)
+    trial.set_user_attr("params", p)
+    trial.set_user_attr("forward_velocity_mps", r["forward_velocity_mps"])
+    trial.set_user_attr("upright", r["upright"])
+    trial.set_user_attr("gait_frequency_peaks_hz", r["gait_frequency_peaks_hz"])
+    return r["objective"]
+
+
+def _sampler(seed: int | None):
+    import optuna
+
+    return optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False)
+
+
+def _worker(storage: str, study_name: str, mode: int, n_trials: int, seed, excite_seconds, step_seconds, profile):
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.load_study(study_name=study_name, storage=storage, sampler=_sampler(seed))
+    study.optimize(lambda t: _objective(t, mode, excite_seconds, step_seconds, profile), n_trials=n_trials,
+                   gc_after_trial=False)
+
+
+def default_storage(out_dir: Path) -> str:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return f"sqlite:///{(out_dir / 'optuna.db').resolve()}"
+
+
+def optimise(mode: int, trials: int, storage: str, study_name: str | None = None, workers: int = 1,
+             seed: int | None = 0, excite_seconds: float = 3.0, step_seconds: float = 8.0, profile: str = "sim",
+             progress: bool = True) -> dict:
+    """Run `trials` more trials of the study (created if new, continued if it exists)."""
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study_name = study_name or f"ebert_step_mode{mode}_{profile}"
+    study = optuna.create_study(study_name=study_name, storage=storage, direction="maximize", load_if_exists=True,
+                                sampler=_sampler(seed))
+    done0 = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)))
+    if not study.get_trials(deepcopy=False):
+        x0 = start_point(mode, profile)                       # the published values are trial 0
+        study.enqueue_trial({**{k: x0[k] for k in PARAMS[:4]}, "theta_hat_log2": float(np.log2(x0["theta_hat"]))})
+    shares = [trials // workers + (1 if k < trials % workers else 0) for k in range(workers)]
+    ctx = mp.get_context("spawn")                             # no forked ROS/MuJoCo state
+    wall = time.perf_counter()
+    procs = [ctx.Process(target=_worker, args=(storage, study_name, mode, n, None if seed is None else seed + k,
+                                               excite_seconds, step_seconds, profile))
+             for k, n in enumerate(shares) if n]
+    for pr in procs:
+        pr.start()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=trials, desc=f"mode {mode} CMA-ES", unit="trial")
+    try:
+        while any(pr.is_alive() for pr in procs):
+            time.sleep(0.5)
+            if bar is not None:
+                done = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))) - done0
+                bar.n = min(done, trials)
+                best = _best(study)
+                if best is not None:
+                    bar.set_postfix(best=f"{best.value:+.4f} m/s")
+                bar.refresh()
+    finally:
+        for pr in procs:
+            pr.join()
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - wall
+    failed = [pr.exitcode for pr in procs if pr.exitcode != 0]
+    if failed:
+        raise RuntimeError(f"optimisation worker(s) failed with exit codes {failed}")
+    best = _best(study)
+    completed = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+    start = next((t for t in completed if t.number == 0), None)
+    return {"mode": mode, "profile": profile, "study": study_name, "storage": storage, "trials": trials,
+            "trials_in_study": len(completed), "workers": workers, "wall_s": wall,
+            "start_params": start_point(mode, profile),
+            "start_forward_velocity_mps": start.user_attrs.get("forward_velocity_mps") if start else None,
+            "best_params": best.user_attrs["params"], "best_forward_velocity_mps": best.user_attrs["forward_velocity_mps"],
+            "best_upright": best.user_attrs["upright"], "best_trial": best.number,
+            "best_gait_frequency_peaks_hz": best.user_attrs.get("gait_frequency_peaks_hz")}
+
+
+def _best(study):
+    import optuna
+
+    done = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+    return max(done, key=lambda t: t.value) if done else None
+
+
+def write_profile(path: Path, mode: int, params: dict, profile: str = "sim") -> dict:
+    """Write the best parameters into a controller profile file: a complete controller YAML
+    (a copy of config/controller.yaml, or the file itself if it exists) with the mode's
+    locomotion row of `profile` replaced; the controller node loads it via controller_config."""
+    base = config.load("controller", path if Path(path).is_file() else None)
+    p = as_controller_params(params)
+    row = dict(base["profiles"][profile]["locomotion"].get(mode) or {})
+    step = p["step"]
+    row.update(theta_hat=round(float(p["theta_hat"]), 4),
+               step=[[round(float(step[2 * k]), 4), round(float(step[2 * k + 1]), 4)] for k in range(4)])
+    row.setdefault("velocity_limit", table_values(config.load("controller"), profile, mode, True)["velocity_limit"])
+    row.setdefault("eps_tau", table_values(config.load("controller"), profile, mode, True)["eps_tau"])
+    base["profiles"][profile]["locomotion"][mode] = row
+    config.write_yaml(Path(path), base, header=f"# Controller parameters with optimised locomotion rows "
+                                                f"(ebert-sim optimise); last: mode {mode}, profile {profile}.\n")
+    config.load("controller", path)                 # what we wrote passes the schema
+    return row
