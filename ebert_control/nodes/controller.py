@@ -160,9 +160,10 @@ class ControllerNode(Node):
             self._stale_reported = stale
             self._hold_reason = reason if stale else ""
             self._publish_state()
-        key = (self.core.params, int(out.switch_state))
-        if key != self._last_state_key:
-            self._last_state_key = key
+        # Params is replaced, never mutated, on any change: identity is the cheap test
+        last = self._last_state_key
+        if last is None or last[0] is not self.core.params or last[1] != state:
+            self._last_state_key = (self.core.params, state)
             self._publish_state()
 
     def _publish_state(self):

@@ -1,0 +1,93 @@
+"""ebert-up, composed: the whole graph in one process on the loopback fake (rigid plant),
+mode 3 excited; every node's 1 kHz topic flows at the bridge's rate, and Ctrl-C leaves the
+drives disabled. The topics are counted from another process with raw subscriptions (no
+deserialization: the probe must not starve the graph of CPU)."""
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from ebert_msgs.msg import ControlSignal, ModeProjection, SeaPower  # noqa: E402
+from geometry_msgs.msg import TwistStamped  # noqa: E402
+from sensor_msgs.msg import Imu, JointState  # noqa: E402
+
+from ebert_control.nodes.common import STREAM_QOS  # noqa: E402
+
+TOPICS = {  # topic -> (type, node that publishes it)
+    "motor_states": (JointState, "hardware_bridge"), "link_states": (JointState, "hardware_bridge"),
+    "imu/data_raw": (Imu, "hardware_bridge"), "joint_torques": (JointState, "sea_torque"),
+    "sea_power": (SeaPower, "sea_torque"), "imu/data": (Imu, "imu_fusion"), "trunk/twist": (TwistStamped, "imu_fusion"),
+    "mode_projection": (ModeProjection, "tau_z"), "motor_commands": (JointState, "controller"),
+    "control_signal": (ControlSignal, "controller"),
+}
+WINDOW = 3.0          # s of counting inside the 5 s run
+
+
+@pytest.fixture(scope="module")
+def run():
+    """Start the composed graph, count every topic over WINDOW s, Ctrl-C it; the counts and its output."""
+    proc = subprocess.Popen([sys.executable, "-m", "ebert_control.cli.up", "--composed", "--mode", "3",
+                             "--excite", "30"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    rclpy.init()
+    node = rclpy.create_node("up_probe")
+    counts = {t: 0 for t in TOPICS}
+
+    def counter(topic):
+        def cb(_data):
+            counts[topic] += 1
+        return cb
+
+    for topic, (msg_type, _) in TOPICS.items():
+        node.create_subscription(msg_type, topic, counter(topic), STREAM_QOS, raw=True)
+    from rclpy.experimental import EventsExecutor
+
+    ex = EventsExecutor()
+    ex.add_node(node)
+    try:
+        deadline = time.monotonic() + 60
+        while counts["control_signal"] < 200 and time.monotonic() < deadline and proc.poll() is None:
+            ex.spin_once(timeout_sec=0.05)           # up, enabled, exciting, discovered
+        time.sleep(1.0) if proc.poll() is None else None
+        for _ in range(20):
+            ex.spin_once(timeout_sec=0.0)
+        for t in counts:
+            counts[t] = 0
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < WINDOW:
+            ex.spin_once(timeout_sec=0.05)
+        elapsed = time.monotonic() - t0
+        rates = {t: c / elapsed for t, c in counts.items()}
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+        ex.remove_node(node)
+        node.destroy_node()
+        rclpy.shutdown()
+    return rates, proc.returncode, out, err
+
+
+def test_every_node_publishes_at_the_bridge_rate(run):
+    rates, code, _, err = run
+    assert code == 0, err[-3000:]
+    bridge = rates["motor_states"]
+    assert bridge > 500, f"the bridge publishes at {bridge:.0f} Hz: {err[-2000:]}"
+    for topic, rate in rates.items():
+        assert abs(rate / bridge - 1) < 0.02, f"{topic} ({TOPICS[topic][1]}) at {rate:.0f} Hz, bridge {bridge:.0f} Hz"
+
+
+def test_ctrl_c_leaves_the_drives_disabled(run):
+    _, code, _, err = run
+    assert code == 0
+    assert "hardware_bridge: drives disabled at shutdown" in err, err[-3000:]
+    assert "NOT confirmed disabled" not in err
+
+
+@pytest.mark.xfail(strict=False, reason="composed on these 2-core VMs the Python graph runs at ~850-900 cycles/s "
+                                        "(ebert-bench loop); the 1 kHz target is open (issue 9)")
+def test_topics_flow_at_one_kilohertz(run):
+    rates, _, _, _ = run
+    for topic, rate in rates.items():
+        assert abs(rate / 1000.0 - 1) < 0.02, f"{topic} at {rate:.0f} Hz"
