@@ -63,22 +63,25 @@ def test_drives_stay_disabled_until_enable_is_requested(rig, robot):
 
 
 def test_trajectory_is_followed_within_limits(rig, robot):
+    sent = {}                                    # board time stamp -> the link positions the board sent
+    board_send = rig.board.send
+    rig.board.send = lambda t_us, q, gyro, accel: (sent.__setitem__(t_us, np.array(q)), board_send(t_us, q, gyro, accel))
     enable(rig)
     theta0 = robot.theta0("standing")
     amp, f = 0.2, 0.5                                                # peak 0.63 rad/s < 1 rad/s
     cmd = lambda k: theta0 + amp * np.sin(2 * np.pi * f * k * 1e-3)  # noqa: E731
     res = run(rig, 2000, cmd)
-    sent = np.array([r.command for r in res])
+    sent_cmd = np.array([r.command for r in res])
     theta = np.array([r.theta for r in res])
-    q = np.array([r.q for r in res])
-    assert np.abs(np.diff(sent, axis=0)).max() <= 1.0 * 1e-3 + 1e-12   # velocity limiter
-    assert np.abs(theta[200:] - sent[200:]).max() < 0.02                # motors track the target
-    # rigid plant: the links are the motors, one 14-bit count (0.38 mrad) apart at most, seen
-    # through the board's pty, which delivers a frame up to a few cycles late when cycles run
-    # back to back (the kernel passes pty data on asynchronously): each q equals the theta of
-    # one of the last 8 cycles
-    err = np.min([np.abs(q[200:] - theta[200 - d:len(theta) - d]).max(axis=1) for d in range(9)], axis=0)
-    assert err.max() < 4e-4
+    assert np.abs(np.diff(sent_cmd, axis=0)).max() <= 1.0 * 1e-3 + 1e-12   # velocity limiter
+    assert np.abs(theta[200:] - sent_cmd[200:]).max() < 0.02                # motors track the target
+    # the links (rigid plant: the motors themselves) arrive through the board's pty, which may
+    # deliver a frame a few cycles late when cycles run back to back: each q is what the board
+    # sent at its time stamp, to within half a 14-bit count
+    for r in res[200:]:
+        np.testing.assert_allclose(r.q, sent[r.board_time_us], atol=0.5 * 2 * np.pi / 16384 + 1e-9)
+    moved = np.ptp([sent[r.board_time_us] for r in res], axis=0)
+    assert moved.min() > 0.3                                          # and they followed the motors
     assert np.abs(np.array([r.thetad for r in res])).max() <= 1.05      # motor speed within the limit
     assert rig.bridge.counters.feedback_frames_lost == 0
     assert rig.bridge.board.parser.crc_errors == 0 and rig.bridge.board.parser.lost == 0

@@ -52,6 +52,7 @@ class CycleResult:
     imu_valid: bool
     command: np.ndarray        # what was sent to the drives this cycle
     holding: bool              # the watchdog holds the last safe command
+    board_time_us: int = -1    # the sensor board's time stamp of the sample in q, gyro, accel
 
 
 class Bridge:
@@ -87,6 +88,7 @@ class Bridge:
         self._gyro = np.zeros(3)
         self._accel = np.zeros(3)
         self._imu_valid = False
+        self._board_t_us = -1
         self._last_sample_time = clock()
         self._last_feedback = np.full(12, clock())
         self._have_sample = False
@@ -240,7 +242,7 @@ class Bridge:
         self._advance(now, states)
         return CycleResult(self.mode, fb.theta.copy(), fb.thetad.copy(), fb.torque.copy(), self._q.copy(),
                            self._qd.copy(), self._gyro.copy(), self._accel.copy(), self._imu_valid,
-                           target.copy(), holding)
+                           target.copy(), holding, self._board_t_us)
 
     def _missing_feedback(self, fb: Feedback, now: float) -> None:
         self.counters.feedback_frames_lost += fb.lost_frames
@@ -275,6 +277,7 @@ class Bridge:
                 raw = (s.q - self._q) / (dt if len(samples) == 1 else self.dt * len(samples))
                 self._qd = 0.5 * self._qd + 0.5 * raw         # light low-pass on the hall-sensor difference
             self._q = s.q
+            self._board_t_us = s.t_us
             self._gyro, self._accel = s.gyro, s.accel
             self._imu_valid = bool(s.flags & 0x01)
             self._last_sample_time = now

@@ -134,16 +134,28 @@ class CanDriveEmulator:
         d.error_code = code
         d.sm.fault()
         d.dirty = True
+        self._mask_key = None
         self._send(d.bus, EMCY + d.node_id, struct.pack("<HB5x", code, 0x01))
 
     def silence(self, joint: int) -> None:
         next(d for d in self.drives if d.joint == joint).silent = True
+        self._mask_key = None
 
     # ---- frame handling -----------------------------------------------------------------------
     def poll(self) -> None:
         synced = set()
+        rpdo1 = pdo.RPDO1.unpack
         for b, bus in enumerate(self.buses):
+            by_node = self.by_node[b]
             while (msg := bus.recv(timeout=0.0)) is not None:
+                # fast path for the cyclic target (12 of the 16 frames a cycle); everything
+                # else, malformed RPDO1s included, goes through _handle
+                cob = msg.arbitration_id
+                if cob & 0x780 == RPDO1 and len(msg.data) == 4:
+                    d = by_node.get(cob & 0x7F)
+                    if d is not None and not d.silent and d.nmt == HB_OPERATIONAL:
+                        d.pending_target = rpdo1(msg.data)[0] / pdo.COUNTS_PER_RAD
+                        continue
                 if self._handle(b, msg):
                     synced.add(b)
         if synced:
@@ -168,6 +180,7 @@ class CanDriveEmulator:
             # Only a controlword, a fault or NMT start changes what a drive reports.
             if d.dirty or d.sm.state is State.FAULT_REACTION_ACTIVE:
                 d.sm.step()
+                self._mask_key = None
                 following = d.sm.state is State.OPERATION_ENABLED and d.mode == OpMode.CSP
                 sw = d.statusword(following)
                 if d.nmt == HB_OPERATIONAL:
@@ -190,6 +203,7 @@ class CanDriveEmulator:
             return True
         if cob == NMT:
             cmd, node = data[0], data[1]
+            self._mask_key = None
             for d in self.drives:
                 if d.bus == b and node in (0, d.node_id):
                     d.dirty = True
@@ -214,6 +228,7 @@ class CanDriveEmulator:
         elif func == RPDO2 and d.nmt == HB_OPERATIONAL and len(data) == pdo.RPDO2.size:
             cw, mode = pdo.unpack_rpdo2(data)
             d.dirty = True
+            self._mask_key = None
             before = d.sm.state
             d.sm.apply(cw)
             if mode in (OpMode.CSP, OpMode.CSV, OpMode.CST):
@@ -238,6 +253,7 @@ class CanDriveEmulator:
             size = {0x2F: 1, 0x2B: 2, 0x23: 4}[ccs]
             value = int.from_bytes(data[4:4 + size], "little")
             abort = d.write(index, sub, value)
+            self._mask_key = None                    # the mode of operation may have changed
             self._heartbeat_period = max(dr.heartbeat_ms for dr in self.drives) * 1e-3
             if abort:
                 self._send(d.bus, cob, struct.pack("<BHBI", 0x80, index, sub, abort))
@@ -250,10 +266,9 @@ class CanDriveEmulator:
     def _masks(self) -> None:
         """Which drives track their target (CSP, operation enabled), brake to rest (quick stop)
         or hold the shaft (anything else); re-derived only when a drive's state changes."""
-        key = tuple((d.sm.state, d.mode, d.silent) for d in self.drives)
-        if key == self._mask_key:
+        if self._mask_key is not None:       # cleared by anything that changes a state, mode or silence
             return
-        self._mask_key = key
+        self._mask_key = True
         active = np.zeros(12, dtype=bool)
         stopping = np.zeros(12, dtype=bool)
         for d in self.drives:
