@@ -100,3 +100,29 @@ def test_optimise_cli_json_record(tmp_path):
     r = json.loads(p.stdout)
     assert r["mode"] == 1 and set(r["best_params"]) == set(opt.PARAMS)
     assert (tmp_path / "controller_optimised.yaml").is_file() and (tmp_path / "optimise_mode1.png").is_file()
+
+
+def test_optimised_profile_is_the_published_one_but_for_its_locomotion_rows():
+    published = config.load("controller")
+    optimised = config.load("controller", config.config_dir() / "controller_optimised.yaml")
+    rows = optimised["profiles"]["sim"].pop("locomotion")
+    base_rows = published["profiles"]["sim"].pop("locomotion")
+    assert optimised == published                    # regenerate it when controller.yaml changes
+    assert rows[2] == base_rows[2]                   # M2 gained nothing: published row kept
+    for m in (1, 3, 4, 5, 6):
+        assert rows[m] != base_rows[m]
+        assert {k: rows[m][k] for k in ("velocity_limit", "eps_tau")} == \
+            {k: base_rows[m][k] for k in ("velocity_limit", "eps_tau")}
+
+
+def test_at_least_four_optimised_gaits_walk_forward(robot):
+    """The issue's bar: > 0.03 m/s over 8 s of stepping after optimisation, in at least four modes."""
+    from ebert_control.sim.experiments import step
+
+    cfg = config.load("controller", config.config_dir() / "controller_optimised.yaml")
+    v = {}
+    for m in (1, 3, 4, 5, 6):
+        row = table_values(cfg, "sim", m, stepping=True)
+        r = step(robot, m, params={"step": row["step"], "theta_hat": row["theta_hat"]})
+        v[m] = r["forward_velocity_mps"] if r["upright"] else None
+    assert sum(1 for x in v.values() if x is not None and x > 0.03) >= 4, v

@@ -24,6 +24,14 @@ import numpy as np
 from . import print_json
 
 
+def _record(r: dict, path: Path, as_json: bool) -> bool:
+    """Write the JSON record; with --json also print it (and the caller prints no table)."""
+    path.write_text(json.dumps(r, indent=2))
+    if as_json:
+        print_json(r)
+    return as_json
+
+
 def cmd_excite(args) -> int:
     from ..robot import default
     from ..sim.experiments import excite
@@ -56,9 +64,7 @@ def cmd_excite(args) -> int:
     fig.savefig(png, dpi=100)
     plt.close(fig)
     r["plots"] = [str(png)]
-    record_path.write_text(json.dumps(r, indent=2))
-    if args.json:
-        print_json(r)
+    if _record(r, record_path, args.json):
         return 0
     print(f"excite mode {args.mode} ({args.seconds:g} s, pinned feet, velocity limit {r['velocity_limit']:g} rad/s)")
     print(f"  frequency      {r['frequency_hz']:.3f} Hz   (linear prediction {r['predicted_frequency_hz']:.3f} Hz, "
@@ -82,9 +88,7 @@ def cmd_step(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     r = step(default(), args.mode, excite_seconds=args.excite, step_seconds=args.seconds, profile=args.profile)
     path = out / f"step_mode{args.mode}.json"
-    path.write_text(json.dumps(r, indent=2))
-    if args.json:
-        print_json(r)
+    if _record(r, path, args.json):
         return 0
     print(f"step mode {args.mode} (stepping posture, free feet; {args.excite:g} s excitation, then "
           f"{args.seconds:g} s stepping; published {args.profile} parameters)")
@@ -109,9 +113,7 @@ def cmd_optimise(args) -> int:
     r["written_row"] = opt.write_profile(profile_path, args.mode, r["best_params"])
     r["plots"] = [str(_plot_study(storage, r["study"], out / f"optimise_mode{args.mode}.png"))]
     path = out / f"optimise_mode{args.mode}.json"
-    path.write_text(json.dumps(r, indent=2))
-    if args.json:
-        print_json(r)
+    if _record(r, path, args.json):
         return 0
     print(f"optimise mode {args.mode}: CMA-ES, {args.trials} trials ({r['trials_in_study']} in study {r['study']}), "
           f"{args.workers} worker(s), {r['wall_s']:.0f} s")
@@ -193,9 +195,7 @@ def cmd_grid(args) -> int:
     plt.close(fig)
     r["plots"] = [str(png)]
     path = out / "grid.json"
-    path.write_text(json.dumps(r, indent=2))
-    if args.json:
-        print_json(r)
+    if _record(r, path, args.json):
         return 0
     print(f"posture grid: {len(names)} postures x {len(modes)} modes, {args.seconds:g} s each, bang-bang only, "
           f"free feet ({r['wall_s']:.0f} s on {args.workers} workers)")

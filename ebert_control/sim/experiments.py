@@ -16,6 +16,7 @@ from .simulator import Simulation
 # their own frequency (ENVIRONMENT.md: at 1 rad/s M5 and M6 lock at 4-5 Hz); 5 rad/s is the
 # hardware maximum.
 FAST_MODE_VELOCITY = {5: 5.0, 6: 5.0}
+TRUNK_CLEARANCE = 0.05    # m: trunk height below which its box (3 cm half-height) is on the floor
 
 
 def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim", posture: str = "standing",
@@ -98,7 +99,9 @@ def step(robot: Robot, mode: int, excite_seconds: float = 3.0, step_seconds: flo
     x1 = sim.pose()
     f, p = spectrum(a["t"], a["xd_b"])
     pk = peaks(f, p, n=2, f_min=0.3)
-    upright = bool(np.all(np.abs(a["x"][:, 3:5]) < 0.8))     # roll and pitch stayed within 45 degrees
+    # upright: roll and pitch stayed within 45 degrees and the trunk never touched the floor
+    # (its box is 3 cm half-height): crawling on the belly is not walking
+    upright = bool(np.all(np.abs(a["x"][:, 3:5]) < 0.8) and a["x"][:, 2].min() > TRUNK_CLEARANCE)
     return {"mode": mode, "profile": profile, "params": {k: (list(v) if isinstance(v, tuple) else v)
                                                          for k, v in table.items()},
             "forward_velocity_mps": float((x1[0] - x0[0]) / step_seconds),
@@ -152,7 +155,8 @@ def roam(robot: Robot, ijkl: tuple, mode: int, seconds: float = 40.0, profile: s
     dx, dy = float(x1[0] - x0[0]), float(x1[1] - x0[1])
     return {"posture": name, "ijkl": list(ijkl), "mode": mode, "seconds": seconds, "dx_m": dx, "dy_m": dy,
             "distance_m": float(np.hypot(dx, dy)), "path_m": float(np.sum(np.hypot(*np.diff(x[:, :2], axis=0).T))),
-            "forward": dx > 0, "upright": bool(np.all(np.abs(x[:, 3:5]) < 0.8)),
+            "forward": dx > 0,
+            "upright": bool(np.all(np.abs(x[:, 3:5]) < 0.8) and x[:, 2].min() > TRUNK_CLEARANCE),
             "frequency_hz": analysis.modes[mode - 1].frequency_hz, "realtime_factor": seconds / wall}
 
 

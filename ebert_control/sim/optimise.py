@@ -19,10 +19,12 @@ from .. import config
 from ..control.controller import table_values
 
 PARAMS = ("front_hip", "front_knee", "hind_hip", "hind_knee", "theta_hat")
-STEP_RANGE = 0.3          # rad: each step searched within +-0.3 of its published value
-STEP_BOUND = 0.6          # rad: and never beyond +-0.6 (the published steps reach 0.40)
+STEP_RANGE = 0.5          # rad: each step searched within +-0.5 of its published value: wide
+                          # enough to flip its sign (in this model the published signs often
+                          # latch the stepping law or walk backwards)
+STEP_BOUND = 0.8          # rad: and never beyond +-0.8 (the published steps reach 0.40)
 THETA_HAT_OCTAVES = 1.5   # theta_hat searched from x0 / 2**1.5 to x0 * 2**1.5 (log scale)
-FALLEN_PENALTY = -1.0     # m/s: a trial that falls over scores below any upright one
+FALLEN_PENALTY = -1.0     # m/s: a trial that falls over (experiments.step: upright) scores below any upright one
 
 
 def start_point(mode: int, profile: str = "sim") -> dict:
@@ -75,6 +77,7 @@ def _objective(trial, mode, excite_seconds, step_seconds, profile):
     trial.set_user_attr("params", p)
     trial.set_user_attr("forward_velocity_mps", r["forward_velocity_mps"])
     trial.set_user_attr("upright", r["upright"])
+    trial.set_user_attr("min_height_m", r["min_height_m"])
     trial.set_user_attr("gait_frequency_peaks_hz", r["gait_frequency_peaks_hz"])
     return r["objective"]
 
@@ -172,8 +175,8 @@ def write_profile(path: Path, mode: int, params: dict, profile: str = "sim") -> 
     p = as_controller_params(params)
     row = dict(base["profiles"][profile]["locomotion"].get(mode) or {})
     step = p["step"]
-    row.update(theta_hat=round(float(p["theta_hat"]), 4),
-               step=[[round(float(step[2 * k]), 4), round(float(step[2 * k + 1]), 4)] for k in range(4)])
+    row.update(theta_hat=round(float(p["theta_hat"]), 6),
+               step=[[round(float(step[2 * k]), 6), round(float(step[2 * k + 1]), 6)] for k in range(4)])
     row.setdefault("velocity_limit", table_values(config.load("controller"), profile, mode, True)["velocity_limit"])
     row.setdefault("eps_tau", table_values(config.load("controller"), profile, mode, True)["eps_tau"])
     base["profiles"][profile]["locomotion"][mode] = row
