@@ -137,3 +137,17 @@ def test_padding_and_slack_are_not_compared():
 def test_every_stream_type_has_a_codec():
     assert {c.msg_type for c, _ in _codecs().values()} == {JointState, Imu, TwistStamped, ModeProjection, SeaPower,
                                                              ControlSignal}
+
+
+@pytest.mark.parametrize("name", list(_codecs()))
+def test_encoded_bytes_read_back_with_rosbags(name):
+    """The recorder writes these bytes as they come; rosbags (ebert-analyze) must read them."""
+    from ebert_control.recording.bag import typestore
+
+    codec, values = _codecs()[name]
+    v = values()
+    data = codec.encode(*v)
+    assert (len(data) - 4) % 4 == 0 and data[3] & 0x03 == len(data) - codec._data_end
+    msg = typestore().deserialize_cdr(data, codec.msg_type.__module__.split(".")[0]
+                                                           + "/msg/" + codec.msg_type.__name__)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (v[0], v[1])

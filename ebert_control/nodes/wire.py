@@ -117,6 +117,13 @@ class Codec:
         for lo, hi in spans:
             data_bytes[lo:hi] = True
         template[4:] = bytes(np.where(data_bytes, np.frombuffer(template, np.uint8), 0)[4:])   # padding zeroed
+        # our bytes end with the data, padded to 4 with the count in the encapsulation options
+        # (XCDR): strict readers (rosbags: at most 3 spare bytes) refuse rclpy's slack
+        self._data_end = spans[-1][1]
+        pad = (-(self._data_end - 4)) % 4
+        template = template[:self._data_end] + bytes(pad)
+        template[3] = (template[3] & ~0x03) | pad
+        data_bytes = np.concatenate((data_bytes[:self._data_end], np.zeros(pad, dtype=bool)))
         self.template = bytes(template)
         varying = np.zeros(len(template), dtype=bool)
         self._layout = []
@@ -158,7 +165,9 @@ class Codec:
     # ---- decode ------------------------------------------------------------------------------
     def decode(self, data: bytes) -> list:
         """The fields of a serialized message; WireError when the message is not usable."""
-        if len(data) == len(self.template) and all(data[lo:hi] == c for lo, hi, c in self._const):
+        # same layout: at least our length (serializers may leave slack after the data; the
+        # sequence lengths among the constant bytes pin every offset) and the same constants
+        if len(data) >= self._data_end and all(data[lo:hi] == c for lo, hi, c in self._const):
             self.fast += 1
             out = []
             for is_array, fmt, count, off in self._readers:
