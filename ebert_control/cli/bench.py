@@ -213,11 +213,21 @@ def cmd_estimation(args) -> int:
         nodes = [NodeSpec(n).create() for n in ("sea_torque", "imu_fusion", "tau_z")]
         for (cls, name), fn in originals.items():
             setattr(cls, name, fn)
+        # the input rate: what the bridge delivered (raw subscription, no deserialization)
+        from sensor_msgs.msg import JointState
+
+        from ..nodes.common import STREAM_QOS
+
+        probe = rclpy.create_node("estimation_probe")
+        inputs = [0]
+        probe.create_subscription(JointState, "link_states", lambda _d: inputs.__setitem__(0, inputs[0] + 1),
+                                  STREAM_QOS, raw=True)
         ex = make_executor("events")
-        for n in nodes:
+        for n in nodes + [probe]:
             ex.add_node(n)
         spin_for(ex, 3.0)                                     # discovery and warm-up
         times.clear()
+        inputs[0] = 0
         c0 = {n.get_name(): n.reporter.ok_count + n.reporter.stale_count for n in nodes}
         s0 = {n.get_name(): n.reporter.stale_count for n in nodes}
         ru0, w0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
@@ -234,8 +244,8 @@ def cmd_estimation(args) -> int:
                          "stale_share": (n.reporter.stale_count - s0[name]) / max(outputs, 1),
                          "callback_us": {"p50": float(np.percentile(d, 50)), "p99": float(np.percentile(d, 99))},
                          "cpu_share_percent": 100.0 * d.sum() * 1e-6 / wall})
-        counts = {"process_cpu_percent": cpu, "duration_s": wall, "nodes": rows}
-        for n in nodes:
+        counts = {"process_cpu_percent": cpu, "duration_s": wall, "input_rate_hz": inputs[0] / wall, "nodes": rows}
+        for n in nodes + [probe]:
             n.destroy_node()
     finally:
         bridge.send_signal(signal.SIGINT)
@@ -246,6 +256,7 @@ def cmd_estimation(args) -> int:
         return 0
     print(f"estimation nodes composed (EventsExecutor), hardware_bridge on the loopback fake in its own process, "
           f"{counts['duration_s']:.0f} s")
+    print(f"bridge delivered link_states at {counts['input_rate_hz']:.1f} Hz")
     print(f"{'node':>11} {'callbacks':>9} {'out Hz':>8} {'stale':>6} {'cb p50 us':>9} {'cb p99 us':>9} {'CPU %':>6}")
     for r in counts["nodes"]:
         print(f"{r['node']:>11} {r['callbacks']:9d} {r['output_rate_hz']:8.1f} {r['stale_share']:6.1%} "

@@ -82,6 +82,8 @@ class ControllerNode(Node):
         self._last_input = 0.0
         self._last_state_key = None
         self._stale_reported = False
+        self._stale_changes = 0
+        self._last_stale_log = -1e9
         # Stale input: hold commands at 100 Hz keep the bridge's 20 ms command watchdog satisfied.
         self.create_timer(0.01, self._watchdog)
         self.create_timer(0.1, self._publish_state)
@@ -153,10 +155,14 @@ class ControllerNode(Node):
         self.pub_signal.publish(self._c_signal.encode(sec, nanosec, self.core.params.mode, float(tau_z), float(xd_b),
                                                       state in (1, 2), state == 2, float(out.theta_z), out.s_feet))
         if stale != self._stale_reported:
-            if stale:
-                self.get_logger().warning(f"holding: {reason}")
-            else:
-                self.get_logger().info("input back: control resumes")
+            self._stale_changes += 1
+            now = time.monotonic()
+            if now - self._last_stale_log >= 1.0:      # a flapping input logs once a second, not per flip
+                self._last_stale_log = now
+                if stale:
+                    self.get_logger().warning(f"holding: {reason} ({self._stale_changes} changes so far)")
+                else:
+                    self.get_logger().info(f"input back: control resumes ({self._stale_changes} changes so far)")
             self._stale_reported = stale
             self._hold_reason = reason if stale else ""
             self._publish_state()

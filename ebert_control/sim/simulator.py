@@ -21,6 +21,12 @@ from ..robot import JOINT_NAMES, Robot
 from .model import anatomical, mjcf, robot_coords
 
 
+# robot coordinates (thigh, shank angles) -> MJCF joint angles (anatomical knee = shank - thigh)
+_TO_ANATOMICAL = np.eye(12)
+for _leg in range(4):
+    _TO_ANATOMICAL[3 * _leg + 2, 3 * _leg + 1] = -1.0
+
+
 def _quat_from_matrix(r) -> np.ndarray:
     q = np.zeros(4)
     mujoco.mju_mat2Quat(q, np.asarray(r, dtype=float).reshape(9))
@@ -129,21 +135,25 @@ class Simulation:
         log = log or Log()
         keep = set(Log.__dataclass_fields__) if record is None else set(record)
         theta_prev = self.theta
-        k_leg_t = self.k_leg.T
-        k_inv_t = np.linalg.inv(self.k_leg).T
+        # 12 x 12 maps, one matmul each per cycle (numpy's per-call cost dominates on 12 values):
+        # MJCF (anatomical) joints -> robot coordinates, the block-diagonal stiffness, its inverse
+        to_robot = np.linalg.inv(_TO_ANATOMICAL)
+        k_full = np.kron(np.eye(4), self.k_leg)
+        k_inv = np.linalg.inv(k_full)
         data, jq, jv = self.data, self.jq, self.jv
+        ctrl = data.ctrl
         lists = {k: getattr(log, k) for k in keep}
         for _ in range(int(round(seconds / self.dt))):
-            q = robot_coords(data.qpos[jq])
-            tau = ((self.theta - q).reshape(4, 3) @ k_leg_t).reshape(12)
+            q = to_robot @ data.qpos[jq]
+            tau = k_full @ (self.theta - q)
             tw = self.twist()
             tz, xb = projector.tau_z(tau), projector.xd_b(tw)
             out = controller.update(tz, xb)
-            theta = out.theta
+            theta = out.theta                 # a fresh array from the controller
             # the bridge's spring-deflection limiter, as on the robot
-            t_leg = (theta - q).reshape(4, 3) @ k_leg_t
-            if np.abs(t_leg).max() > deflection_limit:
-                theta = q + (np.clip(t_leg, -deflection_limit, deflection_limit) @ k_inv_t).reshape(12)
+            t_cmd = k_full @ (theta - q)
+            if np.abs(t_cmd).max() > deflection_limit:
+                theta = q + k_inv @ np.clip(t_cmd, -deflection_limit, deflection_limit)
             if keep:
                 row = {"t": self.time, "twist": tw, "q": q, "tau": tau, "tau_z": tz, "xd_b": xb,
                        "theta_z": out.theta_z, "state": int(out.switch_state), "theta": self.theta}
@@ -156,6 +166,7 @@ class Simulation:
                 for k, lst in lists.items():
                     lst.append(row[k])
             theta_prev = self.theta
-            self.apply(theta)             # a new array: logged thetas are never overwritten
+            self.theta = theta                # never modified in place: logged thetas stay as they were
+            ctrl[:] = _TO_ANATOMICAL @ theta
             self.step()
         return log
