@@ -108,8 +108,8 @@ class Codec:
         if template[:2] != b"\x00\x01":
             raise ValueError("expected little-endian CDR (encapsulation 0x0001)")
         offsets, spans = cdr_layout(prototype)
-        # rclpy's buffer may be longer than the data: its size estimate pads every double
-        # sequence to 8 even when empty; the slack at the end is never read
+        # rclpy's buffer may be longer than the data (4-8 spare bytes seen for JointState with
+        # empty arrays): that slack is cut below
         if spans[-1][1] > len(template):
             raise ValueError(f"{msg_type.__name__}: layout walk ends at {spans[-1][1]}, "
                              f"rclpy wrote {len(template)} bytes")
