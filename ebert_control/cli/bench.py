@@ -518,14 +518,9 @@ def cmd_sim(args) -> int:
     for _ in range(int(args.seconds / sim.dt)):
         sim.step()
     rec["physics_only_x"] = args.seconds / (time.perf_counter() - w0)
-    speeds = {}
-    for dt in (1e-3, 2e-4):                      # the default step, and the 0.2 ms step as the baseline
-        orig = experiments.Simulation
-        experiments.Simulation = lambda *a, _dt=dt, **k: orig(*a, physics_dt=_dt, **k)   # noqa: E731
-        try:
-            speeds[dt] = experiments.excite(robot, 3, seconds=args.seconds)["realtime_factor"]
-        finally:
-            experiments.Simulation = orig
+    # the default step, and the 0.2 ms step as the baseline
+    speeds = {dt: experiments.excite(robot, 3, seconds=args.seconds, physics_dt=dt)["realtime_factor"]
+              for dt in (1e-3, 2e-4)}
     rec["excite_x"], rec["excite_baseline_0p2ms_x"] = speeds[1e-3], speeds[2e-4]
     rec["step_x"] = experiments.step(robot, 3, excite_seconds=args.seconds / 4,
                                      step_seconds=args.seconds * 3 / 4)["realtime_factor"]

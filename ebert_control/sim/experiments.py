@@ -19,21 +19,34 @@ FAST_MODE_VELOCITY = {5: 5.0, 6: 5.0}
 TRUNK_CLEARANCE = 0.05    # m: trunk height below which its box (3 cm half-height) is on the floor
 
 
+def _setup(robot: Robot, modes_cfg: dict, posture: str, mode: int, feet: str, profile: str, table: dict,
+           velocity_limit: float, settle: float, physics_dt: float | None = None, step=None):
+    """A settled simulation, the mode's projector and a controller with the given table row."""
+    sim = Simulation(robot, posture, feet=feet, **({} if physics_dt is None else {"physics_dt": physics_dt}))
+    sim.settle(settle)
+    proj = projector_from_modes(modes_cfg, posture, mode, robot)
+    w = {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes_cfg["postures"].items()}
+    params = Params(mode=mode, posture=posture, profile=profile, theta_hat=table["theta_hat"], eps_tau=table["eps_tau"],
+                    velocity_limit=velocity_limit, **({} if step is None else {"step": tuple(step)}))
+    ctl = Controller(w, {p: robot.theta0(p) for p in modes_cfg["postures"]}, params, sim.dt)
+    return sim, proj, ctl
+
+
+def upright(x: np.ndarray) -> bool:
+    """Roll and pitch stayed within 45 degrees and the trunk never touched the floor (its box
+    is 3 cm half-height): crawling on the belly is not walking."""
+    return bool(np.all(np.abs(x[:, 3:5]) < 0.8) and x[:, 2].min() > TRUNK_CLEARANCE)
+
+
 def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim", posture: str = "standing",
-           velocity_limit: float | None = None, controller_on: bool = True, settle: float = 1.0) -> dict:
+           velocity_limit: float | None = None, controller_on: bool = True, settle: float = 1.0,
+           physics_dt: float | None = None) -> dict:
     """Bang-bang excitation from rest with pinned feet; returns the record (and the log)."""
-    cfg = config.load("controller")
-    modes = config.load("modes")
-    table = table_values(cfg, profile, mode, stepping=False)
+    table = table_values(config.load("controller"), profile, mode, stepping=False)
     if velocity_limit is None:
         velocity_limit = FAST_MODE_VELOCITY.get(mode, table["velocity_limit"])
-    sim = Simulation(robot, posture, feet="pinned")
-    sim.settle(settle)
-    proj = projector_from_modes(modes, posture, mode, robot)
-    w = {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes["postures"].items()}
-    ctl = Controller(w, {p: robot.theta0(p) for p in robot.postures},
-                     Params(mode=mode, posture=posture, profile=profile, theta_hat=table["theta_hat"],
-                            eps_tau=table["eps_tau"], velocity_limit=velocity_limit), sim.dt)
+    sim, proj, ctl = _setup(robot, config.load("modes"), posture, mode, "pinned", profile, table, velocity_limit,
+                            settle, physics_dt)
     if controller_on:
         ctl.set(operating_mode="excite")
     wall = time.perf_counter()
@@ -76,18 +89,10 @@ def step(robot: Robot, mode: int, excite_seconds: float = 3.0, step_seconds: flo
          params: dict | None = None, settle: float = 1.0) -> dict:
     """Stepping posture, free feet on a friction plane: excite the mode, then stepping on for
     step_seconds; forward velocity = trunk x displacement over the stepping time."""
-    cfg = config.load("controller")
-    modes = config.load("modes")
-    table = table_values(cfg, profile, mode, stepping=True)
+    table = table_values(config.load("controller"), profile, mode, stepping=True)
     table.update(params or {})
-    sim = Simulation(robot, "stepping", feet="free")
-    sim.settle(settle)
-    proj = projector_from_modes(modes, "stepping", mode, robot)
-    w = {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes["postures"].items()}
-    ctl = Controller(w, {p: robot.theta0(p) for p in robot.postures},
-                     Params(mode=mode, posture="stepping", profile=profile, theta_hat=table["theta_hat"],
-                            eps_tau=table["eps_tau"], velocity_limit=table["velocity_limit"],
-                            step=tuple(table["step"])), sim.dt)
+    sim, proj, ctl = _setup(robot, config.load("modes"), "stepping", mode, "free", profile, table,
+                            table["velocity_limit"], settle, step=table["step"])
     wall = time.perf_counter()
     ctl.set(operating_mode="excite")
     sim.run(ctl, proj, excite_seconds, record=())
@@ -99,14 +104,12 @@ def step(robot: Robot, mode: int, excite_seconds: float = 3.0, step_seconds: flo
     x1 = sim.pose()
     f, p = spectrum(a["t"], a["xd_b"])
     pk = peaks(f, p, n=2, f_min=0.3)
-    # upright: roll and pitch stayed within 45 degrees and the trunk never touched the floor
-    # (its box is 3 cm half-height): crawling on the belly is not walking
-    upright = bool(np.all(np.abs(a["x"][:, 3:5]) < 0.8) and a["x"][:, 2].min() > TRUNK_CLEARANCE)
+    stood = upright(a["x"])
     return {"mode": mode, "profile": profile, "params": {k: (list(v) if isinstance(v, tuple) else v)
                                                          for k, v in table.items()},
             "forward_velocity_mps": float((x1[0] - x0[0]) / step_seconds),
             "lateral_drift_mps": float((x1[1] - x0[1]) / step_seconds),
-            "gait_frequency_peaks_hz": pk, "upright": upright, "min_height_m": float(a["x"][:, 2].min()),
+            "gait_frequency_peaks_hz": pk, "upright": stood, "min_height_m": float(a["x"][:, 2].min()),
             "realtime_factor": (excite_seconds + step_seconds) / wall}
 
 
@@ -138,13 +141,7 @@ def roam(robot: Robot, ijkl: tuple, mode: int, seconds: float = 40.0, profile: s
     modes_cfg = {"postures": {name: modes_file_entry(analysis)}}
     table = table_values(config.load("controller"), profile, mode, stepping=False)
     velocity_limit = FAST_MODE_VELOCITY.get(mode, table["velocity_limit"])
-    sim = Simulation(rob, name, feet="free")
-    sim.settle(settle)
-    proj = projector_from_modes(modes_cfg, name, mode, rob)
-    w = {name: {m: e["w"] for m, e in modes_cfg["postures"][name]["modes"].items()}}
-    ctl = Controller(w, {name: rob.theta0(name)},
-                     Params(mode=mode, posture=name, profile=profile, theta_hat=table["theta_hat"],
-                            eps_tau=table["eps_tau"], velocity_limit=velocity_limit), sim.dt)
+    sim, proj, ctl = _setup(rob, modes_cfg, name, mode, "free", profile, table, velocity_limit, settle)
     ctl.set(operating_mode="excite")
     x0 = sim.pose()
     wall = time.perf_counter()
@@ -156,7 +153,7 @@ def roam(robot: Robot, ijkl: tuple, mode: int, seconds: float = 40.0, profile: s
     return {"posture": name, "ijkl": list(ijkl), "mode": mode, "seconds": seconds, "dx_m": dx, "dy_m": dy,
             "distance_m": float(np.hypot(dx, dy)), "path_m": float(np.sum(np.hypot(*np.diff(x[:, :2], axis=0).T))),
             "forward": dx > 0,
-            "upright": bool(np.all(np.abs(x[:, 3:5]) < 0.8) and x[:, 2].min() > TRUNK_CLEARANCE),
+            "upright": upright(x),
             "frequency_hz": analysis.modes[mode - 1].frequency_hz, "realtime_factor": seconds / wall}
 
 

@@ -91,14 +91,17 @@ def mjcf(robot: Robot, feet: str = "pinned", segment_mass: float = 0.02, timeste
     return "\n".join(out) + "\n"
 
 
+# robot coordinates (thigh, shank angles) -> MJCF joint angles (anatomical knee = shank - thigh)
+TO_ANATOMICAL = np.eye(12)
+for _leg in range(4):
+    TO_ANATOMICAL[3 * _leg + 2, 3 * _leg + 1] = -1.0
+TO_ROBOT = np.linalg.inv(TO_ANATOMICAL)
+
+
 def anatomical(q: np.ndarray) -> np.ndarray:
     """Robot coordinates (thigh, shank angles) -> MJCF joint angles (anatomical knee), 12 each."""
-    a = np.asarray(q, dtype=float).reshape(4, 3).copy()
-    a[:, 2] -= a[:, 1]
-    return a.reshape(12)
+    return TO_ANATOMICAL @ np.asarray(q, dtype=float)
 
 
 def robot_coords(a: np.ndarray) -> np.ndarray:
-    q = np.asarray(a, dtype=float).reshape(4, 3).copy()
-    q[:, 2] += q[:, 1]
-    return q.reshape(12)
+    return TO_ROBOT @ np.asarray(a, dtype=float)

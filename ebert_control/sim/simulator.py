@@ -18,13 +18,7 @@ from ..estimation.sea import joint_torques
 from ..model.kinematics import rot_rpy
 from ..modes.linear import analyse, task_scale
 from ..robot import JOINT_NAMES, Robot
-from .model import anatomical, mjcf, robot_coords
-
-
-# robot coordinates (thigh, shank angles) -> MJCF joint angles (anatomical knee = shank - thigh)
-_TO_ANATOMICAL = np.eye(12)
-for _leg in range(4):
-    _TO_ANATOMICAL[3 * _leg + 2, 3 * _leg + 1] = -1.0
+from .model import TO_ANATOMICAL, TO_ROBOT, anatomical, mjcf, robot_coords
 
 
 def _quat_from_matrix(r) -> np.ndarray:
@@ -136,15 +130,14 @@ class Simulation:
         keep = set(Log.__dataclass_fields__) if record is None else set(record)
         theta_prev = self.theta
         # 12 x 12 maps, one matmul each per cycle (numpy's per-call cost dominates on 12 values):
-        # MJCF (anatomical) joints -> robot coordinates, the block-diagonal stiffness, its inverse
-        to_robot = np.linalg.inv(_TO_ANATOMICAL)
+        # the block-diagonal stiffness and its inverse
         k_full = np.kron(np.eye(4), self.k_leg)
         k_inv = np.linalg.inv(k_full)
         data, jq, jv = self.data, self.jq, self.jv
         ctrl = data.ctrl
         lists = {k: getattr(log, k) for k in keep}
         for _ in range(int(round(seconds / self.dt))):
-            q = to_robot @ data.qpos[jq]
+            q = TO_ROBOT @ data.qpos[jq]
             tau = k_full @ (self.theta - q)
             tw = self.twist()
             tz, xb = projector.tau_z(tau), projector.xd_b(tw)
@@ -167,6 +160,6 @@ class Simulation:
                     lst.append(row[k])
             theta_prev = self.theta
             self.theta = theta                # never modified in place: logged thetas stay as they were
-            ctrl[:] = _TO_ANATOMICAL @ theta
+            ctrl[:] = TO_ANATOMICAL @ theta
             self.step()
         return log
