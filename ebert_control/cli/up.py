@@ -99,6 +99,13 @@ def run_graph(args) -> int:
                 ex.add_node(n)
         trigger, set_params = _client_calls(client, ex, flag)
         res = trigger("hardware_bridge/enable")
+        # the service can be up before the first sensor-board frame is parsed: that refusal
+        # is about start-up, not safety, so ask again for a few seconds (nothing else is retried)
+        deadline = time.monotonic() + 5.0
+        while (res is not None and not res.success and "no sensor-board data yet" in res.message
+               and time.monotonic() < deadline and not flag.set):
+            spin_for(ex, 0.1, flag)
+            res = trigger("hardware_bridge/enable")
         if res is None or not res.success:
             print(f"ebert-up: bridge did not enable: {res.message if res else 'no answer'}", file=sys.stderr)
             status = 1
