@@ -1,7 +1,8 @@
 """ebert-up, composed: the whole graph in one process on the loopback fake (rigid plant),
 mode 3 excited; every node's 1 kHz topic flows at the bridge's rate, and Ctrl-C leaves the
 drives disabled. The topics are counted from another process with raw subscriptions (no
-deserialization: the probe must not starve the graph of CPU)."""
+deserialization: the probe must not starve the graph of CPU) and the recorder's deep
+best-effort queue, so that the probe itself never drops a message it counts."""
 import signal
 import subprocess
 import sys
@@ -14,7 +15,7 @@ from ebert_msgs.msg import ControlSignal, ModeProjection, SeaPower  # noqa: E402
 from geometry_msgs.msg import TwistStamped  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
-from ebert_control.nodes.common import STREAM_QOS  # noqa: E402
+from ebert_control.nodes.recorder import RECORD_QOS  # noqa: E402
 
 TOPICS = {  # topic -> (type, node that publishes it)
     "motor_states": (JointState, "hardware_bridge"), "link_states": (JointState, "hardware_bridge"),
@@ -41,8 +42,10 @@ def run():
         return cb
 
     for topic, (msg_type, _) in TOPICS.items():
-        node.create_subscription(msg_type, topic, counter(topic), STREAM_QOS, raw=True)
+        node.create_subscription(msg_type, topic, counter(topic), RECORD_QOS, raw=True)
     from rclpy.experimental import EventsExecutor
+
+    from ebert_control.nodes.common import spin_for
 
     ex = EventsExecutor()
     ex.add_node(node)
@@ -56,8 +59,7 @@ def run():
         for t in counts:
             counts[t] = 0
         t0 = time.monotonic()
-        while time.monotonic() - t0 < WINDOW:
-            ex.spin_once(timeout_sec=0.05)
+        spin_for(ex, WINDOW)
         elapsed = time.monotonic() - t0
         rates = {t: c / elapsed for t, c in counts.items()}
     finally:
@@ -85,7 +87,7 @@ def test_ctrl_c_leaves_the_drives_disabled(run):
     assert "NOT confirmed disabled" not in err
 
 
-@pytest.mark.xfail(strict=False, reason="composed on these 2-core VMs the Python graph runs at ~850-900 cycles/s "
+@pytest.mark.xfail(strict=False, reason="composed on these 2-core VMs the Python graph runs at 800-990 cycles/s "
                                         "(ebert-bench loop); the 1 kHz target is open (issue 9)")
 def test_topics_flow_at_one_kilohertz(run):
     rates, _, _, _ = run
