@@ -69,7 +69,7 @@ def test_one_kilohertz_for_30_s_loses_nothing(tmp_path):
     assert rec.returncode == 0, err[-2000:]
     counts, last = _rosbags_counts(bag)
     for topic in TOPICS:
-        assert int(published[topic]) >= 29000
+        assert int(published[topic]) == 30000               # paced by the clock: 1 kHz average
         assert counts[topic] == int(published[topic]), f"{topic}: {counts[topic]} of {published[topic]} recorded"
     mcounts, mlast = _mcap_counts(bag)
     assert mcounts == counts                                # the independent reader agrees

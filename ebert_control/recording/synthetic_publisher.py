@@ -32,19 +32,26 @@ def main(duration: float, wait_for=None) -> str:
         ex.spin_once(timeout_sec=0.05)
     time.sleep(0.5)                       # let the subscriber's side finish matching too
 
+    # Paced by the clock, not by timer callbacks: a late tick publishes what is due, so the
+    # stream averages 1 kHz on a loaded host too (bursts included, as a bag replay sends).
+    start = time.monotonic()
+    total = int(round(duration * 1000))
+
     def tick():
+        due = min(total, int((time.monotonic() - start) * 1000) + 1)
         for k, (p, cls) in pubs.items():
-            m = cls()
-            if cls is JointState:
-                m.position = [float(counts[k])] * 12
-            else:
-                m.tau_z = float(counts[k])
-            p.publish(m)
-            counts[k] += 1
+            while counts[k] < due:
+                m = cls()
+                if cls is JointState:
+                    m.position = [float(counts[k])] * 12
+                else:
+                    m.tau_z = float(counts[k])
+                p.publish(m)
+                counts[k] += 1
 
     node.create_timer(0.001, tick)
-    end = time.monotonic() + duration
-    while time.monotonic() < end:
+    end = start + duration + 5.0          # a late last tick still completes the count
+    while time.monotonic() < end and min(counts.values()) < total:
         ex.spin_once(timeout_sec=0.01)
     node.destroy_node()
     rclpy.shutdown()
