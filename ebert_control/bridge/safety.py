@@ -57,11 +57,11 @@ class CommandLimiter:
         millisecond on 12 values, where numpy's per-call overhead is the whole cost."""
         flags = {}
         t = np.minimum(np.maximum(target, self.lower), self.upper)
-        if not np.array_equal(t, target):
+        if (t != target).any():                  # np.array_equal's Python checks cost 2 us
             flags["position"] = np.nonzero(t != target)[0].tolist()
         # deflection: torques of each leg clamped to the box, mapped back to motor positions
         delta = (t - q).reshape(4, 3)
-        tau = delta @ self.k_leg.T
+        tau = delta.dot(self.k_leg.T)
         lim = self.deflection_limit
         if np.abs(tau).max() > lim:
             clipped = np.abs(tau).max(axis=1) > lim
@@ -71,6 +71,6 @@ class CommandLimiter:
             flags["deflection"] = np.nonzero(np.repeat(clipped, 3))[0].tolist()
         step = self.velocity_limit * self.dt
         out = np.minimum(np.maximum(t, previous - step), previous + step)
-        if not np.array_equal(out, t):
+        if (out != t).any():
             flags["velocity"] = np.nonzero(out != t)[0].tolist()
         return out, flags

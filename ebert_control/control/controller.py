@@ -106,8 +106,9 @@ def table_values(controller_cfg: dict, profile: str, mode: int, stepping: bool) 
     return {"theta_hat": row["theta_hat"], "eps_tau": row["eps_tau"], "velocity_limit": row["velocity_limit"]}
 
 
-@dataclass
+@dataclass(slots=True)
 class Output:
+    """One cycle's result. theta and s_feet are the controller's own arrays: read, never modify."""
     theta: np.ndarray
     theta_z: float
     s_feet: np.ndarray
@@ -160,6 +161,7 @@ class Controller:
         p = self.params
         self.w = np.asarray(self.modes[p.posture][p.mode], dtype=float)
         self.w_unit = self.w / np.linalg.norm(self.w)
+        self._targets = {}                # theta_z -> theta0 + w_unit theta_z, for this mode and posture
         self.switching = SwitchingLaw(p.eps_tau, p.theta_hat)
         self.stepping = SteppingLaw(p.mode, p.eps_tau, p.step)
         if kick:
@@ -188,7 +190,13 @@ class Controller:
             if op is OpMode.STEP:
                 self.stepping.update(tau_z)
                 step = self.stepping.theta_step()
-            target = theta0 + self.w_unit * theta_z          # compose(), with ||w|| taken once
+            # compose(), with ||w|| taken once; theta_z takes three values while exciting
+            # (0, +-theta_hat), so their targets are kept (a ramp's are made anew)
+            target = self._targets.get(theta_z)
+            if target is None:
+                if len(self._targets) > 8:
+                    self._targets.clear()
+                target = self._targets[theta_z] = theta0 + self.w_unit * theta_z
             if step is not None:
                 target = target + step
             rate = p.velocity_limit
@@ -199,4 +207,5 @@ class Controller:
         else:
             target, rate = theta0, p.stop_rate
         self._out = rate_limit(target, self._out, rate, self.dt)
-        return Output(self._out.copy(), theta_z, self.stepping.s_feet.copy(), self.switching.state, theta_hat, reason)
+        # no copies: rate_limit returns a new array each cycle and s_feet is replaced, not modified
+        return Output(self._out, theta_z, self.stepping.s_feet, self.switching.state, theta_hat, reason)

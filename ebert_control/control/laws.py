@@ -92,19 +92,32 @@ class SteppingLaw:
 
     def __init__(self, mode: int, eps_tau: float, step: list):
         self.b = b_step(mode)
+        self._patterns = (self.b, ~self.b)
         self.eps_tau = eps_tau
-        self.matrix = step_matrix(step)
         self.s_feet = np.zeros(4, dtype=bool)     # no leg stepped before the first crossing
+        self.matrix = step_matrix(step)
+
+    @property
+    def matrix(self) -> np.ndarray:
+        return self._matrix
+
+    @matrix.setter
+    def matrix(self, m: np.ndarray) -> None:
+        # s_feet takes three values (none yet, b, !b): their step vectors are made once here
+        self._matrix = np.asarray(m, dtype=float)
+        self._steps = [(self._matrix * p[:, None]).reshape(12) for p in self._patterns]
+        self._step = (self.s_feet[:, None] * self._matrix).reshape(12)
 
     def update(self, tau_z: float) -> np.ndarray:
+        """s_feet (a shared array: never modify it in place)."""
         if tau_z > self.eps_tau:
-            self.s_feet = self.b.copy()
+            self.s_feet, self._step = self._patterns[0], self._steps[0]
         elif tau_z < -self.eps_tau:
-            self.s_feet = ~self.b
+            self.s_feet, self._step = self._patterns[1], self._steps[1]
         return self.s_feet
 
     def theta_step(self) -> np.ndarray:
-        return (self.s_feet[:, None] * self.matrix).reshape(12)
+        return self._step
 
 
 def compose(theta0: np.ndarray, w: np.ndarray, theta_z: float, theta_step: np.ndarray | None = None) -> np.ndarray:

@@ -288,7 +288,7 @@ class CanDriveEmulator:
         h = self.dt / SUBSTEPS
         vmax, tmax = self.robot.motor_max_velocity, self.robot.motor_max_torque
         for _ in range(SUBSTEPS):
-            load = self.k @ (self.theta - self.link.q)
+            load = self.k.dot(self.theta - self.link.q)     # .dot: half the cost of `@` on 12 values
             u = KP * (self.target - self.theta) - KD * self.thetad
             if not self._all_active:
                 u = np.where(self._active, u, 0.0)

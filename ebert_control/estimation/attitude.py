@@ -40,18 +40,48 @@ def quat_angle(a, b) -> float:
 
 
 class Mahony:
+    """State kept as Python floats: at 1 kHz numpy's per-call overhead on 3- and 4-vectors
+    costs more than the math (update_scalar is the hot path; update/q/bias give arrays)."""
+
     def __init__(self, kp: float = 2.0, ki: float = 1.0, q0=None):      # kp = 2 sqrt(ki): critically damped
         self.kp, self.ki = kp, ki
-        self.q = np.array([1.0, 0.0, 0.0, 0.0]) if q0 is None else np.asarray(q0, dtype=float)
-        self.bias = np.zeros(3)
+        self._q = (1.0, 0.0, 0.0, 0.0) if q0 is None else tuple(float(v) for v in q0)
+        self._b = (0.0, 0.0, 0.0)
+
+    @property
+    def q(self) -> np.ndarray:
+        return np.array(self._q)
+
+    @q.setter
+    def q(self, value) -> None:
+        self._q = tuple(float(v) for v in value)
+
+    @property
+    def q_tuple(self) -> tuple:
+        return self._q
+
+    @property
+    def bias_tuple(self) -> tuple:
+        return self._b
+
+    @property
+    def bias(self) -> np.ndarray:
+        return np.array(self._b)
+
+    @bias.setter
+    def bias(self, value) -> None:
+        self._b = tuple(float(v) for v in value)
 
     def update(self, gyro, accel, dt: float) -> np.ndarray:
-        # Scalar arithmetic on purpose: at 1 kHz numpy's per-call overhead on 3- and
-        # 4-vectors costs more than the math.
-        w, x, y, z = (float(v) for v in self.q)
-        ax, ay, az = (float(v) for v in accel)
         gx, gy, gz = (float(v) for v in gyro)
-        bx, by, bz = (float(v) for v in self.bias)
+        ax, ay, az = (float(v) for v in accel)
+        return np.array(self.update_scalar(gx, gy, gz, ax, ay, az, dt))
+
+    def update_scalar(self, gx: float, gy: float, gz: float, ax: float, ay: float, az: float,
+                      dt: float) -> tuple:
+        """One sample; returns the orientation (w, x, y, z)."""
+        w, x, y, z = self._q
+        bx, by, bz = self._b
         n = math.sqrt(ax * ax + ay * ay + az * az)
         cx = cy = cz = 0.0
         if 0.5 * 9.81 < n < 1.5 * 9.81:               # trust the accelerometer only near 1 g
@@ -59,12 +89,21 @@ class Mahony:
             # world z expressed in the body frame: third row of R(q)
             ux, uy, uz = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
             cx, cy, cz = ay * uz - az * uy, az * ux - ax * uz, ax * uy - ay * ux
-            bx, by, bz = bx - self.ki * cx * dt, by - self.ki * cy * dt, bz - self.ki * cz * dt
-            self.bias = np.array([bx, by, bz])
-        ox, oy, oz = gx - bx + self.kp * cx, gy - by + self.kp * cy, gz - bz + self.kp * cz
+            ki = self.ki * dt
+            bx, by, bz = bx - ki * cx, by - ki * cy, bz - ki * cz
+            self._b = (bx, by, bz)
+        kp = self.kp
+        ox, oy, oz = gx - bx + kp * cx, gy - by + kp * cy, gz - bz + kp * cz
         h = 0.5 * dt
         w, x, y, z = (w + h * (-x * ox - y * oy - z * oz), x + h * (w * ox + y * oz - z * oy),
                       y + h * (w * oy - x * oz + z * ox), z + h * (w * oz + x * oy - y * ox))
-        n = math.sqrt(w * w + x * x + y * y + z * z)
-        self.q = np.array([w / n, x / n, y / n, z / n])
-        return self.q
+        n = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+        self._q = (w * n, x * n, y * n, z * n)
+        return self._q
+
+    def rotate(self, vx: float, vy: float, vz: float) -> tuple:
+        """A body-frame vector in the world frame, R(q) v."""
+        w, x, y, z = self._q
+        return ((1 - 2 * (y * y + z * z)) * vx + 2 * (x * y - w * z) * vy + 2 * (x * z + w * y) * vz,
+                2 * (x * y + w * z) * vx + (1 - 2 * (x * x + z * z)) * vy + 2 * (y * z - w * x) * vz,
+                2 * (x * z - w * y) * vx + 2 * (y * z + w * x) * vy + (1 - 2 * (x * x + y * y)) * vz)

@@ -26,12 +26,27 @@ class ModeProjector:
         sv = np.asarray(self.scale, dtype=float) * np.asarray(self.v, dtype=float)
         object.__setattr__(self, "_w_unit", w / np.linalg.norm(w))
         object.__setattr__(self, "_direction", sv / np.linalg.norm(sv) * np.asarray(self.scale, dtype=float))
+        object.__setattr__(self, "_tau_offset", float(self._w_unit @ np.asarray(self.tau_eq, dtype=float)))
+
+    # the projection as numbers, for loops that inline it (the simulator):
+    # tau_z = w_unit . tau - tau_offset, xd_b = direction . twist
+    @property
+    def w_unit(self) -> np.ndarray:
+        return self._w_unit
+
+    @property
+    def tau_offset(self) -> float:
+        return self._tau_offset
+
+    @property
+    def direction(self) -> np.ndarray:
+        return self._direction
 
     def tau_z(self, tau: np.ndarray) -> float:
-        return float(self._w_unit @ (np.asarray(tau) - self.tau_eq))
+        return float(self._w_unit.dot(np.asarray(tau) - self.tau_eq))      # .dot: `@` costs twice as much
 
     def xd_b(self, twist: np.ndarray) -> float:
-        return float(self._direction @ np.asarray(twist))
+        return float(self._direction.dot(np.asarray(twist)))
 
 
 def projector_from_modes(modes_cfg: dict, posture: str, mode: int, robot) -> ModeProjector:

@@ -58,8 +58,9 @@ class LegOdometry:
             jacs.append(jr[:, 3 * leg:3 * leg + 3])
         return np.array(feet), np.array(jacs)
 
-    def _velocity_scalar(self, q, qd, omega):
-        """The analytic backend with the gyro's omega, in scalar arithmetic (hot path, 1 kHz)."""
+    def velocity(self, q, qd, omega) -> tuple:
+        """v (base_link) from the analytic kinematics with the gyro's omega; sequences of
+        floats in and a tuple out, in scalar arithmetic (the 1 kHz path)."""
         rb = self.robot
         l1, l2, h0 = rb.thigh, rb.shank, rb.hip_offset
         o0, o1, o2 = rb.zero_offset
@@ -83,13 +84,13 @@ class LegOdometry:
             sx -= fvx + (wy * pz - wz * py)
             sy -= fvy + (wz * px - wx * pz)
             sz -= fvz + (wx * py - wy * px)
-        return np.array([sx / 4, sy / 4, sz / 4])
+        return sx / 4, sy / 4, sz / 4
 
     def twist(self, q: np.ndarray, qd: np.ndarray, omega: np.ndarray | None = None):
         """(v, omega) of the trunk in base_link. omega from the gyro if given, else from the legs."""
         if omega is not None and self.backend == "analytic":
             w = np.asarray(omega, dtype=float).tolist()
-            return (self._velocity_scalar(np.asarray(q, dtype=float).tolist(), np.asarray(qd, dtype=float).tolist(), w),
+            return (np.array(self.velocity(np.asarray(q, dtype=float).tolist(), np.asarray(qd, dtype=float).tolist(), w)),
                     np.array(w))
         feet, jacs = self.feet_and_jacobians(q)
         rhs = -np.einsum("lij,lj->li", jacs, np.asarray(qd).reshape(4, 3)).reshape(12)

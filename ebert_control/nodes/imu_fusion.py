@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import sys
 
-import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 
-from ..estimation.attitude import Mahony, quat_to_matrix
+from ..estimation.attitude import Mahony
 from ..estimation.trunk_velocity import LegOdometry
 from ..robot import from_dict as robot_from_dict
 from .common import STREAM_QOS, Latest, StaleReporter, load_config, run
@@ -40,11 +39,11 @@ class ImuFusionNode(Node):
         self.frames = robot.frames
         self.filter = Mahony(self.get_parameter("kp").value, self.get_parameter("ki").value)
         self.odometry = LegOdometry(robot)
-        self.position = np.array([0.0, 0.0, robot.standing_height])
+        self._position = (0.0, 0.0, float(robot.standing_height))     # odom, floats (1 kHz path)
         self.imu = Latest()
         self._last_imu_t = None
         self._last_link_t = None
-        self._omega = np.zeros(3)
+        self._omega = (0.0, 0.0, 0.0)
         self.pub_imu = self.create_publisher(Imu, "imu/data", STREAM_QOS)
         self.pub_twist = self.create_publisher(TwistStamped, "trunk/twist", STREAM_QOS)
         self.pub_pose = self.create_publisher(PoseStamped, "trunk/pose", STREAM_QOS)
@@ -76,12 +75,10 @@ class ImuFusionNode(Node):
         t = sec + nanosec * 1e-9
         dt = 0.001 if self._last_imu_t is None else min(max(t - self._last_imu_t, 0.0), 0.02)
         self._last_imu_t = t
-        gyro = np.array([gx, gy, gz])
-        q = self.filter.update(gyro, [ax, ay, az], dt)
-        self._omega = gyro - self.filter.bias
+        qw, qx, qy, qz = self.filter.update_scalar(gx, gy, gz, ax, ay, az, dt)
+        bx, by, bz = self.filter.bias_tuple
+        wx, wy, wz = self._omega = (gx - bx, gy - by, gz - bz)
         self.imu.set(sec * 1_000_000_000 + nanosec, True)
-        qw, qx, qy, qz = q.tolist()
-        wx, wy, wz = self._omega.tolist()
         self.pub_imu.publish(self._c_imu.encode(sec, nanosec, qx, qy, qz, qw, wx, wy, wz, ax, ay, az))
 
     def _on_link(self, data: bytes):
@@ -96,22 +93,24 @@ class ImuFusionNode(Node):
         self.reporter.update(stale, "imu/data_raw" if imu is None else "link_states")
         if stale:
             return                                   # no twist from data we cannot trust
-        v, w = self.odometry.twist(q, qd, self._omega)
-        vx, vy, vz = v.tolist()
-        wx, wy, wz = w.tolist()
+        vx, vy, vz = self.odometry.velocity(q.tolist(), qd.tolist(), self._omega)
+        wx, wy, wz = self._omega
         self.pub_twist.publish(self._c_twist.encode(sec, nanosec, vx, vy, vz, wx, wy, wz))
         t = sec + nanosec * 1e-9
         if self._last_link_t is not None:
-            self.position += quat_to_matrix(self.filter.q) @ v * min(max(t - self._last_link_t, 0.0), 0.02)
+            h = min(max(t - self._last_link_t, 0.0), 0.02)
+            dx, dy, dz = self.filter.rotate(vx, vy, vz)
+            px, py, pz = self._position
+            self._position = (px + dx * h, py + dy * h, pz + dz * h)
         self._last_link_t = t
         self._pose_count += 1
         if self._pose_count % self._pose_every:
             return
         ps = self._pose
         ps.header.stamp.sec, ps.header.stamp.nanosec = sec, nanosec
-        ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = (float(c) for c in self.position)
-        qw, qx, qy, qz = (float(c) for c in self.filter.q)
-        ps.pose.orientation.w, ps.pose.orientation.x, ps.pose.orientation.y, ps.pose.orientation.z = qw, qx, qy, qz
+        ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = self._position
+        o = ps.pose.orientation
+        o.w, o.x, o.y, o.z = self.filter.q_tuple
         self.pub_pose.publish(ps)
 
 

@@ -9,8 +9,8 @@ the URDF) and `motor_controls` maps robot-coordinate motor positions onto them.
 
 Leg segments get `segment_mass` kg each (MuJoCo needs mass on moving bodies; ROBOT.md allows
 at most 0.05 kg; the analysis model keeps the legs massless). Feet: pinned by `connect`
-equality constraints between a shank-tip site and a world site, stiff (solref 0.002 1), or
-free with point contact on a plane (friction 1, MuJoCo's default; contact solref 0.004 1:
+equality constraints between a shank-tip site and a world site, stiff (solref 0.002 1), with
+no floor contact, or free with point contact on a plane (friction 1, MuJoCo's default; contact solref 0.004 1:
 with the default 0.02 s a loaded foot sank 14 mm into the floor).
 """
 from __future__ import annotations
@@ -36,6 +36,9 @@ def mjcf(robot: Robot, feet: str = "pinned", segment_mass: float = 0.02, timeste
     i_thigh = m * robot.thigh ** 2 / 12
     i_shank = m * robot.shank ** 2 / 12
     k_s, k_hk = robot.k_shoulder, float(robot.k_hip_knee[1, 1])   # anatomical hip and knee springs
+    # a pinned foot is held by its equality constraint; a floor contact on top of it is
+    # redundant (4 contacts, 12 more constraint rows: about a fifth of the step's cost)
+    foot_contact = 'contype="1" conaffinity="1"' if feet == "free" else 'contype="0" conaffinity="0"'
     out = [f'<mujoco model="{robot.name}">',
            '  <compiler angle="radian"/>',
            f'  <option timestep="{timestep:g}" gravity="0 0 {-robot.gravity:g}" integrator="implicitfast"/>',
@@ -67,7 +70,7 @@ def mjcf(robot: Robot, feet: str = "pinned", segment_mass: float = 0.02, timeste
             f'            <geom type="capsule" fromto="0 0 0 0 0 {-robot.shank:.9g}" size="0.008" mass="0"/>',
             f'            <site name="{leg}_foot" pos="0 0 {-robot.shank:.9g}" size="0.005"/>',
             f'            <geom name="{leg}_foot" type="sphere" pos="0 0 {-robot.shank:.9g}" size="0.001" mass="0" '
-            'contype="1" conaffinity="1" condim="3" friction="1 0.01 0.001" solref="0.004 1"/>',
+            f'{foot_contact} condim="3" friction="1 0.01 0.001" solref="0.004 1"/>',
             '          </body>',
             '        </body>',
             '      </body>']

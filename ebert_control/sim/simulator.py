@@ -37,21 +37,37 @@ def _rpy_from_quat(q) -> np.ndarray:
 
 @dataclass
 class Log:
-    t: list = field(default_factory=list)
-    x: list = field(default_factory=list)          # trunk pose (p, rpy)
-    twist: list = field(default_factory=list)      # (v base_link, omega)
-    q: list = field(default_factory=list)
-    qd: list = field(default_factory=list)
-    theta: list = field(default_factory=list)
-    thetad: list = field(default_factory=list)
-    tau: list = field(default_factory=list)
-    tau_z: list = field(default_factory=list)
-    xd_b: list = field(default_factory=list)
-    theta_z: list = field(default_factory=list)
-    state: list = field(default_factory=list)
+    """One row per control cycle, each field an array (filled by Simulation.run)."""
+    t: np.ndarray = None
+    x: np.ndarray = None           # trunk pose (p, rpy)
+    twist: np.ndarray = None       # (v base_link, omega)
+    q: np.ndarray = None
+    qd: np.ndarray = None
+    theta: np.ndarray = None
+    thetad: np.ndarray = None
+    tau: np.ndarray = None
+    tau_z: np.ndarray = None
+    xd_b: np.ndarray = None
+    theta_z: np.ndarray = None
+    state: np.ndarray = None
 
     def arrays(self) -> dict:
-        return {k: np.array(v) for k, v in self.__dict__.items()}
+        return {k: v for k, v in self.__dict__.items() if v is not None}
+
+
+def _quats_to_matrices(quat: np.ndarray) -> np.ndarray:
+    """(n, 4) [w, x, y, z] -> (n, 3, 3), vectorised for the log."""
+    w, x, y, z = quat.T
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
+
+
+def _rpy_from_quats(quat: np.ndarray) -> np.ndarray:
+    w, x, y, z = quat.T
+    return np.stack([np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
+                     np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0)),
+                     np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))], -1)
 
 
 class Simulation:
@@ -120,46 +136,90 @@ class Simulation:
         return joint_torques(self.k_leg, self.theta, q)
 
     # ---- experiments --------------------------------------------------------------------------
-    def run(self, controller, projector, seconds: float, deflection_limit: float = 5.0, log: Log | None = None,
-            record=None):
+    def run(self, controller, projector, seconds: float, deflection_limit: float = 5.0, record=None) -> Log:
         """Closed loop: read, project, control, limit, apply, step. Returns the log.
 
-        record: the Log fields to keep (default all); experiments that need only the trunk
-        path pass ("x", "xd_b") and run faster."""
-        log = log or Log()
+        record: the Log fields to fill (default all). The loop itself keeps only the raw
+        MuJoCo state, theta and the controller's scalars, one array row each; the fields
+        (q, tau, pose, twist, ...) are computed from them afterwards, vectorised, as the loop
+        computed them: at 1 kHz every numpy call in the loop costs about 1 us of a ~45 us cycle."""
         keep = set(Log.__dataclass_fields__) if record is None else set(record)
-        theta_prev = self.theta
-        # 12 x 12 maps, one matmul each per cycle (numpy's per-call cost dominates on 12 values):
-        # the block-diagonal stiffness and its inverse
+        n = int(round(seconds / self.dt))
+        model, data = self.model, self.data
+        nq, nv = model.nq, model.nv
+        # 12 x 12 maps: the block-diagonal stiffness, its inverse, and stiffness x (MJCF -> robot).
+        # In the loop: ndarray.dot, not `@` (the matmul ufunc costs twice as much on 12 values)
         k_full = np.kron(np.eye(4), self.k_leg)
         k_inv = np.linalg.inv(k_full)
-        data, jq, jv = self.data, self.jq, self.jv
-        ctrl = data.ctrl
-        lists = {k: getattr(log, k) for k in keep}
-        for _ in range(int(round(seconds / self.dt))):
-            q = TO_ROBOT @ data.qpos[jq]
-            tau = k_full @ (self.theta - q)
-            tw = self.twist()
-            tz, xb = projector.tau_z(tau), projector.xd_b(tw)
-            out = controller.update(tz, xb)
-            theta = out.theta                 # a fresh array from the controller
-            # the bridge's spring-deflection limiter, as on the robot
-            t_cmd = k_full @ (theta - q)
-            if np.abs(t_cmd).max() > deflection_limit:
-                theta = q + k_inv @ np.clip(t_cmd, -deflection_limit, deflection_limit)
+        jq = self.jq
+        qpos, qvel, ctrl = data.qpos, data.qvel, data.ctrl
+        # the joints sit in one block of qpos: a slice is a view, refreshed by every step
+        contiguous = np.array_equal(jq, np.arange(jq[0], jq[0] + 12))
+        qa = qpos[jq[0]:jq[0] + 12] if contiguous else None
+        k_map = k_full @ TO_ROBOT
+        # tau = K theta - K T qa; K theta is carried from the previous cycle's command, so
+        # tau_z = w_unit . tau - offset and the limiter's K (theta_cmd - q) share K T qa
+        w_unit, tz_offset = projector.w_unit, projector.tau_offset
+        # xd_b = d . (R^T v, omega) = (R d_lin) . v + d_ang . omega, R from the quaternion, in
+        # scalar arithmetic (numpy or mju_quat2Mat cost ~1-2 us per call on 3-vectors)
+        d0, d1, d2, d3, d4, d5 = projector.direction.tolist()
+        quat, vel6 = qpos[3:7], qvel[0:6]
+        # the log: qpos, qvel and ctrl (= the applied theta, anatomical) in one C call a cycle
+        spec = int(mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL | mujoco.mjtState.mjSTATE_CTRL)
+        state_log = np.empty((n, mujoco.mj_stateSize(model, spec))) if keep else None
+        scalars = []                                 # (tau_z, xd_b, theta_z, switch state) per cycle
+        get_state = mujoco.mj_getState
+        theta_prev = self.theta
+        theta = self.theta
+        k_theta = k_full.dot(theta)
+        t0 = self.time
+        step, update = mujoco.mj_step, controller.update
+        limit = deflection_limit
+        substeps = range(self.substeps)
+        for i in range(n):
+            qj = qa if contiguous else qpos[jq]
+            k_q = k_map.dot(qj)
+            tz = float(w_unit.dot(k_theta - k_q)) - tz_offset          # a float: the control laws compare it
+            w, x, y, z = quat.tolist()
+            vx, vy, vz, wx, wy, wz = vel6.tolist()
+            tx, ty, tw = 2 * (y * d2 - z * d1), 2 * (z * d0 - x * d2), 2 * (x * d1 - y * d0)   # t = 2 u x d
+            xb = ((d0 + w * tx + y * tw - z * ty) * vx + (d1 + w * ty + z * tx - x * tw) * vy
+                  + (d2 + w * tw + x * ty - y * tx) * vz + d3 * wx + d4 * wy + d5 * wz)     # R d = d + w t + u x t
+            out = update(tz, xb)
+            new = out.theta                  # a fresh array from the controller, never modified in place
+            # the bridge's spring-deflection limiter, as on the robot: K (theta_cmd - q)
+            k_new = k_full.dot(new)
+            t_cmd = k_new - k_q
+            tl = t_cmd.tolist()                  # two Python reductions beat two numpy ones 3x here
+            if max(tl) > limit or min(tl) < -limit:
+                new = TO_ROBOT.dot(qj) + k_inv.dot(np.clip(t_cmd, -limit, limit))
+                k_new = k_full.dot(new)
             if keep:
-                row = {"t": self.time, "twist": tw, "q": q, "tau": tau, "tau_z": tz, "xd_b": xb,
-                       "theta_z": out.theta_z, "state": int(out.switch_state), "theta": self.theta}
-                if "x" in keep:
-                    row["x"] = self.pose()
-                if "qd" in keep:
-                    row["qd"] = robot_coords(data.qvel[jv])
-                if "thetad" in keep:
-                    row["thetad"] = (self.theta - theta_prev) / self.dt
-                for k, lst in lists.items():
-                    lst.append(row[k])
-            theta_prev = self.theta
-            self.theta = theta                # never modified in place: logged thetas stay as they were
-            ctrl[:] = TO_ANATOMICAL @ theta
-            self.step()
+                get_state(model, data, state_log[i], spec)
+                scalars.append((tz, xb, out.theta_z, out.switch_state))
+            theta, k_theta = new, k_new
+            np.dot(TO_ANATOMICAL, theta, ctrl)
+            for _ in substeps:
+                step(model, data)
+        self.time = t0 + n * self.dt
+        self.theta = theta
+        log = Log()
+        if not keep:
+            return log
+        sc = np.array(scalars, dtype=float).reshape(n, 4)
+        q_log = lambda: state_log[:, jq] @ TO_ROBOT.T                                     # noqa: E731
+        theta_log = state_log[:, nq + nv:nq + nv + 12] @ TO_ROBOT.T                       # ctrl -> theta
+        fields = {"t": lambda: t0 + np.arange(n) * self.dt,
+                  "x": lambda: np.concatenate([state_log[:, :3], _rpy_from_quats(state_log[:, 3:7])], axis=1),
+                  "twist": lambda: np.concatenate([np.einsum("nji,nj->ni", _quats_to_matrices(state_log[:, 3:7]),
+                                                             state_log[:, nq:nq + 3]), state_log[:, nq + 3:nq + 6]], axis=1),
+                  "q": q_log,
+                  "qd": lambda: state_log[:, nq + self.jv] @ TO_ROBOT.T,
+                  "theta": lambda: theta_log,
+                  "thetad": lambda: np.diff(np.vstack([theta_prev, theta_log]), axis=0) / self.dt,
+                  "tau": lambda: (theta_log - q_log()) @ k_full.T,
+                  "tau_z": lambda: sc[:, 0].copy(), "xd_b": lambda: sc[:, 1].copy(),
+                  "theta_z": lambda: sc[:, 2].copy(), "state": lambda: sc[:, 3].astype(int)}
+        for k in keep:
+            setattr(log, k, fields[k]())
         return log
