@@ -89,3 +89,36 @@ def test_step_free_feet_record(tmp_path):
     assert r["mode"] == 1 and isinstance(r["forward_velocity_mps"], float)
     assert r["upright"] and r["min_height_m"] > 0.1
     assert r["params"]["step"] == [-0.25, -0.25, -0.30, -0.30, -0.07, -0.07, -0.13, -0.13]
+
+
+@pytest.mark.parametrize("feet", ["pinned", "free"])
+def test_the_log_computed_after_the_run_equals_the_state_in_the_loop(robot, feet):
+    """Simulation.run inlines tau_z and xd_b and rebuilds the log fields from the raw state
+    afterwards: each row must equal what the per-step accessors and the projector give."""
+    from ebert_control import config
+    from ebert_control.control.controller import table_values
+    from ebert_control.sim.experiments import _setup
+
+    table = table_values(config.load("controller"), "sim", 3, stepping=False)
+    sim, proj, ctl = _setup(robot, config.load("modes"), "standing", 3, feet, "sim", table, 1.0, 0.2)
+    ctl.set(operating_mode="excite")
+    sim.run(ctl, proj, 1.0)                                  # away from rest: a rotating, moving trunk
+    # from here a projector with every component of w and v set, so that no term of the
+    # inlined formulas can hide behind a zero of the real mode's vectors
+    from ebert_control.estimation.projection import ModeProjector
+
+    rng = np.random.default_rng(3)
+    proj = ModeProjector(rng.normal(size=12), rng.normal(size=6), proj.tau_eq, proj.scale)
+    rows = []
+    for _ in range(40):
+        before = {"x": sim.pose(), "twist": sim.twist(), "q": sim.joints()[0], "qd": sim.joints()[1],
+                  "tau": sim.torques(), "theta": sim.theta.copy()}
+        log = sim.run(ctl, proj, 0.001)
+        rows.append((before, log))
+    for before, log in rows:
+        for k, v in before.items():
+            np.testing.assert_allclose(getattr(log, k)[0], v, atol=1e-12, err_msg=k)
+        assert log.tau_z[0] == pytest.approx(proj.tau_z(before["tau"]), abs=1e-12)
+        assert log.xd_b[0] == pytest.approx(proj.xd_b(before["twist"]), abs=1e-12)
+    assert np.ptp([b["twist"][3:] for b, _ in rows], axis=0).max() > 1e-3   # it did rotate
+    assert np.ptp([b["theta"] for b, _ in rows], axis=0).max() > 1e-3   # and the motors moved
