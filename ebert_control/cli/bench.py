@@ -173,9 +173,14 @@ def cmd_bridge(args) -> int:
     return 0
 
 
-def cmd_estimation(args) -> int:
-    """The three estimation nodes composed in this process, the bridge (loopback) in its own."""
-    import os
+ESTIMATION_INPUTS = {"sea_torque": ("motor_states", "link_states"), "imu_fusion": ("imu/data_raw", "link_states"),
+                     "tau_z": ("joint_torques", "trunk/twist")}
+
+
+def _estimation_run(duration: float, pin: bool, depth: int = 1) -> dict:
+    """The three estimation nodes composed in this process, the bridge (loopback) in its own;
+    pin: the bridge on CPU 0 (its cpu_affinity parameter), this process on CPU 1; depth: the
+    nodes' input queue depth (qos_overrides parameters)."""
     import resource
     import signal
     import subprocess
@@ -184,13 +189,15 @@ def cmd_estimation(args) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from ..bringup.graph import NodeSpec
-    from ..nodes.common import make_executor, spin_for
+    from ..nodes.common import make_executor, pin_process, spin_for
 
-    bridge = subprocess.Popen([sys.executable, "-m", "ebert_control.nodes.hardware_bridge"], env=dict(os.environ),
-                              stderr=subprocess.DEVNULL)
+    cmd = [sys.executable, "-m", "ebert_control.nodes.hardware_bridge"]
+    if pin:
+        cmd += ["--ros-args", "-p", "cpu_affinity:=[0]"]
+    bridge = subprocess.Popen(cmd, env=dict(os.environ), stderr=subprocess.DEVNULL)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     times: dict = {}
-    counts: dict = {}
+    allowed = os.sched_getaffinity(0)
     try:
         # callbacks are bound at subscription time: instrument before they are created
         import ebert_control.nodes.imu_fusion as imf
@@ -210,7 +217,8 @@ def cmd_estimation(args) -> int:
                     times.setdefault(self.get_name(), []).append(time.perf_counter() - t0)
 
                 setattr(cls, name, timed)
-        nodes = [NodeSpec(n).create() for n in ("sea_torque", "imu_fusion", "tau_z")]
+        nodes = [NodeSpec(n, {f"qos_overrides./{t}.subscription.depth": depth for t in topics}).create()
+                 for n, topics in ESTIMATION_INPUTS.items()]
         for (cls, name), fn in originals.items():
             setattr(cls, name, fn)
         # the input rate: what the bridge delivered (raw subscription, no deserialization)
@@ -225,13 +233,15 @@ def cmd_estimation(args) -> int:
         ex = make_executor("events")
         for n in nodes + [probe]:
             ex.add_node(n)
+        if pin:
+            pin_process([1])                                  # every thread, DDS's included, now that they exist
         spin_for(ex, 3.0)                                     # discovery and warm-up
         times.clear()
         inputs[0] = 0
         c0 = {n.get_name(): n.reporter.ok_count + n.reporter.stale_count for n in nodes}
         s0 = {n.get_name(): n.reporter.stale_count for n in nodes}
         ru0, w0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
-        spin_for(ex, args.duration)
+        spin_for(ex, duration)
         ru1, w1 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
         wall = w1 - w0
         cpu = 100.0 * ((ru1.ru_utime + ru1.ru_stime) - (ru0.ru_utime + ru0.ru_stime)) / wall
@@ -244,25 +254,40 @@ def cmd_estimation(args) -> int:
                          "stale_share": (n.reporter.stale_count - s0[name]) / max(outputs, 1),
                          "callback_us": {"p50": float(np.percentile(d, 50)), "p99": float(np.percentile(d, 99))},
                          "cpu_share_percent": 100.0 * d.sum() * 1e-6 / wall})
-        counts = {"process_cpu_percent": cpu, "duration_s": wall, "input_rate_hz": inputs[0] / wall, "nodes": rows}
         for n in nodes + [probe]:
             n.destroy_node()
     finally:
         bridge.send_signal(signal.SIGINT)
         bridge.wait(timeout=30)
         rclpy.shutdown()
+        if pin:
+            pin_process(allowed)
+    return {"pinned": pin, "input_depth": depth, "process_cpu_percent": cpu, "duration_s": wall, "input_rate_hz": inputs[0] / wall,
+            "nodes": rows}
+
+
+def cmd_estimation(args) -> int:
+    """The three estimation nodes composed in one process, the bridge (loopback) in its own:
+    each process pinned to its own CPU and the inputs queued 5 deep (sensor-data QoS: what a
+    deployment that must not lose samples sets), then the defaults (unpinned, depth 1)."""
+    pin_ok = {0, 1} <= os.sched_getaffinity(0)
+    runs = [_estimation_run(args.duration, pin=True, depth=5)] if pin_ok else []
+    runs.append(_estimation_run(args.duration, pin=False, depth=1))
     if args.json:
-        print_json(counts)
+        print_json({"runs": runs})
         return 0
-    print(f"estimation nodes composed (EventsExecutor), hardware_bridge on the loopback fake in its own process, "
-          f"{counts['duration_s']:.0f} s")
-    print(f"bridge delivered link_states at {counts['input_rate_hz']:.1f} Hz")
-    print(f"{'node':>11} {'callbacks':>9} {'out Hz':>8} {'stale':>6} {'cb p50 us':>9} {'cb p99 us':>9} {'CPU %':>6}")
-    for r in counts["nodes"]:
-        print(f"{r['node']:>11} {r['callbacks']:9d} {r['output_rate_hz']:8.1f} {r['stale_share']:6.1%} "
-              f"{r['callback_us']['p50']:9.1f} {r['callback_us']['p99']:9.1f} {r['cpu_share_percent']:6.1f}")
-    print(f"whole estimation process CPU: {counts['process_cpu_percent']:.1f} % of one core "
-          "(callbacks plus executor, DDS and message (de)serialisation)")
+    for counts in runs:
+        where = ("bridge pinned to CPU 0 (cpu_affinity), estimation process to CPU 1" if counts["pinned"]
+                 else "unpinned: the scheduler places both") + f"; input queue depth {counts['input_depth']}"
+        print(f"estimation nodes composed (EventsExecutor), hardware_bridge on the loopback fake in its own process, "
+              f"{counts['duration_s']:.0f} s; {where}")
+        print(f"bridge delivered link_states at {counts['input_rate_hz']:.1f} Hz")
+        print(f"{'node':>11} {'callbacks':>9} {'out Hz':>8} {'stale':>6} {'cb p50 us':>9} {'cb p99 us':>9} {'CPU %':>6}")
+        for r in counts["nodes"]:
+            print(f"{r['node']:>11} {r['callbacks']:9d} {r['output_rate_hz']:8.1f} {r['stale_share']:6.1%} "
+                  f"{r['callback_us']['p50']:9.1f} {r['callback_us']['p99']:9.1f} {r['cpu_share_percent']:6.1f}")
+        print(f"whole estimation process CPU: {counts['process_cpu_percent']:.1f} % of one core "
+              "(callbacks plus executor, DDS and message (de)serialisation)")
     return 0
 
 
@@ -351,7 +376,7 @@ def _loop_setup(name: str, duration: float) -> dict:
     ex.add_node(bridge)
     for s in specs[1:]:
         if name == "processes":
-            procs.append((s.name, subprocess.Popen([sys.executable, "-m", NODES[s.name][0]] + s.ros_args(),
+            procs.append((s.name, subprocess.Popen(os.environ.get("NODE_PREFIX", "").split() + [sys.executable, "-m", NODES[s.name][0]] + s.ros_args(),
                                                    env=dict(os.environ), stderr=subprocess.DEVNULL)))
         else:
             n = s.create()

@@ -2,6 +2,7 @@
 the latest-sample holder, and a main() that spins on the EventsExecutor and shuts down cleanly."""
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import time
@@ -17,6 +18,25 @@ from ..schema import ConfigError
 # 1 kHz streams: the newest sample is what matters; a late one is worth nothing.
 STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
                         durability=DurabilityPolicy.VOLATILE)
+
+
+def stream_subscription(node, msg_type, topic: str, callback):
+    """A raw (serialized) subscription to a 1 kHz stream with STREAM_QOS, whose history,
+    depth and reliability can be overridden the standard ROS way, by read-only parameters
+    `qos_overrides./<topic>.subscription.depth` etc. Depth 1 is right for the control loop
+    (a late sample is worth nothing, and a backlog never drains when the loop runs near
+    its CPU budget: measured, depth 2 took the composed loop's fresh commands from ~60 % to
+    ~20 %); a deeper queue (5, as sensor-data QoS) keeps every sample through bursts where
+    there is CPU to spare, e.g. estimation feeding a recorder."""
+    from rclpy.qos_overriding_options import QoSOverridingOptions
+
+    # a copy: rclpy writes the overridden policies into the profile it is given
+    qos = QoSProfile(history=STREAM_QOS.history, depth=STREAM_QOS.depth, reliability=STREAM_QOS.reliability,
+                     durability=STREAM_QOS.durability)
+    return node.create_subscription(msg_type, topic, callback, qos, raw=True,
+                                    qos_overriding_options=QoSOverridingOptions.with_default_policies())
+
+
 # State topics: late joiners get the last value.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -150,6 +170,47 @@ def spin_for(executor, seconds: float, flag: ShutdownFlag | None = None, step: f
         executor.spin_until_future_complete(never, timeout_sec=min(step, left))
 
 
+def pin_process(cpus) -> set:
+    """Pin every thread of this process to `cpus` (the DDS threads too; later threads inherit).
+
+    os.sched_setaffinity(0, ...) moves only the calling thread, so each thread of
+    /proc/self/task is moved. Raises ValueError naming CPUs this process may not use."""
+    want = {int(c) for c in cpus}
+    present = set(range(os.cpu_count() or 1))
+    if not want or not want <= present:
+        raise ValueError(f"cpu_affinity {sorted(want)}: this machine has CPUs {sorted(present)}")
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            os.sched_setaffinity(int(tid), want)
+        except ProcessLookupError:                   # the thread ended meanwhile
+            pass
+        except OSError as exc:                       # e.g. outside this container's cpuset
+            raise ValueError(f"cpu_affinity {sorted(want)}: {exc.strerror}") from None
+    return want
+
+
+def apply_cpu_affinity(node) -> None:
+    """The `cpu_affinity` parameter of a node run as its own process: CPUs to pin the process
+    to (ros2_control_node has the same), none = the scheduler's choice. Measured here: the
+    bridge and the estimation process each on its own core lose 0.6 % of 1 kHz, unpinned 3-5 %."""
+    from rcl_interfaces.msg import ParameterDescriptor
+    from rclpy.exceptions import ParameterUninitializedException
+    from rclpy.parameter import Parameter
+
+    node.declare_parameter("cpu_affinity", Parameter.Type.INTEGER_ARRAY,
+                           ParameterDescriptor(description="CPUs to pin this process to (empty: any)", read_only=True))
+    try:
+        cpus = list(node.get_parameter("cpu_affinity").value)
+    except ParameterUninitializedException:
+        return
+    if cpus:
+        try:
+            pinned = pin_process(cpus)
+        except ValueError as exc:
+            raise StartupError(str(exc)) from None
+        node.get_logger().info(f"pinned to CPUs {sorted(pinned)}")
+
+
 def run(node_factory, args=None, executor: str = "events") -> int:
     """Create the node, spin until Ctrl-C / SIGTERM, call node.on_shutdown(), exit status."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -158,6 +219,7 @@ def run(node_factory, args=None, executor: str = "events") -> int:
     status = 0
     try:
         node = node_factory()
+        apply_cpu_affinity(node)
         ex = make_executor(executor)
         ex.add_node(node)
         spin_until_shutdown(ex, flag)

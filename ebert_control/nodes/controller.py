@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 
 from ..control.controller import OP_NAMES, Controller, OpMode, Params, table_values, validate
 from ..robot import from_dict as robot_from_dict
-from .common import LATCHED_QOS, STREAM_QOS, StartupError, load_config, run
+from .common import LATCHED_QOS, STREAM_QOS, StartupError, load_config, run, stream_subscription
 from .wire import WireError, control_signal_codec, joint_state_codec, mode_projection_codec
 
 TUNABLE = ("operating_mode", "mode", "posture", "profile", "theta_hat", "eps_tau", "velocity_limit", "step",
@@ -78,7 +78,7 @@ class ControllerNode(Node):
         self._c_input = mode_projection_codec()
         self._c_cmd = joint_state_codec(velocity=False, effort=False)
         self._c_signal = control_signal_codec()
-        self.create_subscription(ModeProjection, "mode_projection", self._on_input, STREAM_QOS, raw=True)
+        stream_subscription(self, ModeProjection, "mode_projection", self._on_input)
         self._last_input = 0.0
         self._last_state_key = None
         self._stale_reported = False

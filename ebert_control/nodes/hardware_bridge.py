@@ -24,7 +24,7 @@ from ..config import VELOCITY_LIMIT_MAX
 from ..plants import make_plant
 from ..robot import from_dict as robot_from_dict
 from ..schema import ConfigError
-from .common import STREAM_QOS, StartupError, load_config, run
+from .common import STREAM_QOS, StartupError, load_config, run, stream_subscription
 from .wire import WireError, joint_state_codec, raw_imu_codec
 
 
@@ -103,7 +103,7 @@ class HardwareBridgeNode(Node):
         self.pub_link = self.create_publisher(JointState, "link_states", STREAM_QOS)
         self.pub_imu = self.create_publisher(Imu, "imu/data_raw", STREAM_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(JointState, "motor_commands", self._on_command, STREAM_QOS, raw=True)
+        stream_subscription(self, JointState, "motor_commands", self._on_command)
         self.create_subscription(Bool, "e_stop", self._on_estop_topic, 10)
         self.create_service(Trigger, "~/enable", self._srv_enable)
         self.create_service(Trigger, "~/disable", self._srv_disable)

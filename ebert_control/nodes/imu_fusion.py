@@ -19,7 +19,7 @@ from sensor_msgs.msg import Imu, JointState
 from ..estimation.attitude import Mahony
 from ..estimation.trunk_velocity import LegOdometry
 from ..robot import from_dict as robot_from_dict
-from .common import STREAM_QOS, Latest, StaleReporter, load_config, run
+from .common import Latest, STREAM_QOS, StaleReporter, load_config, run, stream_subscription
 from .wire import WireError, imu_codec, joint_state_codec, raw_imu_codec, twist_codec
 
 
@@ -47,8 +47,8 @@ class ImuFusionNode(Node):
         self.pub_imu = self.create_publisher(Imu, "imu/data", STREAM_QOS)
         self.pub_twist = self.create_publisher(TwistStamped, "trunk/twist", STREAM_QOS)
         self.pub_pose = self.create_publisher(PoseStamped, "trunk/pose", STREAM_QOS)
-        self.create_subscription(Imu, "imu/data_raw", self._on_imu, STREAM_QOS, raw=True)
-        self.create_subscription(JointState, "link_states", self._on_link, STREAM_QOS, raw=True)
+        stream_subscription(self, Imu, "imu/data_raw", self._on_imu)
+        stream_subscription(self, JointState, "link_states", self._on_link)
         g = self.get_parameter
         diag = lambda v: [v if i % 4 == 0 else 0.0 for i in range(9)]  # noqa: E731
         covariances = {"orientation_covariance": [g("tilt_stddev").value ** 2, 0.0, 0.0, 0.0,

@@ -16,7 +16,7 @@ from sensor_msgs.msg import JointState
 
 from ..estimation.sea import joint_torques, power_terms
 from ..robot import from_dict as robot_from_dict
-from .common import STREAM_QOS, Latest, StaleReporter, load_config, run
+from .common import Latest, STREAM_QOS, StaleReporter, load_config, run, stream_subscription
 from .wire import WireError, joint_state_codec, sea_power_codec
 
 
@@ -35,8 +35,8 @@ class SeaTorqueNode(Node):
         self._c_power = sea_power_codec()
         self.pub_tau = self.create_publisher(JointState, "joint_torques", STREAM_QOS)
         self.pub_power = self.create_publisher(SeaPower, "sea_power", STREAM_QOS)
-        self.create_subscription(JointState, "motor_states", self._on_motor, STREAM_QOS, raw=True)
-        self.create_subscription(JointState, "link_states", self._on_link, STREAM_QOS, raw=True)
+        stream_subscription(self, JointState, "motor_states", self._on_motor)
+        stream_subscription(self, JointState, "link_states", self._on_link)
         self.reporter = StaleReporter(self, "sea_torque", ("motor_states", "link_states"))
         self._max_age_ns = int(self.get_parameter("max_age").value * 1e9)
 

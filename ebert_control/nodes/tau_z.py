@@ -22,7 +22,7 @@ from sensor_msgs.msg import JointState
 from ..config import MODES, POSTURES
 from ..estimation.projection import projector_from_modes
 from ..robot import from_dict as robot_from_dict
-from .common import LATCHED_QOS, STREAM_QOS, Latest, StaleReporter, StartupError, load_config, run
+from .common import LATCHED_QOS, Latest, STREAM_QOS, StaleReporter, StartupError, load_config, run, stream_subscription
 from .wire import WireError, joint_state_codec, mode_projection_codec, twist_codec
 
 
@@ -48,8 +48,8 @@ class TauZNode(Node):
         self._c_twist = twist_codec(self.robot.frames["base"])
         self._c_out = mode_projection_codec()
         self.pub = self.create_publisher(ModeProjection, "mode_projection", STREAM_QOS)
-        self.create_subscription(JointState, "joint_torques", self._on_torques, STREAM_QOS, raw=True)
-        self.create_subscription(TwistStamped, "trunk/twist", self._on_twist, STREAM_QOS, raw=True)
+        stream_subscription(self, JointState, "joint_torques", self._on_torques)
+        stream_subscription(self, TwistStamped, "trunk/twist", self._on_twist)
         self.create_subscription(ControllerState, "controller_state", self._on_controller, LATCHED_QOS)
         self.reporter = StaleReporter(self, "tau_z", ("joint_torques", "trunk/twist"))
         self._mode = int(self.get_parameter("mode").value)

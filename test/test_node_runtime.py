@@ -1,0 +1,73 @@
+"""What every node process shares: the cpu_affinity parameter pins all of its threads (DDS's
+included) or refuses a CPU the machine does not have; stream subscriptions take the standard
+qos_overrides parameters (depth 1 unless overridden)."""
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+SEA = [sys.executable, "-m", "ebert_control.nodes.sea_torque", "--ros-args"]
+
+
+def _allowed_cpus(pid: int) -> dict:
+    out = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        for line in (task / "status").read_text().splitlines():
+            if line.startswith("Cpus_allowed_list:"):
+                out[int(task.name)] = line.split(":", 1)[1].strip()
+    return out
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two CPUs to tell pinned from unpinned")
+def test_cpu_affinity_pins_every_thread_of_the_process():
+    cpu = max(os.sched_getaffinity(0))
+    proc = subprocess.Popen(SEA + ["-p", f"cpu_affinity:=[{cpu}]"], stderr=subprocess.PIPE, text=True)
+    try:
+        end = time.monotonic() + 30
+        threads = {}
+        while time.monotonic() < end:
+            time.sleep(0.3)
+            threads = _allowed_cpus(proc.pid)
+            if len(threads) > 3 and all(v == str(cpu) for v in threads.values()):
+                break
+        assert len(threads) > 3, threads                     # main thread plus the DDS threads
+        assert set(threads.values()) == {str(cpu)}, threads
+    finally:
+        proc.send_signal(signal.SIGINT)
+        err = proc.communicate(timeout=30)[1]
+    assert proc.returncode == 0, err[-2000:]
+    assert f"pinned to CPUs [{cpu}]" in err
+
+
+def test_cpu_affinity_naming_a_missing_cpu_is_refused_at_start():
+    missing = (os.cpu_count() or 1) + 7
+    proc = subprocess.run(SEA + ["-p", f"cpu_affinity:=[{missing}]"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "cpu_affinity" in proc.stderr and str(missing) in proc.stderr
+
+
+def test_stream_inputs_are_one_deep_unless_overridden():
+    from rclpy.parameter import Parameter
+
+    from ebert_control.nodes.sea_torque import SeaTorqueNode
+
+    rclpy.init()
+    try:
+        default = SeaTorqueNode()
+        deep = SeaTorqueNode(parameter_overrides=[Parameter("qos_overrides./link_states.subscription.depth", value=5)])
+        depth = lambda node: {s.topic_name: s.qos_profile.depth for s in node.subscriptions}  # noqa: E731
+        assert depth(default)["/link_states"] == 1 and depth(default)["/motor_states"] == 1
+        assert depth(deep)["/link_states"] == 5 and depth(deep)["/motor_states"] == 1
+        from ebert_control.nodes.common import STREAM_QOS
+
+        assert STREAM_QOS.depth == 1                        # an override never leaks into the shared profile
+        default.destroy_node()
+        deep.destroy_node()
+    finally:
+        rclpy.shutdown()
