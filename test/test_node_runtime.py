@@ -71,3 +71,22 @@ def test_stream_inputs_are_one_deep_unless_overridden():
         deep.destroy_node()
     finally:
         rclpy.shutdown()
+
+
+def test_fast_clock_reads_the_nodes_ros_time():
+    from rclpy.parameter import Parameter
+
+    from ebert_control.nodes.common import NowNs
+
+    rclpy.init()
+    try:
+        node = rclpy.create_node("clock_probe")
+        now = NowNs(node)
+        a, b, c = node.get_clock().now().nanoseconds, now(), node.get_clock().now().nanoseconds
+        assert a <= b <= c and c - a < 5_000_000
+        sim = rclpy.create_node("sim_clock_probe", parameter_overrides=[Parameter("use_sim_time", value=True)])
+        assert NowNs(sim)() == sim.get_clock().now().nanoseconds == 0   # /clock drives it: nothing received yet
+        node.destroy_node()
+        sim.destroy_node()
+    finally:
+        rclpy.shutdown()

@@ -20,6 +20,33 @@ STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Re
                         durability=DurabilityPolicy.VOLATILE)
 
 
+class NowNs:
+    """node.get_clock().now().nanoseconds in 0.3 us instead of 6 (rclpy builds a Time per call;
+    five calls a cycle were 3 % of the composed loop). ROS time without an active /clock
+    source is the system clock, CLOCK_REALTIME, which time.time_ns() reads; whether /clock
+    drives the clock (use_sim_time) is looked up every 0.1 s."""
+
+    def __init__(self, node):
+        from rclpy.clock import ClockType
+
+        self.clock = node.get_clock()
+        self._ros = self.clock.clock_type == ClockType.ROS_TIME
+        self._system = self.clock.clock_type == ClockType.SYSTEM_TIME
+        self._sim = True
+        self._check_at = 0.0
+
+    def __call__(self) -> int:
+        if self._system:
+            return time.time_ns()
+        if self._ros:
+            t = time.monotonic()
+            if t >= self._check_at:
+                self._sim, self._check_at = self.clock.ros_time_is_active, t + 0.1
+            if not self._sim:
+                return time.time_ns()
+        return self.clock.now().nanoseconds
+
+
 def stream_subscription(node, msg_type, topic: str, callback):
     """A raw (serialized) subscription to a 1 kHz stream with STREAM_QOS, whose history,
     depth and reliability can be overridden the standard ROS way, by read-only parameters

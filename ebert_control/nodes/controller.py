@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 
 from ..control.controller import OP_NAMES, Controller, OpMode, Params, table_values, validate
 from ..robot import from_dict as robot_from_dict
-from .common import LATCHED_QOS, STREAM_QOS, StartupError, load_config, run, stream_subscription
+from .common import LATCHED_QOS, NowNs, STREAM_QOS, StartupError, load_config, run, stream_subscription
 from .wire import WireError, control_signal_codec, joint_state_codec, mode_projection_codec
 
 TUNABLE = ("operating_mode", "mode", "posture", "profile", "theta_hat", "eps_tau", "velocity_limit", "step",
@@ -35,6 +35,7 @@ def modes_for_controller(modes_cfg: dict) -> dict:
 class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("controller", **kwargs)
+        self._now = NowNs(self)
         for name in ("robot_config", "controller_config", "modes_config"):
             self.declare_parameter(name, "", ParameterDescriptor(description="YAML path ('' = config/)", read_only=True))
         robot = robot_from_dict(load_config(self, "robot", "robot_config"))
@@ -149,7 +150,7 @@ class ControllerNode(Node):
     def _step(self, tau_z, xd_b, stale, reason, stamp=None):
         out = self.core.update(tau_z, xd_b, stale)
         # the command carries the stamp of the sensor cycle it answers (latency is measurable)
-        sec, nanosec = stamp if stamp is not None else divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
+        sec, nanosec = stamp if stamp is not None else divmod(self._now(), 1_000_000_000)
         self.pub_cmd.publish(self._c_cmd.encode(sec, nanosec, out.theta))
         state = int(out.switch_state)
         self.pub_signal.publish(self._c_signal.encode(sec, nanosec, self.core.params.mode, float(tau_z), float(xd_b),

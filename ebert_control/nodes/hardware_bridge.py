@@ -24,7 +24,7 @@ from ..config import VELOCITY_LIMIT_MAX
 from ..plants import make_plant
 from ..robot import from_dict as robot_from_dict
 from ..schema import ConfigError
-from .common import STREAM_QOS, StartupError, load_config, run, stream_subscription
+from .common import NowNs, STREAM_QOS, StartupError, load_config, run, stream_subscription
 from .wire import WireError, joint_state_codec, raw_imu_codec
 
 
@@ -80,6 +80,7 @@ class LatencyRing:
 class HardwareBridgeNode(Node):
     def __init__(self, **kwargs):
         super().__init__("hardware_bridge", **kwargs)
+        self._now = NowNs(self)
         self.declare_parameter("robot_config", "", ParameterDescriptor(description="robot YAML ('' = config/)"))
         self.declare_parameter("bridge_config", "", ParameterDescriptor(description="bridge YAML ('' = config/)"))
         self.declare_parameter("transport", "", ParameterDescriptor(description="loopback | can | ethercat"))
@@ -205,7 +206,7 @@ class HardwareBridgeNode(Node):
     def _stamp(self) -> int:
         """This cycle's stamp, ns: the ROS clock, or the simulation's (then published on /clock)."""
         if not self.sim_time:
-            return self.get_clock().now().nanoseconds
+            return self._now()
         self._sim_ns += self._period_ns
         clock = self._clock_msg.clock
         clock.sec, clock.nanosec = divmod(self._sim_ns, 1_000_000_000)

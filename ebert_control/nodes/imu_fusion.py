@@ -19,13 +19,14 @@ from sensor_msgs.msg import Imu, JointState
 from ..estimation.attitude import Mahony
 from ..estimation.trunk_velocity import LegOdometry
 from ..robot import from_dict as robot_from_dict
-from .common import Latest, STREAM_QOS, StaleReporter, load_config, run, stream_subscription
+from .common import Latest, NowNs, STREAM_QOS, StaleReporter, load_config, run, stream_subscription
 from .wire import WireError, imu_codec, joint_state_codec, raw_imu_codec, twist_codec
 
 
 class ImuFusionNode(Node):
     def __init__(self, **kwargs):
         super().__init__("imu_fusion", **kwargs)
+        self._now = NowNs(self)
         self.declare_parameter("robot_config", "", ParameterDescriptor(description="YAML path", read_only=True))
         self.declare_parameter("max_age", 0.005, ParameterDescriptor(description="s: older inputs are stale"))
         self.declare_parameter("kp", 2.0, ParameterDescriptor(description="Mahony proportional gain, 1/s"))
@@ -82,7 +83,7 @@ class ImuFusionNode(Node):
         self.pub_imu.publish(self._c_imu.encode(sec, nanosec, qx, qy, qz, qw, wx, wy, wz, ax, ay, az))
 
     def _on_link(self, data: bytes):
-        now = self.get_clock().now().nanoseconds
+        now = self._now()
         imu = self.imu.get(now, self._max_age_ns)
         try:
             sec, nanosec, q, qd = self._c_link.decode(data)

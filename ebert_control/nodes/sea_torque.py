@@ -16,13 +16,14 @@ from sensor_msgs.msg import JointState
 
 from ..estimation.sea import joint_torques, power_terms
 from ..robot import from_dict as robot_from_dict
-from .common import Latest, STREAM_QOS, StaleReporter, load_config, run, stream_subscription
+from .common import Latest, NowNs, STREAM_QOS, StaleReporter, load_config, run, stream_subscription
 from .wire import WireError, joint_state_codec, sea_power_codec
 
 
 class SeaTorqueNode(Node):
     def __init__(self, **kwargs):
         super().__init__("sea_torque", **kwargs)
+        self._now = NowNs(self)
         self.declare_parameter("robot_config", "", ParameterDescriptor(description="YAML path", read_only=True))
         self.declare_parameter("max_age", 0.005, ParameterDescriptor(description="s: older inputs are stale"))
         robot = robot_from_dict(load_config(self, "robot", "robot_config"))
@@ -48,7 +49,7 @@ class SeaTorqueNode(Node):
         self.motor.set(sec * 1_000_000_000 + nanosec, (theta, thetad))
 
     def _on_link(self, data: bytes):
-        now = self.get_clock().now().nanoseconds
+        now = self._now()
         motor = self.motor.get(now, self._max_age_ns)
         try:
             sec, nanosec, q, qd = self._c_link.decode(data)

@@ -22,13 +22,15 @@ from sensor_msgs.msg import JointState
 from ..config import MODES, POSTURES
 from ..estimation.projection import projector_from_modes
 from ..robot import from_dict as robot_from_dict
-from .common import LATCHED_QOS, Latest, STREAM_QOS, StaleReporter, StartupError, load_config, run, stream_subscription
+from .common import (LATCHED_QOS, STREAM_QOS, Latest, NowNs, StaleReporter, StartupError, load_config, run,
+                     stream_subscription)
 from .wire import WireError, joint_state_codec, mode_projection_codec, twist_codec
 
 
 class TauZNode(Node):
     def __init__(self, **kwargs):
         super().__init__("tau_z", **kwargs)
+        self._now = NowNs(self)
         for name in ("robot_config", "modes_config"):
             self.declare_parameter(name, "", ParameterDescriptor(description="YAML path", read_only=True))
         self.declare_parameter("mode", 3, ParameterDescriptor(description="active mode 1..6"))
@@ -91,7 +93,7 @@ class TauZNode(Node):
         self.twist.set(sec * 1_000_000_000 + nanosec, twist)
 
     def _on_torques(self, data: bytes):
-        now = self.get_clock().now().nanoseconds
+        now = self._now()
         twist = self.twist.get(now, self._max_age_ns)
         try:
             sec, nanosec, tau = self._c_tau.decode(data)

@@ -141,25 +141,43 @@ class Codec:
         edges = np.flatnonzero(np.diff(np.concatenate(([0], const.astype(np.int8), [0]))))
         self._const = [(int(lo), int(hi), self.template[lo:hi]) for lo, hi in zip(edges[::2], edges[1::2])]
         self._buf = bytearray(self.template)
-        self._writers = []
-        self._readers = []
+        # runs of scalar fields in layout order become one Struct each: one pack/unpack call
+        # per run instead of per field. Decoding may skip the bytes between two fields; encoding
+        # may not ('x' packs zeros over the constant bytes there), so its runs are gapless.
+        self._enc_ops = self._scalar_runs(gaps=False)
+        self._dec_ops = self._scalar_runs(gaps=True)
+
+    def _scalar_runs(self, gaps: bool) -> list:
+        """(Struct, offset, number of fields) per run of scalars, (array view, dtype, count, offset) per array."""
+        ops, run = [], None
         for path, code, count, off in self._layout:
             if count:
-                self._writers.append(np.frombuffer(self._buf, _DTYPE[code], count, off))
-                self._readers.append((True, _DTYPE[code], count, off))
+                run = None
+                ops.append((np.frombuffer(self._buf, _DTYPE[code], count, off), _DTYPE[code], count, off))
+                continue
+            size = struct.calcsize("<" + code)
+            if run is not None and (off >= run[2] if gaps else off == run[2]):
+                fmt, start, end, n = run
+                run = (fmt + "x" * (off - end) + code, start, off + size, n + 1)
+                ops[-1] = run
             else:
-                self._writers.append((struct.Struct("<" + code), off))
-                self._readers.append((False, struct.Struct("<" + code), 0, off))
+                run = (code, off, off + size, 1)
+                ops.append(run)
+        return [(struct.Struct("<" + op[0]), op[1], op[3]) if isinstance(op[0], str) else op for op in ops]
 
     # ---- encode ------------------------------------------------------------------------------
     def encode(self, *values) -> bytes:
         """The serialized message with the fields set, in the constructor's order."""
         buf = self._buf
-        for w, v in zip(self._writers, values):
-            if type(w) is tuple:
-                w[0].pack_into(buf, w[1], v)
+        i = 0
+        for op in self._enc_ops:
+            if len(op) == 3:
+                st, off, n = op
+                st.pack_into(buf, off, *values[i:i + n])
+                i += n
             else:
-                w[:] = v
+                op[0][:] = values[i]
+                i += 1
         return bytes(buf)
 
     # ---- decode ------------------------------------------------------------------------------
@@ -167,16 +185,19 @@ class Codec:
         """The fields of a serialized message; WireError when the message is not usable."""
         # same layout: at least our length (serializers may leave slack after the data; the
         # sequence lengths among the constant bytes pin every offset) and the same constants
-        if len(data) >= self._data_end and all(data[lo:hi] == c for lo, hi, c in self._const):
-            self.fast += 1
-            out = []
-            for is_array, fmt, count, off in self._readers:
-                if is_array:
-                    out.append(np.frombuffer(data, fmt, count, off))
-                else:
-                    out.append(fmt.unpack_from(data, off)[0])
-            return out
-        return self.decode_slow(data)
+        if len(data) < self._data_end:
+            return self.decode_slow(data)
+        for lo, hi, c in self._const:
+            if data[lo:hi] != c:
+                return self.decode_slow(data)
+        self.fast += 1
+        out = []
+        for op in self._dec_ops:
+            if len(op) == 3:
+                out.extend(op[0].unpack_from(data, op[1]))
+            else:
+                out.append(np.frombuffer(data, op[1], op[2], op[3]))
+        return out
 
     def decode_slow(self, data: bytes) -> list:
         self.slow += 1
