@@ -366,7 +366,7 @@ def _loop_setup(name: str, duration: float) -> dict:
     from rclpy.parameter import Parameter
 
     from ..bringup.graph import NODES, chain_specs
-    from ..nodes.common import make_executor, spin_for
+    from ..nodes.common import freeze_heap, make_executor, spin_for
 
     specs = chain_specs(mode=3, posture="standing", profile="sim")
     executor = "single" if name == "baseline" else "events"
@@ -382,6 +382,8 @@ def _loop_setup(name: str, duration: float) -> dict:
             n = s.create()
             nodes.append(n)
             ex.add_node(n)
+
+    freeze_heap()
 
     def spin(seconds):
         spin_for(ex, seconds)
@@ -447,7 +449,7 @@ def cmd_soak(args) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from ..bringup.graph import chain_specs
-    from ..nodes.common import make_executor, spin_for
+    from ..nodes.common import freeze_heap, make_executor, spin_for
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     nodes = [s.create() for s in chain_specs(mode=3)]
@@ -455,6 +457,7 @@ def cmd_soak(args) -> int:
     ex = make_executor("events")
     for n in nodes:
         ex.add_node(n)
+    freeze_heap()
 
     def spin(seconds):
         spin_for(ex, seconds)

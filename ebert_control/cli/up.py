@@ -54,7 +54,7 @@ def run_graph(args) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from ..nodes.common import ShutdownFlag, make_executor, spin_for
+    from ..nodes.common import ShutdownFlag, freeze_heap, make_executor, spin_for
 
     extra = list(args.extra)
     overrides = {}
@@ -97,6 +97,7 @@ def run_graph(args) -> int:
                 n = s.create()
                 nodes.append(n)
                 ex.add_node(n)
+            freeze_heap()
         trigger, set_params = _client_calls(client, ex, flag)
         res = trigger("hardware_bridge/enable")
         # the service can be up before the first sensor-board frame is parsed: that refusal

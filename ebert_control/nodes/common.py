@@ -20,6 +20,18 @@ STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Re
                         durability=DurabilityPolicy.VOLATILE)
 
 
+def freeze_heap() -> None:
+    """Collect once, then move every object alive (modules, nodes, models) out of the
+    collector's reach (gc.freeze), so that later collections walk only objects made since.
+    Measured in a composed graph: full collections at start-up took 15-34 ms (one during a
+    run would stall the 1 kHz loop that long); during 40 s of running, the longest
+    middle-generation pause went from 5.1 to 1.7-2.4 ms. Call when the graph is built."""
+    import gc
+
+    gc.collect()
+    gc.freeze()
+
+
 class NowNs:
     """node.get_clock().now().nanoseconds in 0.3 us instead of 6 (rclpy builds a Time per call;
     five calls a cycle were 3 % of the composed loop). ROS time without an active /clock
@@ -249,6 +261,7 @@ def run(node_factory, args=None, executor: str = "events") -> int:
         apply_cpu_affinity(node)
         ex = make_executor(executor)
         ex.add_node(node)
+        freeze_heap()
         spin_until_shutdown(ex, flag)
     except StartupError as exc:
         print(f"{getattr(node_factory, '__name__', 'node')}: {exc}", file=sys.stderr)
