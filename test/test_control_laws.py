@@ -190,3 +190,45 @@ def test_kick_survives_stale_input_until_inputs_arrive(robot):
     c.update(0.0, 0.0, stale=True)                       # excite requested before the inputs flow
     assert c.switching.state is SwitchState.KICK
     assert c.update(0.0, 0.0).theta_z == c.params.theta_hat
+
+
+def _literal_output(theta0, w_unit, theta_z, step, previous, rate, dt):
+    """theta = rate_limit(theta0 + w_hat theta_z + theta_step), computed afresh."""
+    target = theta0 + w_unit * theta_z
+    if step is not None:
+        target = target + step
+    return rate_limit(target, previous, rate, dt)
+
+
+def test_controller_output_equals_the_law_computed_afresh_every_cycle(robot):
+    """The core keeps its targets and skips the rate limiter once a target is reached: over
+    random inputs, operating modes and parameter changes every output must still equal the
+    composed law rate-limited from the previous output, exactly."""
+    modes = config.load("modes")
+    w = {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes["postures"].items()}
+    c = Controller(w, {p: robot.theta0(p) for p in robot.postures},
+                   Params(mode=3, posture="stepping", theta_hat=0.02, eps_tau=0.05, velocity_limit=2.0), 0.001)
+    rng = np.random.default_rng(11)
+    prev = c.update(0.0, 0.0).theta.copy()
+    held = 0
+    plan = {0: {"operating_mode": "excite"}, 700: {"theta_hat": 0.03}, 1400: {"operating_mode": "step"},
+            2100: {"step": (0.05, -0.1, 0.05, -0.1, -0.05, 0.1, -0.05, 0.1)}, 2800: {"velocity_limit": 4.0},
+            3500: {"operating_mode": "stop"}}
+    tau = xd = 0.0
+    for k in range(4200):
+        if k in plan:
+            c.set(**plan[k])
+        if k % 40 == 0:                                   # slow random signals: firings and held targets
+            tau, xd = rng.normal(0, 0.2), rng.normal(0, 0.1)
+        was_held = c._held is not None
+        out = c.update(tau, xd)
+        p = c.params
+        step = c.stepping.theta_step() if c.op is OpMode.STEP else None
+        if c.op in (OpMode.EXCITE, OpMode.STEP):
+            expected = _literal_output(c.theta0[p.posture], c.w_unit, out.theta_z, step, prev, p.velocity_limit, c.dt)
+        else:
+            expected = rate_limit(c.theta0[p.posture], prev, p.stop_rate, c.dt)
+        np.testing.assert_array_equal(out.theta, expected, err_msg=f"cycle {k}")
+        held += was_held
+        prev = out.theta.copy()
+    assert 500 < held < 4000                            # the shortcut was taken, and not always

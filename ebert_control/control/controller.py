@@ -128,6 +128,7 @@ class Controller:
 
     def __post_init__(self):
         self._out = self.theta0[self.params.posture].copy()
+        self._held = self._held_rate = None       # the target the output has reached, and at which rate
         self._ramp_t = 0.0
         self._rebuild_laws(kick=False)
 
@@ -151,6 +152,7 @@ class Controller:
             self.switching.eps_tau = new.eps_tau
             self.stepping.eps_tau = new.eps_tau
             self.stepping.matrix = step_matrix(new.step)
+            self._targets.clear()                # the step vectors changed
         return new
 
     @property
@@ -161,7 +163,7 @@ class Controller:
         p = self.params
         self.w = np.asarray(self.modes[p.posture][p.mode], dtype=float)
         self.w_unit = self.w / np.linalg.norm(self.w)
-        self._targets = {}                # theta_z -> theta0 + w_unit theta_z, for this mode and posture
+        self._targets = {}                # (theta_z, step) -> theta0 + w_unit theta_z + step, this mode and posture
         self.switching = SwitchingLaw(p.eps_tau, p.theta_hat)
         self.stepping = SteppingLaw(p.mode, p.eps_tau, p.step)
         if kick:
@@ -191,14 +193,17 @@ class Controller:
                 self.stepping.update(tau_z)
                 step = self.stepping.theta_step()
             # compose(), with ||w|| taken once; theta_z takes three values while exciting
-            # (0, +-theta_hat), so their targets are kept (a ramp's are made anew)
-            target = self._targets.get(theta_z)
+            # (0, +-theta_hat) and the step three (none yet, b, !b), so their targets are
+            # kept (a ramp's are made anew); the step arrays live as long as the law
+            key = (theta_z, None if step is None else id(step))
+            target = self._targets.get(key)
             if target is None:
-                if len(self._targets) > 8:
+                if len(self._targets) > 16:
                     self._targets.clear()
-                target = self._targets[theta_z] = theta0 + self.w_unit * theta_z
-            if step is not None:
-                target = target + step
+                target = theta0 + self.w_unit * theta_z
+                if step is not None:
+                    target = target + step
+                self._targets[key] = target
             rate = p.velocity_limit
         elif op is OpMode.STOP:
             target, rate = theta0, p.stop_rate
@@ -206,6 +211,11 @@ class Controller:
                 self.params = replace(p, operating_mode="hold")
         else:
             target, rate = theta0, p.stop_rate
-        self._out = rate_limit(target, self._out, rate, self.dt)
+        # once the output has reached a target it stays there while the target is the same
+        # array (kept above): most excitation cycles, no numpy call
+        if not (target is self._held and rate == self._held_rate):
+            out = rate_limit(target, self._out, rate, self.dt)
+            self._held, self._held_rate = (target, rate) if out.tolist() == target.tolist() else (None, None)
+            self._out = out
         # no copies: rate_limit returns a new array each cycle and s_feet is replaced, not modified
         return Output(self._out, theta_z, self.stepping.s_feet, self.switching.state, theta_hat, reason)
