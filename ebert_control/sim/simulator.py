@@ -1,8 +1,8 @@
 """Headless MuJoCo simulation of eBert with the ROS-free controller core in the loop.
 
-Control at 1 kHz, physics at 1 ms by default: the six excited modes' frequencies, eta and
-amplitudes agree with a 0.5 ms step to 0.6 % (mode 6), 0.1 % for the others, and one
-physics step per control cycle makes the run 5x cheaper than the 0.2 ms step. The motors are ideal position sources behind the
+Control at 1 kHz, physics at 1 ms by default: against a 0.5 ms step the six excited modes
+keep their frequencies to 0.1 %, amplitudes to 0.3 % and eta to 0.01, and one physics step
+per control cycle makes the run 3x cheaper than the 0.2 ms step. The motors are ideal position sources behind the
 velocity limiter (the controller's); the deflection limiter of the bridge is applied too.
 The trunk starts at the static equilibrium of the posture and settles before an experiment.
 """
