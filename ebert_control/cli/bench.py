@@ -376,7 +376,7 @@ def _loop_setup(name: str, duration: float) -> dict:
     ex.add_node(bridge)
     for s in specs[1:]:
         if name == "processes":
-            procs.append((s.name, subprocess.Popen(os.environ.get("NODE_PREFIX", "").split() + [sys.executable, "-m", NODES[s.name][0]] + s.ros_args(),
+            procs.append((s.name, subprocess.Popen([sys.executable, "-m", NODES[s.name][0]] + s.ros_args(),
                                                    env=dict(os.environ), stderr=subprocess.DEVNULL)))
         else:
             n = s.create()

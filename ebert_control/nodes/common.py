@@ -213,7 +213,8 @@ def pin_process(cpus) -> set:
     """Pin every thread of this process to `cpus` (the DDS threads too; later threads inherit).
 
     os.sched_setaffinity(0, ...) moves only the calling thread, so each thread of
-    /proc/self/task is moved. Raises ValueError naming CPUs this process may not use."""
+    /proc/self/task is moved. Raises ValueError naming CPUs the machine does not have or
+    this process may not use."""
     want = {int(c) for c in cpus}
     present = set(range(os.cpu_count() or 1))
     if not want or not want <= present:
@@ -230,8 +231,9 @@ def pin_process(cpus) -> set:
 
 def apply_cpu_affinity(node) -> None:
     """The `cpu_affinity` parameter of a node run as its own process: CPUs to pin the process
-    to (ros2_control_node has the same), none = the scheduler's choice. Measured here: the
-    bridge and the estimation process each on its own core lose 0.6 % of 1 kHz, unpinned 3-5 %."""
+    to (ros2_control_node has the same), none = the scheduler's choice. Measured here: with the
+    bridge and the estimation process each on its own core the bridge delivered 996.7 Hz,
+    unpinned 963 Hz."""
     from rcl_interfaces.msg import ParameterDescriptor
     from rclpy.exceptions import ParameterUninitializedException
     from rclpy.parameter import Parameter

@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 
 from ..control.controller import OP_NAMES, Controller, OpMode, Params, table_values, validate
 from ..robot import from_dict as robot_from_dict
-from .common import LATCHED_QOS, NowNs, STREAM_QOS, StartupError, load_config, run, stream_subscription
+from .common import LATCHED_QOS, STREAM_QOS, NowNs, StartupError, load_config, run, stream_subscription
 from .wire import WireError, control_signal_codec, joint_state_codec, mode_projection_codec
 
 TUNABLE = ("operating_mode", "mode", "posture", "profile", "theta_hat", "eps_tau", "velocity_limit", "step",

@@ -24,7 +24,7 @@ from ..config import VELOCITY_LIMIT_MAX
 from ..plants import make_plant
 from ..robot import from_dict as robot_from_dict
 from ..schema import ConfigError
-from .common import NowNs, STREAM_QOS, StartupError, load_config, run, stream_subscription
+from .common import STREAM_QOS, NowNs, StartupError, load_config, run, stream_subscription
 from .wire import WireError, joint_state_codec, raw_imu_codec
 
 

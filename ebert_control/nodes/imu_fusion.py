@@ -19,7 +19,7 @@ from sensor_msgs.msg import Imu, JointState
 from ..estimation.attitude import Mahony
 from ..estimation.trunk_velocity import LegOdometry
 from ..robot import from_dict as robot_from_dict
-from .common import Latest, NowNs, STREAM_QOS, StaleReporter, load_config, run, stream_subscription
+from .common import STREAM_QOS, Latest, NowNs, StaleReporter, load_config, run, stream_subscription
 from .wire import WireError, imu_codec, joint_state_codec, raw_imu_codec, twist_codec
 
 

@@ -16,7 +16,7 @@ from sensor_msgs.msg import JointState
 
 from ..estimation.sea import joint_torques, power_terms
 from ..robot import from_dict as robot_from_dict
-from .common import Latest, NowNs, STREAM_QOS, StaleReporter, load_config, run, stream_subscription
+from .common import STREAM_QOS, Latest, NowNs, StaleReporter, load_config, run, stream_subscription
 from .wire import WireError, joint_state_codec, sea_power_codec
 
 
