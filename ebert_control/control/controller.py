@@ -15,7 +15,7 @@ from enum import IntEnum
 import numpy as np
 
 from ..config import MODES, POSTURES, PROFILES, VELOCITY_LIMIT_MAX
-from .laws import SteppingLaw, SwitchingLaw, SwitchState, compose, rate_limit, step_matrix
+from .laws import SteppingLaw, SwitchingLaw, SwitchState, rate_limit, step_matrix
 
 
 class OpMode(IntEnum):      # values equal ebert_msgs/ControllerState constants

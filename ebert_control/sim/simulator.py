@@ -9,7 +9,7 @@ The trunk starts at the static equilibrium of the posture and settles before an 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
