@@ -2,8 +2,11 @@
 mode 3 excited; every node's 1 kHz topic flows at the bridge's rate, and Ctrl-C leaves the
 drives disabled. The topics are counted from another process with raw subscriptions (no
 deserialization: the probe must not starve the graph of CPU) and the recorder's deep
-best-effort queue, so that the probe itself never drops a message it counts."""
+best-effort queue, so that the probe itself never drops a message it counts. The probe is a
+subscriber outside the graph's process, so every stream also goes out over DDS (the graph's
+in-process delivery alone would not)."""
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -27,22 +30,32 @@ TOPICS = {  # topic -> (type, node that publishes it)
 WINDOW = 3.0          # s of counting inside the 5 s run
 
 
+def _stamp_ns(data: bytes) -> int:
+    """header.stamp of a serialized stamped message: after the 4-byte CDR header, sec (int32) and nanosec."""
+    sec, nanosec = struct.unpack_from("<iI", data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
 @pytest.fixture(scope="module")
 def run():
-    """Start the composed graph, count every topic over WINDOW s, Ctrl-C it; the counts and its output."""
+    """Start the composed graph, collect every topic's stamps, Ctrl-C it; the rates and its output.
+
+    A topic's rate is the number of its messages stamped inside a WINDOW s stretch of the
+    bridge's stamps (ROS time is the system clock here), over WINDOW: a backlog in the
+    probe's deep queues cannot inflate or deflate it."""
     proc = subprocess.Popen([sys.executable, "-m", "ebert_control.cli.up", "--composed", "--mode", "3",
                              "--excite", "30"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     rclpy.init()
     node = rclpy.create_node("up_probe")
-    counts = {t: 0 for t in TOPICS}
+    stamps = {t: [] for t in TOPICS}
 
-    def counter(topic):
-        def cb(_data):
-            counts[topic] += 1
+    def collector(topic):
+        def cb(data):
+            stamps[topic].append(_stamp_ns(data))
         return cb
 
     for topic, (msg_type, _) in TOPICS.items():
-        node.create_subscription(msg_type, topic, counter(topic), RECORD_QOS, raw=True)
+        node.create_subscription(msg_type, topic, collector(topic), RECORD_QOS, raw=True)
     from rclpy.experimental import EventsExecutor
 
     from ebert_control.nodes.common import spin_for
@@ -51,17 +64,12 @@ def run():
     ex.add_node(node)
     try:
         deadline = time.monotonic() + 60
-        while counts["control_signal"] < 200 and time.monotonic() < deadline and proc.poll() is None:
+        while len(stamps["control_signal"]) < 200 and time.monotonic() < deadline and proc.poll() is None:
             ex.spin_once(timeout_sec=0.05)           # up, enabled, exciting, discovered
-        time.sleep(1.0) if proc.poll() is None else None
-        for _ in range(20):
-            ex.spin_once(timeout_sec=0.0)
-        for t in counts:
-            counts[t] = 0
-        t0 = time.monotonic()
-        spin_for(ex, WINDOW)
-        elapsed = time.monotonic() - t0
-        rates = {t: c / elapsed for t, c in counts.items()}
+        t0 = time.time_ns() + 1_000_000_000       # a second after that: steady state
+        spin_for(ex, 1.0 + WINDOW + 1.0)
+        t1 = t0 + int(WINDOW * 1e9)
+        rates = {t: sum(t0 <= s < t1 for s in v) / WINDOW for t, v in stamps.items()}
     finally:
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=60)

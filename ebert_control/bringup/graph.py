@@ -63,3 +63,11 @@ def chain_specs(mode: int = 3, posture: str = "standing", profile: str = "sim", 
     for spec in specs:
         spec.params.update((overrides or {}).get(spec.name, {}))
     return specs
+
+
+def in_process(specs: list[NodeSpec]) -> list[NodeSpec]:
+    """The specs for one process: the 1 kHz streams between its nodes skip DDS
+    (use_intra_process_comms, nodes/common.py says how and why)."""
+    for spec in specs:
+        spec.params["use_intra_process_comms"] = True
+    return specs

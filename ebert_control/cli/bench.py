@@ -365,10 +365,12 @@ def _loop_setup(name: str, duration: float) -> dict:
 
     from rclpy.parameter import Parameter
 
-    from ..bringup.graph import NODES, chain_specs
+    from ..bringup.graph import NODES, chain_specs, in_process
     from ..nodes.common import freeze_heap, make_executor, spin_for
 
     specs = chain_specs(mode=3, posture="standing", profile="sim")
+    if name == "composed":
+        in_process(specs)          # the baseline is stock rclpy: every message over DDS
     executor = "single" if name == "baseline" else "events"
     ex = make_executor(executor)
     nodes, procs = [], []
@@ -448,11 +450,11 @@ def cmd_soak(args) -> int:
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
-    from ..bringup.graph import chain_specs
+    from ..bringup.graph import chain_specs, in_process
     from ..nodes.common import freeze_heap, make_executor, spin_for
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    nodes = [s.create() for s in chain_specs(mode=3)]
+    nodes = [s.create() for s in in_process(chain_specs(mode=3))]
     bridge = nodes[0]
     ex = make_executor("events")
     for n in nodes:

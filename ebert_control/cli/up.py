@@ -16,7 +16,7 @@ import subprocess
 import sys
 import time
 
-from ..bringup.graph import NODES, chain_specs
+from ..bringup.graph import NODES, chain_specs, in_process
 
 
 def _client_calls(node, ex, flag):
@@ -93,7 +93,7 @@ def run_graph(args) -> int:
                 module = NODES[s.name][0]
                 procs.append(subprocess.Popen([sys.executable, "-m", module] + s.ros_args(), env=dict(os.environ)))
         else:
-            for s in specs:
+            for s in in_process(specs):
                 n = s.create()
                 nodes.append(n)
                 ex.add_node(n)

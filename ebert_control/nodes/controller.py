@@ -13,13 +13,13 @@ import time
 
 from ebert_msgs.msg import ControllerState, ControlSignal, ModeProjection
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from ..control.controller import OP_NAMES, Controller, OpMode, Params, table_values, validate
 from ..robot import from_dict as robot_from_dict
-from .common import LATCHED_QOS, STREAM_QOS, NowNs, StartupError, load_config, run, stream_subscription
+from .common import (LATCHED_QOS, NowNs, StartupError, StreamNode, load_config, run, stream_publisher,
+                     stream_subscription)
 from .wire import WireError, control_signal_codec, joint_state_codec, mode_projection_codec
 
 TUNABLE = ("operating_mode", "mode", "posture", "profile", "theta_hat", "eps_tau", "velocity_limit", "step",
@@ -32,7 +32,7 @@ def modes_for_controller(modes_cfg: dict) -> dict:
             for posture, section in modes_cfg["postures"].items()}
 
 
-class ControllerNode(Node):
+class ControllerNode(StreamNode):
     def __init__(self, **kwargs):
         super().__init__("controller", **kwargs)
         self._now = NowNs(self)
@@ -72,8 +72,8 @@ class ControllerNode(Node):
         self._reflect_timer = None
         self._hold_reason = ""
 
-        self.pub_cmd = self.create_publisher(JointState, "motor_commands", STREAM_QOS)
-        self.pub_signal = self.create_publisher(ControlSignal, "control_signal", STREAM_QOS)
+        self.pub_cmd = stream_publisher(self, JointState, "motor_commands")
+        self.pub_signal = stream_publisher(self, ControlSignal, "control_signal")
         self.pub_state = self.create_publisher(ControllerState, "controller_state", LATCHED_QOS)
         # 1 kHz topics as serialized bytes (nodes/wire.py says why)
         self._c_input = mode_projection_codec()

@@ -14,7 +14,6 @@ import can
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
@@ -24,7 +23,7 @@ from ..config import VELOCITY_LIMIT_MAX
 from ..plants import make_plant
 from ..robot import from_dict as robot_from_dict
 from ..schema import ConfigError
-from .common import STREAM_QOS, NowNs, StartupError, load_config, run, stream_subscription
+from .common import NowNs, StartupError, StreamNode, load_config, run, stream_publisher, stream_subscription
 from .wire import WireError, joint_state_codec, raw_imu_codec
 
 
@@ -77,7 +76,7 @@ class LatencyRing:
         self.n = 0
 
 
-class HardwareBridgeNode(Node):
+class HardwareBridgeNode(StreamNode):
     def __init__(self, **kwargs):
         super().__init__("hardware_bridge", **kwargs)
         self._now = NowNs(self)
@@ -100,9 +99,9 @@ class HardwareBridgeNode(Node):
         self.add_on_set_parameters_callback(self._on_parameters)
         self.transport_name = transport
 
-        self.pub_motor = self.create_publisher(JointState, "motor_states", STREAM_QOS)
-        self.pub_link = self.create_publisher(JointState, "link_states", STREAM_QOS)
-        self.pub_imu = self.create_publisher(Imu, "imu/data_raw", STREAM_QOS)
+        self.pub_motor = stream_publisher(self, JointState, "motor_states")
+        self.pub_link = stream_publisher(self, JointState, "link_states")
+        self.pub_imu = stream_publisher(self, Imu, "imu/data_raw")
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         stream_subscription(self, JointState, "motor_commands", self._on_command)
         self.create_subscription(Bool, "e_stop", self._on_estop_topic, 10)

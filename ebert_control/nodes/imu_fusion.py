@@ -13,17 +13,16 @@ import sys
 
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 
 from ..estimation.attitude import Mahony
 from ..estimation.trunk_velocity import LegOdometry
 from ..robot import from_dict as robot_from_dict
-from .common import STREAM_QOS, Latest, NowNs, StaleReporter, load_config, run, stream_subscription
+from .common import Latest, NowNs, StaleReporter, StreamNode, load_config, run, stream_publisher, stream_subscription
 from .wire import WireError, imu_codec, joint_state_codec, raw_imu_codec, twist_codec
 
 
-class ImuFusionNode(Node):
+class ImuFusionNode(StreamNode):
     def __init__(self, **kwargs):
         super().__init__("imu_fusion", **kwargs)
         self._now = NowNs(self)
@@ -45,9 +44,9 @@ class ImuFusionNode(Node):
         self._last_imu_t = None
         self._last_link_t = None
         self._omega = (0.0, 0.0, 0.0)
-        self.pub_imu = self.create_publisher(Imu, "imu/data", STREAM_QOS)
-        self.pub_twist = self.create_publisher(TwistStamped, "trunk/twist", STREAM_QOS)
-        self.pub_pose = self.create_publisher(PoseStamped, "trunk/pose", STREAM_QOS)
+        self.pub_imu = stream_publisher(self, Imu, "imu/data")
+        self.pub_twist = stream_publisher(self, TwistStamped, "trunk/twist")
+        self.pub_pose = stream_publisher(self, PoseStamped, "trunk/pose")
         stream_subscription(self, Imu, "imu/data_raw", self._on_imu)
         stream_subscription(self, JointState, "link_states", self._on_link)
         g = self.get_parameter

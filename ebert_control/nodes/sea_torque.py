@@ -11,16 +11,15 @@ import sys
 
 from ebert_msgs.msg import SeaPower
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from ..estimation.sea import joint_torques, power_terms
 from ..robot import from_dict as robot_from_dict
-from .common import STREAM_QOS, Latest, NowNs, StaleReporter, load_config, run, stream_subscription
+from .common import Latest, NowNs, StaleReporter, StreamNode, load_config, run, stream_publisher, stream_subscription
 from .wire import WireError, joint_state_codec, sea_power_codec
 
 
-class SeaTorqueNode(Node):
+class SeaTorqueNode(StreamNode):
     def __init__(self, **kwargs):
         super().__init__("sea_torque", **kwargs)
         self._now = NowNs(self)
@@ -34,8 +33,8 @@ class SeaTorqueNode(Node):
         self._c_link = joint_state_codec(effort=False)
         self._c_tau = joint_state_codec(position=False, velocity=False)
         self._c_power = sea_power_codec()
-        self.pub_tau = self.create_publisher(JointState, "joint_torques", STREAM_QOS)
-        self.pub_power = self.create_publisher(SeaPower, "sea_power", STREAM_QOS)
+        self.pub_tau = stream_publisher(self, JointState, "joint_torques")
+        self.pub_power = stream_publisher(self, SeaPower, "sea_power")
         stream_subscription(self, JointState, "motor_states", self._on_motor)
         stream_subscription(self, JointState, "link_states", self._on_link)
         self.reporter = StaleReporter(self, "sea_torque", ("motor_states", "link_states"))

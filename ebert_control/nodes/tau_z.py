@@ -15,19 +15,18 @@ import numpy as np
 from ebert_msgs.msg import ControllerState, ModeProjection
 from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from ..config import MODES, POSTURES
 from ..estimation.projection import projector_from_modes
 from ..robot import from_dict as robot_from_dict
-from .common import (LATCHED_QOS, STREAM_QOS, Latest, NowNs, StaleReporter, StartupError, load_config, run,
-                     stream_subscription)
+from .common import (LATCHED_QOS, Latest, NowNs, StaleReporter, StartupError, StreamNode, load_config, run,
+                     stream_publisher, stream_subscription)
 from .wire import WireError, joint_state_codec, mode_projection_codec, twist_codec
 
 
-class TauZNode(Node):
+class TauZNode(StreamNode):
     def __init__(self, **kwargs):
         super().__init__("tau_z", **kwargs)
         self._now = NowNs(self)
@@ -49,7 +48,7 @@ class TauZNode(Node):
         self._c_tau = joint_state_codec(position=False, velocity=False)
         self._c_twist = twist_codec(self.robot.frames["base"])
         self._c_out = mode_projection_codec()
-        self.pub = self.create_publisher(ModeProjection, "mode_projection", STREAM_QOS)
+        self.pub = stream_publisher(self, ModeProjection, "mode_projection")
         stream_subscription(self, JointState, "joint_torques", self._on_torques)
         stream_subscription(self, TwistStamped, "trunk/twist", self._on_twist)
         self.create_subscription(ControllerState, "controller_state", self._on_controller, LATCHED_QOS)

@@ -1,0 +1,140 @@
+"""In-process delivery of the 1 kHz streams (nodes/common.py): synchronous and once to the
+process's own stream subscribers, DDS only for subscribers outside them, DDS copies dropped,
+other processes' publishers still heard, and nothing left behind by a destroyed node."""
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
+from ebert_control.nodes.common import (STREAM_QOS, StreamNode, make_executor, spin_for, stream_publisher,  # noqa: E402
+                                        stream_subscription)
+
+
+def payload(i: int) -> bytes:
+    m = JointState()
+    m.header.stamp.sec = i
+    m.position = [float(i)] * 12
+    return serialize_message(m)
+
+
+class Counting:
+    """Stands in for the rclpy publisher: counts what goes out over DDS."""
+
+    def __init__(self, pub):
+        self.pub, self.sent = pub, 0
+
+    def publish(self, data):
+        self.sent += 1
+        self.pub.publish(data)
+
+    def get_subscription_count(self):
+        return self.pub.get_subscription_count()
+
+
+@pytest.fixture
+def graph():
+    rclpy.init()
+    ex = make_executor("events")
+    made = []
+
+    def node(name, intra=True, cls=StreamNode):
+        n = cls(name, parameter_overrides=[] if intra is None else [Parameter("use_intra_process_comms", value=intra)])
+        ex.add_node(n)
+        made.append(n)
+        return n
+
+    yield node, ex
+    for n in made:
+        ex.remove_node(n)
+        n.destroy_node()
+    rclpy.shutdown()
+
+
+def test_delivered_synchronously_and_not_over_dds_when_only_local(graph):
+    node, ex = graph
+    a, b = node("pub_a"), node("sub_b")
+    got = []
+    stream_subscription(b, JointState, "js", got.append)
+    pub = stream_publisher(a, JointState, "js")
+    pub.pub = Counting(pub.pub)
+    spin_for(ex, 0.3)
+    for i in range(5):
+        pub.publish(payload(i))
+        assert got[-1] == payload(i)          # inside publish(), before any spinning
+    spin_for(ex, 0.3)
+    assert got == [payload(i) for i in range(5)]
+    assert pub.pub.sent == 0                  # no reader outside the process's stream subscribers
+
+
+def test_outside_subscriber_gets_dds_and_local_subscriber_gets_each_message_once(graph):
+    node, ex = graph
+    a, b, probe = node("pub_a"), node("sub_b"), node("probe", intra=False, cls=rclpy.node.Node)
+    got, seen = [], []
+    stream_subscription(b, JointState, "js", got.append)
+    probe.create_subscription(JointState, "js", seen.append, STREAM_QOS, raw=True)
+    pub = stream_publisher(a, JointState, "js")
+    pub.pub = Counting(pub.pub)
+    spin_for(ex, 0.3)
+    for i in range(20):
+        pub.publish(payload(i))
+        spin_for(ex, 0.01)                    # the DDS copies come back between publishes
+    spin_for(ex, 0.3)
+    assert pub.pub.sent == 20
+    assert seen == [payload(i) for i in range(20)]
+    assert got == [payload(i) for i in range(20)]   # the DDS copies were dropped
+
+
+def test_other_publishers_still_reach_an_in_process_subscriber(graph):
+    node, ex = graph
+    b, other = node("sub_b"), node("other", intra=False)
+    got = []
+    stream_subscription(b, JointState, "js", got.append)
+    pub = stream_publisher(other, JointState, "js")       # in-process delivery off: a DDS publisher
+    spin_for(ex, 0.3)
+    pub.publish(payload(7))
+    assert got == []
+    spin_for(ex, 0.3)
+    assert got == [payload(7)]
+
+
+def test_off_by_default(graph):
+    node, ex = graph
+    a = node("pub_a")
+    b = node("plain", intra=None)
+    got = []
+    stream_subscription(b, JointState, "js", got.append)
+    assert b.get_parameter("use_intra_process_comms").value is False
+    pub = stream_publisher(a, JointState, "js")
+    spin_for(ex, 0.3)
+    pub.publish(payload(1))
+    assert got == []                          # not in-process: it comes over DDS, as to any subscriber
+    spin_for(ex, 0.3)
+    assert got == [payload(1)]
+
+
+def test_a_destroyed_node_is_no_longer_called(graph):
+    node, ex = graph
+    a = node("pub_a")
+    b = StreamNode("sub_b", parameter_overrides=[Parameter("use_intra_process_comms", value=True)])
+    got = []
+    stream_subscription(b, JointState, "js", got.append)
+    pub = stream_publisher(a, JointState, "js")
+    pub.publish(payload(1))
+    assert len(got) == 1
+    b.destroy_node()
+    pub.publish(payload(2))
+    assert len(got) == 1
+
+
+def test_message_objects_reach_in_process_subscribers_serialized(graph):
+    node, ex = graph
+    a, b = node("pub_a"), node("sub_b")
+    got = []
+    stream_subscription(b, JointState, "js", got.append)
+    pub = stream_publisher(a, JointState, "js")
+    m = JointState()
+    m.position = [1.0] * 12
+    pub.publish(m)
+    assert got == [serialize_message(m)]
