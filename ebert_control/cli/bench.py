@@ -444,11 +444,40 @@ def _rss_mb() -> float:
     return float("nan")
 
 
+# The machine's own jitter, as a baseline for the soak: a bare 1 kHz loop (absolute deadlines,
+# time.sleep, nothing else) in its own process reports, per minute, its largest gap between
+# two wake-ups and how many exceeded 5 ms. A gap it sees is the scheduler's, not the stack's.
+TICKS = """
+import json, sys, time
+minutes = int(sys.argv[1])
+period = 0.001
+for m in range(minutes):
+    end = time.monotonic() + 60.0
+    last = nxt = time.monotonic()
+    worst, over = 0.0, 0
+    while last < end:
+        nxt += period
+        delay = nxt - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        else:
+            nxt = time.monotonic()          # late: start again from now, as a timer does
+        now = time.monotonic()
+        gap, last = now - last, now
+        worst = max(worst, gap)
+        over += gap > 0.005
+    print(json.dumps({"minute": m + 1, "max_gap_ms": worst * 1e3, "gaps_over_5ms": over}), flush=True)
+"""
+
+
 def cmd_soak(args) -> int:
     """The composed graph on the fake for N minutes: memory, command gaps, missed cycles."""
     import rclpy
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
+
+    import json
+    import subprocess
 
     from ..bringup.graph import chain_specs, in_process
     from ..nodes.common import freeze_heap, make_executor, spin_for
@@ -465,6 +494,7 @@ def cmd_soak(args) -> int:
         spin_for(ex, seconds)
 
     minutes = []
+    ticks = None
     try:
         spin(1.0)
         bridge.bridge.request_enable()
@@ -473,30 +503,49 @@ def cmd_soak(args) -> int:
         spin(args.warmup)
         rss_start = _rss_mb()
         bridge.max_command_gap = 0.0
+        bridge.command_gaps_over_5ms = 0
+        ticks = subprocess.Popen([sys.executable, "-c", TICKS, str(args.minutes)], stdout=subprocess.PIPE, text=True)
         for m in range(args.minutes):
             c0, t0 = bridge.loop_cycles, time.perf_counter()
             spin(60.0)
             rate = (bridge.loop_cycles - c0) / (time.perf_counter() - t0)
+            tick = json.loads(ticks.stdout.readline() or "{}")
             minutes.append({"minute": m + 1, "rss_mb": _rss_mb(), "cycles_missed": max(0.0, 60.0 * (1000.0 - rate)),
-                            "max_command_gap_ms": bridge.max_command_gap * 1e3})
+                            "max_command_gap_ms": bridge.max_command_gap * 1e3,
+                            "command_gaps_over_5ms": bridge.command_gaps_over_5ms,
+                            "bare_loop_max_gap_ms": tick.get("max_gap_ms"),
+                            "bare_loop_gaps_over_5ms": tick.get("gaps_over_5ms")})
             print(f"  minute {m + 1}: RSS {minutes[-1]['rss_mb']:.1f} MB, cycles missed {minutes[-1]['cycles_missed']:.0f}, "
-                  f"largest command gap so far {bridge.max_command_gap * 1e3:.1f} ms", file=sys.stderr)
+                  f"largest command gap so far {bridge.max_command_gap * 1e3:.1f} ms "
+                  f"({bridge.command_gaps_over_5ms} over 5 ms); bare loop this minute: largest gap "
+                  f"{tick.get('max_gap_ms', float('nan')):.1f} ms, {tick.get('gaps_over_5ms')} over 5 ms", file=sys.stderr)
+        ticks.wait(timeout=120)
         rss_end = _rss_mb()
     finally:
+        if ticks is not None and ticks.poll() is None:
+            ticks.kill()
         for n in nodes:
             if hasattr(n, "on_shutdown"):
                 n.on_shutdown()
             n.destroy_node()
         rclpy.shutdown()
+    bare = [m["bare_loop_max_gap_ms"] for m in minutes if m["bare_loop_max_gap_ms"] is not None]
     record = {"rss_start_mb": rss_start, "rss_end_mb": rss_end,
               "rss_growth_percent": 100.0 * (rss_end - rss_start) / rss_start,
-              "max_command_gap_ms": bridge.max_command_gap * 1e3, "minutes": minutes}
+              "max_command_gap_ms": bridge.max_command_gap * 1e3,
+              "command_gaps_over_5ms": bridge.command_gaps_over_5ms,
+              "bare_loop_max_gap_ms": max(bare) if bare else None,
+              "bare_loop_gaps_over_5ms": sum(m["bare_loop_gaps_over_5ms"] or 0 for m in minutes), "minutes": minutes}
     if args.json:
         print_json(record)
     else:
         print(f"soak, composed graph on the loopback fake, {args.minutes} min after {args.warmup:.0f} s warm-up")
         print(f"  resident memory {rss_start:.1f} -> {rss_end:.1f} MB ({record['rss_growth_percent']:+.1f} %)")
-        print(f"  largest gap between two commands {record['max_command_gap_ms']:.1f} ms")
+        print(f"  largest gap between two commands {record['max_command_gap_ms']:.1f} ms, "
+              f"{record['command_gaps_over_5ms']} gaps over 5 ms")
+        if bare:
+            print(f"  baseline, a bare 1 kHz sleep loop in another process in the same minutes: largest gap "
+                  f"{record['bare_loop_max_gap_ms']:.1f} ms, {record['bare_loop_gaps_over_5ms']} gaps over 5 ms")
         print("  cycles missed per minute " + ", ".join(f"{m['cycles_missed']:.0f}" for m in minutes))
     return 0
 

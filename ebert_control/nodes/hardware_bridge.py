@@ -124,6 +124,7 @@ class HardwareBridgeNode(StreamNode):
         self._last_stamp_ns = -1
         self._answered = False
         self.max_command_gap = 0.0
+        self.command_gaps_over_5ms = 0
         self._last_command_at = None
         # With the physics plant the simulation is the time base: every cycle advances it by
         # one period, the bridge publishes /clock and stamps with it, and the other nodes run
@@ -172,7 +173,11 @@ class HardwareBridgeNode(StreamNode):
                 self._answered = True
         now = time.perf_counter()
         if self._last_command_at is not None:
-            self.max_command_gap = max(self.max_command_gap, now - self._last_command_at)
+            gap = now - self._last_command_at
+            if gap > self.max_command_gap:
+                self.max_command_gap = gap
+            if gap > 0.005:
+                self.command_gaps_over_5ms += 1
         self._last_command_at = now
         reason = self.bridge.reject_command(reason) if reason else self.bridge.set_command(position)
         if reason is not None:
