@@ -61,7 +61,7 @@ test:
 	$(ENV) && python -m pytest -q $(or $(TESTS),test)
 
 run:
-	$(ENV) && ebert-up --processes --plant sim --mode 3 --posture standing --excite $(EXCITE) \
+	$(ENV) && ebert-up --composed --plant sim --mode 3 --posture standing --excite $(EXCITE) \
 	  --duration $$(( $(EXCITE) + 2 )) --record $(RUN_DIR)
 
 bench:

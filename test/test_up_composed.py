@@ -95,8 +95,10 @@ def test_ctrl_c_leaves_the_drives_disabled(run):
     assert "NOT confirmed disabled" not in err
 
 
-@pytest.mark.xfail(strict=False, reason="composed on these 2-core VMs the Python graph runs at 800-990 cycles/s "
-                                        "(ebert-bench loop); the 1 kHz target is open (issue 9)")
+@pytest.mark.xfail(strict=False, reason="observed from another process (so every stream also goes out over DDS) "
+                                        "the composed graph ran at 978-990 cycles/s in runs on these 2-core VMs; "
+                                        "the scheduler's own 5-22 ms stalls (ebert-bench soak's bare-loop baseline) "
+                                        "cost cycles too")
 def test_topics_flow_at_one_kilohertz(run):
     rates, _, _, _ = run
     for topic, rate in rates.items():
