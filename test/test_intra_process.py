@@ -52,13 +52,20 @@ def graph():
     rclpy.shutdown()
 
 
-def test_delivered_synchronously_and_not_over_dds_when_only_local(graph):
-    node, ex = graph
+def local_pair(node):
+    """A stream publisher in one node, a stream subscription in another, both in-process; the
+    publisher counts what it sends over DDS. (publisher, list of payloads received)."""
     a, b = node("pub_a"), node("sub_b")
     got = []
     stream_subscription(b, JointState, "js", got.append)
     pub = stream_publisher(a, JointState, "js")
     pub.pub = Counting(pub.pub)
+    return pub, got
+
+
+def test_delivered_synchronously_and_not_over_dds_when_only_local(graph):
+    node, ex = graph
+    pub, got = local_pair(node)
     spin_for(ex, 0.3)
     for i in range(5):
         pub.publish(payload(i))
@@ -129,11 +136,8 @@ def test_a_destroyed_node_is_no_longer_called(graph):
 
 
 def test_message_objects_reach_in_process_subscribers_serialized(graph):
-    node, ex = graph
-    a, b = node("pub_a"), node("sub_b")
-    got = []
-    stream_subscription(b, JointState, "js", got.append)
-    pub = stream_publisher(a, JointState, "js")
+    node, _ = graph
+    pub, got = local_pair(node)
     m = JointState()
     m.position = [1.0] * 12
     pub.publish(m)
