@@ -358,7 +358,11 @@ def cmd_recorder(args) -> int:
 
 
 def _loop_setup(name: str, duration: float) -> dict:
-    """bridge -> sea_torque -> imu_fusion -> tau_z -> controller -> bridge on the loopback fake."""
+    """bridge -> sea_torque -> imu_fusion -> tau_z -> controller -> bridge on the loopback fake.
+
+    name: composed (one process, EventsExecutor, in-process delivery), composed_dds (the same
+    with every message over DDS), processes (each node its own process, EventsExecutor),
+    baseline (one process, stock SingleThreadedExecutor, every message over DDS)."""
     import resource
     import signal
     import subprocess
@@ -555,8 +559,9 @@ def cmd_loop(args) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    names = ["composed", "processes", "baseline"] + (["composed_dds"] if args.composed_over_dds else [])
     try:
-        setups = [_loop_setup(n, args.duration) for n in ("composed", "processes", "baseline")]
+        setups = [_loop_setup(n, args.duration) for n in names]
     finally:
         rclpy.shutdown()
     record = {"setups": setups}
@@ -565,15 +570,15 @@ def cmd_loop(args) -> int:
         return 0
     print(f"closed loop bridge -> sea_torque -> imu_fusion -> tau_z -> controller -> bridge, loopback fake, "
           f"{args.duration:.0f} s each")
-    print(f"{'setup':>10} {'cycles':>7} {'per s':>7} {'fresh':>7} {'lat p50':>8} {'p99':>8} {'max':>8}  CPU %")
+    print(f"{'setup':>12} {'cycles':>7} {'per s':>7} {'fresh':>7} {'lat p50':>8} {'p99':>8} {'max':>8}  CPU %")
     for s in setups:
         la = s["latency_us"]
         f = lambda v: "   -" if v is None else f"{v:8.0f}"  # noqa: E731
-        print(f"{s['name']:>10} {s['cycles']:7d} {s['cycles_per_s']:7.1f} {s['fresh_command_ratio']:7.1%} "
+        print(f"{s['name']:>12} {s['cycles']:7d} {s['cycles_per_s']:7.1f} {s['fresh_command_ratio']:7.1%} "
               f"{f(la['p50'])} {f(la['p99'])} {f(la['max'])}  " +
               ", ".join(f"{k} {v:.0f}" for k, v in s["cpu_percent"].items()))
     base = setups[2]["latency_us"]["p99"]
-    for s in setups[:2]:
+    for s in setups[:2] + setups[3:]:
         p99 = s["latency_us"]["p99"]
         if p99 and base:
             print(f"  {s['name']}: p99 latency {base / p99:.1f}x better than the stock-executor baseline")
@@ -640,7 +645,9 @@ SUBCOMMANDS = {
     "recorder": (cmd_recorder, "recorder CPU share and write throughput at 1 kHz",
                  {"--duration": (float, 20.0, "seconds")}),
     "loop": (cmd_loop, "the closed 1 kHz loop: composed, processes, stock-executor baseline",
-             {"--duration": (float, 60.0, "seconds per setup")}),
+             {"--duration": (float, 60.0, "seconds per setup"),
+              "--composed-over-dds": (bool, False, "also run the composed graph without in-process delivery "
+                                                   "(setup composed_dds)")}),
     "sim": (cmd_sim, "headless simulation speed and a 150-trial optimisation's wall time",
             {"--seconds": (float, 20.0, "simulated seconds per speed run"),
              "--trials": (int, 150, "optimisation trials (0: skip)"), "--workers": (int, 2, "optimisation workers")}),
@@ -656,7 +663,10 @@ def build_parser() -> argparse.ArgumentParser:
     for name, (func, text, options) in SUBCOMMANDS.items():
         sp = sub.add_parser(name, help=text)
         for opt, (kind, default, helptext) in options.items():
-            sp.add_argument(opt, type=kind, default=default, help=helptext)
+            if kind is bool:
+                sp.add_argument(opt, action="store_true", help=helptext)
+            else:
+                sp.add_argument(opt, type=kind, default=default, help=helptext)
         sp.add_argument("--json", action="store_true", help="print the record as JSON on stdout")
         sp.set_defaults(func=func)
     return p
