@@ -3,9 +3,11 @@
 Starts the same graph as ebert_bringup's launch files, from the same YAML:
   ebert-up                      composed: every node in this process on the EventsExecutor
   ebert-up --processes          one process per node (each on its EventsExecutor)
-Options: --mode, --posture, --profile, --plant, --excite S (enable, excite for S seconds,
-then stop), --duration S (exit after S seconds). Ctrl-C / SIGTERM: controller to hold, drives
-disabled, every process stopped.
+Options: --mode, --posture, --profile, --transport, --plant, --excite S (excite for S
+seconds, then stop), --duration S (exit after S seconds). On the loopback fake the drives are
+enabled at start; with a real transport (can, ethercat) only with --enable, otherwise they stay
+disabled until `ros2 service call /hardware_bridge/enable std_srvs/srv/Trigger`, as with the
+launch files. Ctrl-C / SIGTERM: controller to hold, drives disabled, every process stopped.
 """
 from __future__ import annotations
 
@@ -50,17 +52,37 @@ def _client_calls(node, ex, flag):
     return trigger, set_params
 
 
+def effective_transport(args) -> str:
+    """--transport, else bridge.yaml's."""
+    from .. import config
+
+    return args.transport or config.load("bridge")["transport"]
+
+
+def enable_at_start(args, transport: str) -> bool:
+    """Enable the drives at start: on the loopback fake unless --no-enable; on real drives
+    only with --enable (a robot must not move because a launcher started)."""
+    return args.enable if args.enable is not None else transport == "loopback"
+
+
 def run_graph(args) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from ..nodes.common import ShutdownFlag, freeze_heap, make_executor, spin_for
+    from ..nodes.common import ShutdownFlag, StartupError, freeze_heap, make_executor, spin_for
 
     extra = list(args.extra)
     overrides = {}
     if args.record:
         extra.append("recorder")
         overrides["recorder"] = {"output": str(args.record)}
+    transport = effective_transport(args)
+    enable = enable_at_start(args, transport)
+    if args.excite and not enable:
+        print("ebert-up: --excite needs the drives enabled at start (--enable)", file=sys.stderr)
+        return 2
+    if args.transport:
+        overrides["hardware_bridge"] = {"transport": args.transport}
     specs = chain_specs(args.mode, args.posture, args.profile, args.velocity_limit, args.plant,
                         extra=tuple(dict.fromkeys(extra)), overrides=overrides)
     if args.plant == "sim":
@@ -94,11 +116,22 @@ def run_graph(args) -> int:
                 procs.append(subprocess.Popen([sys.executable, "-m", module] + s.ros_args(), env=dict(os.environ)))
         else:
             for s in in_process(specs):
-                n = s.create()
+                try:
+                    n = s.create()
+                except StartupError as exc:
+                    print(f"ebert-up: {s.name}: {exc}", file=sys.stderr)
+                    return 2                  # finally: the nodes made so far shut down
                 nodes.append(n)
                 ex.add_node(n)
             freeze_heap()
         trigger, set_params = _client_calls(client, ex, flag)
+        if not enable:
+            print(f"ebert-up: drives disabled ({transport}); enable with "
+                  "`ros2 service call /hardware_bridge/enable std_srvs/srv/Trigger`", file=sys.stderr)
+            start = time.monotonic()
+            while not flag.set and not (args.duration and time.monotonic() - start > args.duration):
+                spin_for(ex, 0.02, flag)
+            return status
         res = trigger("hardware_bridge/enable")
         # the service can be up before the first sensor-board frame is parsed: that refusal
         # is about start-up, not safety, so ask again for a few seconds (nothing else is retried)
@@ -136,10 +169,11 @@ def run_graph(args) -> int:
     finally:
         # Ctrl-C: controller to hold, then the bridge disables the drives as it shuts down
         flag.set = False                      # let the last calls through
-        try:
-            _client_calls(client, ex, flag)[1]("controller", operating_mode="hold")
-        except Exception:  # noqa: BLE001 - the graph may already be gone; shutdown goes on
-            pass
+        if procs or any(n.get_name() == "controller" for n in nodes):
+            try:
+                _client_calls(client, ex, flag)[1]("controller", operating_mode="hold")
+            except Exception:  # noqa: BLE001 - the graph may already be gone; shutdown goes on
+                pass
         for n in nodes:
             if hasattr(n, "on_shutdown"):
                 n.on_shutdown()
@@ -202,6 +236,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", type=int, default=3, choices=range(1, 7))
     p.add_argument("--posture", default="standing", choices=("standing", "stepping"))
     p.add_argument("--profile", default="sim", choices=("sim", "hardware"))
+    p.add_argument("--transport", default="", choices=("", "loopback", "can", "ethercat"),
+                   help="drive transport (default: bridge.yaml)")
+    p.add_argument("--enable", action=argparse.BooleanOptionalAction, default=None,
+                   help="enable the drives at start (default: on the loopback fake only)")
     p.add_argument("--plant", default="", help="loopback plant (default: bridge.yaml)")
     p.add_argument("--velocity-limit", type=float, default=None, help="bridge velocity limiter, rad/s")
     p.add_argument("--executor", default="events", choices=("events", "single"))

@@ -95,10 +95,11 @@ def stream_subscription(node, msg_type, topic: str, callback):
 # Nodes composed in one process hand their 1 kHz messages to each other directly, as rclcpp's
 # intra-process comms does for composed C++ nodes (rclpy has none). Measured in the composed
 # loop: a DDS publish plus the executor's take and dispatch cost 20-40 us a message; the
-# graph went from 94 % of a core to 77 %, and from 75-80 % of cycles answered in time to all. DDS still carries every stream that a
-# subscriber outside the process's own stream subscriptions (a recorder, `ros2 topic echo`,
-# another process) is matched to, and those subscriptions still take what other processes
-# publish. Off by default; the composed launchers set use_intra_process_comms.
+# graph went from 94 % of a core to 77 %, and from 75-80 % of cycles answered in time to all.
+# DDS still carries every stream that a subscriber outside the process's own stream
+# subscriptions (a recorder, `ros2 topic echo`, another process) is matched to, and those
+# subscriptions still take what other processes publish. Off by default; the composed
+# launchers set use_intra_process_comms.
 
 INTRA_PROCESS_PARAMETER = "use_intra_process_comms"
 

@@ -20,6 +20,7 @@ from std_srvs.srv import Trigger
 
 from ..bridge.core import Bridge, Mode, check_bus_load, make_loopback
 from ..config import VELOCITY_LIMIT_MAX
+from ..drives.interface import DriveError
 from ..plants import make_plant
 from ..robot import from_dict as robot_from_dict
 from ..schema import ConfigError
@@ -43,7 +44,12 @@ def build_bridge(robot, settings, transport: str, plant: str, node_logger=None):
                  for b in cfg["buses"]]
         master = CanOpenMaster(buses, assign_nodes(cfg["buses"], cfg["node_id_base"]), settings["rate_hz"],
                                cfg["heartbeat_timeout"])
-        master.configure()
+        try:
+            master.configure()
+        except DriveError:
+            for bus in buses:                # no drive answered: nothing to disable, just let go
+                bus.shutdown()
+            raise
         board = BoardReader(settings["sensor_board"]["port"], settings["sensor_board"]["baudrate"])
         return Bridge(robot, settings, master, board), None
     if transport == "ethercat":
@@ -93,7 +99,7 @@ class HardwareBridgeNode(StreamNode):
         self.robot, self.settings = robot, settings
         try:
             self.bridge, self.loopback = build_bridge(robot, settings, transport, plant)
-        except (ConfigError, ValueError, OSError) as exc:
+        except (ConfigError, ValueError, OSError, DriveError, can.CanError) as exc:
             raise StartupError(f"{transport}: {exc}") from None
         self.bridge.set_velocity_limit(self.get_parameter("velocity_limit").value)
         self.add_on_set_parameters_callback(self._on_parameters)

@@ -1,0 +1,44 @@
+"""ebert-up's start-up choices: when the drives are enabled at start, and a start that
+cannot reach its drives ends at once with status 2 and the reason."""
+import subprocess
+import sys
+
+import pytest
+
+pytest.importorskip("rclpy")
+from ebert_control.cli.up import build_parser, enable_at_start, effective_transport  # noqa: E402
+
+
+@pytest.mark.parametrize("argv, transport, expected", [
+    ([], "loopback", True),                       # the fake: enabled, as make run needs
+    (["--no-enable"], "loopback", False),
+    ([], "can", False),                           # real drives: never because a launcher started
+    ([], "ethercat", False),
+    (["--enable"], "can", True),
+])
+def test_drives_enabled_at_start_only_on_the_fake_or_when_asked(argv, transport, expected):
+    assert enable_at_start(build_parser().parse_args(argv), transport) is expected
+
+
+def test_transport_defaults_to_bridge_yaml():
+    assert effective_transport(build_parser().parse_args([])) == "loopback"
+    assert effective_transport(build_parser().parse_args(["--transport", "can"])) == "can"
+
+
+def run_up(*argv):
+    return subprocess.run([sys.executable, "-m", "ebert_control.cli.up", *argv], capture_output=True, text=True,
+                          timeout=60)
+
+
+def test_no_drive_answering_ends_the_start_with_the_reason():
+    # bridge.yaml's CAN interface here is python-can's virtual bus: nothing answers the SDOs
+    r = run_up("--transport", "can", "--duration", "2")
+    assert r.returncode == 2, r.stderr[-2000:]
+    assert "ebert-up: hardware_bridge: can: node 1: no SDO response" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_excite_needs_the_drives_enabled():
+    r = run_up("--no-enable", "--excite", "5")
+    assert r.returncode == 2
+    assert "--excite needs the drives enabled at start" in r.stderr
