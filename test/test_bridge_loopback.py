@@ -198,3 +198,19 @@ def test_shutdown_disables_every_drive(rig, robot):
     run(rig, 20, lambda k: robot.theta0("standing"))
     assert rig.bridge.shutdown()
     assert rig.bridge.mode is Mode.DISABLED
+
+
+def test_link_velocity_follows_board_time_not_host_time(rig, robot):
+    """The host's cycles take 2 ms each while the board samples every 1 ms of its own time
+    (the simulation plant on sim time, a graph at half real time): qd is the links' velocity
+    all the same. Differentiated over host time it came out at half."""
+    enable(rig)
+    start = rig.bridge.feedback.theta.copy()
+    rate = 0.5                                              # rad/s per board second, under the 1 rad/s limit
+    res = []
+    for k in range(600):
+        rig.clock.advance(0.002)
+        rig.bridge.set_command(start + rate * (k + 1) * 1e-3)
+        res.append(rig.bridge.cycle())
+    qd = np.array([r.qd for r in res[300:]])
+    np.testing.assert_allclose(qd.mean(axis=0), rate, rtol=0.03)

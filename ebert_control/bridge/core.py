@@ -273,8 +273,15 @@ class Bridge:
         if samples:
             s = samples[-1]
             if self._have_sample:
-                dt = max(self.dt, (now - self._last_sample_time))
-                raw = (s.q - self._q) / (dt if len(samples) == 1 else self.dt * len(samples))
+                # differentiate over the board's own time stamps: free of the host's scheduling
+                # jitter, and right when the host runs slower than the board's time (the
+                # simulation plant on sim time: host time had scaled qd by the graph's rate)
+                dt_us = (s.t_us - self._board_t_us) & 0xFFFFFFFF
+                if 0 < dt_us <= 100_000:
+                    dt = dt_us * 1e-6
+                else:                                          # no usable board time: the host's
+                    dt = max(self.dt, now - self._last_sample_time) if len(samples) == 1 else self.dt * len(samples)
+                raw = (s.q - self._q) / dt
                 self._qd = 0.5 * self._qd + 0.5 * raw         # light low-pass on the hall-sensor difference
             self._q = s.q
             self._board_t_us = s.t_us
