@@ -76,7 +76,13 @@ def run_graph(args) -> int:
     if args.record:
         extra.append("recorder")
         overrides["recorder"] = {"output": str(args.record)}
-    transport = effective_transport(args)
+    from ..schema import ConfigError
+
+    try:
+        transport = effective_transport(args)
+    except ConfigError as exc:
+        print(f"ebert-up: {exc}", file=sys.stderr)
+        return 2
     enable = enable_at_start(args, transport)
     if args.excite and not enable:
         print("ebert-up: --excite needs the drives enabled at start (--enable)", file=sys.stderr)

@@ -76,19 +76,20 @@ def stream_subscription(node, msg_type, topic: str, callback):
     qos = QoSProfile(history=STREAM_QOS.history, depth=STREAM_QOS.depth, reliability=STREAM_QOS.reliability,
                      durability=STREAM_QOS.durability)
     if not intra_process(node):
-        dds_callback = callback
-    else:
-        entry = _local_topic(node, node.resolve_topic_name(topic), msg_type)
-        recent = entry.recent
+        return node.create_subscription(msg_type, topic, callback, qos, raw=True,
+                                        qos_overriding_options=QoSOverridingOptions.with_default_policies())
+    entry = _local_topic(node, node.resolve_topic_name(topic), msg_type)
+    recent = entry.recent
 
-        def dds_callback(data, _cb=callback):
-            if data not in recent:               # not the DDS copy of a payload delivered in-process
-                _cb(data)
+    def dds_callback(data):
+        if data not in recent:                   # not the DDS copy of a payload delivered in-process
+            callback(data)
 
-        entry.callbacks.append(callback)
-        _REGISTERED.setdefault(id(node), []).append((entry, callback))
-    return node.create_subscription(msg_type, topic, dds_callback, qos, raw=True,
-                                    qos_overriding_options=QoSOverridingOptions.with_default_policies())
+    sub = node.create_subscription(msg_type, topic, dds_callback, qos, raw=True,
+                                   qos_overriding_options=QoSOverridingOptions.with_default_policies())
+    entry.callbacks.append(callback)             # once the subscription exists (it can be refused)
+    _REGISTERED.setdefault(id(node), []).append((entry, callback))
+    return sub
 
 
 # ---- in-process delivery of the 1 kHz streams ------------------------------------------------
