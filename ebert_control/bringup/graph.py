@@ -68,6 +68,8 @@ def chain_specs(mode: int = 3, posture: str = "standing", profile: str = "sim", 
 def in_process(specs: list[NodeSpec]) -> list[NodeSpec]:
     """The specs for one process: the 1 kHz streams between its nodes skip DDS
     (use_intra_process_comms, nodes/common.py says how and why)."""
+    from ..nodes.common import INTRA_PROCESS_PARAMETER
+
     for spec in specs:
-        spec.params["use_intra_process_comms"] = True
+        spec.params[INTRA_PROCESS_PARAMETER] = True
     return specs

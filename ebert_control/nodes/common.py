@@ -201,10 +201,6 @@ class StreamPublisher:
         if self._dds:
             self.pub.publish(data)
 
-    @property
-    def topic_name(self) -> str:
-        return self.pub.topic_name
-
 
 class StreamNode(Node):
     """An rclpy Node whose in-process stream subscriptions go when it is destroyed."""
