@@ -6,7 +6,10 @@ SHELL := /bin/bash
 PYTHON ?= python3.11
 VENV   := $(CURDIR)/.venv
 VPY    := $(VENV)/bin/python
-COLCON_PATHS := . ebert_msgs ebert_bringup
+# tf2_msgs (TFMessage for /tf): the ROS the build uses provides it (an apt Jazzy, a future wheel),
+# or vendor/tf2_msgs builds its TFMessage here (the PyPI wheels have no tf2_msgs).
+TF2_MSGS := $(if $(wildcard $(VENV)/share/tf2_msgs/package.xml),,vendor/tf2_msgs)
+COLCON_PATHS := . ebert_msgs ebert_bringup ebert_description $(TF2_MSGS)
 
 # DDS never leaves the machine: shared-memory-only Fast DDS profile, a domain per run.
 export FASTRTPS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_shm_only.xml

@@ -49,3 +49,15 @@ postures:
     hind: [-0.1, 0.4, -0.3]
 
 gravity: 9.81
+
+# imu_link in base_link: the IMU's axes are the trunk's (REP 103), its origin at the trunk
+# frame origin. Not measured on the robot: put the measured mount here.
+imu_mount:
+  xyz: [0.0, 0.0, 0.0]    # m
+  rpy: [0.0, 0.0, 0.0]    # rad, fixed-axis roll, pitch, yaw (URDF convention)
+
+# Drawing sizes of the URDF's visual and collision geometry (ebert_description), in m.
+visual:
+  trunk_box: [0.33, 0.14, 0.06]   # x: between the shoulder axes; y: inside the legs; z about the shoulder modules
+  segment_radius: 0.012           # leg segments are cylinders of this radius
+  foot_radius: 0.015              # feet are spheres of this radius centred on the foot point

@@ -52,6 +52,15 @@ ROBOT_SCHEMA = Map({
     "joint_max_torque": Num(0.1, 100.0, unit="N m"),
     "postures": Table(POSTURES, Map({"front": _LEG_TRIPLE, "hind": _LEG_TRIPLE})),
     "gravity": Num(0.0, 20.0, unit="m/s^2"),
+    "imu_mount": Map({"xyz": Vec(3, -1.0, 1.0, "m"), "rpy": Vec(3, -3.2, 3.2, "rad")}),
+    "visual": Map({
+        "trunk_box": Vec(3, 0.001, 2.0, "m"),
+        "segment_radius": Num(0.001, 0.1, unit="m"),
+        "foot_radius": Num(0.001, 0.1, unit="m"),
+    }),
+}, optional=frozenset({"imu_mount", "visual"}), defaults={
+    "imu_mount": {"xyz": [0.0, 0.0, 0.0], "rpy": [0.0, 0.0, 0.0]},
+    "visual": {"trunk_box": [0.33, 0.14, 0.06], "segment_radius": 0.012, "foot_radius": 0.015},
 })
 
 _VEL = Num(0.0, VELOCITY_LIMIT_MAX, unit="rad/s")

@@ -67,6 +67,9 @@ class Robot:
     postures: dict                     # posture -> theta0 (12,)
     gravity: float
     zero_offset: np.ndarray            # (3,) physical angle = coordinate + offset, per leg joint
+    imu_xyz: tuple = (0.0, 0.0, 0.0)   # imu_link origin in base_link (m)
+    imu_rpy: tuple = (0.0, 0.0, 0.0)   # imu_link orientation in base_link (rad, fixed-axis roll, pitch, yaw)
+    visual: dict = None                # drawing sizes: trunk_box (x, y, z), segment_radius, foot_radius (m)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -133,6 +136,8 @@ def from_dict(d: dict) -> Robot:
         raise config.ConfigError("robot.yaml", "postures.standing",
                                  "front and hind must match: the joint zeros are defined by the standing pose")
     t = d["trunk"]
+    imu = d.get("imu_mount", {"xyz": [0.0, 0.0, 0.0], "rpy": [0.0, 0.0, 0.0]})
+    visual = d.get("visual", {"trunk_box": [0.33, 0.14, 0.06], "segment_radius": 0.012, "foot_radius": 0.015})
     return Robot(
         name=d["name"], frames=dict(d["frames"]), legs=tuple(legs),
         hip_offset=g["hip_offset"], thigh=g["thigh_length"], shank=g["shank_length"],
@@ -144,6 +149,7 @@ def from_dict(d: dict) -> Robot:
         joint_max_torque=d["joint_max_torque"], postures=postures, gravity=d["gravity"],
         zero_offset=_zero_offsets(g["hip_offset"], g["thigh_length"], g["shank_length"],
                                   g["shoulder_z"], g["standing_height"], standing),
+        imu_xyz=tuple(imu["xyz"]), imu_rpy=tuple(imu["rpy"]), visual=dict(visual),
     )
 
 

@@ -1,70 +1,243 @@
 """URDF generated from the robot description (config/robot.yaml is the source of truth).
 
-Frames: base_link is the trunk frame (REP 103). Each leg is
-base_link -> <leg>_shoulder (revolute, axis +-x: positive is adduction on both sides)
--> <leg>_hip (revolute y, after the radial hip offset) -> <leg>_knee (revolute y) ->
-<leg>_foot (fixed). URDF joints are anatomical: the URDF knee angle is the shank angle
-relative to the thigh, i.e. q_knee - q_hip in the robot's coordinates, and the derived
-joint-zero offsets are folded into the joint origins. `to_urdf_joints` maps robot
-coordinates (12,) to URDF joint values in the same canonical order.
+ROS-free: numpy and the standard library. `python -m ebert_control.model.urdf` writes or
+checks the URDF that ebert_description installs (`--output FILE`, `--check FILE`).
+
+Frames (REP 103: x forward, y left, z up; REP 105: odom -> base_link comes from the state
+estimate, not from this file):
+
+- `base_link`, the root: the trunk frame, centre between the four shoulder axes and 0.02 m
+  above them. It carries no inertia (KDL, hence robot_state_publisher, refuses a root link
+  with one); the trunk's mass sits on `trunk`, fixed to it with the identity.
+- `trunk`: trunk mass, COM and inertia about the COM, the trunk box (visual and collision).
+- `imu_link`: fixed, at the description's imu_mount.
+- per leg `<leg>` in fr, fl, hr, hl: base_link -> joint `<leg>_shoulder` (revolute, axis
+  +x on the right legs and -x on the left, so a positive angle is adduction on both sides)
+  -> link `<leg>_shoulder_link` (the radial hip offset, a cylinder) -> joint `<leg>_hip`
+  (revolute about +y) -> link `<leg>_thigh` (cylinder) -> joint `<leg>_knee` (revolute
+  about +y) -> link `<leg>_shank` (cylinder) -> fixed joint `<leg>_foot_fixed` -> link
+  `<leg>_foot` (a sphere centred on the foot point).
+
+Angle conventions. The URDF joints are anatomical: `<leg>_hip` is the thigh angle relative
+to the trunk and `<leg>_knee` the shank angle relative to the thigh. The robot's
+coordinates (motor_states, link_states, every node) measure the shank relative to the
+trunk, so a URDF knee angle is q_knee - q_hip (`to_urdf_joints`); the derived joint-zero
+offsets are folded into the joint origins, so URDF angle 0 is robot coordinate 0 (at the
+standing posture the feet are under the hip axes). Velocities map the same way; torques
+map by the transpose inverse (the anatomical hip torque is tau_hip + tau_knee).
 """
 from __future__ import annotations
 
+import argparse
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
 import numpy as np
 
-from ..robot import LEGS, Robot
+from ..robot import JOINT_NAMES, LEGS, Robot
 
 
+# ---- robot coordinates <-> URDF joint values ------------------------------------------------
 def to_urdf_joints(q: np.ndarray) -> np.ndarray:
+    """Robot coordinates (12,) -> URDF joint values in the same order (knee relative to thigh).
+    Positions and velocities alike (the map is linear)."""
     q = np.asarray(q, dtype=float).reshape(4, 3).copy()
     q[:, 2] = q[:, 2] - q[:, 1]
     return q.reshape(12)
 
 
+def from_urdf_joints(qu: np.ndarray) -> np.ndarray:
+    """URDF joint values (12,) -> robot coordinates (knee relative to the trunk)."""
+    q = np.asarray(qu, dtype=float).reshape(4, 3).copy()
+    q[:, 2] = q[:, 2] + q[:, 1]
+    return q.reshape(12)
+
+
+def to_urdf_efforts(tau: np.ndarray) -> np.ndarray:
+    """Robot-coordinate torques (12,) -> URDF joint torques: the same power at every
+    velocity (tau_u = A^-T tau with q_u = A q), so the anatomical hip torque is tau_hip + tau_knee."""
+    t = np.asarray(tau, dtype=float).reshape(4, 3).copy()
+    t[:, 1] = t[:, 1] + t[:, 2]
+    return t.reshape(12)
+
+
+# ---- generation -----------------------------------------------------------------------------
+def _f(x: float) -> str:
+    x = float(x)
+    return "0" if x == 0.0 else repr(x)          # shortest text that reads back exactly
+
+
+def _xyz(v) -> str:
+    return " ".join(_f(x) for x in v)
+
+
 def _inertial(mass: float, com, inertia) -> str:
     ixx, iyy, izz = inertia
-    return (f'<inertial><origin xyz="{com[0]:.9g} {com[1]:.9g} {com[2]:.9g}" rpy="0 0 0"/>'
-            f'<mass value="{mass:.9g}"/><inertia ixx="{ixx:.9g}" ixy="0" ixz="0" iyy="{iyy:.9g}" '
-            f'iyz="0" izz="{izz:.9g}"/></inertial>')
+    return (f'    <inertial>\n      <origin xyz="{_xyz(com)}" rpy="0 0 0"/>\n      <mass value="{_f(mass)}"/>\n'
+            f'      <inertia ixx="{_f(ixx)}" ixy="0" ixz="0" iyy="{_f(iyy)}" iyz="0" izz="{_f(izz)}"/>\n'
+            f'    </inertial>\n')
+
+
+def _geometry(tag: str, origin_xyz, shape: str, material: str) -> str:
+    mat = f'\n      <material name="{material}"/>' if tag == "visual" else ""
+    return (f'    <{tag}>\n      <origin xyz="{_xyz(origin_xyz)}" rpy="0 0 0"/>\n'
+            f'      <geometry>{shape}</geometry>{mat}\n    </{tag}>\n')
+
+
+def _link(name: str, inertial: str = "", shape: str = "", at=(0.0, 0.0, 0.0), material: str = "") -> str:
+    if not inertial and not shape:
+        return f'  <link name="{name}"/>\n'
+    body = inertial
+    if shape:
+        body += _geometry("visual", at, shape, material) + _geometry("collision", at, shape, material)
+    return f'  <link name="{name}">\n{body}  </link>\n'
 
 
 def _segment_inertial(mass: float, length: float) -> str:
     if mass <= 0.0:
-        return ""
-    i = mass * length * length / 12.0          # thin rod about its centre
+        return ""                                  # massless leg (the analysis model)
+    i = mass * length * length / 12.0              # thin rod about its centre
     return _inertial(mass, (0.0, 0.0, -length / 2), (i, i, 1e-6 * mass))
 
 
-def generate(robot: Robot, segment_mass: float | None = None) -> str:
+def _joint(name: str, kind: str, parent: str, child: str, xyz, rpy, axis=None, limit: str = "") -> str:
+    extra = f'\n    <axis xyz="{_xyz(axis)}"/>' if axis is not None else ""
+    extra += f"\n    {limit}" if limit else ""
+    return (f'  <joint name="{name}" type="{kind}">\n    <parent link="{parent}"/>\n    <child link="{child}"/>\n'
+            f'    <origin xyz="{_xyz(xyz)}" rpy="{_xyz(rpy)}"/>{extra}\n  </joint>\n')
+
+
+def generate(robot: Robot, segment_mass: float | None = None, source: str = "config/robot.yaml") -> str:
     """URDF text. segment_mass defaults to the description's sim_segment_mass (0: massless legs)."""
     seg = robot.sim_segment_mass if segment_mass is None else segment_mass
     off = robot.zero_offset
-    lim = f'<limit lower="-3.14" upper="3.14" effort="{robot.joint_max_torque}" velocity="{robot.motor_max_velocity}"/>'
-    parts = [f'<?xml version="1.0"?>\n<robot name="{robot.name}">',
-             f'<link name="{robot.frames["base"]}">'
-             f'{_inertial(robot.trunk_mass, robot.trunk_com, np.diag(robot.trunk_inertia_com))}</link>']
+    vis = robot.visual
+    r_seg, r_foot = vis["segment_radius"], vis["foot_radius"]
+    base = robot.frames["base"]
+    lim = (f'<limit lower="-3.14159265" upper="3.14159265" effort="{_f(robot.joint_max_torque)}" '
+           f'velocity="{_f(robot.motor_max_velocity)}"/>')
+    out = ['<?xml version="1.0"?>\n',
+           f"<!-- Generated from {source} by `python -m ebert_control.model.urdf`: do not edit.\n"
+           "     Joint angles are anatomical (the knee is the shank relative to the thigh); the robot's\n"
+           "     coordinates measure the shank relative to the trunk: knee_urdf = q_knee - q_hip. -->\n",
+           f'<robot name="{robot.name}">\n',
+           '  <material name="trunk"><color rgba="0.25 0.35 0.55 1"/></material>\n',
+           '  <material name="leg"><color rgba="0.75 0.75 0.75 1"/></material>\n',
+           '  <material name="foot"><color rgba="0.1 0.1 0.1 1"/></material>\n',
+           _link(base),
+           _link("trunk", _inertial(robot.trunk_mass, robot.trunk_com, np.diag(robot.trunk_inertia_com)),
+                 f'<box size="{_xyz(vis["trunk_box"])}"/>', (0.0, 0.0, robot.legs[0].shoulder[2]), "trunk"),
+           _joint("trunk_fixed", "fixed", base, "trunk", (0, 0, 0), (0, 0, 0)),
+           _link(robot.frames["imu"]),
+           _joint("imu_fixed", "fixed", base, robot.frames["imu"], robot.imu_xyz, robot.imu_rpy)]
+
+    def cylinder(length):
+        return f'<cylinder radius="{_f(r_seg)}" length="{_f(length)}"/>'
+
     for leg, geo in zip(LEGS, robot.legs):
-        s = geo.shoulder
-        base = robot.frames["base"]
-        parts += [
-            f'<link name="{leg}_shoulder_link"/>',
-            f'<joint name="{leg}_shoulder" type="revolute"><parent link="{base}"/><child link="{leg}_shoulder_link"/>'
-            f'<origin xyz="{s[0]:.9g} {s[1]:.9g} {s[2]:.9g}" rpy="{geo.side * off[0]:.12g} 0 0"/>'
-            f'<axis xyz="{geo.side:g} 0 0"/>{lim}</joint>',
-            f'<link name="{leg}_thigh">{_segment_inertial(seg, robot.thigh)}</link>',
-            f'<joint name="{leg}_hip" type="revolute"><parent link="{leg}_shoulder_link"/><child link="{leg}_thigh"/>'
-            f'<origin xyz="0 0 {-robot.hip_offset:.9g}" rpy="0 {off[1]:.12g} 0"/><axis xyz="0 1 0"/>{lim}</joint>',
-            f'<link name="{leg}_shank">{_segment_inertial(seg, robot.shank)}</link>',
-            f'<joint name="{leg}_knee" type="revolute"><parent link="{leg}_thigh"/><child link="{leg}_shank"/>'
-            f'<origin xyz="0 0 {-robot.thigh:.9g}" rpy="0 {off[2] - off[1]:.12g} 0"/><axis xyz="0 1 0"/>{lim}</joint>',
-            f'<link name="{leg}_foot"/>',
-            f'<joint name="{leg}_foot_fixed" type="fixed"><parent link="{leg}_shank"/><child link="{leg}_foot"/>'
-            f'<origin xyz="0 0 {-robot.shank:.9g}" rpy="0 0 0"/></joint>',
+        out += [
+            _joint(f"{leg}_shoulder", "revolute", base, f"{leg}_shoulder_link", geo.shoulder,
+                   (geo.side * off[0], 0, 0), (geo.side, 0, 0), lim),
+            _link(f"{leg}_shoulder_link", "", cylinder(robot.hip_offset), (0, 0, -robot.hip_offset / 2), "leg"),
+            _joint(f"{leg}_hip", "revolute", f"{leg}_shoulder_link", f"{leg}_thigh", (0, 0, -robot.hip_offset),
+                   (0, off[1], 0), (0, 1, 0), lim),
+            _link(f"{leg}_thigh", _segment_inertial(seg, robot.thigh), cylinder(robot.thigh),
+                  (0, 0, -robot.thigh / 2), "leg"),
+            _joint(f"{leg}_knee", "revolute", f"{leg}_thigh", f"{leg}_shank", (0, 0, -robot.thigh),
+                   (0, off[2] - off[1], 0), (0, 1, 0), lim),
+            _link(f"{leg}_shank", _segment_inertial(seg, robot.shank), cylinder(robot.shank),
+                  (0, 0, -robot.shank / 2), "leg"),
+            _joint(f"{leg}_foot_fixed", "fixed", f"{leg}_shank", f"{leg}_foot", (0, 0, -robot.shank), (0, 0, 0)),
+            _link(f"{leg}_foot", "", f'<sphere radius="{_f(r_foot)}"/>', (0, 0, 0), "foot"),
         ]
-    parts.append("</robot>\n")
-    return "\n".join(parts)
+    out.append("</robot>\n")
+    return "".join(out)
 
 
+# ---- checking a URDF against the description ---------------------------------------------
+def verify(text: str, robot: Robot, samples: int = 20, seed: int = 0) -> list[str]:
+    """What in URDF `text` disagrees with the description (empty: nothing). Checked: the
+    tree (root base_link without inertia, imu_link, the 12 joints by name, type and axis),
+    the feet by forward kinematics against the closed form at `samples` random joint
+    configurations (to 1e-9 m), the trunk's mass and COM, imu_link's pose, and the segment
+    and foot sizes."""
+    import pinocchio as pin
+
+    from .kinematics import leg_fk
+
+    problems: list[str] = []
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        return [f"not XML: {exc}"]
+    links = {l.get("name"): l for l in root.findall("link")}
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    children = {j.find("child").get("link") for j in joints.values()}
+    roots = [n for n in links if n not in children]
+    base = robot.frames["base"]
+    if roots != [base]:
+        problems.append(f"root links {roots}, expected [{base!r}]")
+    elif links[base].find("inertial") is not None:
+        problems.append(f"root link {base} has an inertia (robot_state_publisher's KDL refuses it)")
+    for name in (robot.frames["imu"], *(f"{leg}_foot" for leg in LEGS)):
+        if name not in links:
+            problems.append(f"link {name} missing")
+    for name in JOINT_NAMES:
+        j = joints.get(name)
+        if j is None:
+            problems.append(f"joint {name} missing")
+            continue
+        if j.get("type") not in ("revolute", "continuous"):
+            problems.append(f"joint {name} is {j.get('type')}, not revolute")
+        axis = np.array([float(x) for x in j.find("axis").get("xyz").split()]) if j.find("axis") is not None else None
+        side = robot.legs[LEGS.index(name[:2])].side
+        want = np.array([side, 0, 0]) if name.endswith("shoulder") else np.array([0.0, 1.0, 0.0])
+        if axis is None or not np.allclose(axis, want):
+            problems.append(f"joint {name} axis {axis}, expected {want}")
+    if problems:
+        return problems
+    for leg in LEGS:
+        for seg, length in (("shoulder_link", robot.hip_offset), ("thigh", robot.thigh), ("shank", robot.shank)):
+            cyl = links[f"{leg}_{seg}"].find("visual/geometry/cylinder")
+            if cyl is None or abs(float(cyl.get("length")) - length) > 1e-9:
+                problems.append(f"link {leg}_{seg}: cylinder length {None if cyl is None else cyl.get('length')}, "
+                                f"the description says {length}")
+    try:
+        model = pin.buildModelFromXML(text, pin.JointModelFreeFlyer())
+    except Exception as exc:  # noqa: BLE001 - Pinocchio raises plain RuntimeError/ValueError
+        return problems + [f"Pinocchio cannot build it: {exc}"]
+    data = model.createData()
+    idx = [model.joints[model.getJointId(n)].idx_q for n in JOINT_NAMES]
+    feet = [model.getFrameId(f"{leg}_foot") for leg in LEGS]
+    shoulders = np.array([leg.shoulder for leg in robot.legs])
+    rng = np.random.default_rng(seed)
+    worst = 0.0
+    for k in range(samples):
+        q = np.zeros(12) if k == 0 else rng.uniform(-0.8, 0.8, 12)
+        config = pin.neutral(model)                # trunk at the origin, level
+        config[idx] = to_urdf_joints(q)
+        pin.framesForwardKinematics(model, data, config)
+        got = np.array([data.oMf[f].translation for f in feet])
+        worst = max(worst, float(np.abs(got - (shoulders + leg_fk(robot, q)[0])).max()))
+    if worst > 1e-9:
+        problems.append(f"feet by forward kinematics differ from the description's kinematics by up to {worst:.3g} m")
+    mass = pin.computeTotalMass(model)
+    want_mass = robot.trunk_mass + 8 * robot.sim_segment_mass
+    if abs(mass - want_mass) > 1e-9:
+        problems.append(f"total mass {mass:.6g} kg, the description says {want_mass:.6g} kg")
+    if robot.sim_segment_mass == 0.0:
+        pin.centerOfMass(model, data, pin.neutral(model))
+        if np.abs(data.com[0] - robot.trunk_com).max() > 1e-9:
+            problems.append(f"COM {data.com[0]}, the description says {robot.trunk_com}")
+    imu = model.frames[model.getFrameId(robot.frames["imu"])].placement
+    want_imu = pin.SE3(pin.rpy.rpyToMatrix(*robot.imu_rpy), np.array(robot.imu_xyz))
+    if not imu.isApprox(want_imu, 1e-9):
+        problems.append(f"{robot.frames['imu']} at {imu.translation}, the description says {robot.imu_xyz}")
+    return problems
+
+
+# ---- Pinocchio ------------------------------------------------------------------------------
 def pinocchio_model(robot: Robot, floating: bool = True):
     """(model, data) of Pinocchio built from the generated URDF; free-flyer base if floating."""
     import pinocchio as pin
@@ -78,11 +251,62 @@ def pinocchio_configuration(model, position, rotation, q: np.ndarray) -> np.ndar
     """Pinocchio configuration vector from a trunk pose (position, 3x3 rotation) and robot q (12,)."""
     import pinocchio as pin
 
-    from ..robot import JOINT_NAMES
-
     config = np.zeros(model.nq)
     config[:3] = position
     config[3:7] = pin.Quaternion(np.asarray(rotation)).coeffs()
     for name, value in zip(JOINT_NAMES, to_urdf_joints(q)):
         config[model.joints[model.getJointId(name)].idx_q] = value
     return config
+
+
+# ---- command line ---------------------------------------------------------------------------
+def main(argv=None) -> int:
+    from ..robot import load
+    from ..schema import ConfigError
+
+    p = argparse.ArgumentParser(prog="python -m ebert_control.model.urdf",
+                                description="Write or check the URDF generated from the robot description.")
+    p.add_argument("--robot", default=None, help="robot description YAML (default: config/robot.yaml)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--output", default="", help="write the URDF here (default: stdout)")
+    g.add_argument("--check", default="", help="exit 2 unless this file equals the generated URDF "
+                                               "and agrees with the description")
+    args = p.parse_args(argv)
+    try:
+        robot = load(args.robot)
+    except ConfigError as exc:
+        print(f"urdf: {exc}", file=sys.stderr)
+        return 2
+    text = generate(robot)
+    if args.check:
+        path = Path(args.check)
+        try:
+            have = path.read_text()
+        except OSError as exc:
+            print(f"urdf: {path}: cannot read: {exc.strerror}", file=sys.stderr)
+            return 2
+        problems = verify(have, robot)
+        if problems:
+            print(f"urdf: {path}: does not match the robot description: {problems[0]}"
+                  + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""), file=sys.stderr)
+            return 2
+        if have != text:
+            line = next(i for i, (a, b) in enumerate(zip(have.splitlines() + [""], text.splitlines() + [""]), 1)
+                        if a != b)
+            print(f"urdf: {path}: line {line} differs from the URDF generated from the robot description; "
+                  f"regenerate it with `python -m ebert_control.model.urdf --output {path}`", file=sys.stderr)
+            return 2
+        return 0
+    if args.output:
+        out = Path(args.output)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_suffix(out.suffix + ".tmp")
+        tmp.write_text(text)
+        tmp.replace(out)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
