@@ -8,13 +8,13 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 INSTALL = REPO / "install"
 # Console scripts that exist today (each issue adds its own).
-EXECUTABLES = ["ebert-modes", "ebert-bench", "ebert-up", "ebert-analyze", "ebert-sim", "hardware_bridge", "sea_torque", "tau_z", "imu_fusion", "controller", "teleop", "joy_evdev", "recorder"]
+EXECUTABLES = ["ebert-modes", "ebert-bench", "ebert-up", "ebert-analyze", "ebert-sim", "hardware_bridge", "sea_torque", "tau_z", "imu_fusion", "controller", "teleop", "joy_evdev", "recorder", "state_publisher"]
 
 pytestmark = pytest.mark.skipif(not INSTALL.is_dir(), reason="workspace not built (run make setup)")
 
 
 def test_ament_index_markers():
-    for pkg in ("ebert_control", "ebert_msgs", "ebert_bringup"):
+    for pkg in ("ebert_control", "ebert_msgs", "ebert_bringup", "ebert_description", "tf2_msgs"):
         marker = INSTALL / pkg / "share" / "ament_index" / "resource_index" / "packages" / pkg
         assert marker.is_file(), marker
         assert (INSTALL / pkg / "share" / pkg / "package.xml").is_file()

@@ -15,6 +15,7 @@ NODES = {
     "controller": ("ebert_control.nodes.controller", "ControllerNode"),
     "teleop": ("ebert_control.nodes.teleop", "TeleopNode"),
     "recorder": ("ebert_control.nodes.recorder", "RecorderNode"),
+    "state_publisher": ("ebert_control.nodes.state_publisher", "StatePublisherNode"),
 }
 
 CONTROL_CHAIN = ["hardware_bridge", "sea_torque", "imu_fusion", "tau_z", "controller"]

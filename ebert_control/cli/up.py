@@ -71,7 +71,7 @@ def run_graph(args) -> int:
 
     from ..nodes.common import ShutdownFlag, StartupError, freeze_heap, make_executor, spin_for
 
-    extra = list(args.extra)
+    extra = ([] if args.no_state_publisher else ["state_publisher"]) + list(args.extra)
     overrides = {}
     if args.record:
         extra.append("recorder")
@@ -252,6 +252,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--excite", type=float, default=0.0, help="excite for S seconds after enabling")
     p.add_argument("--duration", type=float, default=0.0, help="exit after S seconds (0: until Ctrl-C)")
     p.add_argument("--record", default="", help="record the run to this bag and print the summary")
+    p.add_argument("--no-state-publisher", action="store_true",
+                   help="without state_publisher (robot_description, joint_states, /tf, /tf_static)")
     p.add_argument("--extra", action="append", default=[], choices=sorted(set(NODES) - {"hardware_bridge"}),
                    help="more nodes (teleop, ...)")
     return p

@@ -24,7 +24,7 @@ from .common import StartupError, run
 # Deep history: a best-effort stream is not dropped while the executor catches up.
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,
                         durability=DurabilityPolicy.VOLATILE)
-LATCHED_TOPICS = {"controller_state"}
+LATCHED_TOPICS = {"controller_state", "/tf_static", "/robot_description"}
 
 
 def message_class(msgtype: str):

@@ -29,6 +29,11 @@ STACK_TOPICS = {
     "control_signal": "ebert_msgs/msg/ControlSignal",
     "controller_state": "ebert_msgs/msg/ControllerState",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    # the robot for Foxglove and RViz (state_publisher)
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/tf_static": "tf2_msgs/msg/TFMessage",
+    "/robot_description": "std_msgs/msg/String",
+    "/joint_states": "sensor_msgs/msg/JointState",
 }
 
 

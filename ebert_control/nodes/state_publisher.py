@@ -1,0 +1,171 @@
+"""state_publisher: the robot for RViz, Foxglove and bags: robot_description, joint_states, /tf
+and /tf_static.
+
+Subscribes link_states, joint_torques and trunk/pose (the 1 kHz and 100 Hz streams; their
+callbacks only keep the newest bytes, so in a composed graph the 1 kHz path gains two
+stores). A timer at `rate` (100 Hz) does the work off that path:
+- joint_states (sensor_msgs/JointState) in the URDF's joint names and convention: the
+  knee relative to the thigh (knee = q_knee - q_hip), velocities alike, efforts mapped so
+  that the power is the same (hip = tau_hip + tau_knee); effort empty while joint_torques
+  is older than `max_age` behind link_states. Stamp: the link_states sample's.
+- /tf: odom -> base_link from imu_fusion's trunk/pose (a new pose only), and with
+  publish_model the leg joints' transforms from the URDF by Pinocchio, as
+  robot_state_publisher computes them from joint_states.
+- with publish_model: robot_description (std_msgs/String, reliable, transient local: the
+  URDF generated from the robot description) and /tf_static once (trunk, imu_link, feet).
+
+publish_model:=false leaves robot_description, the leg transforms and /tf_static to
+robot_state_publisher (an apt-installed Jazzy: ebert_description's description.launch.py).
+"""
+from __future__ import annotations
+
+import sys
+
+from geometry_msgs.msg import PoseStamped, TransformStamped
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from ..model.tf_tree import TransformTree
+from ..model.urdf import generate, to_urdf_efforts, to_urdf_joints
+from ..robot import JOINT_NAMES
+from ..robot import from_dict as robot_from_dict
+from .common import LATCHED_QOS, StartupError, StreamNode, load_config, run, stream_subscription
+from .wire import WireError, joint_state_codec
+
+# as tf2_ros' TransformBroadcaster and StaticTransformBroadcaster
+TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.VOLATILE)
+TF_STATIC_QOS = LATCHED_QOS
+
+
+class StatePublisherNode(StreamNode):
+    def __init__(self, **kwargs):
+        super().__init__("state_publisher", **kwargs)
+        from tf2_msgs.msg import TFMessage
+
+        self._TFMessage = TFMessage
+        self.declare_parameter("robot_config", "", ParameterDescriptor(description="YAML path ('' = config/)",
+                                                                       read_only=True))
+        self.declare_parameter("rate", 100.0, ParameterDescriptor(
+            description="Hz: joint_states and /tf", read_only=True,
+            floating_point_range=[FloatingPointRange(from_value=1.0, to_value=1000.0)]))
+        self.declare_parameter("publish_model", True, ParameterDescriptor(
+            description="robot_description, leg transforms, /tf_static (false: robot_state_publisher does)",
+            read_only=True))
+        self.declare_parameter("frame_prefix", "", ParameterDescriptor(description="prefix of every frame id",
+                                                                       read_only=True))
+        self.declare_parameter("max_age", 0.005, ParameterDescriptor(
+            description="s: joint_torques this far behind link_states still give the efforts"))
+        rate = float(self.get_parameter("rate").value)
+        if not 1.0 <= rate <= 1000.0:
+            raise StartupError(f"rate {rate} Hz is outside [1, 1000]")
+        robot = robot_from_dict(load_config(self, "robot", "robot_config"))
+        prefix = self.get_parameter("frame_prefix").value
+        self._frame = lambda name: prefix + name                      # noqa: E731
+        self.frames = {k: self._frame(v) for k, v in robot.frames.items()}
+        self.publish_model = bool(self.get_parameter("publish_model").value)
+        self.urdf = generate(robot)
+        self.tree = TransformTree(self.urdf)
+        if self.tree.names != JOINT_NAMES:
+            raise StartupError(f"URDF movable joints {self.tree.names} are not the robot's {JOINT_NAMES}")
+        self._c_link = joint_state_codec(effort=False)
+        self._c_tau = joint_state_codec(position=False, velocity=False)
+        self._c_out = joint_state_codec()
+        self._c_out_no_effort = joint_state_codec(effort=False)
+        self._link = self._tau = self._pose = None
+        self._done_link = self._done_pose = None
+        self.published = 0
+        self.pub_joints = self.create_publisher(JointState, "joint_states", 10)
+        self.pub_tf = self.create_publisher(TFMessage, "/tf", TF_QOS)
+        if self.publish_model:
+            self.pub_description = self.create_publisher(String, "robot_description", LATCHED_QOS)
+            self.pub_description.publish(String(data=self.urdf))
+            self.pub_static = self.create_publisher(TFMessage, "/tf_static", TF_STATIC_QOS)
+            self.pub_static.publish(TFMessage(transforms=self._transforms(self.tree.static(),
+                                                                          self.get_clock().now().to_msg())))
+        stream_subscription(self, JointState, "link_states", self._on_link)
+        stream_subscription(self, JointState, "joint_torques", self._on_tau)
+        stream_subscription(self, PoseStamped, "trunk/pose", self._on_pose)
+        self.create_timer(1.0 / rate, self._tick)
+        self._max_age_ns = int(float(self.get_parameter("max_age").value) * 1e9)
+
+    # the stream callbacks keep the newest bytes: nothing else on the 1 kHz path
+    def _on_link(self, data):
+        self._link = data
+
+    def _on_tau(self, data):
+        self._tau = data
+
+    def _on_pose(self, data):
+        self._pose = data
+
+    def _transforms(self, items, stamp):
+        out = []
+        for parent, child, t, q in items:
+            ts = TransformStamped()
+            ts.header.stamp = stamp
+            ts.header.frame_id, ts.child_frame_id = self._frame(parent), self._frame(child)
+            tr, rot = ts.transform.translation, ts.transform.rotation
+            tr.x, tr.y, tr.z = float(t[0]), float(t[1]), float(t[2])
+            rot.x, rot.y, rot.z, rot.w = float(q[0]), float(q[1]), float(q[2]), float(q[3])
+            out.append(ts)
+        return out
+
+    def _tick(self):
+        transforms = []
+        link, pose = self._link, self._pose
+        if link is not None and link is not self._done_link:
+            self._done_link = link
+            try:
+                sec, nanosec, q, qd = self._c_link.decode(link)
+            except WireError:
+                sec = None
+            if sec is not None:
+                position, velocity = to_urdf_joints(q), to_urdf_joints(qd)
+                effort = None
+                if self._tau is not None:
+                    try:
+                        tsec, tns, tau = self._c_tau.decode(self._tau)
+                        if abs((sec - tsec) * 1_000_000_000 + nanosec - tns) <= self._max_age_ns:
+                            effort = to_urdf_efforts(tau)
+                    except WireError:
+                        pass
+                if effort is None:
+                    self.pub_joints.publish(self._c_out_no_effort.encode(sec, nanosec, position, velocity))
+                else:
+                    self.pub_joints.publish(self._c_out.encode(sec, nanosec, position, velocity, effort))
+                if self.publish_model:
+                    stamp = self._stamp(sec, nanosec)
+                    transforms += self._transforms(self.tree.moving(position), stamp)
+        if pose is not None and pose is not self._done_pose:
+            self._done_pose = pose
+            p = deserialize_message(pose, PoseStamped)
+            ts = TransformStamped()
+            ts.header.stamp = p.header.stamp
+            ts.header.frame_id = self.frames["odom"]
+            ts.child_frame_id = self.frames["base"]
+            ts.transform.translation.x = p.pose.position.x
+            ts.transform.translation.y = p.pose.position.y
+            ts.transform.translation.z = p.pose.position.z
+            ts.transform.rotation = p.pose.orientation
+            transforms.append(ts)
+        if transforms:
+            self.pub_tf.publish(self._TFMessage(transforms=transforms))
+            self.published += 1
+
+    @staticmethod
+    def _stamp(sec, nanosec):
+        from builtin_interfaces.msg import Time
+
+        return Time(sec=int(sec), nanosec=int(nanosec))
+
+
+def main(args=None) -> int:
+    return run(StatePublisherNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
