@@ -36,8 +36,20 @@ can:
 
 ethercat:
   ifname: eth0
+  netns: ""                   # network namespace of ifname ('' = the process's own; the emulated segment sets it)
   expected_slaves: 12
-  working_counter_misses: 3   # consecutive misses before the safe state
+  # A lost frame or a wrong working counter for this many consecutive cycles *and* this long
+  # -> the safe state (a cycle of our own that was not scheduled in time is not a bus fault).
+  working_counter_misses: 3
+  working_counter_timeout: 0.01   # s
+  receive_timeout: 0.0005     # s, waiting for the previous cycle's frame at the start of a cycle
+  state_check_period: 0.01    # s between AL state reads (a slave leaving OP by itself)
+  # Every slave must identify as this drive (SII and CoE 0x1018), or configuration stops.
+  # Placeholder values of the emulated drive: set the real drive's from its ESI file.
+  identity: {vendor_id: 0x00000EBE, product_code: 0x00402001}
+  sm_watchdog: 0.1            # s, sync-manager (process data) watchdog of every slave (ESC 0x0420)
+  abort_connection_option: 3  # 0x6007 on a lost master: 3 = quick stop
+  quick_stop_option: 2        # 0x605A: 2 = stop on the quick stop ramp, then switch on disabled
 
 sensor_board:
   port: /dev/ttyACM0

@@ -108,8 +108,17 @@ BRIDGE_SCHEMA = Map({
     }),
     "ethercat": Map({
         "ifname": Str(),
+        "netns": Str(),
         "expected_slaves": Num(1, 64, integer=True),
         "working_counter_misses": Num(1, 1000, integer=True),
+        "working_counter_timeout": Num(0.0, 1.0, unit="s"),
+        "receive_timeout": Num(0.00005, 0.01, unit="s"),
+        "state_check_period": Num(0.001, 1.0, unit="s"),
+        "identity": Map({"vendor_id": Num(0, 0xFFFFFFFF, integer=True),
+                         "product_code": Num(0, 0xFFFFFFFF, integer=True)}),
+        "sm_watchdog": Num(0.001, 6.5, unit="s"),
+        "abort_connection_option": Num(0, 3, integer=True),
+        "quick_stop_option": Num(0, 8, integer=True),
     }),
     "sensor_board": Map({"port": Str(), "baudrate": Num(9600, 12_000_000, integer=True)}),
 })

@@ -11,27 +11,44 @@ from ebert_control.drives.ethercat import RXPDO_ENTRIES, TXPDO_ENTRIES, EtherCat
 from ebert_control.drives.interface import DriveError
 
 
-class StandInSlave:
-    """A CoE CiA 402 slave as pysoem exposes it: sdo_read/sdo_write, output/input images."""
+IDENTITY = {"vendor_id": 0x00000EBE, "product_code": 0x00402001}
 
-    def __init__(self, pos):
+
+class StandInSlave:
+    """A CoE CiA 402 slave as pysoem exposes it: SII identity, config_func, sdo_read/sdo_write
+    on an object store, ESC register access (_fprd/_fpwr), output/input images."""
+
+    def __init__(self, pos, product=IDENTITY["product_code"]):
         self.name = f"ebert-drive-{pos}"
+        self.man, self.id = IDENTITY["vendor_id"], product
+        self.config_func = None
         self.sdo_writes = []
         self.sm = DriveStateMachine()
         self.sm.initialise()
         self.output = bytes(pdo.ECAT_RX.size)
         self.theta = 0.1 * pos
         self.mode = 0
+        self.state, self.al_status = 2, 0
+        self.objects = {(cia402.OD_DEVICE_TYPE, 0): struct.pack("<I", cia402.DEVICE_TYPE_SERVO),
+                        (0x1018, 1): struct.pack("<I", self.man), (0x1018, 2): struct.pack("<I", product)}
+        self.registers = {0x0400: struct.pack("<H", 0x09C2), 0x0420: struct.pack("<H", 1000)}
 
     def sdo_read(self, index, sub):
-        if (index, sub) == (cia402.OD_DEVICE_TYPE, 0):
-            return struct.pack("<I", cia402.DEVICE_TYPE_SERVO)
-        raise AssertionError(f"unexpected SDO read 0x{index:04X}:{sub}")
+        if (index, sub) not in self.objects:
+            raise AssertionError(f"unexpected SDO read 0x{index:04X}:{sub}")
+        return self.objects[(index, sub)]
 
     def sdo_write(self, index, sub, data):
         self.sdo_writes.append((index, sub, bytes(data)))
+        self.objects[(index, sub)] = bytes(data)
         if index == cia402.OD_MODES_OF_OPERATION:
             self.mode = struct.unpack("<b", data)[0]
+
+    def _fprd(self, address, size):
+        return self.registers[address][:size]
+
+    def _fpwr(self, address, data):
+        self.registers[address] = bytes(data)
 
     def cycle(self):
         cw, target, _v, _t, _m = pdo.ECAT_RX.unpack(self.output)
@@ -44,7 +61,7 @@ class StandInSlave:
         return pdo.ECAT_TX.pack(self.sm.statusword(), pdo.rad_to_counts(self.theta), 0, 0, self.mode, 0)
 
 
-def stand_in_pysoem(n_slaves=12):
+def stand_in_pysoem(n_slaves=12, products=None):
     mod = types.SimpleNamespace(INIT_STATE=1, PREOP_STATE=2, SAFEOP_STATE=4, OP_STATE=8)
 
     class Master:
@@ -59,17 +76,23 @@ def stand_in_pysoem(n_slaves=12):
             self.opened = ifname
 
         def config_init(self):
-            self.slaves = [StandInSlave(i) for i in range(n_slaves)]
+            self.slaves = [StandInSlave(i, *(products[i:i + 1] if products else ())) for i in range(n_slaves)]
             return n_slaves
 
         def config_map(self):
+            for pos, s in enumerate(self.slaves):
+                s.config_func(pos)
             return 28 * n_slaves
 
         def state_check(self, state, timeout):
             return state
 
+        def read_state(self):
+            return min(s.state for s in self.slaves)
+
         def write_state(self):
-            pass
+            for s in self.slaves:
+                s.state = self.state
 
         def send_processdata(self):
             if self.drop == 0:
@@ -79,7 +102,7 @@ def stand_in_pysoem(n_slaves=12):
         def receive_processdata(self, timeout):
             if self.drop:
                 self.drop -= 1
-                return 0
+                return -1
             return self.expected_wkc
 
         def close(self):
@@ -112,11 +135,45 @@ def test_wrong_slave_count_refused():
         EtherCatMaster("eth0", 12, pysoem_module=stand_in_pysoem(11)).configure()
 
 
+def test_config_func_sets_abort_connection_quick_stop_and_the_sm_watchdog():
+    m = EtherCatMaster("eth0", pysoem_module=stand_in_pysoem(), identity=IDENTITY, sm_watchdog=0.05,
+                       abort_connection_option=3, quick_stop_option=2)
+    m.configure()
+    assert m.master.state != 8                   # the first cycles request OP
+    m.exchange(np.zeros(12), np.zeros(12))
+    m.exchange(np.zeros(12), np.zeros(12))
+    for slave in m.master.slaves:
+        assert (0x6007, 0, struct.pack("<h", 3)) in slave.sdo_writes
+        assert (0x605A, 0, struct.pack("<h", 2)) in slave.sdo_writes
+        assert slave.registers[0x0420] == struct.pack("<H", 500)     # 50 ms in 100 us units (divider 0x09C2)
+    assert m.configured_watchdog_s == [pytest.approx(0.05)] * 12
+    assert m.master.state == 8
+
+
+@pytest.mark.parametrize("where", ["SII", "CoE"])
+def test_a_slave_with_another_identity_is_refused_before_anything_is_mapped(where):
+    mod = stand_in_pysoem(products=[IDENTITY["product_code"]] * 4 + [0x1234] + [IDENTITY["product_code"]] * 7)
+    m = EtherCatMaster("eth0", pysoem_module=mod, identity=IDENTITY, joint_names=[f"j{k}" for k in range(12)])
+    if where == "CoE":                      # SII as configured, the object dictionary differs
+        orig = mod.Master.config_init
+
+        def config_init(self):
+            n = orig(self)
+            self.slaves[4].man = IDENTITY["vendor_id"]
+            self.slaves[4].id = IDENTITY["product_code"]
+            return n
+        mod.Master.config_init = config_init
+    with pytest.raises(DriveError, match=rf"EtherCAT slave 4, j4 'ebert-drive-4': {where}.* identity vendor "
+                                         r"0x00000EBE product 0x00001234 does not match"):
+        m.configure()
+    assert m.master.state != 8                   # never reached OP
+
+
 def test_cyclic_enable_and_position_exchange():
     m = EtherCatMaster("eth0", pysoem_module=stand_in_pysoem())
     m.configure()
     targets = np.full(12, 0.25)
-    for _ in range(5):
+    for _ in range(6):
         cw = np.array([cia402.controlword_towards(s, State.OPERATION_ENABLED) for s in m.states()])
         fb = m.exchange(targets, cw)
     assert all(s is State.OPERATION_ENABLED for s in m.states())
@@ -128,14 +185,17 @@ def test_cyclic_enable_and_position_exchange():
 def test_working_counter_misses():
     m = EtherCatMaster("eth0", wkc_misses=3, pysoem_module=stand_in_pysoem())
     m.configure()
+    m.exchange(np.zeros(12), np.zeros(12))                      # first frame out
     m.master.drop = 2
     for _ in range(2):
         fb = m.exchange(np.zeros(12), np.zeros(12))
         assert not fb.fresh.any() and fb.lost_frames == 12
     fb = m.exchange(np.zeros(12), np.zeros(12))                 # frame back: counter reset
     assert fb.fresh.all()
-    m.master.drop = 3
+    m.master.drop = 5
     m.exchange(np.zeros(12), np.zeros(12))
     m.exchange(np.zeros(12), np.zeros(12))
-    with pytest.raises(DriveError, match="working counter 0 != expected 36 for 3 cycles"):
+    with pytest.raises(DriveError, match=r"no frame returned for 3 cycles .*; every slave reports OP"):
         m.exchange(np.zeros(12), np.zeros(12))
+    fb = m.exchange(np.zeros(12), np.zeros(12))                 # reported once, not every cycle
+    assert fb.lost_frames == 12

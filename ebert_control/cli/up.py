@@ -4,7 +4,9 @@ Starts the same graph as ebert_bringup's launch files, from the same YAML:
   ebert-up                      composed: every node in this process on the EventsExecutor
   ebert-up --processes          one process per node (each on its EventsExecutor)
 Options: --mode, --posture, --profile, --transport, --plant, --excite S (excite for S
-seconds, then stop), --duration S (exit after S seconds). On the loopback fake the drives are
+seconds, then stop), --duration S (exit after S seconds), --emulated-segment (with --transport
+ethercat: the EtherCAT drives emulated in another process on a veth pair in a network namespace
+of their own, deleted at exit). On the loopback fake and the emulated segment the drives are
 enabled at start; with a real transport (can, ethercat) only with --enable, otherwise they stay
 disabled until `ros2 service call /hardware_bridge/enable std_srvs/srv/Trigger`, as with the
 launch files. Ctrl-C / SIGTERM: controller to hold, drives disabled, every process stopped.
@@ -60,17 +62,40 @@ def effective_transport(args) -> str:
 
 
 def enable_at_start(args, transport: str) -> bool:
-    """Enable the drives at start: on the loopback fake unless --no-enable; on real drives
-    only with --enable (a robot must not move because a launcher started)."""
-    return args.enable if args.enable is not None else transport == "loopback"
+    """Enable the drives at start: on the loopback fake and the emulated EtherCAT segment unless
+    --no-enable; on real drives only with --enable (a robot must not move because a launcher started)."""
+    fake = transport == "loopback" or getattr(args, "emulated_segment", False)
+    return args.enable if args.enable is not None else fake
+
+
+def start_emulated_segment(args, overrides: dict, transport: str):
+    """--emulated-segment: a network namespace with a veth pair and the 12 emulated slaves on
+    it in another process; the bridge gets a bridge.yaml pointing at them. None without it."""
+    if not getattr(args, "emulated_segment", False):
+        return None
+    import tempfile
+    from pathlib import Path
+
+    from .. import config
+    from ..drives.ecat_segment import EmulatedSegment, SegmentUnavailable
+
+    if transport != "ethercat":
+        raise SegmentUnavailable("--emulated-segment needs --transport ethercat")
+    settings = config.load("bridge")
+    seg = EmulatedSegment(plant=args.plant or settings["plant"])
+    try:
+        seg.start()
+        path = seg.write_bridge_yaml(settings, Path(tempfile.mkdtemp(prefix="ebert-ecat-")) / "bridge.yaml")
+    except BaseException:
+        seg.close()
+        raise
+    overrides.setdefault("hardware_bridge", {})["bridge_config"] = str(path)
+    print(f"ebert-up: emulated EtherCAT segment: 12 slaves on {seg.slave_if} in network namespace {seg.netns}, "
+          f"the master on {seg.master_if}, sensor board on {seg.board_port}", file=sys.stderr)
+    return seg
 
 
 def run_graph(args) -> int:
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    from ..nodes.common import ShutdownFlag, StartupError, freeze_heap, make_executor, spin_for
-
     extra = ([] if args.no_state_publisher else ["state_publisher"]) + list(args.extra)
     overrides = {}
     if args.record:
@@ -89,6 +114,30 @@ def run_graph(args) -> int:
         return 2
     if args.transport:
         overrides["hardware_bridge"] = {"transport": args.transport}
+    from ..drives.ecat_segment import SegmentUnavailable
+
+    try:
+        segment = start_emulated_segment(args, overrides, transport)
+    except (SegmentUnavailable, ConfigError) as exc:
+        print(f"ebert-up: emulated segment: {exc}", file=sys.stderr)
+        return 2
+    try:
+        return _run_graph(args, extra, overrides, transport, enable)
+    finally:
+        if segment is not None:
+            import shutil
+            from pathlib import Path
+
+            segment.close()
+            shutil.rmtree(Path(overrides["hardware_bridge"]["bridge_config"]).parent, ignore_errors=True)
+
+
+def _run_graph(args, extra, overrides, transport, enable) -> int:
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from ..nodes.common import ShutdownFlag, StartupError, freeze_heap, make_executor, spin_for
+
     specs = chain_specs(args.mode, args.posture, args.profile, args.velocity_limit, args.plant,
                         extra=tuple(dict.fromkeys(extra)), overrides=overrides)
     if args.plant == "sim":
@@ -244,6 +293,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--profile", default="sim", choices=("sim", "hardware"))
     p.add_argument("--transport", default="", choices=("", "loopback", "can", "ethercat"),
                    help="drive transport (default: bridge.yaml)")
+    p.add_argument("--emulated-segment", action="store_true",
+                   help="with --transport ethercat: 12 emulated slaves on a veth pair in a network namespace "
+                        "of their own (root), in another process")
     p.add_argument("--enable", action=argparse.BooleanOptionalAction, default=None,
                    help="enable the drives at start (default: on the loopback fake only)")
     p.add_argument("--plant", default="", help="loopback plant (default: bridge.yaml)")

@@ -1,18 +1,37 @@
 """EtherCAT (CoE) master for the 12 CiA 402 drives, on pysoem (the SOEM master binding).
 
-Untested on hardware: no EtherCAT hardware exists where this was written. The process-image
-packing is byte-exact (drives/pdo.py) and the cyclic logic is tested against a stand-in at
-the pysoem API boundary (test/test_ethercat.py).
+Tested end to end through SOEM against the emulated segment (drives/ecat_slaves.py on a veth
+pair in a network namespace, test/test_ethercat_segment.py) and at the pysoem API boundary
+(test/test_ethercat.py). Untested on hardware: no real EtherCAT slave has been connected.
 
-Sequence: open(ifname) -> config_init() finds the slaves -> check their count -> per slave,
-in PRE-OP, SDO configuration (PDO assignment 0x1C12/0x1C13 to the fixed RxPDO 0x1600 and
-TxPDO 0x1A00 layouts, mode of operation CSP) -> config_map() -> SAFE-OP -> OP. Every cycle:
-write each slave's output image, send_processdata(), receive_processdata() and compare
-the working counter with the expected one; consecutive misses over the limit raise.
+Configuration: open(ifname) (inside `netns` when given: only the master's socket is created
+there) -> config_init() finds the slaves -> their count and SII identity (vendor, product)
+are checked -> config_map(), which calls `config_func` per slave in PRE-OP: device type and
+CoE identity (0x1018) checked, PDO mapping 0x1600/0x1A00 written (disable, entries, count),
+assignment 0x1C12/0x1C13, mode of operation CSP, abort connection option 0x6007 and quick
+stop option 0x605A, each read back and compared; the sync-manager watchdog time (ESC 0x0420
+in units of the divider 0x0400) written and read back -> SAFE-OP -> one cycle of outputs.
+The first cycle requests OP (so a pause between configuration and the cycle cannot trip the
+slaves' watchdogs); the states are read every cycle until all slaves are in OP (OP_TIMEOUT). A slave that differs from the configuration stops the configuration with its position,
+joint and what differs; the drives stay disabled.
+
+Cyclic exchange, pipelined as a free-running SOEM master: at the start of a cycle the frame
+sent in the previous cycle is received (it came back long ago: no busy wait for the round
+trip), its working counter is compared with the expected one, the inputs are decoded, then
+this cycle's outputs go out. Every `state_check_period` the AL states are read (one BRD when
+all slaves agree): a slave that left OP by itself (watchdog, application error) is named with
+its AL status code. A missing frame or a wrong working counter for `wkc_misses` consecutive
+cycles and `wkc_timeout` seconds raises DriveError once, naming the link state, the slaves'
+states or the working counter; the cause is not repeated while the fault lasts.
 """
 from __future__ import annotations
 
+import ctypes
+import fcntl
+import os
+import socket
 import struct
+import time
 
 import numpy as np
 
@@ -23,102 +42,414 @@ from .interface import DriveError, DriveInterface, Feedback
 RXPDO_ENTRIES = (0x60400010, 0x607A0020, 0x60FF0020, 0x60710010, 0x60600008)
 TXPDO_ENTRIES = (0x60410010, 0x60640020, 0x606C0020, 0x60770010, 0x60610008, 0x603F0010)
 
+REG_WD_DIV = 0x0400
+REG_WD_SM = 0x0420
+OD_IDENTITY = 0x1018
+OD_ABORT_CONNECTION = 0x6007
+OD_QUICK_STOP_OPTION = 0x605A
+
+INIT, PREOP, SAFEOP, OP = 1, 2, 4, 8
+AL_ERROR = 0x10
+
+# ETG.1000.6 AL status codes (the ones a drive reports)
+AL_STATUS_CODES = {
+    0x0000: "no error", 0x0001: "unspecified error", 0x0002: "no memory", 0x0011: "invalid requested state change",
+    0x0012: "unknown requested state", 0x0013: "bootstrap not supported", 0x0014: "no valid firmware",
+    0x0015: "invalid mailbox configuration (bootstrap)", 0x0016: "invalid mailbox configuration",
+    0x0017: "invalid sync manager configuration", 0x0018: "no valid inputs available",
+    0x0019: "no valid outputs", 0x001A: "synchronization error", 0x001B: "sync manager watchdog",
+    0x001C: "invalid sync manager types", 0x001D: "invalid output configuration",
+    0x001E: "invalid input configuration", 0x001F: "invalid watchdog configuration",
+    0x0020: "slave needs cold start", 0x0021: "slave needs INIT", 0x0022: "slave needs PREOP",
+    0x0023: "slave needs SAFEOP", 0x0024: "invalid input mapping", 0x0025: "invalid output mapping",
+    0x0026: "inconsistent settings", 0x0027: "freerun not supported", 0x0028: "synchronization not supported",
+    0x0029: "freerun needs 3-buffer mode", 0x002A: "background watchdog", 0x002B: "no valid inputs and outputs",
+    0x002C: "fatal sync error", 0x002D: "no sync error", 0x0030: "invalid DC SYNC configuration",
+    0x0031: "invalid DC latch configuration", 0x0032: "PLL error", 0x0033: "DC sync IO error",
+    0x0034: "DC sync timeout error", 0x0035: "DC invalid sync cycle time",
+}
+
+_CLONE_NEWNET = 0x40000000
+_SIOCGIFFLAGS = 0x8913
+_IFF_UP, _IFF_RUNNING = 0x1, 0x40
+OP_TIMEOUT = 1.0          # s from the OP request to every slave in OP
+
+
+def state_name(state: int) -> str:
+    base = {INIT: "INIT", PREOP: "PRE-OP", 3: "BOOT", SAFEOP: "SAFE-OP", OP: "OP"}.get(state & 0x0F,
+                                                                                       f"state 0x{state & 0x0F:X}")
+    return base + (" + ERROR" if state & AL_ERROR else "")
+
+
+def al_code_text(code: int) -> str:
+    return f"AL status code 0x{code:04X} ({AL_STATUS_CODES.get(code, 'vendor specific')})"
+
+
+class _NetNs:
+    """Run a few calls with the calling thread in another network namespace (setns(2))."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def __enter__(self):
+        libc = ctypes.CDLL(None, use_errno=True)
+        self._setns = libc.setns
+        try:
+            self._own = os.open("/proc/thread-self/ns/net", os.O_RDONLY)
+            target = os.open(f"/run/netns/{self.name}", os.O_RDONLY)
+        except OSError as exc:
+            raise DriveError(f"EtherCAT: network namespace {self.name!r}: {exc.strerror}") from None
+        try:
+            if self._setns(target, _CLONE_NEWNET) != 0:
+                err = ctypes.get_errno()
+                os.close(self._own)
+                raise DriveError(f"EtherCAT: cannot enter network namespace {self.name!r}: {os.strerror(err)}")
+        finally:
+            os.close(target)
+        return self
+
+    def __exit__(self, *exc):
+        ok = self._setns(self._own, _CLONE_NEWNET) == 0
+        os.close(self._own)
+        if not ok:
+            raise DriveError("EtherCAT: cannot return to the process's network namespace")
+
 
 class EtherCatMaster(DriveInterface):
     def __init__(self, ifname: str, expected_slaves: int = 12, wkc_misses: int = 3, pysoem_module=None,
-                 slave_joints: list[int] | None = None, timeout_us: int = 1000):
+                 slave_joints: list[int] | None = None, timeout_us: int = 500, netns: str = "",
+                 identity: dict | None = None, sm_watchdog: float = 0.05, abort_connection_option: int = 3,
+                 quick_stop_option: int = 2, wkc_timeout: float = 0.0, state_check_period: float = 0.01,
+                 joint_names: list[str] | None = None, clock=time.monotonic):
         if pysoem_module is None:
             import pysoem as pysoem_module
         self.soem = pysoem_module
         self.ifname = ifname
+        self.netns = netns
         self.expected_slaves = expected_slaves
         self.wkc_misses = wkc_misses
+        self.wkc_timeout = wkc_timeout
         self.timeout_us = timeout_us
+        self.identity = identity
+        self.sm_watchdog = sm_watchdog
+        self.abort_connection_option = abort_connection_option
+        self.quick_stop_option = quick_stop_option
+        self.state_check_period = state_check_period
+        self.clock = clock
         self.slave_joints = list(range(expected_slaves)) if slave_joints is None else slave_joints
+        self.joint_names = joint_names
         self.master = None
         self._misses = 0
+        self._wkc_reported = False
+        self._state_reported = False
+        self._op_requested = None
+        self._op_reached = False
+        self._last_good = clock()
+        self._next_state_check = 0.0
+        self._in_flight = False
         self._states = [State.NOT_READY_TO_SWITCH_ON] * 12
         self._faults: list[str] = []
         self._feedback = Feedback()
+        self._config_errors: dict[int, str] = {}
+        self._link = None
+        self.configured_watchdog_s: list[float] = []
+        self.cycles = 0
+
+    @classmethod
+    def from_settings(cls, cfg: dict, rate_hz: float, joint_names=None, pysoem_module=None) -> "EtherCatMaster":
+        """From bridge.yaml's `ethercat` section."""
+        return cls(cfg["ifname"], cfg["expected_slaves"], cfg["working_counter_misses"], pysoem_module,
+                   timeout_us=int(round(cfg["receive_timeout"] * 1e6)), netns=cfg["netns"],
+                   identity=cfg["identity"], sm_watchdog=cfg["sm_watchdog"],
+                   abort_connection_option=cfg["abort_connection_option"],
+                   quick_stop_option=cfg["quick_stop_option"], wkc_timeout=cfg["working_counter_timeout"],
+                   state_check_period=cfg["state_check_period"], joint_names=joint_names)
+
+    # ---- naming ------------------------------------------------------------------------------------
+    def _who(self, pos: int) -> str:
+        j = self.slave_joints[pos] if pos < len(self.slave_joints) else None
+        joint = f", {self.joint_names[j]}" if self.joint_names and j is not None else ""
+        name = ""
+        if self.master is not None and pos < len(self.master.slaves):
+            name = f" '{self.master.slaves[pos].name}'"
+        return f"EtherCAT slave {pos}{joint}{name}"
+
+    # ---- configuration ----------------------------------------------------------------------------
+    def _sdo_write(self, pos: int, index: int, sub: int, data: bytes) -> None:
+        try:
+            self.master.slaves[pos].sdo_write(index, sub, data)
+        except Exception as exc:  # pysoem: SdoError (abort code), WkcError, MailboxError, PacketError
+            raise DriveError(f"{self._who(pos)}: SDO write 0x{index:04X}:{sub} failed: {_sdo_reason(exc)}") from None
+
+    def _sdo_read(self, pos: int, index: int, sub: int, fmt: str):
+        try:
+            raw = self.master.slaves[pos].sdo_read(index, sub)
+        except Exception as exc:
+            raise DriveError(f"{self._who(pos)}: SDO read 0x{index:04X}:{sub} failed: {_sdo_reason(exc)}") from None
+        size = struct.calcsize(fmt)
+        if len(raw) < size:
+            raise DriveError(f"{self._who(pos)}: 0x{index:04X}:{sub} answered {len(raw)} bytes, expected {size}")
+        return struct.unpack(fmt, raw[:size])[0]
+
+    def _set(self, pos: int, index: int, sub: int, fmt: str, value: int, what: str) -> None:
+        """Write an object by SDO and read it back."""
+        self._sdo_write(pos, index, sub, struct.pack(fmt, value))
+        back = self._sdo_read(pos, index, sub, fmt)
+        if back != value:
+            raise DriveError(f"{self._who(pos)}: {what} (0x{index:04X}:{sub}) reads back {back}, wrote {value}")
+
+    def _check_identity(self, pos: int, vendor: int, product: int, source: str) -> None:
+        want = self.identity
+        if want is None:
+            return
+        if (vendor, product) != (want["vendor_id"], want["product_code"]):
+            raise DriveError(f"{self._who(pos)}: {source} identity vendor 0x{vendor:08X} product 0x{product:08X} "
+                             f"does not match the configured vendor_id 0x{want['vendor_id']:08X} "
+                             f"product_code 0x{want['product_code']:08X}: refused")
 
     def _configure_slave(self, pos: int) -> None:
-        slave = self.master.slaves[pos]
-        # PDO assignment: clear, map entries, assign (standard CoE sequence)
-        for index, entries in ((0x1600, RXPDO_ENTRIES), (0x1A00, TXPDO_ENTRIES)):
-            slave.sdo_write(index, 0, struct.pack("<B", 0))
+        """PRE-OP configuration of one slave (SOEM calls it from config_map)."""
+        dev = self._sdo_read(pos, cia402.OD_DEVICE_TYPE, 0, "<I")
+        if dev & 0xFFFF != cia402.DEVICE_TYPE_SERVO & 0xFFFF:
+            raise DriveError(f"{self._who(pos)}: device type 0x{dev:08X} is not CiA 402")
+        vendor = self._sdo_read(pos, OD_IDENTITY, 1, "<I")
+        product = self._sdo_read(pos, OD_IDENTITY, 2, "<I")
+        self._check_identity(pos, vendor, product, "CoE 0x1018")
+        # PDO mapping (disable, entries, enable), then the assignment
+        for index, entries in ((cia402.OD_RPDO1_MAPPING, RXPDO_ENTRIES), (cia402.OD_TPDO1_MAPPING, TXPDO_ENTRIES)):
+            self._sdo_write(pos, index, 0, struct.pack("<B", 0))
             for k, e in enumerate(entries):
-                slave.sdo_write(index, k + 1, struct.pack("<I", e))
-            slave.sdo_write(index, 0, struct.pack("<B", len(entries)))
-        for assign, pdo_index in ((0x1C12, 0x1600), (0x1C13, 0x1A00)):
-            slave.sdo_write(assign, 0, struct.pack("<B", 0))
-            slave.sdo_write(assign, 1, struct.pack("<H", pdo_index))
-            slave.sdo_write(assign, 0, struct.pack("<B", 1))
-        slave.sdo_write(cia402.OD_MODES_OF_OPERATION, 0, struct.pack("<b", int(cia402.OpMode.CSP)))
+                self._sdo_write(pos, index, k + 1, struct.pack("<I", e))
+            self._sdo_write(pos, index, 0, struct.pack("<B", len(entries)))
+        for assign, pdo_index in ((0x1C12, cia402.OD_RPDO1_MAPPING), (0x1C13, cia402.OD_TPDO1_MAPPING)):
+            self._sdo_write(pos, assign, 0, struct.pack("<B", 0))
+            self._sdo_write(pos, assign, 1, struct.pack("<H", pdo_index))
+            self._sdo_write(pos, assign, 0, struct.pack("<B", 1))
+        for index, entries in ((cia402.OD_RPDO1_MAPPING, RXPDO_ENTRIES), (cia402.OD_TPDO1_MAPPING, TXPDO_ENTRIES)):
+            got = [self._sdo_read(pos, index, k + 1, "<I") for k in range(self._sdo_read(pos, index, 0, "<B"))]
+            if got != list(entries):
+                raise DriveError(f"{self._who(pos)}: PDO mapping 0x{index:04X} reads back "
+                                 f"{[hex(e) for e in got]}, wrote {[hex(e) for e in entries]}")
+        for assign, pdo_index in ((0x1C12, cia402.OD_RPDO1_MAPPING), (0x1C13, cia402.OD_TPDO1_MAPPING)):
+            if self._sdo_read(pos, assign, 0, "<B") != 1 or self._sdo_read(pos, assign, 1, "<H") != pdo_index:
+                raise DriveError(f"{self._who(pos)}: PDO assignment 0x{assign:04X} does not read back 0x{pdo_index:04X}")
+        self._set(pos, cia402.OD_MODES_OF_OPERATION, 0, "<b", int(cia402.OpMode.CSP), "mode of operation")
+        self._set(pos, OD_ABORT_CONNECTION, 0, "<h", self.abort_connection_option, "abort connection option")
+        self._set(pos, OD_QUICK_STOP_OPTION, 0, "<h", self.quick_stop_option, "quick stop option")
+        self._set_watchdog(pos)
+
+    def _set_watchdog(self, pos: int) -> None:
+        """SM watchdog time (0x0420) in units of the watchdog divider (0x0400): (div + 2) x 40 ns."""
+        slave = self.master.slaves[pos]
+        try:
+            div = struct.unpack("<H", slave._fprd(REG_WD_DIV, 2))[0]
+            unit = (div + 2) * 40e-9
+            ticks = int(round(self.sm_watchdog / unit))
+            if not 1 <= ticks <= 0xFFFF:
+                raise DriveError(f"{self._who(pos)}: SM watchdog {self.sm_watchdog} s is outside 1..65535 "
+                                 f"units of {unit * 1e6:.1f} us (divider {div})")
+            slave._fpwr(REG_WD_SM, struct.pack("<H", ticks))
+            back = struct.unpack("<H", slave._fprd(REG_WD_SM, 2))[0]
+        except DriveError:
+            raise
+        except Exception as exc:
+            raise DriveError(f"{self._who(pos)}: SM watchdog registers 0x0400/0x0420: {exc!r}") from None
+        if back != ticks:
+            raise DriveError(f"{self._who(pos)}: SM watchdog 0x0420 reads back {back}, wrote {ticks}")
+        self.configured_watchdog_s.append(back * unit)
+
+    def _config_func(self, pos: int) -> None:
+        try:
+            self._configure_slave(pos)
+        except DriveError as exc:
+            self._config_errors[pos] = exc.cause
+            raise
+
+    def _open(self) -> None:
+        try:
+            if self.netns:
+                with _NetNs(self.netns):
+                    self.master.open(self.ifname)
+                    self._link = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            else:
+                self.master.open(self.ifname)
+                self._link = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        except DriveError:
+            raise
+        except Exception as exc:  # pysoem raises ConnectionError or plain exceptions by version
+            where = f" in network namespace {self.netns}" if self.netns else ""
+            raise DriveError(f"EtherCAT: cannot open interface {self.ifname}{where}: {exc}") from exc
+
+    def link_state(self) -> str | None:
+        """'down' (administratively), 'no carrier', 'up', or None when unknown."""
+        if self._link is None:
+            return None
+        try:
+            res = fcntl.ioctl(self._link.fileno(), _SIOCGIFFLAGS, struct.pack("16sH14x", self.ifname.encode(), 0))
+        except OSError:
+            return None
+        flags = struct.unpack_from("<H", res, 16)[0]
+        if not flags & _IFF_UP:
+            return "down"
+        return "up" if flags & _IFF_RUNNING else "no carrier"
 
     def configure(self) -> None:
         soem = self.soem
         self.master = soem.Master()
-        try:
-            self.master.open(self.ifname)
-        except Exception as exc:  # pysoem raises ConnectionError or plain exceptions by version
-            raise DriveError(f"EtherCAT: cannot open interface {self.ifname}: {exc}") from exc
+        self._open()
         found = self.master.config_init()
         if found != self.expected_slaves:
-            raise DriveError(f"EtherCAT: found {found} slaves on {self.ifname}, expected {self.expected_slaves}")
+            raise DriveError(f"EtherCAT: found {found if found > 0 else 'no'} slaves on {self.ifname}, "
+                             f"expected {self.expected_slaves}")
         for pos, slave in enumerate(self.master.slaves):
-            dev = struct.unpack("<I", slave.sdo_read(cia402.OD_DEVICE_TYPE, 0))[0]
-            if dev & 0xFFFF != cia402.DEVICE_TYPE_SERVO & 0xFFFF:
-                raise DriveError(f"EtherCAT slave {pos} ({slave.name}): device type 0x{dev:08X} is not CiA 402")
-            self._configure_slave(pos)
-        self.master.config_map()
+            if hasattr(slave, "man"):             # the identity in the slave's SII EEPROM
+                self._check_identity(pos, slave.man, slave.id, "SII")
+            slave.config_func = self._config_func
+        try:
+            self.master.config_map()
+        except DriveError:
+            pass                                  # collected per slave below
+        except Exception as exc:  # pysoem's ConfigMapError (mailbox errors during mapping)
+            if not self._config_errors:
+                raise DriveError(f"EtherCAT: mapping the process data failed: {exc}") from None
+        if self._config_errors:
+            pos = min(self._config_errors)
+            more = f" (and {len(self._config_errors) - 1} more slaves)" if len(self._config_errors) > 1 else ""
+            raise DriveError(self._config_errors[pos] + more)
         if self.master.state_check(soem.SAFEOP_STATE, 50_000) != soem.SAFEOP_STATE:
-            raise DriveError("EtherCAT: slaves did not reach SAFE-OP")
-        for slave in self.master.slaves:
+            raise DriveError("EtherCAT: slaves did not reach SAFE-OP: " + self._describe_states(SAFEOP))
+        for pos, slave in enumerate(self.master.slaves):
             if len(slave.output) != pdo.ECAT_RX.size or len(slave.input) != pdo.ECAT_TX.size:
-                raise DriveError(f"EtherCAT slave {slave.name}: process image {len(slave.output)}/{len(slave.input)} "
+                raise DriveError(f"{self._who(pos)}: process image {len(slave.output)}/{len(slave.input)} "
                                  f"bytes, expected {pdo.ECAT_RX.size}/{pdo.ECAT_TX.size}")
             slave.output = pdo.pack_ecat_rx(int(cia402.Command.DISABLE_VOLTAGE), 0.0, 0.0, 0.0, int(cia402.OpMode.CSP))
         self.master.send_processdata()
-        self.master.receive_processdata(self.timeout_us)
-        self.master.state = soem.OP_STATE
-        self.master.write_state()
-        if self.master.state_check(soem.OP_STATE, 50_000) != soem.OP_STATE:
-            raise DriveError("EtherCAT: slaves did not reach OP")
+        if self.master.receive_processdata(20_000) != self.master.expected_wkc:
+            raise DriveError("EtherCAT: the first process-data frame in SAFE-OP came back with working counter "
+                             f"!= {self.master.expected_wkc}: " + self._describe_states(SAFEOP))
         # CSP: the target must equal the actual position before enabling
         self._read_inputs()
+        # OP is requested by the first cycles, with outputs flowing: the slaves' SM watchdogs
+        # run from then on, so a pause between configuration and the cycle cannot trip them
+        self._op_requested = None
+        self._last_good = self.clock()
+        self._next_state_check = self._last_good
 
+    def _describe_states(self, wanted: int) -> str:
+        """The slaves not in `wanted`, with their AL states and status codes."""
+        try:
+            self.master.read_state()
+        except Exception as exc:
+            return f"AL states unreadable ({exc})"
+        slaves = self.master.slaves
+        if slaves and all(s.state == 0 for s in slaves):
+            link = self.link_state()
+            if link in ("down", "no carrier"):
+                return f"link {link} on {self.ifname}"
+            return f"no slave answers on {self.ifname} (link {link or 'state unknown'})"
+        bad = [f"{self._who(p)} in {state_name(s.state)}" + (f", {al_code_text(s.al_status)}" if s.al_status else "")
+               for p, s in enumerate(slaves) if s.state & 0x0F != wanted or s.state & AL_ERROR]
+        return "; ".join(bad) if bad else f"every slave reports {state_name(wanted)}"
+
+    # ---- cycle -------------------------------------------------------------------------------------
     def _read_inputs(self) -> None:
         fb = self._feedback
+        unpack = pdo.unpack_ecat_tx
         for pos, slave in enumerate(self.master.slaves):
             j = self.slave_joints[pos]
-            sw, theta, vel, tq, _mode, err = pdo.unpack_ecat_tx(bytes(slave.input))
+            sw, theta, vel, tq, _mode, err = unpack(slave.input)
             fb.theta[j], fb.thetad[j], fb.torque[j] = theta, vel, tq
             fb.statusword[j], fb.error_code[j] = sw, err
             try:
                 self._states[j] = cia402.decode_statusword(sw)
             except ValueError as exc:
-                self._faults.append(f"EtherCAT slave {pos}: {exc}")
+                self._faults.append(f"{self._who(pos)}: {exc}")
+
+    def _miss(self, cause: str, now: float) -> None:
+        self._misses += 1
+        fb = self._feedback
+        fb.fresh[:] = False
+        fb.lost_frames = 12
+        if self._misses >= self.wkc_misses and now - self._last_good >= self.wkc_timeout and not self._wkc_reported:
+            self._wkc_reported = True
+            raise DriveError(f"EtherCAT: {cause} for {self._misses} cycles "
+                             f"({(now - self._last_good) * 1e3:.0f} ms); {self._diagnose()}")
+
+    def _diagnose(self) -> str:
+        link = self.link_state()
+        if link in ("down", "no carrier"):
+            return f"link {link} on {self.ifname}"
+        return self._describe_states(OP)
 
     def exchange(self, targets: np.ndarray, controlwords: np.ndarray) -> Feedback:
+        master = self.master
+        now = self.clock()
+        self.cycles += 1
+        fb = self._feedback
+        if self._in_flight:
+            wkc = master.receive_processdata(self.timeout_us)
+            self._in_flight = False
+            expected = master.expected_wkc
+            try:
+                if wkc == expected:
+                    self._misses = 0
+                    self._wkc_reported = False
+                    self._last_good = now
+                    self._read_inputs()
+                    fb.fresh[:] = True
+                    fb.lost_frames = 0
+                elif wkc < 0:
+                    self._miss("no frame returned", now)
+                else:
+                    self._miss(f"working counter {wkc} != expected {expected}", now)
+                if self._misses == 0 and (self._op_requested is None or now >= self._next_state_check):
+                    self._next_state_check = now + self.state_check_period
+                    self._check_states(now)
+            finally:
+                self._send(targets, controlwords)
+            return fb
+        self._send(targets, controlwords)
+        return fb
+
+    def _send(self, targets, controlwords) -> None:
+        pack = pdo.pack_ecat_rx
+        csp = int(cia402.OpMode.CSP)
+        tl, cl = targets.tolist(), controlwords.tolist()
         for pos, slave in enumerate(self.master.slaves):
             j = self.slave_joints[pos]
-            slave.output = pdo.pack_ecat_rx(int(controlwords[j]), float(targets[j]), 0.0, 0.0, int(cia402.OpMode.CSP))
+            slave.output = pack(int(cl[j]), tl[j], 0.0, 0.0, csp)
         self.master.send_processdata()
-        wkc = self.master.receive_processdata(self.timeout_us)
-        fb = self._feedback
-        if wkc != self.master.expected_wkc:
-            self._misses += 1
-            fb.fresh[:] = False
-            fb.lost_frames = 12
-            if self._misses >= self.wkc_misses:
-                raise DriveError(f"EtherCAT: working counter {wkc} != expected {self.master.expected_wkc} "
-                                 f"for {self._misses} cycles")
-            return fb
-        self._misses = 0
-        self._read_inputs()
-        fb.fresh[:] = True
-        fb.lost_frames = 0
-        return fb
+        self._in_flight = True
+
+    def _check_states(self, now: float) -> None:
+        """OP requested on the first cycle and awaited for OP_TIMEOUT; then a slave that left OP
+        by itself is reported once, naming slave, state and AL status code."""
+        if self._op_requested is None:
+            self.master.state = self.soem.OP_STATE
+            self.master.write_state()
+            self._op_requested = now
+            self._op_reached = False
+            return
+        lowest = self.master.read_state()
+        if lowest == OP and not any(s.state & AL_ERROR for s in self.master.slaves):
+            self._op_reached = True
+            self._state_reported = False
+            return
+        if not self._op_reached:
+            if now - self._op_requested > OP_TIMEOUT and not self._state_reported:
+                self._state_reported = True
+                raise DriveError("EtherCAT: slaves did not reach OP: " + self._describe_states(OP))
+            self._next_state_check = now             # keep looking every cycle until OP
+            return
+        if self._state_reported:
+            return
+        self._state_reported = True
+        raise DriveError("EtherCAT: " + self._describe_states(OP))
+
+    @property
+    def operational(self) -> bool:
+        """Every slave has reached OP (the first cycles request it)."""
+        return bool(getattr(self, "_op_reached", False))
 
     def states(self) -> list[State]:
         return list(self._states)
@@ -129,6 +460,20 @@ class EtherCatMaster(DriveInterface):
 
     def close(self) -> None:
         if self.master is not None:
-            self.master.state = self.soem.INIT_STATE
-            self.master.write_state()
-            self.master.close()
+            try:
+                self.master.state = self.soem.INIT_STATE
+                self.master.write_state()
+            finally:
+                self.master.close()
+                self.master = None
+        if self._link is not None:
+            self._link.close()
+            self._link = None
+
+
+def _sdo_reason(exc: Exception) -> str:
+    code = getattr(exc, "abort_code", None)
+    desc = getattr(exc, "desc", None)
+    if code is not None:
+        return f"abort 0x{code:08X}" + (f" ({desc})" if desc else "")
+    return f"{type(exc).__name__}: {exc}"

@@ -56,9 +56,12 @@ def build_bridge(robot, settings, transport: str, plant: str, node_logger=None):
         from ..boards.serial_link import BoardReader
         from ..drives.ethercat import EtherCatMaster
 
-        cfg = settings["ethercat"]
-        master = EtherCatMaster(cfg["ifname"], cfg["expected_slaves"], cfg["working_counter_misses"])
-        master.configure()
+        master = EtherCatMaster.from_settings(settings["ethercat"], settings["rate_hz"], robot.joint_names)
+        try:
+            master.configure()
+        except DriveError:
+            master.close()                   # slaves back to INIT, the socket let go; drives never enabled
+            raise
         board = BoardReader(settings["sensor_board"]["port"], settings["sensor_board"]["baudrate"])
         return Bridge(robot, settings, master, board), None
     raise StartupError(f"unknown transport {transport!r} (loopback, can, ethercat)")

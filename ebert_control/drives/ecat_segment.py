@@ -1,0 +1,367 @@
+"""An emulated EtherCAT segment on a veth pair inside a network namespace of its own.
+
+`EmulatedSegment` (the host side) creates the namespace and the veth pair (both ends inside
+it: nothing touches the host's interfaces), starts the slave emulator in another process
+(`python -m ebert_control.drives.ecat_segment`, run with `ip netns exec`) on one end, and
+deletes the namespace again on close, also after a failure. The master opens the other end
+from the host's network namespace: `EtherCatMaster(netns=...)` creates its socket inside the
+namespace and nothing else of its process moves there.
+
+The emulator process (SCHED_FIFO priority 10 by default: it stands in for hardware, which the
+host's scheduler does not delay; about a quarter of a core at 1 kHz) answers the frames (AF_PACKET, ethertype 0x88A4) as twelve slaves
+(drives/ecat_slaves.py), hosts the sensor board on a pseudo-terminal (the bridge opens it as
+the real board's port) and takes JSON commands on stdin (status, fault injection); it prints
+JSON lines on stdout: `ready` with the board's port, `event` lines (state changes, watchdog
+expiries), `status` answers. It exits when its stdin closes.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import select
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from pathlib import Path
+
+MASTER_IF, SLAVE_IF = "ecat0", "ecat1"
+
+
+class SegmentUnavailable(RuntimeError):
+    """Network namespaces or raw sockets are not available here (the reason is the message)."""
+
+
+def unavailable_reason() -> str | None:
+    """Why an emulated segment cannot run here, or None."""
+    if os.geteuid() != 0:
+        return "network namespaces and raw sockets need root (CAP_NET_ADMIN, CAP_NET_RAW, CAP_SYS_ADMIN)"
+    if shutil.which("ip") is None:
+        return "iproute2's `ip` is not installed"
+    try:
+        import pysoem  # noqa: F401
+    except ImportError as exc:
+        return f"pysoem is not installed ({exc})"
+    return None
+
+
+def _ip(*args: str, check: bool = True) -> subprocess.CompletedProcess:
+    proc = subprocess.run(["ip", *args], capture_output=True, text=True, timeout=10)
+    if check and proc.returncode != 0:
+        raise SegmentUnavailable(f"`ip {' '.join(args)}` failed: {proc.stderr.strip()}")
+    return proc
+
+
+class _Board:
+    """The sensor board on a pty whose master end this process was given (the segment's owner
+    keeps the pty, so it outlives this process like a separate device). Writes never block:
+    with no reader (the bridge is gone) frames are dropped instead of stopping the drives."""
+
+    def __init__(self, fd: int):
+        self.fd = fd
+        os.set_blocking(fd, False)
+        self.seq = 0
+        self.dropped = 0
+
+    def send(self, t_us, q, gyro, accel) -> None:
+        from ..boards.protocol import encode_sample
+
+        try:
+            os.write(self.fd, encode_sample(self.seq, t_us, q, gyro, accel))
+        except BlockingIOError:
+            self.dropped += 1
+        self.seq = (self.seq + 1) & 0xFFFF
+
+    def close(self) -> None:
+        pass
+
+
+def _open_board_pty() -> tuple[int, int, str]:
+    """A raw, echo-free pseudo-terminal pair, as the sensor board's USB CDC port looks to the bridge."""
+    import termios
+    import tty
+
+    master_fd, slave_fd = os.openpty()
+    tty.setraw(slave_fd)
+    attrs = termios.tcgetattr(slave_fd)
+    attrs[3] &= ~termios.ECHO
+    termios.tcsetattr(slave_fd, termios.TCSANOW, attrs)
+    return master_fd, slave_fd, os.ttyname(slave_fd)
+
+
+# ---- the emulator process ---------------------------------------------------------------------
+
+def serve(args) -> int:
+    from ..plants import make_plant
+    from ..robot import default
+    from .ecat_slaves import ETHERTYPE, Segment
+
+    sock = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(ETHERTYPE))
+    sock.bind((args.ifname, ETHERTYPE))
+    sock.setblocking(False)
+    robot = default()
+    board = _Board(args.board_fd)
+    identity = {"vendor_id": args.vendor_id, "product_code": args.product_code, "revision": args.revision}
+    seg = Segment(robot, make_plant(args.plant, robot), identity, args.slaves, board=board)
+    out = sys.stdout
+
+    def emit(obj) -> None:
+        out.write(json.dumps(obj) + "\n")
+        out.flush()
+
+    emit({"ready": True, "pid": os.getpid(), "ifname": args.ifname})
+    stdin = sys.stdin.fileno()
+    os.set_blocking(stdin, False)
+    pending = b""
+    fds = [sock, stdin]
+    while True:
+        r, _, _ = select.select(fds, [], [], 0.0005)
+        now = time.monotonic()
+        if sock in r:
+            while True:
+                try:
+                    data, addr = sock.recvfrom(2048)
+                except BlockingIOError:
+                    break
+                except OSError:
+                    break                            # the link went down: nothing arrives
+                if addr[2] == socket.PACKET_OUTGOING:
+                    continue
+                reply = seg.process(bytearray(data), now)
+                if reply is not None:
+                    try:
+                        sock.send(reply)
+                    except OSError:
+                        pass                         # link down: the frame is lost, as on a cable
+        if stdin in r:
+            try:
+                chunk = os.read(stdin, 65536)
+            except BlockingIOError:
+                chunk = None
+            if chunk == b"":
+                board.close()
+                return 0                             # the controlling side is gone
+            pending += chunk or b""
+            while b"\n" in pending:
+                line, pending = pending.split(b"\n", 1)
+                if line.strip():
+                    emit(_command(seg, json.loads(line)))
+        seg.tick(now)
+        for ev in seg.drain_events():
+            emit({"event": ev, "t": now})
+
+
+def _command(seg, cmd: dict) -> dict:
+    from .ecat_slaves import AL_STATES, _al_name
+
+    kind = cmd.get("cmd")
+    if kind == "status":
+        return {"status": seg.status(), "id": cmd.get("id")}
+    slave = seg.slaves[int(cmd["slave"])]
+    if kind == "al_fault":                           # the slave leaves its state by itself
+        state = {_al_name(s): s for s in AL_STATES}[cmd.get("state", "SAFE-OP")]
+        slave.fault(state, int(cmd.get("code", 0)), "application")
+    elif kind == "pd_fault":                         # the slave stops taking part in process data
+        slave.pd_fault = bool(cmd.get("on", True))
+    elif kind == "drive_fault":
+        seg.drives.inject_fault(slave.drive.joint, int(cmd.get("code", 0x2310)))
+    else:
+        return {"error": f"unknown command {kind!r}", "id": cmd.get("id")}
+    return {"ok": kind, "id": cmd.get("id")}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="ecat_segment", description="emulated EtherCAT slaves on a raw interface")
+    p.add_argument("--ifname", required=True)
+    p.add_argument("--slaves", type=int, default=12)
+    p.add_argument("--vendor-id", type=lambda v: int(v, 0), required=True)
+    p.add_argument("--product-code", type=lambda v: int(v, 0), required=True)
+    p.add_argument("--revision", type=lambda v: int(v, 0), default=1)
+    p.add_argument("--plant", default="rigid")
+    p.add_argument("--board-fd", type=int, required=True, help="master end of the sensor board's pty")
+    p.add_argument("--rt-priority", type=int, default=0,
+                   help="SCHED_FIFO priority of this process (0: normal scheduling)")
+    args = p.parse_args(argv)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    if args.rt_priority:
+        # The emulator stands in for hardware, which the host's scheduler does not delay.
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.rt_priority))
+        except OSError as exc:
+            print(f"ecat_segment: SCHED_FIFO {args.rt_priority} refused ({exc.strerror}): normal scheduling",
+                  file=sys.stderr)
+    return serve(args)
+
+
+# ---- the host side ----------------------------------------------------------------------------
+
+class EmulatedSegment:
+    """Namespace + veth pair + emulator process; a context manager that always cleans up."""
+
+    def __init__(self, slaves: int = 12, identity: dict | None = None, plant: str = "rigid",
+                 ready_timeout: float = 30.0, rt_priority: int = 10):
+        from .. import config
+
+        why = unavailable_reason()
+        if why:
+            raise SegmentUnavailable(why)
+        ident = identity or config.load("bridge")["ethercat"]["identity"]
+        self.identity = dict(ident)
+        self.slaves = slaves
+        self.plant = plant
+        self.ready_timeout = ready_timeout
+        self.rt_priority = rt_priority
+        self.netns = f"ebert-ecat-{os.getpid()}-{uuid.uuid4().hex[:6]}"
+        self.master_if, self.slave_if = MASTER_IF, SLAVE_IF
+        self.proc: subprocess.Popen | None = None
+        self.board_port = ""
+        self.events: list[tuple[float, str]] = []
+        self._replies: dict[int, dict] = {}
+        self._cv = threading.Condition()
+        self._next_id = 0
+        self._created = False
+
+    # ---- set-up / tear-down ----
+    def __enter__(self):
+        try:
+            self.start()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def start(self) -> None:
+        _ip("netns", "add", self.netns)
+        self._created = True
+        _ip("-n", self.netns, "link", "add", self.master_if, "type", "veth", "peer", "name", self.slave_if)
+        for name in (self.master_if, self.slave_if, "lo"):
+            _ip("-n", self.netns, "link", "set", name, "up")
+        for name in ("all", "default", self.master_if, self.slave_if):   # no IPv6 chatter on the segment
+            subprocess.run(["ip", "netns", "exec", self.netns, "sysctl", "-q", "-w",
+                            f"net.ipv6.conf.{name}.disable_ipv6=1"], capture_output=True, timeout=10)
+        self.start_emulator()
+
+    def start_emulator(self) -> None:
+        cmd = ["ip", "netns", "exec", self.netns, sys.executable, "-m", "ebert_control.drives.ecat_segment",
+               "--ifname", self.slave_if, "--slaves", str(self.slaves),
+               "--vendor-id", hex(self.identity["vendor_id"]), "--product-code", hex(self.identity["product_code"]),
+               "--revision", hex(self.identity.get("revision", 1)), "--plant", self.plant, "--rt-priority", str(self.rt_priority)]
+        if not self.board_port:
+            self._pty_master, self._pty_slave, self.board_port = _open_board_pty()
+        cmd += ["--board-fd", str(self._pty_master)]
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     text=True, bufsize=1, env=dict(os.environ), pass_fds=(self._pty_master,))
+        ready: dict = {}
+        got = threading.Event()
+
+        def reader(proc=self.proc):
+            for line in proc.stdout:
+                try:
+                    msg = json.loads(line)
+                except ValueError:
+                    continue
+                if msg.get("ready"):
+                    ready.update(msg)
+                    got.set()
+                elif "event" in msg:
+                    with self._cv:
+                        self.events.append((msg["t"], msg["event"]))
+                        self._cv.notify_all()
+                elif msg.get("id") is not None:
+                    with self._cv:
+                        self._replies[msg["id"]] = msg
+                        self._cv.notify_all()
+            got.set()
+
+        threading.Thread(target=reader, daemon=True, name="ecat-segment-reader").start()
+        if not got.wait(self.ready_timeout) or not ready:
+            err = self.proc.stderr.read() if self.proc.poll() is not None else "(still starting)"
+            raise SegmentUnavailable(f"the slave emulator did not start: {err.strip()[-500:]}")
+        self.pid = ready["pid"]
+
+    def close(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.kill()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                pass
+        if self._created:
+            _ip("netns", "del", self.netns, check=False)
+            self._created = False
+        if self.board_port:
+            for fd in (self._pty_master, self._pty_slave):
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+            self.board_port = ""
+
+    # ---- what the bridge needs ----
+    def bridge_settings(self, settings: dict) -> dict:
+        """A copy of bridge settings pointing the EtherCAT transport and the board at this segment."""
+        import copy
+
+        out = copy.deepcopy(settings)
+        out["transport"] = "ethercat"
+        out["ethercat"].update(ifname=self.master_if, netns=self.netns, expected_slaves=self.slaves)
+        out["sensor_board"]["port"] = self.board_port
+        return out
+
+    def write_bridge_yaml(self, settings: dict, path: Path) -> Path:
+        import yaml
+
+        Path(path).write_text(yaml.safe_dump(self.bridge_settings(settings), sort_keys=False))
+        return Path(path)
+
+    # ---- control ----
+    def command(self, timeout: float = 5.0, **cmd) -> dict:
+        with self._cv:
+            self._next_id += 1
+            ident = self._next_id
+        cmd["id"] = ident
+        self.proc.stdin.write(json.dumps(cmd) + "\n")
+        self.proc.stdin.flush()
+        end = time.monotonic() + timeout
+        with self._cv:
+            while ident not in self._replies:
+                left = end - time.monotonic()
+                if left <= 0 or self.proc.poll() is not None:
+                    raise TimeoutError(f"the slave emulator did not answer {cmd}")
+                self._cv.wait(left)
+            return self._replies.pop(ident)
+
+    def status(self) -> dict:
+        return self.command(cmd="status")["status"]
+
+    def wait_status(self, predicate, timeout: float, what: str) -> dict:
+        """Poll the emulator's status until predicate(status) holds; fails naming what it saw."""
+        end = time.monotonic() + timeout
+        st = self.status()
+        while not predicate(st):
+            if time.monotonic() > end:
+                raise AssertionError(f"{what}: not reached within {timeout:.1f} s; slaves: " + "; ".join(
+                    f"{s['pos']} {s['al_state']}{'+E' if s['al_error'] else ''} 0x{s['al_code']:04X} {s['drive']}"
+                    for s in st["slaves"]))
+            time.sleep(0.01)
+            st = self.status()
+        return st
+
+    def set_link(self, up: bool, which: str | None = None) -> None:
+        _ip("-n", self.netns, "link", "set", which or self.slave_if, "up" if up else "down")
+
+    def kill_emulator(self) -> None:
+        self.proc.send_signal(signal.SIGKILL)
+        self.proc.wait(timeout=10)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
