@@ -122,3 +122,45 @@ def test_the_log_computed_after_the_run_equals_the_state_in_the_loop(robot, feet
         assert log.xd_b[0] == pytest.approx(proj.xd_b(before["twist"]), abs=1e-12)
     assert np.ptp([b["twist"][3:] for b, _ in rows], axis=0).max() > 1e-3   # it did rotate
     assert np.ptp([b["theta"] for b, _ in rows], axis=0).max() > 1e-3   # and the motors moved
+
+
+def test_simulation_commands_go_through_the_bridge_limiter(robot):
+    """Every cycle of the simulated loop calls the bridge's CommandLimiter.apply with the
+    controller's target, the previous command and the link positions, and applies its
+    output; with a deflection limit low enough to act, the invariants hold in the loop."""
+    from ebert_control import config
+    from ebert_control.estimation.projection import projector_from_modes
+    from ebert_control.sim.simulator import Simulation
+
+    sim = Simulation(robot, "standing")
+    sim.settle(0.3)
+    modes = config.load("modes")
+    w = {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes["postures"].items()}
+    ctl = Controller(w, {p: robot.theta0(p) for p in robot.postures},
+                     Params(mode=3, theta_hat=0.3, eps_tau=0.05, velocity_limit=5.0), sim.dt)
+    proj = projector_from_modes(modes, "standing", 3, robot)
+    ctl.set(operating_mode="excite")
+    real = sim.limiter(deflection_limit=2.5)     # standing sag alone: up to 2.2 N m
+    calls = []
+
+    class Spy:
+        def apply(self, target, previous, q):
+            out = real.apply(target, previous, q)
+            calls.append((np.array(target), np.array(previous), np.array(q), out))
+            return out
+
+    first = sim.theta.copy()
+    sim.run(ctl, proj, 1.0, limiter=Spy(), record=())
+    assert len(calls) == 1000
+    np.testing.assert_array_equal(calls[0][1], first)
+    for (_, _, _, out), (_, prev, _, _) in zip(calls, calls[1:]):
+        np.testing.assert_array_equal(prev, out)                # the output is what was applied
+    np.testing.assert_array_equal(sim.theta, calls[-1][3])
+    target, prev, q, out = (np.array(x) for x in zip(*calls))
+    tau = np.abs((out - q).reshape(-1, 4, 3) @ real.k_leg.T)
+    assert tau.max() <= 2.5 + 1e-9
+    assert np.mean(np.any(np.abs(out - np.clip(target, real.lower, real.upper)) > 1e-12, axis=1)) > 0.1  # it acted
+    within = np.abs((prev - q).reshape(-1, 4, 3) @ real.k_leg.T).max(axis=(1, 2)) <= 2.5 + 1e-9
+    assert within.mean() > 0.5
+    o, p, t = out[within], prev[within], target[within]
+    assert np.all((o >= np.minimum(p, t) - 1e-12) & (o <= np.maximum(p, t) + 1e-12))

@@ -1,16 +1,44 @@
 """Command safety of the bridge, whatever the controller sends (no ROS, no I/O).
 
-Every cycle the raw command goes through, in order: joint position limits, the spring
-deflection limit |K (theta_cmd - q)| <= deflection_limit per joint (with the coupled
-hip-knee stiffness: the clamp is done on the torques and mapped back), and the motor
-velocity limiter |theta_out - theta_prev| <= v_max dt. Malformed commands never get in.
+The limiter turns the controller's target into this cycle's motor command. With p the
+previous command, t the target, q the measured link positions, s = v_max dt the velocity
+step, L the deflection limit and K a leg's spring matrix (shoulder decoupled, hip and knee
+coupled), the spring torque of a command is tau = K (theta - q), affine in theta.
+
+Per leg, every cycle:
+  g = clip(t, lower, upper)              the target inside the joint position limits
+  d = clip(g - p, -s, s)                 per joint: the velocity limit
+  out = p + a d,  a in [0, 1]            the largest a that keeps every |tau_i| <= L
+(tau(a) = tau(p) + a K d is affine in a, so each torque gives a closed-form bound on a).
+Where the previous command is already over the deflection limit (the link moved, the
+command did not), the leg yields: it moves from p towards q + K^-1 clip(tau(p), -L, L),
+scaled as one vector to the velocity limit and to the position limits. Along that line every
+torque within the limit stays as it is and every torque over it shrinks towards the limit.
+A leg whose q is not finite holds p.
+
+Invariants (tested over random cycles in test/test_safety.py), for every cycle whose
+previous command is within every limit (position limits, |tau(p)| <= L):
+  1. lower <= out <= upper;
+  2. each joint moves only within the span between its previous command and its target:
+     min(p_j, t_j) <= out_j <= max(p_j, t_j) (no uncommanded motion: a joint whose target is
+     its previous command does not move);
+  3. |out - p| <= s per joint (velocity limit);
+  4. |K (out - q)| <= L per joint (deflection limit; 1e-9 N m of rounding).
+And for a cycle whose previous command is over the deflection limit: 1 and 3 hold, no torque
+within the limit leaves it and no torque over it grows.
+
+Malformed commands never get in (validate_command).
 """
 from __future__ import annotations
+
+from math import isfinite
 
 import numpy as np
 
 from ..config import VELOCITY_LIMIT_MAX
 from ..robot import LEG_JOINTS, Robot
+
+TORQUE_TOLERANCE = 1e-9       # N m: a previous command this close to the limit counts as within it
 
 
 def validate_command(positions, n: int = 12) -> str | None:
@@ -28,7 +56,52 @@ def validate_command(positions, n: int = 12) -> str | None:
     return None
 
 
+def limit_kernel(target, previous, q, lower, upper, step, k_leg, k_leg_inv, lim):
+    """The limiter on a batch: arrays (..., 12) of targets, previous commands and link
+    positions; returns (out, alpha, over). alpha (..., 4) is each leg's step fraction, over
+    (..., 4) the legs that yielded. lower, upper: (12,); step: the velocity step (s);
+    k_leg, k_leg_inv: 3 x 3; lim: the deflection limit (N m). See the module docstring."""
+    target, previous, q = (np.asarray(a, dtype=float) for a in (target, previous, q))
+    shape = np.broadcast_shapes(target.shape, previous.shape, q.shape)
+    legs = shape[:-1] + (4, 3)
+    g = np.minimum(np.maximum(target, lower), upper)
+    d = np.minimum(np.maximum(g - previous, -step), step).reshape(legs)
+    p = np.broadcast_to(previous, shape).reshape(legs)
+    ql = np.broadcast_to(q, shape).reshape(legs)
+    finite = np.isfinite(ql).all(axis=-1)
+    qf = np.where(np.isfinite(ql), ql, p)
+    tau0 = (p - qf) @ k_leg.T
+    b = d @ k_leg.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # how far each torque may go along b: to +L when rising, to -L when falling
+        # (half the tolerance of slack: a torque at the limit to the last bit does not block
+        # a step that leaves it there)
+        top = lim + 0.5 * TORQUE_TOLERANCE
+        room = np.where(b > 0, np.maximum(top - tau0, 0.0), np.minimum(-top - tau0, 0.0))
+        a_i = np.where(b != 0, room / np.where(b != 0, b, 1.0), np.inf)
+    alpha = np.clip(a_i.min(axis=-1), 0.0, 1.0)
+    over = np.abs(tau0).max(axis=-1) > lim + TORQUE_TOLERANCE
+    out = p + alpha[..., None] * d
+    if over.any():
+        # yield: towards the command that puts each torque at its clipped value
+        goal = qf + np.clip(tau0, -lim, lim) @ k_leg_inv.T
+        dy = goal - p
+        lo, hi = np.reshape(lower, (4, 3)), np.reshape(upper, (4, 3))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a_pos = np.where(dy > 0, (hi - p) / dy, np.where(dy < 0, (lo - p) / dy, np.inf))
+            a_vel = step / np.abs(dy).max(axis=-1)
+        a_y = np.clip(np.minimum(np.minimum(a_pos.min(axis=-1), a_vel), 1.0), 0.0, 1.0)
+        a_y = np.where(np.isfinite(a_y), a_y, 0.0)
+        out = np.where(over[..., None], p + a_y[..., None] * dy, out)
+        alpha = np.where(over, a_y, alpha)
+    out = np.where(finite[..., None], out, p)
+    return out.reshape(shape), alpha, over | ~finite
+
+
 class CommandLimiter:
+    """Position, velocity and coupled spring-deflection limits of the motor command, as one
+    step along the commanded direction per leg (invariants: module docstring)."""
+
     def __init__(self, robot: Robot, position_limits: dict, velocity_limit: float, deflection_limit: float,
                  dt: float):
         lower = np.array([position_limits[j][0] for j in LEG_JOINTS] * 4, dtype=float)
@@ -38,39 +111,52 @@ class CommandLimiter:
         self.lower, self.upper = lower, upper
         self.k_leg = robot.leg_stiffness()
         self.k_leg_inv = np.linalg.inv(self.k_leg)
-        self.deflection_limit = deflection_limit
+        self.k_full = np.kron(np.eye(4), self.k_leg)
+        self.deflection_limit = float(deflection_limit)
         self.dt = dt
         self.set_velocity_limit(velocity_limit)
 
     def set_velocity_limit(self, v: float) -> None:
         if not (0.0 < v <= VELOCITY_LIMIT_MAX):
             raise ValueError(f"velocity limit {v} rad/s outside (0, {VELOCITY_LIMIT_MAX}]")
-        self.velocity_limit = v
+        self.velocity_limit = float(v)
+        self.step = self.velocity_limit * self.dt
 
     def within_position_limits(self, theta: np.ndarray) -> bool:
         return bool(np.all(theta >= self.lower) and np.all(theta <= self.upper))
 
-    def limit(self, target: np.ndarray, previous: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, dict]:
-        """Safe output for this cycle and which limits acted (joint index lists).
+    def torques(self, theta: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Spring torques K (theta - q) of every joint."""
+        return self.k_full.dot(np.asarray(theta, dtype=float) - q)
 
-        np.minimum/np.maximum instead of np.clip and one test per rule: this runs every
-        millisecond on 12 values, where numpy's per-call overhead is the whole cost."""
-        flags = {}
-        t = np.minimum(np.maximum(target, self.lower), self.upper)
-        if (t != target).any():                  # np.array_equal's Python checks cost 2 us
-            flags["position"] = np.nonzero(t != target)[0].tolist()
-        # deflection: torques of each leg clamped to the box, mapped back to motor positions
-        delta = (t - q).reshape(4, 3)
-        tau = delta.dot(self.k_leg.T)
+    def apply(self, target: np.ndarray, previous: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """This cycle's command (no flags): the simulator's loop calls this every cycle.
+
+        The usual cycle, where the full velocity-limited step keeps every torque within the
+        limit, costs a handful of numpy calls (torque is affine in the step, so the step is
+        safe when both its ends are: the previous command's end is checked by the kernel
+        only when the full step is not). Anything else goes through limit_kernel."""
+        g = np.minimum(np.maximum(target, self.lower), self.upper)
+        s = self.step
+        out = np.minimum(np.maximum(g, previous - s), previous + s)
+        tl = self.k_full.dot(out - q).tolist()           # two Python reductions beat two numpy ones here
         lim = self.deflection_limit
-        if np.abs(tau).max() > lim:
-            clipped = np.abs(tau).max(axis=1) > lim
-            tau_c = np.clip(tau, -lim, lim)
-            delta = np.where(clipped[:, None], tau_c @ self.k_leg_inv.T, delta)
-            t = q + delta.reshape(12)
-            flags["deflection"] = np.nonzero(np.repeat(clipped, 3))[0].tolist()
-        step = self.velocity_limit * self.dt
-        out = np.minimum(np.maximum(t, previous - step), previous + step)
-        if (out != t).any():
-            flags["velocity"] = np.nonzero(out != t)[0].tolist()
+        if max(tl) <= lim and min(tl) >= -lim and isfinite(sum(tl)):   # (max/min skip a NaN)
+            return out
+        return limit_kernel(target, previous, q, self.lower, self.upper, s, self.k_leg, self.k_leg_inv, lim)[0]
+
+    def limit(self, target: np.ndarray, previous: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, dict]:
+        """Safe output for this cycle and which limits acted (joint index lists)."""
+        out = self.apply(target, previous, q)
+        flags = {}
+        g = np.minimum(np.maximum(target, self.lower), self.upper)
+        if (g != target).any():                  # np.array_equal's Python checks cost 2 us
+            flags["position"] = np.nonzero(g != target)[0].tolist()
+        moved = np.abs(out - previous)
+        want = np.abs(g - previous)
+        if (want > self.step).any():
+            flags["velocity"] = np.nonzero(want > self.step)[0].tolist()
+        short = moved < np.minimum(want, self.step) - 1e-12
+        if short.any():
+            flags["deflection"] = np.nonzero(np.repeat(short.reshape(4, 3).any(axis=1), 3))[0].tolist()
         return out, flags

@@ -3,7 +3,8 @@
 Control at 1 kHz, physics at 1 ms by default: against a 0.5 ms step the six excited modes
 keep their frequencies to 0.1 %, amplitudes to 0.3 % and eta to 0.01, and one physics step
 per control cycle makes the run 3x cheaper than the 0.2 ms step. The motors are ideal position sources behind the
-velocity limiter (the controller's); the deflection limiter of the bridge is applied too.
+velocity limiter (the controller's) and the bridge's own limiter (bridge/safety.py, the same call the bridge
+makes every cycle: position limits, the 5 rad/s motor maximum, the coupled spring-deflection limit).
 The trunk starts at the static equilibrium of the posture and settles before an experiment.
 """
 from __future__ import annotations
@@ -136,8 +137,23 @@ class Simulation:
         return joint_torques(self.k_leg, self.theta, q)
 
     # ---- experiments --------------------------------------------------------------------------
-    def run(self, controller, projector, seconds: float, deflection_limit: float = 5.0, record=None) -> Log:
+    def limiter(self, deflection_limit: float | None = None):
+        """The bridge's CommandLimiter with config/bridge.yaml's position and deflection limits;
+        its velocity limit is the motors' maximum (the controller limits its own rate, and on the
+        robot sets the bridge's limit to it)."""
+        from .. import config
+        from ..bridge.safety import CommandLimiter
+        from ..config import VELOCITY_LIMIT_MAX
+
+        safety = config.load("bridge")["safety"]
+        limit = safety["deflection_limit"] if deflection_limit is None else deflection_limit
+        return CommandLimiter(self.robot, safety["position_limits"], VELOCITY_LIMIT_MAX, limit, self.dt)
+
+    def run(self, controller, projector, seconds: float, deflection_limit: float | None = None, record=None,
+            limiter=None) -> Log:
         """Closed loop: read, project, control, limit, apply, step. Returns the log.
+
+        limiter: a bridge CommandLimiter (default: self.limiter(deflection_limit)).
 
         record: the Log fields to fill (default all). The loop itself keeps only the raw
         MuJoCo state, theta and the controller's scalars, one array row each; the fields
@@ -150,7 +166,7 @@ class Simulation:
         # 12 x 12 maps: the block-diagonal stiffness, its inverse, and stiffness x (MJCF -> robot).
         # In the loop: ndarray.dot, not `@` (the matmul ufunc costs twice as much on 12 values)
         k_full = np.kron(np.eye(4), self.k_leg)
-        k_inv = np.linalg.inv(k_full)
+        safe = (limiter or self.limiter(deflection_limit)).apply
         jq = self.jq
         qpos, qvel, ctrl = data.qpos, data.qvel, data.ctrl
         # the joints sit in one block of qpos: a slice is a view, refreshed by every step
@@ -174,7 +190,7 @@ class Simulation:
         k_theta = k_full.dot(theta)
         t0 = self.time
         step, update = mujoco.mj_step, controller.update
-        limit = deflection_limit
+        to_robot = TO_ROBOT
         substeps = range(self.substeps)
         for i in range(n):
             qj = qa if contiguous else qpos[jq]
@@ -186,14 +202,9 @@ class Simulation:
             xb = ((d0 + w * tx + y * tw - z * ty) * vx + (d1 + w * ty + z * tx - x * tw) * vy
                   + (d2 + w * tw + x * ty - y * tx) * vz + d3 * wx + d4 * wy + d5 * wz)     # R d = d + w t + u x t
             out = update(tz, xb)
-            new = out.theta                  # a fresh array from the controller, never modified in place
-            # the bridge's spring-deflection limiter, as on the robot: K (theta_cmd - q)
+            # the bridge's limiter, as on the robot: the controller's target, the previous command, q
+            new = safe(out.theta, theta, to_robot.dot(qj))
             k_new = k_full.dot(new)
-            t_cmd = k_new - k_q
-            tl = t_cmd.tolist()                  # two Python reductions beat two numpy ones 3x here
-            if max(tl) > limit or min(tl) < -limit:
-                new = TO_ROBOT.dot(qj) + k_inv.dot(np.clip(t_cmd, -limit, limit))
-                k_new = k_full.dot(new)
             if keep:
                 get_state(model, data, state_log[i], spec)
                 scalars.append((tz, xb, out.theta_z, out.switch_state))
