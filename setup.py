@@ -23,6 +23,7 @@ ENTRY_POINTS = [
     "ebert-up = ebert_control.cli.up:main",
     "ebert-analyze = ebert_control.cli.analyze:main",
     "ebert-sim = ebert_control.cli.sim:main",
+    "ebert-bag = ebert_control.cli.bag:main",
 ]
 
 setup(

@@ -68,14 +68,16 @@ def test_one_kilohertz_for_30_s_loses_nothing(tmp_path):
         err = rec.communicate(timeout=60)[1]
     assert rec.returncode == 0, err[-2000:]
     counts, last = _rosbags_counts(bag)
+    assert set(counts) == {f"/{t}" for t in TOPICS}         # stored fully qualified, as rosbag2 does
     for topic in TOPICS:
         assert int(published[topic]) == 30000               # paced by the clock: 1 kHz average
-        assert counts[topic] == int(published[topic]), f"{topic}: {counts[topic]} of {published[topic]} recorded"
+        assert counts[f"/{topic}"] == int(published[topic]), \
+            f"{topic}: {counts[f'/{topic}']} of {published[topic]} recorded"
     mcounts, mlast = _mcap_counts(bag)
     assert mcounts == counts                                # the independent reader agrees
     n = int(published["motor_states"]) - 1
-    assert last["motor_states"].position[0] == n and mlast["motor_states"].position[0] == n
-    assert mlast["control_signal"].tau_z == last["control_signal"].tau_z
+    assert last["/motor_states"].position[0] == n and mlast["/motor_states"].position[0] == n
+    assert mlast["/control_signal"].tau_z == last["/control_signal"].tau_z
 
 
 def test_sigterm_leaves_a_readable_bag(tmp_path):
@@ -93,7 +95,7 @@ def test_sigterm_leaves_a_readable_bag(tmp_path):
     assert rec.returncode == 0, err[-2000:]
     assert (bag / "metadata.yaml").is_file()
     counts, _ = _rosbags_counts(bag)
-    assert counts["motor_states"] > 500
+    assert counts["/motor_states"] > 500
     assert _mcap_counts(bag)[0] == counts
 
 
@@ -123,7 +125,7 @@ def test_split_by_size_gives_complete_bags(tmp_path):
         rec.write("motor_states", k * 1_000_000, store.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
     rec.close()
     assert len(rec.paths) > 3
-    total = sum(_rosbags_counts(p)[0]["motor_states"] for p in rec.paths)
+    total = sum(_rosbags_counts(p)[0]["/motor_states"] for p in rec.paths)
     assert total == 1000
 
 
@@ -172,28 +174,53 @@ def test_analyze_refuses_missing_bag(tmp_path):
     assert proc.returncode == 2 and "no such bag" in proc.stderr
 
 
-def test_full_disk_stops_cleanly_and_keeps_what_was_written(tmp_path, monkeypatch):
+def test_full_disk_at_the_writer_seam_truncates_to_the_last_chunk(tmp_path, monkeypatch):
+    """ENOSPC simulated at the writer seam (bag._write_all), part-way through a chunk's write:
+    the file is cut back to its last complete chunk and closed; the bag reads directly.
+    (test_bag_reindex fills a real, size-limited file system.)"""
     import errno
+
+    import ebert_control.recording.bag as bagmod
 
     store = typestore()
     T = store.types
-    rec = BagRecorder(tmp_path / "full", {"motor_states": "sensor_msgs/msg/JointState"}, store=store)
-    msg = T["sensor_msgs/msg/JointState"](T["std_msgs/msg/Header"](T["builtin_interfaces/msg/Time"](0, 0), ""), [],
-                                          np.zeros(12), np.zeros(0), np.zeros(0))
-    data = store.serialize_cdr(msg, "sensor_msgs/msg/JointState")
-    for k in range(300):
-        rec.write("motor_states", k * 1_000_000, data)
-    real_write = rec.writer.write
+    rec = BagRecorder(tmp_path / "full", {"motor_states": "sensor_msgs/msg/JointState"}, store=store,
+                      flush_period=60.0, chunk_bytes=10_000)
+    real = bagmod._write_all
+    state = {"chunks": 0}
 
-    def disk_full(*a, **k):
-        raise OSError(errno.ENOSPC, "No space left on device")
+    def filling(fd, data):
+        if bytes(data[:1]) == b"\x06":                       # a chunk record
+            state["chunks"] += 1
+            if state["chunks"] == 4:                           # the fourth fills the disk half-way
+                real(fd, bytes(data[:len(data) // 2]))
+                raise OSError(errno.ENOSPC, "No space left on device")
+        real(fd, data)
 
-    monkeypatch.setattr(rec.writer, "write", disk_full)
-    with pytest.raises(Exception) as exc:
-        rec.write("motor_states", 301_000_000, data)
-    assert "No space left on device" in str(exc.value) and "full" in str(exc.value)
+    monkeypatch.setattr(bagmod, "_write_all", filling)
+    msgs = []
+    for k in range(200):
+        msg = T["sensor_msgs/msg/JointState"](T["std_msgs/msg/Header"](T["builtin_interfaces/msg/Time"](k, 0), ""),
+                                              [], np.full(12, float(k)), np.zeros(0), np.zeros(0))
+        msgs.append(store.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+    failed = None
+    deadline = time.monotonic() + 10
+    k = 0
+    while failed is None and time.monotonic() < deadline:
+        try:
+            rec.write("motor_states", (k + 1) * 1_000_000, msgs[k % 200])
+            k += 1
+            if k % 50 == 0:
+                time.sleep(0.01)                               # let the writer thread run
+        except Exception as exc:                               # noqa: BLE001 - the one we wait for
+            failed = exc
+    assert failed is not None, "the full disk was never reported"
+    assert "No space left on device" in str(failed) and "full" in str(failed)
     assert rec.writer is None and rec.failed
-    rec.write("motor_states", 302_000_000, data)             # further messages are ignored, no crash
-    del real_write
-    counts, _ = _rosbags_counts(tmp_path / "full")
-    assert counts["motor_states"] == 300
+    rec.write("motor_states", 10**12, msgs[0])                 # further messages are ignored, no crash
+    rec.close()
+    counts, last = _rosbags_counts(tmp_path / "full")
+    mcounts, _ = _mcap_counts(tmp_path / "full")
+    assert counts == mcounts == {"/motor_states": rec.counts["motor_states"]}
+    assert 0 < rec.counts["motor_states"] < k                  # the three complete chunks, not the torn one
+    assert last["/motor_states"].position[0] == (rec.counts["motor_states"] - 1) % 200

@@ -47,7 +47,7 @@ def read_bag(paths) -> RunData:
     with AnyReader(paths, default_typestore=typestore()) as reader:
         for conn, t_ns, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
-            topic = conn.topic
+            topic = conn.topic.lstrip("/")          # rosbag2 stores names fully qualified
             if topic in ("motor_states", "link_states"):
                 rows.setdefault(f"{topic}.position", []).append((_stamp(msg), np.array(msg.position)))
                 if len(msg.velocity):

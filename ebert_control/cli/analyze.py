@@ -106,6 +106,12 @@ def main(argv=None) -> int:
         if not Path(b).exists():
             print(f"ebert-analyze: {b}: no such bag", file=sys.stderr)
             return 2
+    from ..recording.reindex import check
+
+    for b in args.bags:
+        if why := check(b):
+            print(f"ebert-analyze: {why}; repair it with `ebert-bag reindex {b}`", file=sys.stderr)
+            return 2
     try:
         data = read_bag(args.bags)
     except Exception as exc:  # noqa: BLE001 - any reader failure is reported with the bag's name

@@ -60,7 +60,7 @@ class NowNs:
         return self.clock.now().nanoseconds
 
 
-def stream_subscription(node, msg_type, topic: str, callback):
+def stream_subscription(node, msg_type, topic: str, callback, profile: QoSProfile = STREAM_QOS):
     """A raw (serialized) subscription to a 1 kHz stream with STREAM_QOS, whose history,
     depth and reliability can be overridden the standard ROS way, by read-only parameters
     `qos_overrides./<topic>.subscription.depth` etc. Depth 1 is right for the control loop
@@ -69,12 +69,13 @@ def stream_subscription(node, msg_type, topic: str, callback):
     ~20 %); a deeper queue (5, as sensor-data QoS) keeps every sample through bursts where
     there is CPU to spare, e.g. estimation feeding a recorder. With in-process delivery on
     (use_intra_process_comms), the callback also gets what this process's stream publishers
-    send, directly and once: their DDS copies are dropped."""
+    send, directly and once: their DDS copies are dropped. profile: the QoS to start from
+    (the recorder's is deeper: it must keep every sample)."""
     from rclpy.qos_overriding_options import QoSOverridingOptions
 
     # a copy: rclpy writes the overridden policies into the profile it is given
-    qos = QoSProfile(history=STREAM_QOS.history, depth=STREAM_QOS.depth, reliability=STREAM_QOS.reliability,
-                     durability=STREAM_QOS.durability)
+    qos = QoSProfile(history=profile.history, depth=profile.depth, reliability=profile.reliability,
+                     durability=profile.durability)
     if not intra_process(node):
         return node.create_subscription(msg_type, topic, callback, qos, raw=True,
                                         qos_overriding_options=QoSOverridingOptions.with_default_policies())

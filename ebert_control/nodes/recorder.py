@@ -1,10 +1,17 @@
-"""recorder: writes the stack's topics to rosbag2 (MCAP storage) through rosbags.
+"""recorder: writes the stack's topics to rosbag2 (MCAP storage), recording/bag.py.
 
 Parameters: output (bag path; '' = runs/<UTC time>), topics (list; empty = every topic of
-the stack, docs/interfaces.md), split_size_mb and split_duration_s (0 = no split). Messages
-are taken serialised (raw subscriptions) and stamped with their receive time. SIGINT and
-SIGTERM finalise the bag; a write error stops recording with the cause and leaves a
-readable bag.
+the stack, docs/interfaces.md), split_size_mb and split_duration_s (0 = no split),
+flush_period_s (a chunk reaches the disk at least this often, default 0.5 s), fsync (each
+chunk and metadata.yaml fsynced, default true). Messages are taken serialised and stamped
+with their receive time; topics are stored fully qualified (`/motor_states`).
+
+Composed with the chain (use_intra_process_comms, `ebert-up --composed --record`), it takes the
+1 kHz streams' serialized messages from the stream publishers directly (nodes/common.py,
+in-process delivery), so recording adds no DDS traffic; as its own process it subscribes
+over DDS. SIGINT and SIGTERM finalise the bag; a write error stops recording with the cause
+and leaves a readable bag; a recorder killed outright leaves a bag that `ebert-bag reindex`
+repairs, missing at most the last flush period.
 """
 from __future__ import annotations
 
@@ -15,16 +22,17 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..recording.bag import STACK_TOPICS, BagRecorder, RecordingError
-from .common import StartupError, run
+from .common import StartupError, StreamNode, run, stream_subscription
 
 # Deep history: a best-effort stream is not dropped while the executor catches up.
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,
                         durability=DurabilityPolicy.VOLATILE)
 LATCHED_TOPICS = {"controller_state", "/tf_static", "/robot_description"}
+# Not 1 kHz streams (no stream publisher): plain subscriptions.
+PLAIN_TOPICS = LATCHED_TOPICS | {"/diagnostics", "/tf", "/joint_states"}
 
 
 def message_class(msgtype: str):
@@ -32,30 +40,49 @@ def message_class(msgtype: str):
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
-class RecorderNode(Node):
+class RecorderNode(StreamNode):
     def __init__(self, **kwargs):
         super().__init__("recorder", **kwargs)
         self.declare_parameter("output", "", ParameterDescriptor(description="bag path ('' = runs/<time>)"))
         self.declare_parameter("topics", [""], ParameterDescriptor(description="topics to record ([''] = all)"))
         self.declare_parameter("split_size_mb", 0.0, ParameterDescriptor(description="MB per bag, 0 = no split"))
         self.declare_parameter("split_duration_s", 0.0, ParameterDescriptor(description="s per bag, 0 = no split"))
+        self.declare_parameter("flush_period_s", 0.5, ParameterDescriptor(
+            description="a chunk is written at least this often, s (what a kill can lose)", read_only=True))
+        self.declare_parameter("fsync", True, ParameterDescriptor(
+            description="fsync every chunk and metadata.yaml (survives power loss)", read_only=True))
         wanted = [t for t in self.get_parameter("topics").value if t]
         unknown = [t for t in wanted if t not in STACK_TOPICS]
         if unknown:
             raise StartupError(f"topics {unknown} are not topics of the stack ({', '.join(STACK_TOPICS)})")
-        topics = {t: STACK_TOPICS[t] for t in (wanted or STACK_TOPICS)}
+        flush = float(self.get_parameter("flush_period_s").value)
+        if not 0.0 < flush <= 60.0:
+            raise StartupError(f"parameter flush_period_s: {flush} is outside (0, 60] s")
+        topics = {self.resolve_topic_name(t): STACK_TOPICS[t] for t in (wanted or STACK_TOPICS)}
         out = self.get_parameter("output").value or \
             str(Path("runs") / datetime.now(timezone.utc).strftime("ebert_%Y%m%d_%H%M%S"))
         try:
             self.bag = BagRecorder(out, topics, int(self.get_parameter("split_size_mb").value * 1e6),
-                                   self.get_parameter("split_duration_s").value)
+                                   self.get_parameter("split_duration_s").value, flush_period=flush,
+                                   fsync=bool(self.get_parameter("fsync").value))
         except RecordingError as exc:
             raise StartupError(str(exc)) from None
-        for topic, msgtype in topics.items():
-            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL) if topic in LATCHED_TOPICS else RECORD_QOS
-            self.create_subscription(message_class(msgtype), topic, lambda data, t=topic: self._on(t, data), qos,
-                                     raw=True)
+        for name in (wanted or STACK_TOPICS):
+            topic = self.resolve_topic_name(name)
+            cls = message_class(STACK_TOPICS[name])
+            callback = lambda data, t=topic: self._on(t, data)  # noqa: E731
+            if name in LATCHED_TOPICS:
+                qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                self.create_subscription(cls, topic, callback, qos, raw=True)
+            elif name in PLAIN_TOPICS:
+                self.create_subscription(cls, topic, callback, RECORD_QOS, raw=True)
+            else:
+                # in-process: straight from the stream publishers of this process (no DDS);
+                # what other processes publish still arrives over DDS
+                stream_subscription(self, cls, topic, callback, RECORD_QOS)
+        # a quiet topic's chunk still reaches the disk within the flush period
+        self.create_timer(min(0.1, flush / 4), self._poll)
         self.get_logger().info(f"recording {len(topics)} topics to {self.bag.paths[0]}")
 
     def _on(self, topic: str, data: bytes) -> None:
@@ -63,6 +90,14 @@ class RecorderNode(Node):
             return
         try:
             self.bag.write(topic, time.time_ns(), data)
+        except RecordingError as exc:
+            self.get_logger().error(f"recording stopped: {exc}; what was written is kept")
+
+    def _poll(self) -> None:
+        if self.bag.writer is None:
+            return
+        try:
+            self.bag.poll()
         except RecordingError as exc:
             self.get_logger().error(f"recording stopped: {exc}; what was written is kept")
 

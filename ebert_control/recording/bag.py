@@ -1,20 +1,35 @@
-"""rosbag2 writer for the stack's topics (MCAP storage via rosbags), with splitting and
-failure handling that never corrupts what was already written.
+"""rosbag2 bags (MCAP storage) of the stack's topics, written so that nothing already written is
+lost when the recording is cut off: killed, out of power, out of disk.
 
-Splitting writes consecutive complete bags <base>_0, <base>_1, ... (each opens on its own
-in `ros2 bag`, rosbags and Foxglove). A write error (full disk, vanished directory) closes
-the current bag cleanly and stops recording with the cause.
+- Messages go into an MCAP chunk built in memory on the caller's thread (a few microseconds a
+  message, no I/O); the chunk is closed every `flush_period` seconds (0.5 by default) or at
+  `chunk_bytes`, and a writer thread appends it to the file with one write, fsyncs it
+  (`fsync`, default on) and then refreshes metadata.yaml (written at open, replaced
+  atomically) with what is on disk. A cut at any instant loses at most the last
+  `flush_period` seconds plus what the writer thread had not yet written.
+- A file cut off before its summary is rebuilt by `ebert-bag reindex` (recording/reindex.py).
+- A write error (full disk, vanished directory) truncates the file back to its last complete
+  chunk, closes the bag (summary, metadata.yaml) with what was written, and stops recording
+  with the cause (`failed`).
+- Splitting writes consecutive complete bags <base>_0, <base>_1, ... (each opens on its own
+  in `ros2 bag`, rosbags and Foxglove).
+
+Topic names are stored fully qualified, as rosbag2 stores them (`motor_states` ->
+`/motor_states`); `write()` takes the names as given to the constructor.
 """
 from __future__ import annotations
 
 import os
+import queue
+import threading
 import time
 from pathlib import Path
 
-from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-# The stack's topics and their types (docs/interfaces.md).
+from . import mcap
+
+# The stack's topics and their types (docs/interfaces.md), as the nodes name them.
 STACK_TOPICS = {
     "motor_states": "sensor_msgs/msg/JointState",
     "link_states": "sensor_msgs/msg/JointState",
@@ -36,9 +51,16 @@ STACK_TOPICS = {
     "/joint_states": "sensor_msgs/msg/JointState",
 }
 
+LIBRARY = "ebert_control recorder"
+
 
 class RecordingError(RuntimeError):
     pass
+
+
+def qualified(topic: str) -> str:
+    """A topic name as rosbag2 stores it: absolute (`imu/data` -> `/imu/data`)."""
+    return topic if topic.startswith("/") else "/" + topic
 
 
 def ebert_msgs_dir() -> Path:
@@ -62,24 +84,281 @@ def typestore():
     return store
 
 
+def _q(s: str) -> str:
+    return "'" + s.replace("'", "''") + "'"
+
+
+def metadata_yaml(file_name: str, topics: list[dict], start_ns: int, end_ns: int) -> str:
+    """rosbag2's metadata.yaml (version 8, one MCAP file). topics: dicts with name, type,
+    serialization_format, offered_qos_profiles, type_description_hash, message_count.
+    Formatted directly (it is rewritten every flush, off the recording thread but under
+    the same interpreter lock: a YAML library took milliseconds)."""
+    count = sum(t["message_count"] for t in topics)
+    start = start_ns if count else 0
+    duration = max(0, end_ns - start_ns) if count else 0
+    lines = ["rosbag2_bagfile_information:", "  version: 8", "  storage_identifier: mcap",
+             "  duration:", f"    nanoseconds: {duration}", "  starting_time:",
+             f"    nanoseconds_since_epoch: {start}", f"  message_count: {count}", "  topics_with_message_count:"]
+    for t in topics:
+        lines += ["  - topic_metadata:", f"      name: {_q(t['name'])}", f"      type: {_q(t['type'])}",
+                  f"      serialization_format: {_q(t['serialization_format'])}",
+                  f"      offered_qos_profiles: {_q(t['offered_qos_profiles'])}",
+                  f"      type_description_hash: {_q(t['type_description_hash'])}",
+                  f"    message_count: {t['message_count']}"]
+    if not topics:
+        lines[-1] += " []"
+    lines += ["  compression_format: ''", "  compression_mode: ''", "  relative_file_paths:", f"  - {_q(file_name)}",
+              "  files:", f"  - path: {_q(file_name)}", "    starting_time:", f"      nanoseconds_since_epoch: {start}",
+              "    duration:", f"      nanoseconds: {duration}", f"    message_count: {count}",
+              "  custom_data: null", "  ros_distro: jazzy", ""]
+    return "\n".join(lines)
+
+
+def write_atomically(path: Path, data: bytes, fsync: bool = True) -> None:
+    """Replace `path` by `data`: a temporary file beside it, fsynced, renamed over it, the
+    directory fsynced. A cut at any instant leaves the old file or the new one."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    try:
+        _write_all(fd, data)
+        if fsync:
+            os.fsync(fd)
+    finally:
+        os.close(fd)
+    os.replace(tmp, path)
+    if fsync:
+        fsync_dir(path.parent)
+
+
+def fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _write_all(fd: int, data) -> None:
+    """os.write until everything is written (a short write is retried; an error raises)."""
+    view = memoryview(data)
+    while view:
+        n = os.write(fd, view)
+        view = view[n:]
+
+
+class McapBagFile:
+    """One bag directory with one MCAP file, being written.
+
+    add() builds the current chunk (caller's thread); flush() hands it to the writer thread,
+    which writes it, fsyncs, and refreshes metadata.yaml with the counts now on disk.
+    `error` is set (and the file truncated to its last complete chunk) when a write fails."""
+
+    def __init__(self, path: Path, connections: list[tuple[str, str, str, str]], flush_period: float,
+                 chunk_bytes: int, fsync: bool):
+        self.path = path
+        self.flush_period = flush_period
+        self.chunk_bytes = chunk_bytes
+        self.fsync = fsync
+        self.error = ""
+        self.topics = [{"name": topic, "type": msgtype, "serialization_format": "cdr", "offered_qos_profiles": "",
+                        "type_description_hash": digest, "message_count": 0}
+                       for topic, msgtype, _msgdef, digest in connections]
+        try:
+            path.mkdir(mode=0o755)
+        except FileExistsError:
+            raise RecordingError(f"{path} exists: refusing to overwrite a recording") from None
+        except OSError as exc:
+            raise RecordingError(f"cannot create bag {path}: {exc.strerror}") from None
+        self.file_name = f"{path.name}.mcap"
+        self.mcap_path = path / self.file_name
+        schemas, self._schema_records, self._channel_records = {}, [], []
+        for cid, (topic, msgtype, msgdef, _digest) in enumerate(connections, start=1):
+            if msgtype not in schemas:
+                schemas[msgtype] = len(schemas) + 1
+                enc = "ros2idl" if msgdef.startswith("=" * 80 + "\nIDL: ") else "ros2msg"
+                self._schema_records.append(mcap.schema_record(schemas[msgtype], msgtype, enc, msgdef.encode()))
+            self._channel_records.append(mcap.channel_record(cid, schemas[msgtype], topic, "cdr",
+                                                             {"offered_qos_profiles": ""}))
+        self._start, self._end = mcap.MAX_TIME, 0            # of what is on disk
+        self._chunks: list[mcap.ChunkInfo] = []
+        self._disk_counts = [0] * len(connections)
+        try:
+            self.fd = os.open(self.mcap_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+            head = mcap.MAGIC + mcap.header_record(LIBRARY) + b"".join(self._schema_records + self._channel_records)
+            _write_all(self.fd, head)
+            self._offset = len(head)
+            self._good = self._offset
+            if fsync:
+                os.fsync(self.fd)
+            self._write_metadata()
+        except OSError as exc:
+            raise RecordingError(f"cannot open bag {path}: {exc.strerror or exc}") from None
+        self.counts = [0] * len(connections)                  # messages added (on disk or not yet)
+        self._seq = [0] * len(connections)
+        self._new_chunk()
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._run, name=f"bag writer {path.name}", daemon=True)
+        self._thread.start()
+        self.closed = False
+
+    # ---- caller's thread --------------------------------------------------------------------
+    def _new_chunk(self) -> None:
+        self._parts: list = []
+        self._pos = 0
+        self._index: dict = {}
+        self._cstart, self._cend = mcap.MAX_TIME, 0
+        self._ccounts = [0] * len(self.counts)
+        self._opened = time.monotonic()
+
+    def add(self, cid: int, t_ns: int, data: bytes) -> None:
+        """Append one message (channel id from 1, log time in ns, serialized CDR payload)."""
+        pos = self._pos
+        k = cid - 1
+        seq = self._seq[k] = self._seq[k] + 1
+        self._parts.append(mcap.MESSAGE_HEADER.pack(mcap.OP_MESSAGE, 22 + len(data), cid, seq & 0xFFFFFFFF, t_ns, t_ns))
+        self._parts.append(data)
+        ix = self._index.get(cid)
+        if ix is None:
+            ix = self._index[cid] = bytearray()
+        ix += mcap.INDEX_ENTRY.pack(t_ns, pos)
+        self._pos = pos + 31 + len(data)
+        self._ccounts[k] += 1
+        self.counts[k] += 1
+        if t_ns < self._cstart:
+            self._cstart = t_ns
+        if t_ns > self._cend:
+            self._cend = t_ns
+        if self._pos >= self.chunk_bytes or time.monotonic() - self._opened >= self.flush_period:
+            self.flush()
+
+    def due(self) -> bool:
+        """Whether the current chunk holds messages older than the flush period."""
+        return bool(self._parts) and time.monotonic() - self._opened >= self.flush_period
+
+    def flush(self) -> None:
+        """Hand the current chunk to the writer thread (nothing to do when empty)."""
+        if self._parts:
+            self._queue.put((self._parts, self._cstart, self._cend, self._index, self._ccounts))
+            self._new_chunk()
+        else:
+            self._opened = time.monotonic()
+
+    def close(self, wait: bool = True) -> None:
+        """Flush, then the writer thread writes the summary and the final metadata.yaml and
+        ends. wait: join it (False: let it finish on its own, e.g. on a split)."""
+        if not self.closed:
+            self.closed = True
+            self.flush()
+            self._queue.put(None)
+        if wait:
+            self._thread.join()
+
+    # ---- writer thread ----------------------------------------------------------------------
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                break
+            if self.error:
+                continue                                     # a failed file takes nothing more
+            parts, start, end, index, counts = item
+            try:
+                records = b"".join(parts)
+                buf = mcap.chunk_records(start, end, records, index)
+                _write_all(self.fd, buf)
+                if self.fsync:
+                    os.fsync(self.fd)
+            except OSError as exc:
+                self._fail(exc)
+                continue
+            chunk_len = len(buf) - sum(9 + 6 + len(ix) for ix in index.values())
+            self._chunks.append(mcap.ChunkInfo(self._offset, chunk_len, start, end, len(records), "", len(records),
+                                               index))
+            self._offset += len(buf)
+            self._good = self._offset
+            for k, n in enumerate(counts):
+                self._disk_counts[k] += n
+            self._start, self._end = min(self._start, start), max(self._end, end)
+            try:
+                self._write_metadata()
+            except OSError as exc:
+                self._fail(exc)
+        self._finish()
+
+    def _fail(self, exc: OSError) -> None:
+        self.error = f"write to {self.mcap_path} failed: {exc.strerror or exc}"
+        try:
+            os.ftruncate(self.fd, self._good)                # drop a partly written chunk
+            os.lseek(self.fd, self._good, os.SEEK_SET)
+        except OSError:
+            pass
+
+    def _write_metadata(self) -> None:
+        for t, n in zip(self.topics, self._disk_counts):
+            t["message_count"] = n
+        text = metadata_yaml(self.file_name, self.topics, self._start, self._end)
+        write_atomically(self.path / "metadata.yaml", text.encode(), self.fsync)
+
+    def _finish(self) -> None:
+        """The summary and footer after the last complete chunk, and the final metadata.yaml.
+        If even that cannot be written, the file ends after its last complete chunk (what
+        `ebert-bag reindex` repairs) and metadata.yaml keeps its last refresh."""
+        counts = {cid: n for cid, n in enumerate(self._disk_counts, start=1) if n}
+        try:
+            tail = mcap.summary(self._good, self._schema_records, self._channel_records, self._chunks, [], counts)
+            _write_all(self.fd, tail)
+            os.fsync(self.fd)
+            self._offset = self._good + len(tail)
+        except OSError as exc:
+            if not self.error:
+                self.error = f"closing {self.mcap_path} failed: {exc.strerror or exc}"
+            try:
+                os.ftruncate(self.fd, self._good)
+            except OSError:
+                pass
+        finally:
+            os.close(self.fd)
+        try:
+            self._write_metadata()
+        except OSError as exc:
+            if not self.error:
+                self.error = f"writing {self.path / 'metadata.yaml'} failed: {exc.strerror or exc}"
+
+    @property
+    def bytes_on_disk(self) -> int:
+        return self._offset
+
+
 class BagRecorder:
+    """Bags of the given topics (name -> message type), split or not; see the module's text."""
+
     def __init__(self, base: str | os.PathLike, topics: dict[str, str], split_bytes: int = 0,
-                 split_seconds: float = 0.0, store=None):
+                 split_seconds: float = 0.0, store=None, flush_period: float = 0.5, fsync: bool = True,
+                 chunk_bytes: int = 4 << 20):
         self.base = Path(base)
         self.topics = dict(topics)
         self.split_bytes = split_bytes
         self.split_seconds = split_seconds
+        if not flush_period > 0:
+            raise RecordingError(f"flush period {flush_period} s: must be above 0")
+        self.flush_period = flush_period
+        self.fsync = fsync
+        self.chunk_bytes = chunk_bytes
         self.store = store or typestore()
+        self._cids = {t: k for k, t in enumerate(self.topics, start=1)}
+        self._connections = []
         for t, msgtype in self.topics.items():
             if msgtype not in self.store.types:
                 raise RecordingError(f"topic {t}: unknown message type {msgtype}")
+            msgdef, _ = self.store.generate_msgdef(msgtype, ros_version=2)
+            self._connections.append((qualified(t), msgtype, msgdef, self.store.hash_rihs01(msgtype)))
         self.part = 0
         self.paths: list[Path] = []
         self.counts = {t: 0 for t in self.topics}
         self.bytes_written = 0
         self.failed: str = ""
-        self.writer: Writer | None = None
-        self._conns = {}
+        self.writer: McapBagFile | None = None
+        self._files: list[McapBagFile] = []
         self._opened_at = 0.0
         self._part_bytes = 0
         parent = self.base.parent
@@ -100,44 +379,59 @@ class BagRecorder:
         path = self._path()
         if path.exists():
             raise RecordingError(f"{path} exists: refusing to overwrite a recording")
-        try:
-            w = Writer(path, version=8, storage_plugin=StoragePlugin.MCAP)
-            w.open()
-            self._conns = {t: w.add_connection(t, mt, typestore=self.store) for t, mt in self.topics.items()}
-        except OSError as exc:
-            raise RecordingError(f"cannot open bag {path}: {exc.strerror or exc}") from None
-        self.writer = w
+        self.writer = McapBagFile(path, self._connections, self.flush_period, self.chunk_bytes, self.fsync)
+        self._files.append(self.writer)
         self.paths.append(path)
         self._opened_at = time.monotonic()
         self._part_bytes = 0
 
     def write(self, topic: str, t_ns: int, data: bytes) -> None:
-        if self.writer is None:
+        """Record one serialized message (topic as given to the constructor, log time in ns).
+        Raises RecordingError once when the bag has failed; later calls do nothing."""
+        w = self.writer
+        if w is None:
             return
-        try:
-            self.writer.write(self._conns[topic], t_ns, data)
-        except OSError as exc:
-            self.failed = f"write to {self.paths[-1]} failed: {exc.strerror or exc}"
-            self._close_quietly()
-            raise RecordingError(self.failed) from None
+        if w.error:
+            self._stop(w.error)
+        w.add(self._cids[topic], t_ns, data)
         self.counts[topic] += 1
-        self.bytes_written += len(data)
-        self._part_bytes += len(data)
+        n = len(data)
+        self.bytes_written += n
+        self._part_bytes += n
         if (self.split_bytes and self._part_bytes >= self.split_bytes) or \
                 (self.split_seconds and time.monotonic() - self._opened_at >= self.split_seconds):
-            self.writer.close()
+            w.close(wait=False)
             self.part += 1
             self._open()
+
+    def poll(self) -> None:
+        """Flush a chunk older than the flush period (call a few times a period: a topic that
+        goes quiet still reaches the disk in time); raises RecordingError as write() does."""
+        w = self.writer
+        if w is None:
+            return
+        if w.error:
+            self._stop(w.error)
+        if w.due():
+            w.flush()
+
+    def _stop(self, why: str) -> None:
+        self.failed = why
+        self._close_quietly()
+        raise RecordingError(why)
 
     def _close_quietly(self) -> None:
         w, self.writer = self.writer, None
         if w is not None:
-            try:
-                w.close()
-            except OSError:
-                pass
+            w.close(wait=False)
 
     def close(self) -> None:
-        w, self.writer = self.writer, None
-        if w is not None:
-            w.close()
+        """Finish every file (summary, metadata.yaml), waiting for the writer threads."""
+        self.writer = None
+        for f in self._files:
+            f.close(wait=True)
+        if not self.failed:
+            self.failed = next((f.error for f in self._files if f.error), "")
+        # what reached the disk, per topic
+        for t, k in self._cids.items():
+            self.counts[t] = sum(f._disk_counts[k - 1] for f in self._files)

@@ -1,62 +1,112 @@
-"""A 1 kHz publisher of four stack topics with a counter in each payload, for the recorder's
-lossless test and benchmark: `python -m ebert_control.recording.synthetic_publisher SECONDS`
-prints `topic=count ...` when done. Further arguments: the topics whose subscribers it waits for."""
+"""A 1 kHz publisher of four stack topics with a counter in each payload and its publish time
+as the header stamp, for the recorder's tests and benchmark:
+
+  python -m ebert_control.recording.synthetic_publisher SECONDS [TOPIC ...]
+      publishes once the topics named (default: all four) have subscribers; prints
+      `topic=count ...` when done
+  ... --progress         also prints `published K T_NS` every 20 ms: every topic's messages
+                         0..K-1 were published by T_NS (wall clock), so a test killing the
+                         recorder knows what was published before any instant
+  ... --record BAG       an in-process recorder (nodes/recorder.py, in-process delivery)
+                         composed with the publisher in this process, writing BAG
+"""
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 
+import numpy as np
 
-def main(duration: float, wait_for=None) -> str:
+TOPICS = ("motor_states", "link_states", "mode_projection", "control_signal")
+
+
+def main(duration: float, wait_for=None, progress: bool = False, record: str = "") -> str:
     """Publish for `duration` s once the topics in `wait_for` (default: all four) have subscribers."""
     import rclpy
     from ebert_msgs.msg import ControlSignal, ModeProjection
+    from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import JointState
 
-    from ..nodes.common import STREAM_QOS, make_executor
+    from ..nodes.common import STREAM_QOS, ShutdownFlag, StreamNode, make_executor, stream_publisher
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("synthetic_publisher")
-    pubs = {t: (node.create_publisher(cls, t, STREAM_QOS), cls) for t, cls in
-            (("motor_states", JointState), ("link_states", JointState), ("mode_projection", ModeProjection),
-             ("control_signal", ControlSignal))}
+    flag = ShutdownFlag()
+    intra = [Parameter("use_intra_process_comms", value=bool(record))]
+    node = StreamNode("synthetic_publisher", parameter_overrides=intra)
+    from ..nodes.wire import control_signal_codec, joint_state_codec, mode_projection_codec
+
+    classes = dict(zip(TOPICS, (JointState, JointState, ModeProjection, ControlSignal)))
+    # serialized as the stack's nodes serialize them (nodes/wire.py), and as large
+    codecs = dict(zip(TOPICS, (joint_state_codec(), joint_state_codec(effort=False), mode_projection_codec(),
+                               control_signal_codec())))
+    zeros = np.zeros(12)
+    extra = {"motor_states": (zeros, zeros), "link_states": (zeros,), "mode_projection": (0.0, False),
+             "control_signal": (0.0, False, False, 0.0, (False,) * 4)}
+    if record:
+        pubs = {t: (stream_publisher(node, cls, t), cls) for t, cls in classes.items()}
+    else:
+        pubs = {t: (node.create_publisher(cls, t, STREAM_QOS), cls) for t, cls in classes.items()}
     counts = {k: 0 for k in pubs}
     ex = make_executor("events")
     ex.add_node(node)
-    # Start only once every topic has its subscriber (discovery can take seconds on a
-    # loaded host; a fixed sleep lost the first messages once). No subscriber: start anyway.
-    end = time.monotonic() + 20.0
-    waited = [pubs[t][0] for t in (wait_for or pubs)]
-    while time.monotonic() < end and not all(p.get_subscription_count() > 0 for p in waited):
-        ex.spin_once(timeout_sec=0.05)
-    time.sleep(0.5)                       # let the subscriber's side finish matching too
+    recorder = None
+    if record:
+        from ..nodes.recorder import RecorderNode
+
+        recorder = RecorderNode(parameter_overrides=intra + [Parameter("output", value=record),
+                                                             Parameter("topics", value=list(TOPICS))])
+        ex.add_node(recorder)
+    else:
+        # Start only once every topic has its subscriber (discovery can take seconds on a
+        # loaded host; a fixed sleep lost the first messages once). No subscriber: start anyway.
+        end = time.monotonic() + 20.0
+        waited = [pubs[t][0] for t in (wait_for or pubs)]
+        while time.monotonic() < end and not all(p.get_subscription_count() > 0 for p in waited):
+            ex.spin_once(timeout_sec=0.05)
+        time.sleep(0.5)                       # let the subscriber's side finish matching too
 
     # Paced by the clock, not by timer callbacks: a late tick publishes what is due, so the
     # stream averages 1 kHz on a loaded host too (bursts included, as a bag replay sends).
     start = time.monotonic()
     total = int(round(duration * 1000))
+    next_progress = [0.0]
 
     def tick():
         due = min(total, int((time.monotonic() - start) * 1000) + 1)
         for k, (p, cls) in pubs.items():
+            encode, rest = codecs[k].encode, extra[k]
             while counts[k] < due:
-                m = cls()
+                sec, nanosec = divmod(time.time_ns(), 1_000_000_000)
+                n = float(counts[k])
                 if cls is JointState:
-                    m.position = [float(counts[k])] * 12
+                    p.publish(encode(sec, nanosec, np.full(12, n), *rest))
                 else:
-                    m.tau_z = float(counts[k])
-                p.publish(m)
+                    p.publish(encode(sec, nanosec, 3, n, *rest))
                 counts[k] += 1
+        if progress and time.monotonic() >= next_progress[0]:
+            next_progress[0] = time.monotonic() + 0.02
+            print(f"published {min(counts.values())} {time.time_ns()}", flush=True)
 
     node.create_timer(0.001, tick)
     end = start + duration + 5.0          # a late last tick still completes the count
-    while time.monotonic() < end and min(counts.values()) < total:
+    while time.monotonic() < end and min(counts.values()) < total and not flag.set:
         ex.spin_once(timeout_sec=0.01)
+    if recorder is not None:
+        recorder.on_shutdown()
+        recorder.destroy_node()
     node.destroy_node()
     rclpy.shutdown()
     return " ".join(f"{k}={v}" for k, v in counts.items())
 
 
 if __name__ == "__main__":
-    print(main(float(sys.argv[1]), sys.argv[2:] or None), flush=True)
+    ap = argparse.ArgumentParser(prog="synthetic_publisher", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("seconds", type=float)
+    ap.add_argument("wait_for", nargs="*")
+    ap.add_argument("--progress", action="store_true")
+    ap.add_argument("--record", default="")
+    a = ap.parse_args()
+    print(main(a.seconds, a.wait_for or None, a.progress, a.record), flush=True)
