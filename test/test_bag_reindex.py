@@ -47,7 +47,8 @@ def _read_mcap(bag):
         for m in read_ros2_messages(str(f)):
             msg = m.ros_msg
             k = msg.position[0] if hasattr(msg, "position") else msg.tau_z
-            out.setdefault(m.channel.topic, []).append((int(k), msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec))
+            stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+            out.setdefault(m.channel.topic, []).append((int(k), stamp))
     return out
 
 
@@ -89,7 +90,8 @@ def test_a_bag_cut_at_any_byte_keeps_every_complete_chunk(tmp_path, written):
     assert whole.complete and len(whole.chunks) > 20
     rng = random.Random(SEED)
     first_chunk = whole.chunks[0].offset
-    cuts = sorted({first_chunk, first_chunk + 9, len(data) - 1, len(data) - 37, *rng.sample(range(first_chunk, len(data)), 25)})
+    cuts = sorted({first_chunk, first_chunk + 9, len(data) - 1, len(data) - 37,
+                   *rng.sample(range(first_chunk, len(data)), 25)})
     for i, cut in enumerate(cuts):
         for tail in ("", "zeros", "garbage"):      # killed; power lost (a zeroed page); a torn write
             extra = {"": b"", "zeros": bytes(4096), "garbage": rng.randbytes(3000)}[tail]
@@ -228,7 +230,8 @@ def test_sigkill_of_a_recorder_process_at_a_random_moment(tmp_path):
     bag = tmp_path / "killed_dds"
     rec = subprocess.Popen([sys.executable, "-m", "ebert_control.nodes.recorder", "--ros-args", "-p", f"output:={bag}",
                             "-p", f"topics:=[{','.join(TOPICS)}]"], stderr=subprocess.DEVNULL)
-    pub = subprocess.Popen(PUBLISHER + ["30", "--progress"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    pub = subprocess.Popen(PUBLISHER + ["30", "--progress"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                           text=True)
     try:
         t_kill, lines = _kill_after_random_time(pub, rng, 2.0, 4.5)
         rec.send_signal(signal.SIGKILL)
@@ -254,7 +257,7 @@ def test_a_disk_that_fills_mid_run_leaves_a_readable_bag(small_fs):
     got = _read_rosbags(bag)
     assert _read_mcap(bag) == got
     total = sum(len(v) for v in got.values())
-    assert 1000 < total < sum(int(v) for v in published.values())
+    assert 1000 < total < sum(int(published[t]) for t in TOPICS)
     for topic in TOPICS:
         counters = [k for k, _ in got[f"/{topic}"]]
         assert counters == list(range(len(counters)))  # everything up to the last complete chunk

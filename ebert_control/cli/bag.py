@@ -42,7 +42,8 @@ def cmd_reindex(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="ebert-bag", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="ebert-bag", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("reindex", help="rebuild a cut-off MCAP bag's summary, indexes and metadata.yaml")
     r.add_argument("bags", nargs="+", help="rosbag2 bag directories")

@@ -296,13 +296,26 @@ def _proc_cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def _published(stdout: str) -> dict:
+    """The synthetic publisher's result line: topic counts, cpu_s, wall_s."""
+    out = {}
+    for kv in stdout.split():
+        k, _, v = kv.partition("=")
+        out[k] = float(v) if "." in v else int(v)
+    return out
+
+
 def cmd_recorder(args) -> int:
-    """Recorder CPU share and write throughput at 1 kHz, against a subscriber that only counts."""
+    """The recorder at 4 topics x 1 kHz: as its own process over DDS, against a subscriber that
+    only counts (baseline), and composed with the publisher (in-process delivery), against
+    the same publisher with nobody recording (baseline); bytes/s and CPU per message."""
     import shutil
     import signal
     import subprocess
     import tempfile
     import textwrap
+
+    from ..recording.synthetic_publisher import TOPICS
 
     counter = textwrap.dedent("""
         import sys, rclpy
@@ -321,46 +334,79 @@ def cmd_recorder(args) -> int:
         spin_until_shutdown(ex, flag)
         print(n[0], file=sys.stderr)
     """)
+    publisher = [sys.executable, "-m", "ebert_control.recording.synthetic_publisher", str(args.duration)]
     tmp = tempfile.mkdtemp(prefix="ebert-bench-rec-")
     results = {}
+
+    def bag_bytes(bag):
+        return sum(f.stat().st_size for f in Path(bag).glob("*"))
+
     try:
         for name, cmd in (("count_only", [sys.executable, "-c", counter]),
                           ("recorder", [sys.executable, "-m", "ebert_control.nodes.recorder", "--ros-args", "-p",
-                                        f"output:={tmp}/bag", "-p",
-                                        "topics:=[motor_states,link_states,mode_projection,control_signal]"])):
+                                        f"output:={tmp}/bag", "-p", f"topics:=[{','.join(TOPICS)}]"])):
             proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
             time.sleep(2.0)
             c0, w0 = _proc_cpu_seconds(proc.pid), time.perf_counter()
-            pub = subprocess.run([sys.executable, "-m", "ebert_control.recording.synthetic_publisher", str(args.duration)], capture_output=True,
-                                 text=True, timeout=args.duration + 120)
+            pub = subprocess.run(publisher, capture_output=True, text=True, timeout=args.duration + 120)
             c1, w1 = _proc_cpu_seconds(proc.pid), time.perf_counter()
             proc.send_signal(signal.SIGINT)
             err = proc.communicate(timeout=60)[1]
-            published = sum(int(kv.split("=")[1]) for kv in pub.stdout.split())
-            results[name] = {"cpu_percent": 100.0 * (c1 - c0) / (w1 - w0), "published": published, "stderr": err[-300:]}
-        bag_bytes = sum(f.stat().st_size for f in Path(tmp, "bag").glob("*"))
+            published = sum(_published(pub.stdout)[t] for t in TOPICS)
+            results[name] = {"cpu_percent": 100.0 * (c1 - c0) / (w1 - w0), "cpu_s": c1 - c0, "published": published,
+                             "stderr": err[-300:]}
         rec = results["recorder"]
-        rec["bag_bytes"] = bag_bytes
-        rec["write_throughput_msgs_per_s"] = rec["published"] / args.duration
-        rec["write_throughput_mb_per_s"] = bag_bytes / args.duration / 1e6
+        rec["bag_bytes"] = bag_bytes(Path(tmp, "bag"))
+        # in-process: the publisher with the recorder composed, then alone (in-process delivery on)
+        for name, extra in (("in_process_publisher_alone", ["--intra"]),
+                            ("in_process_recorder", ["--record", f"{tmp}/bag_ip"])):
+            pub = subprocess.run(publisher + extra, capture_output=True, text=True, timeout=args.duration + 120)
+            if pub.returncode != 0:
+                raise RuntimeError(f"{name}: {pub.stderr[-500:]}")
+            r = _published(pub.stdout)
+            results[name] = {"cpu_s": r["cpu_s"], "wall_s": r["wall_s"], "cpu_percent": 100.0 * r["cpu_s"] / r["wall_s"],
+                             "published": sum(r[t] for t in TOPICS)}
+        ip = results["in_process_recorder"]
+        ip["bag_bytes"] = bag_bytes(Path(tmp, "bag_ip"))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    ratio = results["recorder"]["cpu_percent"] / max(results["count_only"]["cpu_percent"], 1e-6)
+    rec, base = results["recorder"], results["count_only"]
+    ip, ip_base = results["in_process_recorder"], results["in_process_publisher_alone"]
+    summary = {
+        "dds_recorder": {"bytes_per_s": rec["bag_bytes"] / args.duration,
+                         "messages_per_s": rec["published"] / args.duration,
+                         "cpu_us_per_message": 1e6 * rec["cpu_s"] / max(rec["published"], 1),
+                         "cpu_us_per_message_over_count_only": 1e6 * (rec["cpu_s"] - base["cpu_s"])
+                         / max(rec["published"], 1),
+                         "cpu_ratio_over_count_only": rec["cpu_percent"] / max(base["cpu_percent"], 1e-6)},
+        "in_process_recorder": {"bytes_per_s": ip["bag_bytes"] / ip["wall_s"],
+                                "messages_per_s": ip["published"] / ip["wall_s"],
+                                "cpu_us_per_message": 1e6 * (ip["cpu_s"] - ip_base["cpu_s"] * ip["wall_s"]
+                                                             / ip_base["wall_s"]) / max(ip["published"], 1)},
+    }
     if args.json:
-        print_json({"runs": results, "cpu_ratio_recorder_over_count_only": ratio})
+        print_json({"runs": results, **summary})
         return 0
-    r, c = results["recorder"], results["count_only"]
-    print(f"4 topics at 1 kHz for {args.duration:.0f} s ({r['published']} messages)")
-    print(f"  subscriber that only counts (baseline): {c['cpu_percent']:5.1f} % CPU")
-    print(f"  recorder (rosbags, MCAP):               {r['cpu_percent']:5.1f} % CPU  ({ratio:.2f}x the baseline), "
-          f"{r['write_throughput_msgs_per_s']:.0f} msg/s, {r['write_throughput_mb_per_s']:.2f} MB/s")
+    d, i = summary["dds_recorder"], summary["in_process_recorder"]
+    print(f"4 topics at 1 kHz for {args.duration:.0f} s ({rec['published']} messages over DDS, "
+          f"{ip['published']} in-process)")
+    print(f"  over DDS, a subscriber that only counts (baseline): {base['cpu_percent']:5.1f} % CPU")
+    print(f"  over DDS, the recorder process:                     {rec['cpu_percent']:5.1f} % CPU "
+          f"({d['cpu_ratio_over_count_only']:.2f}x the baseline), {d['cpu_us_per_message']:.1f} us CPU per message "
+          f"({d['cpu_us_per_message_over_count_only']:.1f} above the baseline), "
+          f"{d['messages_per_s']:.0f} msg/s, {d['bytes_per_s'] / 1e6:.2f} MB/s")
+    print(f"  in-process, the publisher alone (baseline):         {ip_base['cpu_percent']:5.1f} % CPU")
+    print(f"  in-process, the publisher with the recorder:        {ip['cpu_percent']:5.1f} % CPU: the recorder "
+          f"{i['cpu_us_per_message']:.1f} us CPU per message, {i['messages_per_s']:.0f} msg/s, "
+          f"{i['bytes_per_s'] / 1e6:.2f} MB/s")
     return 0
 
 
 def _loop_setup(name: str, duration: float) -> dict:
     """bridge -> sea_torque -> imu_fusion -> tau_z -> controller -> bridge on the loopback fake.
 
-    name: composed (one process, EventsExecutor, in-process delivery), composed_dds (the same
+    name: composed (one process, EventsExecutor, in-process delivery), composed_recording (the
+    same with the in-process recorder writing every topic to disk), composed_dds (composed
     with every message over DDS), processes (each node its own process, EventsExecutor),
     baseline (one process, stock SingleThreadedExecutor, every message over DDS)."""
     import resource
@@ -372,8 +418,14 @@ def _loop_setup(name: str, duration: float) -> dict:
     from ..bringup.graph import NODES, chain_specs, in_process
     from ..nodes.common import freeze_heap, make_executor, spin_for
 
-    specs = chain_specs(mode=3, posture="standing", profile="sim")
-    if name == "composed":
+    import shutil
+    import tempfile
+
+    recording = tempfile.mkdtemp(prefix="ebert-bench-loop-") if name == "composed_recording" else None
+    specs = chain_specs(mode=3, posture="standing", profile="sim",
+                        extra=("recorder",) if recording else (),
+                        overrides={"recorder": {"output": f"{recording}/bag"}} if recording else None)
+    if name in ("composed", "composed_recording"):
         in_process(specs)          # the baseline is stock rclpy: every message over DDS
     executor = "single" if name == "baseline" else "events"
     ex = make_executor(executor)
@@ -400,8 +452,9 @@ def _loop_setup(name: str, duration: float) -> dict:
         if not ok:
             raise RuntimeError(f"{name}: bridge did not enable: {why}")
         spin(0.5)
-        if nodes:
-            nodes[-1].set_parameters([Parameter("operating_mode", value="excite")])
+        controller = next((n for n in nodes if n.get_name() == "controller"), None)
+        if controller is not None:
+            controller.set_parameters([Parameter("operating_mode", value="excite")])
         spin(1.0)
         bridge.loop_cycles = bridge.loop_fresh = 0
         bridge.loop_latency.clear()
@@ -416,7 +469,17 @@ def _loop_setup(name: str, duration: float) -> dict:
         for n, p in procs:
             cpu[n] = 100.0 * (_proc_cpu_seconds(p.pid) - pcpu0[n]) / wall
         lat = bridge.loop_latency.values() * 1e6
-        return {"name": name, "executor": executor, "cycles": int(bridge.loop_cycles),
+        recorded = {}
+        if recording:
+            rec = nodes[-1]
+            rec.on_shutdown()                   # the last chunk, summary and metadata.yaml
+            recorded = {"recorded_messages": sum(rec.bag.counts.values()),
+                        "bag_bytes": sum(f.stat().st_size for f in Path(recording, "bag").glob("*")),
+                        "recorder_failed": rec.bag.failed}
+            nodes.remove(rec)
+            ex.remove_node(rec)
+            rec.destroy_node()
+        return {"name": name, "executor": executor, "cycles": int(bridge.loop_cycles), **recorded,
                 "cycles_per_s": bridge.loop_cycles / wall,
                 "fresh_command_ratio": bridge.loop_fresh / max(bridge.loop_cycles, 1),
                 "latency_us": {"p50": float(np.percentile(lat, 50)) if len(lat) else None,
@@ -439,6 +502,8 @@ def _loop_setup(name: str, duration: float) -> dict:
         bridge.on_shutdown()
         ex.remove_node(bridge)
         bridge.destroy_node()
+        if recording:
+            shutil.rmtree(recording, ignore_errors=True)
 
 
 def _rss_mb() -> float:
@@ -559,7 +624,16 @@ def cmd_loop(args) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    names = ["composed", "processes", "baseline"] + (["composed_dds"] if args.composed_over_dds else [])
+    names = ["composed", "composed_recording", "processes", "baseline"] + \
+        (["composed_dds"] if args.composed_over_dds else [])
+    if args.setups:
+        wanted = args.setups.split(",")
+        unknown = sorted(set(wanted) - set(names) - {"composed_dds"})
+        if unknown:
+            print(f"ebert-bench loop: --setups: unknown setup(s) {', '.join(unknown)} "
+                  f"(composed, composed_recording, processes, baseline, composed_dds)", file=sys.stderr)
+            return 2
+        names = [n for n in names + ["composed_dds"] if n in wanted]
     try:
         setups = [_loop_setup(n, args.duration) for n in names]
     finally:
@@ -577,11 +651,22 @@ def cmd_loop(args) -> int:
         print(f"{s['name']:>12} {s['cycles']:7d} {s['cycles_per_s']:7.1f} {s['fresh_command_ratio']:7.1%} "
               f"{f(la['p50'])} {f(la['p99'])} {f(la['max'])}  " +
               ", ".join(f"{k} {v:.0f}" for k, v in s["cpu_percent"].items()))
-    base = setups[2]["latency_us"]["p99"]
-    for s in setups[:2] + setups[3:]:
+    by = {s["name"]: s for s in setups}
+    base = by["baseline"]["latency_us"]["p99"] if "baseline" in by else None
+    for s in setups:
         p99 = s["latency_us"]["p99"]
-        if p99 and base:
+        if p99 and base and s["name"] != "baseline":
             print(f"  {s['name']}: p99 latency {base / p99:.1f}x better than the stock-executor baseline")
+    if not {"composed", "composed_recording"} <= set(by):
+        return 0
+    c, r = by["composed"], by["composed_recording"]
+    cpu_c, cpu_r = next(iter(c["cpu_percent"].values())), next(iter(r["cpu_percent"].values()))
+    print(f"  composed_recording: the in-process recorder wrote {r.get('recorded_messages', 0)} messages, "
+          f"{r.get('bag_bytes', 0) / 1e6:.1f} MB ({r.get('bag_bytes', 0) / 1e6 / args.duration:.2f} MB/s)"
+          + (f", stopped early: {r['recorder_failed']}" if r.get("recorder_failed") else ""))
+    print(f"  composed_recording against composed: {r['fresh_command_ratio']:.2%} fresh (target >= 99.9 %), "
+          f"p99 {r['latency_us']['p99'] or 0:.0f} us (target < 1000), CPU {cpu_r:.0f} % against {cpu_c:.0f} % "
+          f"({100.0 * (cpu_r / max(cpu_c, 1e-6) - 1):+.1f} %, target within 15 %)")
     return 0
 
 
@@ -642,12 +727,13 @@ SUBCOMMANDS = {
                {"--duration": (float, 60.0, "seconds per executor")}),
     "estimation": (cmd_estimation, "sea_torque, imu_fusion, tau_z callback times and CPU share",
                    {"--duration": (float, 30.0, "seconds")}),
-    "recorder": (cmd_recorder, "recorder CPU share and write throughput at 1 kHz",
+    "recorder": (cmd_recorder, "recorder bytes/s and CPU per message at 4 x 1 kHz, over DDS and in-process",
                  {"--duration": (float, 20.0, "seconds")}),
-    "loop": (cmd_loop, "the closed 1 kHz loop: composed, processes, stock-executor baseline",
+    "loop": (cmd_loop, "the closed 1 kHz loop: composed, composed with the recorder, processes, stock-executor baseline",
              {"--duration": (float, 60.0, "seconds per setup"),
               "--composed-over-dds": (bool, False, "also run the composed graph without in-process delivery "
-                                                   "(setup composed_dds)")}),
+                                                   "(setup composed_dds)"),
+              "--setups": (str, "", "only these setups, comma-separated (default: all)")}),
     "sim": (cmd_sim, "headless simulation speed and a 150-trial optimisation's wall time",
             {"--seconds": (float, 20.0, "simulated seconds per speed run"),
              "--trials": (int, 150, "optimisation trials (0: skip)"), "--workers": (int, 2, "optimisation workers")}),

@@ -70,7 +70,7 @@ class RecorderNode(StreamNode):
         for name in (wanted or STACK_TOPICS):
             topic = self.resolve_topic_name(name)
             cls = message_class(STACK_TOPICS[name])
-            callback = lambda data, t=topic: self._on(t, data)  # noqa: E731
+            callback = self._writer(topic)
             if name in LATCHED_TOPICS:
                 qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -85,13 +85,18 @@ class RecorderNode(StreamNode):
         self.create_timer(min(0.1, flush / 4), self._poll)
         self.get_logger().info(f"recording {len(topics)} topics to {self.bag.paths[0]}")
 
-    def _on(self, topic: str, data: bytes) -> None:
-        if self.bag.writer is None:
-            return
-        try:
-            self.bag.write(topic, time.time_ns(), data)
-        except RecordingError as exc:
-            self.get_logger().error(f"recording stopped: {exc}; what was written is kept")
+    def _writer(self, topic: str):
+        """The callback of one topic: stamp with the receive time and record. In-process it
+        runs inside the publisher's publish(), so it only appends to the chunk in memory."""
+        write, now, logger = self.bag.write, time.time_ns, self.get_logger()
+
+        def on(data: bytes) -> None:
+            try:
+                write(topic, now(), data)
+            except RecordingError as exc:
+                logger.error(f"recording stopped: {exc}; what was written is kept")
+
+        return on
 
     def _poll(self) -> None:
         if self.bag.writer is None:

@@ -68,7 +68,8 @@ def schema_record(sid: int, name: str, encoding: str, data: bytes) -> bytes:
 
 
 def channel_record(cid: int, sid: int, topic: str, encoding: str, metadata: dict) -> bytes:
-    return _record(OP_CHANNEL, struct.pack("<HH", cid, sid) + _string(topic) + _string(encoding) + _string_map(metadata))
+    return _record(OP_CHANNEL, struct.pack("<HH", cid, sid) + _string(topic) + _string(encoding)
+                   + _string_map(metadata))
 
 
 def metadata_record(name: str, items: dict) -> bytes:
@@ -347,7 +348,8 @@ def rebuild(s: Scan, out_path, metadata: list | None = None) -> int:
     its content, the Metadata records (`metadata`: (name, dict) pairs, default those found),
     then the summary. Returns the number of messages written. fsyncs the file."""
     schemas = [schema_record(sid, *v) for sid, v in sorted(s.schemas.items())]
-    channels = [channel_record(cid, sid, topic, enc, meta) for cid, (sid, topic, enc, meta) in sorted(s.channels.items())]
+    channels = [channel_record(cid, sid, topic, enc, meta)
+                for cid, (sid, topic, enc, meta) in sorted(s.channels.items())]
     fd = os.open(out_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
     try:
         with open(s.path, "rb") as src, os.fdopen(fd, "wb", closefd=False) as out:

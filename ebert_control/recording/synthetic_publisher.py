@@ -9,11 +9,12 @@ as the header stamp, for the recorder's tests and benchmark:
                          recorder knows what was published before any instant
   ... --record BAG       an in-process recorder (nodes/recorder.py, in-process delivery)
                          composed with the publisher in this process, writing BAG
+  ... --intra            in-process delivery on without a recorder (the baseline of --record)
+The result line also gives cpu_s (this process, over the publishing) and wall_s.
 """
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 
 import numpy as np
@@ -21,8 +22,11 @@ import numpy as np
 TOPICS = ("motor_states", "link_states", "mode_projection", "control_signal")
 
 
-def main(duration: float, wait_for=None, progress: bool = False, record: str = "") -> str:
-    """Publish for `duration` s once the topics in `wait_for` (default: all four) have subscribers."""
+def main(duration: float, wait_for=None, progress: bool = False, record: str = "", intra: bool = False) -> str:
+    """Publish for `duration` s once the topics in `wait_for` (default: all four) have subscribers.
+    The result ends with this process's CPU seconds and the wall seconds of the publishing."""
+    import resource
+
     import rclpy
     from ebert_msgs.msg import ControlSignal, ModeProjection
     from rclpy.parameter import Parameter
@@ -33,7 +37,8 @@ def main(duration: float, wait_for=None, progress: bool = False, record: str = "
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     flag = ShutdownFlag()
-    intra = [Parameter("use_intra_process_comms", value=bool(record))]
+    intra = bool(record) or intra
+    intra = [Parameter("use_intra_process_comms", value=intra)]
     node = StreamNode("synthetic_publisher", parameter_overrides=intra)
     from ..nodes.wire import control_signal_codec, joint_state_codec, mode_projection_codec
 
@@ -44,7 +49,7 @@ def main(duration: float, wait_for=None, progress: bool = False, record: str = "
     zeros = np.zeros(12)
     extra = {"motor_states": (zeros, zeros), "link_states": (zeros,), "mode_projection": (0.0, False),
              "control_signal": (0.0, False, False, 0.0, (False,) * 4)}
-    if record:
+    if intra[0].value:
         pubs = {t: (stream_publisher(node, cls, t), cls) for t, cls in classes.items()}
     else:
         pubs = {t: (node.create_publisher(cls, t, STREAM_QOS), cls) for t, cls in classes.items()}
@@ -58,7 +63,7 @@ def main(duration: float, wait_for=None, progress: bool = False, record: str = "
         recorder = RecorderNode(parameter_overrides=intra + [Parameter("output", value=record),
                                                              Parameter("topics", value=list(TOPICS))])
         ex.add_node(recorder)
-    else:
+    elif not intra[0].value:
         # Start only once every topic has its subscriber (discovery can take seconds on a
         # loaded host; a fixed sleep lost the first messages once). No subscriber: start anyway.
         end = time.monotonic() + 20.0
@@ -69,6 +74,7 @@ def main(duration: float, wait_for=None, progress: bool = False, record: str = "
 
     # Paced by the clock, not by timer callbacks: a late tick publishes what is due, so the
     # stream averages 1 kHz on a loaded host too (bursts included, as a bag replay sends).
+    ru0 = resource.getrusage(resource.RUSAGE_SELF)
     start = time.monotonic()
     total = int(round(duration * 1000))
     next_progress = [0.0]
@@ -93,12 +99,17 @@ def main(duration: float, wait_for=None, progress: bool = False, record: str = "
     end = start + duration + 5.0          # a late last tick still completes the count
     while time.monotonic() < end and min(counts.values()) < total and not flag.set:
         ex.spin_once(timeout_sec=0.01)
+    wall = time.monotonic() - start
+    if recorder is not None:
+        recorder.bag.close()                  # its last chunk and summary count in the window
+    ru1 = resource.getrusage(resource.RUSAGE_SELF)
+    cpu = (ru1.ru_utime + ru1.ru_stime) - (ru0.ru_utime + ru0.ru_stime)
     if recorder is not None:
         recorder.on_shutdown()
         recorder.destroy_node()
     node.destroy_node()
     rclpy.shutdown()
-    return " ".join(f"{k}={v}" for k, v in counts.items())
+    return " ".join(f"{k}={v}" for k, v in counts.items()) + f" cpu_s={cpu:.3f} wall_s={wall:.3f}"
 
 
 if __name__ == "__main__":
@@ -108,5 +119,6 @@ if __name__ == "__main__":
     ap.add_argument("wait_for", nargs="*")
     ap.add_argument("--progress", action="store_true")
     ap.add_argument("--record", default="")
+    ap.add_argument("--intra", action="store_true", help="stream publishers with in-process delivery on")
     a = ap.parse_args()
-    print(main(a.seconds, a.wait_for or None, a.progress, a.record), flush=True)
+    print(main(a.seconds, a.wait_for or None, a.progress, a.record, a.intra), flush=True)
