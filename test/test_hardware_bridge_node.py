@@ -33,6 +33,22 @@ def test_bad_config_exits_nonzero_before_hardware(tmp_path):
     assert "bridge up" not in proc.stderr
 
 
+@pytest.mark.parametrize("args,needle", [
+    (["-p", "velocity_limit:=9.0"], "velocity_limit: 9 rad/s is outside (0, 5]"),
+    (["-p", "velocity_limit:=0.0"], "velocity_limit: 0 rad/s is outside"),
+    (["-p", "plant:=granite"], "plant: 'granite' is not one of rigid, sim"),
+    (["-p", "bridge_config:=/nonexistent/bridge.yaml"], "/nonexistent/bridge.yaml"),
+])
+def test_bad_start_parameters_exit_2_with_the_reason_before_any_bus_is_opened(args, needle):
+    """On the CAN transport (bridge.yaml's virtual interface, no drive on it) an opened bus
+    would end in 'no SDO response': the refusal comes first."""
+    proc = subprocess.run(CMD + ["--ros-args", "-p", "transport:=can", *args], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert needle in proc.stderr, proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr and "SDO" not in proc.stderr and "bridge up" not in proc.stderr
+
+
 @pytest.fixture
 def client():
     rclpy.init()

@@ -142,3 +142,26 @@ def test_message_objects_reach_in_process_subscribers_serialized(graph):
     m.position = [1.0] * 12
     pub.publish(m)
     assert got == [serialize_message(m)]
+
+
+def test_exception_in_an_in_process_subscriber_is_caught_at_delivery_and_reported_once(graph, capfd):
+    """A subscriber that raises does not unwind the publisher (the bridge's cycle runs the
+    whole composed chain inside its publish); later subscribers still get the message; the
+    failure is reported once with the subscribing node's name."""
+    node, _ = graph
+    a, bad, good = node("pub_a"), node("broken_node"), node("sub_c")
+    got, calls = [], []
+
+    def raises(data):
+        calls.append(data)
+        raise ZeroDivisionError("division by zero in a downstream law")
+
+    stream_subscription(bad, JointState, "js", raises)
+    stream_subscription(good, JointState, "js", got.append)
+    pub = stream_publisher(a, JointState, "js")
+    for i in range(5):
+        pub.publish(payload(i))                 # must not raise
+    assert len(calls) == 5 and got == [payload(i) for i in range(5)]
+    err = capfd.readouterr().err
+    assert err.count("ZeroDivisionError") == 1 and "broken_node" in err, err
+    assert pub.local.failures[id(raises)] == 5

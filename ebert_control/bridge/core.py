@@ -1,12 +1,35 @@
 """The hardware bridge, one cycle at a time: drives + sensor board + safety (no ROS).
 
-Modes: DISABLED -> (enable) ENABLING -> ACTIVE; any fault, the e-stop, the command
-watchdog or a disable request -> SAFE_HOLD (hold the last safe position for
-safe_hold_time) -> STOPPING (quick stop, then disable voltage) -> DISABLED. Enabling
-happens only on an explicit request, never by itself.
+Modes and what the drives are told (docs/safety.md has the full table):
+  DISABLED   every drive: disable voltage. Enabling happens only on request_enable(), accepted
+             only with the e-stop released, valid sensor data, the motors within the position
+             limits and no drive in fault.
+  ENABLING   every drive towards operation enabled; ACTIVE once all are, the safe state after 1 s.
+  ACTIVE     the limited command; a drive that leaves operation enabled sends the bridge to the
+             safe state naming it, and is never driven back up.
+  SAFE_HOLD  drives that are operation enabled hold the last safe position for safe_hold_time;
+             every other drive is told to disable voltage (a safe state never enables anything).
+  STOPPING   quick stop, then disable voltage. DISABLED once every drive reports disabled; after
+             STOP_TIMEOUT with some still powered: ERROR.
+  ERROR      drives still powered after the stop (named in `error`): quick stop / disable voltage
+             every cycle, enabling refused; DISABLED once every drive reports disabled.
+
+Events: the e-stop quick-stops at once (STOPPING); the command watchdog, a sensor dropout or
+invalid sensor data, a drive fault or drop-out, a bus error, an exception in the cycle and a
+disable request hold first (SAFE_HOLD). Fault reset is only reset_faults() (DISABLED).
+
+Invariants (tested over random event sequences in test/test_bridge_events.py):
+  - a controlword that takes a drive towards operation enabled (shutdown, switch on, enable
+    operation from any state but operation enabled, fault reset) is sent only in ENABLING,
+    which only an accepted request_enable() enters, or (fault reset) by reset_faults();
+  - within safe_hold_time + STOP_TIMEOUT + 0.1 s of any fault every drive reports disabled,
+    or the mode is ERROR and `error` names every drive still powered;
+  - cycle() never raises: an exception is a fault (the safe state); EXCEPTION_LIMIT of them
+    in a row is unrecoverable: disable what can be disabled, close the buses, `fatal` says why.
 """
 from __future__ import annotations
 
+import math
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -14,11 +37,24 @@ from enum import Enum
 
 import numpy as np
 
-from ..drives import cia402
 from ..drives.cia402 import Command, State
 from ..drives.interface import DriveError, DriveInterface, Feedback
 from ..robot import Robot
 from .safety import CommandLimiter, validate_command
+
+STOP_TIMEOUT = 1.0            # s in STOPPING before drives still powered make it ERROR
+QUICK_STOP_TIME = 0.05        # s in quick stop active before disable voltage
+EXCEPTION_LIMIT = 5           # exceptions in consecutive cycles: unrecoverable
+FAULT_RESET_CYCLES = 3        # low, high (the rising edge), low
+DROP_OUT = "drive left operation enabled"
+CAUSE_WINDOW = 0.02           # s after entering SAFE_HOLD in which further faults join the cause
+FLAG_IMU_VALID, FLAG_LINK_VALID = 0x01, 0x02
+
+DISABLED_STATES = (State.SWITCH_ON_DISABLED, State.NOT_READY_TO_SWITCH_ON, State.FAULT)
+FAULT_STATES = (State.FAULT, State.FAULT_REACTION_ACTIVE)
+_DISABLE = int(Command.DISABLE_VOLTAGE)
+_ENABLE = int(Command.ENABLE_OPERATION)
+_QUICK_STOP = int(Command.QUICK_STOP)
 
 
 class Mode(Enum):
@@ -27,6 +63,7 @@ class Mode(Enum):
     ACTIVE = "active"
     SAFE_HOLD = "safe hold"
     STOPPING = "stopping"
+    ERROR = "error"
 
 
 @dataclass
@@ -36,6 +73,9 @@ class Counters:
     commands_rejected: int = 0
     feedback_frames_lost: int = 0
     watchdog_holds: int = 0
+    invalid_link_samples: int = 0
+    invalid_imu_samples: int = 0
+    exceptions: int = 0
     limiter: dict = field(default_factory=lambda: {"position": 0, "deflection": 0, "velocity": 0})
 
 
@@ -53,6 +93,22 @@ class CycleResult:
     command: np.ndarray        # what was sent to the drives this cycle
     holding: bool              # the watchdog holds the last safe command
     board_time_us: int = -1    # the sensor board's time stamp of the sample in q, gyro, accel
+    link_valid: bool = True    # q, qd come from a sample the board marked valid (and finite)
+
+
+def _toward_enabled(cw: int, state: State) -> bool:
+    """Whether controlword cw moves a drive in `state` towards operation enabled."""
+    if state in FAULT_STATES:
+        return bool(cw & 0x80)
+    if cw & 0x80:
+        return False
+    if state is State.SWITCH_ON_DISABLED:
+        return cw & 0x87 == 0x06
+    if state in (State.READY_TO_SWITCH_ON, State.SWITCHED_ON):
+        return cw & 0x8F in (0x07, 0x0F) and not (state is State.SWITCHED_ON and cw & 0x8F == 0x07)
+    if state is State.QUICK_STOP_ACTIVE:
+        return cw & 0x8F == 0x0F
+    return False
 
 
 class Bridge:
@@ -67,6 +123,7 @@ class Bridge:
         self.clock = clock
         self.sleep = sleep
         self._closed = False
+        self._shutdown_ok = False
         self.limiter = CommandLimiter(robot, safety["position_limits"], safety["velocity_limit"],
                                       safety["deflection_limit"], self.dt)
         self.command_timeout = safety["command_timeout"]
@@ -75,28 +132,41 @@ class Bridge:
         self.safe_hold_time = safety["safe_hold_time"]
         self.mode = Mode.DISABLED
         self.cause = ""                         # why the bridge last left ACTIVE or refused
+        self.fatal = ""                         # set when an unrecoverable error closed the buses
+        self.error = ""                         # ERROR: the drives still powered after the stop
         self.estop_latched = False
         self.counters = Counters()
         self.feedback = Feedback()
+        self.names = list(robot.joint_names)
         self._raw_command: np.ndarray | None = None
         self._command_time = 0.0
         self._output = np.zeros(12)
         self._mode_since = clock()
-        self._reset_toggle = False
+        self._reset_cycles = 0                  # > 0: reset_faults in progress
+        self._reset_joints: list[int] = []
         self._q = np.zeros(12)
         self._qd = np.zeros(12)
         self._gyro = np.zeros(3)
         self._accel = np.zeros(3)
         self._imu_valid = False
+        self._link_valid = False
         self._board_t_us = -1
         self._last_sample_time = clock()
+        self._last_valid_link = clock()
+        self._last_valid_imu = clock()
+        self._invalid_link_cycles = 0
+        self._invalid_imu_cycles = 0
+        self._link_finite = True
+        self._last_any_sample = clock()
         self._last_feedback = np.full(12, clock())
         self._have_sample = False
         self._missed_samples = 0
         self._missed_feedback = np.zeros(12, dtype=np.int64)
         self._timeout_cycles = max(1, int(round(self.sensor_timeout / self.dt)))
+        self._exceptions_in_row = 0
+        self._states = [State.NOT_READY_TO_SWITCH_ON] * 12
         self._cw_key = None
-        self._cw_last = np.zeros(12, dtype=np.int64)
+        self._cw_last = np.full(12, _DISABLE, dtype=np.int64)
         self.events: list[str] = []             # human-readable log, drained by the node
 
     # ---- requests ------------------------------------------------------------------------------
@@ -116,15 +186,41 @@ class Bridge:
         self.counters.commands_rejected += 1
         return reason
 
-    def request_enable(self) -> tuple[bool, str]:
+    def enable_refusal(self) -> str | None:
+        """Why request_enable would be refused now, or None."""
+        if self.fatal:
+            return f"unrecoverable error: {self.fatal}"
         if self.estop_latched:
-            return False, f"e-stop latched ({self.cause}): reset it first"
+            return f"e-stop latched ({self.cause}): reset it first"
+        if self.mode is Mode.ERROR:
+            return f"error: {self.error} ({self.cause})"
         if self.mode is not Mode.DISABLED:
-            return False, f"cannot enable while {self.mode.value}"
+            return f"cannot enable while {self.mode.value}"
+        states = self.transport.states()
+        faulted = [j for j, st in enumerate(states) if st in FAULT_STATES]
+        if faulted:
+            return (f"drive in fault: {self._describe(faulted, show_error=True)}: "
+                    "call reset_faults first")
+        powered = [j for j, st in enumerate(states) if st not in DISABLED_STATES]
+        if powered:
+            return f"drives not disabled: {self._describe(powered)}"
+        if self._reset_cycles:
+            return "fault reset in progress"
         if not self._have_sample:
-            return False, "no sensor-board data yet"
+            return "no sensor-board data yet"
+        if not self._link_valid:
+            return "link sensors invalid (sensor-board flags)"
+        if not self._imu_valid:
+            return "IMU invalid (sensor-board flags)"
         if not self.limiter.within_position_limits(self.feedback.theta):
-            return False, "motor positions outside the joint position limits"
+            return "motor positions outside the joint position limits"
+        return None
+
+    def request_enable(self) -> tuple[bool, str]:
+        reason = self.enable_refusal()
+        if reason is not None:
+            return False, reason
+        self.cause = ""
         self._set_mode(Mode.ENABLING, "enable requested")
         self._output = self.feedback.theta.copy()
         self._raw_command = None
@@ -136,11 +232,14 @@ class Bridge:
             self._safe_state(cause)
 
     def e_stop(self, cause: str = "e-stop") -> None:
+        """Latch the e-stop: quick stop at once (no hold) from any powered mode."""
         self.estop_latched = True
-        if self.mode in (Mode.ACTIVE, Mode.ENABLING):
-            self._safe_state(cause)
-        else:
+        if self.mode in (Mode.ACTIVE, Mode.ENABLING, Mode.SAFE_HOLD):
             self.cause = cause
+            self._set_mode(Mode.STOPPING, cause)
+        else:
+            if self.mode is Mode.DISABLED:
+                self.cause = cause
             self.events.append(f"{cause}: latched")
 
     def reset_e_stop(self) -> tuple[bool, str]:
@@ -149,17 +248,44 @@ class Bridge:
         self.estop_latched = False
         return True, "e-stop reset"
 
+    def reset_faults(self) -> tuple[bool, str]:
+        """The only fault reset: a rising edge of the fault-reset bit to every drive in FAULT,
+        while DISABLED. The drives go to switch on disabled; nothing is enabled."""
+        if self.mode is not Mode.DISABLED:
+            return False, f"cannot reset faults while {self.mode.value}"
+        faulted = [j for j, st in enumerate(self.transport.states()) if st is State.FAULT]
+        if not faulted:
+            return True, "no drive in fault"
+        self._reset_joints = faulted
+        self._reset_cycles = FAULT_RESET_CYCLES
+        self._cw_key = None
+        names = self._describe(faulted, show_error=True)
+        self.events.append(f"fault reset requested: {names}")
+        return True, f"fault reset sent to {names}"
+
     def set_velocity_limit(self, v: float) -> None:
         self.limiter.set_velocity_limit(v)
 
     # ---- the cycle -------------------------------------------------------------------------------
+    def _describe(self, joints, show_error: bool = False) -> str:
+        states = self.transport.states() if not self._closed else self._states
+        out = []
+        for j in joints:
+            text = f"{self.names[j]} ({states[j].value}"
+            if show_error:
+                text += f", error 0x{int(self.feedback.error_code[j]):04X}"
+            out.append(text + ")")
+        return ", ".join(out)
+
     def _set_mode(self, mode: Mode, cause: str) -> None:
         self.mode = mode
         self._mode_since = self.clock()
+        self._cw_key = None
         self.events.append(f"{mode.value}: {cause}")
 
     def _safe_state(self, cause: str) -> None:
-        if self.mode in (Mode.SAFE_HOLD, Mode.STOPPING, Mode.DISABLED):
+        """Hold, then stop. Never raises (no I/O, no formatting of foreign objects)."""
+        if self.mode not in (Mode.ACTIVE, Mode.ENABLING):
             return
         self.cause = cause
         self._set_mode(Mode.SAFE_HOLD, cause)
@@ -167,32 +293,36 @@ class Bridge:
     def _controlwords(self, states: list[State]) -> np.ndarray:
         # Steady state (all drives as they should be in this mode): the same words as last cycle.
         key = (self.mode, tuple(states))
-        if key == self._cw_key and self.mode in (Mode.ACTIVE, Mode.DISABLED) and State.FAULT not in states:
+        if key == self._cw_key and self.mode in (Mode.ACTIVE, Mode.DISABLED) and not self._reset_cycles:
             return self._cw_last
         self._cw_key = key
         self._cw_last = self._controlwords_for(states)
         return self._cw_last
 
     def _controlwords_for(self, states: list[State]) -> np.ndarray:
-        self._reset_toggle = not self._reset_toggle
-        if self.mode is Mode.ENABLING:
-            goal = State.OPERATION_ENABLED
-        elif self.mode in (Mode.ACTIVE, Mode.SAFE_HOLD):
-            goal = State.OPERATION_ENABLED
-        elif self.mode is Mode.STOPPING:
-            goal = State.QUICK_STOP_ACTIVE
-        else:
-            return np.full(12, int(Command.DISABLE_VOLTAGE))
-        cw = [cia402.controlword_towards(s, goal, self._reset_toggle) for s in states]
-        if self.mode is Mode.STOPPING:
-            # quick stop done (drive at rest): disable voltage
-            cw = [int(Command.DISABLE_VOLTAGE) if s is State.QUICK_STOP_ACTIVE and
-                  self.clock() - self._mode_since > 0.05 else c for s, c in zip(states, cw)]
-        if self.mode in (Mode.ACTIVE, Mode.SAFE_HOLD):
-            # never fault-reset or re-enable a faulted drive while running: it stays off
-            cw = [int(Command.DISABLE_VOLTAGE) if s in (State.FAULT, State.FAULT_REACTION_ACTIVE) else c
-                  for s, c in zip(states, cw)]
-        return np.array(cw, dtype=np.int64)
+        mode = self.mode
+        if mode is Mode.DISABLED:
+            cw = [_DISABLE] * 12
+            if self._reset_cycles:
+                high = self._reset_cycles == FAULT_RESET_CYCLES - 1
+                for j in self._reset_joints:
+                    cw[j] = int(Command.FAULT_RESET) if high else _DISABLE
+            return np.array(cw, dtype=np.int64)
+        if mode is Mode.ENABLING:
+            return np.array([_enable_step(s) for s in states], dtype=np.int64)
+        if mode in (Mode.ACTIVE, Mode.SAFE_HOLD):
+            # drives that are enabled stay enabled (holding); any other is told to disable
+            return np.array([_ENABLE if s is State.OPERATION_ENABLED else _DISABLE for s in states],
+                            dtype=np.int64)
+        if mode is Mode.ERROR:
+            # drives still powered: quick stop and disable voltage in turn, 10 cycles each, so
+            # that a drive which missed one (event PDOs go out on change only) gets it again
+            word = _QUICK_STOP if (self.counters.cycles // 10) % 2 else _DISABLE
+            return np.array([_DISABLE if s in DISABLED_STATES else word for s in states], dtype=np.int64)
+        # STOPPING: quick stop the enabled ones, disable voltage once at rest
+        late = self.clock() - self._mode_since > QUICK_STOP_TIME
+        return np.array([_QUICK_STOP if s is State.OPERATION_ENABLED or (s is State.QUICK_STOP_ACTIVE and not late)
+                         else _DISABLE for s in states], dtype=np.int64)
 
     def _target(self, now: float) -> tuple[np.ndarray, bool]:
         if self.mode is Mode.ACTIVE:
@@ -200,23 +330,100 @@ class Bridge:
             if age > self.disable_timeout:
                 self._safe_state(f"command watchdog: no fresh command for {age * 1e3:.0f} ms")
                 return self._output, True
-            if self._raw_command is None or age > self.command_timeout:
+            if self._raw_command is None or age > self.command_timeout or not self._link_valid:
                 self.counters.watchdog_holds += 1
                 return self._output, True
             out, flags = self.limiter.limit(self._raw_command, self._output, self._q)
             for k in flags:
                 self.counters.limiter[k] += 1
             return out, False
-        if self.mode in (Mode.SAFE_HOLD, Mode.STOPPING):
+        if self.mode in (Mode.SAFE_HOLD, Mode.STOPPING, Mode.ERROR):
             return self._output, True
         # disabled or enabling: follow the measured position so enabling never jumps
         return self.feedback.theta.copy(), False
 
     def cycle(self) -> CycleResult:
+        """One cycle. Never raises: an exception is a fault, EXCEPTION_LIMIT in a row fatal."""
+        if self._closed:
+            return self._result(self._output, True)
+        try:
+            result = self._cycle()
+            self._exceptions_in_row = 0
+            return result
+        except Exception as exc:                 # noqa: BLE001: nothing may leave a drive powered
+            return self._on_exception(exc)
+
+    def _on_exception(self, exc: BaseException) -> CycleResult:
+        self.counters.exceptions += 1
+        self._exceptions_in_row += 1
+        kind = type(exc).__qualname__
+        if type(exc).__module__ not in ("builtins", None):
+            kind = f"{type(exc).__module__}.{kind}"
+        try:
+            cause = f"exception in cycle: {kind}: {exc}"
+        except Exception:                        # noqa: BLE001: a str() that raises
+            cause = f"exception in cycle: {kind}"
+        if self._exceptions_in_row == 1:
+            self.events.append(f"fault: {cause}")
+        if self.mode in (Mode.ACTIVE, Mode.ENABLING):
+            self._safe_state(cause)
+        if self._exceptions_in_row >= EXCEPTION_LIMIT:
+            self.emergency_close(f"{cause} ({self._exceptions_in_row} cycles in a row)")
+        return self._result(self._output, True)
+
+    def emergency_close(self, cause: str, tries: int = 20) -> None:
+        """Unrecoverable: tell every drive to disable voltage as long as the transport lets us
+        (up to `tries` exchanges), then close the transport and the board. Never raises."""
+        if self._closed:
+            return
+        self.fatal = cause
+        self.cause = cause
+        self.events.append(f"fatal: {cause}: disabling what can be disabled, closing the buses")
+        disable = np.full(12, _DISABLE, dtype=np.int64)
+        for _ in range(tries):
+            try:
+                self.transport.exchange(self._output, disable)
+                states = self.transport.states()
+                self._states = list(states)
+                if all(st in DISABLED_STATES for st in states):
+                    break
+            except Exception:                    # noqa: BLE001
+                pass
+            try:
+                self.sleep(self.dt)
+            except Exception:                    # noqa: BLE001
+                pass
+        try:
+            states = self.transport.states()
+            self._states = list(states)
+            powered = [j for j, st in enumerate(states) if st not in DISABLED_STATES]
+        except Exception:                        # noqa: BLE001
+            powered = list(range(12))
+        if powered:
+            self.fatal = f"{cause}; drives not confirmed disabled: {', '.join(self.names[j] for j in powered)}"
+        self._shutdown_ok = not powered
+        self.mode = Mode.ERROR
+        self._close_io()
+
+    def _close_io(self) -> None:
+        self._closed = True
+        for closer in (self.transport.close, self.board.close):
+            try:
+                closer()
+            except Exception:                    # noqa: BLE001
+                pass
+
+    def _result(self, target, holding) -> CycleResult:
+        fb = self.feedback
+        return CycleResult(self.mode, fb.theta.copy(), fb.thetad.copy(), fb.torque.copy(), self._q.copy(),
+                           self._qd.copy(), self._gyro.copy(), self._accel.copy(), self._imu_valid,
+                           np.array(target, dtype=float), holding, self._board_t_us, self._link_valid)
+
+    def _cycle(self) -> CycleResult:
         now = self.clock()
         self.counters.cycles += 1
         target, holding = self._target(now)
-        if self.mode in (Mode.ACTIVE, Mode.SAFE_HOLD, Mode.STOPPING, Mode.ENABLING):
+        if self.mode is not Mode.DISABLED:
             self._output = target
         states = self.transport.states()
         try:
@@ -225,6 +432,10 @@ class Bridge:
         except DriveError as exc:
             self._fault(f"bus: {exc.cause}")
             fb = self.feedback
+        if self._reset_cycles:
+            self._reset_cycles -= 1
+            if not self._reset_cycles:
+                self._cw_key = None
         if fb.lost_frames == 0:                  # the usual cycle: every drive answered
             self._last_feedback.fill(now)
             self._missed_feedback.fill(0)
@@ -233,16 +444,16 @@ class Bridge:
         for cause in self.transport.faults():
             self._fault(cause)
         states = self.transport.states()
-        faulted = [self.robot.joint_names[j] for j, s in enumerate(states) if s is State.FAULT] \
-            if State.FAULT in states else None
-        if faulted and self.mode in (Mode.ACTIVE, Mode.ENABLING):
-            self._safe_state(f"drive fault: {', '.join(faulted)} "
-                             f"(error 0x{int(fb.error_code[self.robot.joint_names.index(faulted[0])]):04X})")
+        self._states = states
+        if self.mode in (Mode.ACTIVE, Mode.ENABLING) and State.FAULT in states:
+            faulted = [j for j, s in enumerate(states) if s is State.FAULT]
+            self._safe_state(f"drive fault: {self._describe(faulted, show_error=True)}")
+        if self.mode is Mode.ACTIVE and any(s is not State.OPERATION_ENABLED for s in states):
+            out = [j for j, s in enumerate(states) if s is not State.OPERATION_ENABLED]
+            self._safe_state(f"{DROP_OUT}: {self._describe(out)}")
         self._read_board(now)
         self._advance(now, states)
-        return CycleResult(self.mode, fb.theta.copy(), fb.thetad.copy(), fb.torque.copy(), self._q.copy(),
-                           self._qd.copy(), self._gyro.copy(), self._accel.copy(), self._imu_valid,
-                           target.copy(), holding, self._board_t_us)
+        return self._result(target, holding)
 
     def _missing_feedback(self, fb: Feedback, now: float) -> None:
         self.counters.feedback_frames_lost += fb.lost_frames
@@ -254,7 +465,7 @@ class Bridge:
         stale = (now - self._last_feedback > self.sensor_timeout) & (self._missed_feedback >= self._timeout_cycles)
         if stale.any():
             j = int(np.argmax(stale))
-            self._fault(f"drive {self.robot.joint_names[j]}: no feedback for "
+            self._fault(f"drive {self.names[j]}: no feedback for "
                         f"{(now - self._last_feedback[j]) * 1e3:.0f} ms")
             self._last_feedback[stale] = now     # report once per timeout period
             self._missed_feedback[stale] = 0
@@ -263,6 +474,12 @@ class Bridge:
         self.events.append(f"fault: {cause}")
         if self.mode in (Mode.ACTIVE, Mode.ENABLING):
             self._safe_state(cause)
+        elif cause not in self.cause and (
+                (self.mode is Mode.SAFE_HOLD and self.clock() - self._mode_since < CAUSE_WINDOW)
+                or (self.mode in (Mode.SAFE_HOLD, Mode.STOPPING) and self.cause.startswith(DROP_OUT))):
+            # reported a few cycles after what started the safe state (a drive's own reaction,
+            # leaving operation enabled, shows before its master's diagnosis): part of the cause
+            self.cause = f"{self.cause}; {cause}"
 
     def _read_board(self, now: float) -> None:
         try:
@@ -272,61 +489,132 @@ class Bridge:
             self._fault(f"sensor board: {exc}")
         if samples:
             s = samples[-1]
-            if self._have_sample:
-                # differentiate over the board's own time stamps: free of the host's scheduling
-                # jitter, and right when the host runs slower than the board's time (the
-                # simulation plant on sim time: host time had scaled qd by the graph's rate)
-                dt_us = (s.t_us - self._board_t_us) & 0xFFFFFFFF
-                if 0 < dt_us <= 100_000:
-                    dt = dt_us * 1e-6
-                else:                                          # no usable board time: the host's
-                    dt = max(self.dt, now - self._last_sample_time) if len(samples) == 1 else self.dt * len(samples)
-                raw = (s.q - self._q) / dt
-                self._qd = 0.5 * self._qd + 0.5 * raw         # light low-pass on the hall-sensor difference
-            self._q = s.q
-            self._board_t_us = s.t_us
-            self._gyro, self._accel = s.gyro, s.accel
-            self._imu_valid = bool(s.flags & 0x01)
-            self._last_sample_time = now
+            q = np.asarray(s.q, dtype=float)
+            finite = bool(np.isfinite(q).all()) if not math.isfinite(float(q.sum())) else True
+            link_ok = bool(s.flags & FLAG_LINK_VALID) and finite
+            imu_ok = bool(s.flags & FLAG_IMU_VALID) and math.isfinite(float(np.sum(s.gyro) + np.sum(s.accel)))
+            if link_ok:
+                if self._have_sample and self._link_valid:
+                    # differentiate over the board's own time stamps: free of the host's scheduling
+                    # jitter, and right when the host runs slower than the board's time (the
+                    # simulation plant on sim time: host time had scaled qd by the graph's rate)
+                    dt_us = (s.t_us - self._board_t_us) & 0xFFFFFFFF
+                    if 0 < dt_us <= 100_000:
+                        dt = dt_us * 1e-6
+                    else:                                          # no usable board time: the host's
+                        dt = max(self.dt, now - self._last_sample_time) if len(samples) == 1 \
+                            else self.dt * len(samples)
+                    raw = (q - self._q) / dt
+                    self._qd = 0.5 * self._qd + 0.5 * raw         # light low-pass on the hall-sensor difference
+                else:
+                    self._qd = np.zeros(12)
+                self._q = q
+                self._board_t_us = s.t_us
+                self._last_sample_time = now
+                self._last_valid_link = now
+                self._invalid_link_cycles = 0
+            else:
+                self.counters.invalid_link_samples += 1
+            if imu_ok:
+                self._gyro, self._accel = s.gyro, s.accel
+                self._last_valid_imu = now
+                self._invalid_imu_cycles = 0
+            else:
+                self.counters.invalid_imu_samples += 1
+            self._link_finite = finite
+            if link_ok != self._link_valid or imu_ok != self._imu_valid:
+                self.events.append(f"sensor board: link sensors {'valid' if link_ok else 'INVALID'}, "
+                                   f"IMU {'valid' if imu_ok else 'INVALID'} (flags 0x{s.flags:02X})")
+            self._link_valid, self._imu_valid = link_ok, imu_ok
             self._missed_samples = 0
             self._have_sample = True
+            self._last_any_sample = now
         else:
             self._missed_samples += 1
-            if now - self._last_sample_time > self.sensor_timeout and self._missed_samples >= self._timeout_cycles:
-                self._fault(f"sensor board dropout: no frame for {(now - self._last_sample_time) * 1e3:.0f} ms")
-                self._last_sample_time = now
+            last = self._last_any_sample
+            if now - last > self.sensor_timeout and self._missed_samples >= self._timeout_cycles:
+                self._fault(f"sensor board dropout: no frame for {(now - last) * 1e3:.0f} ms")
+                self._last_any_sample = now
                 self._missed_samples = 0
+                if self.mode is not Mode.DISABLED:
+                    self._link_valid = self._imu_valid = False
+        if not self._have_sample:
+            return
+        # sustained invalid data (timeout seconds and as many cycles): the safe state, the flag as the cause
+        if not self._link_valid:
+            self._invalid_link_cycles += 1
+            if now - self._last_valid_link > self.sensor_timeout and self._invalid_link_cycles >= self._timeout_cycles:
+                why = "link positions not finite" if not self._link_finite else "link sensors invalid (flag bit 1 clear)"
+                self._fault(f"sensor board: {why} for {(now - self._last_valid_link) * 1e3:.0f} ms")
+                self._last_valid_link = now
+                self._invalid_link_cycles = 0
+        if not self._imu_valid:
+            self._invalid_imu_cycles += 1
+            if now - self._last_valid_imu > self.sensor_timeout and self._invalid_imu_cycles >= self._timeout_cycles:
+                self._fault(f"sensor board: IMU invalid (flag bit 0 clear) for "
+                            f"{(now - self._last_valid_imu) * 1e3:.0f} ms")
+                self._last_valid_imu = now
+                self._invalid_imu_cycles = 0
 
     def _advance(self, now: float, states: list[State]) -> None:
-        if self.mode is Mode.ENABLING:
+        mode = self.mode
+        if mode is Mode.ENABLING:
             if all(s is State.OPERATION_ENABLED for s in states):
                 self._command_time = now
                 self._set_mode(Mode.ACTIVE, "all drives operation enabled")
             elif now - self._mode_since > 1.0:
-                bad = [self.robot.joint_names[j] for j, s in enumerate(states) if s is not State.OPERATION_ENABLED]
-                self._safe_state(f"enable timed out: {', '.join(bad)} not enabled")
-        elif self.mode is Mode.SAFE_HOLD and now - self._mode_since >= self.safe_hold_time:
-            self._set_mode(Mode.STOPPING, f"quick stop after holding ({self.cause})")
-        elif self.mode is Mode.STOPPING:
-            if all(s in (State.SWITCH_ON_DISABLED, State.FAULT, State.NOT_READY_TO_SWITCH_ON) for s in states) \
-                    or now - self._mode_since > 1.0:
+                bad = [j for j, s in enumerate(states) if s is not State.OPERATION_ENABLED]
+                self._safe_state(f"enable timed out: {self._describe(bad)} not enabled")
+        elif mode is Mode.SAFE_HOLD:
+            if now - self._mode_since >= self.safe_hold_time or \
+                    not any(s is State.OPERATION_ENABLED for s in states):
+                self._set_mode(Mode.STOPPING, f"quick stop after holding ({self.cause})")
+        elif mode in (Mode.STOPPING, Mode.ERROR):
+            powered = [j for j, s in enumerate(states) if s not in DISABLED_STATES]
+            if not powered:
+                self.error = ""
                 self._set_mode(Mode.DISABLED, f"drives disabled ({self.cause})")
+            elif mode is Mode.STOPPING and now - self._mode_since > STOP_TIMEOUT:
+                self.error = f"drives still powered after the stop: {self._describe(powered)}"
+                self._set_mode(Mode.ERROR, f"{self.error} ({self.cause})")
+            elif mode is Mode.ERROR:
+                error = f"drives still powered after the stop: {self._describe(powered)}"
+                if error != self.error:
+                    self.error = error
+                    self.events.append(f"error: {error}")
 
     def shutdown(self, max_cycles: int = 2000) -> bool:
-        """Disable the drives before the process exits; True when all report disabled."""
+        """Disable the drives before the process exits; True when all report disabled. Never raises."""
         if self._closed:
             return self._shutdown_ok
         self.request_disable("shutdown")
         for _ in range(max_cycles):
-            if self.mode is Mode.DISABLED:
-                break
+            if self.mode in (Mode.DISABLED, Mode.ERROR) or self._closed:
+                break                            # ERROR: the stop gave up after STOP_TIMEOUT
             self.cycle()
-            self.sleep(self.dt)
-        ok = all(s in (State.SWITCH_ON_DISABLED, State.FAULT) for s in self.transport.states())
-        self.transport.close()
-        self.board.close()
-        self._closed, self._shutdown_ok = True, ok
+            try:
+                self.sleep(self.dt)
+            except Exception:                    # noqa: BLE001
+                break
+        try:
+            ok = all(s in DISABLED_STATES for s in self.transport.states())
+        except Exception:                        # noqa: BLE001
+            ok = False
+        if not self._closed:
+            self._close_io()
+        self._shutdown_ok = ok
         return ok
+
+
+def _enable_step(state: State) -> int:
+    """ENABLING: the next controlword towards operation enabled (a faulted drive is not reset)."""
+    if state is State.SWITCH_ON_DISABLED:
+        return int(Command.SHUTDOWN)
+    if state is State.READY_TO_SWITCH_ON:
+        return int(Command.SWITCH_ON)
+    if state in (State.SWITCHED_ON, State.OPERATION_ENABLED):
+        return _ENABLE
+    return _DISABLE
 
 
 def check_bus_load(settings: dict, source: str = "bridge.yaml") -> list:

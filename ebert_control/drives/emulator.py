@@ -43,6 +43,7 @@ class EmulatedDrive:
         self.error_code = 0
         self.pending_target: float | None = None
         self.silent = False               # injected: stops answering (dropout)
+        self.deaf = False                 # injected: ignores controlwords (a drive that will not disable)
         self.last_status = -1
         self.dirty = True                 # statusword may have changed: re-evaluate and report
 
@@ -141,6 +142,18 @@ class CanDriveEmulator:
         next(d for d in self.drives if d.joint == joint).silent = True
         self._mask_key = None
 
+    def drop_out(self, joint: int, state: State = State.SWITCH_ON_DISABLED) -> None:
+        """The drive leaves operation enabled by itself, without a fault (e.g. its enable input
+        dropped, or it went to quick stop active)."""
+        d = next(d for d in self.drives if d.joint == joint)
+        d.sm.state = state
+        d.dirty = True
+        self._mask_key = None
+
+    def ignore_controlwords(self, joint: int, ignore: bool = True) -> None:
+        """The drive keeps its state whatever it is told (a drive that ignores disable)."""
+        next(d for d in self.drives if d.joint == joint).deaf = ignore
+
     # ---- frame handling -----------------------------------------------------------------------
     def poll(self) -> None:
         synced = set()
@@ -227,6 +240,8 @@ class CanDriveEmulator:
             d.pending_target = pdo.unpack_rpdo1(data)
         elif func == RPDO2 and d.nmt == HB_OPERATIONAL and len(data) == pdo.RPDO2.size:
             cw, mode = pdo.unpack_rpdo2(data)
+            if d.deaf:
+                return False
             d.dirty = True
             self._mask_key = None
             before = d.sm.state

@@ -89,6 +89,7 @@ def stream_subscription(node, msg_type, topic: str, callback, profile: QoSProfil
     sub = node.create_subscription(msg_type, topic, dds_callback, qos, raw=True,
                                    qos_overriding_options=QoSOverridingOptions.with_default_policies())
     entry.callbacks.append(callback)             # once the subscription exists (it can be refused)
+    entry.owners[id(callback)] = node
     _REGISTERED.setdefault(id(node), []).append((entry, callback))
     return sub
 
@@ -133,11 +134,33 @@ class _LocalTopic:
     """The in-process subscribers of one (context, topic, type) and the payloads lately also
     sent over DDS."""
 
-    __slots__ = ("callbacks", "recent")
+    __slots__ = ("callbacks", "recent", "owners", "failures")
 
     def __init__(self):
         self.callbacks: list = []
         self.recent = _Recent()
+        self.owners: dict = {}               # id(callback) -> the subscribing node
+        self.failures: dict = {}             # id(callback) -> exceptions raised so far
+
+
+def delivery_failed(entry: _LocalTopic, callback, exc: BaseException) -> None:
+    """An in-process subscriber raised: the publisher's cycle goes on (the exception never
+    unwinds into it). Reported once per subscriber, with its node's name, on that node's
+    logger; the subscriber's own output for this message is not made, so its readers see it
+    stale and hold (the controller holds on a stale input)."""
+    key = id(callback)
+    n = entry.failures.get(key, 0) + 1
+    entry.failures[key] = n
+    if n > 1:
+        return
+    node = entry.owners.get(key)
+    name = node.get_name() if node is not None else getattr(callback, "__qualname__", "subscriber")
+    text = (f"in-process subscriber of node {name!r} raised {type(exc).__name__}: {exc} "
+            "(caught at delivery; its output for this message is missing: stale downstream; reported once)")
+    try:
+        (node.get_logger().error if node is not None else print)(text)
+    except Exception:                        # noqa: BLE001: reporting must not raise either
+        print(text, file=sys.stderr)
 
 
 _LOCAL: dict = {}            # (id(context), topic name, message type) -> _LocalTopic
@@ -167,6 +190,7 @@ def release_streams(node) -> None:
     """Take the node's in-process subscriptions off their topics (before destroy_node)."""
     for entry, callback in _REGISTERED.pop(id(node), []):
         entry.callbacks.remove(callback)
+        entry.owners.pop(id(callback), None)
 
 
 class StreamPublisher:
@@ -198,7 +222,10 @@ class StreamPublisher:
             if self._dds:
                 local.recent.add(data)
             for callback in local.callbacks:
-                callback(data)
+                try:                                 # free in 3.11 when nothing raises
+                    callback(data)
+                except Exception as exc:             # noqa: BLE001: never unwinds the publisher's cycle
+                    delivery_failed(local, callback, exc)
         if self._dds:
             self.pub.publish(data)
 
@@ -404,7 +431,8 @@ def run(node_factory, args=None, executor: str = "events") -> int:
         ex = make_executor(executor)
         ex.add_node(node)
         freeze_heap()
-        spin_until_shutdown(ex, flag)
+        spin_until_shutdown(ex, flag, until=lambda: getattr(node, "exit_status", None) is not None)
+        status = getattr(node, "exit_status", None) or 0
     except StartupError as exc:
         print(f"{getattr(node_factory, '__name__', 'node')}: {exc}", file=sys.stderr)
         status = 2

@@ -1,8 +1,10 @@
 """hardware_bridge: the only node that touches hardware (or its loopback fake).
 
-Publishes motor_states, link_states, imu/data_raw at the bridge rate and /diagnostics at
-10 Hz; subscribes motor_commands and e_stop; serves ~/enable, ~/disable, ~/e_stop,
-~/reset_e_stop (std_srvs/Trigger). Parameters: robot_config, bridge_config (YAML paths,
+Publishes motor_states, link_states, imu/data_raw at the bridge rate (link_states and
+imu/data_raw only while the sensor board marks them valid) and /diagnostics at 10 Hz;
+subscribes motor_commands and e_stop; serves ~/enable, ~/disable, ~/e_stop, ~/reset_e_stop,
+~/reset_faults (std_srvs/Trigger). An unrecoverable error (docs/safety.md) disables what it
+can, closes the buses and exits with status 1. Parameters: robot_config, bridge_config (YAML paths,
 '' = config/), transport and plant (override the YAML), velocity_limit (rad/s, <= 5).
 """
 from __future__ import annotations
@@ -67,6 +69,22 @@ def build_bridge(robot, settings, transport: str, plant: str, node_logger=None):
     raise StartupError(f"unknown transport {transport!r} (loopback, can, ethercat)")
 
 
+def check_startup(transport: str, plant: str, velocity_limit) -> float:
+    """Refuse bad start-up parameters (StartupError: exit 2 with the reason) before any bus
+    is opened; returns the velocity limit."""
+    if transport not in ("loopback", "can", "ethercat"):
+        raise StartupError(f"parameter transport: {transport!r} is not one of loopback, can, ethercat")
+    if plant not in ("rigid", "sim"):
+        raise StartupError(f"parameter plant: {plant!r} is not one of rigid, sim")
+    try:
+        v = float(velocity_limit)
+    except (TypeError, ValueError):
+        raise StartupError(f"parameter velocity_limit: {velocity_limit!r} is not a number (rad/s)") from None
+    if not (0.0 < v <= VELOCITY_LIMIT_MAX):
+        raise StartupError(f"parameter velocity_limit: {v:g} rad/s is outside (0, {VELOCITY_LIMIT_MAX:g}]")
+    return v
+
+
 class LatencyRing:
     """The last `size` latencies (s) in a fixed array: constant memory for soak runs."""
 
@@ -97,14 +115,17 @@ class HardwareBridgeNode(StreamNode):
         settings = load_config(self, "bridge", "bridge_config")
         transport = self.get_parameter("transport").value or settings["transport"]
         plant = self.get_parameter("plant").value or settings["plant"]
-        self.declare_parameter("velocity_limit", settings["safety"]["velocity_limit"],
+        self.declare_parameter("velocity_limit", float(settings["safety"]["velocity_limit"]),
                                ParameterDescriptor(description=f"motor velocity limiter, rad/s, (0, {VELOCITY_LIMIT_MAX}]"))
+        # every refusal before any bus is opened
+        velocity_limit = check_startup(transport, plant, self.get_parameter("velocity_limit").value)
         self.robot, self.settings = robot, settings
         try:
             self.bridge, self.loopback = build_bridge(robot, settings, transport, plant)
         except (ConfigError, ValueError, OSError, DriveError, can.CanError) as exc:
             raise StartupError(f"{transport}: {exc}") from None
-        self.bridge.set_velocity_limit(self.get_parameter("velocity_limit").value)
+        self.bridge.set_velocity_limit(velocity_limit)
+        self.exit_status = None                  # set on an unrecoverable error: run() exits with it
         self.add_on_set_parameters_callback(self._on_parameters)
         self.transport_name = transport
 
@@ -118,6 +139,7 @@ class HardwareBridgeNode(StreamNode):
         self.create_service(Trigger, "~/disable", self._srv_disable)
         self.create_service(Trigger, "~/e_stop", self._srv_estop)
         self.create_service(Trigger, "~/reset_e_stop", self._srv_reset)
+        self.create_service(Trigger, "~/reset_faults", self._srv_reset_faults)
         # 1 kHz topics go out and come in as serialized bytes (nodes/wire.py says why)
         self._c_motor = joint_state_codec()
         self._c_link = joint_state_codec(effort=False)
@@ -216,6 +238,10 @@ class HardwareBridgeNode(StreamNode):
         resp.success, resp.message = self.bridge.reset_e_stop()
         return resp
 
+    def _srv_reset_faults(self, _req, resp):
+        resp.success, resp.message = self.bridge.reset_faults()
+        return resp
+
     def _stamp(self) -> int:
         """This cycle's stamp, ns: the ROS clock, or the simulation's (then published on /clock)."""
         if not self.sim_time:
@@ -227,6 +253,30 @@ class HardwareBridgeNode(StreamNode):
         return self._sim_ns
 
     def _cycle(self):
+        try:
+            self._cycle_inner()
+        except Exception as exc:                 # noqa: BLE001: publishing must not leave a drive powered
+            self.bridge.events.append(f"fault: exception in the node's cycle: {type(exc).__name__}: {exc}")
+            self.bridge.request_disable(f"exception in the node's cycle: {type(exc).__name__}: {exc}")
+            self._errors_in_row = getattr(self, "_errors_in_row", 0) + 1
+            if self._errors_in_row >= 5:
+                self.bridge.emergency_close(f"exception in the node's cycle: {type(exc).__name__}: {exc}")
+        else:
+            self._errors_in_row = 0
+        if self.bridge.fatal and self.exit_status is None:
+            self._drain_events()
+            self.get_logger().fatal(f"unrecoverable: {self.bridge.fatal}; exiting")
+            self.exit_status = 1
+
+    def _drain_events(self):
+        for event in self.bridge.events:
+            if "fault" in event or "safe" in event or "fatal" in event or event.startswith("error"):
+                self.get_logger().warning(event)
+            else:
+                self.get_logger().info(event)
+        self.bridge.events.clear()
+
+    def _cycle_inner(self):
         self.loop_cycles += 1
         if self._answered:
             self.loop_fresh += 1
@@ -239,23 +289,26 @@ class HardwareBridgeNode(StreamNode):
             self._published.pop(next(iter(self._published)))
         sec, nanosec = divmod(ns, 1_000_000_000)
         self.pub_motor.publish(self._c_motor.encode(sec, nanosec, r.theta, r.thetad, r.torque))
-        self.pub_link.publish(self._c_link.encode(sec, nanosec, r.q, r.qd))
-        g, a = r.gyro.tolist(), r.accel.tolist()
-        self.pub_imu.publish(self._c_imu.encode(sec, nanosec, g[0], g[1], g[2], a[0], a[1], a[2]))
-        for event in self.bridge.events:
-            if "fault" in event or "safe" in event:
-                self.get_logger().warning(event)
-            else:
-                self.get_logger().info(event)
-        self.bridge.events.clear()
+        # data the sensor board marked invalid is not published: its readers see it stale
+        if r.link_valid:
+            self.pub_link.publish(self._c_link.encode(sec, nanosec, r.q, r.qd))
+        if r.imu_valid:
+            g, a = r.gyro.tolist(), r.accel.tolist()
+            self.pub_imu.publish(self._c_imu.encode(sec, nanosec, g[0], g[1], g[2], a[0], a[1], a[2]))
+        if self.bridge.events:
+            self._drain_events()
 
     def _diagnostics(self):
         b = self.bridge
         status = DiagnosticStatus(name="hardware_bridge: drives", hardware_id=self.transport_name)
-        if b.mode is Mode.ACTIVE:
+        if b.fatal:
+            status.level, status.message = DiagnosticStatus.ERROR, f"unrecoverable: {b.fatal}"
+        elif b.mode is Mode.ACTIVE:
             status.level, status.message = DiagnosticStatus.OK, "active"
         elif b.mode is Mode.DISABLED and not b.cause:
             status.level, status.message = DiagnosticStatus.OK, "disabled"
+        elif b.mode is Mode.ERROR:
+            status.level, status.message = DiagnosticStatus.ERROR, f"error: {b.error} ({b.cause})"
         elif b.mode in (Mode.SAFE_HOLD, Mode.STOPPING) or b.estop_latched:
             status.level, status.message = DiagnosticStatus.ERROR, f"{b.mode.value}: {b.cause}"
         else:
@@ -264,13 +317,16 @@ class HardwareBridgeNode(StreamNode):
         values = {"mode": b.mode.value, "cause": b.cause, "e_stop_latched": str(b.estop_latched),
                   "cycles": str(c.cycles), "commands_accepted": str(c.commands_accepted),
                   "commands_rejected": str(c.commands_rejected), "feedback_frames_lost": str(c.feedback_frames_lost),
-                  "watchdog_holds": str(c.watchdog_holds),
+                  "watchdog_holds": str(c.watchdog_holds), "imu_valid": str(b._imu_valid),
+                  "link_valid": str(b._link_valid), "invalid_link_samples": str(c.invalid_link_samples),
+                  "invalid_imu_samples": str(c.invalid_imu_samples), "exceptions": str(c.exceptions),
+                  "fatal": b.fatal, "error": b.error,
                   **{f"limiter_{k}": str(v) for k, v in c.limiter.items()}}
         parser = getattr(b.board, "parser", None)
         if parser is not None:
             values.update(board_frames=str(parser.frames), board_crc_errors=str(parser.crc_errors),
                           board_lost=str(parser.lost))
-        for name, state in zip(self.robot.joint_names, b.transport.states()):
+        for name, state in zip(self.robot.joint_names, b._states if b._closed else b.transport.states()):
             values[f"drive_{name}"] = state.value
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
@@ -280,9 +336,14 @@ class HardwareBridgeNode(StreamNode):
     def on_shutdown(self):
         """Drives are disabled before the process exits."""
         ok = self.bridge.shutdown()
+        self._drain_events()
         if self.loopback is not None:
-            self.loopback.emulator.close()
-        print(f"hardware_bridge: drives {'disabled' if ok else 'NOT confirmed disabled'} at shutdown",
+            try:
+                self.loopback.emulator.close()
+            except Exception:                    # noqa: BLE001
+                pass
+        cause = f" ({self.bridge.fatal})" if self.bridge.fatal else ""
+        print(f"hardware_bridge: drives {'disabled' if ok else 'NOT confirmed disabled'} at shutdown{cause}",
               file=sys.stderr)
 
 

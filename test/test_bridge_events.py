@@ -1,0 +1,240 @@
+"""The bridge's safe-state invariants (bridge/core.py docstring, docs/safety.md) over seeded
+random sequences of events: enable/disable requests, e-stops and their resets, fault
+resets, drive faults, drives dropping out of operation enabled or ignoring controlwords,
+sensor-board dropouts and invalid flags, exceptions, good, NaN and missing commands.
+
+The drives are CiA 402 state machines behind an in-memory transport (no CAN), so every
+controlword the bridge sends is seen with the state it was sent to."""
+import numpy as np
+import pytest
+
+from ebert_control import config
+from ebert_control.boards.protocol import Sample
+from ebert_control.bridge.core import (DISABLED_STATES, EXCEPTION_LIMIT, FAULT_RESET_CYCLES, STOP_TIMEOUT, Bridge,
+                                       Mode, _toward_enabled)
+from ebert_control.drives.cia402 import DriveStateMachine, State
+from ebert_control.drives.interface import DriveInterface, Feedback
+
+
+class Clock:
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self):
+        return self.t
+
+
+class FakeDrives(DriveInterface):
+    def __init__(self, theta0):
+        self.sms = [DriveStateMachine() for _ in range(12)]
+        for sm in self.sms:
+            sm.initialise()
+        self.theta = np.array(theta0, dtype=float)
+        self.deaf = set()
+        self.pending_faults = []
+        self.raise_next = None
+        self.sent = []                       # (bridge mode, states before, controlwords) per exchange
+        self.bridge = None
+        self.closed = False
+
+    def exchange(self, targets, controlwords):
+        if self.closed:
+            raise OSError("transport closed")
+        if self.raise_next is not None:
+            exc, self.raise_next = self.raise_next, None
+            raise exc
+        before = [sm.state for sm in self.sms]
+        cws = [int(c) for c in controlwords]
+        self.sent.append((self.bridge.mode, before, cws))
+        for j, sm in enumerate(self.sms):
+            if j not in self.deaf:
+                sm.apply(cws[j])
+            sm.step()
+            if sm.state is State.OPERATION_ENABLED:
+                self.theta[j] = targets[j]
+        fb = Feedback()
+        fb.theta[:] = self.theta
+        fb.fresh[:] = True
+        return fb
+
+    def states(self):
+        return [sm.state for sm in self.sms]
+
+    def faults(self):
+        out, self.pending_faults = self.pending_faults, []
+        return out
+
+    def close(self):
+        self.closed = True
+
+
+class FakeBoard:
+    def __init__(self, q):
+        self.q = np.array(q, dtype=float)
+        self.alive = True
+        self.flags = 0x03
+        self.nan = False
+        self.raising = 0                     # cycles left that raise
+        self.t_us = 0
+
+    def poll(self):
+        if self.raising:
+            self.raising -= 1
+            raise RuntimeError("board parser bug")
+        self.t_us += 1000
+        if not self.alive:
+            return []
+        q = self.q.copy()
+        if self.nan:
+            q[3] = np.nan
+        return [Sample(0, self.t_us, q, np.zeros(3), np.array([0.0, 0.0, 9.81]), self.flags)]
+
+    def close(self):
+        pass
+
+
+FAULT_EVENTS = ("e_stop", "disable", "drive_fault", "drop_out", "deaf", "deaf_and_disable", "board_dropout", "link_invalid",
+                "imu_invalid", "nan_link", "exchange_exception", "board_exception")
+OTHER_EVENTS = ("enable", "enable", "enable", "enable", "reset_e_stop", "reset_faults", "heal", "heal", "commands_on",
+                "commands_off", "nan_command", "short_command")
+
+
+def run_sequence(robot, seed, cycles):
+    rng = np.random.default_rng(seed)
+    settings = config.load("bridge")
+    theta0 = robot.theta0("standing")
+    clock = Clock()
+    drives = FakeDrives(theta0)
+    board = FakeBoard(theta0)
+    bridge = Bridge(robot, settings, drives, board, clock=clock, sleep=lambda dt: None)
+    drives.bridge = bridge
+    T = bridge.safe_hold_time + STOP_TIMEOUT + bridge.sensor_timeout + 0.1
+    last_fault_at = None                      # time of the first fault since the bridge was last DISABLED
+    enable_accepted = False                   # since the bridge last was DISABLED
+    reset_window = 0                          # exchanges in which a fault reset may be sent
+    commanding = True
+    counts = {"cycles": 0, "events": 0, "enables": 0, "checks_after_fault": 0, "toward_enabled_words": 0,
+              "checks_in_error": 0, "checks_disabled": 0}
+    for _ in range(cycles):
+        clock.t += 0.001
+        if bridge.mode is Mode.DISABLED and rng.random() < 0.01:
+            # an operator: clear what is wrong, release the e-stop, reset faults, enable
+            drives.deaf.clear()
+            board.alive, board.flags, board.nan = True, 0x03, False
+            bridge.reset_e_stop()
+            if bridge.reset_faults()[0]:
+                reset_window = FAULT_RESET_CYCLES
+            ok, _ = bridge.request_enable()
+            if ok:
+                enable_accepted = True
+                last_fault_at = None
+                counts["enables"] += 1
+        elif rng.random() < 0.008:
+            kind = rng.choice(FAULT_EVENTS) if rng.random() < 0.4 else rng.choice(OTHER_EVENTS)
+            counts["events"] += 1
+            j = int(rng.integers(12))
+            if kind == "enable":
+                ok, _ = bridge.request_enable()
+                if ok:
+                    enable_accepted = True
+                    last_fault_at = None
+                    counts["enables"] += 1
+            elif kind == "reset_e_stop":
+                bridge.reset_e_stop()
+            elif kind == "reset_faults":
+                if bridge.reset_faults()[0]:
+                    reset_window = FAULT_RESET_CYCLES
+            elif kind == "heal":
+                drives.deaf.clear()
+                board.alive, board.flags, board.nan = True, 0x03, False
+            elif kind == "commands_on":
+                commanding = True
+            elif kind == "commands_off":
+                commanding = False
+            elif kind == "nan_command":
+                bridge.set_command([np.nan] * 12)
+            elif kind == "short_command":
+                bridge.set_command(theta0[:5])
+            else:
+                fault_now = True
+                if kind == "e_stop":
+                    bridge.e_stop("e-stop (test)")
+                elif kind == "disable":
+                    bridge.request_disable()
+                elif kind == "drive_fault":
+                    drives.sms[j].fault()
+                    drives.pending_faults.append(f"drive {j}: emergency 0x2310")
+                elif kind == "drop_out":
+                    if drives.sms[j].state is State.OPERATION_ENABLED:
+                        drives.sms[j].state = State.SWITCH_ON_DISABLED
+                elif kind == "deaf":
+                    on = [k for k, sm in enumerate(drives.sms) if sm.state is State.OPERATION_ENABLED]
+                    drives.deaf.add(int(rng.choice(on)) if on else j)
+                    fault_now = False             # not a fault by itself: only a stop shows it
+                elif kind == "deaf_and_disable":          # a drive that will not disable
+                    on = [k for k, sm in enumerate(drives.sms) if sm.state is State.OPERATION_ENABLED]
+                    drives.deaf.add(int(rng.choice(on)) if on else j)
+                    bridge.request_disable()
+                elif kind == "board_dropout":
+                    board.alive = False
+                elif kind == "link_invalid":
+                    board.flags &= ~0x02
+                elif kind == "imu_invalid":
+                    board.flags &= ~0x01
+                elif kind == "nan_link":
+                    board.nan = True
+                elif kind == "exchange_exception":
+                    drives.raise_next = ValueError("bad plant value")
+                elif kind == "board_exception":
+                    board.raising = int(rng.choice([1, 2, EXCEPTION_LIMIT + 1]))
+                if fault_now and bridge.mode is not Mode.DISABLED and last_fault_at is None:
+                    last_fault_at = clock.t       # the first fault the bridge has not yet come to rest from
+        if commanding and rng.random() < 0.95:
+            bridge.set_command(theta0 + rng.normal(0, 0.05, 12))
+        n_sent = len(drives.sent)
+        bridge.cycle()                                        # never raises
+        counts["cycles"] += 1
+        for mode, before, cws in drives.sent[n_sent:]:
+            for j, (st, cw) in enumerate(zip(before, cws)):
+                if _toward_enabled(cw, st):
+                    counts["toward_enabled_words"] += 1
+                    if cw & 0x80:
+                        assert reset_window > 0, f"seed {seed}: fault reset of {j} without reset_faults"
+                    else:
+                        assert mode is Mode.ENABLING and enable_accepted, \
+                            f"seed {seed}: controlword 0x{cw:02X} to drive {j} in {st} while {mode}"
+            if reset_window:
+                reset_window -= 1
+        if bridge.mode is Mode.DISABLED:
+            enable_accepted = False
+            last_fault_at = None
+            # DISABLED is what the drives themselves are in, not what the bridge believes
+            assert all(st in DISABLED_STATES for st in drives.states()), (seed, drives.states())
+            counts["checks_disabled"] += 1
+        if bridge.fatal:
+            # unrecoverable: what could be disabled was, and the bridge let go of the hardware
+            assert drives.closed
+            powered = [j for j, st in enumerate(drives.states()) if st not in DISABLED_STATES]
+            assert all(bridge.names[j] in bridge.fatal for j in powered), (seed, bridge.fatal)
+            break
+        if last_fault_at is not None and clock.t - last_fault_at >= T:
+            counts["checks_after_fault"] += 1
+            powered = [j for j, st in enumerate(drives.states()) if st not in DISABLED_STATES]
+            if powered:
+                counts["checks_in_error"] += 1
+                assert bridge.mode is Mode.ERROR, \
+                    f"seed {seed}: {T:.2f} s after a fault: {bridge.mode}, powered {powered}, cause {bridge.cause}"
+                assert all(bridge.names[j] in bridge.error for j in powered), (seed, bridge.error)
+    return counts
+
+
+def test_safe_state_invariants_over_random_event_sequences(robot):
+    totals = {}
+    for seed in range(24):
+        for k, v in run_sequence(robot, seed, 2500).items():
+            totals[k] = totals.get(k, 0) + v
+    print(totals)
+    # the sequences did exercise what they check
+    assert totals["cycles"] >= 55_000
+    assert totals["enables"] >= 50 and totals["checks_after_fault"] >= 500 and totals["checks_disabled"] >= 5000
+    assert totals["toward_enabled_words"] >= 100 and totals["checks_in_error"] >= 100
