@@ -3,8 +3,6 @@ in another process on a veth pair inside a network namespace each test creates a
 
 Skipped, with the reason printed, where namespaces or raw sockets are not available (not root,
 no iproute2, no pysoem)."""
-import os
-import signal
 import struct
 import subprocess
 import sys
@@ -167,141 +165,55 @@ def test_namespace_is_deleted_after_use_and_after_a_failure():
 
 # ---- faults on the real path: the bridge reaches its safe state with the cause named ----------
 
-def _bridge(seg):
-    from ebert_control.boards.serial_link import BoardReader
-    from ebert_control.bridge.core import Bridge
-    from ebert_control.robot import default
-
-    robot = default()
-    settings = seg.bridge_settings(SETTINGS)
-    m = EtherCatMaster.from_settings(settings["ethercat"], settings["rate_hz"], list(robot.joint_names))
-    m.configure()
-    return Bridge(robot, settings, m, BoardReader(seg.board_port, settings["sensor_board"]["baudrate"]))
-
-
-def _run(bridge, seconds, until, what):
-    """Cycle at 1 kHz with a fresh command (the held position) until `until(bridge)`."""
-    end = time.monotonic() + seconds
-    nxt = time.monotonic()
-    while time.monotonic() < end:
-        bridge.cycle()
-        if bridge.mode.value == "active":
-            bridge.set_command(bridge._output)
-        if until(bridge):
-            return
-        nxt += 0.001
-        time.sleep(max(0.0, nxt - time.monotonic()))
-    raise AssertionError(f"{what}: not within {seconds} s; bridge {bridge.mode.value}, cause {bridge.cause!r}, "
-                         f"events {bridge.events[-5:]}")
-
-
-def _active_bridge(seg):
-    bridge = _bridge(seg)
-    _run(bridge, 5.0, lambda b: b._have_sample, "first sensor-board sample")
-    ok, why = bridge.request_enable()
-    assert ok, why
-    _run(bridge, 5.0, lambda b: b.mode.value == "active", "drives enabled")
-    return bridge
-
-
-FAULTS = {
-    "link_down": (lambda seg: seg.set_link(False), r"EtherCAT: (no frame returned for \d+ cycles .*; )?link no carrier on ecat0"),
-    "emulator_killed": (lambda seg: seg.kill_emulator(), r"EtherCAT: (no frame returned .*; )?no slave answers on ecat0 \(link up\)"),
-    "slave_to_safe_op_with_al_code": (lambda seg: seg.command(cmd="al_fault", slave=4, state="SAFE-OP", code=0x001A),
-                                      r"EtherCAT slave 4, fl_hip .* in SAFE-OP \+ ERROR, AL status code 0x001A "
-                                      r"\(synchronization error\)"),
-    "slave_to_safe_op": (lambda seg: seg.command(cmd="al_fault", slave=9, state="SAFE-OP", code=0),
-                         r"EtherCAT slave 9, hl_shoulder .* in SAFE-OP$"),
-    "working_counter_mismatch": (lambda seg: seg.command(cmd="pd_fault", slave=7),
-                                 r"EtherCAT: working counter 33 != expected 36 for \d+ cycles .*; every slave reports OP"),
+CAUSES = {
+    "link_down": r"EtherCAT: (no frame returned for \d+ cycles .*; )?link no carrier on ecat0",
+    "emulator_killed": r"EtherCAT: (no frame returned .*; )?no slave answers on ecat0 \(link up\)",
+    "slave_to_safe_op_with_al_code": r"EtherCAT slave 4, fl_hip .* in SAFE-OP \+ ERROR, AL status code 0x001A "
+                                     r"\(synchronization error\)",
+    "slave_to_safe_op": r"EtherCAT slave 9, hl_shoulder .* in SAFE-OP$",
+    "working_counter_mismatch": r"EtherCAT: working counter 33 != expected 36 for \d+ cycles .*; every slave reports OP",
 }
 
 
-@pytest.mark.parametrize("fault", sorted(FAULTS))
-def test_fault_brings_the_bridge_to_its_safe_state_with_the_cause_named(segment, fault):
-    inject, cause = FAULTS[fault]
-    bridge = _active_bridge(segment)
-    try:
-        inject(segment)
-        # disabled, or (drives the master no longer hears) the error state naming them
-        _run(bridge, 5.0, lambda b: b.mode.value in ("disabled", "error"), "safe state (hold, quick stop, disabled)")
-        assert bridge.mode.value == "disabled" or all(n in bridge.error for n in bridge.names), bridge.error
-        assert any(e.startswith("safe hold") for e in bridge.events) or bridge.cause
-        import re
-        # a slave sent to SAFE-OP: its drive's own reaction (leaving operation enabled) may show
-        # before the master's AL state check; the bridge then names that drive
-        dropped = {"slave_to_safe_op": "hl_shoulder", "slave_to_safe_op_with_al_code": "fl_hip"}.get(fault)
-        assert re.search(cause, bridge.cause) or (
-            dropped and bridge.cause.startswith(f"drive left operation enabled: {dropped} ")), bridge.cause
-        if fault != "emulator_killed":
-            # the drives end disabled whatever reached them: the bridge's quick stop and disable, or
-            # their own reaction (abort connection option on a lost master, quick stop option 2)
-            st = segment.wait_status(lambda st: all(s["drive"] == "switch on disabled" for s in st["slaves"]),
-                                     3.0, "every drive disabled")
-            if fault == "link_down":
-                assert all(s["al_code"] == 0x001B and s["watchdog_expiries"] == 1 for s in st["slaves"])
-    finally:
-        bridge.transport.close()
-        bridge.board.close()
+@pytest.mark.parametrize("fault", sorted(CAUSES))
+def test_fault_brings_the_bridge_to_its_safe_state_with_the_cause_named(fault):
+    import re
+
+    from ebert_control.drives.ecat_faults import FAULTS, run_fault
+
+    assert set(CAUSES) == set(FAULTS)
+    r = run_fault(fault, SETTINGS)
+    assert any(e.startswith("safe hold") for e in r["events"]), r["events"]
+    # disabled, or (drives the master no longer hears) the error state naming every one of them
+    assert r["bridge_mode"] == "disabled" or all(n in r["bridge_error"] for n in r["joints"]), r["bridge_error"]
+    # a slave sent to SAFE-OP: its drive's own reaction (0x6007: leaving operation enabled) may
+    # show in its statusword before the master's AL state check; the bridge then names that drive
+    dropped = {"slave_to_safe_op": "hl_shoulder", "slave_to_safe_op_with_al_code": "fl_hip"}.get(fault)
+    assert re.search(CAUSES[fault], r["cause"]) or (
+        dropped and r["cause"].startswith(f"drive left operation enabled: {dropped} ")), r["cause"]
+    assert r["ms_to_safe_hold"] < 500, r
+    if fault != "emulator_killed":
+        # every drive ends disabled, by the bridge's quick stop and disable or by its own reaction
+        # to the lost outputs (abort connection option 3, quick stop option 2)
+        assert all(d["drive"] == "switch on disabled" for d in r["drives"])
+    if fault == "link_down":
+        assert all(d["al_code"] == 0x001B and d["watchdog_expiries"] == 1 for d in r["drives"])
+    print(f"{fault}: safe hold after {r['ms_to_safe_hold']:.0f} ms, disabled after {r['ms_to_disabled']:.0f} ms: "
+          f"{r['cause']}", file=sys.stderr)
 
 
-BRIDGE_PROCESS = """
-import json, sys, time
-settings = json.loads(sys.argv[1])
-from ebert_control.boards.serial_link import BoardReader
-from ebert_control.bridge.core import Bridge
-from ebert_control.drives.ethercat import EtherCatMaster
-from ebert_control.robot import default
-robot = default()
-m = EtherCatMaster.from_settings(settings["ethercat"], 1000, list(robot.joint_names))
-m.configure()
-b = Bridge(robot, settings, m, BoardReader(settings["sensor_board"]["port"], 2000000))
-import numpy as np
-nxt = t0 = time.monotonic(); said = False; start = None
-while True:
-    b.cycle()
-    if b._have_sample and b.mode.value == "disabled" and not said:
-        b.request_enable()
-    if b.mode.value == "active":
-        start = b._output.copy() if start is None else start
-        b.set_command(start + 0.1 * np.sin(2 * np.pi * (time.monotonic() - t0)))   # moving when killed
-        if not said:
-            print("active", flush=True); said = True
-    nxt += 0.001
-    time.sleep(max(0.0, nxt - time.monotonic()))
-"""
+def test_bridge_process_killed_the_slaves_watchdog_drops_outputs_and_the_drives_quick_stop():
+    from ebert_control.drives.ecat_faults import run_bridge_killed
 
-
-def test_bridge_process_killed_the_slaves_watchdog_drops_outputs_and_the_drives_quick_stop(segment):
-    import json
-
-    proc = subprocess.Popen([sys.executable, "-c", BRIDGE_PROCESS, json.dumps(segment.bridge_settings(SETTINGS))],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        line = proc.stdout.readline()
-        assert line.strip() == "active", proc.stderr.read() if proc.poll() is not None else line
-        segment.wait_status(lambda st: all(s["drive"] == "operation enabled" and s["al_state"] == "OP"
-                                           for s in st["slaves"]), 5.0, "12 drives enabled in OP")
-        n_events = len(segment.events)
-        killed = time.monotonic()
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=10)
-        st = segment.wait_status(lambda st: all(s["drive"] == "switch on disabled" for s in st["slaves"]),
-                                 3.0, "every drive quick-stopped and disabled")
-        assert all(s["al_state"] == "SAFE-OP" and s["al_error"] and s["al_code"] == 0x001B for s in st["slaves"])
-        events = segment.events[n_events:]
-        expired = [t for t, e in events if "SM watchdog expired" in e]
-        stopped = [t for t, e in events if "drive operation enabled -> quick stop active" in e]
-        disabled = [t for t, e in events if "quick stop done, drive switch on disabled" in e]
-        assert len(expired) == len(stopped) == len(disabled) == 12, events
-        # the emulator's clock is CLOCK_MONOTONIC too: times from the kill
-        print(f"bridge SIGKILLed: SM watchdog (100 ms) expired after {1e3 * (min(expired) - killed):.0f}-"
-              f"{1e3 * (max(expired) - killed):.0f} ms, all 12 drives disabled after "
-              f"{1e3 * (max(disabled) - killed):.0f} ms", file=sys.stderr)
-        assert 0.09 <= min(expired) - killed and max(expired) - killed < 0.6
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    r = run_bridge_killed(SETTINGS)
+    assert all(s["al_state"] == "SAFE-OP" and s["al_error"] and s["al_code"] == 0x001B for s in r["slaves"])
+    assert all(s["drive"] == "switch on disabled" for s in r["slaves"])
+    assert len(r["ms_to_watchdog_expiry"]) == len(r["ms_to_quick_stop"]) == len(r["ms_to_disabled"]) == 12, r["events"]
+    wd = r["watchdog_ms"]
+    assert wd - 1 <= min(r["ms_to_watchdog_expiry"]) and max(r["ms_to_watchdog_expiry"]) < wd + 500
+    print(f"bridge SIGKILLed: SM watchdog ({wd:.0f} ms) expired after {min(r['ms_to_watchdog_expiry']):.0f}-"
+          f"{max(r['ms_to_watchdog_expiry']):.0f} ms, all 12 drives disabled after {max(r['ms_to_disabled']):.0f} ms",
+          file=sys.stderr)
 
 
 def test_ebert_up_composed_runs_mode_3_on_the_emulated_segment_and_cleans_up():

@@ -6,6 +6,7 @@
   ebert-bench recorder [--duration S] [--json]
   ebert-bench loop [--duration S] [--json]
   ebert-bench soak [--minutes N] [--json]
+  ebert-bench ethercat-faults [--json]
 """
 from __future__ import annotations
 
@@ -670,6 +671,35 @@ def cmd_loop(args) -> int:
     return 0
 
 
+def cmd_ethercat_faults(args) -> int:
+    """EtherCAT faults through pysoem/SOEM on the emulated segment: cause named, times to the
+    bridge's safe state; the bridge process killed: the slaves' watchdog and the drives' quick stop."""
+    from ..drives.ecat_faults import run_all
+    from ..drives.ecat_segment import unavailable_reason
+
+    why = unavailable_reason()
+    if why:
+        print(f"ebert-bench ethercat-faults: the emulated segment is unavailable: {why}", file=sys.stderr)
+        return 2
+    runs = run_all()
+    for r in runs:
+        r.pop("events", None)
+    if args.json:
+        print_json({"faults": runs})
+        return 0
+    print("EtherCAT faults, pysoem/SOEM against the emulated segment (12 slaves in another process)")
+    for r in runs:
+        if r["fault"] == "bridge_killed":
+            print(f"  {r['fault']:>30}: SM watchdog ({r['watchdog_ms']:.0f} ms) expired after "
+                  f"{min(r['ms_to_watchdog_expiry']):.0f}-{max(r['ms_to_watchdog_expiry']):.0f} ms, quick stop "
+                  f"{min(r['ms_to_quick_stop']):.0f}-{max(r['ms_to_quick_stop']):.0f} ms, 12 drives disabled after "
+                  f"{max(r['ms_to_disabled']):.0f} ms")
+        else:
+            print(f"  {r['fault']:>30}: safe hold after {r['ms_to_safe_hold']:5.0f} ms, disabled after "
+                  f"{r['ms_to_disabled']:5.0f} ms; cause: {r['cause']}")
+    return 0
+
+
 def cmd_sim(args) -> int:
     """Headless simulation speed (controller in the loop, one core) and the optimisation's wall time."""
     import tempfile
@@ -734,6 +764,8 @@ SUBCOMMANDS = {
               "--composed-over-dds": (bool, False, "also run the composed graph without in-process delivery "
                                                    "(setup composed_dds)"),
               "--setups": (str, "", "only these setups, comma-separated (default: all)")}),
+    "ethercat-faults": (cmd_ethercat_faults, "EtherCAT faults on the emulated segment: cause and time to the safe state",
+                        {}),
     "sim": (cmd_sim, "headless simulation speed and a 150-trial optimisation's wall time",
             {"--seconds": (float, 20.0, "simulated seconds per speed run"),
              "--trials": (int, 150, "optimisation trials (0: skip)"), "--workers": (int, 2, "optimisation workers")}),

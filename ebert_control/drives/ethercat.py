@@ -429,6 +429,7 @@ class EtherCatMaster(DriveInterface):
             self.master.write_state()
             self._op_requested = now
             self._op_reached = False
+            self._next_state_check = now             # from the next cycle on, every cycle until OP
             return
         lowest = self.master.read_state()
         if lowest == OP and not any(s.state & AL_ERROR for s in self.master.slaves):

@@ -5,11 +5,14 @@ imu/data_raw only while the sensor board marks them valid) and /diagnostics at 1
 subscribes motor_commands and e_stop; serves ~/enable, ~/disable, ~/e_stop, ~/reset_e_stop,
 ~/reset_faults (std_srvs/Trigger). An unrecoverable error (docs/safety.md) disables what it
 can, closes the buses and exits with status 1. Parameters: robot_config, bridge_config (YAML paths,
-'' = config/), transport and plant (override the YAML), velocity_limit (rad/s, <= 5).
+'' = config/), transport and plant (override the YAML), velocity_limit (rad/s, <= 5),
+thread_priority (SCHED_FIFO for the cycle's thread only) and lock_memory (mlockall), as
+ros2_control_node has them; refused at start where the process lacks the permission.
 """
 from __future__ import annotations
 
 import sys
+import threading
 import time
 
 import can
@@ -120,6 +123,7 @@ class HardwareBridgeNode(StreamNode):
         # every refusal before any bus is opened
         velocity_limit = check_startup(transport, plant, self.get_parameter("velocity_limit").value)
         self.robot, self.settings = robot, settings
+        self._thread_priority = self._realtime_knobs()
         try:
             self.bridge, self.loopback = build_bridge(robot, settings, transport, plant)
         except (ConfigError, ValueError, OSError, DriveError, can.CanError) as exc:
@@ -175,6 +179,26 @@ class HardwareBridgeNode(StreamNode):
         self.create_timer(0.1, self._diagnostics)
         self.get_logger().info(f"bridge up: transport {transport}, plant {plant}, drives disabled "
                                "(call ~/enable to enable)")
+
+    def _realtime_knobs(self) -> int:
+        """thread_priority and lock_memory (ros2_control_node's knobs): memory locked now, the
+        priority checked now and given to the thread that runs the cycle at its first cycle."""
+        from .. import realtime
+
+        self.declare_parameter("thread_priority", 0, ParameterDescriptor(
+            description="SCHED_FIFO priority of the thread running the 1 kHz cycle only (1-99; 0: normal)",
+            read_only=True))
+        self.declare_parameter("lock_memory", False, ParameterDescriptor(
+            description="mlockall the process's memory at start", read_only=True))
+        priority = int(self.get_parameter("thread_priority").value)
+        try:
+            if self.get_parameter("lock_memory").value:
+                realtime.lock_memory()
+            if priority:
+                realtime.check_thread_priority(priority)
+        except realtime.RealtimeError as exc:
+            raise StartupError(str(exc)) from None
+        return priority
 
     # ---- callbacks ----------------------------------------------------------------------------
     def _on_parameters(self, params):
@@ -253,6 +277,12 @@ class HardwareBridgeNode(StreamNode):
         return self._sim_ns
 
     def _cycle(self):
+        if self._thread_priority:
+            from .. import realtime
+
+            realtime.set_thread_priority(self._thread_priority)      # this thread only
+            self.get_logger().info(f"cycle thread {threading.get_native_id()}: SCHED_FIFO {self._thread_priority}")
+            self._thread_priority = 0
         try:
             self._cycle_inner()
         except Exception as exc:                 # noqa: BLE001: publishing must not leave a drive powered
