@@ -53,6 +53,27 @@ def check_thread_priority(priority: int) -> None:
     reset_thread_priority()
 
 
+class fifo:
+    """`with fifo(p):` the calling thread at SCHED_FIFO p inside the block, where permitted
+    (else unchanged: `.applied` says which)."""
+
+    def __init__(self, priority: int):
+        self.priority = priority
+        self.applied = False
+
+    def __enter__(self):
+        try:
+            set_thread_priority(self.priority)
+            self.applied = True
+        except RealtimeError:
+            pass
+        return self
+
+    def __exit__(self, *exc):
+        if self.applied:
+            reset_thread_priority()
+
+
 def lock_memory() -> None:
     """Lock every current and future page of the process into RAM."""
     libc = ctypes.CDLL(None, use_errno=True)

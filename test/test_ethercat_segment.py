@@ -79,14 +79,17 @@ def test_cycle_enables_the_drives_and_tracks_targets_with_the_working_counter_ch
     m = _master(segment)
     m.configure()
     try:
+        from ebert_control.realtime import fifo
+
         theta0 = m._feedback.theta.copy()
         goal = theta0 + 0.05
         fresh = 0
-        for k in range(400):
-            cw = np.array([cia402.controlword_towards(s, State.OPERATION_ENABLED) for s in m.states()])
-            fb = m.exchange(theta0 if k < 50 else goal, cw)
-            fresh += bool(fb.fresh.all())
-            time.sleep(0.001)
+        with fifo(20):                                   # as the robot's bridge runs, where permitted
+            for k in range(400):
+                cw = np.array([cia402.controlword_towards(s, State.OPERATION_ENABLED) for s in m.states()])
+                fb = m.exchange(theta0 if k < 50 else goal, cw)
+                fresh += bool(fb.fresh.all())
+                time.sleep(0.001)
         assert all(s is State.OPERATION_ENABLED for s in m.states())
         np.testing.assert_allclose(fb.theta, goal, atol=2e-3)
         assert fresh >= 390, f"only {fresh} of 400 cycles returned the expected working counter"
@@ -155,12 +158,14 @@ def test_al_state_machine_refuses_a_skipped_transition_with_its_status_code(segm
 
 
 def test_namespace_is_deleted_after_use_and_after_a_failure():
-    before = _namespaces()
+    with EmulatedSegment() as seg:
+        assert seg.netns in _namespaces()
+    assert seg.netns not in _namespaces()
     with pytest.raises(RuntimeError, match="boom"):
         with EmulatedSegment() as seg:
             assert seg.netns in _namespaces()
             raise RuntimeError("boom")
-    assert _namespaces() <= before
+    assert seg.netns not in _namespaces()
 
 
 # ---- faults on the real path: the bridge reaches its safe state with the cause named ----------
@@ -217,17 +222,17 @@ def test_bridge_process_killed_the_slaves_watchdog_drops_outputs_and_the_drives_
 
 
 def test_ebert_up_composed_runs_mode_3_on_the_emulated_segment_and_cleans_up():
-    before = _namespaces()
-    proc = subprocess.run([sys.executable, "-m", "ebert_control.cli.up", "--transport", "ethercat",
-                           "--emulated-segment", "--mode", "3", "--excite", "2", "--duration", "3"],
-                          capture_output=True, text=True, timeout=120)
-    err = proc.stderr
+    proc = subprocess.Popen([sys.executable, "-m", "ebert_control.cli.up", "--transport", "ethercat",
+                             "--emulated-segment", "--thread-priority", "20", "--mode", "3", "--excite", "2",
+                             "--duration", "3"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err[-2000:]
     assert "emulated EtherCAT segment: 12 slaves on ecat1" in err
     assert "active: all drives operation enabled" in err and "excite mode 3: ok" in err, err[-2000:]
+    assert "SCHED_FIFO 20" in err                        # the cycle's thread, as docs/realtime.md has it
     assert "hardware_bridge: drives disabled at shutdown" in err
     assert "fault" not in err, err[-2000:]
-    assert _namespaces() <= before
+    assert not any(ns.startswith(f"ebert-ecat-{proc.pid}-") for ns in _namespaces())
 
 
 def test_ebert_up_emulated_segment_needs_the_ethercat_transport():

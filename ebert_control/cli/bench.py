@@ -4,7 +4,7 @@
   ebert-bench bridge [--duration S] [--json]
   ebert-bench estimation [--duration S] [--json]
   ebert-bench recorder [--duration S] [--json]
-  ebert-bench loop [--duration S] [--json]
+  ebert-bench loop [--duration S] [--setups S1,S2] [--transport ethercat] [--json]
   ebert-bench soak [--minutes N] [--json]
   ebert-bench ethercat-faults [--json]
 """
@@ -403,13 +403,68 @@ def cmd_recorder(args) -> int:
     return 0
 
 
+class PartTimer:
+    """CPU time of the executor thread by part of the composed graph, exclusive of the parts a
+    part calls (in-process delivery runs the next node inside the publishing callback).
+
+    Each wrapped callback costs two thread-CPU clock reads (about 1 us)."""
+
+    PARTS = ("bridge", "sea_torque", "imu_fusion", "tau_z", "controller")
+
+    def __init__(self):
+        self.ns = dict.fromkeys(self.PARTS, 0)
+        self._stack: list[int] = []
+        self._undo: list = []
+
+    def wrap(self, part: str, fn):
+        clock, stack, ns = time.thread_time_ns, self._stack, self.ns
+
+        def timed(*args):
+            t0 = clock()
+            stack.append(0)
+            try:
+                return fn(*args)
+            finally:
+                inner = stack.pop()
+                dt = clock() - t0
+                ns[part] += dt - inner
+                if stack:
+                    stack[-1] += dt
+        return timed
+
+    def instrument(self, node, part: str, period_ns: float | None = None) -> None:
+        """The node's in-process stream callbacks, and its timer of `period_ns` (the bridge's cycle)."""
+        from ..nodes.common import _REGISTERED
+
+        for entry, callback in _REGISTERED.get(id(node), []):
+            k = entry.callbacks.index(callback)
+            entry.callbacks[k] = self.wrap(part, callback)
+            self._undo.append((entry, k, callback))
+        if period_ns is not None:
+            for t in node.timers:
+                if abs(t.timer_period_ns - period_ns) < 1:
+                    t.callback = self.wrap(part, t.callback)
+
+    def reset(self) -> None:
+        for k in self.ns:
+            self.ns[k] = 0
+
+    def restore(self) -> None:
+        for entry, k, callback in self._undo:
+            entry.callbacks[k] = callback
+        self._undo.clear()
+
+
 def _loop_setup(name: str, duration: float) -> dict:
     """bridge -> sea_torque -> imu_fusion -> tau_z -> controller -> bridge on the loopback fake.
 
     name: composed (one process, EventsExecutor, in-process delivery), composed_recording (the
     same with the in-process recorder writing every topic to disk), composed_dds (composed
     with every message over DDS), processes (each node its own process, EventsExecutor),
-    baseline (one process, stock SingleThreadedExecutor, every message over DDS)."""
+    baseline (one process, stock SingleThreadedExecutor, every message over DDS),
+    composed_ethercat (composed, the bridge on transport ethercat through pysoem/SOEM to the
+    emulated segment: 12 slaves in their own process on a veth pair in a network namespace;
+    this process's CPU is then what the robot's would be, less the emulated board's pty)."""
     import resource
     import signal
     import subprocess
@@ -423,10 +478,20 @@ def _loop_setup(name: str, duration: float) -> dict:
     import tempfile
 
     recording = tempfile.mkdtemp(prefix="ebert-bench-loop-") if name == "composed_recording" else None
+    overrides = {"recorder": {"output": f"{recording}/bag"}} if recording else {}
+    segment = None
+    if name == "composed_ethercat":
+        from .. import config
+        from ..drives.ecat_segment import EmulatedSegment
+
+        segment = EmulatedSegment()
+        segment.__enter__()
+        tmp = Path(tempfile.mkdtemp(prefix="ebert-bench-ecat-"))
+        overrides["hardware_bridge"] = {"bridge_config": str(segment.write_bridge_yaml(config.load("bridge"),
+                                                                                         tmp / "bridge.yaml"))}
     specs = chain_specs(mode=3, posture="standing", profile="sim",
-                        extra=("recorder",) if recording else (),
-                        overrides={"recorder": {"output": f"{recording}/bag"}} if recording else None)
-    if name in ("composed", "composed_recording"):
+                        extra=("recorder",) if recording else (), overrides=overrides)
+    if name in ("composed", "composed_recording", "composed_ethercat"):
         in_process(specs)          # the baseline is stock rclpy: every message over DDS
     executor = "single" if name == "baseline" else "events"
     ex = make_executor(executor)
@@ -442,6 +507,13 @@ def _loop_setup(name: str, duration: float) -> dict:
             nodes.append(n)
             ex.add_node(n)
 
+    timer = None
+    if name in ("composed", "composed_ethercat"):
+        timer = PartTimer()
+        timer.instrument(bridge, "bridge", 1e9 / bridge.settings["rate_hz"])
+        for n, s in zip(nodes, specs[1:]):
+            if s.name in PartTimer.PARTS:
+                timer.instrument(n, s.name)
     freeze_heap()
 
     def spin(seconds):
@@ -459,6 +531,8 @@ def _loop_setup(name: str, duration: float) -> dict:
         spin(1.0)
         bridge.loop_cycles = bridge.loop_fresh = 0
         bridge.loop_latency.clear()
+        if timer is not None:
+            timer.reset()
         cpu0 = {"bridge" + ("" if name == "processes" else "+graph"): resource.getrusage(resource.RUSAGE_SELF)}
         pcpu0 = {n: _proc_cpu_seconds(p.pid) for n, p in procs}
         w0 = time.perf_counter()
@@ -480,14 +554,24 @@ def _loop_setup(name: str, duration: float) -> dict:
             nodes.remove(rec)
             ex.remove_node(rec)
             rec.destroy_node()
-        return {"name": name, "executor": executor, "cycles": int(bridge.loop_cycles), **recorded,
-                "cycles_per_s": bridge.loop_cycles / wall,
-                "fresh_command_ratio": bridge.loop_fresh / max(bridge.loop_cycles, 1),
-                "latency_us": {"p50": float(np.percentile(lat, 50)) if len(lat) else None,
-                               "p99": float(np.percentile(lat, 99)) if len(lat) else None,
-                               "max": float(lat.max()) if len(lat) else None},
-                "cpu_percent": cpu, "bridge_mode": bridge.bridge.mode.value}
+        cycles = max(bridge.loop_cycles, 1)
+        out = {"name": name, "executor": executor, "cycles": int(bridge.loop_cycles), **recorded,
+               "cycles_per_s": bridge.loop_cycles / wall,
+               "fresh_command_ratio": bridge.loop_fresh / cycles,
+               "latency_us": {"p50": float(np.percentile(lat, 50)) if len(lat) else None,
+                              "p99": float(np.percentile(lat, 99)) if len(lat) else None,
+                              "max": float(lat.max()) if len(lat) else None},
+               "cpu_percent": cpu, "bridge_mode": bridge.bridge.mode.value}
+        if timer is not None:
+            process_us = ((ru.ru_utime + ru.ru_stime) - (r0.ru_utime + r0.ru_stime)) * 1e6 / cycles
+            by_part = {k: v / 1e3 / cycles for k, v in timer.ns.items()}
+            # the rest: executor, the nodes' other timers, DDS and rclpy's threads
+            out.update(cpu_us_per_cycle=process_us, cpu_us_per_cycle_by_part=by_part,
+                       cpu_us_per_cycle_other=process_us - sum(by_part.values()))
+        return out
     finally:
+        if timer is not None:
+            timer.restore()
         for n in nodes:
             if hasattr(n, "on_shutdown"):
                 n.on_shutdown()
@@ -505,6 +589,9 @@ def _loop_setup(name: str, duration: float) -> dict:
         bridge.destroy_node()
         if recording:
             shutil.rmtree(recording, ignore_errors=True)
+        if segment is not None:
+            segment.close()
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 def _rss_mb() -> float:
@@ -624,17 +711,30 @@ def cmd_loop(args) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    if args.transport not in ("loopback", "ethercat"):
+        print(f"ebert-bench loop: --transport {args.transport!r}: loopback or ethercat", file=sys.stderr)
+        return 2
     names = ["composed", "composed_recording", "processes", "baseline"] + \
-        (["composed_dds"] if args.composed_over_dds else [])
+        (["composed_dds"] if args.composed_over_dds else []) + \
+        (["composed_ethercat"] if args.transport == "ethercat" else [])
     if args.setups:
         wanted = args.setups.split(",")
-        unknown = sorted(set(wanted) - set(names) - {"composed_dds"})
+        known = {"composed_dds", "composed_ethercat"}
+        unknown = sorted(set(wanted) - set(names) - known)
         if unknown:
             print(f"ebert-bench loop: --setups: unknown setup(s) {', '.join(unknown)} "
-                  f"(composed, composed_recording, processes, baseline, composed_dds)", file=sys.stderr)
+                  f"(composed, composed_recording, processes, baseline, composed_dds, composed_ethercat)",
+                  file=sys.stderr)
             return 2
-        names = [n for n in names + ["composed_dds"] if n in wanted]
+        names = [n for n in names + sorted(known - set(names)) if n in wanted]
+    if "composed_ethercat" in names:
+        from ..drives.ecat_segment import unavailable_reason
+
+        why = unavailable_reason()
+        if why:
+            print(f"ebert-bench loop: composed_ethercat: the emulated segment is unavailable: {why}", file=sys.stderr)
+            return 2
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     try:
         setups = [_loop_setup(n, args.duration) for n in names]
     finally:
@@ -643,15 +743,20 @@ def cmd_loop(args) -> int:
     if args.json:
         print_json(record)
         return 0
-    print(f"closed loop bridge -> sea_torque -> imu_fusion -> tau_z -> controller -> bridge, loopback fake, "
-          f"{args.duration:.0f} s each")
-    print(f"{'setup':>12} {'cycles':>7} {'per s':>7} {'fresh':>7} {'lat p50':>8} {'p99':>8} {'max':>8}  CPU %")
+    print(f"closed loop bridge -> sea_torque -> imu_fusion -> tau_z -> controller -> bridge, loopback fake "
+          f"(composed_ethercat: emulated EtherCAT segment in another process), {args.duration:.0f} s each")
+    print(f"{'setup':>18} {'cycles':>7} {'per s':>7} {'fresh':>7} {'lat p50':>8} {'p99':>8} {'max':>8}  CPU %")
     for s in setups:
         la = s["latency_us"]
         f = lambda v: "   -" if v is None else f"{v:8.0f}"  # noqa: E731
-        print(f"{s['name']:>12} {s['cycles']:7d} {s['cycles_per_s']:7.1f} {s['fresh_command_ratio']:7.1%} "
+        print(f"{s['name']:>18} {s['cycles']:7d} {s['cycles_per_s']:7.1f} {s['fresh_command_ratio']:7.1%} "
               f"{f(la['p50'])} {f(la['p99'])} {f(la['max'])}  " +
               ", ".join(f"{k} {v:.0f}" for k, v in s["cpu_percent"].items()))
+    for s in setups:
+        if "cpu_us_per_cycle" in s:
+            print(f"  {s['name']}: {s['cpu_us_per_cycle']:.0f} us CPU per cycle: " +
+                  ", ".join(f"{k} {v:.0f}" for k, v in s["cpu_us_per_cycle_by_part"].items()) +
+                  f", other (executor, timers, DDS threads) {s['cpu_us_per_cycle_other']:.0f}")
     by = {s["name"]: s for s in setups}
     base = by["baseline"]["latency_us"]["p99"] if "baseline" in by else None
     for s in setups:
@@ -763,7 +868,9 @@ SUBCOMMANDS = {
              {"--duration": (float, 60.0, "seconds per setup"),
               "--composed-over-dds": (bool, False, "also run the composed graph without in-process delivery "
                                                    "(setup composed_dds)"),
-              "--setups": (str, "", "only these setups, comma-separated (default: all)")}),
+              "--setups": (str, "", "only these setups, comma-separated (default: all)"),
+              "--transport": (str, "loopback", "ethercat: also the composed graph on the emulated EtherCAT segment "
+                                               "(setup composed_ethercat; root)")}),
     "ethercat-faults": (cmd_ethercat_faults, "EtherCAT faults on the emulated segment: cause and time to the safe state",
                         {}),
     "sim": (cmd_sim, "headless simulation speed and a 150-trial optimisation's wall time",

@@ -114,6 +114,8 @@ def run_graph(args) -> int:
         return 2
     if args.transport:
         overrides["hardware_bridge"] = {"transport": args.transport}
+    if args.thread_priority:
+        overrides.setdefault("hardware_bridge", {})["thread_priority"] = args.thread_priority
     from ..drives.ecat_segment import SegmentUnavailable
 
     try:
@@ -296,6 +298,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--emulated-segment", action="store_true",
                    help="with --transport ethercat: 12 emulated slaves on a veth pair in a network namespace "
                         "of their own (root), in another process")
+    p.add_argument("--thread-priority", type=int, default=0,
+                   help="SCHED_FIFO priority of the bridge's cycle thread (hardware_bridge's thread_priority; "
+                        "composed: the thread every in-process callback runs on)")
     p.add_argument("--enable", action=argparse.BooleanOptionalAction, default=None,
                    help="enable the drives at start (default: on the loopback fake only)")
     p.add_argument("--plant", default="", help="loopback plant (default: bridge.yaml)")

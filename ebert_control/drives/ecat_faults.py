@@ -8,7 +8,11 @@ Faults: link_down (`ip link set` down inside the namespace), emulator_killed (SI
 slaves' process), slave_to_safe_op / slave_to_safe_op_with_al_code (one slave leaves OP by
 itself, with or without an AL status code), working_counter_mismatch (one slave stops taking
 part in process data), bridge_killed (SIGKILL of a bridge process: the slaves' SM watchdog
-drops the outputs and the drives quick-stop)."""
+drops the outputs and the drives quick-stop).
+
+The cycling thread runs at SCHED_FIFO 20 where permitted, as docs/realtime.md sets up the
+robot's bridge: on a loaded machine a normal thread can be held off for longer than the
+slaves' 100 ms watchdog, which is then a true fault of that set-up."""
 from __future__ import annotations
 
 import json
@@ -43,8 +47,18 @@ def _bridge(seg, settings):
     return Bridge(robot, s, m, BoardReader(seg.board_port, s["sensor_board"]["baudrate"]))
 
 
+CYCLE_PRIORITY = 20       # SCHED_FIFO of the cycling thread where permitted, as the robot's bridge runs
+
+
 def cycle_until(bridge, seconds: float, until, what: str) -> float:
     """Cycle at 1 kHz, commanding the held position, until `until(bridge)`; returns when (monotonic)."""
+    from ..realtime import fifo
+
+    with fifo(CYCLE_PRIORITY):
+        return _cycle_until(bridge, seconds, until, what)
+
+
+def _cycle_until(bridge, seconds: float, until, what: str) -> float:
     end = time.monotonic() + seconds
     nxt = time.monotonic()
     while time.monotonic() < end:
@@ -110,7 +124,9 @@ settings = json.loads(sys.argv[1])
 from ebert_control.boards.serial_link import BoardReader
 from ebert_control.bridge.core import Bridge
 from ebert_control.drives.ethercat import EtherCatMaster
+from ebert_control.realtime import fifo
 from ebert_control.robot import default
+fifo(20).__enter__()                                # as the robot's bridge runs (where permitted)
 robot = default()
 m = EtherCatMaster.from_settings(settings["ethercat"], 1000, list(robot.joint_names))
 m.configure()

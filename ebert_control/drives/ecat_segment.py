@@ -238,7 +238,22 @@ class EmulatedSegment:
     def __exit__(self, *exc):
         self.close()
 
+    @staticmethod
+    def remove_stale() -> list[str]:
+        """Delete the namespaces of segments whose creating process is gone (killed before its
+        clean-up ran); never one whose creator still runs."""
+        gone = []
+        for line in _ip("netns", "list", check=False).stdout.splitlines():
+            name = line.split()[0] if line.split() else ""
+            parts = name.split("-")
+            if len(parts) == 4 and name.startswith("ebert-ecat-") and parts[2].isdigit() \
+                    and not os.path.exists(f"/proc/{parts[2]}"):
+                _ip("netns", "del", name, check=False)
+                gone.append(name)
+        return gone
+
     def start(self) -> None:
+        self.remove_stale()
         _ip("netns", "add", self.netns)
         self._created = True
         _ip("-n", self.netns, "link", "add", self.master_if, "type", "veth", "peer", "name", self.slave_if)

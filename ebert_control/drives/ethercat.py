@@ -73,6 +73,7 @@ _CLONE_NEWNET = 0x40000000
 _SIOCGIFFLAGS = 0x8913
 _IFF_UP, _IFF_RUNNING = 0x1, 0x40
 OP_TIMEOUT = 1.0          # s from the OP request to every slave in OP
+_STATE_OF: dict = {}      # statusword -> CiA 402 state, filled as words are seen
 
 
 def state_name(state: int) -> str:
@@ -150,6 +151,7 @@ class EtherCatMaster(DriveInterface):
         self._states = [State.NOT_READY_TO_SWITCH_ON] * 12
         self._faults: list[str] = []
         self._feedback = Feedback()
+        self._raw_in = [(0, 0, 0, 0, 0)] * 12
         self._config_errors: dict[int, str] = {}
         self._link = None
         self.configured_watchdog_s: list[float] = []
@@ -353,17 +355,29 @@ class EtherCatMaster(DriveInterface):
 
     # ---- cycle -------------------------------------------------------------------------------------
     def _read_inputs(self) -> None:
+        """Every slave's TxPDO into the feedback (one pass of scalar work, arrays written once)."""
         fb = self._feedback
-        unpack = pdo.unpack_ecat_tx
+        unpack = pdo.ECAT_TX.unpack
+        raw = self._raw_in
+        states, decoded = self._states, _STATE_OF
         for pos, slave in enumerate(self.master.slaves):
             j = self.slave_joints[pos]
-            sw, theta, vel, tq, _mode, err = unpack(slave.input)
-            fb.theta[j], fb.thetad[j], fb.torque[j] = theta, vel, tq
-            fb.statusword[j], fb.error_code[j] = sw, err
-            try:
-                self._states[j] = cia402.decode_statusword(sw)
-            except ValueError as exc:
-                self._faults.append(f"{self._who(pos)}: {exc}")
+            sw, pos_counts, vel, tq, _mode, err = unpack(slave.input)
+            raw[j] = (pos_counts, vel, tq, sw, err)
+            state = decoded.get(sw)
+            if state is None:
+                try:
+                    state = decoded[sw] = cia402.decode_statusword(sw)
+                except ValueError as exc:
+                    self._faults.append(f"{self._who(pos)}: {exc}")
+                    continue
+            states[j] = state
+        a = np.array(raw, dtype=np.float64).T
+        np.multiply(a[0], 1.0 / pdo.COUNTS_PER_RAD, out=fb.theta)
+        np.multiply(a[1], pdo.ETHERCAT_VELOCITY_UNIT, out=fb.thetad)
+        np.multiply(a[2], pdo.RATED_TORQUE / 1000.0, out=fb.torque)
+        fb.statusword[:] = a[3]
+        fb.error_code[:] = a[4]
 
     def _miss(self, cause: str, now: float) -> None:
         self._misses += 1
@@ -412,12 +426,15 @@ class EtherCatMaster(DriveInterface):
         return fb
 
     def _send(self, targets, controlwords) -> None:
-        pack = pdo.pack_ecat_rx
+        """Every slave's RxPDO (controlword, target position; velocity and torque offsets 0, CSP), then the frame."""
+        pack = pdo.ECAT_RX.pack
         csp = int(cia402.OpMode.CSP)
-        tl, cl = targets.tolist(), controlwords.tolist()
+        counts = np.rint(np.asarray(targets, dtype=float) * pdo.COUNTS_PER_RAD).astype(np.int64).tolist()
+        cl = np.asarray(controlwords).tolist()
+        joints = self.slave_joints
         for pos, slave in enumerate(self.master.slaves):
-            j = self.slave_joints[pos]
-            slave.output = pack(int(cl[j]), tl[j], 0.0, 0.0, csp)
+            j = joints[pos]
+            slave.output = pack(cl[j], counts[j], 0, 0, csp)
         self.master.send_processdata()
         self._in_flight = True
 
