@@ -430,7 +430,7 @@ class EtherCatMaster(DriveInterface):
         pack = pdo.ECAT_RX.pack
         csp = int(cia402.OpMode.CSP)
         counts = np.rint(np.asarray(targets, dtype=float) * pdo.COUNTS_PER_RAD).astype(np.int64).tolist()
-        cl = np.asarray(controlwords).tolist()
+        cl = np.asarray(controlwords, dtype=np.int64).tolist()
         joints = self.slave_joints
         for pos, slave in enumerate(self.master.slaves):
             j = joints[pos]
