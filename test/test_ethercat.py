@@ -199,3 +199,34 @@ def test_working_counter_misses():
         m.exchange(np.zeros(12), np.zeros(12))
     fb = m.exchange(np.zeros(12), np.zeros(12))                 # reported once, not every cycle
     assert fb.lost_frames == 12
+
+
+@pytest.mark.parametrize("order", ["identity", "permuted"])
+def test_process_images_equal_the_scalar_codec_over_random_values(order):
+    """The cycle builds and decodes all twelve images at once (numpy records): byte for byte
+    what drives/pdo.py packs and unpacks, for any slave-to-joint order (seeded, 500 cycles)."""
+    rng = np.random.default_rng(7)
+    joints = list(range(12)) if order == "identity" else list(rng.permutation(12))
+    m = EtherCatMaster("eth0", pysoem_module=stand_in_pysoem(), slave_joints=joints)
+    m.master = types.SimpleNamespace(slaves=[types.SimpleNamespace(output=b"", input=b"", name=f"s{k}")
+                                             for k in range(12)], send_processdata=lambda: None)
+    words = [int(cia402.STATUS_BITS[s]) | 0x0200 for s in cia402.STATUS_BITS]
+    for _ in range(500):
+        targets = rng.uniform(-3.0, 3.0, 12)
+        cws = rng.choice([0, 6, 7, 15, 2, 128], 12)
+        m._send(targets, cws)
+        for pos, slave in enumerate(m.master.slaves):
+            j = joints[pos]
+            assert slave.output == pdo.pack_ecat_rx(int(cws[j]), targets[j], 0.0, 0.0, int(cia402.OpMode.CSP))
+        raw = [(int(rng.choice(words)), int(rng.integers(-2**31, 2**31)), int(rng.integers(-2**31, 2**31)),
+                int(rng.integers(-2**15, 2**15)), 8, int(rng.integers(0, 2**16))) for _ in range(12)]
+        for slave, r in zip(m.master.slaves, raw):
+            slave.input = pdo.ECAT_TX.pack(*r)
+        m._read_inputs()
+        fb = m._feedback
+        for pos, r in enumerate(raw):
+            j = joints[pos]
+            sw, theta, vel, tq, _mode, err = pdo.unpack_ecat_tx(pdo.ECAT_TX.pack(*r))
+            assert (fb.theta[j], fb.thetad[j], fb.torque[j]) == pytest.approx((theta, vel, tq), rel=1e-12)
+            assert (fb.statusword[j], fb.error_code[j]) == (sw, err)
+            assert m.states()[j] is cia402.decode_statusword(sw)

@@ -74,6 +74,12 @@ _SIOCGIFFLAGS = 0x8913
 _IFF_UP, _IFF_RUNNING = 0x1, 0x40
 OP_TIMEOUT = 1.0          # s from the OP request to every slave in OP
 _STATE_OF: dict = {}      # statusword -> CiA 402 state, filled as words are seen
+# The process images of drives/pdo.py (ECAT_RX, ECAT_TX) as packed numpy records
+_RX_DTYPE = np.dtype([("controlword", "<u2"), ("position", "<i4"), ("velocity", "<i4"), ("torque", "<i2"),
+                      ("mode", "i1")])
+_TX_DTYPE = np.dtype([("statusword", "<u2"), ("position", "<i4"), ("velocity", "<i4"), ("torque", "<i2"),
+                      ("mode", "i1"), ("error_code", "<u2")])
+assert _RX_DTYPE.itemsize == pdo.ECAT_RX.size and _TX_DTYPE.itemsize == pdo.ECAT_TX.size
 
 
 def state_name(state: int) -> str:
@@ -151,7 +157,11 @@ class EtherCatMaster(DriveInterface):
         self._states = [State.NOT_READY_TO_SWITCH_ON] * 12
         self._faults: list[str] = []
         self._feedback = Feedback()
-        self._raw_in = [(0, 0, 0, 0, 0)] * 12
+        self._rx_order = np.asarray(self.slave_joints, dtype=np.int64)    # slave position -> joint
+        self._in_joint_order = list(self.slave_joints) == list(range(len(self.slave_joints)))
+        self._sw_key = None
+        self._out = np.zeros(len(self.slave_joints), dtype=_RX_DTYPE)
+        self._out["mode"] = int(cia402.OpMode.CSP)
         self._config_errors: dict[int, str] = {}
         self._link = None
         self.configured_watchdog_s: list[float] = []
@@ -355,29 +365,42 @@ class EtherCatMaster(DriveInterface):
 
     # ---- cycle -------------------------------------------------------------------------------------
     def _read_inputs(self) -> None:
-        """Every slave's TxPDO into the feedback (one pass of scalar work, arrays written once)."""
+        """Every slave's TxPDO into the feedback: the twelve images joined and decoded as one
+        numpy record array; statuswords decoded only when one changed."""
         fb = self._feedback
-        unpack = pdo.ECAT_TX.unpack
-        raw = self._raw_in
+        raw = b"".join([slave.input for slave in self.master.slaves])
+        if len(raw) != len(self._rx_order) * _TX_DTYPE.itemsize:
+            raise DriveError(f"EtherCAT: input images of {len(raw)} bytes, expected "
+                             f"{len(self._rx_order) * _TX_DTYPE.itemsize}")
+        rec = np.frombuffer(raw, dtype=_TX_DTYPE)
+        order = self._rx_order
+        if self._in_joint_order:                 # slave k drives joint k: no reordering
+            np.multiply(rec["position"], 1.0 / pdo.COUNTS_PER_RAD, out=fb.theta)
+            np.multiply(rec["velocity"], pdo.ETHERCAT_VELOCITY_UNIT, out=fb.thetad)
+            np.multiply(rec["torque"], pdo.RATED_TORQUE / 1000.0, out=fb.torque)
+            fb.statusword[:] = rec["statusword"]
+            fb.error_code[:] = rec["error_code"]
+        else:
+            fb.theta[order] = rec["position"] * (1.0 / pdo.COUNTS_PER_RAD)
+            fb.thetad[order] = rec["velocity"] * pdo.ETHERCAT_VELOCITY_UNIT
+            fb.torque[order] = rec["torque"] * (pdo.RATED_TORQUE / 1000.0)
+            fb.statusword[order] = rec["statusword"]
+            fb.error_code[order] = rec["error_code"]
+        key = rec["statusword"].tobytes()
+        if key == self._sw_key:
+            return
+        self._sw_key = key
         states, decoded = self._states, _STATE_OF
-        for pos, slave in enumerate(self.master.slaves):
-            j = self.slave_joints[pos]
-            sw, pos_counts, vel, tq, _mode, err = unpack(slave.input)
-            raw[j] = (pos_counts, vel, tq, sw, err)
+        for pos, sw in enumerate(rec["statusword"].tolist()):
             state = decoded.get(sw)
             if state is None:
                 try:
                     state = decoded[sw] = cia402.decode_statusword(sw)
                 except ValueError as exc:
                     self._faults.append(f"{self._who(pos)}: {exc}")
+                    self._sw_key = None
                     continue
-            states[j] = state
-        a = np.array(raw, dtype=np.float64).T
-        np.multiply(a[0], 1.0 / pdo.COUNTS_PER_RAD, out=fb.theta)
-        np.multiply(a[1], pdo.ETHERCAT_VELOCITY_UNIT, out=fb.thetad)
-        np.multiply(a[2], pdo.RATED_TORQUE / 1000.0, out=fb.torque)
-        fb.statusword[:] = a[3]
-        fb.error_code[:] = a[4]
+            states[order[pos]] = state
 
     def _miss(self, cause: str, now: float) -> None:
         self._misses += 1
@@ -426,15 +449,20 @@ class EtherCatMaster(DriveInterface):
         return fb
 
     def _send(self, targets, controlwords) -> None:
-        """Every slave's RxPDO (controlword, target position; velocity and torque offsets 0, CSP), then the frame."""
-        pack = pdo.ECAT_RX.pack
-        csp = int(cia402.OpMode.CSP)
-        counts = np.rint(np.asarray(targets, dtype=float) * pdo.COUNTS_PER_RAD).astype(np.int64).tolist()
-        cl = np.asarray(controlwords, dtype=np.int64).tolist()
-        joints = self.slave_joints
+        """Every slave's RxPDO (controlword, target position; velocity and torque offsets 0, CSP)
+        built as one numpy record array, then the frame."""
+        out = self._out
+        if self._in_joint_order:
+            out["controlword"] = controlwords
+            out["position"] = np.rint(np.multiply(targets, pdo.COUNTS_PER_RAD))
+        else:
+            order = self._rx_order
+            out["controlword"] = np.asarray(controlwords)[order]
+            out["position"] = np.rint(np.asarray(targets, dtype=float)[order] * pdo.COUNTS_PER_RAD)
+        buf = out.tobytes()
+        n = _RX_DTYPE.itemsize
         for pos, slave in enumerate(self.master.slaves):
-            j = joints[pos]
-            slave.output = pack(cl[j], counts[j], 0, 0, csp)
+            slave.output = buf[pos * n:(pos + 1) * n]
         self.master.send_processdata()
         self._in_flight = True
 
