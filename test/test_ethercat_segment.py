@@ -205,7 +205,7 @@ def test_fault_brings_the_bridge_to_its_safe_state_with_the_cause_named(fault):
         assert all(d["drive"] == "switch on disabled" for d in r["drives"])
     if fault == "link_down":
         assert all(d["al_code"] == 0x001B and d["watchdog_expiries"] == 1 for d in r["drives"])
-    print(f"{fault}: safe hold after {r['ms_to_safe_hold']:.0f} ms, disabled after {r['ms_to_disabled']:.0f} ms: "
+    print(f"{fault}: safe hold after {r['ms_to_safe_hold']:.0f} ms, {r['bridge_mode']} after {r['ms_to_disabled']:.0f} ms: "
           f"{r['cause']}", file=sys.stderr)
 
 

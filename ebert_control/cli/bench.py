@@ -800,8 +800,9 @@ def cmd_ethercat_faults(args) -> int:
                   f"{min(r['ms_to_quick_stop']):.0f}-{max(r['ms_to_quick_stop']):.0f} ms, 12 drives disabled after "
                   f"{max(r['ms_to_disabled']):.0f} ms")
         else:
-            print(f"  {r['fault']:>30}: safe hold after {r['ms_to_safe_hold']:5.0f} ms, disabled after "
-                  f"{r['ms_to_disabled']:5.0f} ms; cause: {r['cause']}")
+            print(f"  {r['fault']:>30}: safe hold after {r['ms_to_safe_hold']:5.0f} ms, {r['bridge_mode']} after "
+                  f"{r['ms_to_disabled']:5.0f} ms; cause: {r['cause']}"
+                  + (f"; {r['bridge_error']}" if r.get("bridge_error") else ""))
     return 0
 
 
