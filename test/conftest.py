@@ -1,6 +1,8 @@
 """Shared test set-up: DDS stays on this machine, every run gets its own domain."""
 import os
 import random
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -33,3 +35,20 @@ def stepping(robot):
     from ebert_control.modes.linear import analyse
 
     return analyse(robot, "stepping")
+
+
+# Spins until killed, or until its parent is gone (a killed test run leaves no spinner behind).
+SPINNER = ("import os, sys\nparent = os.getppid()\nsys.stdout.write('x')\nsys.stdout.flush()\n"
+           "while os.getppid() == parent:\n    for _ in range(100000):\n        pass\n")
+
+
+@pytest.fixture
+def busy_core():
+    """One core kept busy by a spinning process for the test's duration (a busy host)."""
+    proc = subprocess.Popen([sys.executable, "-c", SPINNER], stdout=subprocess.PIPE)
+    try:
+        assert proc.stdout.read(1) == b"x", "the spinner did not start"
+        yield proc
+    finally:
+        proc.kill()
+        proc.wait()

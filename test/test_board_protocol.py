@@ -1,8 +1,7 @@
 """Sensor-board framing: CRC, round trip, corruption, resynchronisation, lost frames, the pty fake."""
-import time
-
 import numpy as np
 import pytest
+from waiting import EVENT, wait_for
 
 from ebert_control.boards import protocol as P
 from ebert_control.boards.serial_link import BoardEmulator, BoardReader
@@ -76,12 +75,31 @@ def test_pty_emulator_to_pyserial_reader():
         emu.send(5000, np.zeros(12), np.zeros(3), [0, 0, 9.81])
         emu.send(6000, np.full(12, 0.06), np.zeros(3), [0, 0, 9.81])
         samples = []
-        deadline = time.monotonic() + 2.0
-        while len(samples) < 6 and time.monotonic() < deadline:
-            samples += reader.poll()
+        wait_for(lambda: len(samples) >= 6, EVENT, "6 frames through the pty", observe=lambda: [s.seq for s in samples],
+                 step=lambda: samples.extend(reader.poll()))
         assert [s.seq for s in samples] == [0, 1, 2, 3, 4, 6]
         assert reader.parser.crc_errors == 1 and reader.parser.lost == 1
         assert samples[-1].q[0] == pytest.approx(0.06, abs=1e-3)
+    finally:
+        reader.close()
+        emu.close()
+
+
+def test_emulated_frame_is_readable_when_send_returns(busy_core):
+    """The pty hands a frame to the reader's side in send(), not later in a kernel worker the
+    host's scheduler may keep waiting (one core kept busy): each poll right after a send finds
+    exactly that frame."""
+    emu = BoardEmulator()
+    reader = BoardReader(emu.port)
+    try:
+        late = []
+        for k in range(2000):
+            emu.send(k * 1000, np.full(12, 1e-4 * k), np.zeros(3), [0, 0, 9.81])
+            got = [s.seq for s in reader.poll()]
+            if got != [k]:
+                late.append((k, got))
+        assert not late, f"{len(late)} of 2000 frames not readable when send() returned (seq, read): {late[:8]}"
+        assert reader.parser.lost == 0 and reader.parser.crc_errors == 0
     finally:
         reader.close()
         emu.close()

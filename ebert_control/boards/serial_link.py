@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import select
 import termios
 import tty
 
@@ -40,7 +41,18 @@ class BoardReader:
 
 
 class BoardEmulator:
-    """A sensor board behind a pseudo-terminal pair: the bridge opens `port` like a real one."""
+    """A sensor board behind a pseudo-terminal pair: the bridge opens `port` like a real one.
+
+    Invariant: a frame is in the reader's input queue when `send()` returns (unless the
+    reader has not read earlier frames yet: then those are there). A real board's bytes
+    reach the host on the board's time, whatever the host's scheduler does; a pty's reach
+    the reader only once a kernel worker has moved them across, and a busy host can keep
+    that worker off the CPU for over 100 ms while the bridge, cycling on, counts every
+    cycle without a frame towards a sensor-board dropout (seen with both cores busy: a
+    frame 130 cycles late). poll(2) on the slave end does that move before it answers
+    (when nothing is readable yet), so `send()` hands each frame over itself: a few
+    microseconds, or, on a busy host, the wait for the worker inside the cycle that sent
+    it, which the bridge sees as a late cycle, not as a lost frame."""
 
     def __init__(self):
         self.master_fd, slave_fd = os.openpty()
@@ -50,6 +62,8 @@ class BoardEmulator:
         termios.tcsetattr(slave_fd, termios.TCSANOW, attrs)
         self.port = os.ttyname(slave_fd)
         self._slave_fd = slave_fd        # kept open so the pty survives reopen by the reader
+        self._hand_over = select.poll()  # on the slave end: moves written bytes to the reader's queue
+        self._hand_over.register(slave_fd, select.POLLIN)
         self.seq = 0
         self.alive = True                # False: the board stops sending (dropout test)
         self.corrupt_next = False        # flip one payload bit of the next frame (CRC test)
@@ -62,10 +76,11 @@ class BoardEmulator:
             frame[10] ^= 0x01
             self.corrupt_next = False
         self.seq = (self.seq + 1) & 0xFFFF
-        os.write(self.master_fd, bytes(frame))
+        self.write_raw(bytes(frame))
 
     def write_raw(self, data: bytes) -> None:
         os.write(self.master_fd, data)
+        self._hand_over.poll(0)
 
     def close(self) -> None:
         for fd in (self.master_fd, self._slave_fd):
