@@ -1,8 +1,11 @@
 """The bridge on its loopback fake: 12 emulated CiA 402 drives on python-can virtual buses
-and an emulated sensor board on a pty. Time is a step clock: deterministic, no sleeping."""
+and an emulated sensor board on a pty. Time is a step clock: deterministic, no sleeping;
+what the bridge needs before a step (the first sensor frame, the drives enabled) is waited
+for, cycle by cycle, never assumed after a number of cycles."""
 import can
 import numpy as np
 import pytest
+from waiting import EVENT, wait_for
 
 from ebert_control import config
 from ebert_control.bridge.core import Mode, make_loopback
@@ -44,12 +47,25 @@ def run(lb, n, command=None):
     return results
 
 
+def run_until(lb, predicate, what, command=None):
+    """Cycles (each 1 ms of the step clock) until predicate(); fails with the bridge's mode,
+    cause and cycle count when it does not come."""
+    return wait_for(predicate, EVENT, what, step=lambda: run(lb, 1, command),
+                    observe=lambda: {"mode": lb.bridge.mode.value, "cause": lb.bridge.cause,
+                                     "cycles": lb.bridge.counters.cycles, "board_frames": lb.bridge.board.parser.frames,
+                                     "drives": [s.value for s in lb.transport.states()]})
+
+
 def enable(lb):
-    run(lb, 5)                                   # first sensor frames and drive states
+    """Enable once the first sensor frame is in and every drive reports switch-on disabled;
+    return when the bridge is ACTIVE."""
+    run_until(lb, lambda: lb.bridge.board.parser.frames > 0
+              and all(s is State.SWITCH_ON_DISABLED for s in lb.transport.states()),
+              "a sensor-board frame and every drive switch-on disabled")
     ok, msg = lb.bridge.request_enable()
     assert ok, msg
-    run(lb, 10)
-    assert lb.bridge.mode is Mode.ACTIVE
+    run_until(lb, lambda: lb.bridge.mode is not Mode.ENABLING, "the bridge to leave ENABLING")
+    assert lb.bridge.mode is Mode.ACTIVE, lb.bridge.cause
 
 
 def test_drives_stay_disabled_until_enable_is_requested(rig, robot):
@@ -75,9 +91,8 @@ def test_trajectory_is_followed_within_limits(rig, robot):
     theta = np.array([r.theta for r in res])
     assert np.abs(np.diff(sent_cmd, axis=0)).max() <= 1.0 * 1e-3 + 1e-12   # velocity limiter
     assert np.abs(theta[200:] - sent_cmd[200:]).max() < 0.02                # motors track the target
-    # the links (rigid plant: the motors themselves) arrive through the board's pty, which may
-    # deliver a frame a few cycles late when cycles run back to back: each q is what the board
-    # sent at its time stamp, to within half a 14-bit count
+    # the links (rigid plant: the motors themselves) arrive through the board's pty: each q is
+    # what the board sent at its time stamp, to within half a 14-bit count
     for r in res[200:]:
         np.testing.assert_allclose(r.q, sent[r.board_time_us], atol=0.5 * 2 * np.pi / 16384 + 1e-9)
     moved = np.ptp([sent[r.board_time_us] for r in res], axis=0)
@@ -145,8 +160,11 @@ def test_e_stop_latches_and_disables(rig, robot):
     enable(rig)
     theta0 = robot.theta0("standing")
     rig.bridge.e_stop("e-stop (test)")
-    run(rig, 500, lambda k: theta0)
-    assert rig.bridge.mode is Mode.DISABLED and rig.bridge.estop_latched
+    t0 = rig.clock.t
+    run_until(rig, lambda: rig.bridge.mode is Mode.DISABLED, "the drives disabled after the e-stop",
+              lambda k: theta0)
+    assert rig.clock.t - t0 < 0.5                          # hold 0.2 s, then quick stop and disable
+    assert rig.bridge.estop_latched
     assert all(s is State.SWITCH_ON_DISABLED for s in rig.transport.states())
     ok, msg = rig.bridge.request_enable()
     assert not ok and "e-stop latched" in msg
@@ -158,6 +176,7 @@ def test_one_corrupted_serial_frame_is_counted_not_fatal(rig, robot):
     enable(rig)
     theta0 = robot.theta0("standing")
     rig.board.corrupt_next = True
+    run_until(rig, lambda: rig.bridge.board.parser.crc_errors > 0, "the corrupted frame read", lambda k: theta0)
     run(rig, 20, lambda k: theta0)
     assert rig.bridge.board.parser.crc_errors == 1
     assert rig.bridge.mode is Mode.ACTIVE
@@ -214,3 +233,26 @@ def test_link_velocity_follows_board_time_not_host_time(rig, robot):
         res.append(rig.bridge.cycle())
     qd = np.array([r.qd for r in res[300:]])
     np.testing.assert_allclose(qd.mean(axis=0), rate, rtol=0.03)
+
+
+def test_board_frames_reach_the_bridge_in_the_cycle_that_sent_them_on_a_busy_host(rig, robot, busy_core):
+    """The emulated board keeps its own time as a real one does: the frame it sends in a cycle
+    is read in that cycle, whatever the host's scheduler does meanwhile (one core kept busy,
+    cycles back to back, the host stalling 200 ms now and then), so the bridge never sees a
+    dropout while the board sends. (A pty hands bytes over from a kernel worker that a busy
+    host keeps waiting: frames arrived up to 50 cycles late, a dropout on this clock.)"""
+    enable(rig)
+    theta0 = robot.theta0("standing")
+    late = []
+    for k in range(1500):
+        if k % 500 == 499:
+            rig.clock.advance(0.2)                          # the host stalls: no cycle for 200 ms
+        rig.clock.advance(0.001)
+        rig.bridge.set_command(theta0)
+        r = rig.bridge.cycle()
+        if r.board_time_us != rig.emulator.t_us:
+            late.append((k, r.board_time_us, rig.emulator.t_us))
+    assert not late, f"{len(late)} of 1500 cycles read an older frame than they sent (cycle, read, sent): {late[:8]}"
+    assert rig.bridge.mode is Mode.ACTIVE, rig.bridge.cause
+    assert not [e for e in rig.bridge.events if "sensor board" in e]
+    assert rig.bridge.board.parser.lost == 0
