@@ -2,17 +2,22 @@
 process's own stream subscribers, DDS only for subscribers outside them, DDS copies dropped,
 other processes' publishers still heard, and nothing left behind by a destroyed node."""
 import pytest
+from waiting import EVENT, START, wait_for
 
 rclpy = pytest.importorskip("rclpy")
 from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.serialization import serialize_message  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from ebert_control.nodes.common import (STREAM_QOS, StreamNode, make_executor, spin_for, stream_publisher,  # noqa: E402
                                         stream_subscription)
 
+pytestmark = pytest.mark.ros_graph
+
 
 def payload(i: int) -> bytes:
+    """A serialized JointState. Serialize once and compare that object: the CDR padding after
+    a string is not cleared, so two serializations of one message may differ in those bytes."""
     m = JointState()
     m.header.stamp.sec = i
     m.position = [float(i)] * 12
@@ -63,15 +68,24 @@ def local_pair(node):
     return pub, got
 
 
+def matched(ex, what, publisher, subscriptions=None, readers=1):
+    """Spin until the publisher sees `readers` DDS readers and each subscription a writer."""
+    wait_for(lambda: publisher.get_subscription_count() >= readers
+             and all(s.get_publisher_count() >= 1 for s in subscriptions or []), START, what,
+             observe=lambda: (publisher.get_subscription_count(), [s.get_publisher_count() for s in subscriptions or []]),
+             step=lambda: spin_for(ex, 0.02))
+
+
 def test_delivered_synchronously_and_not_over_dds_when_only_local(graph):
     node, ex = graph
     pub, got = local_pair(node)
-    spin_for(ex, 0.3)
-    for i in range(5):
-        pub.publish(payload(i))
-        assert got[-1] == payload(i)          # inside publish(), before any spinning
-    spin_for(ex, 0.3)
-    assert got == [payload(i) for i in range(5)]
+    matched(ex, "the local subscriber's DDS reader matched (it must not count as one outside)", pub.pub)
+    sent = [payload(i) for i in range(5)]
+    for data in sent:
+        pub.publish(data)
+        assert got[-1] is data                # inside publish(), before any spinning
+    spin_for(ex, 0.3)                         # a window for copies that must not come
+    assert got == sent
     assert pub.pub.sent == 0                  # no reader outside the process's stream subscribers
 
 
@@ -79,31 +93,36 @@ def test_outside_subscriber_gets_dds_and_local_subscriber_gets_each_message_once
     node, ex = graph
     a, b, probe = node("pub_a"), node("sub_b"), node("probe", intra=False, cls=rclpy.node.Node)
     got, seen = [], []
-    stream_subscription(b, JointState, "js", got.append)
-    probe.create_subscription(JointState, "js", seen.append, STREAM_QOS, raw=True)
+    local = stream_subscription(b, JointState, "js", got.append)
+    outside = probe.create_subscription(JointState, "js", seen.append, STREAM_QOS, raw=True)
     pub = stream_publisher(a, JointState, "js")
     pub.pub = Counting(pub.pub)
-    spin_for(ex, 0.3)
-    for i in range(20):
-        pub.publish(payload(i))
+    matched(ex, "both DDS readers matched", pub.pub, [local, outside], readers=2)
+    sent = [payload(i) for i in range(20)]
+    for data in sent:
+        pub.publish(data)
         spin_for(ex, 0.01)                    # the DDS copies come back between publishes
-    spin_for(ex, 0.3)
+    wait_for(lambda: len(seen) >= 20, EVENT, "20 messages at the outside subscriber", observe=lambda: len(seen),
+             step=lambda: spin_for(ex, 0.02))
+    spin_for(ex, 0.3)                         # a window for copies that must not come
     assert pub.pub.sent == 20
-    assert seen == [payload(i) for i in range(20)]
-    assert got == [payload(i) for i in range(20)]   # the DDS copies were dropped
+    assert seen == sent
+    assert got == sent                        # the DDS copies were dropped
 
 
 def test_other_publishers_still_reach_an_in_process_subscriber(graph):
     node, ex = graph
     b, other = node("sub_b"), node("other", intra=False)
     got = []
-    stream_subscription(b, JointState, "js", got.append)
+    sub = stream_subscription(b, JointState, "js", got.append)
     pub = stream_publisher(other, JointState, "js")       # in-process delivery off: a DDS publisher
-    spin_for(ex, 0.3)
-    pub.publish(payload(7))
+    matched(ex, "the subscriber matched", pub.pub, [sub])
+    data = payload(7)
+    pub.publish(data)
     assert got == []
-    spin_for(ex, 0.3)
-    assert got == [payload(7)]
+    wait_for(lambda: got, EVENT, "the message over DDS", step=lambda: spin_for(ex, 0.02))
+    spin_for(ex, 0.3)                         # a window for copies that must not come
+    assert got == [data]
 
 
 def test_off_by_default(graph):
@@ -111,14 +130,16 @@ def test_off_by_default(graph):
     a = node("pub_a")
     b = node("plain", intra=None)
     got = []
-    stream_subscription(b, JointState, "js", got.append)
+    sub = stream_subscription(b, JointState, "js", got.append)
     assert b.get_parameter("use_intra_process_comms").value is False
     pub = stream_publisher(a, JointState, "js")
-    spin_for(ex, 0.3)
-    pub.publish(payload(1))
+    matched(ex, "the subscriber matched", pub.pub, [sub])
+    data = payload(1)
+    pub.publish(data)
     assert got == []                          # not in-process: it comes over DDS, as to any subscriber
-    spin_for(ex, 0.3)
-    assert got == [payload(1)]
+    wait_for(lambda: got, EVENT, "the message over DDS", step=lambda: spin_for(ex, 0.02))
+    spin_for(ex, 0.3)                         # a window for copies that must not come
+    assert got == [data]
 
 
 def test_a_destroyed_node_is_no_longer_called(graph):
@@ -141,7 +162,8 @@ def test_message_objects_reach_in_process_subscribers_serialized(graph):
     m = JointState()
     m.position = [1.0] * 12
     pub.publish(m)
-    assert got == [serialize_message(m)]
+    assert len(got) == 1 and isinstance(got[0], bytes)
+    assert deserialize_message(got[0], JointState) == m
 
 
 def test_exception_in_an_in_process_subscriber_is_caught_at_delivery_and_reported_once(graph, capfd):
@@ -159,9 +181,10 @@ def test_exception_in_an_in_process_subscriber_is_caught_at_delivery_and_reporte
     stream_subscription(bad, JointState, "js", raises)
     stream_subscription(good, JointState, "js", got.append)
     pub = stream_publisher(a, JointState, "js")
-    for i in range(5):
-        pub.publish(payload(i))                 # must not raise
-    assert len(calls) == 5 and got == [payload(i) for i in range(5)]
+    sent = [payload(i) for i in range(5)]
+    for data in sent:
+        pub.publish(data)                       # must not raise
+    assert len(calls) == 5 and got == sent
     err = capfd.readouterr().err
     assert err.count("ZeroDivisionError") == 1 and "broken_node" in err, err
     assert pub.local.failures[id(raises)] == 5
