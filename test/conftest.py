@@ -1,4 +1,9 @@
-"""Shared test set-up: DDS stays on this machine, every run gets its own domain."""
+"""Shared test set-up: DDS stays on this machine, every run gets its own domain.
+
+Conventions: a test that starts a ROS graph (rclpy nodes in the test process, or node
+processes) is marked `@pytest.mark.ros_graph` (a module: `pytestmark = pytest.mark.ros_graph`);
+those run after all the others, in their collected order. A test that waits for something
+uses waiting.wait_for, never a fixed sleep or number of cycles."""
 import os
 import random
 import subprocess
@@ -14,6 +19,18 @@ PROFILE = REPO / "config" / "fastdds_shm_only.xml"
 os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(PROFILE))
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
 os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 200)))
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "ros_graph: starts a ROS graph (rclpy nodes or node processes); runs last")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """The tests that start ROS graphs run last: the quick, self-contained ones report first."""
+    graph = [item for item in items if item.get_closest_marker("ros_graph") is not None]
+    if graph:
+        marked = {id(item) for item in graph}
+        items[:] = [item for item in items if id(item) not in marked] + graph
 
 
 @pytest.fixture(scope="session")

@@ -9,6 +9,8 @@ import pytest
 
 pytest.importorskip("rclpy")
 
+pytestmark = pytest.mark.ros_graph
+
 CHILD = textwrap.dedent("""
     import os, socket, sys, time
     import rclpy

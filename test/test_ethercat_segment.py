@@ -223,6 +223,7 @@ def test_bridge_process_killed_the_slaves_watchdog_drops_outputs_and_the_drives_
           file=sys.stderr)
 
 
+@pytest.mark.ros_graph
 def test_ebert_up_composed_runs_mode_3_on_the_emulated_segment_and_cleans_up(tmp_path):
     """The whole composed graph at normal priority on this shared 2-core machine, where other
     engineers' runs load it: the slaves' SM watchdog (100 ms) and the sensor timeout (50 ms)

@@ -21,6 +21,8 @@ from ebert_control import config  # noqa: E402
 from ebert_control.nodes.common import STREAM_QOS  # noqa: E402
 from ebert_control.robot import JOINT_NAMES, default  # noqa: E402
 
+pytestmark = pytest.mark.ros_graph
+
 CMD = [sys.executable, "-m", "ebert_control.nodes.hardware_bridge"]
 
 

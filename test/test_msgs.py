@@ -1,10 +1,11 @@
 """Every custom message survives a publish/subscribe round trip through rclpy."""
-import time
-
 import pytest
+from waiting import START, wait_for
 
 rclpy = pytest.importorskip("rclpy")
 from ebert_msgs.msg import ControllerState, ControlSignal, ModeProjection, SeaPower  # noqa: E402
+
+pytestmark = pytest.mark.ros_graph
 
 
 def _samples():
@@ -33,13 +34,15 @@ def test_custom_messages_round_trip():
             topic = "rt_" + type(msg).__name__.lower()
             node.create_subscription(type(msg), topic, lambda m, t=topic: received.setdefault(t, m), 10)
             pubs.append((node.create_publisher(type(msg), topic, 10), msg, topic))
-        deadline = time.monotonic() + 10.0
-        while len(received) < len(pubs) and time.monotonic() < deadline:
+
+        def publish_and_spin():
             for pub, msg, _ in pubs:
                 pub.publish(msg)
             rclpy.spin_once(node, timeout_sec=0.05)
+
+        wait_for(lambda: len(received) == len(pubs), START, "a message on every topic",
+                 observe=lambda: sorted(received), step=publish_and_spin)
         for _, msg, topic in pubs:
-            assert topic in received, f"nothing received on {topic}"
             got = received[topic]
             assert _fields(got) == _fields(msg)
         assert received["rt_controlsignal"].step_bits == [True, False, False, True]

@@ -5,12 +5,14 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
+from waiting import START, wait_for
 
 rclpy = pytest.importorskip("rclpy")
+
+pytestmark = pytest.mark.ros_graph
 
 SEA = [sys.executable, "-m", "ebert_control.nodes.sea_torque", "--ros-args"]
 
@@ -29,15 +31,11 @@ def test_cpu_affinity_pins_every_thread_of_the_process():
     cpu = max(os.sched_getaffinity(0))
     proc = subprocess.Popen(SEA + ["-p", f"cpu_affinity:=[{cpu}]"], stderr=subprocess.PIPE, text=True)
     try:
-        end = time.monotonic() + 30
-        threads = {}
-        while time.monotonic() < end:
-            time.sleep(0.3)
-            threads = _allowed_cpus(proc.pid)
-            if len(threads) > 3 and all(v == str(cpu) for v in threads.values()):
-                break
-        assert len(threads) > 3, threads                     # main thread plus the DDS threads
-        assert set(threads.values()) == {str(cpu)}, threads
+        # up: the main thread plus the DDS threads, every one pinned
+        threads = wait_for(lambda: (t := _allowed_cpus(proc.pid)) and len(t) > 3 and set(t.values()) == {str(cpu)} and t,
+                           START, f"every thread of the node pinned to CPU {cpu}",
+                           observe=lambda: (proc.poll(), _allowed_cpus(proc.pid)), interval=0.1)
+        assert len(threads) > 3 and set(threads.values()) == {str(cpu)}, threads
     finally:
         proc.send_signal(signal.SIGINT)
         err = proc.communicate(timeout=30)[1]

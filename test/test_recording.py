@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from waiting import EVENT, START, wait_for
 
 from ebert_control.recording.bag import BagRecorder, typestore
 
@@ -25,10 +26,9 @@ def _start_recorder(bag, topics=TOPICS):
 
 
 def _wait_started(proc, bag):
-    end = time.monotonic() + 30
-    while not Path(bag).exists() and time.monotonic() < end:
-        time.sleep(0.05)
-    assert Path(bag).exists(), "recorder did not create its bag"
+    wait_for(lambda: Path(bag).exists() or proc.poll() is not None, START, "the recorder's bag created",
+             observe=lambda: proc.poll())
+    assert Path(bag).exists(), f"recorder did not create its bag (exit {proc.poll()})"
 
 
 def _rosbags_counts(bag):
@@ -54,6 +54,7 @@ def _mcap_counts(bag):
     return out, last
 
 
+@pytest.mark.ros_graph
 def test_one_kilohertz_for_30_s_loses_nothing(tmp_path):
     bag = tmp_path / "lossless"
     rec = _start_recorder(bag)
@@ -62,7 +63,7 @@ def test_one_kilohertz_for_30_s_loses_nothing(tmp_path):
         pub = subprocess.run([sys.executable, *PUBLISHER, "30"], capture_output=True, text=True, timeout=120)
         assert pub.returncode == 0, pub.stderr[-2000:]
         published = dict(kv.split("=") for kv in pub.stdout.split())
-        time.sleep(0.5)                                    # let the recorder drain its queues
+        time.sleep(0.5)             # the recorder's queues drain (it reports no progress to wait on)
     finally:
         rec.send_signal(signal.SIGINT)
         err = rec.communicate(timeout=60)[1]
@@ -80,18 +81,33 @@ def test_one_kilohertz_for_30_s_loses_nothing(tmp_path):
     assert mlast["/control_signal"].tau_z == last["/control_signal"].tau_z
 
 
+@pytest.mark.ros_graph
 def test_sigterm_leaves_a_readable_bag(tmp_path):
+    rclpy = pytest.importorskip("rclpy")
+    from sensor_msgs.msg import JointState
+
+    from ebert_control.nodes.recorder import RECORD_QOS
+
     bag = tmp_path / "interrupted"
     rec = _start_recorder(bag, ["motor_states"])
-    pub = subprocess.Popen([sys.executable, *PUBLISHER, "20", "motor_states"], stdout=subprocess.PIPE, text=True)
+    pub = None
+    rclpy.init()
     try:
         _wait_started(rec, bag)
-        time.sleep(4.0)
+        probe = rclpy.create_node("interrupted_probe")       # a second subscriber, there before the stream
+        seen = []
+        probe.create_subscription(JointState, "motor_states", lambda data: seen.append(1), RECORD_QOS, raw=True)
+        pub = subprocess.Popen([sys.executable, *PUBLISHER, "20", "motor_states"], stdout=subprocess.PIPE, text=True)
+        wait_for(lambda: len(seen) >= 2000, START + EVENT, "2000 motor_states streamed (2 s of it)",
+                 observe=lambda: (len(seen), pub.poll(), rec.poll()), step=lambda: rclpy.spin_once(probe, timeout_sec=0.05))
+        probe.destroy_node()
         rec.send_signal(signal.SIGTERM)                   # interrupted mid-stream
         err = rec.communicate(timeout=60)[1]
     finally:
-        pub.kill()
-        pub.wait()
+        rclpy.shutdown()
+        if pub is not None:
+            pub.kill()
+            pub.wait()
     assert rec.returncode == 0, err[-2000:]
     assert (bag / "metadata.yaml").is_file()
     counts, _ = _rosbags_counts(bag)
@@ -99,6 +115,7 @@ def test_sigterm_leaves_a_readable_bag(tmp_path):
     assert _mcap_counts(bag)[0] == counts
 
 
+@pytest.mark.ros_graph
 def test_unwritable_path_refused(tmp_path):
     ro = tmp_path / "ro"
     ro.mkdir()

@@ -88,6 +88,7 @@ def recorded(tmp_path_factory):
     return seen, msgs
 
 
+@pytest.mark.ros_graph
 def test_late_joiners_get_the_description_and_static_transforms(recorded, robot):
     seen, _ = recorded
     assert seen.get("description") == urdf.generate(robot), "robot_description not received by a late joiner"
@@ -96,6 +97,7 @@ def test_late_joiners_get_the_description_and_static_transforms(recorded, robot)
     assert {("%s_shank" % leg, "%s_foot" % leg) for leg in LEGS} <= frames
 
 
+@pytest.mark.ros_graph
 def test_bag_has_the_robot(recorded, robot):
     _, msgs = recorded
     for topic in ("tf", "tf_static", "robot_description", "joint_states"):
@@ -105,6 +107,7 @@ def test_bag_has_the_robot(recorded, robot):
     assert (imu.transform.translation.x, imu.transform.translation.y, imu.transform.translation.z) == robot.imu_xyz
 
 
+@pytest.mark.ros_graph
 def test_joint_states_are_the_link_states_in_urdf_convention(recorded):
     _, msgs = recorded
     link = {_stamp(m): m for m in msgs["link_states"]}
@@ -132,6 +135,7 @@ def test_joint_states_are_the_link_states_in_urdf_convention(recorded):
     assert np.all(knees < -0.3)          # the knee relative to the thigh, about -0.8 rad standing
 
 
+@pytest.mark.ros_graph
 def test_feet_from_recorded_transforms_equal_forward_kinematics(recorded, robot):
     _, msgs = recorded
     link = {_stamp(m): np.array(m.position) for m in msgs["link_states"]}

@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 import pytest
+from waiting import EVENT, START, wait_for
 
 rclpy = pytest.importorskip("rclpy")
 from ebert_msgs.msg import ControlSignal, ModeProjection, SeaPower  # noqa: E402
@@ -14,7 +15,9 @@ from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
 from ebert_control.bringup.graph import chain_specs  # noqa: E402
-from ebert_control.nodes.common import STREAM_QOS, make_executor  # noqa: E402
+from ebert_control.nodes.common import STREAM_QOS, make_executor, spin_for  # noqa: E402
+
+pytestmark = pytest.mark.ros_graph
 
 
 @pytest.fixture
@@ -36,12 +39,6 @@ def stack():
     rclpy.shutdown()
 
 
-def spin(ex, seconds):
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        ex.spin_once(timeout_sec=0.01)
-
-
 def test_chain_runs_and_excite_commands_stay_within_limits(stack, robot):
     nodes, probe, ex = stack
     rec = {k: [] for k in ("cmd", "link", "tau", "power", "proj", "twist", "imu", "signal")}
@@ -55,15 +52,22 @@ def test_chain_runs_and_excite_commands_stay_within_limits(stack, robot):
     probe.create_subscription(Imu, "imu/data", lambda m: rec["imu"].append(m), STREAM_QOS)
     probe.create_subscription(ControlSignal, "control_signal", lambda m: rec["signal"].append(m), STREAM_QOS)
 
-    spin(ex, 0.5)
-    ok, why = nodes["hardware_bridge"].bridge.request_enable()
+    b = nodes["hardware_bridge"].bridge
+    step = lambda: spin_for(ex, 0.05)  # noqa: E731
+    wait_for(lambda: b.board.parser.frames > 0 and rec["link"], START, "a sensor-board frame and link_states at the probe",
+             observe=lambda: (b.board.parser.frames, {k: len(v) for k, v in rec.items()}), step=step)
+    ok, why = b.request_enable()
     assert ok, why
-    spin(ex, 0.3)
+    wait_for(lambda: b.mode.value != "enabling", EVENT, "the bridge to leave ENABLING", observe=lambda: b.cause,
+             step=step)
+    assert b.mode.value == "active", b.cause
     res = nodes["controller"].set_parameters([Parameter("operating_mode", value="excite")])
     assert res[0].successful, res[0].reason
     for v in rec.values():
         v.clear()
-    spin(ex, 3.0)
+    counts = lambda: {k: len(v) for k, v in rec.items()}  # noqa: E731
+    wait_for(lambda: min(counts().values()) > 300 and any(abs(s.theta_z) > 0 for s in rec["signal"]), EVENT,
+             "300 messages of every stream, the excitation pushing", observe=counts, step=step)
 
     # every stage produced its stream, stamped by the bridge's cycle (monotonic, shared stamps)
     for key in ("tau", "twist"):
@@ -87,6 +91,4 @@ def test_chain_runs_and_excite_commands_stay_within_limits(stack, robot):
         q = links[min(np.searchsorted(link_t, t), len(links) - 1)]
         tau = ((c - q).reshape(4, 3) @ k_leg.T)
         assert np.abs(tau).max() <= 5.0
-    assert any(abs(s.theta_z) > 0 for s in rec["signal"])          # the excitation did push
-    b = nodes["hardware_bridge"].bridge
     assert b.mode.value == "active", b.cause

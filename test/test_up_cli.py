@@ -30,6 +30,7 @@ def run_up(*argv):
                           timeout=60)
 
 
+@pytest.mark.ros_graph
 def test_no_drive_answering_ends_the_start_with_the_reason():
     # bridge.yaml's CAN interface here is python-can's virtual bus: nothing answers the SDOs
     r = run_up("--transport", "can", "--duration", "2")
@@ -38,6 +39,7 @@ def test_no_drive_answering_ends_the_start_with_the_reason():
     assert "Traceback" not in r.stderr
 
 
+@pytest.mark.ros_graph
 def test_excite_needs_the_drives_enabled():
     r = run_up("--no-enable", "--excite", "5")
     assert r.returncode == 2

@@ -22,6 +22,8 @@ from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
 from ebert_control.nodes.recorder import RECORD_QOS  # noqa: E402
 
+pytestmark = pytest.mark.ros_graph
+
 TOPICS = {  # topic -> (type, node that publishes it)
     "motor_states": (JointState, "hardware_bridge"), "link_states": (JointState, "hardware_bridge"),
     "imu/data_raw": (Imu, "hardware_bridge"), "joint_torques": (JointState, "sea_torque"),
