@@ -22,13 +22,15 @@ export ROS_DOMAIN_ID
 ENV := set +u && source $(VENV)/bin/activate && export AMENT_PREFIX_PATH=$(VENV) CMAKE_PREFIX_PATH=$(VENV) && source $(CURDIR)/install/setup.bash && set -u
 
 RUN_DIR ?= runs/main_$(shell date -u +%Y%m%d_%H%M%S)
+STRESS_RUNS ?= 3
 EXCITE ?= 10
 
-.PHONY: help setup build test bench run clean
+.PHONY: help setup build test test-stress bench run clean
 
 help:
 	@echo "make setup   create .venv, install ROS 2 Jazzy wheels + deps, build the workspace"
 	@echo "make test    run the test suite (pytest over test/)"
+	@echo "make test-stress  the suite STRESS_RUNS times (default 3) with one core kept busy; failures per test"
 	@echo "make run     the main job: the stack on the fake hardware, mode 3 excited, recorded, summarised"
 	@echo "make bench   the benchmarks (prints figures; several minutes)"
 	@echo "make clean   remove build/, install/, log/ (keeps .venv)"
@@ -62,6 +64,9 @@ build: $(VENV)/.ros-stamp $(VENV)/.py-stamp
 
 test:
 	$(ENV) && python -m pytest -q $(or $(TESTS),test)
+
+test-stress:
+	$(ENV) && python tools/stress_test.py --runs $(STRESS_RUNS) $(or $(TESTS),test)
 
 run:
 	$(ENV) && ebert-up --composed --plant sim --mode 3 --posture standing --excite $(EXCITE) \
