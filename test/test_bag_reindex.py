@@ -211,6 +211,7 @@ def _reindex_cli(bag):
     return r.stdout
 
 
+@pytest.mark.ros_graph
 def test_sigkill_of_the_in_process_recorder_at_a_random_moment(tmp_path):
     rng = random.Random(SEED + 1)
     bag = tmp_path / "killed"
@@ -231,6 +232,7 @@ def test_sigkill_of_the_in_process_recorder_at_a_random_moment(tmp_path):
     _assert_every_message_published_before(bag, lines, t_kill)
 
 
+@pytest.mark.ros_graph
 def test_sigkill_of_a_recorder_process_at_a_random_moment(tmp_path):
     rng = random.Random(SEED + 2)
     bag = tmp_path / "killed_dds"
@@ -255,6 +257,7 @@ def test_sigkill_of_a_recorder_process_at_a_random_moment(tmp_path):
     _assert_every_message_published_before(bag, lines, t_kill, transport_loss=0.01)
 
 
+@pytest.mark.ros_graph
 def test_a_disk_that_fills_mid_run_leaves_a_readable_bag(small_fs):
     fs = small_fs(1_200_000)                           # about 2 s of the four 1 kHz topics
     bag = fs / "full"
@@ -296,6 +299,7 @@ def test_reindex_refuses_what_is_not_a_bag(tmp_path):
 
 # ---- the in-process recorder ----------------------------------------------------------------
 
+@pytest.mark.ros_graph
 def test_in_process_recorder_takes_the_stream_without_dds(tmp_path):
     rclpy = pytest.importorskip("rclpy")
     from rclpy.parameter import Parameter
