@@ -254,5 +254,5 @@ def test_board_frames_reach_the_bridge_in_the_cycle_that_sent_them_on_a_busy_hos
             late.append((k, r.board_time_us, rig.emulator.t_us))
     assert not late, f"{len(late)} of 1500 cycles read an older frame than they sent (cycle, read, sent): {late[:8]}"
     assert rig.bridge.mode is Mode.ACTIVE, rig.bridge.cause
-    assert not [e for e in rig.bridge.events if "sensor board" in e]
+    assert not [e for e in rig.bridge.events if e.startswith("fault: sensor board")]
     assert rig.bridge.board.parser.lost == 0

@@ -16,6 +16,7 @@ from ebert_control.drives.cia402 import State
 from ebert_control.plants import RigidPlant
 
 from test_bridge_loopback import StepClock, run
+from waiting import EVENT, wait_for
 
 
 @pytest.fixture
@@ -35,24 +36,24 @@ def drive_states(lb):
     return out
 
 
+def _seen(lb):
+    return {"mode": lb.bridge.mode.value, "cause": lb.bridge.cause, "cycles": lb.bridge.counters.cycles,
+            "board_frames": lb.bridge.board.parser.frames}
+
+
 def wait_for_sample(lb):
-    for _ in range(200):
-        run(lb, 1)
-        if lb.bridge._have_sample and getattr(lb.bridge, "_link_valid", True):
-            return
-    raise AssertionError("no sensor-board sample within 200 cycles")
+    wait_for(lambda: lb.bridge._have_sample and getattr(lb.bridge, "_link_valid", True), EVENT,
+             "a valid sensor-board sample", observe=lambda: _seen(lb), step=lambda: run(lb, 1))
 
 
 def enable(lb):
-    """Enable once a valid sample is in (the pty may deliver the first frames late)."""
+    """Enable once a valid sample is in; return when ACTIVE."""
     wait_for_sample(lb)
     ok, msg = lb.bridge.request_enable()
     assert ok, msg
-    for _ in range(100):
-        run(lb, 1)
-        if lb.bridge.mode is Mode.ACTIVE:
-            return
-    raise AssertionError(f"not active after 100 cycles: {lb.bridge.mode}, {lb.bridge.cause}")
+    wait_for(lambda: lb.bridge.mode is not Mode.ENABLING, EVENT, "the bridge to leave ENABLING",
+             observe=lambda: _seen(lb), step=lambda: run(lb, 1))
+    assert lb.bridge.mode is Mode.ACTIVE, _seen(lb)
 
 
 def test_safe_state_during_enabling_never_enables_a_drive(rig, robot):
