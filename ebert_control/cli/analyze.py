@@ -13,6 +13,7 @@ import numpy as np
 
 from . import print_json
 
+from ..analysis import animate
 from ..analysis.run import analyse, read_bag, spectrum
 
 
@@ -101,6 +102,7 @@ def main(argv=None) -> int:
     ap.add_argument("bags", nargs="+", help="rosbag2 directories (MCAP or SQLite) of one run")
     ap.add_argument("--out", help="directory for plots and report (default: <first bag>_analysis)")
     ap.add_argument("--json", action="store_true", help="print the numbers as JSON on stdout")
+    animate.add_arguments(ap)
     args = ap.parse_args(argv)
     for b in args.bags:
         if not Path(b).exists():
@@ -122,6 +124,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     pngs = plots(data, out)
     rep = report(result, pngs, out, args.bags)
+    result.update(animate.for_analysis(args, out))
     result["report"] = str(rep)
     result["plots"] = [str(p) for p in pngs]
     if args.json:

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from . import print_json
+from ..analysis import animate
 
 
 def _record(r: dict, path: Path, as_json: bool) -> bool:
@@ -64,6 +65,9 @@ def cmd_excite(args) -> int:
     fig.savefig(png, dpi=100)
     plt.close(fig)
     r["plots"] = [str(png)]
+    if args.animate:
+        r["animation"] = str(animate.write_gif(out / f"excite_mode{args.mode}.gif", robot, animate.from_sim_log(log),
+                                               args.slow, f"ebert-sim excite mode {args.mode}"))
     if _record(r, record_path, args.json):
         return 0
     print(f"excite mode {args.mode} ({args.seconds:g} s, pinned feet, velocity limit {r['velocity_limit']:g} rad/s)")
@@ -86,7 +90,12 @@ def cmd_step(args) -> int:
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    r = step(default(), args.mode, excite_seconds=args.excite, step_seconds=args.seconds, profile=args.profile)
+    r = step(default(), args.mode, excite_seconds=args.excite, step_seconds=args.seconds, profile=args.profile,
+             keep_log=args.animate)
+    log = r.pop("_log", None)
+    if args.animate:
+        r["animation"] = str(animate.write_gif(out / f"step_mode{args.mode}.gif", default(), animate.from_sim_log(log),
+                                               args.slow, f"ebert-sim step mode {args.mode}"))
     path = out / f"step_mode{args.mode}.json"
     if _record(r, path, args.json):
         return 0
@@ -222,6 +231,7 @@ def main(argv=None) -> int:
     e.add_argument("--profile", default="sim", choices=("sim", "hardware"))
     e.add_argument("--out", default="out/sim")
     e.add_argument("--json", action="store_true")
+    animate.add_arguments(e)
     e.set_defaults(func=cmd_excite)
     st = sub.add_parser("step", help="excitation then stepping, free feet, stepping posture")
     st.add_argument("--mode", type=int, required=True, choices=range(1, 7))
@@ -230,6 +240,7 @@ def main(argv=None) -> int:
     st.add_argument("--profile", default="sim", choices=("sim", "hardware"))
     st.add_argument("--out", default="out/sim")
     st.add_argument("--json", action="store_true")
+    animate.add_arguments(st)
     st.set_defaults(func=cmd_step)
     o = sub.add_parser("optimise", help="CMA-ES over the step lengths and theta_hat (Optuna)")
     o.add_argument("--mode", type=int, required=True, choices=range(1, 7))

@@ -86,9 +86,10 @@ def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim",
 
 
 def step(robot: Robot, mode: int, excite_seconds: float = 3.0, step_seconds: float = 8.0, profile: str = "sim",
-         params: dict | None = None, settle: float = 1.0) -> dict:
+         params: dict | None = None, settle: float = 1.0, keep_log: bool = False) -> dict:
     """Stepping posture, free feet on a friction plane: excite the mode, then stepping on for
-    step_seconds; forward velocity = trunk x displacement over the stepping time."""
+    step_seconds; forward velocity = trunk x displacement over the stepping time. keep_log:
+    the stepping part's log (t, x, q) as "_log"."""
     table = table_values(config.load("controller"), profile, mode, stepping=True)
     table.update(params or {})
     sim, proj, ctl = _setup(robot, config.load("modes"), "stepping", mode, "free", profile, table,
@@ -98,7 +99,7 @@ def step(robot: Robot, mode: int, excite_seconds: float = 3.0, step_seconds: flo
     sim.run(ctl, proj, excite_seconds, record=())
     x0 = sim.pose()
     ctl.set(operating_mode="step")
-    log = sim.run(ctl, proj, step_seconds, record=("t", "x", "xd_b"))
+    log = sim.run(ctl, proj, step_seconds, record=("t", "x", "xd_b") + (("q",) if keep_log else ()))
     wall = time.perf_counter() - wall
     a = log.arrays()
     x1 = sim.pose()
@@ -110,7 +111,7 @@ def step(robot: Robot, mode: int, excite_seconds: float = 3.0, step_seconds: flo
             "forward_velocity_mps": float((x1[0] - x0[0]) / step_seconds),
             "lateral_drift_mps": float((x1[1] - x0[1]) / step_seconds),
             "gait_frequency_peaks_hz": pk, "upright": stood, "min_height_m": float(a["x"][:, 2].min()),
-            "realtime_factor": (excite_seconds + step_seconds) / wall}
+            "realtime_factor": (excite_seconds + step_seconds) / wall, **({"_log": a} if keep_log else {})}
 
 
 # ---- posture grid search (METHOD.md section 7) ------------------------------------------------
