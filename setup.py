@@ -34,6 +34,8 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
         ("share/" + PACKAGE + "/config", sorted(glob("config/*.yaml") + glob("config/*.xml"))),
+        ("share/" + PACKAGE + "/config/ros", sorted(glob("config/ros/*.yaml"))),
+        ("share/" + PACKAGE + "/config/foxglove", sorted(glob("config/foxglove/*.json"))),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -25,6 +25,7 @@ CONTROL_CHAIN = ["hardware_bridge", "sea_torque", "imu_fusion", "tau_z", "contro
 class NodeSpec:
     name: str
     params: dict = field(default_factory=dict)
+    params_files: list = field(default_factory=list)    # --ros-args --params-file; params win over them
 
     def node_class(self):
         module, cls = NODES[self.name]
@@ -32,10 +33,14 @@ class NodeSpec:
 
     def create(self):
         overrides = [Parameter(k, value=v) for k, v in self.params.items()]
-        return self.node_class()(parameter_overrides=overrides)
+        cli = ["--ros-args"] + [a for f in self.params_files for a in ("--params-file", str(f))] if self.params_files \
+            else None
+        return self.node_class()(parameter_overrides=overrides, cli_args=cli)
 
     def ros_args(self) -> list[str]:
         out = ["--ros-args"]
+        for f in self.params_files:
+            out += ["--params-file", str(f)]
         for k, v in self.params.items():
             out += ["-p", f"{k}:={_param_text(v)}"]
         return out

@@ -116,6 +116,13 @@ def run_graph(args) -> int:
         overrides["hardware_bridge"] = {"transport": args.transport}
     if args.thread_priority:
         overrides.setdefault("hardware_bridge", {})["thread_priority"] = args.thread_priority
+    from ..nodes.common import StartupError, checked_parameter_files
+
+    try:        # a bad parameter file: exit 2 before anything starts
+        checked_parameter_files([a for f in args.params_file for a in ("--ros-args", "--params-file", f)])
+    except StartupError as exc:
+        print(f"ebert-up: {exc}", file=sys.stderr)
+        return 2
     from ..drives.ecat_segment import SegmentUnavailable
 
     try:
@@ -138,10 +145,14 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from ..nodes.common import ShutdownFlag, StartupError, freeze_heap, make_executor, spin_for
+    from ..nodes.common import (ShutdownFlag, StartupError, checked_parameter_files, create_checked, freeze_heap,
+                                make_executor, spin_for)
 
+    files = checked_parameter_files([a for f in args.params_file for a in ("--ros-args", "--params-file", f)])
     specs = chain_specs(args.mode, args.posture, args.profile, args.velocity_limit, args.plant,
                         extra=tuple(dict.fromkeys(extra)), overrides=overrides)
+    for spec in specs:
+        spec.params_files = list(args.params_file)
     if args.plant == "sim":
         # the bridge publishes /clock from the physics: everything else runs on it
         for spec in specs:
@@ -174,7 +185,7 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
         else:
             for s in in_process(specs):
                 try:
-                    n = s.create()
+                    n = create_checked(s.create, files)
                 except StartupError as exc:
                     print(f"ebert-up: {s.name}: {exc}", file=sys.stderr)
                     return 2                  # finally: the nodes made so far shut down
@@ -309,6 +320,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--excite", type=float, default=0.0, help="excite for S seconds after enabling")
     p.add_argument("--duration", type=float, default=0.0, help="exit after S seconds (0: until Ctrl-C)")
     p.add_argument("--record", default="", help="record the run to this bag and print the summary")
+    p.add_argument("--params-file", action="append", default=[], metavar="FILE",
+                   help="ROS parameter file (ros__parameters) for the nodes; ebert-up's own options win")
     p.add_argument("--no-state-publisher", action="store_true",
                    help="without state_publisher (robot_description, joint_states, /tf, /tf_static)")
     p.add_argument("--extra", action="append", default=[], choices=sorted(set(NODES) - {"hardware_bridge"}),

@@ -419,14 +419,52 @@ def apply_cpu_affinity(node) -> None:
         node.get_logger().info(f"pinned to CPUs {sorted(pinned)}")
 
 
+def checked_parameter_files(args=None):
+    """The --ros-args --params-file files of this process, read and checked (ros_params.py:
+    structure, nodes, types, ranges) before rclpy sees them; StartupError names file, node,
+    key and reason."""
+    from .. import ros_params
+
+    try:
+        return ros_params.ParameterFiles(ros_params.files_from_args(sys.argv if args is None else args))
+    except ConfigError as exc:
+        raise StartupError(str(exc)) from None
+
+
+def create_checked(node_factory, files):
+    """node_factory() with rclpy's refusals of a parameter file's values (type, descriptor
+    range) reported by file, node and key; then every key the files address to this node by
+    name must be one it declared."""
+    from rclpy.exceptions import ParameterException
+
+    try:
+        node = node_factory()
+    except ParameterException as exc:
+        text = str(exc)
+        key = text.rsplit(": ", 1)[-1]
+        raise StartupError(f"{files.source_of(key) or 'parameters'}: key '{key}': {text.rsplit(': ', 1)[0]}") from None
+    try:
+        files.check_declared(node.get_name(), node.get_namespace(), node.list_parameters([], 0).names)
+    except ConfigError as exc:
+        node.destroy_node()
+        raise StartupError(str(exc)) from None
+    return node
+
+
 def run(node_factory, args=None, executor: str = "events") -> int:
-    """Create the node, spin until Ctrl-C / SIGTERM, call node.on_shutdown(), exit status."""
+    """Create the node, spin until Ctrl-C / SIGTERM, call node.on_shutdown(), exit status.
+    Parameter files given with --ros-args --params-file are checked first (exit 2)."""
+    try:
+        files = checked_parameter_files(args)
+    except StartupError as exc:
+        print(f"{getattr(node_factory, '__name__', 'node')}: {exc}", file=sys.stderr)
+        return 2
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     flag = ShutdownFlag()
     node = None
     status = 0
     try:
-        node = node_factory()
+        node = create_checked(node_factory, files)
         apply_cpu_affinity(node)
         ex = make_executor(executor)
         ex.add_node(node)

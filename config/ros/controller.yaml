@@ -1,0 +1,13 @@
+# controller's parameters and their defaults (`--ros-args --params-file FILE`).
+# theta_hat, eps_tau, velocity_limit and step default to controller.yaml's table row for the
+# profile and mode; ramp_time, stop_rate and input_timeout to its common section. Set them
+# here only to override.
+controller:
+  ros__parameters:
+    robot_config: ""       # robot YAML ('' = config/robot.yaml)
+    controller_config: ""  # controller YAML ('' = config/controller.yaml)
+    modes_config: ""       # modes YAML ('' = config/modes.yaml)
+    operating_mode: hold   # hold | excite | step | ramp | stop
+    mode: 3                # 1..6
+    posture: standing      # standing | stepping
+    profile: sim           # sim | hardware

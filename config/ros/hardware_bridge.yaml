@@ -1,0 +1,8 @@
+# hardware_bridge's parameters and their defaults (`--ros-args --params-file FILE`).
+# velocity_limit's default is bridge.yaml's safety.velocity_limit; set it here only to override.
+hardware_bridge:
+  ros__parameters:
+    robot_config: ""       # robot YAML ('' = config/robot.yaml)
+    bridge_config: ""      # bridge YAML ('' = config/bridge.yaml)
+    transport: ""          # loopback | can | ethercat ('' = bridge.yaml's)
+    plant: ""              # loopback plant: rigid | sim ('' = bridge.yaml's)

@@ -1,0 +1,7 @@
+# recorder's parameters and their defaults (`--ros-args --params-file FILE`).
+recorder:
+  ros__parameters:
+    output: ""             # bag path ('' = runs/<UTC time>)
+    topics: [""]           # topics to record ([""] = every topic of the stack)
+    split_size_mb: 0.0     # MB per bag, 0 = no split
+    split_duration_s: 0.0  # s per bag, 0 = no split

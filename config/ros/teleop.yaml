@@ -1,0 +1,5 @@
+# teleop's parameters and their defaults (`--ros-args --params-file FILE`).
+teleop:
+  ros__parameters:
+    teleop_config: ""          # teleop YAML ('' = config/teleop.yaml)
+    controller_node: controller  # whose set_parameters service teleop calls
