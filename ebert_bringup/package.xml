@@ -10,6 +10,9 @@
   <exec_depend>ebert_control</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <exec_depend>ebert_description</exec_depend>
+  <exec_depend>robot_state_publisher</exec_depend>
+  <exec_depend>joy</exec_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -1,50 +1,88 @@
 """The robot: hardware_bridge on the real drives (transport:=can|ethercat) and every node.
 
-  ros2 launch ebert_bringup robot.launch.py [transport:=can|ethercat|loopback] [plant:=...]
+  ros2 launch ebert_bringup robot.launch.py [transport:=can|ethercat|loopback] [plant:=rigid|sim]
       [profile:=hardware] [posture:=standing] [mode:=3] [composed:=false] [record:=false]
+      [use_sim_time:=auto] [namespace:=] [params_file:=FILE] [robot_state_publisher:=true]
 
-composed:=true runs the control chain in one process with `ebert-up --composed`, whose nodes
-hand the 1 kHz streams to each other directly (the only setup measured to answer every cycle
-within the 1 ms period; the README's performance section); the recorder stays its own process.
-The drives stay disabled until `ros2 service call /hardware_bridge/enable std_srvs/srv/Trigger`.
+Parameters: each node's defaults from ebert_control's config/ros/<node>.yaml, then
+params_file (a ros__parameters file with sections for any of the nodes), then the arguments
+above. use_sim_time:=auto follows /clock when the loopback runs the sim plant (the bridge
+publishes it).
+
+composed:=true runs the graph in one process with the installed `ebert-up --composed
+--no-enable` (rclpy has no component container for Python nodes; its nodes hand the 1 kHz
+streams to each other directly, the only setup measured to answer every cycle within the
+1 ms period), state_publisher included; the recorder stays its own process. Otherwise each
+node is its own process and robot_state_publisher (robot_state_publisher:=true, ebert_description's
+URDF) publishes robot_description and the leg transforms from joint_states, with
+state_publisher adding odom -> base_link; robot_state_publisher:=false leaves all of it to
+state_publisher. The drives stay disabled until
+`ros2 service call /hardware_bridge/enable std_srvs/srv/Trigger`.
 """
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, ExecuteProcess
+from launch.actions import DeclareLaunchArgument, ExecuteProcess, IncludeLaunchDescription
 from launch.conditions import IfCondition, UnlessCondition
-from launch.substitutions import LaunchConfiguration, PythonExpression
+from launch.launch_description_sources import PythonLaunchDescriptionSource
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
 from launch_ros.actions import Node
+from launch_ros.substitutions import FindPackagePrefix, FindPackageShare
+
+ARGUMENTS = {
+    "transport": ("can", "can | ethercat | loopback"),
+    "plant": ("rigid", "loopback plant: rigid | sim"),
+    "profile": ("hardware", "sim | hardware"),
+    "posture": ("standing", "standing | stepping"),
+    "mode": ("3", "1..6"),
+    "composed": ("false", "the graph in one process (ebert-up --composed)"),
+    "record": ("false", "also run the recorder"),
+    "use_sim_time": ("auto", "true | false | auto (true with the loopback's sim plant)"),
+    "namespace": ("", "namespace of every node"),
+    "params_file": ("", "ros__parameters file for the nodes ('' = the defaults alone)"),
+    "robot_state_publisher": ("true", "separate processes: robot_state_publisher draws the legs"),
+}
 
 
 def generate_launch_description():
-    a = {name: LaunchConfiguration(name)
-         for name in ("transport", "plant", "profile", "posture", "mode", "composed", "record")}
+    a = {name: LaunchConfiguration(name) for name in ARGUMENTS}
     separate = UnlessCondition(a["composed"])
     mode = PythonExpression(["int('", a["mode"], "')"])
-    sim_time = PythonExpression(["'", a["plant"], "' == 'sim' and '", a["transport"], "' == 'loopback'"])
-    nodes = [
-        Node(package="ebert_control", executable="hardware_bridge", output="screen", condition=separate,
-             parameters=[{"transport": a["transport"], "plant": a["plant"]}]),
-        Node(package="ebert_control", executable="sea_torque", condition=separate,
-             parameters=[{"use_sim_time": sim_time}]),
-        Node(package="ebert_control", executable="imu_fusion", condition=separate,
-             parameters=[{"use_sim_time": sim_time}]),
-        Node(package="ebert_control", executable="tau_z", condition=separate,
-             parameters=[{"mode": mode, "posture": a["posture"], "use_sim_time": sim_time}]),
-        Node(package="ebert_control", executable="controller", output="screen", condition=separate,
-             parameters=[{"mode": mode, "posture": a["posture"], "profile": a["profile"], "use_sim_time": sim_time}]),
-        ExecuteProcess(cmd=["ebert-up", "--composed", "--no-enable", "--transport", a["transport"],
-                            "--plant", a["plant"], "--profile", a["profile"], "--posture", a["posture"],
-                            "--mode", a["mode"]],
-                       output="screen", condition=IfCondition(a["composed"])),
-        Node(package="ebert_control", executable="recorder", condition=IfCondition(a["record"]),
-             parameters=[{"use_sim_time": sim_time}]),
+    sim_time = PythonExpression(["'", a["use_sim_time"], "' == 'true' or ('", a["use_sim_time"], "' == 'auto' and '",
+                                 a["plant"], "' == 'sim' and '", a["transport"], "' == 'loopback')"])
+    rsp = PythonExpression(["'", a["composed"], "' != 'true' and '", a["robot_state_publisher"], "' == 'true'"])
+
+    def files(node):
+        """The node's defaults, then params_file when given (the later file wins)."""
+        defaults = PathJoinSubstitution([FindPackageShare("ebert_control"), "config", "ros", f"{node}.yaml"])
+        return [defaults, PythonExpression(["'", a["params_file"], "' or '", defaults, "'"])]
+
+    def node(name, extra=None, **kwargs):
+        return Node(package="ebert_control", executable=name, namespace=a["namespace"], condition=separate,
+                    parameters=files(name) + [{"use_sim_time": sim_time, **(extra or {})}], **kwargs)
+
+    ebert_up = PathJoinSubstitution([FindPackagePrefix("ebert_control"), "lib", "ebert_control", "ebert-up"])
+    up = [ebert_up, "--composed", "--no-enable", "--transport", a["transport"], "--plant", a["plant"],
+          "--profile", a["profile"], "--posture", a["posture"], "--mode", a["mode"], "--namespace", a["namespace"]]
+    has_file = PythonExpression(["'", a["params_file"], "' != ''"])
+    composed = [
+        ExecuteProcess(cmd=up, output="screen",
+                       condition=IfCondition(PythonExpression(["'", a["composed"], "' == 'true' and not ", has_file]))),
+        ExecuteProcess(cmd=up + ["--params-file", a["params_file"]], output="screen",
+                       condition=IfCondition(PythonExpression(["'", a["composed"], "' == 'true' and ", has_file]))),
     ]
-    return LaunchDescription([
-        DeclareLaunchArgument("transport", default_value="can", description="can | ethercat | loopback"),
-        DeclareLaunchArgument("plant", default_value="rigid", description="loopback plant: rigid | sim"),
-        DeclareLaunchArgument("profile", default_value="hardware", description="sim | hardware"),
-        DeclareLaunchArgument("posture", default_value="standing", description="standing | stepping"),
-        DeclareLaunchArgument("mode", default_value="3", description="1..6"),
-        DeclareLaunchArgument("composed", default_value="false", description="the chain in one process (ebert-up)"),
-        DeclareLaunchArgument("record", default_value="false"),
-    ] + nodes)
+    nodes = [
+        node("hardware_bridge", {"transport": a["transport"], "plant": a["plant"]}, output="screen"),
+        node("sea_torque"),
+        node("imu_fusion"),
+        node("tau_z", {"mode": mode, "posture": a["posture"]}),
+        node("controller", {"mode": mode, "posture": a["posture"], "profile": a["profile"]}, output="screen"),
+        node("state_publisher", {"publish_model": PythonExpression(["not (", rsp, ")"])}),
+        IncludeLaunchDescription(
+            PythonLaunchDescriptionSource(PathJoinSubstitution([FindPackageShare("ebert_description"), "launch",
+                                                                "description.launch.py"])),
+            launch_arguments={"namespace": a["namespace"], "use_sim_time": sim_time}.items(),
+            condition=IfCondition(rsp)),
+        Node(package="ebert_control", executable="recorder", namespace=a["namespace"],
+             condition=IfCondition(a["record"]), parameters=files("recorder") + [{"use_sim_time": sim_time}]),
+    ]
+    return LaunchDescription([DeclareLaunchArgument(name, default_value=default, description=text)
+                              for name, (default, text) in ARGUMENTS.items()] + composed + nodes)

@@ -26,6 +26,7 @@ class NodeSpec:
     name: str
     params: dict = field(default_factory=dict)
     params_files: list = field(default_factory=list)    # --ros-args --params-file; params win over them
+    namespace: str = ""
 
     def node_class(self):
         module, cls = NODES[self.name]
@@ -35,12 +36,14 @@ class NodeSpec:
         overrides = [Parameter(k, value=v) for k, v in self.params.items()]
         cli = ["--ros-args"] + [a for f in self.params_files for a in ("--params-file", str(f))] if self.params_files \
             else None
-        return self.node_class()(parameter_overrides=overrides, cli_args=cli)
+        return self.node_class()(parameter_overrides=overrides, cli_args=cli, namespace=self.namespace or None)
 
     def ros_args(self) -> list[str]:
         out = ["--ros-args"]
         for f in self.params_files:
             out += ["--params-file", str(f)]
+        if self.namespace:
+            out += ["-r", f"__ns:={self.namespace}"]
         for k, v in self.params.items():
             out += ["-p", f"{k}:={_param_text(v)}"]
         return out

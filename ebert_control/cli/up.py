@@ -152,7 +152,7 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
     specs = chain_specs(args.mode, args.posture, args.profile, args.velocity_limit, args.plant,
                         extra=tuple(dict.fromkeys(extra)), overrides=overrides)
     for spec in specs:
-        spec.params_files = list(args.params_file)
+        spec.params_files, spec.namespace = list(args.params_file), args.namespace
     if args.plant == "sim":
         # the bridge publishes /clock from the physics: everything else runs on it
         for spec in specs:
@@ -164,7 +164,7 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
     nodes = []
     status = 0
     ex = make_executor(args.executor)
-    client = rclpy.create_node("ebert_up")
+    client = rclpy.create_node("ebert_up", namespace=args.namespace or None)
     ex.add_node(client)
     from diagnostic_msgs.msg import DiagnosticArray
 
@@ -320,6 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--excite", type=float, default=0.0, help="excite for S seconds after enabling")
     p.add_argument("--duration", type=float, default=0.0, help="exit after S seconds (0: until Ctrl-C)")
     p.add_argument("--record", default="", help="record the run to this bag and print the summary")
+    p.add_argument("--namespace", default="", help="namespace of every node (e.g. /ebert)")
     p.add_argument("--params-file", action="append", default=[], metavar="FILE",
                    help="ROS parameter file (ros__parameters) for the nodes; ebert-up's own options win")
     p.add_argument("--no-state-publisher", action="store_true",
