@@ -36,6 +36,7 @@ setup(
         ("share/" + PACKAGE + "/config", sorted(glob("config/*.yaml") + glob("config/*.xml"))),
         ("share/" + PACKAGE + "/config/ros", sorted(glob("config/ros/*.yaml"))),
         ("share/" + PACKAGE + "/config/foxglove", sorted(glob("config/foxglove/*.json"))),
+        ("share/" + PACKAGE + "/config/teleop", sorted(glob("config/teleop/*.yaml"))),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -151,8 +151,23 @@ TELEOP_SCHEMA = Map({
                        "velocity_limit": Num(0.01, 5.0, unit="rad/s")}),
 })
 
+_INDEX = Num(0, 31, integer=True)
+TELEOP_LAYOUT_SCHEMA = Map({
+    "driver": Str(("joy_node", "game_controller_node")),
+    "axes": Num(1, 32, integer=True),
+    "buttons": Num(1, 32, integer=True),
+    "button_index": Map({k: _INDEX for k in ("a", "b", "x", "y", "lb", "rb", "back", "start", "guide",
+                                             "left_stick", "right_stick")}),
+    "axis_index": Map({k: _INDEX for k in ("left_x", "left_y", "lt", "right_x", "right_y", "rt")}),
+    "trigger_released": Num(0.0, 1.0),
+    "dpad_axes": Map({"x": _INDEX, "y": _INDEX}, optional=frozenset({"x", "y"})),
+    "dpad_buttons": Map({k: _INDEX for k in ("up", "down", "left", "right")},
+                        optional=frozenset({"up", "down", "left", "right"})),
+})
+
 SCHEMAS: dict[str, Spec] = {
     "teleop": TELEOP_SCHEMA,
+    "teleop_layout": TELEOP_LAYOUT_SCHEMA,
     "robot": ROBOT_SCHEMA,
     "controller": CONTROLLER_SCHEMA,
     "bridge": BRIDGE_SCHEMA,

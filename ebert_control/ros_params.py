@@ -62,8 +62,8 @@ RANGES = {
     "cpu_affinity": List(Num(0, 1023, integer=True)),
     ("joy_evdev", "rate"): Num(1.0, 1000.0, unit="Hz"),
     ("state_publisher", "rate"): Num(1.0, 1000.0, unit="Hz"),
-    ("teleop", "joy_layout"): Str(("joy_node", "game_controller_node")),
     "joy_layout": Str(("joy_node", "game_controller_node")),
+    ("joy_evdev", "layout"): Str(("joy_node", "game_controller_node")),
 }
 
 

@@ -178,3 +178,18 @@ def _quat(t):
     q = [r.x, r.y, r.z, r.w]
     assert abs(np.linalg.det(quaternion_matrix(q)) - 1) < 1e-9
     return q
+
+
+def test_every_diagnostic_status_has_a_hardware_id_and_an_aggregator_group(recorded):
+    import yaml
+
+    _, msgs = recorded
+    statuses = [st for m in msgs["diagnostics"] for st in m.status]
+    assert len({st.name for st in statuses}) >= 4, sorted({st.name for st in statuses})
+    missing = sorted({st.name for st in statuses if not st.hardware_id})
+    assert not missing, f"statuses without hardware_id: {missing}"
+    cfg = yaml.safe_load((Path(__file__).resolve().parent.parent / "config" / "diagnostics_aggregator.yaml")
+                         .read_text())["analyzers"]["ros__parameters"]
+    prefixes = [p for a in cfg.values() if isinstance(a, dict) for p in a["startswith"]]
+    ungrouped = sorted({st.name for st in statuses if not any(st.name.startswith(p) for p in prefixes)})
+    assert not ungrouped, f"no aggregator group for {ungrouped}"

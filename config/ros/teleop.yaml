@@ -3,3 +3,4 @@ teleop:
   ros__parameters:
     teleop_config: ""          # teleop YAML ('' = config/teleop.yaml)
     controller_node: controller  # whose set_parameters service teleop calls
+    joy_layout: joy_node       # Joy layout: joy_node | game_controller_node (config/teleop/)

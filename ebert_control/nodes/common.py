@@ -283,10 +283,14 @@ class Latest:
 class StaleReporter:
     """Counts stale outputs, logs transitions, publishes a 1 Hz DiagnosticStatus."""
 
-    def __init__(self, node, name: str, inputs):
+    def __init__(self, node, name: str, inputs, hardware_id: str | None = None):
         from diagnostic_msgs.msg import DiagnosticArray
 
-        self.node, self.name, self.inputs = node, name, inputs
+        if hardware_id is None:                      # the robot, as the description names it
+            from ..robot import default
+
+            hardware_id = default().name
+        self.node, self.name, self.inputs, self.hardware_id = node, name, inputs, hardware_id
         self.stale = False
         self.stale_count = 0
         self.ok_count = 0
@@ -316,7 +320,7 @@ class StaleReporter:
     def publish(self) -> None:
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-        st = DiagnosticStatus(name=f"{self.name}: inputs", hardware_id="")
+        st = DiagnosticStatus(name=f"{self.name}: inputs", hardware_id=self.hardware_id)
         st.level = DiagnosticStatus.WARN if self.stale else DiagnosticStatus.OK
         st.message = f"stale: {self.cause}" if self.stale else "fresh"
         st.values = [KeyValue(key="inputs", value=", ".join(self.inputs)),

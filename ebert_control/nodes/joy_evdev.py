@@ -1,8 +1,10 @@
 """joy_evdev: a sensor_msgs/Joy publisher reading a Linux gamepad with python-evdev, for
-machines without the `joy` driver. Axes and buttons in the joy driver's F710 (XInput) order.
+machines without the `joy` driver. Axes and buttons exactly in the layout of one of the joy
+package's drivers for the F710 at X (XInput): `layout` joy_node (8 axes, 11 buttons) or
+game_controller_node (6 axes, 21 buttons), config/teleop/<layout>.yaml.
 
 Parameters: device ('' = the first gamepad found), rate (Hz, Joy republished at least this
-often while the pad is connected), deadzone.
+often while the pad is connected), deadzone, layout.
 """
 from __future__ import annotations
 
@@ -22,6 +24,15 @@ class JoyEvdevNode(Node):
         self.declare_parameter("device", "", ParameterDescriptor(description="/dev/input/eventN ('' = find)"))
         self.declare_parameter("rate", 50.0, ParameterDescriptor(description="Hz"))
         self.declare_parameter("deadzone", 0.05, ParameterDescriptor(description="axis deadzone, 0..1"))
+        self.declare_parameter("layout", "joy_node", ParameterDescriptor(
+            description="Joy layout to publish: joy_node | game_controller_node", read_only=True))
+        from ..control import joy_layouts
+        from ..schema import ConfigError
+
+        try:
+            self.layout = joy_layouts.load(self.get_parameter("layout").value)
+        except ConfigError as exc:
+            raise StartupError(str(exc)) from None
         import evdev
 
         path = self.get_parameter("device").value or find_gamepad()
@@ -53,7 +64,8 @@ class JoyEvdevNode(Node):
             self._publish()
 
     def _publish(self):
-        msg = Joy(axes=self.state.axes(), buttons=self.state.buttons())
+        axes, buttons = self.layout.from_canonical(self.state.axes(), self.state.buttons())
+        msg = Joy(axes=axes, buttons=buttons)
         msg.header.stamp = self.get_clock().now().to_msg()
         self.pub.publish(msg)
 

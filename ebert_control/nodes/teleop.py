@@ -3,6 +3,8 @@
 Subscribes joy and controller_state; calls <controller>/set_parameters
 (rcl_interfaces/SetParameters) and publishes e_stop (std_msgs/Bool). Without Joy for
 joy_timeout while the deadman is required and the robot moves: operating_mode hold.
+joy_layout (joy_node | game_controller_node) says which joy driver's layout the Joy messages
+have (config/teleop/<layout>.yaml); a message of other lengths is ignored, with an error.
 """
 from __future__ import annotations
 
@@ -17,8 +19,10 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import Joy
 from std_msgs.msg import Bool
 
+from ..control import joy_layouts
 from ..control.teleop import Current, TeleopMapper
-from .common import LATCHED_QOS, load_config, run
+from ..schema import ConfigError
+from .common import LATCHED_QOS, StartupError, load_config, run
 
 OP_NAMES = {0: "hold", 1: "excite", 2: "step", 3: "ramp", 4: "stop"}
 
@@ -28,7 +32,14 @@ class TeleopNode(Node):
         super().__init__("teleop", **kwargs)
         self.declare_parameter("teleop_config", "", ParameterDescriptor(description="YAML path ('' = config/)"))
         self.declare_parameter("controller_node", "controller", ParameterDescriptor(description="controller name"))
+        self.declare_parameter("joy_layout", "joy_node", ParameterDescriptor(
+            description="layout of the Joy messages: joy_node | game_controller_node (config/teleop/)", read_only=True))
         self.mapping = load_config(self, "teleop", "teleop_config")
+        try:
+            self.layout = joy_layouts.load(self.get_parameter("joy_layout").value)
+        except ConfigError as exc:
+            raise StartupError(str(exc)) from None
+        self._layout_warned = 0.0
         self.mapper = TeleopMapper(self.mapping)
         self.current = Current()
         target = self.get_parameter("controller_node").value
@@ -50,7 +61,14 @@ class TeleopNode(Node):
         if self._timed_out:
             self.get_logger().info("joy back")
             self._timed_out = False
-        for action in self.mapper.update(list(msg.axes), list(msg.buttons), self.current):
+        wrong = self.layout.check(msg.axes, msg.buttons)
+        if wrong:                        # another layout's buttons would mean other commands: none
+            if time.monotonic() - self._layout_warned > 5.0:
+                self._layout_warned = time.monotonic()
+                self.get_logger().error(f"{wrong}: Joy ignored")
+            return
+        axes, buttons = self.layout.to_canonical(msg.axes, msg.buttons)
+        for action in self.mapper.update(axes, buttons, self.current):
             if action.kind == "e_stop":
                 self.pub_estop.publish(Bool(data=True))
                 self.get_logger().warning("e-stop from the gamepad")
