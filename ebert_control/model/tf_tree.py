@@ -33,6 +33,12 @@ class TransformTree:
                 if link not in self._frame:
                     self._frame[link] = self.model.getFrameId(link, pin.BODY)
         self._config = pin.neutral(self.model)
+        # a movable joint's transform = (parent link in its joint)^-1 * liMi * (child link in its joint)
+        self._moving_parts = []
+        for name, parent, child in self.movable:
+            jid = self.model.getJointId(name)
+            self._moving_parts.append((jid, self.model.frames[self._frame[parent]].placement.inverse(),
+                                       self.model.frames[self._frame[child]].placement))
 
     def _relative(self, pairs):
         oMf = self.data.oMf
@@ -51,8 +57,14 @@ class TransformTree:
         """The movable joints' transforms for joint values in the order of `names` (URDF convention)."""
         config = self._config.copy()
         config[self._idx] = values
-        self.pin.framesForwardKinematics(self.model, self.data, config)
-        return self._relative(self.movable)
+        pin = self.pin
+        pin.forwardKinematics(self.model, self.data, config)
+        limi = self.data.liMi
+        out = []
+        for (_, parent, child), (jid, parent_inv, child_in_joint) in zip(self.movable, self._moving_parts):
+            m = parent_inv * limi[jid] * child_in_joint
+            out.append((parent, child, m.translation.copy(), pin.Quaternion(m.rotation).coeffs().copy()))
+        return out
 
 
 def compose(transforms: dict, target: str, source: str = "base_link"):

@@ -10,7 +10,8 @@ stores). A timer at `rate` (100 Hz) does the work off that path:
   is older than `max_age` behind link_states. Stamp: the link_states sample's.
 - /tf: odom -> base_link from imu_fusion's trunk/pose (a new pose only), and with
   publish_model the leg joints' transforms from the URDF by Pinocchio, as
-  robot_state_publisher computes them from joint_states.
+  robot_state_publisher computes them from joint_states; published as serialized bytes
+  (tf_codec), one TFMessage per tick.
 - with publish_model: robot_description (std_msgs/String, reliable, transient local: the
   URDF generated from the robot description) and /tf_static once (trunk, imu_link, feet).
 
@@ -34,6 +35,29 @@ from ..robot import JOINT_NAMES
 from ..robot import from_dict as robot_from_dict
 from .common import LATCHED_QOS, StartupError, StreamNode, load_config, run, stream_subscription
 from .wire import WireError, joint_state_codec
+
+def tf_codec(pairs):
+    """TFMessage of fixed (parent, child) frame pairs as serialized bytes (nodes/wire.py's Codec):
+    encode(sec, nanosec, tx, ty, tz, qx, qy, qz, qw, ... per transform). Building and publishing
+    13 typed TransformStamped took most of a tick (about 1.7 of 2.4 ms on this loaded machine)."""
+    from tf2_msgs.msg import TFMessage
+
+    from .wire import Codec
+
+    proto = TFMessage()
+    fields = {}
+    for i, (parent, child) in enumerate(pairs):
+        ts = TransformStamped()
+        ts.header.frame_id, ts.child_frame_id = parent, child
+        proto.transforms.append(ts)
+        p = f"transforms[{i}]"
+        fields[f"{p}.header.stamp.sec"] = ("i", 0)
+        fields[f"{p}.header.stamp.nanosec"] = ("I", 0)
+        for group, axes in (("translation", "xyz"), ("rotation", "xyzw")):
+            for a in axes:
+                fields[f"{p}.transform.{group}.{a}"] = ("d", 0)
+    return Codec(TFMessage, proto, fields)
+
 
 # as tf2_ros' TransformBroadcaster and StaticTransformBroadcaster
 TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
@@ -75,6 +99,9 @@ class StatePublisherNode(StreamNode):
         self._c_tau = joint_state_codec(position=False, velocity=False)
         self._c_out = joint_state_codec()
         self._c_out_no_effort = joint_state_codec(effort=False)
+        legs = [(self._frame(p), self._frame(c)) for _, p, c in self.tree.movable]
+        odom = [(self.frames["odom"], self.frames["base"])]
+        self._c_tf = {(True, False): tf_codec(legs), (False, True): tf_codec(odom), (True, True): tf_codec(legs + odom)}
         self._link = self._tau = self._pose = None
         self._done_link = self._done_pose = None
         self.published = 0
@@ -115,7 +142,8 @@ class StatePublisherNode(StreamNode):
         return out
 
     def _tick(self):
-        transforms = []
+        values: list = []
+        legs = odom = False
         link, pose = self._link, self._pose
         if link is not None and link is not self._done_link:
             self._done_link = link
@@ -138,22 +166,17 @@ class StatePublisherNode(StreamNode):
                 else:
                     self.pub_joints.publish(self._c_out.encode(sec, nanosec, position, velocity, effort))
                 if self.publish_model:
-                    stamp = self._stamp(sec, nanosec)
-                    transforms += self._transforms(self.tree.moving(position), stamp)
+                    legs = True
+                    for _, _, t, r in self.tree.moving(position):
+                        values += (sec, nanosec, t[0], t[1], t[2], r[0], r[1], r[2], r[3])
         if pose is not None and pose is not self._done_pose:
             self._done_pose = pose
             p = deserialize_message(pose, PoseStamped)
-            ts = TransformStamped()
-            ts.header.stamp = p.header.stamp
-            ts.header.frame_id = self.frames["odom"]
-            ts.child_frame_id = self.frames["base"]
-            ts.transform.translation.x = p.pose.position.x
-            ts.transform.translation.y = p.pose.position.y
-            ts.transform.translation.z = p.pose.position.z
-            ts.transform.rotation = p.pose.orientation
-            transforms.append(ts)
-        if transforms:
-            self.pub_tf.publish(self._TFMessage(transforms=transforms))
+            o, x = p.pose.orientation, p.pose.position
+            values += (p.header.stamp.sec, p.header.stamp.nanosec, x.x, x.y, x.z, o.x, o.y, o.z, o.w)
+            odom = True
+        if legs or odom:
+            self.pub_tf.publish(self._c_tf[(legs, odom)].encode(*values))
             self.published += 1
 
     @staticmethod
