@@ -30,9 +30,9 @@ from .common import StartupError, StreamNode, run, stream_subscription
 # Deep history: a best-effort stream is not dropped while the executor catches up.
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,
                         durability=DurabilityPolicy.VOLATILE)
-LATCHED_TOPICS = {"controller_state", "/tf_static", "/robot_description"}
+LATCHED_TOPICS = {"controller_state", "/tf_static", "robot_description"}
 # Not 1 kHz streams (no stream publisher): plain subscriptions.
-PLAIN_TOPICS = LATCHED_TOPICS | {"/diagnostics", "/tf", "/joint_states"}
+PLAIN_TOPICS = LATCHED_TOPICS | {"/diagnostics", "/tf", "joint_states"}
 
 
 def message_class(msgtype: str):

@@ -47,8 +47,8 @@ STACK_TOPICS = {
     # the robot for Foxglove and RViz (state_publisher)
     "/tf": "tf2_msgs/msg/TFMessage",
     "/tf_static": "tf2_msgs/msg/TFMessage",
-    "/robot_description": "std_msgs/msg/String",
-    "/joint_states": "sensor_msgs/msg/JointState",
+    "robot_description": "std_msgs/msg/String",
+    "joint_states": "sensor_msgs/msg/JointState",
 }
 
 LIBRARY = "ebert_control recorder"
