@@ -80,7 +80,7 @@ def cmd_excite(args) -> int:
     amp = {k: v for k, v in r["amplification"].items() if v is not None}
     print("  amplification  " + ", ".join(f"{k} {v:.2f}" for k, v in amp.items()))
     print(f"  speed          {r['realtime_factor']:.1f}x real time")
-    print(f"  wrote {record_path} and {png}")
+    print(f"  wrote {record_path} and {png}" + (f" and {r['animation']}" if args.animate else ""))
     return 0
 
 
@@ -105,7 +105,7 @@ def cmd_step(args) -> int:
     print("  gait frequency     " + ", ".join(f"{f:.2f} Hz" for f in r["gait_frequency_peaks_hz"]))
     print(f"  upright            {r['upright']} (lowest trunk height {r['min_height_m']:.3f} m)")
     print(f"  speed              {r['realtime_factor']:.1f}x real time")
-    print(f"  wrote {path}")
+    print(f"  wrote {path}" + (f" and {r['animation']}" if args.animate else ""))
     return 0
 
 
