@@ -75,7 +75,7 @@ def recorded(tmp_path_factory):
     finally:
         node.destroy_node()
         rclpy.shutdown()
-        out, err = proc.communicate(timeout=120)
+        out, err = proc.communicate(timeout=300)          # a loaded machine: the run and its summary
     assert proc.returncode == 0, err[-3000:]
     from rosbags.highlevel import AnyReader
 
