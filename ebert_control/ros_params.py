@@ -59,6 +59,7 @@ RANGES = {
     "split_size_mb": Num(0.0, 1e6, unit="MB"),
     "split_duration_s": Num(0.0, 1e6, unit="s"),
     "flush_period_s": Num(0.001, 60.0, unit="s"),
+    "thread_priority": Num(0, 99, integer=True),
     "deadzone": Num(0.0, 0.99),
     "cpu_affinity": List(Num(0, 1023, integer=True)),
     ("joy_evdev", "rate"): Num(1.0, 1000.0, unit="Hz"),

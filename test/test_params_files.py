@@ -48,6 +48,7 @@ def _node(name, tmp_path):
     return NodeSpec(name, params).create()
 
 
+@pytest.mark.ros_graph
 @pytest.mark.parametrize("name", [n for n in ros_params.NODES if n != "joy_evdev"])   # joy_evdev needs a gamepad
 def test_defaults_files_are_what_the_nodes_declare(ros, name, tmp_path):
     node = _node(name, tmp_path)
@@ -88,6 +89,7 @@ def test_bad_files_are_refused_with_file_node_key_and_reason(tmp_path, text, nee
     assert str(path) in str(exc.value) and needle in str(exc.value), str(exc.value)
 
 
+@pytest.mark.ros_graph
 def test_a_file_applies_and_an_undeclared_key_is_refused(ros, tmp_path):
     from ebert_control.nodes.common import StartupError, checked_parameter_files, create_checked
     from ebert_control.nodes.sea_torque import SeaTorqueNode

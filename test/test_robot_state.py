@@ -16,6 +16,7 @@ from ebert_control.model.tf_tree import TransformTree, compose, quaternion_matri
 from ebert_control.robot import JOINT_NAMES, LEGS
 
 rclpy = pytest.importorskip("rclpy")
+pytestmark = pytest.mark.ros_graph          # ebert-up's composed graph (the first test excepted)
 
 
 def test_transform_tree_puts_the_feet_where_the_closed_form_does(robot):

@@ -6,3 +6,5 @@ hardware_bridge:
     bridge_config: ""      # bridge YAML ('' = config/bridge.yaml)
     transport: ""          # loopback | can | ethercat ('' = bridge.yaml's)
     plant: ""              # loopback plant: rigid | sim ('' = bridge.yaml's)
+    thread_priority: 0     # SCHED_FIFO priority of the 1 kHz cycle's thread (1-99; 0: normal)
+    lock_memory: false     # mlockall the process's memory at start
