@@ -62,9 +62,14 @@ class _Board:
     keeps the pty, so it outlives this process like a separate device). Writes never block:
     with no reader (the bridge is gone) frames are dropped instead of stopping the drives."""
 
-    def __init__(self, fd: int):
+    def __init__(self, fd: int, slave_fd: int):
         self.fd = fd
         os.set_blocking(fd, False)
+        # poll(2) on the slave end moves what was written to the reader's queue before it
+        # answers (as boards/serial_link.BoardEmulator does): a frame is readable once sent,
+        # however long the host keeps the pty's kernel worker waiting
+        self._hand_over = select.poll()
+        self._hand_over.register(slave_fd, select.POLLIN)
         self.seq = 0
         self.dropped = 0
 
@@ -75,6 +80,7 @@ class _Board:
             os.write(self.fd, encode_sample(self.seq, t_us, q, gyro, accel))
         except BlockingIOError:
             self.dropped += 1
+        self._hand_over.poll(0)
         self.seq = (self.seq + 1) & 0xFFFF
 
     def close(self) -> None:
@@ -105,7 +111,7 @@ def serve(args) -> int:
     sock.bind((args.ifname, ETHERTYPE))
     sock.setblocking(False)
     robot = default()
-    board = _Board(args.board_fd)
+    board = _Board(args.board_fd, args.board_slave_fd)
     identity = {"vendor_id": args.vendor_id, "product_code": args.product_code, "revision": args.revision}
     seg = Segment(robot, make_plant(args.plant, robot), identity, args.slaves, board=board)
     out = sys.stdout
@@ -184,6 +190,7 @@ def main(argv=None) -> int:
     p.add_argument("--revision", type=lambda v: int(v, 0), default=1)
     p.add_argument("--plant", default="rigid")
     p.add_argument("--board-fd", type=int, required=True, help="master end of the sensor board's pty")
+    p.add_argument("--board-slave-fd", type=int, required=True, help="its slave end (polled after each frame)")
     p.add_argument("--rt-priority", type=int, default=0,
                    help="SCHED_FIFO priority of this process (0: normal scheduling)")
     args = p.parse_args(argv)
@@ -271,9 +278,10 @@ class EmulatedSegment:
                "--revision", hex(self.identity.get("revision", 1)), "--plant", self.plant, "--rt-priority", str(self.rt_priority)]
         if not self.board_port:
             self._pty_master, self._pty_slave, self.board_port = _open_board_pty()
-        cmd += ["--board-fd", str(self._pty_master)]
+        cmd += ["--board-fd", str(self._pty_master), "--board-slave-fd", str(self._pty_slave)]
         self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     text=True, bufsize=1, env=dict(os.environ), pass_fds=(self._pty_master,))
+                                     text=True, bufsize=1, env=dict(os.environ),
+                                     pass_fds=(self._pty_master, self._pty_slave))
         ready: dict = {}
         got = threading.Event()
 
