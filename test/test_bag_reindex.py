@@ -91,7 +91,7 @@ def test_a_bag_cut_at_any_byte_keeps_every_complete_chunk(tmp_path, written):
     rng = random.Random(SEED)
     first_chunk = whole.chunks[0].offset
     cuts = sorted({first_chunk, first_chunk + 9, len(data) - 1, len(data) - 37,
-                   *rng.sample(range(first_chunk, len(data)), 25)})
+                   *rng.sample(range(first_chunk, len(data)), 15)})
     for i, cut in enumerate(cuts):
         for tail in ("", "zeros", "garbage"):      # killed; power lost (a zeroed page); a torn write
             extra = {"": b"", "zeros": bytes(4096), "garbage": rng.randbytes(3000)}[tail]

@@ -207,10 +207,11 @@ def test_full_disk_at_the_writer_seam_truncates_to_the_last_chunk(tmp_path, monk
     state = {"chunks": 0}
 
     def filling(fd, data):
-        if bytes(data[:1]) == b"\x06":                       # a chunk record
+        if isinstance(data, list) and bytes(data[0][:1]) == b"\x06":   # a chunk record
             state["chunks"] += 1
             if state["chunks"] == 4:                           # the fourth fills the disk half-way
-                real(fd, bytes(data[:len(data) // 2]))
+                whole = b"".join(bytes(b) for b in data)
+                real(fd, whole[:len(whole) // 2])
                 raise OSError(errno.ENOSPC, "No space left on device")
         real(fd, data)
 

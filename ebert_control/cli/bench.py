@@ -770,9 +770,13 @@ def cmd_loop(args) -> int:
     print(f"  composed_recording: the in-process recorder wrote {r.get('recorded_messages', 0)} messages, "
           f"{r.get('bag_bytes', 0) / 1e6:.1f} MB ({r.get('bag_bytes', 0) / 1e6 / args.duration:.2f} MB/s)"
           + (f", stopped early: {r['recorder_failed']}" if r.get("recorder_failed") else ""))
+    # per cycle too: on a loaded machine the two setups do not run the same number of cycles
+    per_c = 1e4 * cpu_c / max(c["cycles_per_s"], 1e-6)
+    per_r = 1e4 * cpu_r / max(r["cycles_per_s"], 1e-6)
     print(f"  composed_recording against composed: {r['fresh_command_ratio']:.2%} fresh (target >= 99.9 %), "
           f"p99 {r['latency_us']['p99'] or 0:.0f} us (target < 1000), CPU {cpu_r:.0f} % against {cpu_c:.0f} % "
-          f"({100.0 * (cpu_r / max(cpu_c, 1e-6) - 1):+.1f} %, target within 15 %)")
+          f"({100.0 * (cpu_r / max(cpu_c, 1e-6) - 1):+.1f} %, target within 15 %); CPU per cycle {per_r:.0f} us "
+          f"against {per_c:.0f} us ({100.0 * (per_r / max(per_c, 1e-6) - 1):+.1f} %)")
     return 0
 
 

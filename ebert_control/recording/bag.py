@@ -139,11 +139,17 @@ def fsync_dir(path: Path) -> None:
 
 
 def _write_all(fd: int, data) -> None:
-    """os.write until everything is written (a short write is retried; an error raises)."""
-    view = memoryview(data)
-    while view:
-        n = os.write(fd, view)
-        view = view[n:]
+    """Write a buffer, or a list of buffers (one writev), until everything is written (a
+    short write is resumed; an error raises)."""
+    views = [memoryview(b).cast("B") for b in (data if isinstance(data, list) else [data])]
+    views = [v for v in views if len(v)]
+    while views:
+        n = os.writev(fd, views)
+        while n:
+            if n >= len(views[0]):
+                n -= len(views.pop(0))
+            else:
+                views[0], n = views[0][n:], 0
 
 
 class McapBagFile:
@@ -203,8 +209,7 @@ class McapBagFile:
 
     # ---- caller's thread --------------------------------------------------------------------
     def _new_chunk(self) -> None:
-        self._parts: list = []
-        self._pos = 0
+        self._buf = bytearray()                           # the chunk's records
         self._index: dict = {}
         self._cstart, self._cend = mcap.MAX_TIME, 0
         self._ccounts = [0] * len(self.counts)
@@ -212,33 +217,33 @@ class McapBagFile:
 
     def add(self, cid: int, t_ns: int, data: bytes) -> None:
         """Append one message (channel id from 1, log time in ns, serialized CDR payload)."""
-        pos = self._pos
+        buf = self._buf
+        pos = len(buf)
         k = cid - 1
         seq = self._seq[k] = self._seq[k] + 1
-        self._parts.append(mcap.MESSAGE_HEADER.pack(mcap.OP_MESSAGE, 22 + len(data), cid, seq & 0xFFFFFFFF, t_ns, t_ns))
-        self._parts.append(data)
+        buf += mcap.MESSAGE_HEADER.pack(mcap.OP_MESSAGE, 22 + len(data), cid, seq & 0xFFFFFFFF, t_ns, t_ns)
+        buf += data
         ix = self._index.get(cid)
         if ix is None:
             ix = self._index[cid] = bytearray()
         ix += mcap.INDEX_ENTRY.pack(t_ns, pos)
-        self._pos = pos + 31 + len(data)
         self._ccounts[k] += 1
         self.counts[k] += 1
         if t_ns < self._cstart:
             self._cstart = t_ns
         if t_ns > self._cend:
             self._cend = t_ns
-        if self._pos >= self.chunk_bytes or time.monotonic() - self._opened >= self.flush_period:
+        if len(buf) >= self.chunk_bytes or time.monotonic() - self._opened >= self.flush_period:
             self.flush()
 
     def due(self) -> bool:
         """Whether the current chunk holds messages older than the flush period."""
-        return bool(self._parts) and time.monotonic() - self._opened >= self.flush_period
+        return bool(self._buf) and time.monotonic() - self._opened >= self.flush_period
 
     def flush(self) -> None:
         """Hand the current chunk to the writer thread (nothing to do when empty)."""
-        if self._parts:
-            self._queue.put((self._parts, self._cstart, self._cend, self._index, self._ccounts))
+        if self._buf:
+            self._queue.put((self._buf, self._cstart, self._cend, self._index, self._ccounts))
             self._new_chunk()
         else:
             self._opened = time.monotonic()
@@ -261,20 +266,18 @@ class McapBagFile:
                 break
             if self.error:
                 continue                                     # a failed file takes nothing more
-            parts, start, end, index, counts = item
+            records, start, end, index, counts = item
             try:
-                records = b"".join(parts)
-                buf = mcap.chunk_records(start, end, records, index)
-                _write_all(self.fd, buf)
+                head, tail = mcap.chunk_parts(start, end, records, index)
+                _write_all(self.fd, [head, records, tail])
                 if self.fsync:
                     os.fsync(self.fd)
             except OSError as exc:
                 self._fail(exc)
                 continue
-            chunk_len = len(buf) - sum(9 + 6 + len(ix) for ix in index.values())
-            self._chunks.append(mcap.ChunkInfo(self._offset, chunk_len, start, end, len(records), "", len(records),
-                                               index))
-            self._offset += len(buf)
+            self._chunks.append(mcap.ChunkInfo(self._offset, len(head) + len(records), start, end, len(records), "",
+                                               len(records), index))
+            self._offset += len(head) + len(records) + len(tail)
             self._good = self._offset
             for k, n in enumerate(counts):
                 self._disk_counts[k] += n
@@ -355,7 +358,7 @@ class BagRecorder:
         self.part = 0
         self.paths: list[Path] = []
         self.counts = {t: 0 for t in self.topics}
-        self.bytes_written = 0
+        self._splitting = bool(split_bytes or split_seconds)
         self.failed: str = ""
         self.writer: McapBagFile | None = None
         self._files: list[McapBagFile] = []
@@ -395,9 +398,9 @@ class BagRecorder:
             self._stop(w.error)
         w.add(self._cids[topic], t_ns, data)
         self.counts[topic] += 1
-        n = len(data)
-        self.bytes_written += n
-        self._part_bytes += n
+        if not self._splitting:
+            return
+        self._part_bytes += len(data)
         if (self.split_bytes and self._part_bytes >= self.split_bytes) or \
                 (self.split_seconds and time.monotonic() - self._opened_at >= self.split_seconds):
             w.close(wait=False)

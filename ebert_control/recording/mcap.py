@@ -93,15 +93,14 @@ class ChunkInfo:
         return {cid: len(ix) // INDEX_ENTRY.size for cid, ix in self.index.items()}
 
 
-def chunk_records(start: int, end: int, records: bytes, index: dict) -> bytes:
-    """The Chunk record (uncompressed, with CRC) and its MessageIndex records, as one buffer."""
+def chunk_parts(start: int, end: int, records, index: dict) -> tuple[bytes, bytes]:
+    """The Chunk record (uncompressed, with CRC) of `records` and its MessageIndex records:
+    (what goes before `records`, what goes after), so that the records are written as they
+    are, never copied (zlib.crc32 and os.writev run without the interpreter lock)."""
     body = struct.pack("<QQQI", start, end, len(records), zlib.crc32(records)) + _string("") + \
         struct.pack("<Q", len(records))
-    out = [RECORD_HEADER.pack(OP_CHUNK, len(body) + len(records)), body, records]
-    for cid in sorted(index):
-        ix = bytes(index[cid])
-        out.append(_record(OP_MESSAGE_INDEX, struct.pack("<H", cid) + _bytes32(ix)))
-    return b"".join(out)
+    head = RECORD_HEADER.pack(OP_CHUNK, len(body) + len(records)) + body
+    return head, message_index_records(index)[0]
 
 
 def message_index_records(index: dict) -> tuple[bytes, dict]:
