@@ -423,3 +423,32 @@ def test_composed_graph_killed_while_recording(tmp_path):
     for t, cycles in before:
         assert int(np.searchsorted(motor, t)) == cycles, \
             f"{int(np.searchsorted(motor, t))} /motor_states stamped before {t}, the bridge had published {cycles}"
+
+
+@pytest.mark.parametrize("compression", ["none", "zstd"])
+def test_a_cut_off_bag_of_the_rosbags_writer_is_repaired(tmp_path, compression):
+    """The issue's bag: written by rosbags (schemas and channels inside its 1 MiB chunks, no
+    metadata.yaml until close), cut off mid-chunk; also with zstd chunk compression."""
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+
+    store = typestore()
+    bag = tmp_path / "rb"
+    w = Writer(bag, version=8, storage_plugin=StoragePlugin.MCAP)
+    if compression == "zstd":
+        w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    w.open()
+    conn = w.add_connection("/motor_states", "sensor_msgs/msg/JointState", typestore=store)
+    for k in range(12000):
+        w.write(conn, 10**18 + k * 10**6, _joint_state(store, k))
+    storage = w.storage
+    storage.bio.flush()                            # what a killed process had handed the kernel
+    data = (bag / "rb.mcap").read_bytes()
+    storage.bio.close()
+    d = _cut_bag(tmp_path, "cut", data[:len(data) - 1000] if compression == "none" else data)
+    assert not (d / "metadata.yaml").exists()
+    (report,) = reindex(d)
+    assert report.rebuilt and report.chunks >= 1
+    got = _read_rosbags(d)
+    assert _read_mcap(d) == got
+    counters = [k for k, _ in got["/motor_states"]]
+    assert counters == list(range(report.messages)) and report.messages > 1000
