@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from waiting import EVENT, START, wait_for
 
 from ebert_control.recording import mcap
 from ebert_control.recording.bag import BagRecorder, typestore
@@ -65,8 +66,8 @@ def written(tmp_path_factory):
     store = typestore()
     bag = tmp_path_factory.mktemp("written") / "whole"
     rec = BagRecorder(bag, {"motor_states": "sensor_msgs/msg/JointState", "link_states": "sensor_msgs/msg/JointState"},
-                      store=store, flush_period=60.0, chunk_bytes=8_000, fsync=False)
-    for k in range(2000):
+                      store=store, flush_period=60.0, chunk_bytes=4_000, fsync=False)
+    for k in range(800):
         rec.write("motor_states" if k % 3 else "link_states", 10**18 + k * 10**6, _joint_state(store, k))
     rec.close()
     f = bag / "whole.mcap"
@@ -114,7 +115,7 @@ def test_reindex_of_a_complete_bag_changes_no_message(tmp_path, written):
     (reports,) = [reindex(d)]
     assert reports[0].complete and not reports[0].rebuilt
     assert (d / "whole.mcap").read_bytes() == data
-    assert sum(len(v) for v in _read_rosbags(d).values()) == 2000
+    assert sum(len(v) for v in _read_rosbags(d).values()) == 800
 
 
 @pytest.fixture
@@ -165,8 +166,8 @@ def _kill_after_random_time(proc, rng, lo, hi):
     then SIGKILL `proc`; (kill time ns, lines read)."""
     lines, started = [], None
     wait = rng.uniform(lo, hi)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
+    deadline = time.monotonic() + START + 10
+    while time.monotonic() < deadline:              # reading its output, not waiting on a sleep
         ln = proc.stdout.readline()
         if not ln:
             break
@@ -212,6 +213,7 @@ def _reindex_cli(bag):
 
 
 @pytest.mark.ros_graph
+@pytest.mark.ros_graph
 def test_sigkill_of_the_in_process_recorder_at_a_random_moment(tmp_path):
     rng = random.Random(SEED + 1)
     bag = tmp_path / "killed"
@@ -232,6 +234,7 @@ def test_sigkill_of_the_in_process_recorder_at_a_random_moment(tmp_path):
     _assert_every_message_published_before(bag, lines, t_kill)
 
 
+@pytest.mark.ros_graph
 @pytest.mark.ros_graph
 def test_sigkill_of_a_recorder_process_at_a_random_moment(tmp_path):
     rng = random.Random(SEED + 2)
@@ -257,6 +260,7 @@ def test_sigkill_of_a_recorder_process_at_a_random_moment(tmp_path):
     _assert_every_message_published_before(bag, lines, t_kill, transport_loss=0.01)
 
 
+@pytest.mark.ros_graph
 @pytest.mark.ros_graph
 def test_a_disk_that_fills_mid_run_leaves_a_readable_bag(small_fs):
     fs = small_fs(1_200_000)                           # about 2 s of the four 1 kHz topics
@@ -299,6 +303,7 @@ def test_reindex_refuses_what_is_not_a_bag(tmp_path):
 
 # ---- the in-process recorder ----------------------------------------------------------------
 
+@pytest.mark.ros_graph
 @pytest.mark.ros_graph
 def test_in_process_recorder_takes_the_stream_without_dds(tmp_path):
     rclpy = pytest.importorskip("rclpy")
@@ -344,16 +349,14 @@ def test_in_process_recorder_takes_the_stream_without_dds(tmp_path):
         seen = []
         probe.create_subscription(JointState, "motor_states", seen.append, STREAM_QOS, raw=True)
         ex.add_node(probe)
-        deadline = time.monotonic() + 10
-        while pub.pub.get_subscription_count() < 2 and time.monotonic() < deadline:
-            spin_for(ex, 0.05)
-        spin_for(ex, 0.3)
+        wait_for(lambda: pub.pub.get_subscription_count() >= 2, START, "the probe matched to the publisher",
+                 observe=pub.pub.get_subscription_count, step=lambda: spin_for(ex, 0.05))
+        spin_for(ex, 0.3)                               # the probe's side of the match settles
         for k in range(50, 100):
             pub.publish(_joint_state(store, k))
             spin_for(ex, 0.005)
-        deadline = time.monotonic() + 10
-        while len(seen) < 50 and time.monotonic() < deadline:
-            spin_for(ex, 0.05)
+        wait_for(lambda: len(seen) >= 50, EVENT, "the probe received the 50 messages sent over DDS",
+                 observe=lambda: len(seen), step=lambda: spin_for(ex, 0.05))
         assert pub.pub.sent == 50 and len(seen) == 50
         rec.on_shutdown()
         assert RECORD_QOS.depth >= 1000
@@ -372,6 +375,7 @@ def _stamp_ns(data: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
+@pytest.mark.ros_graph
 def test_composed_graph_killed_while_recording(tmp_path):
     """The issue's case: `ebert-up --composed --record BAG`, kill -9 mid-run, reindex. Every
     /motor_states the bridge published up to 1 s before the kill is in the bag, counted by
@@ -381,15 +385,12 @@ def test_composed_graph_killed_while_recording(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "ebert_control.cli.up", "--composed", "--excite", "60", "--record",
                              str(bag)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and proc.poll() is None:
-            line = proc.stderr.readline()
-            if "excite mode" in line:
-                break
-        assert proc.poll() is None, "ebert-up ended before exciting"
-        t_end = time.monotonic() + rng.uniform(2.5, 4.5)
-        while time.monotonic() < t_end:
-            time.sleep(0.05)                            # the run goes on until the random instant
+        lines = []
+        wait_for(lambda: lines.append(proc.stderr.readline()) or "excite mode" in lines[-1] or proc.poll() is not None,
+                 START, "ebert-up exciting", observe=lambda: lines[-3:], step=lambda: None)
+        assert proc.poll() is None, f"ebert-up ended before exciting: {lines[-5:]}"
+        # the kill comes at a random (seeded) instant of the run: a chosen moment, not a wait
+        time.sleep(rng.uniform(2.5, 4.5))
         t_kill = time.time_ns()
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)

@@ -221,18 +221,21 @@ def test_full_disk_at_the_writer_seam_truncates_to_the_last_chunk(tmp_path, monk
         msg = T["sensor_msgs/msg/JointState"](T["std_msgs/msg/Header"](T["builtin_interfaces/msg/Time"](k, 0), ""),
                                               [], np.full(12, float(k)), np.zeros(0), np.zeros(0))
         msgs.append(store.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
-    failed = None
-    deadline = time.monotonic() + 10
-    k = 0
-    while failed is None and time.monotonic() < deadline:
-        try:
-            rec.write("motor_states", (k + 1) * 1_000_000, msgs[k % 200])
-            k += 1
-            if k % 50 == 0:
-                time.sleep(0.01)                               # let the writer thread run
-        except Exception as exc:                               # noqa: BLE001 - the one we wait for
-            failed = exc
-    assert failed is not None, "the full disk was never reported"
+    written = [0]
+
+    def write_some():
+        """50 more messages; the error they raise once the writer thread has met the full disk."""
+        for _ in range(50):
+            k = written[0]
+            try:
+                rec.write("motor_states", (k + 1) * 1_000_000, msgs[k % 200])
+            except Exception as exc:                           # noqa: BLE001 - the one we wait for
+                return exc
+            written[0] += 1
+        return None
+
+    failed = wait_for(write_some, EVENT, "the full disk reported by write()", observe=lambda: written[0])
+    k = written[0]
     assert "No space left on device" in str(failed) and "full" in str(failed)
     assert rec.writer is None and rec.failed
     rec.write("motor_states", 10**12, msgs[0])                 # further messages are ignored, no crash
