@@ -1,8 +1,6 @@
 """Stick-figure GIFs: from a simulator log, from bags with and without the robot's transforms,
 and through ebert-analyze --animate and ebert-sim excite|step --animate."""
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -12,10 +10,6 @@ from ebert_control.analysis import animate
 from ebert_control.model.kinematics import leg_fk
 
 rclpy = pytest.importorskip("rclpy")
-
-
-def _cli(module, *args, timeout=180):
-    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, timeout=timeout)
 
 
 def test_stick_figure_points_are_the_kinematics(robot):
@@ -102,21 +96,23 @@ def test_from_bag_takes_the_trunk_from_tf_else_trunk_pose(robot, tmp_path):
     assert without.notes == ["no /tf in the bag", "trunk from trunk/pose"]
 
 
-def test_analyze_animate_on_a_bag_without_transforms(robot, tmp_path):
+def test_analyze_animate_on_a_bag_without_transforms(robot, tmp_path, capsys):
+    from ebert_control.cli import analyze
+
     bag = _bag(tmp_path / "old", robot, with_tf=False)
-    proc = _cli("ebert_control.cli.analyze", str(bag), "--animate", "--slow", "2", "--json")
-    assert proc.returncode == 0, proc.stderr
-    result = json.loads(proc.stdout)
+    assert analyze.main([str(bag), "--animate", "--slow", "2", "--json"]) == 0
+    out, err = capsys.readouterr()
+    result = json.loads(out)
     assert result["robot_topics_missing"] == ["/tf", "/tf_static", "/robot_description", "/joint_states"]
-    assert "the bag has no /tf, /tf_static, /robot_description, /joint_states" in proc.stderr
+    assert "the bag has no /tf, /tf_static, /robot_description, /joint_states" in err
     assert result["animation_notes"] == ["no /tf in the bag", "trunk from trunk/pose"]
-    assert Image.open(result["animation"]).n_frames >= 19
+    assert Image.open(result["animation"]).n_frames == pytest.approx(0.5 * 2 * animate.FPS, abs=1)
     # no legs at all: the analysis still reports, and says why there is no animation
     legless = _bag(tmp_path / "legless", robot, with_tf=False, with_links=False)
-    proc = _cli("ebert_control.cli.analyze", str(legless), "--animate", "--json")
-    assert proc.returncode == 0, proc.stderr
-    assert json.loads(proc.stdout)["animation"] is None
-    assert "no animation: no link_states or /joint_states" in proc.stderr
+    assert analyze.main([str(legless), "--animate", "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["animation"] is None
+    assert "no animation: no link_states or /joint_states" in err
 
 
 def test_slow_below_real_time_is_refused(capsys):
@@ -131,14 +127,14 @@ def test_slow_below_real_time_is_refused(capsys):
         assert exc.value.code == 2 and "--slow" in capsys.readouterr().err
 
 
-def test_sim_excite_and_step_animate(tmp_path):
-    proc = _cli("ebert_control.cli.sim", "excite", "--mode", "3", "--seconds", "1", "--animate", "--slow", "1.5",
-                "--out", str(tmp_path), "--json")
-    assert proc.returncode == 0, proc.stderr
-    gif = json.loads(proc.stdout)["animation"]
-    assert Image.open(gif).n_frames == pytest.approx(1.5 * animate.FPS, abs=2)
-    proc = _cli("ebert_control.cli.sim", "step", "--mode", "3", "--excite", "0.3", "--seconds", "0.5", "--animate",
-                "--out", str(tmp_path), "--json")
-    assert proc.returncode == 0, proc.stderr
-    record = json.loads(proc.stdout)
-    assert "_log" not in record and Image.open(record["animation"]).n_frames == pytest.approx(0.5 * animate.FPS, abs=2)
+def test_sim_excite_and_step_animate(tmp_path, capsys):
+    from ebert_control.cli import sim
+
+    assert sim.main(["excite", "--mode", "3", "--seconds", "0.5", "--animate", "--slow", "1.5", "--out", str(tmp_path),
+                     "--json"]) == 0
+    gif = json.loads(capsys.readouterr().out)["animation"]
+    assert Image.open(gif).n_frames == pytest.approx(0.5 * 1.5 * animate.FPS, abs=2)
+    assert sim.main(["step", "--mode", "3", "--excite", "0.2", "--seconds", "0.4", "--animate", "--out", str(tmp_path),
+                     "--json"]) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert "_log" not in record and Image.open(record["animation"]).n_frames == pytest.approx(0.4 * animate.FPS, abs=2)
