@@ -1,4 +1,6 @@
 """Sensor-board framing: CRC, round trip, corruption, resynchronisation, lost frames, the pty fake."""
+import threading
+
 import numpy as np
 import pytest
 from waiting import EVENT, wait_for
@@ -100,6 +102,37 @@ def test_emulated_frame_is_readable_when_send_returns(busy_core):
                 late.append((k, got))
         assert not late, f"{len(late)} of 2000 frames not readable when send() returned (seq, read): {late[:8]}"
         assert reader.parser.lost == 0 and reader.parser.crc_errors == 0
+    finally:
+        reader.close()
+        emu.close()
+
+
+def test_emulated_board_never_blocks_when_nobody_reads():
+    """With the reader gone quiet the pty fills; send() must return (counting what it dropped)
+    rather than block the thread that also runs the plant and the bridge."""
+    emu = BoardEmulator()
+    reader = BoardReader(emu.port)
+    done = threading.Event()
+
+    def flood():
+        for k in range(20000):
+            emu.send(k * 1000, np.zeros(12), np.zeros(3), [0, 0, 9.81])
+        done.set()
+
+    worker = threading.Thread(target=flood, daemon=True)
+    try:
+        worker.start()
+        assert done.wait(60), "send() blocked on a full pty with nobody reading"
+        assert emu.dropped > 0
+        # once the reader reads again, frames flow: the newest ones arrive whole
+        samples = []
+
+        def step():
+            emu.send(0, np.full(12, 0.02), np.zeros(3), [0, 0, 9.81])
+            samples.extend(reader.poll())
+
+        wait_for(lambda: any(s.q[0] > 0.01 for s in samples), EVENT, "a whole frame once the reader reads again",
+                 observe=lambda: len(samples), step=step)
     finally:
         reader.close()
         emu.close()

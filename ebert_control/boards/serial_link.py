@@ -52,7 +52,12 @@ class BoardEmulator:
     frame 130 cycles late). poll(2) on the slave end does that move before it answers
     (when nothing is readable yet), so `send()` hands each frame over itself: a few
     microseconds, or, on a busy host, the wait for the worker inside the cycle that sent
-    it, which the bridge sees as a late cycle, not as a lost frame."""
+    it, which the bridge sees as a late cycle, not as a lost frame.
+
+    Invariant: `send()` never blocks. A real board's UART keeps sending whether or not the
+    host reads; with nobody reading (a stalled or stopped bridge, a benchmark between runs),
+    the pty fills and further frames are dropped and counted in `dropped`, instead of
+    stopping the thread that also runs the plant and the bridge."""
 
     def __init__(self):
         self.master_fd, slave_fd = os.openpty()
@@ -61,12 +66,14 @@ class BoardEmulator:
         attrs[3] &= ~termios.ECHO
         termios.tcsetattr(slave_fd, termios.TCSANOW, attrs)
         self.port = os.ttyname(slave_fd)
+        os.set_blocking(self.master_fd, False)
         self._slave_fd = slave_fd        # kept open so the pty survives reopen by the reader
         self._hand_over = select.poll()  # on the slave end: moves written bytes to the reader's queue
         self._hand_over.register(slave_fd, select.POLLIN)
         self.seq = 0
         self.alive = True                # False: the board stops sending (dropout test)
         self.corrupt_next = False        # flip one payload bit of the next frame (CRC test)
+        self.dropped = 0                 # frames (or parts of them) the full pty did not take
 
     def send(self, t_us: int, q, gyro, accel) -> None:
         if not self.alive:
@@ -79,7 +86,12 @@ class BoardEmulator:
         self.write_raw(bytes(frame))
 
     def write_raw(self, data: bytes) -> None:
-        os.write(self.master_fd, data)
+        try:
+            written = os.write(self.master_fd, data)
+        except BlockingIOError:
+            written = 0
+        if written < len(data):
+            self.dropped += 1            # a cut frame fails its CRC at the reader, as a real one would
         self._hand_over.poll(0)
 
     def close(self) -> None:
