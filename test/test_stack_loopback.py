@@ -56,7 +56,7 @@ def test_chain_runs_and_excite_commands_stay_within_limits(stack, robot):
     step = lambda: spin_for(ex, 0.05)  # noqa: E731
     wait_for(lambda: b.board.parser.frames > 0 and rec["link"], START, "a sensor-board frame and link_states at the probe",
              observe=lambda: (b.board.parser.frames, {k: len(v) for k, v in rec.items()}), step=step)
-    ok, why = b.request_enable()
+    ok, why = nodes["hardware_bridge"].enable()
     assert ok, why
     wait_for(lambda: b.mode.value != "enabling", EVENT, "the bridge to leave ENABLING", observe=lambda: b.cause,
              step=step)

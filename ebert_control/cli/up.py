@@ -95,6 +95,16 @@ def start_emulated_segment(args, overrides: dict, transport: str):
     return seg
 
 
+def _exit_status(nodes) -> int | None:
+    """A composed node's request to end the process (the bridge after an unrecoverable error)."""
+    for n in nodes:
+        status = getattr(n, "exit_status", None)
+        if status is not None:
+            print(f"ebert-up: {n.get_name()} ended the run (status {status})", file=sys.stderr)
+            return status
+    return None
+
+
 def run_graph(args) -> int:
     extra = ([] if args.no_state_publisher else ["state_publisher"]) + list(args.extra)
     overrides = {}
@@ -199,6 +209,8 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
             start = time.monotonic()
             while not flag.set and not (args.duration and time.monotonic() - start > args.duration):
                 spin_for(ex, 0.02, flag)
+                if (failed := _exit_status(nodes)) is not None:
+                    return failed
             return status
         res = trigger("hardware_bridge/enable")
         # the service can be up before the first sensor-board frame is parsed: that refusal
@@ -222,6 +234,9 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
                 print(f"ebert-up: excite mode {args.mode}: {'ok' if ok else res}", file=sys.stderr)
             while not flag.set:
                 spin_for(ex, 0.02, flag)
+                if (failed := _exit_status(nodes)) is not None:
+                    status = failed                   # the bridge's unrecoverable error: it said why
+                    break
                 elapsed = time.monotonic() - start
                 if args.excite and elapsed > args.excite:
                     set_params("controller", operating_mode="stop")

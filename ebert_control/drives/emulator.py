@@ -138,8 +138,15 @@ class CanDriveEmulator:
         self._mask_key = None
         self._send(d.bus, EMCY + d.node_id, struct.pack("<HB5x", code, 0x01))
 
-    def silence(self, joint: int) -> None:
-        next(d for d in self.drives if d.joint == joint).silent = True
+    def silence(self, joint: int, reaction: bool = False) -> None:
+        """The drive stops answering. reaction: it also hears nothing and performs the
+        communication-loss reaction real drives are configured for (fault, 0x8130), unseen."""
+        d = next(d for d in self.drives if d.joint == joint)
+        d.silent = True
+        if reaction:
+            d.error_code = 0x8130
+            d.sm.fault()
+            d.sm.step()
         self._mask_key = None
 
     def drop_out(self, joint: int, state: State = State.SWITCH_ON_DISABLED) -> None:

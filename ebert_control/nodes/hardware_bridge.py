@@ -1,13 +1,24 @@
 """hardware_bridge: the only node that touches hardware (or its loopback fake).
 
-Publishes motor_states, link_states, imu/data_raw at the bridge rate (link_states and
-imu/data_raw only while the sensor board marks them valid) and /diagnostics at 10 Hz;
-subscribes motor_commands and e_stop; serves ~/enable, ~/disable, ~/e_stop, ~/reset_e_stop,
-~/reset_faults (std_srvs/Trigger). An unrecoverable error (docs/safety.md) disables what it
-can, closes the buses and exits with status 1. Parameters: robot_config, bridge_config (YAML paths,
+A ROS 2 lifecycle node (rclpy.lifecycle, as ros2_control's hardware components):
+unconfigured -> configure (open the buses, check and configure the drives: they stay
+disabled) -> inactive -> activate (enable the drives; refused with the reason: e-stop
+latched, no valid sensor data, outside the position limits, a drive in fault) -> active ->
+deactivate (hold, quick stop, disable) -> inactive -> cleanup / shutdown (disable, let the
+buses go). The bridge leaving its enabled modes by itself (a fault, the e-stop) deactivates
+the node. With configure_at_start (default) the node configures itself when it starts and a
+start whose drives do not answer ends with status 2.
+
+Publishes motor_states, link_states, imu/data_raw at the bridge rate while configured
+(link_states and imu/data_raw only while the sensor board marks them valid) and
+/diagnostics at 10 Hz; subscribes motor_commands and e_stop; serves ~/enable (activate),
+~/disable (deactivate), ~/e_stop, ~/reset_e_stop, ~/reset_faults (std_srvs/Trigger) beside
+the lifecycle services. An unrecoverable error (docs/safety.md) disables what it can, closes
+the buses and exits with status 1. Parameters: robot_config, bridge_config (YAML paths,
 '' = config/), transport and plant (override the YAML), velocity_limit (rad/s, <= 5),
-thread_priority (SCHED_FIFO for the cycle's thread only) and lock_memory (mlockall), as
-ros2_control_node has them; refused at start where the process lacks the permission.
+configure_at_start, thread_priority (SCHED_FIFO for the cycle's thread only) and lock_memory
+(mlockall), as ros2_control_node has them; refused at start where the process lacks the
+permission.
 """
 from __future__ import annotations
 
@@ -29,7 +40,9 @@ from ..drives.interface import DriveError
 from ..plants import make_plant
 from ..robot import from_dict as robot_from_dict
 from ..schema import ConfigError
-from .common import NowNs, StartupError, StreamNode, load_config, run, stream_publisher, stream_subscription
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+
+from .common import NowNs, StartupError, load_config, release_streams, run, stream_publisher, stream_subscription
 from .wire import WireError, joint_state_codec, raw_imu_codec
 
 
@@ -106,7 +119,7 @@ class LatencyRing:
         self.n = 0
 
 
-class HardwareBridgeNode(StreamNode):
+class HardwareBridgeNode(LifecycleNode):
     def __init__(self, **kwargs):
         super().__init__("hardware_bridge", **kwargs)
         self._now = NowNs(self)
@@ -114,6 +127,8 @@ class HardwareBridgeNode(StreamNode):
         self.declare_parameter("bridge_config", "", ParameterDescriptor(description="bridge YAML ('' = config/)"))
         self.declare_parameter("transport", "", ParameterDescriptor(description="loopback | can | ethercat"))
         self.declare_parameter("plant", "", ParameterDescriptor(description="loopback plant: rigid | sim"))
+        self.declare_parameter("configure_at_start", True,
+                               ParameterDescriptor(description="configure (open the buses, check the drives) at start"))
         robot = robot_from_dict(load_config(self, "robot", "robot_config"))
         settings = load_config(self, "bridge", "bridge_config")
         transport = self.get_parameter("transport").value or settings["transport"]
@@ -121,17 +136,17 @@ class HardwareBridgeNode(StreamNode):
         self.declare_parameter("velocity_limit", float(settings["safety"]["velocity_limit"]),
                                ParameterDescriptor(description=f"motor velocity limiter, rad/s, (0, {VELOCITY_LIMIT_MAX}]"))
         # every refusal before any bus is opened
-        velocity_limit = check_startup(transport, plant, self.get_parameter("velocity_limit").value)
+        self.velocity_limit = check_startup(transport, plant, self.get_parameter("velocity_limit").value)
         self.robot, self.settings = robot, settings
         self._thread_priority = self._realtime_knobs()
-        try:
-            self.bridge, self.loopback = build_bridge(robot, settings, transport, plant)
-        except (ConfigError, ValueError, OSError, DriveError, can.CanError) as exc:
-            raise StartupError(f"{transport}: {exc}") from None
-        self.bridge.set_velocity_limit(velocity_limit)
+        self.plant_name = plant
+        self.bridge, self.loopback = None, None
         self.exit_status = None                  # set on an unrecoverable error: run() exits with it
+        self._refusal = ""
+        self._finished = False
         self.add_on_set_parameters_callback(self._on_parameters)
         self.transport_name = transport
+        self.create_service(Trigger, "~/enable", self._srv_enable)
 
         self.pub_motor = stream_publisher(self, JointState, "motor_states")
         self.pub_link = stream_publisher(self, JointState, "link_states")
@@ -139,7 +154,6 @@ class HardwareBridgeNode(StreamNode):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         stream_subscription(self, JointState, "motor_commands", self._on_command)
         self.create_subscription(Bool, "e_stop", self._on_estop_topic, 10)
-        self.create_service(Trigger, "~/enable", self._srv_enable)
         self.create_service(Trigger, "~/disable", self._srv_disable)
         self.create_service(Trigger, "~/e_stop", self._srv_estop)
         self.create_service(Trigger, "~/reset_e_stop", self._srv_reset)
@@ -177,8 +191,108 @@ class HardwareBridgeNode(StreamNode):
             timer_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / settings["rate_hz"], self._cycle, clock=timer_clock)
         self.create_timer(0.1, self._diagnostics)
-        self.get_logger().info(f"bridge up: transport {transport}, plant {plant}, drives disabled "
-                               "(call ~/enable to enable)")
+        if self.get_parameter("configure_at_start").value:
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise StartupError(self._refusal)
+            self.get_logger().info(f"bridge up: transport {transport}, plant {plant}, drives disabled "
+                                   "(call ~/enable to enable)")
+
+    # ---- lifecycle ------------------------------------------------------------------------------
+    def lifecycle_state(self) -> str:
+        return self._state_machine.current_state[1]
+
+    def on_configure(self, state) -> TransitionCallbackReturn:
+        """Open the buses, check and configure the drives (they stay disabled)."""
+        try:
+            self.bridge, self.loopback = build_bridge(self.robot, self.settings, self.transport_name, self.plant_name)
+            self.bridge.set_velocity_limit(self.velocity_limit)
+        except (ConfigError, ValueError, OSError, DriveError, can.CanError, StartupError) as exc:
+            self._refusal = f"{self.transport_name}: {exc}"
+            self.get_logger().error(f"configure refused: {self._refusal}")
+            self.bridge, self.loopback = None, None
+            return TransitionCallbackReturn.FAILURE
+        self._finished = False
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state) -> TransitionCallbackReturn:
+        """Enable the drives (refused with the reason)."""
+        b = self.bridge
+        if b.mode in (Mode.ENABLING, Mode.ACTIVE):
+            return TransitionCallbackReturn.SUCCESS
+        ok, why = b.request_enable()
+        self._refusal = "" if ok else why
+        if not ok:
+            self.get_logger().warning(f"activate refused: {why}")
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state) -> TransitionCallbackReturn:
+        """The stop sequence: hold, quick stop, disable (the cycle carries it out)."""
+        self.bridge.request_disable("deactivate")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state) -> TransitionCallbackReturn:
+        self._release("cleanup")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state=None):
+        """The lifecycle shutdown transition, and the process's exit (common.run calls it
+        without a state): disable the drives, let the buses go."""
+        if state is None:
+            try:
+                if self.lifecycle_state() in ("unconfigured", "inactive", "active"):
+                    self.trigger_shutdown()
+            except Exception:                    # noqa: BLE001: the drives are disabled below anyway
+                pass
+            self._release("shutdown")
+            return None
+        self._release("shutdown")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state) -> TransitionCallbackReturn:
+        self._release("error")
+        return TransitionCallbackReturn.SUCCESS
+
+    def _release(self, why: str) -> None:
+        """Disable the drives, close the buses and the board, once."""
+        if self.bridge is None or self._finished:
+            return
+        self._finished = True
+        ok = self.bridge.shutdown()
+        self._drain_events()
+        if self.loopback is not None:
+            try:
+                self.loopback.emulator.close()
+            except Exception:                    # noqa: BLE001
+                pass
+        cause = f" ({self.bridge.fatal})" if self.bridge.fatal else ""
+        print(f"hardware_bridge: drives {'disabled' if ok else 'NOT confirmed disabled'} at {why}{cause}",
+              file=sys.stderr)
+        self._last_bridge, self.bridge, self.loopback = self.bridge, None, None
+
+    def _sync_lifecycle(self) -> None:
+        """The node's state follows the bridge's: leaving the enabled modes by itself (a fault,
+        the e-stop) deactivates; an enable made on the core directly activates."""
+        state = self.lifecycle_state()
+        enabled = self.bridge.mode in (Mode.ENABLING, Mode.ACTIVE)
+        if state == "active" and not enabled:
+            self.trigger_deactivate()
+        elif state == "inactive" and enabled:
+            self.trigger_activate()
+
+    def enable(self) -> tuple[bool, str]:
+        """Activate (the ~/enable alias): (accepted, reason)."""
+        state = self.lifecycle_state()
+        if self.bridge is None or state != "inactive":
+            if state == "active":
+                return False, f"already active ({self.bridge.mode.value})"
+            return False, f"cannot enable while {state}"
+        ok = self.trigger_activate() == TransitionCallbackReturn.SUCCESS
+        return ok, "enabling" if ok else self._refusal
+
+    def destroy_node(self):
+        release_streams(self)
+        return super().destroy_node()
 
     def _realtime_knobs(self) -> int:
         """thread_priority and lock_memory (ros2_control_node's knobs): memory locked now, the
@@ -205,10 +319,15 @@ class HardwareBridgeNode(StreamNode):
         for p in params:
             if p.name == "velocity_limit":
                 try:
-                    self.bridge.set_velocity_limit(float(p.value))
+                    v = float(p.value)
+                    if self.bridge is not None:
+                        self.bridge.set_velocity_limit(v)
+                    elif not (0.0 < v <= VELOCITY_LIMIT_MAX):
+                        raise ValueError(f"velocity limit {v} rad/s outside (0, {VELOCITY_LIMIT_MAX}]")
+                    self.velocity_limit = v
                 except (ValueError, TypeError) as exc:
                     return SetParametersResult(successful=False, reason=str(exc))
-            elif p.name in ("robot_config", "bridge_config", "transport", "plant"):
+            elif p.name in ("robot_config", "bridge_config", "transport", "plant", "configure_at_start"):
                 return SetParametersResult(successful=False, reason=f"{p.name} is read at start-up only")
         return SetParametersResult(successful=True)
 
@@ -234,6 +353,8 @@ class HardwareBridgeNode(StreamNode):
             if gap > 0.005:
                 self.command_gaps_over_5ms += 1
         self._last_command_at = now
+        if self.bridge is None:
+            return
         reason = self.bridge.reject_command(reason) if reason else self.bridge.set_command(position)
         if reason is not None:
             if reason != self._last_reject:
@@ -241,29 +362,39 @@ class HardwareBridgeNode(StreamNode):
                 self._last_reject = reason
 
     def _on_estop_topic(self, msg: Bool):
-        if msg.data:
+        if msg.data and self.bridge is not None:
             self.bridge.e_stop("e-stop (topic)")
+            self._sync_lifecycle()
 
     def _srv_enable(self, _req, resp):
-        resp.success, resp.message = self.bridge.request_enable()
+        resp.success, resp.message = self.enable()
         return resp
 
     def _srv_disable(self, _req, resp):
+        if self.bridge is None:
+            resp.success, resp.message = True, f"{self.lifecycle_state()}: drives not configured"
+            return resp
+        if self.lifecycle_state() == "active":
+            self.trigger_deactivate()
         self.bridge.request_disable()
         resp.success, resp.message = True, f"{self.bridge.mode.value}: hold, quick stop, disable"
         return resp
 
     def _srv_estop(self, _req, resp):
-        self.bridge.e_stop("e-stop (service)")
+        if self.bridge is not None:
+            self.bridge.e_stop("e-stop (service)")
+            self._sync_lifecycle()
         resp.success, resp.message = True, "e-stop latched"
         return resp
 
     def _srv_reset(self, _req, resp):
-        resp.success, resp.message = self.bridge.reset_e_stop()
+        resp.success, resp.message = self.bridge.reset_e_stop() if self.bridge is not None \
+            else (False, "not configured")
         return resp
 
     def _srv_reset_faults(self, _req, resp):
-        resp.success, resp.message = self.bridge.reset_faults()
+        resp.success, resp.message = self.bridge.reset_faults() if self.bridge is not None \
+            else (False, "not configured")
         return resp
 
     def _stamp(self) -> int:
@@ -277,6 +408,8 @@ class HardwareBridgeNode(StreamNode):
         return self._sim_ns
 
     def _cycle(self):
+        if self.bridge is None:
+            return
         if self._thread_priority:
             from .. import realtime
 
@@ -293,6 +426,10 @@ class HardwareBridgeNode(StreamNode):
                 self.bridge.emergency_close(f"exception in the node's cycle: {type(exc).__name__}: {exc}")
         else:
             self._errors_in_row = 0
+        try:
+            self._sync_lifecycle()
+        except Exception as exc:                 # noqa: BLE001
+            self.get_logger().error(f"lifecycle transition failed: {exc}")
         if self.bridge.fatal and self.exit_status is None:
             self._drain_events()
             self.get_logger().fatal(f"unrecoverable: {self.bridge.fatal}; exiting")
@@ -331,6 +468,13 @@ class HardwareBridgeNode(StreamNode):
     def _diagnostics(self):
         b = self.bridge
         status = DiagnosticStatus(name="hardware_bridge: drives", hardware_id=self.transport_name)
+        if b is None:
+            status.level, status.message = DiagnosticStatus.OK, f"{self.lifecycle_state()}: drives not configured"
+            status.values = [KeyValue(key="lifecycle", value=self.lifecycle_state())]
+            msg = DiagnosticArray(status=[status])
+            msg.header.stamp = self.get_clock().now().to_msg()
+            self.pub_diag.publish(msg)
+            return
         if b.fatal:
             status.level, status.message = DiagnosticStatus.ERROR, f"unrecoverable: {b.fatal}"
         elif b.mode is Mode.ACTIVE:
@@ -344,7 +488,7 @@ class HardwareBridgeNode(StreamNode):
         else:
             status.level, status.message = DiagnosticStatus.WARN, f"{b.mode.value}: {b.cause}"
         c = b.counters
-        values = {"mode": b.mode.value, "cause": b.cause, "e_stop_latched": str(b.estop_latched),
+        values = {"lifecycle": self.lifecycle_state(), "mode": b.mode.value, "cause": b.cause, "e_stop_latched": str(b.estop_latched),
                   "cycles": str(c.cycles), "commands_accepted": str(c.commands_accepted),
                   "commands_rejected": str(c.commands_rejected), "feedback_frames_lost": str(c.feedback_frames_lost),
                   "watchdog_holds": str(c.watchdog_holds), "imu_valid": str(b._imu_valid),
@@ -362,19 +506,6 @@ class HardwareBridgeNode(StreamNode):
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self.pub_diag.publish(msg)
-
-    def on_shutdown(self):
-        """Drives are disabled before the process exits."""
-        ok = self.bridge.shutdown()
-        self._drain_events()
-        if self.loopback is not None:
-            try:
-                self.loopback.emulator.close()
-            except Exception:                    # noqa: BLE001
-                pass
-        cause = f" ({self.bridge.fatal})" if self.bridge.fatal else ""
-        print(f"hardware_bridge: drives {'disabled' if ok else 'NOT confirmed disabled'} at shutdown{cause}",
-              file=sys.stderr)
 
 
 def main(args=None) -> int:

@@ -1,0 +1,114 @@
+"""hardware_bridge as a lifecycle node on the loopback fake, in this process:
+unconfigured -> configure (buses open, drives configured and disabled) -> inactive ->
+activate (refused with the reason while the e-stop is latched) -> active -> deactivate
+(the stop sequence) -> inactive -> cleanup (buses let go) -> unconfigured; a fault in the
+bridge deactivates the node; the ~/enable alias is the activate transition."""
+import time
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
+from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from ebert_control.bridge.core import Mode  # noqa: E402
+from ebert_control.drives.cia402 import State  # noqa: E402
+from ebert_control.nodes.common import make_executor  # noqa: E402
+
+SUCCESS = TransitionCallbackReturn.SUCCESS
+
+
+@pytest.fixture
+def node():
+    from ebert_control.nodes.hardware_bridge import HardwareBridgeNode
+
+    rclpy.init()
+    n = HardwareBridgeNode(parameter_overrides=[Parameter("configure_at_start", value=False)])
+    ex = make_executor("single")
+    ex.add_node(n)
+    n.ex = ex
+    yield n
+    n.on_shutdown()
+    ex.remove_node(n)
+    n.destroy_node()
+    rclpy.shutdown()
+
+
+def spin_until(node, cond, seconds, what):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        node.ex.spin_once(timeout_sec=0.005)
+        if cond():
+            return
+    b = node.bridge
+    raise AssertionError(f"{what}: not within {seconds} s; lifecycle {node.lifecycle_state()}, "
+                         f"bridge {b.mode.value if b else None}, cause {b.cause if b else ''!r}")
+
+
+def test_lifecycle_transitions_drive_the_bridge(node):
+    assert node.lifecycle_state() == "unconfigured" and node.bridge is None
+    assert node.enable() == (False, "cannot enable while unconfigured")
+    assert node.trigger_configure() == SUCCESS
+    assert node.lifecycle_state() == "inactive" and node.bridge.mode is Mode.DISABLED
+    spin_until(node, lambda: node.bridge._have_sample and node.bridge._link_valid, 10, "first sensor sample")
+    assert all(s is State.SWITCH_ON_DISABLED for s in node.bridge.transport.states())
+    node.bridge.e_stop("e-stop (test)")
+    assert node.trigger_activate() != SUCCESS                    # refused, with the reason
+    assert node.lifecycle_state() == "inactive" and "e-stop latched" in node._refusal
+    ok, why = node.enable()
+    assert not ok and "e-stop latched" in why
+    assert node.bridge.reset_e_stop()[0]
+    assert node.trigger_activate() == SUCCESS
+    spin_until(node, lambda: node.bridge.mode is Mode.ACTIVE, 10, "drives enabled")
+    assert node.lifecycle_state() == "active"
+    assert node.trigger_deactivate() == SUCCESS
+    spin_until(node, lambda: node.bridge.mode is Mode.DISABLED, 10, "stop sequence")
+    assert all(s is State.SWITCH_ON_DISABLED for s in node.bridge.transport.states())
+    transport = node.bridge.transport
+    assert node.trigger_cleanup() == SUCCESS
+    assert node.lifecycle_state() == "unconfigured" and node.bridge is None
+    assert node._last_bridge._closed and all(getattr(b, "_closed", True) for b in transport.buses)
+    assert node.trigger_configure() == SUCCESS                   # configurable again
+    assert node.lifecycle_state() == "inactive"
+
+
+def test_a_fault_in_the_bridge_deactivates_the_node(node):
+    assert node.trigger_configure() == SUCCESS
+    spin_until(node, lambda: node.bridge._have_sample and node.bridge._link_valid, 10, "first sensor sample")
+    assert node.enable()[0]
+    spin_until(node, lambda: node.bridge.mode is Mode.ACTIVE, 10, "drives enabled")
+    node.loopback.emulator.inject_fault(4, 0x2310)
+    spin_until(node, lambda: node.lifecycle_state() == "inactive", 10, "deactivated by the fault")
+    assert "fl_hip" in node.bridge.cause
+    spin_until(node, lambda: node.bridge.mode is Mode.DISABLED, 10, "stop sequence")
+    ok, why = node.enable()
+    assert not ok and "fl_hip" in why and "reset_faults" in why
+
+
+def test_lifecycle_and_alias_services_answer(node):
+    assert node.trigger_configure() == SUCCESS
+    client = rclpy.create_node("lifecycle_client")
+    node.ex.add_node(client)
+    try:
+        def call(srv_type, name, req):
+            cli = client.create_client(srv_type, name)
+            assert cli.wait_for_service(timeout_sec=10), name
+            fut = cli.call_async(req)
+            spin_until(node, fut.done, 10, f"{name} answer")
+            return fut.result()
+
+        assert call(GetState, "hardware_bridge/get_state", GetState.Request()).current_state.label == "inactive"
+        spin_until(node, lambda: node.bridge._have_sample and node.bridge._link_valid, 10, "first sensor sample")
+        assert call(Trigger, "hardware_bridge/enable", Trigger.Request()).success
+        assert node.lifecycle_state() == "active"
+        req = ChangeState.Request()
+        req.transition.label = "deactivate"
+        assert call(ChangeState, "hardware_bridge/change_state", req).success
+        assert node.lifecycle_state() == "inactive"
+        r = call(Trigger, "hardware_bridge/reset_faults", Trigger.Request())
+        assert r.message                                          # answers (refused while stopping, or no fault)
+    finally:
+        node.ex.remove_node(client)
+        client.destroy_node()
