@@ -116,7 +116,7 @@ def _bridge_run(duration: float, executor_kind: str) -> dict:
     ex.add_node(node)
     try:
         spin_for(ex, 2.0)
-        ok, why = node.bridge.request_enable()
+        ok, why = node.enable()
         if not ok:
             raise RuntimeError(f"bridge did not enable: {why}")
         spin_for(ex, 0.1)
@@ -521,7 +521,7 @@ def _loop_setup(name: str, duration: float) -> dict:
 
     try:
         spin(3.0 if name == "processes" else 1.0)
-        ok, why = bridge.bridge.request_enable()
+        ok, why = bridge.enable()
         if not ok:
             raise RuntimeError(f"{name}: bridge did not enable: {why}")
         spin(0.5)
@@ -654,7 +654,7 @@ def cmd_soak(args) -> int:
     ticks = None
     try:
         spin(1.0)
-        bridge.bridge.request_enable()
+        bridge.enable()
         spin(0.5)
         nodes[-1].set_parameters([Parameter("operating_mode", value="excite")])
         spin(args.warmup)
@@ -859,6 +859,29 @@ def cmd_sim(args) -> int:
     return 0
 
 
+def cmd_faults(args) -> int:
+    """Each fault injected into the running bridge on the loopback fake, and what happened."""
+    from .faults import FAULTS, run_faults
+
+    names = args.only.split(",") if args.only else FAULTS
+    try:
+        results = run_faults(names)
+    except ValueError as exc:
+        print(f"ebert-bench faults: {exc}", file=sys.stderr)
+        return 2
+    ok = all(r["passed"] for r in results)
+    if args.json:
+        print_json({"faults": results, "all_passed": ok})
+        return 0 if ok else 1
+    print("faults injected into the running hardware_bridge (loopback fake)")
+    print(f"  {'fault':30s} {'detected':>9s} {'disabled':>8s} {'cause':>5s} {'motion':>8s}  end")
+    for r in results:
+        det = "-" if r["detected_ms"] is None else f"{r['detected_ms']:.1f} ms"
+        print(f"  {r['name']:30s} {det:>9s} {str(r['drives_disabled']):>8s} {str(r['cause_reported']):>5s} "
+              f"{r['uncommanded_motion_rad']:8.1e}  {r['end_mode']}{'' if r['passed'] else '  FAILED'}: {r['cause']}")
+    return 0 if ok else 1
+
+
 # subcommand -> (function, help, {option: (type, default, help)})
 SUBCOMMANDS = {
     "modes": (cmd_modes, "time of the linear analysis and of a 6-mode NNM run",
@@ -881,6 +904,8 @@ SUBCOMMANDS = {
     "sim": (cmd_sim, "headless simulation speed and a 150-trial optimisation's wall time",
             {"--seconds": (float, 20.0, "simulated seconds per speed run"),
              "--trials": (int, 150, "optimisation trials (0: skip)"), "--workers": (int, 2, "optimisation workers")}),
+    "faults": (cmd_faults, "each fault injected into the running bridge on the loopback fake, and what happened",
+               {"--only": (str, "", "comma-separated fault names (default: all)")}),
     "soak": (cmd_soak, "the composed graph for N minutes: memory, command gaps, missed cycles",
              {"--minutes": (int, 30, "minutes"), "--warmup": (float, 30.0, "seconds before the first sample")}),
 }

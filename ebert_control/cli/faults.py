@@ -1,0 +1,297 @@
+"""`ebert-bench faults`: each fault injected into the running hardware_bridge node on the
+loopback fake, and what happened.
+
+One process: the hardware_bridge lifecycle node (in-process delivery on) and a commander node
+that answers every motor_states sample with a motor command (a gentle sine about the
+standing posture), as the controller does, through in-process delivery. For each fault the
+bridge is configured afresh (lifecycle cleanup + configure: new emulated drives and board),
+activated, run for a moment, the fault injected, and the graph run until the bridge is at
+rest (DISABLED or ERROR) or a deadline. Recorded per fault:
+  detected_ms             injection -> the bridge reacting (leaving ACTIVE, or refusing the
+                          first bad command);
+  drives_disabled         every emulated drive itself reports disabled at the end;
+  cause_reported          the bridge's cause (or error) names the expected reason;
+  uncommanded_motion_rad  the largest excursion of any motor (the emulated drives' own
+                          positions) outside the span of its position at the injection and
+                          every command sent to it from then on;
+plus end_mode, cause, error, drives_powered (the drives the bridge last saw powered) and
+passed. drive_ignores_disable passes with the error state naming the drive (it stays
+powered); silent_drive (the drive drops off the bus and, as real drives are configured to,
+faults on the loss of communication, unseen) passes with every drive disabled and the error
+state naming the drive the bridge can no longer confirm.
+"""
+from __future__ import annotations
+
+import struct
+import time
+
+import numpy as np
+
+# name -> (substring the cause or error must contain, end state: "disabled" or "error")
+EXPECTED = {
+    "e_stop": ("e-stop", "disabled"),
+    "command_watchdog": ("command watchdog", "disabled"),
+    "nan_command": ("command watchdog", "disabled"),
+    "short_command": ("command watchdog", "disabled"),
+    "drive_fault": (("fl_hip", "0x2310"), "disabled"),
+    "drive_drops_out_of_enabled": ("drive left operation enabled: hr_hip", "disabled"),
+    "drive_ignores_disable": ("hl_hip", "error"),
+    "silent_drive": ("fr_hip", "error"),
+    "bus_error": ("bus-off", "disabled"),
+    "board_dropout": ("sensor board dropout", "disabled"),
+    "board_link_invalid": ("link sensors invalid", "disabled"),
+    "board_garbage_bytes": ("sensor board dropout", "disabled"),
+    "exception_in_cycle": ("exception in cycle", "disabled"),
+    "exception_in_downstream_node": ("command watchdog", "disabled"),
+    "e_stop_during_enabling": ("e-stop", "disabled"),
+}
+FAULTS = list(EXPECTED)
+
+
+class _Commander:
+    """The downstream node: a command for every motor_states sample (in-process)."""
+
+    def __init__(self, theta0):
+        from sensor_msgs.msg import JointState
+        from rclpy.parameter import Parameter
+
+        from ..nodes.common import StreamNode, stream_publisher, stream_subscription
+        from ..nodes.wire import joint_state_codec
+
+        self.node = StreamNode("bench_commander", parameter_overrides=[
+            Parameter("use_intra_process_comms", value=True)])
+        self.theta0 = np.asarray(theta0, dtype=float)
+        self.behaviour = "good"          # good | nan | short | silent | raise
+        self.pub = stream_publisher(self.node, JointState, "motor_commands")
+        self.codec = joint_state_codec(velocity=False, effort=False, check_lengths=False)
+        stream_subscription(self.node, JointState, "motor_states", self._on_state)
+        self.t0 = time.monotonic()
+
+    def _on_state(self, data: bytes) -> None:
+        b = self.behaviour
+        if b == "silent":
+            return
+        if b == "raise":
+            raise ZeroDivisionError("a downstream law divided by zero")
+        cmd = self.theta0 + 0.02 * np.sin(2 * np.pi * 0.5 * (time.monotonic() - self.t0))
+        if b == "nan":
+            cmd = np.full(12, np.nan)
+        elif b == "short":                       # a well-formed JointState with 5 positions
+            from rclpy.serialization import serialize_message
+            from sensor_msgs.msg import JointState
+
+            self.pub.publish(serialize_message(JointState(position=cmd[:5].tolist())))
+            return
+        self.pub.publish(self.codec.encode(0, 0, cmd))
+
+
+def _drive_states(lb):
+    out = [None] * 12
+    for d in lb.emulator.drives:
+        out[d.joint] = d.sm.state
+    return out
+
+
+def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=None) -> list[dict]:
+    """Run the named faults (default all); one dict per fault."""
+    import can
+    import rclpy
+    from rclpy.lifecycle import TransitionCallbackReturn
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Bool
+
+    from ..boards.protocol import FLAG_IMU_VALID, encode_sample
+    from ..bridge.core import DISABLED_STATES, Mode
+    from ..nodes.common import make_executor
+    from ..nodes.hardware_bridge import HardwareBridgeNode
+
+    names = FAULTS if names is None else list(names)
+    unknown = [n for n in names if n not in EXPECTED]
+    if unknown:
+        raise ValueError(f"unknown faults {unknown} (known: {', '.join(FAULTS)})")
+    own_context = not rclpy.ok()
+    if own_context:
+        rclpy.init()
+    node = HardwareBridgeNode(parameter_overrides=[Parameter("configure_at_start", value=False),
+                                                   Parameter("use_intra_process_comms", value=True)])
+    commander = _Commander(node.robot.theta0("standing"))
+    ex = make_executor("events")
+    ex.add_node(node)
+    ex.add_node(commander.node)
+    results = []
+
+    def spin_until(cond, seconds, each=None):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.002)
+            if each is not None:
+                each()
+            if cond():
+                return True
+        return False
+
+    try:
+        for name in names:
+            if node.lifecycle_state() != "unconfigured":
+                node.trigger_cleanup()
+            if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise RuntimeError(f"configure failed: {node._refusal}")
+            b, lb = node.bridge, node.loopback
+            commander.behaviour = "good"
+            commander.t0 = time.monotonic()
+            if not spin_until(lambda: b._have_sample and b._link_valid, 10.0):
+                raise RuntimeError("no sensor-board sample")
+            commands: list[np.ndarray] = []
+            motors: list[np.ndarray] = []
+
+            def sample():
+                motors.append(lb.emulator.theta.copy())
+
+            inject_at = None
+            if name == "e_stop_during_enabling":
+                ok, why = node.enable()
+                if not ok:
+                    raise RuntimeError(f"enable refused: {why}")
+                spin_until(lambda: False, 0.002)
+                motors.append(lb.emulator.theta.copy())
+                commands.append(b._output.copy())
+                inject_at = time.monotonic()
+                node._on_estop_topic(Bool(data=True))
+            else:
+                ok, why = node.enable()
+                if not ok:
+                    raise RuntimeError(f"enable refused: {why}")
+                if not spin_until(lambda: b.mode is Mode.ACTIVE, 5.0):
+                    raise RuntimeError(f"not active: {b.mode.value} {b.cause}")
+                spin_until(lambda: False, settle_s)
+            orig_exchange = lb.transport.exchange
+
+            def recording_exchange(targets, cws):
+                commands.append(np.array(targets, dtype=float))
+                return orig_exchange(targets, cws)
+
+            lb.transport.exchange = recording_exchange
+            if inject_at is None:
+                commands.append(b._output.copy())
+                motors.append(lb.emulator.theta.copy())
+                rejected0 = b.counters.commands_rejected
+                inject_at = time.monotonic()
+                _inject(name, node, b, lb, commander, can, struct, encode_sample, FLAG_IMU_VALID)
+            else:
+                rejected0 = b.counters.commands_rejected
+            detected = [None]
+
+            def watch():
+                sample()
+                if detected[0] is None and (b.mode is not Mode.ACTIVE or b.counters.commands_rejected > rejected0):
+                    detected[0] = time.monotonic()
+
+            if name == "drive_ignores_disable":
+                # the fault shows only when the drives are told to disable
+                spin_until(lambda: False, 0.05, watch)
+                node._srv_disable(None, type("R", (), {})())
+            spin_until(lambda: b.mode in (Mode.DISABLED, Mode.ERROR) or b._closed, deadline_s, watch)
+            spin_until(lambda: False, 0.05, sample)           # the drives' last steps after the bridge is at rest
+            lb.transport.exchange = orig_exchange
+            states = _drive_states(lb)
+            disabled = all(s in DISABLED_STATES for s in states)
+            want, end = EXPECTED[name]
+            wants = (want,) if isinstance(want, str) else want
+            reported = all(w in b.cause or w in b.error for w in wants)
+            if name == "exception_in_downstream_node":
+                fails = node.pub_motor.local.failures if node.pub_motor.local is not None else {}
+                reported = reported and any(fails.values())
+            cmd = np.array(commands + motors[:1])         # where each motor was, and every command since
+            lo, hi = cmd.min(axis=0), cmd.max(axis=0)
+            mot = np.array(motors)
+            excursion = float(np.max(np.maximum(mot - hi, lo - mot).clip(min=0.0))) if len(mot) else 0.0
+            seen = b.transport.states() if not b._closed else b._states
+            powered = [node.robot.joint_names[j] for j, s in enumerate(seen) if s not in DISABLED_STATES]
+            rec = {"name": name,
+                   "detected_ms": None if detected[0] is None else round((detected[0] - inject_at) * 1e3, 1),
+                   "drives_disabled": disabled, "cause_reported": bool(reported),
+                   "uncommanded_motion_rad": round(excursion, 6), "end_mode": b.mode.value,
+                   "cause": b.cause, "error": b.error, "drives_powered": powered,
+                   "passed": bool(reported and excursion < 1e-3 and (
+                       disabled if end == "disabled" else
+                       (b.mode is Mode.ERROR and bool(powered) and all(p in b.error for p in powered)
+                        and (disabled or name == "drive_ignores_disable"))))}
+            results.append(rec)
+            if log is not None:
+                log(rec)
+            _heal(lb)
+    finally:
+        try:
+            node.on_shutdown()
+        finally:
+            ex.remove_node(node)
+            ex.remove_node(commander.node)
+            commander.node.destroy_node()
+            node.destroy_node()
+            if own_context:
+                rclpy.shutdown()
+    return results
+
+
+def _inject(name, node, b, lb, commander, can, struct, encode_sample, flag_imu_valid) -> None:
+    from std_msgs.msg import Bool
+
+    emu, board = lb.emulator, lb.board
+    if name == "e_stop":
+        node._on_estop_topic(Bool(data=True))
+    elif name == "command_watchdog":
+        commander.behaviour = "silent"
+    elif name == "nan_command":
+        commander.behaviour = "nan"
+    elif name == "short_command":
+        commander.behaviour = "short"
+    elif name == "drive_fault":
+        emu.inject_fault(4, 0x2310)
+    elif name == "drive_drops_out_of_enabled":
+        emu.drop_out(7)
+    elif name == "drive_ignores_disable":
+        emu.ignore_controlwords(10)
+    elif name == "silent_drive":
+        emu.silence(1, reaction=True)
+    elif name == "bus_error":
+        # bus-off on the hr leg's bus for 50 ms, then the controller's automatic recovery
+        bus = lb.transport.buses[2]
+        send, until = bus.send, time.monotonic() + 0.05
+
+        def bus_off(*a, **k):
+            if time.monotonic() < until:
+                raise can.CanOperationError("bus-off")
+            return send(*a, **k)
+        bus.send = bus_off
+    elif name == "board_dropout":
+        board.alive = False
+    elif name == "board_link_invalid":
+        def send(t_us, q, gyro, accel):
+            board.write_raw(encode_sample(board.seq, t_us, q, gyro, accel, flag_imu_valid))
+            board.seq = (board.seq + 1) & 0xFFFF
+        board.send = send
+    elif name == "board_garbage_bytes":
+        rng = np.random.default_rng(7)
+
+        def send(t_us, q, gyro, accel):
+            board.write_raw(rng.integers(0, 256, 48, dtype=np.uint8).tobytes())
+        board.send = send
+    elif name == "exception_in_cycle":
+        poll = b.board.poll
+        state = {"n": 0}
+
+        def bad_poll():
+            state["n"] += 1
+            if state["n"] == 1:
+                raise struct.error("unpack requires a buffer of 41 bytes")
+            return poll()
+        b.board.poll = bad_poll
+    elif name == "exception_in_downstream_node":
+        commander.behaviour = "raise"
+    else:
+        raise ValueError(name)
+
+
+def _heal(lb) -> None:
+    """Undo the hooks that outlive the loopback (nothing: cleanup makes a new one)."""
+    return None

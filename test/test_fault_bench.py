@@ -1,0 +1,30 @@
+"""ebert-bench faults' core: each fault injected into the running hardware_bridge node on the
+loopback fake ends with the drives disabled (or, for a drive that ignores disable, the error
+state naming it), the cause reported and no motor outside its commanded span."""
+import pytest
+
+pytest.importorskip("rclpy")
+
+from ebert_control.cli.faults import FAULTS, run_faults  # noqa: E402
+
+REQUIRED = {"e_stop", "command_watchdog", "nan_command", "short_command", "drive_fault", "drive_drops_out_of_enabled",
+            "drive_ignores_disable", "silent_drive", "bus_error", "board_dropout", "board_link_invalid",
+            "board_garbage_bytes", "exception_in_cycle", "exception_in_downstream_node", "e_stop_during_enabling"}
+
+
+def test_every_fault_ends_disabled_with_the_cause_and_no_uncommanded_motion():
+    assert REQUIRED <= set(FAULTS)
+    results = {r["name"]: r for r in run_faults()}
+    assert set(results) == set(FAULTS)
+    for name, r in results.items():
+        assert r["cause_reported"], (name, r["cause"], r["error"])
+        assert r["uncommanded_motion_rad"] < 1e-3, (name, r["uncommanded_motion_rad"])
+        assert r["detected_ms"] is not None, name
+        if name == "drive_ignores_disable":
+            assert r["end_mode"] == "error" and r["drives_powered"] == ["hl_hip"] and "hl_hip" in r["error"], r
+        else:
+            assert r["drives_disabled"], (name, r["end_mode"], r["drives_powered"], r["cause"])
+        assert r["passed"], r
+    # the reactions' timing: the e-stop and exceptions at once, the watchdog after disable_timeout
+    assert results["e_stop"]["detected_ms"] < 50
+    assert results["command_watchdog"]["detected_ms"] >= 400 or "dropout" in results["command_watchdog"]["cause"]
