@@ -164,6 +164,7 @@ class Bridge:
         self._missed_feedback = np.zeros(12, dtype=np.int64)
         self._timeout_cycles = max(1, int(round(self.sensor_timeout / self.dt)))
         self._exceptions_in_row = 0
+        self._last_fault = ("", 0.0)
         self._states = [State.NOT_READY_TO_SWITCH_ON] * 12
         self._cw_key = None
         self._cw_last = np.full(12, _DISABLE, dtype=np.int64)
@@ -471,7 +472,10 @@ class Bridge:
             self._missed_feedback[stale] = 0
 
     def _fault(self, cause: str) -> None:
-        self.events.append(f"fault: {cause}")
+        now = self.clock()
+        if cause != self._last_fault[0] or now - self._last_fault[1] > 1.0:
+            self.events.append(f"fault: {cause}")        # the same fault every cycle: logged once a second
+            self._last_fault = (cause, now)
         if self.mode in (Mode.ACTIVE, Mode.ENABLING):
             self._safe_state(cause)
         elif cause not in self.cause and (

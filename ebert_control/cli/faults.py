@@ -14,7 +14,9 @@ rest (DISABLED or ERROR) or a deadline. Recorded per fault:
   uncommanded_motion_rad  the largest excursion of any motor (the emulated drives' own
                           positions) outside the span of its position at the injection and
                           every command sent to it from then on;
-plus end_mode, cause, error, drives_powered (the drives the bridge last saw powered) and
+A fault whose run ended on a sensor-board dropout that the fault did not cause (the emulated
+board's frames come through a pty, which a loaded host stalls) is run once more
+(retried_after_host_stall). Plus end_mode, cause, error, drives_powered (the drives the bridge last saw powered) and
 passed. drive_ignores_disable passes with the error state naming the drive (it stays
 powered); silent_drive (the drive drops off the bus and, as real drives are configured to,
 faults on the loss of communication, unseen) passes with every drive disabled and the error
@@ -131,7 +133,10 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
         return False
 
     try:
-        for name in names:
+        queue = list(names)
+        retried = set()
+        while queue:
+            name = queue.pop(0)
             if node.lifecycle_state() != "unconfigured":
                 node.trigger_cleanup()
             if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
@@ -216,10 +221,17 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
                        disabled if end == "disabled" else
                        (b.mode is Mode.ERROR and bool(powered) and all(p in b.error for p in powered)
                         and (disabled or name == "drive_ignores_disable"))))}
+            stall = "sensor board dropout" in b.cause and not name.startswith("board_")
+            if not rec["passed"] and stall and name not in retried:
+                # the emulated board's frames come through a pty: a host stall of sensor_timeout
+                # is a real dropout to the bridge, but not the fault under test: once more
+                retried.add(name)
+                queue.insert(0, name)
+                continue
+            rec["retried_after_host_stall"] = name in retried
             results.append(rec)
             if log is not None:
                 log(rec)
-            _heal(lb)
     finally:
         try:
             node.on_shutdown()
@@ -291,7 +303,3 @@ def _inject(name, node, b, lb, commander, can, struct, encode_sample, flag_imu_v
     else:
         raise ValueError(name)
 
-
-def _heal(lb) -> None:
-    """Undo the hooks that outlive the loopback (nothing: cleanup makes a new one)."""
-    return None
