@@ -232,6 +232,10 @@ def test_non_finite_link_position_is_invalid(rig, robot, monkeypatch):
 
     monkeypatch.setattr(rig.bridge.board, "poll", nan_poll)
     res = run(rig, 10, lambda k: robot.theta0("standing") + 0.1)
+    for _ in range(2000):                         # the first NaN sample may come late through the pty
+        if not res[-1].link_valid:
+            break
+        res = run(rig, 1, lambda k: robot.theta0("standing") + 0.1)
     assert not res[-1].link_valid and np.all(np.isfinite(res[-1].command)) and res[-1].holding
     run(rig, int(rig.bridge.sensor_timeout * 1000) + 10)
     assert rig.bridge.mode in (Mode.SAFE_HOLD, Mode.STOPPING) and "not finite" in rig.bridge.cause

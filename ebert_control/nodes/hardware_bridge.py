@@ -291,7 +291,16 @@ class HardwareBridgeNode(LifecycleNode):
         return ok, "enabling" if ok else self._refusal
 
     def destroy_node(self):
+        """rclpy's LifecycleNode leaves its state machine to the garbage collector, which (with
+        the heap frozen, freeze_heap) may run after the node is gone: a segfault at exit. The
+        lifecycle services and the state machine go first, explicitly."""
         release_streams(self)
+        for name in ("_service_change_state", "_service_get_state", "_service_get_available_states",
+                     "_service_get_available_transitions", "_service_get_transition_graph"):
+            srv = getattr(self, name, None)
+            if srv is not None and srv in self._services:
+                self.destroy_service(srv)
+        self._state_machine.destroy_when_not_in_use()
         return super().destroy_node()
 
     def _realtime_knobs(self) -> int:
