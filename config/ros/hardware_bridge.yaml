@@ -8,3 +8,4 @@ hardware_bridge:
     plant: ""              # loopback plant: rigid | sim ('' = bridge.yaml's)
     thread_priority: 0     # SCHED_FIFO priority of the 1 kHz cycle's thread (1-99; 0: normal)
     lock_memory: false     # mlockall the process's memory at start
+    configure_at_start: true   # configure (open the buses, check the drives) when the node starts
