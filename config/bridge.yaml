@@ -25,7 +25,17 @@ can:
   fd: false
   data_bitrate: 5000000    # CAN FD data phase, used only when fd is true
   max_bus_load: 0.8        # refuse a PDO map above this share of the bus
-  heartbeat_timeout: 0.25  # s, consumer side; drives produce every 100 ms
+  heartbeat_timeout: 0.25  # s, the bridge's timeout for a drive's heartbeat
+  heartbeat_producer_ms: 100   # written to each drive's 0x1017
+  master_node_id: 127          # the bridge's node id: its heartbeat is COB-ID 0x700 + id
+  master_heartbeat_ms: 10      # the bridge produces its heartbeat this often while cycling
+  # written to each drive's 0x1016 for master_node_id: a drive that misses the bridge's
+  # heartbeat this long applies drives.abort_connection_option (and sends EMCY 0x8130)
+  consumer_heartbeat_ms: 100
+  sdo_timeout: 0.3             # s per SDO request at configure
+  # loopback only: the emulated drives in the bridge's process (fast, the default) or in a
+  # process of their own behind pseudo-terminal buses (python-can serial interface)
+  emulator: in_process
   # One bus per leg: 3 drives each at 1 kHz fits a classic 1 Mbit/s bus.
   buses:
     - {channel: can0, legs: [fr]}
@@ -33,6 +43,14 @@ can:
     - {channel: can2, legs: [hr]}
     - {channel: can3, legs: [hl]}
   node_id_base: 1          # node id = base + 3 * index within the bus + joint (shoulder, hip, knee)
+
+# What the bridge expects of every drive and writes into it at configure (CANopen over SDO;
+# the EtherCAT master reads the same section). Drive-specific values live here and in the EDS.
+drives:
+  eds: drives/ebert_sea_servo.eds   # EDS or DCF; relative paths are relative to this directory
+  identity: {vendor_id: 0x00EB0000, product_code: 0x00000402}   # 0x1018 sub 1 and 2 (revision: optional)
+  abort_connection_option: 3   # 0x6007 on a lost master heartbeat: 3 = quick stop
+  quick_stop_option: 2         # 0x605A: 2 = stop on the quick stop ramp, then switch on disabled
 
 ethercat:
   ifname: eth0

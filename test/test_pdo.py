@@ -22,28 +22,39 @@ def test_rpdo2_controlword_and_mode_bytes():
 
 
 def test_tpdo1_layout():
-    # position 16384 counts (2 pi rad), velocity -1.5 rad/s = -1500 mrad/s, torque 1.5 N m = 500 per mille
-    data = pdo.pack_tpdo1(2 * math.pi, -1.5, 1.5)
-    assert data == bytes([0x00, 0x40, 0x00, 0x00, 0x24, 0xFA, 0xF4, 0x01])
-    theta, vel, tq = pdo.unpack_tpdo1(data)
-    assert theta == pytest.approx(2 * math.pi) and vel == pytest.approx(-1.5) and tq == pytest.approx(1.5)
+    # position 16384 counts (2 pi rad), velocity -1.5 rad/s = -1500000 urad/s (int32, as 0x606C is)
+    data = pdo.pack_tpdo1(2 * math.pi, -1.5)
+    assert data == bytes([0x00, 0x40, 0x00, 0x00]) + (-1500000).to_bytes(4, "little", signed=True)
+    theta, vel = pdo.unpack_tpdo1(data)
+    assert theta == pytest.approx(2 * math.pi) and vel == pytest.approx(-1.5)
     assert len(data) == 8
 
 
-def test_tpdo1_saturates_instead_of_wrapping():
-    _, vel, tq = pdo.unpack_tpdo1(pdo.pack_tpdo1(0.0, 100.0, -1e3))
-    assert vel == pytest.approx(32.767) and tq == pytest.approx(-32.768 * 3.0)
+def test_tpdo1_velocity_saturates_instead_of_wrapping():
+    _, vel = pdo.unpack_tpdo1(pdo.pack_tpdo1(0.0, 1e4))
+    assert vel == pytest.approx((2 ** 31 - 1) * 1e-6)
 
 
 def test_tpdo2_layout():
-    assert pdo.pack_tpdo2(0x0237, 8, 0x2310) == bytes([0x37, 0x02, 0x08, 0x10, 0x23])
+    # statusword, modes display, error code, torque 1.5 N m = 500 per mille of the 3 N m rating
+    assert pdo.pack_tpdo2(0x0237, 8, 0x2310, 1.5) == bytes([0x37, 0x02, 0x08, 0x10, 0x23, 0xF4, 0x01])
+    assert pdo.unpack_tpdo2(pdo.pack_tpdo2(0x0237, 8, 0, -1e3))[3] == pytest.approx(-32.768 * 3.0)
 
 
 def test_mapping_entries_match_layouts():
     # index << 16 | subindex << 8 | bits; the byte sizes add up to the struct sizes
-    assert sum(e & 0xFF for e in pdo.TPDO1_MAPPING) // 8 == pdo.TPDO1.size
-    assert sum(e & 0xFF for e in pdo.RPDO1_MAPPING) // 8 == pdo.RPDO1.size
-    assert [e >> 16 for e in pdo.TPDO1_MAPPING] == [0x6064, 0x606C, 0x6077]
+    for plan, layout in zip(pdo.CAN_PDOS, (pdo.RPDO1, pdo.RPDO2, pdo.TPDO1, pdo.TPDO2)):
+        assert plan.bits // 8 == layout.size <= 8
+    assert [e >> 16 for e in pdo.TPDO1_MAPPING] == [0x6064, 0x606C]
+    assert [e >> 16 for e in pdo.TPDO2_MAPPING] == [0x6041, 0x6061, 0x603F, 0x6077]
+
+
+def test_the_map_fits_the_shipped_eds():
+    from ebert_control.drives import drive_config
+
+    od = drive_config.load_od(drive_config.from_settings(config.load("bridge")).eds, 1)
+    for plan in pdo.CAN_PDOS:
+        drive_config.check_mapping(od, plan.name, plan.mapping, plan.receive)
 
 
 def test_ethercat_process_image():
@@ -68,8 +79,10 @@ def test_one_bus_per_leg_fits_and_one_bus_for_all_is_refused():
     loads = check_bus_load(settings)
     assert len(loads) == 4
     for load in loads:
-        # SYNC + 3 x (RPDO1 95 bits + TPDO1 135 bits) + heartbeats, per millisecond at 1 Mbit/s
-        assert load.load == pytest.approx((55 + 3 * (95 + 135) + 3 * 63 * 0.01) / 1000, rel=1e-3)
+        # SYNC + 3 x (RPDO1 95 bits + TPDO1 135 bits), TPDO2 (125 bits) every 10 ms, the drives'
+        # heartbeats at 10 Hz and the master's at 100 Hz (65 bits), per millisecond at 1 Mbit/s: 79.1 %
+        assert load.load == pytest.approx((55 + 3 * (95 + 135) + 3 * 125 * 0.1 + (3 * 0.01 + 0.1) * 65) / 1000,
+                                          rel=1e-3)
         assert load.load < 0.8
     settings["can"]["buses"] = [{"channel": "can0", "legs": ["fr", "fl", "hr", "hl"]}]
     with pytest.raises(ConfigError) as exc:

@@ -630,7 +630,8 @@ def check_bus_load(settings: dict, source: str = "bridge.yaml") -> list:
     loads = []
     for k, bus in enumerate(cfg["buses"]):
         load = cyclic_bus_load(bus["channel"], 3 * len(bus["legs"]), cfg["bitrate"], settings["rate_hz"],
-                               cfg["fd"], cfg["data_bitrate"])
+                               cfg["fd"], cfg["data_bitrate"], 1000.0 / cfg["heartbeat_producer_ms"],
+                               1000.0 / cfg["master_heartbeat_ms"])
         if load.load > cfg["max_bus_load"]:
             raise ConfigError(source, f"can.buses[{k}]",
                               f"bus {bus['channel']} with {load.drives} drives at {settings['rate_hz']:g} Hz needs "
@@ -659,10 +660,11 @@ def make_loopback(robot: Robot, settings: dict, plant, initial_theta=None, clock
                   sleep=time.sleep) -> Loopback:
     """Bridge + 12 emulated drives on python-can virtual buses + an emulated board on a pty."""
     from ..boards.serial_link import BoardEmulator, BoardReader
-    from ..drives.canopen import CanOpenMaster, assign_nodes
+    from ..drives.canopen import CanOpenMaster, CanSettings, assign_nodes
     from ..drives.emulator import CanDriveEmulator
 
     check_bus_load(settings)
+    can_settings = CanSettings.from_settings(settings)
     cfg = settings["can"]
     tag = uuid.uuid4().hex[:8]           # private channels: parallel fakes never meet
     channels = [f"{b['channel']}-{tag}" for b in cfg["buses"]]
@@ -674,9 +676,9 @@ def make_loopback(robot: Robot, settings: dict, plant, initial_theta=None, clock
     theta0 = robot.theta0("standing") if initial_theta is None else np.asarray(initial_theta, float)
     board_emu = BoardEmulator()
     emulator = CanDriveEmulator(drive_buses, assignment, robot, plant, theta0, 1.0 / settings["rate_hz"],
-                                board=board_emu, clock=clock)
+                                board=board_emu, clock=clock, eds=can_settings.drives.eds)
     transport = CanOpenMaster(master_buses, assignment, settings["rate_hz"], cfg["heartbeat_timeout"],
-                              after_send=emulator.poll, clock=clock)
+                              after_send=emulator.poll, clock=clock, settings=can_settings)
     transport.configure()
     reader = BoardReader(board_emu.port, settings["sensor_board"]["baudrate"])
     return Loopback(Bridge(robot, settings, transport, reader, clock, sleep), emulator, board_emu, transport)

@@ -1,5 +1,16 @@
-"""CANopen master for CiA 402 drives over python-can: NMT, SYNC, PDOs, expedited SDO,
-heartbeat consumer and EMCY decoding. One python-can bus per CAN channel.
+"""CANopen master for CiA 402 drives over python-can.
+
+Configuration goes through the `canopen` library (its SDO client, expedited and segmented,
+on its notifier thread), against each drive's EDS/DCF: identity, the PDO map written and read
+back, heartbeats both ways, the abort-connection and quick-stop options, CSP mode. Then the
+notifier stops and the bus belongs to the single-threaded cyclic path of this module: the
+master's heartbeat, SYNC, RPDO packing and TPDO parsing on the bridge's own thread (the
+library's per-message callbacks cost several times more per frame and take the interpreter
+lock from a second thread).
+
+Invariant: configure() either leaves every drive configured, verified and NMT-operational,
+or raises DriveError (drive, object, reason) with every drive it reached sent back to
+pre-operational; the drives stay disabled either way (configure never sends a controlword).
 
 COB-IDs (pre-defined connection set): NMT 0x000, SYNC 0x080, EMCY 0x080+id,
 TPDO1 0x180+id, RPDO1 0x200+id, TPDO2 0x280+id, RPDO2 0x300+id, SDO server->client
@@ -13,9 +24,10 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import can
+import canopen as co
 import numpy as np
 
-from . import cia402, pdo
+from . import cia402, drive_config, pdo
 from .cia402 import State
 from ..robot import JOINT_NAMES
 from .interface import DriveError, DriveInterface, Feedback
@@ -25,7 +37,29 @@ EMCY, TPDO1, RPDO1, TPDO2, RPDO2 = 0x080, 0x180, 0x200, 0x280, 0x300
 SDO_RX, SDO_TX, HEARTBEAT = 0x580, 0x600, 0x700       # named from the master's side: RX = responses
 
 NMT_START, NMT_STOP, NMT_PRE_OPERATIONAL, NMT_RESET_NODE, NMT_RESET_COMM = 0x01, 0x02, 0x80, 0x81, 0x82
-HB_OPERATIONAL, HB_PRE_OPERATIONAL, HB_BOOTUP = 0x05, 0x7F, 0x00
+HB_OPERATIONAL, HB_PRE_OPERATIONAL, HB_BOOTUP, HB_STOPPED = 0x05, 0x7F, 0x00, 0x04
+NMT_STATE_NAMES = {HB_BOOTUP: "boot-up", HB_STOPPED: "stopped", HB_OPERATIONAL: "operational",
+                   HB_PRE_OPERATIONAL: "pre-operational"}
+EMCY_HEARTBEAT = 0x8130           # CiA 301: life guard or heartbeat error
+
+
+@dataclass(frozen=True)
+class CanSettings:
+    """The CAN-side values the master writes into the drives (bridge.yaml `can` + `drives`)."""
+
+    drives: drive_config.DriveConfig
+    master_node_id: int = 127
+    master_heartbeat_ms: int = 10
+    heartbeat_producer_ms: int = 100
+    consumer_heartbeat_ms: int = 100
+    sdo_timeout: float = 0.3
+
+    @classmethod
+    def from_settings(cls, settings: dict, config_root=None) -> "CanSettings":
+        c = settings["can"]
+        return cls(drive_config.from_settings(settings, config_root), c["master_node_id"],
+                   c["master_heartbeat_ms"], c["heartbeat_producer_ms"], c["consumer_heartbeat_ms"],
+                   c["sdo_timeout"])
 
 
 class SdoError(DriveError):
@@ -43,6 +77,11 @@ class DriveSlot:
     last_controlword: int = -1
     last_heartbeat: float = field(default=0.0)
     nmt_state: int = -1
+    device_name: str = ""
+
+    @property
+    def name(self) -> str:
+        return f"drive {JOINT_NAMES[self.joint]} (node {self.node_id})"
 
 
 def assign_nodes(buses_cfg: list[dict], node_id_base: int, legs=("fr", "fl", "hr", "hl")) -> list[tuple[int, int, int]]:
@@ -63,7 +102,8 @@ def assign_nodes(buses_cfg: list[dict], node_id_base: int, legs=("fr", "fl", "hr
 class CanOpenMaster(DriveInterface):
     def __init__(self, buses: list[can.BusABC], assignment: list[tuple[int, int, int]], rate_hz: float = 1000.0,
                  heartbeat_timeout: float = 0.1, feedback_timeout: float = 0.0008,
-                 after_send: Callable[[], None] | None = None, clock=time.monotonic):
+                 after_send: Callable[[], None] | None = None, clock=time.monotonic,
+                 settings: CanSettings | None = None):
         self.buses = buses
         self.slots = [DriveSlot(node, joint, b) for b, node, joint in assignment]
         self.by_node = [{s.node_id: s for s in self.slots if s.bus == b} for b in range(len(buses))]
@@ -72,6 +112,11 @@ class CanOpenMaster(DriveInterface):
         self.feedback_timeout = feedback_timeout
         self.after_send = after_send      # loopback only: gives the in-process emulator its turn
         self.clock = clock
+        if settings is None:
+            from .. import config
+
+            settings = CanSettings.from_settings(config.load("bridge"))
+        self.settings = settings
         self._faults: list[str] = []
         self._feedback = Feedback()
         self.frames_sent = 0
@@ -81,6 +126,11 @@ class CanOpenMaster(DriveInterface):
         self._raw: list = [None] * 12              # this cycle's TPDO1 tuples per joint
         self._pending = [0] * len(buses)           # TPDO1s still expected per bus this cycle
         self._rpdo2_mode = int(cia402.OpMode.CSP)
+        self.configured = False
+        self._hb_cob = HEARTBEAT + settings.master_node_id
+        self._hb_period = settings.master_heartbeat_ms * 1e-3
+        self._hb_next = 0.0
+        self.master_heartbeats = 0
 
     # ---- low level -----------------------------------------------------------------------
     def _send(self, bus: int, cob_id: int, data: bytes) -> None:
@@ -120,7 +170,7 @@ class CanOpenMaster(DriveInterface):
             return
         if func == TPDO1:
             if len(msg.data) != pdo.TPDO1.size:
-                self._faults.append(f"node {node}: TPDO1 of {len(msg.data)} bytes, expected {pdo.TPDO1.size}")
+                self._faults.append(f"{slot.name}: TPDO1 of {len(msg.data)} bytes, expected {pdo.TPDO1.size}")
                 return
             j = slot.joint
             if self._raw[j] is None:
@@ -128,84 +178,230 @@ class CanOpenMaster(DriveInterface):
             self._raw[j] = pdo.TPDO1.unpack(msg.data)      # scaled to SI once per cycle, vectorised
         elif func == TPDO2:
             if len(msg.data) != pdo.TPDO2.size:
-                self._faults.append(f"node {node}: TPDO2 of {len(msg.data)} bytes, expected {pdo.TPDO2.size}")
+                self._faults.append(f"{slot.name}: TPDO2 of {len(msg.data)} bytes, expected {pdo.TPDO2.size}")
                 return
-            sw, _mode, err = pdo.unpack_tpdo2(bytes(msg.data))
+            sw, _mode, err, tq = pdo.TPDO2.unpack(msg.data)
             slot.statusword, slot.error_code = sw, err
-            self._feedback.statusword[slot.joint], self._feedback.error_code[slot.joint] = sw, err
+            fb, j = self._feedback, slot.joint
+            fb.statusword[j], fb.error_code[j] = sw, err
+            fb.torque[j] = tq * (pdo.RATED_TORQUE / 1000.0)
             try:
                 slot.state = cia402.decode_statusword(sw)
             except ValueError as exc:
-                self._faults.append(f"node {node}: {exc}")
+                self._faults.append(f"{slot.name}: {exc}")
         elif func == HEARTBEAT:
             slot.last_heartbeat = self.clock()
-            slot.nmt_state = msg.data[0] if msg.data else -1
+            state = msg.data[0] & 0x7F if msg.data else -1
+            if self.configured and state != HB_OPERATIONAL and state != slot.nmt_state:
+                self._faults.append(f"{slot.name}: heartbeat reports NMT state "
+                                    f"{NMT_STATE_NAMES.get(state, hex(state))}, not operational")
+            slot.nmt_state = state
         elif func == EMCY and node != 0:
             code, reg = struct.unpack_from("<HB", bytes(msg.data).ljust(3, b"\0"))
             if code != 0:
-                self._faults.append(f"drive {JOINT_NAMES[slot.joint]} (node {node}): emergency 0x{code:04X}, error register 0x{reg:02X}")
+                what = " (heartbeat lost: the drive stopped hearing the master)" if code == EMCY_HEARTBEAT else ""
+                self._faults.append(f"{slot.name}: emergency 0x{code:04X}{what}, error register 0x{reg:02X}")
 
-    # ---- SDO (expedited) -----------------------------------------------------------------------
-    def _sdo(self, slot: DriveSlot, request: bytes, timeout: float = 0.1) -> bytes:
-        reply: list[bytes] = []
+    # ---- configuration (canopen) ---------------------------------------------------------------
+    def configure(self) -> None:
+        """Configure every drive over SDO with `canopen`; see the module docstring's invariant.
 
-        def handler(bus, msg):
-            if msg.arbitration_id == SDO_RX + slot.node_id:
-                reply.append(bytes(msg.data))
-            else:
-                self._handle(bus, msg)
+        Per drive: device type (CiA 402) and identity (0x1018 vendor-ID, product code, optional
+        revision) against bridge.yaml; the PDO map of pdo.CAN_PDOS checked against the EDS
+        (objects present, mappable, lengths, <= 64 bits), then per PDO: disable (COB-ID bit 31),
+        clear the mapping, map, transmission type (and event timer), enable, read everything
+        back; every other PDO the EDS has is disabled. Heartbeat producer time (0x1017), a
+        consumer heartbeat entry for the master (0x1016), 0x6007, 0x605A, the interpolation
+        period (0x60C2) where the EDS has it, CSP mode (0x6060, checked in 0x6061). Then NMT
+        start. Raises DriveError naming drive, object and reason."""
+        self.configured = False
+        cfg = self.settings
+        ods = {}
+        for slot in self.slots:           # every EDS problem before the first frame
+            od = drive_config.load_od(cfg.drives.eds, slot.node_id, slot.name)
+            for plan in pdo.CAN_PDOS:
+                if plan.comm_index not in od or plan.map_index not in od:
+                    raise DriveError(f"{slot.name}: EDS {cfg.drives.eds} has no {plan.name} "
+                                     f"(0x{plan.comm_index:04X}/0x{plan.map_index:04X})")
+                drive_config.check_mapping(od, plan.name, plan.mapping, plan.receive, slot.name)
+            ods[slot.node_id, slot.bus] = od
+        networks = []
+        try:
+            for bus in self.buses:
+                if self.after_send is not None:
+                    net = _InProcessNetwork(bus, self.after_send)
+                else:
+                    net = co.Network(bus)
+                    net.NOTIFIER_CYCLE = 0.01           # stop() returns within 10 ms
+                net.connect()
+                networks.append(net)
+            for net in networks:
+                net.nmt.send_command(NMT_PRE_OPERATIONAL)
+            for slot in self.slots:
+                node = co.RemoteNode(slot.node_id, ods[slot.node_id, slot.bus])
+                node.sdo.RESPONSE_TIMEOUT = cfg.sdo_timeout
+                node.sdo.MAX_RETRIES = 0
+                networks[slot.bus].add_node(node)
+                self._configure_drive(slot, node)
+            for net in networks:
+                net.nmt.send_command(NMT_START)
+        except BaseException:
+            for net in networks:
+                try:
+                    net.nmt.send_command(NMT_PRE_OPERATIONAL)
+                except Exception:  # noqa: BLE001 - the bus itself may be the problem
+                    pass
+            raise
+        finally:
+            for net in networks:
+                if net.notifier is not None:
+                    net.notifier.stop(1.0)   # the bus is ours again: the cyclic path reads it alone
+                    net.notifier = None
+                net.bus = None               # never shut down by the library
+        now = self.clock()
+        for slot in self.slots:
+            slot.last_heartbeat = now
+            slot.nmt_state = HB_OPERATIONAL
+        self._hb_next = now
+        self.configured = True
 
-        self._send(slot.bus, SDO_TX + slot.node_id, request)
-        self._drain(slot.bus, handler, until=lambda: bool(reply), timeout=timeout)
-        if not reply:
-            raise SdoError(f"node {slot.node_id}: no SDO response (drive absent?)")
-        data = reply[0]
-        if data[0] == 0x80:
-            abort = struct.unpack_from("<I", data, 4)[0]
-            raise SdoError(f"node {slot.node_id}: SDO abort 0x{abort:08X} for 0x{request[2]:02X}{request[1]:02X}")
-        return data
+    def _sdo_error(self, slot: DriveSlot, what: str, index: int, sub: int, exc: Exception) -> DriveError:
+        where = f"0x{index:04X}:{sub:02X}"
+        if isinstance(exc, co.SdoAbortedError):
+            text = co.SdoAbortedError.CODES.get(exc.code, "unknown abort code")
+            return SdoError(f"{slot.name}: SDO {what} {where} aborted by the drive: 0x{exc.code:08X} {text}")
+        if isinstance(exc, co.SdoCommunicationError):
+            return SdoError(f"{slot.name}: SDO {what} {where}: {exc} (timeout {self.settings.sdo_timeout} s; "
+                            "drive absent or not answering?)")
+        return SdoError(f"{slot.name}: SDO {what} {where}: {type(exc).__name__}: {exc}")
 
-    def sdo_write(self, slot: DriveSlot, index: int, sub: int, value: int, size: int) -> None:
-        ccs = {1: 0x2F, 2: 0x2B, 4: 0x23}[size]
-        raw = value.to_bytes(size, "little", signed=value < 0).ljust(4, b"\0")
-        data = self._sdo(slot, struct.pack("<BHB", ccs, index, sub) + raw)
-        if data[0] != 0x60:
-            raise SdoError(f"node {slot.node_id}: unexpected SDO download response 0x{data[0]:02X}")
+    def _read(self, slot: DriveSlot, node, index: int, sub: int = 0):
+        var = drive_config.variable(node.object_dictionary, index, sub, slot.name)
+        try:
+            data = node.sdo.upload(index, sub)
+        except (co.SdoError, can.CanError) as exc:
+            raise self._sdo_error(slot, "read", index, sub, exc) from None
+        if var.fixed_size and len(data) * 8 < len(var):
+            raise SdoError(f"{slot.name}: SDO read 0x{index:04X}:{sub:02X}: {len(data)} bytes, "
+                           f"the object has {len(var) // 8}")
+        return var.decode_raw(data)
 
-    def sdo_read(self, slot: DriveSlot, index: int, sub: int) -> int:
-        data = self._sdo(slot, struct.pack("<BHB", 0x40, index, sub) + b"\0\0\0\0")
-        size = {0x4F: 1, 0x4B: 2, 0x47: 3, 0x43: 4}.get(data[0])
-        if size is None:
-            raise SdoError(f"node {slot.node_id}: unexpected SDO upload response 0x{data[0]:02X}")
-        return int.from_bytes(data[4:4 + size], "little")
+    def _write(self, slot: DriveSlot, node, index: int, sub: int, value, verify: bool = True) -> None:
+        var = drive_config.variable(node.object_dictionary, index, sub, slot.name)
+        try:
+            data = var.encode_raw(value)
+        except Exception as exc:  # noqa: BLE001 - struct.error, ValueError, OverflowError
+            raise DriveError(f"{slot.name}: value {value!r} does not fit 0x{index:04X}:{sub:02X} "
+                             f"({var.name}): {exc}") from None
+        try:
+            node.sdo.download(index, sub, data)
+        except (co.SdoError, can.CanError) as exc:
+            raise self._sdo_error(slot, f"write {value!r} to", index, sub, exc) from None
+        if verify:
+            back = self._read(slot, node, index, sub)
+            if back != value:
+                raise DriveError(f"{slot.name}: 0x{index:04X}:{sub:02X} ({var.name}) reads back "
+                                 f"{back!r} after writing {value!r}")
+
+    def _configure_drive(self, slot: DriveSlot, node) -> None:
+        cfg = self.settings
+        od = node.object_dictionary
+        dev = self._read(slot, node, cia402.OD_DEVICE_TYPE)
+        if dev & 0xFFFF != cia402.DEVICE_TYPE_SERVO & 0xFFFF:
+            raise DriveError(f"{slot.name}: device type 0x{dev:08X} (0x1000) is not a CiA 402 drive")
+        ident = cfg.drives
+        for sub, want, what in ((1, ident.vendor_id, "vendor-ID"), (2, ident.product_code, "product code"),
+                                (3, ident.revision, "revision number")):
+            if want is None:
+                continue
+            got = self._read(slot, node, drive_config.OD_IDENTITY, sub)
+            if got != want:
+                raise DriveError(f"{slot.name}: identity mismatch: {what} (0x1018:{sub:02X}) is 0x{got:08X}, "
+                                 f"bridge.yaml drives.identity expects 0x{want:08X}")
+        if drive_config.OD_DEVICE_NAME in od:          # a visible string: segmented SDO
+            slot.device_name = str(self._read(slot, node, drive_config.OD_DEVICE_NAME))
+        for plan in pdo.CAN_PDOS:
+            self._write_pdo(slot, node, plan)
+        used = {(p.receive, p.number) for p in pdo.CAN_PDOS}
+        for receive in (True, False):
+            for number in drive_config.pdo_numbers(od, receive):
+                if (receive, number) not in used:
+                    self._disable_pdo(slot, node, (0x1400 if receive else 0x1800) + number - 1)
+        self._write(slot, node, cia402.OD_HEARTBEAT_PRODUCER, 0, cfg.heartbeat_producer_ms)
+        self._write_consumer_heartbeat(slot, node)
+        self._write(slot, node, drive_config.OD_ABORT_CONNECTION, 0, ident.abort_connection_option)
+        self._write(slot, node, drive_config.OD_QUICK_STOP_OPTION, 0, ident.quick_stop_option)
+        if drive_config.OD_INTERPOLATION_PERIOD in od:
+            value, index = drive_config.interpolation_period(1.0 / self.rate_hz)
+            self._write(slot, node, drive_config.OD_INTERPOLATION_PERIOD, 1, value)
+            self._write(slot, node, drive_config.OD_INTERPOLATION_PERIOD, 2, index)
+        self._write(slot, node, cia402.OD_MODES_OF_OPERATION, 0, int(cia402.OpMode.CSP))
+        deadline = time.monotonic() + cfg.sdo_timeout
+        while (mode := self._read(slot, node, cia402.OD_MODES_DISPLAY)) != cia402.OpMode.CSP:
+            if time.monotonic() > deadline:
+                raise DriveError(f"{slot.name}: refuses cyclic synchronous position mode "
+                                 f"(0x6061 shows {mode} after 0x6060 = {int(cia402.OpMode.CSP)})")
+            time.sleep(0.005)
+        slot.statusword = self._read(slot, node, cia402.OD_STATUSWORD)
+        try:
+            slot.state = cia402.decode_statusword(slot.statusword)
+        except ValueError as exc:
+            raise DriveError(f"{slot.name}: 0x6041: {exc}") from None
+        self._feedback.statusword[slot.joint] = slot.statusword
+
+    def _disable_pdo(self, slot: DriveSlot, node, comm_index: int) -> None:
+        cob = self._read(slot, node, comm_index, 1)
+        if not cob & pdo.COB_ID_INVALID:
+            self._write(slot, node, comm_index, 1, cob | pdo.COB_ID_INVALID)
+
+    def _write_pdo(self, slot: DriveSlot, node, plan: pdo.PdoPlan) -> None:
+        """CiA 301 PDO set-up: invalidate, clear the mapping, map, count, type, validate; verified."""
+        comm, mapi = plan.comm_index, plan.map_index
+        self._disable_pdo(slot, node, comm)
+        self._write(slot, node, mapi, 0, 0)
+        for k, entry in enumerate(plan.mapping):
+            self._write(slot, node, mapi, k + 1, entry)
+        self._write(slot, node, mapi, 0, len(plan.mapping))
+        self._write(slot, node, comm, 2, plan.transmission_type)
+        if not plan.receive:
+            comm_obj = node.object_dictionary[comm]
+            if 3 in comm_obj:
+                self._write(slot, node, comm, 3, 0)                     # no inhibit time
+            if 5 in comm_obj:
+                self._write(slot, node, comm, 5, plan.event_timer_ms)
+            elif plan.event_timer_ms:
+                raise DriveError(f"{slot.name}: {plan.name} needs an event timer (0x{comm:04X}:05), "
+                                 "which the EDS does not have")
+        cob = plan.cob_base + slot.node_id
+        self._write(slot, node, comm, 1, cob)
+        mapped = tuple(self._read(slot, node, mapi, k + 1) for k in range(len(plan.mapping)))
+        if mapped != plan.mapping:
+            raise DriveError(f"{slot.name}: {plan.name} mapping 0x{mapi:04X} reads back "
+                             f"{[hex(m) for m in mapped]}, written {[hex(m) for m in plan.mapping]}")
+
+    def _write_consumer_heartbeat(self, slot: DriveSlot, node) -> None:
+        od = node.object_dictionary
+        if drive_config.OD_CONSUMER_HEARTBEAT not in od:
+            raise DriveError(f"{slot.name}: the EDS has no consumer heartbeat 0x1016: the drive could "
+                             "not stop on a dead master; refused")
+        master = self.settings.master_node_id
+        subs = [s for s in od[drive_config.OD_CONSUMER_HEARTBEAT] if s != 0]
+        free = None
+        for sub in subs:
+            entry = self._read(slot, node, drive_config.OD_CONSUMER_HEARTBEAT, sub)
+            node_of = (entry >> 16) & 0xFF
+            if node_of == master:
+                free = sub
+                break
+            if free is None and (node_of == 0 or entry & 0xFFFF == 0):
+                free = sub
+        if free is None:
+            raise DriveError(f"{slot.name}: every consumer heartbeat entry (0x1016) watches another node; "
+                             f"none free for the master (node {master})")
+        value = (master << 16) | self.settings.consumer_heartbeat_ms
+        self._write(slot, node, drive_config.OD_CONSUMER_HEARTBEAT, free, value)
 
     # ---- DriveInterface -------------------------------------------------------------------------
-    def configure(self) -> None:
-        for b in range(len(self.buses)):
-            self._send(b, NMT, bytes([NMT_PRE_OPERATIONAL, 0]))
-        for slot in self.slots:
-            dev = self.sdo_read(slot, cia402.OD_DEVICE_TYPE, 0)
-            if dev & 0xFFFF != cia402.DEVICE_TYPE_SERVO & 0xFFFF:
-                raise DriveError(f"node {slot.node_id}: device type 0x{dev:08X} is not a CiA 402 drive")
-            mapping = tuple(self.sdo_read(slot, cia402.OD_TPDO1_MAPPING, k + 1) for k in range(3))
-            if mapping != pdo.TPDO1_MAPPING:
-                raise DriveError(f"node {slot.node_id}: TPDO1 mapping {[hex(m) for m in mapping]} "
-                                 f"differs from {[hex(m) for m in pdo.TPDO1_MAPPING]}")
-            rpdo = self.sdo_read(slot, cia402.OD_RPDO1_MAPPING, 1)
-            if rpdo != pdo.RPDO1_MAPPING[0]:
-                raise DriveError(f"node {slot.node_id}: RPDO1 mapping 0x{rpdo:08X} differs")
-            self.sdo_write(slot, cia402.OD_MODES_OF_OPERATION, 0, int(cia402.OpMode.CSP), 1)
-            mode = self.sdo_read(slot, cia402.OD_MODES_DISPLAY, 0)
-            if mode != cia402.OpMode.CSP:
-                raise DriveError(f"node {slot.node_id}: refuses cyclic synchronous position mode (shows {mode})")
-            self.sdo_write(slot, cia402.OD_HEARTBEAT_PRODUCER, 0, 100, 2)
-            slot.statusword = self.sdo_read(slot, cia402.OD_STATUSWORD, 0)
-            slot.state = cia402.decode_statusword(slot.statusword)
-            self._feedback.statusword[slot.joint] = slot.statusword
-            slot.last_heartbeat = self.clock()
-        for b in range(len(self.buses)):
-            self._send(b, NMT, bytes([NMT_START, 0]))
-
     def exchange(self, targets: np.ndarray, controlwords: np.ndarray) -> Feedback:
         fb = self._feedback
         raw = self._raw
@@ -214,7 +410,16 @@ class CanOpenMaster(DriveInterface):
         counts = np.rint(np.asarray(targets) * pdo.COUNTS_PER_RAD).astype(np.int64).tolist()
         cws = np.asarray(controlwords).tolist()
         pack1, pack2 = pdo.RPDO1.pack, pdo.RPDO2.pack
+        now = self.clock()
+        heartbeat = now >= self._hb_next
+        if heartbeat:
+            # the master's own heartbeat, before this cycle's PDOs: the drives' consumer
+            # heartbeat (0x1016) sees it as long as the bridge cycles
+            self._hb_next = max(self._hb_next + self._hb_period, now)
+            self.master_heartbeats += 1
         for b, slots in enumerate(self._bus_slots):
+            if heartbeat:
+                self._send(b, self._hb_cob, b"\x05")
             self._pending[b] = len(slots)
             for slot in slots:
                 cw = cws[slot.joint]
@@ -234,17 +439,15 @@ class CanOpenMaster(DriveInterface):
             arr = np.array(raw, dtype=float)
             fb.theta[:] = arr[:, 0] / pdo.COUNTS_PER_RAD
             fb.thetad[:] = arr[:, 1] * pdo.VELOCITY_UNIT
-            fb.torque[:] = arr[:, 2] * (pdo.RATED_TORQUE / 1000.0)
         else:
             for j, r in enumerate(raw):
                 if r is not None:
-                    fb.theta[j], fb.thetad[j], fb.torque[j] = (r[0] / pdo.COUNTS_PER_RAD, r[1] * pdo.VELOCITY_UNIT,
-                                                               r[2] * pdo.RATED_TORQUE / 1000.0)
+                    fb.theta[j], fb.thetad[j] = r[0] / pdo.COUNTS_PER_RAD, r[1] * pdo.VELOCITY_UNIT
         fb.lost_frames = 12 - sum(fresh)
         now = self.clock()
-        for slot in self.slots:                    # (statusword and error code: set when TPDO2 arrives)
+        for slot in self.slots:                    # (statusword, error code, torque: set when TPDO2 arrives)
             if now - slot.last_heartbeat > self.heartbeat_timeout:
-                self._faults.append(f"drive {JOINT_NAMES[slot.joint]} (node {slot.node_id}): heartbeat lost "
+                self._faults.append(f"{slot.name}: heartbeat lost "
                                     f"({(now - slot.last_heartbeat) * 1e3:.0f} ms)")
                 slot.last_heartbeat = now           # report once per timeout period
         return fb
@@ -267,3 +470,24 @@ class CanOpenMaster(DriveInterface):
                 pass
         for bus in self.buses:
             bus.shutdown()
+
+
+class _InProcessNetwork(co.Network):
+    """Loopback only: a `canopen` network without a notifier thread. Every frame the library
+    sends gives the in-process emulator its turn (`after_send`), and the answers are fed to
+    the library before send returns, so its SDO client finds them waiting: the same library
+    code as on a real bus, single-threaded and without thread hand-overs."""
+
+    def __init__(self, bus: can.BusABC, turn: Callable[[], None]):
+        super().__init__(bus)
+        self._turn = turn
+
+    def connect(self, *args, **kwargs):
+        return self
+
+    def send_message(self, can_id: int, data: bytes, remote: bool = False) -> None:
+        super().send_message(can_id, data, remote)
+        self._turn()
+        while (msg := self.bus.recv(timeout=0.0)) is not None:
+            if not msg.is_error_frame:
+                self.notify(msg.arbitration_id, msg.data, msg.timestamp)

@@ -112,10 +112,13 @@ class DriveStateMachine:
     Transition numbers follow the CiA 402 power state machine figure (0-16).
     """
 
-    def __init__(self):
+    def __init__(self, quick_stop_option: int = 6):
         self.state = State.NOT_READY_TO_SWITCH_ON      # transition 0 at power-on
         self._last_cw = 0
         self.last_transition: int | None = 0
+        # 0x605A: 0 disable at once; 1, 2 stop, then switch on disabled (transition 12 at
+        # standstill); 5, 6 stop and stay in quick stop active until commanded
+        self.quick_stop_option = quick_stop_option
 
     def initialise(self) -> None:
         """Transition 1: self-test done."""
@@ -132,6 +135,11 @@ class DriveStateMachine:
         automatic here: quick stop option code 6, stay in quick stop active until commanded)."""
         if self.state is State.FAULT_REACTION_ACTIVE:
             self._go(State.FAULT, 14)
+
+    def standstill(self) -> None:
+        """The motor is at rest: a quick stop with option 0, 1 or 2 ends (transition 12)."""
+        if self.state is State.QUICK_STOP_ACTIVE and self.quick_stop_option in (0, 1, 2):
+            self._go(State.SWITCH_ON_DISABLED, 12)
 
     def _go(self, state: State, transition: int) -> None:
         self.state = state
@@ -181,7 +189,10 @@ class DriveStateMachine:
             elif disable_voltage:
                 self._go(State.SWITCH_ON_DISABLED, 9)
             elif quick_stop:
-                self._go(State.QUICK_STOP_ACTIVE, 11)
+                if self.quick_stop_option == 0:
+                    self._go(State.SWITCH_ON_DISABLED, 9)   # option 0: disable drive function
+                else:
+                    self._go(State.QUICK_STOP_ACTIVE, 11)
         elif s is State.QUICK_STOP_ACTIVE:
             if disable_voltage:
                 self._go(State.SWITCH_ON_DISABLED, 12)

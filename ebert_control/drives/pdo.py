@@ -1,15 +1,17 @@
 """Process data layouts (byte-exact, little endian as CANopen and CoE require), unit
 scaling, and the CAN bus-load budget.
 
-CANopen (classic CAN, 8 bytes a frame), per drive:
-  RPDO1 cyclic, on SYNC:  0x607A target position            int32 counts          (4 bytes)
+CANopen (classic CAN, 8 bytes a frame), per drive; every object at its CiA 402 length:
+  RPDO1 cyclic, on SYNC:  0x607A target position int32 counts                    (4 bytes)
   RPDO2 on change:        0x6040 controlword uint16, 0x6060 modes of operation int8 (3 bytes)
   TPDO1 cyclic, on SYNC:  0x6064 position actual int32 counts, 0x606C velocity actual
-                          int16 mrad/s, 0x6077 torque actual int16 per mille of rated (8 bytes)
-  TPDO2 on change:        0x6041 statusword uint16, 0x6061 modes display int8,
-                          0x603F error code uint16                               (5 bytes)
-Only the cyclic PDOs and SYNC load the bus every millisecond; the controlword and the
-statusword travel only when they change (plus the 10 Hz heartbeat).
+                          int32 urad/s                                           (8 bytes)
+  TPDO2 on change and every STATUS_EVENT_TIMER_MS: 0x6041 statusword uint16, 0x6061 modes
+                          display int8, 0x603F error code uint16, 0x6077 torque actual int16
+                          per mille of rated                                     (7 bytes)
+Only the cyclic PDOs and SYNC load the bus every millisecond; the controlword travels only
+when it changes, the statusword when it changes and with the torque every 10 ms (plus the
+heartbeats). CAN_PDOS is the map the master writes into every drive over SDO.
 
 EtherCAT (CoE) has room for one PDO each way with everything in it:
   RxPDO: controlword u16, target position i32, target velocity i32, target torque i16,
@@ -25,8 +27,8 @@ from dataclasses import dataclass
 
 # ---- scaling -----------------------------------------------------------------------------
 COUNTS_PER_RAD = 16384 / (2 * math.pi)     # 14-bit encoder on the joint's motor side
-VELOCITY_UNIT = 1e-3                        # rad/s per LSB of the CAN velocity (mrad/s)
-ETHERCAT_VELOCITY_UNIT = 1e-6               # rad/s per LSB of the 32-bit CoE velocity
+VELOCITY_UNIT = 1e-6                        # rad/s per LSB of 0x606C velocity actual (int32, urad/s)
+ETHERCAT_VELOCITY_UNIT = VELOCITY_UNIT      # the same object and unit over CoE
 RATED_TORQUE = 3.0                          # N m, motor rated torque (0x6076); torque unit = 1/1000 of it
 
 
@@ -53,12 +55,52 @@ def raw_to_torque(raw: int) -> float:
 # ---- CANopen PDOs ----------------------------------------------------------------------------
 RPDO1 = struct.Struct("<i")
 RPDO2 = struct.Struct("<Hb")
-TPDO1 = struct.Struct("<ihh")
-TPDO2 = struct.Struct("<HbH")
+TPDO1 = struct.Struct("<ii")
+TPDO2 = struct.Struct("<HbHh")
 
-# Mapping entries (index << 16 | subindex << 8 | bit length), as read back from 0x1600 / 0x1A00.
+# Mapping entries (index << 16 | subindex << 8 | bit length), as written to 0x16xx / 0x1Axx.
 RPDO1_MAPPING = (0x607A0020,)
-TPDO1_MAPPING = (0x60640020, 0x606C0010, 0x60770010)
+RPDO2_MAPPING = (0x60400010, 0x60600008)
+TPDO1_MAPPING = (0x60640020, 0x606C0020)
+TPDO2_MAPPING = (0x60410010, 0x60610008, 0x603F0010, 0x60770010)
+
+TRANSMISSION_SYNC = 1          # acyclic/cyclic synchronous: every SYNC
+TRANSMISSION_EVENT = 0xFF      # event driven (device profile): on change, and on the event timer
+STATUS_EVENT_TIMER_MS = 10     # TPDO2 also goes out this often: the torque's refresh period
+COB_ID_INVALID = 1 << 31       # PDO COB-ID bit 31: PDO does not exist / is not valid
+
+
+@dataclass(frozen=True)
+class PdoPlan:
+    """One PDO of the master's process image as it is written into a drive."""
+
+    name: str                  # "RPDO1"
+    receive: bool              # True: an RPDO (the drive receives it)
+    number: int                # 1..512
+    cob_base: int              # COB-ID = cob_base + node id (pre-defined connection set)
+    mapping: tuple[int, ...]
+    transmission_type: int
+    event_timer_ms: int = 0    # TPDOs only (0x18xx sub 5)
+
+    @property
+    def comm_index(self) -> int:
+        return (0x1400 if self.receive else 0x1800) + self.number - 1
+
+    @property
+    def map_index(self) -> int:
+        return (0x1600 if self.receive else 0x1A00) + self.number - 1
+
+    @property
+    def bits(self) -> int:
+        return sum(e & 0xFF for e in self.mapping)
+
+
+CAN_PDOS = (
+    PdoPlan("RPDO1", True, 1, 0x200, RPDO1_MAPPING, TRANSMISSION_SYNC),
+    PdoPlan("RPDO2", True, 2, 0x300, RPDO2_MAPPING, TRANSMISSION_EVENT),
+    PdoPlan("TPDO1", False, 1, 0x180, TPDO1_MAPPING, TRANSMISSION_SYNC),
+    PdoPlan("TPDO2", False, 2, 0x280, TPDO2_MAPPING, TRANSMISSION_EVENT, STATUS_EVENT_TIMER_MS),
+)
 
 
 def pack_rpdo1(theta: float) -> bytes:
@@ -77,21 +119,26 @@ def unpack_rpdo2(data: bytes) -> tuple[int, int]:
     return RPDO2.unpack(data)
 
 
-def pack_tpdo1(theta: float, thetad: float, torque: float) -> bytes:
-    return TPDO1.pack(rad_to_counts(theta), _sat16(thetad / VELOCITY_UNIT), torque_to_raw(torque))
+def _sat32(v: float) -> int:
+    return max(-2 ** 31, min(2 ** 31 - 1, int(round(v))))
 
 
-def unpack_tpdo1(data: bytes) -> tuple[float, float, float]:
-    pos, vel, tq = TPDO1.unpack(data)
-    return counts_to_rad(pos), vel * VELOCITY_UNIT, raw_to_torque(tq)
+def pack_tpdo1(theta: float, thetad: float) -> bytes:
+    return TPDO1.pack(rad_to_counts(theta), _sat32(thetad / VELOCITY_UNIT))
 
 
-def pack_tpdo2(statusword: int, mode: int, error_code: int) -> bytes:
-    return TPDO2.pack(statusword, mode, error_code)
+def unpack_tpdo1(data: bytes) -> tuple[float, float]:
+    pos, vel = TPDO1.unpack(data)
+    return counts_to_rad(pos), vel * VELOCITY_UNIT
 
 
-def unpack_tpdo2(data: bytes) -> tuple[int, int, int]:
-    return TPDO2.unpack(data)
+def pack_tpdo2(statusword: int, mode: int, error_code: int, torque: float = 0.0) -> bytes:
+    return TPDO2.pack(statusword, mode, error_code, torque_to_raw(torque))
+
+
+def unpack_tpdo2(data: bytes) -> tuple[int, int, int, float]:
+    sw, mode, err, tq = TPDO2.unpack(data)
+    return sw, mode, err, raw_to_torque(tq)
 
 
 # ---- EtherCAT process image -------------------------------------------------------------------
@@ -143,12 +190,15 @@ class BusLoad:
 
 
 def cyclic_bus_load(channel: str, drives: int, bitrate: int, rate_hz: float, fd: bool = False,
-                    data_bitrate: int | None = None, heartbeat_hz: float = 10.0) -> BusLoad:
-    """Bus load of the cyclic traffic: SYNC + RPDO1 + TPDO1 per drive every cycle, plus heartbeats."""
+                    data_bitrate: int | None = None, heartbeat_hz: float = 10.0,
+                    master_heartbeat_hz: float = 100.0) -> BusLoad:
+    """Bus load of the periodic traffic: SYNC + RPDO1 + TPDO1 per drive every cycle, TPDO2 per
+    drive every STATUS_EVENT_TIMER_MS, the drives' heartbeats and the master's."""
     if fd:
         bits = lambda n: canfd_frame_bits(n, bitrate, data_bitrate or bitrate)  # noqa: E731
     else:
         bits = can_frame_bits
     per_cycle = bits(0) + drives * (bits(RPDO1.size) + bits(TPDO1.size))
-    per_cycle += drives * bits(1) * heartbeat_hz / rate_hz
+    per_cycle += drives * bits(TPDO2.size) * (1000.0 / STATUS_EVENT_TIMER_MS) / rate_hz
+    per_cycle += (drives * heartbeat_hz + master_heartbeat_hz) * bits(1) / rate_hz
     return BusLoad(channel, drives, per_cycle, bitrate, rate_hz)

@@ -53,7 +53,7 @@ def build_bridge(robot, settings, transport: str, plant: str, node_logger=None):
         return lb.bridge, lb
     if transport == "can":
         from ..boards.serial_link import BoardReader
-        from ..drives.canopen import CanOpenMaster, assign_nodes
+        from ..drives.canopen import CanOpenMaster, CanSettings, assign_nodes
 
         cfg = settings["can"]
         check_bus_load(settings)
@@ -61,7 +61,7 @@ def build_bridge(robot, settings, transport: str, plant: str, node_logger=None):
         buses = [can.Bus(interface=cfg["interface"], channel=b["channel"], bitrate=cfg["bitrate"], **kwargs)
                  for b in cfg["buses"]]
         master = CanOpenMaster(buses, assign_nodes(cfg["buses"], cfg["node_id_base"]), settings["rate_hz"],
-                               cfg["heartbeat_timeout"])
+                               cfg["heartbeat_timeout"], settings=CanSettings.from_settings(settings))
         try:
             master.configure()
         except DriveError:
