@@ -37,6 +37,7 @@ setup(
         ("share/" + PACKAGE + "/config/ros", sorted(glob("config/ros/*.yaml"))),
         ("share/" + PACKAGE + "/config/foxglove", sorted(glob("config/foxglove/*.json"))),
         ("share/" + PACKAGE + "/config/teleop", sorted(glob("config/teleop/*.yaml"))),
+        ("share/" + PACKAGE + "/config/drives", sorted(glob("config/drives/*.eds") + glob("config/drives/*.dcf"))),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

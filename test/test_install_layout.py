@@ -34,7 +34,8 @@ def test_executables_in_lib_package():
 
 def test_config_installed_to_share():
     share = INSTALL / "ebert_control" / "share" / "ebert_control" / "config"
-    for name in ("robot.yaml", "controller.yaml", "bridge.yaml", "modes.yaml", "fastdds_shm_only.xml"):
+    for name in ("robot.yaml", "controller.yaml", "bridge.yaml", "modes.yaml", "fastdds_shm_only.xml",
+                 "drives/ebert_sea_servo.eds"):
         assert (share / name).exists(), name
 
 

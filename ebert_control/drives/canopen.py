@@ -25,6 +25,7 @@ from typing import Callable
 
 import can
 import canopen as co
+from canopen.sdo.exceptions import SdoError as _LibrarySdoError
 import numpy as np
 
 from . import cia402, drive_config, pdo
@@ -240,7 +241,7 @@ class CanOpenMaster(DriveInterface):
             for slot in self.slots:
                 node = co.RemoteNode(slot.node_id, ods[slot.node_id, slot.bus])
                 node.sdo.RESPONSE_TIMEOUT = cfg.sdo_timeout
-                node.sdo.MAX_RETRIES = 0
+                node.sdo.MAX_RETRIES = 1            # one attempt (0 would retry for ever)
                 networks[slot.bus].add_node(node)
                 self._configure_drive(slot, node)
             for net in networks:
@@ -279,7 +280,7 @@ class CanOpenMaster(DriveInterface):
         var = drive_config.variable(node.object_dictionary, index, sub, slot.name)
         try:
             data = node.sdo.upload(index, sub)
-        except (co.SdoError, can.CanError) as exc:
+        except (_LibrarySdoError, can.CanError) as exc:
             raise self._sdo_error(slot, "read", index, sub, exc) from None
         if var.fixed_size and len(data) * 8 < len(var):
             raise SdoError(f"{slot.name}: SDO read 0x{index:04X}:{sub:02X}: {len(data)} bytes, "
@@ -295,7 +296,7 @@ class CanOpenMaster(DriveInterface):
                              f"({var.name}): {exc}") from None
         try:
             node.sdo.download(index, sub, data)
-        except (co.SdoError, can.CanError) as exc:
+        except (_LibrarySdoError, can.CanError) as exc:
             raise self._sdo_error(slot, f"write {value!r} to", index, sub, exc) from None
         if verify:
             back = self._read(slot, node, index, sub)
