@@ -84,6 +84,7 @@ class EmulatedDrive:
         self.sdo_transfer = None          # segmented transfer in progress
         self.feedback = None              # set by the emulator: (index) -> current value
         self.events: list[tuple[float, str]] = []   # (time, what): state changes, EMCYs (for logs)
+        self.noted = self.sm.state                   # the state the events last reported
         self._pdo_comms = [(i, i < 0x1800) for i in sorted(od) if 0x1400 <= i <= 0x15FF or 0x1800 <= i <= 0x19FF]
         self.reset(communication_only=False)
 
@@ -106,6 +107,10 @@ class EmulatedDrive:
     @property
     def mode(self) -> int:
         return int(self.values.get((cia402.OD_MODES_OF_OPERATION, 0), 0))
+
+    @mode.setter
+    def mode(self, value: int) -> None:
+        self.values[(cia402.OD_MODES_OF_OPERATION, 0)] = int(value)
 
     @property
     def heartbeat_ms(self) -> int:
@@ -161,8 +166,9 @@ class EmulatedDrive:
             return self.error_register
         return self.feedback(index) if self.feedback is not None else 0
 
-    def statusword(self) -> int:
-        following = self.sm.state is State.OPERATION_ENABLED and self.mode == OpMode.CSP
+    def statusword(self, following: bool | None = None) -> int:
+        if following is None:
+            following = self.sm.state is State.OPERATION_ENABLED and self.mode == OpMode.CSP
         return self.sm.statusword(cia402.SW_FOLLOWING if following else 0)
 
     def write(self, index: int, sub: int, data: bytes) -> int:
@@ -273,6 +279,12 @@ class EmulatedDrive:
 
     def note(self, now: float, what: str) -> None:
         self.events.append((now, what))
+
+    def track(self, now: float) -> None:
+        """An event for each state change since the last look."""
+        if self.sm.state is not self.noted:
+            self.noted = self.sm.state
+            self.note(now, self.sm.state.value)
 
 
 class CanDriveEmulator:
@@ -401,12 +413,12 @@ class CanDriveEmulator:
                 continue
             # Only a controlword, a fault or NMT start changes what a drive reports.
             if d.dirty or d.sm.state is State.FAULT_REACTION_ACTIVE or d.sm.state is State.QUICK_STOP_ACTIVE:
-                before = d.sm.state
+                d.track(now)
                 d.sm.step()
+                d.track(now)
                 if d.sm.state is State.QUICK_STOP_ACTIVE and abs(self.thetad[d.joint]) < STANDSTILL:
                     d.sm.standstill()
-                if d.sm.state is not before:
-                    d.note(now, d.sm.state.value)
+                    d.track(now)
                 self._mask_key = None
                 sw = d.statusword()
                 if d.nmt == HB_OPERATIONAL:
@@ -541,6 +553,7 @@ class CanDriveEmulator:
             d.sm.apply(int(cia402.Command.DISABLE_VOLTAGE))
         elif option == 3:
             d.sm.apply(int(cia402.Command.QUICK_STOP))
+        d.track(now)
         d.dirty = True
         self._mask_key = None
 

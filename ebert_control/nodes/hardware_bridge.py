@@ -37,7 +37,6 @@ from std_srvs.srv import Trigger
 from ..bridge.core import Bridge, Mode, check_bus_load, make_loopback
 from ..config import VELOCITY_LIMIT_MAX
 from ..drives.interface import DriveError
-from ..plants import make_plant
 from ..robot import from_dict as robot_from_dict
 from ..schema import ConfigError
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
@@ -49,7 +48,7 @@ from .wire import WireError, joint_state_codec, raw_imu_codec
 def build_bridge(robot, settings, transport: str, plant: str, node_logger=None):
     """The Bridge for a transport; the loopback returns its emulator too (for the sim plant)."""
     if transport == "loopback":
-        lb = make_loopback(robot, settings, make_plant(plant, robot))
+        lb = make_loopback(robot, settings, plant)
         return lb.bridge, lb
     if transport == "can":
         from ..boards.serial_link import BoardReader

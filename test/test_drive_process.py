@@ -1,0 +1,169 @@
+"""The emulated drives in a process of their own (bridge.yaml can.emulator: process), behind
+python-can serial-interface CAN wires over pseudo-terminals: a dead bridge (SIGKILL) or a cut
+wire stops the master's heartbeat, and every drive quick-stops and disables by itself within
+its consumer heartbeat time (0x1016), with EMCY 0x8130. The drives' own event log (monotonic
+clock, shared by the processes) gives the times."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+from ebert_control import config
+from ebert_control.bridge.core import Mode, make_loopback
+from ebert_control.drives.cia402 import State
+from ebert_control.robot import JOINT_NAMES
+
+rclpy = pytest.importorskip("rclpy")
+from std_srvs.srv import Trigger  # noqa: E402
+
+SLACK = 0.05      # s for this loaded 2-core machine's scheduling on top of the 0x1016 time
+
+
+def events(path):
+    if not os.path.exists(path):
+        return []
+    out = []
+    for line in open(path):
+        try:
+            out.append(json.loads(line))
+        except ValueError:
+            pass                       # a line being written
+    return out
+
+
+def wait_for(condition, timeout, what, seen=lambda: ""):
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}; saw: {seen()}")
+        time.sleep(0.005)
+
+
+def first(evs, joint, text, after):
+    return next((e["t"] for e in evs if e.get("joint") == joint and text in e["event"] and e["t"] >= after), None)
+
+
+def stopped_by_themselves(log, t0, consumer):
+    """Per drive: (heartbeat lost, quick stop active, switch on disabled) times after t0; every
+    drive must reach all three, in that order, within the consumer time (+ scheduling slack)."""
+    def complete():
+        evs = events(log)
+        return all(first(evs, j, "switch on disabled", t0) is not None for j in JOINT_NAMES)
+
+    wait_for(complete, 5.0, "every drive to disable itself", lambda: events(log)[-15:])
+    evs = events(log)
+    times = {}
+    for j in JOINT_NAMES:
+        lost = first(evs, j, "heartbeat of node 127 lost", t0)
+        qs = first(evs, j, "quick stop active", t0)
+        off = first(evs, j, "switch on disabled", t0)
+        assert lost is not None and qs is not None and off is not None, (j, evs[-20:])
+        assert lost <= qs <= off, (j, lost, qs, off)
+        times[j] = (lost - t0, qs - t0, off - t0)
+    worst = max(t[2] for t in times.values())
+    assert worst <= consumer + SLACK, times
+    return times
+
+
+@pytest.fixture
+def process_settings():
+    settings = config.load("bridge")
+    settings["can"]["emulator"] = "process"
+    return settings
+
+
+def test_a_cut_wire_stops_every_drive_and_the_bridge(robot, process_settings, tmp_path, monkeypatch):
+    log = str(tmp_path / "drives.log")
+    monkeypatch.setenv("EBERT_DRIVE_EMULATOR_LOG", log)
+    lb = make_loopback(robot, process_settings, "rigid")
+    try:
+        b = lb.bridge
+        theta0 = robot.theta0("standing")
+
+        def cycle():
+            b.set_command(theta0)
+            b.cycle()
+            time.sleep(0.0005)
+
+        for _ in range(50):
+            cycle()
+        ok, why = b.request_enable()
+        assert ok, why
+        wait_for(lambda: (cycle(), b.mode is Mode.ACTIVE)[1], 5.0, "the bridge to become active",
+                 lambda: (b.mode, b.cause))
+        consumer = process_settings["can"]["consumer_heartbeat_ms"] * 1e-3
+        t_cut = time.monotonic()
+        lb.emulator.cut()
+        wait_for(lambda: (cycle(), b.mode in (Mode.SAFE_HOLD, Mode.STOPPING, Mode.DISABLED))[1], 5.0,
+                 "the bridge to see the cut wire", lambda: (b.mode, b.cause))
+        times = stopped_by_themselves(log, t_cut, consumer)
+        print(f"cut wire: every drive disabled itself {max(t[2] for t in times.values()) * 1e3:.0f} ms after the "
+              f"cut (consumer heartbeat time {consumer * 1e3:.0f} ms); bridge: {b.cause}")
+        assert "heartbeat lost" in b.cause or "no feedback" in b.cause, b.cause
+    finally:
+        lb.close()
+    assert lb.emulator.process.poll() is not None          # the drives' process ended with the bridge
+
+
+def test_the_drives_stop_when_the_bridge_process_is_killed(tmp_path):
+    data = yaml.safe_load((config.config_dir() / "bridge.yaml").read_text())
+    data["can"]["emulator"] = "process"
+    data["drives"]["eds"] = str(config.config_dir() / data["drives"]["eds"])
+    cfg = tmp_path / "bridge.yaml"
+    cfg.write_text(yaml.safe_dump(data))
+    log = str(tmp_path / "drives.log")
+    env = dict(os.environ, EBERT_DRIVE_EMULATOR_LOG=log)
+    out = open(tmp_path / "bridge.log", "w+")
+    proc = subprocess.Popen([sys.executable, "-m", "ebert_control.nodes.hardware_bridge", "--ros-args",
+                             "-p", f"bridge_config:={cfg}"], stderr=out, env=env)
+    rclpy.init()
+    node = rclpy.create_node("drive_process_test")
+    try:
+        cli = node.create_client(Trigger, "/hardware_bridge/enable")
+        assert cli.wait_for_service(timeout_sec=60), "no /hardware_bridge/enable"
+        fut = cli.call_async(Trigger.Request())
+        rclpy.spin_until_future_complete(node, fut, timeout_sec=10)
+        assert fut.done() and fut.result().success, fut.result()
+        wait_for(lambda: all(first(events(log), j, "operation enabled", 0) for j in JOINT_NAMES), 10.0,
+                 "every drive operation enabled", lambda: events(log)[-5:])
+        t_kill = time.monotonic()
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+        consumer = data["can"]["consumer_heartbeat_ms"] * 1e-3
+        times = stopped_by_themselves(log, t_kill, consumer)
+        evs = events(log)
+        assert any(e.get("event") == "parent gone" for e in evs)
+        worst_qs = max(t[1] for t in times.values())
+        worst = max(t[2] for t in times.values())
+        print(f"SIGKILL: every drive in quick stop within {worst_qs * 1e3:.0f} ms and disabled within "
+              f"{worst * 1e3:.0f} ms of the kill (consumer heartbeat time {consumer * 1e3:.0f} ms)")
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        out.close()
+    # the orphaned drives' process ends by itself once its drives are off
+    wait_for(lambda: any(e.get("event") == "parent gone" for e in events(log)), 5.0, "parent gone logged")
+
+
+def test_the_pty_wire_carries_a_cycle_of_frames_in_both_directions(robot, process_settings):
+    # 28 frames a cycle (4 SYNC, 12 RPDO1, 12 TPDO1) over four wires: every TPDO1 of 200 cycles
+    # arrives (the time each cycle takes is a benchmark's business: ebert-bench bridge)
+    lb = make_loopback(robot, process_settings, "rigid")
+    try:
+        m = lb.transport
+        m.feedback_timeout = 0.05
+        for _ in range(200):
+            fb = m.exchange(np.tile(robot.theta0("standing"), 1), np.zeros(12, dtype=np.int64))
+            assert fb.fresh.all(), fb.fresh
+        assert all(s is State.SWITCH_ON_DISABLED for s in m.states())
+    finally:
+        lb.close()
