@@ -19,23 +19,27 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-can</exec_depend>
-  <exec_depend>python3-canopen</exec_depend>
+  <exec_depend>canopen-pip</exec_depend>
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>python3-evdev</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
-  <!-- no system package: rosdep's pip keys (python3-NAME-pip) -->
-  <exec_depend>python3-pysoem-pip</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
+  <!-- pip-only, rosdistro's keys -->
   <exec_depend>python3-rosbags-pip</exec_depend>
-  <exec_depend>python3-mcap-pip</exec_depend>
-  <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
   <exec_depend>python3-mujoco-pip</exec_depend>
+  <!-- keys rosdistro lacks: defined in rosdep/ebert.yaml (README: On the robot) -->
   <exec_depend>python3-optuna-pip</exec_depend>
   <exec_depend>python3-cmaes-pip</exec_depend>
+  <exec_depend>python3-pysoem-pip</exec_depend>
+  <exec_depend>python3-lz4</exec_depend>
+  <exec_depend>python3-backports-zstd-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>mcap-ros2-support</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -35,7 +35,8 @@ def test_no_drive_answering_ends_the_start_with_the_reason():
     # bridge.yaml's CAN interface here is python-can's virtual bus: nothing answers the SDOs
     r = run_up("--transport", "can", "--duration", "2")
     assert r.returncode == 2, r.stderr[-2000:]
-    assert "ebert-up: hardware_bridge: can: node 1: no SDO response" in r.stderr
+    assert "ebert-up: hardware_bridge: can: drive fr_shoulder (node 1): SDO read 0x1000:00: No SDO response" \
+        in r.stderr
     assert "Traceback" not in r.stderr
 
 

@@ -18,6 +18,7 @@ TPDO1 0x180+id, RPDO1 0x200+id, TPDO2 0x280+id, RPDO2 0x300+id, SDO server->clie
 """
 from __future__ import annotations
 
+import logging
 import struct
 import time
 from dataclasses import dataclass, field
@@ -42,6 +43,10 @@ HB_OPERATIONAL, HB_PRE_OPERATIONAL, HB_BOOTUP, HB_STOPPED = 0x05, 0x7F, 0x00, 0x
 NMT_STATE_NAMES = {HB_BOOTUP: "boot-up", HB_STOPPED: "stopped", HB_OPERATIONAL: "operational",
                    HB_PRE_OPERATIONAL: "pre-operational"}
 EMCY_HEARTBEAT = 0x8130           # CiA 301: life guard or heartbeat error
+
+# The library logs what it then raises ("Transfer aborted by client ..."); our DriveError says
+# it with the drive and object. Without a handler of its own Python's last resort printed it.
+logging.getLogger("canopen").addHandler(logging.NullHandler())
 
 
 @dataclass(frozen=True)
