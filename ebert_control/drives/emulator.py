@@ -58,12 +58,13 @@ _FMT = {8: "b", 16: "h", 32: "i"}
 class _Pdo:
     """A valid PDO as the drive runs it: COB-ID, type, layout and what each entry is."""
 
-    __slots__ = ("cob", "type", "event_timer", "struct", "indices", "sync_count", "next_event")
+    __slots__ = ("cob", "type", "event_timer", "struct", "indices", "sync_count", "next_event", "target_only")
 
     def __init__(self, cob, ttype, event_timer, fmt, indices):
         self.cob, self.type, self.event_timer = cob, ttype, event_timer
         self.struct, self.indices = struct.Struct(fmt), indices
         self.sync_count, self.next_event = 0, 0.0
+        self.target_only = indices == (cia402.OD_TARGET_POSITION,) and fmt == "<i"   # the bridge's RPDO1
 
 
 class EmulatedDrive:
@@ -85,6 +86,7 @@ class EmulatedDrive:
         self.feedback = None              # set by the emulator: (index) -> current value
         self.events: list[tuple[float, str]] = []   # (time, what): state changes, EMCYs (for logs)
         self.noted = self.sm.state                   # the state the events last reported
+        self.on_compile = None                       # the emulator's hook: its receive map is stale
         self._pdo_comms = [(i, i < 0x1800) for i in sorted(od) if 0x1400 <= i <= 0x15FF or 0x1800 <= i <= 0x19FF]
         self.reset(communication_only=False)
 
@@ -276,6 +278,13 @@ class EmulatedDrive:
                 self.tpdos.append(p)
         self.sync_tpdos = [p for p in self.tpdos if 1 <= p.type <= 240]
         self.event_tpdos = [p for p in self.tpdos if p.type in (254, 255)]
+        self.timed_tpdos = [p for p in self.event_tpdos if p.event_timer]
+        # the bridge's TPDO1 (position, velocity every SYNC) goes out from the vectorised feedback
+        if self.on_compile is not None:
+            self.on_compile()
+        self.fast_tpdo = next((p for p in self.sync_tpdos if p.type == 1 and p.indices ==
+                               (cia402.OD_POSITION_ACTUAL, cia402.OD_VELOCITY_ACTUAL)), None)
+        self.slow_sync_tpdos = [p for p in self.sync_tpdos if p is not self.fast_tpdo]
 
     def note(self, now: float, what: str) -> None:
         self.events.append((now, what))
@@ -318,13 +327,27 @@ class CanDriveEmulator:
         self.clock = clock or time.monotonic          # the drives' own clock: heartbeats run on it
         now = self.clock()
         self._hb_next = [now] * len(self.drives)      # next heartbeat per drive
+        self._hb_due = now
         self._consumer_seen: dict[tuple[int, int], float] = {}   # (drive index, node) -> last heartbeat
         self._consumer_deadline = float("inf")
         self.cycles = 0
         self.t_us = 0
+        self._rx_map = None                           # per bus: RPDO COB-ID -> (drive, PDO)
         for d in self.drives:
             d.feedback = self._feedback_of(d)
+            d.on_compile = self._stale_rx_map
             self._send(d.bus, HEARTBEAT + d.node_id, bytes([0x00]))     # boot-up
+
+    def _stale_rx_map(self) -> None:
+        self._rx_map = None
+
+    def _rx(self) -> list[dict]:
+        m = [{} for _ in self.buses]
+        for d in self.drives:
+            for cob, p in d.rpdos.items():
+                m[d.bus][cob] = (d, p)
+        self._rx_map = m
+        return m
 
     def _feedback_of(self, d: EmulatedDrive):
         j = d.joint
@@ -390,17 +413,21 @@ class CanDriveEmulator:
     # ---- frame handling -----------------------------------------------------------------------
     def poll(self) -> None:
         synced = set()
+        rx_map = self._rx_map or self._rx()
+        counts = pdo.COUNTS_PER_RAD
         for b, bus in enumerate(self.buses):
-            by_node = self.by_node[b]
+            rx = rx_map[b]
             while (msg := bus.recv(timeout=0.0)) is not None:
                 # fast path for the cyclic PDOs (12 of the 16 frames a cycle); everything
                 # else goes through _handle
-                cob = msg.arbitration_id
-                d = by_node.get(cob & 0x7F)
-                if d is not None and not d.silent and d.nmt == HB_OPERATIONAL:
-                    p = d.rpdos.get(cob)
-                    if p is not None:
-                        self._rpdo(d, p, msg.data)
+                hit = rx.get(msg.arbitration_id)
+                if hit is not None:
+                    d, p = hit
+                    if d.nmt == HB_OPERATIONAL and not d.silent:
+                        if p.target_only and len(msg.data) == 4:
+                            d.pending_target = p.struct.unpack(msg.data)[0] / counts
+                        else:
+                            self._rpdo(d, p, msg.data)
                         continue
                 if self._handle(b, msg):
                     synced.add(b)
@@ -429,12 +456,14 @@ class CanDriveEmulator:
                             self._send_tpdo(d, p, now)
         if now >= self._consumer_deadline:
             self._check_consumers(now)
-        for i, d in enumerate(self.drives):
-            if now >= self._hb_next[i]:
-                ms = d.heartbeat_ms
-                self._hb_next[i] = now + (ms * 1e-3 if ms else 0.05)
-                if ms and not d.silent:
-                    self._send(d.bus, HEARTBEAT + d.node_id, bytes([d.nmt]))
+        if now >= self._hb_due:
+            for i, d in enumerate(self.drives):
+                if now >= self._hb_next[i]:
+                    ms = d.heartbeat_ms
+                    self._hb_next[i] = now + (ms * 1e-3 if ms else 0.05)
+                    if ms and not d.silent:
+                        self._send(d.bus, HEARTBEAT + d.node_id, bytes([d.nmt]))
+            self._hb_due = min(self._hb_next)
 
     def _rpdo(self, d: EmulatedDrive, p: _Pdo, data) -> None:
         if len(data) != p.struct.size:
@@ -478,21 +507,21 @@ class CanDriveEmulator:
         np.rint(raw, out=raw)
         np.minimum(np.maximum(raw, self._raw_lo, out=raw), self._raw_hi, out=raw)
         self._feedback_raw = pos, vel, tq = raw.astype(np.int64).tolist()
+        send = self._send
         for d in self.drives:
             if d.bus not in synced or d.nmt != HB_OPERATIONAL or d.silent:
                 continue
-            j = d.joint
-            for p in d.sync_tpdos:
+            p = d.fast_tpdo
+            if p is not None:
+                j = d.joint
+                send(d.bus, p.cob, p.struct.pack(pos[j], vel[j]))
+            for p in d.slow_sync_tpdos:
                 p.sync_count += 1
-                if p.sync_count < p.type:
-                    continue
-                p.sync_count = 0
-                if p.indices == (cia402.OD_POSITION_ACTUAL, cia402.OD_VELOCITY_ACTUAL):
-                    self._send(d.bus, p.cob, p.struct.pack(pos[j], vel[j]))       # the bridge's TPDO1
-                else:
+                if p.sync_count >= p.type:
+                    p.sync_count = 0
                     self._send_tpdo(d, p, now)
-            for p in d.event_tpdos:
-                if p.event_timer and now >= p.next_event:
+            for p in d.timed_tpdos:
+                if now >= p.next_event:
                     self._send_tpdo(d, p, now)
 
     def _value(self, d: EmulatedDrive, index: int) -> int:
