@@ -7,6 +7,7 @@
   ebert-bench loop [--duration S] [--setups S1,S2] [--transport ethercat] [--json]
   ebert-bench soak [--minutes N] [--json]
   ebert-bench ethercat-faults [--json]
+  ebert-bench can-wire [--cycles N] [--json]
 """
 from __future__ import annotations
 
@@ -883,6 +884,55 @@ def cmd_faults(args) -> int:
 
 
 # subcommand -> (function, help, {option: (type, default, help)})
+def cmd_can_wire(args) -> int:
+    """The emulated drives in their own process behind the pty CAN wires (can.emulator:
+    process): per cycle the master sends its 16 frames (4 SYNC, 12 RPDO1) and waits for the 12
+    TPDO1; the round trip of the 28 frames against the 1 ms period; the in-process virtual bus
+    (the default) in the same run as the baseline."""
+    from .. import config
+    from ..bridge.core import make_loopback
+    from ..robot import default
+
+    robot = default()
+    theta0 = robot.theta0("standing")
+    runs = {}
+    for where in ("in_process", "process"):
+        settings = config.load("bridge")
+        settings["can"]["emulator"] = where
+        lb = make_loopback(robot, settings, "rigid")
+        try:
+            m = lb.transport
+            m.feedback_timeout = 0.02
+            if where == "in_process":
+                lb.emulator.board = None            # nobody reads the board here: do not fill its pty
+            cws = np.zeros(12, dtype=np.int64)
+            rtt, lost = [], 0
+            next_t = time.perf_counter()
+            for k in range(args.cycles):
+                t0 = time.perf_counter()
+                fb = m.exchange(theta0, cws)
+                rtt.append(time.perf_counter() - t0)
+                lost += int(fb.lost_frames)
+                next_t += 0.001
+                time.sleep(max(0.0, next_t - time.perf_counter()))
+        finally:
+            lb.close()
+        r = np.array(rtt[50:]) * 1e3
+        runs[where] = {"cycles": len(r), "round_trip_ms": {"p50": float(np.percentile(r, 50)),
+                                                           "p99": float(np.percentile(r, 99)), "max": float(r.max())},
+                       "within_period": float(np.mean(r < 1.0)), "tpdo1_lost": lost}
+    if args.json:
+        print_json(runs)
+        return 0
+    print(f"28 frames a cycle (4 SYNC, 12 RPDO1 out, 12 TPDO1 back), {args.cycles} cycles at 1 kHz")
+    print(f"{'emulated drives':>16} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7} {'< 1 ms':>7} {'TPDO1 lost':>10}")
+    for where, r in runs.items():
+        q = r["round_trip_ms"]
+        print(f"{where:>16} {q['p50']:7.3f} {q['p99']:7.3f} {q['max']:7.2f} {r['within_period']:7.1%} {r['tpdo1_lost']:10d}")
+    return 0
+
+
+
 SUBCOMMANDS = {
     "modes": (cmd_modes, "time of the linear analysis and of a 6-mode NNM run",
               {"--energies": (int, 20, "energy levels per mode"), "--workers": (int, 2, "processes")}),
@@ -901,6 +951,8 @@ SUBCOMMANDS = {
                                                "(setup composed_ethercat; root)")}),
     "ethercat-faults": (cmd_ethercat_faults, "EtherCAT faults on the emulated segment: cause and time to the safe state",
                         {}),
+    "can-wire": (cmd_can_wire, "the 28 frames of a cycle over the pty CAN wires to the drives' own process",
+                 {"--cycles": (int, 3000, "cycles")}),
     "sim": (cmd_sim, "headless simulation speed and a 150-trial optimisation's wall time",
             {"--seconds": (float, 20.0, "simulated seconds per speed run"),
              "--trials": (int, 150, "optimisation trials (0: skip)"), "--workers": (int, 2, "optimisation workers")}),

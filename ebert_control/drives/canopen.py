@@ -43,6 +43,7 @@ HB_OPERATIONAL, HB_PRE_OPERATIONAL, HB_BOOTUP, HB_STOPPED = 0x05, 0x7F, 0x00, 0x
 NMT_STATE_NAMES = {HB_BOOTUP: "boot-up", HB_STOPPED: "stopped", HB_OPERATIONAL: "operational",
                    HB_PRE_OPERATIONAL: "pre-operational"}
 EMCY_HEARTBEAT = 0x8130           # CiA 301: life guard or heartbeat error
+SDO_ATTEMPTS = 2                  # a request that times out is sent once more (idempotent: same value)
 
 # The library logs what it then raises ("Transfer aborted by client ..."); our DriveError says
 # it with the drive and object. Without a handler of its own Python's last resort printed it.
@@ -246,7 +247,7 @@ class CanOpenMaster(DriveInterface):
             for slot in self.slots:
                 node = co.RemoteNode(slot.node_id, ods[slot.node_id, slot.bus])
                 node.sdo.RESPONSE_TIMEOUT = cfg.sdo_timeout
-                node.sdo.MAX_RETRIES = 1            # one attempt (0 would retry for ever)
+                node.sdo.MAX_RETRIES = SDO_ATTEMPTS  # (canopen: 0 would retry for ever)
                 networks[slot.bus].add_node(node)
                 self._configure_drive(slot, node)
             for net in networks:
@@ -277,8 +278,8 @@ class CanOpenMaster(DriveInterface):
             text = co.SdoAbortedError.CODES.get(exc.code, "unknown abort code")
             return SdoError(f"{slot.name}: SDO {what} {where} aborted by the drive: 0x{exc.code:08X} {text}")
         if isinstance(exc, co.SdoCommunicationError):
-            return SdoError(f"{slot.name}: SDO {what} {where}: {exc} (timeout {self.settings.sdo_timeout} s; "
-                            "drive absent or not answering?)")
+            return SdoError(f"{slot.name}: SDO {what} {where}: {exc} (timeout {self.settings.sdo_timeout} s, "
+                            f"{SDO_ATTEMPTS} attempts; drive absent or not answering?)")
         return SdoError(f"{slot.name}: SDO {what} {where}: {type(exc).__name__}: {exc}")
 
     def _read(self, slot: DriveSlot, node, index: int, sub: int = 0):
