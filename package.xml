@@ -23,6 +23,7 @@
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>python3-evdev</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>

@@ -25,6 +25,7 @@ ROSDEP_KEYS = {
     "serial": "python3-serial",
     "evdev": "python3-evdev",
     "matplotlib": "python3-matplotlib",
+    "PIL": "python3-pil",
     "tqdm": "python3-tqdm",
     "pinocchio": "pinocchio",
     "rosbags": "python3-rosbags-pip",

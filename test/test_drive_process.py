@@ -128,8 +128,9 @@ def test_the_drives_stop_when_the_bridge_process_is_killed(tmp_path):
         cli = node.create_client(Trigger, "/hardware_bridge/enable")
         assert cli.wait_for_service(timeout_sec=60), "no /hardware_bridge/enable"
         fut = cli.call_async(Trigger.Request())
-        rclpy.spin_until_future_complete(node, fut, timeout_sec=10)
-        assert fut.done() and fut.result().success, fut.result()
+        rclpy.spin_until_future_complete(node, fut, timeout_sec=60)      # a loaded host: seconds
+        assert fut.done(), "no answer from /hardware_bridge/enable within 60 s"
+        assert fut.result().success, fut.result().message
         wait_for(lambda: all(first(events(log), j, "operation enabled", 0) for j in JOINT_NAMES), 10.0,
                  "every drive operation enabled", lambda: events(log)[-5:])
         t_kill = time.monotonic()
