@@ -111,6 +111,7 @@ def test_a_cut_wire_stops_every_drive_and_the_bridge(robot, process_settings, tm
     assert lb.emulator.process.poll() is not None          # the drives' process ended with the bridge
 
 
+@pytest.mark.ros_graph
 def test_the_drives_stop_when_the_bridge_process_is_killed(tmp_path):
     data = yaml.safe_load((config.config_dir() / "bridge.yaml").read_text())
     data["can"]["emulator"] = "process"
