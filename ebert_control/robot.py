@@ -135,6 +135,12 @@ def from_dict(d: dict) -> Robot:
     if not np.allclose(d["postures"]["standing"]["front"], d["postures"]["standing"]["hind"]):
         raise config.ConfigError("robot.yaml", "postures.standing",
                                  "front and hind must match: the joint zeros are defined by the standing pose")
+    k_hk = np.array(d["springs"]["hip_knee"], dtype=float)
+    if not np.allclose(k_hk, k_hk.T) or np.any(np.linalg.eigvalsh(0.5 * (k_hk + k_hk.T)) <= 0):
+        raise config.ConfigError("robot.yaml", "springs.hip_knee",
+                                 f"{k_hk.tolist()} must be symmetric positive definite (a spring stores energy "
+                                 f"whichever way it is deflected); its eigenvalues are "
+                                 f"{np.round(np.linalg.eigvals(k_hk).real, 4).tolist()}")
     t = d["trunk"]
     imu = d.get("imu_mount", {"xyz": [0.0, 0.0, 0.0], "rpy": [0.0, 0.0, 0.0]})
     visual = d.get("visual", {"trunk_box": [0.33, 0.14, 0.06], "segment_radius": 0.012, "foot_radius": 0.015})

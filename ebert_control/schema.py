@@ -19,6 +19,11 @@ class ConfigError(ValueError):
         where = f"key '{key}'" if key else "top level"
         super().__init__(f"{source}: {where}: {reason}")
 
+    def __reduce__(self):
+        # re-created from its three fields, so that one raised in a worker process reaches the
+        # parent as itself (default pickling passes only the message, which __init__ cannot take)
+        return (type(self), (self.source, self.key, self.reason))
+
 
 class Spec:
     """Base of all specs: check(value, key, source) returns the normalised value."""

@@ -82,7 +82,7 @@ def test_step_free_feet_record(tmp_path):
     import sys
 
     proc = subprocess.run([sys.executable, "-m", "ebert_control.cli.sim", "step", "--mode", "1", "--excite", "2",
-                           "--seconds", "3", "--out", str(tmp_path), "--json"], capture_output=True, text=True,
+                           "--seconds", "4", "--out", str(tmp_path), "--json"], capture_output=True, text=True,
                           timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     r = json.loads(proc.stdout)

@@ -99,7 +99,22 @@ def test_optimise_cli_json_record(tmp_path):
     assert p.returncode == 0, p.stderr[-2000:]
     r = json.loads(p.stdout)
     assert r["mode"] == 1 and set(r["best_params"]) == set(opt.PARAMS)
-    assert (tmp_path / "controller_optimised.yaml").is_file() and (tmp_path / "optimise_mode1.png").is_file()
+    assert (tmp_path / "optimise_mode1.png").is_file()
+    # a profile is written only when a trial beat the published row (trial 0)
+    assert (tmp_path / "controller_optimised.yaml").is_file() == r["improved"]
+    assert r["improved"] == (r["best_trial"] != 0)
+    assert (r["profile_file"] is not None) == r["improved"]
+
+
+def test_optimise_writes_no_profile_when_the_best_row_is_the_published_one(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "ebert_control.cli.sim", "optimise", "--mode", "1", "--trials", "1",
+                        "--excite", "0.3", "--seconds", "0.3", "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "no profile written: no trial beat the published row" in p.stdout
+    assert not (tmp_path / "controller_optimised.yaml").exists()
+    r = json.loads((tmp_path / "optimise_mode1.json").read_text())
+    assert r["best_trial"] == 0 and r["improved"] is False and r["profile_file"] is None
 
 
 def test_optimised_profile_is_the_published_one_but_for_its_locomotion_rows():

@@ -7,7 +7,10 @@
 - amplification per joint: amplitude of q over amplitude of theta (half the 2-98 %
   percentile range, so single spikes do not count);
 - forward velocity: trunk/pose x displacement over the time;
-- bang-bang firing times and step bits from control_signal.
+- bang-bang firing times and step bits from control_signal;
+- validity: whether the numbers describe an oscillation at all (`validity`): the analysed
+  span holds at least MIN_PERIODS periods, the controller fired, the amplitude is above
+  the noise floor. An invalid result says why and its tools exit non-zero.
 """
 from __future__ import annotations
 
@@ -30,6 +33,7 @@ class Series:
 class RunData:
     streams: dict = field(default_factory=dict)     # name -> Series
     mode: int = 0
+    posture: str = ""                               # from controller_state, '' when not recorded
 
 
 def _stamp(msg) -> float:
@@ -44,6 +48,7 @@ def read_bag(paths) -> RunData:
     paths = [Path(p) for p in ([paths] if isinstance(paths, (str, Path)) else paths)]
     rows: dict[str, list] = {}
     mode = 0
+    posture = ""
     with AnyReader(paths, default_typestore=typestore()) as reader:
         for conn, t_ns, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
@@ -64,14 +69,51 @@ def read_bag(paths) -> RunData:
             elif topic == "control_signal":
                 rows.setdefault("signal", []).append((_stamp(msg), np.array(
                     [msg.tau_z, msg.xd_b, float(msg.armed), float(msg.fired), msg.theta_z] + [float(b) for b in msg.step_bits])))
+            elif topic == "controller_state":
+                posture = msg.posture
             elif topic == "trunk/pose":
                 p = msg.pose.position
                 rows.setdefault("pose", []).append((_stamp(msg), np.array([p.x, p.y, p.z])))
-    data = RunData(mode=mode)
+    data = RunData(mode=mode, posture=posture)
     for k, r in rows.items():
         r.sort(key=lambda x: x[0])
         data.streams[k] = Series(np.array([a for a, _ in r]), np.array([b for _, b in r]))
     return data
+
+
+def bag_spans(paths) -> list[tuple[str, int, int, int]]:
+    """(path, start ns, end ns, message count) of each bag, from its metadata."""
+    from rosbags.rosbag2 import Reader
+
+    out = []
+    for p in paths:
+        with Reader(Path(p)) as r:
+            n = r.message_count
+            out.append((str(p), r.start_time if n else 0, r.end_time if n else 0, n))
+    return out
+
+
+def same_run(spans, max_gap_s: float = 2.0) -> str:
+    """'' when the bags are consecutive pieces of one recording (a split run: none overlaps
+    another, each starts within max_gap_s of the previous one's end), else why not."""
+    timed = sorted((s for s in spans if s[3]), key=lambda s: s[1])
+    for (pa, _, ea, _), (pb, sb, _, _) in zip(timed, timed[1:]):
+        if sb < ea:
+            return f"{pa} and {pb} overlap in time (two recordings, not the pieces of one)"
+        if (sb - ea) * 1e-9 > max_gap_s:
+            return f"{pb} starts {(sb - ea) * 1e-9:.1f} s after {pa} ends"
+    return ""
+
+
+def predicted_frequency(mode: int, posture: str) -> float | None:
+    """The mode's linear frequency from the modes file, None when unknown."""
+    from .. import config
+    from ..schema import ConfigError
+
+    try:
+        return float(config.load("modes")["postures"][posture or "standing"]["modes"][mode]["frequency_hz"])
+    except (ConfigError, KeyError, TypeError):
+        return None
 
 
 def spectrum(t: np.ndarray, x: np.ndarray):
@@ -124,12 +166,42 @@ def eta(t: np.ndarray, motor_power: np.ndarray, link_power: np.ndarray, window=N
     return float(1.0 - np.trapezoid(np.maximum(motor_power, 0.0), t) / passive)
 
 
+MIN_PERIODS = 3.0            # periods the analysed span must hold for a frequency to mean something
+XD_B_FLOOR = 1e-4            # m/s: an xd_b amplitude below this is noise, not an oscillation
+DISPLACEMENT_FLOOR = 1e-4    # m: the same for a displacement along the mode
+
+
+def validity(span_s: float, frequency_hz, amplitude_value, floor: float, firings=None, predicted_hz=None,
+             what: str = "xd_b") -> tuple[bool, str]:
+    """(valid, reason) of an oscillation's analysis: a frequency was found; the span holds
+    MIN_PERIODS periods of the slower of the measured and the predicted frequency; the
+    amplitude is above `floor`; the controller fired (when firings is given). The reason
+    lists every failed check, plainly, or is '' when valid."""
+    reasons = []
+    if frequency_hz is None:
+        reasons.append(f"no spectral peak in the {span_s:.3g} s analysed")
+    refs = [f for f in (frequency_hz, predicted_hz) if f is not None and f > 0]
+    if refs:
+        f_ref = min(refs)
+        if span_s * f_ref < MIN_PERIODS:
+            reasons.append(f"the {span_s:.3g} s analysed hold {span_s * f_ref:.2g} periods at {f_ref:.3g} Hz, "
+                           f"at least {MIN_PERIODS:g} are needed ({MIN_PERIODS / f_ref:.3g} s)")
+    if amplitude_value is None or not amplitude_value > floor:
+        reasons.append(f"nothing oscillated: {what} amplitude {0.0 if amplitude_value is None else amplitude_value:.3g} "
+                       f"is below the noise floor {floor:g}")
+    if firings is not None and firings == 0:
+        reasons.append("the controller never fired")
+    return not reasons, "; ".join(reasons)
+
+
 def amplitude(x: np.ndarray) -> np.ndarray:
     lo, hi = np.percentile(x, [2, 98], axis=0)
     return 0.5 * (hi - lo)
 
 
-def analyse(data: RunData) -> dict:
+def analyse(data: RunData, predicted_hz: float | None = None) -> dict:
+    """The run's numbers and their validity ("valid", "reason"); predicted_hz (the mode's
+    linear frequency, when known) also sets how long the run must be."""
     out: dict = {"mode": data.mode, "topics": {k: len(s.t) for k, s in data.streams.items()}}
     proj = data.streams.get("projection")
     window = None
@@ -161,4 +233,12 @@ def analyse(data: RunData) -> dict:
         changes = np.nonzero(np.any(bits[1:] != bits[:-1], axis=1))[0] + 1
         out["step_bit_changes"] = [{"t": float(sig.t[i] - sig.t[0]), "bits": bits[i].astype(int).tolist()}
                                    for i in changes[:200]]
+    if proj is None or len(proj.t) <= 16:
+        out["valid"] = False
+        out["reason"] = (f"{0 if proj is None else len(proj.t)} fresh mode_projection samples: "
+                         "nothing to analyse (was the stack running and recorded?)")
+    else:
+        out["valid"], out["reason"] = validity(
+            float(proj.t[-1] - proj.t[0]), out.get("dominant_frequency_hz"), out.get("xd_b_amplitude"), XD_B_FLOOR,
+            firings=len(out["firing_times_s"]) if "firing_times_s" in out else None, predicted_hz=predicted_hz)
     return out

@@ -2,6 +2,12 @@
 
   ebert-analyze runs/ebert_20261213_120000            # table + report.md + plots next to the bag
   ebert-analyze BAG --out DIR --json                   # the numbers as JSON on stdout
+  ebert-analyze BAG_0 BAG_1                             # the pieces of one split recording
+
+A result that does not describe an oscillation (too few periods, amplitude at the noise
+floor, no firing, no messages) is marked: "valid": false and the reason in the JSON and the
+report, exit status 1. Bags of different recordings (overlapping, or apart in time) are
+refused unless --merge-runs. Unreadable or missing bags: one line, exit 2.
 """
 from __future__ import annotations
 
@@ -14,75 +20,41 @@ import numpy as np
 from . import print_json
 
 from ..analysis import animate
-from ..analysis.run import analyse, read_bag, spectrum
+from ..analysis.run import read_bag, spectrum
+from ..errors import EXIT_INVALID, UsageError, check_output_dir, main_guard, one_line
 
 
-def plots(data, out: Path) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def plots(data, out: Path, predicted_hz: float | None = None, dominant_hz: float | None = None) -> list[Path]:
+    from ..analysis import plots as P
 
     written = []
     t0 = min((s.t[0] for s in data.streams.values() if len(s.t)), default=0.0)
     sig = data.streams.get("signal")
     if sig is not None and len(sig.t):
-        fig, ax = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
-        ax[0].plot(sig.t - t0, sig.v[:, 0], lw=0.8, label="tau_z [N m]")
-        ax[0].fill_between(sig.t - t0, 0, 1, where=sig.v[:, 2] > 0.5, color="orange", alpha=0.3,
-                           transform=ax[0].get_xaxis_transform(), label="armed")
-        ax[0].fill_between(sig.t - t0, 0, 1, where=sig.v[:, 3] > 0.5, color="red", alpha=0.3,
-                           transform=ax[0].get_xaxis_transform(), label="fired")
-        ax[0].legend(loc="upper right")
-        ax[1].plot(sig.t - t0, sig.v[:, 4], lw=0.8, label="theta_z [rad]")
-        ax[1].plot(sig.t - t0, sig.v[:, 1], lw=0.8, label="xd_b [m/s]")
-        ax[1].set_xlabel("t [s]")
-        ax[1].legend(loc="upper right")
-        written.append(_save(fig, out / "tau_z_timeline.png"))
+        fig = P.tau_z_timeline(sig.t - t0, sig.v[:, 0], sig.v[:, 1], sig.v[:, 4], sig.v[:, 2], sig.v[:, 3],
+                               title=f"mode {data.mode}: tau_z, switching and the excitation")
+        written.append(P.save(fig, out / "tau_z_timeline.png"))
     th, q = data.streams.get("motor_states.position"), data.streams.get("link_states.position")
-    if th is not None and q is not None:
-        fig, axes = plt.subplots(3, 1, figsize=(9, 6), sharex=True)
-        for j, (ax, name) in enumerate(zip(axes, ("fr_shoulder", "fr_hip", "fr_knee"))):
-            ax.plot(th.t - t0, th.v[:, j], lw=0.8, label="theta")
-            ax.plot(q.t - t0, q.v[:, j], lw=0.8, label="q")
-            ax.set_ylabel(f"{name} [rad]")
-        axes[0].legend(loc="upper right")
-        axes[-1].set_xlabel("t [s]")
-        written.append(_save(fig, out / "theta_q_fr.png"))
+    if th is not None and q is not None and len(th.t) and len(q.t):
+        written.append(P.save(P.theta_q(th.t - t0, th.v, q.t - t0, q.v, ("fr_shoulder", "fr_hip", "fr_knee")),
+                              out / "theta_q_fr.png"))
     proj = data.streams.get("projection")
     if proj is not None and len(proj.t) > 16:
         f, p = spectrum(proj.t, proj.v[:, 1])
-        fig, ax = plt.subplots(figsize=(7, 4))
-        ax.semilogy(f, p + 1e-20)
-        ax.set_xlim(0, 20)
-        ax.set_xlabel("frequency [Hz]")
-        ax.set_ylabel("PSD of xd_b")
-        written.append(_save(fig, out / "spectrum.png"))
+        written.append(P.save(P.spectrum(f, p, dominant_hz, predicted_hz), out / "spectrum.png"))
     pose = data.streams.get("pose")
     if pose is not None and len(pose.t):
-        fig, ax = plt.subplots(figsize=(5, 5))
-        ax.plot(pose.v[:, 0], pose.v[:, 1])
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.set_title("trunk path, seen from above")
-        written.append(_save(fig, out / "trunk_path.png"))
+        written.append(P.save(P.trunk_path(pose.v[:, 0], pose.v[:, 1]), out / "trunk_path.png"))
     return written
 
 
-def _save(fig, path):
-    import matplotlib.pyplot as plt
-
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
-
-
 def report(result: dict, pngs: list[Path], out: Path, bags) -> Path:
-    lines = [f"# eBert run: {', '.join(str(b) for b in bags)}", "", "| quantity | value |", "|---|---|"]
-    for key in ("mode", "dominant_frequency_hz", "secondary_frequency_hz", "xd_b_amplitude", "eta",
-                "forward_velocity_mps"):
+    lines = [f"# eBert run: {', '.join(str(b) for b in bags)}", ""]
+    if not result.get("valid", True):
+        lines += [f"**Not a valid result: {result['reason']}.** The numbers below do not describe an oscillation.", ""]
+    lines += ["| quantity | value |", "|---|---|"]
+    for key in ("mode", "dominant_frequency_hz", "predicted_frequency_hz", "secondary_frequency_hz", "xd_b_amplitude",
+                "eta", "forward_velocity_mps"):
         v = result.get(key)
         lines.append(f"| {key} | {v:.4g} |" if isinstance(v, float) else f"| {key} | {v} |")
     lines.append(f"| bang-bang firings | {len(result.get('firing_times_s', []))} |")
@@ -96,33 +68,39 @@ def report(result: dict, pngs: list[Path], out: Path, bags) -> Path:
     return path
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="ebert-analyze", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("bags", nargs="+", help="rosbag2 directories (MCAP or SQLite) of one run")
-    ap.add_argument("--out", help="directory for plots and report (default: <first bag>_analysis)")
-    ap.add_argument("--json", action="store_true", help="print the numbers as JSON on stdout")
-    animate.add_arguments(ap)
-    args = ap.parse_args(argv)
-    for b in args.bags:
+def analyse_bags(bags, merge_runs: bool = False):
+    """(data, result) of the bags of one run; refuses bags of different runs unless merge_runs."""
+    from ..analysis.run import analyse, bag_spans, predicted_frequency, same_run
+
+    for b in bags:
         if not Path(b).exists():
-            print(f"ebert-analyze: {b}: no such bag", file=sys.stderr)
-            return 2
+            raise UsageError(f"{b}: no such bag")
     from ..recording.reindex import check
 
-    for b in args.bags:
+    for b in bags:
         if why := check(b):
-            print(f"ebert-analyze: {why}; repair it with `ebert-bag reindex {b}`", file=sys.stderr)
-            return 2
+            raise UsageError(f"{why}; repair it with `ebert-bag reindex {b}`")
     try:
-        data = read_bag(args.bags)
+        spans = bag_spans(bags) if len(bags) > 1 else []
+        data = read_bag(bags)
     except Exception as exc:  # noqa: BLE001 - any reader failure is reported with the bag's name
-        print(f"ebert-analyze: cannot read {args.bags}: {exc}", file=sys.stderr)
-        return 2
-    result = analyse(data)
-    out = Path(args.out) if args.out else Path(str(args.bags[0]).rstrip("/") + "_analysis")
-    out.mkdir(parents=True, exist_ok=True)
-    pngs = plots(data, out)
+        raise UsageError(f"cannot read {', '.join(map(str, bags))}: {one_line(exc)}") from None
+    why = same_run(spans) if spans else ""
+    if why and not merge_runs:
+        raise UsageError(f"the bags are not one run: {why}; analyse them one by one, or pass --merge-runs")
+    predicted = predicted_frequency(data.mode, data.posture) if data.mode else None
+    result = analyse(data, predicted_hz=predicted)
+    result["predicted_frequency_hz"] = predicted
+    if why:
+        result["merged_runs"] = why
+    return data, result
+
+
+def _main(args) -> int:
+    data, result = analyse_bags(args.bags, args.merge_runs)
+    out = check_output_dir("--out", args.out) if args.out else \
+        check_output_dir("--out", str(args.bags[0]).rstrip("/") + "_analysis")
+    pngs = plots(data, out, result.get("predicted_frequency_hz"), result.get("dominant_frequency_hz"))
     rep = report(result, pngs, out, args.bags)
     result.update(animate.for_analysis(args, out))
     result["report"] = str(rep)
@@ -131,7 +109,23 @@ def main(argv=None) -> int:
         print_json(result, default=lambda o: float(o) if isinstance(o, np.floating) else str(o))
     else:
         print(rep.read_text())
+    if not result["valid"]:
+        print(f"ebert-analyze: no valid result: {result['reason']}", file=sys.stderr)
+        return EXIT_INVALID
     return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="ebert-analyze", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("bags", nargs="+", help="rosbag2 directories (MCAP or SQLite) of one run")
+    ap.add_argument("--out", help="directory for plots and report (default: <first bag>_analysis)")
+    ap.add_argument("--merge-runs", action="store_true",
+                    help="analyse bags of different recordings as one (refused otherwise)")
+    ap.add_argument("--json", action="store_true", help="print the numbers as JSON on stdout")
+    animate.add_arguments(ap)
+    args = ap.parse_args(argv)
+    return main_guard("ebert-analyze", _main, args)
 
 
 if __name__ == "__main__":

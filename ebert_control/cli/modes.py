@@ -2,15 +2,19 @@
 
   ebert-modes linear [--posture standing|stepping|all] [--json] [--no-write] [--output FILE]
   ebert-modes nnm [--mode 1..6 ...] [--energies N] [--amplitude M] [--out DIR] [--json]
-  ebert-modes plot [--input DIR] [--out DIR] [--json]
+  ebert-modes plot [--input DIR] [--out DIR] [--mix-runs] [--json]
+
+Bad arguments, output paths or configuration files are refused before any work (one line,
+exit 2). Ctrl-C stops nnm after the modes in progress, keeps the finished ones, prints how to
+resume and exits 130. plot refuses .npz files of different nnm runs unless --mix-runs.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -19,9 +23,9 @@ from . import print_json
 
 from .. import config
 from ..robot import JOINT_NAMES, load as load_robot
+from ..errors import UsageError, check_at_least, check_output_dir, check_output_file, check_positive, interrupted, main_guard
 from ..schema import ConfigError
 
-_AXES = config.DOMINANT_AXES
 
 
 def _progress(done: int, total: int, label: str, start: float) -> None:
@@ -83,19 +87,21 @@ def write_modes_file(path: Path, results) -> None:
 def cmd_linear(args) -> int:
     from ..modes.linear import analyse
 
+    path = None
+    if not args.no_write:                         # checked before any work
+        path = check_output_file("--output", args.output) if args.output else config.config_dir() / "modes.yaml"
     robot = load_robot(args.robot)
     postures = config.POSTURES if args.posture == "all" else (args.posture,)
     results = [analyse(robot, p) for p in postures]
+    if path is not None:                          # the file first: a reader that stops early (| head) loses nothing
+        write_modes_file(path, results)
+        print(f"wrote {path}", file=sys.stderr)
     if args.json:
         payload = linear_json(results[0]) if len(results) == 1 else {r.posture: linear_json(r) for r in results}
         print_json(payload)
     else:
         for r in results:
             print_linear_table(r, robot)
-    if not args.no_write:
-        path = Path(args.output) if args.output else config.config_dir() / "modes.yaml"
-        write_modes_file(path, results)
-        print(f"wrote {path}", file=sys.stderr)
     return 0
 
 
@@ -145,28 +151,34 @@ def nnm_summary(res: dict) -> dict:
             "singular_values": sv.tolist(), "significant_singular_values": int(np.sum(sv > 0.01))}
 
 
+def _solve_job(job):
+    return _solve_mode(*job)
+
+
 def cmd_nnm(args) -> int:
+    from ..jobs import run_jobs
+
     modes = sorted(set(args.mode)) if args.mode else list(config.MODES)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_output_dir("--out", args.out)
+    load_robot(args.robot)                         # a bad robot file: refused here, not in a worker
     start = time.monotonic()
+    run_id = f"{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}-{os.getpid()}"
     summaries = []
-    jobs = {}
-    with ProcessPoolExecutor(max_workers=min(args.workers, len(modes))) as pool:
-        for mode in modes:
-            jobs[pool.submit(_solve_mode, args.robot, args.posture, mode, args.energies,
-                             args.amplitude, args.samples)] = mode
-        _progress(0, len(modes), "modes", start)
-        for done, fut in enumerate(as_completed(jobs), 1):
-            res = fut.result()
-            np.savez_compressed(out / f"nnm_{args.posture}_mode{res['mode']}.npz",
-                                **{k: v for k, v in res.items() if isinstance(v, np.ndarray)},
-                                mode=res["mode"], linear_period=res["linear_period"], dominant=res["dominant"])
-            summaries.append(nnm_summary(res))
-            _progress(done, len(modes), f"modes (M{res['mode']} done)", start)
+
+    def got(_job, res):
+        np.savez_compressed(out / f"nnm_{args.posture}_mode{res['mode']}.npz",
+                            **{k: v for k, v in res.items() if isinstance(v, np.ndarray)},
+                            mode=res["mode"], linear_period=res["linear_period"], dominant=res["dominant"],
+                            run_id=run_id, energies_requested=args.energies, amplitude_m=args.amplitude)
+        summaries.append(nnm_summary(res))
+        _progress(len(summaries), len(modes), f"modes (M{res['mode']} done)", start)
+
+    jobs = [(args.robot, args.posture, m, args.energies, args.amplitude, args.samples) for m in modes]
+    _progress(0, len(modes), "modes", start)
+    complete = run_jobs(_solve_job, jobs, args.workers, got, label="mode")
     summaries.sort(key=lambda s: s["mode"])
-    record = {"posture": args.posture, "amplitude_m": args.amplitude, "modes": summaries,
-              "wall_time_s": time.monotonic() - start, "output": str(out)}
+    record = {"posture": args.posture, "amplitude_m": args.amplitude, "run_id": run_id, "complete": complete,
+              "modes": summaries, "wall_time_s": time.monotonic() - start, "output": str(out)}
     (out / f"nnm_{args.posture}.json").write_text(json.dumps(record, indent=2))
     if args.json:
         print_json(record)
@@ -178,89 +190,48 @@ def cmd_nnm(args) -> int:
                   f"{s['max_residual']:10.1e}  " + " ".join(f"{v:.3f}" for v in s["singular_values"][:6]))
         print(f"wrote {out}/nnm_{args.posture}_mode*.npz and nnm_{args.posture}.json "
               f"({record['wall_time_s']:.1f} s)")
+    if not complete:
+        left = [m for m in modes if m not in {s["mode"] for s in summaries}]
+        return interrupted("ebert-modes", "ebert-modes nnm " + " ".join(f"--mode {m}" for m in left)
+                           + f" --posture {args.posture} --energies {args.energies} --amplitude {args.amplitude:g}"
+                           f" --samples {args.samples} --out {args.out} (into a new --out: plot refuses mixed runs)")
     return 0
 
 
 # ---- plot ----------------------------------------------------------------------------------
 
 def cmd_plot(args) -> int:
-    import matplotlib
+    from ..analysis import plots
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    src, out = Path(args.input), Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    src = Path(args.input)
     files = sorted(src.glob(f"nnm_{args.posture}_mode*.npz"))
     if not files:
-        print(f"no nnm_{args.posture}_mode*.npz in {src}: run `ebert-modes nnm` first", file=sys.stderr)
-        return 2
-    data = {int(np.load(f)["mode"]): dict(np.load(f)) for f in files}
-    written = []
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for mode, d in sorted(data.items()):
-        ax.plot(d["energies"], d["periods"] / d["linear_period"], "o-", ms=3, label=f"M{mode}")
-    ax.set_xscale("log")
-    ax.set_xlabel("energy above equilibrium E [J]")
-    ax.set_ylabel("T(E) / T(0)")
-    ax.set_title(f"Period ratio of the brake orbits ({args.posture})")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    written.append(_save(fig, out / f"period_ratio_{args.posture}.png"))
-
-    fig, axes = plt.subplots(2, 3, figsize=(11, 6.5))
-    for ax, (mode, d) in zip(axes.flat, sorted(data.items())):
-        k = _AXES.index(_dominant(d))
-        for c in d["clouds"]:
-            ax.plot(c[:, k] - d["x_eq"][k], c[:, 6 + k], lw=0.8)
-        ax.set_title(f"M{mode}: phase portrait along {_AXES[k]}")
-        ax.set_xlabel(f"{_AXES[k]} - eq [{'m' if k < 3 else 'rad'}]")
-        ax.set_ylabel(f"d{_AXES[k]}/dt")
-    fig.tight_layout()
-    written.append(_save(fig, out / f"phase_portraits_{args.posture}.png"))
-
-    fig, axes = plt.subplots(2, 3, figsize=(11, 6.5))
-    for ax, (mode, d) in zip(axes.flat, sorted(data.items())):
-        for c in d["com"]:
-            ax.plot(c[:, 0] * 1e3, c[:, 2] * 1e3, lw=0.8)
-        ax.set_title(f"M{mode}: COM path, side view")
-        ax.set_xlabel("x [mm]")
-        ax.set_ylabel("z [mm]")
-        ax.set_aspect("equal", adjustable="datalim")
-    fig.tight_layout()
-    written.append(_save(fig, out / f"com_paths_{args.posture}.png"))
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    width = 0.8 / len(data)
-    for i, (mode, d) in enumerate(sorted(data.items())):
-        sv = d["singular_values"][:6]
-        ax.bar(np.arange(len(sv)) + i * width, sv, width, label=f"M{mode}")
-    ax.set_yscale("log")
-    ax.set_xlabel("singular value index")
-    ax.set_ylabel("normalised singular value")
-    ax.set_title(f"Nonlinearity of the modes' point clouds ({args.posture})")
-    ax.legend(ncol=3)
-    written.append(_save(fig, out / f"singular_values_{args.posture}.png"))
-
+        raise UsageError(f"--input {src}: no nnm_{args.posture}_mode*.npz: run `ebert-modes nnm` first")
+    out = check_output_dir("--out", args.out)
+    data = {}
+    for f in files:
+        with np.load(f) as z:
+            d = dict(z)
+        data[int(d["mode"])] = d
+    runs = {}
+    for mode, d in data.items():
+        key = (str(d["run_id"]) if "run_id" in d else "unknown", int(len(d["energies"])),
+               float(d["amplitude_m"]) if "amplitude_m" in d else None)
+        runs.setdefault(key, []).append(mode)
+    if len(runs) > 1 and not args.mix_runs:
+        desc = "; ".join(f"run {k[0]} ({k[1]} energies): M{', M'.join(map(str, sorted(v)))}" for k, v in runs.items())
+        raise UsageError(f"--input {src}: the .npz files come from different nnm runs ({desc}); plot one run "
+                         "(its own --out) or pass --mix-runs")
+    written = [plots.save(plots.period_ratio(data, args.posture), out / f"period_ratio_{args.posture}.png", 110),
+               plots.save(plots.phase_portraits(data, args.posture), out / f"phase_portraits_{args.posture}.png", 110),
+               plots.save(plots.com_paths(data, args.posture), out / f"com_paths_{args.posture}.png", 110),
+               plots.save(plots.singular_values(data, args.posture), out / f"singular_values_{args.posture}.png", 110)]
     if args.json:
         print_json({"plots": [str(p) for p in written]})
     else:
         for p in written:
             print(f"wrote {p}")
     return 0
-
-
-def _dominant(d) -> str:
-    return str(d["dominant"]) if "dominant" in d else "z"
-
-
-def _save(fig, path: Path) -> Path:
-    fig.savefig(path, dpi=110)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
-    return path
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -293,24 +264,31 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--posture", choices=config.POSTURES, default="standing")
     pl.add_argument("--input", default="out/modes")
     pl.add_argument("--out", default="out/modes")
+    pl.add_argument("--mix-runs", action="store_true", help="plot .npz files of different nnm runs together")
     pl.add_argument("--json", action="store_true")
     pl.set_defaults(func=cmd_plot)
     return p
 
 
+def _check(args) -> None:
+    """Argument values, before any work."""
+    for option in ("energies", "workers"):
+        if getattr(args, option, None) is not None:
+            check_at_least(f"--{option}", getattr(args, option), 1)
+    if getattr(args, "samples", None) is not None:
+        check_at_least("--samples", args.samples, 8)
+    if getattr(args, "amplitude", None) is not None:
+        check_positive("--amplitude", args.amplitude, "m")
+
+
+def _run(args) -> int:
+    _check(args)
+    return args.func(args)
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    if getattr(args, "energies", 1) < 1:
-        print("ebert-modes: --energies must be at least 1", file=sys.stderr)
-        return 2
-    if getattr(args, "amplitude", 1.0) <= 0:
-        print("ebert-modes: --amplitude must be positive", file=sys.stderr)
-        return 2
-    try:
-        return args.func(args)
-    except ConfigError as exc:
-        print(f"ebert-modes: {exc}", file=sys.stderr)
-        return 2
+    return main_guard("ebert-modes", _run, args)
 
 
 if __name__ == "__main__":

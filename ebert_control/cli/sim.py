@@ -9,8 +9,14 @@
 
   ebert-sim grid [--seconds 40] [--modes 1,2,..] [--workers W] [--out DIR] [--json]
 
+  ebert-sim grid ... --resume OUT/grid.json     continue an interrupted grid
+
 Each prints a table and writes a JSON record and PNG plots into --out; --json prints the
-record on stdout instead of the table.
+record on stdout instead of the table. Bad arguments, output paths or configuration files
+are refused before any work (one line, exit 2). A result that cannot be stood behind (too
+few periods, nothing oscillated, the controller never fired) says why and exits 1 (the
+JSON record has "valid": false and the reason). Ctrl-C stops optimise and grid after the
+trials or cells in progress, writes what finished, prints how to resume and exits 130.
 """
 from __future__ import annotations
 
@@ -23,6 +29,8 @@ import numpy as np
 
 from . import print_json
 from ..analysis import animate
+from ..errors import (EXIT_INVALID, UsageError, check_at_least, check_output_dir, check_output_file, check_positive,
+                      check_range, interrupted, main_guard, one_line)
 
 
 def _record(r: dict, path: Path, as_json: bool) -> bool:
@@ -33,50 +41,56 @@ def _record(r: dict, path: Path, as_json: bool) -> bool:
     return as_json
 
 
+def _invalid(what: str, r: dict) -> int:
+    """An experiment whose result cannot be stood behind: say why; exit status 1."""
+    print(f"ebert-sim: {what}: no valid result: {r['reason']}", file=sys.stderr)
+    return EXIT_INVALID
+
+
+def _configs() -> None:
+    """Every file the experiments read, validated before any work (a bad one: one line, exit 2)."""
+    from .. import config
+    from ..robot import default
+
+    default()
+    config.load("controller")
+    config.load("modes")
+
+
 def cmd_excite(args) -> int:
+    from ..analysis import plots
     from ..robot import default
     from ..sim.experiments import excite
 
     robot = default()
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     r = excite(robot, args.mode, seconds=args.seconds, velocity_limit=args.velocity_limit, profile=args.profile)
     log, disp = r.pop("_log"), r.pop("_displacement")
     record_path = out / f"excite_mode{args.mode}.json"
     png = out / f"excite_mode{args.mode}.png"
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-    ax[0].plot(log["t"], disp * 1e3, lw=0.8)
-    ax[0].set_ylabel("along the mode [mm]")
-    ax[1].plot(log["t"], log["tau_z"], lw=0.8, label="tau_z [N m]")
-    ax[1].plot(log["t"], log["theta_z"], lw=0.8, label="theta_z [rad]")
-    ax[1].legend(loc="upper right")
-    ax[2].plot(log["t"], log["theta"][:, 1], lw=0.8, label="theta fr_hip")
-    ax[2].plot(log["t"], log["q"][:, 1], lw=0.8, label="q fr_hip")
-    ax[2].legend(loc="upper right")
-    ax[2].set_xlabel("t [s]")
-    ax[0].set_title(f"mode {args.mode}: {r['frequency_hz']:.3f} Hz (linear {r['predicted_frequency_hz']:.3f} Hz), "
-                    f"eta {r['eta']:.3f}")
-    fig.tight_layout()
-    fig.savefig(png, dpi=100)
-    plt.close(fig)
+    f_txt = "no frequency found" if r["frequency_hz"] is None else f"{r['frequency_hz']:.3f} Hz"
+    title = (f"mode {args.mode}: {f_txt} (linear {r['predicted_frequency_hz']:.3f} Hz), eta "
+             + ("n/a" if r["eta"] is None else f"{r['eta']:.3f}") + ("" if r["valid"] else " - NOT VALID"))
+    j = 1                                                     # fr_hip
+    plots.save(plots.excite(log["t"], disp, log["tau_z"], log["theta_z"], log["state"], log["theta"][:, j],
+                            log["q"][:, j], robot.joint_names[j], title), png)
     r["plots"] = [str(png)]
     if args.animate:
         r["animation"] = str(animate.write_gif(out / f"excite_mode{args.mode}.gif", robot, animate.from_sim_log(log),
                                                args.slow, f"ebert-sim excite mode {args.mode}"))
     if _record(r, record_path, args.json):
-        return 0
+        return 0 if r["valid"] else EXIT_INVALID
+    if not r["valid"]:
+        print(f"  wrote {record_path} and {png}", file=sys.stderr)
+        return _invalid(f"excite mode {args.mode} ({args.seconds:g} s)", r)
     print(f"excite mode {args.mode} ({args.seconds:g} s, pinned feet, velocity limit {r['velocity_limit']:g} rad/s)")
     print(f"  frequency      {r['frequency_hz']:.3f} Hz   (linear prediction {r['predicted_frequency_hz']:.3f} Hz, "
           f"{100 * (r['frequency_hz'] / r['predicted_frequency_hz'] - 1):+.1f} %)")
     print(f"  amplitude      {r['amplitude'] * 1e3:.2f} mm along the mode (rotations scaled)")
-    print(f"  eta            {r['eta']:.3f}")
+    print("  eta            " + ("n/a (no whole cycle)" if r["eta"] is None else f"{r['eta']:.3f}"))
+    med = r["xd_b_at_firing_over_amplitude_median"]
     print(f"  firings        {r['firings']}, |xd_b| at firing / amplitude: median "
-          f"{r['xd_b_at_firing_over_amplitude_median']:.3f}")
+          + ("n/a" if med is None else f"{med:.3f}"))
     amp = {k: v for k, v in r["amplification"].items() if v is not None}
     print("  amplification  " + ", ".join(f"{k} {v:.2f}" for k, v in amp.items()))
     print(f"  speed          {r['realtime_factor']:.1f}x real time")
@@ -85,28 +99,53 @@ def cmd_excite(args) -> int:
 
 
 def cmd_step(args) -> int:
+    from ..analysis import plots
     from ..robot import default
     from ..sim.experiments import step
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     r = step(default(), args.mode, excite_seconds=args.excite, step_seconds=args.seconds, profile=args.profile,
              keep_log=args.animate)
-    log = r.pop("_log", None)
+    log = r.pop("_log")
     if args.animate:
         r["animation"] = str(animate.write_gif(out / f"step_mode{args.mode}.gif", default(), animate.from_sim_log(log),
                                                args.slow, f"ebert-sim step mode {args.mode}"))
     path = out / f"step_mode{args.mode}.json"
+    png = out / f"step_mode{args.mode}.png"
+    title = (f"mode {args.mode} stepping: {r['forward_velocity_mps']:+.4f} m/s forward"
+             + ("" if r["upright"] else ", fell") + ("" if r["valid"] else " - NOT VALID"))
+    plots.save(plots.step(log["t"], log["x"][:, 0], log["x"][:, 1], log["xd_b"], log["state"], title), png)
+    r["plots"] = [str(png)]
     if _record(r, path, args.json):
-        return 0
+        return 0 if r["valid"] else EXIT_INVALID
+    if not r["valid"]:
+        print(f"  wrote {path} and {png}", file=sys.stderr)
+        return _invalid(f"step mode {args.mode} ({args.seconds:g} s stepping)", r)
     print(f"step mode {args.mode} (stepping posture, free feet; {args.excite:g} s excitation, then "
           f"{args.seconds:g} s stepping; published {args.profile} parameters)")
     print(f"  forward velocity   {r['forward_velocity_mps']:+.4f} m/s (lateral drift {r['lateral_drift_mps']:+.4f} m/s)")
     print("  gait frequency     " + ", ".join(f"{f:.2f} Hz" for f in r["gait_frequency_peaks_hz"]))
     print(f"  upright            {r['upright']} (lowest trunk height {r['min_height_m']:.3f} m)")
+    print(f"  firings            {r['firings']}")
     print(f"  speed              {r['realtime_factor']:.1f}x real time")
-    print(f"  wrote {path}" + (f" and {r['animation']}" if args.animate else ""))
+    print(f"  wrote {path} and {png}" + (f" and {r['animation']}" if args.animate else ""))
     return 0
+
+
+def _check_storage(url: str) -> str:
+    """An Optuna RDB URL whose database driver exists (checked before any trial)."""
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import ArgumentError, NoSuchModuleError
+
+    try:
+        dialect = make_url(url).get_dialect()
+        dialect.import_dbapi()
+    except (ArgumentError, NoSuchModuleError, ValueError) as exc:
+        raise UsageError(f"--storage {url}: not a usable database URL ({one_line(exc)}); "
+                         "e.g. sqlite:///out/sim/optuna.db or postgresql://user@host/db") from None
+    except ImportError as exc:
+        raise UsageError(f"--storage {url}: the database driver is not installed ({one_line(exc)})") from None
+    return url
 
 
 def cmd_optimise(args) -> int:
@@ -114,109 +153,125 @@ def cmd_optimise(args) -> int:
 
     out = Path(args.out)
     storage = args.storage or opt.default_storage(out)
+    profile_path = Path(args.profile_out) if args.profile_out else out / "controller_optimised.yaml"
     r = opt.optimise(args.mode, args.trials, storage, study_name=args.study, workers=args.workers, seed=args.seed,
                      excite_seconds=args.excite, step_seconds=args.seconds, progress=not args.json)
-    profile_path = Path(args.profile_out) if args.profile_out else out / "controller_optimised.yaml"
-    profile_path.parent.mkdir(parents=True, exist_ok=True)
-    r["profile_file"] = str(profile_path)
-    r["written_row"] = opt.write_profile(profile_path, args.mode, r["best_params"])
-    r["plots"] = [str(_plot_study(storage, r["study"], out / f"optimise_mode{args.mode}.png"))]
     path = out / f"optimise_mode{args.mode}.json"
-    if _record(r, path, args.json):
-        return 0
-    print(f"optimise mode {args.mode}: CMA-ES, {args.trials} trials ({r['trials_in_study']} in study {r['study']}), "
-          f"{args.workers} worker(s), {r['wall_s']:.0f} s")
-    print(f"  {'':10s} {'front hip':>9s} {'front knee':>10s} {'hind hip':>9s} {'hind knee':>9s} {'theta_hat':>9s} "
-          f"{'velocity':>10s}")
-    for label, p, v in (("published", r["start_params"], r["start_forward_velocity_mps"]),
-                        ("best", r["best_params"], r["best_forward_velocity_mps"])):
-        vtxt = f"{v:+.4f} m/s" if v is not None else "     n/a"
-        print(f"  {label:10s} {p['front_hip']:+9.3f} {p['front_knee']:+10.3f} {p['hind_hip']:+9.3f} "
-              f"{p['hind_knee']:+9.3f} {p['theta_hat']:9.3f} {vtxt:>10s}")
-    print(f"  best trial {r['best_trial']}, upright {r['best_upright']}, gait peaks "
-          + ", ".join(f"{f:.2f} Hz" for f in r["best_gait_frequency_peaks_hz"] or []))
-    print(f"  wrote {profile_path} (profile sim, locomotion mode {args.mode}), {path}, {r['plots'][0]}")
+    resume = (f"ebert-sim optimise --mode {args.mode} --trials {max(args.trials - r['trials_done'], 1)} "
+              f"--storage {storage} --study {r['study']} --out {args.out}")
+    if r["best_params"] is None:                                 # interrupted before any trial finished
+        r["profile_file"], r["written_row"], r["plots"] = None, None, []
+        _record(r, path, args.json)
+        return interrupted("ebert-sim", resume)
+    if r["improved"]:
+        r["profile_file"] = str(profile_path)
+        r["written_row"] = opt.write_profile(profile_path, args.mode, r["best_params"])
+    else:
+        r["profile_file"], r["written_row"] = None, None
+        r["profile_note"] = "the best trial is the published row: no profile written"
+    r["plots"] = [str(_plot_study(storage, r["study"], out / f"optimise_mode{args.mode}.png"))]
+    if not _record(r, path, args.json):
+        print(f"optimise mode {args.mode}: CMA-ES, {r['trials_done']} of {args.trials} trials "
+              f"({r['trials_in_study']} in study {r['study']}), {args.workers} worker(s), {r['wall_s']:.0f} s"
+              + (", interrupted" if r["interrupted"] else ""))
+        print(f"  {'':10s} {'front hip':>9s} {'front knee':>10s} {'hind hip':>9s} {'hind knee':>9s} {'theta_hat':>9s} "
+              f"{'velocity':>10s}")
+        for label, p, v in (("published", r["start_params"], r["start_forward_velocity_mps"]),
+                            ("best", r["best_params"], r["best_forward_velocity_mps"])):
+            vtxt = f"{v:+.4f} m/s" if v is not None else "     n/a"
+            print(f"  {label:10s} {p['front_hip']:+9.3f} {p['front_knee']:+10.3f} {p['hind_hip']:+9.3f} "
+                  f"{p['hind_knee']:+9.3f} {p['theta_hat']:9.3f} {vtxt:>10s}")
+        print(f"  best trial {r['best_trial']}, upright {r['best_upright']}, gait peaks "
+              + ", ".join(f"{f:.2f} Hz" for f in r["best_gait_frequency_peaks_hz"] or []))
+        if r["profile_file"]:
+            print(f"  wrote {profile_path} (profile sim, locomotion mode {args.mode}), {path}, {r['plots'][0]}")
+        else:
+            print(f"  no profile written: no trial beat the published row; wrote {path}, {r['plots'][0]}")
+    if r["interrupted"]:
+        return interrupted("ebert-sim", resume)
     return 0
 
 
 def _plot_study(storage: str, study_name: str, png: Path) -> Path:
-    import matplotlib
     import optuna
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from ..analysis import plots
 
     study = optuna.load_study(study_name=study_name, storage=storage)
     done = [t for t in study.get_trials(deepcopy=False) if t.value is not None]
     n = [t.number for t in done]
     v = [t.user_attrs.get("forward_velocity_mps", t.value) for t in done]
     up = [t.user_attrs.get("upright", True) for t in done]
-    fig, ax = plt.subplots(figsize=(8, 4))
-    ax.scatter([a for a, u in zip(n, up) if u], [b for b, u in zip(v, up) if u], s=10, label="upright")
-    ax.scatter([a for a, u in zip(n, up) if not u], [b for b, u in zip(v, up) if not u], s=10, marker="x",
-               label="fell (scored -1)")
-    best = np.maximum.accumulate([t.value for t in done]) if done else []
-    ax.plot(n, np.maximum(best, min(v) if v else 0), color="k", lw=1, label="best so far")
-    ax.axhline(0.03, color="r", lw=0.8, ls="--", label="0.03 m/s")
-    ax.set_xlabel("trial")
-    ax.set_ylabel("forward velocity [m/s]")
-    ax.set_title(study_name)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
+    start = next((t for t in done if t.number == 0), None)
+    fig = plots.study(n, v, up, [t.value for t in done],
+                      start.user_attrs.get("forward_velocity_mps") if start is not None else None, title=study_name)
     png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png, dpi=100)
-    plt.close(fig)
-    return png
+    return plots.save(fig, png)
+
+
+def _grid_resume(path: str, args, modes) -> list:
+    """The finished cells of an interrupted grid run with the same seconds and profile."""
+    try:
+        prev = json.loads(Path(path).read_text())
+        cells, seconds = prev["cells"], float(prev["seconds"])
+    except OSError as exc:
+        raise UsageError(f"--resume {path}: {exc.strerror}") from None
+    except (ValueError, KeyError, TypeError) as exc:
+        raise UsageError(f"--resume {path}: not a grid record ({one_line(exc)})") from None
+    if seconds != args.seconds or prev.get("profile", "sim") != "sim":
+        raise UsageError(f"--resume {path}: that run had --seconds {seconds:g}, this one {args.seconds:g}")
+    return [c for c in cells if c["mode"] in modes]
 
 
 def cmd_grid(args) -> int:
+    from ..analysis import plots
     from ..sim.experiments import GRID, grid
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    path = out / "grid.json"
     modes = tuple(int(m) for m in args.modes.split(","))
+    done = _grid_resume(args.resume, args, modes) if args.resume else []
     bar = None
     if not args.json:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(GRID) * len(modes), desc="posture grid", unit="run")
-    r = grid(modes, args.seconds, args.workers, progress=(lambda d, t: bar.update(1)) if bar else None)
+        bar = tqdm(total=len(GRID) * len(modes), initial=len(done), desc="posture grid", unit="run")
+
+    def save_partial(_cell):                       # every finished cell is on disk at once
+        partial["cells"].append(_cell)
+        path.write_text(json.dumps(partial, indent=2))
+
+    partial = {"modes": list(modes), "seconds": args.seconds, "profile": "sim", "complete": False, "cells": list(done)}
+    r = grid(modes, args.seconds, args.workers, progress=(lambda d, t: bar.update(1)) if bar else None,
+             done_cells=done, on_cell=save_partial)
     if bar is not None:
         bar.close()
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    names = sorted({c["posture"] for c in r["cells"]})
-    dist = np.array([[next(c["dx_m"] for c in r["cells"] if c["posture"] == nm and c["mode"] == m) for m in modes]
-                     for nm in names])
-    fig, ax = plt.subplots(figsize=(6, 8))
-    lim = max(np.abs(dist).max(), 1e-6) * 1e3
-    im = ax.imshow(dist * 1e3, cmap="RdBu", vmin=-lim, vmax=lim, aspect="auto")
-    ax.set_xticks(range(len(modes)), [f"M{m}" for m in modes])
-    ax.set_yticks(range(len(names)), [n.replace("grid_", "ijkl ") for n in names])
-    fig.colorbar(im, label=f"forward displacement in {args.seconds:g} s [mm]")
-    ax.set_title("posture grid: bang-bang only, free feet")
-    fig.tight_layout()
+    names = [f"grid_{i}{j}{k}{l}" for i, j, k, l in GRID]
+    by = {(c["posture"], c["mode"]): c for c in r["cells"]}
+    dist = np.array([[by[(nm, m)]["dx_m"] if (nm, m) in by else np.nan for m in modes] for nm in names])
+    fell = np.array([[(nm, m) in by and not by[(nm, m)]["upright"] for m in modes] for nm in names])
     png = out / "grid.png"
-    fig.savefig(png, dpi=100)
-    plt.close(fig)
+    plots.save(plots.grid(names, modes, dist * 1e3, fell, args.seconds, forward_min_mm=r["forward_min_dx_m"] * 1e3), png)
     r["plots"] = [str(png)]
-    path = out / "grid.json"
-    if _record(r, path, args.json):
-        return 0
-    print(f"posture grid: {len(names)} postures x {len(modes)} modes, {args.seconds:g} s each, bang-bang only, "
-          f"free feet ({r['wall_s']:.0f} s on {args.workers} workers)")
-    print("  ijkl  hip_F  knee_F hip_H  knee_H  " + "  ".join(f"{'M' + str(m):>8s}" for m in modes)
-          + "   (x displacement mm; * fell)")
-    for nm, row in zip(names, dist):
-        i, j, k, l = (int(c) for c in nm[-4:])
-        cells = {c["mode"]: c for c in r["cells"] if c["posture"] == nm}
-        vals = "  ".join(f"{1e3 * v:+7.1f}{'*' if not cells[m]['upright'] else ' '}" for v, m in zip(row, modes))
-        print(f"  {nm[-4:]}  {0.4 + 0.1 * i:5.2f} {-0.4 - 0.1 * j:6.2f} {0.4 - 0.1 * k:5.2f} {-0.4 + 0.1 * l:6.2f}  {vals}")
-    print("  forward in every mode: " + (", ".join(r["forward_in_all_modes"]) or "none"))
-    print(f"  wrote {path} and {png}")
+    resume = (f"ebert-sim grid --seconds {args.seconds:g} --modes {args.modes} --workers {args.workers} "
+              f"--out {args.out} --resume {path}")
+    if not _record(r, path, args.json):
+        print(f"posture grid: {len(names)} postures x {len(modes)} modes, {args.seconds:g} s each, bang-bang only, "
+              f"free feet ({r['wall_s']:.0f} s on {args.workers} workers)"
+              + ("" if r["complete"] else f"; interrupted: {len(r['cells'])} of {len(names) * len(modes)} cells"))
+        print("  ijkl  hip_F  knee_F hip_H  knee_H  " + "  ".join(f"{'M' + str(m):>8s}" for m in modes)
+              + "   (x displacement mm; * fell)")
+        for nm, row in zip(names, dist):
+            i, j, k, l = (int(c) for c in nm[-4:])
+            vals = "  ".join("     n/a " if not np.isfinite(v) else
+                             f"{1e3 * v:+7.1f}{'*' if not by[(nm, m)]['upright'] else ' '}" for v, m in zip(row, modes))
+            print(f"  {nm[-4:]}  {0.4 + 0.1 * i:5.2f} {-0.4 - 0.1 * j:6.2f} {0.4 - 0.1 * k:5.2f} {-0.4 + 0.1 * l:6.2f}  {vals}")
+        scope = "every mode" if r["all_modes"] else "every mode run (" + ", ".join(f"M{m}" for m in modes) + "; not all six)"
+        print(f"  forward (>= {r['forward_min_dx_m'] * 1e3:g} mm, upright) in {scope}: "
+              + (", ".join(r["forward_in_all_modes"]) or "none") + ("" if r["complete"] else " (of the cells run)"))
+        print(f"  wrote {path} and {png}")
+    if not r["complete"]:
+        return interrupted("ebert-sim", resume)
     return 0
 
 
@@ -262,18 +317,41 @@ def main(argv=None) -> int:
     g.add_argument("--modes", default="1,2,3,4,5,6")
     g.add_argument("--workers", type=int, default=2)
     g.add_argument("--out", default="out/sim")
+    g.add_argument("--resume", default=None, help="grid.json of an interrupted run: keep its cells, run the rest")
     g.add_argument("--json", action="store_true")
     g.set_defaults(func=cmd_grid)
     args = ap.parse_args(argv)
-    if getattr(args, "trials", 1) < 1 or getattr(args, "workers", 1) < 1:
-        print("ebert-sim: --trials and --workers must be at least 1", file=sys.stderr)
-        return 2
-    if getattr(args, "modes", None) is not None and not set(args.modes.split(",")) <= set("123456"):
-        print(f"ebert-sim: --modes must list modes 1..6, not {args.modes!r}", file=sys.stderr)
-        return 2
-    if getattr(args, "velocity_limit", None) is not None and not 0 < args.velocity_limit <= 5.0:
-        print("ebert-sim: --velocity-limit must be in (0, 5] rad/s", file=sys.stderr)
-        return 2
+    return main_guard("ebert-sim", _run, args)
+
+
+def _check(args) -> None:
+    """Every argument, output path and configuration file, before any work."""
+    from ..config import VELOCITY_LIMIT_MAX
+
+    for option in ("seconds", "excite"):
+        if getattr(args, option, None) is not None:
+            check_positive(f"--{option}", getattr(args, option), "s")
+    for option in ("trials", "workers"):
+        if getattr(args, option, None) is not None:
+            check_at_least(f"--{option}", getattr(args, option), 1)
+    if getattr(args, "modes", None) is not None:
+        parts = args.modes.split(",")
+        if not parts or not set(parts) <= set("123456") or len(set(parts)) != len(parts):
+            raise UsageError(f"--modes {args.modes!r}: must list distinct modes 1..6, e.g. 1,3,6")
+    if getattr(args, "velocity_limit", None) is not None:
+        check_range("--velocity-limit", args.velocity_limit, 0.0, VELOCITY_LIMIT_MAX, "rad/s")
+    if getattr(args, "storage", None):
+        _check_storage(args.storage)
+    if getattr(args, "resume", None) and not Path(args.resume).is_file():
+        raise UsageError(f"--resume {args.resume}: no such grid record")
+    check_output_dir("--out", args.out)
+    if getattr(args, "profile_out", None):
+        check_output_file("--profile-out", args.profile_out)
+    _configs()
+
+
+def _run(args) -> int:
+    _check(args)
     return args.func(args)
 
 

@@ -19,8 +19,10 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 from ..bringup.graph import NODES, chain_specs, in_process
+from ..errors import EXIT_INTERRUPTED, EXIT_INVALID, UsageError, check_output_file, check_range, one_line
 
 
 def _client_calls(node, ex, flag):
@@ -115,8 +117,9 @@ def run_graph(args) -> int:
 
     try:
         transport = effective_transport(args)
-    except ConfigError as exc:
-        print(f"ebert-up: {exc}", file=sys.stderr)
+        check_arguments(args, transport)
+    except (ConfigError, UsageError) as exc:
+        print(f"ebert-up: {one_line(exc)}", file=sys.stderr)
         return 2
     enable = enable_at_start(args, transport)
     if args.excite and not enable:
@@ -232,6 +235,7 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
             if args.excite:
                 ok, res = set_params("controller", operating_mode="excite")
                 print(f"ebert-up: excite mode {args.mode}: {'ok' if ok else res}", file=sys.stderr)
+            excite_from = time.monotonic()
             while not flag.set:
                 spin_for(ex, 0.02, flag)
                 if (failed := _exit_status(nodes)) is not None:
@@ -241,8 +245,13 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
                 if args.excite and elapsed > args.excite:
                     set_params("controller", operating_mode="stop")
                     args.excite = 0
+                    args.excited_s = time.monotonic() - excite_from
                 if args.duration and elapsed > args.duration:
                     break
+            args.ran_s = time.monotonic() - start
+            if args.excite:                                  # stopped (Ctrl-C) before the excitation ended
+                args.excited_s = time.monotonic() - excite_from
+            args.interrupted = flag.set
             if "cycles" in first and "cycles" in diag and diag["_t"] > first["_t"]:
                 stats = {"bridge_rate_hz": (int(diag["cycles"]) - int(first["cycles"])) / (diag["_t"] - first["_t"]),
                          "feedback_frames_lost": int(diag["feedback_frames_lost"]) - int(first["feedback_frames_lost"]),
@@ -274,30 +283,66 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
         if rclpy.ok():
             rclpy.shutdown()
     if args.record and status == 0:
-        summarise(args, stats)
+        status = summarise(args, stats)
+    if status == 0 and getattr(args, "interrupted", False) and args.excite_requested and \
+            getattr(args, "excited_s", 0.0) < args.excite_requested:
+        print(f"ebert-up: interrupted after {args.excited_s:.1f} s of the {args.excite_requested:g} s excitation",
+              file=sys.stderr)
+        status = EXIT_INTERRUPTED
     return status
 
 
-def summarise(args, stats: dict) -> None:
-    """The main job's summary: mode, frequency, amplitude, eta, loop statistics, where things are."""
-    from pathlib import Path
+def check_arguments(args, transport: str) -> None:
+    """Argument values and what the plant can do, before anything starts (UsageError)."""
+    from .. import config
 
-    from ..analysis.run import analyse, read_bag
+    if args.velocity_limit is not None:
+        check_range("--velocity-limit", args.velocity_limit, 0.0, config.VELOCITY_LIMIT_MAX, "rad/s")
+    for option in ("excite", "duration"):
+        if getattr(args, option) < 0:
+            raise UsageError(f"--{option} {getattr(args, option):g}: must be positive (s), or 0 for none")
+    if args.record:
+        if Path(args.record).exists():
+            raise UsageError(f"--record {args.record}: exists; name a new bag")
+        check_output_file("--record", args.record)
+    if transport == "loopback":
+        from ..plants import PLANTS
+
+        plant = args.plant or config.load("bridge")["plant"]
+        if plant not in PLANTS:
+            raise UsageError(f"--plant {plant}: unknown (known: {', '.join(sorted(PLANTS))})")
+        if args.excite and plant == "rigid":
+            raise UsageError("--excite on the rigid plant: its links follow the motors exactly and the trunk stands "
+                             "still, so nothing can oscillate; use --plant sim (the MuJoCo physics, as make run does)")
+
+
+def summarise(args, stats: dict) -> int:
+    """The main job's summary: mode, how long it ran, frequency, amplitude, eta, loop
+    statistics, where things are. Returns 0, or EXIT_INVALID when the recorded run does not
+    describe an oscillation (the summary says why)."""
+    from ..analysis.run import analyse, predicted_frequency, read_bag
     from .analyze import plots, report
 
     bag = Path(args.record)
     data = read_bag(bag)
-    r = analyse(data)
+    predicted = predicted_frequency(args.mode, args.posture)
+    r = analyse(data, predicted_hz=predicted)
     out = Path(str(bag) + "_analysis")
     out.mkdir(parents=True, exist_ok=True)
-    pngs = plots(data, out)
+    pngs = plots(data, out, predicted, r.get("dominant_frequency_hz"))
     rep = report(r, pngs, out, [bag])
     fmt = lambda v, unit="": "n/a" if v is None else f"{v:.4g}{unit}"  # noqa: E731
     print("")
-    print(f"eBert main job: mode {args.mode} excited for {args.excite_requested:g} s, posture {args.posture}, "
+    excited = getattr(args, "excited_s", None)
+    ran = (f"excited for {excited:.1f} s" + (f" of the {args.excite_requested:g} s asked (interrupted)"
+                                            if excited < args.excite_requested - 0.05 else "")
+           if excited is not None else "not excited") + f", ran {getattr(args, 'ran_s', 0.0):.1f} s"
+    print(f"eBert main job: mode {args.mode} {ran}, posture {args.posture}, "
           f"profile {args.profile}, plant {args.plant or 'bridge.yaml'}, {'processes' if args.processes else 'composed'}")
+    if not r["valid"]:
+        print(f"  NOT A VALID RESULT   {r['reason']}")
     print(f"  dominant frequency   {fmt(r.get('dominant_frequency_hz'), ' Hz')}"
-          f" (secondary {fmt(r.get('secondary_frequency_hz'), ' Hz')})")
+          f" (secondary {fmt(r.get('secondary_frequency_hz'), ' Hz')}; linear prediction {fmt(predicted, ' Hz')})")
     print(f"  amplitude of xd_b    {fmt(r.get('xd_b_amplitude'), ' m/s')}")
     print(f"  eta                  {fmt(r.get('eta'))}")
     print(f"  bang-bang firings    {len(r.get('firing_times_s', []))}")
@@ -309,6 +354,7 @@ def summarise(args, stats: dict) -> None:
     print(f"  recorded             {sum(counts.values())} messages: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
     print(f"  bag                  {bag}")
     print(f"  report and plots     {rep} ({len(pngs)} PNGs)")
+    return 0 if r["valid"] else EXIT_INVALID
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -131,7 +131,10 @@ class PinnedTrunkModel:
         else:
             raise RuntimeError(f"equilibrium did not converge: |grad V| = {np.linalg.norm(g):.3e}")
         if np.any(np.linalg.eigvalsh(self.hessian(x)) <= 0):
-            raise RuntimeError("equilibrium is not stable (Hessian not positive definite)")
+            from ..schema import ConfigError
+
+            raise ConfigError("robot.yaml", "springs", "the equilibrium is not stable (Hessian of the "
+                              "potential not positive definite): the springs cannot hold the trunk's weight")
         return x
 
     # ---- dynamics -----------------------------------------------------------------------

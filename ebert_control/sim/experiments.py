@@ -6,7 +6,7 @@ import time
 import numpy as np
 
 from .. import config
-from ..analysis.run import amplitude, eta, peaks, spectrum, whole_cycles
+from ..analysis.run import DISPLACEMENT_FLOOR, MIN_PERIODS, XD_B_FLOOR, amplitude, eta, peaks, spectrum, validity, whole_cycles
 from ..control.controller import Controller, Params, table_values
 from ..estimation.projection import projector_from_modes
 from ..robot import Robot
@@ -17,6 +17,7 @@ from .simulator import Simulation
 # hardware maximum.
 FAST_MODE_VELOCITY = {5: 5.0, 6: 5.0}
 TRUNK_CLEARANCE = 0.05    # m: trunk height below which its box (3 cm half-height) is on the floor
+FORWARD_MIN_SPEED = 0.001  # m/s: a grid cell whose trunk gains less than this on average drifts, it does not walk
 
 
 def _setup(robot: Robot, modes_cfg: dict, posture: str, mode: int, feet: str, profile: str, table: dict,
@@ -70,12 +71,21 @@ def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim",
     starts = np.nonzero(fired[1:] & ~fired[:-1])[0] + 1
     xd_amp = amplitude(a["xd_b"][half]) if half.any() else 0.0
     at_fire = np.abs(a["xd_b"][starts]) / max(xd_amp, 1e-12) if len(starts) else np.zeros(0)
+    amp = float(amplitude(disp[half])) if half.any() else 0.0
+    valid, reason = validity(float(a["t"][half][-1] - a["t"][half][0]) if half.sum() > 1 else 0.0,
+                             pk[0] if pk else None, amp, DISPLACEMENT_FLOOR,
+                             firings=int(len(starts)) if controller_on else None,
+                             predicted_hz=lin.frequency_hz, what="displacement along the mode [m]")
+    if "periods" in reason:
+        f_ref = min(f for f in (pk[0] if pk else None, lin.frequency_hz) if f)
+        reason += f" (the second half of the run is analysed: run at least {2 * MIN_PERIODS / f_ref:.2g} s)"
     return {
+        "valid": valid, "reason": reason,
         "mode": mode, "posture": posture, "profile": profile, "velocity_limit": velocity_limit,
         "controller": controller_on, "seconds": seconds,
         "frequency_hz": pk[0] if pk else None, "secondary_frequency_hz": pk[1] if len(pk) > 1 else None,
         "predicted_frequency_hz": lin.frequency_hz,
-        "amplitude": float(amplitude(disp[half])), "amplitude_first_second": float(amplitude(disp[a["t"] < 1.0])),
+        "amplitude": amp, "amplitude_first_second": float(amplitude(disp[a["t"] < 1.0])),
         "eta": eta_v,
         "amplification": {n: (float(q_amp[i] / th_amp[i]) if th_amp[i] > 1e-6 else None)
                           for i, n in enumerate(sim.robot.joint_names)},
@@ -88,8 +98,8 @@ def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim",
 def step(robot: Robot, mode: int, excite_seconds: float = 3.0, step_seconds: float = 8.0, profile: str = "sim",
          params: dict | None = None, settle: float = 1.0, keep_log: bool = False) -> dict:
     """Stepping posture, free feet on a friction plane: excite the mode, then stepping on for
-    step_seconds; forward velocity = trunk x displacement over the stepping time. keep_log:
-    the stepping part's log (t, x, q) as "_log"."""
+    step_seconds; forward velocity = trunk x displacement over the stepping time. The stepping
+    part's log (t, x, xd_b, tau_z, state; q too with keep_log) is "_log"."""
     table = table_values(config.load("controller"), profile, mode, stepping=True)
     table.update(params or {})
     sim, proj, ctl = _setup(robot, config.load("modes"), "stepping", mode, "free", profile, table,
@@ -99,19 +109,30 @@ def step(robot: Robot, mode: int, excite_seconds: float = 3.0, step_seconds: flo
     sim.run(ctl, proj, excite_seconds, record=())
     x0 = sim.pose()
     ctl.set(operating_mode="step")
-    log = sim.run(ctl, proj, step_seconds, record=("t", "x", "xd_b") + (("q",) if keep_log else ()))
+    log = sim.run(ctl, proj, step_seconds, record=("t", "x", "xd_b", "tau_z", "state") + (("q",) if keep_log else ()))
     wall = time.perf_counter() - wall
     a = log.arrays()
     x1 = sim.pose()
     f, p = spectrum(a["t"], a["xd_b"])
     pk = peaks(f, p, n=2, f_min=0.3)
     stood = upright(a["x"])
-    return {"mode": mode, "profile": profile, "params": {k: (list(v) if isinstance(v, tuple) else v)
+    fired = np.asarray(a["state"]) == 2
+    firings = int(np.count_nonzero(fired[1:] & ~fired[:-1]))
+    valid, reason = validity(float(a["t"][-1] - a["t"][0]) if len(a["t"]) > 1 else 0.0, pk[0] if pk else None,
+                             float(amplitude(a["xd_b"])) if len(a["t"]) else 0.0, XD_B_FLOOR, firings=firings,
+                             predicted_hz=proj_frequency(sim, mode), what="xd_b [m/s]")
+    return {"valid": valid, "reason": reason, "firings": firings, "_log": a,
+            "mode": mode, "profile": profile, "params": {k: (list(v) if isinstance(v, tuple) else v)
                                                          for k, v in table.items()},
             "forward_velocity_mps": float((x1[0] - x0[0]) / step_seconds),
             "lateral_drift_mps": float((x1[1] - x0[1]) / step_seconds),
             "gait_frequency_peaks_hz": pk, "upright": stood, "min_height_m": float(a["x"][:, 2].min()),
-            "realtime_factor": (excite_seconds + step_seconds) / wall, **({"_log": a} if keep_log else {})}
+            "realtime_factor": (excite_seconds + step_seconds) / wall}
+
+
+def proj_frequency(sim, mode: int) -> float:
+    """The mode's linear frequency at the simulation's posture."""
+    return float(sim.analysis.modes[mode - 1].frequency_hz)
 
 
 # ---- posture grid search (METHOD.md section 7) ------------------------------------------------
@@ -153,7 +174,7 @@ def roam(robot: Robot, ijkl: tuple, mode: int, seconds: float = 40.0, profile: s
     dx, dy = float(x1[0] - x0[0]), float(x1[1] - x0[1])
     return {"posture": name, "ijkl": list(ijkl), "mode": mode, "seconds": seconds, "dx_m": dx, "dy_m": dy,
             "distance_m": float(np.hypot(dx, dy)), "path_m": float(np.sum(np.hypot(*np.diff(x[:, :2], axis=0).T))),
-            "forward": dx > 0,
+            "forward": dx >= FORWARD_MIN_SPEED * seconds,
             "upright": upright(x),
             "frequency_hz": analysis.modes[mode - 1].frequency_hz, "realtime_factor": seconds / wall}
 
@@ -166,21 +187,42 @@ def _roam_cell(args):
 
 
 def grid(modes=(1, 2, 3, 4, 5, 6), seconds: float = 40.0, workers: int = 2, profile: str = "sim",
-         progress=None) -> dict:
-    """Every grid posture x mode; cells run in `workers` processes. progress(done, total) is called."""
-    import multiprocessing as mp
+         progress=None, done_cells=(), on_cell=None) -> dict:
+    """Every grid posture x mode; cells run in `workers` processes. progress(done, total) is
+    called and on_cell(cell) gets each finished cell; `done_cells` (from an interrupted run
+    with the same seconds and profile) are kept and not run again. Ctrl-C stops after the
+    cells in progress: the record then has complete False and the cells that finished."""
+    from ..jobs import run_jobs
 
-    cells = [(ijkl, m, seconds, profile) for ijkl in GRID for m in modes]
-    out = []
+    kept = {(tuple(c["ijkl"]), c["mode"]): c for c in done_cells if c["mode"] in modes}
+    cells = [(ijkl, m, seconds, profile) for ijkl in GRID for m in modes if (ijkl, m) not in kept]
+    out = list(kept.values())
+    total = len(cells) + len(out)
     wall = time.perf_counter()
-    with mp.get_context("spawn").Pool(workers) as pool:
-        for r in pool.imap_unordered(_roam_cell, cells):
-            out.append(r)
-            if progress is not None:
-                progress(len(out), len(cells))
+
+    def got(_cell, r):
+        out.append(r)
+        if on_cell is not None:
+            on_cell(r)
+        if progress is not None:
+            progress(len(out), total)
+
+    complete = run_jobs(_roam_cell, cells, workers, got, label="cell") if cells else True
     wall = time.perf_counter() - wall
     out.sort(key=lambda r: (r["ijkl"], r["mode"]))
-    winners = [name for name in sorted({r["posture"] for r in out})
-               if all(r["forward"] and r["upright"] for r in out if r["posture"] == name)]
-    return {"modes": list(modes), "seconds": seconds, "workers": workers, "wall_s": wall, "cells": out,
-            "forward_in_all_modes": winners}
+    return {"modes": list(modes), "seconds": seconds, "profile": profile, "workers": workers, "wall_s": wall,
+            "complete": complete, "cells": out, **forward_postures(out, modes, seconds)}
+
+
+def forward_postures(cells: list, modes, seconds: float) -> dict:
+    """The postures that moved forward (at least FORWARD_MIN_SPEED on average, upright) in every
+    mode run; `all_modes` says whether those were all six (otherwise the claim is only about
+    the modes run)."""
+    min_dx = FORWARD_MIN_SPEED * seconds
+    by_posture: dict = {}
+    for c in cells:
+        by_posture.setdefault(c["posture"], {})[c["mode"]] = c
+    winners = [name for name, got in sorted(by_posture.items())
+               if set(got) >= set(modes) and all(got[m]["upright"] and got[m]["dx_m"] >= min_dx for m in modes)]
+    return {"forward_in_all_modes": winners, "forward_min_dx_m": min_dx,
+            "all_modes": sorted(modes) == [1, 2, 3, 4, 5, 6]}

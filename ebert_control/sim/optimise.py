@@ -10,6 +10,9 @@ same study; the parent shows one progress bar over all of them.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
+import signal
+import sys
 import time
 from pathlib import Path
 
@@ -89,12 +92,23 @@ def _sampler(seed: int | None):
 
 
 def _worker(storage: str, study_name: str, mode: int, n_trials: int, seed, excite_seconds, step_seconds, profile):
+    """One worker process. SIGINT (the parent's, or a terminal's Ctrl-C) ends it after the
+    trial in progress, which is completed and stored: no trial is left half-run in the study."""
+    import signal
+
     import optuna
 
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(True))
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.load_study(study_name=study_name, storage=storage, sampler=_sampler(seed))
+
+    def after_trial(study, _trial):
+        if stop:
+            study.stop()
+
     study.optimize(lambda t: _objective(t, mode, excite_seconds, step_seconds, profile), n_trials=n_trials,
-                   gc_after_trial=False)
+                   gc_after_trial=False, callbacks=[after_trial])
 
 
 def default_storage(out_dir: Path) -> str:
@@ -129,16 +143,28 @@ def optimise(mode: int, trials: int, storage: str, study_name: str | None = None
         from tqdm import tqdm
 
         bar = tqdm(total=trials, desc=f"mode {mode} CMA-ES", unit="trial")
+    interrupted = False
     try:
         while any(pr.is_alive() for pr in procs):
-            time.sleep(0.5)
-            if bar is not None:
-                done = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))) - done0
-                bar.n = min(done, trials)
-                best = _best(study)
-                if best is not None:
-                    bar.set_postfix(best=f"{best.value:+.4f} m/s")
-                bar.refresh()
+            try:
+                time.sleep(0.5)
+                if bar is not None:
+                    done = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))) - done0
+                    bar.n = min(done, trials)
+                    best = _best(study)
+                    if best is not None:
+                        bar.set_postfix(best=f"{best.value:+.4f} m/s")
+                    bar.refresh()
+            except KeyboardInterrupt:
+                if interrupted:                                   # a second Ctrl-C: abandon the trials
+                    for pr in procs:
+                        pr.terminate()
+                    break
+                interrupted = True
+                print("stopping after the trials in progress (Ctrl-C again to abandon them)", file=sys.stderr)
+                for pr in procs:                                  # a Ctrl-C on the terminal has told them already
+                    if pr.is_alive():
+                        os.kill(pr.pid, signal.SIGINT)
     finally:
         for pr in procs:
             pr.join()
@@ -146,15 +172,21 @@ def optimise(mode: int, trials: int, storage: str, study_name: str | None = None
             bar.close()
     wall = time.perf_counter() - wall
     failed = [pr.exitcode for pr in procs if pr.exitcode != 0]
-    if failed:
+    if failed and not interrupted:
         raise RuntimeError(f"optimisation worker(s) failed with exit codes {failed}")
     best = _best(study)
     completed = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
     start = next((t for t in completed if t.number == 0), None)
-    return {"mode": mode, "profile": profile, "study": study_name, "storage": storage, "trials": trials,
-            "trials_in_study": len(completed), "workers": workers, "wall_s": wall,
-            "start_params": start_point(mode, profile),
-            "start_forward_velocity_mps": start.user_attrs.get("forward_velocity_mps") if start else None,
+    base = {"mode": mode, "profile": profile, "study": study_name, "storage": storage, "trials": trials,
+            "trials_done": len(completed) - done0, "trials_in_study": len(completed), "workers": workers,
+            "wall_s": wall, "interrupted": interrupted, "start_params": start_point(mode, profile),
+            "start_forward_velocity_mps": start.user_attrs.get("forward_velocity_mps") if start else None}
+    if best is None:
+        return {**base, "best_params": None, "best_forward_velocity_mps": None, "best_upright": None,
+                "best_trial": None, "best_gait_frequency_peaks_hz": None, "improved": False}
+    improved = best.number != 0 and (start is None or best.value > start.value)
+    return {**base,
+            "improved": improved,
             "best_params": best.user_attrs["params"], "best_forward_velocity_mps": best.user_attrs["forward_velocity_mps"],
             "best_upright": best.user_attrs["upright"], "best_trial": best.number,
             "best_gait_frequency_peaks_hz": best.user_attrs.get("gait_frequency_peaks_hz")}

@@ -1,0 +1,111 @@
+"""Ctrl-C in a long job: it stops after the trial, cell or mode in progress, writes what
+finished, prints how to resume and exits 130. SIGINT is sent once the first piece of work
+is done (a condition watched with a deadline, not a fixed sleep)."""
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+
+def start(module, *argv):
+    return subprocess.Popen([sys.executable, "-m", f"ebert_control.cli.{module}", *map(str, argv)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for(proc, condition, what, timeout=120.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if condition():
+            return
+        if proc.poll() is not None:
+            out, err = proc.communicate()
+            pytest.fail(f"ended (status {proc.returncode}) before {what}: {err[-2000:]}")
+        time.sleep(0.05)
+    proc.kill()
+    pytest.fail(f"no {what} within {timeout} s")
+
+
+def interrupt(proc, timeout=120.0):
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=timeout)
+    return proc.returncode, out, err
+
+
+def _completed_trials(db: Path) -> int:
+    if not db.is_file():
+        return 0
+    try:
+        with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1) as c:
+            return c.execute("select count(*) from trials where state = 'COMPLETE'").fetchone()[0]
+    except sqlite3.Error:                              # the schema is still being created
+        return 0
+
+
+def test_optimise_stops_after_the_trial_in_progress(tmp_path):
+    db = tmp_path / "optuna.db"
+    proc = start("sim", "optimise", "--mode", "1", "--trials", "30", "--excite", "0.3", "--seconds", "0.3",
+                 "--out", tmp_path, "--json")
+    wait_for(proc, lambda: _completed_trials(db) >= 1, "first completed trial")
+    status, out, err = interrupt(proc)
+    assert status == 130, err[-3000:]
+    assert "Traceback" not in err, err[-3000:]
+    assert "resume with: ebert-sim optimise --mode 1 --trials" in err
+    r = json.loads(out)
+    assert r["interrupted"] is True and 1 <= r["trials_done"] < 30
+    assert r["trials_done"] == _completed_trials(db)                 # every finished trial kept, none half-run
+    assert json.loads((tmp_path / "optimise_mode1.json").read_text())["trials_done"] == r["trials_done"]
+    with sqlite3.connect(db) as c:
+        assert c.execute("select count(*) from trials where state = 'RUNNING'").fetchone()[0] == 0
+
+
+def test_grid_stops_after_the_cells_in_progress_and_resumes(tmp_path):
+    record = tmp_path / "grid.json"
+
+    def cells():
+        try:
+            return len(json.loads(record.read_text())["cells"])
+        except (OSError, ValueError):
+            return 0
+
+    proc = start("sim", "grid", "--seconds", "0.3", "--modes", "1", "--workers", "1", "--out", tmp_path, "--json")
+    wait_for(proc, lambda: cells() >= 1, "first finished cell")
+    status, out, err = interrupt(proc)
+    assert status == 130, err[-3000:]
+    assert "Traceback" not in err
+    assert f"resume with: ebert-sim grid --seconds 0.3 --modes 1 --workers 1 --out {tmp_path} --resume {record}" in err
+    r = json.loads(record.read_text())
+    assert r["complete"] is False and 1 <= len(r["cells"]) < 16
+    assert (tmp_path / "grid.png").is_file()
+
+
+def test_grid_resume_runs_only_the_missing_cells():
+    from ebert_control.sim.experiments import GRID, grid
+
+    done = [{"posture": "grid_%d%d%d%d" % g, "ijkl": list(g), "mode": 1, "dx_m": 0.0, "upright": True,
+             "forward": False} for g in GRID[1:]]
+    r = grid((1,), 0.3, 1, done_cells=done)
+    assert r["complete"] is True and len(r["cells"]) == 16
+    new = [c for c in r["cells"] if c["ijkl"] == [0, 0, 0, 0]]
+    assert len(new) == 1 and new[0]["seconds"] == 0.3 and "realtime_factor" in new[0]   # the one cell actually run
+
+
+def test_nnm_stops_after_the_mode_in_progress(tmp_path):
+    out_dir = tmp_path / "nnm"
+    proc = start("modes", "nnm", "--mode", "1", "--mode", "4", "--mode", "6", "--energies", "1", "--samples", "16",
+                 "--workers", "1", "--out", out_dir)
+    wait_for(proc, lambda: any(out_dir.glob("nnm_standing_mode*.npz")), "first finished mode")
+    status, out, err = interrupt(proc)
+    assert status == 130, err[-3000:]
+    assert "Traceback" not in err
+    record = json.loads((out_dir / "nnm_standing.json").read_text())
+    done = [m["mode"] for m in record["modes"]]
+    assert record["complete"] is False and 1 <= len(done) < 3
+    left = [m for m in (1, 4, 6) if m not in done]
+    assert "resume with: ebert-modes nnm " + " ".join(f"--mode {m}" for m in left) in err
+    assert sorted(int(p.stem[-1]) for p in out_dir.glob("nnm_standing_mode*.npz")) == done

@@ -1,0 +1,205 @@
+"""The tools' error convention: bad input -> one line naming it, exit 2, before any work;
+results that cannot be stood behind -> the reason, exit 1; no hang on an error in a worker
+process; a closed stdout ends quietly. Each case is a command, its message and its status."""
+import json
+import os
+import pickle
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ebert_control.errors import UsageError, WorkerError, check_output_dir, check_output_file
+from ebert_control.schema import ConfigError
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def run(module, *argv, env=None, timeout=60):
+    return subprocess.run([sys.executable, "-m", f"ebert_control.cli.{module}", *map(str, argv)], capture_output=True,
+                          text=True, timeout=timeout, env={**os.environ, **(env or {})})
+
+
+def one_line_error(p, needle, status=2):
+    assert p.returncode == status, (p.returncode, p.stderr[-3000:])
+    assert "Traceback" not in p.stderr, p.stderr[-3000:]
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert lines and needle in lines[-1], p.stderr[-3000:]
+
+
+@pytest.fixture()
+def bad_config(tmp_path):
+    """A config directory whose robot.yaml has a negative trunk mass."""
+    d = tmp_path / "config"
+    shutil.copytree(REPO / "config", d)
+    text = (d / "robot.yaml").read_text()
+    (d / "robot.yaml").write_text(text.replace("  mass: ", "  mass: -", 1))
+    return d
+
+
+# ---- in-process: the checks made before any work (fast) --------------------------------------
+
+@pytest.mark.parametrize("argv, needle", [
+    (["excite", "--mode", "3", "--seconds", "0"], "ebert-sim: --seconds 0: must be positive (s)"),
+    (["excite", "--mode", "3", "--seconds", "-2"], "ebert-sim: --seconds -2: must be positive (s)"),
+    (["step", "--mode", "3", "--excite", "0"], "ebert-sim: --excite 0: must be positive (s)"),
+    (["excite", "--mode", "3", "--velocity-limit", "10"], "ebert-sim: --velocity-limit 10: must be in (0, 5] rad/s"),
+    (["excite", "--mode", "3", "--out", "/proc/x"], "ebert-sim: --out /proc/x: cannot create the directory"),
+    (["grid", "--workers", "0"], "ebert-sim: --workers 0: must be at least 1"),
+    (["grid", "--modes", "1,1"], "ebert-sim: --modes '1,1': must list distinct modes 1..6"),
+    (["optimise", "--mode", "3", "--trials", "2", "--storage", "bogus://x"],
+     "ebert-sim: --storage bogus://x: not a usable database URL"),
+    (["optimise", "--mode", "3", "--trials", "2", "--profile-out", "/nonexistent/dir/c.yaml"],
+     "ebert-sim: --profile-out /nonexistent/dir/c.yaml: directory /nonexistent/dir does not exist"),
+    (["grid", "--resume", "/nonexistent/grid.json"], "ebert-sim: --resume /nonexistent/grid.json: no such grid record"),
+])
+def test_sim_refuses_bad_arguments_before_any_work(argv, needle, capsys, tmp_path):
+    from ebert_control.cli.sim import main
+
+    if "--out" not in argv:
+        argv = argv + ["--out", str(tmp_path / "out")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(needle), err
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["nnm", "--workers", "0"], "ebert-modes: --workers 0: must be at least 1"),
+    (["nnm", "--energies", "0"], "ebert-modes: --energies 0: must be at least 1"),
+    (["nnm", "--amplitude", "-0.01"], "ebert-modes: --amplitude -0.01: must be positive (m)"),
+    (["nnm", "--out", "/proc/x"], "ebert-modes: --out /proc/x: cannot create the directory"),
+    (["plot", "--input", "/nonexistent"], "ebert-modes: --input /nonexistent: no nnm_standing_mode*.npz"),
+])
+def test_modes_refuses_bad_arguments_before_any_work(argv, needle, capsys):
+    from ebert_control.cli.modes import main
+
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(needle), err
+
+
+def test_linear_output_into_a_missing_directory_is_refused_before_the_table(capsys, tmp_path):
+    from ebert_control.cli.modes import main
+
+    target = tmp_path / "missing" / "modes.yaml"
+    assert main(["linear", "--output", str(target)]) == 2
+    out = capsys.readouterr()
+    assert out.out == ""                                          # no table printed before the refusal
+    assert out.err.strip() == f"ebert-modes: --output {target}: directory {target.parent} does not exist"
+
+
+def test_a_spring_matrix_that_is_not_positive_definite_names_its_key(tmp_path, capsys):
+    from ebert_control.cli.modes import main
+
+    text = (REPO / "config" / "robot.yaml").read_text()
+    bad = tmp_path / "robot.yaml"
+    bad.write_text(text.replace("hip_knee: [[13.1, -6.55], [-6.55, 6.55]]", "hip_knee: [[13.1, -6.55], [-6.55, 1.0]]"))
+    assert "[-6.55, 1.0]" in bad.read_text()
+    assert main(["--robot", str(bad), "linear", "--no-write"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("ebert-modes: robot.yaml: key 'springs.hip_knee': [[13.1, -6.55], [-6.55, 1.0]] must be "
+                          "symmetric positive definite"), err
+
+
+def test_output_checks():
+    with pytest.raises(UsageError, match="exists and is not a directory"):
+        check_output_dir("--out", REPO / "README.md")
+    with pytest.raises(UsageError, match="is a directory, not a file"):
+        check_output_file("--output", REPO)
+    with pytest.raises(UsageError, match="cannot write in /proc"):
+        check_output_file("--output", "/proc/x.yaml")
+
+
+# ---- exceptions across processes; no hang ------------------------------------------------------
+
+def test_config_error_and_worker_errors_survive_pickling():
+    e = pickle.loads(pickle.dumps(ConfigError("config/robot.yaml", "trunk.mass", "value -1 is below the minimum 0.1")))
+    assert isinstance(e, ConfigError) and (e.source, e.key) == ("config/robot.yaml", "trunk.mass")
+    assert str(e) == "config/robot.yaml: key 'trunk.mass': value -1 is below the minimum 0.1"
+    for cls in (UsageError, WorkerError):
+        assert str(pickle.loads(pickle.dumps(cls("what and why")))) == "what and why"
+
+
+def _raise_config_error(item):
+    if item == 1:
+        raise ConfigError("robot.yaml", "springs", f"item {item}")
+    return item
+
+
+def test_an_error_in_a_pool_worker_reaches_the_parent_at_once():
+    from ebert_control.jobs import run_jobs
+
+    got = []
+    with pytest.raises(ConfigError, match="robot.yaml: key 'springs': item 1"):
+        run_jobs(_raise_config_error, [0, 1, 2, 3], 2, lambda item, r: got.append(r))
+    assert 1 not in got
+
+
+def test_grid_with_a_bad_robot_yaml_ends_at_once(bad_config, tmp_path):
+    p = run("sim", "grid", "--seconds", "1", "--modes", "1", "--out", tmp_path / "g",
+            env={"EBERT_CONFIG_DIR": str(bad_config)}, timeout=60)
+    one_line_error(p, f"ebert-sim: {bad_config}/robot.yaml: key 'trunk.mass': value -5.2688 is below the minimum")
+
+
+def test_nnm_with_a_bad_robot_file_names_it(bad_config, tmp_path):
+    p = run("modes", "--robot", bad_config / "robot.yaml", "nnm", "--mode", "1", "--energies", "1",
+            "--out", tmp_path / "n", timeout=60)
+    one_line_error(p, f"ebert-modes: {bad_config}/robot.yaml: key 'trunk.mass'")
+    assert "BrokenProcessPool" not in p.stderr
+
+
+def test_excite_with_a_bad_robot_yaml_exits_2(bad_config, tmp_path):
+    p = run("sim", "excite", "--mode", "3", "--out", tmp_path, env={"EBERT_CONFIG_DIR": str(bad_config)})
+    one_line_error(p, f"ebert-sim: {bad_config}/robot.yaml: key 'trunk.mass'")
+
+
+def test_a_closed_stdout_ends_quietly():
+    proc = subprocess.Popen([sys.executable, "-m", "ebert_control.cli.modes", "linear", "--posture", "all",
+                             "--no-write"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.readline()                                   # `| head -1`
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 141, err
+    assert "BrokenPipeError" not in err and "Traceback" not in err, err
+
+
+# ---- results that cannot be stood behind ---------------------------------------------------------
+
+def test_excite_too_short_to_measure_says_so(tmp_path):
+    p = run("sim", "excite", "--mode", "3", "--seconds", "0.3", "--out", tmp_path)
+    one_line_error(p, "ebert-sim: excite mode 3 (0.3 s): no valid result: the 0.149 s analysed hold 0.5 periods at "
+                      "3.34 Hz, at least 3 are needed", status=1)
+    assert "run at least 1.8 s" in p.stderr and "frequency" not in p.stdout
+    r = json.loads((tmp_path / "excite_mode3.json").read_text())
+    assert r["valid"] is False and "periods" in r["reason"]
+
+
+def test_excite_without_a_spectral_peak_says_so(tmp_path):
+    p = run("sim", "excite", "--mode", "3", "--seconds", "0.05", "--out", tmp_path, "--json")
+    assert p.returncode == 1, p.stderr[-2000:]
+    r = json.loads(p.stdout)
+    assert r["valid"] is False and r["frequency_hz"] is None and "no spectral peak" in r["reason"]
+
+
+def test_validity_checks():
+    from ebert_control.analysis.run import validity
+
+    assert validity(4.0, 3.3, 0.05, 1e-4, firings=20, predicted_hz=3.3) == (True, "")
+    ok, why = validity(5.0, 0.62, 4e-21, 1e-4, firings=0, predicted_hz=3.3)     # ebert-up on the rigid plant
+    assert not ok and "nothing oscillated: xd_b amplitude 4e-21 is below the noise floor" in why
+    assert "the controller never fired" in why
+    ok, why = validity(0.15, 135.2, 0.01, 1e-4, firings=3, predicted_hz=3.34)  # excite --seconds 0.3
+    assert not ok and why.startswith("the 0.15 s analysed hold 0.5 periods at 3.34 Hz")
+
+
+def test_up_refuses_bad_arguments_before_starting():
+    p = run("up", "--velocity-limit", "10")
+    one_line_error(p, "ebert-up: --velocity-limit 10: must be in (0, 5] rad/s")
+    assert "LoopbackBus" not in p.stderr
+    p = run("up", "--excite", "5", "--plant", "rigid")
+    one_line_error(p, "ebert-up: --excite on the rigid plant: its links follow the motors exactly")
+    assert "use --plant sim" in p.stderr
+    p = run("up", "--record", "/nonexistent/dir/bag")
+    one_line_error(p, "ebert-up: --record /nonexistent/dir/bag: directory /nonexistent/dir does not exist")
