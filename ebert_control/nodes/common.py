@@ -281,7 +281,14 @@ class Latest:
 
 
 class StaleReporter:
-    """Counts stale outputs, logs transitions, publishes a 1 Hz DiagnosticStatus."""
+    """Counts stale outputs, logs transitions, publishes a 1 Hz DiagnosticStatus.
+
+    Start-up is not a fault: until the inputs are fresh for the first time the node is
+    'starting' (one info line, diagnostics OK "starting: waiting for <input>"); only an input
+    that goes stale after that, or that has not come STARTUP_GRACE seconds after start, is
+    reported as stale (warning, diagnostics WARN)."""
+
+    STARTUP_GRACE = 5.0      # s without any fresh input after start before it counts as a fault
 
     def __init__(self, node, name: str, inputs, hardware_id: str | None = None):
         from diagnostic_msgs.msg import DiagnosticArray
@@ -297,6 +304,9 @@ class StaleReporter:
         self.transitions = 0
         self._last_log = 0.0
         self.cause = ""
+        self.starting = True
+        self._started_at = time.monotonic()
+        self._start_logged = False
         self.pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
         node.create_timer(1.0, self.publish)
 
@@ -305,6 +315,20 @@ class StaleReporter:
             self.stale_count += 1
         else:
             self.ok_count += 1
+        if self.starting:
+            if not stale:
+                self.starting = False
+                self.node.get_logger().info("inputs fresh: running")
+            elif not self._start_logged:
+                self._start_logged = True
+                self.node.get_logger().info(f"starting: waiting for {cause or ', '.join(self.inputs)}")
+                self.cause = cause
+                return
+            elif time.monotonic() - self._started_at < self.STARTUP_GRACE:
+                self.cause = cause
+                return
+            else:
+                self.starting = False            # no input long after start: that is a fault
         if stale != self.stale:
             self.transitions += 1
             now = time.monotonic()
@@ -322,7 +346,8 @@ class StaleReporter:
 
         st = DiagnosticStatus(name=f"{self.name}: inputs", hardware_id=self.hardware_id)
         st.level = DiagnosticStatus.WARN if self.stale else DiagnosticStatus.OK
-        st.message = f"stale: {self.cause}" if self.stale else "fresh"
+        st.message = f"stale: {self.cause}" if self.stale else \
+            f"starting: waiting for {self.cause or ', '.join(self.inputs)}" if self.starting else "fresh"
         st.values = [KeyValue(key="inputs", value=", ".join(self.inputs)),
                      KeyValue(key="stale_outputs", value=str(self.stale_count)),
                      KeyValue(key="fresh_outputs", value=str(self.ok_count))]
@@ -455,9 +480,24 @@ def create_checked(node_factory, files):
     return node
 
 
+def log_up(node) -> None:
+    """The node's one 'up' line: what it is connected to."""
+    from .node_help import connections
+
+    node.get_logger().info(f"up: {connections(node)}")
+
+
 def run(node_factory, args=None, executor: str = "events") -> int:
     """Create the node, spin until Ctrl-C / SIGTERM, call node.on_shutdown(), exit status.
-    Parameter files given with --ros-args --params-file are checked first (exit 2)."""
+    --help / -h (before --ros-args) prints the node's parameters, topics and services and
+    returns 0 without creating anything (nodes/node_help.py). Parameter files given with
+    --ros-args --params-file are checked first (exit 2)."""
+    argv = sys.argv if args is None else list(args)
+    if isinstance(node_factory, type):
+        from .node_help import print_help, wants_help
+
+        if wants_help(argv):
+            return print_help(node_factory, argv)
     try:
         files = checked_parameter_files(args)
     except StartupError as exc:
@@ -470,6 +510,7 @@ def run(node_factory, args=None, executor: str = "events") -> int:
     try:
         node = create_checked(node_factory, files)
         apply_cpu_affinity(node)
+        log_up(node)
         ex = make_executor(executor)
         ex.add_node(node)
         freeze_heap()
