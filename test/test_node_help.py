@@ -64,8 +64,7 @@ def ros():
     rclpy.shutdown()
 
 
-@pytest.mark.parametrize("name", ["hardware_bridge", "sea_torque", "imu_fusion", "tau_z", "controller", "teleop",
-                                  "recorder"])
+@pytest.mark.parametrize("name", sorted(NODES))
 def test_help_matches_the_node_as_constructed(name, ros, tmp_path):
     from rclpy.parameter import Parameter
 
