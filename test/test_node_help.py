@@ -122,3 +122,30 @@ def test_startup_is_not_a_stale_fault(ros):
         assert rep2.stale and logs[-1][0] == "warning"
     finally:
         node.destroy_node()
+
+
+def test_a_node_process_logs_one_up_line_with_its_connections():
+    import os
+    import signal
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", NODES["sea_torque"][0]], stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "RCUTILS_LOGGING_BUFFERED_STREAM": "0"})
+    lines = []
+    end = time.monotonic() + 60
+    try:
+        while time.monotonic() < end:
+            line = proc.stderr.readline()
+            if not line:
+                break
+            lines.append(line)
+            if "up:" in line:
+                break
+    finally:
+        proc.send_signal(signal.SIGINT)
+        rest = proc.communicate(timeout=30)[1]
+    ups = [ln for ln in lines + rest.splitlines() if "[sea_torque]: up:" in ln]
+    assert len(ups) == 1, lines
+    assert ups[0].rstrip().endswith("up: subscribes /link_states, /motor_states; "
+                                    "publishes /diagnostics, /joint_torques, /sea_power"), ups
+    assert "stale" not in "".join(lines) + rest

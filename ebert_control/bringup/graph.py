@@ -33,10 +33,15 @@ class NodeSpec:
         return getattr(importlib.import_module(module), cls)
 
     def create(self):
+        """The node, in this process; it logs its 'up' line (as nodes/common.run does)."""
+        from ..nodes.common import log_up
+
         overrides = [Parameter(k, value=v) for k, v in self.params.items()]
         cli = ["--ros-args"] + [a for f in self.params_files for a in ("--params-file", str(f))] if self.params_files \
             else None
-        return self.node_class()(parameter_overrides=overrides, cli_args=cli, namespace=self.namespace or None)
+        node = self.node_class()(parameter_overrides=overrides, cli_args=cli, namespace=self.namespace or None)
+        log_up(node)
+        return node
 
     def ros_args(self) -> list[str]:
         out = ["--ros-args"]
