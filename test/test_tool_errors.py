@@ -51,13 +51,15 @@ def bad_config(tmp_path):
     (["grid", "--modes", "1,1"], "ebert-sim: --modes '1,1': must list distinct modes 1..6"),
     (["optimise", "--mode", "3", "--trials", "2", "--storage", "bogus://x"],
      "ebert-sim: --storage bogus://x: not a usable database URL"),
-    (["optimise", "--mode", "3", "--trials", "2", "--profile-out", "/nonexistent/dir/c.yaml"],
-     "ebert-sim: --profile-out /nonexistent/dir/c.yaml: directory /nonexistent/dir does not exist"),
-    (["grid", "--resume", "/nonexistent/grid.json"], "ebert-sim: --resume /nonexistent/grid.json: no such grid record"),
+    (["optimise", "--mode", "3", "--trials", "2", "--profile-out", "MISSING/c.yaml"],
+     "ebert-sim: --profile-out MISSING/c.yaml: directory MISSING does not exist"),
+    (["grid", "--resume", "MISSING/grid.json"], "ebert-sim: --resume MISSING/grid.json: no such grid record"),
 ])
 def test_sim_refuses_bad_arguments_before_any_work(argv, needle, capsys, tmp_path):
     from ebert_control.cli.sim import main
 
+    missing = str(tmp_path / "missing")
+    argv, needle = [a.replace("MISSING", missing) for a in argv], needle.replace("MISSING", missing)
     if "--out" not in argv:
         argv = argv + ["--out", str(tmp_path / "out")]
     assert main(argv) == 2
@@ -194,12 +196,15 @@ def test_validity_checks():
     assert not ok and why.startswith("the 0.15 s analysed hold 0.5 periods at 3.34 Hz")
 
 
-def test_up_refuses_bad_arguments_before_starting():
+def test_up_refuses_bad_arguments_before_starting(tmp_path):
     p = run("up", "--velocity-limit", "10")
     one_line_error(p, "ebert-up: --velocity-limit 10: must be in (0, 5] rad/s")
     assert "LoopbackBus" not in p.stderr
-    p = run("up", "--excite", "5", "--plant", "rigid")
-    one_line_error(p, "ebert-up: --excite on the rigid plant: its links follow the motors exactly")
-    assert "use --plant sim" in p.stderr
-    p = run("up", "--record", "/nonexistent/dir/bag")
-    one_line_error(p, "ebert-up: --record /nonexistent/dir/bag: directory /nonexistent/dir does not exist")
+    p = run("up", "--excite", "5", "--plant", "rigid", "--record", tmp_path / "bag")
+    one_line_error(p, "ebert-up: --excite --record on the rigid plant: its links follow the motors exactly")
+    assert "use --plant sim" in p.stderr and not (tmp_path / "bag").exists()
+    missing = tmp_path / "missing"
+    p = run("up", "--record", missing / "bag")
+    one_line_error(p, f"ebert-up: --record {missing}/bag: directory {missing} does not exist")
+    p = run("up", "--record", tmp_path)
+    one_line_error(p, f"ebert-up: --record {tmp_path}: exists; name a new bag")

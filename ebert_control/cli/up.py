@@ -312,8 +312,11 @@ def check_arguments(args, transport: str) -> None:
         if plant not in PLANTS:
             raise UsageError(f"--plant {plant}: unknown (known: {', '.join(sorted(PLANTS))})")
         if args.excite and plant == "rigid":
-            raise UsageError("--excite on the rigid plant: its links follow the motors exactly and the trunk stands "
-                             "still, so nothing can oscillate; use --plant sim (the MuJoCo physics, as make run does)")
+            still = ("the rigid plant: its links follow the motors exactly and the trunk stands still, so nothing "
+                     "can oscillate; use --plant sim (the MuJoCo physics, as make run does)")
+            if args.record:                  # a recorded run is summarised: its numbers would describe nothing
+                raise UsageError(f"--excite --record on {still}")
+            print(f"ebert-up: --excite on {still}; exciting the command path only", file=sys.stderr)
 
 
 def summarise(args, stats: dict) -> int:
