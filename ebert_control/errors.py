@@ -118,11 +118,23 @@ def in_worker(func, *args):
     except KeyboardInterrupt:
         raise
     except ConfigError as exc:
-        return "error", exc
+        return "error", _crossing(exc)
     except (UsageError, ValueError, OSError) as exc:
         return "error", UsageError(one_line(exc))
     except BaseException as exc:  # noqa: BLE001 - everything else crosses as text
         return "error", WorkerError(f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
+
+
+def _crossing(exc: BaseException) -> BaseException:
+    """exc if the parent can re-create it from its pickle, else a UsageError with its message
+    (an exception the parent cannot unpickle would break the pool's result thread)."""
+    import pickle
+
+    try:
+        pickle.loads(pickle.dumps(exc))
+        return exc
+    except Exception:  # noqa: BLE001 - any failure to round-trip
+        return UsageError(one_line(exc))
 
 
 def interrupted(prog: str, resume: str = "") -> int:

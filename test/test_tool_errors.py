@@ -130,13 +130,42 @@ def _raise_config_error(item):
     return item
 
 
-def test_an_error_in_a_pool_worker_reaches_the_parent_at_once():
-    from ebert_control.jobs import run_jobs
-
+POOL_PROBE = """
+import sys
+sys.path.insert(0, {test_dir!r})
+from test_tool_errors import _raise_config_error, _Unpicklable
+from ebert_control.jobs import run_jobs
+from ebert_control.schema import ConfigError
+from ebert_control.errors import WorkerError
+for func, kind in ((_raise_config_error, ConfigError), (_Unpicklable.raise_it, WorkerError)):
     got = []
-    with pytest.raises(ConfigError, match="robot.yaml: key 'springs': item 1"):
-        run_jobs(_raise_config_error, [0, 1, 2, 3], 2, lambda item, r: got.append(r))
-    assert 1 not in got
+    try:
+        run_jobs(func, [0, 1, 2, 3], 2, lambda item, r: got.append(r))
+    except kind as exc:
+        print(type(exc).__name__, str(exc).splitlines()[0], 1 in got)
+"""
+
+
+class _Unpicklable(Exception):
+    """An exception whose __init__ pickling cannot call (as ConfigError's was)."""
+
+    def __init__(self, a, b):
+        super().__init__(f"{a} and {b}")
+
+    @staticmethod
+    def raise_it(item):
+        if item == 1:
+            raise _Unpicklable("needs", "two arguments")
+        return item
+
+
+def test_an_error_in_a_pool_worker_reaches_the_parent_at_once():
+    """In a subprocess with a timeout: an exception the parent cannot re-create used to hang the pool."""
+    p = subprocess.run([sys.executable, "-c", POOL_PROBE.format(test_dir=str(Path(__file__).parent))],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert p.stdout.splitlines() == ["ConfigError robot.yaml: key 'springs': item 1 False",
+                                     "WorkerError _Unpicklable: needs and two arguments False"]
 
 
 def test_grid_with_a_bad_robot_yaml_ends_at_once(bad_config, tmp_path):

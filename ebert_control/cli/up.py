@@ -243,9 +243,9 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
                     break
                 elapsed = time.monotonic() - start
                 if args.excite and elapsed > args.excite:
+                    args.excited_s = time.monotonic() - excite_from
                     set_params("controller", operating_mode="stop")
                     args.excite = 0
-                    args.excited_s = time.monotonic() - excite_from
                 if args.duration and elapsed > args.duration:
                     break
             args.ran_s = time.monotonic() - start
