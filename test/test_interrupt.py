@@ -109,3 +109,25 @@ def test_nnm_stops_after_the_mode_in_progress(tmp_path):
     left = [m for m in (1, 4, 6) if m not in done]
     assert "resume with: ebert-modes nnm " + " ".join(f"--mode {m}" for m in left) in err
     assert sorted(int(p.stem[-1]) for p in out_dir.glob("nnm_standing_mode*.npz")) == done
+
+
+def test_up_interrupted_says_how_long_it_excited(tmp_path):
+    import threading
+
+    pytest.importorskip("rclpy")
+    bag = tmp_path / "bag"
+    proc = start("up", "--composed", "--plant", "sim", "--mode", "3", "--excite", "60", "--record", bag)
+    err_lines = []
+    reader = threading.Thread(target=lambda: err_lines.extend(iter(proc.stderr.readline, "")), daemon=True)
+    reader.start()
+    wait_for(proc, lambda: any("ebert-up: excite mode 3: ok" in ln for ln in err_lines), "excitation start", 180)
+    proc.send_signal(signal.SIGINT)
+    out = proc.stdout.read()
+    proc.wait(timeout=180)
+    reader.join(timeout=10)
+    err = "".join(err_lines)
+    assert proc.returncode == 130, (out, err[-3000:])
+    assert "of the 60 s asked (interrupted)" in out, out
+    excited = float(out.split("excited for ")[1].split(" s")[0])
+    assert excited < 60
+    assert f"ebert-up: interrupted after {excited:.1f} s of the 60 s excitation" in err

@@ -284,7 +284,7 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
             rclpy.shutdown()
     if args.record and status == 0:
         status = summarise(args, stats)
-    if status == 0 and getattr(args, "interrupted", False) and args.excite_requested and \
+    if status in (0, EXIT_INVALID) and getattr(args, "interrupted", False) and args.excite_requested and \
             getattr(args, "excited_s", 0.0) < args.excite_requested:
         print(f"ebert-up: interrupted after {args.excited_s:.1f} s of the {args.excite_requested:g} s excitation",
               file=sys.stderr)
