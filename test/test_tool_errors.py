@@ -189,8 +189,7 @@ def test_excite_with_a_bad_robot_yaml_exits_2(bad_config, tmp_path):
 def test_a_closed_stdout_ends_quietly():
     proc = subprocess.Popen([sys.executable, "-m", "ebert_control.cli.modes", "linear", "--posture", "all",
                              "--no-write"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    proc.stdout.readline()                                   # `| head -1`
-    proc.stdout.close()
+    proc.stdout.close()            # the reader has gone before the table is written (as `| head` after its lines)
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=60) == 141, err
     assert "BrokenPipeError" not in err and "Traceback" not in err, err
