@@ -236,3 +236,29 @@ def test_up_refuses_bad_arguments_before_starting(tmp_path):
     one_line_error(p, f"ebert-up: --record {missing}/bag: directory {missing} does not exist")
     p = run("up", "--record", tmp_path)
     one_line_error(p, f"ebert-up: --record {tmp_path}: exists; name a new bag")
+
+
+def _npz(path, mode, run_id):
+    import numpy as np
+
+    t = np.linspace(0, 2 * np.pi, 20)
+    clouds = np.array([np.hstack([np.outer(np.cos(t), np.full(6, a)), np.outer(np.sin(t), np.full(6, a))])
+                       for a in (0.001, 0.002)])
+    np.savez_compressed(path, mode=mode, energies=np.array([0.01, 0.02]), periods=np.array([1.0, 0.99]),
+                        linear_period=1.0, clouds=clouds, x_eq=np.zeros(6), dominant="z", com=clouds[:, :, :3],
+                        singular_values=np.array([0.9, 0.1]), run_id=run_id, amplitude_m=0.02)
+
+
+def test_plot_refuses_npz_files_of_different_runs(tmp_path, capsys):
+    from ebert_control.cli.modes import main
+
+    _npz(tmp_path / "nnm_standing_mode1.npz", 1, "aaaa")
+    _npz(tmp_path / "nnm_standing_mode4.npz", 4, "bbbb")
+    assert main(["plot", "--input", str(tmp_path), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (f"ebert-modes: --input {tmp_path}: the .npz files come from nnm runs with different inputs "
+                   "(run aaaa (2 energies): M1; run bbbb (2 energies): M4); plot one run (its own --out) or pass "
+                   "--mix-runs")
+    assert not list(tmp_path.glob("*.png"))
+    assert main(["plot", "--input", str(tmp_path), "--out", str(tmp_path), "--mix-runs"]) == 0
+    assert len(list(tmp_path.glob("*.png"))) == 4

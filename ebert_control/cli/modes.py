@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -155,6 +154,17 @@ def _solve_job(job):
     return _solve_mode(*job)
 
 
+def nnm_run_id(args) -> str:
+    """The identity of an nnm run: a hash of its inputs (posture, energies, amplitude, samples,
+    the robot description). Runs with equal inputs give equal results and combine (a resumed
+    run); ebert-modes plot refuses files of different ones."""
+    import hashlib
+
+    inputs = {"posture": args.posture, "energies": args.energies, "amplitude": args.amplitude,
+              "samples": args.samples, "robot": config.load("robot", args.robot)}
+    return hashlib.sha1(json.dumps(inputs, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
 def cmd_nnm(args) -> int:
     from ..jobs import run_jobs
 
@@ -162,7 +172,15 @@ def cmd_nnm(args) -> int:
     out = check_output_dir("--out", args.out)
     load_robot(args.robot)                         # a bad robot file: refused here, not in a worker
     start = time.monotonic()
-    run_id = f"{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}-{os.getpid()}"
+    run_id = nnm_run_id(args)
+    record_path = out / f"nnm_{args.posture}.json"
+    earlier = []                                   # modes of an interrupted run with the same inputs
+    try:
+        prev = json.loads(record_path.read_text())
+        if prev.get("run_id") == run_id:
+            earlier = [m for m in prev["modes"] if m["mode"] not in modes]
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
     summaries = []
 
     def got(_job, res):
@@ -178,8 +196,9 @@ def cmd_nnm(args) -> int:
     complete = run_jobs(_solve_job, jobs, args.workers, got, label="mode")
     summaries.sort(key=lambda s: s["mode"])
     record = {"posture": args.posture, "amplitude_m": args.amplitude, "run_id": run_id, "complete": complete,
-              "modes": summaries, "wall_time_s": time.monotonic() - start, "output": str(out)}
-    (out / f"nnm_{args.posture}.json").write_text(json.dumps(record, indent=2))
+              "modes": sorted(earlier + summaries, key=lambda s: s["mode"]), "wall_time_s": time.monotonic() - start,
+              "output": str(out)}
+    record_path.write_text(json.dumps(record, indent=2))
     if args.json:
         print_json(record)
     else:
@@ -194,7 +213,8 @@ def cmd_nnm(args) -> int:
         left = [m for m in modes if m not in {s["mode"] for s in summaries}]
         return interrupted("ebert-modes", "ebert-modes nnm " + " ".join(f"--mode {m}" for m in left)
                            + f" --posture {args.posture} --energies {args.energies} --amplitude {args.amplitude:g}"
-                           f" --samples {args.samples} --out {args.out} (into a new --out: plot refuses mixed runs)")
+                           f" --samples {args.samples} --out {args.out}"
+                           + (f" --robot {args.robot}" if args.robot else ""))
     return 0
 
 
@@ -220,8 +240,8 @@ def cmd_plot(args) -> int:
         runs.setdefault(key, []).append(mode)
     if len(runs) > 1 and not args.mix_runs:
         desc = "; ".join(f"run {k[0]} ({k[1]} energies): M{', M'.join(map(str, sorted(v)))}" for k, v in runs.items())
-        raise UsageError(f"--input {src}: the .npz files come from different nnm runs ({desc}); plot one run "
-                         "(its own --out) or pass --mix-runs")
+        raise UsageError(f"--input {src}: the .npz files come from nnm runs with different inputs ({desc}); "
+                         "plot one run (its own --out) or pass --mix-runs")
     written = [plots.save(plots.period_ratio(data, args.posture), out / f"period_ratio_{args.posture}.png", 110),
                plots.save(plots.phase_portraits(data, args.posture), out / f"phase_portraits_{args.posture}.png", 110),
                plots.save(plots.com_paths(data, args.posture), out / f"com_paths_{args.posture}.png", 110),
