@@ -83,6 +83,7 @@ class ControllerNode(StreamNode):
         self._last_input = 0.0
         self._last_state_key = None
         self._stale_reported = False
+        self._ever_fresh = False
         self._stale_changes = 0
         self._last_stale_log = -1e9
         # Stale input: hold commands at 100 Hz keep the bridge's 20 ms command watchdog satisfied.
@@ -158,7 +159,11 @@ class ControllerNode(StreamNode):
         if stale != self._stale_reported:
             self._stale_changes += 1
             now = time.monotonic()
-            if now - self._last_stale_log >= 1.0:      # a flapping input logs once a second, not per flip
+            if not self._ever_fresh:                  # start-up, not a fault (nodes/common.py StaleReporter)
+                self._ever_fresh = not stale
+                self.get_logger().info("inputs fresh: running" if not stale else
+                                       f"starting: holding ({reason}) until the first fresh input")
+            elif now - self._last_stale_log >= 1.0:    # a flapping input logs once a second, not per flip
                 self._last_stale_log = now
                 if stale:
                     self.get_logger().warning(f"holding: {reason} ({self._stale_changes} changes so far)")
