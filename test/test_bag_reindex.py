@@ -382,7 +382,8 @@ def test_composed_graph_killed_while_recording(tmp_path):
     stamp against the cycle count the bridge reports in /diagnostics (recorded in the same bag)."""
     rng = random.Random(SEED + 3)
     bag = tmp_path / "composed"
-    proc = subprocess.Popen([sys.executable, "-m", "ebert_control.cli.up", "--composed", "--excite", "60", "--record",
+    proc = subprocess.Popen([sys.executable, "-m", "ebert_control.cli.up", "--composed", "--excite", "60", "--allow-rigid",
+                             "--record",
                              str(bag)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         lines = []

@@ -229,7 +229,7 @@ def test_up_refuses_bad_arguments_before_starting(tmp_path):
     one_line_error(p, "ebert-up: --velocity-limit 10: must be in (0, 5] rad/s")
     assert "LoopbackBus" not in p.stderr
     p = run("up", "--excite", "5", "--plant", "rigid", "--record", tmp_path / "bag")
-    one_line_error(p, "ebert-up: --excite --record on the rigid plant: its links follow the motors exactly")
+    one_line_error(p, "ebert-up: --excite on the rigid plant: its links follow the motors exactly")
     assert "use --plant sim" in p.stderr and not (tmp_path / "bag").exists()
     missing = tmp_path / "missing"
     p = run("up", "--record", missing / "bag")

@@ -56,7 +56,8 @@ def run():
     graph is up and exciting, and is counted once every topic has a message stamped after
     its end (each topic arrives in order: nothing stamped inside it is still to come)."""
     proc = subprocess.Popen([sys.executable, "-m", "ebert_control.cli.up", "--composed", "--mode", "3",
-                             "--excite", "60"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             "--excite", "60", "--allow-rigid"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
     rclpy.init()
     node = rclpy.create_node("up_probe")
     stamps = {t: [] for t in TOPICS}

@@ -125,6 +125,11 @@ def run_graph(args) -> int:
     if args.excite and not enable:
         print("ebert-up: --excite needs the drives enabled at start (--enable)", file=sys.stderr)
         return 2
+    try:
+        check_excite_plant(args)
+    except UsageError as exc:
+        print(f"ebert-up: {exc}", file=sys.stderr)
+        return 2
     if args.transport:
         overrides["hardware_bridge"] = {"transport": args.transport}
     if args.thread_priority:
@@ -284,8 +289,10 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
             rclpy.shutdown()
     if args.record and status == 0:
         status = summarise(args, stats)
-    if status in (0, EXIT_INVALID) and getattr(args, "interrupted", False) and args.excite_requested and \
-            getattr(args, "excited_s", 0.0) < args.excite_requested:
+    # Ctrl-C is the ordinary way to stop the graph (status 0); a recorded job whose excitation
+    # it cut short is an interrupted job (130), and the summary says how long it really ran
+    if args.record and status in (0, EXIT_INVALID) and getattr(args, "interrupted", False) and \
+            args.excite_requested and getattr(args, "excited_s", 0.0) < args.excite_requested:
         print(f"ebert-up: interrupted after {args.excited_s:.1f} s of the {args.excite_requested:g} s excitation",
               file=sys.stderr)
         status = EXIT_INTERRUPTED
@@ -311,12 +318,19 @@ def check_arguments(args, transport: str) -> None:
         plant = args.plant or config.load("bridge")["plant"]
         if plant not in PLANTS:
             raise UsageError(f"--plant {plant}: unknown (known: {', '.join(sorted(PLANTS))})")
-        if args.excite and plant == "rigid":
-            still = ("the rigid plant: its links follow the motors exactly and the trunk stands still, so nothing "
-                     "can oscillate; use --plant sim (the MuJoCo physics, as make run does)")
-            if args.record:                  # a recorded run is summarised: its numbers would describe nothing
-                raise UsageError(f"--excite --record on {still}")
-            print(f"ebert-up: --excite on {still}; exciting the command path only", file=sys.stderr)
+        args.still_plant = plant == "rigid"
+
+
+def check_excite_plant(args) -> None:
+    """--excite on a plant that cannot oscillate is refused (with the hint), unless --allow-rigid
+    asks for the command path only (tests of the plumbing)."""
+    if not (args.excite and getattr(args, "still_plant", False)):
+        return
+    still = ("the rigid plant: its links follow the motors exactly and the trunk stands still, so nothing can "
+             "oscillate; use --plant sim (the MuJoCo physics, as make run does)")
+    if not args.allow_rigid:
+        raise UsageError(f"--excite on {still} (--allow-rigid excites the command path anyway)")
+    print(f"ebert-up: --excite on {still}; exciting the command path only (--allow-rigid)", file=sys.stderr)
 
 
 def summarise(args, stats: dict) -> int:
@@ -379,6 +393,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--enable", action=argparse.BooleanOptionalAction, default=None,
                    help="enable the drives at start (default: on the loopback fake only)")
     p.add_argument("--plant", default="", help="loopback plant (default: bridge.yaml)")
+    p.add_argument("--allow-rigid", action="store_true",
+                   help="allow --excite on the rigid plant (nothing oscillates: the command path only)")
     p.add_argument("--velocity-limit", type=float, default=None, help="bridge velocity limiter, rad/s")
     p.add_argument("--executor", default="events", choices=("events", "single"))
     p.add_argument("--excite", type=float, default=0.0, help="excite for S seconds after enabling")
