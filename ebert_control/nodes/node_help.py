@@ -244,8 +244,8 @@ _INFRASTRUCTURE = {"describe_parameters", "get_parameters", "get_parameter_types
 
 
 def connections(node) -> str:
-    """The node's live publishers, subscriptions, services and clients (rclpy's own
-    parameter services and /rosout left out), for its 'up' line."""
+    """The node's live subscriptions, publishers and clients (rclpy's own parameter services
+    and /rosout left out), for its 'up' line; its services are in --help and `ros2 service list`."""
     def names(entities, attr):
         out = set()
         for e in entities:
@@ -256,8 +256,7 @@ def connections(node) -> str:
 
     parts = []
     for title, entities, attr in (("subscribes", node.subscriptions, "topic_name"),
-                                  ("publishes", node.publishers, "topic_name"),
-                                  ("serves", node.services, "srv_name"), ("calls", node.clients, "srv_name")):
+                                  ("publishes", node.publishers, "topic_name"), ("calls", node.clients, "srv_name")):
         found = names(entities, attr)
         if found:
             parts.append(f"{title} {', '.join(found)}")
