@@ -100,7 +100,8 @@ def test_analyze_animate_on_a_bag_without_transforms(robot, tmp_path, capsys):
     from ebert_control.cli import analyze
 
     bag = _bag(tmp_path / "old", robot, with_tf=False)
-    assert analyze.main([str(bag), "--animate", "--slow", "2", "--json"]) == 0
+    # 0.5 s without mode_projection is no valid result (status 1); the report and the GIF are written all the same
+    assert analyze.main([str(bag), "--animate", "--slow", "2", "--json"]) == 1
     out, err = capsys.readouterr()
     result = json.loads(out)
     assert result["robot_topics_missing"] == ["/tf", "/tf_static", "/robot_description", "/joint_states"]
@@ -109,7 +110,7 @@ def test_analyze_animate_on_a_bag_without_transforms(robot, tmp_path, capsys):
     assert Image.open(result["animation"]).n_frames == pytest.approx(0.5 * 2 * animate.FPS, abs=1)
     # no legs at all: the analysis still reports, and says why there is no animation
     legless = _bag(tmp_path / "legless", robot, with_tf=False, with_links=False)
-    assert analyze.main([str(legless), "--animate", "--json"]) == 0
+    assert analyze.main([str(legless), "--animate", "--json"]) == 1
     out, err = capsys.readouterr()
     assert json.loads(out)["animation"] is None
     assert "no animation: no link_states or /joint_states" in err
@@ -130,11 +131,12 @@ def test_slow_below_real_time_is_refused(capsys):
 def test_sim_excite_and_step_animate(tmp_path, capsys):
     from ebert_control.cli import sim
 
+    # runs this short are no valid results (status 1, "valid": false); the GIF is written all the same
     assert sim.main(["excite", "--mode", "3", "--seconds", "0.5", "--animate", "--slow", "1.5", "--out", str(tmp_path),
-                     "--json"]) == 0
+                     "--json"]) == 1
     gif = json.loads(capsys.readouterr().out)["animation"]
     assert Image.open(gif).n_frames == pytest.approx(0.5 * 1.5 * animate.FPS, abs=2)
     assert sim.main(["step", "--mode", "3", "--excite", "0.2", "--seconds", "0.4", "--animate", "--out", str(tmp_path),
-                     "--json"]) == 0
+                     "--json"]) == 1
     record = json.loads(capsys.readouterr().out)
     assert "_log" not in record and Image.open(record["animation"]).n_frames == pytest.approx(0.4 * animate.FPS, abs=2)
