@@ -69,6 +69,7 @@ def test_without_permission_both_knobs_are_refused_naming_what_is_missing():
         and "(now 65536 bytes" in lines[1]
 
 
+@pytest.mark.ros_graph
 @pytest.mark.skipif(not ROOT, reason="SCHED_FIFO and mlockall need root here")
 def test_hardware_bridge_node_puts_only_its_cycle_thread_at_sched_fifo_and_locks_memory():
     pytest.importorskip("rclpy")
