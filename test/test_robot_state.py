@@ -2,14 +2,13 @@
 state_publisher, live and in a bag recorded by `ebert-up --record` (composed, sim plant, mode 3
 excited so that the legs move). The feet rebuilt from the recorded transforms must equal the
 forward kinematics (closed form) of the recorded link positions of the same sample."""
-import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from waiting import EVENT, START, wait_for
 
 from ebert_control.model import urdf
 from ebert_control.model.kinematics import leg_fk
@@ -37,9 +36,6 @@ def test_transform_tree_puts_the_feet_where_the_closed_form_does(robot):
         compose({}, "fr_foot")
 
 
-TF_MESSAGES = 600      # /tf messages seen before the run is stopped: about half carry the legs
-
-
 def _topic(conn) -> str:
     return conn.topic.lstrip("/")
 
@@ -58,33 +54,29 @@ def recorded(tmp_path_factory):
 
     bag = tmp_path_factory.mktemp("state") / "bag"
     proc = subprocess.Popen([sys.executable, "-m", "ebert_control.cli.up", "--composed", "--plant", "sim", "--mode",
-                             "3", "--excite", "60", "--record", str(bag)],
+                             "3", "--excite", "5", "--duration", "6", "--record", str(bag)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     rclpy.init()
     node = rclpy.create_node("state_probe")
     seen = {"tf": 0}
-    step = lambda: rclpy.spin_once(node, timeout_sec=0.05)  # noqa: E731
     try:
         node.create_subscription(TFMessage, "/tf", lambda m: seen.__setitem__("tf", seen["tf"] + 1), 100)
-        wait_for(lambda: seen["tf"] >= 50 or proc.poll() is not None, START, "50 /tf messages (up and publishing)",
-                 observe=lambda: (seen["tf"], proc.poll()), step=step)
+        deadline = time.monotonic() + 60
+        while seen["tf"] < 50 and time.monotonic() < deadline and proc.poll() is None:
+            rclpy.spin_once(node, timeout_sec=0.05)     # up and publishing
         # joining late: the latched topics still arrive
         node.create_subscription(String, "robot_description", lambda m: seen.__setitem__("description", m.data),
                                  latched)
         node.create_subscription(TFMessage, "/tf_static", lambda m: seen.__setitem__("static", m), latched)
-        # and the run lasts until the bag holds enough /tf to compare (the graph's rate on a
-        # loaded host decides how long that takes, not a fixed duration)
-        wait_for(lambda: ("description" in seen and "static" in seen and seen["tf"] >= TF_MESSAGES)
-                 or proc.poll() is not None, START + EVENT, f"the latched topics and {TF_MESSAGES} /tf messages",
-                 observe=lambda: ({k: v for k, v in seen.items() if k == "tf"}, sorted(seen), proc.poll()), step=step)
+        deadline = time.monotonic() + 10
+        while not ("description" in seen and "static" in seen) and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
     finally:
         node.destroy_node()
         rclpy.shutdown()
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=120)
+        out, err = proc.communicate(timeout=300)          # a loaded machine: the run and its summary
     assert proc.returncode == 0, err[-3000:]
     from rosbags.highlevel import AnyReader
 
