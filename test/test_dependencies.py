@@ -31,6 +31,7 @@ ROSDEP_KEYS = {
     "rosbags": "python3-rosbags-pip",
     "mujoco": "python3-mujoco-pip",
     "optuna": "python3-optuna-pip",
+    "sqlalchemy": "python3-sqlalchemy",
     "pysoem": "python3-pysoem-pip",
     "lz4": "python3-lz4",
     "backports": "python3-backports-zstd-pip",
