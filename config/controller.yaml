@@ -7,10 +7,15 @@ common:
   ramp_time: 4.0            # s, theta_hat raised from 0 to its target in RAMP
   stop_rate: 0.5            # rad/s, return to theta0 in STOP
   input_timeout: 0.02       # s, older control-signal input -> hold
-  joy_timeout: 0.5          # s, no Joy while the deadman is required -> hold
+  joy_timeout: 0.5          # s without a pressed deadman (teleop's deadman topic) while required -> STOP, HOLD
+  # tau_z's equilibrium offset: model (the modes file's tau_eq, massless legs) or measured
+  # (tau_z averaged for tau_eq_settle s standing at theta0 before each kick from rest)
+  tau_eq: measured
+  tau_eq_settle: 0.5        # s
 
 profiles:
   sim:
+    deadman_required: false   # scripted runs and the simulation move without a gamepad
     excitation:
       1: {velocity_limit: 1.0, theta_hat: 0.05, eps_tau: 0.05}
       2: {velocity_limit: 1.0, theta_hat: 0.05, eps_tau: 0.05}
@@ -26,6 +31,7 @@ profiles:
       5: {velocity_limit: 5.0, theta_hat: 0.2, eps_tau: 0.1, step: [[0.30, 0.30], [-0.30, -0.30], [0.35, 0.35], [-0.40, -0.40]]}
       6: {velocity_limit: 5.0, theta_hat: 0.3, eps_tau: 0.1, step: [[-0.20, -0.20], [-0.30, -0.30], [-0.20, -0.20], [0.15, 0.15]]}
   hardware:
+    deadman_required: true    # nothing moves without a held deadman (teleop) seen within joy_timeout
     excitation:
       1: {velocity_limit: 1.0, theta_hat: 0.05, eps_tau: 0.05}
       2: {velocity_limit: 1.0, theta_hat: 0.05, eps_tau: 0.05}

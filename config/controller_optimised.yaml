@@ -1,9 +1,11 @@
 # Controller parameters with the sim locomotion rows of M1, M3, M4, M5, M6 from 150-trial CMA-ES
 # studies (ebert-sim optimise --trials 150 --workers 2, see README); M2 gained nothing and keeps
 # its published row. Everything else is config/controller.yaml as published.
-common: {rate_hz: 1000.0, ramp_time: 4.0, stop_rate: 0.5, input_timeout: 0.02, joy_timeout: 0.5}
+common: {rate_hz: 1000.0, ramp_time: 4.0, stop_rate: 0.5, input_timeout: 0.02, joy_timeout: 0.5, tau_eq: measured,
+  tau_eq_settle: 0.5}
 profiles:
   sim:
+    deadman_required: false
     excitation:
       1: {velocity_limit: 1.0, theta_hat: 0.05, eps_tau: 0.05}
       2: {velocity_limit: 1.0, theta_hat: 0.05, eps_tau: 0.05}
@@ -67,6 +69,7 @@ profiles:
         - [-0.09832, 0.468355]
         - [-0.09832, 0.468355]
   hardware:
+    deadman_required: true
     excitation:
       1: {velocity_limit: 1.0, theta_hat: 0.05, eps_tau: 0.05}
       2: {velocity_limit: 1.0, theta_hat: 0.05, eps_tau: 0.05}

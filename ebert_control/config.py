@@ -75,8 +75,11 @@ CONTROLLER_SCHEMA = Map({
         "stop_rate": Num(0.01, VELOCITY_LIMIT_MAX, unit="rad/s"),
         "input_timeout": Num(0.001, 10.0, unit="s"),
         "joy_timeout": Num(0.01, 10.0, unit="s"),
+        "tau_eq": Str(("model", "measured")),
+        "tau_eq_settle": Num(0.01, 10.0, unit="s"),
     }),
     "profiles": Table(PROFILES, Map({
+        "deadman_required": Bool(),
         "excitation": Table(MODES, Map({"velocity_limit": _VEL, "theta_hat": _THETA_HAT, "eps_tau": _EPS})),
         "locomotion": Table(MODES, Map({
             "velocity_limit": _VEL, "theta_hat": _THETA_HAT, "eps_tau": _EPS, "step": _STEP}), partial=True),

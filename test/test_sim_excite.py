@@ -24,6 +24,10 @@ def test_model_generation_refuses_bad_options(robot):
 @pytest.mark.parametrize("mode", [1, 2, 3, 4, 5, 6])
 def test_mode_excitation_from_rest(robot, mode):
     r = excite(robot, mode, seconds=8.0)
+    # from rest: tau_eq measured standing (M2 and M4 sit 0.15 and 0.08 N m off the model's,
+    # outside eps_tau), then a kick of theta_hat / velocity_limit seconds
+    assert r["tau_eq"] == "measured"
+    assert r["kick_cycles"] >= round(1000 * 0.05 / r["velocity_limit"]) > 0
     assert r["frequency_hz"] == pytest.approx(r["predicted_frequency_hz"], rel=0.10)
     # sustained: the oscillation in the second half is at least as large as after one second
     assert r["amplitude"] >= 0.9 * r["amplitude_first_second"] > 0
@@ -100,7 +104,7 @@ def test_the_log_computed_after_the_run_equals_the_state_in_the_loop(robot, feet
     from ebert_control.sim.experiments import _setup
 
     table = table_values(config.load("controller"), "sim", 3, stepping=False)
-    sim, proj, ctl = _setup(robot, config.load("modes"), "standing", 3, feet, "sim", table, 1.0, 0.2)
+    sim, proj, ctl = _setup(robot, config.load("modes"), "standing", 3, feet, "sim", table, 1.0, 0.2, tau_eq="model")
     ctl.set(operating_mode="excite")
     sim.run(ctl, proj, 1.0)                                  # away from rest: a rotating, moving trunk
     # from here a projector with every component of w and v set, so that no term of the

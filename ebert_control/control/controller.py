@@ -3,8 +3,19 @@ STEP, RAMP, STOP on top of the switching and stepping laws, with validated param
 
 Parameters come from config/controller.yaml: the excitation table for EXCITE and RAMP, the
 locomotion table for STEP, per profile (sim / hardware) and mode. Every change goes
-through `set()`, which refuses an unknown name, a wrong type or an unsafe value with the
-reason, and never leaves the controller half-updated.
+through `set()`, which refuses an unknown name, a wrong type, an unsafe value or a posture
+and mode the modes file has no w for, with the reason, and never leaves the controller
+half-updated.
+
+Time: every rate (velocity_limit, stop_rate) and clock (ramp, kick, tau_eq settling) is in
+seconds of the clock given to update(now=...), whatever the call rate; without `now` each
+call advances `dt`. A gap between calls counts for at most MAX_STEP seconds.
+
+Invariants (tested): the output moves at most rate x elapsed seconds per call; STOP ends in
+HOLD once the output is at theta0; entering EXCITE / STEP / RAMP from rest, or changing the
+mode or posture while moving, starts with a kick along +w (after the settle period when
+tau_eq is measured) that lasts at least until the push has reached theta_hat at the
+velocity limit, also when eps_tau is 0.
 """
 from __future__ import annotations
 
@@ -27,6 +38,9 @@ class OpMode(IntEnum):      # values equal ebert_msgs/ControllerState constants
 
 
 OP_NAMES = {m.name.lower(): m for m in OpMode}
+MOVING = (OpMode.EXCITE, OpMode.STEP, OpMode.RAMP)
+TAU_EQ = ("model", "measured")
+MAX_STEP = 0.1          # s: the longest time one update() call is allowed to count
 
 
 @dataclass(frozen=True)
@@ -42,6 +56,8 @@ class Params:
     ramp_time: float = 4.0           # s
     stop_rate: float = 0.5           # rad/s
     input_timeout: float = 0.02      # s
+    tau_eq: str = "model"            # model | measured: tau_z's offset averaged at rest before the kick
+    tau_eq_settle: float = 0.5       # s averaged (tau_eq measured)
 
 
 # name -> (type, check returning a reason or None)
@@ -68,6 +84,8 @@ CHECKS = {
     "ramp_time": (float, _range(0.0, 600.0, "s")),
     "stop_rate": (float, _range(0.0, VELOCITY_LIMIT_MAX, "rad/s", open_lo=True)),
     "input_timeout": (float, _range(0.001, 10.0, "s")),
+    "tau_eq": (str, lambda v: None if v in TAU_EQ else f"unknown tau_eq {v!r} ({', '.join(TAU_EQ)})"),
+    "tau_eq_settle": (float, _range(0.01, 10.0, "s")),
 }
 
 
@@ -115,22 +133,37 @@ class Output:
     switch_state: SwitchState
     theta_hat_now: float
     hold_reason: str = ""
+    settling: bool = False        # measuring tau_eq at theta0 before the kick
 
 
 @dataclass
 class Controller:
     """One instance per robot; call update() once per control cycle."""
 
-    modes: dict                   # posture -> {mode: {"w": (12,)}} and "tau_eq" per posture
+    modes: dict                   # posture -> {mode: w (12,)}
     theta0: dict                  # posture -> (12,)
     params: Params = field(default_factory=Params)
-    dt: float = 0.001
+    dt: float = 0.001             # s a call counts when update() is given no clock
 
     def __post_init__(self):
+        self._check_modes(self.params)
         self._out = self.theta0[self.params.posture].copy()
         self._held = self._held_rate = None       # the target the output has reached, and at which rate
         self._ramp_t = 0.0
+        self._kick_t = 0.0
+        self._now = None                          # the clock of the last update(now=...)
+        self.tau_offset = 0.0                     # subtracted from tau_z (tau_eq measured)
+        self._offsets: dict = {}                  # (posture, mode) -> measured offset
+        self._settle_t = self._settle_sum = 0.0
+        self._settle_n = 0
+        self.settling = False
+        self.kick_cycles = 0                      # update() calls spent in the kick, all kicks
         self._rebuild_laws(kick=False)
+
+    def _check_modes(self, p: Params) -> None:
+        w = self.modes.get(p.posture, {}).get(p.mode)
+        if w is None:
+            raise ValueError(f"posture: the modes file has no w for mode {p.mode} at posture {p.posture!r}")
 
     # ---- parameters ---------------------------------------------------------------------
     def set(self, **changes) -> Params:
@@ -139,20 +172,23 @@ class Controller:
         new = replace(self.params, **clean)
         if OP_NAMES[new.operating_mode] is OpMode.STEP and new.posture != "stepping":
             raise ValueError("operating_mode: step needs posture 'stepping'")
+        self._check_modes(new)                     # before anything is replaced
         old = self.params
         self.params = new
-        if new.operating_mode != old.operating_mode:
-            op = OP_NAMES[new.operating_mode]
-            self._ramp_t = 0.0
-            self._rebuild_laws(kick=op in (OpMode.EXCITE, OpMode.STEP, OpMode.RAMP)
-                               and OP_NAMES[old.operating_mode] not in (OpMode.EXCITE, OpMode.STEP, OpMode.RAMP))
-        elif new.mode != old.mode or new.posture != old.posture:
-            self._rebuild_laws(kick=False)
+        was, now = OP_NAMES[old.operating_mode] in MOVING, OP_NAMES[new.operating_mode] in MOVING
+        retarget = new.mode != old.mode or new.posture != old.posture
+        if new.operating_mode != old.operating_mode or retarget:
+            if new.operating_mode != old.operating_mode:
+                self._ramp_t = 0.0
+            # from rest, or onto another mode / posture while moving: a fresh start with a kick
+            self._rebuild_laws(kick=now and (not was or retarget))
         else:
             self.switching.eps_tau = new.eps_tau
             self.stepping.eps_tau = new.eps_tau
             self.stepping.matrix = step_matrix(new.step)
             self._targets.clear()                # the step vectors changed
+            if new.tau_eq != old.tau_eq and new.tau_eq == "model":
+                self.tau_offset = 0.0
         return new
 
     @property
@@ -166,56 +202,103 @@ class Controller:
         self._targets = {}                # (theta_z, step) -> theta0 + w_unit theta_z + step, this mode and posture
         self.switching = SwitchingLaw(p.eps_tau, p.theta_hat)
         self.stepping = SteppingLaw(p.mode, p.eps_tau, p.step)
+        self._kick_t = 0.0
+        self.settling = False
+        if p.tau_eq == "model":
+            self.tau_offset = 0.0
+        else:
+            self.tau_offset = self._offsets.get((p.posture, p.mode), 0.0)
         if kick:
-            self.switching.kick()
+            if p.tau_eq == "measured":
+                self.settling = True             # the kick follows the settle period
+                self._settle_t = self._settle_sum = 0.0
+                self._settle_n = 0
+            else:
+                self.switching.kick()
 
     # ---- the cycle ----------------------------------------------------------------------------
-    def update(self, tau_z: float, xd_b: float, stale: bool = False) -> Output:
+    def _elapsed(self, now: float | None) -> float:
+        if now is None:
+            return self.dt
+        last, self._now = self._now, now
+        if last is None:
+            return 0.0
+        return min(max(now - last, 0.0), MAX_STEP)
+
+    def _moving(self, op, p, theta0, theta_hat, tau_z, xd_b, dt):
+        """EXCITE / RAMP / STEP: (target, rate, theta_z)."""
+        kick_done = True
+        if self.switching.state is SwitchState.KICK:
+            # the kick lasts until the push has had time to reach theta_hat at the velocity limit
+            kick_done = self._kick_t * p.velocity_limit >= theta_hat * (1 - 1e-9)
+            self._kick_t += dt
+        theta_z = self.switching.update(tau_z, xd_b, kick_done)
+        if self.switching.state is SwitchState.KICK:
+            self.kick_cycles += 1
+        step = None
+        if op is OpMode.STEP:
+            self.stepping.update(tau_z)
+            step = self.stepping.theta_step()
+        # compose(), with ||w|| taken once; theta_z takes three values while exciting
+        # (0, +-theta_hat) and the step three (none yet, b, !b), so their targets are
+        # kept (a ramp's are made anew); the step arrays live as long as the law
+        key = (theta_z, None if step is None else id(step))
+        target = self._targets.get(key)
+        if target is None:
+            if len(self._targets) > 16:
+                self._targets.clear()
+            target = theta0 + self.w_unit * theta_z
+            if step is not None:
+                target = target + step
+            self._targets[key] = target
+        return target, p.velocity_limit, theta_z
+
+    def update(self, tau_z: float, xd_b: float, stale: bool = False, now: float | None = None) -> Output:
+        """One control cycle. now: the clock in seconds (None: `dt` after the last call)."""
+        dt = self._elapsed(now)
         p = self.params
         theta0 = self.theta0[p.posture]
         op = self.op
         reason = ""
         theta_hat = p.theta_hat
         if op is OpMode.RAMP:
-            self._ramp_t += self.dt
+            self._ramp_t += dt
             theta_hat = p.theta_hat * min(1.0, self._ramp_t / p.ramp_time) if p.ramp_time > 0 else p.theta_hat
         self.switching.theta_hat = theta_hat
         theta_z = 0.0
+        tau_z = tau_z - self.tau_offset
         if stale or not (math.isfinite(tau_z) and math.isfinite(xd_b)):
             reason = "input stale" if stale else "input not finite"
             target, rate = theta0, p.stop_rate
             if self.switching.state is not SwitchState.KICK:   # a pending kick waits for fresh input
                 self.switching.reset()
-        elif op in (OpMode.EXCITE, OpMode.RAMP, OpMode.STEP):
-            theta_z = self.switching.update(tau_z, xd_b)
-            step = None
-            if op is OpMode.STEP:
-                self.stepping.update(tau_z)
-                step = self.stepping.theta_step()
-            # compose(), with ||w|| taken once; theta_z takes three values while exciting
-            # (0, +-theta_hat) and the step three (none yet, b, !b), so their targets are
-            # kept (a ramp's are made anew); the step arrays live as long as the law
-            key = (theta_z, None if step is None else id(step))
-            target = self._targets.get(key)
-            if target is None:
-                if len(self._targets) > 16:
-                    self._targets.clear()
-                target = theta0 + self.w_unit * theta_z
-                if step is not None:
-                    target = target + step
-                self._targets[key] = target
-            rate = p.velocity_limit
-        elif op is OpMode.STOP:
-            target, rate = theta0, p.stop_rate
-            if np.allclose(self._out, theta0, atol=1e-9):
-                self.params = replace(p, operating_mode="hold")
         else:
-            target, rate = theta0, p.stop_rate
+            if op in MOVING and self.settling:
+                # tau_eq measured: hold theta0 and average tau_z (once standing there), then kick
+                if self._settle_n and self._settle_t >= p.tau_eq_settle - 1e-9:
+                    self.tau_offset += self._settle_sum / self._settle_n
+                    tau_z -= self._settle_sum / self._settle_n
+                    self._offsets[(p.posture, p.mode)] = self.tau_offset
+                    self.settling = False
+                    self.switching.kick()
+                elif self._out.tolist() == theta0.tolist():
+                    self._settle_t += dt
+                    self._settle_sum += tau_z
+                    self._settle_n += 1
+            if op not in MOVING:
+                target, rate = theta0, p.stop_rate
+            elif self.settling:
+                target, rate = theta0, p.velocity_limit
+            else:
+                target, rate, theta_z = self._moving(op, p, theta0, theta_hat, tau_z, xd_b, dt)
         # once the output has reached a target it stays there while the target is the same
         # array (kept above): most excitation cycles, no numpy call
         if not (target is self._held and rate == self._held_rate):
-            out = rate_limit(target, self._out, rate, self.dt)
+            out = rate_limit(target, self._out, rate, dt)
             self._held, self._held_rate = (target, rate) if out.tolist() == target.tolist() else (None, None)
             self._out = out
+        if op is OpMode.STOP and self._held is target and target is theta0:
+            self.params = replace(p, operating_mode="hold")       # STOP ends in HOLD at theta0
         # no copies: rate_limit returns a new array each cycle and s_feet is replaced, not modified
-        return Output(self._out, theta_z, self.stepping.s_feet, self.switching.state, theta_hat, reason)
+        return Output(self._out, theta_z, self.stepping.s_feet, self.switching.state, theta_hat, reason,
+                      self.settling and op in MOVING)

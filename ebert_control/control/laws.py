@@ -10,7 +10,9 @@ FIRED:    theta_z = side * theta_hat, pushing in the direction of motion (positi
           released when tau_z re-enters the band (-> DISARMED), or back to ARMED if the
           motion reverses again first.
 KICK:     entering excitation from rest, one push +theta_hat along w, held until |tau_z|
-          leaves the band (from perfect rest the law itself never fires).
+          leaves the band (from perfect rest the law itself never fires) and the caller says
+          the push is done (kick_done: the command has had time to reach theta_hat), so that
+          a kick also happens where |tau_z| is outside the band at rest or eps_tau is 0.
 """
 from __future__ import annotations
 
@@ -43,14 +45,14 @@ class SwitchingLaw:
     def reset(self) -> None:
         self.state, self.side = SwitchState.DISARMED, 0
 
-    def update(self, tau_z: float, xd_b: float) -> float:
+    def update(self, tau_z: float, xd_b: float, kick_done: bool = True) -> float:
         """theta_z for this sample."""
         eps = self.eps_tau
         outside = abs(tau_z) > eps
         sign = 1 if tau_z > 0 else -1
         s = self.state
         if s is SwitchState.KICK:
-            if outside:
+            if outside and kick_done:
                 self.state = SwitchState.ARMED
                 self.side = sign
                 s = self.state

@@ -21,14 +21,18 @@ FORWARD_MIN_SPEED = 0.001  # m/s: a grid cell whose trunk gains less than this o
 
 
 def _setup(robot: Robot, modes_cfg: dict, posture: str, mode: int, feet: str, profile: str, table: dict,
-           velocity_limit: float, settle: float, physics_dt: float | None = None, step=None):
-    """A settled simulation, the mode's projector and a controller with the given table row."""
+           velocity_limit: float, settle: float, physics_dt: float | None = None, step=None, tau_eq: str | None = None):
+    """A settled simulation, the mode's projector and a controller with the given table row;
+    tau_eq (model | measured) and its settle period from controller.yaml's common section
+    unless given."""
+    common = config.load("controller")["common"]
     sim = Simulation(robot, posture, feet=feet, **({} if physics_dt is None else {"physics_dt": physics_dt}))
     sim.settle(settle)
     proj = projector_from_modes(modes_cfg, posture, mode, robot)
     w = {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes_cfg["postures"].items()}
     params = Params(mode=mode, posture=posture, profile=profile, theta_hat=table["theta_hat"], eps_tau=table["eps_tau"],
-                    velocity_limit=velocity_limit, **({} if step is None else {"step": tuple(step)}))
+                    velocity_limit=velocity_limit, tau_eq=tau_eq or common["tau_eq"],
+                    tau_eq_settle=common["tau_eq_settle"], **({} if step is None else {"step": tuple(step)}))
     ctl = Controller(w, {p: robot.theta0(p) for p in modes_cfg["postures"]}, params, sim.dt)
     return sim, proj, ctl
 
@@ -41,13 +45,14 @@ def upright(x: np.ndarray) -> bool:
 
 def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim", posture: str = "standing",
            velocity_limit: float | None = None, controller_on: bool = True, settle: float = 1.0,
-           physics_dt: float | None = None) -> dict:
-    """Bang-bang excitation from rest with pinned feet; returns the record (and the log)."""
+           physics_dt: float | None = None, tau_eq: str | None = None) -> dict:
+    """Bang-bang excitation from rest with pinned feet; returns the record (and the log).
+    tau_eq measured: the first tau_eq_settle seconds hold theta0 while tau_z is averaged."""
     table = table_values(config.load("controller"), profile, mode, stepping=False)
     if velocity_limit is None:
         velocity_limit = FAST_MODE_VELOCITY.get(mode, table["velocity_limit"])
     sim, proj, ctl = _setup(robot, config.load("modes"), posture, mode, "pinned", profile, table, velocity_limit,
-                            settle, physics_dt)
+                            settle, physics_dt, tau_eq=tau_eq)
     if controller_on:
         ctl.set(operating_mode="excite")
     wall = time.perf_counter()
@@ -89,6 +94,7 @@ def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim",
         "eta": eta_v,
         "amplification": {n: (float(q_amp[i] / th_amp[i]) if th_amp[i] > 1e-6 else None)
                           for i, n in enumerate(sim.robot.joint_names)},
+        "tau_eq": ctl.params.tau_eq, "tau_offset": ctl.tau_offset, "kick_cycles": ctl.kick_cycles,
         "firings": int(len(starts)), "xd_b_at_firing_over_amplitude_median": float(np.median(at_fire)) if len(at_fire) else None,
         "realtime_factor": seconds / wall,
         "_log": a, "_displacement": disp,
