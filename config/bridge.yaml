@@ -4,7 +4,8 @@ transport: loopback        # loopback (emulated drives on python-can's virtual b
 plant: rigid               # link side behind the loopback drives: rigid | sim
 
 safety:
-  velocity_limit: 1.0      # rad/s motor velocity limiter; never above 5
+  velocity_limit: 5.0      # rad/s ceiling of the motor velocity limiter (never above 5); the controller's
+                           # controller/velocity_limit, when lower, is the limit in force
   deflection_limit: 5.0    # N m, |K (theta_cmd - q)| per joint
   command_timeout: 0.02    # s without a fresh command -> hold the last safe position
   disable_timeout: 0.5     # s without a fresh command -> quick stop, then disable

@@ -43,7 +43,7 @@ def test_chain_runs_and_excite_commands_stay_within_limits(stack, robot):
     nodes, probe, ex = stack
     rec = {k: [] for k in ("cmd", "link", "tau", "power", "proj", "twist", "imu", "signal")}
     stamp = lambda m: m.header.stamp.sec + m.header.stamp.nanosec * 1e-9  # noqa: E731
-    probe.create_subscription(JointState, "motor_commands", lambda m: rec["cmd"].append((time.monotonic(), np.array(m.position))), STREAM_QOS)
+    probe.create_subscription(JointState, "motor_commands", lambda m: rec["cmd"].append((time.monotonic(), np.array(m.position), stamp(m))), STREAM_QOS)
     probe.create_subscription(JointState, "link_states", lambda m: rec["link"].append((time.monotonic(), np.array(m.position))), STREAM_QOS)
     probe.create_subscription(JointState, "joint_torques", lambda m: rec["tau"].append(stamp(m)), STREAM_QOS)
     probe.create_subscription(SeaPower, "sea_power", lambda m: rec["power"].append(m.stale), STREAM_QOS)
@@ -79,15 +79,18 @@ def test_chain_runs_and_excite_commands_stay_within_limits(stack, robot):
     assert rec["imu"][-1].orientation_covariance[8] > rec["imu"][-1].orientation_covariance[0]
 
     # commands: jumps bounded by the controller's velocity limit (1 rad/s in the sim profile)
-    cmds = np.array([c for _, c in rec["cmd"]])
+    # times the seconds between them (the controller's clock and the stamps are both ROS
+    # time; a command answering a sensor cycle carries its stamp, taken up to a few ms earlier)
+    cmds = np.array([c for _, c, _ in rec["cmd"]])
     assert len(cmds) > 300
     steps = np.abs(np.diff(cmds, axis=0)).max(axis=1)
-    assert steps.max() <= 1.0 * 1e-3 * 1.0001
+    gaps = np.diff([t for _, _, t in rec["cmd"]])
+    assert np.all(steps <= 1.0 * (np.maximum(gaps, 1e-3) + 0.005) + 1e-9)
     # and the spring deflection K (theta_cmd - q) within 5 N m against the link state of the moment
     link_t = np.array([t for t, _ in rec["link"]])
     links = np.array([q for _, q in rec["link"]])
     k_leg = robot.leg_stiffness()
-    for t, c in rec["cmd"][::10]:
+    for t, c, _ in rec["cmd"][::10]:
         q = links[min(np.searchsorted(link_t, t), len(links) - 1)]
         tau = ((c - q).reshape(4, 3) @ k_leg.T)
         assert np.abs(tau).max() <= 5.0

@@ -2,10 +2,16 @@
 
 Edge-triggered: a button acts when pressed, a d-pad axis when it moves from 0 to +-1.
 Everything but the e-stop needs the deadman button held (when required); releasing the
-deadman while the robot moves asks for a smooth stop.
+deadman while the robot moves asks for a smooth stop, whatever the controller was last
+heard to do.
+
+Invariant (property-tested): no input raises. A Joy whose arrays are too short for the
+mapping, or hold a non-finite or out-of-range value, is a release: every button and axis
+reads as idle (the e-stop too, which acts on its edge only), the deadman as not held.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from ..config import VELOCITY_LIMIT_MAX
@@ -36,6 +42,36 @@ class TeleopMapper:
         self.m = mapping
         self._buttons: list[int] = []
         self._axes: list[float] = []
+        b = mapping["buttons"]
+        self._n_buttons = 1 + max([mapping["deadman_button"], *b.values()])
+        self._n_axes = 1 + max(mapping["axes"].values())
+        self.bad_inputs = 0                  # Joy messages taken as a release
+        self.bad_reason = ""
+
+    def sanitise(self, axes, buttons) -> tuple[list, list]:
+        """The arrays as floats and ints, or empty ones (a release) when unusable."""
+        try:
+            axes = [float(a) for a in axes]
+            buttons = [int(v) for v in buttons]
+        except (TypeError, ValueError, OverflowError):
+            return self._bad("axes or buttons not numbers")
+        if len(axes) < self._n_axes or len(buttons) < self._n_buttons:
+            return self._bad(f"{len(axes)} axes and {len(buttons)} buttons, the mapping needs "
+                             f"{self._n_axes} and {self._n_buttons}")
+        if not all(math.isfinite(a) and -1.5 <= a <= 1.5 for a in axes):
+            return self._bad(f"axis value not finite or outside [-1, 1]: {axes}")
+        if not all(v in (0, 1) for v in buttons):
+            return self._bad(f"button value not 0 or 1: {buttons}")
+        return axes, buttons
+
+    def _bad(self, reason: str) -> tuple[list, list]:
+        self.bad_inputs += 1
+        self.bad_reason = reason
+        return [], []
+
+    def deadman(self, buttons) -> bool:
+        m = self.m
+        return (not m["require_deadman"]) or (m["deadman_button"] < len(buttons) and buttons[m["deadman_button"]] == 1)
 
     def _pressed(self, buttons, index) -> bool:
         now = index < len(buttons) and buttons[index] == 1
@@ -49,12 +85,12 @@ class TeleopMapper:
 
     def update(self, axes, buttons, cur: Current) -> list[Action]:
         m, b = self.m, self.m["buttons"]
+        axes, buttons = self.sanitise(axes, buttons)
         out: list[Action] = []
         if self._pressed(buttons, b["e_stop"]):
             out.append(Action("e_stop", why="e-stop button"))
-        deadman = (not m["require_deadman"]) or (m["deadman_button"] < len(buttons) and buttons[m["deadman_button"]] == 1)
-        was_deadman = (not m["require_deadman"]) or (m["deadman_button"] < len(self._buttons)
-                                                     and self._buttons[m["deadman_button"]] == 1)
+        deadman = bool(buttons) and self.deadman(buttons)
+        was_deadman = bool(self._buttons) and self.deadman(self._buttons)
         if deadman:
             for name in ("excite", "step", "ramp", "stop"):
                 if self._pressed(buttons, b[name]):
@@ -82,7 +118,8 @@ class TeleopMapper:
                     v = cur.velocity_limit + sign * m["increments"]["velocity_limit"]
                     out.append(Action("set", {"velocity_limit": round(min(VELOCITY_LIMIT_MAX, max(0.1, v)), 6)},
                                       name.replace("_", " ")))
-        elif was_deadman and cur.operating_mode in MOVING:
+        elif was_deadman:
+            # whatever controller_state last said: it may not have told of the motion yet
             out.append(Action("set", {"operating_mode": "stop"}, "deadman released"))
         self._buttons, self._axes = list(buttons), list(axes)
         return out

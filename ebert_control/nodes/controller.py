@@ -4,7 +4,19 @@ Subscribes mode_projection (ebert_msgs/ModeProjection) and publishes motor_comma
 (sensor_msgs/JointState, positions) on every input, plus control_signal (ControlSignal)
 and controller_state (ControllerState, on change and at 10 Hz). A 100 Hz timer keeps
 hold commands flowing when the input goes stale. Every parameter is declared, loaded
-from config/controller.yaml and validated on change; a refused change says why.
+from config/controller.yaml and validated, at launch (a refused value: exit 2 with the
+reason) and on change (a refused change says why); the parameters always show the state
+in force (the automatic STOP -> HOLD, a deadman stop).
+
+Deadman (deadman_required, read-only, default from the profile: true on hardware): the
+controller moves only while the last `deadman` message (std_msgs/Bool, teleop publishes it
+with every Joy) said pressed and is younger than joy_timeout; otherwise a request to move
+is refused and a motion in progress goes to STOP, then HOLD, whatever asked for it.
+
+Velocity limit: the controller's velocity_limit goes out latched on ~/velocity_limit
+(std_msgs/Float64); the bridge applies min(its own cap, this) and publishes the one in
+force on hardware_bridge/velocity_limit, which controller_state reports (the lower of the
+two until the bridge has answered).
 """
 from __future__ import annotations
 
@@ -15,16 +27,21 @@ from ebert_msgs.msg import ControllerState, ControlSignal, ModeProjection
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float64
 
-from ..control.controller import OP_NAMES, Controller, OpMode, Params, table_values, validate
+from ..control.controller import MOVING, OP_NAMES, Controller, OpMode, Params, table_values, validate
 from ..robot import from_dict as robot_from_dict
 from .common import (LATCHED_QOS, NowNs, StartupError, StreamNode, load_config, run, stream_publisher,
                      stream_subscription)
 from .wire import WireError, control_signal_codec, joint_state_codec, mode_projection_codec
 
 TUNABLE = ("operating_mode", "mode", "posture", "profile", "theta_hat", "eps_tau", "velocity_limit", "step",
-           "ramp_time", "stop_rate", "input_timeout")
+           "ramp_time", "stop_rate", "input_timeout", "tau_eq", "tau_eq_settle")
 TABLE_KEYS = ("theta_hat", "eps_tau", "velocity_limit", "step")
+UNITS = {"theta_hat": "rad", "eps_tau": "N m", "velocity_limit": "rad/s, <= 5",
+         "step": "[FR, FL, HR, HL] x [hip, knee] rad", "ramp_time": "s", "stop_rate": "rad/s",
+         "input_timeout": "s", "tau_eq": "model | measured (averaged at theta0 before the kick)",
+         "tau_eq_settle": "s averaged when tau_eq is measured"}
 
 
 def modes_for_controller(modes_cfg: dict) -> dict:
@@ -46,40 +63,58 @@ class ControllerNode(StreamNode):
         self.declare_parameter("mode", 3, ParameterDescriptor(description="active mode 1..6"))
         self.declare_parameter("posture", "standing", ParameterDescriptor(description="standing|stepping"))
         self.declare_parameter("profile", "sim", ParameterDescriptor(description="sim|hardware parameter set"))
-        p0 = Params(operating_mode="hold", mode=self.get_parameter("mode").value,
-                    posture=self.get_parameter("posture").value, profile=self.get_parameter("profile").value,
-                    ramp_time=common["ramp_time"], stop_rate=common["stop_rate"],
-                    input_timeout=common["input_timeout"])
+        g = lambda name: self.get_parameter(name).value  # noqa: E731
         try:
-            for name in ("mode", "posture", "profile"):
-                validate(name, getattr(p0, name))
-            table = table_values(self.cfg, p0.profile, p0.mode, stepping=False)
+            for name in ("operating_mode", "mode", "posture", "profile"):
+                validate(name, g(name))
+            table = table_values(self.cfg, g("profile"), g("mode"), stepping=g("operating_mode") == "step")
         except ValueError as exc:
             raise StartupError(str(exc)) from None
-        p0 = Params(**{**p0.__dict__, **table})
-        desc = {"theta_hat": "rad", "eps_tau": "N m", "velocity_limit": "rad/s, <= 5",
-                "step": "[FR, FL, HR, HL] x [hip, knee] rad", "ramp_time": "s", "stop_rate": "rad/s",
-                "input_timeout": "s"}
-        for name, unit in desc.items():
-            value = list(getattr(p0, name)) if name == "step" else getattr(p0, name)
+        defaults = {"step": Params().step, **table, "ramp_time": common["ramp_time"], "stop_rate": common["stop_rate"],
+                    "input_timeout": common["input_timeout"], "tau_eq": common["tau_eq"],
+                    "tau_eq_settle": common["tau_eq_settle"]}
+        for name, unit in UNITS.items():
+            value = list(defaults[name]) if name == "step" else defaults[name]
             self.declare_parameter(name, value, ParameterDescriptor(description=unit))
-        missing = [m for m in (1, 2, 3, 4, 5, 6) if m not in modes.get(p0.posture, {})]
-        if missing:
-            raise StartupError(f"modes file has no w for posture {p0.posture} modes {missing}")
-        self.core = Controller(modes, {p: robot.theta0(p) for p in robot.postures}, p0, 1.0 / common["rate_hz"])
+        self.declare_parameter("deadman_required", bool(self.cfg["profiles"][g("profile")]["deadman_required"]),
+                               ParameterDescriptor(read_only=True, description="move only while teleop's deadman "
+                                                   "is held (default: the profile's)"))
+        self.declare_parameter("joy_timeout", float(common["joy_timeout"]), ParameterDescriptor(
+            read_only=True, description="s: a pressed deadman older than this stops the robot"))
+        self.deadman_required = bool(g("deadman_required"))
+        self.joy_timeout = float(g("joy_timeout"))
+        self._deadman_at: float | None = None          # monotonic time of the last pressed deadman
+        # launch-time values pass the same checks as run-time ones
+        launch = {name: (tuple(g(name)) if name == "step" else g(name)) for name in TUNABLE}
+        try:
+            clean = {name: validate(name, v) for name, v in launch.items()}
+            self._check_profile(clean["profile"])
+            self._check_deadman(clean["operating_mode"])
+            self.core = Controller(modes, {p: robot.theta0(p) for p in robot.postures},
+                                   Params(**{**clean, "operating_mode": "hold"}), 1.0 / common["rate_hz"])
+            if clean["operating_mode"] != "hold":
+                self.core.set(operating_mode=clean["operating_mode"])
+        except ValueError as exc:
+            raise StartupError(str(exc)) from None
         self.add_on_set_parameters_callback(self._on_parameters)
         self._pending_table: dict | None = None
         self._reflect_timer = None
+        self._reflecting = False
+        self._shown_op = self.core.params.operating_mode
         self._hold_reason = ""
+        self._bridge_limit: float | None = None
 
         self.pub_cmd = stream_publisher(self, JointState, "motor_commands")
         self.pub_signal = stream_publisher(self, ControlSignal, "control_signal")
         self.pub_state = self.create_publisher(ControllerState, "controller_state", LATCHED_QOS)
+        self.pub_limit = self.create_publisher(Float64, "~/velocity_limit", LATCHED_QOS)
         # 1 kHz topics as serialized bytes (nodes/wire.py says why)
         self._c_input = mode_projection_codec()
         self._c_cmd = joint_state_codec(velocity=False, effort=False)
         self._c_signal = control_signal_codec()
         stream_subscription(self, ModeProjection, "mode_projection", self._on_input)
+        self.create_subscription(Bool, "deadman", self._on_deadman, 10)
+        self.create_subscription(Float64, "hardware_bridge/velocity_limit", self._on_bridge_limit, LATCHED_QOS)
         self._last_input = 0.0
         self._last_state_key = None
         self._stale_reported = False
@@ -89,12 +124,49 @@ class ControllerNode(StreamNode):
         # Stale input: hold commands at 100 Hz keep the bridge's 20 ms command watchdog satisfied.
         self.create_timer(0.01, self._watchdog)
         self.create_timer(0.1, self._publish_state)
-        self.get_logger().info(f"controller up: mode {p0.mode}, posture {p0.posture}, profile {p0.profile}, hold")
+        self._publish_limit()
+        p0 = self.core.params
+        self.get_logger().info(f"controller up: mode {p0.mode}, posture {p0.posture}, profile {p0.profile}, "
+                               f"{p0.operating_mode}, deadman {'required' if self.deadman_required else 'not required'}")
+
+    # ---- deadman ----------------------------------------------------------------------------
+    def deadman_held(self) -> bool:
+        """Whether moving is allowed: no deadman required, or a pressed one seen within joy_timeout."""
+        if not self.deadman_required:
+            return True
+        at = self._deadman_at
+        return at is not None and time.monotonic() - at <= self.joy_timeout
+
+    def _check_deadman(self, operating_mode: str) -> None:
+        if OP_NAMES[operating_mode] in MOVING and not self.deadman_held():
+            raise ValueError(f"operating_mode: {operating_mode} needs the deadman held (deadman_required; "
+                             f"no pressed deadman on 'deadman' within {self.joy_timeout:g} s)")
+
+    def _check_profile(self, profile: str) -> None:
+        if self.cfg["profiles"][profile]["deadman_required"] and not self.deadman_required:
+            raise ValueError(f"profile: {profile} requires the deadman; deadman_required is false "
+                             "(read-only, set at launch)")
+
+    def _on_deadman(self, msg: Bool):
+        self._deadman_at = time.monotonic() if msg.data else None
+        if not msg.data:
+            self._enforce_deadman()
+
+    def _enforce_deadman(self) -> None:
+        """A motion without a held deadman goes to STOP (then HOLD), shown in the parameter."""
+        if self.core.op in MOVING and not self.deadman_held():
+            self.core.set(operating_mode="stop")
+            self.get_logger().warning("deadman not held: stop")
+            self._reflect_operating_mode()
 
     # ---- parameters -------------------------------------------------------------------------
     def _on_parameters(self, params):
+        if self._reflecting:                    # the node showing the state in force
+            return SetParametersResult(successful=True)
         changes = {}
         for p in params:
+            if p.name in ("deadman_required", "joy_timeout"):
+                return SetParametersResult(successful=False, reason=f"{p.name} is read-only (set at launch)")
             if p.name not in TUNABLE:
                 continue
             changes[p.name] = tuple(p.value) if p.name == "step" else p.value
@@ -102,22 +174,29 @@ class ControllerNode(StreamNode):
             return SetParametersResult(successful=True)
         table = {}
         selects = {"mode", "profile", "operating_mode"} & set(changes)
+        merged = {**self.core.params.__dict__, **changes}
         if selects and not (set(TABLE_KEYS) & set(changes)):
-            merged = {**self.core.params.__dict__, **changes}
             stepping = merged["operating_mode"] == "step"
             try:
                 table = table_values(self.cfg, merged["profile"], int(merged["mode"]), stepping)
-            except (ValueError, KeyError) as exc:
+            except (ValueError, KeyError, TypeError) as exc:
                 return self._refuse(changes, str(exc))
         try:
+            if "profile" in changes:
+                self._check_profile(validate("profile", changes["profile"]))
+            if "operating_mode" in changes:
+                self._check_deadman(validate("operating_mode", changes["operating_mode"]))
             self.core.set(**changes, **table)
         except ValueError as exc:
             return self._refuse(changes, str(exc))
         self.get_logger().info(f"parameters set: {changes}" + (f" (table: {table})" if table else ""))
+        self._shown_op = self.core.params.operating_mode
         if table:
             self._pending_table = table
             if self._reflect_timer is None:
                 self._reflect_timer = self.create_timer(0.001, self._reflect_table_once)
+        if "velocity_limit" in changes or "velocity_limit" in table:
+            self._publish_limit()
         return SetParametersResult(successful=True)
 
     def _refuse(self, changes, reason):
@@ -130,7 +209,31 @@ class ControllerNode(StreamNode):
         self.destroy_timer(self._reflect_timer)
         self._reflect_timer = None
         if table:
-            self.set_parameters([Parameter(k, value=list(v) if k == "step" else v) for k, v in table.items()])
+            self._show([Parameter(k, value=list(v) if k == "step" else v) for k, v in table.items()])
+
+    def _show(self, params) -> None:
+        self._reflecting = True
+        try:
+            self.set_parameters(params)
+        finally:
+            self._reflecting = False
+
+    def _reflect_operating_mode(self) -> None:
+        op = self.core.params.operating_mode
+        if op != self._shown_op:
+            self._shown_op = op
+            self._show([Parameter("operating_mode", value=op)])
+
+    def _publish_limit(self) -> None:
+        self.pub_limit.publish(Float64(data=float(self.core.params.velocity_limit)))
+
+    def _on_bridge_limit(self, msg: Float64):
+        self._bridge_limit = float(msg.data)
+        self._publish_state()
+
+    def velocity_limit_in_force(self) -> float:
+        own = float(self.core.params.velocity_limit)
+        return own if self._bridge_limit is None else min(own, self._bridge_limit)
 
     # ---- the cycle ---------------------------------------------------------------------------
     def _on_input(self, data: bytes):
@@ -145,17 +248,21 @@ class ControllerNode(StreamNode):
                    (sec, nanosec))
 
     def _watchdog(self):
+        self._enforce_deadman()
         if time.monotonic() - self._last_input > max(self.core.params.input_timeout, 0.01):
             self._step(0.0, 0.0, True, "no mode_projection input")
 
     def _step(self, tau_z, xd_b, stale, reason, stamp=None):
-        out = self.core.update(tau_z, xd_b, stale)
+        now = self._now()
+        out = self.core.update(tau_z, xd_b, stale, now * 1e-9)      # rates in seconds of the node's clock
+        if self.core.params.operating_mode != self._shown_op:       # STOP -> HOLD
+            self._reflect_operating_mode()
         # the command carries the stamp of the sensor cycle it answers (latency is measurable)
-        sec, nanosec = stamp if stamp is not None else divmod(self._now(), 1_000_000_000)
+        sec, nanosec = stamp if stamp is not None else divmod(now, 1_000_000_000)
         self.pub_cmd.publish(self._c_cmd.encode(sec, nanosec, out.theta))
         state = int(out.switch_state)
         self.pub_signal.publish(self._c_signal.encode(sec, nanosec, self.core.params.mode, float(tau_z), float(xd_b),
-                                                      state in (1, 2), state == 2, float(out.theta_z), out.s_feet))
+                                                      state in (1, 2), state >= 2, float(out.theta_z), out.s_feet))
         if stale != self._stale_reported:
             self._stale_changes += 1
             now = time.monotonic()
@@ -187,10 +294,16 @@ class ControllerNode(StreamNode):
         msg.mode, msg.posture, msg.profile = p.mode, p.posture, p.profile
         msg.theta_hat = float(self.core.switching.theta_hat)
         msg.theta_hat_target = float(p.theta_hat)
-        msg.eps_tau, msg.velocity_limit = float(p.eps_tau), float(p.velocity_limit)
+        msg.eps_tau, msg.velocity_limit = float(p.eps_tau), self.velocity_limit_in_force()
         msg.input_stale = bool(self._stale_reported)
-        msg.hold_reason = self._hold_reason if self._stale_reported else (
-            "operating mode hold" if self.core.op is OpMode.HOLD else "")
+        if self._stale_reported:
+            msg.hold_reason = self._hold_reason
+        elif self.core.op is OpMode.HOLD:
+            msg.hold_reason = "operating mode hold"
+        elif self.core.settling and self.core.op in MOVING:
+            msg.hold_reason = "measuring tau_eq at theta0 before the kick"
+        else:
+            msg.hold_reason = ""
         self.pub_state.publish(msg)
 
 

@@ -19,6 +19,8 @@ the buses and exits with status 1. Parameters: robot_config, bridge_config (YAML
 configure_at_start, thread_priority (SCHED_FIFO for the cycle's thread only) and lock_memory
 (mlockall), as ros2_control_node has them; refused at start where the process lacks the
 permission.
+The velocity limiter applies min(velocity_limit, the controller's controller/velocity_limit)
+and publishes the one in force, latched, on ~/velocity_limit (std_msgs/Float64).
 """
 from __future__ import annotations
 
@@ -31,7 +33,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Bool
+from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
 from ..bridge.core import Bridge, Mode, check_bus_load, make_loopback
@@ -41,7 +43,8 @@ from ..robot import from_dict as robot_from_dict
 from ..schema import ConfigError
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 
-from .common import NowNs, StartupError, load_config, release_streams, run, stream_publisher, stream_subscription
+from .common import (LATCHED_QOS, NowNs, StartupError, load_config, release_streams, run, stream_publisher,
+                     stream_subscription)
 from .wire import WireError, joint_state_codec, raw_imu_codec
 
 
@@ -140,6 +143,11 @@ class HardwareBridgeNode(LifecycleNode):
         self._thread_priority = self._realtime_knobs()
         self.plant_name = plant
         self.bridge, self.loopback = None, None
+        # the limit in force: min(velocity_limit, the controller's), published latched
+        self._controller_limit: float | None = None
+        self.pub_velocity_limit = self.create_publisher(Float64, "~/velocity_limit", LATCHED_QOS)
+        self._apply_velocity_limit()
+        self.create_subscription(Float64, "controller/velocity_limit", self._on_controller_limit, LATCHED_QOS)
         self.exit_status = None                  # set on an unrecoverable error: run() exits with it
         self._refusal = ""
         self._finished = False
@@ -204,7 +212,7 @@ class HardwareBridgeNode(LifecycleNode):
         """Open the buses, check and configure the drives (they stay disabled)."""
         try:
             self.bridge, self.loopback = build_bridge(self.robot, self.settings, self.transport_name, self.plant_name)
-            self.bridge.set_velocity_limit(self.velocity_limit)
+            self._apply_velocity_limit()
         except (ConfigError, ValueError, OSError, DriveError, can.CanError, StartupError) as exc:
             self._refusal = f"{self.transport_name}: {exc}"
             self.get_logger().error(f"configure refused: {self._refusal}")
@@ -323,6 +331,23 @@ class HardwareBridgeNode(LifecycleNode):
         return priority
 
     # ---- callbacks ----------------------------------------------------------------------------
+    def _apply_velocity_limit(self) -> None:
+        """The limiter at min(own cap, the controller's limit), and the one in force published
+        (also while unconfigured: the limit the bridge will apply when configured)."""
+        cap = self.velocity_limit
+        v = cap if self._controller_limit is None else min(cap, self._controller_limit)
+        if self.bridge is not None:
+            self.bridge.set_velocity_limit(v)
+        self.pub_velocity_limit.publish(Float64(data=float(v)))
+
+    def _on_controller_limit(self, msg: Float64):
+        v = float(msg.data)
+        if not 0.0 < v <= VELOCITY_LIMIT_MAX:          # NaN fails this too
+            self.get_logger().warning(f"controller velocity limit {v} rad/s refused: outside (0, {VELOCITY_LIMIT_MAX}]")
+            return
+        self._controller_limit = v
+        self._apply_velocity_limit()
+
     def _on_parameters(self, params):
         for p in params:
             if p.name == "velocity_limit":
@@ -334,7 +359,9 @@ class HardwareBridgeNode(LifecycleNode):
                         raise ValueError(f"velocity limit {v} rad/s outside (0, {VELOCITY_LIMIT_MAX}]")
                     self.velocity_limit = v
                 except (ValueError, TypeError) as exc:
+                    self._apply_velocity_limit()
                     return SetParametersResult(successful=False, reason=str(exc))
+                self._apply_velocity_limit()
             elif p.name in ("robot_config", "bridge_config", "transport", "plant", "configure_at_start"):
                 return SetParametersResult(successful=False, reason=f"{p.name} is read at start-up only")
         return SetParametersResult(successful=True)

@@ -1,10 +1,20 @@
-"""teleop: sensor_msgs/Joy -> the controller's parameters (validated there) and the e-stop.
+"""teleop: sensor_msgs/Joy -> the controller's parameters (validated there), the deadman and the e-stop.
 
-Subscribes joy and controller_state; calls <controller>/set_parameters
-(rcl_interfaces/SetParameters) and publishes e_stop (std_msgs/Bool). Without Joy for
-joy_timeout while the deadman is required and the robot moves: operating_mode hold.
-joy_layout (joy_node | game_controller_node) says which joy driver's layout the Joy messages
-have (config/teleop/<layout>.yaml); a message of other lengths is ignored, with an error.
+Subscribes joy and controller_state; publishes deadman (std_msgs/Bool, with every Joy:
+whether the deadman button is held; the controller moves only while it is) and e_stop
+(std_msgs/Bool); calls <controller>/set_parameters_atomically
+(rcl_interfaces/SetParametersAtomically), so that a change of several parameters (the step
+button: operating_mode and posture) is validated and applied as one.
+
+A request that gets no answer (service not up, no reply within request_timeout) is sent
+again every retry_period until answered; a newer request for the same parameter replaces
+it, and a motion request is dropped once the deadman is released. One the controller
+refuses is not repeated (the reason is logged). A Joy message that cannot be used (short
+arrays, NaN or inf, values out of range) is a release; no input stops the node. No Joy for
+joy_timeout: deadman released, and while the controller moves, hold is requested again
+every joy_timeout until it holds or Joy is back. joy_layout (joy_node | game_controller_node)
+says which joy driver's layout the Joy messages have (config/teleop/<layout>.yaml); a message
+of other lengths is a release too, with an error.
 """
 from __future__ import annotations
 
@@ -13,18 +23,29 @@ import time
 
 from ebert_msgs.msg import ControllerState
 from rcl_interfaces.msg import ParameterDescriptor
-from rcl_interfaces.srv import SetParameters
+from rcl_interfaces.srv import SetParametersAtomically
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Joy
 from std_msgs.msg import Bool
 
 from ..control import joy_layouts
-from ..control.teleop import Current, TeleopMapper
+from ..control.teleop import MOVING, Current, TeleopMapper
 from ..schema import ConfigError
 from .common import LATCHED_QOS, StartupError, load_config, run
 
 OP_NAMES = {0: "hold", 1: "excite", 2: "step", 3: "ramp", 4: "stop"}
+
+
+class _Pending:
+    __slots__ = ("params", "why", "attempts", "next_at", "future", "sent_at")
+
+    def __init__(self, params: dict, why: str):
+        self.params, self.why = params, why
+        self.attempts = 0
+        self.next_at = 0.0
+        self.future = None
+        self.sent_at = 0.0
 
 
 class TeleopNode(Node):
@@ -32,6 +53,8 @@ class TeleopNode(Node):
         super().__init__("teleop", **kwargs)
         self.declare_parameter("teleop_config", "", ParameterDescriptor(description="YAML path ('' = config/)"))
         self.declare_parameter("controller_node", "controller", ParameterDescriptor(description="controller name"))
+        self.declare_parameter("request_timeout", 0.5, ParameterDescriptor(description="s: an unanswered request is sent again"))
+        self.declare_parameter("retry_period", 0.1, ParameterDescriptor(description="s between attempts"))
         self.declare_parameter("joy_layout", "joy_node", ParameterDescriptor(
             description="layout of the Joy messages: joy_node | game_controller_node (config/teleop/)", read_only=True))
         self.mapping = load_config(self, "teleop", "teleop_config")
@@ -43,14 +66,22 @@ class TeleopNode(Node):
         self.mapper = TeleopMapper(self.mapping)
         self.current = Current()
         target = self.get_parameter("controller_node").value
-        self.client = self.create_client(SetParameters, f"{target}/set_parameters")
+        self.request_timeout = float(self.get_parameter("request_timeout").value)
+        self.retry_period = float(self.get_parameter("retry_period").value)
+        self.client = self.create_client(SetParametersAtomically, f"{target}/set_parameters_atomically")
         self.pub_estop = self.create_publisher(Bool, "e_stop", 10)
+        self.pub_deadman = self.create_publisher(Bool, "deadman", 10)
         self.create_subscription(Joy, "joy", self._on_joy, 10)
         self.create_subscription(ControllerState, "controller_state", self._on_state, LATCHED_QOS)
         self._last_joy = time.monotonic()
         self._timed_out = False
+        self._last_timeout_request = -1e9
+        self._held = False
+        self._last_bad_log = -1e9
+        self.pending: list[_Pending] = []
         self.results: list[tuple[dict, bool, str]] = []       # (request, accepted, reason), newest last
         self.create_timer(0.05, self._check_timeout)
+        self.create_timer(0.02, self._service_requests)
 
     def _on_state(self, msg: ControllerState):
         self.current = Current(OP_NAMES.get(msg.operating_mode, "hold"), msg.mode, msg.theta_hat_target,
@@ -61,48 +92,115 @@ class TeleopNode(Node):
         if self._timed_out:
             self.get_logger().info("joy back")
             self._timed_out = False
-        wrong = self.layout.check(msg.axes, msg.buttons)
-        if wrong:                        # another layout's buttons would mean other commands: none
-            if time.monotonic() - self._layout_warned > 5.0:
-                self._layout_warned = time.monotonic()
-                self.get_logger().error(f"{wrong}: Joy ignored")
-            return
-        axes, buttons = self.layout.to_canonical(msg.axes, msg.buttons)
-        for action in self.mapper.update(axes, buttons, self.current):
+        try:
+            wrong = self.layout.check(msg.axes, msg.buttons)
+            if wrong:                    # another layout's buttons would mean other commands: a release
+                if time.monotonic() - self._layout_warned > 5.0:
+                    self._layout_warned = time.monotonic()
+                    self.get_logger().error(f"{wrong}: Joy taken as a release")
+                axes, buttons = [], []
+            else:
+                axes, buttons = self.layout.to_canonical(msg.axes, msg.buttons)
+            bad = self.mapper.bad_inputs
+            actions = self.mapper.update(axes, buttons, self.current)
+            axes, buttons = self.mapper._axes, self.mapper._buttons
+            held = bool(buttons) and self.mapper.deadman(buttons) and bool(axes)
+            if self.mapper.bad_inputs != bad:
+                self._log_bad(self.mapper.bad_reason)
+        except Exception as exc:  # noqa: BLE001 - bad input never stops the node: it is a release
+            self._log_bad(f"{type(exc).__name__}: {exc}")
+            actions, held = [], False
+        self._set_held(held)
+        for action in actions:
             if action.kind == "e_stop":
                 self.pub_estop.publish(Bool(data=True))
                 self.get_logger().warning("e-stop from the gamepad")
-                self._request({"operating_mode": "hold"}, "e-stop")
+                self.request({"operating_mode": "hold"}, "e-stop")
             else:
-                self._request(action.params, action.why)
+                self.request(action.params, action.why)
 
-    def _request(self, params: dict, why: str):
-        if not self.client.service_is_ready():
-            self.get_logger().warning(f"{why}: controller parameter service not available; {params} not sent")
-            self.results.append((params, False, "controller not available"))
+    def _log_bad(self, reason: str) -> None:
+        now = time.monotonic()
+        if now - self._last_bad_log >= 1.0:
+            self._last_bad_log = now
+            self.get_logger().warning(f"unusable Joy taken as a release: {reason} "
+                                      f"({self.mapper.bad_inputs} so far)")
+
+    def _set_held(self, held: bool) -> None:
+        self.pub_deadman.publish(Bool(data=held))
+        if not held:
+            # motion requests not yet answered are void once the deadman is released
+            self.pending = [r for r in self.pending if r.params.get("operating_mode") not in MOVING]
+        self._held = held
+
+    # ---- requests ---------------------------------------------------------------------------
+    def request(self, params: dict, why: str) -> None:
+        """Queue a parameter change; it replaces queued ones on the same parameters."""
+        self.pending = [r for r in self.pending if not (set(r.params) & set(params)) or r.future is not None]
+        self.pending.append(_Pending(dict(params), why))
+        self._service_requests()
+
+    def _service_requests(self) -> None:
+        now = time.monotonic()
+        for r in list(self.pending):
+            if r.future is not None:
+                if r.future.done():
+                    self._done(r)
+                elif now - r.sent_at > self.request_timeout:
+                    self.client.remove_pending_request(r.future)
+                    r.future = None
+                    r.next_at = now + self.retry_period
+                    self.get_logger().warning(f"{r.why}: no answer from the controller in "
+                                              f"{self.request_timeout:g} s; sending {r.params} again")
+                continue
+            if now < r.next_at:
+                continue
+            if not self.client.service_is_ready():
+                if r.attempts == 0:
+                    self.get_logger().warning(f"{r.why}: controller parameter service not available; "
+                                              f"{r.params} will be sent when it is")
+                r.attempts += 1
+                r.next_at = now + self.retry_period
+                continue
+            req = SetParametersAtomically.Request(
+                parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in r.params.items()])
+            r.attempts += 1
+            r.sent_at = now
+            r.future = self.client.call_async(req)
+            r.future.add_done_callback(lambda _f: self._service_requests())
+
+    def _done(self, r: _Pending) -> None:
+        if r in self.pending:
+            self.pending.remove(r)
+        try:
+            result = r.future.result().result
+        except Exception as exc:  # noqa: BLE001 - a failed call is retried like an unanswered one
+            self.get_logger().warning(f"{r.why}: request failed ({exc}); sending {r.params} again")
+            r.future = None
+            r.next_at = time.monotonic() + self.retry_period
+            self.pending.append(r)
             return
-        req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in params.items()])
-        future = self.client.call_async(req)
-        future.add_done_callback(lambda f, p=params, w=why: self._done(f, p, w))
-
-    def _done(self, future, params, why):
-        results = future.result().results
-        ok = all(r.successful for r in results)
-        reason = "; ".join(r.reason for r in results if not r.successful)
-        self.results.append((params, ok, reason))
-        if ok:
-            self.get_logger().info(f"{why}: {params}")
+        self.results.append((r.params, bool(result.successful), result.reason))
+        if result.successful:
+            self.get_logger().info(f"{r.why}: {r.params}")
         else:
-            self.get_logger().warning(f"{why}: {params} refused by the controller: {reason}")
+            self.get_logger().warning(f"{r.why}: {r.params} refused by the controller: {result.reason}")
 
     def _check_timeout(self):
-        if not self.mapping["require_deadman"] or self._timed_out:
+        if not self.mapping["require_deadman"]:
             return
-        if time.monotonic() - self._last_joy > self.mapping["joy_timeout"]:
+        now = time.monotonic()
+        if now - self._last_joy <= self.mapping["joy_timeout"]:
+            return
+        if not self._timed_out:
             self._timed_out = True
-            if self.current.operating_mode != "hold":
-                self.get_logger().warning("no Joy while the deadman is required: controller to hold")
-                self._request({"operating_mode": "hold"}, "joy timeout")
+            self.get_logger().warning("no Joy: deadman released")
+            self._set_held(False)
+        # not latched: as long as Joy is missing, a controller that moves is asked to hold
+        if self.current.operating_mode in MOVING and now - self._last_timeout_request >= self.mapping["joy_timeout"]:
+            self._last_timeout_request = now
+            self.get_logger().warning("no Joy while the deadman is required: controller to hold")
+            self.request({"operating_mode": "hold"}, "joy timeout")
 
 
 def main(args=None) -> int:
