@@ -104,6 +104,7 @@ def test_trajectory_is_followed_within_limits(rig, robot):
 
 def test_step_command_is_rate_limited(rig, robot):
     enable(rig)
+    rig.bridge.set_velocity_limit(1.0)              # as the controller's excitation rows ask
     start = rig.bridge.feedback.theta.copy()
     res = run(rig, 100, lambda k: start + 0.3)
     np.testing.assert_allclose(res[-1].command - start, 0.1, atol=1.5e-3)

@@ -79,13 +79,13 @@ def test_chain_runs_and_excite_commands_stay_within_limits(stack, robot):
     assert rec["imu"][-1].orientation_covariance[8] > rec["imu"][-1].orientation_covariance[0]
 
     # commands: jumps bounded by the controller's velocity limit (1 rad/s in the sim profile)
-    # times the seconds between them (the controller's clock and the stamps are both ROS
-    # time; a command answering a sensor cycle carries its stamp, taken up to a few ms earlier)
+    # times the seconds of its clock between them: the stamps (a command answering a sensor
+    # cycle carries its stamp, a hold command the time it was made; the clock never goes back)
     cmds = np.array([c for _, c, _ in rec["cmd"]])
     assert len(cmds) > 300
     steps = np.abs(np.diff(cmds, axis=0)).max(axis=1)
-    gaps = np.diff([t for _, _, t in rec["cmd"]])
-    assert np.all(steps <= 1.0 * (np.maximum(gaps, 1e-3) + 0.005) + 1e-9)
+    clock = np.maximum.accumulate([t for _, _, t in rec["cmd"]])
+    assert np.all(steps <= 1.0 * np.diff(clock) + 1e-6)
     # and the spring deflection K (theta_cmd - q) within 5 N m against the link state of the moment
     link_t = np.array([t for t, _ in rec["link"]])
     links = np.array([q for _, q in rec["link"]])

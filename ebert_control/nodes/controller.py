@@ -116,6 +116,7 @@ class ControllerNode(StreamNode):
         self.create_subscription(Bool, "deadman", self._on_deadman, 10)
         self.create_subscription(Float64, "hardware_bridge/velocity_limit", self._on_bridge_limit, LATCHED_QOS)
         self._last_input = 0.0
+        self._clock_ns = 0
         self._last_state_key = None
         self._stale_reported = False
         self._ever_fresh = False
@@ -253,8 +254,13 @@ class ControllerNode(StreamNode):
             self._step(0.0, 0.0, True, "no mode_projection input")
 
     def _step(self, tau_z, xd_b, stale, reason, stamp=None):
+        # rates in seconds of ROS time: the sensor cycle's stamp when answering one, else the
+        # node's clock; never backwards (a hold call's clock can be ahead of the next stamp)
         now = self._now()
-        out = self.core.update(tau_z, xd_b, stale, now * 1e-9)      # rates in seconds of the node's clock
+        t = (stamp[0] * 1_000_000_000 + stamp[1]) if stamp is not None else now
+        if t > self._clock_ns:
+            self._clock_ns = t
+        out = self.core.update(tau_z, xd_b, stale, self._clock_ns * 1e-9)
         if self.core.params.operating_mode != self._shown_op:       # STOP -> HOLD
             self._reflect_operating_mode()
         # the command carries the stamp of the sensor cycle it answers (latency is measurable)
