@@ -98,3 +98,74 @@ def test_leg_odometry_matches_a_pinned_feet_motion(robot, backend):
         v2, _ = odo.twist(q, qd, omega=w_true)               # with the gyro's omega
         assert np.abs(v2 - v_true).max() < 1e-9
     assert worst_v < 1e-9 and worst_w < 1e-9                 # bound: exact kinematics, 1e-9 m/s, rad/s
+
+
+def _level_samples(rng, n, bias=(0.01, -0.01, 0.005)):
+    for _ in range(n):
+        yield np.array(bias) + rng.normal(0, 0.01, 3), np.array([0, 0, 9.81]) + rng.normal(0, 0.1, 3)
+
+
+def test_one_nan_gyro_sample_is_skipped_and_the_filter_goes_on():
+    rng = np.random.default_rng(4)
+    f = Mahony(q0=quat_from_rpy(0.1, 0.0, 0.0))
+    for g, a in _level_samples(rng, 1000):
+        f.update(g, a, 0.001)
+    f.update([np.nan, 0.0, 0.0], [0.0, 0.0, 9.81], 0.001)
+    assert f.skipped == 1 and np.all(np.isfinite(f.q)) and np.all(np.isfinite(f.bias))
+    for g, a in _level_samples(rng, 3000):
+        f.update(g, a, 0.001)
+    assert np.degrees(np.arccos(min(1.0, quat_to_matrix(f.q)[2, 2]))) < 1.0       # level again
+
+
+def test_attitude_state_stays_finite_over_random_bad_samples():
+    """Seeded property test: 20 % of the samples bad (NaN, inf, 1e300, -1e9, a negative or a
+    huge dt) in random places; the state stays finite and unit, each bad sample is counted,
+    and the estimate ends as good as without them."""
+    rng = np.random.default_rng(14)
+    bad_values = [np.nan, np.inf, -np.inf, 1e300, -1e9]
+    f, clean = Mahony(), Mahony()
+    n_bad = 0
+    for g, a in _level_samples(rng, 5000):
+        clean.update(g, a, 0.001)
+        if rng.random() < 0.2:
+            g, a, dt = g.copy(), a.copy(), 0.001
+            k = rng.integers(7)
+            v = bad_values[rng.integers(len(bad_values))]
+            if k < 3:
+                g[k] = v
+            elif k < 6:
+                a[k - 3] = v
+            else:
+                dt = -0.001 if rng.random() < 0.5 else 5.0
+            f.update(g, a, dt)
+            n_bad += 1
+        else:
+            f.update(g, a, 0.001)
+        assert np.all(np.isfinite(f.q)) and abs(np.linalg.norm(f.q) - 1) < 1e-9
+    assert f.skipped == n_bad > 800
+    assert abs(quat_to_matrix(f.q)[2, 2] - quat_to_matrix(clean.q)[2, 2]) < 1e-4
+
+
+def test_leg_odometry_uses_only_the_feet_in_contact(robot):
+    """Two legs pinned (the true motion), two swinging with arbitrary joint rates: the stance
+    legs alone give the trunk velocity; all four do not."""
+    model = PinnedTrunkModel.for_posture(robot, "stepping")
+    x_eq = model.equilibrium()
+    odo = LegOdometry(robot)
+    rng = np.random.default_rng(8)
+    direction = np.array([0.01, 0.008, 0.006, 0.05, -0.04, 0.06])
+    for t in np.linspace(0, 0.5, 11):
+        x = x_eq + np.sin(2 * np.pi * 2 * t) * direction
+        xd = 2 * np.pi * 2 * np.cos(2 * np.pi * 2 * t) * direction
+        q = model.joints(x)
+        qd = model.ik_jacobian(x, q) @ xd
+        swing = (1, 2)                                       # FL and HR lifted (a trot's pair)
+        for leg in swing:
+            qd[3 * leg:3 * leg + 3] += rng.normal(0, 2.0, 3)
+        v_true = rot_rpy(x[3:]).T @ xd[:3]
+        w_true = body_rate_matrix(x[3:]) @ xd[3:]
+        stance = (True, False, False, True)
+        v = odo.velocity(q.tolist(), qd.tolist(), w_true.tolist(), stance)
+        assert np.abs(np.array(v) - v_true).max() < 1e-9
+        v_all = odo.velocity(q.tolist(), qd.tolist(), w_true.tolist())
+        assert np.abs(np.array(v_all) - v_true).max() > 1e-3

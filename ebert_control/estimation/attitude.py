@@ -5,6 +5,11 @@ have a clear meaning (kp: how fast the accelerometer corrects tilt, ki: how fast
 bias is learned). Yaw is unobservable without the magnetometer and drifts with the
 residual bias; the published covariance says so.
 Quaternions are [w, x, y, z], body (imu_link) to world (odom), REP 103 axes.
+
+Bad samples (invariant, tested): a sample with a NaN or inf, a rate beyond max_rate or a
+specific force beyond max_accel, or a dt outside [0, 1] s changes nothing and is counted
+in `skipped`; the state stays finite, so one bad sample costs one sample, never the
+estimate, and the filter goes on with the next good one.
 """
 from __future__ import annotations
 
@@ -43,10 +48,14 @@ class Mahony:
     """State kept as Python floats: at 1 kHz numpy's per-call overhead on 3- and 4-vectors
     costs more than the math (update_scalar is the hot path; update/q/bias give arrays)."""
 
-    def __init__(self, kp: float = 2.0, ki: float = 1.0, q0=None):      # kp = 2 sqrt(ki): critically damped
+    def __init__(self, kp: float = 2.0, ki: float = 1.0, q0=None, max_rate: float = 35.0,
+                 max_accel: float = 160.0):      # kp = 2 sqrt(ki): critically damped
         self.kp, self.ki = kp, ki
         self._q = (1.0, 0.0, 0.0, 0.0) if q0 is None else tuple(float(v) for v in q0)
         self._b = (0.0, 0.0, 0.0)
+        self.max_rate = max_rate          # rad/s per axis (a 2000 deg/s gyro's range)
+        self.max_accel = max_accel        # m/s^2 per axis (16 g)
+        self.skipped = 0
 
     @property
     def q(self) -> np.ndarray:
@@ -79,7 +88,13 @@ class Mahony:
 
     def update_scalar(self, gx: float, gy: float, gz: float, ax: float, ay: float, az: float,
                       dt: float) -> tuple:
-        """One sample; returns the orientation (w, x, y, z)."""
+        """One sample; returns the orientation (w, x, y, z). A bad sample is skipped (counted)."""
+        total = gx + gy + gz + ax + ay + az + dt
+        r, a = self.max_rate, self.max_accel
+        if (total - total != 0.0 or not 0.0 <= dt <= 1.0 or not -r <= gx <= r or not -r <= gy <= r
+                or not -r <= gz <= r or not -a <= ax <= a or not -a <= ay <= a or not -a <= az <= a):
+            self.skipped += 1                          # NaN / inf (x - x is NaN), or out of range
+            return self._q
         w, x, y, z = self._q
         bx, by, bz = self._b
         n = math.sqrt(ax * ax + ay * ay + az * az)

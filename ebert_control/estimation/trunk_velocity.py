@@ -58,15 +58,23 @@ class LegOdometry:
             jacs.append(jr[:, 3 * leg:3 * leg + 3])
         return np.array(feet), np.array(jacs)
 
-    def velocity(self, q, qd, omega) -> tuple:
+    def velocity(self, q, qd, omega, stance=None) -> tuple:
         """v (base_link) from the analytic kinematics with the gyro's omega; sequences of
-        floats in and a tuple out, in scalar arithmetic (the 1 kHz path)."""
+        floats in and a tuple out, in scalar arithmetic (the 1 kHz path). stance: four bools
+        [FR, FL, HR, HL], the feet in contact (None or none in contact: all four)."""
         rb = self.robot
         l1, l2, h0 = rb.thigh, rb.shank, rb.hip_offset
         o0, o1, o2 = rb.zero_offset
         wx, wy, wz = omega
         sx = sy = sz = 0.0
+        legs = 4
+        if stance is not None and any(stance):
+            legs = sum(1 for s in stance if s)
+        else:
+            stance = (True, True, True, True)
         for i, leg in enumerate(rb.legs):
+            if not stance[i]:
+                continue
             qs, qh, qk = q[3 * i], q[3 * i + 1], q[3 * i + 2]
             ds, dh, dk = qd[3 * i], qd[3 * i + 1], qd[3 * i + 2]
             side = leg.side
@@ -84,7 +92,7 @@ class LegOdometry:
             sx -= fvx + (wy * pz - wz * py)
             sy -= fvy + (wz * px - wx * pz)
             sz -= fvz + (wx * py - wy * px)
-        return sx / 4, sy / 4, sz / 4
+        return sx / legs, sy / legs, sz / legs
 
     def twist(self, q: np.ndarray, qd: np.ndarray, omega: np.ndarray | None = None):
         """(v, omega) of the trunk in base_link. omega from the gyro if given, else from the legs."""

@@ -307,6 +307,7 @@ class StaleReporter:
         self.starting = True
         self._started_at = time.monotonic()
         self._start_logged = False
+        self.extra: dict = {}                # more key -> value pairs for the diagnostics (counters)
         self.pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
         node.create_timer(1.0, self.publish)
 
@@ -351,6 +352,7 @@ class StaleReporter:
         st.values = [KeyValue(key="inputs", value=", ".join(self.inputs)),
                      KeyValue(key="stale_outputs", value=str(self.stale_count)),
                      KeyValue(key="fresh_outputs", value=str(self.ok_count))]
+        st.values += [KeyValue(key=k, value=str(v)) for k, v in self.extra.items()]
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = self.node.get_clock().now().to_msg()
         self.pub.publish(msg)

@@ -1,11 +1,19 @@
 """imu_fusion: trunk orientation, twist and pose from the IMU and the leg kinematics.
 
-Subscribes imu/data_raw and link_states. The Mahony filter (estimation/attitude.py) turns
-gyro + accelerometer into orientation; the feet-in-contact leg odometry (Pinocchio leg
-model) gives the linear velocity with the filter's bias-corrected angular rate. Publishes
-imu/data (orientation filled, covariances from the stated error bounds), trunk/twist
-(base_link) at 1 kHz and trunk/pose (odom, position integrated from the twist: it
-drifts) at 100 Hz.
+Subscribes imu/data_raw, link_states and control_signal. The Mahony filter
+(estimation/attitude.py) turns gyro + accelerometer into the orientation of imu_link; the
+leg odometry of the feet in contact gives the linear velocity with the filter's
+bias-corrected angular rate, both in base_link through the IMU mounting rotation of
+robot.yaml (imu_mount.rpy). Publishes imu/data (imu_link; orientation filled, covariances
+from the stated error bounds), trunk/twist (base_link) at 1 kHz and trunk/pose (odom,
+base_link's position integrated from the twist: it drifts) at 100 Hz.
+
+Bad input: an IMU sample with a NaN or inf or out of range (the bridge sends NaN for the
+samples the sensor board flags as not valid) is skipped and counted, and so is a
+link_states sample with a non-finite value; the next good sample goes on from there.
+Every input's age is checked against max_age by its stamp (imu/data_raw and link_states):
+no twist from an old one. Feet in contact: in STEP the legs whose step bit is set
+(control_signal's step_bits) swing, the odometry uses the others; all four otherwise.
 """
 from __future__ import annotations
 
@@ -15,11 +23,18 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from sensor_msgs.msg import Imu, JointState
 
-from ..estimation.attitude import Mahony
+import math
+
+import numpy as np
+
+from ..estimation.attitude import Mahony, quat_multiply
+from ..model.kinematics import rot_rpy
 from ..estimation.trunk_velocity import LegOdometry
 from ..robot import from_dict as robot_from_dict
 from .common import Latest, NowNs, StaleReporter, StreamNode, load_config, run, stream_publisher, stream_subscription
-from .wire import WireError, imu_codec, joint_state_codec, raw_imu_codec, twist_codec
+from ebert_msgs.msg import ControlSignal
+
+from .wire import WireError, control_signal_codec, imu_codec, joint_state_codec, raw_imu_codec, twist_codec
 
 
 class ImuFusionNode(StreamNode):
@@ -43,12 +58,21 @@ class ImuFusionNode(StreamNode):
         self.imu = Latest()
         self._last_imu_t = None
         self._last_link_t = None
-        self._omega = (0.0, 0.0, 0.0)
+        self._omega = (0.0, 0.0, 0.0)            # base_link
+        # imu_link -> base_link: v_base = R v_imu (identity: no rotation on the 1 kHz path)
+        mount = rot_rpy(robot.imu_rpy)
+        self._mount = None if np.allclose(mount, np.eye(3), atol=1e-15) else tuple(map(tuple, mount.tolist()))
+        self._base_in_imu = _quat_from_matrix(mount.T)
+        self.imu_skipped = 0
+        self.link_skipped = 0
+        self._stance = None                      # None: all four feet in contact
+        self._c_signal = control_signal_codec()
         self.pub_imu = stream_publisher(self, Imu, "imu/data")
         self.pub_twist = stream_publisher(self, TwistStamped, "trunk/twist")
         self.pub_pose = stream_publisher(self, PoseStamped, "trunk/pose")
         stream_subscription(self, Imu, "imu/data_raw", self._on_imu)
         stream_subscription(self, JointState, "link_states", self._on_link)
+        stream_subscription(self, ControlSignal, "control_signal", self._on_signal)
         g = self.get_parameter
         diag = lambda v: [v if i % 4 == 0 else 0.0 for i in range(9)]  # noqa: E731
         covariances = {"orientation_covariance": [g("tilt_stddev").value ** 2, 0.0, 0.0, 0.0,
@@ -63,9 +87,17 @@ class ImuFusionNode(StreamNode):
         self._pose = PoseStamped()
         self._pose.header.frame_id = robot.frames["odom"]
         self.reporter = StaleReporter(self, "imu_fusion", ("imu/data_raw", "link_states"))
+        self.reporter.extra = {"imu_samples_skipped": 0, "link_samples_skipped": 0}
         self._pose_count = 0
         self._pose_every = 10            # trunk/pose at 100 Hz: it drifts anyway, nobody closes a loop on it
         self._max_age_ns = int(self.get_parameter("max_age").value * 1e9)
+
+    def _to_base(self, x: float, y: float, z: float) -> tuple:
+        m = self._mount
+        if m is None:
+            return x, y, z
+        return (m[0][0] * x + m[0][1] * y + m[0][2] * z, m[1][0] * x + m[1][1] * y + m[1][2] * z,
+                m[2][0] * x + m[2][1] * y + m[2][2] * z)
 
     def _on_imu(self, data: bytes):
         try:
@@ -74,31 +106,60 @@ class ImuFusionNode(StreamNode):
             return
         t = sec + nanosec * 1e-9
         dt = 0.001 if self._last_imu_t is None else min(max(t - self._last_imu_t, 0.0), 0.02)
-        self._last_imu_t = t
+        skipped = self.filter.skipped
         qw, qx, qy, qz = self.filter.update_scalar(gx, gy, gz, ax, ay, az, dt)
+        if self.filter.skipped != skipped:
+            # not finite, out of range or flagged by the board: no update, no output; the
+            # IMU input ages, and after max_age the twist is not computed
+            self.imu_skipped += 1
+            self.reporter.extra["imu_samples_skipped"] = self.imu_skipped
+            return
+        self._last_imu_t = t
         bx, by, bz = self.filter.bias_tuple
-        wx, wy, wz = self._omega = (gx - bx, gy - by, gz - bz)
+        wx, wy, wz = gx - bx, gy - by, gz - bz
+        self._omega = self._to_base(wx, wy, wz)
         self.imu.set(sec * 1_000_000_000 + nanosec, True)
         self.pub_imu.publish(self._c_imu.encode(sec, nanosec, qx, qy, qz, qw, wx, wy, wz, ax, ay, az))
+
+    def _on_signal(self, data: bytes):
+        try:
+            *_, bits = self._c_signal.decode(data)
+        except WireError:
+            return
+        b0, b1, b2, b3 = bits.tolist()
+        # step bit set: that leg takes the step (swings); none set: all four in contact
+        self._stance = None if not (b0 or b1 or b2 or b3) else (not b0, not b1, not b2, not b3)
 
     def _on_link(self, data: bytes):
         now = self._now()
         imu = self.imu.get(now, self._max_age_ns)
         try:
             sec, nanosec, q, qd = self._c_link.decode(data)
-            link_ok = True
+            ql, qdl = q.tolist(), qd.tolist()
+            total = sum(ql) + sum(qdl)
+            link_ok = total - total == 0.0                  # NaN or inf: x - x is NaN
+            if not link_ok:
+                self.link_skipped += 1
+                self.reporter.extra["link_samples_skipped"] = self.link_skipped
+                cause = "link_states not finite"
+            elif now - (sec * 1_000_000_000 + nanosec) > self._max_age_ns:
+                link_ok, cause = False, "link_states too old"
         except WireError:
-            link_ok = False
+            link_ok, cause = False, "link_states undecodable"
         stale = imu is None or not link_ok
-        self.reporter.update(stale, "imu/data_raw" if imu is None else "link_states")
+        self.reporter.update(stale, "imu/data_raw" if imu is None else cause if not link_ok else "")
         if stale:
             return                                   # no twist from data we cannot trust
-        vx, vy, vz = self.odometry.velocity(q.tolist(), qd.tolist(), self._omega)
+        vx, vy, vz = self.odometry.velocity(ql, qdl, self._omega, self._stance)
         wx, wy, wz = self._omega
         self.pub_twist.publish(self._c_twist.encode(sec, nanosec, vx, vy, vz, wx, wy, wz))
         t = sec + nanosec * 1e-9
         if self._last_link_t is not None:
             h = min(max(t - self._last_link_t, 0.0), 0.02)
+            m = self._mount                      # base_link -> imu_link (R^T), then the filter's imu_link -> odom
+            if m is not None:
+                vx, vy, vz = (m[0][0] * vx + m[1][0] * vy + m[2][0] * vz, m[0][1] * vx + m[1][1] * vy + m[2][1] * vz,
+                              m[0][2] * vx + m[1][2] * vy + m[2][2] * vz)
             dx, dy, dz = self.filter.rotate(vx, vy, vz)
             px, py, pz = self._position
             self._position = (px + dx * h, py + dy * h, pz + dz * h)
@@ -110,8 +171,32 @@ class ImuFusionNode(StreamNode):
         ps.header.stamp.sec, ps.header.stamp.nanosec = sec, nanosec
         ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = self._position
         o = ps.pose.orientation
-        o.w, o.x, o.y, o.z = self.filter.q_tuple
+        o.w, o.x, o.y, o.z = self._base_orientation()
         self.pub_pose.publish(ps)
+
+
+    def _base_orientation(self) -> tuple:
+        """odom -> base_link: the filter's odom -> imu_link times imu_link -> base_link."""
+        if self._mount is None:
+            return self.filter.q_tuple
+        return tuple(quat_multiply(self.filter.q_tuple, self._base_in_imu).tolist())
+
+
+def _quat_from_matrix(r) -> tuple:
+    """[w, x, y, z] of a rotation matrix (Shepperd's method)."""
+    t = np.trace(r)
+    if t > 0:
+        s = math.sqrt(t + 1.0) * 2
+        return (0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s)
+    i = int(np.argmax(np.diag(r)))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    s = math.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k]) * 2
+    q = [0.0, 0.0, 0.0, 0.0]
+    q[0] = (r[k, j] - r[j, k]) / s
+    q[1 + i] = 0.25 * s
+    q[1 + j] = (r[j, i] + r[i, j]) / s
+    q[1 + k] = (r[k, i] + r[i, k]) / s
+    return tuple(q)
 
 
 def main(args=None) -> int:
