@@ -43,7 +43,10 @@ def test_chain_runs_and_excite_commands_stay_within_limits(stack, robot):
     nodes, probe, ex = stack
     rec = {k: [] for k in ("cmd", "link", "tau", "power", "proj", "twist", "imu", "signal")}
     stamp = lambda m: m.header.stamp.sec + m.header.stamp.nanosec * 1e-9  # noqa: E731
-    probe.create_subscription(JointState, "motor_commands", lambda m: rec["cmd"].append((time.monotonic(), np.array(m.position), stamp(m))), STREAM_QOS)
+    # every command (a deep queue): the step bound below holds between consecutive ones
+    from ebert_control.nodes.recorder import RECORD_QOS
+
+    probe.create_subscription(JointState, "motor_commands", lambda m: rec["cmd"].append((time.monotonic(), np.array(m.position), stamp(m))), RECORD_QOS)
     probe.create_subscription(JointState, "link_states", lambda m: rec["link"].append((time.monotonic(), np.array(m.position))), STREAM_QOS)
     probe.create_subscription(JointState, "joint_torques", lambda m: rec["tau"].append(stamp(m)), STREAM_QOS)
     probe.create_subscription(SeaPower, "sea_power", lambda m: rec["power"].append(m.stale), STREAM_QOS)
@@ -85,7 +88,8 @@ def test_chain_runs_and_excite_commands_stay_within_limits(stack, robot):
     assert len(cmds) > 300
     steps = np.abs(np.diff(cmds, axis=0)).max(axis=1)
     clock = np.maximum.accumulate([t for _, _, t in rec["cmd"]])
-    assert np.all(steps <= 1.0 * np.diff(clock) + 1e-6)
+    bad = np.nonzero(steps > 1.0 * np.diff(clock) + 1e-6)[0]
+    assert not len(bad), [(steps[i], np.diff(clock)[i]) for i in bad[:5]]
     # and the spring deflection K (theta_cmd - q) within 5 N m against the link state of the moment
     link_t = np.array([t for t, _ in rec["link"]])
     links = np.array([q for _, q in rec["link"]])

@@ -234,3 +234,43 @@ def test_velocity_limit_reaches_the_bridge_and_the_state_reports_the_one_in_forc
     assert ctl.set_parameters([Parameter("velocity_limit", value=5.0)])[0].successful
     graph.wait(lambda: limiter.velocity_limit == 5.0, "5 rad/s in the bridge")
     bridge.on_shutdown()
+
+
+def test_controller_holds_while_tau_z_projects_on_another_posture_or_w(graph):
+    import json
+
+    import numpy as np
+    from ebert_msgs.msg import ModeProjection
+    from std_msgs.msg import String
+
+    from ebert_control.nodes.common import STREAM_QOS
+
+    ctl = _controller(graph, profile="sim")
+    pub_info = graph.probe.create_publisher(String, "mode_projection/info", LATCHED_QOS)
+    pub_proj = graph.probe.create_publisher(ModeProjection, "mode_projection", STREAM_QOS)
+    w = np.asarray(ctl.core.w, dtype=float)
+
+    def feed_until(cond, what):
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end:
+            msg = ModeProjection(mode=3, tau_z=0.0, xd_b=0.0, stale=False)
+            msg.header.stamp = graph.probe.get_clock().now().to_msg()
+            pub_proj.publish(msg)
+            graph.spin(0.003)
+            if cond():
+                return
+        raise AssertionError(f"waited 5 s for {what}: hold reason {ctl._hold_reason!r}")
+
+    feed_until(lambda: not ctl._stale_reported, "fresh input without any info (mode checked only)")
+    pub_info.publish(String(data=json.dumps({"mode": 3, "posture": "stepping", "w": w.tolist()})))
+    feed_until(lambda: ctl._stale_reported and "at stepping" in ctl._hold_reason, "the posture mismatch")
+    pub_info.publish(String(data=json.dumps({"mode": 3, "posture": "standing", "w": (w * 1.01).tolist()})))
+    feed_until(lambda: "differs from the controller's" in ctl._hold_reason, "the w mismatch")
+    pub_info.publish(String(data=json.dumps({"mode": 3, "posture": "standing", "w": w.tolist()})))
+    feed_until(lambda: not ctl._stale_reported, "input accepted with the matching projection")
+    # the real tau_z node announces what it projects on
+    from ebert_control.nodes.tau_z import TauZNode
+
+    graph.add(TauZNode, mode=3, posture="standing")
+    feed_until(lambda: ctl._projection is not None and ctl._projection.get("posture") == "standing"
+               and not ctl._projection_block, "tau_z's info to match")

@@ -13,6 +13,11 @@ controller moves only while the last `deadman` message (std_msgs/Bool, teleop pu
 with every Joy) said pressed and is younger than joy_timeout; otherwise a request to move
 is refused and a motion in progress goes to STOP, then HOLD, whatever asked for it.
 
+Projection check: tau_z's mode_projection/info (latched: the mode, posture and w it projects
+on) must match the controller's own mode, posture and w (same modes file); while it does
+not, the input counts as stale and the controller holds, saying why. Without any info (a
+bare ModeProjection publisher) only the mode of each sample is checked.
+
 Velocity limit: the controller's velocity_limit goes out latched on ~/velocity_limit
 (std_msgs/Float64); the bridge applies min(its own cap, this) and publishes the one in
 force on hardware_bridge/velocity_limit, which controller_state reports (the lower of the
@@ -20,14 +25,17 @@ two until the bridge has answered).
 """
 from __future__ import annotations
 
+import json
 import sys
 import time
+
+import numpy as np
 
 from ebert_msgs.msg import ControllerState, ControlSignal, ModeProjection
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool, Float64
+from std_msgs.msg import Bool, Float64, String
 
 from ..control.controller import MOVING, OP_NAMES, Controller, OpMode, Params, table_values, validate
 from ..robot import from_dict as robot_from_dict
@@ -115,6 +123,9 @@ class ControllerNode(StreamNode):
         stream_subscription(self, ModeProjection, "mode_projection", self._on_input)
         self.create_subscription(Bool, "deadman", self._on_deadman, 10)
         self.create_subscription(Float64, "hardware_bridge/velocity_limit", self._on_bridge_limit, LATCHED_QOS)
+        self._projection: dict | None = None       # tau_z's mode_projection/info
+        self._projection_block = ""                # why the projection does not match, "" if it does
+        self.create_subscription(String, "mode_projection/info", self._on_projection_info, LATCHED_QOS)
         self._last_input = 0.0
         self._clock_ns = 0
         self._last_state_key = None
@@ -160,6 +171,33 @@ class ControllerNode(StreamNode):
             self.get_logger().warning("deadman not held: stop")
             self._reflect_operating_mode()
 
+    # ---- projection check ---------------------------------------------------------------------
+    def _on_projection_info(self, msg: String):
+        try:
+            info = json.loads(msg.data)
+            info = {"mode": int(info["mode"]), "posture": str(info["posture"]),
+                    "w": np.asarray(info["w"], dtype=float)}
+        except (ValueError, KeyError, TypeError) as exc:
+            self._projection = {"error": f"mode_projection/info unreadable: {exc}"}
+        else:
+            self._projection = info
+        self._check_projection()
+
+    def _check_projection(self) -> None:
+        info, p = self._projection, self.core.params
+        block = ""
+        if info is not None:
+            if "error" in info:
+                block = info["error"]
+            elif (info["mode"], info["posture"]) != (p.mode, p.posture):
+                block = f"tau_z projects on mode {info['mode']} at {info['posture']}, controller at mode {p.mode} at {p.posture}"
+            elif info["w"].shape != self.core.w.shape or not np.allclose(info["w"], self.core.w, rtol=0, atol=1e-9):
+                block = f"tau_z's w for mode {p.mode} at {p.posture} differs from the controller's (not the same modes file)"
+        if block != self._projection_block:
+            if block:
+                self.get_logger().warning(f"holding: {block}")
+            self._projection_block = block
+
     # ---- parameters -------------------------------------------------------------------------
     def _on_parameters(self, params):
         if self._reflecting:                    # the node showing the state in force
@@ -192,6 +230,7 @@ class ControllerNode(StreamNode):
             return self._refuse(changes, str(exc))
         self.get_logger().info(f"parameters set: {changes}" + (f" (table: {table})" if table else ""))
         self._shown_op = self.core.params.operating_mode
+        self._check_projection()
         if table:
             self._pending_table = table
             if self._reflect_timer is None:
@@ -244,9 +283,11 @@ class ControllerNode(StreamNode):
             return                             # unusable input: the watchdog holds
         self._last_input = time.monotonic()
         stale = in_stale or mode != self.core.params.mode
-        self._step(tau_z, xd_b, stale, "input stale" if in_stale else
-                   (f"input is for mode {mode}, controller at {self.core.params.mode}" if stale else ""),
-                   (sec, nanosec))
+        reason = "input stale" if in_stale else (
+            f"input is for mode {mode}, controller at {self.core.params.mode}" if stale else "")
+        if not stale and self._projection_block:
+            stale, reason = True, self._projection_block
+        self._step(tau_z, xd_b, stale, reason, (sec, nanosec))
 
     def _watchdog(self):
         self._enforce_deadman()
@@ -284,6 +325,9 @@ class ControllerNode(StreamNode):
                     self.get_logger().info(f"input back: control resumes ({self._stale_changes} changes so far)")
             self._stale_reported = stale
             self._hold_reason = reason if stale else ""
+            self._publish_state()
+        elif stale and reason != self._hold_reason:         # still holding, for another reason
+            self._hold_reason = reason
             self._publish_state()
         # Params is replaced, never mutated, on any change: identity is the cheap test
         last = self._last_state_key

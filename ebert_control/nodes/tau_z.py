@@ -5,10 +5,13 @@ Subscribes joint_torques and trunk/twist; on each joint_torques publishes mode_p
 along the mode's task-space direction. w, v and tau_eq come from config/modes.yaml.
 Parameters: mode (1..6) and posture, validated and switchable at run time; with
 follow_controller (default true) both follow controller_state so the two never disagree.
-Inputs older than max_age: stale=true and tau_z = xd_b = 0.
+Inputs older than max_age: stale=true and tau_z = xd_b = 0. What it projects on goes out
+latched on mode_projection/info (std_msgs/String, JSON: mode, posture, w) whenever it
+changes, for the controller to check against its own (ModeProjection carries the mode only).
 """
 from __future__ import annotations
 
+import json
 import sys
 
 import numpy as np
@@ -17,6 +20,7 @@ from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from ..config import MODES, POSTURES
 from ..estimation.projection import projector_from_modes
@@ -42,6 +46,8 @@ class TauZNode(StreamNode):
             self.projector = self._projector(self.get_parameter("posture").value, self.get_parameter("mode").value)
         except ValueError as exc:
             raise StartupError(str(exc)) from None
+        self.pub_info = self.create_publisher(String, "mode_projection/info", LATCHED_QOS)
+        self._publish_info(self.get_parameter("posture").value, self.get_parameter("mode").value)
         self.add_on_set_parameters_callback(self._on_parameters)
         self.twist = Latest()
         # 1 kHz topics as serialized bytes (nodes/wire.py says why)
@@ -73,10 +79,15 @@ class TauZNode(StreamNode):
             except ValueError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
             self._mode = int(mode)
+            self._publish_info(posture, mode)
             self.get_logger().info(f"projecting on mode {mode} at {posture}")
         if "max_age" in values:
             self._max_age_ns = int(float(values["max_age"]) * 1e9)
         return SetParametersResult(successful=True)
+
+    def _publish_info(self, posture, mode) -> None:
+        self.pub_info.publish(String(data=json.dumps({"mode": int(mode), "posture": posture,
+                                                      "w": [float(v) for v in self.projector.w]})))
 
     def _on_controller(self, msg: ControllerState):
         if not self.get_parameter("follow_controller").value:
