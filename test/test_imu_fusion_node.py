@@ -87,7 +87,7 @@ def test_bad_samples_skipped_ages_checked_mounting_applied(rig, robot):
     w = got["twist"][-1].twist.angular
     # imu x is base y (yaw +90 degrees): the gyro's 0.2 rad/s about imu x is about base y
     assert (w.x, w.y, w.z) == pytest.approx((0.0, 0.2, 0.0), abs=0.01)
-    # a NaN gyro sample (and the NaN sample the bridge sends for a board-flagged one)
+    # a NaN gyro sample, and one all NaN
     n_imu, _ = _cycle(rig, robot, gyro=(math.nan, 0.0, 0.0))
     n_imu2, _ = _cycle(rig, robot, gyro=(math.nan,) * 3, accel=(math.nan,) * 3)
     assert node.imu_skipped == 2 and node.filter.skipped == 2

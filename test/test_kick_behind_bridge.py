@@ -16,9 +16,19 @@ from ebert_control.bringup.graph import chain_specs, in_process  # noqa: E402
 from ebert_control.nodes.common import STREAM_QOS, make_executor  # noqa: E402
 
 
-def test_kick_from_rest_in_all_six_modes_behind_the_bridge():
+def test_kick_from_rest_in_all_six_modes_behind_the_bridge(tmp_path):
+    import yaml
+
+    from ebert_control import config
+
+    # the bridge's sensor-board and command time-outs relaxed: on a loaded host the emulated
+    # board's pty stalls past 50 ms, and the dropouts are not the subject here
+    bridge_cfg = yaml.safe_load((config.config_dir() / "bridge.yaml").read_text())
+    bridge_cfg["safety"].update(sensor_timeout=0.5, disable_timeout=2.0)
+    (tmp_path / "bridge.yaml").write_text(yaml.safe_dump(bridge_cfg))
     rclpy.init()
     relaxed = {n: {"max_age": 0.05} for n in ("sea_torque", "imu_fusion", "tau_z")}
+    relaxed["hardware_bridge"] = {"bridge_config": str(tmp_path / "bridge.yaml")}
     relaxed["controller"] = {"tau_eq": "measured", "tau_eq_settle": 0.2}
     specs = in_process(chain_specs(mode=1, plant="sim", overrides=relaxed))
     for spec in specs:
@@ -26,7 +36,7 @@ def test_kick_from_rest_in_all_six_modes_behind_the_bridge():
             spec.params["use_sim_time"] = True
     nodes = {s.name: s.create() for s in specs}
     probe = rclpy.create_node("kick_probe")
-    ex = make_executor("events")
+    ex = make_executor("single")
     for n in [*nodes.values(), probe]:
         ex.add_node(n)
     signals = []

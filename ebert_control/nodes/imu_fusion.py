@@ -8,11 +8,11 @@ robot.yaml (imu_mount.rpy). Publishes imu/data (imu_link; orientation filled, co
 from the stated error bounds), trunk/twist (base_link) at 1 kHz and trunk/pose (odom,
 base_link's position integrated from the twist: it drifts) at 100 Hz.
 
-Bad input: an IMU sample with a NaN or inf or out of range (the bridge sends NaN for the
-samples the sensor board flags as not valid) is skipped and counted, and so is a
-link_states sample with a non-finite value; the next good sample goes on from there.
+Bad input: an IMU sample with a NaN or inf or out of range is skipped and counted, and so
+is a link_states sample with a non-finite value; the next good sample goes on from there.
 Every input's age is checked against max_age by its stamp (imu/data_raw and link_states):
-no twist from an old one. Feet in contact: in STEP the legs whose step bit is set
+no twist from an old one (the bridge does not publish the samples the sensor board flags
+as not valid: they age). Feet in contact: in STEP the legs whose step bit is set
 (control_signal's step_bits) swing, the odometry uses the others; all four otherwise.
 """
 from __future__ import annotations
