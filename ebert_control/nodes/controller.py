@@ -309,7 +309,8 @@ class ControllerNode(StreamNode):
         self.pub_cmd.publish(self._c_cmd.encode(sec, nanosec, out.theta))
         state = int(out.switch_state)
         self.pub_signal.publish(self._c_signal.encode(sec, nanosec, self.core.params.mode, float(tau_z), float(xd_b),
-                                                      state in (1, 2), state >= 2, float(out.theta_z), out.s_feet))
+                                                      state in (1, 2), state >= 2 and not stale, float(out.theta_z),
+                                                      out.s_feet))
         if stale != self._stale_reported:
             self._stale_changes += 1
             now = time.monotonic()
