@@ -9,6 +9,7 @@ import pytest
 import yaml
 
 rclpy = pytest.importorskip("rclpy")
+pytestmark = pytest.mark.ros_graph
 from ebert_msgs.msg import ControlSignal  # noqa: E402
 from geometry_msgs.msg import TwistStamped  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402

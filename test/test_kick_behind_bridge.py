@@ -8,6 +8,7 @@ import time
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
+pytestmark = pytest.mark.ros_graph
 pytest.importorskip("mujoco")
 from ebert_msgs.msg import ControlSignal  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402

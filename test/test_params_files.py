@@ -17,7 +17,7 @@ DEFAULTS = REPO / "config" / "ros"
 # declared, defaulting to a config file's value (the defaults file leaves them out on purpose)
 FROM_CONFIG = {"hardware_bridge": {"velocity_limit"},
                "controller": {"theta_hat", "eps_tau", "velocity_limit", "step", "ramp_time", "stop_rate",
-                              "input_timeout"}}
+                              "input_timeout", "tau_eq", "tau_eq_settle", "joy_timeout", "deadman_required"}}
 
 
 def _write(tmp_path, text, name="params.yaml"):

@@ -1,6 +1,7 @@
 # controller's parameters and their defaults (`--ros-args --params-file FILE`).
 # theta_hat, eps_tau, velocity_limit and step default to controller.yaml's table row for the
-# profile and mode; ramp_time, stop_rate and input_timeout to its common section. Set them
+# profile and mode; ramp_time, stop_rate, input_timeout, tau_eq, tau_eq_settle and
+# joy_timeout to its common section, deadman_required (read-only) to the profile's. Set them
 # here only to override.
 controller:
   ros__parameters:
