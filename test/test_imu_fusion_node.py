@@ -63,7 +63,10 @@ def _send(rig, robot, gyro=(0.2, 0.0, 0.0), accel=(0.0, 0.0, 9.81), q=None, qd=N
     ns = time.time_ns() - int(age * 1e9)
     sec, nsec = divmod(ns, 1_000_000_000)
     n_imu, n_twist = len(got["imu"]), len(got["twist"])
+    skipped = node.imu_skipped
     pubs["imu"].publish(codecs["imu"].encode(sec, nsec, *gyro, *accel))
+    # the IMU sample first (two topics: DDS does not keep their order between them)
+    _wait(ex, lambda: node.imu.stamp_ns == ns or node.imu_skipped > skipped, "the IMU sample taken")
     q = robot.theta0("standing") if q is None else q
     qd = np.zeros(12) if qd is None else qd
     pubs["link"].publish(codecs["link"].encode(sec, nsec, q, qd))
