@@ -47,7 +47,7 @@ def test_help_lists_parameters_with_defaults_and_units_and_topics():
     assert "  motor_states  sensor_msgs/msg/JointState  (1 kHz stream)" in text
     text = help_text(node_class("hardware_bridge"), "hardware_bridge")
     assert "velocity_limit           (from the configuration)  motor velocity limiter, rad/s, (0, 5.0]" in text
-    assert "  ~/enable        std_srvs/srv/Trigger" in text and "/clock        rosgraph_msgs/msg/Clock" in text
+    assert "  ~/enable        std_srvs/srv/Trigger" in text and "/clock            rosgraph_msgs/msg/Clock" in text
     text = help_text(node_class("controller"), "controller")
     for line in ("  mode                     3                         active mode 1..6",
                  "  eps_tau                  (from the configuration)  N m",

@@ -46,10 +46,6 @@ from .wire import WireError, control_signal_codec, joint_state_codec, mode_proje
 TUNABLE = ("operating_mode", "mode", "posture", "profile", "theta_hat", "eps_tau", "velocity_limit", "step",
            "ramp_time", "stop_rate", "input_timeout", "tau_eq", "tau_eq_settle")
 TABLE_KEYS = ("theta_hat", "eps_tau", "velocity_limit", "step")
-UNITS = {"theta_hat": "rad", "eps_tau": "N m", "velocity_limit": "rad/s, <= 5",
-         "step": "[FR, FL, HR, HL] x [hip, knee] rad", "ramp_time": "s", "stop_rate": "rad/s",
-         "input_timeout": "s", "tau_eq": "model | measured (averaged at theta0 before the kick)",
-         "tau_eq_settle": "s averaged when tau_eq is measured"}
 
 
 def modes_for_controller(modes_cfg: dict) -> dict:
@@ -81,9 +77,17 @@ class ControllerNode(StreamNode):
         defaults = {"step": Params().step, **table, "ramp_time": common["ramp_time"], "stop_rate": common["stop_rate"],
                     "input_timeout": common["input_timeout"], "tau_eq": common["tau_eq"],
                     "tau_eq_settle": common["tau_eq_settle"]}
-        for name, unit in UNITS.items():
-            value = list(defaults[name]) if name == "step" else defaults[name]
-            self.declare_parameter(name, value, ParameterDescriptor(description=unit))
+        d = ParameterDescriptor
+        self.declare_parameter("theta_hat", defaults["theta_hat"], d(description="rad"))
+        self.declare_parameter("eps_tau", defaults["eps_tau"], d(description="N m"))
+        self.declare_parameter("velocity_limit", defaults["velocity_limit"], d(description="rad/s, <= 5"))
+        self.declare_parameter("step", list(defaults["step"]), d(description="[FR, FL, HR, HL] x [hip, knee] rad"))
+        self.declare_parameter("ramp_time", defaults["ramp_time"], d(description="s"))
+        self.declare_parameter("stop_rate", defaults["stop_rate"], d(description="rad/s"))
+        self.declare_parameter("input_timeout", defaults["input_timeout"], d(description="s"))
+        self.declare_parameter("tau_eq", defaults["tau_eq"], d(
+            description="model | measured (tau_z averaged at theta0 before the kick)"))
+        self.declare_parameter("tau_eq_settle", defaults["tau_eq_settle"], d(description="s averaged when tau_eq is measured"))
         self.declare_parameter("deadman_required", bool(self.cfg["profiles"][g("profile")]["deadman_required"]),
                                ParameterDescriptor(read_only=True, description="move only while teleop's deadman "
                                                    "is held (default: the profile's)"))
