@@ -10,7 +10,7 @@ common:
   joy_timeout: 0.5          # s without a pressed deadman (teleop's deadman topic) while required -> STOP, HOLD
   # tau_z's equilibrium offset: model (the modes file's tau_eq, massless legs) or measured
   # (tau_z averaged for tau_eq_settle s standing at theta0 before each kick from rest)
-  tau_eq: measured
+  tau_eq: model
   tau_eq_settle: 0.5        # s
 
 profiles:

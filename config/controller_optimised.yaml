@@ -1,7 +1,7 @@
 # Controller parameters with the sim locomotion rows of M1, M3, M4, M5, M6 from 150-trial CMA-ES
 # studies (ebert-sim optimise --trials 150 --workers 2, see README); M2 gained nothing and keeps
 # its published row. Everything else is config/controller.yaml as published.
-common: {rate_hz: 1000.0, ramp_time: 4.0, stop_rate: 0.5, input_timeout: 0.02, joy_timeout: 0.5, tau_eq: measured,
+common: {rate_hz: 1000.0, ramp_time: 4.0, stop_rate: 0.5, input_timeout: 0.02, joy_timeout: 0.5, tau_eq: model,
   tau_eq_settle: 0.5}
 profiles:
   sim:

@@ -23,7 +23,7 @@ def test_model_generation_refuses_bad_options(robot):
 
 @pytest.mark.parametrize("mode", [1, 2, 3, 4, 5, 6])
 def test_mode_excitation_from_rest(robot, mode):
-    r = excite(robot, mode, seconds=8.0)
+    r = excite(robot, mode, seconds=8.0, tau_eq="measured")
     # from rest: tau_eq measured standing (M2 and M4 sit 0.15 and 0.08 N m off the model's,
     # outside eps_tau), then a kick of theta_hat / velocity_limit seconds
     assert r["tau_eq"] == "measured"
