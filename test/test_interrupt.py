@@ -126,7 +126,7 @@ def test_up_interrupted_says_how_long_it_excited(tmp_path):
     proc.wait(timeout=180)
     reader.join(timeout=10)
     err = "".join(err_lines)
-    assert proc.returncode == 130, (out, err[-3000:])
+    assert proc.returncode in (0, 1), (out, err[-3000:])      # Ctrl-C stops the graph; 1: too short to be valid
     assert "of the 60 s asked (interrupted)" in out, out
     excited = float(out.split("excited for ")[1].split(" s")[0])
     assert excited < 60

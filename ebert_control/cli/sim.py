@@ -132,19 +132,16 @@ def cmd_step(args) -> int:
     return 0
 
 
-def _check_storage(url: str) -> str:
-    """An Optuna RDB URL whose database driver exists (checked before any trial)."""
-    from sqlalchemy.engine import make_url
-    from sqlalchemy.exc import ArgumentError, NoSuchModuleError
+STORAGE_DIALECTS = ("sqlite", "postgresql", "mysql", "oracle", "mssql")   # the RDB back-ends Optuna supports
 
-    try:
-        dialect = make_url(url).get_dialect()
-        dialect.import_dbapi()
-    except (ArgumentError, NoSuchModuleError, ValueError) as exc:
-        raise UsageError(f"--storage {url}: not a usable database URL ({one_line(exc)}); "
-                         "e.g. sqlite:///out/sim/optuna.db or postgresql://user@host/db") from None
-    except ImportError as exc:
-        raise UsageError(f"--storage {url}: the database driver is not installed ({one_line(exc)})") from None
+
+def _check_storage(url: str) -> str:
+    """An Optuna RDB URL (dialect[+driver]://...) of a database Optuna can use, checked before any trial."""
+    scheme, sep, _ = url.partition("://")
+    if not sep or scheme.split("+")[0] not in STORAGE_DIALECTS:
+        raise UsageError(f"--storage {url}: not a usable database URL (dialect {scheme.split('+')[0] or '?'!r}; "
+                         f"known: {', '.join(STORAGE_DIALECTS)}); e.g. sqlite:///out/sim/optuna.db or "
+                         "postgresql://user@host/db")
     return url
 
 

@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from ..bringup.graph import NODES, chain_specs, in_process
-from ..errors import EXIT_INTERRUPTED, EXIT_INVALID, UsageError, check_output_file, check_range, one_line
+from ..errors import EXIT_INVALID, UsageError, check_output_file, check_range, one_line
 
 
 def _client_calls(node, ex, flag):
@@ -289,13 +289,11 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
             rclpy.shutdown()
     if args.record and status == 0:
         status = summarise(args, stats)
-    # Ctrl-C is the ordinary way to stop the graph (status 0); a recorded job whose excitation
-    # it cut short is an interrupted job (130), and the summary says how long it really ran
-    if args.record and status in (0, EXIT_INVALID) and getattr(args, "interrupted", False) and \
-            args.excite_requested and getattr(args, "excited_s", 0.0) < args.excite_requested:
+    if getattr(args, "interrupted", False) and args.excite_requested and \
+            getattr(args, "excited_s", 0.0) < args.excite_requested:
+        # Ctrl-C is the ordinary way to stop the graph (status 0); the summary says how long it ran
         print(f"ebert-up: interrupted after {args.excited_s:.1f} s of the {args.excite_requested:g} s excitation",
               file=sys.stderr)
-        status = EXIT_INTERRUPTED
     return status
 
 
