@@ -143,33 +143,38 @@ def optimise(mode: int, trials: int, storage: str, study_name: str | None = None
         from tqdm import tqdm
 
         bar = tqdm(total=trials, desc=f"mode {mode} CMA-ES", unit="trial")
-    interrupted = False
+    # Ctrl-C is a flag set by a handler, not a KeyboardInterrupt: one raised inside the storage
+    # layer's calls (SQLAlchemy, sqlite) can be swallowed there, and the run would go on
+    interrupts = []
+    previous = signal.signal(signal.SIGINT, lambda *_: interrupts.append(time.monotonic()))
+    forwarded = 0
     try:
         while any(pr.is_alive() for pr in procs):
-            try:
-                time.sleep(0.5)
-                if bar is not None:
-                    done = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))) - done0
-                    bar.n = min(done, trials)
-                    best = _best(study)
-                    if best is not None:
-                        bar.set_postfix(best=f"{best.value:+.4f} m/s")
-                    bar.refresh()
-            except KeyboardInterrupt:
-                if interrupted:                                   # a second Ctrl-C: abandon the trials
-                    for pr in procs:
-                        pr.terminate()
-                    break
-                interrupted = True
+            if len(interrupts) > 1:                               # a second Ctrl-C: abandon the trials
+                for pr in procs:
+                    pr.terminate()
+                break
+            if interrupts and not forwarded:
+                forwarded = 1
                 print("stopping after the trials in progress (Ctrl-C again to abandon them)", file=sys.stderr)
                 for pr in procs:                                  # a Ctrl-C on the terminal has told them already
                     if pr.is_alive():
                         os.kill(pr.pid, signal.SIGINT)
+            time.sleep(0.1)
+            if bar is not None:
+                done = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))) - done0
+                bar.n = min(done, trials)
+                best = _best(study)
+                if best is not None:
+                    bar.set_postfix(best=f"{best.value:+.4f} m/s")
+                bar.refresh()
     finally:
         for pr in procs:
             pr.join()
+        signal.signal(signal.SIGINT, previous)
         if bar is not None:
             bar.close()
+    interrupted = bool(interrupts)
     wall = time.perf_counter() - wall
     failed = [pr.exitcode for pr in procs if pr.exitcode != 0]
     if failed and not interrupted:
