@@ -31,6 +31,18 @@ def _wait_started(proc, bag):
     assert Path(bag).exists(), f"recorder did not create its bag (exit {proc.poll()})"
 
 
+def _recorded_so_far(bag, topic) -> int:
+    """Messages of `topic` the recorder's metadata.yaml says are on disk (0 before it exists)."""
+    import yaml
+
+    try:
+        info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    except (OSError, TypeError, KeyError, yaml.YAMLError):
+        return 0
+    return sum(t["message_count"] for t in info.get("topics_with_message_count") or []
+               if t["topic_metadata"]["name"] == topic)
+
+
 def _rosbags_counts(bag):
     from rosbags.highlevel import AnyReader
 
@@ -100,6 +112,12 @@ def test_sigterm_leaves_a_readable_bag(tmp_path):
         pub = subprocess.Popen([sys.executable, *PUBLISHER, "20", "motor_states"], stdout=subprocess.PIPE, text=True)
         wait_for(lambda: len(seen) >= 2000, START + EVENT, "2000 motor_states streamed (2 s of it)",
                  observe=lambda: (len(seen), pub.poll(), rec.poll()), step=lambda: rclpy.spin_once(probe, timeout_sec=0.05))
+        # the recorder matches the publisher on its own discovery: wait until its own
+        # metadata.yaml (refreshed as chunks reach the disk) shows the stream being written
+        wait_for(lambda: _recorded_so_far(bag, "/motor_states") > 500, START + EVENT,
+                 "the recorder's metadata.yaml to count 500 /motor_states",
+                 observe=lambda: (_recorded_so_far(bag, "/motor_states"), pub.poll(), rec.poll()),
+                 step=lambda: rclpy.spin_once(probe, timeout_sec=0.05))
         probe.destroy_node()
         rec.send_signal(signal.SIGTERM)                   # interrupted mid-stream
         err = rec.communicate(timeout=60)[1]
