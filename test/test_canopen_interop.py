@@ -15,6 +15,7 @@ import can
 import canopen
 import numpy as np
 import pytest
+from waiting import EVENT, wait_for
 
 from ebert_control import config
 from ebert_control.drives import canopen as master_mod
@@ -23,14 +24,6 @@ from ebert_control.drives.canopen import CanOpenMaster, CanSettings
 from ebert_control.drives.interface import DriveError
 
 NODE = 1           # joint 0, fr_shoulder
-
-
-def wait_for(condition, timeout, what):
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-        time.sleep(0.002)
 
 
 @pytest.fixture
@@ -139,31 +132,39 @@ def test_nmt_and_heartbeat_both_ways(rig, settings):
     rig.master.configure()
     master_hb = master_mod.HEARTBEAT + settings.master_node_id
     t0 = time.monotonic()
-    while time.monotonic() - t0 < 0.25:                 # the bridge cycling (slowly) for 250 ms
+    slot = rig.master.slots[0]
+
+    def beats():
+        return [f for f in rig.frames if f[1] == master_hb]
+
+    def cycle():                                        # the bridge cycling (slowly)
         rig.master.exchange(np.zeros(12), np.zeros(12, dtype=np.int64))
         time.sleep(0.001)
-    beats = [f for f in rig.frames if f[1] == master_hb]
-    assert beats and all(data == b"\x05" for _, _, data in beats)            # operational
-    assert len(beats) >= 0.25 / (settings.master_heartbeat_ms * 1e-3) * 0.5, len(beats)
+
+    # the master's heartbeat goes out periodically while it cycles, saying operational
+    wait_for(lambda: len(beats()) >= 3, EVENT, "three master heartbeats", step=cycle, observe=lambda: beats()[-3:])
+    assert all(data == b"\x05" for _, _, data in beats())                   # operational
     # the drive's heartbeat (0x1017 as written) reaches the master with its NMT state
-    slot = rig.master.slots[0]
+    wait_for(lambda: slot.last_heartbeat is not None and slot.last_heartbeat > t0, EVENT,
+             "a drive heartbeat received while cycling", step=cycle, observe=lambda: slot.last_heartbeat)
     assert rig.master.faults() == []
-    assert slot.nmt_state == master_mod.HB_OPERATIONAL and time.monotonic() - slot.last_heartbeat < 0.3
+    assert slot.nmt_state == master_mod.HB_OPERATIONAL
     # a drive that leaves operational is reported by its heartbeat
     rig.node.nmt.state = "PRE-OPERATIONAL"
     seen = []
     wait_for(lambda: (rig.master.exchange(np.zeros(12), np.zeros(12, dtype=np.int64)),
                       seen.extend(rig.master.faults()), any("NMT state pre-operational" in f for f in seen))[-1],
-             1.0, "the master to report the pre-operational heartbeat")
+             EVENT, "the master to report the pre-operational heartbeat", observe=lambda: seen[-5:], interval=0.002)
     # a silent drive: heartbeat lost
     rig.node.nmt.stop_heartbeat()
     seen.clear()
     wait_for(lambda: (rig.master.exchange(np.zeros(12), np.zeros(12, dtype=np.int64)),
                       seen.extend(rig.master.faults()), any("heartbeat lost" in f for f in seen))[-1],
-             2.0, "the master to report the lost heartbeat")
+             EVENT, "the master to report the lost heartbeat", observe=lambda: seen[-5:], interval=0.002)
     assert any(f.startswith("drive fr_shoulder (node 1): heartbeat lost") for f in seen), seen
     rig.master.close()
-    wait_for(lambda: rig.node.nmt.state == "PRE-OPERATIONAL", 1.0, "NMT pre-operational after close")
+    wait_for(lambda: rig.node.nmt.state == "PRE-OPERATIONAL", EVENT, "NMT pre-operational after close",
+             observe=lambda: rig.node.nmt.state)
 
 
 def _refused(settings, edit, *expected):

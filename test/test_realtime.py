@@ -5,9 +5,9 @@ import os
 import subprocess
 import sys
 import threading
-import time
 
 import pytest
+from waiting import START, wait_for
 
 from ebert_control import realtime
 
@@ -77,21 +77,22 @@ def test_hardware_bridge_node_puts_only_its_cycle_thread_at_sched_fifo_and_locks
                              "-p", "thread_priority:=20", "-p", "lock_memory:=true"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        end = time.monotonic() + 60
         policies = {}
-        while time.monotonic() < end:
+
+        def cycle_thread_at_fifo():
             if proc.poll() is not None:
                 raise AssertionError(proc.stderr.read())
-            policies = {}
+            policies.clear()
             for tid in os.listdir(f"/proc/{proc.pid}/task"):
                 try:
                     f = open(f"/proc/{proc.pid}/task/{tid}/stat").read().rsplit(")", 1)[1].split()
                 except FileNotFoundError:
                     continue
                 policies[int(tid)] = (int(f[38]), int(f[37]))
-            if any(p == (os.SCHED_FIFO, 20) for p in policies.values()):
-                break
-            time.sleep(0.1)
+            return any(p == (os.SCHED_FIFO, 20) for p in policies.values())
+
+        wait_for(cycle_thread_at_fifo, START, "a thread of the bridge at SCHED_FIFO 20", observe=lambda: dict(policies),
+                 interval=0.1)
         fifo = [t for t, p in policies.items() if p[0] == os.SCHED_FIFO]
         assert fifo == [proc.pid], policies             # the main thread, which spins the cycle
         assert len(policies) > 3 and all(p == (os.SCHED_OTHER, 0) for t, p in policies.items() if t != proc.pid)

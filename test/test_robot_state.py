@@ -4,11 +4,11 @@ excited so that the legs move). The feet rebuilt from the recorded transforms mu
 forward kinematics (closed form) of the recorded link positions of the same sample."""
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from waiting import EVENT, START, wait_for
 
 from ebert_control.model import urdf
 from ebert_control.model.kinematics import leg_fk
@@ -63,16 +63,16 @@ def recorded(tmp_path_factory):
     seen = {"tf": 0}
     try:
         node.create_subscription(TFMessage, "/tf", lambda m: seen.__setitem__("tf", seen["tf"] + 1), 100)
-        deadline = time.monotonic() + 60
-        while seen["tf"] < 50 and time.monotonic() < deadline and proc.poll() is None:
-            rclpy.spin_once(node, timeout_sec=0.05)     # up and publishing
+        wait_for(lambda: seen["tf"] >= 50 or proc.poll() is not None, START, "50 /tf messages (up and publishing)",
+                 observe=lambda: (seen, proc.poll()), step=lambda: rclpy.spin_once(node, timeout_sec=0.05))
+        assert proc.poll() is None, f"ebert-up ended before /tf was seen 50 times: {seen}"
         # joining late: the latched topics still arrive
         node.create_subscription(String, "robot_description", lambda m: seen.__setitem__("description", m.data),
                                  latched)
         node.create_subscription(TFMessage, "/tf_static", lambda m: seen.__setitem__("static", m), latched)
-        deadline = time.monotonic() + 10
-        while not ("description" in seen and "static" in seen) and time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.05)
+        wait_for(lambda: "description" in seen and "static" in seen, EVENT,
+                 "robot_description and /tf_static for a late joiner", observe=lambda: sorted(seen),
+                 step=lambda: rclpy.spin_once(node, timeout_sec=0.05))
     finally:
         node.destroy_node()
         rclpy.shutdown()
