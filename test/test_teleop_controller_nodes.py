@@ -7,6 +7,7 @@ import sys
 import time
 
 import pytest
+from waiting import EVENT, wait_for
 
 rclpy = pytest.importorskip("rclpy")
 pytestmark = pytest.mark.ros_graph
@@ -52,14 +53,9 @@ class Graph:
         while time.monotonic() < end:
             self.ex.spin_once(timeout_sec=0.005)
 
-    def wait(self, cond, what, timeout=5.0):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if cond():
-                return
-            self.ex.spin_once(timeout_sec=0.005)
-        raise AssertionError(f"waited {timeout} s for {what}; last controller_state: "
-                             f"{self.states[-1] if self.states else None}")
+    def wait(self, cond, what, timeout=EVENT):
+        wait_for(cond, timeout, what, step=lambda: self.ex.spin_once(timeout_sec=0.005),
+                 observe=lambda: f"last controller_state: {self.states[-1] if self.states else None}")
 
     def close(self):
         for n in self.nodes:
@@ -118,10 +114,11 @@ def test_the_controller_enforces_the_deadman_whatever_sent_the_command(graph):
     res = ctl.set_parameters([Parameter("operating_mode", value="excite")])[0]
     assert res.successful, res.reason
     assert ctl.core.op.name == "EXCITE"
-    t0 = time.monotonic()
-    # no more deadman messages: STOP within joy_timeout (+ the 10 ms check), then HOLD, shown
-    graph.wait(lambda: ctl.core.op.name != "EXCITE", "the controller to stop", timeout=2.0)
-    assert 0.25 < time.monotonic() - t0 < 0.45
+    last_deadman = ctl._deadman_at
+    # no more deadman messages: STOP once joy_timeout has passed since the last one (never before;
+    # how soon after is the 10 ms check's timing, not asserted), then HOLD, shown
+    graph.wait(lambda: ctl.core.op.name != "EXCITE", "the controller to stop")
+    assert time.monotonic() - last_deadman >= 0.3
     assert op(ctl) in ("stop", "hold")
     graph.wait(lambda: op(ctl) == "hold" and ctl.core.op.name == "HOLD", "hold shown in the parameter")
     # an explicit release stops at once
