@@ -1,4 +1,4 @@
-# Controller parameters (METHOD.md section 5), per profile. Excitation rows are the
+# Controller parameters (published, docs/method.md section 5), per profile. Excitation rows are the
 # standing-pose mode comparison; locomotion rows are the stepping-pose gaits.
 # Units: velocity_limit rad/s (<= 5, the hardware maximum), theta_hat rad, eps_tau N m,
 # step [FR, FL, HR, HL] x [hip, knee] rad (shoulders take no step).

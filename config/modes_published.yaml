@@ -1,9 +1,9 @@
-# Published joint-space mode vectors at the stepping pose (METHOD.md section 5), rows in the
+# Published joint-space mode vectors at the stepping pose (docs/method.md section 5), rows in the
 # canonical joint order [FR, FL, HR, HL] x [shoulder, hip, knee]; scale arbitrary. Kept to
 # cross-check the modal analysis (the symmetry pattern between legs must agree) and as the
 # default w of a robot without computed modes.
 source: published
-description: METHOD.md section 5, joint-space vectors at the stepping posture
+description: published (docs/method.md section 5), joint-space vectors at the stepping posture
 postures:
   stepping:
     modes:

@@ -1,6 +1,6 @@
 # eBert robot description: the single source of truth read by the nodes, the modal
-# analysis, the simulator and the analysis tools. Facts from shared ROBOT.md; values marked
-# derived there (equilibrium sag, joint zero offsets) are computed, not stored.
+# analysis, the simulator and the analysis tools. Facts as in docs/method.md section 8; derived
+# values (equilibrium sag, joint zero offsets) are computed, not stored.
 # Units: SI (m, kg, rad, N m/rad), frames per REP 103 (x forward, y left, z up).
 name: ebert
 

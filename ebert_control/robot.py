@@ -2,7 +2,7 @@
 
 Joint naming and order live here and nowhere else: the canonical order of the 12 joints
 is [FR, FL, HR, HL] x [shoulder, hip, knee]. The hip and knee coordinates are the thigh
-and shank angles relative to the trunk (ROBOT.md); their zeros are *derived* from the
+and shank angles relative to the trunk (docs/method.md section 8); their zeros are *derived* from the
 standing fact (theta0 relaxed at a level trunk standing_height above the ground with
 every foot under its hip axis) and computed here, not stored.
 """
@@ -21,7 +21,7 @@ LEG_JOINTS = ("shoulder", "hip", "knee")
 JOINT_NAMES = tuple(f"{leg}_{joint}" for leg in LEGS for joint in LEG_JOINTS)
 N_JOINTS = len(JOINT_NAMES)
 
-# Other leg orders used by METHOD.md: the stepping pattern b_step is written [HL, FL, FR, HR].
+# Other leg orders of the published tables: the stepping pattern b_step is written [HL, FL, FR, HR].
 B_STEP_ORDER = ("hl", "fl", "fr", "hr")
 
 

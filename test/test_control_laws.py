@@ -19,7 +19,7 @@ def run_law(samples, law=None):
 
 
 def reference(tau, xd):
-    """METHOD.md section 3, literally."""
+    """The switching law of docs/method.md section 3, literally."""
     if tau < -EPS and xd < 0:
         return -HAT
     if tau > EPS and xd > 0:
@@ -75,7 +75,7 @@ def test_kick_held_until_tau_leaves_the_band():
     assert law.update(0.06, -0.1) == 0.0 and law.state is SwitchState.ARMED
 
 
-# METHOD.md section 4, canonical order [FR, FL, HR, HL]
+# docs/method.md section 4, canonical order [FR, FL, HR, HL]
 EXPECTED_BITS = {1: [1, 0, 1, 0], 6: [1, 0, 1, 0], 2: [1, 1, 0, 0], 5: [1, 1, 0, 0], 3: [1, 0, 0, 1],
                  4: [1, 1, 1, 1]}
 

@@ -1,4 +1,4 @@
-"""Equilibrium, linear modes, and their agreement with the nonlinear model and METHOD.md."""
+"""Equilibrium, linear modes, and their agreement with the nonlinear model and the published vectors."""
 import json
 import subprocess
 import sys
@@ -11,7 +11,7 @@ from ebert_control.model.conservative import PinnedTrunkModel
 from ebert_control.modes.linear import task_scale
 from ebert_control.robot import LEGS
 
-# METHOD.md section 1: shapes at the standing pose, in mode order.
+# docs/method.md section 1: published shapes at the standing pose, in mode order.
 PUBLISHED_DOMINANT = ["y", "x", "yaw", "z", "pitch", "roll"]
 
 

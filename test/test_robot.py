@@ -14,7 +14,7 @@ def test_canonical_joint_order():
 
 
 def test_reorder_b_step_order():
-    # METHOD.md writes b_step in [HL, FL, FR, HR]: the trot pattern [1, 0, 1, 0] pairs HL with FR.
+    # The published table writes b_step in [HL, FL, FR, HR]: the trot pattern [1, 0, 1, 0] pairs HL with FR.
     assert R.reorder([1, 0, 1, 0], R.B_STEP_ORDER) == [1, 0, 0, 1]       # canonical [FR, FL, HR, HL]
     assert R.reorder([0, 0, 1, 1], R.B_STEP_ORDER) == [1, 0, 1, 0]       # pace: right pair
 

@@ -80,7 +80,7 @@ def test_cli_excite_json(tmp_path):
 
 def test_step_free_feet_record(tmp_path):
     """Stepping on free feet runs and reports; M1 (pace-like) stays upright with the published
-    starting values. (Forward locomotion needs the CMA-ES optimisation, not built yet.)"""
+    starting values (walking forward is the optimised rows' job, not the published ones')."""
     import json
     import subprocess
     import sys

@@ -1,4 +1,4 @@
-"""Analysis of one recorded run (robot or simulation alike), METHOD.md section 6.
+"""Analysis of one recorded run (robot or simulation alike), docs/method.md section 6.
 
 - frequencies: dominant and secondary spectral peaks of the trunk motion along the mode
   (xd_b of mode_projection; a velocity has the motion's frequencies);

@@ -1,1 +1,1 @@
-"""Control laws of METHOD.md sections 3-4 and the controller state machine (no ROS)."""
+"""Control laws of docs/method.md sections 3-4 and the controller state machine (no ROS)."""

@@ -1,6 +1,6 @@
 """The state-switching (bang-bang) excitation law and the stepping law, sample by sample.
 
-Switching (METHOD.md section 3), as an explicit state machine equal to the law
+Switching (docs/method.md section 3), as an explicit state machine equal to the law
     theta_z = -theta_hat if tau_z < -eps and xd_b < 0;  +theta_hat if tau_z > +eps and xd_b > 0;  else 0
 DISARMED: |tau_z| <= eps (near equilibrium). Leaving the band arms the trigger on the side
           sign(tau_z) (the trunk is displaced to the opposite side of the mode).
@@ -71,7 +71,7 @@ class SwitchingLaw:
         return self.side * self.theta_hat if self.state is SwitchState.FIRED else 0.0
 
 
-# Foot pairing per mode, written as METHOD.md does: [HL, FL, FR, HR].
+# Foot pairing per mode, written as the published table does: [HL, FL, FR, HR].
 B_STEP_METHOD = {1: (0, 0, 1, 1), 6: (0, 0, 1, 1), 2: (0, 1, 1, 0), 5: (0, 1, 1, 0), 3: (1, 0, 1, 0), 4: (1, 1, 1, 1)}
 
 

@@ -1,4 +1,4 @@
-"""The 1-D control space of the active mode (METHOD.md section 2)."""
+"""The 1-D control space of the active mode (docs/method.md section 2)."""
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -1,4 +1,4 @@
-"""Series elastic actuator torques and power terms (METHOD.md sections 2 and 6)."""
+"""Series elastic actuator torques and power terms (docs/method.md sections 2 and 6)."""
 from __future__ import annotations
 
 import numpy as np

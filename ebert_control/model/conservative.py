@@ -1,4 +1,4 @@
-"""The conservative model of METHOD.md section 1: motors frozen at theta0, feet pinned,
+"""The conservative model (docs/method.md section 1): motors frozen at theta0, feet pinned,
 massless legs, the trunk's 6 DoF in the potential V = V_gravity + V_spring(q(x)).
 
 Minimal trunk coordinates x = (p, rpy): p the trunk frame origin in the world, rpy the

@@ -1,4 +1,4 @@
-"""Linear modes of the conservative model at its static equilibrium (METHOD.md section 1)."""
+"""Linear modes of the conservative model at its static equilibrium (docs/method.md section 1)."""
 from __future__ import annotations
 
 from dataclasses import dataclass

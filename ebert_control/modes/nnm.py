@@ -1,4 +1,4 @@
-"""Nonlinear normal modes as families of brake orbits (METHOD.md section 1).
+"""Nonlinear normal modes as families of brake orbits (docs/method.md section 1).
 
 A brake orbit starts at rest at a turning point G (the generator) and comes to rest again
 at the opposite turning point after half a period. For each energy E above the equilibrium

@@ -1,4 +1,4 @@
-"""controller: the state-switching and stepping controller (METHOD.md sections 3-5).
+"""controller: the state-switching and stepping controller (docs/method.md sections 3-5).
 
 Subscribes mode_projection (ebert_msgs/ModeProjection) and publishes motor_commands
 (sensor_msgs/JointState, positions) on every input, plus control_signal (ControlSignal)

@@ -1,4 +1,4 @@
-"""tau_z: the active mode's 1-D control signal (METHOD.md section 2).
+"""tau_z: the active mode's 1-D control signal (docs/method.md section 2).
 
 Subscribes joint_torques and trunk/twist; on each joint_torques publishes mode_projection
 (ebert_msgs/ModeProjection): tau_z = w^T (tau - tau_eq) / ||w|| and xd_b, the trunk velocity

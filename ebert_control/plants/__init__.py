@@ -1,4 +1,4 @@
-"""Link-side plants behind the emulated drives: `rigid` now, the physics simulation later.
+"""Link-side plants behind the emulated drives, chosen by `bridge.yaml: plant`: `rigid`, `sim`.
 
 A plant takes the motor positions and velocities every cycle and returns the link side:
 link positions and velocities (canonical joint order) and the trunk's IMU readings in the

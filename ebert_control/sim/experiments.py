@@ -1,4 +1,4 @@
-"""Simulation experiments of METHOD.md section 7 (headless, as fast as possible)."""
+"""Simulation experiments of docs/method.md section 7 (headless, as fast as possible)."""
 from __future__ import annotations
 
 import time
@@ -13,8 +13,8 @@ from ..robot import Robot
 from .simulator import Simulation
 
 # The fast modes need a higher motor velocity limit than the published 1 rad/s to push at
-# their own frequency (ENVIRONMENT.md: at 1 rad/s M5 and M6 lock at 4-5 Hz); 5 rad/s is the
-# hardware maximum.
+# their own frequency (at 1 rad/s a push cannot follow their period and the oscillation locks
+# below it); 5 rad/s is the hardware maximum.
 FAST_MODE_VELOCITY = {5: 5.0, 6: 5.0}
 TRUNK_CLEARANCE = 0.05    # m: trunk height below which its box (3 cm half-height) is on the floor
 FORWARD_MIN_SPEED = 0.001  # m/s: a grid cell whose trunk gains less than this on average drifts, it does not walk
@@ -141,7 +141,7 @@ def proj_frequency(sim, mode: int) -> float:
     return float(sim.analysis.modes[mode - 1].frequency_hz)
 
 
-# ---- posture grid search (METHOD.md section 7) ------------------------------------------------
+# ---- posture grid search (docs/method.md section 7) ------------------------------------------------
 
 GRID = [(i, j, k, l) for i in (0, 1) for j in (0, 1) for k in (0, 1) for l in (0, 1)]
 

@@ -1,14 +1,14 @@
 """MuJoCo model of eBert generated from the robot description (config/robot.yaml).
 
-SEA joints as METHOD.md section 7 says: a `general` actuator per joint with
+SEA joints as in the published simulation (docs/method.md section 7): a `general` actuator per joint with
 gain k and bias (0, -k, -0.02 k), i.e. torque k (theta - q) - 0.02 k qd on the link, where
 theta is the (velocity-limited) motor position set as the actuator's control. The coupled
-hip-knee stiffness of ROBOT.md is exactly a 6.55 N m/rad spring on the anatomical hip and
+hip-knee stiffness (docs/method.md section 8) is exactly a 6.55 N m/rad spring on the anatomical hip and
 one on the anatomical knee, so the MJCF joints are anatomical (knee = shank - thigh, as in
 the URDF) and `motor_controls` maps robot-coordinate motor positions onto them.
 
-Leg segments get `segment_mass` kg each (MuJoCo needs mass on moving bodies; ROBOT.md allows
-at most 0.05 kg; the analysis model keeps the legs massless). Feet: pinned by `connect`
+Leg segments get `segment_mass` kg each (MuJoCo needs mass on moving bodies; the legs are light enough
+to allow at most 0.05 kg; the analysis model keeps the legs massless). Feet: pinned by `connect`
 equality constraints between a shank-tip site and a world site, stiff (solref 0.002 1), with
 no floor contact, or free with point contact on a plane (friction 1, MuJoCo's default; contact solref 0.004 1:
 with the default 0.02 s a loaded foot sank 14 mm into the floor).
@@ -20,7 +20,7 @@ import numpy as np
 from ..model.conservative import standing_footprint
 from ..robot import LEGS, Robot
 
-DAMPING_RATIO = 0.02          # D gain = 0.02 k (METHOD.md section 7)
+DAMPING_RATIO = 0.02          # D gain = 0.02 k (docs/method.md section 7)
 
 
 def mjcf(robot: Robot, feet: str = "pinned", segment_mass: float = 0.02, timestep: float = 2e-4,
@@ -28,7 +28,7 @@ def mjcf(robot: Robot, feet: str = "pinned", segment_mass: float = 0.02, timeste
     if feet not in ("pinned", "free"):
         raise ValueError(f"feet must be 'pinned' or 'free', not {feet!r}")
     if not 0.0 < segment_mass <= 0.05:
-        raise ValueError("segment_mass must be in (0, 0.05] kg (ROBOT.md)")
+        raise ValueError("segment_mass must be in (0, 0.05] kg (the legs' mass budget)")
     off = robot.zero_offset
     ic = np.diag(robot.trunk_inertia_com)
     c = robot.trunk_com

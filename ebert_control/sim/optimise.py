@@ -1,4 +1,4 @@
-"""Step-length optimisation (METHOD.md section 7): Optuna's CMA-ES over the front and hind
+"""Step-length optimisation (docs/method.md section 7): Optuna's CMA-ES over the front and hind
 hip and knee steps (left = right) and theta_hat; each trial excites the mode, then steps for
 8 s with free feet; the objective is the forward velocity.
 
