@@ -3,8 +3,8 @@
 - `set_thread_priority(p)`: SCHED_FIFO priority p (1-99) for the *calling thread only*, with
   SCHED_RESET_ON_FORK so that threads it creates later start as normal threads. DDS's threads
   and the rest of the process keep the normal scheduler: with the whole process at SCHED_FIFO
-  the kernel's real-time throttling stopped the composed graph for up to 35 ms (measured on
-  these machines), because its DDS threads then ran at real-time priority too.
+  the kernel's real-time throttling can stop the composed graph for tens of milliseconds,
+  because its DDS threads then run at real-time priority too.
 - `lock_memory()`: mlockall(MCL_CURRENT | MCL_FUTURE): no page of the process is paged out
   or faulted in lazily during the cycle.
 Both are refused with a RealtimeError saying what is missing (CAP_SYS_NICE / an rtprio limit,

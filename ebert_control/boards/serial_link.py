@@ -26,7 +26,7 @@ class BoardReader:
     def poll(self) -> list[Sample]:
         # pyserial opened and configured the port; the 1 kHz read asks how much is waiting
         # (one ioctl) and reads exactly that with one os.read: serial.read() adds a select
-        # per call, and a read with nothing flushed yet waits on the tty layer (60 us here)
+        # per call, and a read with nothing flushed yet waits on the tty layer
         try:
             n = self.serial.in_waiting
             data = os.read(self._fd, n) if n else b""

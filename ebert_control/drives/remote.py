@@ -104,8 +104,8 @@ class _Board:
 def _serve() -> int:
     spec = pickle.load(sys.stdin.buffer)
     if spec.get("rt_priority"):
-        # The drives stand in for hardware, which the host's scheduler does not delay: on this
-        # loaded machine a normally scheduled process missed its 0x1016 check by 100 ms.
+        # The drives stand in for hardware, which the host's scheduler does not delay: on a
+        # loaded host a normally scheduled process can miss its 0x1016 check by a whole period.
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(spec["rt_priority"]))
         except OSError as exc:

@@ -7,8 +7,8 @@ least-squares solution of the remaining 12 x 3 system.
 
 Two kinematics backends give the same feet and Jacobians (tested to 1e-12): `pinocchio`
 (the generated URDF) and `analytic` (closed form, model/kinematics.py). The nodes use the
-analytic one at 1 kHz: from Python, Pinocchio's per-call overhead makes one twist cost about
-220 us against about 30 us.
+analytic one at 1 kHz: from Python, Pinocchio's per-call overhead makes one twist several
+times dearer than the closed form.
 """
 from __future__ import annotations
 

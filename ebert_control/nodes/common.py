@@ -24,9 +24,9 @@ STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Re
 def freeze_heap() -> None:
     """Collect once, then move every object alive (modules, nodes, models) out of the
     collector's reach (gc.freeze), so that later collections walk only objects made since.
-    Measured in a composed graph: full collections at start-up took 15-34 ms (one during a
-    run would stall the 1 kHz loop that long); during 40 s of running, the longest
-    middle-generation pause went from 5.1 to 1.7-2.4 ms. Call when the graph is built."""
+    A full collection over a built graph takes tens of milliseconds, which would stall the
+    1 kHz loop that long, and the middle generation's pauses shrink too. Call when the graph
+    is built."""
     import gc
 
     gc.collect()
@@ -34,8 +34,8 @@ def freeze_heap() -> None:
 
 
 class NowNs:
-    """node.get_clock().now().nanoseconds in 0.3 us instead of 6 (rclpy builds a Time per call;
-    five calls a cycle were 3 % of the composed loop). ROS time without an active /clock
+    """node.get_clock().now().nanoseconds without building an rclpy Time per call (several
+    calls a cycle would cost a noticeable share of the composed loop). ROS time without an active /clock
     source is the system clock, CLOCK_REALTIME, which time.time_ns() reads; whether /clock
     drives the clock (use_sim_time) is looked up every 0.1 s."""
 
@@ -65,8 +65,7 @@ def stream_subscription(node, msg_type, topic: str, callback, profile: QoSProfil
     depth and reliability can be overridden the standard ROS way, by read-only parameters
     `qos_overrides./<topic>.subscription.depth` etc. Depth 1 is right for the control loop
     (a late sample is worth nothing, and a backlog never drains when the loop runs near
-    its CPU budget: measured, depth 2 took the composed loop's fresh commands from ~60 % to
-    ~20 %); a deeper queue (5, as sensor-data QoS) keeps every sample through bursts where
+    its CPU budget, so a deeper queue answers fewer cycles with a fresh command); a deeper queue (5, as sensor-data QoS) keeps every sample through bursts where
     there is CPU to spare, e.g. estimation feeding a recorder. With in-process delivery on
     (use_intra_process_comms), the callback also gets what this process's stream publishers
     send, directly and once: their DDS copies are dropped. profile: the QoS to start from
@@ -96,9 +95,9 @@ def stream_subscription(node, msg_type, topic: str, callback, profile: QoSProfil
 
 # ---- in-process delivery of the 1 kHz streams ------------------------------------------------
 # Nodes composed in one process hand their 1 kHz messages to each other directly, as rclcpp's
-# intra-process comms does for composed C++ nodes (rclpy has none). Measured in the composed
-# loop: a DDS publish plus the executor's take and dispatch cost 20-40 us a message; the
-# graph went from 94 % of a core to 77 %, and from 75-80 % of cycles answered in time to all.
+# intra-process comms does for composed C++ nodes (rclpy has none): a DDS publish plus the
+# executor's take and dispatch cost tens of microseconds a message, which in the composed loop
+# decides whether every cycle is answered in time (docs/performance.md).
 # DDS still carries every stream that a subscriber outside the process's own stream
 # subscriptions (a recorder, `ros2 topic echo`, another process) is matched to, and those
 # subscriptions still take what other processes publish. Off by default; the composed
@@ -371,8 +370,8 @@ def make_executor(kind: str = "events"):
 class ShutdownFlag:
     """SIGINT/SIGTERM set it; the spin loop checks it between callbacks.
 
-    rclpy's own signal handling does not stop the EventsExecutor here (measured: spin()
-    ignores SIGINT and shutdown() hangs), so we install Python handlers and spin_once.
+    rclpy's own signal handling does not stop the EventsExecutor (spin() ignores SIGINT and
+    shutdown() hangs), so this installs Python handlers and spins in slices.
     """
 
     def __init__(self):
@@ -389,7 +388,7 @@ def spin_until_shutdown(executor, flag: ShutdownFlag, until=None, period: float 
 
     spin_until_future_complete on a future that never completes, with a timeout, lets the
     executor handle every event in between without coming back to Python: spin_once would
-    return after each event (measured: about 10 us of Python per event at 10 events/ms)."""
+    return to Python after each event, which at 1 kHz streams is a cost of its own."""
     from rclpy.task import Future
 
     never = Future()

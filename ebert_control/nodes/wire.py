@@ -1,10 +1,9 @@
 """Serialized-message codecs for the 1 kHz topics: publish and take CDR bytes directly.
 
-Measured on these machines (one process, EventsExecutor): a typed sensor_msgs/JointState
-costs about 25 us to publish and 45 us to take (rclpy converts every field between Python
-and C, and builds a new Python message per take); the same message published as bytes and
-taken with a raw subscription costs 4 + 8 us. At ten topics a millisecond that difference is
-the whole loop budget.
+Why: a typed message costs rclpy a conversion of every field between Python and C on
+publish, and a new Python message on every take; bytes published and taken with a raw
+subscription skip both, several times cheaper. At ten topics a millisecond that difference
+decides whether the loop fits its period.
 
 A `Codec` serves one message type whose layout is fixed by a prototype: the frame_id, the
 joint names and the array lengths are those of the stack's own messages, and only chosen

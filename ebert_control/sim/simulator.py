@@ -1,8 +1,8 @@
 """Headless MuJoCo simulation of eBert with the ROS-free controller core in the loop.
 
-Control at 1 kHz, physics at 1 ms by default: against a 0.5 ms step the six excited modes
-keep their frequencies to 0.1 %, amplitudes to 0.3 % and eta to 0.01, and one physics step
-per control cycle makes the run 3x cheaper than the 0.2 ms step. The motors are ideal position sources behind the
+Control at 1 kHz, physics at 1 ms by default: one physics step per control cycle, a step
+short enough that a finer one leaves the excited modes' frequencies, amplitudes and eta
+unchanged to within the experiments' resolution, and several times cheaper than 0.2 ms. The motors are ideal position sources behind the
 velocity limiter (the controller's) and the bridge's own limiter (bridge/safety.py, the same call the bridge
 makes every cycle: position limits, the 5 rad/s motor maximum, the coupled spring-deflection limit).
 The trunk starts at the static equilibrium of the posture and settles before an experiment.
