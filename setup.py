@@ -24,6 +24,7 @@ ENTRY_POINTS = [
     "ebert-analyze = ebert_control.cli.analyze:main",
     "ebert-sim = ebert_control.cli.sim:main",
     "ebert-bag = ebert_control.cli.bag:main",
+    "ebert-identify = ebert_control.cli.identify:main",
 ]
 
 setup(
@@ -37,6 +38,7 @@ setup(
         ("share/" + PACKAGE + "/config/ros", sorted(glob("config/ros/*.yaml"))),
         ("share/" + PACKAGE + "/config/foxglove", sorted(glob("config/foxglove/*.json"))),
         ("share/" + PACKAGE + "/config/teleop", sorted(glob("config/teleop/*.yaml"))),
+        ("share/" + PACKAGE + "/config/calibration", sorted(glob("config/calibration/*.yaml"))),
         ("share/" + PACKAGE + "/config/drives", sorted(glob("config/drives/*.eds") + glob("config/drives/*.dcf"))),
     ],
     install_requires=["setuptools"],

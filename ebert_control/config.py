@@ -140,6 +140,31 @@ BRIDGE_SCHEMA = Map({
     "sensor_board": Map({"port": Str(), "baudrate": Num(9600, 12_000_000, integer=True)}),
 })
 
+class Free(Spec):
+    """Any YAML value, taken as it is (the identification report kept beside the values)."""
+
+    def check(self, value, key, source):
+        return value
+
+
+# config/calibration/<robot name>.yaml: what commissioning and identification measured on one
+# robot; every section is optional and replaces the description's value when present.
+CALIBRATION_SCHEMA = Map({
+    "robot": Str(),
+    "springs": Map({"shoulder": Num(0.1, 1000.0, unit="N m/rad"),
+                    "hip_knee": List(Vec(2, -1000.0, 1000.0, "N m/rad"), length=2)}),
+    "trunk": Map({"mass": Num(0.1, 100.0, unit="kg"), "com": Vec(3, -0.5, 0.5, "m")},
+                 optional=frozenset({"mass", "com"})),
+    "damping_ratio": Num(0.0, 0.5, unit="s"),
+    "imu_mount": Map({"xyz": Vec(3, -1.0, 1.0, "m"), "rpy": Vec(3, -3.2, 3.2, "rad")}),
+    "joints": Map({"motor_offset": Vec(12, -3.2, 3.2, "rad"), "link_offset": Vec(12, -3.2, 3.2, "rad")},
+                  optional=frozenset({"motor_offset", "link_offset"})),
+    "imu_bias": Map({"gyro": Vec(3, -1.0, 1.0, "rad/s")}),
+    "drives": Free(),
+    "report": Free(),
+}, optional=frozenset({"springs", "trunk", "damping_ratio", "imu_mount", "joints", "imu_bias", "drives",
+                       "report"}))
+
 _MODE_ENTRY = Map({
     "frequency_hz": Num(0.0, 1000.0, unit="Hz"),
     "dominant": Str(DOMINANT_AXES),
@@ -190,6 +215,7 @@ SCHEMAS: dict[str, Spec] = {
     "bridge": BRIDGE_SCHEMA,
     "modes": MODES_SCHEMA,
     "modes_published": MODES_SCHEMA,
+    "calibration": CALIBRATION_SCHEMA,
 }
 
 
@@ -230,6 +256,8 @@ def load(kind: str, path: str | os.PathLike | None = None) -> dict:
     if kind not in SCHEMAS:
         raise ConfigError(str(path or kind), "", f"unknown config kind {kind!r} (known: {list(SCHEMAS)})")
     file = Path(path) if path is not None else config_dir() / f"{kind}.yaml"
+    if kind == "calibration" and path is None:
+        raise ConfigError("calibration", "", "a calibration file is per robot: give its path")
     data = _read_yaml(file)
     if data is None:
         raise ConfigError(str(file), "", "file is empty")

@@ -8,9 +8,12 @@ every foot under its hip axis) and computed here, not stored.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass
+import os
+from dataclasses import dataclass, field
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -20,6 +23,9 @@ LEGS = ("fr", "fl", "hr", "hl")
 LEG_JOINTS = ("shoulder", "hip", "knee")
 JOINT_NAMES = tuple(f"{leg}_{joint}" for leg in LEGS for joint in LEG_JOINTS)
 N_JOINTS = len(JOINT_NAMES)
+DAMPING_RATIO = 0.02      # s: D gain = 0.02 k (docs/method.md section 7) unless a calibration says otherwise
+# A path to a calibration file to merge, or "none" for the uncalibrated description.
+CALIBRATION_ENV = "EBERT_CALIBRATION"
 
 # Other leg orders of the published tables: the stepping pattern b_step is written [HL, FL, FR, HR].
 B_STEP_ORDER = ("hl", "fl", "fr", "hr")
@@ -70,6 +76,13 @@ class Robot:
     imu_xyz: tuple = (0.0, 0.0, 0.0)   # imu_link origin in base_link (m)
     imu_rpy: tuple = (0.0, 0.0, 0.0)   # imu_link orientation in base_link (rad, fixed-axis roll, pitch, yaw)
     visual: dict = None                # drawing sizes: trunk_box (x, y, z), segment_radius, foot_radius (m)
+    # SEA damping as a simulator models it: D gain = damping_ratio x spring rate (s)
+    damping_ratio: float = DAMPING_RATIO
+    # joint calibration (config/calibration/<name>.yaml): raw reading - offset = coordinate
+    motor_offset: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS))
+    link_offset: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS))
+    gyro_bias: tuple = (0.0, 0.0, 0.0)  # rad/s, IMU gyro reading at rest
+    calibration: str = ""              # the calibration file merged into this description ('' = none)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -159,9 +172,67 @@ def from_dict(d: dict) -> Robot:
     )
 
 
-def load(path=None) -> Robot:
-    """Load the robot description (config/robot.yaml unless `path` is given)."""
-    return from_dict(config.load("robot", path))
+def calibration_path(name: str, config_dir=None) -> Path:
+    """Where the calibration of robot `name` lives: <config dir>/calibration/<name>.yaml."""
+    return Path(config_dir if config_dir is not None else config.config_dir()) / "calibration" / f"{name}.yaml"
+
+
+def merge_calibration(d: dict, cal: dict, source: str = "calibration") -> dict:
+    """The description dict `d` with the calibration's sections in place of its values."""
+    if cal["robot"] != d["name"]:
+        raise config.ConfigError(source, "robot", f"the calibration is of robot {cal['robot']!r}, "
+                                 f"the description is {d['name']!r}")
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in d.items()}
+    if "springs" in cal:
+        out["springs"] = dict(cal["springs"])
+    if "trunk" in cal:
+        out["trunk"].update(cal["trunk"])
+    if "imu_mount" in cal:
+        out["imu_mount"] = dict(cal["imu_mount"])
+    return out
+
+
+def load(path=None, calibration="auto") -> Robot:
+    """Load the robot description (config/robot.yaml unless `path` is given), with its
+    calibration merged: calibration "auto" takes $EBERT_CALIBRATION if set ("none": no
+    calibration), else <config dir>/calibration/<name>.yaml when it exists (the default
+    description only); a path merges that file; None merges nothing."""
+    d = config.load("robot", path)
+    if calibration == "auto":
+        env = os.environ.get(CALIBRATION_ENV, "")
+        if env:
+            calibration = None if env == "none" else env
+        else:
+            cand = calibration_path(d["name"]) if path is None else None
+            calibration = cand if cand is not None and cand.is_file() else None
+    if calibration is None:
+        return from_dict(d)
+    cal = config.load("calibration", calibration)
+    robot = from_dict(merge_calibration(d, cal, str(calibration)))
+    joints = cal.get("joints", {})
+    extra = {"calibration": str(Path(calibration).resolve())}
+    if "damping_ratio" in cal:
+        extra["damping_ratio"] = cal["damping_ratio"]
+    for key in ("motor_offset", "link_offset"):
+        if key in joints:
+            extra[key] = np.array(joints[key], dtype=float)
+    if "imu_bias" in cal:
+        extra["gyro_bias"] = tuple(cal["imu_bias"]["gyro"])
+    return dataclasses.replace(robot, **extra)
+
+
+def calibration_record(robot: Robot) -> dict:
+    """What a recording notes of the calibration in force: the robot, the file and its SHA-256
+    ('none' and '' without one)."""
+    import hashlib
+
+    if not robot.calibration:
+        return {"ebert_robot": robot.name, "ebert_calibration": "none", "ebert_calibration_sha256": ""}
+    try:
+        digest = hashlib.sha256(Path(robot.calibration).read_bytes()).hexdigest()
+    except OSError:
+        digest = "unreadable"
+    return {"ebert_robot": robot.name, "ebert_calibration": robot.calibration, "ebert_calibration_sha256": digest}
 
 
 @lru_cache(maxsize=1)

@@ -3,7 +3,8 @@
 Parameters: output (bag path; '' = runs/<UTC time>), topics (list; empty = every topic of
 the stack, docs/interfaces.md), split_size_mb and split_duration_s (0 = no split),
 flush_period_s (a chunk reaches the disk at least this often, default 0.5 s), fsync (each
-chunk and metadata.yaml fsynced, default true). Messages are taken serialised and stamped
+chunk and metadata.yaml fsynced, default true). metadata.yaml's custom_data names the
+calibration file the robot description merged (robot.py) and its SHA-256. Messages are taken serialised and stamped
 with their receive time; topics are stored fully qualified (`/motor_states`).
 
 Composed with the chain (use_intra_process_comms, `ebert-up --composed --record`), it takes the
@@ -61,10 +62,14 @@ class RecorderNode(StreamNode):
         topics = {self.resolve_topic_name(t): STACK_TOPICS[t] for t in (wanted or STACK_TOPICS)}
         out = self.get_parameter("output").value or \
             str(Path("runs") / datetime.now(timezone.utc).strftime("ebert_%Y%m%d_%H%M%S"))
+        from .. import robot as robot_description
+
         try:
+            # metadata.yaml's custom_data: which calibration the description merged (robot.py)
+            custom = robot_description.calibration_record(robot_description.default())
             self.bag = BagRecorder(out, topics, int(self.get_parameter("split_size_mb").value * 1e6),
                                    self.get_parameter("split_duration_s").value, flush_period=flush,
-                                   fsync=bool(self.get_parameter("fsync").value))
+                                   fsync=bool(self.get_parameter("fsync").value), custom_data=custom)
         except RecordingError as exc:
             raise StartupError(str(exc)) from None
         for name in (wanted or STACK_TOPICS):

@@ -88,9 +88,10 @@ def _q(s: str) -> str:
     return "'" + s.replace("'", "''") + "'"
 
 
-def metadata_yaml(file_name: str, topics: list[dict], start_ns: int, end_ns: int) -> str:
+def metadata_yaml(file_name: str, topics: list[dict], start_ns: int, end_ns: int, custom_data: dict | None = None) -> str:
     """rosbag2's metadata.yaml (version 8, one MCAP file). topics: dicts with name, type,
-    serialization_format, offered_qos_profiles, type_description_hash, message_count.
+    serialization_format, offered_qos_profiles, type_description_hash, message_count;
+    custom_data: string keys and values (rosbag2's custom_data map), e.g. the calibration used.
     Formatted directly (it is rewritten every flush, off the recording thread but under
     the same interpreter lock: a YAML library took milliseconds)."""
     count = sum(t["message_count"] for t in topics)
@@ -110,7 +111,8 @@ def metadata_yaml(file_name: str, topics: list[dict], start_ns: int, end_ns: int
     lines += ["  compression_format: ''", "  compression_mode: ''", "  relative_file_paths:", f"  - {_q(file_name)}",
               "  files:", f"  - path: {_q(file_name)}", "    starting_time:", f"      nanoseconds_since_epoch: {start}",
               "    duration:", f"      nanoseconds: {duration}", f"    message_count: {count}",
-              "  custom_data: null", "  ros_distro: jazzy", ""]
+              *(["  custom_data:"] + [f"    {k}: {_q(str(v))}" for k, v in custom_data.items()]
+                if custom_data else ["  custom_data: null"]), "  ros_distro: jazzy", ""]
     return "\n".join(lines)
 
 
@@ -160,8 +162,9 @@ class McapBagFile:
     `error` is set (and the file truncated to its last complete chunk) when a write fails."""
 
     def __init__(self, path: Path, connections: list[tuple[str, str, str, str]], flush_period: float,
-                 chunk_bytes: int, fsync: bool):
+                 chunk_bytes: int, fsync: bool, custom_data: dict | None = None):
         self.path = path
+        self.custom_data = dict(custom_data or {})
         self.flush_period = flush_period
         self.chunk_bytes = chunk_bytes
         self.fsync = fsync
@@ -299,7 +302,7 @@ class McapBagFile:
     def _write_metadata(self) -> None:
         for t, n in zip(self.topics, self._disk_counts):
             t["message_count"] = n
-        text = metadata_yaml(self.file_name, self.topics, self._start, self._end)
+        text = metadata_yaml(self.file_name, self.topics, self._start, self._end, self.custom_data)
         write_atomically(self.path / "metadata.yaml", text.encode(), self.fsync)
 
     def _finish(self) -> None:
@@ -337,8 +340,9 @@ class BagRecorder:
 
     def __init__(self, base: str | os.PathLike, topics: dict[str, str], split_bytes: int = 0,
                  split_seconds: float = 0.0, store=None, flush_period: float = 0.5, fsync: bool = True,
-                 chunk_bytes: int = 4 << 20):
+                 chunk_bytes: int = 4 << 20, custom_data: dict | None = None):
         self.base = Path(base)
+        self.custom_data = dict(custom_data or {})     # metadata.yaml custom_data of every part
         self.topics = dict(topics)
         self.split_bytes = split_bytes
         self.split_seconds = split_seconds
@@ -382,7 +386,8 @@ class BagRecorder:
         path = self._path()
         if path.exists():
             raise RecordingError(f"{path} exists: refusing to overwrite a recording")
-        self.writer = McapBagFile(path, self._connections, self.flush_period, self.chunk_bytes, self.fsync)
+        self.writer = McapBagFile(path, self._connections, self.flush_period, self.chunk_bytes, self.fsync,
+                                  self.custom_data)
         self._files.append(self.writer)
         self.paths.append(path)
         self._opened_at = time.monotonic()

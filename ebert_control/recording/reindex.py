@@ -163,7 +163,8 @@ def _write_bag_metadata(bag: Path, reports: list[FileReport], topic_meta: dict, 
     with_msgs = [r for r in reports if r.messages]
     start = min((r.start_ns for r in with_msgs), default=0)
     end = max((r.end_ns for r in with_msgs), default=0)
-    text = metadata_yaml(reports[0].path.name, topics, start, end)
+    custom = old.get("custom_data") if isinstance(old.get("custom_data"), dict) else None   # e.g. the calibration used
+    text = metadata_yaml(reports[0].path.name, topics, start, end, custom)
     if len(reports) > 1:                                 # list every file
         head, _, rest = text.partition("  relative_file_paths:\n")
         tail = rest.split("  custom_data:", 1)[1]

@@ -1,7 +1,8 @@
 """MuJoCo model of eBert generated from the robot description (config/robot.yaml).
 
 SEA joints as in the published simulation (docs/method.md section 7): a `general` actuator per joint with
-gain k and bias (0, -k, -0.02 k), i.e. torque k (theta - q) - 0.02 k qd on the link, where
+gain k and bias (0, -k, -c k), i.e. torque k (theta - q) - c k qd on the link (c the
+description's damping_ratio, 0.02 s unless calibrated), where
 theta is the (velocity-limited) motor position set as the actuator's control. The coupled
 hip-knee stiffness (docs/method.md section 8) is exactly a 6.55 N m/rad spring on the anatomical hip and
 one on the anatomical knee, so the MJCF joints are anatomical (knee = shank - thigh, as in
@@ -18,9 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.conservative import standing_footprint
-from ..robot import LEGS, Robot
-
-DAMPING_RATIO = 0.02          # D gain = 0.02 k (docs/method.md section 7)
+from ..robot import DAMPING_RATIO, LEGS, Robot  # noqa: F401 - DAMPING_RATIO: the default D gain / k (s)
 
 
 def mjcf(robot: Robot, feet: str = "pinned", segment_mass: float = 0.02, timestep: float = 2e-4,
@@ -35,7 +34,9 @@ def mjcf(robot: Robot, feet: str = "pinned", segment_mass: float = 0.02, timeste
     m = segment_mass
     i_thigh = m * robot.thigh ** 2 / 12
     i_shank = m * robot.shank ** 2 / 12
-    k_s, k_hk = robot.k_shoulder, float(robot.k_hip_knee[1, 1])   # anatomical hip and knee springs
+    # anatomical hip and knee springs: K = [[k_hip + k_knee, -k_knee], [-k_knee, k_knee]] in robot coordinates
+    k_s, k_knee = robot.k_shoulder, float(robot.k_hip_knee[1, 1])
+    k_hip = float(robot.k_hip_knee[0, 0]) - k_knee
     # a pinned foot is held by its equality constraint; a floor contact on top of it is
     # redundant (4 contacts, 12 more constraint rows: about a fifth of the step's cost)
     foot_contact = 'contype="1" conaffinity="1"' if feet == "free" else 'contype="0" conaffinity="0"'
@@ -83,8 +84,8 @@ def mjcf(robot: Robot, feet: str = "pinned", segment_mass: float = 0.02, timeste
         out.append('  </equality>')
     out.append('  <actuator>')
     for leg in LEGS:
-        for joint, k in (("shoulder", k_s), ("hip", k_hk), ("knee", k_hk)):
-            d = DAMPING_RATIO * k if damping else 0.0
+        for joint, k in (("shoulder", k_s), ("hip", k_hip), ("knee", k_knee)):
+            d = robot.damping_ratio * k if damping else 0.0
             out.append(f'    <general name="{leg}_{joint}_sea" joint="{leg}_{joint}" gainprm="{k:g}" '
                        f'biastype="affine" biasprm="0 {-k:g} {-d:g}" ctrllimited="false"/>')
     out.append('  </actuator>')
