@@ -198,6 +198,25 @@ class Codec:
                 out.append(np.frombuffer(data, op[1], op[2], op[3]))
         return out
 
+    def decode_many(self, messages: list) -> list:
+        """decode() of many messages at once (a bag's stream): each field as one array, a row
+        per message. Messages all of this codec's length and constants are read as one block;
+        otherwise each is decoded on its own (WireError as decode())."""
+        n, size = len(messages), len(self.template)
+        if n and all(len(m) == size for m in messages):
+            block = np.frombuffer(b"".join(messages), np.uint8).reshape(n, size)
+            if all(np.array_equal(block[:, lo:hi], np.broadcast_to(np.frombuffer(c, np.uint8), (n, hi - lo)))
+                   for lo, hi, c in self._const):
+                self.fast += n
+                out = []
+                for _path, code, count, off in self._layout:
+                    dt = np.dtype(_DTYPE[code])
+                    cols = block[:, off:off + dt.itemsize * max(count, 1)].copy().view(dt)
+                    out.append(cols if count else cols[:, 0])
+                return out
+        rows = [self.decode(m) for m in messages]
+        return [np.array([r[k] for r in rows]) for k in range(len(self._layout))]
+
     def decode_slow(self, data: bytes) -> list:
         self.slow += 1
         msg = deserialize_message(data, self.msg_type)
