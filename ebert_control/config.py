@@ -3,10 +3,13 @@
 The files are found, in order: in $EBERT_CONFIG_DIR; in the source tree beside this
 package (a checkout or an editable install); in share/ebert_control/config of an ament
 prefix on AMENT_PREFIX_PATH (a colcon install or the robot's apt Jazzy workspace).
+One file of a kind can be named instead: $EBERT_<KIND>_CONFIG (e.g. EBERT_CONTROLLER_CONFIG,
+which `--controller-config FILE` of ebert-sim sets for its run and its worker processes).
 """
 from __future__ import annotations
 
 import os
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -237,6 +240,37 @@ def config_dir() -> Path:
     raise ConfigError("config", "", "cannot find the config directory: set EBERT_CONFIG_DIR")
 
 
+def override_variable(kind: str) -> str:
+    """The environment variable naming the one file of `kind` to use (EBERT_CONTROLLER_CONFIG, ...)."""
+    return f"EBERT_{kind.upper()}_CONFIG"
+
+
+def file_of(kind: str) -> Path:
+    """The file load(kind) reads: $EBERT_<KIND>_CONFIG if set, else config_dir()/<kind>.yaml."""
+    named = os.environ.get(override_variable(kind))
+    return Path(named) if named else config_dir() / f"{kind}.yaml"
+
+
+@contextmanager
+def use_file(kind: str, path: str | os.PathLike | None):
+    """Within the block (and in the processes it starts) load(kind) reads `path`, validated
+    first (ConfigError names the file, key and value); None changes nothing."""
+    if path is None:
+        yield
+        return
+    load(kind, path)
+    variable = override_variable(kind)
+    before = os.environ.get(variable)
+    os.environ[variable] = str(Path(path).resolve())
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(variable, None)
+        else:
+            os.environ[variable] = before
+
+
 def _read_yaml(path: Path) -> Any:
     try:
         text = path.read_text()
@@ -255,7 +289,7 @@ def load(kind: str, path: str | os.PathLike | None = None) -> dict:
     """
     if kind not in SCHEMAS:
         raise ConfigError(str(path or kind), "", f"unknown config kind {kind!r} (known: {list(SCHEMAS)})")
-    file = Path(path) if path is not None else config_dir() / f"{kind}.yaml"
+    file = Path(path) if path is not None else file_of(kind)
     if kind == "calibration" and path is None:
         raise ConfigError("calibration", "", "a calibration file is per robot: give its path")
     data = _read_yaml(file)

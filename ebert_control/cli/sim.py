@@ -1,8 +1,8 @@
 """ebert-sim: simulation experiments (MuJoCo, headless, controller core in the loop).
 
-  ebert-sim excite --mode 1..6 [--seconds S] [--velocity-limit V] [--out DIR] [--json]
+  ebert-sim excite --mode 1..6 [--seconds S] [--velocity-limit V] [--controller-config FILE] [--out DIR] [--json]
 
-  ebert-sim step --mode 1..6 [--excite S] [--seconds S] [--out DIR] [--json]
+  ebert-sim step --mode 1..6 [--excite S] [--seconds S] [--controller-config FILE] [--out DIR] [--json]
 
   ebert-sim optimise --mode 1..6 --trials N [--workers W] [--storage URL] [--study NAME]
                      [--profile-out PATH] [--out DIR] [--json]
@@ -10,6 +10,10 @@
   ebert-sim grid [--seconds 40] [--modes 1,2,..] [--workers W] [--out DIR] [--json]
 
   ebert-sim grid ... --resume OUT/grid.json     continue an interrupted grid
+
+--controller-config FILE runs the rows of another controller file (e.g.
+config/controller_optimised.yaml) instead of config/controller.yaml, here and in the worker
+processes.
 
 Each prints a table and writes a JSON record and PNG plots into --out; --json prints the
 record on stdout instead of the table. Bad arguments, output paths or configuration files
@@ -47,14 +51,35 @@ def _invalid(what: str, r: dict) -> int:
     return EXIT_INVALID
 
 
-def _configs() -> None:
-    """Every file the experiments read, validated before any work (a bad one: one line, exit 2)."""
+def add_controller_config(parser) -> None:
+    """--controller-config FILE: the controller file whose rows a command runs (default
+    config/controller.yaml); checked before any work by _check."""
+    parser.add_argument("--controller-config", default=None, metavar="FILE",
+                        help="controller YAML whose rows to run (default config/controller.yaml; "
+                             "e.g. config/controller_optimised.yaml)")
+
+
+def _configs(args) -> None:
+    """Every file the experiments read, validated before any work (a bad one: one line, exit 2);
+    the row the command runs must exist in the controller file."""
     from .. import config
     from ..robot import default
 
     default()
-    config.load("controller")
+    ctl = config.load("controller")
     config.load("modes")
+    mode, profile = getattr(args, "mode", None), getattr(args, "profile", "sim")
+    if mode is not None and args.command in ("step", "optimise", "robustness") \
+            and mode not in ctl["profiles"][profile]["locomotion"]:
+        raise UsageError(f"{config.file_of('controller')}: key 'profiles.{profile}.locomotion.{mode}': missing "
+                         f"(no locomotion row for mode {mode} in profile {profile})")
+
+
+def controller_source() -> str:
+    """The controller file the run uses, for the records ('config/controller.yaml' or the file given)."""
+    from .. import config
+
+    return str(config.file_of("controller"))
 
 
 def cmd_excite(args) -> int:
@@ -75,6 +100,7 @@ def cmd_excite(args) -> int:
     plots.save(plots.excite(log["t"], disp, log["tau_z"], log["theta_z"], log["state"], log["theta"][:, j],
                             log["q"][:, j], robot.joint_names[j], title), png)
     r["plots"] = [str(png)]
+    r["controller_config"] = controller_source()
     if args.animate:
         r["animation"] = str(animate.write_gif(out / f"excite_mode{args.mode}.gif", robot, animate.from_sim_log(log),
                                                args.slow, f"ebert-sim excite mode {args.mode}"))
@@ -83,7 +109,8 @@ def cmd_excite(args) -> int:
     if not r["valid"]:
         print(f"  wrote {record_path} and {png}", file=sys.stderr)
         return _invalid(f"excite mode {args.mode} ({args.seconds:g} s)", r)
-    print(f"excite mode {args.mode} ({args.seconds:g} s, pinned feet, velocity limit {r['velocity_limit']:g} rad/s)")
+    print(f"excite mode {args.mode} ({args.seconds:g} s, pinned feet, velocity limit {r['velocity_limit']:g} rad/s; "
+          f"{r['controller_config']})")
     print(f"  frequency      {r['frequency_hz']:.3f} Hz   (linear prediction {r['predicted_frequency_hz']:.3f} Hz, "
           f"{100 * (r['frequency_hz'] / r['predicted_frequency_hz'] - 1):+.1f} %)")
     print(f"  amplitude      {r['amplitude'] * 1e3:.2f} mm along the mode (rotations scaled)")
@@ -116,13 +143,14 @@ def cmd_step(args) -> int:
              + ("" if r["upright"] else ", fell") + ("" if r["valid"] else " - NOT VALID"))
     plots.save(plots.step(log["t"], log["x"][:, 0], log["x"][:, 1], log["xd_b"], log["state"], title), png)
     r["plots"] = [str(png)]
+    r["controller_config"] = controller_source()
     if _record(r, path, args.json):
         return 0 if r["valid"] else EXIT_INVALID
     if not r["valid"]:
         print(f"  wrote {path} and {png}", file=sys.stderr)
         return _invalid(f"step mode {args.mode} ({args.seconds:g} s stepping)", r)
     print(f"step mode {args.mode} (stepping posture, free feet; {args.excite:g} s excitation, then "
-          f"{args.seconds:g} s stepping; published {args.profile} parameters)")
+          f"{args.seconds:g} s stepping; {args.profile} row of {r['controller_config']})")
     print(f"  forward velocity   {r['forward_velocity_mps']:+.4f} m/s (lateral drift {r['lateral_drift_mps']:+.4f} m/s)")
     print("  gait frequency     " + ", ".join(f"{f:.2f} Hz" for f in r["gait_frequency_peaks_hz"]))
     print(f"  upright            {r['upright']} (lowest trunk height {r['min_height_m']:.3f} m)")
@@ -152,7 +180,8 @@ def cmd_optimise(args) -> int:
     storage = args.storage or opt.default_storage(out)
     profile_path = Path(args.profile_out) if args.profile_out else out / "controller_optimised.yaml"
     r = opt.optimise(args.mode, args.trials, storage, study_name=args.study, workers=args.workers, seed=args.seed,
-                     excite_seconds=args.excite, step_seconds=args.seconds, progress=not args.json)
+                     excite_seconds=args.excite, step_seconds=args.seconds, progress=not args.json,
+                     heartbeat=(args.heartbeat, args.grace))
     path = out / f"optimise_mode{args.mode}.json"
     resume = (f"ebert-sim optimise --mode {args.mode} --trials {max(args.trials - r['trials_done'], 1)} "
               f"--storage {storage} --study {r['study']} --out {args.out}")
@@ -171,6 +200,10 @@ def cmd_optimise(args) -> int:
         print(f"optimise mode {args.mode}: CMA-ES, {r['trials_done']} of {args.trials} trials "
               f"({r['trials_in_study']} in study {r['study']}), {args.workers} worker(s), {r['wall_s']:.0f} s"
               + (", interrupted" if r["interrupted"] else ""))
+        run = r["run"]
+        print(f"  run        seed {run['seed']}, budget {run['trials']} trials x ({run['excite_seconds']:g} s excitation + "
+              f"{run['step_seconds']:g} s stepping), model hash {run['model_hash']}, code {run['code_version']}")
+        print(f"             storage {storage}; {r['trials_failed_in_study']} failed trial(s) in the study")
         print(f"  {'':10s} {'front hip':>9s} {'front knee':>10s} {'hind hip':>9s} {'hind knee':>9s} {'theta_hat':>9s} "
               f"{'velocity':>10s}")
         for label, p, v in (("published", r["start_params"], r["start_forward_velocity_mps"]),
@@ -283,6 +316,7 @@ def main(argv=None) -> int:
     e.add_argument("--profile", default="sim", choices=("sim", "hardware"))
     e.add_argument("--out", default="out/sim")
     e.add_argument("--json", action="store_true")
+    add_controller_config(e)
     animate.add_arguments(e)
     e.set_defaults(func=cmd_excite)
     st = sub.add_parser("step", help="excitation then stepping, free feet, stepping posture")
@@ -292,6 +326,7 @@ def main(argv=None) -> int:
     st.add_argument("--profile", default="sim", choices=("sim", "hardware"))
     st.add_argument("--out", default="out/sim")
     st.add_argument("--json", action="store_true")
+    add_controller_config(st)
     animate.add_arguments(st)
     st.set_defaults(func=cmd_step)
     o = sub.add_parser("optimise", help="CMA-ES over the step lengths and theta_hat (Optuna)")
@@ -302,12 +337,18 @@ def main(argv=None) -> int:
                    help="Optuna RDB URL (default sqlite:///OUT/optuna.db; e.g. postgresql://user@host/db)")
     o.add_argument("--study", default=None, help="study name (default ebert_step_mode<M>_sim)")
     o.add_argument("--seed", type=int, default=0)
+    o.add_argument("--heartbeat", type=int, default=10,
+                   help="s between a running trial's heartbeats in the storage (default 10)")
+    o.add_argument("--grace", type=int, default=60,
+                   help="s without a heartbeat after which a trial's worker counts as dead: the trial is "
+                        "marked failed and its parameters run again (default 60)")
     o.add_argument("--excite", type=float, default=3.0, help="seconds of excitation before stepping")
     o.add_argument("--seconds", type=float, default=8.0, help="seconds of stepping per trial")
     o.add_argument("--profile-out", default=None,
                    help="controller YAML to write the best row into (default OUT/controller_optimised.yaml)")
     o.add_argument("--out", default="out/sim")
     o.add_argument("--json", action="store_true")
+    add_controller_config(o)
     o.set_defaults(func=cmd_optimise)
     g = sub.add_parser("grid", help="16-posture x 6-mode search, bang-bang only, free feet")
     g.add_argument("--seconds", type=float, default=40.0)
@@ -328,7 +369,9 @@ def _check(args) -> None:
     for option in ("seconds", "excite"):
         if getattr(args, option, None) is not None:
             check_positive(f"--{option}", getattr(args, option), "s")
-    for option in ("trials", "workers"):
+    if getattr(args, "grace", None) is not None and not args.grace > getattr(args, "heartbeat", 0):
+        raise UsageError(f"--grace {args.grace}: must be longer than --heartbeat {args.heartbeat} (s)")
+    for option in ("trials", "workers", "heartbeat"):
         if getattr(args, option, None) is not None:
             check_at_least(f"--{option}", getattr(args, option), 1)
     if getattr(args, "modes", None) is not None:
@@ -344,12 +387,15 @@ def _check(args) -> None:
     check_output_dir("--out", args.out)
     if getattr(args, "profile_out", None):
         check_output_file("--profile-out", args.profile_out)
-    _configs()
+    _configs(args)
 
 
 def _run(args) -> int:
-    _check(args)
-    return args.func(args)
+    from .. import config
+
+    with config.use_file("controller", getattr(args, "controller_config", None)):
+        _check(args)
+        return args.func(args)
 
 
 if __name__ == "__main__":

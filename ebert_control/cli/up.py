@@ -3,7 +3,7 @@
 Starts the same graph as ebert_bringup's launch files, from the same YAML:
   ebert-up                      composed: every node in this process on the EventsExecutor
   ebert-up --processes          one process per node (each on its EventsExecutor)
-Options: --mode, --posture, --profile, --transport, --plant, --excite S (excite for S
+Options: --mode, --posture, --profile, --transport, --plant, --controller-config FILE, --excite S (excite for S
 seconds, then stop), --duration S (exit after S seconds), --emulated-segment (with --transport
 ethercat: the EtherCAT drives emulated in another process on a veth pair in a network namespace
 of their own, deleted at exit). On the loopback fake and the emulated segment the drives are
@@ -132,6 +132,8 @@ def run_graph(args) -> int:
         return 2
     if args.transport:
         overrides["hardware_bridge"] = {"transport": args.transport}
+    if args.controller_config:
+        overrides["controller"] = {"controller_config": str(Path(args.controller_config).resolve())}
     if args.thread_priority:
         overrides.setdefault("hardware_bridge", {})["thread_priority"] = args.thread_priority
     from ..nodes.common import StartupError, checked_parameter_files
@@ -303,6 +305,8 @@ def check_arguments(args, transport: str) -> None:
 
     if args.velocity_limit is not None:
         check_range("--velocity-limit", args.velocity_limit, 0.0, config.VELOCITY_LIMIT_MAX, "rad/s")
+    if args.controller_config:
+        config.load("controller", args.controller_config)      # ConfigError: file, key, value
     for option in ("excite", "duration"):
         if getattr(args, option) < 0:
             raise UsageError(f"--{option} {getattr(args, option):g}: must be positive (s), or 0 for none")
@@ -394,6 +398,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--allow-rigid", action="store_true",
                    help="allow --excite on the rigid plant (nothing oscillates: the command path only)")
     p.add_argument("--velocity-limit", type=float, default=None, help="bridge velocity limiter, rad/s")
+    p.add_argument("--controller-config", default="", metavar="FILE",
+                   help="the controller's parameter file (default config/controller.yaml; "
+                        "e.g. config/controller_optimised.yaml)")
     p.add_argument("--executor", default="events", choices=("events", "single"))
     p.add_argument("--excite", type=float, default=0.0, help="excite for S seconds after enabling")
     p.add_argument("--duration", type=float, default=0.0, help="exit after S seconds (0: until Ctrl-C)")

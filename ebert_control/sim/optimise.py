@@ -6,6 +6,16 @@ The study lives in an Optuna RDB storage (SQLite file by default, any Optuna URL
 postgresql://... so that several machines share one study). Workers are processes (the
 simulation is Python-bound: threads would share one core), each pulling trials from the
 same study; the parent shows one progress bar over all of them.
+
+Many machines, one study: every worker's storage has a heartbeat (HEARTBEAT_S): a trial whose
+worker died (killed, power lost, network gone) stops beating, and the next trial any worker
+starts after GRACE_S marks it failed and queues its parameters again (RetryFailedTrialCallback,
+once), so a dead machine leaves no trial running for ever and loses no point of the search.
+
+Repeatability: each run stores its seed, budget, worker count, the model hash (robot, modes
+and controller files as validated) and the code version in the study's user attributes
+(`run:<UTC time>:<host>:<pid>`), and the study keeps the model hash of its first run: a run
+whose model differs is refused (its trials would not be comparable).
 """
 from __future__ import annotations
 
@@ -28,6 +38,8 @@ STEP_RANGE = 0.5          # rad: each step searched within +-0.5 of its publishe
 STEP_BOUND = 0.8          # rad: and never beyond +-0.8 (the published steps reach 0.40)
 THETA_HAT_OCTAVES = 1.5   # theta_hat searched from x0 / 2**1.5 to x0 * 2**1.5 (log scale)
 FALLEN_PENALTY = -1.0     # m/s: a trial that falls over (experiments.step: upright) scores below any upright one
+HEARTBEAT_S = 10.0        # s between a running trial's heartbeats in the storage
+GRACE_S = 60.0            # s without a heartbeat after which a running trial counts as its worker's death
 
 
 def start_point(mode: int, profile: str = "sim") -> dict:
@@ -73,7 +85,57 @@ def trial_params(values: dict) -> dict:
     return p
 
 
+def storage_of(url: str, heartbeat_s: float = HEARTBEAT_S, grace_s: float = GRACE_S):
+    """The RDB storage of `url` with the heartbeat that fails a dead worker's trial after
+    grace_s and runs its parameters once more."""
+    import warnings
+
+    import optuna
+    from optuna.storages import RetryHeartbeatStaleTrialCallback
+
+    with warnings.catch_warnings():                  # the heartbeat is "experimental" in Optuna 5
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        return optuna.storages.RDBStorage(url, heartbeat_interval=int(max(1, round(heartbeat_s))),
+                                          grace_period=int(max(1, round(grace_s))),
+                                          heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=1))
+
+
+def model_hash() -> str:
+    """sha256 (first 16 hex digits) of the robot, modes and controller files as loaded and
+    validated (the files the run reads, $EBERT_CONTROLLER_CONFIG included): comments and
+    layout do not change it, any value does."""
+    import hashlib
+    import json
+
+    data = {kind: config.load(kind) for kind in ("robot", "modes", "controller")}
+    return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def code_version() -> str:
+    """`git describe --always --dirty` of the source tree this package runs from, else the
+    installed package's version."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[2]
+    try:
+        out = subprocess.run(["git", "-C", str(root), "describe", "--always", "--dirty", "--tags"],
+                             capture_output=True, text=True, timeout=10)
+        if out.returncode == 0 and out.stdout.strip():
+            return "git " + out.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return "ebert_control " + version("ebert_control")
+    except PackageNotFoundError:
+        return "unknown"
+
+
 def _objective(trial, mode, excite_seconds, step_seconds, profile):
+    import socket
+
+    trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
     values = {k: trial.suggest_float(k, lo, hi) for k, (lo, hi) in search_space(mode, profile).items()}
     p = trial_params(values)
     r = evaluate(mode, p, excite_seconds, step_seconds, profile)
@@ -91,7 +153,8 @@ def _sampler(seed: int | None):
     return optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False)
 
 
-def _worker(storage: str, study_name: str, mode: int, n_trials: int, seed, excite_seconds, step_seconds, profile):
+def _worker(storage: str, study_name: str, mode: int, n_trials: int, seed, excite_seconds, step_seconds, profile,
+            heartbeat=(HEARTBEAT_S, GRACE_S)):
     """One worker process. SIGINT (the parent's, or a terminal's Ctrl-C) ends it after the
     trial in progress, which is completed and stored: no trial is left half-run in the study."""
     import signal
@@ -101,7 +164,7 @@ def _worker(storage: str, study_name: str, mode: int, n_trials: int, seed, excit
     stop = []
     signal.signal(signal.SIGINT, lambda *_: stop.append(True))
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study = optuna.load_study(study_name=study_name, storage=storage, sampler=_sampler(seed))
+    study = optuna.load_study(study_name=study_name, storage=storage_of(storage, *heartbeat), sampler=_sampler(seed))
 
     def after_trial(study, _trial):
         if stop:
@@ -118,14 +181,17 @@ def default_storage(out_dir: Path) -> str:
 
 def optimise(mode: int, trials: int, storage: str, study_name: str | None = None, workers: int = 1,
              seed: int | None = 0, excite_seconds: float = 3.0, step_seconds: float = 8.0, profile: str = "sim",
-             progress: bool = True) -> dict:
-    """Run `trials` more trials of the study (created if new, continued if it exists)."""
+             progress: bool = True, heartbeat=(HEARTBEAT_S, GRACE_S)) -> dict:
+    """Run `trials` more trials of the study (created if new, continued if it exists).
+    heartbeat: (interval, grace) in s of the storage's heartbeat (see the module's docstring)."""
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study_name = study_name or f"ebert_step_mode{mode}_{profile}"
-    study = optuna.create_study(study_name=study_name, storage=storage, direction="maximize", load_if_exists=True,
-                                sampler=_sampler(seed))
+    study = optuna.create_study(study_name=study_name, storage=storage_of(storage, *heartbeat), direction="maximize",
+                                load_if_exists=True, sampler=_sampler(seed))
+    run = record_run(study, {"seed": seed, "trials": trials, "workers": workers, "excite_seconds": excite_seconds,
+                             "step_seconds": step_seconds, "profile": profile, "mode": mode})
     done0 = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)))
     if not study.get_trials(deepcopy=False):
         x0 = start_point(mode, profile)                       # the published values are trial 0
@@ -134,7 +200,7 @@ def optimise(mode: int, trials: int, storage: str, study_name: str | None = None
     ctx = mp.get_context("spawn")                             # no forked ROS/MuJoCo state
     wall = time.perf_counter()
     procs = [ctx.Process(target=_worker, args=(storage, study_name, mode, n, None if seed is None else seed + k,
-                                               excite_seconds, step_seconds, profile))
+                                               excite_seconds, step_seconds, profile, heartbeat))
              for k, n in enumerate(shares) if n]
     for pr in procs:
         pr.start()
@@ -184,7 +250,9 @@ def optimise(mode: int, trials: int, storage: str, study_name: str | None = None
     start = next((t for t in completed if t.number == 0), None)
     base = {"mode": mode, "profile": profile, "study": study_name, "storage": storage, "trials": trials,
             "trials_done": len(completed) - done0, "trials_in_study": len(completed), "workers": workers,
-            "wall_s": wall, "interrupted": interrupted, "start_params": start_point(mode, profile),
+            "wall_s": wall, "interrupted": interrupted, "run": run,
+            "trials_failed_in_study": len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.FAIL,))),
+            "start_params": start_point(mode, profile),
             "start_forward_velocity_mps": start.user_attrs.get("forward_velocity_mps") if start else None}
     if best is None:
         return {**base, "best_params": None, "best_forward_velocity_mps": None, "best_upright": None,
@@ -195,6 +263,35 @@ def optimise(mode: int, trials: int, storage: str, study_name: str | None = None
             "best_params": best.user_attrs["params"], "best_forward_velocity_mps": best.user_attrs["forward_velocity_mps"],
             "best_upright": best.user_attrs["upright"], "best_trial": best.number,
             "best_gait_frequency_peaks_hz": best.user_attrs.get("gait_frequency_peaks_hz")}
+
+
+def record_run(study, budget: dict) -> dict:
+    """Store this run's seed, budget, model hash and code version in the study's user attributes
+    (one key per run: runs on several machines never overwrite each other). The study keeps
+    the model hash of its first run; a run of another model is refused (UsageError)."""
+    import datetime
+    import socket
+
+    from ..errors import UsageError
+
+    mh = model_hash()
+    attrs = study.user_attrs
+    if attrs.get("model_hash", mh) != mh:
+        raise UsageError(f"study {study.study_name}: built with model hash {attrs['model_hash']}, this run's model "
+                         f"(robot.yaml, modes.yaml, {config.file_of('controller')}) hashes to {mh}: "
+                         "run it as another --study")
+    if "model_hash" not in attrs:
+        study.set_user_attr("model_hash", mh)
+    now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+    run = {**budget, "model_hash": mh, "code_version": code_version(), "controller_config": str(config.file_of("controller")),
+           "host": socket.gethostname(), "pid": os.getpid(), "started_utc": now}
+    study.set_user_attr(f"run:{now}:{run['host']}:{run['pid']}", run)
+    return run
+
+
+def runs_of(study) -> list[dict]:
+    """Every run's record in the study, oldest first."""
+    return sorted((v for k, v in study.user_attrs.items() if k.startswith("run:")), key=lambda r: r["started_utc"])
 
 
 def _best(study):
