@@ -26,6 +26,7 @@
   <exec_depend>python3-pil</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-sqlalchemy</exec_depend>
+  <exec_depend>python3-psycopg2</exec_depend>
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>

@@ -40,7 +40,7 @@ ROSDEP_KEYS = {
 # distributions) and these, built by colcon in this workspace (ebert_msgs, vendor/)
 ROS_PACKAGES = {"ebert_msgs", "tf2_msgs"}
 # pip distributions that a declared one needs at run time without being imported by name
-INDIRECT = {"cmaes": "optuna's CmaEsSampler"}
+INDIRECT = {"cmaes": "optuna's CmaEsSampler", "psycopg2-binary": "SQLAlchemy's driver of postgresql:// study storages"}
 
 
 def third_party_imports() -> dict[str, list[str]]:
