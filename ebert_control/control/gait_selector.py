@@ -1,0 +1,258 @@
+"""Gait selection for a commanded forward speed (no ROS): which mode and which parameters, from a
+gait map (config/gaitmap.yaml, written by `ebert-sim gaitmap`), and how to get there.
+
+The map holds, per mode, measured points: theta_hat, a scale of the mode's step lengths, and
+what the simulation saw (forward speed, cost of transport when measured, upright). Per mode the
+selector keeps the *front*: the upright forward-walking points, sorted by speed, each cheaper
+than every faster one (where cost is unknown, the points sorted by speed, the slowest that
+reaches a speed first). A commanded speed inside a mode's front is served by interpolating
+theta_hat and the step scale linearly between the two front points that bracket it; the
+expected cost is interpolated the same way. The mode is the one with the lowest expected cost
+at that speed (lowest mode number where the map has no cost); a faster command than any mode
+reaches gets the fastest point (`saturated`), zero or less stops stepping.
+
+Hysteresis: the running mode is kept while it reaches the command and no other mode is cheaper
+by more than `switch_margin` (relative), nor is a switch made within `dwell_s` of the last one.
+
+A mode change is a controlled transition, never a jump: STOPPING (the controller's stop: the
+motors return to theta0 at its stop rate and the controller reports HOLD), DECAY (`decay_s` in
+HOLD while the free oscillation dies down), then the new mode's EXCITE for `excite_s` (the
+controller kicks from rest, at the target point's theta_hat), then STEP. Within a mode theta_hat and the step scale move towards
+their targets at `theta_hat_rate` and `scale_rate` per second. The controller rate-limits its
+output in every case; the selector adds that it never changes the mode while the controller
+moves, and never changes theta_hat or the steps by more than its rates allow.
+
+Invariants (property-tested): (1) the mode changes only while the controller reports rest
+(HOLD), after DECAY; (2) while the controller moves in one mode, |delta theta_hat| <=
+theta_hat_rate x dt and |delta scale| <= scale_rate x dt per update (from rest the new mode
+starts at its point: the controller's kick moves the output there at its velocity limit); (3) a steady command inside a front ends in STEP
+at the interpolated point, whose expected speed is the command; (4) a command that dithers
+around a boundary between two modes by less than the margin makes at most one switch per
+dwell; (5) operating_mode is only one of hold/stop/excite/step, and step only in the stepping
+posture's mode the map names.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+STOP_SPEED = 0.005        # m/s: a command below this stops stepping
+
+
+@dataclass(frozen=True)
+class Point:
+    theta_hat: float                  # rad
+    step_scale: float                 # x the mode's base step
+    velocity_mps: float
+    cost: float | None = None         # cost of transport (dimensionless), None when not measured
+
+
+@dataclass(frozen=True)
+class ModeMap:
+    mode: int
+    base_step: tuple                  # 8 values: [FR, FL, HR, HL] x [hip, knee], rad
+    eps_tau: float
+    velocity_limit: float
+    front: tuple                      # Points, slow to fast
+
+    @property
+    def v_min(self) -> float:
+        return self.front[0].velocity_mps
+
+    @property
+    def v_max(self) -> float:
+        return self.front[-1].velocity_mps
+
+    def at(self, v: float) -> tuple[float, float, float, float | None]:
+        """(theta_hat, step_scale, expected speed, expected cost) for speed v, clamped to the front."""
+        f = self.front
+        if v <= f[0].velocity_mps or len(f) == 1:
+            p = f[0] if v <= f[0].velocity_mps else f[-1]
+            return p.theta_hat, p.step_scale, p.velocity_mps, p.cost
+        if v >= f[-1].velocity_mps:
+            p = f[-1]
+            return p.theta_hat, p.step_scale, p.velocity_mps, p.cost
+        for a, b in zip(f, f[1:]):
+            if a.velocity_mps <= v <= b.velocity_mps:
+                u = (v - a.velocity_mps) / (b.velocity_mps - a.velocity_mps)
+                cost = None if a.cost is None or b.cost is None else a.cost + u * (b.cost - a.cost)
+                return (a.theta_hat + u * (b.theta_hat - a.theta_hat), a.step_scale + u * (b.step_scale - a.step_scale),
+                        v, cost)
+        raise AssertionError("unreachable: the front is sorted")
+
+    def step(self, scale: float) -> tuple:
+        return tuple(scale * s for s in self.base_step)
+
+
+def front_of(points: list[Point]) -> tuple:
+    """Forward, upright points (the caller filters upright) sorted by speed; with costs, only those
+    cheaper than every faster point (a slower point that costs more is never the best choice)."""
+    pts = sorted((p for p in points if p.velocity_mps > 0 and math.isfinite(p.velocity_mps)),
+                 key=lambda p: p.velocity_mps)
+    if not pts or any(p.cost is None for p in pts):
+        return tuple(pts)
+    out, cheapest = [], math.inf
+    for p in reversed(pts):
+        if p.cost < cheapest:
+            out.append(p)
+            cheapest = p.cost
+    return tuple(reversed(out))
+
+
+def maps_from_gaitmap(data: dict) -> dict[int, ModeMap]:
+    """config/gaitmap.yaml (as loaded and validated) -> {mode: ModeMap}, modes with no forward point left out."""
+    out = {}
+    for mode, m in data["modes"].items():
+        pts = [Point(p["theta_hat"], p["step_scale"], p["velocity_mps"], p.get("cost_of_transport"))
+               for p in m["points"] if p["upright"]]
+        front = front_of(pts)
+        if front:
+            base = tuple(v for pair in m["base"]["step"] for v in pair)
+            out[int(mode)] = ModeMap(int(mode), base, m["base"]["eps_tau"], m["base"]["velocity_limit"], front)
+    return out
+
+
+@dataclass(frozen=True)
+class Command:
+    """What the controller is to do now."""
+    operating_mode: str               # hold | stop | excite | step
+    mode: int
+    theta_hat: float
+    step: tuple
+    eps_tau: float
+    velocity_limit: float
+    phase: str                        # idle | stopping | decay | exciting | stepping
+    commanded_mps: float
+    expected_mps: float               # the map's speed of the target point (0 when stopped)
+    target_mode: int                  # the mode being moved to (= mode outside a transition)
+    saturated: bool = False           # the command is faster than any mode reaches
+
+
+@dataclass
+class Selector:
+    maps: dict                                   # {mode: ModeMap}
+    switch_margin: float = 0.15                  # another mode must be this much cheaper (relative)
+    dwell_s: float = 3.0                         # s between two mode switches at least
+    decay_s: float = 1.0                         # s in HOLD before the new mode is excited
+    excite_s: float = 3.0                        # s of excitation before stepping
+    theta_hat_rate: float = 0.05                 # rad/s
+    scale_rate: float = 0.2                      # 1/s
+    stop_speed: float = STOP_SPEED
+    _mode: int | None = None
+    _target: int | None = None
+    _phase: str = "idle"
+    _phase_t: float = 0.0
+    _since_switch: float = math.inf
+    _theta_hat: float = 0.0
+    _scale: float = 0.0
+    _now: float | None = None
+    _cmd: Command | None = field(default=None, repr=False)
+
+    def __post_init__(self):
+        if not self.maps:
+            raise ValueError("gait map: no mode has an upright forward point")
+
+    # ---- choosing ----------------------------------------------------------------------------
+    def _cost(self, mode: int, v: float):
+        m = self.maps[mode]
+        if not m.v_min <= v <= m.v_max:
+            return None
+        c = m.at(v)[3]
+        return mode if c is None else c          # no cost measured: prefer the lower mode number
+
+    def best_mode(self, v: float, current: int | None = None) -> tuple[int, bool]:
+        """(mode, saturated) for speed v > 0, with hysteresis around `current`."""
+        costs = {m: self._cost(m, v) for m in self.maps}
+        reach = {m: c for m, c in costs.items() if c is not None}
+        if not reach:
+            # no front covers v: the mode whose front comes closest (the current one on a tie)
+            def gap(m):
+                return max(m.v_min - v, v - m.v_max, 0.0)
+            near = min(self.maps.values(), key=lambda m: (gap(m), m.mode != current, m.mode))
+            return near.mode, v > near.v_max
+        best = min(reach, key=lambda m: (reach[m], m))
+        if current in reach and best != current:
+            if reach[best] >= reach[current] * (1 - self.switch_margin):
+                return current, False                # not cheaper by the margin: stay
+        return best, False
+
+    # ---- the cycle -------------------------------------------------------------------------------
+    def update(self, commanded_mps: float, controller_at_rest: bool, now: float) -> Command:
+        """One call per cycle of the caller (any rate): the command for the controller.
+        controller_at_rest: the controller reports HOLD (its output at theta0)."""
+        dt = 0.0 if self._now is None else max(0.0, now - self._now)
+        self._now = now
+        self._phase_t += dt
+        self._since_switch += dt
+        v = float(commanded_mps) if math.isfinite(commanded_mps) else 0.0
+        stop = v < self.stop_speed
+        saturated = False
+        want = None
+        if not stop:
+            want, saturated = self.best_mode(v, self._target if self._target is not None else self._mode)
+            if self._mode is not None and want != self._mode and self._since_switch < self.dwell_s \
+                    and self._target == self._mode:
+                want = self._mode                                       # too soon after the last switch
+        self._advance(stop, want, controller_at_rest, v)
+        mode = self._mode if self._mode is not None else (want or min(self.maps))
+        m = self.maps[mode]
+        if self._phase == "stepping" and not stop:
+            th_t, sc_t, expected, _ = m.at(v)
+        elif self._phase == "exciting":
+            th_t, sc_t, expected, _ = m.at(v) if not stop else (self._theta_hat, self._scale, 0.0, None)
+        else:
+            th_t, sc_t, expected = self._theta_hat, self._scale, 0.0
+        if self._phase in ("stepping", "exciting"):
+            self._theta_hat = _towards(self._theta_hat, th_t, self.theta_hat_rate * dt)
+            self._scale = _towards(self._scale, sc_t, self.scale_rate * dt)
+        op = {"idle": "hold", "stopping": "stop", "decay": "hold", "exciting": "excite", "stepping": "step"}[self._phase]
+        self._cmd = Command(op, mode, self._theta_hat, m.step(self._scale), m.eps_tau, m.velocity_limit, self._phase,
+                            v, expected if not stop else 0.0, self._target if self._target is not None else mode,
+                            saturated)
+        return self._cmd
+
+    def _enter(self, phase: str) -> None:
+        self._phase, self._phase_t = phase, 0.0
+
+    def _start(self, mode: int, v: float) -> None:
+        """From rest: the mode is set and excited at the command's interpolated point, as the map
+        measured its points (excitation from rest at the point's theta_hat, then stepping)."""
+        if mode != self._mode:
+            self._since_switch = 0.0
+        self._mode = self._target = mode
+        self._theta_hat, self._scale = self.maps[mode].at(v)[:2]
+        self._enter("exciting")
+
+    def _advance(self, stop: bool, want: int | None, at_rest: bool, v: float) -> None:
+        ph = self._phase
+        if ph == "idle":
+            if not stop:
+                self._start(want, v)
+        elif ph in ("exciting", "stepping"):
+            if stop:
+                self._target = self._mode
+                self._enter("stopping")
+            elif want != self._mode:
+                self._target = want
+                self._enter("stopping")
+            elif ph == "exciting" and self._phase_t >= self.excite_s:
+                self._enter("stepping")
+        elif ph == "stopping":
+            if not stop and want == self._mode:
+                self._target = self._mode
+                self._enter("exciting")              # asked to go on in the same mode before it stopped
+            elif at_rest:
+                self._enter("decay")
+        elif ph == "decay":
+            if not at_rest:
+                self._enter("stopping")              # something moved it: stop again
+            elif self._phase_t >= self.decay_s:
+                if stop:
+                    self._target = self._mode
+                    self._enter("idle")
+                else:
+                    self._start(want, v)
+
+
+def _towards(x: float, target: float, step: float) -> float:
+    return target if abs(target - x) <= step else x + math.copysign(step, target - x)
