@@ -7,6 +7,9 @@
   ebert-sim optimise --mode 1..6 --trials N [--workers W] [--storage URL] [--study NAME]
                      [--profile-out PATH] [--out DIR] [--json]
 
+  ebert-sim gaitmap [--modes 1,3,..] [--theta-hat-factors 0.5,1,..] [--step-scales 0.5,1,..]
+                    [--workers W] [--storage URL] [--map-out FILE] [--out DIR] [--json]
+
   ebert-sim grid [--seconds 40] [--modes 1,2,..] [--workers W] [--out DIR] [--json]
 
   ebert-sim grid ... --resume OUT/grid.json     continue an interrupted grid
@@ -305,6 +308,85 @@ def cmd_grid(args) -> int:
     return 0
 
 
+def _floats(option: str, text: str, low: float, high: float) -> tuple:
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise UsageError(f"{option} {text!r}: not a comma-separated list of numbers") from None
+    if not values or len(set(values)) != len(values) or not all(low < v <= high for v in values):
+        raise UsageError(f"{option} {text!r}: must list distinct numbers in ({low:g}, {high:g}]")
+    return values
+
+
+def cmd_gaitmap(args) -> int:
+    from .. import config
+    from ..analysis import gaitmap_plots, plots
+    from ..sim import gaitmap as gm
+    from ..sim import optimise as opt
+
+    out = Path(args.out)
+    storage = args.storage or opt.default_storage(out)
+    ctl = config.load("controller")
+    modes = (tuple(int(m) for m in args.modes.split(",")) if args.modes
+             else tuple(sorted(ctl["profiles"][args.profile]["locomotion"])))
+    factors = _floats("--theta-hat-factors", args.theta_hat_factors, 0.0, 10.0)
+    scales = _floats("--step-scales", args.step_scales, 0.0, 10.0)
+    bar = None
+    if not args.json:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(modes) * len(factors) * len(scales), desc="gait map", unit="point")
+
+    def progress(done, total):
+        if done != bar.n:
+            bar.n = done
+            bar.refresh()
+
+    r = gm.sweep(modes, storage, args.workers, factors, scales, args.excite, args.seconds, args.profile,
+                 progress=progress if bar else None, heartbeat=(args.heartbeat, args.grace))
+    if bar is not None:
+        bar.close()
+    data = gm.gaitmap_data(r, modes, factors, scales, args.excite, args.seconds, args.profile)
+    map_path = Path(args.map_out) if args.map_out else config.config_dir() / "gaitmap.yaml"
+    written = r["complete"]
+    if written:
+        gm.write(map_path, data)
+    pts = {m: data["modes"][m]["points"] for m in modes if data["modes"][m]["points"]}
+    pngs = [plots.save(gaitmap_plots.gaitmap_speed(pts, f"gait map: speed vs theta_hat ({args.seconds:g} s stepping)"),
+                       out / "gaitmap_speed.png"),
+            plots.save(gaitmap_plots.gaitmap_cost(pts, "gait map: speed across modes"), out / "gaitmap_cost.png")] \
+        if pts else []
+    rec = {k: v for k, v in r.items() if k != "points"}
+    rec.update(map_file=str(map_path) if written else None, plots=[str(p) for p in pngs],
+               cost_of_transport=data["source"]["cost_of_transport"], modes=data["modes"])
+    path = out / "gaitmap.json"
+    resume = (f"ebert-sim gaitmap --modes {','.join(map(str, modes))} --theta-hat-factors {args.theta_hat_factors} "
+              f"--step-scales {args.step_scales} --excite {args.excite:g} --seconds {args.seconds:g} "
+              f"--storage {storage} --out {args.out}")
+    if not _record(rec, path, args.json):
+        print(f"gait map: {r['points_done']} of {r['grid_points']} points ({len(modes)} modes x {len(factors)} theta_hat "
+              f"x {len(scales)} step scales), {args.workers} worker(s), {r['wall_s']:.0f} s; study {r['study']}")
+        print(f"  model hash {r['model_hash']}, code {r['run']['code_version']}, rows of {controller_source()}")
+        print(f"  {'mode':>4s} {'th_hat':>7s} {'scale':>5s} {'speed':>9s} {'lateral':>9s} {'yaw':>8s} {'stride':>7s} "
+              f"{'length':>7s} {'CoT':>6s} upright")
+        for m in modes:
+            for q in data["modes"][m]["points"]:
+                f = q.get("stride_hz")
+                print(f"  {m:4d} {q['theta_hat']:7.3f} {q['step_scale']:5.2f} {q['velocity_mps']:+9.4f} "
+                      f"{q['lateral_mps']:+9.4f} {q['yaw_rate_rps']:+8.3f} "
+                      + (f"{f:7.2f} {q['stride_m']:+7.4f}" if f else f"{'-':>7s} {'-':>7s}")
+                      + (f" {q['cost_of_transport']:6.2f}" if "cost_of_transport" in q else f" {'-':>6s}")
+                      + f" {q['upright']}")
+        if data["source"]["cost_of_transport"] == "not measured":
+            print("  cost of transport: not measured (the simulation's step record has none): the selector "
+                  "prefers the lower mode number where costs are missing")
+        print(f"  wrote {map_path if written else '(no map: sweep incomplete)'}, {path}"
+              + "".join(f", {p}" for p in pngs))
+    if r["interrupted"]:
+        return interrupted("ebert-sim", resume)
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="ebert-sim", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)
@@ -350,6 +432,24 @@ def main(argv=None) -> int:
     o.add_argument("--json", action="store_true")
     add_controller_config(o)
     o.set_defaults(func=cmd_optimise)
+    gm = sub.add_parser("gaitmap", help="speed, drift, stride and cost per mode over theta_hat x step scale "
+                                        "(Optuna grid study), free feet")
+    gm.add_argument("--modes", default=None, help="modes to map (default: every locomotion row of the controller file)")
+    gm.add_argument("--theta-hat-factors", default="0.5,0.75,1,1.25", help="x the row's theta_hat")
+    gm.add_argument("--step-scales", default="0.5,0.75,1,1.25", help="x the row's steps")
+    gm.add_argument("--excite", type=float, default=3.0, help="seconds of excitation before stepping")
+    gm.add_argument("--seconds", type=float, default=8.0, help="seconds of stepping per point")
+    gm.add_argument("--profile", default="sim", choices=("sim", "hardware"))
+    gm.add_argument("--workers", type=int, default=1)
+    gm.add_argument("--storage", default=None, help="Optuna RDB URL (default sqlite:///OUT/optuna.db)")
+    gm.add_argument("--heartbeat", type=int, default=10, help="s between a running point's heartbeats")
+    gm.add_argument("--grace", type=int, default=60, help="s without a heartbeat before a point is run again")
+    gm.add_argument("--map-out", default=None, help="the map file (default config/gaitmap.yaml)")
+    gm.add_argument("--out", default="out/sim")
+    gm.add_argument("--json", action="store_true")
+    gm.add_argument("--controller-config", default=None, metavar="FILE",
+                    help="controller YAML whose locomotion rows are mapped (default config/controller_optimised.yaml)")
+    gm.set_defaults(func=cmd_gaitmap)
     g = sub.add_parser("grid", help="16-posture x 6-mode search, bang-bang only, free feet")
     g.add_argument("--seconds", type=float, default=40.0)
     g.add_argument("--modes", default="1,2,3,4,5,6")
@@ -376,6 +476,14 @@ def _check(args) -> None:
             check_at_least(f"--{option}", getattr(args, option), 1)
     if getattr(args, "modes", None) is not None:
         parts = args.modes.split(",")
+        if args.command == "gaitmap":
+            from .. import config
+
+            missing = [m for m in parts if m in "123456" and int(m) not in
+                       config.load("controller")["profiles"][args.profile]["locomotion"]]
+            if missing:
+                raise UsageError(f"--modes {args.modes}: {config.file_of('controller')} has no {args.profile} "
+                                 f"locomotion row for mode {missing[0]}")
         if not parts or not set(parts) <= set("123456") or len(set(parts)) != len(parts):
             raise UsageError(f"--modes {args.modes!r}: must list distinct modes 1..6, e.g. 1,3,6")
     if getattr(args, "velocity_limit", None) is not None:
@@ -387,13 +495,21 @@ def _check(args) -> None:
     check_output_dir("--out", args.out)
     if getattr(args, "profile_out", None):
         check_output_file("--profile-out", args.profile_out)
+    if getattr(args, "map_out", None):
+        check_output_file("--map-out", args.map_out)
+    for option in ("theta_hat_factors", "step_scales"):
+        if getattr(args, option, None) is not None:
+            _floats("--" + option.replace("_", "-"), getattr(args, option), 0.0, 10.0)
     _configs(args)
 
 
 def _run(args) -> int:
     from .. import config
 
-    with config.use_file("controller", getattr(args, "controller_config", None)):
+    ctl = getattr(args, "controller_config", None)
+    if ctl is None and args.command == "gaitmap":        # the map is of the optimised gaits
+        ctl = config.config_dir() / "controller_optimised.yaml"
+    with config.use_file("controller", ctl):
         _check(args)
         return args.func(args)
 

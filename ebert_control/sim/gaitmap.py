@@ -1,0 +1,273 @@
+"""The gait map: what each mode's gait does as its theta_hat and step lengths are scaled, measured
+in the simulation (free feet, stepping posture), for the gait selector (control/gait_selector.py).
+
+Each point is one `experiments.step` run (excitation from rest, then stepping) of a mode's
+locomotion row with theta_hat = factor x the row's and every step = scale x the row's. The
+points are the trials of an Optuna study with a grid sampler on an RDB storage (the
+optimisation's storage: SQLite by default, PostgreSQL to share a sweep across machines), so
+that `--workers` on one machine and workers on several machines share one sweep; a trial
+records the point's measurements in its user attributes. The map file is built from the
+study's finished trials (a point run twice, as a grid sampler can do with parallel workers,
+counts once).
+
+Measured per point: forward velocity (trunk x displacement / stepping time), lateral drift
+(y), yaw rate, stride frequency (the dominant peak of the spectrum of the trunk velocity along
+the mode), stride length (speed / stride frequency), upright (experiments.upright), and the cost
+of transport where `experiments.step` reports one (`cost_of_transport`); where it does not, the
+field is left out and the map says so (`cost_of_transport: not measured`).
+
+The map records the model hash (robot, modes and controller files as validated) it was built
+for; `load` refuses a map whose hash differs from the current files' (the rows changed:
+regenerate it).
+"""
+from __future__ import annotations
+
+import datetime
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .. import config
+from ..control.controller import table_values
+
+THETA_HAT_FACTORS = (0.5, 0.75, 1.0, 1.25)
+STEP_SCALES = (0.5, 0.75, 1.0, 1.25)
+STEP_MAX = 1.0            # rad: the controller's bound on a step (config's schema, Params' check)
+
+
+def base_row(mode: int, profile: str = "sim") -> dict:
+    """The mode's locomotion row of the controller file in use."""
+    t = table_values(config.load("controller"), profile, mode, stepping=True)
+    return {"theta_hat": t["theta_hat"], "eps_tau": t["eps_tau"], "velocity_limit": t["velocity_limit"],
+            "step": [[t["step"][2 * k], t["step"][2 * k + 1]] for k in range(4)]}
+
+
+def point_params(mode: int, factor: float, scale: float, profile: str = "sim") -> dict | None:
+    """The controller parameters of a grid point, or None when they leave the controller's bounds
+    (theta_hat <= 1 rad, steps within +-1 rad)."""
+    row = base_row(mode, profile)
+    theta_hat = factor * row["theta_hat"]
+    step = tuple(scale * v for pair in row["step"] for v in pair)
+    if not 0.0 < theta_hat <= 1.0 or any(abs(v) > STEP_MAX for v in step):
+        return None
+    return {"theta_hat": theta_hat, "step": step}
+
+
+def measure(mode: int, factor: float, scale: float, excite_seconds: float, step_seconds: float,
+            profile: str = "sim") -> dict:
+    """One point: run it and return its measurements (a point outside the bounds: skipped)."""
+    from ..robot import default
+    from .experiments import step
+
+    p = point_params(mode, factor, scale, profile)
+    if p is None:
+        return {"skipped": "theta_hat or a step outside the controller's bounds"}
+    r = step(default(), mode, excite_seconds=excite_seconds, step_seconds=step_seconds, profile=profile, params=p,
+             keep_log=False)
+    log = r["_log"]
+    yaw = np.unwrap(log["x"][:, 5])
+    t = log["t"]
+    yaw_rate = float((yaw[-1] - yaw[0]) / (t[-1] - t[0])) if len(t) > 1 else 0.0
+    f = r["gait_frequency_peaks_hz"][0] if r["gait_frequency_peaks_hz"] else None
+    v = r["forward_velocity_mps"]
+    out = {"theta_hat": p["theta_hat"], "theta_hat_factor": factor, "step_scale": scale,
+           "velocity_mps": v, "lateral_mps": r["lateral_drift_mps"], "yaw_rate_rps": yaw_rate,
+           "stride_hz": f, "stride_m": (v / f) if f else None, "upright": bool(r["upright"]),
+           "valid": bool(r["valid"])}
+    if r.get("cost_of_transport") is not None:
+        out["cost_of_transport"] = float(r["cost_of_transport"])
+    return out
+
+
+def search_space(modes, factors, scales) -> dict:
+    return {"mode": list(modes), "theta_hat_factor": list(factors), "step_scale": list(scales)}
+
+
+def study_name(modes, factors, scales, profile: str, model: str) -> str:
+    import hashlib
+
+    key = repr((sorted(modes), sorted(factors), sorted(scales), profile, model))
+    return f"ebert_gaitmap_{profile}_{hashlib.sha256(key.encode()).hexdigest()[:10]}"
+
+
+def _objective(trial, space, excite_seconds, step_seconds, profile):
+    import socket
+
+    trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
+    mode = trial.suggest_categorical("mode", space["mode"])
+    factor = trial.suggest_categorical("theta_hat_factor", space["theta_hat_factor"])
+    scale = trial.suggest_categorical("step_scale", space["step_scale"])
+    r = measure(mode, factor, scale, excite_seconds, step_seconds, profile)
+    trial.set_user_attr("point", r)
+    return r.get("velocity_mps", 0.0) if r.get("upright", False) else -1.0
+
+
+def _worker(storage, name, space, excite_seconds, step_seconds, profile, heartbeat):
+    import signal
+
+    import optuna
+
+    from .optimise import storage_of
+
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(True))
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.load_study(study_name=name, storage=storage_of(storage, *heartbeat),
+                              sampler=optuna.samplers.GridSampler(space, seed=None))
+
+    def after(study, _trial):
+        if stop:
+            study.stop()
+
+    study.optimize(lambda t: _objective(t, space, excite_seconds, step_seconds, profile), n_trials=None,
+                   callbacks=[after], gc_after_trial=False)
+
+
+def points_of(study) -> dict:
+    """{mode: [point, ...]} from the study's finished trials, one per grid point (the first)."""
+    import optuna
+
+    seen, out = set(), {}
+    for t in sorted(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)),
+                    key=lambda t: t.number):
+        key = (t.params["mode"], t.params["theta_hat_factor"], t.params["step_scale"])
+        if key in seen or "skipped" in t.user_attrs["point"]:
+            seen.add(key)
+            continue
+        seen.add(key)
+        out.setdefault(int(t.params["mode"]), []).append(t.user_attrs["point"])
+    for pts in out.values():
+        pts.sort(key=lambda p: (p["theta_hat_factor"], p["step_scale"]))
+    return out
+
+
+def sweep(modes, storage: str, workers: int = 1, factors=THETA_HAT_FACTORS, scales=STEP_SCALES,
+          excite_seconds: float = 3.0, step_seconds: float = 8.0, profile: str = "sim", progress=None,
+          heartbeat=(10, 60)) -> dict:
+    """Run (or continue) the grid study; returns its summary and the points by mode."""
+    import multiprocessing as mp
+    import signal
+
+    import optuna
+
+    from .optimise import model_hash, record_run, storage_of
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    space = search_space(modes, factors, scales)
+    mh = model_hash()
+    name = study_name(modes, factors, scales, profile, mh)
+    study = optuna.create_study(study_name=name, storage=storage_of(storage, *heartbeat), direction="maximize",
+                                load_if_exists=True, sampler=optuna.samplers.GridSampler(space))
+    total = len(modes) * len(factors) * len(scales)
+    run = record_run(study, {"kind": "gaitmap", "grid_points": total, "workers": workers, "seed": None,
+                             "trials": total, "excite_seconds": excite_seconds, "step_seconds": step_seconds,
+                             "profile": profile, "modes": list(modes)})
+    ctx = mp.get_context("spawn")
+    # a grid sampler on a finished grid would still run one trial per worker: start none
+    procs = [ctx.Process(target=_worker, args=(storage, name, space, excite_seconds, step_seconds, profile, heartbeat))
+             for _ in range(workers if len(points_done(study)) < total else 0)]
+    wall = time.perf_counter()
+    interrupts, interrupted = [], False
+    previous = signal.signal(signal.SIGINT, lambda *_: interrupts.append(True))
+    try:
+        for p in procs:
+            p.start()
+        while any(p.is_alive() for p in procs):
+            if interrupts and not interrupted:
+                interrupted = True
+                for p in procs:
+                    if p.is_alive():
+                        os.kill(p.pid, signal.SIGINT)
+            time.sleep(1.0)
+            if progress is not None:
+                progress(len(points_done(study)), total)
+    finally:
+        for p in procs:
+            p.join()
+        signal.signal(signal.SIGINT, previous)
+    failed = [p.exitcode for p in procs if p.exitcode not in (0, None)]
+    if failed and not interrupted:
+        raise RuntimeError(f"gait map worker(s) failed with exit codes {failed}")
+    pts = points_of(study)
+    done = len(points_done(study))
+    return {"study": name, "storage": storage, "model_hash": mh, "run": run, "grid_points": total,
+            "points_done": done, "complete": done >= total, "interrupted": interrupted,
+            "wall_s": time.perf_counter() - wall, "points": pts}
+
+
+def points_done(study) -> set:
+    import optuna
+
+    return {(t.params["mode"], t.params["theta_hat_factor"], t.params["step_scale"])
+            for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))}
+
+
+def gaitmap_data(r: dict, modes, factors, scales, excite_seconds, step_seconds, profile: str) -> dict:
+    """The map file's content: provenance, then per mode the base row and the points."""
+    from .optimise import code_version
+
+    cot = any("cost_of_transport" in p for pts in r["points"].values() for p in pts)
+    return {
+        "source": {
+            "generated_utc": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "code_version": code_version(), "model_hash": r["model_hash"],
+            "controller_config": _relative(config.file_of("controller")), "profile": profile,
+            "excite_seconds": float(excite_seconds), "step_seconds": float(step_seconds),
+            "theta_hat_factors": [float(f) for f in factors], "step_scales": [float(s) for s in scales],
+            "feet": "free", "ground": "flat plane, friction 1 (the simulation's)", "study": r["study"],
+            "cost_of_transport": "measured" if cot else "not measured",
+        },
+        "modes": {int(m): {"base": base_row(m, profile), "points": [_clean(p) for p in r["points"].get(m, [])]}
+                  for m in modes},
+    }
+
+
+def _relative(path: Path) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(config.config_dir().resolve().parent))
+    except ValueError:
+        return str(path)
+
+
+def _clean(p: dict) -> dict:
+    out = {}
+    for k, v in p.items():
+        if k == "valid" or v is None:                 # no spectral peak: no stride frequency or length
+            continue
+        out[k] = round(float(v), 6) if isinstance(v, float) and math.isfinite(v) else v
+    return out
+
+
+def write(path: Path, data: dict) -> None:
+    src = data["source"]
+    header = (f"# Gait map (ebert-sim gaitmap): per mode, theta_hat x {src['theta_hat_factors']} and steps x "
+              f"{src['step_scales']} of the locomotion rows of\n# {src['controller_config']}, free feet on flat ground, "
+              f"{src['excite_seconds']:g} s excitation + {src['step_seconds']:g} s stepping per point.\n"
+              f"# Generated {src['generated_utc']} at {src['code_version']}; model hash {src['model_hash']}. "
+              "Simulation only: not measured on the robot.\n")
+    config.write_yaml(Path(path), data, header=header)
+    config.load("gaitmap", path)
+
+
+def load(path=None, check_model: bool = True) -> dict:
+    """The gait map (config/gaitmap.yaml by default), validated; with check_model, refused
+    (ConfigError) when the model it was built for is not the current one."""
+    from ..schema import ConfigError
+    from .optimise import model_hash
+
+    file = Path(path) if path is not None else config.file_of("gaitmap")
+    data = config.load("gaitmap", file)
+    if check_model:
+        src = data["source"]
+        ctl = Path(src["controller_config"])
+        ctl = ctl if ctl.is_absolute() else config.config_dir().parent / ctl
+        with config.use_file("controller", ctl if ctl.is_file() else None):
+            now = model_hash()
+        if now != src["model_hash"]:
+            raise ConfigError(str(file), "source.model_hash",
+                              f"built for model {src['model_hash']}, the current robot/modes/{src['controller_config']} "
+                              f"hash to {now}: regenerate it (ebert-sim gaitmap, `make gaitmap`)")
+    return data

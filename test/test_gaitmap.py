@@ -1,0 +1,104 @@
+"""ebert-sim gaitmap on a tiny grid: the points are trials of one grid study, the map file holds
+them with their provenance, a point outside the controller's bounds is skipped, a map of other
+rows is refused, and the selector reads the map."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from ebert_control import config
+from ebert_control.control.gait_selector import Selector, maps_from_gaitmap
+from ebert_control.schema import ConfigError
+from ebert_control.sim import gaitmap as gm
+
+optuna = pytest.importorskip("optuna")
+REPO = Path(__file__).resolve().parent.parent
+OPTIMISED = REPO / "config" / "controller_optimised.yaml"
+
+
+def test_points_outside_the_controller_bounds_are_not_run():
+    with config.use_file("controller", OPTIMISED):
+        row = gm.base_row(3)
+        knee = max(abs(v) for pair in row["step"] for v in pair)
+        assert gm.point_params(3, 1.0, 0.99 / knee) is not None
+        assert gm.point_params(3, 1.0, 1.01 / knee) is None                   # a step beyond 1 rad
+        assert gm.point_params(3, 1.01 / row["theta_hat"], 1.0) is None        # theta_hat beyond 1 rad
+        p = gm.point_params(3, 0.5, 0.5)
+        assert p["theta_hat"] == pytest.approx(row["theta_hat"] / 2)
+        assert p["step"] == pytest.approx(tuple(v / 2 for pair in row["step"] for v in pair))
+
+
+@pytest.fixture(scope="module")
+def tiny_map(tmp_path_factory):
+    out = tmp_path_factory.mktemp("gaitmap")
+    p = subprocess.run([sys.executable, "-m", "ebert_control.cli.sim", "gaitmap", "--modes", "3",
+                        "--theta-hat-factors", "1", "--step-scales", "0.5,1,3", "--excite", "0.3", "--seconds", "0.6",
+                        "--out", str(out), "--map-out", str(out / "gaitmap.yaml"), "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return out, json.loads(p.stdout)
+
+
+def test_the_map_holds_every_point_of_the_grid_study(tiny_map):
+    out, rec = tiny_map
+    assert rec["grid_points"] == 3 and rec["points_done"] == 3 and rec["complete"]
+    study = optuna.load_study(study_name=rec["study"], storage=rec["storage"])
+    trials = study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
+    assert sorted(t.params["step_scale"] for t in trials) == [0.5, 1.0, 3.0]
+    data = gm.load(out / "gaitmap.yaml")
+    src = data["source"]
+    assert src["controller_config"] == "config/controller_optimised.yaml" and src["feet"] == "free"
+    assert src["cost_of_transport"] in ("measured", "not measured") and src["step_scales"] == [0.5, 1.0, 3.0]
+    pts = data["modes"][3]["points"]
+    assert [p["step_scale"] for p in pts] == [0.5, 1.0]                        # x3 exceeds 1 rad: not run
+    by_trial = {t.params["step_scale"]: t.user_attrs["point"] for t in trials}
+    for p in pts:
+        t = by_trial[p["step_scale"]]
+        assert p["velocity_mps"] == pytest.approx(t["velocity_mps"], abs=1e-6)
+        assert p["stride_m"] == pytest.approx(p["velocity_mps"] / p["stride_hz"], abs=1e-5)
+        assert isinstance(p["upright"], bool) and abs(p["lateral_mps"]) < 1.0
+        if src["cost_of_transport"] == "not measured":
+            assert "cost_of_transport" not in p
+    assert "skipped" in by_trial[3.0]
+    assert all(Path(png).is_file() for png in rec["plots"]) and len(rec["plots"]) == 2
+
+
+def test_rerunning_the_sweep_runs_no_point_again(tiny_map):
+    out, rec = tiny_map
+    with config.use_file("controller", OPTIMISED):
+        again = gm.sweep((3,), rec["storage"], 1, (1.0,), (0.5, 1.0, 3.0), 0.3, 0.6)
+        data = gm.gaitmap_data(again, (3,), (1.0,), (0.5, 1.0, 3.0), 0.3, 0.6, "sim")
+    study = optuna.load_study(study_name=rec["study"], storage=rec["storage"])
+    assert again["study"] == rec["study"] and len(study.trials) == 3                # the grid was done
+    assert again["complete"] and len(gm.points_done(study)) == 3
+    assert data["modes"] == gm.load(out / "gaitmap.yaml")["modes"]
+
+
+def test_a_map_of_other_rows_is_refused(tiny_map, tmp_path):
+    out, _ = tiny_map
+    data = yaml.safe_load(OPTIMISED.read_text())
+    data["profiles"]["sim"]["locomotion"][3]["theta_hat"] = 0.2
+    changed = tmp_path / "controller_optimised.yaml"
+    changed.write_text(yaml.safe_dump(data))
+    stale = yaml.safe_load((out / "gaitmap.yaml").read_text())
+    stale["source"]["controller_config"] = str(changed)
+    (tmp_path / "gaitmap.yaml").write_text(yaml.safe_dump(stale))
+    with pytest.raises(ConfigError, match="regenerate it"):
+        gm.load(tmp_path / "gaitmap.yaml")
+    assert gm.load(tmp_path / "gaitmap.yaml", check_model=False)["modes"][3]
+
+
+def test_the_selector_reads_the_map(tiny_map):
+    out, _ = tiny_map
+    data = gm.load(out / "gaitmap.yaml")
+    maps = maps_from_gaitmap(data)
+    forward = [p for p in data["modes"][3]["points"] if p["upright"] and p["velocity_mps"] > 0]
+    if not forward:
+        assert maps == {}
+        return
+    sel = Selector(maps)
+    v = max(p["velocity_mps"] for p in forward)
+    assert sel.best_mode(v) == (3, False) and sel.best_mode(2 * v) == (3, True)
