@@ -213,6 +213,40 @@ def test_bus_off_leads_to_safe_state(rig, robot, monkeypatch):
     assert np.all(np.isfinite(res[-1].command))
 
 
+def test_permanent_bus_off_on_one_bus_leaves_the_other_buses_cycling(rig, robot, monkeypatch):
+    """The fr leg's bus (the first) goes bus-off for good. The other three buses keep getting
+    their frames every cycle (master heartbeat, PDOs, SYNC): their drives never see the master
+    go silent, and they stop by the bridge's own quick stop and disable, not by their
+    lost-heartbeat reaction. The cause names the bus-off."""
+    enable(rig)
+    theta0 = robot.theta0("standing")
+
+    def bus_off(*_a, **_k):
+        raise can.CanOperationError("bus-off")
+
+    monkeypatch.setattr(rig.transport.buses[0], "send", bus_off)
+    sent = {b: [] for b in (1, 2, 3)}
+    for b in sent:
+        real = rig.transport.buses[b].send
+        monkeypatch.setattr(rig.transport.buses[b], "send",
+                            lambda msg, *a, _b=b, _real=real, **k: (sent[_b].append(msg.arbitration_id),
+                                                                    _real(msg, *a, **k)))
+    syncs = {b: [] for b in sent}
+    for _ in range(400):                                  # 0.4 s: four consumer-heartbeat periods
+        for b in sent:
+            sent[b].clear()
+        run(rig, 1, lambda k: theta0)
+        for b in sent:
+            syncs[b].append(sent[b].count(0x080))
+    for b in sent:
+        assert min(syncs[b]) == 1, f"bus {b}: cycles without a SYNC: {syncs[b].count(0)} of 400"
+    assert "bus-off" in rig.bridge.cause and "can0" in rig.bridge.cause, rig.bridge.cause
+    others = [d for d in rig.emulator.drives if d.bus != 0]
+    assert not [d.node_id for d in others if d.error_code == 0x8130], "a drive lost the master's heartbeat"
+    states = rig.transport.states()
+    assert all(states[d.joint] is State.SWITCH_ON_DISABLED for d in others), [s.value for s in states]
+
+
 def test_shutdown_disables_every_drive(rig, robot):
     enable(rig)
     run(rig, 20, lambda k: robot.theta0("standing"))

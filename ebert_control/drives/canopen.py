@@ -425,16 +425,24 @@ class CanOpenMaster(DriveInterface):
             self._hb_next = max(self._hb_next + self._hb_period, now)
             self.master_heartbeats += 1
         for b, slots in enumerate(self._bus_slots):
-            if heartbeat:
-                self._send(b, self._hb_cob, b"\x05")
             self._pending[b] = len(slots)
-            for slot in slots:
-                cw = cws[slot.joint]
-                if cw != slot.last_controlword:
-                    self._send(b, RPDO2 + slot.node_id, pack2(cw, self._rpdo2_mode))
-                    slot.last_controlword = cw
-                self._send(b, RPDO1 + slot.node_id, pack1(counts[slot.joint]))
-            self._send(b, SYNC, b"")
+            try:
+                if heartbeat:
+                    self._send(b, self._hb_cob, b"\x05")
+                for slot in slots:
+                    cw = cws[slot.joint]
+                    if cw != slot.last_controlword:
+                        self._send(b, RPDO2 + slot.node_id, pack2(cw, self._rpdo2_mode))
+                        slot.last_controlword = cw
+                    self._send(b, RPDO1 + slot.node_id, pack1(counts[slot.joint]))
+                self._send(b, SYNC, b"")
+            except DriveError as exc:
+                # this bus is done for the cycle (its drives' feedback counts as lost); the
+                # others still get theirs: their drives keep hearing the master and obey its stop
+                self._faults.append(exc.cause)
+                self._pending[b] = 0
+                for slot in slots:
+                    slot.last_controlword = -1      # sent again once the bus takes frames
         if self.after_send is not None:
             self.after_send()
         pending = self._pending
