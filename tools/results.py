@@ -145,7 +145,7 @@ def run(gen: Generator, out_dir: Path) -> bool:
             p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
             if p.returncode != 0:
                 failures.append((cmd, p.returncode, p.stderr.strip()[-2000:]))
-            outputs.append(p.stdout)
+            outputs.append(p.stdout.replace(tmp, "TMP"))
     seconds = time.monotonic() - t0
     body = []
     if failures:

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..model.kinematics import rot_rpy
-from ..robot import Robot
+from ..robot import N_JOINTS, Robot
 
 FPS = 20                    # GIF frames per second
 MAX_GIF_SECONDS = 12.0      # longer runs: their last part
@@ -86,7 +86,7 @@ def from_bag(paths) -> Motion:
             elif topic == "trunk/pose":
                 p, o = msg.pose.position, msg.pose.orientation
                 rows["trunk/pose"].append((_stamp(msg), [p.x, p.y, p.z], [o.x, o.y, o.z, o.w]))
-            elif len(msg.position) == 12:
+            elif len(msg.position) == N_JOINTS:
                 rows[topic].append((_stamp(msg), list(msg.position)))
     notes = []
     if rows["link_states"]:

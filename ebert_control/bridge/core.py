@@ -39,7 +39,7 @@ import numpy as np
 
 from ..drives.cia402 import Command, State
 from ..drives.interface import DriveError, DriveInterface, Feedback
-from ..robot import Robot
+from ..robot import N_JOINTS, Robot
 from .safety import CommandLimiter, validate_command
 
 STOP_TIMEOUT = 1.0            # s in STOPPING before drives still powered make it ERROR
@@ -140,12 +140,12 @@ class Bridge:
         self.names = list(robot.joint_names)
         self._raw_command: np.ndarray | None = None
         self._command_time = 0.0
-        self._output = np.zeros(12)
+        self._output = np.zeros(N_JOINTS)
         self._mode_since = clock()
         self._reset_cycles = 0                  # > 0: reset_faults in progress
         self._reset_joints: list[int] = []
-        self._q = np.zeros(12)
-        self._qd = np.zeros(12)
+        self._q = np.zeros(N_JOINTS)
+        self._qd = np.zeros(N_JOINTS)
         self._gyro = np.zeros(3)
         self._accel = np.zeros(3)
         self._imu_valid = False
@@ -158,16 +158,16 @@ class Bridge:
         self._invalid_imu_cycles = 0
         self._link_finite = True
         self._last_any_sample = clock()
-        self._last_feedback = np.full(12, clock())
+        self._last_feedback = np.full(N_JOINTS, clock())
         self._have_sample = False
         self._missed_samples = 0
-        self._missed_feedback = np.zeros(12, dtype=np.int64)
+        self._missed_feedback = np.zeros(N_JOINTS, dtype=np.int64)
         self._timeout_cycles = max(1, int(round(self.sensor_timeout / self.dt)))
         self._exceptions_in_row = 0
         self._last_fault = ("", 0.0)
-        self._states = [State.NOT_READY_TO_SWITCH_ON] * 12
+        self._states = [State.NOT_READY_TO_SWITCH_ON] * N_JOINTS
         self._cw_key = None
-        self._cw_last = np.full(12, _DISABLE, dtype=np.int64)
+        self._cw_last = np.full(N_JOINTS, _DISABLE, dtype=np.int64)
         self.events: list[str] = []             # human-readable log, drained by the node
 
     # ---- requests ------------------------------------------------------------------------------
@@ -303,7 +303,7 @@ class Bridge:
     def _controlwords_for(self, states: list[State]) -> np.ndarray:
         mode = self.mode
         if mode is Mode.DISABLED:
-            cw = [_DISABLE] * 12
+            cw = [_DISABLE] * N_JOINTS
             if self._reset_cycles:
                 high = self._reset_cycles == FAULT_RESET_CYCLES - 1
                 for j in self._reset_joints:
@@ -380,7 +380,7 @@ class Bridge:
         self.fatal = cause
         self.cause = cause
         self.events.append(f"fatal: {cause}: disabling what can be disabled, closing the buses")
-        disable = np.full(12, _DISABLE, dtype=np.int64)
+        disable = np.full(N_JOINTS, _DISABLE, dtype=np.int64)
         for _ in range(tries):
             try:
                 self.transport.exchange(self._output, disable)
@@ -399,7 +399,7 @@ class Bridge:
             self._states = list(states)
             powered = [j for j, st in enumerate(states) if st not in DISABLED_STATES]
         except Exception:                        # noqa: BLE001
-            powered = list(range(12))
+            powered = list(range(N_JOINTS))
         if powered:
             self.fatal = f"{cause}; drives not confirmed disabled: {', '.join(self.names[j] for j in powered)}"
         self._shutdown_ok = not powered
@@ -511,7 +511,7 @@ class Bridge:
                     raw = (q - self._q) / dt
                     self._qd = 0.5 * self._qd + 0.5 * raw         # light low-pass on the hall-sensor difference
                 else:
-                    self._qd = np.zeros(12)
+                    self._qd = np.zeros(N_JOINTS)
                 self._q = q
                 self._board_t_us = s.t_us
                 self._last_sample_time = now

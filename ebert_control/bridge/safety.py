@@ -36,12 +36,12 @@ from math import isfinite
 import numpy as np
 
 from ..config import VELOCITY_LIMIT_MAX
-from ..robot import LEG_JOINTS, Robot
+from ..robot import LEG_JOINTS, N_JOINTS, Robot
 
 TORQUE_TOLERANCE = 1e-9       # N m: a previous command this close to the limit counts as within it
 
 
-def validate_command(positions, n: int = 12) -> str | None:
+def validate_command(positions, n: int = N_JOINTS) -> str | None:
     """Reason a command is refused, or None when it is usable."""
     try:
         values = np.asarray(positions, dtype=float)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..robot import N_JOINTS
 from . import print_json
 
 
@@ -905,7 +906,7 @@ def cmd_can_wire(args) -> int:
             m.feedback_timeout = 0.02
             if where == "in_process":
                 lb.emulator.board = None            # nobody reads the board here: do not fill its pty
-            cws = np.zeros(12, dtype=np.int64)
+            cws = np.zeros(N_JOINTS, dtype=np.int64)
             rtt, lost = [], 0
             next_t = time.perf_counter()
             for k in range(args.cycles):

@@ -29,6 +29,8 @@ import time
 
 import numpy as np
 
+from ..robot import N_JOINTS
+
 # name -> (substring the cause or error must contain, end state: "disabled" or "error")
 EXPECTED = {
     "e_stop": ("e-stop", "disabled"),
@@ -77,7 +79,7 @@ class _Commander:
             raise ZeroDivisionError("a downstream law divided by zero")
         cmd = self.theta0 + 0.02 * np.sin(2 * np.pi * 0.5 * (time.monotonic() - self.t0))
         if b == "nan":
-            cmd = np.full(12, np.nan)
+            cmd = np.full(N_JOINTS, np.nan)
         elif b == "short":                       # a well-formed JointState with 5 positions
             from rclpy.serialization import serialize_message
             from sensor_msgs.msg import JointState
@@ -88,7 +90,7 @@ class _Commander:
 
 
 def _drive_states(lb):
-    out = [None] * 12
+    out = [None] * N_JOINTS
     for d in lb.emulator.drives:
         out[d.joint] = d.sm.state
     return out

@@ -20,7 +20,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from ..robot import B_STEP_ORDER, LEGS, reorder
+from ..robot import B_STEP_ORDER, LEGS, N_JOINTS, reorder
 
 
 class SwitchState(IntEnum):
@@ -107,8 +107,8 @@ class SteppingLaw:
     def matrix(self, m: np.ndarray) -> None:
         # s_feet takes three values (none yet, b, !b): their step vectors are made once here
         self._matrix = np.asarray(m, dtype=float)
-        self._steps = [(self._matrix * p[:, None]).reshape(12) for p in self._patterns]
-        self._step = (self.s_feet[:, None] * self._matrix).reshape(12)
+        self._steps = [(self._matrix * p[:, None]).reshape(N_JOINTS) for p in self._patterns]
+        self._step = (self.s_feet[:, None] * self._matrix).reshape(N_JOINTS)
 
     def update(self, tau_z: float) -> np.ndarray:
         """s_feet (a shared array: never modify it in place)."""

@@ -29,6 +29,7 @@ import canopen as co
 from canopen.sdo.exceptions import SdoError as _LibrarySdoError
 import numpy as np
 
+from ..robot import N_JOINTS
 from . import cia402, drive_config, pdo
 from .cia402 import State
 from ..robot import JOINT_NAMES
@@ -130,7 +131,7 @@ class CanOpenMaster(DriveInterface):
         self.frames_received = 0
         self._msg = can.Message(is_extended_id=False)
         self._bus_slots = [[s for s in self.slots if s.bus == b] for b in range(len(buses))]
-        self._raw: list = [None] * 12              # this cycle's TPDO1 tuples per joint
+        self._raw: list = [None] * N_JOINTS              # this cycle's TPDO1 tuples per joint
         self._pending = [0] * len(buses)           # TPDO1s still expected per bus this cycle
         self._rpdo2_mode = int(cia402.OpMode.CSP)
         self.configured = False
@@ -412,7 +413,7 @@ class CanOpenMaster(DriveInterface):
     def exchange(self, targets: np.ndarray, controlwords: np.ndarray) -> Feedback:
         fb = self._feedback
         raw = self._raw
-        for j in range(12):
+        for j in range(N_JOINTS):
             raw[j] = None
         counts = np.rint(np.asarray(targets) * pdo.COUNTS_PER_RAD).astype(np.int64).tolist()
         cws = np.asarray(controlwords).tolist()
@@ -458,7 +459,7 @@ class CanOpenMaster(DriveInterface):
             for j, r in enumerate(raw):
                 if r is not None:
                     fb.theta[j], fb.thetad[j] = r[0] / pdo.COUNTS_PER_RAD, r[1] * pdo.VELOCITY_UNIT
-        fb.lost_frames = 12 - sum(fresh)
+        fb.lost_frames = N_JOINTS - sum(fresh)
         now = self.clock()
         for slot in self.slots:                    # (statusword, error code, torque: set when TPDO2 arrives)
             if now - slot.last_heartbeat > self.heartbeat_timeout:
@@ -468,7 +469,7 @@ class CanOpenMaster(DriveInterface):
         return fb
 
     def states(self) -> list[State]:
-        out = [State.NOT_READY_TO_SWITCH_ON] * 12
+        out = [State.NOT_READY_TO_SWITCH_ON] * N_JOINTS
         for s in self.slots:
             out[s.joint] = s.state
         return out

@@ -38,6 +38,7 @@ import time
 
 import numpy as np
 
+from ..robot import N_JOINTS
 from . import cia402, pdo
 from .cia402 import OpMode, State
 from .emulator import CanDriveEmulator
@@ -641,7 +642,7 @@ def _al_name(state: int) -> str:
 class Segment:
     """The line of slaves one frame passes through, in order, and the drives behind them."""
 
-    def __init__(self, robot, plant, identity: dict, n: int = 12, board=None, dt: float = 0.001,
+    def __init__(self, robot, plant, identity: dict, n: int = N_JOINTS, board=None, dt: float = 0.001,
                  initial_theta=None):
         self.n = n
         theta0 = robot.theta0("standing") if initial_theta is None else np.asarray(initial_theta, float)

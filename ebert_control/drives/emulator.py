@@ -22,6 +22,7 @@ import numpy as np
 from canopen import objectdictionary as cod
 
 from ..plants import Plant
+from ..robot import N_JOINTS
 from . import cia402, drive_config, pdo
 from .canopen import (EMCY, EMCY_HEARTBEAT, HB_OPERATIONAL, HB_PRE_OPERATIONAL, HEARTBEAT, NMT,
                       NMT_PRE_OPERATIONAL, NMT_RESET_COMM, NMT_RESET_NODE, NMT_START, NMT_STOP, SDO_RX, SDO_TX,
@@ -313,15 +314,15 @@ class CanDriveEmulator:
         self.dt = dt
         self.board = board
         self.theta = np.array(initial_theta, dtype=float)
-        self.thetad = np.zeros(12)
-        self.torque = np.zeros(12)
+        self.thetad = np.zeros(N_JOINTS)
+        self.torque = np.zeros(N_JOINTS)
         self.target = self.theta.copy()
         self.link = plant.reset(self.theta)
         self._msg = can.Message(is_extended_id=False)
-        self._raw = np.zeros((3, 12))
+        self._raw = np.zeros((3, N_JOINTS))
         self._raw_lo = np.array([[-2.0 ** 31], [-2.0 ** 31], [-32768.0]])
         self._raw_hi = np.array([[2.0 ** 31 - 1], [2.0 ** 31 - 1], [32767.0]])
-        self._feedback_raw = ([0] * 12, [0] * 12, [0] * 12)
+        self._feedback_raw = ([0] * N_JOINTS, [0] * N_JOINTS, [0] * N_JOINTS)
         self._mask_key = None
         self._all_active = False
         self.clock = clock or time.monotonic          # the drives' own clock: heartbeats run on it
@@ -707,8 +708,8 @@ class CanDriveEmulator:
         if self._mask_key is not None:       # cleared by anything that changes a state, mode or silence
             return
         self._mask_key = True
-        active = np.zeros(12, dtype=bool)
-        stopping = np.zeros(12, dtype=bool)
+        active = np.zeros(N_JOINTS, dtype=bool)
+        stopping = np.zeros(N_JOINTS, dtype=bool)
         for d in self.drives:
             if not d.silent:
                 active[d.joint] = d.sm.state is State.OPERATION_ENABLED and d.mode == OpMode.CSP

@@ -35,6 +35,7 @@ import time
 
 import numpy as np
 
+from ..robot import N_JOINTS
 from . import cia402, pdo
 from .cia402 import State
 from .interface import DriveError, DriveInterface, Feedback
@@ -123,7 +124,7 @@ class _NetNs:
 
 
 class EtherCatMaster(DriveInterface):
-    def __init__(self, ifname: str, expected_slaves: int = 12, wkc_misses: int = 3, pysoem_module=None,
+    def __init__(self, ifname: str, expected_slaves: int = N_JOINTS, wkc_misses: int = 3, pysoem_module=None,
                  slave_joints: list[int] | None = None, timeout_us: int = 500, netns: str = "",
                  identity: dict | None = None, sm_watchdog: float = 0.05, abort_connection_option: int = 3,
                  quick_stop_option: int = 2, wkc_timeout: float = 0.0, state_check_period: float = 0.01,
@@ -154,7 +155,7 @@ class EtherCatMaster(DriveInterface):
         self._last_good = clock()
         self._next_state_check = 0.0
         self._in_flight = False
-        self._states = [State.NOT_READY_TO_SWITCH_ON] * 12
+        self._states = [State.NOT_READY_TO_SWITCH_ON] * N_JOINTS
         self._faults: list[str] = []
         self._feedback = Feedback()
         self._rx_order = np.asarray(self.slave_joints, dtype=np.int64)    # slave position -> joint
@@ -406,7 +407,7 @@ class EtherCatMaster(DriveInterface):
         self._misses += 1
         fb = self._feedback
         fb.fresh[:] = False
-        fb.lost_frames = 12
+        fb.lost_frames = N_JOINTS
         if self._misses >= self.wkc_misses and now - self._last_good >= self.wkc_timeout and not self._wkc_reported:
             self._wkc_reported = True
             raise DriveError(f"EtherCAT: {cause} for {self._misses} cycles "

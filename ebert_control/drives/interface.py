@@ -5,6 +5,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..robot import N_JOINTS
 from .cia402 import State
 
 
@@ -20,19 +21,19 @@ class DriveError(RuntimeError):
 class Feedback:
     """Drive feedback of one cycle, canonical joint order."""
 
-    theta: np.ndarray = field(default_factory=lambda: np.zeros(12))
-    thetad: np.ndarray = field(default_factory=lambda: np.zeros(12))
-    torque: np.ndarray = field(default_factory=lambda: np.zeros(12))
-    statusword: np.ndarray = field(default_factory=lambda: np.zeros(12, dtype=np.int64))
-    error_code: np.ndarray = field(default_factory=lambda: np.zeros(12, dtype=np.int64))
-    fresh: np.ndarray = field(default_factory=lambda: np.zeros(12, dtype=bool))
+    theta: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS))
+    thetad: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS))
+    torque: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS))
+    statusword: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS, dtype=np.int64))
+    error_code: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS, dtype=np.int64))
+    fresh: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS, dtype=bool))
     lost_frames: int = 0          # cyclic feedback frames that did not arrive this cycle
 
 
 class DriveInterface:
     """CiA 402 drives behind a transport. Canonical joint order everywhere."""
 
-    n: int = 12
+    n: int = N_JOINTS
 
     def configure(self) -> None:
         """Find the drives, check their identity and PDO mapping, set CSP mode; drives stay disabled."""

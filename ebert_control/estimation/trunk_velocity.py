@@ -18,7 +18,7 @@ import numpy as np
 
 from ..model.kinematics import leg_fk, skew
 from ..model.urdf import pinocchio_model
-from ..robot import JOINT_NAMES, LEGS, Robot
+from ..robot import JOINT_NAMES, LEGS, N_JOINTS, Robot
 
 
 class LegOdometry:
@@ -35,7 +35,7 @@ class LegOdometry:
         self.frames = [self.model.getFrameId(f"{leg}_foot") for leg in LEGS]
         self.idx = np.array([self.model.joints[self.model.getJointId(n)].idx_q for n in JOINT_NAMES])
         # robot coordinates -> URDF (anatomical knee = shank - thigh)
-        t = np.eye(12)
+        t = np.eye(N_JOINTS)
         for leg in range(4):
             t[3 * leg + 2, 3 * leg + 1] = -1.0
         self.to_urdf = t
@@ -101,9 +101,9 @@ class LegOdometry:
             return (np.array(self.velocity(np.asarray(q, dtype=float).tolist(), np.asarray(qd, dtype=float).tolist(), w)),
                     np.array(w))
         feet, jacs = self.feet_and_jacobians(q)
-        rhs = -np.einsum("lij,lj->li", jacs, np.asarray(qd).reshape(4, 3)).reshape(12)
+        rhs = -np.einsum("lij,lj->li", jacs, np.asarray(qd).reshape(4, 3)).reshape(N_JOINTS)
         if omega is None:
-            a = np.zeros((12, 6))
+            a = np.zeros((N_JOINTS, 6))
             for i in range(4):
                 a[3 * i:3 * i + 3, :3] = np.eye(3)
                 a[3 * i:3 * i + 3, 3:] = -skew(feet[i])

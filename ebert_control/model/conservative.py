@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ..robot import Robot
+from ..robot import N_JOINTS, Robot
 from .kinematics import body_rate_matrix, leg_fk, leg_ik, rot_rpy, rot_rpy_derivatives, skew
 
 
@@ -52,7 +52,7 @@ class PinnedTrunkModel:
     def joints(self, x) -> np.ndarray:
         """q(x), the 12 link coordinates that keep the feet pinned."""
         r, _ = self.leg_vectors(x)
-        return leg_ik(self.robot, r).reshape(12)
+        return leg_ik(self.robot, r).reshape(N_JOINTS)
 
     def ik_jacobian(self, x, q=None) -> np.ndarray:
         """J_ik = dq/dx (12, 6) at trunk pose x."""
@@ -65,13 +65,13 @@ class PinnedTrunkModel:
         dr_dx = np.empty((4, 3, 6))
         dr_dx[:, :, :3] = -rot.T
         dr_dx[:, :, 3:] = np.einsum("kji,lj->lik", drot, d)     # (dR_k^T d_l)_i
-        return np.linalg.solve(jleg, dr_dx).reshape(12, 6)
+        return np.linalg.solve(jleg, dr_dx).reshape(N_JOINTS, 6)
 
     # ---- energy -----------------------------------------------------------------------
     def spring_torque(self, q) -> np.ndarray:
         """Joint torques K (theta0 - q), (12,)."""
         dq = (self.theta0 - q).reshape(4, 3)
-        return (dq @ self.k_leg.T).reshape(12)
+        return (dq @ self.k_leg.T).reshape(N_JOINTS)
 
     def potential(self, x) -> float:
         q = self.joints(x)
@@ -83,7 +83,7 @@ class PinnedTrunkModel:
     def gradient(self, x) -> np.ndarray:
         rot = rot_rpy(x[3:])
         drot = rot_rpy_derivatives(x[3:])
-        q = leg_ik(self.robot, (self.feet - x[:3]) @ rot - self.shoulders).reshape(12)
+        q = leg_ik(self.robot, (self.feet - x[:3]) @ rot - self.shoulders).reshape(N_JOINTS)
         grad = -self._jacobian(x, rot, drot, q).T @ self.spring_torque(q)
         grad[2] += self.weight
         grad[3:] += self.weight * drot[:, 2, :] @ self.com

@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..robot import JOINT_NAMES, LEGS, Robot
+from ..robot import JOINT_NAMES, LEGS, N_JOINTS, Robot
 
 
 # ---- robot coordinates <-> URDF joint values ------------------------------------------------
@@ -44,14 +44,14 @@ def to_urdf_joints(q: np.ndarray) -> np.ndarray:
     Positions and velocities alike (the map is linear)."""
     q = np.asarray(q, dtype=float).reshape(4, 3).copy()
     q[:, 2] = q[:, 2] - q[:, 1]
-    return q.reshape(12)
+    return q.reshape(N_JOINTS)
 
 
 def from_urdf_joints(qu: np.ndarray) -> np.ndarray:
     """URDF joint values (12,) -> robot coordinates (knee relative to the trunk)."""
     q = np.asarray(qu, dtype=float).reshape(4, 3).copy()
     q[:, 2] = q[:, 2] + q[:, 1]
-    return q.reshape(12)
+    return q.reshape(N_JOINTS)
 
 
 def to_urdf_efforts(tau: np.ndarray) -> np.ndarray:
@@ -59,7 +59,7 @@ def to_urdf_efforts(tau: np.ndarray) -> np.ndarray:
     velocity (tau_u = A^-T tau with q_u = A q), so the anatomical hip torque is tau_hip + tau_knee."""
     t = np.asarray(tau, dtype=float).reshape(4, 3).copy()
     t[:, 1] = t[:, 1] + t[:, 2]
-    return t.reshape(12)
+    return t.reshape(N_JOINTS)
 
 
 # ---- generation -----------------------------------------------------------------------------
@@ -214,7 +214,7 @@ def verify(text: str, robot: Robot, samples: int = 20, seed: int = 0) -> list[st
     rng = np.random.default_rng(seed)
     worst = 0.0
     for k in range(samples):
-        q = np.zeros(12) if k == 0 else rng.uniform(-0.8, 0.8, 12)
+        q = np.zeros(N_JOINTS) if k == 0 else rng.uniform(-0.8, 0.8, N_JOINTS)
         config = pin.neutral(model)                # trunk at the origin, level
         config[idx] = to_urdf_joints(q)
         pin.framesForwardKinematics(model, data, config)

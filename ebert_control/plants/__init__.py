@@ -10,6 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..robot import N_JOINTS
+
 
 @dataclass
 class PlantOutput:
@@ -42,7 +44,7 @@ class RigidPlant(Plant):
                            np.zeros(3), np.array([0.0, 0.0, self.gravity]))
 
     def reset(self, theta):
-        return self._out(theta, np.zeros(12))
+        return self._out(theta, np.zeros(N_JOINTS))
 
     def step(self, theta, thetad, dt):
         return self._out(theta, thetad)

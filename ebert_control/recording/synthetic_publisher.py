@@ -19,6 +19,8 @@ import time
 
 import numpy as np
 
+from ..robot import N_JOINTS
+
 TOPICS = ("motor_states", "link_states", "mode_projection", "control_signal")
 
 
@@ -46,7 +48,7 @@ def main(duration: float, wait_for=None, progress: bool = False, record: str = "
     # serialized as the stack's nodes serialize them (nodes/wire.py), and as large
     codecs = dict(zip(TOPICS, (joint_state_codec(), joint_state_codec(effort=False), mode_projection_codec(),
                                control_signal_codec())))
-    zeros = np.zeros(12)
+    zeros = np.zeros(N_JOINTS)
     extra = {"motor_states": (zeros, zeros), "link_states": (zeros,), "mode_projection": (0.0, False),
              "control_signal": (0.0, False, False, 0.0, (False,) * 4)}
     if intra[0].value:
@@ -87,7 +89,7 @@ def main(duration: float, wait_for=None, progress: bool = False, record: str = "
                 sec, nanosec = divmod(time.time_ns(), 1_000_000_000)
                 n = float(counts[k])
                 if cls is JointState:
-                    p.publish(encode(sec, nanosec, np.full(12, n), *rest))
+                    p.publish(encode(sec, nanosec, np.full(N_JOINTS, n), *rest))
                 else:
                     p.publish(encode(sec, nanosec, 3, n, *rest))
                 counts[k] += 1

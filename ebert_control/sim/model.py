@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.conservative import standing_footprint
-from ..robot import DAMPING_RATIO, LEGS, Robot  # noqa: F401 - DAMPING_RATIO: the default D gain / k (s)
+from ..robot import DAMPING_RATIO, LEGS, N_JOINTS, Robot  # noqa: F401 - DAMPING_RATIO: the default D gain / k (s)
 
 
 def mjcf(robot: Robot, feet: str = "pinned", segment_mass: float = 0.02, timestep: float = 2e-4,
@@ -96,7 +96,7 @@ def mjcf(robot: Robot, feet: str = "pinned", segment_mass: float = 0.02, timeste
 
 
 # robot coordinates (thigh, shank angles) -> MJCF joint angles (anatomical knee = shank - thigh)
-TO_ANATOMICAL = np.eye(12)
+TO_ANATOMICAL = np.eye(N_JOINTS)
 for _leg in range(4):
     TO_ANATOMICAL[3 * _leg + 2, 3 * _leg + 1] = -1.0
 TO_ROBOT = np.linalg.inv(TO_ANATOMICAL)

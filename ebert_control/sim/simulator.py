@@ -18,7 +18,7 @@ import numpy as np
 from ..estimation.sea import joint_torques
 from ..model.kinematics import rot_rpy
 from ..modes.linear import analyse, task_scale
-from ..robot import JOINT_NAMES, Robot
+from ..robot import JOINT_NAMES, N_JOINTS, Robot
 from .model import TO_ANATOMICAL, TO_ROBOT, anatomical, mjcf, robot_coords
 
 
@@ -170,8 +170,8 @@ class Simulation:
         jq = self.jq
         qpos, qvel, ctrl = data.qpos, data.qvel, data.ctrl
         # the joints sit in one block of qpos: a slice is a view, refreshed by every step
-        contiguous = np.array_equal(jq, np.arange(jq[0], jq[0] + 12))
-        qa = qpos[jq[0]:jq[0] + 12] if contiguous else None
+        contiguous = np.array_equal(jq, np.arange(jq[0], jq[0] + N_JOINTS))
+        qa = qpos[jq[0]:jq[0] + N_JOINTS] if contiguous else None
         k_map = k_full @ TO_ROBOT
         # tau = K theta - K T qa; K theta is carried from the previous cycle's command, so
         # tau_z = w_unit . tau - offset and the limiter's K (theta_cmd - q) share K T qa
@@ -219,7 +219,7 @@ class Simulation:
             return log
         sc = np.array(scalars, dtype=float).reshape(n, 4)
         q_log = lambda: state_log[:, jq] @ TO_ROBOT.T                                     # noqa: E731
-        theta_log = state_log[:, nq + nv:nq + nv + 12] @ TO_ROBOT.T                       # ctrl -> theta
+        theta_log = state_log[:, nq + nv:nq + nv + N_JOINTS] @ TO_ROBOT.T                       # ctrl -> theta
         fields = {"t": lambda: t0 + np.arange(n) * self.dt,
                   "x": lambda: np.concatenate([state_log[:, :3], _rpy_from_quats(state_log[:, 3:7])], axis=1),
                   "twist": lambda: np.concatenate([np.einsum("nji,nj->ni", _quats_to_matrices(state_log[:, 3:7]),
