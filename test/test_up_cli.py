@@ -2,6 +2,7 @@
 cannot reach its drives ends at once with status 2 and the reason."""
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -45,3 +46,14 @@ def test_excite_needs_the_drives_enabled():
     r = run_up("--no-enable", "--excite", "5")
     assert r.returncode == 2
     assert "--excite needs the drives enabled at start" in r.stderr
+
+
+def test_controller_config_is_taken_before_the_parameter_files_are_checked(tmp_path):
+    # --controller-config is resolved to a path, then a bad --params-file ends the start with
+    # status 2 and its reason, before any node starts (no traceback on the way)
+    controller_yaml = Path(__file__).resolve().parent.parent / "config" / "controller.yaml"
+    r = run_up("--controller-config", str(controller_yaml), "--params-file", str(tmp_path / "missing.yaml"),
+               "--duration", "1")
+    assert r.returncode == 2, r.stderr[-2000:]
+    assert "Traceback" not in r.stderr
+    assert f"ebert-up: {tmp_path / 'missing.yaml'}: top level: cannot read the parameter file" in r.stderr

@@ -155,7 +155,6 @@ def run_graph(args) -> int:
     finally:
         if segment is not None:
             import shutil
-            from pathlib import Path
 
             segment.close()
             shutil.rmtree(Path(overrides["hardware_bridge"]["bridge_config"]).parent, ignore_errors=True)
