@@ -25,10 +25,10 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Callable
 
 REPO = Path(__file__).resolve().parent.parent
 PY = sys.executable
@@ -135,7 +135,7 @@ def _display(cmd: list[str]) -> str:
 
 
 def run(gen: Generator, out_dir: Path) -> bool:
-    started = datetime.now(timezone.utc)
+    started = datetime.now(UTC)
     load_before = _load()
     t0 = time.monotonic()
     outputs, failures = [], []
@@ -175,7 +175,7 @@ def write_index(out_dir: Path) -> None:
              "| file | what | make target |", "|---|---|---|"]
     for gen in GENERATORS:
         path = out_dir / f"{gen.name}.md"
-        link = f"[{gen.name}.md]({gen.name}.md)" if path.exists() else f"{gen.name}.md (not generated in this checkout)"
+        link = f"[{gen.name}.md]({gen.name}.md)" if path.exists() else f"{gen.name}.md (not generated here)"
         lines.append(f"| {link} | {gen.title} | `make {gen.group}` |")
     (out_dir / "README.md").write_text("\n".join(lines) + "\n")
 
@@ -203,7 +203,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"results: {gen.name} ...", file=sys.stderr, flush=True)
         good = run(gen, args.out)
         ok &= good
-        print(f"results: wrote {args.out / (gen.name + '.md')}" + ("" if good else " (a command failed)"), file=sys.stderr)
+        status = "" if good else " (a command failed)"
+        print(f"results: wrote {args.out / (gen.name + '.md')}{status}", file=sys.stderr)
     write_index(args.out)
     return 0 if ok else 1
 
