@@ -6,6 +6,7 @@ those run after all the others, in their collected order. A test that waits for 
 uses waiting.wait_for, never a fixed sleep or number of cycles."""
 import os
 import random
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -69,3 +70,52 @@ def busy_core():
     finally:
         proc.kill()
         proc.wait()
+
+
+def _children(pid: int) -> list[int]:
+    """The live descendants of `pid` (from /proc), children before their own children."""
+    kids: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+        except OSError:
+            continue
+        fields = stat.rsplit(")", 1)[1].split()
+        if fields[0] != "Z":
+            kids.setdefault(int(fields[1]), []).append(int(entry))
+    out, todo = [], list(kids.get(pid, []))
+    while todo:
+        p = todo.pop(0)
+        out.append(p)
+        todo.extend(kids.get(p, []))
+    return out
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").strip()
+    except OSError:
+        return "?"
+
+
+@pytest.fixture(autouse=True, scope="module")
+def no_process_outlives_its_module():
+    """A test module leaves no process behind: one a failed test left running (a timed-out
+    `communicate`, an exception before its `finally`) would block on a full pipe or keep
+    loading the machine for every later test. Leftovers are killed and named on stderr."""
+    before = set(_children(os.getpid()))
+    yield
+    leftovers = [p for p in _children(os.getpid()) if p not in before
+                 and "from multiprocessing." not in _cmdline(p)]     # the interpreter's own helpers
+    if not leftovers:
+        return
+    names = {p: _cmdline(p)[:160] for p in leftovers}
+    for p in leftovers:
+        try:
+            os.kill(p, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    for p, name in names.items():
+        print(f"conftest: killed process {p} left running by the module: {name}", file=sys.stderr)

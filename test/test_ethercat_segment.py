@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from waiting import EVENT, wait_for
+from waiting import EVENT, START, communicate, wait_for
 
 from ebert_control import config
 from ebert_control.drives import cia402
@@ -263,7 +263,7 @@ def test_ebert_up_composed_runs_mode_3_on_the_emulated_segment_and_cleans_up(tmp
                              "--emulated-segment", "--mode", "3", "--excite", "2", "--duration", "3"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=dict(os.environ, EBERT_CONFIG_DIR=str(cfg)))
-    _, err = proc.communicate(timeout=120)
+    _, err = communicate(proc, START, "ebert-up on the emulated segment to finish its 3 s run")
     assert proc.returncode == 0, err[-2000:]
     assert "emulated EtherCAT segment: 12 slaves on ecat1" in err
     assert "active: all drives operation enabled" in err and "excite mode 3: ok" in err, err[-2000:]

@@ -11,6 +11,8 @@ import time
 from pathlib import Path
 
 import pytest
+import waiting
+from waiting import START, communicate
 
 
 def start(module, *argv):
@@ -18,22 +20,24 @@ def start(module, *argv):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def wait_for(proc, condition, what, timeout=120.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if condition():
-            return
+def wait_for(proc, condition, what, timeout=2 * START):
+    """waiting.wait_for `condition`, failing at once if `proc` ends first; killed on a timeout."""
+    def ready():
         if proc.poll() is not None:
             out, err = proc.communicate()
             pytest.fail(f"ended (status {proc.returncode}) before {what}: {err[-2000:]}")
-        time.sleep(0.05)
-    proc.kill()
-    pytest.fail(f"no {what} within {timeout} s")
+        return condition()
+
+    try:
+        waiting.wait_for(ready, timeout, what, interval=0.05)
+    except waiting.WaitTimeout:
+        proc.kill()
+        raise
 
 
 def interrupt(proc, timeout=120.0):
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=timeout)
+    out, err = communicate(proc, timeout, "the process to end after SIGINT")
     return proc.returncode, out, err
 
 

@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import pytest
+from waiting import START, communicate
 
 pytest.importorskip("rclpy")
 
@@ -143,7 +144,7 @@ def test_a_node_process_logs_one_up_line_with_its_connections():
                 break
     finally:
         proc.send_signal(signal.SIGINT)
-        rest = proc.communicate(timeout=30)[1]
+        rest = communicate(proc, START, "the node to end after SIGINT")[1]
     ups = [ln for ln in lines + rest.splitlines() if "[sea_torque]: up:" in ln]
     assert len(ups) == 1, lines
     assert ups[0].rstrip().endswith("up: subscribes /link_states, /motor_states; "

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from waiting import START, wait_for
+from waiting import START, communicate, wait_for
 
 rclpy = pytest.importorskip("rclpy")
 
@@ -38,7 +38,7 @@ def test_cpu_affinity_pins_every_thread_of_the_process():
         assert len(threads) > 3 and set(threads.values()) == {str(cpu)}, threads
     finally:
         proc.send_signal(signal.SIGINT)
-        err = proc.communicate(timeout=30)[1]
+        err = communicate(proc, START, "the node to end after SIGINT")[1]
     assert proc.returncode == 0, err[-2000:]
     assert f"pinned to CPUs [{cpu}]" in err
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from waiting import EVENT, START, wait_for
+from waiting import EVENT, START, communicate, wait_for
 
 from ebert_control.recording.bag import BagRecorder, typestore
 
@@ -78,7 +78,7 @@ def test_one_kilohertz_for_30_s_loses_nothing(tmp_path):
         time.sleep(0.5)             # the recorder's queues drain (it reports no progress to wait on)
     finally:
         rec.send_signal(signal.SIGINT)
-        err = rec.communicate(timeout=60)[1]
+        err = communicate(rec, START, "the recorder to end after SIGINT")[1]
     assert rec.returncode == 0, err[-2000:]
     counts, last = _rosbags_counts(bag)
     assert set(counts) == {f"/{t}" for t in TOPICS}         # stored fully qualified, as rosbag2 does
@@ -120,7 +120,7 @@ def test_sigterm_leaves_a_readable_bag(tmp_path):
                  step=lambda: rclpy.spin_once(probe, timeout_sec=0.05))
         probe.destroy_node()
         rec.send_signal(signal.SIGTERM)                   # interrupted mid-stream
-        err = rec.communicate(timeout=60)[1]
+        err = communicate(rec, START, "the recorder to end after SIGTERM")[1]
     finally:
         rclpy.shutdown()
         if pub is not None:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from waiting import EVENT, START, wait_for
+from waiting import EVENT, START, communicate, wait_for
 
 from ebert_control.model import urdf
 from ebert_control.model.kinematics import leg_fk
@@ -76,7 +76,7 @@ def recorded(tmp_path_factory):
     finally:
         node.destroy_node()
         rclpy.shutdown()
-        out, err = proc.communicate(timeout=300)          # a loaded machine: the run and its summary
+        out, err = communicate(proc, 5 * START, "ebert-up's run and its summary")
     assert proc.returncode == 0, err[-3000:]
     from rosbags.highlevel import AnyReader
 

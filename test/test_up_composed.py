@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 import pytest
-from waiting import EVENT, START, wait_for
+from waiting import EVENT, START, communicate, wait_for
 
 rclpy = pytest.importorskip("rclpy")
 from ebert_msgs.msg import ControlSignal, ModeProjection, SeaPower  # noqa: E402
@@ -92,7 +92,7 @@ def run():
                  for t, v in stamps.items()}
     finally:
         proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=60)
+        out, err = communicate(proc, START, "ebert-up to end after SIGINT")
         ex.remove_node(node)
         node.destroy_node()
         rclpy.shutdown()

@@ -7,6 +7,7 @@ The deadline only bounds a failure: a loaded machine makes the wait longer, not 
 """
 from __future__ import annotations
 
+import subprocess
 import time
 from typing import Any, Callable
 
@@ -50,3 +51,16 @@ def wait_for(predicate: Callable[[], Any], timeout: float, what: str, observe: C
     seen = observe() if observe is not None else value
     raise WaitTimeout(f"timed out after {time.monotonic() - start:.1f} s ({steps} steps) waiting for {what}; "
                       f"saw: {seen!r}")
+
+
+def communicate(proc: subprocess.Popen, timeout: float, what: str) -> tuple[Any, Any]:
+    """`proc.communicate()` within `timeout` s; past it, kill the process (a process left running
+    with nobody reading its pipes blocks on a full pipe and loads every later test), collect what
+    it wrote, and raise WaitTimeout naming `what` with the tail of its stderr."""
+    try:
+        return proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+        tail = (err or b"")[-2000:] if not isinstance(err, str) else err[-2000:]
+        raise WaitTimeout(f"timed out after {timeout:.0f} s waiting for {what} (killed); stderr ends: {tail!r}") from None
