@@ -168,12 +168,26 @@ CALIBRATION_SCHEMA = Map({
 }, optional=frozenset({"springs", "trunk", "damping_ratio", "imu_mount", "joints", "imu_bias", "drives",
                        "report"}))
 
+
+# A mode's nonlinear family (ebert-modes nnm): per orbit, its energy, period and amplitude
+# along the linear mode, and its two turning points (x, tau_z there with the motors at theta0,
+# the unit joint-space direction of the motion that starts from rest there).
+_TURNING_POINT = Map({"x": Vec(6), "tau_z": Num(unit="N m"), "direction": Vec(12, -1.0, 1.0)})
+_NNM_TABLE = Map({
+    "stop_reason": Str(),
+    "energy": List(Num(0.0, unit="J"), min_len=1),
+    "period": List(Num(0.0, unit="s"), min_len=1),
+    "amplitude": List(Num(0.0, unit="m"), min_len=1),
+    "turning_points": List(_TURNING_POINT, min_len=2),
+})
+
 _MODE_ENTRY = Map({
     "frequency_hz": Num(0.0, 1000.0, unit="Hz"),
     "dominant": Str(DOMINANT_AXES),
     "v": Vec(6),
     "w": Vec(12),
-}, optional=frozenset({"frequency_hz", "dominant", "v"}))
+    "nnm": _NNM_TABLE,
+}, optional=frozenset({"frequency_hz", "dominant", "v", "nnm"}))
 
 MODES_SCHEMA = Map({
     "source": Str(("computed", "published")),

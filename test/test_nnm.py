@@ -52,7 +52,8 @@ def test_nonlinearity_of_a_linear_cloud():
 def test_cli_nnm_and_plot(tmp_path):
     out = tmp_path / "nnm"
     proc = subprocess.run([sys.executable, "-m", "ebert_control.cli.modes", "nnm", "--mode", "4", "--mode", "6",
-                           "--energies", "3", "--samples", "60", "--out", str(out), "--json"],
+                           "--amplitude", "0.02", "--energies", "3", "--samples", "60", "--out", str(out), "--json",
+                           "--no-write"],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     record = json.loads(proc.stdout)
@@ -71,3 +72,82 @@ def test_cli_nnm_and_plot(tmp_path):
     for p in plots:
         with open(p, "rb") as f:
             assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_validity_at_equilibrium_and_its_faults(solver):
+    """At rest the feet carry the weight; each margin reaches zero where its limit is."""
+    model = solver.model
+    checker = nnm.ValidityChecker(model)
+    f = checker.foot_forces(solver.x_eq)
+    np.testing.assert_allclose(f.sum(axis=0), [0.0, 0.0, model.weight], atol=1e-9)
+    v = checker.check(solver.x_eq[None])
+    assert v.margin > 0.3 and v.normal_force_min == pytest.approx(f[:, 2].min())
+    # a torque limit below the equilibrium's largest spring torque: invalid, torque the reason
+    tight = nnm.ValidityChecker(model, torque_limit=1.0)
+    assert tight.check(solver.x_eq[None]).limiting == "spring_torque"
+    assert tight.check(solver.x_eq[None]).margin < 0
+    # the trunk lifted 12 cm: the feet are out of the legs' reach
+    high = solver.x_eq + np.array([0, 0, 0.12, 0, 0, 0])
+    v = nnm.ValidityChecker(model).check(high[None])
+    assert v.limiting == "reach" and v.margin < 0
+    # tilted hard to one side: the uphill feet would pull on the ground
+    rolled = solver.x_eq + np.array([0, 0, 0, 0.35, 0, 0])
+    v = nnm.ValidityChecker(model, position_limits={"shoulder": [-2, 2], "hip": [-3, 3], "knee": [-3, 3]}).check(rolled[None])
+    assert v.normal_force_min < 0 and v.limiting == "normal_force"
+    with pytest.raises(ValueError, match="unknown validity margin"):
+        nnm.ValidityChecker(model, ignore=("friction",))
+
+
+def test_arclength_family_stops_at_the_first_foot_lifting(robot, standing):
+    """M6 (roll) by pseudo-arclength: the last orbit is the one where the smallest normal
+    force over the orbit is zero; every orbit before it is valid, periodic to the tolerance."""
+    model = PinnedTrunkModel.for_posture(robot, "standing")
+    loose = nnm.BrakeOrbitSolver(model, standing, rtol=1e-8, atol=1e-10)
+    cont = nnm.ArclengthContinuation(loose, 6, tol=1e-7, samples=40)
+    family = cont.run(ds=0.3, ds_max=0.6)
+    assert family.stop_reason == nnm.VALIDITY_REASONS["normal_force"]
+    edge = family.orbits[-1]
+    assert abs(edge.validity.margin) < 0.01
+    assert all(o.validity.margin > 0 for o in family.orbits[:-1])
+    assert np.all(np.diff(family.energies) > 0) and len(family.orbits) >= 3
+    assert nnm.lift_off_energy(family, cont.checker) == pytest.approx(edge.energy, rel=0.03)
+    # the edge at about 1 cm along the mode (rotations scaled), the period within 1 % of T0
+    amp = nnm.mode_amplitude(loose, 6, np.array([edge.generator, edge.opposite]))
+    assert 0.005 < amp < 0.02
+    assert abs(edge.period / family.linear_period - 1) < 0.01
+    # feet held: the same family goes on past the lift-off
+    held = nnm.ArclengthContinuation(loose, 6, nnm.ValidityChecker(model, ignore=("normal_force",)), tol=1e-7,
+                                     samples=40).run(ds=0.3, ds_max=0.6, max_steps=4)
+    assert held.energies[-1] > edge.energy
+
+
+def test_cli_nnm_writes_the_injection_table(tmp_path):
+    import shutil
+
+    from ebert_control import config
+    from ebert_control.modes.injection import tables_from_modes
+
+    modes_file = tmp_path / "modes.yaml"
+    shutil.copy(config.config_dir() / "modes.yaml", modes_file)
+    out = tmp_path / "nnm"
+    proc = subprocess.run([sys.executable, "-m", "ebert_control.cli.modes", "nnm", "--mode", "6", "--max-steps", "2",
+                           "--samples", "40", "--out", str(out), "--modes-file", str(modes_file), "--json"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    (m,) = json.loads(proc.stdout)["modes"]
+    assert m["stop_reason"].startswith("step budget") and len(m["energies_j"]) == 3
+    assert m["significant_singular_values"] >= 2
+    data = config.load("modes", modes_file)
+    table = data["postures"]["standing"]["modes"][6]["nnm"]
+    assert len(table["turning_points"]) == 2 * len(table["energy"]) == 6
+    # the turning points lie on both sides of tau_z; the controller's table loads and starts at w
+    assert sorted(np.sign([tp["tau_z"] for tp in table["turning_points"]])) == [-1, -1, -1, 1, 1, 1]
+    t = tables_from_modes(data)["standing"][6]
+    w = np.asarray(data["postures"]["standing"]["modes"][6]["w"])
+    for side in (1, -1):
+        assert t.direction(side, 1e-3) @ w / np.linalg.norm(w) > 0.999
+    # a linear run keeps the table (same w)
+    proc = subprocess.run([sys.executable, "-m", "ebert_control.cli.modes", "linear", "--output", str(modes_file),
+                           "--json"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "nnm" in config.load("modes", modes_file)["postures"]["standing"]["modes"][6]

@@ -12,3 +12,4 @@ controller:
     mode: 3                # 1..6
     posture: standing      # standing | stepping
     profile: sim           # sim | hardware
+    injection: linear      # linear (push along w) | nnm (the mode's direction at its energy: modes file nnm table)

@@ -1,6 +1,7 @@
 """ebert-sim: simulation experiments (MuJoCo, headless, controller core in the loop).
 
-  ebert-sim excite --mode 1..6 [--seconds S] [--velocity-limit V] [--controller-config FILE] [--out DIR] [--json]
+  ebert-sim excite --mode 1..6 [--seconds S] [--velocity-limit V] [--controller-config FILE]
+                   [--injection linear|nnm] [--theta-hat R] [--out DIR] [--json]
 
   ebert-sim step --mode 1..6 [--excite S] [--seconds S] [--controller-config FILE] [--out DIR] [--json]
 
@@ -92,7 +93,8 @@ def cmd_excite(args) -> int:
 
     robot = default()
     out = Path(args.out)
-    r = excite(robot, args.mode, seconds=args.seconds, velocity_limit=args.velocity_limit, profile=args.profile)
+    r = excite(robot, args.mode, seconds=args.seconds, velocity_limit=args.velocity_limit, profile=args.profile,
+               injection=args.injection, theta_hat=args.theta_hat)
     log, disp = r.pop("_log"), r.pop("_displacement")
     record_path = out / f"excite_mode{args.mode}.json"
     png = out / f"excite_mode{args.mode}.png"
@@ -118,6 +120,8 @@ def cmd_excite(args) -> int:
           f"{100 * (r['frequency_hz'] / r['predicted_frequency_hz'] - 1):+.1f} %)")
     print(f"  amplitude      {r['amplitude'] * 1e3:.2f} mm along the mode (rotations scaled)")
     print("  eta            " + ("n/a (no whole cycle)" if r["eta"] is None else f"{r['eta']:.3f}"))
+    print(f"  injection      {r['injection']}, theta_hat {r['theta_hat']:g} rad; hysteresis "
+          + ("n/a" if r["hysteresis"] is None else f"{r['hysteresis']:.4f}"))
     med = r["xd_b_at_firing_over_amplitude_median"]
     print(f"  firings        {r['firings']}, |xd_b| at firing / amplitude: median "
           + ("n/a" if med is None else f"{med:.3f}"))
@@ -396,6 +400,10 @@ def main(argv=None) -> int:
     e.add_argument("--velocity-limit", type=float, default=None,
                    help="rad/s (default: published; 5 for the fast modes M5, M6)")
     e.add_argument("--profile", default="sim", choices=("sim", "hardware"))
+    e.add_argument("--injection", default="linear", choices=("linear", "nnm"),
+                   help="push along w (linear) or along the mode's direction at its energy (nnm: the modes "
+                        "file's nnm table, ebert-modes nnm)")
+    e.add_argument("--theta-hat", type=float, default=None, help="rad (default: the profile's excitation row)")
     e.add_argument("--out", default="out/sim")
     e.add_argument("--json", action="store_true")
     add_controller_config(e)
@@ -486,6 +494,8 @@ def _check(args) -> None:
                                  f"locomotion row for mode {missing[0]}")
         if not parts or not set(parts) <= set("123456") or len(set(parts)) != len(parts):
             raise UsageError(f"--modes {args.modes!r}: must list distinct modes 1..6, e.g. 1,3,6")
+    if getattr(args, "theta_hat", None) is not None:
+        check_range("--theta-hat", args.theta_hat, 0.0, 1.0, "rad")
     if getattr(args, "velocity_limit", None) is not None:
         check_range("--velocity-limit", args.velocity_limit, 0.0, VELOCITY_LIMIT_MAX, "rad/s")
     if getattr(args, "storage", None):

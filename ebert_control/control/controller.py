@@ -40,6 +40,7 @@ class OpMode(IntEnum):      # values equal ebert_msgs/ControllerState constants
 OP_NAMES = {m.name.lower(): m for m in OpMode}
 MOVING = (OpMode.EXCITE, OpMode.STEP, OpMode.RAMP)
 TAU_EQ = ("model", "measured")
+INJECTION = ("linear", "nnm")
 MAX_STEP = 0.1          # s: the longest time one update() call is allowed to count
 
 
@@ -58,6 +59,7 @@ class Params:
     input_timeout: float = 0.02      # s
     tau_eq: str = "model"            # model | measured: tau_z's offset averaged at rest before the kick
     tau_eq_settle: float = 0.5       # s averaged (tau_eq measured)
+    injection: str = "linear"        # linear: push along w; nnm: along the mode's direction at its energy
 
 
 # name -> (type, check returning a reason or None)
@@ -86,6 +88,7 @@ CHECKS = {
     "input_timeout": (float, _range(0.001, 10.0, "s")),
     "tau_eq": (str, lambda v: None if v in TAU_EQ else f"unknown tau_eq {v!r} ({', '.join(TAU_EQ)})"),
     "tau_eq_settle": (float, _range(0.01, 10.0, "s")),
+    "injection": (str, lambda v: None if v in INJECTION else f"unknown injection {v!r} ({', '.join(INJECTION)})"),
 }
 
 
@@ -144,6 +147,7 @@ class Controller:
     theta0: dict                  # posture -> (12,)
     params: Params = field(default_factory=Params)
     dt: float = 0.001             # s a call counts when update() is given no clock
+    injection_tables: dict = field(default_factory=dict)   # posture -> {mode: InjectionTable} (injection nnm)
 
     def __post_init__(self):
         self._check_modes(self.params)
@@ -164,6 +168,9 @@ class Controller:
         w = self.modes.get(p.posture, {}).get(p.mode)
         if w is None:
             raise ValueError(f"posture: the modes file has no w for mode {p.mode} at posture {p.posture!r}")
+        if p.injection == "nnm" and p.mode not in self.injection_tables.get(p.posture, {}):
+            raise ValueError(f"injection: the modes file has no nnm table for mode {p.mode} at posture "
+                             f"{p.posture!r} (run ebert-modes nnm)")
 
     # ---- parameters ---------------------------------------------------------------------
     def set(self, **changes) -> Params:
@@ -189,6 +196,8 @@ class Controller:
             self._targets.clear()                # the step vectors changed
             if new.tau_eq != old.tau_eq and new.tau_eq == "model":
                 self.tau_offset = 0.0
+            if new.injection != old.injection:
+                self._set_injection()
         return new
 
     @property
@@ -202,6 +211,7 @@ class Controller:
         self._targets = {}                # (theta_z, step) -> theta0 + w_unit theta_z + step, this mode and posture
         self.switching = SwitchingLaw(p.eps_tau, p.theta_hat)
         self.stepping = SteppingLaw(p.mode, p.eps_tau, p.step)
+        self._set_injection()
         self._kick_t = 0.0
         self.settling = False
         if p.tau_eq == "model":
@@ -215,6 +225,15 @@ class Controller:
                 self._settle_n = 0
             else:
                 self.switching.kick()
+
+    def _set_injection(self) -> None:
+        p = self.params
+        self._table = self.injection_tables[p.posture][p.mode] if p.injection == "nnm" else None
+        self._peak = 0.0              # the extreme side * tau_z while armed (injection nnm)
+        self._peak_side = 0
+        self._push = self.w_unit      # the push's direction in force
+        self._push_id = 0
+        self.injection_amplitude = 0.0    # |tau_z| the last nnm push was looked up at
 
     # ---- the cycle ----------------------------------------------------------------------------
     def _elapsed(self, now: float | None) -> float:
@@ -232,9 +251,26 @@ class Controller:
             # the kick lasts until the push has had time to reach theta_hat at the velocity limit
             kick_done = self._kick_t * p.velocity_limit >= theta_hat * (1 - 1e-9)
             self._kick_t += dt
+        before = self.switching.state
         theta_z = self.switching.update(tau_z, xd_b, kick_done)
-        if self.switching.state is SwitchState.KICK:
+        state = self.switching.state
+        if state is SwitchState.KICK:
             self.kick_cycles += 1
+        elif self._table is not None:
+            # the energy of this half-cycle: its extreme tau_z on the armed side, up to the turning point
+            if state is SwitchState.ARMED or (state is SwitchState.FIRED and before is not SwitchState.FIRED):
+                side = self.switching.side
+                if before in (SwitchState.DISARMED, SwitchState.KICK) or side != self._peak_side:
+                    self._peak, self._peak_side = side * tau_z, side
+                else:
+                    self._peak = max(self._peak, side * tau_z)
+                if state is SwitchState.FIRED:
+                    self.injection_amplitude = self._peak
+                    self._push = self._table.direction(side, self._peak)
+                    self._push_id += 1
+            elif state is SwitchState.DISARMED:
+                self._peak = 0.0
+                self._push = self.w_unit
         step = None
         if op is OpMode.STEP:
             self.stepping.update(tau_z)
@@ -242,12 +278,13 @@ class Controller:
         # compose(), with ||w|| taken once; theta_z takes three values while exciting
         # (0, +-theta_hat) and the step three (none yet, b, !b), so their targets are
         # kept (a ramp's are made anew); the step arrays live as long as the law
-        key = (theta_z, None if step is None else id(step))
+        push = self._push if theta_z != 0.0 and self._table is not None else self.w_unit
+        key = (theta_z, None if step is None else id(step), self._push_id if push is not self.w_unit else 0)
         target = self._targets.get(key)
         if target is None:
             if len(self._targets) > 16:
                 self._targets.clear()
-            target = theta0 + self.w_unit * theta_z
+            target = theta0 + push * theta_z
             if step is not None:
                 target = target + step
             self._targets[key] = target

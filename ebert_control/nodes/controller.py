@@ -38,13 +38,14 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, String
 
 from ..control.controller import MOVING, OP_NAMES, Controller, OpMode, Params, table_values, validate
+from ..modes.injection import tables_from_modes
 from ..robot import from_dict as robot_from_dict
 from .common import (LATCHED_QOS, NowNs, StartupError, StreamNode, load_config, run, stream_publisher,
                      stream_subscription)
 from .wire import WireError, control_signal_codec, joint_state_codec, mode_projection_codec
 
 TUNABLE = ("operating_mode", "mode", "posture", "profile", "theta_hat", "eps_tau", "velocity_limit", "step",
-           "ramp_time", "stop_rate", "input_timeout", "tau_eq", "tau_eq_settle")
+           "ramp_time", "stop_rate", "input_timeout", "tau_eq", "tau_eq_settle", "injection")
 TABLE_KEYS = ("theta_hat", "eps_tau", "velocity_limit", "step")
 
 
@@ -61,12 +62,19 @@ class ControllerNode(StreamNode):
             self.declare_parameter(name, "", ParameterDescriptor(description="YAML path ('' = config/)", read_only=True))
         robot = robot_from_dict(load_config(self, "robot", "robot_config"))
         self.cfg = load_config(self, "controller", "controller_config")
-        modes = modes_for_controller(load_config(self, "modes", "modes_config"))
+        modes_cfg = load_config(self, "modes", "modes_config")
+        modes = modes_for_controller(modes_cfg)
+        try:
+            injection_tables = tables_from_modes(modes_cfg)
+        except ValueError as exc:
+            raise StartupError(str(exc)) from None
         common = self.cfg["common"]
         self.declare_parameter("operating_mode", "hold", ParameterDescriptor(description="hold|excite|step|ramp|stop"))
         self.declare_parameter("mode", 3, ParameterDescriptor(description="active mode 1..6"))
         self.declare_parameter("posture", "standing", ParameterDescriptor(description="standing|stepping"))
         self.declare_parameter("profile", "sim", ParameterDescriptor(description="sim|hardware parameter set"))
+        self.declare_parameter("injection", "linear", ParameterDescriptor(
+            description="linear (push along w) | nnm (along the mode's direction at its energy, modes file nnm table)"))
         g = lambda name: self.get_parameter(name).value  # noqa: E731
         try:
             for name in ("operating_mode", "mode", "posture", "profile"):
@@ -103,7 +111,8 @@ class ControllerNode(StreamNode):
             self._check_profile(clean["profile"])
             self._check_deadman(clean["operating_mode"])
             self.core = Controller(modes, {p: robot.theta0(p) for p in robot.postures},
-                                   Params(**{**clean, "operating_mode": "hold"}), 1.0 / common["rate_hz"])
+                                   Params(**{**clean, "operating_mode": "hold"}), 1.0 / common["rate_hz"],
+                                   injection_tables)
             if clean["operating_mode"] != "hold":
                 self.core.set(operating_mode=clean["operating_mode"])
         except ValueError as exc:

@@ -21,10 +21,13 @@ FORWARD_MIN_SPEED = 0.001  # m/s: a grid cell whose trunk gains less than this o
 
 
 def _setup(robot: Robot, modes_cfg: dict, posture: str, mode: int, feet: str, profile: str, table: dict,
-           velocity_limit: float, settle: float, physics_dt: float | None = None, step=None, tau_eq: str | None = None):
+           velocity_limit: float, settle: float, physics_dt: float | None = None, step=None, tau_eq: str | None = None,
+           injection: str = "linear"):
     """A settled simulation, the mode's projector and a controller with the given table row;
     tau_eq (model | measured) and its settle period from controller.yaml's common section
-    unless given."""
+    unless given; injection nnm reads the modes file's nnm tables."""
+    from ..modes.injection import tables_from_modes
+
     common = config.load("controller")["common"]
     sim = Simulation(robot, posture, feet=feet, **({} if physics_dt is None else {"physics_dt": physics_dt}))
     sim.settle(settle)
@@ -32,8 +35,10 @@ def _setup(robot: Robot, modes_cfg: dict, posture: str, mode: int, feet: str, pr
     w = {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes_cfg["postures"].items()}
     params = Params(mode=mode, posture=posture, profile=profile, theta_hat=table["theta_hat"], eps_tau=table["eps_tau"],
                     velocity_limit=velocity_limit, tau_eq=tau_eq or common["tau_eq"],
-                    tau_eq_settle=common["tau_eq_settle"], **({} if step is None else {"step": tuple(step)}))
-    ctl = Controller(w, {p: robot.theta0(p) for p in modes_cfg["postures"]}, params, sim.dt)
+                    tau_eq_settle=common["tau_eq_settle"], injection=injection,
+                    **({} if step is None else {"step": tuple(step)}))
+    tables = tables_from_modes(modes_cfg) if injection == "nnm" else {}
+    ctl = Controller(w, {p: robot.theta0(p) for p in modes_cfg["postures"]}, params, sim.dt, tables)
     return sim, proj, ctl
 
 
@@ -45,14 +50,21 @@ def upright(x: np.ndarray) -> bool:
 
 def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim", posture: str = "standing",
            velocity_limit: float | None = None, controller_on: bool = True, settle: float = 1.0,
-           physics_dt: float | None = None, tau_eq: str | None = None) -> dict:
+           physics_dt: float | None = None, tau_eq: str | None = None, injection: str = "linear",
+           theta_hat: float | None = None) -> dict:
     """Bang-bang excitation from rest with pinned feet; returns the record (and the log).
-    tau_eq measured: the first tau_eq_settle seconds hold theta0 while tau_z is averaged."""
+    tau_eq measured: the first tau_eq_settle seconds hold theta0 while tau_z is averaged.
+    injection: linear (along w) or nnm (the modes file's nnm table); theta_hat: instead of
+    the table's."""
+    from ..modes.hysteresis import hysteresis
+
     table = table_values(config.load("controller"), profile, mode, stepping=False)
+    if theta_hat is not None:
+        table["theta_hat"] = theta_hat
     if velocity_limit is None:
         velocity_limit = FAST_MODE_VELOCITY.get(mode, table["velocity_limit"])
     sim, proj, ctl = _setup(robot, config.load("modes"), posture, mode, "pinned", profile, table, velocity_limit,
-                            settle, physics_dt, tau_eq=tau_eq)
+                            settle, physics_dt, tau_eq=tau_eq, injection=injection)
     if controller_on:
         ctl.set(operating_mode="excite")
     wall = time.perf_counter()
@@ -77,6 +89,8 @@ def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim",
     xd_amp = amplitude(a["xd_b"][half]) if half.any() else 0.0
     at_fire = np.abs(a["xd_b"][starts]) / max(xd_amp, 1e-12) if len(starts) else np.zeros(0)
     amp = float(amplitude(disp[half])) if half.any() else 0.0
+    hyst = hysteresis(((a["x"] - sim.analysis.x_eq) * sim.scale)[half], sv)
+    work = float(np.trapezoid(motor_p[half], a["t"][half])) if half.any() else 0.0
     valid, reason = validity(float(a["t"][half][-1] - a["t"][half][0]) if half.sum() > 1 else 0.0,
                              pk[0] if pk else None, amp, DISPLACEMENT_FLOOR,
                              firings=int(len(starts)) if controller_on else None,
@@ -91,7 +105,9 @@ def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim",
         "frequency_hz": pk[0] if pk else None, "secondary_frequency_hz": pk[1] if len(pk) > 1 else None,
         "predicted_frequency_hz": lin.frequency_hz,
         "amplitude": amp, "amplitude_first_second": float(amplitude(disp[a["t"] < 1.0])),
-        "eta": eta_v,
+        "eta": eta_v, "injection": injection, "theta_hat": table["theta_hat"],
+        "hysteresis": hyst["hysteresis"], "hysteresis_detail": hyst,
+        "motor_work_per_second_j": work / max(float(a["t"][half][-1] - a["t"][half][0]), 1e-9) if half.sum() > 1 else None,
         "amplification": {n: (float(q_amp[i] / th_amp[i]) if th_amp[i] > 1e-6 else None)
                           for i, n in enumerate(sim.robot.joint_names)},
         "tau_eq": ctl.params.tau_eq, "tau_offset": ctl.tau_offset, "kick_cycles": ctl.kick_cycles,

@@ -1,0 +1,59 @@
+"""Hysteresis of an excited mode: how far its path in the mode plane opens into a loop.
+
+The mode plane: u1, the linear mode's unit direction in task space (rotations scaled by the
+trunk's radius of gyration), and u2, the direction in which the displacement leaves u1 the
+most (the first principal direction of what is left of it after taking out the part along
+u1). A motion on a nonlinear normal mode is a brake orbit: it goes out and comes back along
+the same (possibly bent) path, so its path in the plane encloses no area. A push off the
+mode's direction opens the path into a loop, as a swing pushed off-centre circles. The
+measure is the loop's area per cycle divided by the squared amplitude along u1,
+
+    hysteresis = mean over whole cycles of |area enclosed by (s1, s2)| / A1^2
+
+which is 0 on the mode, pi for a circle and small (2 A2 / A1 x the loop's fill) for a thin
+ellipse of half-axes A1 and A2. A1 is the half range of s1 (2nd to 98th percentile, as
+ebert-sim excite's amplitude)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def mode_plane(displacement: np.ndarray, direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(s1, s2) of a scaled displacement (n, 6) on the plane of `direction` (6,) and the
+    displacement's largest departure from it."""
+    u1 = direction / np.linalg.norm(direction)
+    s1 = displacement @ u1
+    rest = displacement - np.outer(s1, u1)
+    rest_c = rest - rest.mean(axis=0)
+    if not np.any(rest_c):
+        return s1, np.zeros_like(s1)
+    u2 = np.linalg.svd(rest_c, full_matrices=False)[2][0]
+    return s1, rest @ u2
+
+
+def loop_areas(s1: np.ndarray, s2: np.ndarray) -> np.ndarray:
+    """Signed area (shoelace) enclosed by each whole cycle of the path, cycles cut where s1
+    crosses its mean upwards."""
+    c = s1 - s1.mean()
+    ups = np.nonzero((c[:-1] < 0) & (c[1:] >= 0))[0] + 1
+    areas = []
+    for a, b in zip(ups[:-1], ups[1:]):
+        x, y = s1[a:b + 1], s2[a:b + 1]
+        areas.append(0.5 * float(np.sum(x[:-1] * y[1:] - x[1:] * y[:-1]) + (x[-1] * y[0] - x[0] * y[-1])))
+    return np.array(areas)
+
+
+def hysteresis(displacement: np.ndarray, direction: np.ndarray) -> dict:
+    """{"hysteresis" (-), "loop_area_m2" (per cycle), "amplitude_m" (A1), "cross_amplitude_m" (A2),
+    "cycles"}; hysteresis None without two whole cycles or any motion."""
+    s1, s2 = mode_plane(np.asarray(displacement, dtype=float), np.asarray(direction, dtype=float))
+    lo, hi = np.percentile(s1, [2, 98]) if len(s1) else (0.0, 0.0)
+    a1 = 0.5 * float(hi - lo)
+    lo2, hi2 = np.percentile(s2, [2, 98]) if len(s2) else (0.0, 0.0)
+    areas = np.abs(loop_areas(s1, s2)) if len(s1) > 2 else np.zeros(0)
+    if len(areas) < 2 or a1 <= 0:
+        return {"hysteresis": None, "loop_area_m2": None, "amplitude_m": a1, "cross_amplitude_m": 0.5 * float(hi2 - lo2),
+                "cycles": int(len(areas))}
+    area = float(np.mean(areas))
+    return {"hysteresis": area / a1 ** 2, "loop_area_m2": area, "amplitude_m": a1,
+            "cross_amplitude_m": 0.5 * float(hi2 - lo2), "cycles": int(len(areas))}
