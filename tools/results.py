@@ -62,6 +62,108 @@ def _excite_table(outputs: list[str]) -> str:
     return "\n".join(rows) + "\n"
 
 
+def _nnm_edge_table(outputs: list[str]) -> str:
+    r = json.loads(outputs[0])
+    rows = ["| mode | dominant | orbits | E_max [J] | amplitude at E_max [mm] | T(E_max)/T0 | lift-off E [J] | "
+            "significant sv | sv (rotations in rad) | stop reason |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for m in r["modes"]:
+        lift = "-" if m["lift_off_energy_j"] is None else f"{m['lift_off_energy_j']:.4g}"
+        rows.append(f"| M{m['mode']} | {m['dominant']} | {len(m['energies_j'])} | {m['e_max_j']:.4g} | "
+                    f"{m['amplitude_at_e_max_m'] * 1e3:.1f} | {m['period_ratio_at_e_max']:.4f} | {lift} | "
+                    f"{m['significant_singular_values']} | {m['significant_singular_values_rotations_in_rad']} | "
+                    f"{m['stop_reason']} |")
+    out = "\n".join(rows) + "\n\nPCA scaling: " + r["pca_scaling"] + ".\n\nT(E)/T0 along each family:\n\n"
+    for m in r["modes"]:
+        out += (f"- M{m['mode']}: " + ", ".join(f"{a * 1e3:.1f} mm {q:.4f}" for a, q in
+                                                zip(m["amplitudes_m"], m["period_ratio"])) + "\n")
+    sv = "\n".join(f"- M{m['mode']}: " + " ".join(f"{v:.4f}" for v in m["singular_values"][:6]) for m in r["modes"])
+    return out + "\nNormalised singular values (first six):\n\n" + sv + "\n"
+
+
+INJECTION_FACTORS = (0.5, 1.0, 2.0)       # theta_hat x the profile's excitation row
+
+
+def _theta_hat(mode: int) -> float:
+    import yaml
+
+    return float(yaml.safe_load((REPO / "config" / "controller.yaml").read_text())["profiles"]["sim"]["excitation"]
+                 [mode]["theta_hat"])
+
+
+def _injection_commands() -> list[list[str]]:
+    return [_cli("sim", "excite", "--mode", str(m), "--seconds", "8", "--injection", inj,
+                 "--theta-hat", f"{f * _theta_hat(m):g}", "--json", "--out", "{tmp}")
+            for m in range(1, 7) for f in INJECTION_FACTORS for inj in ("linear", "nnm")]
+
+
+def _injection_table(outputs: list[str]) -> str:
+    runs = [json.loads(o) for o in outputs]
+    rows = ["| mode | theta_hat [rad] | injection | amplitude [mm] | f [Hz] | eta | motor work [W] | "
+            "amplitude per sqrt(W) [mm] | hysteresis | valid | nnm vs linear |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
+    helps, hurts = [], []
+    for lin, nnm in zip(runs[0::2], runs[1::2]):
+        for r in (lin, nnm):
+            w = r.get("motor_work_per_second_j")
+            per = (f"{r['amplitude'] * 1e3 / w ** 0.5:.2f}" if w and w > 0 else "n/a")
+            h = "n/a" if r["hysteresis"] is None else f"{r['hysteresis']:.4f}"
+            eta = "n/a" if r["eta"] is None else f"{r['eta']:.2f}"
+            f_hz = "n/a" if r["frequency_hz"] is None else f"{r['frequency_hz']:.3f}"
+            verdict = ""
+            if r is nnm and lin["hysteresis"] is not None and nnm["hysteresis"] is not None:
+                dh = nnm["hysteresis"] - lin["hysteresis"]
+                da = nnm["amplitude"] / lin["amplitude"] - 1 if lin["amplitude"] else 0.0
+                verdict = f"hysteresis {dh:+.4f}, amplitude {100 * da:+.1f} %"
+                (helps if dh < 0 else hurts).append(f"M{r['mode']} at {r['theta_hat']:g} rad")
+            rows.append(f"| M{r['mode']} | {r['theta_hat']:g} | {r['injection']} | {r['amplitude'] * 1e3:.2f} | {f_hz} | "
+                        f"{eta} | {w if w is None else round(w, 4)} | {per} | {h} | {r['valid']} | {verdict} |")
+    summary = (f"\nnnm injection lowered the hysteresis in {len(helps)} of {len(helps) + len(hurts)} cases"
+               + (f" ({', '.join(helps)})" if helps else "") + "; it raised it in " + (", ".join(hurts) or "none") + ".\n")
+    return "\n".join(rows) + "\n" + summary
+
+
+CODESIGN_SCALES = "0.75:1.5:4"          # springs.hip_knee_scale grid of the gait sweep (0.75, 1, 1.25, 1.5)
+
+
+def _codesign_gaits_table(outputs: list[str]) -> str:
+    runs = [json.loads(o) for o in outputs]
+    scales = [p["params"]["springs.hip_knee_scale"] for p in runs[0]["points"]]
+    head = "| gait | " + " | ".join(f"x{s:g}: speed [mm/s], CoT" for s in scales) + " |"
+    rows = [head, "|---|" + "---|" * len(scales)]
+    for r in runs:
+        cells = []
+        for p in r["points"]:
+            sim = p.get("sim") or {}
+            if "forward_velocity_mps" not in sim:
+                cells.append(sim.get("error", p.get("error", "n/a"))[:40])
+                continue
+            cot = "n/a" if sim["cost_of_transport"] is None else f"{sim['cost_of_transport']:.1f}"
+            cells.append(f"{sim['forward_velocity_mps'] * 1e3:+.1f}, {cot}" + ("" if sim["upright"] else " (fell)"))
+        rows.append(f"| M{r['sim']['mode']} | " + " | ".join(cells) + " |")
+    freq = ["", "Linear frequency of the gait's mode at the stepping posture [Hz]:", "",
+            "| gait | " + " | ".join(f"x{s:g}" for s in scales) + " |", "|---|" + "---|" * len(scales)]
+    for r in runs:
+        freq.append(f"| M{r['sim']['mode']} | " + " | ".join(
+            "n/a" if not (p.get("sim") or {}).get("linear_hz") else f"{p['sim']['linear_hz']:.3f}" for p in r["points"]) + " |")
+    return "\n".join(rows + freq) + "\n"
+
+
+def _sweep_summary(outputs: list[str]) -> str:
+    r = json.loads(outputs[0])
+    pts = [p for p in r["points"] if p["frequencies_hz"]]
+    lines = [f"{len(pts)} of {r['points_total']} design points with a stable equilibrium; plot: "
+             f"[sweep.png](../img/codesign_sweep.png).", "",
+             "| mode (unchanged robot) | lowest [Hz] | at | highest [Hz] | at | dominant motions met |", "|---|---|---|---|---|---|"]
+    for k in range(6):
+        lo = min(pts, key=lambda p: p["frequencies_hz"][k])
+        hi = max(pts, key=lambda p: p["frequencies_hz"][k])
+        fmt = lambda p: ", ".join(f"{n.split('.')[-1]} {v:.3g}" for n, v in p["params"].items())  # noqa: E731
+        doms = sorted({p["dominant"][k] for p in pts})
+        lines.append(f"| M{k + 1} | {lo['frequencies_hz'][k]:.3f} | {fmt(lo)} | {hi['frequencies_hz'][k]:.3f} | {fmt(hi)} | "
+                     f"{', '.join(doms)} |")
+    return "\n".join(lines) + "\n"
+
+
 GENERATORS: list[Generator] = [
     Generator("modes_linear", "Linear modes at the standing and stepping postures", "results",
               [_cli("modes", "linear", "--posture", "standing", "--no-write"),
@@ -69,7 +171,8 @@ GENERATORS: list[Generator] = [
               note="v: task-space unit vector with rotations multiplied by the trunk's radius of gyration; "
                    "w = J_ik v, the joint-space vector in rad."),
     Generator("modes_nnm", "Nonlinear normal modes at the standing posture (20 energies per mode)", "results",
-              [_cli("modes", "nnm", "--posture", "standing", "--energies", "20", "--workers", "1", "--out", "{tmp}")],
+              [_cli("modes", "nnm", "--posture", "standing", "--amplitude", "0.02", "--energies", "20", "--workers", "1",
+                    "--no-write", "--out", "{tmp}")],
               note="Brake-orbit families up to a 2 cm linear amplitude (rotations scaled); T(E_max)/T0 is the "
                    "period at the highest energy over the linear period; the singular values are the "
                    "nonlinearity measure (docs/method.md)."),
@@ -79,6 +182,38 @@ GENERATORS: list[Generator] = [
               format=_excite_table,
               note="Published sim parameters (standing posture; velocity limit 5 rad/s for M5 and M6); "
                    "eta over whole cycles of the last part of the run."),
+    Generator("modes_nnm_edge", "Nonlinear normal modes to the edge of the pinned-feet model (standing)", "experiments",
+              [_cli("modes", "nnm", "--posture", "standing", "--max-steps", "30", "--rtol", "1e-8", "--samples", "60",
+                    "--workers", "1", "--no-write", "--out", "{tmp}", "--json"),
+               _cli("modes", "plot", "--input", "{tmp}", "--out", "docs/img", "--json")],
+              format=lambda outputs: _nnm_edge_table(outputs),
+              note="Pseudo-arclength continuation of each brake-orbit family from 2 mm until the model stops "
+                   "being valid over an orbit (a foot's normal force at zero, a spring torque at 5 N m, a leg "
+                   "out of its workspace) or 30 steps; amplitude along the linear mode, rotations scaled. The "
+                   "plots in docs/img are redrawn from this run (docs/nnm.md)."),
+    Generator("injection", "Linear against nnm injection (MuJoCo, pinned feet, 8 s per run)", "experiments",
+              _injection_commands(), format=_injection_table,
+              note="Each mode at theta_hat 0.5, 1 and 2 x its sim excitation row, pushed along w (linear) or "
+                   "along the modes file's nnm direction at the half-cycle's tau_z (nnm); amplitude along the "
+                   "linear mode over the second half of the run, motor work = mean net motor power there, "
+                   "hysteresis as docs/modes.md defines it (0: the path retraces itself)."),
+    Generator("codesign_sweep", "Linear frequencies over spring scale and trunk mass (standing)", "experiments",
+              [_cli("modes", "sweep", "--param", "springs.hip_knee_scale", "0.5:2:16", "--param", "trunk.mass", "4:7:7",
+                    "--workers", "1", "--out", "{tmp}", "--json"),
+               ["cp", "{tmp}/sweep.png", "docs/img/codesign_sweep.png"]],
+              format=lambda outputs: _sweep_summary(outputs[:1]),
+              note="ebert-modes sweep, 16 x 7 grid, mode identity tracked by MAC from the unchanged robot "
+                   "(docs/codesign.md)."),
+    Generator("codesign_gaits", "Gait speed and cost of transport against the hip-knee spring scale", "experiments",
+              [_cli("modes", "sweep", "--param", "springs.hip_knee_scale", CODESIGN_SCALES, "--sim", "step",
+                    "--sim-mode", str(m), "--sim-seconds", "8", "--workers", "1", "--out", "{tmp}/m" + str(m), "--json")
+               for m in range(1, 7)],
+              format=_codesign_gaits_table,
+              note="Each gait with its published sim locomotion row (3 s excitation, then 8 s stepping, free "
+                   "feet, stepping posture) on a robot whose hip-knee springs are scaled; speed = trunk x "
+                   "displacement over the stepping time; cost of transport = the motors' positive work "
+                   "(no regeneration) / (total mass x g x distance). One run per point: no seeds to "
+                   "average, so a difference of a few mm/s is within what a changed start does."),
     Generator("sim_optimise", "CMA-ES step optimisation, 150 trials per mode from the published row", "experiments",
               [_cli("sim", "optimise", "--mode", str(m), "--trials", "150", "--workers", "2", "--out", "{tmp}")
                for m in range(1, 7)]),

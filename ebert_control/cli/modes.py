@@ -141,7 +141,7 @@ def _solve_mode(robot_path, posture: str, mode: int, n_energies: int, amplitude:
     omega0 = 2 * np.pi * lin.frequency_hz
     clouds, opposite, validity = [], [], []
     for o in family.orbits:
-        _, y = nnm.orbit(model, o.generator, o.period, samples)
+        _, y = nnm.orbit(model, o.generator, o.period, samples, rtol=rtol, atol=rtol * 1e-2)
         xd = np.array([model.xdot(y[:, k]) for k in range(y.shape[1])])
         clouds.append(np.hstack([y[:6].T, xd]))
         opposite.append(o.opposite if o.opposite is not None else y[:6, samples // 2])

@@ -10,8 +10,8 @@ measure is the loop's area per cycle divided by the squared amplitude along u1,
 
     hysteresis = mean over whole cycles of |area enclosed by (s1, s2)| / A1^2
 
-which is 0 on the mode, pi for a circle and small (2 A2 / A1 x the loop's fill) for a thin
-ellipse of half-axes A1 and A2. A1 is the half range of s1 (2nd to 98th percentile, as
+which is 0 on the mode, pi for a circle and pi A2 / A1 for an ellipse of half-axes A1
+(along u1) and A2. A1 is the half range of s1 (2nd to 98th percentile, as
 ebert-sim excite's amplitude)."""
 from __future__ import annotations
 

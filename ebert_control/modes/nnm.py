@@ -280,7 +280,7 @@ class ArclengthContinuation:
     unknown moves by about 1 when the mode's amplitude grows by A_ref (m, rotations scaled)."""
 
     def __init__(self, solver: BrakeOrbitSolver, mode: int, checker: ValidityChecker | None = None,
-                 a_ref: float = 0.02, tol: float = 1e-9, samples: int = 60):
+                 a_ref: float = 0.02, tol: float | None = None, samples: int = 60):
         self.solver = solver
         self.mode = mode
         self.checker = checker or ValidityChecker(solver.model)
@@ -289,7 +289,7 @@ class ArclengthContinuation:
         self.a_ref = a_ref
         self.e_ref = default_max_energy(solver, mode, a_ref)
         self.w = np.concatenate([np.full(6, 1.0 / a_ref), [1.0 / self.tau0], [1.0 / math.sqrt(self.e_ref)]])
-        self.tol = tol
+        self.tol = max(1e-9, 10 * solver.rtol) if tol is None else tol     # |velocity residual|, m/s
         self.samples = samples
         self.integrations = 0
 
