@@ -56,9 +56,11 @@ def run(sel, speeds, dt=0.02, ctl=None):
         moving = ("excite", "step")
         if prev is not None and prev.mode == cmd.mode and prev.operating_mode in moving \
                 and cmd.operating_mode in moving:                      # invariant (2)
-            assert abs(cmd.theta_hat - prev.theta_hat) <= sel.theta_hat_rate * dt + 1e-12
-            scale_prev = _scale(prev)
-            assert abs(_scale(cmd) - scale_prev) <= sel.scale_rate * dt + 1e-9
+            winding = cmd.phase == "winding"
+            th_rate = max(sel.theta_hat_rate, sel._wind_from[0] / sel.wind_s) if winding else sel.theta_hat_rate
+            sc_rate = max(sel.scale_rate, sel._wind_from[1] / sel.wind_s) if winding else sel.scale_rate
+            assert abs(cmd.theta_hat - prev.theta_hat) <= th_rate * dt + 1e-12
+            assert abs(_scale(cmd) - _scale(prev)) <= sc_rate * dt + 1e-9
         ctl.apply(cmd, dt)                                             # invariant (1): asserted inside
         out.append(cmd)
         prev = cmd
@@ -118,12 +120,16 @@ def test_a_steady_command_ends_stepping_at_its_interpolated_point():
     assert set(phases[:first_step]) == {"exciting"} and first_step * 0.02 == pytest.approx(sel.excite_s, abs=0.03)
 
 
-def test_a_speed_change_across_modes_goes_stop_decay_excite_step():
+def test_a_speed_change_across_modes_goes_wind_stop_decay_excite_step():
     sel = Selector(two_modes(), dwell_s=1.0)
-    cmds = run(sel, [0.03] * 400 + [0.1] * 600)
+    cmds = run(sel, [0.03] * 400 + [0.1] * 700)
     phases = [c.phase for c in cmds[400:]]
     order = [p for i, p in enumerate(phases) if i == 0 or phases[i - 1] != p]
-    assert order == ["stopping", "decay", "exciting", "stepping"], order
+    assert order == ["winding", "stopping", "decay", "exciting", "stepping"], order
+    wind = [c for c in cmds[400:] if c.phase == "winding"]
+    assert len(wind) * 0.02 == pytest.approx(sel.wind_s, abs=0.03)
+    assert wind[-1].theta_hat == pytest.approx(0.0, abs=1e-12) and _scale(wind[-1]) == pytest.approx(0.0, abs=1e-12)
+    assert all(c.operating_mode == "step" and c.mode == 1 for c in wind)       # the gait goes on, winding down
     decay = [c for c in cmds[400:] if c.phase == "decay"]
     assert len(decay) * 0.02 == pytest.approx(sel.decay_s, abs=0.03)
     assert all(c.operating_mode == "hold" and c.mode == 1 and c.target_mode == 3 for c in decay)
@@ -132,7 +138,7 @@ def test_a_speed_change_across_modes_goes_stop_decay_excite_step():
 
 def test_zero_command_stops_and_idles():
     sel = Selector(two_modes())
-    cmds = run(sel, [0.03] * 300 + [0.0] * 200)
+    cmds = run(sel, [0.03] * 300 + [0.0] * 300)
     assert cmds[-1].phase == "idle" and cmds[-1].operating_mode == "hold" and cmds[-1].expected_mps == 0.0
     cmds = run(Selector(two_modes()), [float("nan")] * 10)
     assert all(c.operating_mode == "hold" for c in cmds)                # not a number: no motion
@@ -165,7 +171,7 @@ def test_invariants_over_random_maps_and_commands(seed):
     for c in cmds:
         assert c.mode in maps and 0.0 <= c.theta_hat <= 1.0
         if c.operating_mode == "step":
-            assert c.phase == "stepping"
+            assert c.phase in ("stepping", "winding")
 
 
 @pytest.mark.parametrize("seed", range(20))

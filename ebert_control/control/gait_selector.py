@@ -14,7 +14,9 @@ reaches gets the fastest point (`saturated`), zero or less stops stepping.
 Hysteresis: the running mode is kept while it reaches the command and no other mode is cheaper
 by more than `switch_margin` (relative), nor is a switch made within `dwell_s` of the last one.
 
-A mode change is a controlled transition, never a jump: STOPPING (the controller's stop: the
+A mode change is a controlled transition, never a jump: WINDING (the gait goes on while
+theta_hat and the step scale fall linearly to zero in `wind_s`: a gait stopped at full swing
+can roll the trunk over, seen in simulation with M3), STOPPING (the controller's stop: the
 motors return to theta0 at its stop rate and the controller reports HOLD), DECAY (`decay_s` in
 HOLD while the free oscillation dies down), then the new mode's EXCITE for `excite_s` (the
 controller kicks from rest, at the target point's theta_hat), then STEP. Within a mode theta_hat and the step scale move towards
@@ -24,7 +26,8 @@ moves, and never changes theta_hat or the steps by more than its rates allow.
 
 Invariants (property-tested): (1) the mode changes only while the controller reports rest
 (HOLD), after DECAY; (2) while the controller moves in one mode, |delta theta_hat| <=
-theta_hat_rate x dt and |delta scale| <= scale_rate x dt per update (from rest the new mode
+theta_hat_rate x dt and |delta scale| <= scale_rate x dt per update, or (WINDING) the value
+at its start x dt / wind_s (from rest the new mode
 starts at its point: the controller's kick moves the output there at its velocity limit); (3) a steady command inside a front ends in STEP
 at the interpolated point, whose expected speed is the command; (4) a command that dithers
 around a boundary between two modes by less than the margin makes at most one switch per
@@ -121,7 +124,7 @@ class Command:
     step: tuple
     eps_tau: float
     velocity_limit: float
-    phase: str                        # idle | stopping | decay | exciting | stepping
+    phase: str                        # idle | exciting | stepping | winding | stopping | decay
     commanded_mps: float
     expected_mps: float               # the map's speed of the target point (0 when stopped)
     target_mode: int                  # the mode being moved to (= mode outside a transition)
@@ -134,6 +137,7 @@ class Selector:
     switch_margin: float = 0.15                  # another mode must be this much cheaper (relative)
     dwell_s: float = 3.0                         # s between two mode switches at least
     decay_s: float = 1.0                         # s in HOLD before the new mode is excited
+    wind_s: float = 2.0                          # s in which theta_hat and the steps fall to zero
     excite_s: float = 3.0                        # s of excitation before stepping
     theta_hat_rate: float = 0.05                 # rad/s
     scale_rate: float = 0.2                      # 1/s
@@ -145,6 +149,8 @@ class Selector:
     _since_switch: float = math.inf
     _theta_hat: float = 0.0
     _scale: float = 0.0
+    _wind_from: tuple = (0.0, 0.0)
+    _wind_op: str = "step"
     _now: float | None = None
     _cmd: Command | None = field(default=None, repr=False)
 
@@ -205,7 +211,12 @@ class Selector:
         if self._phase in ("stepping", "exciting"):
             self._theta_hat = _towards(self._theta_hat, th_t, self.theta_hat_rate * dt)
             self._scale = _towards(self._scale, sc_t, self.scale_rate * dt)
-        op = {"idle": "hold", "stopping": "stop", "decay": "hold", "exciting": "excite", "stepping": "step"}[self._phase]
+        elif self._phase == "winding":
+            w = max(self.wind_s, 1e-9)
+            self._theta_hat = _towards(self._theta_hat, 0.0, self._wind_from[0] * dt / w)
+            self._scale = _towards(self._scale, 0.0, self._wind_from[1] * dt / w)
+        op = {"idle": "hold", "stopping": "stop", "decay": "hold", "exciting": "excite", "stepping": "step",
+              "winding": self._wind_op}[self._phase]
         self._cmd = Command(op, mode, self._theta_hat, m.step(self._scale), m.eps_tau, m.velocity_limit, self._phase,
                             v, expected if not stop else 0.0, self._target if self._target is not None else mode,
                             saturated)
@@ -229,14 +240,19 @@ class Selector:
             if not stop:
                 self._start(want, v)
         elif ph in ("exciting", "stepping"):
-            if stop:
-                self._target = self._mode
-                self._enter("stopping")
-            elif want != self._mode:
-                self._target = want
-                self._enter("stopping")
+            if stop or want != self._mode:
+                self._target = self._mode if stop else want
+                self._wind_op = "step" if ph == "stepping" else "excite"
+                self._wind_from = (self._theta_hat, self._scale)
+                self._enter("winding")
             elif ph == "exciting" and self._phase_t >= self.excite_s:
                 self._enter("stepping")
+        elif ph == "winding":
+            if not stop and want == self._mode:
+                self._target = self._mode
+                self._enter("stepping" if self._wind_op == "step" else "exciting")   # back to the gait, at the rates
+            elif self._phase_t >= self.wind_s - 1e-9 or (self._theta_hat == 0.0 and self._scale == 0.0):
+                self._enter("stopping")
         elif ph == "stopping":
             if not stop and want == self._mode:
                 self._target = self._mode
