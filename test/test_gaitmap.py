@@ -102,3 +102,49 @@ def test_the_selector_reads_the_map(tiny_map):
     sel = Selector(maps)
     v = max(p["velocity_mps"] for p in forward)
     assert sel.best_mode(v) == (3, False) and sel.best_mode(2 * v) == (3, True)
+
+
+def test_driving_at_a_map_point_s_speed_reproduces_it(tiny_map):
+    """The chain (selector, controller, limiter, plant) commanded to a measured point's speed runs
+    that point as the map measured it (excitation from rest, then stepping): the same speed."""
+    from ebert_control.robot import default
+    from ebert_control.sim.drive import drive
+
+    out, _ = tiny_map
+    data = gm.load(out / "gaitmap.yaml")
+    src = data["source"]
+    forward = [p for p in data["modes"][3]["points"] if p["upright"] and p["velocity_mps"] > 0]
+    assert forward, data["modes"][3]["points"]
+    target = max(forward, key=lambda p: p["velocity_mps"])
+    r = drive(default(), data, [target["velocity_mps"]], seconds=src["excite_seconds"] + src["step_seconds"],
+              window_s=src["step_seconds"])
+    run = r["runs"][0]
+    assert run["mode"] == 3 and run["phase_at_end"] == "stepping" and run["upright"] == target["upright"]
+    assert run["theta_hat"] == pytest.approx(target["theta_hat"], rel=1e-6)
+    assert run["achieved_mps"] == pytest.approx(target["velocity_mps"], rel=0.05, abs=2e-3)
+
+
+def test_a_mode_change_in_the_chain_goes_through_rest(tiny_map):
+    """Mechanics of a transition in the full chain: a second mode entered in the map (its row from
+    the controller file, two speed points as inputs) and a speed step that needs it."""
+    from ebert_control.robot import default
+    from ebert_control.sim.drive import drive
+
+    out, _ = tiny_map
+    data = gm.load(out / "gaitmap.yaml")
+    with config.use_file("controller", OPTIMISED):
+        row = gm.base_row(6)
+    top = max(p["velocity_mps"] for p in data["modes"][3]["points"])
+    data["modes"][6] = {"base": row, "points": [
+        {"theta_hat": row["theta_hat"], "theta_hat_factor": 1.0, "step_scale": s, "velocity_mps": v, "lateral_mps": 0.0,
+         "yaw_rate_rps": 0.0, "upright": True} for s, v in ((0.5, 2 * top), (1.0, 3 * top))]}
+    r = drive(default(), data, [top, 2.5 * top], seconds=4.0, continuous=True, window_s=1.0,
+              selector_kw={"decay_s": 0.3, "dwell_s": 0.5})
+    first, second = r["runs"]
+    assert first["mode"] == 3 and second["mode"] == 6 and second["mode_changes"] == 1
+    tr = r["_traces"][0]
+    i = next(k for k in range(1, len(tr["mode"])) if tr["mode"][k] != tr["mode"][k - 1])
+    before = tr["phase"][:i]
+    assert "winding" in before[-40:] and "stopping" in before[-20:] and before[-1] == "decay"   # wound down, at rest
+    assert tr["phase"][i] == "exciting"
+    assert all(run["upright"] for run in r["runs"])

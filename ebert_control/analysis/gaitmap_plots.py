@@ -50,3 +50,30 @@ def gaitmap_cost(points: dict, title: str = "") -> Figure:
     ax.legend(fontsize=8)
     ax.set_title(title + ("" if cot else " (cost of transport not measured: stride frequency instead)"), fontsize=10)
     return fig
+
+
+def drive(traces: list, runs: list, window: float = 2.0, title: str = "") -> Figure:
+    """Commanded vs achieved speed over time (achieved: x displacement over the last `window` s),
+    with the mode in use; one panel per run from rest (or one for a continuous run)."""
+    fig = Figure(figsize=(9, 2.6 * len(traces) + 0.6), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(len(traces), 1, squeeze=False)).ravel()
+    for ax, tr in zip(axes, traces):
+        t = np.asarray(tr["t"])
+        x = np.asarray(tr["x"])[:, 0]
+        dt = t[1] - t[0] if len(t) > 1 else 0.1
+        k = max(1, int(round(window / dt)))
+        v = np.full(len(t), np.nan)
+        v[k:] = (x[k:] - x[:-k]) / (t[k:] - t[:-k])
+        ax.plot(t, tr["commanded"], color="k", lw=1.2, label="commanded")
+        ax.plot(t, tr["expected"], color="tab:gray", lw=0.8, ls=":", label="map's speed of the chosen point")
+        ax.plot(t, v, color="tab:blue", lw=1.0, label=f"achieved ({window:g} s window)")
+        ax2 = ax.twinx()
+        ax2.step(t, tr["mode"], where="post", color="tab:orange", lw=0.8, alpha=0.7)
+        ax2.set_ylabel("mode", color="tab:orange")
+        ax2.set_ylim(0.5, 6.5)
+        ax.set_ylabel("forward speed [m/s]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left")
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(title, fontsize=10)
+    return fig

@@ -11,6 +11,8 @@
   ebert-sim gaitmap [--modes 1,3,..] [--theta-hat-factors 0.5,1,..] [--step-scales 0.5,1,..]
                     [--workers W] [--storage URL] [--map-out FILE] [--out DIR] [--json]
 
+  ebert-sim drive --speeds 0.03,0.06,.. [--seconds 20] [--continuous] [--map FILE] [--out DIR] [--json]
+
   ebert-sim grid [--seconds 40] [--modes 1,2,..] [--workers W] [--out DIR] [--json]
 
   ebert-sim grid ... --resume OUT/grid.json     continue an interrupted grid
@@ -391,6 +393,38 @@ def cmd_gaitmap(args) -> int:
     return 0
 
 
+def cmd_drive(args) -> int:
+    from ..analysis import gaitmap_plots, plots
+    from ..robot import default
+    from ..sim import drive as dr
+    from ..sim import gaitmap as gm
+
+    out = Path(args.out)
+    data = gm.load(args.map)
+    speeds = _floats("--speeds", args.speeds, -10.0, 10.0)
+    r = dr.drive(default(), data, speeds, seconds=args.seconds, continuous=args.continuous)
+    traces = r.pop("_traces")
+    r["map"] = str(args.map or "config/gaitmap.yaml")
+    r["map_source"] = data["source"]
+    png = out / "drive.png"
+    plots.save(gaitmap_plots.drive(traces, r["runs"], title=f"ebert-sim drive ({'continuous' if args.continuous else 'each from rest'}, "
+                                                          f"{args.seconds:g} s per speed)"), png)
+    r["plots"] = [str(png)]
+    path = out / "drive.json"
+    if not _record(r, path, args.json):
+        print(f"drive: {len(speeds)} commanded speeds, {args.seconds:g} s each "
+              f"({'one continuous run' if args.continuous else 'each from rest'}), free feet, gait map "
+              f"{r['map']} ({data['source']['controller_config']}); {r['wall_s']:.0f} s")
+        print(f"  {'commanded':>10s} {'achieved':>10s} {'error':>7s} {'mode':>4s} {'changes':>7s} {'upright':>7s}")
+        for x in r["runs"]:
+            err = "-" if x["error"] is None else f"{100 * x['error']:+.0f} %"
+            print(f"  {x['commanded_mps']:+10.4f} {x['achieved_mps']:+10.4f} {err:>7s} {'M' + str(x['mode']):>4s} "
+                  f"{x['mode_changes']:7d} {str(x['upright']):>7s}" + ("  (saturated)" if x["saturated"] else ""))
+        print(f"  fastest point of the map: {r['fastest_map_mps']:.4f} m/s (M{r['fastest_map_mode']})")
+        print(f"  wrote {path} and {png}")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="ebert-sim", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)
@@ -458,6 +492,15 @@ def main(argv=None) -> int:
     gm.add_argument("--controller-config", default=None, metavar="FILE",
                     help="controller YAML whose locomotion rows are mapped (default config/controller_optimised.yaml)")
     gm.set_defaults(func=cmd_gaitmap)
+    d = sub.add_parser("drive", help="commanded speeds through gait selector, controller and plant, free feet")
+    d.add_argument("--speeds", required=True, help="commanded forward speeds, m/s, comma-separated")
+    d.add_argument("--seconds", type=float, default=20.0, help="seconds per commanded speed")
+    d.add_argument("--continuous", action="store_true",
+                   help="one run, the speeds one after another (mode changes on the way); default: each from rest")
+    d.add_argument("--map", default=None, help="gait map (default config/gaitmap.yaml)")
+    d.add_argument("--out", default="out/sim")
+    d.add_argument("--json", action="store_true")
+    d.set_defaults(func=cmd_drive)
     g = sub.add_parser("grid", help="16-posture x 6-mode search, bang-bang only, free feet")
     g.add_argument("--seconds", type=float, default=40.0)
     g.add_argument("--modes", default="1,2,3,4,5,6")
@@ -505,6 +548,10 @@ def _check(args) -> None:
     check_output_dir("--out", args.out)
     if getattr(args, "profile_out", None):
         check_output_file("--profile-out", args.profile_out)
+    if getattr(args, "speeds", None) is not None:
+        _floats("--speeds", args.speeds, -10.0, 10.0)
+    if getattr(args, "map", None) is not None and not Path(args.map).is_file():
+        raise UsageError(f"--map {args.map}: no such gait map (ebert-sim gaitmap writes one)")
     if getattr(args, "map_out", None):
         check_output_file("--map-out", args.map_out)
     for option in ("theta_hat_factors", "step_scales"):
