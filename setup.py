@@ -18,6 +18,7 @@ ENTRY_POINTS = [
     "joy_evdev = ebert_control.nodes.joy_evdev:main",
     "recorder = ebert_control.nodes.recorder:main",
     "state_publisher = ebert_control.nodes.state_publisher:main",
+    "gait = ebert_control.nodes.gait:main",
     "ebert-modes = ebert_control.cli.modes:main",
     "ebert-bench = ebert_control.cli.bench:main",
     "ebert-up = ebert_control.cli.up:main",

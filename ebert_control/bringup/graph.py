@@ -18,6 +18,19 @@ NODES = {
     "state_publisher": ("ebert_control.nodes.state_publisher", "StatePublisherNode"),
 }
 
+# nodes that need a file generated for this robot before they can start (the gait node: the
+# gait map, config/gaitmap.yaml, built by ebert-sim gaitmap for the current rows): started
+# only when asked for (ebert-up --cmd-vel, --extra gait)
+GENERATED_INPUT_NODES = {
+    "gait": ("ebert_control.nodes.gait", "GaitNode"),
+}
+
+
+def node_entry(name: str) -> tuple[str, str]:
+    """(module, class) of a node of the stack."""
+    return NODES[name] if name in NODES else GENERATED_INPUT_NODES[name]
+
+
 CONTROL_CHAIN = ["hardware_bridge", "sea_torque", "imu_fusion", "tau_z", "controller"]
 
 
@@ -29,7 +42,7 @@ class NodeSpec:
     namespace: str = ""
 
     def node_class(self):
-        module, cls = NODES[self.name]
+        module, cls = node_entry(self.name)
         return getattr(importlib.import_module(module), cls)
 
     def create(self):

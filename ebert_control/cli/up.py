@@ -3,7 +3,8 @@
 Starts the same graph as ebert_bringup's launch files, from the same YAML:
   ebert-up                      composed: every node in this process on the EventsExecutor
   ebert-up --processes          one process per node (each on its EventsExecutor)
-Options: --mode, --posture, --profile, --transport, --plant, --controller-config FILE, --excite S (excite for S
+Options: --mode, --posture, --profile, --transport, --plant, --controller-config FILE,
+--cmd-vel MPS (the gait node drives at that forward speed), --excite S (excite for S
 seconds, then stop), --duration S (exit after S seconds), --emulated-segment (with --transport
 ethercat: the EtherCAT drives emulated in another process on a veth pair in a network namespace
 of their own, deleted at exit). On the loopback fake and the emulated segment the drives are
@@ -21,7 +22,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..bringup.graph import NODES, chain_specs, in_process
+from ..bringup.graph import GENERATED_INPUT_NODES, NODES, chain_specs, in_process, node_entry
 from ..errors import EXIT_INVALID, UsageError, check_output_file, check_range, one_line
 
 
@@ -109,6 +110,9 @@ def _exit_status(nodes) -> int | None:
 
 def run_graph(args) -> int:
     extra = ([] if args.no_state_publisher else ["state_publisher"]) + list(args.extra)
+    if args.cmd_vel is not None:
+        extra.append("gait")
+        args.posture = "stepping"                    # the gaits are the stepping posture's
     overrides = {}
     if args.record:
         extra.append("recorder")
@@ -199,7 +203,7 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
     try:
         if args.processes:
             for s in specs:
-                module = NODES[s.name][0]
+                module = node_entry(s.name)[0]
                 procs.append(subprocess.Popen([sys.executable, "-m", module] + s.ros_args(), env=dict(os.environ)))
         else:
             for s in in_process(specs):
@@ -241,6 +245,14 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
             if args.excite:
                 ok, res = set_params("controller", operating_mode="excite")
                 print(f"ebert-up: excite mode {args.mode}: {'ok' if ok else res}", file=sys.stderr)
+            if args.cmd_vel is not None:
+                from geometry_msgs.msg import Twist
+
+                twist = Twist()
+                twist.linear.x = float(args.cmd_vel)
+                pub_twist = client.create_publisher(Twist, "cmd_vel", 10)
+                client.create_timer(0.1, lambda: pub_twist.publish(twist))
+                print(f"ebert-up: cmd_vel {args.cmd_vel:g} m/s to the gait node", file=sys.stderr)
             excite_from = time.monotonic()
             while not flag.set:
                 spin_for(ex, 0.02, flag)
@@ -306,6 +318,13 @@ def check_arguments(args, transport: str) -> None:
         check_range("--velocity-limit", args.velocity_limit, 0.0, config.VELOCITY_LIMIT_MAX, "rad/s")
     if args.controller_config:
         config.load("controller", args.controller_config)      # ConfigError: file, key, value
+    if args.cmd_vel is not None:
+        from ..sim import gaitmap
+
+        if args.excite:
+            raise UsageError("--cmd-vel and --excite: the gait node excites and steps by itself; give one")
+        check_range("--cmd-vel", args.cmd_vel, -10.0, 10.0, "m/s")
+        gaitmap.load()                                          # ConfigError: missing or built for other rows
     for option in ("excite", "duration"):
         if getattr(args, option) < 0:
             raise UsageError(f"--{option} {getattr(args, option):g}: must be positive (s), or 0 for none")
@@ -397,6 +416,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--allow-rigid", action="store_true",
                    help="allow --excite on the rigid plant (nothing oscillates: the command path only)")
     p.add_argument("--velocity-limit", type=float, default=None, help="bridge velocity limiter, rad/s")
+    p.add_argument("--cmd-vel", type=float, default=None, metavar="MPS",
+                   help="drive at this forward speed: the gait node (gait map config/gaitmap.yaml) in front of the "
+                        "controller, stepping posture, cmd_vel published at 10 Hz by ebert-up")
     p.add_argument("--controller-config", default="", metavar="FILE",
                    help="the controller's parameter file (default config/controller.yaml; "
                         "e.g. config/controller_optimised.yaml)")
@@ -409,7 +431,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ROS parameter file (ros__parameters) for the nodes; ebert-up's own options win")
     p.add_argument("--no-state-publisher", action="store_true",
                    help="without state_publisher (robot_description, joint_states, /tf, /tf_static)")
-    p.add_argument("--extra", action="append", default=[], choices=sorted(set(NODES) - {"hardware_bridge"}),
+    p.add_argument("--extra", action="append", default=[], choices=sorted((set(NODES) | set(GENERATED_INPUT_NODES)) - {"hardware_bridge"}),
                    help="more nodes (teleop, ...)")
     return p
 
