@@ -31,9 +31,9 @@ def _entry(w, angles=(0.02, 0.1, 0.3, 0.5), amps=(0.1, 0.4, 0.8, 1.2), seed=0):
         d_pos = _rotated(w_unit, a, seed)
         d_neg = _rotated(w_unit, a, seed + 1)
         # stored: the direction of motion from the turning point; d = side * direction
-        tps.append({"x": [0.0] * 6, "tau_z": -amp, "direction": list(-d_neg)})
-        tps.append({"x": [0.0] * 6, "tau_z": amp, "direction": list(d_pos)})
-    return {"w": list(w), "nnm": {"stop_reason": "test", "energy": [0.1] * len(amps), "period": [0.3] * len(amps),
+        tps.append({"x": [0.0] * 6, "tau_z": -amp, "direction": (-d_neg).tolist()})
+        tps.append({"x": [0.0] * 6, "tau_z": amp, "direction": d_pos.tolist()})
+    return {"w": w.tolist(), "nnm": {"stop_reason": "test", "energy": [0.1] * len(amps), "period": [0.3] * len(amps),
                                   "amplitude": [0.01] * len(amps), "turning_points": tps}}
 
 
@@ -174,3 +174,31 @@ def test_hysteresis_zero_on_a_path_that_retraces_and_pi_on_a_circle():
     ellipse[:, 2] *= 0.1
     assert hysteresis(ellipse, u)["hysteresis"] == pytest.approx(0.1 * np.pi, rel=0.01)
     assert hysteresis(circle[:50], u)["hysteresis"] is None          # less than two whole cycles
+
+
+def test_simulated_push_off_the_mode_opens_a_loop(robot, tmp_path, monkeypatch):
+    """MuJoCo, pinned feet, M6: an nnm table whose directions lie 0.35 rad off w makes the
+    controller push off the mode, and the mode-plane path opens into a wider loop than with
+    the linear push (the record names the injection)."""
+    import shutil
+
+    import yaml
+
+    from ebert_control.sim.experiments import excite
+
+    cfg = tmp_path / "config"
+    shutil.copytree(config.config_dir(), cfg)
+    data = yaml.safe_load((cfg / "modes.yaml").read_text())
+    entry = data["postures"]["standing"]["modes"][6]
+    entry["nnm"] = _entry(entry["w"], angles=(0.35, 0.35, 0.35, 0.35), amps=(0.0001, 0.0002, 0.0003, 0.0004))["nnm"]
+    # the smallest orbit must continue w: a first orbit along w, then the turn
+    first = _entry(entry["w"], angles=(0.0,), amps=(0.00005,))["nnm"]["turning_points"]
+    entry["nnm"]["turning_points"] = first + entry["nnm"]["turning_points"][2:]
+    (cfg / "modes.yaml").write_text(yaml.safe_dump(data))
+    monkeypatch.setenv("EBERT_CONFIG_DIR", str(cfg))
+    lin = excite(robot, 6, seconds=2.0, injection="linear")
+    off = excite(robot, 6, seconds=2.0, injection="nnm")
+    assert lin["injection"] == "linear" and off["injection"] == "nnm"
+    assert lin["hysteresis"] is not None and off["hysteresis"] is not None
+    assert off["hysteresis"] > 2 * lin["hysteresis"]
+    assert off["hysteresis_detail"]["cross_amplitude_m"] > 2 * lin["hysteresis_detail"]["cross_amplitude_m"]

@@ -80,7 +80,7 @@ def _nnm_edge_table(outputs: list[str]) -> str:
     return out + "\nNormalised singular values (first six):\n\n" + sv + "\n"
 
 
-INJECTION_FACTORS = (0.5, 1.0, 2.0)       # theta_hat x the profile's excitation row
+INJECTION_FACTORS = (1.0, 2.0)            # theta_hat x the profile's excitation row
 
 
 def _theta_hat(mode: int) -> float:
@@ -90,17 +90,27 @@ def _theta_hat(mode: int) -> float:
                  [mode]["theta_hat"])
 
 
+def _edge_amplitudes() -> dict:
+    """mode -> the amplitude (m) at the end of its nnm family in config/modes.yaml (standing)."""
+    import yaml
+
+    modes = yaml.safe_load((REPO / "config" / "modes.yaml").read_text())["postures"]["standing"]["modes"]
+    return {int(m): e["nnm"]["amplitude"][-1] for m, e in modes.items() if "nnm" in e}
+
+
 def _injection_commands() -> list[list[str]]:
+    """Every mode with an nnm table in config/modes.yaml."""
     return [_cli("sim", "excite", "--mode", str(m), "--seconds", "8", "--injection", inj,
                  "--theta-hat", f"{f * _theta_hat(m):g}", "--json", "--out", "{tmp}")
-            for m in range(1, 7) for f in INJECTION_FACTORS for inj in ("linear", "nnm")]
+            for m in sorted(_edge_amplitudes()) for f in INJECTION_FACTORS for inj in ("linear", "nnm")]
 
 
 def _injection_table(outputs: list[str]) -> str:
     runs = [json.loads(o) for o in outputs]
-    rows = ["| mode | theta_hat [rad] | injection | amplitude [mm] | f [Hz] | eta | motor work [W] | "
+    edge = _edge_amplitudes()
+    rows = ["| mode | theta_hat [rad] | injection | amplitude [mm] | A / A_edge | f [Hz] | eta | motor power [W] | "
             "amplitude per sqrt(W) [mm] | hysteresis | valid | nnm vs linear |",
-            "|---|---|---|---|---|---|---|---|---|---|---|"]
+            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     helps, hurts = [], []
     for lin, nnm in zip(runs[0::2], runs[1::2]):
         for r in (lin, nnm):
@@ -115,14 +125,15 @@ def _injection_table(outputs: list[str]) -> str:
                 da = nnm["amplitude"] / lin["amplitude"] - 1 if lin["amplitude"] else 0.0
                 verdict = f"hysteresis {dh:+.4f}, amplitude {100 * da:+.1f} %"
                 (helps if dh < 0 else hurts).append(f"M{r['mode']} at {r['theta_hat']:g} rad")
-            rows.append(f"| M{r['mode']} | {r['theta_hat']:g} | {r['injection']} | {r['amplitude'] * 1e3:.2f} | {f_hz} | "
+            rel = f"{r['amplitude'] / edge[r['mode']]:.2f}" if edge.get(r["mode"]) else "n/a"
+            rows.append(f"| M{r['mode']} | {r['theta_hat']:g} | {r['injection']} | {r['amplitude'] * 1e3:.2f} | {rel} | {f_hz} | "
                         f"{eta} | {w if w is None else round(w, 4)} | {per} | {h} | {r['valid']} | {verdict} |")
     summary = (f"\nnnm injection lowered the hysteresis in {len(helps)} of {len(helps) + len(hurts)} cases"
                + (f" ({', '.join(helps)})" if helps else "") + "; it raised it in " + (", ".join(hurts) or "none") + ".\n")
     return "\n".join(rows) + "\n" + summary
 
 
-CODESIGN_SCALES = "0.75:1.5:4"          # springs.hip_knee_scale grid of the gait sweep (0.75, 1, 1.25, 1.5)
+CODESIGN_SCALES = "0.5:1.5:3"           # springs.hip_knee_scale grid of the gait sweep (0.5, 1, 1.5)
 
 
 def _codesign_gaits_table(outputs: list[str]) -> str:
@@ -193,10 +204,12 @@ GENERATORS: list[Generator] = [
                    "plots in docs/img are redrawn from this run (docs/nnm.md)."),
     Generator("injection", "Linear against nnm injection (MuJoCo, pinned feet, 8 s per run)", "experiments",
               _injection_commands(), format=_injection_table,
-              note="Each mode at theta_hat 0.5, 1 and 2 x its sim excitation row, pushed along w (linear) or "
-                   "along the modes file's nnm direction at the half-cycle's tau_z (nnm); amplitude along the "
-                   "linear mode over the second half of the run, motor work = mean net motor power there, "
-                   "hysteresis as docs/modes.md defines it (0: the path retraces itself)."),
+              note="Each mode with an nnm table in config/modes.yaml at theta_hat 1 and 2 x its sim excitation row, "
+                   "pushed along w (linear) or along the table's direction at the half-cycle's tau_z (nnm); "
+                   "amplitude along the linear mode over the second half of the run, A_edge the amplitude at "
+                   "the end of the mode's family (the pinned-feet model's edge, or its step budget), motor "
+                   "power = mean net motor power there, hysteresis as docs/modes.md defines it (0: the path "
+                   "retraces itself)."),
     Generator("codesign_sweep", "Linear frequencies over spring scale and trunk mass (standing)", "experiments",
               [_cli("modes", "sweep", "--param", "springs.hip_knee_scale", "0.5:2:16", "--param", "trunk.mass", "4:7:7",
                     "--workers", "1", "--out", "{tmp}", "--json"),

@@ -88,6 +88,25 @@ def controller_source() -> str:
     return str(config.file_of("controller"))
 
 
+def _plane_plot(robot, r: dict, log: dict, out: Path) -> Path:
+    """The run's mode-plane path and phase portrait over the NNM orbit nearest its amplitude
+    (when the modes file has the mode's nnm table)."""
+    from .. import config
+    from ..analysis import plots
+    from ..modes.hysteresis import nnm_orbit_near, plane_figure
+    from ..modes.linear import analyse, task_scale
+
+    a = analyse(robot, r["posture"])
+    entry = config.load("modes")["postures"][r["posture"]]["modes"][r["mode"]]
+    half = log["t"] >= r["seconds"] / 2
+    orbit = nnm_orbit_near(robot, r["posture"], r["mode"], entry, r["amplitude"])
+    h = "n/a" if r["hysteresis"] is None else f"{r['hysteresis']:.4f}"
+    fig = plane_figure(log["t"][half], log["x"][half], a.x_eq, task_scale(robot), a.modes[r["mode"] - 1].v, orbit,
+                       f"mode {r['mode']}, injection {r['injection']}, theta_hat {r['theta_hat']:g} rad: amplitude "
+                       f"{r['amplitude'] * 1e3:.2f} mm, hysteresis {h}")
+    return plots.save(fig, out / f"excite_mode{r['mode']}_{r['injection']}_{r['theta_hat']:g}_plane.png")
+
+
 def cmd_excite(args) -> int:
     from ..analysis import plots
     from ..robot import default
@@ -106,7 +125,7 @@ def cmd_excite(args) -> int:
     j = 1                                                     # fr_hip
     plots.save(plots.excite(log["t"], disp, log["tau_z"], log["theta_z"], log["state"], log["theta"][:, j],
                             log["q"][:, j], robot.joint_names[j], title), png)
-    r["plots"] = [str(png)]
+    r["plots"] = [str(png), str(_plane_plot(robot, r, log, out))]
     r["controller_config"] = controller_source()
     if args.animate:
         r["animation"] = str(animate.write_gif(out / f"excite_mode{args.mode}.gif", robot, animate.from_sim_log(log),

@@ -57,3 +57,58 @@ def hysteresis(displacement: np.ndarray, direction: np.ndarray) -> dict:
     area = float(np.mean(areas))
     return {"hysteresis": area / a1 ** 2, "loop_area_m2": area, "amplitude_m": a1,
             "cross_amplitude_m": 0.5 * float(hi2 - lo2), "cycles": int(len(areas))}
+
+
+def nnm_orbit_near(robot, posture: str, mode: int, modes_entry: dict, amplitude: float, samples: int = 200):
+    """The brake orbit of the modes file's nnm table whose amplitude is nearest `amplitude`
+    (m), integrated over one period from its turning point: poses (samples, 6) and velocities
+    (samples, 6), or None without a table."""
+    from ..model.conservative import PinnedTrunkModel
+    from . import nnm
+
+    table = modes_entry.get("nnm")
+    if table is None:
+        return None
+    k = int(np.argmin(np.abs(np.asarray(table["amplitude"]) - amplitude)))
+    g = np.asarray(table["turning_points"][2 * k]["x"])
+    model = PinnedTrunkModel.for_posture(robot, posture)
+    _, y = nnm.orbit(model, g, table["period"][k], samples, rtol=1e-9, atol=1e-11)
+    xd = np.array([model.xdot(y[:, i]) for i in range(y.shape[1])])
+    return y[:6].T, xd, table["amplitude"][k], table["energy"][k]
+
+
+def plane_figure(t, x, x_eq, scale, v, nnm_orbit=None, title: str = ""):
+    """The run's path in the mode plane and its phase portrait along u1 (second half of the
+    run), over the NNM orbit nearest its amplitude."""
+    from matplotlib.figure import Figure
+
+    d = (np.asarray(x) - x_eq) * scale
+    direction = scale * v
+    u1 = direction / np.linalg.norm(direction)
+    s1, s2 = mode_plane(d, direction)
+    rest = d - np.outer(d @ u1, u1)
+    rest_c = rest - rest.mean(axis=0)
+    u2 = np.linalg.svd(rest_c, full_matrices=False)[2][0] if np.any(rest_c) else np.zeros(6)
+    v1 = np.gradient(s1, t)
+    fig = Figure(figsize=(11, 4.5), layout="constrained")
+    a, b = fig.subplots(1, 2)
+    a.plot(s1 * 1e3, s2 * 1e3, lw=0.6, color="tab:blue", label="simulation")
+    b.plot(s1 * 1e3, v1, lw=0.6, color="tab:blue", label="simulation")
+    if nnm_orbit is not None:
+        poses, vel, amp, energy = nnm_orbit
+        dn = (poses - x_eq) * scale
+        n1, n2 = dn @ u1, dn @ u2
+        a.plot(n1 * 1e3, (n2 - (n2.mean() - s2.mean())) * 1e3, lw=1.6, color="k", ls="--",
+               label=f"NNM orbit, {amp * 1e3:.1f} mm, E = {energy:.3g} J")
+        b.plot(n1 * 1e3, (vel * scale) @ u1, lw=1.6, color="k", ls="--", label="NNM orbit")
+    a.set_xlabel("s1: along the linear mode [mm]")
+    a.set_ylabel("s2: largest departure from it [mm]")
+    a.set_title("path in the mode plane (a loop: hysteresis)")
+    b.set_xlabel("s1 [mm]")
+    b.set_ylabel("ds1/dt [m/s]")
+    b.set_title("phase portrait along the mode")
+    for ax in (a, b):
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    fig.suptitle(title, fontsize=10)
+    return fig
