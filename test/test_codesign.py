@@ -11,7 +11,8 @@ from ebert_control.modes import codesign
 
 
 def test_design_changes_only_what_it_names(robot):
-    r = codesign.design(robot, {"springs.hip_knee_scale": 2.0, "trunk.mass": 6.0, "posture.hind_knee": -0.3}, "standing")
+    r = codesign.design(robot, {"springs.hip_knee_scale": 2.0, "trunk.mass": 6.0, "posture.hind_knee": -0.3},
+                        "standing")
     np.testing.assert_allclose(r.k_hip_knee, 2 * robot.k_hip_knee)
     assert r.k_shoulder == robot.k_shoulder and r.trunk_mass == 6.0
     np.testing.assert_allclose(r.trunk_inertia_origin, robot.trunk_inertia_origin * 6.0 / robot.trunk_mass)

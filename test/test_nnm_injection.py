@@ -27,7 +27,7 @@ def _entry(w, angles=(0.02, 0.1, 0.3, 0.5), amps=(0.1, 0.4, 0.8, 1.2), seed=0):
     w = np.asarray(w, float)
     w_unit = w / np.linalg.norm(w)
     tps = []
-    for a, amp in zip(angles, amps):
+    for a, amp in zip(angles, amps, strict=False):
         d_pos = _rotated(w_unit, a, seed)
         d_neg = _rotated(w_unit, a, seed + 1)
         # stored: the direction of motion from the turning point; d = side * direction
@@ -139,7 +139,7 @@ def test_controller_pushes_along_the_tables_direction_at_the_half_cycles_amplitu
         assert np.arccos(direction @ w_unit) > 0.15        # not the linear w: 0.2 rad off at 0.6 N m
     # the same run with injection linear pushes along w
     lin = _controller(robot, w_modes, tables, injection="linear")
-    for side, _, direction in _drive(lin, amp)[1:]:
+    for _, _, direction in _drive(lin, amp)[1:]:
         np.testing.assert_allclose(direction, w_unit, atol=1e-12)
 
 

@@ -125,7 +125,7 @@ def track(points: list, grids: dict, reference: dict) -> None:
     if not index:
         return
     ref_key = tuple(int(np.argmin(np.abs(grids[n] - reference[n]))) for n in names)
-    start = min(index, key=lambda k: sum((a - b) ** 2 for a, b in zip(k, ref_key)))
+    start = min(index, key=lambda k: sum((a - b) ** 2 for a, b in zip(k, ref_key, strict=False)))
     first = points[index[start]]
     first["order"], first["mac"] = list(range(6)), [1.0] * 6
     queue, seen = deque([start]), {start}
@@ -142,7 +142,7 @@ def track(points: list, grids: dict, reference: dict) -> None:
             m = mac(vb, np.asarray(p["vectors"]))
             rows, cols = linear_sum_assignment(-m)
             p["order"] = [int(c) for c in cols[np.argsort(rows)]]
-            p["mac"] = [float(m[r, c]) for r, c in zip(rows, cols)]
+            p["mac"] = [float(m[r, c]) for r, c in zip(rows, cols, strict=False)]
             queue.append(nb)
 
 
@@ -231,7 +231,8 @@ def simulate_point(robot: Robot, params: dict, posture: str, kind: str, mode: in
 
 def grid_points(grids: dict) -> list[dict]:
     names = list(grids)
-    return [dict(zip(names, (float(v) for v in values))) for values in itertools.product(*(grids[n] for n in names))]
+    return [dict(zip(names, (float(v) for v in values), strict=True))
+            for values in itertools.product(*(grids[n] for n in names))]
 
 
 def evaluate(spec: dict, params: dict) -> dict:
@@ -379,7 +380,7 @@ def plot(points: list, grids: dict, reference: dict, stamp: str):
     near = {n: float(grids[n][int(np.argmin(np.abs(np.asarray(grids[n]) - reference[n])))]) for n in names}
     fig = Figure(figsize=(6 * len(names), 4.8), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, len(names), squeeze=False)).ravel()
-    for ax, n in zip(axes, names):
+    for ax, n in zip(axes, names, strict=False):
         line = [p for p in points if p["frequencies_hz"] is not None
                 and all(abs(p["params"][o] - near[o]) < 1e-12 for o in names if o != n)]
         line.sort(key=lambda p: p["params"][n])

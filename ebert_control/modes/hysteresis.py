@@ -37,7 +37,7 @@ def loop_areas(s1: np.ndarray, s2: np.ndarray) -> np.ndarray:
     c = s1 - s1.mean()
     ups = np.nonzero((c[:-1] < 0) & (c[1:] >= 0))[0] + 1
     areas = []
-    for a, b in zip(ups[:-1], ups[1:]):
+    for a, b in zip(ups[:-1], ups[1:], strict=False):
         x, y = s1[a:b + 1], s2[a:b + 1]
         areas.append(0.5 * float(np.sum(x[:-1] * y[1:] - x[1:] * y[:-1]) + (x[-1] * y[0] - x[0] * y[-1])))
     return np.array(areas)
@@ -52,7 +52,8 @@ def hysteresis(displacement: np.ndarray, direction: np.ndarray) -> dict:
     lo2, hi2 = np.percentile(s2, [2, 98]) if len(s2) else (0.0, 0.0)
     areas = np.abs(loop_areas(s1, s2)) if len(s1) > 2 else np.zeros(0)
     if len(areas) < 2 or a1 <= 0:
-        return {"hysteresis": None, "loop_area_m2": None, "amplitude_m": a1, "cross_amplitude_m": 0.5 * float(hi2 - lo2),
+        return {"hysteresis": None, "loop_area_m2": None, "amplitude_m": a1,
+                "cross_amplitude_m": 0.5 * float(hi2 - lo2),
                 "cycles": int(len(areas))}
     area = float(np.mean(areas))
     return {"hysteresis": area / a1 ** 2, "loop_area_m2": area, "amplitude_m": a1,

@@ -42,7 +42,7 @@ class InjectionTable:
             self._sides[side] = (np.concatenate([[0.0], amp]), np.vstack([self.w_unit, d]))
 
     @classmethod
-    def from_entry(cls, entry: dict, where: str = "modes file") -> "InjectionTable":
+    def from_entry(cls, entry: dict, where: str = "modes file") -> InjectionTable:
         """From a modes-file mode entry with an `nnm` table; ValueError if it has none or its
         directions do not continue the linear w."""
         table = entry.get("nnm")

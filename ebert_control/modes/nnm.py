@@ -43,7 +43,7 @@ class BrakeOrbit:
     period: float              # s, T(E) = 2 tau
     residual: float            # |velocity at T/2| (scaled)
     opposite: np.ndarray | None = None      # (6,) the other turning point, at T/2
-    validity: "Validity | None" = None
+    validity: Validity | None = None
 
 
 @dataclass
