@@ -34,12 +34,9 @@ def test_mode_excitation_from_rest(robot, mode):
     # pushes start at turning points: the mode velocity is near zero when the push fires
     assert r["firings"] >= 4 * 4 * r["predicted_frequency_hz"] / 5          # about two per cycle
     assert r["xd_b_at_firing_over_amplitude_median"] < 0.1
-    if mode <= 5:
-        assert 0.0 < r["eta"] < 1.0
-    else:
-        # M6 (roll, 8.6 Hz) is half critically damped with D = 0.02 k (ratio ~ 0.01 omega):
-        # the springs return almost nothing, eta sits at zero (measured -0.04 .. 0.00).
-        assert abs(r["eta"]) < 0.1
+    # every mode: the springs return part of the positive work (M5 and M6, damped at about 0.4 and
+    # 0.5 of critical by D = 0.02 k, only a few per cent: docs/gaits.md)
+    assert 0.0 < r["eta"] < 1.0
 
 
 def test_without_the_controller_the_oscillation_decays(robot):

@@ -22,14 +22,16 @@ FORWARD_MIN_SPEED = 0.001  # m/s: a grid cell whose trunk gains less than this o
 
 def _setup(robot: Robot, modes_cfg: dict, posture: str, mode: int, feet: str, profile: str, table: dict,
            velocity_limit: float, settle: float, physics_dt: float | None = None, step=None, tau_eq: str | None = None,
-           injection: str = "linear"):
+           injection: str = "linear", sim_options: dict | None = None):
     """A settled simulation, the mode's projector and a controller with the given table row;
     tau_eq (model | measured) and its settle period from controller.yaml's common section
-    unless given; injection nnm reads the modes file's nnm tables."""
+    unless given; injection nnm reads the modes file's nnm tables. sim_options: more
+    Simulation keywords (plant, friction, delay_cycles, damping ...)."""
     from ..modes.injection import tables_from_modes
 
     common = config.load("controller")["common"]
-    sim = Simulation(robot, posture, feet=feet, **({} if physics_dt is None else {"physics_dt": physics_dt}))
+    sim = Simulation(robot, posture, feet=feet, **({} if physics_dt is None else {"physics_dt": physics_dt}),
+                     **(sim_options or {}))
     sim.settle(settle)
     proj = projector_from_modes(modes_cfg, posture, mode, robot)
     w = {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes_cfg["postures"].items()}
@@ -42,6 +44,23 @@ def _setup(robot: Robot, modes_cfg: dict, posture: str, mode: int, feet: str, pr
     return sim, proj, ctl
 
 
+def sea_work_rates(theta: np.ndarray, q: np.ndarray, k_full: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(motor power thetad^T tau, link power qd^T tau) per sample of a simulation log, exact for
+    the simulator's zero-order hold: theta[i] is the motor position held over the cycle ending
+    at sample i, q[i] the link position at sample i; the motors jump to theta[i + 1] at sample
+    i and stay there while the links move to q[i + 1]. The motor's work in that jump is
+    dtheta^T K (theta_mid - q[i]) (the spring torque halfway through the jump: pairing the
+    difference with the torque after it overstates the work by dtheta^T K dtheta / 2 a cycle),
+    the link's work over the cycle dq^T K (theta[i + 1] - q_mid) (the torque is linear in q).
+    Summed, motor work minus link work is exactly the change of the springs' energy. The last
+    sample, with no next one, gets zero."""
+    dth = np.diff(theta, axis=0)
+    dq = np.diff(q, axis=0)
+    motor = np.einsum("ij,ij->i", dth, (0.5 * (theta[:-1] + theta[1:]) - q[:-1]) @ k_full.T) / dt
+    link = np.einsum("ij,ij->i", dq, (theta[1:] - 0.5 * (q[:-1] + q[1:])) @ k_full.T) / dt
+    return np.append(motor, 0.0), np.append(link, 0.0)
+
+
 def upright(x: np.ndarray) -> bool:
     """Roll and pitch stayed within 45 degrees and the trunk never touched the floor (its box
     is 3 cm half-height): crawling on the belly is not walking."""
@@ -51,11 +70,11 @@ def upright(x: np.ndarray) -> bool:
 def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim", posture: str = "standing",
            velocity_limit: float | None = None, controller_on: bool = True, settle: float = 1.0,
            physics_dt: float | None = None, tau_eq: str | None = None, injection: str = "linear",
-           theta_hat: float | None = None) -> dict:
+           theta_hat: float | None = None, sim_options: dict | None = None) -> dict:
     """Bang-bang excitation from rest with pinned feet; returns the record (and the log).
     tau_eq measured: the first tau_eq_settle seconds hold theta0 while tau_z is averaged.
     injection: linear (along w) or nnm (the modes file's nnm table); theta_hat: instead of
-    the table's."""
+    the table's. eta: over the whole cycles of the second half, powers from sea_work_rates."""
     from ..modes.hysteresis import hysteresis
 
     table = table_values(config.load("controller"), profile, mode, stepping=False)
@@ -64,7 +83,7 @@ def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim",
     if velocity_limit is None:
         velocity_limit = FAST_MODE_VELOCITY.get(mode, table["velocity_limit"])
     sim, proj, ctl = _setup(robot, config.load("modes"), posture, mode, "pinned", profile, table, velocity_limit,
-                            settle, physics_dt, tau_eq=tau_eq, injection=injection)
+                            settle, physics_dt, tau_eq=tau_eq, injection=injection, sim_options=sim_options)
     if controller_on:
         ctl.set(operating_mode="excite")
     wall = time.perf_counter()
@@ -79,8 +98,7 @@ def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim",
     sv = sim.scale * lin.v
     disp = ((a["x"] - sim.analysis.x_eq) * sim.scale) @ (sv / np.linalg.norm(sv))
     window = whole_cycles(a["t"][half], a["xd_b"][half])
-    motor_p = np.einsum("ij,ij->i", a["thetad"], a["tau"])
-    link_p = np.einsum("ij,ij->i", a["qd"], a["tau"])
+    motor_p, link_p = sea_work_rates(a["theta"], a["q"], np.kron(np.eye(4), sim.k_leg), sim.dt)
     eta_v = eta(a["t"], motor_p, link_p, window)
     q_amp = amplitude(a["q"][half] - a["q"][half].mean(axis=0))
     th_amp = amplitude(a["theta"][half] - a["theta"][half].mean(axis=0))
@@ -118,20 +136,24 @@ def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim",
 
 
 def step(robot: Robot, mode: int, excite_seconds: float = 3.0, step_seconds: float = 8.0, profile: str = "sim",
-         params: dict | None = None, settle: float = 1.0, keep_log: bool = False) -> dict:
+         params: dict | None = None, settle: float = 1.0, keep_log: bool = False, sim_options: dict | None = None,
+         gait: bool = False, controller_cfg: dict | None = None) -> dict:
     """Stepping posture, free feet on a friction plane: excite the mode, then stepping on for
     step_seconds; forward velocity = trunk x displacement over the stepping time. The stepping
-    part's log (t, x, xd_b, tau_z, state; q too with keep_log) is "_log"."""
-    table = table_values(config.load("controller"), profile, mode, stepping=True)
+    part's log (t, x, xd_b, tau_z, state; q too with keep_log) is "_log". gait: also what the
+    gait costs over the stepping time (record "gait": gait_metrics). sim_options: more
+    Simulation keywords (a perturbed plant, friction, delay)."""
+    table = table_values(controller_cfg or config.load("controller"), profile, mode, stepping=True)
     table.update(params or {})
     sim, proj, ctl = _setup(robot, config.load("modes"), "stepping", mode, "free", profile, table,
-                            table["velocity_limit"], settle, step=table["step"])
+                            table["velocity_limit"], settle, step=table["step"], sim_options=sim_options)
     wall = time.perf_counter()
     ctl.set(operating_mode="excite")
     sim.run(ctl, proj, excite_seconds, record=())
     x0 = sim.pose()
     ctl.set(operating_mode="step")
-    log = sim.run(ctl, proj, step_seconds, record=("t", "x", "xd_b", "tau_z", "state") + (("q",) if keep_log else ()))
+    fields = ("t", "x", "xd_b", "tau_z", "state") + (("q",) if keep_log or gait else ()) + (("theta", "contact") if gait else ())
+    log = sim.run(ctl, proj, step_seconds, record=fields)
     wall = time.perf_counter() - wall
     a = log.arrays()
     x1 = sim.pose()
@@ -149,7 +171,32 @@ def step(robot: Robot, mode: int, excite_seconds: float = 3.0, step_seconds: flo
             "forward_velocity_mps": float((x1[0] - x0[0]) / step_seconds),
             "lateral_drift_mps": float((x1[1] - x0[1]) / step_seconds),
             "gait_frequency_peaks_hz": pk, "upright": stood, "min_height_m": float(a["x"][:, 2].min()),
-            "realtime_factor": (excite_seconds + step_seconds) / wall}
+            "realtime_factor": (excite_seconds + step_seconds) / wall,
+            **({"gait": gait_metrics(sim, a, float(x1[0] - x0[0]), step_seconds)} if gait else {})}
+
+
+def gait_metrics(sim, a: dict, distance_m: float, seconds: float) -> dict:
+    """Cost of transport (positive motor work at the motors, joint by joint, over m g
+    distance; m the whole simulated robot), eta over the whole cycles of xd_b, duty factor
+    per foot (normal force above analysis.gait.CONTACT_FORCE), stride frequency and length."""
+    import mujoco
+
+    from ..analysis import gait as g
+
+    k_full = np.kron(np.eye(4), sim.k_leg)
+    th, q, t = a["theta"], a["q"], a["t"]
+    dth = np.diff(th, axis=0)
+    joint_p = np.vstack([dth * ((0.5 * (th[:-1] + th[1:]) - q[:-1]) @ k_full.T) / sim.dt, np.zeros((1, 12))])
+    work = g.positive_work(t, joint_p)
+    mass = float(mujoco.mj_getTotalmass(sim.model))
+    motor_p, link_p = sea_work_rates(th, q, k_full, sim.dt)
+    eta_v = eta(t, motor_p, link_p, whole_cycles(t, a["xd_b"]))
+    c = g.contacts(a["contact"])
+    return {"cost_of_transport": g.cost_of_transport(work, mass, sim.plant.gravity, distance_m),
+            "positive_motor_work_j": work, "mass_kg": mass, "distance_m": distance_m,
+            "mean_positive_power_w": work / seconds, "eta": eta_v,
+            "duty_factor": dict(zip(("fr", "fl", "hr", "hl"), g.duty_factor(c))),
+            **g.stride(t, c, distance_m / seconds)}
 
 
 def proj_frequency(sim, mode: int) -> float:

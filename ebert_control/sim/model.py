@@ -23,11 +23,20 @@ from ..robot import DAMPING_RATIO, LEGS, N_JOINTS, Robot  # noqa: F401 - DAMPING
 
 
 def mjcf(robot: Robot, feet: str = "pinned", segment_mass: float = 0.02, timestep: float = 2e-4,
-         damping: bool = True) -> str:
+         damping: bool = True, damping_ratio: float | None = None, friction: float = 1.0) -> str:
+    """damping_ratio: the D gain over the P gain in seconds (D = damping_ratio k on the link's
+    velocity; default the description's); friction: the feet's and floor's sliding friction
+    coefficient."""
+    ratio = robot.damping_ratio if damping_ratio is None else damping_ratio
     if feet not in ("pinned", "free"):
         raise ValueError(f"feet must be 'pinned' or 'free', not {feet!r}")
     if not 0.0 < segment_mass <= 0.05:
         raise ValueError("segment_mass must be in (0, 0.05] kg (the legs' mass budget)")
+    if not ratio >= 0.0:
+        raise ValueError(f"damping_ratio must be >= 0 s, not {ratio!r}")
+    if not friction > 0.0:
+        raise ValueError(f"friction must be > 0, not {friction!r}")
+    mu = f"{friction:g} 0.01 0.001"
     off = robot.zero_offset
     ic = np.diag(robot.trunk_inertia_com)
     c = robot.trunk_com
@@ -45,7 +54,7 @@ def mjcf(robot: Robot, feet: str = "pinned", segment_mass: float = 0.02, timeste
            f'  <option timestep="{timestep:g}" gravity="0 0 {-robot.gravity:g}" integrator="implicitfast"/>',
            '  <default><geom contype="0" conaffinity="0"/></default>',
            '  <worldbody>',
-           '    <geom name="floor" type="plane" size="5 5 0.1" contype="1" conaffinity="1" friction="1 0.01 0.001"/>']
+           f'    <geom name="floor" type="plane" size="5 5 0.1" contype="1" conaffinity="1" friction="{mu}"/>']
     for leg, foot in zip(LEGS, standing_footprint(robot)):
         out.append(f'    <site name="{leg}_anchor" pos="{foot[0]:.9g} {foot[1]:.9g} {foot[2]:.9g}" size="0.005"/>')
     out.append(f'    <body name="{robot.frames["base"]}" pos="0 0 {robot.standing_height:g}">')
@@ -71,7 +80,7 @@ def mjcf(robot: Robot, feet: str = "pinned", segment_mass: float = 0.02, timeste
             f'            <geom type="capsule" fromto="0 0 0 0 0 {-robot.shank:.9g}" size="0.008" mass="0"/>',
             f'            <site name="{leg}_foot" pos="0 0 {-robot.shank:.9g}" size="0.005"/>',
             f'            <geom name="{leg}_foot" type="sphere" pos="0 0 {-robot.shank:.9g}" size="0.001" mass="0" '
-            f'{foot_contact} condim="3" friction="1 0.01 0.001" solref="0.004 1"/>',
+            f'{foot_contact} condim="3" friction="{mu}" solref="0.004 1"/>',
             '          </body>',
             '        </body>',
             '      </body>']
@@ -85,12 +94,13 @@ def mjcf(robot: Robot, feet: str = "pinned", segment_mass: float = 0.02, timeste
     out.append('  <actuator>')
     for leg in LEGS:
         for joint, k in (("shoulder", k_s), ("hip", k_hip), ("knee", k_knee)):
-            d = robot.damping_ratio * k if damping else 0.0
+            d = ratio * k if damping else 0.0
             out.append(f'    <general name="{leg}_{joint}_sea" joint="{leg}_{joint}" gainprm="{k:g}" '
                        f'biastype="affine" biasprm="0 {-k:g} {-d:g}" ctrllimited="false"/>')
     out.append('  </actuator>')
     imu = robot.frames["imu"]
-    out.append(f'  <sensor><gyro name="gyro" site="{imu}"/><accelerometer name="accel" site="{imu}"/></sensor>')
+    touch = "".join(f'<touch name="{leg}_touch" site="{leg}_foot"/>' for leg in LEGS) if feet == "free" else ""
+    out.append(f'  <sensor><gyro name="gyro" site="{imu}"/><accelerometer name="accel" site="{imu}"/>{touch}</sensor>')
     out.append('</mujoco>')
     return "\n".join(out) + "\n"
 

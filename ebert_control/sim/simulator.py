@@ -18,7 +18,7 @@ import numpy as np
 from ..estimation.sea import joint_torques
 from ..model.kinematics import rot_rpy
 from ..modes.linear import analyse, task_scale
-from ..robot import JOINT_NAMES, N_JOINTS, Robot
+from ..robot import JOINT_NAMES, LEGS, N_JOINTS, Robot
 from .model import TO_ANATOMICAL, TO_ROBOT, anatomical, mjcf, robot_coords
 
 
@@ -51,6 +51,7 @@ class Log:
     xd_b: np.ndarray = None
     theta_z: np.ndarray = None
     state: np.ndarray = None
+    contact: np.ndarray = None     # (n, 4) feet's normal force [FR, FL, HR, HL], N (free feet), after the cycle
 
     def arrays(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if v is not None}
@@ -73,10 +74,29 @@ def _rpy_from_quats(quat: np.ndarray) -> np.ndarray:
 
 class Simulation:
     def __init__(self, robot: Robot, posture: str = "standing", feet: str = "pinned", segment_mass: float = 0.02,
-                 physics_dt: float = 1e-3, control_dt: float = 1e-3, damping: bool = True):
+                 physics_dt: float = 1e-3, control_dt: float = 1e-3, damping: bool = True,
+                 damping_ratio: float | None = None, damping_on: str = "link", plant: Robot | None = None,
+                 friction: float = 1.0, delay_cycles: int = 0):
+        """robot: the model the controller and the estimators know (stiffness for tau, the
+        equilibrium the trunk starts from); plant: the physical robot simulated (default the
+        same; a perturbed copy for robustness trials). damping_on: "link" (D on the link's
+        velocity, the friction stand-in) or "deflection" (D on the spring's deflection rate
+        thetad - qd, a damper in parallel with the spring). delay_cycles: control cycles between
+        a command and the motors reaching it (a transport delay)."""
+        if damping_on not in ("link", "deflection"):
+            raise ValueError(f"damping_on must be 'link' or 'deflection', not {damping_on!r}")
+        if delay_cycles < 0 or int(delay_cycles) != delay_cycles:
+            raise ValueError(f"delay_cycles must be a whole number >= 0, not {delay_cycles!r}")
         self.robot = robot
+        self.plant = plant or robot
         self.posture = posture
-        self.model = mujoco.MjModel.from_xml_string(mjcf(robot, feet, segment_mass, physics_dt, damping))
+        # the deflection-rate damper: ctrl = theta + (D/k) thetad makes the actuator's torque
+        # k (theta - q) + D (thetad - qd) with the same bias (-k q - D qd)
+        ratio = self.plant.damping_ratio if damping_ratio is None else damping_ratio
+        self.deflection_damping = ratio if (damping and damping_on == "deflection") else 0.0
+        self.delay_cycles = int(delay_cycles)
+        self.model = mujoco.MjModel.from_xml_string(mjcf(self.plant, feet, segment_mass, physics_dt, damping,
+                                                         damping_ratio, friction))
         self.data = mujoco.MjData(self.model)
         self.substeps = int(round(control_dt / physics_dt))
         self.dt = control_dt
@@ -188,6 +208,17 @@ class Simulation:
         theta_prev = self.theta
         theta = self.theta
         k_theta = k_full.dot(theta)
+        # the commands on their way to the motors (delay_cycles of them), oldest first; the
+        # motors (and the torque the estimators see) are at the oldest
+        pending = [theta] * self.delay_cycles
+        c_defl = self.deflection_damping / self.dt
+        applied_prev = cmd = theta
+        applied_log = [] if (c_defl and keep) else None       # ctrl is not theta with that damper
+        touch = None
+        if "contact" in keep and self.model.nsensor > 2:
+            adr = [self.model.sensor_adr[self.model.sensor(f"{leg}_touch").id] for leg in LEGS]
+            assert adr == list(range(adr[0], adr[0] + 4))
+            touch, touch_log = data.sensordata[adr[0]:adr[0] + 4], []
         t0 = self.time
         step, update = mujoco.mj_step, controller.update
         to_robot = TO_ROBOT
@@ -203,15 +234,29 @@ class Simulation:
                   + (d2 + w * tw + x * ty - y * tx) * vz + d3 * wx + d4 * wy + d5 * wz)     # R d = d + w t + u x t
             out = update(tz, xb)
             # the bridge's limiter, as on the robot: the controller's target, the previous command, q
-            new = safe(out.theta, theta, to_robot.dot(qj))
+            new = safe(out.theta, cmd, to_robot.dot(qj))
             k_new = k_full.dot(new)
             if keep:
                 get_state(model, data, state_log[i], spec)
                 scalars.append((tz, xb, out.theta_z, out.switch_state))
-            theta, k_theta = new, k_new
-            np.dot(TO_ANATOMICAL, theta, ctrl)
+                if applied_log is not None:
+                    applied_log.append(theta)               # as ctrl: the theta held until now
+            cmd = new
+            if pending:
+                pending.append(new)
+                theta = pending.pop(0)
+                k_theta = k_full.dot(theta)
+            else:
+                theta, k_theta = new, k_new
+            if c_defl:
+                np.dot(TO_ANATOMICAL, theta + c_defl * (theta - applied_prev), ctrl)
+                applied_prev = theta
+            else:
+                np.dot(TO_ANATOMICAL, theta, ctrl)
             for _ in substeps:
                 step(model, data)
+            if touch is not None:
+                touch_log.append(touch.copy())
         self.time = t0 + n * self.dt
         self.theta = theta
         log = Log()
@@ -219,7 +264,8 @@ class Simulation:
             return log
         sc = np.array(scalars, dtype=float).reshape(n, 4)
         q_log = lambda: state_log[:, jq] @ TO_ROBOT.T                                     # noqa: E731
-        theta_log = state_log[:, nq + nv:nq + nv + N_JOINTS] @ TO_ROBOT.T                       # ctrl -> theta
+        theta_log = (np.array(applied_log) if applied_log is not None
+                     else state_log[:, nq + nv:nq + nv + N_JOINTS] @ TO_ROBOT.T)          # ctrl -> theta
         fields = {"t": lambda: t0 + np.arange(n) * self.dt,
                   "x": lambda: np.concatenate([state_log[:, :3], _rpy_from_quats(state_log[:, 3:7])], axis=1),
                   "twist": lambda: np.concatenate([np.einsum("nji,nj->ni", _quats_to_matrices(state_log[:, 3:7]),
@@ -230,7 +276,8 @@ class Simulation:
                   "thetad": lambda: np.diff(np.vstack([theta_prev, theta_log]), axis=0) / self.dt,
                   "tau": lambda: (theta_log - q_log()) @ k_full.T,
                   "tau_z": lambda: sc[:, 0].copy(), "xd_b": lambda: sc[:, 1].copy(),
-                  "theta_z": lambda: sc[:, 2].copy(), "state": lambda: sc[:, 3].astype(int)}
+                  "theta_z": lambda: sc[:, 2].copy(), "state": lambda: sc[:, 3].astype(int),
+                  "contact": lambda: np.array(touch_log) if touch is not None else None}
         for k in keep:
             setattr(log, k, fields[k]())
         return log
