@@ -11,6 +11,8 @@
   ebert-sim gaitmap [--modes 1,3,..] [--theta-hat-factors 0.5,1,..] [--step-scales 0.5,1,..]
                     [--workers W] [--storage URL] [--map-out FILE] [--out DIR] [--json]
 
+  ebert-sim robustness --mode 1..6 [--models 20] [--seed 0] [--controller-config FILE] [--out DIR] [--json]
+
   ebert-sim drive --speeds 0.03,0.06,.. [--seconds 20] [--continuous] [--map FILE] [--out DIR] [--json]
 
   ebert-sim grid [--seconds 40] [--modes 1,2,..] [--workers W] [--out DIR] [--json]
@@ -160,7 +162,7 @@ def cmd_step(args) -> int:
 
     out = Path(args.out)
     r = step(default(), args.mode, excite_seconds=args.excite, step_seconds=args.seconds, profile=args.profile,
-             keep_log=args.animate)
+             keep_log=args.animate, gait=True)
     log = r.pop("_log")
     if args.animate:
         r["animation"] = str(animate.write_gif(out / f"step_mode{args.mode}.gif", default(), animate.from_sim_log(log),
@@ -183,6 +185,14 @@ def cmd_step(args) -> int:
     print("  gait frequency     " + ", ".join(f"{f:.2f} Hz" for f in r["gait_frequency_peaks_hz"]))
     print(f"  upright            {r['upright']} (lowest trunk height {r['min_height_m']:.3f} m)")
     print(f"  firings            {r['firings']}")
+    g = r["gait"]
+    cot = "n/a (no forward motion)" if g["cost_of_transport"] is None else f"{g['cost_of_transport']:.2f}"
+    print(f"  cost of transport  {cot} ({g['positive_motor_work_j']:.1f} J positive motor work, "
+          f"{g['mass_kg']:.2f} kg)")
+    print("  eta                " + ("n/a" if g["eta"] is None else f"{g['eta']:.3f}"))
+    print("  duty factor        " + ", ".join(f"{k.upper()} {v:.2f}" for k, v in g["duty_factor"].items()))
+    print("  stride             " + ("n/a (no foot stepped twice)" if g["stride_frequency_hz"] is None else
+                                     f"{g['stride_frequency_hz']:.2f} Hz, {1e3 * g['stride_length_m']:+.1f} mm"))
     print(f"  speed              {r['realtime_factor']:.1f}x real time")
     print(f"  wrote {path} and {png}" + (f" and {r['animation']}" if args.animate else ""))
     return 0
@@ -247,6 +257,34 @@ def cmd_optimise(args) -> int:
             print(f"  no profile written: no trial beat the published row; wrote {path}, {r['plots'][0]}")
     if r["interrupted"]:
         return interrupted("ebert-sim", resume)
+    return 0
+
+
+def cmd_robustness(args) -> int:
+    from ..sim import robust
+
+    params, source = robust.load_row(args.mode, args.controller_config)
+    bar = None
+    if not args.json:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.models, desc=f"mode {args.mode} randomised models", unit="model")
+    r = robust.robustness(args.mode, params, n=args.models, seed=args.seed, excite_seconds=args.excite,
+                          step_seconds=args.seconds, progress=(lambda d, t: bar.update(1)) if bar else None)
+    if bar is not None:
+        bar.close()
+    r["controller_file"] = source
+    out = Path(args.out)
+    path = out / f"robustness_mode{args.mode}.json"
+    if not _record(r, path, args.json):
+        print(f"robustness mode {args.mode}: the row of {source} over {args.models} randomised models (seed "
+              f"{args.seed}): {100 * r['success_rate']:.0f} % upright and faster than {r['walk_min_speed_mps']:g} m/s")
+        print(f"  velocity mean {r['velocity_mps']['mean']:+.4f} m/s, min {r['velocity_mps']['min']:+.4f} m/s")
+        print("  trunk mass  stiffness  friction  delay   velocity  upright")
+        for p in r["perturbations"]:
+            print(f"  {p['trunk_mass']:9.3f}  {p['stiffness']:9.3f}  {p['friction']:8.3f}  {p['delay_ms']:3d} ms  "
+                  f"{p['forward_velocity_mps']:+8.4f}  {p['upright']}")
+        print(f"  wrote {path}")
     return 0
 
 
@@ -520,6 +558,18 @@ def main(argv=None) -> int:
     d.add_argument("--out", default="out/sim")
     d.add_argument("--json", action="store_true")
     d.set_defaults(func=cmd_drive)
+    rb = sub.add_parser("robustness", help="a locomotion row over randomised models (mass, springs, friction, delay)")
+    rb.add_argument("--mode", type=int, required=True, choices=range(1, 7))
+    rb.add_argument("--models", type=int, default=20, help="randomised models to run")
+    rb.add_argument("--seed", type=int, default=0, help="seed of the models' sampler")
+    rb.add_argument("--excite", type=float, default=3.0, help="seconds of excitation before stepping")
+    rb.add_argument("--seconds", type=float, default=8.0, help="seconds of stepping")
+    rb.add_argument("--out", default="out/sim")
+    rb.add_argument("--json", action="store_true")
+    rb.add_argument("--controller-config", default=None, metavar="FILE",
+                    help="controller YAML whose row to run (default config/controller_robust.yaml if it has the "
+                         "mode, else config/controller_optimised.yaml, else config/controller.yaml)")
+    rb.set_defaults(func=cmd_robustness)
     g = sub.add_parser("grid", help="16-posture x 6-mode search, bang-bang only, free feet")
     g.add_argument("--seconds", type=float, default=40.0)
     g.add_argument("--modes", default="1,2,3,4,5,6")
@@ -541,7 +591,7 @@ def _check(args) -> None:
             check_positive(f"--{option}", getattr(args, option), "s")
     if getattr(args, "grace", None) is not None and not args.grace > getattr(args, "heartbeat", 0):
         raise UsageError(f"--grace {args.grace}: must be longer than --heartbeat {args.heartbeat} (s)")
-    for option in ("trials", "workers", "heartbeat"):
+    for option in ("trials", "workers", "heartbeat", "models"):
         if getattr(args, option, None) is not None:
             check_at_least(f"--{option}", getattr(args, option), 1)
     if getattr(args, "modes", None) is not None:
