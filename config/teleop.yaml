@@ -17,6 +17,10 @@ buttons:
 axes:
   mode_select: 6          # d-pad left/right: previous / next mode
   amplitude: 7            # d-pad up/down: theta_hat (or eps_tau with eps_modifier)
+drive:                    # cmd_vel for the gait node (ebert-up --extra gait): forward speed while the deadman is held
+  axis: 1                 # left stick y, forward +1
+  max_speed: 0.1          # m/s at full stick
+  deadzone: 0.1           # |stick| below this: 0
 increments:
   theta_hat: 0.01         # rad
   eps_tau: 0.01           # N m

@@ -208,7 +208,10 @@ TELEOP_SCHEMA = Map({
     "axes": Map({"mode_select": Num(0, 15, integer=True), "amplitude": Num(0, 15, integer=True)}),
     "increments": Map({"theta_hat": Num(0.0001, 0.5, unit="rad"), "eps_tau": Num(0.0001, 1.0, unit="N m"),
                        "velocity_limit": Num(0.01, 5.0, unit="rad/s")}),
-})
+    # the stick that commands a forward speed on cmd_vel (the gait node serves it)
+    "drive": Map({"axis": Num(0, 15, integer=True), "max_speed": Num(0.0, 1.0, unit="m/s"),
+                  "deadzone": Num(0.0, 0.9)}),
+}, optional=frozenset({"drive"}), defaults={"drive": {"axis": 1, "max_speed": 0.1, "deadzone": 0.1}})
 
 _INDEX = Num(0, 31, integer=True)
 TELEOP_LAYOUT_SCHEMA = Map({

@@ -129,3 +129,39 @@ def test_up_refuses_cmd_vel_without_a_current_map(tmp_path):
     p = subprocess.run([sys.executable, "-m", "ebert_control.cli.up", "--cmd-vel", "0.05", "--excite", "3"],
                        capture_output=True, text=True, timeout=60, env=env)
     assert p.returncode == 2 and "--cmd-vel and --excite" in p.stderr, p.stderr[-2000:]
+
+
+def test_teleop_left_stick_is_cmd_vel_while_the_deadman_is_held():
+    from sensor_msgs.msg import Joy
+
+    from ebert_control.nodes.teleop import TeleopNode
+
+    def joy(lb, left_y):
+        return Joy(axes=[0.0, left_y, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0], buttons=[0, 0, 0, 0, int(lb), 0, 0, 0, 0, 0, 0])
+
+    rclpy.init()
+    try:
+        ex = make_executor("single")
+        teleop = TeleopNode()
+        probe = rclpy.create_node("teleop_cmd_vel_probe")
+        got = []
+        probe.create_subscription(Twist, "cmd_vel", lambda m: got.append(m), 10)
+        pub = probe.create_publisher(Joy, "joy", 10)
+        for n in (teleop, probe):
+            ex.add_node(n)
+        drive = teleop.mapping["drive"]
+        cases = [(True, 1.0, drive["max_speed"]), (True, 0.55, drive["max_speed"] * (0.55 - drive["deadzone"])
+                                                          / (1 - drive["deadzone"])),
+                 (True, 0.05, 0.0), (False, 1.0, 0.0), (True, -1.0, -drive["max_speed"])]
+        for lb, y, want in cases:
+            n = len(got)
+            pub.publish(joy(lb, y))
+            wait_for(lambda: len(got) > n, EVENT, f"cmd_vel for LB={lb} stick={y}",
+                     step=lambda: ex.spin_once(timeout_sec=0.005))
+            m = got[-1]
+            assert m.linear.x == pytest.approx(want) and (m.linear.y, m.angular.z) == (0.0, 0.0), (lb, y)
+        for n in (teleop, probe):
+            ex.remove_node(n)
+            n.destroy_node()
+    finally:
+        rclpy.shutdown()

@@ -83,6 +83,18 @@ class TeleopMapper:
         before = round(self._axes[index]) if index < len(self._axes) else 0
         return int(now) if now != 0 and before == 0 else 0
 
+    def forward_speed(self) -> float:
+        """The forward speed (m/s) the drive stick commands after the last update(): drive.max_speed
+        x the stick's travel beyond drive.deadzone; 0 without the deadman or with unusable input."""
+        d = self.m["drive"]
+        axes, buttons = self._axes, self._buttons
+        if not buttons or not axes or d["axis"] >= len(axes) or not self.deadman(buttons):
+            return 0.0
+        a = max(-1.0, min(1.0, axes[d["axis"]]))
+        if abs(a) <= d["deadzone"]:
+            return 0.0
+        return d["max_speed"] * math.copysign((abs(a) - d["deadzone"]) / (1.0 - d["deadzone"]), a)
+
     def update(self, axes, buttons, cur: Current) -> list[Action]:
         m, b = self.m, self.m["buttons"]
         axes, buttons = self.sanitise(axes, buttons)

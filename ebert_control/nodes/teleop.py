@@ -1,8 +1,10 @@
 """teleop: sensor_msgs/Joy -> the controller's parameters (validated there), the deadman and the e-stop.
 
 Subscribes joy and controller_state; publishes deadman (std_msgs/Bool, with every Joy:
-whether the deadman button is held; the controller moves only while it is) and e_stop
-(std_msgs/Bool); calls <controller>/set_parameters_atomically
+whether the deadman button is held; the controller moves only while it is), e_stop
+(std_msgs/Bool) and cmd_vel (geometry_msgs/Twist, with every Joy: linear.x from the drive
+stick, teleop.yaml's drive section, while the deadman is held, else 0; the gait node serves
+it); calls <controller>/set_parameters_atomically
 (rcl_interfaces/SetParametersAtomically), so that a change of several parameters (the step
 button: operating_mode and posture) is validated and applied as one.
 
@@ -24,6 +26,7 @@ import time
 from ebert_msgs.msg import ControllerState
 from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.srv import SetParametersAtomically
+from geometry_msgs.msg import Twist
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Joy
@@ -71,6 +74,7 @@ class TeleopNode(Node):
         self.client = self.create_client(SetParametersAtomically, f"{target}/set_parameters_atomically")
         self.pub_estop = self.create_publisher(Bool, "e_stop", 10)
         self.pub_deadman = self.create_publisher(Bool, "deadman", 10)
+        self.pub_cmd_vel = self.create_publisher(Twist, "cmd_vel", 10)
         self.create_subscription(Joy, "joy", self._on_joy, 10)
         self.create_subscription(ControllerState, "controller_state", self._on_state, LATCHED_QOS)
         self._last_joy = time.monotonic()
@@ -128,6 +132,9 @@ class TeleopNode(Node):
 
     def _set_held(self, held: bool) -> None:
         self.pub_deadman.publish(Bool(data=held))
+        twist = Twist()
+        twist.linear.x = self.mapper.forward_speed() if held else 0.0
+        self.pub_cmd_vel.publish(twist)
         if not held:
             # motion requests not yet answered are void once the deadman is released
             self.pending = [r for r in self.pending if r.params.get("operating_mode") not in MOVING]
