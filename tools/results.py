@@ -53,12 +53,15 @@ def _verbatim(outputs: list[str]) -> str:
 
 
 def _excite_table(outputs: list[str]) -> str:
-    rows = ["| mode | f [Hz] | linear [Hz] | amplitude [mm] | eta | firings | valid |", "|---|---|---|---|---|---|---|"]
+    rows = ["| mode | f [Hz] | linear [Hz] | amplitude [mm] | eta | firings | xd_b at firing / amplitude "
+            "(median) | valid |",
+            "|---|---|---|---|---|---|---|---|"]
     for out in outputs:
         r = json.loads(out)
         eta = "n/a" if r.get("eta") is None else f"{r['eta']:.2f}"
         rows.append(f"| M{r['mode']} | {r['frequency_hz']:.3f} | {r['predicted_frequency_hz']:.3f} | "
-                    f"{r['amplitude'] * 1e3:.2f} | {eta} | {r['firings']} | {r.get('valid', '')} |")
+                    f"{r['amplitude'] * 1e3:.2f} | {eta} | {r['firings']} | "
+                    f"{r['xd_b_at_firing_over_amplitude_median']:.3f} | {r.get('valid', '')} |")
     return "\n".join(rows) + "\n"
 
 
@@ -192,7 +195,7 @@ GENERATORS: list[Generator] = [
                for m in range(1, 7)],
               format=_excite_table,
               note="Published sim parameters (standing posture; velocity limit 5 rad/s for M5 and M6); "
-                   "eta over whole cycles of the last part of the run."),
+                   "frequency, amplitudes and eta over the second half of the run (eta over its whole cycles)."),
     Generator("modes_nnm_edge", "Nonlinear normal modes to the edge of the pinned-feet model (standing)", "experiments",
               [_cli("modes", "nnm", "--posture", "standing", "--max-steps", "30", "--rtol", "1e-8", "--samples", "60",
                     "--workers", "1", "--no-write", "--out", "{tmp}", "--json"),
