@@ -58,10 +58,13 @@ def test_the_map_holds_every_point_of_the_grid_study(tiny_map):
     for p in pts:
         t = by_trial[p["step_scale"]]
         assert p["velocity_mps"] == pytest.approx(t["velocity_mps"], abs=1e-6)
-        assert p["stride_m"] == pytest.approx(p["velocity_mps"] / p["stride_hz"], abs=1e-5)
+        if "stride_hz" in p:                          # a foot touched down twice in the stepping time
+            assert p["stride_m"] == pytest.approx(p["velocity_mps"] / p["stride_hz"], abs=1e-5)
         assert isinstance(p["upright"], bool) and abs(p["lateral_mps"]) < 1.0
-        if src["cost_of_transport"] == "not measured":
-            assert "cost_of_transport" not in p
+        # the cost of transport exists exactly for the points that moved forward
+        assert ("cost_of_transport" in p) == (p["velocity_mps"] > 0)
+        if "cost_of_transport" in p:
+            assert p["cost_of_transport"] == pytest.approx(t["cost_of_transport"], rel=1e-5) and p["cost_of_transport"] > 0
     assert "skipped" in by_trial[3.0]
     assert all(Path(png).is_file() for png in rec["plots"]) and len(rec["plots"]) == 2
 

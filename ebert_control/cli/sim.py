@@ -425,7 +425,7 @@ def cmd_gaitmap(args) -> int:
     path = out / "gaitmap.json"
     resume = (f"ebert-sim gaitmap --modes {','.join(map(str, modes))} --theta-hat-factors {args.theta_hat_factors} "
               f"--step-scales {args.step_scales} --excite {args.excite:g} --seconds {args.seconds:g} "
-              f"--storage {storage} --out {args.out}")
+              f"--storage {storage} --out {args.out} --map-out {map_path} --controller-config {controller_source()}")
     if not _record(rec, path, args.json):
         print(f"gait map: {r['points_done']} of {r['grid_points']} points ({len(modes)} modes x {len(factors)} theta_hat "
               f"x {len(scales)} step scales), {args.workers} worker(s), {r['wall_s']:.0f} s; study {r['study']}")
@@ -441,8 +441,8 @@ def cmd_gaitmap(args) -> int:
                       + (f" {q['cost_of_transport']:6.2f}" if "cost_of_transport" in q else f" {'-':>6s}")
                       + f" {q['upright']}")
         if data["source"]["cost_of_transport"] == "not measured":
-            print("  cost of transport: not measured (the simulation's step record has none): the selector "
-                  "prefers the lower mode number where costs are missing")
+            print("  cost of transport: not measured (no point moved forward): the selector prefers the lower "
+                  "mode number where costs are missing")
         print(f"  wrote {map_path if written else '(no map: sweep incomplete)'}, {path}"
               + "".join(f", {p}" for p in pngs))
     if r["interrupted"]:

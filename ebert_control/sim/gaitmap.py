@@ -11,10 +11,10 @@ study's finished trials (a point run twice, as a grid sampler can do with parall
 counts once).
 
 Measured per point: forward velocity (trunk x displacement / stepping time), lateral drift
-(y), yaw rate, stride frequency (the dominant peak of the spectrum of the trunk velocity along
-the mode), stride length (speed / stride frequency), upright (experiments.upright), and the cost
-of transport where `experiments.step` reports one (`cost_of_transport`); where it does not, the
-field is left out and the map says so (`cost_of_transport: not measured`).
+(y), yaw rate, stride frequency and length (experiments.gait_metrics: from the feet's
+touchdowns), upright (experiments.upright), and the cost of transport (positive motor work /
+(m g distance), gait_metrics), which exists only for a point that moved forward: elsewhere the
+field is left out.
 
 The map records the model hash (robot, modes and controller files as validated) it was built
 for; `load` refuses a map whose hash differs from the current files' (the rows changed:
@@ -66,19 +66,18 @@ def measure(mode: int, factor: float, scale: float, excite_seconds: float, step_
     if p is None:
         return {"skipped": "theta_hat or a step outside the controller's bounds"}
     r = step(default(), mode, excite_seconds=excite_seconds, step_seconds=step_seconds, profile=profile, params=p,
-             keep_log=False)
+             keep_log=False, gait=True)
     log = r["_log"]
     yaw = np.unwrap(log["x"][:, 5])
     t = log["t"]
     yaw_rate = float((yaw[-1] - yaw[0]) / (t[-1] - t[0])) if len(t) > 1 else 0.0
-    f = r["gait_frequency_peaks_hz"][0] if r["gait_frequency_peaks_hz"] else None
-    v = r["forward_velocity_mps"]
+    g = r["gait"]
     out = {"theta_hat": p["theta_hat"], "theta_hat_factor": factor, "step_scale": scale,
-           "velocity_mps": v, "lateral_mps": r["lateral_drift_mps"], "yaw_rate_rps": yaw_rate,
-           "stride_hz": f, "stride_m": (v / f) if f else None, "upright": bool(r["upright"]),
+           "velocity_mps": r["forward_velocity_mps"], "lateral_mps": r["lateral_drift_mps"], "yaw_rate_rps": yaw_rate,
+           "stride_hz": g["stride_frequency_hz"], "stride_m": g["stride_length_m"], "upright": bool(r["upright"]),
            "valid": bool(r["valid"])}
-    if r.get("cost_of_transport") is not None:
-        out["cost_of_transport"] = float(r["cost_of_transport"])
+    if g["cost_of_transport"] is not None:
+        out["cost_of_transport"] = float(g["cost_of_transport"])
     return out
 
 
@@ -86,10 +85,13 @@ def search_space(modes, factors, scales) -> dict:
     return {"mode": list(modes), "theta_hat_factor": list(factors), "step_scale": list(scales)}
 
 
+MEASURES = 2              # what a point records; a change of it is another study
+
+
 def study_name(modes, factors, scales, profile: str, model: str) -> str:
     import hashlib
 
-    key = repr((sorted(modes), sorted(factors), sorted(scales), profile, model))
+    key = repr((sorted(modes), sorted(factors), sorted(scales), profile, model, MEASURES))
     return f"ebert_gaitmap_{profile}_{hashlib.sha256(key.encode()).hexdigest()[:10]}"
 
 
