@@ -26,6 +26,7 @@ ENTRY_POINTS = [
     "ebert-sim = ebert_control.cli.sim:main",
     "ebert-bag = ebert_control.cli.bag:main",
     "ebert-identify = ebert_control.cli.identify:main",
+    "ebert-commission = ebert_control.cli.commission:main",
 ]
 
 setup(
