@@ -76,7 +76,10 @@ class Samples:
 
 
 class Rig:
-    """What the steps need of the robot (or its fake)."""
+    """What the steps need of the robot (or its fake). `latency`: how long after a command
+    its effect shows in the samples (s): ROS delivery, not the bridge core in-process."""
+
+    latency = 0.0
 
     def drives(self) -> list[dict]:
         raise NotImplementedError
@@ -258,10 +261,11 @@ def step_directions(rig: Rig, robot: Robot, pose: str, joints=range(12)) -> dict
                 th[j] += STEP_AMPLITUDE * x
                 return th
 
-            moved = rig.move(target, STEP_RAMP)
+            rig.move(target, STEP_RAMP)
+            if rig.latency:                  # the samples arrive late: hold until they show the hold
+                rig.move(lambda t, j=j: target(STEP_RAMP, j), rig.latency)
             held = rig.move(lambda t, j=j: target(STEP_RAMP + t, j), STEP_HOLD)
-            rig.move(lambda t, j=j: target(STEP_RAMP + STEP_HOLD + t, j), STEP_RAMP + 0.1)
-            del moved
+            rig.move(lambda t, j=j: target(STEP_RAMP + STEP_HOLD + t, j), STEP_RAMP + 0.1 + rig.latency)
             d_theta = float(held.theta[:, j].mean() - before.theta[:, j].mean())
             d_q = float(held.q[:, j].mean() - before.q[:, j].mean())
             d_tau = float(held.torque[:, j].mean() - before.torque[:, j].mean())

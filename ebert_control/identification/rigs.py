@@ -15,6 +15,8 @@ import numpy as np
 from ..robot import JOINT_NAMES
 from .commission import CommissionError, Rig, Samples
 
+COMMAND_PERIOD = 0.004       # s between motor commands over ROS (the bridge holds after 20 ms without one)
+
 
 def _samples(rows) -> Samples:
     arr = [np.array(c) for c in zip(*rows)] if rows else [np.zeros((0, 12))] * 4 + [np.zeros((0, 3))] * 2
@@ -116,7 +118,9 @@ class BridgeRig(Rig):
 class RosRig(Rig):
     """A running hardware_bridge node: its streams, ~/enable and ~/disable, motor_commands."""
 
-    def __init__(self, bridge_node: str = "/hardware_bridge", timeout: float = 5.0):
+    latency = 0.5            # s: a loaded host delivers the 1 kHz streams with a backlog
+
+    def __init__(self, bridge_node: str = "/hardware_bridge", timeout: float = 30.0):
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -129,13 +133,18 @@ class RosRig(Rig):
         self.node = rclpy.create_node("ebert_commission")
         self.timeout = timeout
         self.bridge_node = bridge_node.rstrip("/")
+        from ..nodes.wire import joint_state_codec, raw_imu_codec
+
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.motor, self.link, self.imu = [], [], []
         self.diag = {}
         self._collect = False
-        self.node.create_subscription(JointState, "motor_states", self._on_motor, qos)
-        self.node.create_subscription(JointState, "link_states", self._on_link, qos)
-        self.node.create_subscription(Imu, "imu/data_raw", self._on_imu, qos)
+        # serialized messages decoded by the stack's codecs: three 1 kHz streams in Python
+        self._c_motor, self._c_link, self._c_imu = joint_state_codec(), joint_state_codec(effort=False), \
+            raw_imu_codec("imu_link")
+        self.node.create_subscription(JointState, "motor_states", self._on_motor, qos, raw=True)
+        self.node.create_subscription(JointState, "link_states", self._on_link, qos, raw=True)
+        self.node.create_subscription(Imu, "imu/data_raw", self._on_imu, qos, raw=True)
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 10)
         self.pub = self.node.create_publisher(JointState, "motor_commands", 10)
         self.srv_enable = self.node.create_client(Trigger, f"{self.bridge_node}/enable")
@@ -147,19 +156,18 @@ class RosRig(Rig):
     def close(self) -> None:
         self.node.destroy_node()
 
-    def _on_motor(self, m):
+    def _on_motor(self, data):
         if self._collect:
-            self.motor.append((np.array(m.position), np.array(m.effort) if len(m.effort) else np.zeros(12),
-                               self._last["q"].copy(), self._last["qd"].copy(), self._last["gyro"].copy(),
-                               self._last["accel"].copy()))
+            v = self._c_motor.decode(data)
+            self.motor.append((v[2], v[4], self._last["q"], self._last["qd"], self._last["gyro"], self._last["accel"]))
 
-    def _on_link(self, m):
-        self._last["q"] = np.array(m.position)
-        self._last["qd"] = np.array(m.velocity) if len(m.velocity) else np.zeros(12)
+    def _on_link(self, data):
+        v = self._c_link.decode(data)
+        self._last["q"], self._last["qd"] = v[2], v[3]
 
-    def _on_imu(self, m):
-        self._last["gyro"] = np.array([m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z])
-        self._last["accel"] = np.array([m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z])
+    def _on_imu(self, data):
+        v = self._c_imu.decode(data)
+        self._last["gyro"], self._last["accel"] = np.array(v[2:5]), np.array(v[5:8])
 
     def _on_diag(self, m):
         for s in m.status:
@@ -221,8 +229,14 @@ class RosRig(Rig):
         t0 = time.monotonic()
         msg = self.JointState(name=list(JOINT_NAMES))
 
+        last = [-1.0]
+
         def publish():
-            msg.position = [float(v) for v in targets(time.monotonic() - t0)]
+            now = time.monotonic()
+            if now - last[0] < COMMAND_PERIOD:
+                return
+            last[0] = now
+            msg.position = [float(v) for v in targets(now - t0)]
             msg.header.stamp = self.node.get_clock().now().to_msg()
             self.pub.publish(msg)
             if self.diag.get("mode") not in (None, "active"):
@@ -231,4 +245,7 @@ class RosRig(Rig):
 
         self._spin_for(seconds, publish)
         self._collect = False
+        if self.diag.get("mode") not in (None, "active"):
+            raise CommissionError(f"the bridge left active during the motion: {self.diag.get('mode')} "
+                                  f"({self.diag.get('cause')})")
         return _samples([(th, q, qd, tau, g, a) for th, tau, q, qd, g, a in self.motor])
