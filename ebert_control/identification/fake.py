@@ -25,7 +25,7 @@ from ..robot import Robot
 
 ENCODER_STEP = 2 * np.pi / 16384          # rad, 14-bit motor encoder and hall sensors
 TORQUE_STEP = pdo.RATED_TORQUE / 1000.0   # N m, drive torque feedback resolution
-SEGMENT_MASS = 0.001                      # kg per leg segment: near the analysis model's massless legs
+SEGMENT_MASS = 0.02                       # kg per leg segment, the simulator's default (the model's are massless)
 
 
 @dataclass
