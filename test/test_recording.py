@@ -128,7 +128,12 @@ def test_sigterm_leaves_a_readable_bag(tmp_path):
             pub.wait()
     assert rec.returncode == 0, err[-2000:]
     assert (bag / "metadata.yaml").is_file()
-    counts, _ = _rosbags_counts(bag)
+    # the calibration the robot description merged (none here) is named in the metadata
+    import yaml
+
+    custom = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["custom_data"]
+    assert custom["ebert_robot"] == "ebert" and "ebert_calibration" in custom and "ebert_calibration_sha256" in custom
+    counts, _ = _rosbags_counts(bag)                      # rosbags reads the custom_data map too
     assert counts["/motor_states"] > 500
     assert _mcap_counts(bag)[0] == counts
 
