@@ -399,5 +399,5 @@ def plot(points: list, grids: dict, reference: dict, stamp: str):
         ax.grid(True, alpha=0.3)
     handles = [Line2D([], [], marker="o", ls="", color=c, label=a) for a, c in AXIS_COLORS.items()]
     axes[-1].legend(handles=handles, title="dominant", fontsize=8, loc="upper left")
-    fig.text(0.99, 0.995, stamp, fontsize=6, ha="right", va="top", color="0.4")
+    fig.text(0.99, 0.005, stamp, fontsize=6, ha="right", va="bottom", color="0.4")
     return fig
