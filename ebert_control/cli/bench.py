@@ -8,6 +8,7 @@
   ebert-bench soak [--minutes N] [--json]
   ebert-bench ethercat-faults [--json]
   ebert-bench can-wire [--cycles N] [--json]
+  ebert-bench cycle-cost [--cycles N] [--warmup N] [--blocks N] [--no-callgrind] [--json]
 """
 from __future__ import annotations
 
@@ -812,6 +813,19 @@ def cmd_ethercat_faults(args) -> int:
     return 0
 
 
+def cmd_cycle_cost(args) -> int:
+    """The composed chain's cycle work: instructions per cycle (callgrind) and thread CPU per
+    cycle, each against a reference workload in the same run (cli/cycle_cost.py says how)."""
+    from . import cycle_cost
+
+    record = cycle_cost.measure(args.cycles, args.warmup, args.blocks, callgrind=not args.no_callgrind)
+    if args.json:
+        print_json(record)
+    else:
+        cycle_cost.print_record(record)
+    return 1 if cycle_cost.problems(record) else 0
+
+
 def cmd_sim(args) -> int:
     """Headless simulation speed (controller in the loop, one core) and the optimisation's wall time."""
     import tempfile
@@ -954,6 +968,11 @@ SUBCOMMANDS = {
                         {}),
     "can-wire": (cmd_can_wire, "the 28 frames of a cycle over the pty CAN wires to the drives' own process",
                  {"--cycles": (int, 3000, "cycles")}),
+    "cycle-cost": (cmd_cycle_cost, "the composed chain's work per cycle: instructions (callgrind) and CPU, "
+                                   "each against a reference workload in the same run",
+                   {"--cycles": (int, 1000, "measured cycles"), "--warmup": (int, 300, "cycles before"),
+                    "--blocks": (int, 40, "timed blocks, each beside a reference run"),
+                    "--no-callgrind": (bool, False, "thread CPU only (no valgrind run)")}),
     "sim": (cmd_sim, "headless simulation speed and a 150-trial optimisation's wall time",
             {"--seconds": (float, 20.0, "simulated seconds per speed run"),
              "--trials": (int, 150, "optimisation trials (0: skip)"), "--workers": (int, 2, "optimisation workers")}),

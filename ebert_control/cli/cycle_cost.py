@@ -1,0 +1,348 @@
+"""ebert-bench cycle-cost: the composed chain's work per 1 kHz cycle, in figures that the
+host's load does not move.
+
+The five nodes of the control chain are built in one process as `ebert-bench loop` builds
+its composed setup (in-process delivery, the loopback fake: emulated drives and sensor
+board in the process, rigid plant, mode 3, the controller exciting), then the bridge node's
+cycle callback is called by hand on a virtual clock: 1 ms per cycle plus 1 us per look at
+the clock, so every run does the same cycles, whatever the host's speed, load or steal
+time. What a cycle is here: the bridge core, the CAN master and the emulated drives behind
+it, the board's pty, the four nodes' callbacks and the in-process delivery between them.
+Not in it: the executor's timer dispatch, the 1 Hz / 10 Hz diagnostics timers, DDS threads.
+
+Two figures, each against a reference workload run in the same process:
+- instructions: the child runs under valgrind's callgrind, collecting only inside the
+  measured calls (each call goes through a ctypes callback, whose C entry
+  `_CallPythonObject` toggles collection on and off and dumps the counts on exit).
+  Instruction counts do not depend on load: repeated runs agree to about 0.1 %.
+- thread CPU time per cycle, interleaved block by block with the reference; the ratio
+  cancels most of the host's speed and steal, the microseconds do not.
+The reference workload is a fixed mix of what a cycle does (bytecode, small numpy arrays,
+struct packing, dict look-ups); its instruction count changes only with the Python or numpy
+build, so "cycle / reference" compares across machines and builds as well.
+
+Child: python -m ebert_control.cli.cycle_cost --child ...; prints one JSON line.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+CALLGRIND_ENTRY = "_CallPythonObject"     # CPython's ctypes: the C function that calls a Python callback
+REFERENCE_ROUNDS = 100
+
+
+# ---- the virtual clock ------------------------------------------------------------------------
+
+class VirtualClock:
+    """time.monotonic/perf_counter/time/time_ns (and the _ns forms) replaced in the `time`
+    module, before the stack is imported (so default arguments such as clock=time.monotonic
+    bind to it). Real time until freeze(); then it moves only by advance() and by `per_read`
+    at every read (a loop that waits for the clock to pass a deadline still ends)."""
+
+    NAMES = ("monotonic", "perf_counter", "time", "monotonic_ns", "perf_counter_ns", "time_ns")
+
+    def __init__(self, per_read: float = 1e-6):
+        self.real = {n: getattr(time, n) for n in self.NAMES}
+        self.per_read = per_read
+        self.frozen = False
+        self.t = 0.0                      # virtual seconds since freeze()
+        self._mono0 = self._wall0 = 0.0
+
+    def install(self) -> None:
+        time.monotonic = time.perf_counter = self.monotonic
+        time.monotonic_ns = time.perf_counter_ns = lambda: int(self.monotonic() * 1e9)
+        time.time = self.wall
+        time.time_ns = lambda: int(self.wall() * 1e9)
+
+    def freeze(self) -> None:
+        self._mono0, self._wall0 = self.real["monotonic"](), self.real["time"]()
+        self.t = 0.0
+        self.frozen = True
+
+    def monotonic(self) -> float:
+        if not self.frozen:
+            return self.real["monotonic"]()
+        self.t += self.per_read
+        return self._mono0 + self.t
+
+    def wall(self) -> float:
+        if not self.frozen:
+            return self.real["time"]()
+        self.t += self.per_read
+        return self._wall0 + self.t
+
+    def advance(self, dt: float) -> None:
+        self.t += dt
+
+
+# ---- the reference workload -----------------------------------------------------------------------
+
+def reference_workload(rounds: int = REFERENCE_ROUNDS) -> float:
+    """The unit of the ratios. Fixed: changing it changes every recorded ratio."""
+    import numpy as np
+
+    pack = struct.Struct("<iIh")
+    a = np.zeros(12)
+    k = np.linspace(0.1, 1.2, 12)
+    table: dict[int, bytes] = {}
+    acc = 0.0
+    for i in range(rounds):
+        a = np.minimum(np.maximum(a * 0.5 + k, -2.0), 2.0)
+        values = a.tolist()
+        table[i & 31] = pack.pack(i, i & 0xFFFF, int(values[i % 12] * 1000))
+        x, y, z = pack.unpack(table[i & 31])
+        acc += x * 1e-6 + y * 1e-9 + z * 1e-3 + sum(values[:3])
+    return acc
+
+
+# ---- the child: the chain, cycles by hand ---------------------------------------------------------------
+
+def _trampoline(fn):
+    """fn called through a ctypes callback (the callgrind collection window); re-raises
+    what fn raised (ctypes only prints exceptions of callbacks)."""
+    import ctypes
+
+    box = {}
+
+    def body():
+        try:
+            box["value"] = fn()
+        except BaseException as exc:      # noqa: BLE001: re-raised below
+            box["error"] = exc
+
+    ctypes.CFUNCTYPE(None)(body)()
+    if "error" in box:
+        raise box["error"]
+    return box.get("value")
+
+
+def _child(argv) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser()
+    p.add_argument("--child", action="store_true")
+    p.add_argument("--cycles", type=int, default=1000)
+    p.add_argument("--warmup", type=int, default=300)
+    p.add_argument("--blocks", type=int, default=0, help="timed blocks (0: instructions only)")
+    args = p.parse_args(argv)
+
+    clock = VirtualClock()
+    clock.install()                                  # before the stack is imported
+
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
+
+    from ..bridge.core import Mode
+    from ..bringup.graph import chain_specs, in_process
+    from ..nodes.common import freeze_heap, make_executor
+    from .bench import PartTimer
+
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    specs = in_process(chain_specs(mode=3, posture="standing", profile="sim"))
+    ex = make_executor("events")
+    nodes = [s.create() for s in specs]
+    for n in nodes:
+        ex.add_node(n)
+    bridge = nodes[0]
+    freeze_heap()
+    from rclpy.task import Future
+
+    never, end = Future(), clock.real["monotonic"]() + 1.0
+    while clock.real["monotonic"]() < end:           # latched topics (the controller's velocity limit)
+        ex.spin_until_future_complete(never, timeout_sec=0.05)
+    clock.freeze()                                   # from here on: cycles by hand, virtual time
+    period = 1.0 / bridge.settings["rate_hz"]
+
+    def cycles(n: int) -> None:
+        for _ in range(n):
+            clock.advance(period)
+            bridge._cycle()
+
+    def until(what, predicate, limit=3000):
+        for _ in range(limit):
+            if predicate():
+                return
+            cycles(1)
+        raise RuntimeError(f"cycle-cost: {what} not reached in {limit} cycles "
+                           f"(bridge {bridge.bridge.mode.value}: {bridge.bridge.cause})")
+
+    until("a sensor-board frame", lambda: bridge.bridge._have_sample)
+    ok, why = bridge.enable()
+    if not ok:
+        raise RuntimeError(f"cycle-cost: bridge did not enable: {why}")
+    until("ACTIVE", lambda: bridge.bridge.mode is Mode.ACTIVE)
+    controller = nodes[-1]
+    controller.set_parameters([Parameter("operating_mode", value="excite")])
+    cycles(args.warmup)
+    reporters = {n.get_name(): n.reporter for n in nodes if hasattr(n, "reporter")}
+
+    def counts():
+        return {"cycles": bridge.loop_cycles, "fresh": bridge.loop_fresh,
+                "stale": {k: r.stale_count for k, r in reporters.items()}}
+
+    c0 = counts()
+    out = {"cycles": args.cycles, "warmup": args.warmup, "reference_rounds": REFERENCE_ROUNDS}
+    # the callgrind windows: reference, the cycles, reference again (three dumps in this order)
+    _trampoline(reference_workload)
+    _trampoline(lambda: cycles(args.cycles))
+    _trampoline(reference_workload)
+    if args.blocks:
+        per = max(1, args.cycles // args.blocks)
+        thread = time.thread_time_ns
+        ref_ns, cyc_ns = [], []
+        for _ in range(args.blocks):
+            t0 = thread()
+            reference_workload()
+            t1 = thread()
+            cycles(per)
+            t2 = thread()
+            ref_ns.append(t1 - t0)
+            cyc_ns.append((t2 - t1) / per)
+        ratios = sorted(c / r for c, r in zip(cyc_ns, ref_ns))
+        timer = PartTimer()                           # where a cycle's CPU goes, in a pass of its own
+        timer.instrument(bridge, "bridge")
+        for n, s in zip(nodes, specs):
+            if s.name in PartTimer.PARTS and n is not bridge:
+                timer.instrument(n, s.name)
+        part_cycles = per * max(1, args.blocks // 2)
+        wrapped = timer.wrap("bridge", bridge._cycle)
+        for _ in range(part_cycles):
+            clock.advance(period)
+            wrapped()
+        timer.restore()
+        med = lambda v: sorted(v)[len(v) // 2]       # noqa: E731
+        out["time"] = {"blocks": args.blocks, "cycles_per_block": per,
+                       "cycle_cpu_us": med(cyc_ns) / 1e3, "reference_cpu_us": med(ref_ns) / 1e3,
+                       "ratio": ratios[len(ratios) // 2], "ratio_p10": ratios[len(ratios) // 10],
+                       "ratio_p90": ratios[(9 * len(ratios)) // 10],
+                       "by_part_us": {k: v / 1e3 / part_cycles for k, v in timer.ns.items()}}
+    c1 = counts()
+    done = c1["cycles"] - c0["cycles"]
+    out.update(measured_cycles=done, fresh_ratio=(c1["fresh"] - c0["fresh"]) / max(done, 1),
+               stale_outputs={k: c1["stale"][k] - c0["stale"][k] for k in reporters},
+               bridge_mode=bridge.bridge.mode.value, bridge_cause=bridge.bridge.cause)
+    sys.stdout.write("CYCLE-COST " + json.dumps(out) + "\n")
+    sys.stdout.flush()
+    clock.frozen = False                             # real time again: the stop sequence's hold and ramp
+    for n in nodes:
+        if hasattr(n, "on_shutdown"):
+            n.on_shutdown()
+    os._exit(0)                                      # the graph's threads: no orderly teardown needed
+
+
+# ---- the parent ---------------------------------------------------------------------------------------
+
+def _run_child(args: list[str], prefix: list[str] | None = None, timeout: float = 1800.0) -> dict:
+    cmd = (prefix or []) + [sys.executable, "-m", "ebert_control.cli.cycle_cost", "--child"] + args
+    # the venv's interpreter re-executes itself once to set its library path, unless this
+    # environment (the parent's, already re-executed) says it is done: valgrind would lose it
+    proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=timeout,
+                          env=dict(os.environ))
+    line = next((ln for ln in proc.stdout.splitlines() if ln.startswith("CYCLE-COST ")), None)
+    if proc.returncode != 0 or line is None:
+        tail = "\n".join(proc.stderr.strip().splitlines()[-15:])
+        raise RuntimeError(f"cycle-cost child failed (exit {proc.returncode}):\n{tail}")
+    return json.loads(line[len("CYCLE-COST "):])
+
+
+def _callgrind_totals(directory: Path) -> list[int]:
+    """The per-call dumps' instruction totals, in dump order."""
+    dumps = []
+    for f in directory.iterdir():
+        suffix = f.name.rsplit(".", 1)[-1]
+        if f.name.startswith("cg.out.") and suffix.isdigit():
+            for line in f.read_text(errors="replace").splitlines():
+                if line.startswith("totals:") or line.startswith("summary:"):
+                    dumps.append((int(suffix), int(line.split()[1])))
+                    break
+    return [v for _, v in sorted(dumps)]
+
+
+def measure(cycles: int = 1000, warmup: int = 300, blocks: int = 40, callgrind: bool = True) -> dict:
+    """Both figures (instructions only where valgrind is installed), each child its own process."""
+    import platform
+
+    record: dict = {"cycles": cycles, "warmup": warmup, "python": platform.python_version()}
+    try:
+        import numpy
+
+        record["numpy"] = numpy.__version__
+    except ImportError:
+        pass
+    timed = _run_child(["--cycles", str(cycles), "--warmup", str(warmup), "--blocks", str(blocks)])
+    record["time"] = timed["time"]
+    record["checks"] = {k: timed[k] for k in ("measured_cycles", "fresh_ratio", "stale_outputs", "bridge_mode")}
+    valgrind = shutil.which("valgrind") if callgrind else None
+    if callgrind and valgrind is None:
+        record["instructions"] = {"skipped": "valgrind is not installed"}
+    elif valgrind:
+        with tempfile.TemporaryDirectory(prefix="ebert-cycle-cost-") as tmp:
+            prefix = [valgrind, "--tool=callgrind", f"--callgrind-out-file={tmp}/cg.out", "--collect-atstart=no",
+                      f"--toggle-collect={CALLGRIND_ENTRY}", f"--dump-after={CALLGRIND_ENTRY}"]
+            counted = _run_child(["--cycles", str(cycles), "--warmup", str(warmup)], prefix=prefix)
+            totals = _callgrind_totals(Path(tmp))
+        if len(totals) < 3:
+            record["instructions"] = {"skipped": f"callgrind wrote {len(totals)} per-call dumps, not 3 "
+                                                 f"(is {CALLGRIND_ENTRY} in this Python's symbols?)"}
+        else:
+            ref_a, chain, ref_b = totals[-3:]
+            per_cycle = chain / counted["measured_cycles"]
+            ref = (ref_a + ref_b) / 2
+            record["instructions"] = {"per_cycle": per_cycle, "reference": ref,
+                                      "reference_spread": abs(ref_a - ref_b) / ref,
+                                      "ratio": per_cycle / ref}
+            record["checks_callgrind"] = {k: counted[k] for k in ("measured_cycles", "fresh_ratio",
+                                                                  "stale_outputs", "bridge_mode")}
+    return record
+
+
+def problems(record: dict) -> list[str]:
+    """Why the measured cycles were not the whole chain's work (empty: they were)."""
+    out = []
+    for key in ("checks", "checks_callgrind"):
+        c = record.get(key)
+        if not c:
+            continue
+        if c["bridge_mode"] != "active":
+            out.append(f"{key}: bridge {c['bridge_mode']} after the cycles")
+        if c["fresh_ratio"] < 0.999:
+            out.append(f"{key}: {c['fresh_ratio']:.2%} of cycles answered by a fresh command")
+        stale = {k: v for k, v in c["stale_outputs"].items() if v}
+        if stale:
+            out.append(f"{key}: stale outputs {stale}")
+    return out
+
+
+def print_record(record: dict) -> None:
+    t = record["time"]
+    print(f"cycle-cost: the composed chain's cycle work (bridge + CAN master + emulated drives + board pty + "
+          f"sea_torque + imu_fusion + tau_z + controller), cycles by hand on a virtual clock, "
+          f"{record['cycles']} cycles after {record['warmup']}")
+    ins = record.get("instructions", {})
+    if "per_cycle" in ins:
+        print(f"  instructions (callgrind): {ins['per_cycle'] / 1e6:.3f} M per cycle; reference workload "
+              f"{ins['reference'] / 1e6:.3f} M (its two runs {ins['reference_spread']:.2%} apart); "
+              f"cycle / reference {ins['ratio']:.3f}")
+    else:
+        print(f"  instructions: {ins.get('skipped', 'not measured')}")
+    print(f"  thread CPU (median of {t['blocks']} blocks of {t['cycles_per_block']} cycles, each beside a reference "
+          f"run): {t['cycle_cpu_us']:.0f} us per cycle, reference {t['reference_cpu_us']:.0f} us; cycle / reference "
+          f"{t['ratio']:.3f} (p10 {t['ratio_p10']:.3f}, p90 {t['ratio_p90']:.3f})")
+    print("  by part (thread CPU, exclusive): " + ", ".join(f"{k} {v:.0f} us" for k, v in t["by_part_us"].items()))
+    for p in problems(record):
+        print(f"  NOT THE WHOLE CHAIN: {p}")
+
+
+if __name__ == "__main__":
+    if "--child" in sys.argv[1:]:
+        sys.exit(_child(sys.argv[1:]))
+    sys.exit("use ebert-bench cycle-cost")
