@@ -496,7 +496,7 @@ class Bridge:
             q = np.asarray(s.q, dtype=float)
             finite = bool(np.isfinite(q).all()) if not math.isfinite(float(q.sum())) else True
             link_ok = bool(s.flags & FLAG_LINK_VALID) and finite
-            imu_ok = bool(s.flags & FLAG_IMU_VALID) and math.isfinite(float(np.sum(s.gyro) + np.sum(s.accel)))
+            imu_ok = bool(s.flags & FLAG_IMU_VALID) and math.isfinite(float(s.gyro.sum() + s.accel.sum()))
             if link_ok:
                 if self._have_sample and self._link_valid:
                     # differentiate over the board's own time stamps: free of the host's scheduling
@@ -509,7 +509,7 @@ class Bridge:
                         dt = max(self.dt, now - self._last_sample_time) if len(samples) == 1 \
                             else self.dt * len(samples)
                     raw = (q - self._q) / dt
-                    self._qd = 0.5 * self._qd + 0.5 * raw         # light low-pass on the hall-sensor difference
+                    self._qd = (self._qd + raw) * 0.5             # light low-pass on the hall-sensor difference
                 else:
                     self._qd = np.zeros(N_JOINTS)
                 self._q = q

@@ -130,7 +130,11 @@ class CommandLimiter:
         return self.k_full.dot(np.asarray(theta, dtype=float) - q)
 
     def apply(self, target: np.ndarray, previous: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """This cycle's command (no flags): the simulator's loop calls this every cycle.
+        """This cycle's command (no flags): the simulator's loop calls this every cycle."""
+        return self._apply(target, previous, q)[0]
+
+    def _apply(self, target: np.ndarray, previous: np.ndarray, q: np.ndarray):
+        """(command, g: the target clipped to the position limits, whether the full step was safe).
 
         The usual cycle, where the full velocity-limited step keeps every torque within the
         limit, costs a handful of numpy calls (torque is affine in the step, so the step is
@@ -142,21 +146,25 @@ class CommandLimiter:
         tl = self.k_full.dot(out - q).tolist()           # two Python reductions beat two numpy ones here
         lim = self.deflection_limit
         if max(tl) <= lim and min(tl) >= -lim and isfinite(sum(tl)):   # (max/min skip a NaN)
-            return out
-        return limit_kernel(target, previous, q, self.lower, self.upper, s, self.k_leg, self.k_leg_inv, lim)[0]
+            return out, g, True
+        out = limit_kernel(target, previous, q, self.lower, self.upper, s, self.k_leg, self.k_leg_inv, lim)[0]
+        return out, g, False
 
     def limit(self, target: np.ndarray, previous: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, dict]:
         """Safe output for this cycle and which limits acted (joint index lists)."""
-        out = self.apply(target, previous, q)
+        out, g, full_step = self._apply(target, previous, q)
         flags = {}
-        g = np.minimum(np.maximum(target, self.lower), self.upper)
-        if (g != target).any():                  # np.array_equal's Python checks cost 2 us
-            flags["position"] = np.nonzero(g != target)[0].tolist()
-        moved = np.abs(out - previous)
+        clipped = g != target
+        if clipped.any():                        # np.array_equal's Python checks cost 2 us
+            flags["position"] = np.nonzero(clipped)[0].tolist()
         want = np.abs(g - previous)
-        if (want > self.step).any():
-            flags["velocity"] = np.nonzero(want > self.step)[0].tolist()
-        short = moved < np.minimum(want, self.step) - 1e-12
-        if short.any():
-            flags["deflection"] = np.nonzero(np.repeat(short.reshape(4, 3).any(axis=1), 3))[0].tolist()
+        over = want > self.step
+        if over.any():
+            flags["velocity"] = np.nonzero(over)[0].tolist()
+        if not full_step:
+            # (after the full step every joint moved min(want, step): nothing was cut short)
+            moved = np.abs(out - previous)
+            short = moved < np.minimum(want, self.step) - 1e-12
+            if short.any():
+                flags["deflection"] = np.nonzero(np.repeat(short.reshape(4, 3).any(axis=1), 3))[0].tolist()
         return out, flags
