@@ -245,6 +245,15 @@ GENERATORS: list[Generator] = [
     Generator("bench_faults", "ebert-bench faults", "bench", [_cli("bench", "faults")]),
     Generator("bench_can_wire", "ebert-bench can-wire", "bench", [_cli("bench", "can-wire")]),
     Generator("bench_soak", "ebert-bench soak", "bench", [_cli("bench", "soak", "--minutes", "5")]),
+    Generator("bench_cycle_cost", "ebert-bench cycle-cost: the composed chain's work per cycle", "bench",
+              [_cli("bench", "cycle-cost")],
+              note="Instructions per cycle (callgrind, load-independent) and thread CPU per cycle, each against "
+                   "a fixed reference workload in the same run; the host's steal and busy shares during the run."),
+    Generator("bench_loop_budget", "The 1 kHz loop's CPU budget: composed, composed_ethercat, baseline", "bench",
+              [_cli("bench", "loop", "--transport", "ethercat", "--setups", "composed,composed_ethercat,baseline",
+                    "--duration", "20")],
+              note="Wall-clock figures: cycles/s, fresh commands, latency, CPU per cycle by part, with the host's "
+                   "steal and busy shares during the run (composed_ethercat needs root for its network namespace)."),
 ]
 
 

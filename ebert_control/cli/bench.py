@@ -597,6 +597,40 @@ def _loop_setup(name: str, duration: float) -> dict:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
+class HostShare:
+    """The host's CPU over an interval, from /proc/stat: steal (time the hypervisor gave this
+    VM's CPUs to others), busy (user + system of every process) and idle, in % of all CPUs."""
+
+    def __init__(self):
+        self._start = self._read()
+
+    @staticmethod
+    def _read():
+        try:
+            with open("/proc/stat") as f:
+                v = [int(x) for x in f.readline().split()[1:]]
+        except (OSError, ValueError):
+            return None
+        # user nice system idle iowait irq softirq steal ...
+        return {"busy": v[0] + v[1] + v[2] + v[5] + v[6], "idle": v[3] + v[4], "steal": v[7] if len(v) > 7 else 0}
+
+    def shares(self) -> dict | None:
+        end = self._read()
+        if self._start is None or end is None:
+            return None
+        d = {k: end[k] - self._start[k] for k in end}
+        total = sum(d.values()) or 1
+        return {f"{k}_percent": 100.0 * v / total for k, v in d.items()} | {"load_average": list(os.getloadavg())}
+
+
+def host_text(h: dict | None) -> str:
+    if not h:
+        return "host CPU shares unknown (no /proc/stat)"
+    la = "/".join(f"{x:.1f}" for x in h["load_average"])
+    return (f"host during the run: steal {h['steal_percent']:.1f} %, busy {h['busy_percent']:.1f} %, "
+            f"idle {h['idle_percent']:.1f} % of all CPUs; load average {la}")
+
+
 def _rss_mb() -> float:
     for line in open("/proc/self/status"):
         if line.startswith("VmRSS:"):
@@ -738,11 +772,12 @@ def cmd_loop(args) -> int:
             print(f"ebert-bench loop: composed_ethercat: the emulated segment is unavailable: {why}", file=sys.stderr)
             return 2
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    host = HostShare()
     try:
         setups = [_loop_setup(n, args.duration) for n in names]
     finally:
         rclpy.shutdown()
-    record = {"setups": setups}
+    record = {"setups": setups, "host": host.shares()}
     if args.json:
         print_json(record)
         return 0
@@ -755,6 +790,7 @@ def cmd_loop(args) -> int:
         print(f"{s['name']:>18} {s['cycles']:7d} {s['cycles_per_s']:7.1f} {s['fresh_command_ratio']:7.1%} "
               f"{f(la['p50'])} {f(la['p99'])} {f(la['max'])}  " +
               ", ".join(f"{k} {v:.0f}" for k, v in s["cpu_percent"].items()))
+    print(f"  {host_text(record['host'])}")
     for s in setups:
         if "cpu_us_per_cycle" in s:
             print(f"  {s['name']}: {s['cpu_us_per_cycle']:.0f} us CPU per cycle: " +
@@ -818,11 +854,14 @@ def cmd_cycle_cost(args) -> int:
     cycle, each against a reference workload in the same run (cli/cycle_cost.py says how)."""
     from . import cycle_cost
 
+    host = HostShare()
     record = cycle_cost.measure(args.cycles, args.warmup, args.blocks, callgrind=not args.no_callgrind)
+    record["host"] = host.shares()
     if args.json:
         print_json(record)
     else:
         cycle_cost.print_record(record)
+        print(f"  {host_text(record['host'])}")
     return 1 if cycle_cost.problems(record) else 0
 
 
@@ -970,8 +1009,8 @@ SUBCOMMANDS = {
                  {"--cycles": (int, 3000, "cycles")}),
     "cycle-cost": (cmd_cycle_cost, "the composed chain's work per cycle: instructions (callgrind) and CPU, "
                                    "each against a reference workload in the same run",
-                   {"--cycles": (int, 1000, "measured cycles"), "--warmup": (int, 300, "cycles before"),
-                    "--blocks": (int, 40, "timed blocks, each beside a reference run"),
+                   {"--cycles": (int, 500, "measured cycles"), "--warmup": (int, 200, "cycles before"),
+                    "--blocks": (int, 20, "timed blocks, each beside a reference run"),
                     "--no-callgrind": (bool, False, "thread CPU only (no valgrind run)")}),
     "sim": (cmd_sim, "headless simulation speed and a 150-trial optimisation's wall time",
             {"--seconds": (float, 20.0, "simulated seconds per speed run"),

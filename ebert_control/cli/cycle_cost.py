@@ -11,10 +11,11 @@ it, the board's pty, the four nodes' callbacks and the in-process delivery betwe
 Not in it: the executor's timer dispatch, the 1 Hz / 10 Hz diagnostics timers, DDS threads.
 
 Two figures, each against a reference workload run in the same process:
-- instructions: the child runs under valgrind's callgrind, collecting only inside the
-  measured calls (each call goes through a ctypes callback, whose C entry
-  `_CallPythonObject` toggles collection on and off and dumps the counts on exit).
-  Instruction counts do not depend on load: repeated runs agree to about 0.1 %.
+- instructions: the child runs under valgrind's callgrind with instrumentation off (so
+  the set-up runs at a few times native speed) and switches it on, zeroes, dumps and
+  switches it off around the measured calls with callgrind's client requests (valgrind.h's
+  documented x86-64 instruction sequence, called through ctypes; outside valgrind the
+  sequence does nothing). Instruction counts do not depend on load.
 - thread CPU time per cycle, interleaved block by block with the reference; the ratio
   cancels most of the host's speed and steal, the microseconds do not.
 The reference workload is a fixed mix of what a cycle does (bytecode, small numpy arrays,
@@ -35,7 +36,7 @@ import tempfile
 import time
 from pathlib import Path
 
-CALLGRIND_ENTRY = "_CallPythonObject"     # CPython's ctypes: the C function that calls a Python callback
+REQUEST_BASE = 0x43540000                # valgrind.h: VG_USERREQ_TOOL_BASE('C', 'T'), callgrind's requests
 REFERENCE_ROUNDS = 100
 
 
@@ -105,23 +106,50 @@ def reference_workload(rounds: int = REFERENCE_ROUNDS) -> float:
 
 # ---- the child: the chain, cycles by hand ---------------------------------------------------------------
 
-def _trampoline(fn):
-    """fn called through a ctypes callback (the callgrind collection window); re-raises
-    what fn raised (ctypes only prints exceptions of callbacks)."""
-    import ctypes
+class Callgrind:
+    """Callgrind's client requests from Python. Each is valgrind.h's special instruction
+    sequence for x86-64 (four rotations of rdi that leave it unchanged, then xchg rbx,rbx;
+    rax points at the request and its arguments, rdx carries the default and the answer),
+    as a 38-byte function in an executable page called through ctypes. Natively it returns
+    the default: running() is False and the requests do nothing."""
 
-    box = {}
+    DUMP, ZERO, START, STOP = REQUEST_BASE + 0, REQUEST_BASE + 1, REQUEST_BASE + 4, REQUEST_BASE + 5
+    RUNNING_ON_VALGRIND = 0x1001
+    CODE = bytes.fromhex("4889f8" "4889f2"                      # mov rax, rdi; mov rdx, rsi
+                         "48c1c703" "48c1c70d" "48c1c73d" "48c1c733"  # rol rdi, 3, 13, 61, 51
+                         "4887db" "4889d0" "c3")                # xchg rbx, rbx; mov rax, rdx; ret
 
-    def body():
+    def __init__(self):
+        import ctypes
+        import mmap
+        import platform
+
+        self._fn = None
+        if platform.machine() not in ("x86_64", "AMD64"):
+            return
         try:
-            box["value"] = fn()
-        except BaseException as exc:      # noqa: BLE001: re-raised below
-            box["error"] = exc
+            self._page = mmap.mmap(-1, mmap.PAGESIZE, prot=mmap.PROT_READ | mmap.PROT_WRITE | mmap.PROT_EXEC)
+        except (OSError, ValueError):                # no writable executable memory here
+            return
+        self._page.write(self.CODE)
+        address = ctypes.addressof(ctypes.c_char.from_buffer(self._page))
+        self._args = (ctypes.c_uint64 * 6)()
+        self._fn = ctypes.CFUNCTYPE(ctypes.c_uint64, ctypes.POINTER(ctypes.c_uint64), ctypes.c_uint64)(address)
 
-    ctypes.CFUNCTYPE(None)(body)()
-    if "error" in box:
-        raise box["error"]
-    return box.get("value")
+    def request(self, code: int, default: int = 0) -> int:
+        if self._fn is None:
+            return default
+        self._args[0] = code
+        return int(self._fn(self._args, default))
+
+    def running(self) -> bool:
+        return self.request(self.RUNNING_ON_VALGRIND) != 0
+
+    def measured(self, fn) -> None:
+        """fn() with the counters zeroed before and dumped (one file each) after."""
+        self.request(self.ZERO)
+        fn()
+        self.request(self.DUMP)
 
 
 def _child(argv) -> int:
@@ -129,8 +157,8 @@ def _child(argv) -> int:
 
     p = argparse.ArgumentParser()
     p.add_argument("--child", action="store_true")
-    p.add_argument("--cycles", type=int, default=1000)
-    p.add_argument("--warmup", type=int, default=300)
+    p.add_argument("--cycles", type=int, default=500)
+    p.add_argument("--warmup", type=int, default=200)
     p.add_argument("--blocks", type=int, default=0, help="timed blocks (0: instructions only)")
     args = p.parse_args(argv)
 
@@ -191,10 +219,17 @@ def _child(argv) -> int:
 
     c0 = counts()
     out = {"cycles": args.cycles, "warmup": args.warmup, "reference_rounds": REFERENCE_ROUNDS}
-    # the callgrind windows: reference, the cycles, reference again (three dumps in this order)
-    _trampoline(reference_workload)
-    _trampoline(lambda: cycles(args.cycles))
-    _trampoline(reference_workload)
+    cg = Callgrind()
+    out["callgrind"] = cg.running()
+    if out["callgrind"]:
+        # three dumps, in this order: the reference, the cycles, the reference again
+        cg.request(cg.START)
+        cg.measured(reference_workload)
+        cg.measured(lambda: cycles(args.cycles))
+        cg.measured(reference_workload)
+        cg.request(cg.STOP)
+    else:
+        cycles(args.cycles)
     if args.blocks:
         per = max(1, args.cycles // args.blocks)
         thread = time.thread_time_ns
@@ -213,12 +248,31 @@ def _child(argv) -> int:
         for n, s in zip(nodes, specs):
             if s.name in PartTimer.PARTS and n is not bridge:
                 timer.instrument(n, s.name)
+        # the bridge's cycle split further: what stays under "bridge" is the core, the node's
+        # glue and publishing; the emulated hardware's parts are not the robot's
+        b, emulator = bridge.bridge, bridge.loopback.emulator
+        undo = []
+        for obj, name, part in ((b.transport, "exchange", "bridge_can_master"),
+                                (b.transport, "after_send", "emulated_drives"),
+                                (b.board, "poll", "bridge_board_read")):
+            timer.ns[part] = 0
+            undo.append((obj, name, obj.__dict__.get(name)))
+            setattr(obj, name, timer.wrap(part, getattr(obj, name)))
+        board_send = emulator.board.send
+        timer.ns["emulated_board"] = 0
+        emulator.board.send = timer.wrap("emulated_board", board_send)
         part_cycles = per * max(1, args.blocks // 2)
         wrapped = timer.wrap("bridge", bridge._cycle)
         for _ in range(part_cycles):
             clock.advance(period)
             wrapped()
         timer.restore()
+        del emulator.board.send
+        for obj, name, before in undo:
+            if before is None:
+                delattr(obj, name)
+            else:
+                setattr(obj, name, before)
         med = lambda v: sorted(v)[len(v) // 2]       # noqa: E731
         out["time"] = {"blocks": args.blocks, "cycles_per_block": per,
                        "cycle_cpu_us": med(cyc_ns) / 1e3, "reference_cpu_us": med(ref_ns) / 1e3,
@@ -255,7 +309,7 @@ def _run_child(args: list[str], prefix: list[str] | None = None, timeout: float 
 
 
 def _callgrind_totals(directory: Path) -> list[int]:
-    """The per-call dumps' instruction totals, in dump order."""
+    """The dumps' instruction totals, in dump order."""
     dumps = []
     for f in directory.iterdir():
         suffix = f.name.rsplit(".", 1)[-1]
@@ -267,7 +321,7 @@ def _callgrind_totals(directory: Path) -> list[int]:
     return [v for _, v in sorted(dumps)]
 
 
-def measure(cycles: int = 1000, warmup: int = 300, blocks: int = 40, callgrind: bool = True) -> dict:
+def measure(cycles: int = 500, warmup: int = 200, blocks: int = 20, callgrind: bool = True) -> dict:
     """Both figures (instructions only where valgrind is installed), each child its own process."""
     import platform
 
@@ -286,13 +340,12 @@ def measure(cycles: int = 1000, warmup: int = 300, blocks: int = 40, callgrind: 
         record["instructions"] = {"skipped": "valgrind is not installed"}
     elif valgrind:
         with tempfile.TemporaryDirectory(prefix="ebert-cycle-cost-") as tmp:
-            prefix = [valgrind, "--tool=callgrind", f"--callgrind-out-file={tmp}/cg.out", "--collect-atstart=no",
-                      f"--toggle-collect={CALLGRIND_ENTRY}", f"--dump-after={CALLGRIND_ENTRY}"]
+            prefix = [valgrind, "--tool=callgrind", f"--callgrind-out-file={tmp}/cg.out", "--instr-atstart=no"]
             counted = _run_child(["--cycles", str(cycles), "--warmup", str(warmup)], prefix=prefix)
             totals = _callgrind_totals(Path(tmp))
-        if len(totals) < 3:
-            record["instructions"] = {"skipped": f"callgrind wrote {len(totals)} per-call dumps, not 3 "
-                                                 f"(is {CALLGRIND_ENTRY} in this Python's symbols?)"}
+        if not counted["callgrind"] or len(totals) < 3:
+            record["instructions"] = {"skipped": f"callgrind's client requests did not work here (running under "
+                                                 f"valgrind: {counted['callgrind']}, {len(totals)} dumps, not 3)"}
         else:
             ref_a, chain, ref_b = totals[-3:]
             per_cycle = chain / counted["measured_cycles"]
@@ -337,7 +390,11 @@ def print_record(record: dict) -> None:
     print(f"  thread CPU (median of {t['blocks']} blocks of {t['cycles_per_block']} cycles, each beside a reference "
           f"run): {t['cycle_cpu_us']:.0f} us per cycle, reference {t['reference_cpu_us']:.0f} us; cycle / reference "
           f"{t['ratio']:.3f} (p10 {t['ratio_p10']:.3f}, p90 {t['ratio_p90']:.3f})")
-    print("  by part (thread CPU, exclusive): " + ", ".join(f"{k} {v:.0f} us" for k, v in t["by_part_us"].items()))
+    parts = t["by_part_us"]
+    print("  by part (thread CPU, exclusive): " + ", ".join(f"{k} {v:.0f} us" for k, v in parts.items()))
+    robot = sum(v for k, v in parts.items() if not k.startswith("emulated"))
+    print(f"  the parts the robot runs (all but the emulated drives and board): {robot:.0f} us of "
+          f"{sum(parts.values()):.0f} us")
     for p in problems(record):
         print(f"  NOT THE WHOLE CHAIN: {p}")
 
