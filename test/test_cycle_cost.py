@@ -1,0 +1,44 @@
+"""ebert-bench cycle-cost's pieces that decide what is measured (no timing asserted): the
+virtual clock, the callgrind requests outside valgrind, the checks that the measured
+cycles were the whole chain's work."""
+import time
+
+from ebert_control.cli import cycle_cost
+
+
+def test_virtual_clock_is_real_until_frozen_then_moves_only_by_reads_and_advance():
+    clock = cycle_cost.VirtualClock(per_read=1e-6)
+    real = clock.real["monotonic"]
+    a = clock.monotonic()
+    assert abs(a - real()) < 0.5                      # real time before freeze()
+    clock.freeze()
+    t0 = clock.monotonic()
+    t1 = clock.monotonic()
+    assert abs((t1 - t0) - 1e-6) < 1e-12              # one read: 1 us
+    clock.advance(0.001)
+    assert abs((clock.monotonic() - t1) - 0.001 - 1e-6) < 1e-12
+    w0 = clock.wall()
+    assert abs(w0 - clock.real["time"]()) < 0.5       # wall time starts at the real one
+    assert time.monotonic is clock.real["monotonic"]  # install() was not called: nothing replaced
+
+
+def test_callgrind_requests_outside_valgrind_answer_the_default():
+    cg = cycle_cost.Callgrind()
+    assert not cg.running()
+    assert cg.request(cg.DUMP, 7) == 7
+    ran = []
+    cg.measured(lambda: ran.append(1))
+    assert ran == [1]
+
+
+def test_reference_workload_is_fixed():
+    assert cycle_cost.reference_workload() == cycle_cost.reference_workload()
+    assert cycle_cost.REFERENCE_ROUNDS == 100         # the unit of every recorded ratio
+
+
+def test_problems_name_what_was_not_the_whole_chain():
+    good = {"bridge_mode": "active", "fresh_ratio": 1.0, "stale_outputs": {"tau_z": 0}}
+    assert cycle_cost.problems({"checks": good}) == []
+    bad = {"bridge_mode": "safe hold", "fresh_ratio": 0.5, "stale_outputs": {"tau_z": 3}}
+    text = " ".join(cycle_cost.problems({"checks": good, "checks_callgrind": bad}))
+    assert "safe hold" in text and "50.00%" in text and "tau_z" in text
