@@ -242,10 +242,10 @@ def _child(argv) -> int:
             t2 = thread()
             ref_ns.append(t1 - t0)
             cyc_ns.append((t2 - t1) / per)
-        ratios = sorted(c / r for c, r in zip(cyc_ns, ref_ns))
+        ratios = sorted(c / r for c, r in zip(cyc_ns, ref_ns, strict=True))
         timer = PartTimer()                           # where a cycle's CPU goes, in a pass of its own
         timer.instrument(bridge, "bridge")
-        for n, s in zip(nodes, specs):
+        for n, s in zip(nodes, specs, strict=True):
             if s.name in PartTimer.PARTS and n is not bridge:
                 timer.instrument(n, s.name)
         # the bridge's cycle split further: what stays under "bridge" is the core, the node's
@@ -299,7 +299,7 @@ def _run_child(args: list[str], prefix: list[str] | None = None, timeout: float 
     cmd = (prefix or []) + [sys.executable, "-m", "ebert_control.cli.cycle_cost", "--child"] + args
     # the venv's interpreter re-executes itself once to set its library path, unless this
     # environment (the parent's, already re-executed) says it is done: valgrind would lose it
-    proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=timeout,
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
                           env=dict(os.environ))
     line = next((ln for ln in proc.stdout.splitlines() if ln.startswith("CYCLE-COST ")), None)
     if proc.returncode != 0 or line is None:
