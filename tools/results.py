@@ -178,6 +178,22 @@ def _sweep_summary(outputs: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _drive_table(outputs: list[str]) -> str:
+    rows = ["| run | commanded [m/s] | achieved [m/s] | error | mode | mode changes | upright | lateral [m/s] |",
+            "|---|---|---|---|---|---|---|---|"]
+    for out in outputs:
+        r = json.loads(out)
+        kind = "continuous" if r["continuous"] else "from rest"
+        for x in r["runs"]:
+            err = "-" if x["error"] is None else f"{100 * x['error']:+.0f} %"
+            rows.append(f"| {kind} | {x['commanded_mps']:.3f} | {x['achieved_mps']:+.4f} | {err} | M{x['mode']} | "
+                        f"{x['mode_changes']} | {x['upright']} | {x['lateral_mps']:+.4f} |")
+    src = json.loads(outputs[0])["map_source"]
+    return ("\n".join(rows) + f"\n\nGait map: generated {src['generated_utc']} at {src['code_version']} from "
+            f"{src['controller_config']} (model hash {src['model_hash']}); fastest point "
+            f"{json.loads(outputs[0])['fastest_map_mps']:.4f} m/s.\n")
+
+
 GENERATORS: list[Generator] = [
     Generator("modes_linear", "Linear modes at the standing and stepping postures", "results",
               [_cli("modes", "linear", "--posture", "standing", "--no-write"),
@@ -235,6 +251,16 @@ GENERATORS: list[Generator] = [
                for m in range(1, 7)]),
     Generator("sim_grid", "Posture grid: bang-bang excitation only, free feet, 40 s per cell", "experiments",
               [_cli("sim", "grid", "--seconds", "40", "--workers", "2", "--out", "{tmp}")]),
+    Generator("drive", "Driving at commanded speeds: gait selector, controller and plant (config/gaitmap.yaml)",
+              "experiments",
+              [_cli("sim", "drive", "--speeds", "0.03,0.06,0.1,0.15", "--seconds", "20", "--json", "--out", "{tmp}/rest"),
+               _cli("sim", "drive", "--speeds", "0.03,0.12", "--seconds", "20", "--continuous", "--json",
+                    "--out", "{tmp}/step"),
+               ["cp", "{tmp}/rest/drive.png", "docs/img/drive_from_rest.png"],
+               ["cp", "{tmp}/step/drive.png", "docs/img/drive_speed_step.png"]],
+              format=lambda outputs: _drive_table(outputs[:2]),
+              note="ebert-sim drive: each speed from rest for 20 s, and one continuous run stepping from 0.03 to "
+                   "0.12 m/s; achieved = trunk x displacement over the last 10 s of each speed (docs/gaitmap.md)."),
     Generator("bench_modes", "ebert-bench modes", "bench", [_cli("bench", "modes")]),
     Generator("bench_bridge", "ebert-bench bridge", "bench", [_cli("bench", "bridge", "--duration", "60")]),
     Generator("bench_estimation", "ebert-bench estimation", "bench",

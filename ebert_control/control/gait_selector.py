@@ -6,33 +6,34 @@ what the simulation saw (forward speed, cost of transport when measured, upright
 selector keeps the *front*: the upright forward-walking points, sorted by speed, each cheaper
 than every faster one (where cost is unknown, the points sorted by speed, the slowest that
 reaches a speed first). A commanded speed inside a mode's front is served by interpolating
-theta_hat and the step scale linearly between the two front points that bracket it; the
-expected cost is interpolated the same way. The mode is the one with the lowest expected cost
-at that speed (lowest mode number where the map has no cost); a faster command than any mode
-reaches gets the fastest point (`saturated`), zero or less stops stepping.
+theta_hat and the step scale linearly between the two front points that bracket it; the expected
+cost is interpolated the same way. The mode is the one with the lowest expected cost at that
+speed (lowest mode number where the map has no cost); a faster command than any mode reaches
+gets the fastest point (`saturated`), one below STOP_SPEED (5 mm/s) stops stepping.
 
 Hysteresis: the running mode is kept while it reaches the command and no other mode is cheaper
 by more than `switch_margin` (relative), nor is a switch made within `dwell_s` of the last one.
 
 A mode change is a controlled transition, never a jump: WINDING (the gait goes on while
-theta_hat and the step scale fall linearly to zero in `wind_s`: a gait stopped at full swing
-can roll the trunk over, seen in simulation with M3), STOPPING (the controller's stop: the
-motors return to theta0 at its stop rate and the controller reports HOLD), DECAY (`decay_s` in
-HOLD while the free oscillation dies down), then the new mode's EXCITE for `excite_s` (the
-controller kicks from rest, at the target point's theta_hat), then STEP. Within a mode theta_hat and the step scale move towards
-their targets at `theta_hat_rate` and `scale_rate` per second. The controller rate-limits its
-output in every case; the selector adds that it never changes the mode while the controller
-moves, and never changes theta_hat or the steps by more than its rates allow.
+theta_hat and the step scale fall linearly to zero in `wind_s`: a gait stopped at full swing can
+roll the trunk over, seen in simulation with M3), STOPPING (the controller's stop: the motors
+return to theta0 at its stop rate and the controller reports HOLD), DECAY (`decay_s` in HOLD
+while the free oscillation dies down), then the new mode's EXCITE for `excite_s` (the controller
+kicks from rest, at the target point's theta_hat), then STEP. Within a mode theta_hat and the
+step scale move towards their targets at `theta_hat_rate` and `scale_rate` per second. The
+controller rate-limits its output in every case; the selector adds that it never changes the
+mode while the controller moves, and never changes theta_hat or the steps by more than its rates
+allow.
 
 Invariants (property-tested): (1) the mode changes only while the controller reports rest
 (HOLD), after DECAY; (2) while the controller moves in one mode, |delta theta_hat| <=
-theta_hat_rate x dt and |delta scale| <= scale_rate x dt per update, or (WINDING) the value
-at its start x dt / wind_s (from rest the new mode
-starts at its point: the controller's kick moves the output there at its velocity limit); (3) a steady command inside a front ends in STEP
-at the interpolated point, whose expected speed is the command; (4) a command that dithers
-around a boundary between two modes by less than the margin makes at most one switch per
-dwell; (5) operating_mode is only one of hold/stop/excite/step, and step only in the stepping
-posture's mode the map names.
+theta_hat_rate x dt and |delta scale| <= scale_rate x dt per update, or (WINDING) the value at
+its start x dt / wind_s (from rest the new mode starts at its point: the controller's kick moves
+the output there at its velocity limit); (3) a steady command inside a front ends in STEP at the
+interpolated point, whose expected speed is the command; (4) a command that dithers around a
+boundary between two modes by less than the margin makes at most one switch per dwell; (5)
+operating_mode is only one of hold/stop/excite/step, and step only in the stepping posture's
+mode the map names.
 """
 from __future__ import annotations
 

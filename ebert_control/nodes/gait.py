@@ -44,10 +44,11 @@ class GaitNode(Node):
         self.declare_parameter("controller_node", "controller", d(description="controller name", read_only=True))
         self.declare_parameter("rate_hz", 10.0, d(description="selector updates per second", read_only=True))
         self.declare_parameter("cmd_vel_timeout", 0.5, d(description="s without cmd_vel: a zero command"))
-        self.declare_parameter("switch_margin", 0.15, d(description="another mode must be this much cheaper", read_only=True))
-        self.declare_parameter("dwell_s", 3.0, d(description="s between two mode switches at least", read_only=True))
-        self.declare_parameter("decay_s", 1.0, d(description="s at rest before the next mode is excited", read_only=True))
-        self.declare_parameter("wind_s", 2.0, d(description="s in which a gait winds down before a stop", read_only=True))
+        ro = {"read_only": True}
+        self.declare_parameter("switch_margin", 0.15, d(description="another mode must be this much cheaper", **ro))
+        self.declare_parameter("dwell_s", 3.0, d(description="s between two mode switches at least", **ro))
+        self.declare_parameter("decay_s", 1.0, d(description="s at rest before the next mode is excited", **ro))
+        self.declare_parameter("wind_s", 2.0, d(description="s in which a gait winds down before a stop", **ro))
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         from ..sim import gaitmap as gm
 
@@ -130,7 +131,8 @@ class GaitNode(Node):
         st.message = (f"{cmd.phase}, M{cmd.mode}" + (f" -> M{cmd.target_mode}" if cmd.target_mode != cmd.mode else "")
                       + (", saturated" if cmd.saturated else "")
                       + (f", unsupported {', '.join(self._unsupported)}" if self._unsupported else ""))
-        values = {"phase": cmd.phase, "commanded_mps": f"{cmd.commanded_mps:.4f}", "expected_mps": f"{cmd.expected_mps:.4f}",
+        values = {"phase": cmd.phase, "commanded_mps": f"{cmd.commanded_mps:.4f}",
+                  "expected_mps": f"{cmd.expected_mps:.4f}",
                   "mode": str(cmd.mode), "target_mode": str(cmd.target_mode), "operating_mode": cmd.operating_mode,
                   "theta_hat": f"{cmd.theta_hat:.4f}", "saturated": str(cmd.saturated).lower(),
                   "cmd_vel_fresh": str(fresh).lower(), "unsupported": ",".join(self._unsupported)}
