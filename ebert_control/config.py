@@ -236,7 +236,8 @@ GAITMAP_POINT = Map({
 GAITMAP_SCHEMA = Map({
     "source": Map({
         "generated_utc": Str(), "code_version": Str(), "model_hash": Str(), "controller_config": Str(),
-        "profile": Str(PROFILES), "excite_seconds": Num(0.0, 600.0, unit="s"), "step_seconds": Num(0.0, 600.0, unit="s"),
+        "profile": Str(PROFILES), "excite_seconds": Num(0.0, 600.0, unit="s"),
+        "step_seconds": Num(0.0, 600.0, unit="s"),
         "theta_hat_factors": List(Num(0.0, 10.0), min_len=1), "step_scales": List(Num(0.0, 10.0), min_len=1),
         "feet": Str(("free",)), "ground": Str(), "study": Str(), "cost_of_transport": Str(("measured", "not measured")),
     }),

@@ -239,7 +239,8 @@ def cmd_optimise(args) -> int:
               f"({r['trials_in_study']} in study {r['study']}), {args.workers} worker(s), {r['wall_s']:.0f} s"
               + (", interrupted" if r["interrupted"] else ""))
         run = r["run"]
-        print(f"  run        seed {run['seed']}, budget {run['trials']} trials x ({run['excite_seconds']:g} s excitation + "
+        print(f"  run        seed {run['seed']}, budget {run['trials']} trials x "
+              f"({run['excite_seconds']:g} s excitation + "
               f"{run['step_seconds']:g} s stepping), model hash {run['model_hash']}, code {run['code_version']}")
         print(f"             storage {storage}; {r['trials_failed_in_study']} failed trial(s) in the study")
         print(f"  {'':10s} {'front hip':>9s} {'front knee':>10s} {'hind hip':>9s} {'hind knee':>9s} {'theta_hat':>9s} "
@@ -427,7 +428,8 @@ def cmd_gaitmap(args) -> int:
               f"--step-scales {args.step_scales} --excite {args.excite:g} --seconds {args.seconds:g} "
               f"--storage {storage} --out {args.out} --map-out {map_path} --controller-config {controller_source()}")
     if not _record(rec, path, args.json):
-        print(f"gait map: {r['points_done']} of {r['grid_points']} points ({len(modes)} modes x {len(factors)} theta_hat "
+        print(f"gait map: {r['points_done']} of {r['grid_points']} points ({len(modes)} modes x "
+              f"{len(factors)} theta_hat "
               f"x {len(scales)} step scales), {args.workers} worker(s), {r['wall_s']:.0f} s; study {r['study']}")
         print(f"  model hash {r['model_hash']}, code {r['run']['code_version']}, rows of {controller_source()}")
         print(f"  {'mode':>4s} {'th_hat':>7s} {'scale':>5s} {'speed':>9s} {'lateral':>9s} {'yaw':>8s} {'stride':>7s} "
@@ -464,8 +466,9 @@ def cmd_drive(args) -> int:
     r["map"] = str(args.map or "config/gaitmap.yaml")
     r["map_source"] = data["source"]
     png = out / "drive.png"
-    plots.save(gaitmap_plots.drive(traces, r["runs"], title=f"ebert-sim drive ({'continuous' if args.continuous else 'each from rest'}, "
-                                                          f"{args.seconds:g} s per speed)"), png)
+    how = "continuous" if args.continuous else "each from rest"
+    plots.save(gaitmap_plots.drive(traces, r["runs"], title=f"ebert-sim drive ({how}, {args.seconds:g} s per speed)"),
+               png)
     r["plots"] = [str(png)]
     path = out / "drive.json"
     if not _record(r, path, args.json):

@@ -246,7 +246,8 @@ def _clean(p: dict) -> dict:
 def write(path: Path, data: dict) -> None:
     src = data["source"]
     header = (f"# Gait map (ebert-sim gaitmap): per mode, theta_hat x {src['theta_hat_factors']} and steps x "
-              f"{src['step_scales']} of the locomotion rows of\n# {src['controller_config']}, free feet on flat ground, "
+              f"{src['step_scales']} of the locomotion rows of\n# {src['controller_config']}, "
+              "free feet on flat ground, "
               f"{src['excite_seconds']:g} s excitation + {src['step_seconds']:g} s stepping per point.\n"
               f"# Generated {src['generated_utc']} at {src['code_version']}; model hash {src['model_hash']}. "
               "Simulation only: not measured on the robot.\n")
@@ -270,6 +271,7 @@ def load(path=None, check_model: bool = True) -> dict:
             now = model_hash()
         if now != src["model_hash"]:
             raise ConfigError(str(file), "source.model_hash",
-                              f"built for model {src['model_hash']}, the current robot/modes/{src['controller_config']} "
+                              f"built for model {src['model_hash']}, the current "
+                              f"robot/modes/{src['controller_config']} "
                               f"hash to {now}: regenerate it (ebert-sim gaitmap, `make gaitmap`)")
     return data

@@ -283,7 +283,8 @@ def record_run(study, budget: dict) -> dict:
     if "model_hash" not in attrs:
         study.set_user_attr("model_hash", mh)
     now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
-    run = {**budget, "model_hash": mh, "code_version": code_version(), "controller_config": str(config.file_of("controller")),
+    run = {**budget, "model_hash": mh, "code_version": code_version(),
+           "controller_config": str(config.file_of("controller")),
            "host": socket.gethostname(), "pid": os.getpid(), "started_utc": now}
     study.set_user_attr(f"run:{now}:{run['host']}:{run['pid']}", run)
     return run
