@@ -102,7 +102,8 @@ experiments:
 GAITMAP_WORKERS ?= 1
 gaitmap:
 	$(ENV) && nice -n 10 python -m ebert_control.cli.sim gaitmap --theta-hat-factors 0.75,1,1.25 \
-	  --step-scales 0.5,0.75,1,1.25 --workers $(GAITMAP_WORKERS) --map-out config/gaitmap.yaml
+	  --step-scales 0.5,0.75,1,1.25 --workers $(GAITMAP_WORKERS) --map-out config/gaitmap.yaml --out out/sim
+	cp out/sim/gaitmap_speed.png out/sim/gaitmap_cost.png docs/img/
 
 clean:
 	rm -rf build install log
