@@ -84,9 +84,12 @@ def random_maps(rng, min_points=1):
     return maps
 
 
-def test_front_keeps_only_points_cheaper_than_every_faster_one():
+def test_front_drops_a_point_beaten_on_cost_by_a_little_faster_one():
     f = front_of([Point(0.1, 1, 0.02, 3.0), Point(0.1, 1, 0.01, 1.0), Point(0.1, 1, 0.03, 2.0), Point(0.1, 1, -0.01, 0.1)])
     assert [p.velocity_mps for p in f] == [0.01, 0.03]               # 0.02 costs more than 0.03: never chosen
+    # a slow point stays however much it costs when the cheaper one is much faster: speeds are to be reached
+    f = front_of([Point(0.1, 1, 0.005, 6.5), Point(0.1, 1, 0.049, 1.9), Point(0.1, 1, 0.024, 2.4)])
+    assert [p.velocity_mps for p in f] == [0.005, 0.024, 0.049]
     f = front_of([Point(0.1, 1, 0.02), Point(0.1, 1, 0.01)])            # no costs: every forward point, by speed
     assert [p.velocity_mps for p in f] == [0.01, 0.02]
 

@@ -3,9 +3,9 @@ gait map (config/gaitmap.yaml, written by `ebert-sim gaitmap`), and how to get t
 
 The map holds, per mode, measured points: theta_hat, a scale of the mode's step lengths, and
 what the simulation saw (forward speed, cost of transport when measured, upright). Per mode the
-selector keeps the *front*: the upright forward-walking points, sorted by speed, each cheaper
-than every faster one (where cost is unknown, the points sorted by speed, the slowest that
-reaches a speed first). A commanded speed inside a mode's front is served by interpolating
+selector keeps the *front*: the upright forward-walking points, sorted by speed, less those
+that a point at most FRONT_BAND (1 cm/s) faster beats on cost. A commanded speed inside a
+mode's front is served by interpolating
 theta_hat and the step scale linearly between the two front points that bracket it; the expected
 cost is interpolated the same way. The mode is the one with the lowest expected cost at that
 speed (lowest mode number where the map has no cost); a faster command than any mode reaches
@@ -88,19 +88,20 @@ class ModeMap:
         return tuple(scale * s for s in self.base_step)
 
 
-def front_of(points: list[Point]) -> tuple:
-    """Forward, upright points (the caller filters upright) sorted by speed; with costs, only those
-    cheaper than every faster point (a slower point that costs more is never the best choice)."""
+FRONT_BAND = 0.01         # m/s: a point is dropped when one at most this much faster costs less
+
+
+def front_of(points: list[Point], band: float = FRONT_BAND) -> tuple:
+    """Forward, upright points (the caller filters upright) sorted by speed; with costs, a point is
+    dropped when another at most `band` faster costs less (it would serve the same speeds for
+    less). Slower points stay however much they cost: the selector is to reach a speed, not to
+    run the cheapest gait faster than asked."""
     pts = sorted((p for p in points if p.velocity_mps > 0 and math.isfinite(p.velocity_mps)),
                  key=lambda p: p.velocity_mps)
     if not pts or any(p.cost is None for p in pts):
         return tuple(pts)
-    out, cheapest = [], math.inf
-    for p in reversed(pts):
-        if p.cost < cheapest:
-            out.append(p)
-            cheapest = p.cost
-    return tuple(reversed(out))
+    return tuple(p for i, p in enumerate(pts)
+                 if not any(q.cost < p.cost and q.velocity_mps - p.velocity_mps <= band for q in pts[i + 1:]))
 
 
 def maps_from_gaitmap(data: dict) -> dict[int, ModeMap]:
