@@ -100,3 +100,32 @@ def test_robustness_record_shape_and_seeded_reproducibility(tmp_path):
     # the same seed, run again (here in-process): the same models and the same velocities
     b = robust.robustness(3, robust.load_row(3)[0], n=2, seed=5, excite_seconds=0.5, step_seconds=1.0)
     assert b["perturbations"] == a["perturbations"]
+
+
+def test_search_values_map_onto_the_step_rows_and_back():
+    start = {"step": (-0.25, -0.25, -0.15, -0.15, -0.25, -0.25, -0.15, -0.15), "theta_hat": 0.2, "eps_tau": 0.1,
+             "velocity_limit": 2.0}
+    ext = ("eps_tau", "velocity_limit", "asymmetric")
+    v = robust.start_values(start, ext)
+    # left/right asymmetry of the published M2 row: right legs 0.1 rad more negative than left
+    assert v["front_hip"] == pytest.approx(-0.2) and v["asym_front_hip"] == pytest.approx(-0.1)
+    p = robust.values_to_params(v, start)
+    np.testing.assert_allclose(p["step"], start["step"])
+    assert (p["theta_hat"], p["eps_tau"], p["velocity_limit"]) == (0.2, 0.1, 2.0)
+    space = robust.robust_space(start, ext)
+    assert space["velocity_limit"][1] <= 5.0                      # never above the hardware's limit
+    assert all(lo <= v[k] <= hi for k, (lo, hi) in space.items())
+    assert "asym_front_hip" not in robust.robust_space(start)      # symmetric unless asked
+
+
+def test_write_rows_gives_a_controller_file_the_schema_accepts(tmp_path):
+    from ebert_control import config
+
+    path = tmp_path / "controller_robust.yaml"
+    row = {"step": (0.1, -0.2, 0.1, -0.2, -0.3, 0.4, -0.3, 0.4), "theta_hat": 0.3, "eps_tau": 0.05,
+           "velocity_limit": 4.5}
+    robust.write_rows(path, {2: row}, "# test\n")
+    loaded, source = robust.load_row(2, path)
+    assert source == str(path) and loaded["step"] == row["step"] and loaded["velocity_limit"] == 4.5
+    published = config.load("controller")["profiles"]["sim"]["locomotion"][3]
+    assert config.load("controller", path)["profiles"]["sim"]["locomotion"][3] == published
