@@ -82,15 +82,22 @@ def sample(n: int, seed: int = 0) -> list[Perturbation]:
 
 
 def load_row(mode: int, path: str | Path | None = None, profile: str = "sim") -> tuple[dict, str]:
-    """The mode's locomotion row of a controller file (default: config/controller_robust.yaml
-    if it has the mode, else config/controller_optimised.yaml, else controller.yaml's
-    published row) as step() params, and the file it came from."""
+    """The mode's locomotion row of a controller file as step() params, and the file it came
+    from. Default: config/controller_robust.yaml, else config/controller_optimised.yaml, the
+    first whose row differs from the published one (a file that keeps the published row has
+    no result for that mode), else controller.yaml's published row."""
     if path is None:
-        for name in ("controller_robust.yaml", "controller_optimised.yaml", "controller.yaml"):
+        published = config.config_dir() / "controller.yaml"
+        base = table_values(config.load("controller", published), profile, mode, stepping=True)
+        path = published
+        for name in ("controller_robust.yaml", "controller_optimised.yaml"):
             p = config.config_dir() / name
-            if p.is_file() and mode in config.load("controller", p)["profiles"][profile]["locomotion"]:
-                path = p
-                break
+            if p.is_file():
+                cfg = config.load("controller", p)
+                if mode in cfg["profiles"][profile]["locomotion"] and \
+                        table_values(cfg, profile, mode, stepping=True) != base:
+                    path = p
+                    break
     cfg = config.load("controller", Path(path))
     return dict(table_values(cfg, profile, mode, stepping=True)), str(path)
 

@@ -1,0 +1,119 @@
+# Controller parameters with locomotion rows from robust CMA-ES studies (sim.robust.optimise_robust:
+# mean forward velocity over the nominal model and three perturbed corners, a trial failing if any falls;
+# docs/gaits.md). Everything else is config/controller.yaml as published. Rows:
+#   M2 robust trial 0 of 10, extensions velocity_limit, mean over the trial set +0.1059 m/s
+#   M4 robust trial 3 of 24, extensions none, mean over the trial set +0.0326 m/s
+#   M6 robust trial 10 of 20, extensions none, mean over the trial set +0.0801 m/s
+#   M2 trial 20 of 52 of a nominal-model CMA-ES (steps +-0.5 rad, theta_hat, eps_tau, velocity limit), eps_tau reset to the published 0.1; mean over the trial set +0.1059 m/s (best of 10 robust trials)
+common: {rate_hz: 1000.0, ramp_time: 4.0, stop_rate: 0.5, input_timeout: 0.02, joy_timeout: 0.5, tau_eq: model, tau_eq_settle: 0.5}
+profiles:
+  sim:
+    deadman_required: false
+    excitation:
+      1: {velocity_limit: 1.0, theta_hat: 0.05, eps_tau: 0.05}
+      2: {velocity_limit: 1.0, theta_hat: 0.05, eps_tau: 0.05}
+      3: {velocity_limit: 1.0, theta_hat: 0.05, eps_tau: 0.05}
+      4: {velocity_limit: 1.0, theta_hat: 0.1, eps_tau: 0.05}
+      5: {velocity_limit: 1.0, theta_hat: 0.1, eps_tau: 0.05}
+      6: {velocity_limit: 1.0, theta_hat: 0.1, eps_tau: 0.05}
+    locomotion:
+      1:
+        velocity_limit: 3.0
+        theta_hat: 0.05
+        eps_tau: 0.1
+        step:
+        - [-0.25, -0.25]
+        - [-0.3, -0.3]
+        - [-0.07, -0.07]
+        - [-0.13, -0.13]
+      2:
+        velocity_limit: 4.800675
+        theta_hat: 0.18048
+        eps_tau: 0.1
+        step:
+        - [0.16714, -0.437619]
+        - [0.16714, -0.437619]
+        - [-0.219175, -0.385673]
+        - [-0.219175, -0.385673]
+      3:
+        velocity_limit: 5.0
+        theta_hat: 0.1
+        eps_tau: 0.1
+        step:
+        - [0.0, 0.0]
+        - [-0.3, -0.3]
+        - [0.0, 0.0]
+        - [-0.1, -0.1]
+      4:
+        velocity_limit: 5.0
+        theta_hat: 0.606559
+        eps_tau: 0.0
+        step:
+        - [-0.042881, -0.150853]
+        - [-0.042881, -0.150853]
+        - [-0.0854, 0.013163]
+        - [-0.0854, 0.013163]
+      5:
+        velocity_limit: 5.0
+        theta_hat: 0.2
+        eps_tau: 0.1
+        step:
+        - [0.3, 0.3]
+        - [-0.3, -0.3]
+        - [0.35, 0.35]
+        - [-0.4, -0.4]
+      6:
+        velocity_limit: 5.0
+        theta_hat: 0.431995
+        eps_tau: 0.1
+        step:
+        - [0.123857, -0.516962]
+        - [0.123857, -0.516962]
+        - [-0.115259, 0.566526]
+        - [-0.115259, 0.566526]
+  hardware:
+    deadman_required: true
+    excitation:
+      1: {velocity_limit: 1.0, theta_hat: 0.05, eps_tau: 0.05}
+      2: {velocity_limit: 1.0, theta_hat: 0.05, eps_tau: 0.05}
+      3: {velocity_limit: 1.0, theta_hat: 0.05, eps_tau: 0.05}
+      4: {velocity_limit: 1.0, theta_hat: 0.1, eps_tau: 0.0}
+      5: {velocity_limit: 1.0, theta_hat: 0.05, eps_tau: 0.0}
+      6: {velocity_limit: 1.0, theta_hat: 0.05, eps_tau: 0.0}
+    locomotion:
+      1:
+        velocity_limit: 3.0
+        theta_hat: 0.03
+        eps_tau: 0.1
+        step:
+        - [-0.07, -0.07]
+        - [-0.15, -0.15]
+        - [-0.07, -0.07]
+        - [-0.25, -0.25]
+      3:
+        velocity_limit: 5.0
+        theta_hat: 0.1
+        eps_tau: 0.1
+        step:
+        - [0.0, 0.0]
+        - [-0.25, -0.25]
+        - [0.0, 0.0]
+        - [-0.25, -0.25]
+      4:
+        velocity_limit: 3.5
+        theta_hat: 0.4
+        eps_tau: 0.1
+        step:
+        - [0.0, 0.0]
+        - [0.0, 0.0]
+        - [0.0, 0.0]
+        - [0.0, 0.0]
+      6:
+        velocity_limit: 5.0
+        theta_hat: 0.1
+        eps_tau: 0.1
+        step:
+        - [0.0, 0.0]
+        - [-0.3, -0.3]
+        - [0.0, 0.0]
+        - [-0.3, -0.3]
