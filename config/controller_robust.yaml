@@ -1,10 +1,11 @@
 # Controller parameters with locomotion rows from robust CMA-ES studies (sim.robust.optimise_robust:
 # mean forward velocity over the nominal model and three perturbed corners, a trial failing if any falls;
 # docs/gaits.md). Everything else is config/controller.yaml as published. Rows:
-#   M2 robust trial 0 of 10, extensions velocity_limit, mean over the trial set +0.1059 m/s
+#   M1 robust trial 2 of 10, extensions none, mean over the trial set +0.0416 m/s
 #   M4 robust trial 3 of 24, extensions none, mean over the trial set +0.0326 m/s
+#   M5 robust trial 7 of 12, extensions none, mean over the trial set +0.1412 m/s
 #   M6 robust trial 10 of 20, extensions none, mean over the trial set +0.0801 m/s
-#   M2 trial 20 of 52 of a nominal-model CMA-ES (steps +-0.5 rad, theta_hat, eps_tau, velocity limit), eps_tau reset to the published 0.1; mean over the trial set +0.1059 m/s (best of 10 robust trials)
+#   M2 trial 20 of 52 of a nominal-model CMA-ES (steps +-0.5 rad, theta_hat, eps_tau, velocity limit), eps_tau set back to the published 0.1; the best of 10 robust trials from there (trial 0), mean over the trial set +0.1059 m/s
 common: {rate_hz: 1000.0, ramp_time: 4.0, stop_rate: 0.5, input_timeout: 0.02, joy_timeout: 0.5, tau_eq: model, tau_eq_settle: 0.5}
 profiles:
   sim:
@@ -19,13 +20,13 @@ profiles:
     locomotion:
       1:
         velocity_limit: 3.0
-        theta_hat: 0.05
+        theta_hat: 0.099434
         eps_tau: 0.1
         step:
-        - [-0.25, -0.25]
-        - [-0.3, -0.3]
-        - [-0.07, -0.07]
-        - [-0.13, -0.13]
+        - [-0.059406, -0.323026]
+        - [-0.059406, -0.323026]
+        - [0.071889, 0.429819]
+        - [0.071889, 0.429819]
       2:
         velocity_limit: 4.800675
         theta_hat: 0.18048
@@ -55,13 +56,13 @@ profiles:
         - [-0.0854, 0.013163]
       5:
         velocity_limit: 5.0
-        theta_hat: 0.2
+        theta_hat: 0.409545
         eps_tau: 0.1
         step:
-        - [0.3, 0.3]
-        - [-0.3, -0.3]
-        - [0.35, 0.35]
-        - [-0.4, -0.4]
+        - [-0.11112, -0.40217]
+        - [-0.11112, -0.40217]
+        - [-0.243318, 0.341298]
+        - [-0.243318, 0.341298]
       6:
         velocity_limit: 5.0
         theta_hat: 0.431995
