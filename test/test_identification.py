@@ -187,8 +187,15 @@ def test_identify_cli_refuses_and_writes_nothing(bags, sweep, tmp_path):
                                                                 for f in dataclasses.fields(sweep))))
     r = _identify("springs", part, "--out", cal)
     assert r.returncode == 1 and "less than 0.02 rad" in r.stderr and not cal.exists()
-    r = _identify("modes", sweep_bag, "--out", cal)
-    assert r.returncode in (1, 2) and not cal.exists(), r.stderr
+    r = _identify("modes", sweep_bag, "--out", cal)           # a sweep has no rest period first
+    assert r.returncode == 1 and "does not start at rest" in r.stderr and not cal.exists(), r.stderr
+    # a description three times stiffer than what the sweep measures: refused as implausible
+    desc = yaml.safe_load((config.config_dir() / "robot.yaml").read_text())
+    desc["springs"] = {"shoulder": 39.0, "hip_knee": [[39.3, -19.65], [-19.65, 19.65]]}
+    stiff = tmp_path / "robot.yaml"
+    stiff.write_text(yaml.safe_dump(desc))
+    r = _identify("springs", sweep_bag, "--out", cal, "--robot", stiff)
+    assert r.returncode == 1 and "outside [0.5, 2.0]" in r.stderr and not cal.exists(), r.stderr
     r = _identify("springs", tmp_path / "nothing", "--out", cal)
     assert r.returncode == 2 and "no such bag" in r.stderr
     other = tmp_path / "other.yaml"
