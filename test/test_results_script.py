@@ -58,7 +58,9 @@ def test_every_generator_has_a_unique_name_and_a_make_target(results):
 
 def test_the_index_links_only_files_that_exist(results, tmp_path):
     (tmp_path / "modes_linear.md").write_text("# x\n")
+    (tmp_path / "other_figures.md").write_text("# Figures from another script\n")
     results.write_index(tmp_path)
     index = (tmp_path / "README.md").read_text()
     assert "[modes_linear.md](modes_linear.md)" in index
     assert "sim_excite.md (not generated here)" in index
+    assert "| [other_figures.md](other_figures.md) | Figures from another script |" in index

@@ -363,6 +363,11 @@ def write_index(out_dir: Path) -> None:
         path = out_dir / f"{gen.name}.md"
         link = f"[{gen.name}.md]({gen.name}.md)" if path.exists() else f"{gen.name}.md (not generated here)"
         lines.append(f"| {link} | {gen.title} | `make {gen.group}` |")
+    known = {f"{gen.name}.md" for gen in GENERATORS} | {"README.md"}
+    for path in sorted(out_dir.glob("*.md")):
+        if path.name not in known:                  # written by another script: its first line is its title
+            title = path.read_text().splitlines()[0].lstrip("# ").strip() if path.stat().st_size else path.stem
+            lines.append(f"| [{path.name}]({path.name}) | {title} | the script the file names |")
     (out_dir / "README.md").write_text("\n".join(lines) + "\n")
 
 
