@@ -103,11 +103,18 @@ def storage_of(url: str, heartbeat_s: float = HEARTBEAT_S, grace_s: float = GRAC
 def model_hash() -> str:
     """sha256 (first 16 hex digits) of the robot, modes and controller files as loaded and
     validated (the files the run reads, $EBERT_CONTROLLER_CONFIG included): comments and
-    layout do not change it, any value does."""
+    layout do not change it, any value a simulated gait reads does."""
     import hashlib
     import json
 
     data = {kind: config.load(kind) for kind in ("robot", "modes", "controller")}
+    modes = data["modes"]
+    # of the modes file, what a simulated run reads (equilibria, w, v, frequencies): not its
+    # description, nor the nnm tables, which only the nnm injection of `ebert-sim excite` uses
+    data["modes"] = {"source": modes["source"], "postures": {
+        name: {**{k: v for k, v in section.items() if k != "modes"},
+               "modes": {m: {k: v for k, v in entry.items() if k != "nnm"} for m, entry in section["modes"].items()}}
+        for name, section in modes["postures"].items()}}
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
