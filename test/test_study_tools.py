@@ -100,3 +100,19 @@ def test_every_run_is_recorded_and_a_run_of_another_model_is_refused(tmp_path):
     with config.use_file("controller", changed), pytest.raises(UsageError, match="built with model hash"):
         opt.record_run(optuna.load_study(study_name="s", storage=storage), {"seed": 5, "trials": 1, "workers": 1})
     assert len(opt.runs_of(optuna.load_study(study_name="s", storage=storage))) == 2
+
+
+def test_the_model_hash_ignores_the_nnm_tables_not_the_modes(tmp_path):
+    base = opt.model_hash()
+    data = yaml.safe_load((REPO / "config" / "modes.yaml").read_text())
+    stripped = {**data, "description": "another text", "postures": {
+        p: {**s, "modes": {m: {k: v for k, v in e.items() if k != "nnm"} for m, e in s["modes"].items()}}
+        for p, s in data["postures"].items()}}
+    path = tmp_path / "modes.yaml"
+    path.write_text(yaml.safe_dump(stripped, sort_keys=False))
+    with config.use_file("modes", path):
+        assert opt.model_hash() == base
+    stripped["postures"]["stepping"]["modes"][3]["w"][0] += 1e-3
+    path.write_text(yaml.safe_dump(stripped, sort_keys=False))
+    with config.use_file("modes", path):
+        assert opt.model_hash() != base
