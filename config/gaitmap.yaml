@@ -1,10 +1,10 @@
 # Gait map (ebert-sim gaitmap): per mode, theta_hat x [0.75, 1.0, 1.25] and steps x [0.5, 0.75, 1.0, 1.25] of the locomotion rows of
 # config/controller_optimised.yaml, free feet on flat ground, 3 s excitation + 8 s stepping per point.
-# Generated 2026-12-20T14:05:18Z at git 6faf180; model hash 34569528d1795da4. Simulation only: not measured on the robot.
+# Generated 2026-12-20T14:16:28Z at git a3a895c; model hash 71e18e5592a23639. Simulation only: not measured on the robot.
 source:
-  generated_utc: '2026-12-20T14:05:18Z'
-  code_version: git 6faf180
-  model_hash: 34569528d1795da4
+  generated_utc: '2026-12-20T14:16:28Z'
+  code_version: git a3a895c
+  model_hash: 71e18e5592a23639
   controller_config: config/controller_optimised.yaml
   profile: sim
   excite_seconds: 3.0
@@ -13,7 +13,7 @@ source:
   step_scales: [0.5, 0.75, 1.0, 1.25]
   feet: free
   ground: flat plane, friction 1 (the simulation's)
-  study: ebert_gaitmap_sim_c06e2d77ca
+  study: ebert_gaitmap_sim_a2566a6c0c
   cost_of_transport: measured
 modes:
   1:
