@@ -222,13 +222,15 @@ GENERATORS: list[Generator] = [
                    "out of its workspace) or 30 steps; amplitude along the linear mode, rotations scaled. The "
                    "plots in docs/img are redrawn from this run (docs/nnm.md)."),
     Generator("injection", "Linear against nnm injection (MuJoCo, pinned feet, 8 s per run)", "experiments",
-              _injection_commands(), format=_injection_table,
+              _injection_commands() + [["sh", "-c", "mkdir -p docs/img/injection && cp {tmp}/*_plane.png docs/img/injection/"]],
+              format=lambda outputs: _injection_table(outputs[:-1]),
               note="Each mode with an nnm table in config/modes.yaml at theta_hat 1 and 2 x its sim excitation row, "
                    "pushed along w (linear) or along the table's direction at the half-cycle's tau_z (nnm); "
                    "amplitude along the linear mode over the second half of the run, A_edge the amplitude at "
                    "the end of the mode's family (the pinned-feet model's edge, or its step budget), motor "
                    "power = mean net motor power there, hysteresis as docs/modes.md defines it (0: the path "
-                   "retraces itself)."),
+                   "retraces itself). Mode-plane paths and phase portraits over the NNM orbit nearest each "
+                   "run's amplitude: docs/img/injection/excite_mode<M>_<injection>_<theta_hat>_plane.png."),
     Generator("codesign_sweep", "Linear frequencies over spring scale and trunk mass (standing)", "experiments",
               [_cli("modes", "sweep", "--param", "springs.hip_knee_scale", "0.5:2:16", "--param", "trunk.mass", "4:7:7",
                     "--workers", "1", "--out", "{tmp}", "--json"),

@@ -106,6 +106,12 @@ def _plane_plot(robot, r: dict, log: dict, out: Path) -> Path:
     fig = plane_figure(log["t"][half], log["x"][half], a.x_eq, task_scale(robot), a.modes[r["mode"] - 1].v, orbit,
                        f"mode {r['mode']}, injection {r['injection']}, theta_hat {r['theta_hat']:g} rad: amplitude "
                        f"{r['amplitude'] * 1e3:.2f} mm, hysteresis {h}")
+    import time
+
+    from .modes import _commit
+
+    fig.text(0.99, 0.005, f"ebert-sim excite, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, commit {_commit()}",
+             fontsize=6, ha="right", va="bottom", color="0.4")
     return plots.save(fig, out / f"excite_mode{r['mode']}_{r['injection']}_{r['theta_hat']:g}_plane.png")
 
 
