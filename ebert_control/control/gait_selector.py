@@ -18,7 +18,7 @@ A mode change is a controlled transition, never a jump: WINDING (the gait goes o
 theta_hat and the step scale fall linearly to zero in `wind_s`: a gait stopped at full swing can
 roll the trunk over, seen in simulation with M3), STOPPING (the controller's stop: the motors
 return to theta0 at its stop rate and the controller reports HOLD), DECAY (`decay_s` in HOLD
-while the free oscillation dies down), then the new mode's EXCITE for `excite_s` (the controller
+while the free oscillation dies down), then the next mode's EXCITE for `excite_s` (the controller
 kicks from rest, at the target point's theta_hat), then STEP. Within a mode theta_hat and the
 step scale move towards their targets at `theta_hat_rate` and `scale_rate` per second. The
 controller rate-limits its output in every case; the selector adds that it never changes the
@@ -28,7 +28,7 @@ allow.
 Invariants (property-tested): (1) the mode changes only while the controller reports rest
 (HOLD), after DECAY; (2) while the controller moves in one mode, |delta theta_hat| <=
 theta_hat_rate x dt and |delta scale| <= scale_rate x dt per update, or (WINDING) the value at
-its start x dt / wind_s (from rest the new mode starts at its point: the controller's kick moves
+its start x dt / wind_s (from rest the next mode starts at its point: the controller's kick moves
 the output there at its velocity limit); (3) a steady command inside a front ends in STEP at the
 interpolated point, whose expected speed is the command; (4) a command that dithers around a
 boundary between two modes by less than the margin makes at most one switch per dwell; (5)
@@ -138,7 +138,7 @@ class Selector:
     maps: dict                                   # {mode: ModeMap}
     switch_margin: float = 0.15                  # another mode must be this much cheaper (relative)
     dwell_s: float = 3.0                         # s between two mode switches at least
-    decay_s: float = 1.0                         # s in HOLD before the new mode is excited
+    decay_s: float = 1.0                         # s in HOLD before the next mode is excited
     wind_s: float = 2.0                          # s in which theta_hat and the steps fall to zero
     excite_s: float = 3.0                        # s of excitation before stepping
     theta_hat_rate: float = 0.05                 # rad/s
