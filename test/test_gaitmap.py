@@ -36,7 +36,7 @@ def tiny_map(tmp_path_factory):
     out = tmp_path_factory.mktemp("gaitmap")
     p = subprocess.run([sys.executable, "-m", "ebert_control.cli.sim", "gaitmap", "--modes", "3",
                         "--theta-hat-factors", "1", "--step-scales", "0.5,1,3", "--excite", "0.3", "--seconds", "0.6",
-                        "--out", str(out), "--map-out", str(out / "gaitmap.yaml"), "--json"],
+                        "--workers", "2", "--out", str(out), "--map-out", str(out / "gaitmap.yaml"), "--json"],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-3000:]
     return out, json.loads(p.stdout)
@@ -47,7 +47,8 @@ def test_the_map_holds_every_point_of_the_grid_study(tiny_map):
     assert rec["grid_points"] == 3 and rec["points_done"] == 3 and rec["complete"]
     study = optuna.load_study(study_name=rec["study"], storage=rec["storage"])
     trials = study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
-    assert sorted(t.params["step_scale"] for t in trials) == [0.5, 1.0, 3.0]
+    # two worker processes shared the grid: every point ran (a grid sampler may give one to both)
+    assert sorted(set(t.params["step_scale"] for t in trials)) == [0.5, 1.0, 3.0]
     data = gm.load(out / "gaitmap.yaml")
     src = data["source"]
     assert src["controller_config"] == "config/controller_optimised.yaml" and src["feet"] == "free"
@@ -71,11 +72,12 @@ def test_the_map_holds_every_point_of_the_grid_study(tiny_map):
 
 def test_rerunning_the_sweep_runs_no_point_again(tiny_map):
     out, rec = tiny_map
+    before = len(optuna.load_study(study_name=rec["study"], storage=rec["storage"]).trials)
     with config.use_file("controller", OPTIMISED):
         again = gm.sweep((3,), rec["storage"], 1, (1.0,), (0.5, 1.0, 3.0), 0.3, 0.6)
         data = gm.gaitmap_data(again, (3,), (1.0,), (0.5, 1.0, 3.0), 0.3, 0.6, "sim")
     study = optuna.load_study(study_name=rec["study"], storage=rec["storage"])
-    assert again["study"] == rec["study"] and len(study.trials) == 3                # the grid was done
+    assert again["study"] == rec["study"] and len(study.trials) == before            # the grid was done
     assert again["complete"] and len(gm.points_done(study)) == 3
     assert data["modes"] == gm.load(out / "gaitmap.yaml")["modes"]
 
