@@ -257,7 +257,7 @@ def test_plot_refuses_npz_files_of_different_runs(tmp_path, capsys):
     assert main(["plot", "--input", str(tmp_path), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert err == (f"ebert-modes: --input {tmp_path}: the .npz files come from nnm runs with different inputs "
-                   "(run aaaa (2 energies): M1; run bbbb (2 energies): M4); plot one run (its own --out) or pass "
+                   "(run aaaa: M1; run bbbb: M4); plot one run (its own --out) or pass "
                    "--mix-runs")
     assert not list(tmp_path.glob("*.png"))
     assert main(["plot", "--input", str(tmp_path), "--out", str(tmp_path), "--mix-runs"]) == 0
