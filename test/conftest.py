@@ -22,8 +22,29 @@ os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
 os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 200)))
 
 
+def _config_digest() -> dict[str, str]:
+    import hashlib
+
+    return {str(f.relative_to(REPO)): hashlib.sha256(f.read_bytes()).hexdigest()
+            for f in sorted((REPO / "config").rglob("*")) if f.is_file()}
+
+
 def pytest_configure(config):
     config.addinivalue_line("markers", "ros_graph: starts a ROS graph (rclpy nodes or node processes); runs last")
+    config._ebert_config_digest = _config_digest()
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """The suite leaves the repository's config/ as it found it: a test that writes the shipped
+    modes, controller or robot files (a tool run without --no-write or its own --out) fails the run."""
+    before = getattr(session.config, "_ebert_config_digest", None)
+    if before is None:
+        return
+    after = _config_digest()
+    changed = sorted(k for k in before.keys() | after.keys() if before.get(k) != after.get(k))
+    if changed:
+        print(f"\nconftest: the test run changed the repository's config files: {', '.join(changed)}", file=sys.stderr)
+        session.exitstatus = 1
 
 
 def pytest_collection_modifyitems(session, config, items):

@@ -102,8 +102,7 @@ def test_grid_resume_runs_only_the_missing_cells():
 def test_nnm_stops_after_the_mode_in_progress(tmp_path):
     out_dir = tmp_path / "nnm"
     proc = start("modes", "nnm", "--mode", "1", "--mode", "4", "--mode", "6", "--energies", "1", "--amplitude", "0.005",
-                 "--samples", "16",
-                 "--workers", "1", "--out", out_dir)
+                 "--samples", "16", "--workers", "1", "--out", out_dir, "--no-write")
     wait_for(proc, lambda: any(out_dir.glob("nnm_standing_mode*.npz")), "first finished mode")
     status, out, err = interrupt(proc)
     assert status == 130, err[-3000:]
