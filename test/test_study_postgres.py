@@ -34,6 +34,7 @@ def postgres():
 
 
 STUDY = "pg_two_workers"
+B_TRIALS = 14
 SHORT = ["--mode", "3", "--excite", "0.3", "--seconds", "1.0", "--heartbeat", "1", "--grace", "2", "--json"]
 
 
@@ -62,12 +63,16 @@ def test_a_worker_killed_mid_trial_leaves_the_study_consistent(postgres, tmp_pat
         first = wait_for(lambda: [t for t in _trials(postgres) if "worker" in t.user_attrs], 90,
                          "worker A in its first trial", lambda: a.poll(), interval=0.2)
         a_tag = first[0].user_attrs["worker"]
-        b = _cli(postgres, tmp_path / "b", 5)           # A has made the study: B joins it
+        # A has made the study: B joins it, with a budget that outlasts A's heartbeat grace after the
+        # kill however fast its trials run (B marks A's trial failed at the start of a later trial)
+        b = _cli(postgres, tmp_path / "b", B_TRIALS)
         wait_for(lambda: [t for t in _trials(postgres) if t.state == S.COMPLETE and t.user_attrs["worker"] != a_tag],
                  120, "a trial completed by worker B (both adding trials to one study)",
                  lambda: [(t.number, t.state.name, t.user_attrs.get("worker")) for t in _trials(postgres)], interval=0.2)
-        wait_for(lambda: [t for t in _trials(postgres) if t.state == S.RUNNING and t.user_attrs.get("worker") == a_tag],
-                 30, "worker A in a trial", lambda: [(t.number, t.state.name) for t in _trials(postgres)], interval=0.05)
+        wait_for(lambda: [t for t in _trials(postgres) if t.state == S.RUNNING and t.params
+                          and t.user_attrs.get("worker") == a_tag],
+                 30, "worker A in a trial with its parameters drawn",
+                 lambda: [(t.number, t.state.name) for t in _trials(postgres)], interval=0.05)
         t_kill = time.monotonic() - t0
         os.killpg(a.pid, signal.SIGKILL)                  # the whole of A: its CLI and its worker process
         a.wait(timeout=10)
@@ -82,22 +87,24 @@ def test_a_worker_killed_mid_trial_leaves_the_study_consistent(postgres, tmp_pat
     trials = _trials(postgres)
     by = {t.number: t for t in trials}
     unfinished = [t for t in trials if t.user_attrs.get("worker") == a_tag and t.state != S.COMPLETE]
-    assert len(unfinished) == 1, [(t.number, t.state.name) for t in unfinished]   # the trial A died in
+    assert len(unfinished) == 1, [(t.number, t.state.name, t.user_attrs.get("worker")) for t in trials]   # A died in it
     killed = unfinished[0]
     assert [t.number for t in trials if t.state in (S.RUNNING, S.WAITING)] == [], \
         [(t.number, t.state.name) for t in trials]
-    assert by[killed.number].state == S.FAIL                       # the dead worker's trial, marked failed
+    assert by[killed.number].state == S.FAIL, \
+        [(t.number, t.state.name, t.user_attrs.get("worker")) for t in trials]    # the dead worker's trial, marked failed
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         retries = [t for t in trials if optuna.storages.RetryHeartbeatStaleTrialCallback.retried_trial_number(t)
                    == killed.number]
     assert len(retries) == 1 and retries[0].state == S.COMPLETE and retries[0].user_attrs["worker"] != a_tag
-    assert retries[0].params == pytest.approx(killed.params)     # the same point, run again by the survivor
+    if killed.params:      # A could have finished that trial and started the next as the kill landed
+        assert retries[0].params == pytest.approx(killed.params)     # the same point, run again by the survivor
     b_done = [t for t in trials if t.state == S.COMPLETE and t.user_attrs["worker"] != a_tag]
-    assert len(b_done) == 5                                        # B's whole budget (the retry among them)
-    assert r["trials_failed_in_study"] == 1
+    assert len(b_done) == B_TRIALS                                 # B's whole budget (the retry among them)
+    assert r["trials_failed_in_study"] == 1, (r, [(t.number, t.state.name, t.user_attrs.get("worker")) for t in trials])
     study = optuna.load_study(study_name=STUDY, storage=postgres)
     runs = opt.runs_of(study)
-    assert len(runs) == 2 and {x["trials"] for x in runs} == {40, 5}
+    assert len(runs) == 2 and {x["trials"] for x in runs} == {40, B_TRIALS}
     assert {x["model_hash"] for x in runs} == {study.user_attrs["model_hash"]} == {opt.model_hash()}
     assert all(x["seed"] == 0 and x["code_version"] for x in runs)
