@@ -181,6 +181,10 @@ def _child(argv) -> int:
     for n in nodes:
         ex.add_node(n)
     bridge = nodes[0]
+    period = 1.0 / bridge.settings["rate_hz"]
+    for t in bridge.timers:                          # the cycles are called by hand: no 1 kHz timer
+        if abs(t.timer_period_ns - period * 1e9) < 1:  # (one slower than its period keeps the executor
+            t.cancel()                                 # dispatching it for ever, e.g. under valgrind)
     freeze_heap()
     from rclpy.task import Future
 
@@ -188,7 +192,6 @@ def _child(argv) -> int:
     while clock.real["monotonic"]() < end:           # latched topics (the controller's velocity limit)
         ex.spin_until_future_complete(never, timeout_sec=0.05)
     clock.freeze()                                   # from here on: cycles by hand, virtual time
-    period = 1.0 / bridge.settings["rate_hz"]
 
     def cycles(n: int) -> None:
         for _ in range(n):
