@@ -224,6 +224,7 @@ def _child(argv) -> int:
     out = {"cycles": args.cycles, "warmup": args.warmup, "reference_rounds": REFERENCE_ROUNDS}
     cg = Callgrind()
     out["callgrind"] = cg.running()
+    reference_workload()                             # its first run specialises its bytecode: not measured
     if out["callgrind"]:
         # three dumps, in this order: the reference, the cycles, the reference again
         cg.request(cg.START)
