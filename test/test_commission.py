@@ -190,3 +190,22 @@ def test_state_file_resumes_and_the_cli_refuses_without_a_go(tmp_path):
     assert r.returncode == 0 and r.stdout.count(" ok ") == 4
     r = subprocess.run(cmd + ["--yes-step", "zero"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "not a moving step" in r.stderr
+
+
+def test_a_re_run_on_a_calibrated_robot_measures_the_whole_offset(robot, tmp_path):
+    """The bridge applies the calibration it loaded (raw - offset); the zero step adds it back,
+    so commissioning a calibrated robot measures the sensor's whole offset, not the remainder."""
+    link = np.zeros(12)
+    link[JOINT] = -0.03
+    calibrated = dataclasses.replace(robot, link_offset=link)
+    clock = StepClock()
+    lb = make_loopback(calibrated, config.load("bridge"), RigidPlant(), clock=clock, sleep=clock.advance)
+    lb.bridge.board.inner = OffsetBoard(lb.bridge.board.inner, JOINT, offset=-0.03)   # the raw sensor is off
+    rig = BridgeRig(lb, clock)
+    try:
+        state = C.State(tmp_path / "state.json", robot.name)
+        assert run_steps(rig, calibrated, state, ["zero"], "jig", Recorder(), None, log=lambda s: None) == 0
+        assert abs(lb.bridge.cycle().q[JOINT] - robot.theta0("standing")[JOINT]) < 2e-3   # reported calibrated
+    finally:
+        lb.close()
+    np.testing.assert_allclose(state.result("zero")["link_offset"], link, atol=1e-3)

@@ -40,6 +40,7 @@ import numpy as np
 from ..drives.cia402 import Command, State
 from ..drives.interface import DriveError, DriveInterface, Feedback
 from ..robot import N_JOINTS, Robot
+from .calibration import calibrated
 from .safety import CommandLimiter, validate_command
 
 STOP_TIMEOUT = 1.0            # s in STOPPING before drives still powered make it ERROR
@@ -118,8 +119,8 @@ class Bridge:
         self.settings = settings
         safety = settings["safety"]
         self.dt = 1.0 / settings["rate_hz"]
-        self.transport = transport
-        self.board = board
+        # the description's calibration (joint zeros, gyro bias) applied at the hardware's edge
+        self.transport, self.board = calibrated(robot, transport, board)
         self.clock = clock
         self.sleep = sleep
         self._closed = False

@@ -191,7 +191,11 @@ def expected_pose(robot: Robot, pose: str):
 def step_zero(rig: Rig, robot: Robot, pose: str, seconds: float = 1.0) -> dict:
     s = sample_at_rest(rig, seconds, "zero")
     theta_exp, q_exp, _ = expected_pose(robot, pose)
-    theta, q = s.theta.mean(axis=0), s.q.mean(axis=0)
+    # raw readings: the bridge reports coordinates (raw - the offsets of the calibration it loaded,
+    # the same description as `robot`); the offsets measured are of the raw readings, so that a
+    # re-run on a calibrated robot measures the whole offset again, not what is left of it
+    theta = s.theta.mean(axis=0) + np.asarray(robot.motor_offset, dtype=float)
+    q = s.q.mean(axis=0) + np.asarray(robot.link_offset, dtype=float)
     if pose == "jig":
         motor = theta - theta_exp
         link = q - q_exp
@@ -199,10 +203,9 @@ def step_zero(rig: Rig, robot: Robot, pose: str, seconds: float = 1.0) -> dict:
         # the links where the model's equilibrium puts them with the motors where they are
         from ..model.conservative import PinnedTrunkModel, standing_footprint
 
-        model = PinnedTrunkModel(robot, theta, standing_footprint(robot))
+        model = PinnedTrunkModel(robot, theta - np.asarray(robot.motor_offset, dtype=float), standing_footprint(robot))
         motor = None
         link = q - model.joints(model.equilibrium())
-    # raw readings: the bridge reports the sensors as they read (it applies no offsets)
     bad = []
     for kind, off in (("motor", motor), ("link", link)):
         if off is None:
@@ -224,7 +227,8 @@ def _tilt(v) -> tuple[float, float]:
 
 def step_imu(rig: Rig, robot: Robot, pose: str, seconds: float = 1.0) -> dict:
     s = sample_at_rest(rig, seconds, "imu")
-    gyro, accel = s.gyro.mean(axis=0), s.accel.mean(axis=0)
+    # the raw gyro: the bridge subtracts the bias of the calibration it loaded
+    gyro, accel = s.gyro.mean(axis=0) + np.asarray(robot.gyro_bias, dtype=float), s.accel.mean(axis=0)
     g = float(np.linalg.norm(accel))
     if abs(g / robot.gravity - 1) > GRAVITY_TOLERANCE:
         raise CommissionError(f"the accelerometer reads {g:.2f} m/s^2 at rest, not gravity ({robot.gravity}): "
