@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Regenerate docs/results/gaits.md: what each gait costs, the published locomotion rows beside
 the optimised ones (config/controller_optimised.yaml) and the robust ones
-(config/controller_robust.yaml, where it has the mode).
+(config/controller_robust.yaml), where those files' rows differ from the published one.
 
     python tools/gait_table.py [--modes 1,2,3,4,5,6] [--robustness N] [--out docs/results/gaits.md]
 
@@ -56,7 +56,7 @@ def rows_for(mode: int):
         if mode in cfg["profiles"]["sim"]["locomotion"]:
             p = dict(table_values(cfg, "sim", mode, stepping=True))
             if label != "published" and out and p == out[0][1]:
-                label += " (= published)"
+                continue                          # the file keeps the published row: nothing of its own
             out.append((label, p))
     return out
 

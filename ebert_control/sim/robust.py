@@ -66,6 +66,12 @@ TRIAL_SET = (NOMINAL,
              Perturbation(trunk_mass=0.9, stiffness=0.9, friction=0.85, delay_ms=2))
 
 
+def trial_set(n_random: int = 0, seed: int = 1000) -> tuple:
+    """TRIAL_SET and n_random more models from sample(n_random, seed) (a seed other than
+    robustness()'s default, so that an evaluation with it stays out of sample)."""
+    return TRIAL_SET + (tuple(sample(n_random, seed)) if n_random else ())
+
+
 def sample(n: int, seed: int = 0) -> list[Perturbation]:
     """n perturbations, uniform in RANGES (the delay uniform over its whole milliseconds)."""
     if n < 1:
