@@ -1,11 +1,11 @@
 # Controller parameters with locomotion rows from robust CMA-ES studies (sim.robust.optimise_robust:
 # mean forward velocity over the nominal model and three perturbed corners, a trial failing if any falls;
 # docs/gaits.md). Everything else is config/controller.yaml as published. Rows:
-#   M1 robust trial 2 of 10, extensions none, mean over the trial set +0.0416 m/s
-#   M4 robust trial 3 of 24, extensions none, mean over the trial set +0.0326 m/s
-#   M5 robust trial 7 of 12, extensions none, mean over the trial set +0.1412 m/s
-#   M6 robust trial 10 of 20, extensions none, mean over the trial set +0.0801 m/s
-#   M2 trial 20 of 52 of a nominal-model CMA-ES (steps +-0.5 rad, theta_hat, eps_tau, velocity limit), eps_tau set back to the published 0.1; the best of 10 robust trials from there (trial 0), mean over the trial set +0.1059 m/s
+#   M1 robust trial 2 of 10, extensions none, 4 models, mean +0.0416 m/s
+#   M5 robust trial 7 of 12, extensions none, 4 models, mean +0.1412 m/s
+#   M6 robust trial 10 of 14, extensions none, 7 models, mean +0.0707 m/s
+#   M2 trial 20 of 52 of a nominal-model CMA-ES (steps +-0.5 rad, theta_hat, eps_tau, velocity limit), eps_tau set back to the published 0.1; the best of 10 robust trials from there (trial 0), 4 models, mean +0.1059 m/s
+#   M4 robust trial 19 of 23 from the published row (extensions eps_tau, velocity_limit; 7 models, mean +0.1058 m/s), eps_tau and the velocity limit set back to the published 0 N m and 5 rad/s
 common: {rate_hz: 1000.0, ramp_time: 4.0, stop_rate: 0.5, input_timeout: 0.02, joy_timeout: 0.5, tau_eq: model, tau_eq_settle: 0.5}
 profiles:
   sim:
@@ -47,13 +47,13 @@ profiles:
         - [-0.1, -0.1]
       4:
         velocity_limit: 5.0
-        theta_hat: 0.606559
+        theta_hat: 0.603656
         eps_tau: 0.0
         step:
-        - [-0.042881, -0.150853]
-        - [-0.042881, -0.150853]
-        - [-0.0854, 0.013163]
-        - [-0.0854, 0.013163]
+        - [0.165434, -0.054794]
+        - [0.165434, -0.054794]
+        - [0.134677, 0.141098]
+        - [0.134677, 0.141098]
       5:
         velocity_limit: 5.0
         theta_hat: 0.409545
@@ -65,13 +65,13 @@ profiles:
         - [-0.243318, 0.341298]
       6:
         velocity_limit: 5.0
-        theta_hat: 0.431995
+        theta_hat: 0.402513
         eps_tau: 0.1
         step:
-        - [0.123857, -0.516962]
-        - [0.123857, -0.516962]
-        - [-0.115259, 0.566526]
-        - [-0.115259, 0.566526]
+        - [0.158076, -0.517071]
+        - [0.158076, -0.517071]
+        - [-0.077258, 0.615977]
+        - [-0.077258, 0.615977]
   hardware:
     deadman_required: true
     excitation:
