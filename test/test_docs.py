@@ -9,8 +9,8 @@ LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
 # Specification notes that live outside the repository: its own statement is docs/method.md.
 OUTSIDE = re.compile(r"\b(METHOD|ROBOT|ENVIRONMENT|STYLE)\.md\b")
 SCANNED = ["README.md", "CHANGELOG.md", "Makefile", "setup.py", "package.xml", "docs", "ebert_control", "test",
-           "tools", "config", "ebert_bringup", "ebert_description", "rosdep", "requirements"]
-TEXT_SUFFIXES = {".md", ".py", ".yaml", ".yml", ".xml", ".txt", ".cfg", ".toml", ".json", ".urdf", ".eds", ""}
+           "tools", "config", "ebert_bringup", "ebert_description", "ebert_msgs", "rosdep", "requirements"]
+TEXT_SUFFIXES = {".md", ".msg", ".py", ".yaml", ".yml", ".xml", ".txt", ".cfg", ".toml", ".json", ".urdf", ".eds", ""}
 
 
 def markdown_files():

@@ -1,5 +1,5 @@
 # The 1-D control signal of the state-switching and stepping controller, one per control
-# cycle (1 kHz, topic `control_signal`): its inputs and what it commanded (METHOD.md 3-4).
+# cycle (1 kHz, topic `control_signal`): its inputs and what it commanded (docs/method.md sections 3-4).
 
 std_msgs/Header header
 

@@ -1,5 +1,5 @@
 # Output of the tau_z node (1 kHz, topic `mode_projection`): the joint torques and the trunk
-# velocity projected on the active mode (METHOD.md section 2).
+# velocity projected on the active mode (docs/method.md section 2).
 
 std_msgs/Header header
 

@@ -1,5 +1,5 @@
 # Power terms of the series elastic actuators (1 kHz, topic `sea_power`), for the spring
-# exploitation measure eta (METHOD.md section 6).
+# exploitation measure eta (docs/method.md section 6).
 
 std_msgs/Header header
 
