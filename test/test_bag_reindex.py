@@ -308,9 +308,10 @@ def test_reindex_refuses_what_is_not_a_bag(tmp_path):
 def test_in_process_recorder_takes_the_stream_without_dds(tmp_path):
     rclpy = pytest.importorskip("rclpy")
     from rclpy.parameter import Parameter
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
 
-    from ebert_control.nodes.common import STREAM_QOS, StreamNode, make_executor, spin_for, stream_publisher
+    from ebert_control.nodes.common import StreamNode, make_executor, spin_for, stream_publisher
     from ebert_control.nodes.recorder import RECORD_QOS, RecorderNode
 
     class Counting:
@@ -347,7 +348,11 @@ def test_in_process_recorder_takes_the_stream_without_dds(tmp_path):
         # the recorder takes each message once (the DDS copies are dropped)
         probe = rclpy.create_node("probe")
         seen = []
-        probe.create_subscription(JointState, "motor_states", seen.append, STREAM_QOS, raw=True)
+        # best effort as the stream, but a queue deep enough that a loaded host's late take
+        # does not overwrite a message (the stream's depth 1 would)
+        probe_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
+                               durability=DurabilityPolicy.VOLATILE)
+        probe.create_subscription(JointState, "motor_states", seen.append, probe_qos, raw=True)
         ex.add_node(probe)
         wait_for(lambda: pub.pub.get_subscription_count() >= 2, START, "the probe matched to the publisher",
                  observe=pub.pub.get_subscription_count, step=lambda: spin_for(ex, 0.05))

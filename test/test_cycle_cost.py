@@ -14,9 +14,9 @@ def test_virtual_clock_is_real_until_frozen_then_moves_only_by_reads_and_advance
     clock.freeze()
     t0 = clock.monotonic()
     t1 = clock.monotonic()
-    assert abs((t1 - t0) - 1e-6) < 1e-12              # one read: 1 us
+    assert abs((t1 - t0) - 1e-6) < 1e-9               # one read: 1 us (to the float's precision at t0)
     clock.advance(0.001)
-    assert abs((clock.monotonic() - t1) - 0.001 - 1e-6) < 1e-12
+    assert abs((clock.monotonic() - t1) - 0.001 - 1e-6) < 1e-9
     w0 = clock.wall()
     assert abs(w0 - clock.real["time"]()) < 0.5       # wall time starts at the real one
     assert time.monotonic is clock.real["monotonic"]  # install() was not called: nothing replaced
