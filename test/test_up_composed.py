@@ -32,12 +32,12 @@ TOPICS = {  # topic -> (type, node that publishes it)
     "control_signal": (ControlSignal, "controller"),
 }
 WINDOW = 2000        # bridge cycles counted, whatever the rate the loaded host allows
-# Published only for a cycle whose input is younger than the node's max_age (5 ms): imu_fusion
-# answers link_states with the previous cycle's IMU sample, so a cycle a loaded host starts more
-# than 5 ms after the last rightly has no twist (413 of 455 Hz seen at load 13). How many cycles
-# a host makes stale is ebert-bench estimation's stale share; here: no more twists than cycles,
-# and most cycles answered.
-AGE_GATED = ("trunk/twist",)
+# imu_fusion publishes a twist only for a cycle whose inputs are younger than its max_age (5 ms
+# by default): on a host too loaded to keep cycles under 5 ms apart, most cycles would rightly
+# have no twist. This test is about every node answering every cycle, not about the host's
+# speed (ebert-bench estimation measures the stale share), so the graph runs with a max_age no
+# cycle on a loaded host reaches.
+MAX_AGE_S = 0.5
 
 
 def _stamp_ns(data: bytes) -> int:
@@ -47,7 +47,7 @@ def _stamp_ns(data: bytes) -> int:
 
 
 @pytest.fixture(scope="module")
-def run():
+def run(tmp_path_factory):
     """Start the composed graph, collect every topic's stamps, Ctrl-C it; the rates and its output.
 
     A topic's rate is the number of its messages stamped inside a window of WINDOW bridge
@@ -55,8 +55,10 @@ def run():
     probe's deep queues cannot inflate or deflate it. The window starts a second after the
     graph is up and exciting, and is counted once every topic has a message stamped after
     its end (each topic arrives in order: nothing stamped inside it is still to come)."""
+    params = tmp_path_factory.mktemp("up_composed") / "imu_fusion.yaml"
+    params.write_text(f"imu_fusion:\n  ros__parameters:\n    max_age: {MAX_AGE_S}\n")
     proc = subprocess.Popen([sys.executable, "-m", "ebert_control.cli.up", "--composed", "--mode", "3",
-                             "--excite", "60", "--allow-rigid"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             "--excite", "60", "--allow-rigid", "--params-file", str(params)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     rclpy.init()
     node = rclpy.create_node("up_probe")
@@ -88,33 +90,40 @@ def run():
         wait_for(lambda: all(v and max(v[-50:]) >= t1 for v in stamps.values()) or proc.poll() is not None, EVENT,
                  "every topic past the window", observe=lambda: {t: v[-1:] for t, v in stamps.items()}, step=step)
         seconds = (t1 - t0) * 1e-9
-        rates = {t: int(np.count_nonzero((np.array(v) >= t0) & (np.array(v) < t1))) / seconds
-                 for t, v in stamps.items()}
+        window = {t: [s for s in v if t0 <= s < t1] for t, v in stamps.items()}
+        rates = {t: len(v) / seconds for t, v in window.items()}
     finally:
         proc.send_signal(signal.SIGINT)
         out, err = communicate(proc, START, "ebert-up to end after SIGINT")
         ex.remove_node(node)
         node.destroy_node()
         rclpy.shutdown()
-    return rates, proc.returncode, out, err
+    return rates, proc.returncode, out, err, window
 
 
 def test_every_node_publishes_at_the_bridge_rate(run):
-    rates, code, _, err = run
+    rates, code, _, err, window = run
     assert code == 0, err[-3000:]
     # how close to 1 kHz the composed graph runs on a loaded host: ebert-bench loop measures it
     bridge = rates["motor_states"]
     assert bridge > 0, err[-3000:]
     for topic, rate in rates.items():
-        if topic in AGE_GATED:
-            continue
         assert abs(rate / bridge - 1) < 0.02, f"{topic} ({TOPICS[topic][1]}) at {rate:.0f} Hz, bridge {bridge:.0f} Hz"
-    for topic in AGE_GATED:
-        assert 0.5 < rates[topic] / bridge < 1.02, f"{topic} at {rates[topic]:.0f} Hz, bridge {bridge:.0f} Hz"
+
+
+def test_each_twist_answers_one_bridge_cycle(run):
+    """trunk/twist carries the stamp of the link_states it was computed from: one per cycle."""
+    *_, window = run
+    cycles = set(window["link_states"])
+    twists = window["trunk/twist"]
+    assert twists, "no trunk/twist in the window"
+    assert len(set(twists)) == len(twists), "a bridge cycle answered twice"
+    foreign = [s for s in twists if s not in cycles]
+    assert not foreign, f"{len(foreign)} of {len(twists)} twists carry no link_states stamp, e.g. {foreign[:3]}"
 
 
 def test_ctrl_c_leaves_the_drives_disabled(run):
-    _, code, _, err = run
+    _, code, _, err, _ = run
     assert code == 0
     assert "hardware_bridge: drives disabled at shutdown" in err, err[-3000:]
     assert "NOT confirmed disabled" not in err
