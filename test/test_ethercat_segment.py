@@ -206,7 +206,7 @@ CAUSES = {
 def test_fault_brings_the_bridge_to_its_safe_state_with_the_cause_named(fault):
     import re
 
-    from ebert_control.drives.ecat_faults import FAULTS, run_fault
+    from ebert_control.bench.ecat_faults import FAULTS, run_fault
 
     assert set(CAUSES) == set(FAULTS)
     r = run_fault(fault, SETTINGS)
@@ -230,7 +230,7 @@ def test_fault_brings_the_bridge_to_its_safe_state_with_the_cause_named(fault):
 
 
 def test_bridge_process_killed_the_slaves_watchdog_drops_outputs_and_the_drives_quick_stop():
-    from ebert_control.drives.ecat_faults import run_bridge_killed
+    from ebert_control.bench.ecat_faults import run_bridge_killed
 
     r = run_bridge_killed(SETTINGS)
     assert all(s["al_state"] == "SAFE-OP" and s["al_error"] and s["al_code"] == 0x001B for s in r["slaves"])

@@ -38,6 +38,10 @@ def _cli(module: str, *args: str) -> list[str]:
     return [PY, "-m", f"ebert_control.cli.{module}", *args]
 
 
+def _bench(*args: str) -> list[str]:
+    return [PY, "-m", "ebert_control.bench.cli", *args]
+
+
 @dataclass
 class Generator:
     name: str
@@ -263,22 +267,22 @@ GENERATORS: list[Generator] = [
               format=lambda outputs: _drive_table(outputs[:2]),
               note="ebert-sim drive: each speed from rest for 20 s, and one continuous run stepping from 0.03 to "
                    "0.12 m/s; achieved = trunk x displacement over the last 10 s of each speed (docs/gaitmap.md)."),
-    Generator("bench_modes", "ebert-bench modes", "bench", [_cli("bench", "modes")]),
-    Generator("bench_bridge", "ebert-bench bridge", "bench", [_cli("bench", "bridge", "--duration", "60")]),
+    Generator("bench_modes", "ebert-bench modes", "bench", [_bench("modes")]),
+    Generator("bench_bridge", "ebert-bench bridge", "bench", [_bench("bridge", "--duration", "60")]),
     Generator("bench_estimation", "ebert-bench estimation", "bench",
-              [_cli("bench", "estimation", "--duration", "30")]),
-    Generator("bench_recorder", "ebert-bench recorder", "bench", [_cli("bench", "recorder", "--duration", "20")]),
-    Generator("bench_loop", "ebert-bench loop", "bench", [_cli("bench", "loop", "--duration", "60")]),
-    Generator("bench_sim", "ebert-bench sim", "bench", [_cli("bench", "sim")]),
-    Generator("bench_faults", "ebert-bench faults", "bench", [_cli("bench", "faults")]),
-    Generator("bench_can_wire", "ebert-bench can-wire", "bench", [_cli("bench", "can-wire")]),
-    Generator("bench_soak", "ebert-bench soak", "bench", [_cli("bench", "soak", "--minutes", "5")]),
+              [_bench("estimation", "--duration", "30")]),
+    Generator("bench_recorder", "ebert-bench recorder", "bench", [_bench("recorder", "--duration", "20")]),
+    Generator("bench_loop", "ebert-bench loop", "bench", [_bench("loop", "--duration", "60")]),
+    Generator("bench_sim", "ebert-bench sim", "bench", [_bench("sim")]),
+    Generator("bench_faults", "ebert-bench faults", "bench", [_bench("faults")]),
+    Generator("bench_can_wire", "ebert-bench can-wire", "bench", [_bench("can-wire")]),
+    Generator("bench_soak", "ebert-bench soak", "bench", [_bench("soak", "--minutes", "5")]),
     Generator("bench_cycle_cost", "ebert-bench cycle-cost: the composed chain's work per cycle", "bench",
-              [_cli("bench", "cycle-cost")],
+              [_bench("cycle-cost")],
               note="Instructions per cycle (callgrind, load-independent) and thread CPU per cycle, each against "
                    "a fixed reference workload in the same run; the host's steal and busy shares during the run."),
     Generator("bench_loop_budget", "The 1 kHz loop's CPU budget: composed, composed_ethercat, baseline", "bench",
-              [_cli("bench", "loop", "--transport", "ethercat", "--setups", "composed,composed_ethercat,baseline",
+              [_bench("loop", "--transport", "ethercat", "--setups", "composed,composed_ethercat,baseline",
                     "--duration", "20")],
               note="Wall-clock figures: cycles/s, fresh commands, latency, CPU per cycle by part, with the host's "
                    "steal and busy shares during the run (composed_ethercat needs root for its network namespace)."),

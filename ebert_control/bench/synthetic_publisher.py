@@ -1,7 +1,7 @@
 """A 1 kHz publisher of four stack topics with a counter in each payload and its publish time
 as the header stamp, for the recorder's tests and benchmark:
 
-  python -m ebert_control.recording.synthetic_publisher SECONDS [TOPIC ...]
+  python -m ebert_control.bench.synthetic_publisher SECONDS [TOPIC ...]
       publishes once the topics named (default: all four) have subscribers; prints
       `topic=count ...` when done
   ... --progress         also prints `published K T_NS` every 20 ms: every topic's messages

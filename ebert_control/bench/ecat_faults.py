@@ -38,7 +38,7 @@ def _bridge(seg, settings):
     from ..boards.serial_link import BoardReader
     from ..bridge.core import Bridge
     from ..robot import default
-    from .ethercat import EtherCatMaster
+    from ..drives.ethercat import EtherCatMaster
 
     robot = default()
     s = seg.bridge_settings(settings)
@@ -89,7 +89,7 @@ def run_fault(name: str, settings: dict | None = None) -> dict:
 the drives it cannot confirm disabled) and the emulated drives' final states (None once their
 process is gone)."""
     from .. import config
-    from .ecat_segment import EmulatedSegment
+    from ..drives.ecat_segment import EmulatedSegment
 
     settings = settings or config.load("bridge")
     what, inject = FAULTS[name]
@@ -150,7 +150,7 @@ def run_bridge_killed(settings: dict | None = None) -> dict:
     """SIGKILL of a bridge process with the drives enabled and moving: when each slave's SM
     watchdog expired, when each drive entered quick stop and when it was disabled (ms from the kill)."""
     from .. import config
-    from .ecat_segment import EmulatedSegment
+    from ..drives.ecat_segment import EmulatedSegment
 
     settings = settings or config.load("bridge")
     with EmulatedSegment() as seg:

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..robot import N_JOINTS
-from . import print_json
+from ..cli import print_json
 
 
 def bench_modes(args) -> dict:
@@ -29,7 +29,7 @@ def bench_modes(args) -> dict:
     from ..modes import nnm
     from ..modes.linear import analyse
     from ..robot import default
-    from .modes import _solve_mode
+    from ..cli.modes import _solve_mode
     from concurrent.futures import ProcessPoolExecutor
 
     robot = default()
@@ -319,7 +319,7 @@ def cmd_recorder(args) -> int:
     import tempfile
     import textwrap
 
-    from ..recording.synthetic_publisher import TOPICS
+    from .synthetic_publisher import TOPICS
 
     counter = textwrap.dedent("""
         import sys, rclpy
@@ -338,7 +338,7 @@ def cmd_recorder(args) -> int:
         spin_until_shutdown(ex, flag)
         print(n[0], file=sys.stderr)
     """)
-    publisher = [sys.executable, "-m", "ebert_control.recording.synthetic_publisher", str(args.duration)]
+    publisher = [sys.executable, "-m", "ebert_control.bench.synthetic_publisher", str(args.duration)]
     tmp = tempfile.mkdtemp(prefix="ebert-bench-rec-")
     results = {}
 
@@ -822,7 +822,7 @@ def cmd_loop(args) -> int:
 def cmd_ethercat_faults(args) -> int:
     """EtherCAT faults through pysoem/SOEM on the emulated segment: cause named, times to the
     bridge's safe state; the bridge process killed: the slaves' watchdog and the drives' quick stop."""
-    from ..drives.ecat_faults import run_all
+    from .ecat_faults import run_all
     from ..drives.ecat_segment import unavailable_reason
 
     why = unavailable_reason()
@@ -851,7 +851,7 @@ def cmd_ethercat_faults(args) -> int:
 
 def cmd_cycle_cost(args) -> int:
     """The composed chain's cycle work: instructions per cycle (callgrind) and thread CPU per
-    cycle, each against a reference workload in the same run (cli/cycle_cost.py says how)."""
+    cycle, each against a reference workload in the same run (bench/cycle_cost.py says how)."""
     from . import cycle_cost
 
     host = HostShare()

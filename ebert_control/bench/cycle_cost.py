@@ -22,7 +22,7 @@ The reference workload is a fixed mix of what a cycle does (bytecode, small nump
 struct packing, dict look-ups); its instruction count changes only with the Python or numpy
 build, so "cycle / reference" compares across machines and builds as well.
 
-Child: python -m ebert_control.cli.cycle_cost --child ...; prints one JSON line.
+Child: python -m ebert_control.bench.cycle_cost --child ...; prints one JSON line.
 """
 from __future__ import annotations
 
@@ -172,7 +172,7 @@ def _child(argv) -> int:
     from ..bridge.core import Mode
     from ..bringup.graph import chain_specs, in_process
     from ..nodes.common import freeze_heap, make_executor
-    from .bench import PartTimer
+    from .cli import PartTimer
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     specs = in_process(chain_specs(mode=3, posture="standing", profile="sim"))
@@ -300,7 +300,7 @@ def _child(argv) -> int:
 # ---- the parent ---------------------------------------------------------------------------------------
 
 def _run_child(args: list[str], prefix: list[str] | None = None, timeout: float = 1800.0) -> dict:
-    cmd = (prefix or []) + [sys.executable, "-m", "ebert_control.cli.cycle_cost", "--child"] + args
+    cmd = (prefix or []) + [sys.executable, "-m", "ebert_control.bench.cycle_cost", "--child"] + args
     # the venv's interpreter re-executes itself once to set its library path, unless this
     # environment (the parent's, already re-executed) says it is done: valgrind would lose it
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
