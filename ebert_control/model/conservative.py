@@ -30,7 +30,7 @@ class PinnedTrunkModel:
     feet: np.ndarray            # (4, 3) pinned foot points, world frame
 
     @classmethod
-    def for_posture(cls, robot: Robot, posture: str, feet: np.ndarray | None = None) -> "PinnedTrunkModel":
+    def for_posture(cls, robot: Robot, posture: str, feet: np.ndarray | None = None) -> PinnedTrunkModel:
         return cls(robot, robot.theta0(posture), standing_footprint(robot) if feet is None else feet)
 
     def __post_init__(self):
@@ -119,7 +119,10 @@ class PinnedTrunkModel:
     # ---- equilibrium --------------------------------------------------------------------
     def equilibrium(self, x_start=None, tol: float = 1e-12, max_iter: int = 50) -> np.ndarray:
         """Static equilibrium under gravity by Newton's method on grad V = 0."""
-        x = np.array([0.0, 0.0, self.robot.standing_height, 0.0, 0.0, 0.0]) if x_start is None else np.array(x_start, float)
+        if x_start is None:
+            x = np.array([0.0, 0.0, self.robot.standing_height, 0.0, 0.0, 0.0])
+        else:
+            x = np.array(x_start, float)
         for _ in range(max_iter):
             g = self.gradient(x)
             if np.linalg.norm(g) < tol:

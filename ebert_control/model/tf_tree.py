@@ -61,7 +61,7 @@ class TransformTree:
         pin.forwardKinematics(self.model, self.data, config)
         limi = self.data.liMi
         out = []
-        for (_, parent, child), (jid, parent_inv, child_in_joint) in zip(self.movable, self._moving_parts):
+        for (_, parent, child), (jid, parent_inv, child_in_joint) in zip(self.movable, self._moving_parts, strict=True):
             m = parent_inv * limi[jid] * child_in_joint
             out.append((parent, child, m.translation.copy(), pin.Quaternion(m.rotation).coeffs().copy()))
         return out

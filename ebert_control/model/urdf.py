@@ -135,7 +135,7 @@ def generate(robot: Robot, segment_mass: float | None = None, source: str = "con
     def cylinder(length):
         return f'<cylinder radius="{_f(r_seg)}" length="{_f(length)}"/>'
 
-    for leg, geo in zip(LEGS, robot.legs):
+    for leg, geo in zip(LEGS, robot.legs, strict=True):
         out += [
             _joint(f"{leg}_shoulder", "revolute", base, f"{leg}_shoulder_link", geo.shoulder,
                    (geo.side * off[0], 0, 0), (geo.side, 0, 0), lim),
@@ -171,7 +171,7 @@ def verify(text: str, robot: Robot, samples: int = 20, seed: int = 0) -> list[st
         root = ET.fromstring(text)
     except ET.ParseError as exc:
         return [f"not XML: {exc}"]
-    links = {l.get("name"): l for l in root.findall("link")}
+    links = {link.get("name"): link for link in root.findall("link")}
     joints = {j.get("name"): j for j in root.findall("joint")}
     children = {j.find("child").get("link") for j in joints.values()}
     roots = [n for n in links if n not in children]
@@ -254,7 +254,7 @@ def pinocchio_configuration(model, position, rotation, q: np.ndarray) -> np.ndar
     config = np.zeros(model.nq)
     config[:3] = position
     config[3:7] = pin.Quaternion(np.asarray(rotation)).coeffs()
-    for name, value in zip(JOINT_NAMES, to_urdf_joints(q)):
+    for name, value in zip(JOINT_NAMES, to_urdf_joints(q), strict=True):
         config[model.joints[model.getJointId(name)].idx_q] = value
     return config
 
@@ -291,8 +291,9 @@ def main(argv=None) -> int:
                   + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""), file=sys.stderr)
             return 2
         if have != text:
-            line = next(i for i, (a, b) in enumerate(zip(have.splitlines() + [""], text.splitlines() + [""]), 1)
-                        if a != b)
+            # strict=False: the shorter text's "" sentinel differs from the longer one's line there
+            lines = zip(have.splitlines() + [""], text.splitlines() + [""], strict=False)
+            line = next(i for i, (a, b) in enumerate(lines, 1) if a != b)
             print(f"urdf: {path}: line {line} differs from the URDF generated from the robot description; "
                   f"regenerate it with `python -m ebert_control.model.urdf --output {path}`", file=sys.stderr)
             return 2
