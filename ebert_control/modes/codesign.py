@@ -166,8 +166,7 @@ def tracked(point: dict) -> dict:
 
 def _matching_mode(analysis, reference, mode: int) -> int:
     """The design's mode (1..6) with the largest MAC against the reference analysis's `mode`."""
-    from .linear import task_scale  # noqa: F401  (scaled vectors: LinearMode.v is unit once scaled)
-
+    # LinearMode.v: the mode shapes in task-scaled coordinates, unit once scaled
     ref = reference.modes[mode - 1].v
     vs = np.array([m.v for m in analysis.modes])
     return int(np.argmax(mac(ref[None], vs)[0])) + 1
