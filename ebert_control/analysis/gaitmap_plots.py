@@ -12,7 +12,8 @@ def gaitmap_speed(points: dict, title: str = "") -> Figure:
     rows = (len(modes) + cols - 1) // cols
     fig = Figure(figsize=(4.2 * cols, 3.2 * rows), layout="constrained")
     axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
-    for ax, m in zip(axes, modes):
+    # strict=False: the grid's last row may hold more axes than there are modes
+    for ax, m in zip(axes, modes, strict=False):
         pts = points[m]
         for scale in sorted({p["step_scale"] for p in pts}):
             row = sorted((p for p in pts if p["step_scale"] == scale), key=lambda p: p["theta_hat"])
@@ -57,7 +58,7 @@ def drive(traces: list, runs: list, window: float = 2.0, title: str = "") -> Fig
     with the mode in use; one panel per run from rest (or one for a continuous run)."""
     fig = Figure(figsize=(9, 2.6 * len(traces) + 0.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(len(traces), 1, squeeze=False)).ravel()
-    for ax, tr in zip(axes, traces):
+    for ax, tr in zip(axes, traces, strict=True):
         t = np.asarray(tr["t"])
         x = np.asarray(tr["x"])[:, 0]
         dt = t[1] - t[0] if len(t) > 1 else 0.1

@@ -34,7 +34,7 @@ def _intervals(t: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
     starts, ends = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.001
     t_end = np.append(t, t[-1] + dt)
-    return [(float(t[a]), float(t_end[b] - t[a])) for a, b in zip(starts, ends)]
+    return [(float(t[a]), float(t_end[b] - t[a])) for a, b in zip(starts, ends, strict=True)]
 
 
 def switching_bands(ax, t: np.ndarray, state: np.ndarray) -> None:
@@ -117,7 +117,7 @@ def tau_z_timeline(t, tau_z, xd_b, theta_z, armed, fired, title: str = "") -> Fi
 def theta_q(t_theta, theta, t_q, q, names) -> Figure:
     fig = Figure(figsize=(10, 6.5), layout="constrained")
     axes = fig.subplots(len(names), 1, sharex=True)
-    for j, (ax, name) in enumerate(zip(np.atleast_1d(axes), names)):
+    for j, (ax, name) in enumerate(zip(np.atleast_1d(axes), names, strict=True)):
         ax.plot(t_theta, theta[:, j], lw=0.8, label="theta (motor)")
         ax.plot(t_q, q[:, j], lw=0.8, label="q (link)")
         ax.set_ylabel(f"{name} [rad]")
@@ -128,7 +128,8 @@ def theta_q(t_theta, theta, t_q, q, names) -> Figure:
     return fig
 
 
-def spectrum(f, p, dominant=None, predicted=None, title: str = "spectrum of the trunk velocity along the mode") -> Figure:
+def spectrum(f, p, dominant=None, predicted=None,
+             title: str = "spectrum of the trunk velocity along the mode") -> Figure:
     fig = Figure(figsize=(8, 4.5), layout="constrained")
     ax = fig.subplots()
     spectrum_axes(ax, f, p, dominant, predicted)
@@ -197,7 +198,8 @@ def study(numbers, velocities, upright, objective, published_velocity=None, titl
         best = np.maximum.accumulate(obj[order])
         ax.step(n[order], np.maximum(best, v.min()), where="post", color="k", lw=1, label="best so far")
     if published_velocity is not None:
-        ax.axhline(published_velocity, color="tab:gray", lw=0.8, ls=":", label=f"published row {published_velocity:+.3f} m/s")
+        ax.axhline(published_velocity, color="tab:gray", lw=0.8, ls=":",
+                   label=f"published row {published_velocity:+.3f} m/s")
     ax.axhline(threshold, color="tab:red", lw=0.8, ls="--", label=f"{threshold:g} m/s (walking)")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("trial")
@@ -208,7 +210,8 @@ def study(numbers, velocities, upright, objective, published_velocity=None, titl
     return fig
 
 
-def grid(names, modes, dx_mm: np.ndarray, fell: np.ndarray, seconds: float, forward_min_mm: float | None = None) -> Figure:
+def grid(names, modes, dx_mm: np.ndarray, fell: np.ndarray, seconds: float,
+         forward_min_mm: float | None = None) -> Figure:
     """Posture x mode heat map of the x displacement; each cell shows its value, fallen cells
     are hatched and starred, unrun cells left blank."""
     from matplotlib.patches import Patch, Rectangle
@@ -292,12 +295,12 @@ def _mode_grid(n: int):
 def phase_portraits(data: dict, posture: str) -> Figure:
     """Each mode's orbits in the phase plane of its dominant coordinate, coloured by energy."""
     fig, axes = _mode_grid(len(data))
-    for ax, (mode, d) in zip(axes, sorted(data.items())):
+    for ax, (mode, d) in zip(axes, sorted(data.items()), strict=True):
         k = AXIS_NAMES.index(str(d.get("dominant", "z")))
         pos, vel = _unit(k)
         colors = _energy_colors(d["energies"])
         lines = [ax.plot(c[:, k] - d["x_eq"][k], c[:, 6 + k], lw=0.8, color=col)[0]
-                 for c, col in zip(d["clouds"], colors)]
+                 for c, col in zip(d["clouds"], colors, strict=True)]
         ax.set_title(f"M{mode}: phase portrait along {AXIS_NAMES[k]}")
         ax.set_xlabel(f"{AXIS_NAMES[k]} - equilibrium [{pos}]")
         ax.set_ylabel(f"d{AXIS_NAMES[k]}/dt [{vel}]")
@@ -319,12 +322,12 @@ def _energy_bar(fig, axes, data) -> None:
 
 def com_paths(data: dict, posture: str) -> Figure:
     fig, axes = _mode_grid(len(data))
-    for ax, (mode, d) in zip(axes, sorted(data.items())):
+    for ax, (mode, d) in zip(axes, sorted(data.items()), strict=True):
         colors = _energy_colors(d["energies"])
         com = np.asarray(d["com"])
         ref = com[0].mean(axis=0) if len(com) else np.zeros(3)
         lines = [ax.plot((c[:, 0] - ref[0]) * 1e3, (c[:, 2] - ref[2]) * 1e3, lw=0.8, color=col)[0]
-                 for c, col in zip(com, colors)]
+                 for c, col in zip(com, colors, strict=True)]
         ax.set_title(f"M{mode}: COM path, side view")
         ax.set_xlabel("x from the lowest orbit's centre [mm]")
         ax.set_ylabel("z from the lowest orbit's centre [mm]")

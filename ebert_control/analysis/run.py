@@ -14,6 +14,7 @@
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -50,7 +51,7 @@ def read_bag(paths) -> RunData:
     mode = 0
     posture = ""
     with AnyReader(paths, default_typestore=typestore()) as reader:
-        for conn, t_ns, raw in reader.messages():
+        for conn, _t_ns, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
             topic = conn.topic.lstrip("/")          # rosbag2 stores names fully qualified
             if topic in ("motor_states", "link_states"):
@@ -68,7 +69,8 @@ def read_bag(paths) -> RunData:
                     mode = msg.mode
             elif topic == "control_signal":
                 rows.setdefault("signal", []).append((_stamp(msg), np.array(
-                    [msg.tau_z, msg.xd_b, float(msg.armed), float(msg.fired), msg.theta_z] + [float(b) for b in msg.step_bits])))
+                    [msg.tau_z, msg.xd_b, float(msg.armed), float(msg.fired), msg.theta_z]
+                    + [float(b) for b in msg.step_bits])))
             elif topic == "controller_state":
                 posture = msg.posture
             elif topic == "trunk/pose":
@@ -97,7 +99,7 @@ def same_run(spans, max_gap_s: float = 2.0) -> str:
     """'' when the bags are consecutive pieces of one recording (a split run: none overlaps
     another, each starts within max_gap_s of the previous one's end), else why not."""
     timed = sorted((s for s in spans if s[3]), key=lambda s: s[1])
-    for (pa, _, ea, _), (pb, sb, _, _) in zip(timed, timed[1:]):
+    for (pa, _, ea, _), (pb, sb, _, _) in itertools.pairwise(timed):
         if sb < ea:
             return f"{pa} and {pb} overlap in time (two recordings, not the pieces of one)"
         if (sb - ea) * 1e-9 > max_gap_s:
@@ -187,7 +189,8 @@ def validity(span_s: float, frequency_hz, amplitude_value, floor: float, firings
             reasons.append(f"the {span_s:.3g} s analysed hold {span_s * f_ref:.2g} periods at {f_ref:.3g} Hz, "
                            f"at least {MIN_PERIODS:g} are needed ({MIN_PERIODS / f_ref:.3g} s)")
     if amplitude_value is None or not amplitude_value > floor:
-        reasons.append(f"nothing oscillated: {what} amplitude {0.0 if amplitude_value is None else amplitude_value:.3g} "
+        shown = 0.0 if amplitude_value is None else amplitude_value
+        reasons.append(f"nothing oscillated: {what} amplitude {shown:.3g} "
                        f"is below the noise floor {floor:g}")
     if firings is not None and firings == 0:
         reasons.append("the controller never fired")
