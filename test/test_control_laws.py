@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from ebert_control import config
-from ebert_control.control.controller import Controller, OpMode, Params, table_values, validate
+from ebert_control.control.controller import Controller, OperatingMode, Params, table_values, validate
 from ebert_control.control.laws import (B_STEP_METHOD, SteppingLaw, SwitchingLaw, SwitchState, b_step, compose,
                                         rate_limit, step_matrix)
 
@@ -163,7 +163,7 @@ def test_controller_modes(robot):
     for _ in range(400):
         out = c.update(0.0, 0.0)
     np.testing.assert_allclose(out.theta, theta0, atol=1e-12)
-    assert c.op is OpMode.HOLD
+    assert c.op is OperatingMode.HOLD
 
 
 def test_controller_ramp(robot):
@@ -223,8 +223,8 @@ def test_controller_output_equals_the_law_computed_afresh_every_cycle(robot):
         was_held = c._held is not None
         out = c.update(tau, xd)
         p = c.params
-        step = c.stepping.theta_step() if c.op is OpMode.STEP else None
-        if c.op in (OpMode.EXCITE, OpMode.STEP):
+        step = c.stepping.theta_step() if c.op is OperatingMode.STEP else None
+        if c.op in (OperatingMode.EXCITE, OperatingMode.STEP):
             expected = _literal_output(c.theta0[p.posture], c.w_unit, out.theta_z, step, prev, p.velocity_limit, c.dt)
         else:
             expected = rate_limit(c.theta0[p.posture], prev, p.stop_rate, c.dt)

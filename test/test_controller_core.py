@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from ebert_control import config
-from ebert_control.control.controller import MAX_STEP, Controller, OpMode, Params
+from ebert_control.control.controller import MAX_STEP, Controller, OperatingMode, Params
 from ebert_control.control.laws import SwitchState
 
 
@@ -46,7 +46,7 @@ def test_same_trajectory_at_1khz_and_100hz_calls(robot):
     peak = np.abs(fast[30] - theta0).max()
     assert peak > 0.05
     assert np.abs(fast[40] - theta0).max() == pytest.approx(peak - 0.05, abs=1e-9)
-    assert cf.op is cs.op is OpMode.HOLD                  # back at theta0 well before 1.6 s
+    assert cf.op is cs.op is OperatingMode.HOLD            # back at theta0 well before 1.6 s
 
 
 def test_ramp_clock_counts_seconds(robot):
@@ -72,7 +72,7 @@ def test_output_moves_at_most_rate_times_elapsed_seconds(robot):
         last = t
         r = rng.random()
         t += -0.01 if r < 0.02 else (1.0 if r < 0.04 else rng.uniform(0, 0.05))
-        rate = c.params.velocity_limit if c.op in (OpMode.EXCITE, OpMode.RAMP) else c.params.stop_rate
+        rate = c.params.velocity_limit if c.op in (OperatingMode.EXCITE, OperatingMode.RAMP) else c.params.stop_rate
         out = c.update(rng.normal(0, 0.3), rng.normal(0, 0.2), now=t)
         allowed = rate * min(max(t - last, 0.0), MAX_STEP)
         assert np.abs(out.theta - prev).max() <= allowed + 1e-12, f"call {k}"
@@ -86,7 +86,7 @@ def test_stop_ends_in_hold_once_at_theta0(robot):
         c.update(0.0, 0.0)
     c.set(operating_mode="stop")
     n = 0
-    while c.op is OpMode.STOP:
+    while c.op is OperatingMode.STOP:
         out = c.update(0.0, 0.0, stale=(n % 2 == 0))     # also while the input flaps stale
         n += 1
         assert n < 1000

@@ -29,7 +29,7 @@ from ..config import MODES, POSTURES, PROFILES, VELOCITY_LIMIT_MAX
 from .laws import SteppingLaw, SwitchingLaw, SwitchState, rate_limit, step_matrix
 
 
-class OpMode(IntEnum):      # values equal ebert_msgs/ControllerState constants
+class OperatingMode(IntEnum):  # values equal ebert_msgs/ControllerState constants
     HOLD = 0
     EXCITE = 1
     STEP = 2
@@ -37,8 +37,8 @@ class OpMode(IntEnum):      # values equal ebert_msgs/ControllerState constants
     STOP = 4
 
 
-OP_NAMES = {m.name.lower(): m for m in OpMode}
-MOVING = (OpMode.EXCITE, OpMode.STEP, OpMode.RAMP)
+OP_NAMES = {m.name.lower(): m for m in OperatingMode}
+MOVING = (OperatingMode.EXCITE, OperatingMode.STEP, OperatingMode.RAMP)
 TAU_EQ = ("model", "measured")
 INJECTION = ("linear", "nnm")
 MAX_STEP = 0.1          # s: the longest time one update() call is allowed to count
@@ -177,7 +177,7 @@ class Controller:
         """Validate and apply parameter changes atomically; raises ValueError with the reason."""
         clean = {k: validate(k, v) for k, v in changes.items()}
         new = replace(self.params, **clean)
-        if OP_NAMES[new.operating_mode] is OpMode.STEP and new.posture != "stepping":
+        if OP_NAMES[new.operating_mode] is OperatingMode.STEP and new.posture != "stepping":
             raise ValueError("operating_mode: step needs posture 'stepping'")
         self._check_modes(new)                     # before anything is replaced
         old = self.params
@@ -201,7 +201,7 @@ class Controller:
         return new
 
     @property
-    def op(self) -> OpMode:
+    def op(self) -> OperatingMode:
         return OP_NAMES[self.params.operating_mode]
 
     def _rebuild_laws(self, kick: bool) -> None:
@@ -272,7 +272,7 @@ class Controller:
                 self._peak = 0.0
                 self._push = self.w_unit
         step = None
-        if op is OpMode.STEP:
+        if op is OperatingMode.STEP:
             self.stepping.update(tau_z)
             step = self.stepping.theta_step()
         # compose(), with ||w|| taken once; theta_z takes three values while exciting
@@ -298,7 +298,7 @@ class Controller:
         op = self.op
         reason = ""
         theta_hat = p.theta_hat
-        if op is OpMode.RAMP:
+        if op is OperatingMode.RAMP:
             self._ramp_t += dt
             theta_hat = p.theta_hat * min(1.0, self._ramp_t / p.ramp_time) if p.ramp_time > 0 else p.theta_hat
         self.switching.theta_hat = theta_hat
@@ -334,7 +334,7 @@ class Controller:
             out = rate_limit(target, self._out, rate, dt)
             self._held, self._held_rate = (target, rate) if out.tolist() == target.tolist() else (None, None)
             self._out = out
-        if op is OpMode.STOP and self._held is target and target is theta0:
+        if op is OperatingMode.STOP and self._held is target and target is theta0:
             self.params = replace(p, operating_mode="hold")       # STOP ends in HOLD at theta0
         # no copies: rate_limit returns a new array each cycle and s_feet is replaced, not modified
         return Output(self._out, theta_z, self.stepping.s_feet, self.switching.state, theta_hat, reason,

@@ -37,7 +37,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, String
 
-from ..control.controller import MOVING, OP_NAMES, Controller, OpMode, Params, table_values, validate
+from ..control.controller import MOVING, OP_NAMES, Controller, OperatingMode, Params, table_values, validate
 from ..modes.injection import tables_from_modes
 from ..robot import from_dict as robot_from_dict
 from .common import (LATCHED_QOS, NowNs, StartupError, StreamNode, load_config, run, stream_publisher,
@@ -362,7 +362,7 @@ class ControllerNode(StreamNode):
         msg.input_stale = bool(self._stale_reported)
         if self._stale_reported:
             msg.hold_reason = self._hold_reason
-        elif self.core.op is OpMode.HOLD:
+        elif self.core.op is OperatingMode.HOLD:
             msg.hold_reason = "operating mode hold"
         elif self.core.settling and self.core.op in MOVING:
             msg.hold_reason = "measuring tau_eq at theta0 before the kick"

@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from .. import config
-from ..control.controller import Controller, OpMode, Params
+from ..control.controller import Controller, OperatingMode, Params
 from ..control.gait_selector import Selector
 from ..estimation.projection import projector_from_modes
 from ..robot import Robot
@@ -70,7 +70,7 @@ class Chain:
     def run(self, commanded_mps: float, seconds: float) -> None:
         n = int(round(seconds / SELECT_DT))
         for _ in range(n):
-            cmd = self.selector.update(commanded_mps, self.ctl.op is OpMode.HOLD, self.t)
+            cmd = self.selector.update(commanded_mps, self.ctl.op is OperatingMode.HOLD, self.t)
             self._apply(cmd)
             self.sim.run(self.ctl, self.proj[self.ctl.params.mode], SELECT_DT, record=(), limiter=self.limiter)
             self.t += SELECT_DT
