@@ -123,7 +123,7 @@ def test_configure_maps_pdos_byte_exact_and_sets_csp():
     tx_entries = [w[2] for w in slave.sdo_writes if w[0] == 0x1A00][1:-1]
     assert tx_entries == [struct.pack("<I", e) for e in TXPDO_ENTRIES]
     assert (0x1C12, 1, struct.pack("<H", 0x1600)) in slave.sdo_writes
-    assert slave.mode == cia402.OpMode.CSP
+    assert slave.mode == cia402.OperationMode.CSP
     # mapping sizes agree with the process image layouts
     assert sum(e & 0xFF for e in RXPDO_ENTRIES) // 8 == pdo.ECAT_RX.size
     assert sum(e & 0xFF for e in TXPDO_ENTRIES) // 8 == pdo.ECAT_TX.size
@@ -217,7 +217,7 @@ def test_process_images_equal_the_scalar_codec_over_random_values(order):
         m._send(targets, cws)
         for pos, slave in enumerate(m.master.slaves):
             j = joints[pos]
-            assert slave.output == pdo.pack_ecat_rx(int(cws[j]), targets[j], 0.0, 0.0, int(cia402.OpMode.CSP))
+            assert slave.output == pdo.pack_ecat_rx(int(cws[j]), targets[j], 0.0, 0.0, int(cia402.OperationMode.CSP))
         raw = [(int(rng.choice(words)), int(rng.integers(-2**31, 2**31)), int(rng.integers(-2**31, 2**31)),
                 int(rng.integers(-2**15, 2**15)), 8, int(rng.integers(0, 2**16))) for _ in range(12)]
         for slave, r in zip(m.master.slaves, raw):

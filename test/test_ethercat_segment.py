@@ -70,7 +70,7 @@ def test_soem_configures_every_slave_over_coe_and_reaches_op(segment):
             assert s["tx_map"] == [f"0x{e:08X}" for e in TXPDO_ENTRIES]
             assert (s["abort_connection_option"], s["quick_stop_option"]) == (3, 2)    # vendor defaults 0 and 6
             assert s["watchdog_ms"] == pytest.approx(100.0)                          # ESC 0x0400/0x0420 as written
-            assert s["mode"] == int(cia402.OpMode.CSP) and s["drive"] == "switch on disabled"
+            assert s["mode"] == int(cia402.OperationMode.CSP) and s["drive"] == "switch on disabled"
         assert m.configured_watchdog_s == [pytest.approx(0.1)] * 12
         assert m.master.expected_wkc == 36               # LRW: 2 (outputs) + 1 (inputs) per slave
         assert [s.name for s in m.master.slaves][0].startswith("eBert CiA 402 servo")   # SII strings category

@@ -133,7 +133,7 @@ class CanOpenMaster(DriveInterface):
         self._bus_slots = [[s for s in self.slots if s.bus == b] for b in range(len(buses))]
         self._raw: list = [None] * N_JOINTS              # this cycle's TPDO1 tuples per joint
         self._pending = [0] * len(buses)           # TPDO1s still expected per bus this cycle
-        self._rpdo2_mode = int(cia402.OpMode.CSP)
+        self._rpdo2_mode = int(cia402.OperationMode.CSP)
         self.configured = False
         self._hb_cob = HEARTBEAT + settings.master_node_id
         self._hb_period = settings.master_heartbeat_ms * 1e-3
@@ -343,12 +343,12 @@ class CanOpenMaster(DriveInterface):
             value, index = drive_config.interpolation_period(1.0 / self.rate_hz)
             self._write(slot, node, drive_config.OD_INTERPOLATION_PERIOD, 1, value)
             self._write(slot, node, drive_config.OD_INTERPOLATION_PERIOD, 2, index)
-        self._write(slot, node, cia402.OD_MODES_OF_OPERATION, 0, int(cia402.OpMode.CSP))
+        self._write(slot, node, cia402.OD_MODES_OF_OPERATION, 0, int(cia402.OperationMode.CSP))
         deadline = time.monotonic() + cfg.sdo_timeout
-        while (mode := self._read(slot, node, cia402.OD_MODES_DISPLAY)) != cia402.OpMode.CSP:
+        while (mode := self._read(slot, node, cia402.OD_MODES_DISPLAY)) != cia402.OperationMode.CSP:
             if time.monotonic() > deadline:
                 raise DriveError(f"{slot.name}: refuses cyclic synchronous position mode "
-                                 f"(0x6061 shows {mode} after 0x6060 = {int(cia402.OpMode.CSP)})")
+                                 f"(0x6061 shows {mode} after 0x6060 = {int(cia402.OperationMode.CSP)})")
             time.sleep(0.005)
         slot.statusword = self._read(slot, node, cia402.OD_STATUSWORD)
         try:

@@ -30,7 +30,7 @@ OD_TARGET_VELOCITY = 0x60FF
 DEVICE_TYPE_SERVO = 0x00020192   # CiA 402 profile (0x0192), servo drive type
 
 
-class OpMode(IntEnum):
+class OperationMode(IntEnum):
     """Modes of operation (0x6060 / 0x6061) used by the bridge."""
 
     CSP = 8    # cyclic synchronous position

@@ -40,7 +40,7 @@ import numpy as np
 
 from ..robot import N_JOINTS
 from . import cia402, pdo
-from .cia402 import OpMode, State
+from .cia402 import OperationMode, State
 from .emulator import CanDriveEmulator
 
 ETHERTYPE = 0x88A4
@@ -254,7 +254,7 @@ class Slave:
         d, drives = self.drive, self.segment.drives
         j = d.joint
         if index == cia402.OD_STATUSWORD:
-            return d.statusword(d.sm.state is State.OPERATION_ENABLED and d.mode == OpMode.CSP)
+            return d.statusword(d.sm.state is State.OPERATION_ENABLED and d.mode == OperationMode.CSP)
         if index == cia402.OD_POSITION_ACTUAL:
             return pdo.rad_to_counts(drives.theta[j])
         if index == cia402.OD_VELOCITY_ACTUAL:
@@ -310,7 +310,8 @@ class Slave:
         return 0
 
     def _check(self, index: int, sub: int, value: int) -> int:
-        if index == cia402.OD_MODES_OF_OPERATION and value not in (OpMode.CSP, OpMode.CSV, OpMode.CST):
+        if index == cia402.OD_MODES_OF_OPERATION and value not in (OperationMode.CSP, OperationMode.CSV,
+                                                                   OperationMode.CST):
             return ABORT_VALUE_RANGE
         if index == OD_ABORT_CONNECTION and not 0 <= value <= 3:
             return ABORT_VALUE_RANGE
@@ -672,7 +673,7 @@ class Segment:
     def apply_outputs(self, slave: Slave, values: dict) -> None:
         d = slave.drive
         mode = values.get(cia402.OD_MODES_OF_OPERATION)
-        if mode is not None and mode != d.mode and mode in (OpMode.CSP, OpMode.CSV, OpMode.CST):
+        if mode is not None and mode != d.mode and mode in (OperationMode.CSP, OperationMode.CSV, OperationMode.CST):
             d.mode = mode
             self.drives._mask_key = None
         cw = values.get(cia402.OD_CONTROLWORD)

@@ -27,7 +27,7 @@ from . import cia402, drive_config, pdo
 from .canopen import (EMCY, EMCY_HEARTBEAT, HB_OPERATIONAL, HB_PRE_OPERATIONAL, HEARTBEAT, NMT,
                       NMT_PRE_OPERATIONAL, NMT_RESET_COMM, NMT_RESET_NODE, NMT_START, NMT_STOP, SDO_RX, SDO_TX,
                       SYNC)
-from .cia402 import OpMode, State
+from .cia402 import OperationMode, State
 
 SDO_ABORT_TOGGLE = 0x05030000
 SDO_ABORT_COMMAND = 0x05040001
@@ -171,7 +171,7 @@ class EmulatedDrive:
 
     def statusword(self, following: bool | None = None) -> int:
         if following is None:
-            following = self.sm.state is State.OPERATION_ENABLED and self.mode == OpMode.CSP
+            following = self.sm.state is State.OPERATION_ENABLED and self.mode == OperationMode.CSP
         return self.sm.statusword(cia402.SW_FOLLOWING if following else 0)
 
     def write(self, index: int, sub: int, data: bytes) -> int:
@@ -196,7 +196,8 @@ class EmulatedDrive:
 
     def _check(self, index: int, sub: int, value) -> int:
         """The device's own rules for a write (CiA 301 PDO rules, CiA 402 value ranges)."""
-        if index == cia402.OD_MODES_OF_OPERATION and value not in (0, OpMode.CSP, OpMode.CSV, OpMode.CST):
+        if index == cia402.OD_MODES_OF_OPERATION and value not in (0, OperationMode.CSP, OperationMode.CSV,
+                                                                   OperationMode.CST):
             return SDO_ABORT_VALUE_RANGE
         if index == drive_config.OD_ABORT_CONNECTION and value not in (0, 1, 2, 3):
             return SDO_ABORT_VALUE_RANGE
@@ -476,7 +477,7 @@ class CanDriveEmulator:
             elif index == cia402.OD_CONTROLWORD:
                 self._controlword(d, value)
             elif index == cia402.OD_MODES_OF_OPERATION:
-                if value in (OpMode.CSP, OpMode.CSV, OpMode.CST) and value != d.mode:
+                if value in (OperationMode.CSP, OperationMode.CSV, OperationMode.CST) and value != d.mode:
                     d.values[(index, 0)] = value
                     d.dirty = True
                     self._mask_key = None
@@ -712,7 +713,7 @@ class CanDriveEmulator:
         stopping = np.zeros(N_JOINTS, dtype=bool)
         for d in self.drives:
             if not d.silent:
-                active[d.joint] = d.sm.state is State.OPERATION_ENABLED and d.mode == OpMode.CSP
+                active[d.joint] = d.sm.state is State.OPERATION_ENABLED and d.mode == OperationMode.CSP
                 stopping[d.joint] = d.sm.state is State.QUICK_STOP_ACTIVE
         self._active, self._stopping, self._braked = active, stopping, ~(active | stopping)
         self._all_active = bool(active.all())

@@ -162,7 +162,7 @@ class EtherCatMaster(DriveInterface):
         self._in_joint_order = list(self.slave_joints) == list(range(len(self.slave_joints)))
         self._sw_key = None
         self._out = np.zeros(len(self.slave_joints), dtype=_RX_DTYPE)
-        self._out["mode"] = int(cia402.OpMode.CSP)
+        self._out["mode"] = int(cia402.OperationMode.CSP)
         self._config_errors: dict[int, str] = {}
         self._link = None
         self.configured_watchdog_s: list[float] = []
@@ -246,7 +246,7 @@ class EtherCatMaster(DriveInterface):
         for assign, pdo_index in ((0x1C12, cia402.OD_RPDO1_MAPPING), (0x1C13, cia402.OD_TPDO1_MAPPING)):
             if self._sdo_read(pos, assign, 0, "<B") != 1 or self._sdo_read(pos, assign, 1, "<H") != pdo_index:
                 raise DriveError(f"{self._who(pos)}: PDO assignment 0x{assign:04X} does not read back 0x{pdo_index:04X}")
-        self._set(pos, cia402.OD_MODES_OF_OPERATION, 0, "<b", int(cia402.OpMode.CSP), "mode of operation")
+        self._set(pos, cia402.OD_MODES_OF_OPERATION, 0, "<b", int(cia402.OperationMode.CSP), "mode of operation")
         self._set(pos, OD_ABORT_CONNECTION, 0, "<h", self.abort_connection_option, "abort connection option")
         self._set(pos, OD_QUICK_STOP_OPTION, 0, "<h", self.quick_stop_option, "quick stop option")
         self._set_watchdog(pos)
@@ -335,7 +335,8 @@ class EtherCatMaster(DriveInterface):
             if len(slave.output) != pdo.ECAT_RX.size or len(slave.input) != pdo.ECAT_TX.size:
                 raise DriveError(f"{self._who(pos)}: process image {len(slave.output)}/{len(slave.input)} "
                                  f"bytes, expected {pdo.ECAT_RX.size}/{pdo.ECAT_TX.size}")
-            slave.output = pdo.pack_ecat_rx(int(cia402.Command.DISABLE_VOLTAGE), 0.0, 0.0, 0.0, int(cia402.OpMode.CSP))
+            slave.output = pdo.pack_ecat_rx(int(cia402.Command.DISABLE_VOLTAGE), 0.0, 0.0, 0.0,
+                                            int(cia402.OperationMode.CSP))
         self.master.send_processdata()
         if self.master.receive_processdata(20_000) != self.master.expected_wkc:
             raise DriveError("EtherCAT: the first process-data frame in SAFE-OP came back with working counter "
