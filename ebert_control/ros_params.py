@@ -30,7 +30,7 @@ from .schema import Bool, ConfigError, List, Num, Str
 NODES = ("hardware_bridge", "sea_torque", "imu_fusion", "tau_z", "controller", "teleop", "joy_evdev", "recorder",
          "state_publisher")
 WILDCARD = "/**"
-# every node declares these (rclpy or nodes/common.py)
+# every node declares these (rclpy or nodes/streams.py and nodes/affinity.py)
 COMMON = ("use_sim_time", "cpu_affinity", "use_intra_process_comms", "start_type_description_service")
 QOS_PREFIX = "qos_overrides."
 

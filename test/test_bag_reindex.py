@@ -311,8 +311,9 @@ def test_in_process_recorder_takes_the_stream_without_dds(tmp_path):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
 
-    from ebert_control.nodes.common import StreamNode, make_executor, spin_for, stream_publisher
     from ebert_control.nodes.recorder import RECORD_QOS, RecorderNode
+    from ebert_control.nodes.spinning import make_executor, spin_for
+    from ebert_control.nodes.streams import StreamNode, stream_publisher
 
     class Counting:
         def __init__(self, pub):

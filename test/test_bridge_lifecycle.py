@@ -15,7 +15,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 
 from ebert_control.bridge.core import Mode  # noqa: E402
 from ebert_control.drives.cia402 import State  # noqa: E402
-from ebert_control.nodes.common import make_executor  # noqa: E402
+from ebert_control.nodes.spinning import make_executor  # noqa: E402
 
 SUCCESS = TransitionCallbackReturn.SUCCESS
 

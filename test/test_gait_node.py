@@ -15,7 +15,8 @@ from geometry_msgs.msg import Twist  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
 from ebert_control import config  # noqa: E402
-from ebert_control.nodes.common import StartupError, make_executor  # noqa: E402
+from ebert_control.nodes.configuration import StartupError  # noqa: E402
+from ebert_control.nodes.spinning import make_executor  # noqa: E402
 from ebert_control.sim import gaitmap as gm  # noqa: E402
 from ebert_control.sim.optimise import code_version, model_hash  # noqa: E402
 

@@ -18,7 +18,7 @@ from std_msgs.msg import Bool  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from ebert_control import config  # noqa: E402
-from ebert_control.nodes.common import STREAM_QOS  # noqa: E402
+from ebert_control.nodes.streams import STREAM_QOS  # noqa: E402
 from ebert_control.robot import JOINT_NAMES, default  # noqa: E402
 
 pytestmark = pytest.mark.ros_graph

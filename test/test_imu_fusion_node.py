@@ -16,7 +16,8 @@ from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
 from ebert_control import config  # noqa: E402
-from ebert_control.nodes.common import STREAM_QOS, make_executor  # noqa: E402
+from ebert_control.nodes.spinning import make_executor  # noqa: E402
+from ebert_control.nodes.streams import STREAM_QOS  # noqa: E402
 from ebert_control.nodes.wire import control_signal_codec, joint_state_codec, raw_imu_codec  # noqa: E402
 
 

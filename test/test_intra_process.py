@@ -1,4 +1,4 @@
-"""In-process delivery of the 1 kHz streams (nodes/common.py): synchronous and once to the
+"""In-process delivery of the 1 kHz streams (nodes/streams.py): synchronous and once to the
 process's own stream subscribers, DDS only for subscribers outside them, DDS copies dropped,
 other processes' publishers still heard, and nothing left behind by a destroyed node."""
 import pytest
@@ -9,8 +9,8 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
-from ebert_control.nodes.common import (STREAM_QOS, StreamNode, make_executor, spin_for, stream_publisher,  # noqa: E402
-                                        stream_subscription)
+from ebert_control.nodes.spinning import make_executor, spin_for  # noqa: E402
+from ebert_control.nodes.streams import STREAM_QOS, StreamNode, stream_publisher, stream_subscription  # noqa: E402
 
 pytestmark = pytest.mark.ros_graph
 

@@ -14,7 +14,8 @@ from ebert_msgs.msg import ControlSignal  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
 from ebert_control.bringup.graph import chain_specs, in_process  # noqa: E402
-from ebert_control.nodes.common import STREAM_QOS, make_executor  # noqa: E402
+from ebert_control.nodes.spinning import make_executor  # noqa: E402
+from ebert_control.nodes.streams import STREAM_QOS  # noqa: E402
 
 
 def test_kick_from_rest_in_all_six_modes_behind_the_bridge(tmp_path):

@@ -69,7 +69,7 @@ def ros():
 def test_help_matches_the_node_as_constructed(name, ros, tmp_path):
     from rclpy.parameter import Parameter
 
-    from ebert_control.nodes.common import apply_cpu_affinity
+    from ebert_control.nodes.affinity import apply_cpu_affinity
     from ebert_control.nodes.node_help import connections
 
     overrides = [Parameter("output", value=str(tmp_path / "bag"))] if name == "recorder" else []
@@ -94,7 +94,7 @@ def test_help_matches_the_node_as_constructed(name, ros, tmp_path):
 def test_startup_is_not_a_stale_fault(ros):
     from rclpy.node import Node
 
-    from ebert_control.nodes.common import StaleReporter
+    from ebert_control.nodes.staleness import StaleReporter
 
     logs = []
 

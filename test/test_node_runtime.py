@@ -62,7 +62,7 @@ def test_stream_inputs_are_one_deep_unless_overridden():
         depth = lambda node: {s.topic_name: s.qos_profile.depth for s in node.subscriptions}  # noqa: E731
         assert depth(default)["/link_states"] == 1 and depth(default)["/motor_states"] == 1
         assert depth(deep)["/link_states"] == 5 and depth(deep)["/motor_states"] == 1
-        from ebert_control.nodes.common import STREAM_QOS
+        from ebert_control.nodes.streams import STREAM_QOS
 
         assert STREAM_QOS.depth == 1                        # an override never leaks into the shared profile
         default.destroy_node()
@@ -74,7 +74,7 @@ def test_stream_inputs_are_one_deep_unless_overridden():
 def test_fast_clock_reads_the_nodes_ros_time():
     from rclpy.parameter import Parameter
 
-    from ebert_control.nodes.common import NowNs
+    from ebert_control.nodes.staleness import NowNs
 
     rclpy.init()
     try:

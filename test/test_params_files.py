@@ -91,7 +91,7 @@ def test_bad_files_are_refused_with_file_node_key_and_reason(tmp_path, text, nee
 
 @pytest.mark.ros_graph
 def test_a_file_applies_and_an_undeclared_key_is_refused(ros, tmp_path):
-    from ebert_control.nodes.common import StartupError, checked_parameter_files, create_checked
+    from ebert_control.nodes.configuration import StartupError, checked_parameter_files, create_checked
     from ebert_control.nodes.sea_torque import SeaTorqueNode
 
     good = _write(tmp_path, "/**:\n  ros__parameters:\n    use_sim_time: false\n"

@@ -1,7 +1,7 @@
 """Spinning returns on time and Ctrl-C stops it even when the graph is overloaded: a 1 kHz
 callback that takes longer than its period keeps events due faster than they run, which an
 executor's own timeout never interrupts (an overloaded robot computer, a loaded CI host).
-nodes/common.py spin_for / spin_until_shutdown must still return after their time, and at once
+nodes/spinning.py spin_for / spin_until_shutdown must still return after their time, and at once
 on SIGINT, for both executors the stack uses."""
 import signal
 import subprocess
@@ -15,7 +15,7 @@ pytest.importorskip("rclpy")
 
 OVERLOADED = """
 import sys, time, rclpy
-from ebert_control.nodes.common import ShutdownFlag, make_executor, spin_for, spin_until_shutdown
+from ebert_control.nodes.spinning import ShutdownFlag, make_executor, spin_for, spin_until_shutdown
 rclpy.init()
 node = rclpy.create_node("overloaded")
 def busy():

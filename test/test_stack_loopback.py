@@ -15,7 +15,8 @@ from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
 from ebert_control.bringup.graph import chain_specs  # noqa: E402
-from ebert_control.nodes.common import STREAM_QOS, make_executor, spin_for  # noqa: E402
+from ebert_control.nodes.spinning import make_executor, spin_for  # noqa: E402
+from ebert_control.nodes.streams import STREAM_QOS  # noqa: E402
 
 pytestmark = pytest.mark.ros_graph
 

@@ -16,7 +16,8 @@ from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import Joy  # noqa: E402
 from std_msgs.msg import Bool  # noqa: E402
 
-from ebert_control.nodes.common import LATCHED_QOS, make_executor  # noqa: E402
+from ebert_control.nodes.spinning import make_executor  # noqa: E402
+from ebert_control.nodes.streams import LATCHED_QOS  # noqa: E402
 
 A, B, X, Y, LB = 0, 1, 2, 3, 4
 
@@ -241,7 +242,7 @@ def test_controller_holds_while_tau_z_projects_on_another_posture_or_w(graph):
     from ebert_msgs.msg import ModeProjection
     from std_msgs.msg import String
 
-    from ebert_control.nodes.common import STREAM_QOS
+    from ebert_control.nodes.streams import STREAM_QOS
 
     ctl = _controller(graph, profile="sim")
     pub_info = graph.probe.create_publisher(String, "mode_projection/info", LATCHED_QOS)

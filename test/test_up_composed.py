@@ -73,7 +73,7 @@ def run(tmp_path_factory):
         node.create_subscription(msg_type, topic, collector(topic), RECORD_QOS, raw=True)
     from rclpy.experimental import EventsExecutor
 
-    from ebert_control.nodes.common import spin_for
+    from ebert_control.nodes.spinning import spin_for
 
     ex = EventsExecutor()
     ex.add_node(node)

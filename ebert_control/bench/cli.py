@@ -76,7 +76,8 @@ COMMANDER = """
 import sys, time, numpy as np, rclpy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
-from ebert_control.nodes.common import STREAM_QOS, ShutdownFlag, make_executor, spin_until_shutdown
+from ebert_control.nodes.spinning import ShutdownFlag, make_executor, spin_until_shutdown
+from ebert_control.nodes.streams import STREAM_QOS
 from ebert_control.robot import JOINT_NAMES, default
 rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
 flag = ShutdownFlag()
@@ -100,8 +101,8 @@ def _bridge_run(duration: float, executor_kind: str) -> dict:
     import signal
     import subprocess
 
-    from ..nodes.common import make_executor, spin_for
     from ..nodes.hardware_bridge import HardwareBridgeNode
+    from ..nodes.spinning import make_executor, spin_for
 
     commander = subprocess.Popen([sys.executable, "-c", COMMANDER], env=dict(os.environ))
     node = HardwareBridgeNode()
@@ -193,7 +194,8 @@ def _estimation_run(duration: float, pin: bool, depth: int = 1) -> dict:
     from rclpy.signals import SignalHandlerOptions
 
     from ..bringup.graph import NodeSpec
-    from ..nodes.common import make_executor, pin_process, spin_for
+    from ..nodes.affinity import pin_process
+    from ..nodes.spinning import make_executor, spin_for
 
     cmd = [sys.executable, "-m", "ebert_control.nodes.hardware_bridge"]
     if pin:
@@ -228,7 +230,7 @@ def _estimation_run(duration: float, pin: bool, depth: int = 1) -> dict:
         # the input rate: what the bridge delivered (raw subscription, no deserialization)
         from sensor_msgs.msg import JointState
 
-        from ..nodes.common import STREAM_QOS
+        from ..nodes.streams import STREAM_QOS
 
         probe = rclpy.create_node("estimation_probe")
         inputs = [0]
@@ -324,7 +326,7 @@ def cmd_recorder(args) -> int:
     counter = textwrap.dedent("""
         import sys, rclpy
         from rclpy.signals import SignalHandlerOptions
-        from ebert_control.nodes.common import ShutdownFlag, make_executor, spin_until_shutdown
+        from ebert_control.nodes.spinning import ShutdownFlag, make_executor, spin_until_shutdown
         from ebert_control.nodes.recorder import RECORD_QOS, message_class
         from ebert_control.recording.bag import STACK_TOPICS
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
@@ -437,7 +439,7 @@ class PartTimer:
 
     def instrument(self, node, part: str, period_ns: float | None = None) -> None:
         """The node's in-process stream callbacks, and its timer of `period_ns` (the bridge's cycle)."""
-        from ..nodes.common import _REGISTERED
+        from ..nodes.streams import _REGISTERED
 
         for entry, callback in _REGISTERED.get(id(node), []):
             k = entry.callbacks.index(callback)
@@ -475,7 +477,8 @@ def _loop_setup(name: str, duration: float) -> dict:
     from rclpy.parameter import Parameter
 
     from ..bringup.graph import NODES, chain_specs, in_process
-    from ..nodes.common import freeze_heap, make_executor, spin_for
+    from ..nodes.spinning import make_executor, spin_for
+    from ..nodes.startup import freeze_heap
 
     import shutil
     import tempfile
@@ -674,7 +677,8 @@ def cmd_soak(args) -> int:
     import subprocess
 
     from ..bringup.graph import chain_specs, in_process
-    from ..nodes.common import freeze_heap, make_executor, spin_for
+    from ..nodes.spinning import make_executor, spin_for
+    from ..nodes.startup import freeze_heap
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     nodes = [s.create() for s in in_process(chain_specs(mode=3))]

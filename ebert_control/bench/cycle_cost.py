@@ -171,7 +171,8 @@ def _child(argv) -> int:
 
     from ..bridge.core import Mode
     from ..bringup.graph import chain_specs, in_process
-    from ..nodes.common import freeze_heap, make_executor
+    from ..nodes.spinning import make_executor
+    from ..nodes.startup import freeze_heap
     from .cli import PartTimer
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)

@@ -59,7 +59,7 @@ class _Commander:
         from sensor_msgs.msg import JointState
         from rclpy.parameter import Parameter
 
-        from ..nodes.common import StreamNode, stream_publisher, stream_subscription
+        from ..nodes.streams import StreamNode, stream_publisher, stream_subscription
         from ..nodes.wire import joint_state_codec
 
         self.node = StreamNode("bench_commander", parameter_overrides=[
@@ -106,8 +106,8 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
 
     from ..boards.protocol import FLAG_IMU_VALID, encode_sample
     from ..bridge.core import DISABLED_STATES, Mode
-    from ..nodes.common import make_executor
     from ..nodes.hardware_bridge import HardwareBridgeNode
+    from ..nodes.spinning import make_executor
 
     names = FAULTS if names is None else list(names)
     unknown = [n for n in names if n not in EXPECTED]

@@ -35,7 +35,8 @@ def main(duration: float, wait_for=None, progress: bool = False, record: str = "
     from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import JointState
 
-    from ..nodes.common import STREAM_QOS, ShutdownFlag, StreamNode, make_executor, stream_publisher
+    from ..nodes.spinning import ShutdownFlag, make_executor
+    from ..nodes.streams import STREAM_QOS, StreamNode, stream_publisher
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     flag = ShutdownFlag()

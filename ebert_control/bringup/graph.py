@@ -46,8 +46,8 @@ class NodeSpec:
         return getattr(importlib.import_module(module), cls)
 
     def create(self):
-        """The node, in this process; it logs its 'up' line (as nodes/common.run does)."""
-        from ..nodes.common import log_up
+        """The node, in this process; it logs its 'up' line (as nodes/startup.run does)."""
+        from ..nodes.startup import log_up
 
         overrides = [Parameter(k, value=v) for k, v in self.params.items()]
         cli = ["--ros-args"] + [a for f in self.params_files for a in ("--params-file", str(f))] if self.params_files \
@@ -94,8 +94,8 @@ def chain_specs(mode: int = 3, posture: str = "standing", profile: str = "sim", 
 
 def in_process(specs: list[NodeSpec]) -> list[NodeSpec]:
     """The specs for one process: the 1 kHz streams between its nodes skip DDS
-    (use_intra_process_comms, nodes/common.py says how and why)."""
-    from ..nodes.common import INTRA_PROCESS_PARAMETER
+    (use_intra_process_comms, nodes/streams.py says how and why)."""
+    from ..nodes.streams import INTRA_PROCESS_PARAMETER
 
     for spec in specs:
         spec.params[INTRA_PROCESS_PARAMETER] = True

@@ -140,7 +140,7 @@ def run_graph(args) -> int:
         overrides["controller"] = {"controller_config": str(Path(args.controller_config).resolve())}
     if args.thread_priority:
         overrides.setdefault("hardware_bridge", {})["thread_priority"] = args.thread_priority
-    from ..nodes.common import StartupError, checked_parameter_files
+    from ..nodes.configuration import StartupError, checked_parameter_files
 
     try:        # a bad parameter file: exit 2 before anything starts
         checked_parameter_files([a for f in args.params_file for a in ("--ros-args", "--params-file", f)])
@@ -168,8 +168,9 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from ..nodes.common import (ShutdownFlag, StartupError, checked_parameter_files, create_checked, freeze_heap,
-                                make_executor, spin_for)
+    from ..nodes.configuration import StartupError, checked_parameter_files, create_checked
+    from ..nodes.spinning import ShutdownFlag, make_executor, spin_for
+    from ..nodes.startup import freeze_heap
 
     files = checked_parameter_files([a for f in args.params_file for a in ("--ros-args", "--params-file", f)])
     specs = chain_specs(args.mode, args.posture, args.profile, args.velocity_limit, args.plant,

@@ -40,8 +40,10 @@ from std_msgs.msg import Bool, Float64, String
 from ..control.controller import MOVING, OP_NAMES, Controller, OperatingMode, Params, table_values, validate
 from ..modes.injection import tables_from_modes
 from ..robot import from_dict as robot_from_dict
-from .common import (LATCHED_QOS, NowNs, StartupError, StreamNode, load_config, run, stream_publisher,
-                     stream_subscription)
+from .configuration import StartupError, load_config
+from .staleness import NowNs
+from .startup import run
+from .streams import LATCHED_QOS, StreamNode, stream_publisher, stream_subscription
 from .wire import WireError, control_signal_codec, joint_state_codec, mode_projection_codec
 
 TUNABLE = ("operating_mode", "mode", "posture", "profile", "theta_hat", "eps_tau", "velocity_limit", "step",
@@ -327,7 +329,7 @@ class ControllerNode(StreamNode):
         if stale != self._stale_reported:
             self._stale_changes += 1
             now = time.monotonic()
-            if not self._ever_fresh:                  # start-up, not a fault (nodes/common.py StaleReporter)
+            if not self._ever_fresh:                  # start-up, not a fault (nodes/staleness.py StaleReporter)
                 self._ever_fresh = not stale
                 self.get_logger().info("inputs fresh: running" if not stale else
                                        f"starting: holding ({reason}) until the first fresh input")

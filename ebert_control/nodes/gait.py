@@ -31,7 +31,9 @@ from rclpy.parameter import Parameter
 
 from ..control.gait_selector import Selector, maps_from_gaitmap
 from ..schema import ConfigError
-from .common import LATCHED_QOS, StartupError, run
+from .configuration import StartupError
+from .startup import run
+from .streams import LATCHED_QOS
 
 UNSUPPORTED = (("linear", "y"), ("linear", "z"), ("angular", "x"), ("angular", "y"), ("angular", "z"))
 

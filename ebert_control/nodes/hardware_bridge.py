@@ -43,8 +43,10 @@ from ..robot import from_dict as robot_from_dict
 from ..schema import ConfigError
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 
-from .common import (LATCHED_QOS, NowNs, StartupError, load_config, release_streams, run, stream_publisher,
-                     stream_subscription)
+from .configuration import StartupError, load_config
+from .staleness import NowNs
+from .startup import run
+from .streams import LATCHED_QOS, release_streams, stream_publisher, stream_subscription
 from .wire import WireError, joint_state_codec, raw_imu_codec
 
 
@@ -243,7 +245,7 @@ class HardwareBridgeNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state=None):
-        """The lifecycle shutdown transition, and the process's exit (common.run calls it
+        """The lifecycle shutdown transition, and the process's exit (startup.run calls it
         without a state): disable the drives, let the buses go."""
         if state is None:
             try:

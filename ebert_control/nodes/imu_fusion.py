@@ -31,7 +31,10 @@ from ..estimation.attitude import Mahony, quat_multiply
 from ..model.kinematics import rot_rpy
 from ..estimation.trunk_velocity import LegOdometry
 from ..robot import from_dict as robot_from_dict
-from .common import Latest, NowNs, StaleReporter, StreamNode, load_config, run, stream_publisher, stream_subscription
+from .configuration import load_config
+from .staleness import Latest, NowNs, StaleReporter
+from .startup import run
+from .streams import StreamNode, stream_publisher, stream_subscription
 from ebert_msgs.msg import ControlSignal
 
 from .wire import WireError, control_signal_codec, imu_codec, joint_state_codec, raw_imu_codec, twist_codec

@@ -15,7 +15,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import Joy
 
 from ..control.joystick import JoyState, find_gamepad
-from .common import StartupError, run
+from .configuration import StartupError
+from .startup import run
 
 
 class JoyEvdevNode(Node):

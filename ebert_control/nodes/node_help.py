@@ -7,7 +7,7 @@ ParameterDescriptor(description=...))` (the description carries the unit), every
 subscription, service and client it creates (`stream_publisher`, `stream_subscription`,
 `create_publisher`, ...), found in its methods' syntax tree. A name or default that the
 source computes at run time (from a configuration file) is shown as such. The parameters
-every node gets from nodes/common.py (cpu_affinity, use_intra_process_comms, qos_overrides)
+every node gets from nodes/affinity.py and nodes/streams.py (cpu_affinity, use_intra_process_comms, qos_overrides)
 follow. A test compares this with the parameters and topics of the nodes as constructed.
 """
 from __future__ import annotations

@@ -8,7 +8,7 @@ calibration file the robot description merged (robot.py) and its SHA-256. Messag
 with their receive time; topics are stored fully qualified (`/motor_states`).
 
 Composed with the chain (use_intra_process_comms, `ebert-up --composed --record`), it takes the
-1 kHz streams' serialized messages from the stream publishers directly (nodes/common.py,
+1 kHz streams' serialized messages from the stream publishers directly (nodes/streams.py,
 in-process delivery), so recording adds no DDS traffic; as its own process it subscribes
 over DDS. SIGINT and SIGTERM finalise the bag; a write error stops recording with the cause
 and leaves a readable bag; a recorder killed outright leaves a bag that `ebert-bag reindex`
@@ -26,7 +26,9 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..recording.bag import STACK_TOPICS, BagRecorder, RecordingError
-from .common import StartupError, StreamNode, run, stream_subscription
+from .configuration import StartupError
+from .startup import run
+from .streams import StreamNode, stream_subscription
 
 # Deep history: a best-effort stream is not dropped while the executor catches up.
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,

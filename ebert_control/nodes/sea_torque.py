@@ -15,7 +15,10 @@ from sensor_msgs.msg import JointState
 
 from ..estimation.sea import joint_torques, power_terms
 from ..robot import from_dict as robot_from_dict
-from .common import Latest, NowNs, StaleReporter, StreamNode, load_config, run, stream_publisher, stream_subscription
+from .configuration import load_config
+from .staleness import Latest, NowNs, StaleReporter
+from .startup import run
+from .streams import StreamNode, stream_publisher, stream_subscription
 from .wire import WireError, joint_state_codec, sea_power_codec
 
 

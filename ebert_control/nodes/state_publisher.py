@@ -33,7 +33,9 @@ from ..model.tf_tree import TransformTree
 from ..model.urdf import generate, to_urdf_efforts, to_urdf_joints
 from ..robot import JOINT_NAMES
 from ..robot import from_dict as robot_from_dict
-from .common import LATCHED_QOS, StartupError, StreamNode, load_config, run, stream_subscription
+from .configuration import StartupError, load_config
+from .startup import run
+from .streams import LATCHED_QOS, StreamNode, stream_subscription
 from .wire import WireError, joint_state_codec
 
 def tf_codec(pairs):

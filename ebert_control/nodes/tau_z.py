@@ -25,8 +25,10 @@ from std_msgs.msg import String
 from ..config import MODES, POSTURES
 from ..estimation.projection import projector_from_modes
 from ..robot import from_dict as robot_from_dict
-from .common import (LATCHED_QOS, Latest, NowNs, StaleReporter, StartupError, StreamNode, load_config, run,
-                     stream_publisher, stream_subscription)
+from .configuration import StartupError, load_config
+from .staleness import Latest, NowNs, StaleReporter
+from .startup import run
+from .streams import LATCHED_QOS, StreamNode, stream_publisher, stream_subscription
 from .wire import WireError, joint_state_codec, mode_projection_codec, twist_codec
 
 

@@ -35,7 +35,9 @@ from std_msgs.msg import Bool
 from ..control import joy_layouts
 from ..control.teleop import MOVING, Current, TeleopMapper
 from ..schema import ConfigError
-from .common import LATCHED_QOS, StartupError, load_config, run
+from .configuration import StartupError, load_config
+from .startup import run
+from .streams import LATCHED_QOS
 
 OP_NAMES = {0: "hold", 1: "excite", 2: "step", 3: "ramp", 4: "stop"}
 

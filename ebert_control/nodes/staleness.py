@@ -1,0 +1,129 @@
+"""Freshness of a node's inputs: the node's clock read cheaply, the latest sample of a stream,
+and the reporting of stale outputs (log lines and diagnostics)."""
+from __future__ import annotations
+
+import time
+
+
+class NowNs:
+    """node.get_clock().now().nanoseconds without building an rclpy Time per call (several
+    calls a cycle would cost a noticeable share of the composed loop). ROS time without an active /clock
+    source is the system clock, CLOCK_REALTIME, which time.time_ns() reads; whether /clock
+    drives the clock (use_sim_time) is looked up every 0.1 s."""
+
+    def __init__(self, node):
+        from rclpy.clock import ClockType
+
+        self.clock = node.get_clock()
+        self._ros = self.clock.clock_type == ClockType.ROS_TIME
+        self._system = self.clock.clock_type == ClockType.SYSTEM_TIME
+        self._sim = True
+        self._check_at = 0.0
+
+    def __call__(self) -> int:
+        if self._system:
+            return time.time_ns()
+        if self._ros:
+            t = time.monotonic()
+            if t >= self._check_at:
+                self._sim, self._check_at = self.clock.ros_time_is_active, t + 0.1
+            if not self._sim:
+                return time.time_ns()
+        return self.clock.now().nanoseconds
+
+
+class Latest:
+    """The newest sample of a stream (decoded fields) and its header stamp in nanoseconds."""
+
+    __slots__ = ("stamp_ns", "values")
+
+    def __init__(self):
+        self.stamp_ns = 0
+        self.values = None
+
+    def set(self, stamp_ns: int, values) -> None:
+        self.stamp_ns, self.values = stamp_ns, values
+
+    def get(self, now_ns: int, max_age_ns: int):
+        """The values, or None when missing or older than max_age_ns."""
+        if self.values is None or now_ns - self.stamp_ns > max_age_ns:
+            return None
+        return self.values
+
+
+class StaleReporter:
+    """Counts stale outputs, logs transitions, publishes a 1 Hz DiagnosticStatus.
+
+    Start-up is not a fault: until the inputs are fresh for the first time the node is
+    'starting' (one info line, diagnostics OK "starting: waiting for <input>"); only an input
+    that goes stale after that, or that has not come STARTUP_GRACE seconds after start, is
+    reported as stale (warning, diagnostics WARN)."""
+
+    STARTUP_GRACE = 5.0      # s without any fresh input after start before it counts as a fault
+
+    def __init__(self, node, name: str, inputs, hardware_id: str | None = None):
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        if hardware_id is None:                      # the robot, as the description names it
+            from ..robot import default
+
+            hardware_id = default().name
+        self.node, self.name, self.inputs, self.hardware_id = node, name, inputs, hardware_id
+        self.stale = False
+        self.stale_count = 0
+        self.ok_count = 0
+        self.transitions = 0
+        self._last_log = 0.0
+        self.cause = ""
+        self.starting = True
+        self._started_at = time.monotonic()
+        self._start_logged = False
+        self.extra: dict = {}                # more key -> value pairs for the diagnostics (counters)
+        self.pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        node.create_timer(1.0, self.publish)
+
+    def update(self, stale: bool, cause: str = "") -> None:
+        if stale:
+            self.stale_count += 1
+        else:
+            self.ok_count += 1
+        if self.starting:
+            if not stale:
+                self.starting = False
+                self.node.get_logger().info("inputs fresh: running")
+            elif not self._start_logged:
+                self._start_logged = True
+                self.node.get_logger().info(f"starting: waiting for {cause or ', '.join(self.inputs)}")
+                self.cause = cause
+                return
+            elif time.monotonic() - self._started_at < self.STARTUP_GRACE:
+                self.cause = cause
+                return
+            else:
+                self.starting = False            # no input long after start: that is a fault
+        if stale != self.stale:
+            self.transitions += 1
+            now = time.monotonic()
+            if now - self._last_log > 1.0:           # a flapping input logs once a second, not per flip
+                self._last_log = now
+                if stale:
+                    self.node.get_logger().warning(f"input stale ({cause}): output marked stale "
+                                                   f"({self.transitions} changes so far)")
+                else:
+                    self.node.get_logger().info("inputs fresh again")
+            self.stale, self.cause = stale, cause if stale else ""
+
+    def publish(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+        st = DiagnosticStatus(name=f"{self.name}: inputs", hardware_id=self.hardware_id)
+        st.level = DiagnosticStatus.WARN if self.stale else DiagnosticStatus.OK
+        st.message = f"stale: {self.cause}" if self.stale else \
+            f"starting: waiting for {self.cause or ', '.join(self.inputs)}" if self.starting else "fresh"
+        st.values = [KeyValue(key="inputs", value=", ".join(self.inputs)),
+                     KeyValue(key="stale_outputs", value=str(self.stale_count)),
+                     KeyValue(key="fresh_outputs", value=str(self.ok_count))]
+        st.values += [KeyValue(key=k, value=str(v)) for k, v in self.extra.items()]
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        self.pub.publish(msg)
