@@ -26,6 +26,7 @@ from enum import IntEnum
 import numpy as np
 
 from ..config import MODES, POSTURES, PROFILES, VELOCITY_LIMIT_MAX
+from ..modes.injection import TurningPointDirection
 from .laws import SteppingLaw, SwitchingLaw, SwitchState, rate_limit, step_matrix
 
 
@@ -229,8 +230,8 @@ class Controller:
     def _set_injection(self) -> None:
         p = self.params
         self._table = self.injection_tables[p.posture][p.mode] if p.injection == "nnm" else None
-        self._peak = 0.0              # the extreme side * tau_z while armed (injection nnm)
-        self._peak_side = 0
+        # the half-cycle's energy and the push's direction at it (injection nnm)
+        self._turning = TurningPointDirection(self._table) if self._table is not None else None
         self._push = self.w_unit      # the push's direction in force
         self._push_id = 0
         self.injection_amplitude = 0.0    # |tau_z| the last nnm push was looked up at
@@ -256,20 +257,14 @@ class Controller:
         state = self.switching.state
         if state is SwitchState.KICK:
             self.kick_cycles += 1
-        elif self._table is not None:
+        elif self._turning is not None:
             # the energy of this half-cycle: its extreme tau_z on the armed side, up to the turning point
-            if state is SwitchState.ARMED or (state is SwitchState.FIRED and before is not SwitchState.FIRED):
-                side = self.switching.side
-                if before in (SwitchState.DISARMED, SwitchState.KICK) or side != self._peak_side:
-                    self._peak, self._peak_side = side * tau_z, side
-                else:
-                    self._peak = max(self._peak, side * tau_z)
-                if state is SwitchState.FIRED:
-                    self.injection_amplitude = self._peak
-                    self._push = self._table.direction(side, self._peak)
-                    self._push_id += 1
+            turning = self._turning
+            if turning.update(before, state, self.switching.side, tau_z):
+                self.injection_amplitude = turning.amplitude
+                self._push = turning.direction
+                self._push_id += 1
             elif state is SwitchState.DISARMED:
-                self._peak = 0.0
                 self._push = self.w_unit
         step = None
         if op is OperatingMode.STEP:

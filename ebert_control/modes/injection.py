@@ -17,10 +17,15 @@ Invariants (tested): d is a unit vector for every side and amplitude, so the pus
 same size theta_hat as the linear one; d is the linear w_unit at zero amplitude and
 continuous in the amplitude; beyond the family's last orbit (its edge of validity) d stays
 that orbit's direction.
+
+TurningPointDirection is that estimate and look-up, sample by sample, for every user of the
+table: the controller's push and the tau_z projection `nnm` (estimation/projection.py).
 """
 from __future__ import annotations
 
 import numpy as np
+
+from ..control.laws import SwitchState
 
 MIN_ALIGNMENT = 0.9     # cos of the angle between the smallest orbit's d and w_unit, at least
 
@@ -78,6 +83,46 @@ class InjectionTable:
         f = (a - amp[k]) / (amp[k + 1] - amp[k])
         v = (1 - f) * d[k] + f * d[k + 1]
         return v / np.linalg.norm(v)
+
+
+class TurningPointDirection:
+    """The energy estimate of a half-cycle and the table's direction at it, from the
+    switching law's states: while ARMED on a side (and on the sample that FIRES) the extreme
+    side * tau_z since the half-cycle began; on the sample that FIRES (the turning point) the
+    direction at that extreme. DISARMED (near equilibrium) returns to the linear w_unit.
+
+    update() costs a few comparisons a sample and one interpolation a turning point."""
+
+    __slots__ = ("table", "peak", "side", "direction", "amplitude", "count")
+
+    def __init__(self, table: InjectionTable):
+        self.table = table
+        self.reset()
+
+    def reset(self) -> None:
+        self.peak = 0.0              # the extreme side * tau_z of the half-cycle in progress
+        self.side = 0
+        self.direction = self.table.w_unit   # the direction looked up at the last turning point
+        self.amplitude = 0.0         # the extreme it was looked up at
+        self.count = 0               # turning points seen
+
+    def update(self, before: SwitchState, state: SwitchState, side: int, tau_z: float) -> bool:
+        """One sample: the law's state before and after it, its side, tau_z. True on a turning
+        point (a direction was looked up: `direction`, at `amplitude`)."""
+        if state is SwitchState.ARMED or (state is SwitchState.FIRED and before is not SwitchState.FIRED):
+            if before in (SwitchState.DISARMED, SwitchState.KICK) or side != self.side:
+                self.peak, self.side = side * tau_z, side
+            elif side * tau_z > self.peak:
+                self.peak = side * tau_z
+            if state is SwitchState.FIRED:
+                self.amplitude = self.peak
+                self.direction = self.table.direction(side, self.peak)
+                self.count += 1
+                return True
+        elif state is SwitchState.DISARMED:
+            self.peak = 0.0
+            self.direction = self.table.w_unit
+        return False
 
 
 def tables_from_modes(modes_cfg: dict) -> dict:
