@@ -50,6 +50,7 @@ RANGES = {
     "input_timeout": Num(0.001, 10.0, unit="s"),
     "tau_eq": Str(("model", "measured")),
     "injection": Str(("linear", "nnm")),
+    "projection": Str(("linear", "nnm")),
     "tau_eq_settle": Num(0.01, 10.0, unit="s"),
     "joy_timeout": Num(0.01, 10.0, unit="s"),
     "request_timeout": Num(0.01, 10.0, unit="s"),

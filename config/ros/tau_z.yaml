@@ -6,4 +6,5 @@ tau_z:
     mode: 3                # active mode 1..6
     posture: standing      # standing | stepping
     follow_controller: true  # mode and posture follow controller_state
+    projection: linear     # linear | nnm: tau_z along w, or along the nnm table's direction at the mode's energy
     max_age: 0.005         # s: older inputs are stale

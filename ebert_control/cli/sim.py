@@ -1,7 +1,7 @@
 """ebert-sim: simulation experiments (MuJoCo, headless, controller core in the loop).
 
   ebert-sim excite --mode 1..6 [--seconds S] [--velocity-limit V] [--controller-config FILE]
-                   [--injection linear|nnm] [--theta-hat R] [--out DIR] [--json]
+                   [--injection linear|nnm] [--projection linear|nnm] [--theta-hat R] [--out DIR] [--json]
 
   ebert-sim step --mode 1..6 [--excite S] [--seconds S] [--controller-config FILE] [--out DIR] [--json]
 
@@ -104,7 +104,8 @@ def _plane_plot(robot, r: dict, log: dict, out: Path) -> Path:
     orbit = nnm_orbit_near(robot, r["posture"], r["mode"], entry, r["amplitude"])
     h = "n/a" if r["hysteresis"] is None else f"{r['hysteresis']:.4f}"
     fig = plane_figure(log["t"][half], log["x"][half], a.x_eq, task_scale(robot), a.modes[r["mode"] - 1].v, orbit,
-                       f"mode {r['mode']}, injection {r['injection']}, theta_hat {r['theta_hat']:g} rad: amplitude "
+                       f"mode {r['mode']}, injection {r['injection']}, projection {r['projection']}, theta_hat "
+                       f"{r['theta_hat']:g} rad: amplitude "
                        f"{r['amplitude'] * 1e3:.2f} mm, hysteresis {h}")
     import time
 
@@ -112,7 +113,8 @@ def _plane_plot(robot, r: dict, log: dict, out: Path) -> Path:
 
     fig.text(0.99, 0.005, f"ebert-sim excite, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, commit {_commit()}",
              fontsize=6, ha="right", va="bottom", color="0.4")
-    return plots.save(fig, out / f"excite_mode{r['mode']}_{r['injection']}_{r['theta_hat']:g}_plane.png")
+    proj = "" if r["projection"] == "linear" else f"_projection-{r['projection']}"
+    return plots.save(fig, out / f"excite_mode{r['mode']}_{r['injection']}_{r['theta_hat']:g}{proj}_plane.png")
 
 
 def cmd_excite(args) -> int:
@@ -123,8 +125,10 @@ def cmd_excite(args) -> int:
     robot = default()
     out = Path(args.out)
     r = excite(robot, args.mode, seconds=args.seconds, velocity_limit=args.velocity_limit, profile=args.profile,
-               injection=args.injection, theta_hat=args.theta_hat)
+               injection=args.injection, theta_hat=args.theta_hat, projection=args.projection)
     log, disp = r.pop("_log"), r.pop("_displacement")
+    if r["projection_fallback"]:
+        print(f"ebert-sim excite: --projection {args.projection}: {r['projection_fallback']}", file=sys.stderr)
     record_path = out / f"excite_mode{args.mode}.json"
     png = out / f"excite_mode{args.mode}.png"
     f_txt = "no frequency found" if r["frequency_hz"] is None else f"{r['frequency_hz']:.3f} Hz"
@@ -149,7 +153,8 @@ def cmd_excite(args) -> int:
           f"{100 * (r['frequency_hz'] / r['predicted_frequency_hz'] - 1):+.1f} %)")
     print(f"  amplitude      {r['amplitude'] * 1e3:.2f} mm along the mode (rotations scaled)")
     print("  eta            " + ("n/a (no whole cycle)" if r["eta"] is None else f"{r['eta']:.3f}"))
-    print(f"  injection      {r['injection']}, theta_hat {r['theta_hat']:g} rad; hysteresis "
+    print(f"  injection      {r['injection']}, projection {r['projection']}, theta_hat {r['theta_hat']:g} rad; "
+          "hysteresis "
           + ("n/a" if r["hysteresis"] is None else f"{r['hysteresis']:.4f}"))
     med = r["xd_b_at_firing_over_amplitude_median"]
     print(f"  firings        {r['firings']}, |xd_b| at firing / amplitude: median "
@@ -503,6 +508,9 @@ def main(argv=None) -> int:
     e.add_argument("--injection", default="linear", choices=("linear", "nnm"),
                    help="push along w (linear) or along the mode's direction at its energy (nnm: the modes "
                         "file's nnm table, ebert-modes nnm)")
+    e.add_argument("--projection", default="linear", choices=("linear", "nnm"),
+                   help="tau_z along w (linear) or along the mode's direction at its energy (nnm: the same table; "
+                        "without one for the mode, along w, saying so)")
     e.add_argument("--theta-hat", type=float, default=None, help="rad (default: the profile's excitation row)")
     e.add_argument("--out", default="out/sim")
     e.add_argument("--json", action="store_true")

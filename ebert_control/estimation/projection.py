@@ -1,9 +1,28 @@
-"""The 1-D control space of the active mode (docs/method.md section 2)."""
+"""The 1-D control space of the active mode (docs/method.md section 2).
+
+Two projections of the joint torques on the mode (`projection: linear | nnm`):
+- linear: tau_z = w^T (tau - tau_eq) / ||w||, the linear mode's joint-space vector.
+- nnm: tau_z = d^T (tau - tau_eq), d the unit joint-space direction of the motion from the
+  mode's turning point at its current energy, read from the modes file's nnm table with the
+  same energy estimate and interpolation as the controller's `injection: nnm`
+  (modes/injection.py TurningPointDirection): the extreme linear tau_z of the half-cycle, from
+  the sample |tau_z| leaves the band eps until the turning point (xd_b takes tau_z's sign).
+  A direction looked up at a turning point is used from the next time tau_z enters that side
+  (once a cycle per side, at a zero crossing, where tau - tau_eq is small: tau_z has no jump
+  at the turning points); until a side has had a turning point it is w / ||w||, which d
+  continues at small energy, so the two projections agree there.
+xd_b, the trunk velocity along the mode's task-space vector v, is the same in both: at a
+brake orbit's turning point the whole velocity is zero, so its sign changes there along any
+direction.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+
+PROJECTIONS = ("linear", "nnm")
+EPS_TAU = 0.05          # N m: the band whose leaving starts a half-cycle (the excitation tables' eps_tau)
 
 
 @dataclass(frozen=True)
@@ -14,12 +33,19 @@ class ModeProjector:
     scale (1 for translations, the radius of gyration for rotations) under which S v is a
     unit vector. Near the equilibrium the trunk twist (linear velocity, angular velocity in
     base_link) equals the coordinate rates, so xd_b = (S v)^T (S twist) in m/s.
+
+    projection: what it projects with ("linear"); fallback: why, when "nnm" was asked for
+    and the modes file has no nnm table for the mode ("" otherwise).
     """
 
     w: np.ndarray
     v: np.ndarray
     tau_eq: np.ndarray
     scale: np.ndarray
+    fallback: str = ""
+
+    projection = "linear"
+    stateful = False        # tau_z depends on the sample alone: loops may inline it (w_unit, tau_offset)
 
     def __post_init__(self):
         w = np.asarray(self.w, dtype=float)
@@ -42,21 +68,109 @@ class ModeProjector:
     def direction(self) -> np.ndarray:
         return self._direction
 
-    def tau_z(self, tau: np.ndarray) -> float:
+    def tau_z(self, tau: np.ndarray, xd_b: float = 0.0) -> float:
+        """xd_b: this sample's (unused here; the nnm projection reads it)."""
         return float(self._w_unit.dot(np.asarray(tau) - self.tau_eq))      # .dot: `@` costs twice as much
 
     def xd_b(self, twist: np.ndarray) -> float:
         return float(self._direction.dot(np.asarray(twist)))
 
+    def info(self) -> dict:
+        return {"projection": self.projection, "fallback": self.fallback or None}
 
-def projector_from_modes(modes_cfg: dict, posture: str, mode: int, robot) -> ModeProjector:
+
+@dataclass(frozen=True)
+class NnmProjector(ModeProjector):
+    """tau_z along the nnm table's direction at the mode's current energy (module docstring);
+    one instance per run of a mode (it follows the oscillation sample by sample)."""
+
+    table: object = None            # modes/injection.py InjectionTable of this mode
+    eps_tau: float = EPS_TAU
+
+    projection = "nnm"
+    stateful = True
+
+    def __post_init__(self):
+        from ..control.laws import SwitchingLaw
+        from ..modes.injection import TurningPointDirection
+
+        super().__post_init__()
+        if not np.allclose(self.table.w_unit, self._w_unit, rtol=0, atol=1e-9):
+            raise ValueError("nnm projection: the table belongs to another w")
+        object.__setattr__(self, "_tau_eq", np.asarray(self.tau_eq, dtype=float))
+        object.__setattr__(self, "_law", SwitchingLaw(self.eps_tau, 0.0))
+        object.__setattr__(self, "_turning", TurningPointDirection(self.table))
+        object.__setattr__(self, "_s", _Sides(self._w_unit))
+
+    @property
+    def amplitudes(self) -> dict:
+        """|tau_z| per side (+1, -1) at which the direction in use was looked up (0: w)."""
+        return dict(self._s.amp)
+
+    def direction_in_use(self, side: int) -> np.ndarray:
+        return self._s.d[1 if side > 0 else -1]
+
+    def reset(self) -> None:
+        """Back to w on both sides (a fresh start of the oscillation)."""
+        self._law.reset()
+        self._turning.reset()
+        object.__setattr__(self, "_s", _Sides(self._w_unit))
+
+    def tau_z(self, tau: np.ndarray, xd_b: float = 0.0) -> float:
+        dtau = np.asarray(tau) - self._tau_eq
+        st = self._s
+        # (w_unit, d) of the side in force, in one product; on a zero crossing d changes
+        lin, out = st.m[st.side].dot(dtau).tolist()
+        side = 1 if lin > 0.0 else -1
+        if side != st.side:                             # a zero crossing: this side's latest direction
+            st.side = side
+            st.d[side] = st.next_d[side]
+            st.amp[side] = st.next_amp[side]
+            st.m[side] = np.vstack([self._w_unit, st.d[side]])
+            out = float(st.d[side].dot(dtau))
+        law = self._law
+        before = law.state
+        law.update(lin, xd_b)
+        if self._turning.update(before, law.state, law.side, lin):
+            st.next_d[law.side] = self._turning.direction
+            st.next_amp[law.side] = self._turning.amplitude
+        return out
+
+
+class _Sides:
+    """Per side (+1, -1): the direction in use and the extreme it was looked up at, and the
+    ones of that side's last turning point (in use from its next zero crossing)."""
+
+    __slots__ = ("side", "d", "amp", "next_d", "next_amp", "m")
+
+    def __init__(self, w_unit: np.ndarray):
+        self.side = 1
+        self.d = {1: w_unit, -1: w_unit}
+        self.m = {s: np.vstack([w_unit, w_unit]) for s in (1, -1)}      # (w_unit, d) per side
+        self.amp = {1: 0.0, -1: 0.0}
+        self.next_d = {1: w_unit, -1: w_unit}
+        self.next_amp = {1: 0.0, -1: 0.0}
+
+
+def projector_from_modes(modes_cfg: dict, posture: str, mode: int, robot, projection: str = "linear",
+                         eps_tau: float = EPS_TAU, where: str = "modes file") -> ModeProjector:
+    """The mode's projector. projection nnm without an nnm table for the mode: the linear one,
+    its `fallback` naming the file and key; an nnm table that does not continue w: ValueError."""
+    from ..modes.injection import InjectionTable
     from ..modes.linear import task_scale
 
+    if projection not in PROJECTIONS:
+        raise ValueError(f"unknown projection {projection!r} ({', '.join(PROJECTIONS)})")
     section = modes_cfg["postures"].get(posture)
     if section is None or "equilibrium" not in section:
         raise ValueError(f"modes file has no computed section for posture {posture!r} (run ebert-modes linear)")
     entry = section["modes"][mode]
     if "v" not in entry:
         raise ValueError(f"modes file has no task-space vector v for mode {mode} at {posture}")
-    return ModeProjector(np.array(entry["w"]), np.array(entry["v"]), np.array(section["equilibrium"]["tau"]),
-                         task_scale(robot))
+    args = (np.array(entry["w"]), np.array(entry["v"]), np.array(section["equilibrium"]["tau"]), task_scale(robot))
+    if projection == "linear":
+        return ModeProjector(*args)
+    key = f"{where}: postures.{posture}.modes.{mode}"
+    if "nnm" not in entry:
+        return ModeProjector(*args, fallback=f"{key}: no nnm table (run ebert-modes nnm): projecting along w")
+    return NnmProjector(*args, table=InjectionTable.from_entry(entry, key), eps_tau=eps_tau)

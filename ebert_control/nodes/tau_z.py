@@ -5,9 +5,15 @@ Subscribes joint_torques and trunk/twist; on each joint_torques publishes mode_p
 along the mode's task-space direction. w, v and tau_eq come from config/modes.yaml.
 Parameters: mode (1..6) and posture, validated and switchable at run time; with
 follow_controller (default true) both follow controller_state so the two never disagree.
-Inputs older than max_age: stale=true and tau_z = xd_b = 0. What it projects on goes out
-latched on mode_projection/info (std_msgs/String, JSON: mode, posture, w) whenever it
-changes, for the controller to check against its own (ModeProjection carries the mode only).
+projection (linear | nnm, default linear): tau_z along w, or along the direction of the
+mode's nnm table at its current energy (estimation/projection.py); for a mode the modes file
+has no nnm table for, nnm projects along w and says why (a fallback, not a refusal: the
+projection has to follow the controller's mode, and along w is the linear projection
+itself); a table that does not continue w is refused. Inputs older than max_age:
+stale=true and tau_z = xd_b = 0. What it projects on goes out latched on
+mode_projection/info (std_msgs/String, JSON: mode, posture, w, projection, fallback)
+whenever it changes, for the controller to check against its own (ModeProjection carries
+the mode only).
 """
 from __future__ import annotations
 
@@ -22,8 +28,8 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from ..config import MODES, POSTURES
-from ..estimation.projection import projector_from_modes
+from ..config import MODES, POSTURES, config_dir
+from ..estimation.projection import PROJECTIONS, projector_from_modes
 from ..robot import from_dict as robot_from_dict
 from .configuration import StartupError, load_config
 from .staleness import Latest, NowNs, StaleReporter
@@ -41,11 +47,14 @@ class TauZNode(StreamNode):
         self.declare_parameter("mode", 3, ParameterDescriptor(description="active mode 1..6"))
         self.declare_parameter("posture", "standing", ParameterDescriptor(description="standing|stepping"))
         self.declare_parameter("follow_controller", True, ParameterDescriptor(description="track controller_state"))
+        self.declare_parameter("projection", "linear", ParameterDescriptor(
+            description="linear | nnm: tau_z along w, or along the nnm table's direction at the mode's energy"))
         self.declare_parameter("max_age", 0.005, ParameterDescriptor(description="s: older inputs are stale"))
         self.robot = robot_from_dict(load_config(self, "robot", "robot_config"))
         self.modes_cfg = load_config(self, "modes", "modes_config")
         try:
-            self.projector = self._projector(self.get_parameter("posture").value, self.get_parameter("mode").value)
+            self.projector = self._projector(self.get_parameter("posture").value, self.get_parameter("mode").value,
+                                             self.get_parameter("projection").value)
         except ValueError as exc:
             raise StartupError(str(exc)) from None
         self.pub_info = self.create_publisher(String, "mode_projection/info", LATCHED_QOS)
@@ -64,32 +73,43 @@ class TauZNode(StreamNode):
         self._mode = int(self.get_parameter("mode").value)
         self._max_age_ns = int(self.get_parameter("max_age").value * 1e9)
 
-    def _projector(self, posture, mode):
+    def _projector(self, posture, mode, projection):
         if posture not in POSTURES:
             raise ValueError(f"unknown posture {posture!r}")
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode} (1..6)")
-        return projector_from_modes(self.modes_cfg, posture, mode, self.robot)
+        if projection not in PROJECTIONS:
+            raise ValueError(f"projection: unknown projection {projection!r} ({' | '.join(PROJECTIONS)})")
+        proj = projector_from_modes(self.modes_cfg, posture, mode, self.robot, projection,
+                                    where=self._modes_source())
+        if proj.fallback:
+            self.get_logger().warning(f"projection {projection}: {proj.fallback}")
+        return proj
+
+    def _modes_source(self) -> str:
+        return self.get_parameter("modes_config").value or str(config_dir() / "modes.yaml")
 
     def _on_parameters(self, params):
         values = {p.name: p.value for p in params}
-        if "mode" in values or "posture" in values:
+        if "mode" in values or "posture" in values or "projection" in values:
             mode = values.get("mode", self.get_parameter("mode").value)
             posture = values.get("posture", self.get_parameter("posture").value)
+            projection = values.get("projection", self.get_parameter("projection").value)
             try:
-                self.projector = self._projector(posture, mode)
+                self.projector = self._projector(posture, mode, projection)
             except ValueError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
             self._mode = int(mode)
             self._publish_info(posture, mode)
-            self.get_logger().info(f"projecting on mode {mode} at {posture}")
+            self.get_logger().info(f"projecting on mode {mode} at {posture} ({self.projector.projection})")
         if "max_age" in values:
             self._max_age_ns = int(float(values["max_age"]) * 1e9)
         return SetParametersResult(successful=True)
 
     def _publish_info(self, posture, mode) -> None:
         self.pub_info.publish(String(data=json.dumps({"mode": int(mode), "posture": posture,
-                                                      "w": [float(v) for v in self.projector.w]})))
+                                                      "w": [float(v) for v in self.projector.w],
+                                                      **self.projector.info()})))
 
     def _on_controller(self, msg: ControllerState):
         if not self.get_parameter("follow_controller").value:
@@ -118,8 +138,8 @@ class TauZNode(StreamNode):
         if stale:
             tau_z = xd_b = 0.0
         else:
-            tau_z = self.projector.tau_z(tau)
             xd_b = self.projector.xd_b(np.array(twist))
+            tau_z = self.projector.tau_z(tau, xd_b)
         self.pub.publish(self._c_out.encode(sec, nanosec, self._mode, tau_z, xd_b, stale))
 
 

@@ -22,10 +22,11 @@ FORWARD_MIN_SPEED = 0.001  # m/s: a grid cell whose trunk gains less than this o
 
 def _setup(robot: Robot, modes_cfg: dict, posture: str, mode: int, feet: str, profile: str, table: dict,
            velocity_limit: float, settle: float, physics_dt: float | None = None, step=None, tau_eq: str | None = None,
-           injection: str = "linear", sim_options: dict | None = None):
+           injection: str = "linear", sim_options: dict | None = None, projection: str = "linear"):
     """A settled simulation, the mode's projector and a controller with the given table row;
     tau_eq (model | measured) and its settle period from controller.yaml's common section
-    unless given; injection nnm reads the modes file's nnm tables. sim_options: more
+    unless given; injection nnm reads the modes file's nnm tables, projection nnm the same
+    table through estimation/projection.py (as the tau_z node does). sim_options: more
     Simulation keywords (plant, friction, delay_cycles, damping ...)."""
     from ..modes.injection import tables_from_modes
 
@@ -33,7 +34,7 @@ def _setup(robot: Robot, modes_cfg: dict, posture: str, mode: int, feet: str, pr
     sim = Simulation(robot, posture, feet=feet, **({} if physics_dt is None else {"physics_dt": physics_dt}),
                      **(sim_options or {}))
     sim.settle(settle)
-    proj = projector_from_modes(modes_cfg, posture, mode, robot)
+    proj = projector_from_modes(modes_cfg, posture, mode, robot, projection)
     w = {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes_cfg["postures"].items()}
     params = Params(mode=mode, posture=posture, profile=profile, theta_hat=table["theta_hat"], eps_tau=table["eps_tau"],
                     velocity_limit=velocity_limit, tau_eq=tau_eq or common["tau_eq"],
@@ -70,10 +71,12 @@ def upright(x: np.ndarray) -> bool:
 def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim", posture: str = "standing",
            velocity_limit: float | None = None, controller_on: bool = True, settle: float = 1.0,
            physics_dt: float | None = None, tau_eq: str | None = None, injection: str = "linear",
-           theta_hat: float | None = None, sim_options: dict | None = None) -> dict:
+           theta_hat: float | None = None, sim_options: dict | None = None, projection: str = "linear") -> dict:
     """Bang-bang excitation from rest with pinned feet; returns the record (and the log).
     tau_eq measured: the first tau_eq_settle seconds hold theta0 while tau_z is averaged.
-    injection: linear (along w) or nnm (the modes file's nnm table); theta_hat: instead of
+    injection: linear (along w) or nnm (the modes file's nnm table); projection: tau_z
+    along w (linear) or along the table's direction at the current energy (nnm; the record's
+    "projection" is what was used, "projection_fallback" why not nnm); theta_hat: instead of
     the table's. eta: over the whole cycles of the second half, powers from sea_work_rates."""
     from ..modes.hysteresis import hysteresis
 
@@ -83,7 +86,8 @@ def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim",
     if velocity_limit is None:
         velocity_limit = FAST_MODE_VELOCITY.get(mode, table["velocity_limit"])
     sim, proj, ctl = _setup(robot, config.load("modes"), posture, mode, "pinned", profile, table, velocity_limit,
-                            settle, physics_dt, tau_eq=tau_eq, injection=injection, sim_options=sim_options)
+                            settle, physics_dt, tau_eq=tau_eq, injection=injection, sim_options=sim_options,
+                            projection=projection)
     if controller_on:
         ctl.set(operating_mode="excite")
     wall = time.perf_counter()
@@ -123,7 +127,8 @@ def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim",
         "frequency_hz": pk[0] if pk else None, "secondary_frequency_hz": pk[1] if len(pk) > 1 else None,
         "predicted_frequency_hz": lin.frequency_hz,
         "amplitude": amp, "amplitude_first_second": float(amplitude(disp[a["t"] < 1.0])),
-        "eta": eta_v, "injection": injection, "theta_hat": table["theta_hat"],
+        "eta": eta_v, "injection": injection, "projection": proj.projection,
+        "projection_fallback": proj.fallback or None, "theta_hat": table["theta_hat"],
         "hysteresis": hyst["hysteresis"], "hysteresis_detail": hyst,
         "motor_work_per_second_j": work / max(float(a["t"][half][-1] - a["t"][half][0]), 1e-9) if half.sum() > 1 else None,
         "amplification": {n: (float(q_amp[i] / th_amp[i]) if th_amp[i] > 1e-6 else None)

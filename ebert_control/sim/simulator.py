@@ -196,6 +196,8 @@ class Simulation:
         # tau = K theta - K T qa; K theta is carried from the previous cycle's command, so
         # tau_z = w_unit . tau - offset and the limiter's K (theta_cmd - q) share K T qa
         w_unit, tz_offset = projector.w_unit, projector.tau_offset
+        # a stateful projection (nnm: its direction follows the energy) is called, not inlined
+        project = projector.tau_z if projector.stateful else None
         # xd_b = d . (R^T v, omega) = (R d_lin) . v + d_ang . omega, R from the quaternion, in
         # scalar arithmetic (numpy or mju_quat2Mat cost ~1-2 us per call on 3-vectors)
         d0, d1, d2, d3, d4, d5 = projector.direction.tolist()
@@ -226,12 +228,15 @@ class Simulation:
         for i in range(n):
             qj = qa if contiguous else qpos[jq]
             k_q = k_map.dot(qj)
-            tz = float(w_unit.dot(k_theta - k_q)) - tz_offset          # a float: the control laws compare it
             w, x, y, z = quat.tolist()
             vx, vy, vz, wx, wy, wz = vel6.tolist()
             tx, ty, tw = 2 * (y * d2 - z * d1), 2 * (z * d0 - x * d2), 2 * (x * d1 - y * d0)   # t = 2 u x d
             xb = ((d0 + w * tx + y * tw - z * ty) * vx + (d1 + w * ty + z * tx - x * tw) * vy
                   + (d2 + w * tw + x * ty - y * tx) * vz + d3 * wx + d4 * wy + d5 * wz)     # R d = d + w t + u x t
+            if project is None:
+                tz = float(w_unit.dot(k_theta - k_q)) - tz_offset      # a float: the control laws compare it
+            else:
+                tz = project(k_theta - k_q, xb)
             out = update(tz, xb)
             # the bridge's limiter, as on the robot: the controller's target, the previous command, q
             new = safe(out.theta, cmd, to_robot.dot(qj))
