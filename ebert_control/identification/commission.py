@@ -111,7 +111,8 @@ class State:
             try:
                 data = json.loads(self.path.read_text())
             except (OSError, ValueError) as exc:
-                raise CommissionError(f"state file {self.path}: unreadable ({exc}); move it away to start over") from None
+                raise CommissionError(f"state file {self.path}: unreadable ({exc}); "
+                                      "move it away to start over") from None
             if data.get("robot") != robot_name:
                 raise CommissionError(f"state file {self.path} is of robot {data.get('robot')!r}, not {robot_name!r}")
             self.data = data
@@ -283,7 +284,8 @@ def step_directions(rig: Rig, robot: Robot, pose: str, joints=range(12)) -> dict
             ratio = d_theta / STEP_AMPLITUDE
             if not MOTOR_FOLLOW[0] <= ratio <= MOTOR_FOLLOW[1]:
                 problems.append(f"{name}: the motor moved {d_theta:+.4f} rad for +{STEP_AMPLITUDE} commanded"
-                                + (" (reversed: the drive's polarity is opposite to the convention)" if ratio < 0 else ""))
+                                + (" (reversed: the drive's polarity is opposite to the convention)"
+                                   if ratio < 0 else ""))
                 continue
             if abs(d_q) < MIN_LINK_RESPONSE * abs(d_theta):
                 problems.append(f"{name}: the link sensor did not answer ({d_q:+.5f} rad for a motor step of "
@@ -316,5 +318,6 @@ def calibration_sections(state: State, robot: Robot) -> dict:
         out["imu_bias"] = {"gyro": imu["gyro_bias"]}
         out["imu_mount"] = {"xyz": [float(v) for v in robot.imu_xyz], "rpy": imu["mount_rpy"]}
     if state.done("drives"):
-        out["drives"] = {d["joint"]: {k: v for k, v in d.items() if k != "joint"} for d in state.result("drives")["drives"]}
+        out["drives"] = {d["joint"]: {k: v for k, v in d.items() if k != "joint"}
+                         for d in state.result("drives")["drives"]}
     return out

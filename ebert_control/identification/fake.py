@@ -43,7 +43,7 @@ class Recording:
     def __len__(self) -> int:
         return len(self.t)
 
-    def cat(self, other: "Recording") -> "Recording":
+    def cat(self, other: Recording) -> Recording:
         return Recording(*(np.concatenate([getattr(self, f.name), getattr(other, f.name)])
                            for f in dataclasses.fields(self)))
 
@@ -98,7 +98,7 @@ class _Runner:
             self.command(target)
 
     def recording(self) -> Recording:
-        cols = list(zip(*self.rows))
+        cols = list(zip(*self.rows, strict=True))
         arr = [np.array(c) for c in cols]
         return Recording(arr[0], _quantise(arr[1], ENCODER_STEP), arr[2], _quantise(arr[3], TORQUE_STEP),
                          _quantise(arr[4], ENCODER_STEP), arr[5], arr[6], arr[7])

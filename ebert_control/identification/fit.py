@@ -158,11 +158,11 @@ def fit(robot: Robot, rest: RestState, estimates: dict[int, ModeEstimate], hold_
     fitted = model_modes(fitted_robot, posture)
     nominal_p = [1.0, 1.0, robot.damping_ratio, robot.trunk_com[0], robot.trunk_com[1], robot.trunk_mass]
     return ModalFit(
-        dict(zip(PARAMETERS, map(float, p))), dict(zip(PARAMETERS, map(float, std))),
-        dict(zip(PARAMETERS, map(float, nominal_p))),
+        dict(zip(PARAMETERS, map(float, p), strict=True)), dict(zip(PARAMETERS, map(float, std), strict=True)),
+        dict(zip(PARAMETERS, map(float, nominal_p), strict=True)),
         tuple(PARAMETERS[i] for i in range(6) if i not in free),
-        {m: (estimates[m].frequency_hz, estimates[m].frequency_std, estimates[m].damping_ratio, estimates[m].damping_std)
-         for m in modes},
+        {m: (estimates[m].frequency_hz, estimates[m].frequency_std,
+             estimates[m].damping_ratio, estimates[m].damping_std) for m in modes},
         {m: (float(nominal.frequency_hz[m - 1]), float(nominal.damping_ratio[m - 1])) for m in modes},
         {m: (float(fitted.frequency_hz[m - 1]), float(fitted.damping_ratio[m - 1])) for m in modes},
         st, float(2 * sol.cost), fitted_robot)

@@ -100,7 +100,7 @@ def still_spans(t: np.ndarray, theta: np.ndarray, theta_rest: np.ndarray, min_du
     still = np.all(np.abs(theta - theta_rest) < STILL_MOTOR, axis=1)
     edges = np.diff(np.concatenate([[0], still.astype(int), [0]]))
     starts, ends = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
-    return [(s, e) for s, e in zip(starts, ends) if t[e - 1] - t[s] >= min_duration]
+    return [(s, e) for s, e in zip(starts, ends, strict=True) if t[e - 1] - t[s] >= min_duration]
 
 
 def _decay_basis(t, w, zeta):

@@ -19,7 +19,7 @@ COMMAND_PERIOD = 0.004       # s between motor commands over ROS (the bridge hol
 
 
 def _samples(rows) -> Samples:
-    arr = [np.array(c) for c in zip(*rows)] if rows else [np.zeros((0, 12))] * 4 + [np.zeros((0, 3))] * 2
+    arr = [np.array(c) for c in zip(*rows, strict=True)] if rows else [np.zeros((0, 12))] * 4 + [np.zeros((0, 3))] * 2
     return Samples(*arr)
 
 

@@ -96,7 +96,8 @@ def fit_leg(leg: str, theta: np.ndarray, q: np.ndarray, tau: np.ndarray, thetad:
     tau = np.asarray(tau, float)
     n = len(d)
     rng = d.max(axis=0) - d.min(axis=0) if n else np.zeros(3)
-    short = [f"{leg}_{j} ({r:.4f} rad)" for j, r in zip(("shoulder", "hip", "knee"), rng) if r < MIN_DEFLECTION_RANGE]
+    short = [f"{leg}_{j} ({r:.4f} rad)" for j, r in zip(("shoulder", "hip", "knee"), rng, strict=True)
+             if r < MIN_DEFLECTION_RANGE]
     if short:
         raise IdentificationError(f"leg {leg}: the sweep deflected {', '.join(short)} less than "
                                   f"{MIN_DEFLECTION_RANGE} rad: sweep that joint (further)")
