@@ -88,7 +88,8 @@ def _q(s: str) -> str:
     return "'" + s.replace("'", "''") + "'"
 
 
-def metadata_yaml(file_name: str, topics: list[dict], start_ns: int, end_ns: int, custom_data: dict | None = None) -> str:
+def metadata_yaml(file_name: str, topics: list[dict], start_ns: int, end_ns: int,
+                  custom_data: dict | None = None) -> str:
     """rosbag2's metadata.yaml (version 8, one MCAP file). topics: dicts with name, type,
     serialization_format, offered_qos_profiles, type_description_hash, message_count;
     custom_data: string keys and values (rosbag2's custom_data map), e.g. the calibration used.
@@ -300,7 +301,7 @@ class McapBagFile:
             pass
 
     def _write_metadata(self) -> None:
-        for t, n in zip(self.topics, self._disk_counts):
+        for t, n in zip(self.topics, self._disk_counts, strict=True):
             t["message_count"] = n
         text = metadata_yaml(self.file_name, self.topics, self._start, self._end, self.custom_data)
         write_atomically(self.path / "metadata.yaml", text.encode(), self.fsync)

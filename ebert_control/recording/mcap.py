@@ -219,7 +219,7 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
         return data
     if compression == "zstd":
         try:
-            from compression import zstd              # Python 3.14
+            from compression import zstd  # Python 3.14
         except ImportError:
             from backports import zstd
         return zstd.decompress(data)

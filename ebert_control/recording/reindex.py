@@ -182,10 +182,10 @@ def _write_bag_metadata(bag: Path, reports: list[FileReport], topic_meta: dict, 
 
 def describe(rep: FileReport) -> list[str]:
     """What happened to one file, for people."""
-    from datetime import datetime, timezone
+    from datetime import UTC, datetime
 
     def when(ns):
-        return datetime.fromtimestamp(ns / 1e9, timezone.utc).strftime("%Y-%m-%d %H:%M:%S.%f")[:-3] + " UTC"
+        return datetime.fromtimestamp(ns / 1e9, UTC).strftime("%Y-%m-%d %H:%M:%S.%f")[:-3] + " UTC"
 
     out = []
     if rep.complete:
