@@ -82,7 +82,7 @@ def _nnm_edge_table(outputs: list[str]) -> str:
     out = "\n".join(rows) + "\n\nPCA scaling: " + r["pca_scaling"] + ".\n\nT(E)/T0 along each family:\n\n"
     for m in r["modes"]:
         out += (f"- M{m['mode']}: " + ", ".join(f"{a * 1e3:.1f} mm {q:.4f}" for a, q in
-                                                zip(m["amplitudes_m"], m["period_ratio"])) + "\n")
+                                                zip(m["amplitudes_m"], m["period_ratio"], strict=True)) + "\n")
     sv = "\n".join(f"- M{m['mode']}: " + " ".join(f"{v:.4f}" for v in m["singular_values"][:6]) for m in r["modes"])
     return out + "\nNormalised singular values (first six):\n\n" + sv + "\n"
 
@@ -119,7 +119,7 @@ def _injection_table(outputs: list[str]) -> str:
             "amplitude per sqrt(W) [mm] | hysteresis | valid | nnm vs linear |",
             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     helps, hurts = [], []
-    for lin, nnm in zip(runs[0::2], runs[1::2]):
+    for lin, nnm in zip(runs[0::2], runs[1::2], strict=True):
         for r in (lin, nnm):
             w = r.get("motor_work_per_second_j")
             per = (f"{r['amplitude'] * 1e3 / w ** 0.5:.2f}" if w and w > 0 else "n/a")
@@ -133,10 +133,12 @@ def _injection_table(outputs: list[str]) -> str:
                 verdict = f"hysteresis {dh:+.4f}, amplitude {100 * da:+.1f} %"
                 (helps if dh < 0 else hurts).append(f"M{r['mode']} at {r['theta_hat']:g} rad")
             rel = f"{r['amplitude'] / edge[r['mode']]:.2f}" if edge.get(r["mode"]) else "n/a"
-            rows.append(f"| M{r['mode']} | {r['theta_hat']:g} | {r['injection']} | {r['amplitude'] * 1e3:.2f} | {rel} | {f_hz} | "
-                        f"{eta} | {w if w is None else round(w, 4)} | {per} | {h} | {r['valid']} | {verdict} |")
+            rows.append(f"| M{r['mode']} | {r['theta_hat']:g} | {r['injection']} | {r['amplitude'] * 1e3:.2f} | "
+                        f"{rel} | {f_hz} | {eta} | {w if w is None else round(w, 4)} | {per} | {h} | {r['valid']} "
+                        f"| {verdict} |")
     summary = (f"\nnnm injection lowered the hysteresis in {len(helps)} of {len(helps) + len(hurts)} cases"
-               + (f" ({', '.join(helps)})" if helps else "") + "; it raised it in " + (", ".join(hurts) or "none") + ".\n")
+               + (f" ({', '.join(helps)})" if helps else "")
+               + "; it raised it in " + (", ".join(hurts) or "none") + ".\n")
     return "\n".join(rows) + "\n" + summary
 
 
@@ -162,7 +164,8 @@ def _codesign_gaits_table(outputs: list[str]) -> str:
             "| gait | " + " | ".join(f"x{s:g}" for s in scales) + " |", "|---|" + "---|" * len(scales)]
     for r in runs:
         freq.append(f"| M{r['sim']['mode']} | " + " | ".join(
-            "n/a" if not (p.get("sim") or {}).get("linear_hz") else f"{p['sim']['linear_hz']:.3f}" for p in r["points"]) + " |")
+            "n/a" if not (p.get("sim") or {}).get("linear_hz") else f"{p['sim']['linear_hz']:.3f}"
+            for p in r["points"]) + " |")
     return "\n".join(rows + freq) + "\n"
 
 
@@ -171,14 +174,18 @@ def _sweep_summary(outputs: list[str]) -> str:
     pts = [p for p in r["points"] if p["frequencies_hz"]]
     lines = [f"{len(pts)} of {r['points_total']} design points with a stable equilibrium; plot: "
              f"[sweep.png](../img/codesign_sweep.png).", "",
-             "| mode (unchanged robot) | lowest [Hz] | at | highest [Hz] | at | dominant motions met |", "|---|---|---|---|---|---|"]
+             "| mode (unchanged robot) | lowest [Hz] | at | highest [Hz] | at | dominant motions met |",
+             "|---|---|---|---|---|---|"]
+
+    def fmt(p):
+        return ", ".join(f"{n.split('.')[-1]} {v:.3g}" for n, v in p["params"].items())
+
     for k in range(6):
         lo = min(pts, key=lambda p: p["frequencies_hz"][k])
         hi = max(pts, key=lambda p: p["frequencies_hz"][k])
-        fmt = lambda p: ", ".join(f"{n.split('.')[-1]} {v:.3g}" for n, v in p["params"].items())  # noqa: E731
         doms = sorted({p["dominant"][k] for p in pts})
-        lines.append(f"| M{k + 1} | {lo['frequencies_hz'][k]:.3f} | {fmt(lo)} | {hi['frequencies_hz'][k]:.3f} | {fmt(hi)} | "
-                     f"{', '.join(doms)} |")
+        lines.append(f"| M{k + 1} | {lo['frequencies_hz'][k]:.3f} | {fmt(lo)} | {hi['frequencies_hz'][k]:.3f} "
+                     f"| {fmt(hi)} | {', '.join(doms)} |")
     return "\n".join(lines) + "\n"
 
 
@@ -205,8 +212,8 @@ GENERATORS: list[Generator] = [
               note="v: task-space unit vector with rotations multiplied by the trunk's radius of gyration; "
                    "w = J_ik v, the joint-space vector in rad."),
     Generator("modes_nnm", "Nonlinear normal modes at the standing posture (20 energies per mode)", "results",
-              [_cli("modes", "nnm", "--posture", "standing", "--amplitude", "0.02", "--energies", "20", "--workers", "1",
-                    "--no-write", "--out", "{tmp}")],
+              [_cli("modes", "nnm", "--posture", "standing", "--amplitude", "0.02", "--energies", "20",
+                    "--workers", "1", "--no-write", "--out", "{tmp}")],
               note="Brake-orbit families up to a 2 cm linear amplitude (rotations scaled); T(E_max)/T0 is the "
                    "period at the highest energy over the linear period; the singular values are the "
                    "nonlinearity measure (docs/method.md)."),
@@ -226,7 +233,8 @@ GENERATORS: list[Generator] = [
                    "out of its workspace) or 30 steps; amplitude along the linear mode, rotations scaled. The "
                    "plots in docs/img are redrawn from this run (docs/nnm.md)."),
     Generator("injection", "Linear against nnm injection (MuJoCo, pinned feet, 8 s per run)", "experiments",
-              _injection_commands() + [["sh", "-c", "mkdir -p docs/img/injection && cp {tmp}/*_plane.png docs/img/injection/"]],
+              _injection_commands()
+              + [["sh", "-c", "mkdir -p docs/img/injection && cp {tmp}/*_plane.png docs/img/injection/"]],
               format=lambda outputs: _injection_table(outputs[:-1]),
               note="Each mode with an nnm table in config/modes.yaml at theta_hat 1 and 2 x its sim excitation row, "
                    "pushed along w (linear) or along the table's direction at the half-cycle's tau_z (nnm); "
@@ -259,7 +267,8 @@ GENERATORS: list[Generator] = [
               [_cli("sim", "grid", "--seconds", "40", "--workers", "2", "--out", "{tmp}")]),
     Generator("drive", "Driving at commanded speeds: gait selector, controller and plant (config/gaitmap.yaml)",
               "experiments",
-              [_cli("sim", "drive", "--speeds", "0.03,0.06,0.1,0.15", "--seconds", "20", "--json", "--out", "{tmp}/rest"),
+              [_cli("sim", "drive", "--speeds", "0.03,0.06,0.1,0.15", "--seconds", "20", "--json",
+                    "--out", "{tmp}/rest"),
                _cli("sim", "drive", "--speeds", "0.03,0.12", "--seconds", "20", "--continuous", "--json",
                     "--out", "{tmp}/step"),
                ["cp", "{tmp}/rest/drive.png", "docs/img/drive_from_rest.png"],
