@@ -13,7 +13,7 @@ from waiting import EVENT, wait_for
 from ebert_control import config
 from ebert_control.boards.protocol import Sample
 from ebert_control.bridge.calibration import CalibratedBoard, CalibratedDrives, calibrated
-from ebert_control.bridge.core import Mode, make_loopback
+from ebert_control.bridge.core import BridgeState, make_loopback
 from ebert_control.drives.cia402 import State
 from ebert_control.drives.interface import Feedback
 from ebert_control.plants import RigidPlant
@@ -128,7 +128,7 @@ def test_the_bridge_on_the_loopback_reports_coordinates_and_commands_raw(robot):
         np.testing.assert_allclose(res.q, theta0 + motor - link, atol=2e-3)   # rigid: raw link = raw motor
         ok, why = b.request_enable()
         assert ok, why
-        wait_for(lambda: b.mode is Mode.ACTIVE, EVENT, "the bridge active", step=lambda: cycle(theta0),
+        wait_for(lambda: b.mode is BridgeState.ACTIVE, EVENT, "the bridge active", step=lambda: cycle(theta0),
                  observe=lambda: (b.mode, b.cause))
         goal = theta0.copy()
         goal[j] += 0.05

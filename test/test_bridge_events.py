@@ -11,7 +11,7 @@ import pytest
 from ebert_control import config
 from ebert_control.boards.protocol import Sample
 from ebert_control.bridge.core import (DISABLED_STATES, EXCEPTION_LIMIT, FAULT_RESET_CYCLES, STOP_TIMEOUT, Bridge,
-                                       Mode, _toward_enabled)
+                                       BridgeState, _toward_enabled)
 from ebert_control.drives.cia402 import DriveStateMachine, State
 from ebert_control.drives.interface import DriveInterface, Feedback
 
@@ -117,7 +117,7 @@ def run_sequence(robot, seed, cycles):
               "checks_in_error": 0, "checks_disabled": 0}
     for _ in range(cycles):
         clock.t += 0.001
-        if bridge.mode is Mode.DISABLED and rng.random() < 0.01:
+        if bridge.mode is BridgeState.DISABLED and rng.random() < 0.01:
             # an operator: clear what is wrong, release the e-stop, reset faults, enable
             drives.deaf.clear()
             board.alive, board.flags, board.nan = True, 0x03, False
@@ -187,7 +187,7 @@ def run_sequence(robot, seed, cycles):
                     drives.raise_next = ValueError("bad plant value")
                 elif kind == "board_exception":
                     board.raising = int(rng.choice([1, 2, EXCEPTION_LIMIT + 1]))
-                if fault_now and bridge.mode is not Mode.DISABLED and last_fault_at is None:
+                if fault_now and bridge.mode is not BridgeState.DISABLED and last_fault_at is None:
                     last_fault_at = clock.t       # the first fault the bridge has not yet come to rest from
         if commanding and rng.random() < 0.95:
             bridge.set_command(theta0 + rng.normal(0, 0.05, 12))
@@ -201,11 +201,11 @@ def run_sequence(robot, seed, cycles):
                     if cw & 0x80:
                         assert reset_window > 0, f"seed {seed}: fault reset of {j} without reset_faults"
                     else:
-                        assert mode is Mode.ENABLING and enable_accepted, \
+                        assert mode is BridgeState.ENABLING and enable_accepted, \
                             f"seed {seed}: controlword 0x{cw:02X} to drive {j} in {st} while {mode}"
             if reset_window:
                 reset_window -= 1
-        if bridge.mode is Mode.DISABLED:
+        if bridge.mode is BridgeState.DISABLED:
             enable_accepted = False
             last_fault_at = None
             # DISABLED is what the drives themselves are in, not what the bridge believes
@@ -222,7 +222,7 @@ def run_sequence(robot, seed, cycles):
             powered = [j for j, st in enumerate(drives.states()) if st not in DISABLED_STATES]
             if powered:
                 counts["checks_in_error"] += 1
-                assert bridge.mode is Mode.ERROR, \
+                assert bridge.mode is BridgeState.ERROR, \
                     f"seed {seed}: {T:.2f} s after a fault: {bridge.mode}, powered {powered}, cause {bridge.cause}"
                 assert all(bridge.names[j] in bridge.error for j in powered), (seed, bridge.error)
     return counts

@@ -13,7 +13,7 @@ from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from ebert_control.bridge.core import Mode  # noqa: E402
+from ebert_control.bridge.core import BridgeState  # noqa: E402
 from ebert_control.drives.cia402 import State  # noqa: E402
 from ebert_control.nodes.spinning import make_executor  # noqa: E402
 
@@ -51,7 +51,7 @@ def test_lifecycle_transitions_drive_the_bridge(node):
     assert node.lifecycle_state() == "unconfigured" and node.bridge is None
     assert node.enable() == (False, "cannot enable while unconfigured")
     assert node.trigger_configure() == SUCCESS
-    assert node.lifecycle_state() == "inactive" and node.bridge.mode is Mode.DISABLED
+    assert node.lifecycle_state() == "inactive" and node.bridge.mode is BridgeState.DISABLED
     spin_until(node, lambda: node.bridge._have_sample and node.bridge._link_valid, 10, "first sensor sample")
     assert all(s is State.SWITCH_ON_DISABLED for s in node.bridge.transport.states())
     node.bridge.e_stop("e-stop (test)")
@@ -61,10 +61,10 @@ def test_lifecycle_transitions_drive_the_bridge(node):
     assert not ok and "e-stop latched" in why
     assert node.bridge.reset_e_stop()[0]
     assert node.trigger_activate() == SUCCESS
-    spin_until(node, lambda: node.bridge.mode is Mode.ACTIVE, 10, "drives enabled")
+    spin_until(node, lambda: node.bridge.mode is BridgeState.ACTIVE, 10, "drives enabled")
     assert node.lifecycle_state() == "active"
     assert node.trigger_deactivate() == SUCCESS
-    spin_until(node, lambda: node.bridge.mode is Mode.DISABLED, 10, "stop sequence")
+    spin_until(node, lambda: node.bridge.mode is BridgeState.DISABLED, 10, "stop sequence")
     assert all(s is State.SWITCH_ON_DISABLED for s in node.bridge.transport.states())
     transport = node.bridge.transport
     assert node.trigger_cleanup() == SUCCESS
@@ -78,11 +78,11 @@ def test_a_fault_in_the_bridge_deactivates_the_node(node):
     assert node.trigger_configure() == SUCCESS
     spin_until(node, lambda: node.bridge._have_sample and node.bridge._link_valid, 10, "first sensor sample")
     assert node.enable()[0]
-    spin_until(node, lambda: node.bridge.mode is Mode.ACTIVE, 10, "drives enabled")
+    spin_until(node, lambda: node.bridge.mode is BridgeState.ACTIVE, 10, "drives enabled")
     node.loopback.emulator.inject_fault(4, 0x2310)
     spin_until(node, lambda: node.lifecycle_state() == "inactive", 10, "deactivated by the fault")
     assert "fl_hip" in node.bridge.cause
-    spin_until(node, lambda: node.bridge.mode is Mode.DISABLED, 10, "stop sequence")
+    spin_until(node, lambda: node.bridge.mode is BridgeState.DISABLED, 10, "stop sequence")
     ok, why = node.enable()
     assert not ok and "fl_hip" in why and "reset_faults" in why
 

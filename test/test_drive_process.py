@@ -16,7 +16,7 @@ import yaml
 from waiting import EVENT, START, wait_for
 
 from ebert_control import config
-from ebert_control.bridge.core import Mode, make_loopback
+from ebert_control.bridge.core import BridgeState, make_loopback
 from ebert_control.drives.cia402 import State
 from ebert_control.robot import JOINT_NAMES
 
@@ -86,12 +86,12 @@ def test_a_cut_wire_stops_every_drive_and_the_bridge(robot, process_settings, tm
                  observe=lambda: (b.board.parser.frames, [s.name for s in lb.transport.states()]))
         ok, why = b.request_enable()
         assert ok, why
-        wait_for(lambda: b.mode is Mode.ACTIVE, EVENT, "the bridge to become active", step=cycle,
+        wait_for(lambda: b.mode is BridgeState.ACTIVE, EVENT, "the bridge to become active", step=cycle,
                  observe=lambda: (b.mode, b.cause))
         consumer = process_settings["can"]["consumer_heartbeat_ms"] * 1e-3
         t_cut = time.monotonic()
         lb.emulator.cut()
-        wait_for(lambda: b.mode in (Mode.SAFE_HOLD, Mode.STOPPING, Mode.DISABLED), EVENT,
+        wait_for(lambda: b.mode in (BridgeState.SAFE_HOLD, BridgeState.STOPPING, BridgeState.DISABLED), EVENT,
                  "the bridge to see the cut wire", step=cycle, observe=lambda: (b.mode, b.cause))
         times = stopped_by_themselves(log, t_cut, consumer)
         print(f"cut wire: every drive disabled itself {max(t[2] for t in times.values()) * 1e3:.0f} ms after the "

@@ -169,7 +169,7 @@ def _child(argv) -> int:
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
-    from ..bridge.core import Mode
+    from ..bridge.core import BridgeState
     from ..bringup.graph import chain_specs, in_process
     from ..nodes.spinning import make_executor
     from ..nodes.startup import freeze_heap
@@ -211,7 +211,7 @@ def _child(argv) -> int:
     ok, why = bridge.enable()
     if not ok:
         raise RuntimeError(f"cycle-cost: bridge did not enable: {why}")
-    until("ACTIVE", lambda: bridge.bridge.mode is Mode.ACTIVE)
+    until("ACTIVE", lambda: bridge.bridge.mode is BridgeState.ACTIVE)
     controller = nodes[-1]
     controller.set_parameters([Parameter("operating_mode", value="excite")])
     cycles(args.warmup)

@@ -105,7 +105,7 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
     from std_msgs.msg import Bool
 
     from ..boards.protocol import FLAG_IMU_VALID, encode_sample
-    from ..bridge.core import DISABLED_STATES, Mode
+    from ..bridge.core import DISABLED_STATES, BridgeState
     from ..nodes.hardware_bridge import HardwareBridgeNode
     from ..nodes.spinning import make_executor
 
@@ -168,7 +168,7 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
                 ok, why = node.enable()
                 if not ok:
                     raise RuntimeError(f"enable refused: {why}")
-                if not spin_until(lambda: b.mode is Mode.ACTIVE, 5.0):
+                if not spin_until(lambda: b.mode is BridgeState.ACTIVE, 5.0):
                     raise RuntimeError(f"not active: {b.mode.value} {b.cause}")
                 spin_until(lambda: False, settle_s)
             orig_exchange = lb.transport.exchange
@@ -190,14 +190,15 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
 
             def watch():
                 sample()
-                if detected[0] is None and (b.mode is not Mode.ACTIVE or b.counters.commands_rejected > rejected0):
+                if detected[0] is None and (b.mode is not BridgeState.ACTIVE
+                                            or b.counters.commands_rejected > rejected0):
                     detected[0] = time.monotonic()
 
             if name == "drive_ignores_disable":
                 # the fault shows only when the drives are told to disable
                 spin_until(lambda: False, 0.05, watch)
                 node._srv_disable(None, type("R", (), {})())
-            spin_until(lambda: b.mode in (Mode.DISABLED, Mode.ERROR) or b._closed, deadline_s, watch)
+            spin_until(lambda: b.mode in (BridgeState.DISABLED, BridgeState.ERROR) or b._closed, deadline_s, watch)
             spin_until(lambda: False, 0.05, sample)           # the drives' last steps after the bridge is at rest
             lb.transport.exchange = orig_exchange
             states = _drive_states(lb)
@@ -221,7 +222,7 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
                    "cause": b.cause, "error": b.error, "drives_powered": powered,
                    "passed": bool(reported and excursion < 1e-3 and (
                        disabled if end == "disabled" else
-                       (b.mode is Mode.ERROR and bool(powered) and all(p in b.error for p in powered)
+                       (b.mode is BridgeState.ERROR and bool(powered) and all(p in b.error for p in powered)
                         and (disabled or name == "drive_ignores_disable"))))}
             stall = "sensor board dropout" in b.cause and not name.startswith("board_")
             if not rec["passed"] and stall and name not in retried:

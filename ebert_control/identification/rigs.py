@@ -82,26 +82,26 @@ class BridgeRig(Rig):
         ok, why = self.bridge.request_enable()
         if not ok:
             raise CommissionError(f"the bridge refused to enable: {why}")
-        from ..bridge.core import Mode
+        from ..bridge.core import BridgeState
 
         for _ in range(int(3.0 / self.dt)):
             r = self._cycle()
-            if r.mode is Mode.ACTIVE:
+            if r.mode is BridgeState.ACTIVE:
                 return
-            if r.mode not in (Mode.ENABLING,):
+            if r.mode not in (BridgeState.ENABLING,):
                 break
         raise CommissionError(f"the drives did not enable: {self.bridge.mode.value} ({self.bridge.cause})")
 
     def disable(self) -> None:
-        from ..bridge.core import Mode
+        from ..bridge.core import BridgeState
 
         self.bridge.request_disable("commissioning step done")
         for _ in range(int(3.0 / self.dt)):
-            if self._cycle().mode in (Mode.DISABLED, Mode.ERROR):
+            if self._cycle().mode in (BridgeState.DISABLED, BridgeState.ERROR):
                 return
 
     def move(self, targets, seconds: float) -> Samples:
-        from ..bridge.core import Mode
+        from ..bridge.core import BridgeState
 
         rows = []
         for i in range(int(round(seconds / self.dt))):
@@ -109,7 +109,7 @@ class BridgeRig(Rig):
             if reason:
                 raise CommissionError(f"the bridge refused a command: {reason}")
             r = self._cycle()
-            if r.mode is not Mode.ACTIVE:
+            if r.mode is not BridgeState.ACTIVE:
                 raise CommissionError(f"the bridge left active during the motion: {r.mode.value} ({self.bridge.cause})")
             rows.append(self._row(r))
         return _samples(rows)

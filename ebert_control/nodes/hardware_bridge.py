@@ -36,7 +36,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
-from ..bridge.core import Bridge, Mode, check_bus_load, make_loopback
+from ..bridge.core import Bridge, BridgeState, check_bus_load, make_loopback
 from ..config import VELOCITY_LIMIT_MAX
 from ..drives.interface import DriveError
 from ..robot import from_dict as robot_from_dict
@@ -226,7 +226,7 @@ class HardwareBridgeNode(LifecycleNode):
     def on_activate(self, state) -> TransitionCallbackReturn:
         """Enable the drives (refused with the reason)."""
         b = self.bridge
-        if b.mode in (Mode.ENABLING, Mode.ACTIVE):
+        if b.mode in (BridgeState.ENABLING, BridgeState.ACTIVE):
             return TransitionCallbackReturn.SUCCESS
         ok, why = b.request_enable()
         self._refusal = "" if ok else why
@@ -283,7 +283,7 @@ class HardwareBridgeNode(LifecycleNode):
         """The node's state follows the bridge's: leaving the enabled modes by itself (a fault,
         the e-stop) deactivates; an enable made on the core directly activates."""
         state = self.lifecycle_state()
-        enabled = self.bridge.mode in (Mode.ENABLING, Mode.ACTIVE)
+        enabled = self.bridge.mode in (BridgeState.ENABLING, BridgeState.ACTIVE)
         if state == "active" and not enabled:
             self.trigger_deactivate()
         elif state == "inactive" and enabled:
@@ -514,13 +514,13 @@ class HardwareBridgeNode(LifecycleNode):
             return
         if b.fatal:
             status.level, status.message = DiagnosticStatus.ERROR, f"unrecoverable: {b.fatal}"
-        elif b.mode is Mode.ACTIVE:
+        elif b.mode is BridgeState.ACTIVE:
             status.level, status.message = DiagnosticStatus.OK, "active"
-        elif b.mode is Mode.DISABLED and not b.cause:
+        elif b.mode is BridgeState.DISABLED and not b.cause:
             status.level, status.message = DiagnosticStatus.OK, "disabled"
-        elif b.mode is Mode.ERROR:
+        elif b.mode is BridgeState.ERROR:
             status.level, status.message = DiagnosticStatus.ERROR, f"error: {b.error} ({b.cause})"
-        elif b.mode in (Mode.SAFE_HOLD, Mode.STOPPING) or b.estop_latched:
+        elif b.mode in (BridgeState.SAFE_HOLD, BridgeState.STOPPING) or b.estop_latched:
             status.level, status.message = DiagnosticStatus.ERROR, f"{b.mode.value}: {b.cause}"
         else:
             status.level, status.message = DiagnosticStatus.WARN, f"{b.mode.value}: {b.cause}"
