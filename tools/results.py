@@ -142,6 +142,50 @@ def _injection_table(outputs: list[str]) -> str:
     return "\n".join(rows) + "\n" + summary
 
 
+# (mode, theta_hat x its sim excitation row): the strongest-bending families (M3 turns 59 degrees
+# off w at its edge, M1 36), each at the larger amplitude that stays inside its family
+PROJECTION_RUNS = ((1, 1.0), (3, 2.0))
+PROJECTION_SECONDS = "6"                  # the second half holds 3 periods of M1
+
+
+def _projection_commands() -> list[list[str]]:
+    return [[PY, "tools/projection_cost.py"]] + [
+        _cli("sim", "excite", "--mode", str(m), "--seconds", PROJECTION_SECONDS, "--injection", "nnm",
+             "--projection", proj, "--theta-hat", f"{f * _theta_hat(m):g}", "--json", "--out", "{tmp}")
+        for m, f in PROJECTION_RUNS for proj in ("linear", "nnm")]
+
+
+def _projection_table(outputs: list[str]) -> str:
+    cost = json.loads(outputs[0])
+    runs = [json.loads(o) for o in outputs[1:]]
+    edge = _edge_amplitudes()
+    rows = ["| mode | theta_hat [rad] | projection | amplitude [mm] | A / A_edge | f [Hz] | eta | motor power [W] | "
+            "hysteresis | firings | valid | nnm vs linear |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for lin, nnm in zip(runs[0::2], runs[1::2], strict=True):
+        for r in (lin, nnm):
+            w = r.get("motor_work_per_second_j")
+            eta = "n/a" if r["eta"] is None else f"{r['eta']:.3f}"
+            h = "n/a" if r["hysteresis"] is None else f"{r['hysteresis']:.4f}"
+            f_hz = "n/a" if r["frequency_hz"] is None else f"{r['frequency_hz']:.3f}"
+            verdict = ""
+            if r is nnm:
+                da = nnm["amplitude"] / lin["amplitude"] - 1 if lin["amplitude"] else None
+                parts = ["" if da is None else f"amplitude {100 * da:+.1f} %"]
+                if lin["eta"] is not None and nnm["eta"] is not None:
+                    parts.append(f"eta {nnm['eta'] - lin['eta']:+.3f}")
+                if lin["hysteresis"] is not None and nnm["hysteresis"] is not None:
+                    parts.append(f"hysteresis {nnm['hysteresis'] - lin['hysteresis']:+.4f}")
+                verdict = ", ".join(p for p in parts if p)
+            rel = f"{r['amplitude'] / edge[r['mode']]:.2f}" if edge.get(r["mode"]) else "n/a"
+            rows.append(f"| M{r['mode']} | {r['theta_hat']:g} | {r['projection']} | {r['amplitude'] * 1e3:.2f} | "
+                        f"{rel} | {f_hz} | {eta} | {w if w is None else round(w, 4)} | {h} | {r['firings']} | "
+                        f"{r['valid']} | {verdict} |")
+    return ("\n".join(rows) + "\n\nPer-call cost of the projection (tools/projection_cost.py, M"
+            f"{cost['mode']} at |tau_z| {cost['amplitude_nm']:g} N m, {cost['samples']} samples, fastest of "
+            f"{cost['repeats']} alternating repeats, load average {cost['load_average'][0]:.1f}): linear "
+            f"{cost['linear_us']:.2f} us, nnm {cost['nnm_us']:.2f} us, ratio {cost['ratio']:.2f}.\n")
+
+
 CODESIGN_SCALES = "0.5:1.5:3"           # springs.hip_knee_scale grid of the gait sweep (0.5, 1, 1.5)
 
 
@@ -243,6 +287,13 @@ GENERATORS: list[Generator] = [
                    "power = mean net motor power there, hysteresis as docs/modes.md defines it (0: the path "
                    "retraces itself). Mode-plane paths and phase portraits over the NNM orbit nearest each "
                    "run's amplitude: docs/img/injection/excite_mode<M>_<injection>_<theta_hat>_plane.png."),
+    Generator("projection", "Linear against nnm tau_z projection, injection nnm (MuJoCo, pinned feet, 6 s per run)",
+              "experiments", _projection_commands(), format=_projection_table,
+              note="ebert-sim excite --injection nnm with --projection linear (tau_z along w) and nnm (along "
+                   "the table's direction at the mode's energy, docs/modes.md), M1 at its sim excitation row's "
+                   "theta_hat and M3 at twice it; amplitude along the linear mode over the second half of the "
+                   "run, A_edge the amplitude at the end of the mode's nnm family, motor power the mean net "
+                   "motor power there, hysteresis as docs/modes.md defines it."),
     Generator("codesign_sweep", "Linear frequencies over spring scale and trunk mass (standing)", "experiments",
               [_cli("modes", "sweep", "--param", "springs.hip_knee_scale", "0.5:2:16", "--param", "trunk.mass", "4:7:7",
                     "--workers", "1", "--out", "{tmp}", "--json"),
