@@ -30,6 +30,8 @@ import time
 import uuid
 from pathlib import Path
 
+from ..robot import N_JOINTS
+
 MASTER_IF, SLAVE_IF = "ecat0", "ecat1"
 
 
@@ -184,7 +186,7 @@ def _command(seg, cmd: dict) -> dict:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="ecat_segment", description="emulated EtherCAT slaves on a raw interface")
     p.add_argument("--ifname", required=True)
-    p.add_argument("--slaves", type=int, default=12)
+    p.add_argument("--slaves", type=int, default=N_JOINTS)
     p.add_argument("--vendor-id", type=lambda v: int(v, 0), required=True)
     p.add_argument("--product-code", type=lambda v: int(v, 0), required=True)
     p.add_argument("--revision", type=lambda v: int(v, 0), default=1)
@@ -210,7 +212,7 @@ def main(argv=None) -> int:
 class EmulatedSegment:
     """Namespace + veth pair + emulator process; a context manager that always cleans up."""
 
-    def __init__(self, slaves: int = 12, identity: dict | None = None, plant: str = "rigid",
+    def __init__(self, slaves: int = N_JOINTS, identity: dict | None = None, plant: str = "rigid",
                  ready_timeout: float = 30.0, rt_priority: int = 10):
         from .. import config
 

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..robot import JOINT_NAMES, Robot
+from ..robot import JOINT_NAMES, N_JOINTS, Robot
 
 STEPS = ("drives", "zero", "imu", "directions")
 MOVING = frozenset({"directions"})
@@ -248,7 +248,7 @@ def step_imu(rig: Rig, robot: Robot, pose: str, seconds: float = 1.0) -> dict:
             "mount_rpy": [round(roll, 6), round(pitch, 6), float(robot.imu_rpy[2])]}
 
 
-def step_directions(rig: Rig, robot: Robot, pose: str, joints=range(12)) -> dict:
+def step_directions(rig: Rig, robot: Robot, pose: str, joints=range(N_JOINTS)) -> dict:
     k = robot.stiffness()
     rig.enable()
     try:

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..drives import pdo
 from ..modes.linear import analyse
-from ..robot import Robot
+from ..robot import N_JOINTS, Robot
 
 ENCODER_STEP = 2 * np.pi / 16384          # rad, 14-bit motor encoder and hall sensors
 TORQUE_STEP = pdo.RATED_TORQUE / 1000.0   # N m, drive torque feedback resolution
@@ -89,7 +89,7 @@ class _Runner:
         self.t += self.sim.dt
         q, qd = self.sim.joints()
         # drive torque: the actuators' force (spring and damper) in robot coordinates
-        tau = self.tau_map @ self.sim.data.actuator_force[:12]
+        tau = self.tau_map @ self.sim.data.actuator_force[:N_JOINTS]
         gyro, accel = self.sim.imu()
         self.rows.append((self.t, new, thetad, tau, q, qd, gyro, accel))
 

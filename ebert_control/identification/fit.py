@@ -26,7 +26,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..model.kinematics import leg_fk
-from ..robot import Robot
+from ..robot import N_JOINTS, Robot
 from .modes import ModeEstimate, RestState, model_modes
 from .springs import IdentificationError
 
@@ -69,7 +69,7 @@ def statics(robot: Robot, rest: RestState) -> Statics:
     m, cxy, f = solve(rest.tau)
     # uncertainty: the torques' standard errors propagated (numerically, one joint at a time)
     dm, dc = 0.0, np.zeros(2)
-    for j in range(12):
+    for j in range(N_JOINTS):
         tau = rest.tau.copy()
         tau[j] += rest.tau_std[j]
         m_j, c_j, _ = solve(tau)

@@ -36,7 +36,7 @@ import scipy.linalg
 from scipy.optimize import least_squares
 
 from ..modes.linear import LinearAnalysis, analyse
-from ..robot import Robot
+from ..robot import N_JOINTS, Robot
 from .springs import IdentificationError, _ar1_factor
 
 STILL_MOTOR = 1e-3          # rad: a motor within this of its rest position counts as at rest
@@ -206,7 +206,7 @@ def identify(rec, robot: Robot, posture: str = "standing", min_share: float = 0.
     for s, e in spans[1:]:
         # the displacement before the release: the motors' largest offset in the preceding second
         before = rec.theta[max(0, s - int(1.0 / dt)):s] - theta_rest
-        offset = before[np.argmax(np.abs(before).max(axis=1))] if len(before) else np.zeros(12)
+        offset = before[np.argmax(np.abs(before).max(axis=1))] if len(before) else np.zeros(N_JOINTS)
         intended = int(np.argmax(np.abs(w @ offset))) if np.any(offset) else -1
         s = s + skip
         t = rec.t[s:e] - rec.t[s]

@@ -12,14 +12,14 @@ import time
 
 import numpy as np
 
-from ..robot import JOINT_NAMES
+from ..robot import JOINT_NAMES, N_JOINTS
 from .commission import CommissionError, Rig, Samples
 
 COMMAND_PERIOD = 0.004       # s between motor commands over ROS (the bridge holds after 20 ms without one)
 
 
 def _samples(rows) -> Samples:
-    arr = [np.array(c) for c in zip(*rows, strict=True)] if rows else [np.zeros((0, 12))] * 4 + [np.zeros((0, 3))] * 2
+    arr = [np.array(c) for c in zip(*rows, strict=True)] if rows else [np.zeros((0, N_JOINTS))] * 4 + [np.zeros((0, 3))] * 2
     return Samples(*arr)
 
 
@@ -151,7 +151,7 @@ class RosRig(Rig):
         self.srv_disable = self.node.create_client(Trigger, f"{self.bridge_node}/disable")
         self.Trigger = Trigger
         self.JointState = JointState
-        self._last = {"q": np.zeros(12), "qd": np.zeros(12), "gyro": np.zeros(3), "accel": np.full(3, np.nan)}
+        self._last = {"q": np.zeros(N_JOINTS), "qd": np.zeros(N_JOINTS), "gyro": np.zeros(3), "accel": np.full(3, np.nan)}
 
     def close(self) -> None:
         self.node.destroy_node()

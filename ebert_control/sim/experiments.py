@@ -9,7 +9,7 @@ from .. import config
 from ..analysis.run import DISPLACEMENT_FLOOR, MIN_PERIODS, XD_B_FLOOR, amplitude, eta, peaks, spectrum, validity, whole_cycles
 from ..control.controller import Controller, Params, table_values
 from ..estimation.projection import projector_from_modes
-from ..robot import Robot
+from ..robot import N_JOINTS, Robot
 from .simulator import Simulation
 
 # The fast modes need a higher motor velocity limit than the published 1 rad/s to push at
@@ -191,7 +191,7 @@ def gait_metrics(sim, a: dict, distance_m: float, seconds: float) -> dict:
     k_full = np.kron(np.eye(4), sim.k_leg)
     th, q, t = a["theta"], a["q"], a["t"]
     dth = np.diff(th, axis=0)
-    joint_p = np.vstack([dth * ((0.5 * (th[:-1] + th[1:]) - q[:-1]) @ k_full.T) / sim.dt, np.zeros((1, 12))])
+    joint_p = np.vstack([dth * ((0.5 * (th[:-1] + th[1:]) - q[:-1]) @ k_full.T) / sim.dt, np.zeros((1, N_JOINTS))])
     work = g.positive_work(t, joint_p)
     mass = float(mujoco.mj_getTotalmass(sim.model))
     motor_p, link_p = sea_work_rates(th, q, k_full, sim.dt)
