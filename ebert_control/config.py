@@ -66,7 +66,7 @@ ROBOT_SCHEMA = Map({
     "visual": {"trunk_box": [0.33, 0.14, 0.06], "segment_radius": 0.012, "foot_radius": 0.015},
 })
 
-_VEL = Num(0.0, VELOCITY_LIMIT_MAX, unit="rad/s")
+_VEL = Num(0.0, VELOCITY_LIMIT_MAX, unit="rad/s", lo_open=True)   # 0 would never move
 _THETA_HAT = Num(0.0, 1.0, unit="rad")
 _EPS = Num(0.0, 5.0, unit="N m")
 _STEP = List(Vec(2, -1.0, 1.0, "rad"), length=4)  # [FR, FL, HR, HL] x [hip, knee]

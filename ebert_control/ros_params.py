@@ -1,5 +1,5 @@
 """Standard ROS parameter files (`--ros-args --params-file FILE`, `ros__parameters`), checked
-strictly before a node uses them (ROS-free: yaml and the schema).
+strictly before a node uses them (ROS-free: yaml and the parameter spec, params.py).
 
 A file maps node names to `ros__parameters`:
 
@@ -10,70 +10,29 @@ A file maps node names to `ros__parameters`:
           ...
 
 `config/ros/<node>.yaml` are the defaults: every parameter of each node whose default is a
-constant, with that default (a test keeps them equal to what the nodes declare). What is
+constant, with that default (written from params.py; a test keeps them equal). What is
 refused, each with the file, the node, the key and the reason (exit 2 before the node does
 anything): a file that is not such a mapping; a node that is not one of the stack's; a key
-that node does not declare; a value of another type than the default's (an integer where
-a float is expected is refused, as rclpy refuses it); a number outside its range. The
-robot description stays in config/robot.yaml, as a URDF stays outside parameter files.
+that node does not declare; a value of another type than the parameter's (an integer where
+a double is expected is refused, as rclpy refuses it); a value outside its range or
+choices. A key under /** is checked against every node that has it. The robot description
+stays in config/robot.yaml, as a URDF stays outside parameter files.
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import yaml
 
-from .config import MODES, POSTURES, PROFILES, VELOCITY_LIMIT_MAX, config_dir
-from .schema import Bool, ConfigError, List, Num, Str
+from . import params as spec
+from .config import config_dir
+from .schema import ConfigError
 
-NODES = ("hardware_bridge", "sea_torque", "imu_fusion", "tau_z", "controller", "teleop", "joy_evdev", "recorder",
-         "state_publisher")
+NODES = tuple(spec.NODES)
 WILDCARD = "/**"
 # every node declares these (rclpy or nodes/streams.py and nodes/affinity.py)
-COMMON = ("use_sim_time", "cpu_affinity", "use_intra_process_comms", "start_type_description_service")
+COMMON = tuple(p.name for p in spec.COMMON)
 QOS_PREFIX = "qos_overrides."
-
-_AGE = Num(0.0001, 1.0, unit="s")
-# ranges of the parameters that have one; (node, key) before key
-RANGES = {
-    "max_age": _AGE,
-    "velocity_limit": Num(0.0, VELOCITY_LIMIT_MAX, unit="rad/s"),
-    "mode": Num(min(MODES), max(MODES), integer=True),
-    "posture": Str(POSTURES),
-    "profile": Str(PROFILES),
-    "operating_mode": Str(("hold", "excite", "step", "ramp", "stop")),
-    "theta_hat": Num(0.0, 1.0, unit="rad"),
-    "eps_tau": Num(0.0, 5.0, unit="N m"),
-    "ramp_time": Num(0.0, 600.0, unit="s"),
-    "stop_rate": Num(0.01, VELOCITY_LIMIT_MAX, unit="rad/s"),
-    "input_timeout": Num(0.001, 10.0, unit="s"),
-    "tau_eq": Str(("model", "measured")),
-    "injection": Str(("linear", "nnm")),
-    "projection": Str(("linear", "nnm")),
-    "tau_eq_settle": Num(0.01, 10.0, unit="s"),
-    "joy_timeout": Num(0.01, 10.0, unit="s"),
-    "request_timeout": Num(0.01, 10.0, unit="s"),
-    "retry_period": Num(0.001, 10.0, unit="s"),
-    "kp": Num(0.0, 100.0, unit="1/s"),
-    "ki": Num(0.0, 100.0, unit="1/s^2"),
-    "tilt_stddev": Num(0.0, 3.2, unit="rad"),
-    "yaw_stddev": Num(0.0, 10.0, unit="rad"),
-    "gyro_stddev": Num(0.0, 10.0, unit="rad/s"),
-    "accel_stddev": Num(0.0, 100.0, unit="m/s^2"),
-    "transport": Str(("", "loopback", "can", "ethercat")),
-    "plant": Str(("", "rigid", "sim")),
-    "split_size_mb": Num(0.0, 1e6, unit="MB"),
-    "split_duration_s": Num(0.0, 1e6, unit="s"),
-    "flush_period_s": Num(0.001, 60.0, unit="s"),
-    "thread_priority": Num(0, 99, integer=True),
-    "deadzone": Num(0.0, 0.99),
-    "cpu_affinity": List(Num(0, 1023, integer=True)),
-    ("joy_evdev", "rate"): Num(1.0, 1000.0, unit="Hz"),
-    ("state_publisher", "rate"): Num(1.0, 1000.0, unit="Hz"),
-    "joy_layout": Str(("joy_node", "game_controller_node")),
-    ("joy_evdev", "layout"): Str(("joy_node", "game_controller_node")),
-}
 
 
 def _node_error(source: str, section: str, reason: str) -> ConfigError:
@@ -84,21 +43,6 @@ def _node_error(source: str, section: str, reason: str) -> ConfigError:
 
 def defaults_dir() -> Path:
     return config_dir() / "ros"
-
-
-def _type_name(v) -> str:
-    if isinstance(v, bool):
-        return "bool"
-    if isinstance(v, int):
-        return "integer"
-    if isinstance(v, float):
-        return "double"
-    if isinstance(v, str):
-        return "string"
-    if isinstance(v, list):
-        kinds = {_type_name(x) for x in v}
-        return f"{kinds.pop()} array" if len(kinds) == 1 else ("empty array" if not v else "mixed array")
-    return type(v).__name__
 
 
 def _flatten(d: dict, prefix: str, out: dict, source: str, node: str) -> None:
@@ -148,21 +92,25 @@ def defaults(node: str) -> dict:
     return read(path).get(node, {})
 
 
+def _unknown_key(where: str, node: str, key: str) -> ConfigError:
+    own = sorted(spec.NODES[node])
+    return ConfigError(where, key, f"unknown parameter (declared: {', '.join(own)}; the common ones; "
+                                   f"qos_overrides of its subscriptions)")
+
+
 def check_values(source: str, section: str, params: dict) -> None:
-    """Types (against config/ros's default) and ranges of one section's values."""
+    """Every key of one section known to its node (or, under /**, to none: then unchecked),
+    its type and range or choices as params.py declares them."""
     node = node_of(section)
-    known = defaults(node) if node != WILDCARD else {}
     where = f"{source}: node '{section}'"
     for key, value in params.items():
-        if isinstance(value, float) and not math.isfinite(value):
-            raise ConfigError(where, key, f"expected a finite number, got {value!r}")
-        if key in known and _type_name(value) != _type_name(known[key]) and not (
-                isinstance(known[key], list) and isinstance(value, list) and not known[key]):
-            raise ConfigError(where, key, f"expected a {_type_name(known[key])} (the default is {known[key]!r}), "
-                                          f"got {_type_name(value)} {value!r}")
-        spec = RANGES.get((node, key), RANGES.get(key))
-        if spec is not None:
-            spec.check(value, key, where)
+        if node == WILDCARD:
+            for name in NODES:
+                spec.check(name, key, value, where)
+        elif spec.lookup(node, key) is None and not key.startswith(QOS_PREFIX):
+            raise _unknown_key(where, node, key)
+        else:
+            spec.check(node, key, value, where)
 
 
 def files_from_args(argv) -> list[str]:

@@ -38,12 +38,13 @@ def _type_name(value: Any) -> str:
 
 @dataclass(frozen=True)
 class Num(Spec):
-    """A finite number in [lo, hi]; integer=True demands an int."""
+    """A finite number in [lo, hi] ((lo, hi] with lo_open); integer=True demands an int."""
 
     lo: float | None = None
     hi: float | None = None
     integer: bool = False
     unit: str = ""
+    lo_open: bool = False
 
     def check(self, value, key, source):
         # bool is an int subclass in Python; a YAML true is never a number here.
@@ -54,6 +55,8 @@ class Num(Spec):
         if not math.isfinite(value):
             raise ConfigError(source, key, f"expected a finite number, got {value!r}")
         unit = f" {self.unit}" if self.unit else ""
+        if self.lo is not None and self.lo_open and value <= self.lo:
+            raise ConfigError(source, key, f"value {value!r} is not above the minimum {self.lo}{unit} (excluded)")
         if self.lo is not None and value < self.lo:
             raise ConfigError(source, key, f"value {value!r} is below the minimum {self.lo}{unit}")
         if self.hi is not None and value > self.hi:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from ebert_control import ros_params
+from ebert_control import params, ros_params
 from ebert_control.schema import ConfigError
 
 rclpy = pytest.importorskip("rclpy")
@@ -15,9 +15,7 @@ rclpy = pytest.importorskip("rclpy")
 REPO = Path(__file__).resolve().parent.parent
 DEFAULTS = REPO / "config" / "ros"
 # declared, defaulting to a config file's value (the defaults file leaves them out on purpose)
-FROM_CONFIG = {"hardware_bridge": {"velocity_limit"},
-               "controller": {"theta_hat", "eps_tau", "velocity_limit", "step", "ramp_time", "stop_rate",
-                              "input_timeout", "tau_eq", "tau_eq_settle", "joy_timeout", "deadman_required"}}
+FROM_CONFIG = {node: {n for n, p in ps.items() if p.from_config} for node, ps in params.NODES.items()}
 
 
 def _write(tmp_path, text, name="params.yaml"):

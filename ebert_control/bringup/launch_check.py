@@ -34,10 +34,6 @@ EXTERNAL = {
     "robot_state_publisher": {"robot_state_publisher": {"robot_description", "publish_frequency", "frame_prefix",
                                                         "ignore_timestamp", "use_sim_time"}},
 }
-# declared by the node, defaulting to a config file's value (so not in config/ros)
-FROM_CONFIG = {"hardware_bridge": {"velocity_limit"},
-               "controller": {"theta_hat", "eps_tau", "velocity_limit", "step", "ramp_time", "stop_rate",
-                              "input_timeout"}}
 
 
 def _const(node):
@@ -63,11 +59,9 @@ def _our_executables() -> set[str]:
 
 
 def _node_parameters(executable: str) -> set[str]:
-    from ..ros_params import COMMON, read
+    from .. import params
 
-    path = REPO / "config" / "ros" / f"{executable}.yaml"
-    keys = set(read(path).get(executable, {})) if path.is_file() else set()
-    return keys | FROM_CONFIG.get(executable, set()) | set(COMMON)
+    return set(params.NODES.get(executable, {})) | set(params.COMMON_BY_NAME)
 
 
 def _exec_depends(package_xml: Path) -> set[str]:
