@@ -24,6 +24,7 @@ from typing import Any
 
 from . import config
 from .config import MODES, POSTURES, PROFILES
+from .estimation.projection import PROJECTIONS
 from .schema import Bool, ConfigError, List, Map, Num, Spec, Str, Table
 
 OPERATING_MODES = ("hold", "excite", "step", "ramp", "stop")   # the controller's (control/controller.py OpMode)
@@ -218,6 +219,8 @@ _NODES: dict[str, tuple[Param, ...]] = {
         Param("mode", _MODE, 3, "active mode"),
         Param("posture", Str(POSTURES), "standing", "posture of the mode"),
         Param("follow_controller", Bool(), True, "mode and posture follow controller_state"),
+        Param("projection", Str(PROJECTIONS), "linear",
+              "tau_z along w, or along the nnm table's direction at the mode's energy"),
         Param("max_age", _AGE, 0.005, "older inputs are stale"),
     ),
     "controller": (
@@ -279,7 +282,7 @@ _NODES: dict[str, tuple[Param, ...]] = {
 }
 
 # every node has these (rclpy declares use_sim_time and start_type_description_service,
-# nodes/common.py the other two)
+# nodes/streams.py and nodes/affinity.py the other two)
 COMMON: tuple[Param, ...] = (
     Param("use_sim_time", Bool(), False, "stamp and time with /clock"),
     Param("start_type_description_service", Bool(), True, "offer ~/get_type_description", True),

@@ -115,13 +115,15 @@ def test_rate_limit():
 
 
 @pytest.mark.parametrize("name,value,needle", [
-    ("velocity_limit", 5.5, "outside (0.0, 5.0]"),
-    ("velocity_limit", 0.0, "outside (0.0, 5.0]"),
-    ("mode", 7, "unknown mode 7"),
-    ("operating_mode", "dance", "unknown operating mode 'dance'"),
-    ("theta_hat", float("nan"), "not a finite number"),
-    ("posture", "sitting", "unknown posture"),
-    ("step", (0.1,) * 7, "step needs 8"),
+    ("velocity_limit", 5.5, "velocity_limit: value 5.5 is above the maximum 5.0 rad/s"),
+    ("velocity_limit", 0.0, "velocity_limit: value 0.0 is not above the minimum 0.0 rad/s (excluded)"),
+    ("mode", 7, "mode: value 7 is above the maximum 6"),
+    ("operating_mode", "dance", "operating_mode: value 'dance' is not one of ['hold', 'excite', 'step', 'ramp', 'stop']"),
+    ("theta_hat", float("nan"), "theta_hat: expected a finite number, got nan"),
+    ("posture", "sitting", "posture: value 'sitting' is not one of ['standing', 'stepping']"),
+    ("step", (0.1,) * 7, "step: expected 8 entries, got 7"),
+    ("step", (0.1,) * 7 + (1.5,), "step[7]: value 1.5 is above the maximum 1.0 rad"),
+    ("stop_rate", 0.005, "stop_rate: value 0.005 is below the minimum 0.01 rad/s"),
     ("eps_tau", "big", "expected float"),
     ("colour", 1, "unknown parameter"),
 ])

@@ -39,9 +39,9 @@ def test_bad_config_exits_nonzero_before_hardware(tmp_path):
 
 
 @pytest.mark.parametrize("args,needle", [
-    (["-p", "velocity_limit:=9.0"], "velocity_limit: 9 rad/s is outside (0, 5]"),
-    (["-p", "velocity_limit:=0.0"], "velocity_limit: 0 rad/s is outside"),
-    (["-p", "plant:=granite"], "plant: 'granite' is not one of rigid, sim"),
+    (["-p", "velocity_limit:=9.0"], "parameter velocity_limit: value 9.0 is above the maximum 5.0 rad/s"),
+    (["-p", "velocity_limit:=0.0"], "parameter velocity_limit: value 0.0 is not above the minimum 0.0 rad/s"),
+    (["-p", "plant:=granite"], "parameter plant: value 'granite' is not one of ['', 'rigid', 'sim']"),
     (["-p", "bridge_config:=/nonexistent/bridge.yaml"], "/nonexistent/bridge.yaml"),
 ])
 def test_bad_start_parameters_exit_2_with_the_reason_before_any_bus_is_opened(args, needle):

@@ -98,7 +98,7 @@ def test_controller_refuses_nnm_without_a_table(robot, w_modes):
     with pytest.raises(ValueError, match="injection: the modes file has no nnm table for mode 3"):
         c.set(injection="nnm")
     assert c.params.injection == "linear"
-    with pytest.raises(ValueError, match="unknown injection 'sideways'"):
+    with pytest.raises(ValueError, match="injection: value 'sideways' is not one of"):
         c.set(injection="sideways")
 
 

@@ -44,15 +44,17 @@ def test_help_touches_nothing(name, argv, tmp_path):
 
 def test_help_lists_parameters_with_defaults_and_units_and_topics():
     text = help_text(node_class("sea_torque"), "sea_torque")
-    assert "  max_age                  0.005    s: older inputs are stale" in text
+    assert "  max_age                  0.005    older inputs are stale; s; [0.0001, 1]" in text
     assert "  motor_states  sensor_msgs/msg/JointState  (1 kHz stream)" in text
     text = help_text(node_class("hardware_bridge"), "hardware_bridge")
-    assert "velocity_limit           (from the configuration)  motor velocity limiter, rad/s, (0, 5.0]" in text
+    assert ("velocity_limit           (from the configuration)  motor velocity limiter (the controller's limit "
+            "applies below it); rad/s; (0, 5]") in text
     assert "  ~/enable        std_srvs/srv/Trigger" in text and "/clock            rosgraph_msgs/msg/Clock" in text
     text = help_text(node_class("controller"), "controller")
-    for line in ("  mode                     3                         active mode 1..6",
-                 "  eps_tau                  (from the configuration)  N m",
-                 "  controller_config        ''                        YAML path ('' = config/); read-only"):
+    for line in ("  mode                     3                         active mode; [1, 6]",
+                 "  eps_tau                  (from the configuration)  switching band on tau_z; N m; [0, 5]",
+                 "  controller_config        ''                        controller YAML ('' = config/controller.yaml); "
+                 "read-only"):
         assert line in text
 
 

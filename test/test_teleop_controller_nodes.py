@@ -200,11 +200,11 @@ def test_launch_time_parameters_are_validated_and_applied(graph):
 
 
 @pytest.mark.parametrize("param,value,needle", [
-    ("velocity_limit", "9.0", "velocity_limit: 9.0 rad/s"),
-    ("theta_hat", "-0.1", "theta_hat: -0.1 rad"),
-    ("posture", "sitting", "unknown posture 'sitting'"),
+    ("velocity_limit", "9.0", "parameter velocity_limit: value 9.0 is above the maximum 5.0 rad/s"),
+    ("theta_hat", "-0.1", "parameter theta_hat: value -0.1 is below the minimum 0.0 rad"),
+    ("posture", "sitting", "parameter posture: value 'sitting' is not one of ['standing', 'stepping']"),
     ("operating_mode", "excite", "needs the deadman held"),
-    ("tau_eq", "guess", "unknown tau_eq"),
+    ("tau_eq", "guess", "parameter tau_eq: value 'guess' is not one of ['model', 'measured']"),
 ])
 def test_launch_time_refusal_exits_2_with_the_reason(param, value, needle):
     proc = subprocess.run([sys.executable, "-m", "ebert_control.nodes.controller", "--ros-args",

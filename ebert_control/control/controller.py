@@ -25,8 +25,9 @@ from enum import IntEnum
 
 import numpy as np
 
-from ..config import MODES, POSTURES, PROFILES, VELOCITY_LIMIT_MAX
+from .. import params
 from ..modes.injection import TurningPointDirection
+from ..schema import ConfigError
 from .laws import SteppingLaw, SwitchingLaw, SwitchState, rate_limit, step_matrix
 
 
@@ -40,8 +41,6 @@ class OperatingMode(IntEnum):  # values equal ebert_msgs/ControllerState constan
 
 OP_NAMES = {m.name.lower(): m for m in OperatingMode}
 MOVING = (OperatingMode.EXCITE, OperatingMode.STEP, OperatingMode.RAMP)
-TAU_EQ = ("model", "measured")
-INJECTION = ("linear", "nnm")
 MAX_STEP = 0.1          # s: the longest time one update() call is allowed to count
 
 
@@ -63,41 +62,16 @@ class Params:
     injection: str = "linear"        # linear: push along w; nnm: along the mode's direction at its energy
 
 
-# name -> (type, check returning a reason or None)
-def _range(lo, hi, unit, open_lo=False):
-    def check(v):
-        if not math.isfinite(v):
-            return f"{v} is not a finite number"
-        if (v <= lo if open_lo else v < lo) or v > hi:
-            return f"{v} {unit} outside {'(' if open_lo else '['}{lo}, {hi}]"
-        return None
-    return check
-
-
-CHECKS = {
-    "operating_mode": (str, lambda v: None if v in OP_NAMES else f"unknown operating mode {v!r} ({', '.join(OP_NAMES)})"),
-    "mode": (int, lambda v: None if v in MODES else f"unknown mode {v} (1..6)"),
-    "posture": (str, lambda v: None if v in POSTURES else f"unknown posture {v!r} ({', '.join(POSTURES)})"),
-    "profile": (str, lambda v: None if v in PROFILES else f"unknown profile {v!r} ({', '.join(PROFILES)})"),
-    "theta_hat": (float, _range(0.0, 1.0, "rad")),
-    "eps_tau": (float, _range(0.0, 5.0, "N m")),
-    "velocity_limit": (float, _range(0.0, VELOCITY_LIMIT_MAX, "rad/s (the hardware maximum is 5)", open_lo=True)),
-    "step": (tuple, lambda v: None if len(v) == 8 and all(math.isfinite(x) and abs(x) <= 1.0 for x in v)
-             else "step needs 8 finite values within +-1 rad ([FR, FL, HR, HL] x [hip, knee])"),
-    "ramp_time": (float, _range(0.0, 600.0, "s")),
-    "stop_rate": (float, _range(0.0, VELOCITY_LIMIT_MAX, "rad/s", open_lo=True)),
-    "input_timeout": (float, _range(0.001, 10.0, "s")),
-    "tau_eq": (str, lambda v: None if v in TAU_EQ else f"unknown tau_eq {v!r} ({', '.join(TAU_EQ)})"),
-    "tau_eq_settle": (float, _range(0.01, 10.0, "s")),
-    "injection": (str, lambda v: None if v in INJECTION else f"unknown injection {v!r} ({', '.join(INJECTION)})"),
-}
+_KINDS = {"double": float, "integer": int, "string": str, "bool": bool, "double array": tuple}
 
 
 def validate(name: str, value):
-    """Normalised value, or raise ValueError naming the parameter and the reason."""
-    if name not in CHECKS:
+    """Normalised value, or raise ValueError naming the parameter and the reason; the range
+    or choices are the controller node's parameter spec (params.py)."""
+    if name not in Params.__dataclass_fields__:
         raise ValueError(f"unknown parameter {name!r}")
-    kind, check = CHECKS[name]
+    p = params.NODES["controller"][name]
+    kind = _KINDS[p.type]
     try:
         if kind is float and not isinstance(value, bool):
             value = float(value)
@@ -109,10 +83,11 @@ def validate(name: str, value):
             raise TypeError
     except (TypeError, ValueError):
         raise ValueError(f"{name}: expected {kind.__name__}, got {value!r}") from None
-    reason = check(value)
-    if reason:
-        raise ValueError(f"{name}: {reason}")
-    return value
+    try:
+        checked = p.check(list(value) if kind is tuple else value, "controller", strict=False)
+    except ConfigError as exc:
+        raise ValueError(f"{exc.key or name}: {exc.reason}") from None
+    return tuple(checked) if kind is tuple else checked
 
 
 def table_values(controller_cfg: dict, profile: str, mode: int, stepping: bool) -> dict:

@@ -32,7 +32,7 @@ import time
 import numpy as np
 
 from ebert_msgs.msg import ControllerState, ControlSignal, ModeProjection
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, String
@@ -41,6 +41,7 @@ from ..control.controller import MOVING, OP_NAMES, Controller, OperatingMode, Pa
 from ..modes.injection import tables_from_modes
 from ..robot import from_dict as robot_from_dict
 from .configuration import StartupError, load_config
+from .parameters import declare, guard
 from .staleness import NowNs
 from .startup import run
 from .streams import LATCHED_QOS, StreamNode, stream_publisher, stream_subscription
@@ -60,8 +61,7 @@ class ControllerNode(StreamNode):
     def __init__(self, **kwargs):
         super().__init__("controller", **kwargs)
         self._now = NowNs(self)
-        for name in ("robot_config", "controller_config", "modes_config"):
-            self.declare_parameter(name, "", ParameterDescriptor(description="YAML path ('' = config/)", read_only=True))
+        declare(self, "controller", ("robot_config", "controller_config", "modes_config"))
         robot = robot_from_dict(load_config(self, "robot", "robot_config"))
         self.cfg = load_config(self, "controller", "controller_config")
         modes_cfg = load_config(self, "modes", "modes_config")
@@ -71,38 +71,20 @@ class ControllerNode(StreamNode):
         except ValueError as exc:
             raise StartupError(str(exc)) from None
         common = self.cfg["common"]
-        self.declare_parameter("operating_mode", "hold", ParameterDescriptor(description="hold|excite|step|ramp|stop"))
-        self.declare_parameter("mode", 3, ParameterDescriptor(description="active mode 1..6"))
-        self.declare_parameter("posture", "standing", ParameterDescriptor(description="standing|stepping"))
-        self.declare_parameter("profile", "sim", ParameterDescriptor(description="sim|hardware parameter set"))
-        self.declare_parameter("injection", "linear", ParameterDescriptor(
-            description="linear (push along w) | nnm (along the mode's direction at its energy, modes file nnm table)"))
+        declare(self, "controller", ("operating_mode", "mode", "posture", "profile", "injection"))
         g = lambda name: self.get_parameter(name).value  # noqa: E731
         try:
-            for name in ("operating_mode", "mode", "posture", "profile"):
-                validate(name, g(name))
             table = table_values(self.cfg, g("profile"), g("mode"), stepping=g("operating_mode") == "step")
         except ValueError as exc:
             raise StartupError(str(exc)) from None
         defaults = {"step": Params().step, **table, "ramp_time": common["ramp_time"], "stop_rate": common["stop_rate"],
                     "input_timeout": common["input_timeout"], "tau_eq": common["tau_eq"],
                     "tau_eq_settle": common["tau_eq_settle"]}
-        d = ParameterDescriptor
-        self.declare_parameter("theta_hat", defaults["theta_hat"], d(description="rad"))
-        self.declare_parameter("eps_tau", defaults["eps_tau"], d(description="N m"))
-        self.declare_parameter("velocity_limit", defaults["velocity_limit"], d(description="rad/s, <= 5"))
-        self.declare_parameter("step", list(defaults["step"]), d(description="[FR, FL, HR, HL] x [hip, knee] rad"))
-        self.declare_parameter("ramp_time", defaults["ramp_time"], d(description="s"))
-        self.declare_parameter("stop_rate", defaults["stop_rate"], d(description="rad/s"))
-        self.declare_parameter("input_timeout", defaults["input_timeout"], d(description="s"))
-        self.declare_parameter("tau_eq", defaults["tau_eq"], d(
-            description="model | measured (tau_z averaged at theta0 before the kick)"))
-        self.declare_parameter("tau_eq_settle", defaults["tau_eq_settle"], d(description="s averaged when tau_eq is measured"))
-        self.declare_parameter("deadman_required", bool(self.cfg["profiles"][g("profile")]["deadman_required"]),
-                               ParameterDescriptor(read_only=True, description="move only while teleop's deadman "
-                                                   "is held (default: the profile's)"))
-        self.declare_parameter("joy_timeout", float(common["joy_timeout"]), ParameterDescriptor(
-            read_only=True, description="s: a pressed deadman older than this stops the robot"))
+        defaults["deadman_required"] = bool(self.cfg["profiles"][g("profile")]["deadman_required"])
+        defaults["joy_timeout"] = float(common["joy_timeout"])
+        declare(self, "controller", ("theta_hat", "eps_tau", "velocity_limit", "step", "ramp_time", "stop_rate",
+                                     "input_timeout", "tau_eq", "tau_eq_settle", "deadman_required", "joy_timeout"),
+                {**defaults, "step": list(defaults["step"])})
         self.deadman_required = bool(g("deadman_required"))
         self.joy_timeout = float(g("joy_timeout"))
         self._deadman_at: float | None = None          # monotonic time of the last pressed deadman
@@ -119,7 +101,7 @@ class ControllerNode(StreamNode):
                 self.core.set(operating_mode=clean["operating_mode"])
         except ValueError as exc:
             raise StartupError(str(exc)) from None
-        self.add_on_set_parameters_callback(self._on_parameters)
+        guard(self, "controller", self._on_parameters)
         self._pending_table: dict | None = None
         self._reflect_timer = None
         self._reflecting = False
@@ -219,8 +201,6 @@ class ControllerNode(StreamNode):
             return SetParametersResult(successful=True)
         changes = {}
         for p in params:
-            if p.name in ("deadman_required", "joy_timeout"):
-                return SetParametersResult(successful=False, reason=f"{p.name} is read-only (set at launch)")
             if p.name not in TUNABLE:
                 continue
             changes[p.name] = tuple(p.value) if p.name == "step" else p.value

@@ -31,19 +31,20 @@ import time
 import can
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
+from .. import params
 from ..bridge.core import Bridge, BridgeState, check_bus_load, make_loopback
-from ..config import VELOCITY_LIMIT_MAX
 from ..drives.interface import DriveError
 from ..robot import from_dict as robot_from_dict
 from ..schema import ConfigError
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 
 from .configuration import StartupError, load_config
+from .parameters import declare, guard
 from .staleness import NowNs
 from .startup import run
 from .streams import LATCHED_QOS, release_streams, stream_publisher, stream_subscription
@@ -89,22 +90,6 @@ def build_bridge(robot, settings, transport: str, plant: str, node_logger=None):
     raise StartupError(f"unknown transport {transport!r} (loopback, can, ethercat)")
 
 
-def check_startup(transport: str, plant: str, velocity_limit) -> float:
-    """Refuse bad start-up parameters (StartupError: exit 2 with the reason) before any bus
-    is opened; returns the velocity limit."""
-    if transport not in ("loopback", "can", "ethercat"):
-        raise StartupError(f"parameter transport: {transport!r} is not one of loopback, can, ethercat")
-    if plant not in ("rigid", "sim"):
-        raise StartupError(f"parameter plant: {plant!r} is not one of rigid, sim")
-    try:
-        v = float(velocity_limit)
-    except (TypeError, ValueError):
-        raise StartupError(f"parameter velocity_limit: {velocity_limit!r} is not a number (rad/s)") from None
-    if not (0.0 < v <= VELOCITY_LIMIT_MAX):
-        raise StartupError(f"parameter velocity_limit: {v:g} rad/s is outside (0, {VELOCITY_LIMIT_MAX:g}]")
-    return v
-
-
 class LatencyRing:
     """The last `size` latencies (s) in a fixed array: constant memory for soak runs."""
 
@@ -127,20 +112,15 @@ class HardwareBridgeNode(LifecycleNode):
     def __init__(self, **kwargs):
         super().__init__("hardware_bridge", **kwargs)
         self._now = NowNs(self)
-        self.declare_parameter("robot_config", "", ParameterDescriptor(description="robot YAML ('' = config/)"))
-        self.declare_parameter("bridge_config", "", ParameterDescriptor(description="bridge YAML ('' = config/)"))
-        self.declare_parameter("transport", "", ParameterDescriptor(description="loopback | can | ethercat"))
-        self.declare_parameter("plant", "", ParameterDescriptor(description="loopback plant: rigid | sim"))
-        self.declare_parameter("configure_at_start", True,
-                               ParameterDescriptor(description="configure (open the buses, check the drives) at start"))
+        declare(self, "hardware_bridge", ("robot_config", "bridge_config", "transport", "plant", "configure_at_start"))
         robot = robot_from_dict(load_config(self, "robot", "robot_config"))
         settings = load_config(self, "bridge", "bridge_config")
         transport = self.get_parameter("transport").value or settings["transport"]
         plant = self.get_parameter("plant").value or settings["plant"]
-        self.declare_parameter("velocity_limit", float(settings["safety"]["velocity_limit"]),
-                               ParameterDescriptor(description=f"motor velocity limiter, rad/s, (0, {VELOCITY_LIMIT_MAX}]"))
-        # every refusal before any bus is opened
-        self.velocity_limit = check_startup(transport, plant, self.get_parameter("velocity_limit").value)
+        # every refusal (the spec's checks of each value) before any bus is opened
+        declare(self, "hardware_bridge", ("velocity_limit",),
+                {"velocity_limit": float(settings["safety"]["velocity_limit"])})
+        self.velocity_limit = float(self.get_parameter("velocity_limit").value)
         self.robot, self.settings = robot, settings
         self._thread_priority = self._realtime_knobs()
         self.plant_name = plant
@@ -153,7 +133,7 @@ class HardwareBridgeNode(LifecycleNode):
         self.exit_status = None                  # set on an unrecoverable error: run() exits with it
         self._refusal = ""
         self._finished = False
-        self.add_on_set_parameters_callback(self._on_parameters)
+        guard(self, "hardware_bridge", self._on_parameters)
         self.transport_name = transport
         self.create_service(Trigger, "~/enable", self._srv_enable)
 
@@ -317,11 +297,7 @@ class HardwareBridgeNode(LifecycleNode):
         priority checked now and given to the thread that runs the cycle at its first cycle."""
         from .. import realtime
 
-        self.declare_parameter("thread_priority", 0, ParameterDescriptor(
-            description="SCHED_FIFO priority of the thread running the 1 kHz cycle only (1-99; 0: normal)",
-            read_only=True))
-        self.declare_parameter("lock_memory", False, ParameterDescriptor(
-            description="mlockall the process's memory at start", read_only=True))
+        declare(self, "hardware_bridge", ("thread_priority", "lock_memory"))
         priority = int(self.get_parameter("thread_priority").value)
         try:
             if self.get_parameter("lock_memory").value:
@@ -344,8 +320,9 @@ class HardwareBridgeNode(LifecycleNode):
 
     def _on_controller_limit(self, msg: Float64):
         v = float(msg.data)
-        if not 0.0 < v <= VELOCITY_LIMIT_MAX:          # NaN fails this too
-            self.get_logger().warning(f"controller velocity limit {v} rad/s refused: outside (0, {VELOCITY_LIMIT_MAX}]")
+        why = params.reason("hardware_bridge", "velocity_limit", v)       # the bridge's own range; NaN too
+        if why:
+            self.get_logger().warning(f"controller velocity limit refused: {why}")
             return
         self._controller_limit = v
         self._apply_velocity_limit()
@@ -354,18 +331,14 @@ class HardwareBridgeNode(LifecycleNode):
         for p in params:
             if p.name == "velocity_limit":
                 try:
-                    v = float(p.value)
+                    v = float(p.value)                   # in the spec's range (guard)
                     if self.bridge is not None:
                         self.bridge.set_velocity_limit(v)
-                    elif not (0.0 < v <= VELOCITY_LIMIT_MAX):
-                        raise ValueError(f"velocity limit {v} rad/s outside (0, {VELOCITY_LIMIT_MAX}]")
                     self.velocity_limit = v
                 except (ValueError, TypeError) as exc:
                     self._apply_velocity_limit()
                     return SetParametersResult(successful=False, reason=str(exc))
                 self._apply_velocity_limit()
-            elif p.name in ("robot_config", "bridge_config", "transport", "plant", "configure_at_start"):
-                return SetParametersResult(successful=False, reason=f"{p.name} is read at start-up only")
         return SetParametersResult(successful=True)
 
     def _on_command(self, data: bytes):

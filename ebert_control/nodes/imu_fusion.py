@@ -20,7 +20,6 @@ from __future__ import annotations
 import sys
 
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from rcl_interfaces.msg import ParameterDescriptor
 from sensor_msgs.msg import Imu, JointState
 
 import math
@@ -32,6 +31,7 @@ from ..model.kinematics import rot_rpy
 from ..estimation.trunk_velocity import LegOdometry
 from ..robot import from_dict as robot_from_dict
 from .configuration import load_config
+from .parameters import declare, guard
 from .staleness import Latest, NowNs, StaleReporter
 from .startup import run
 from .streams import StreamNode, stream_publisher, stream_subscription
@@ -44,15 +44,8 @@ class ImuFusionNode(StreamNode):
     def __init__(self, **kwargs):
         super().__init__("imu_fusion", **kwargs)
         self._now = NowNs(self)
-        self.declare_parameter("robot_config", "", ParameterDescriptor(description="YAML path", read_only=True))
-        self.declare_parameter("max_age", 0.005, ParameterDescriptor(description="s: older inputs are stale"))
-        self.declare_parameter("kp", 2.0, ParameterDescriptor(description="Mahony proportional gain, 1/s"))
-        self.declare_parameter("ki", 1.0, ParameterDescriptor(description="Mahony integral gain, 1/s^2"))
-        # 1-sigma figures behind the published covariances
-        self.declare_parameter("tilt_stddev", 0.01, ParameterDescriptor(description="rad, roll/pitch"))
-        self.declare_parameter("yaw_stddev", 1.0, ParameterDescriptor(description="rad: yaw is not observed"))
-        self.declare_parameter("gyro_stddev", 0.01, ParameterDescriptor(description="rad/s"))
-        self.declare_parameter("accel_stddev", 0.1, ParameterDescriptor(description="m/s^2"))
+        declare(self, "imu_fusion")          # the *_stddev: 1-sigma figures behind the published covariances
+        guard(self, "imu_fusion")
         robot = robot_from_dict(load_config(self, "robot", "robot_config"))
         self.frames = robot.frames
         self.filter = Mahony(self.get_parameter("kp").value, self.get_parameter("ki").value)

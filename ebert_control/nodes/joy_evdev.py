@@ -10,23 +10,20 @@ from __future__ import annotations
 
 import sys
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import Joy
 
 from ..control.joystick import JoyState, find_gamepad
 from .configuration import StartupError
+from .parameters import declare, guard
 from .startup import run
 
 
 class JoyEvdevNode(Node):
     def __init__(self, **kwargs):
         super().__init__("joy_evdev", **kwargs)
-        self.declare_parameter("device", "", ParameterDescriptor(description="/dev/input/eventN ('' = find)"))
-        self.declare_parameter("rate", 50.0, ParameterDescriptor(description="Hz"))
-        self.declare_parameter("deadzone", 0.05, ParameterDescriptor(description="axis deadzone, 0..1"))
-        self.declare_parameter("layout", "joy_node", ParameterDescriptor(
-            description="Joy layout to publish: joy_node | game_controller_node", read_only=True))
+        declare(self, "joy_evdev")
+        guard(self, "joy_evdev")
         from ..control import joy_layouts
         from ..schema import ConfigError
 

@@ -2,8 +2,9 @@
 from the node's own source, without creating the node: nothing is initialised, no
 configuration is loaded, no hardware or file is touched.
 
-The interface is what the node class declares: every `declare_parameter(name, default,
-ParameterDescriptor(description=...))` (the description carries the unit), every publisher,
+The interface is what the node class declares: its parameters as params.py has them (the
+node's module name is its name there; a `declare_parameter(name, default,
+ParameterDescriptor(description=...))` in its source counts too), every publisher,
 subscription, service and client it creates (`stream_publisher`, `stream_subscription`,
 `create_publisher`, ...), found in its methods' syntax tree. A name or default that the
 source computes at run time (from a configuration file) is shown as such. The parameters
@@ -21,11 +22,7 @@ PUBLISHERS = {"stream_publisher": 1, "create_publisher": 0}        # call name -
 SUBSCRIPTIONS = {"stream_subscription": 1, "create_subscription": 0}
 SERVICES = {"create_service": 0}
 CLIENTS = {"create_client": 0}
-COMMON_PARAMETERS = [
-    ("cpu_affinity", "(unset)", "CPUs to pin this process to (empty: any); read-only"),
-    ("use_intra_process_comms", "false", "deliver 1 kHz streams to nodes in this process directly, not over DDS; "
-                                         "read-only"),
-]
+COMMON_NAMES = ("cpu_affinity", "use_intra_process_comms")           # nodes/streams.py, nodes/affinity.py declare them
 STREAM_QOS_NOTE = ("qos_overrides./<topic>.subscription.depth|history|reliability: the standard QoS overrides of "
                    "each 1 kHz input (default depth 1, best effort)")
 
@@ -183,11 +180,43 @@ class _Collector:
             self.walk(child, scope)
 
 
+def default_text(p) -> str:
+    """A parameter's default as --help and docs/interfaces.md show it."""
+    from .. import params
+
+    if p.from_config:
+        return "(from the configuration)"
+    if p.default is params.UNSET:
+        return "(unset)"
+    return "''" if p.default == "" else repr(p.default).replace("True", "true").replace("False", "false")
+
+
+def _row(p) -> tuple:
+    return p.name, default_text(p), p.text() + ("; read-only" if p.read_only else "")
+
+
+def common_rows() -> list:
+    """The rows of the parameters every node gets from nodes/streams.py and nodes/affinity.py."""
+    from .. import params
+
+    return [_row(params.COMMON_BY_NAME[n]) for n in COMMON_NAMES]
+
+
+def spec_rows(node_name: str) -> list:
+    """(name, default text, description) of a node's parameters in params.py ([] if it has none there)."""
+    from .. import params
+
+    if node_name not in params.NODES:
+        return []
+    return [_row(p) for p in params.NODES[node_name].values()]
+
+
 def interface(node_class) -> _Collector:
     """What the node class declares: parameters, topics, services, clients (source order,
     methods of the class and of its eBert base classes)."""
     module = sys.modules[node_class.__module__]
     c = _Collector(module)
+    c.parameters.extend(spec_rows(node_class.__module__.rsplit(".", 1)[-1]))
     ours = [k for k in node_class.__mro__ if k.__module__ == "__main__" or k.__module__.startswith("ebert_control.")]
     for cls in reversed(ours):
         tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
@@ -210,7 +239,7 @@ def help_text(node_class, program: str) -> str:
     lines = [f"usage: {program} [--help] [--ros-args -p NAME:=VALUE ... -r FROM:=TO ...]", ""]
     if doc:
         lines += [doc, ""]
-    params = c.parameters + [p for p in COMMON_PARAMETERS if p[0] not in {q[0] for q in c.parameters}]
+    params = c.parameters + [p for p in common_rows() if p[0] not in {q[0] for q in c.parameters}]
     w = max((len(p[0]) for p in params), default=10)
     d = max((len(p[1]) for p in params), default=8)
     lines.append("parameters (name, default, unit and meaning):")

@@ -22,11 +22,11 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..recording.bag import STACK_TOPICS, BagRecorder, RecordingError
 from .configuration import StartupError
+from .parameters import declare, guard
 from .startup import run
 from .streams import StreamNode, stream_subscription
 
@@ -46,21 +46,13 @@ def message_class(msgtype: str):
 class RecorderNode(StreamNode):
     def __init__(self, **kwargs):
         super().__init__("recorder", **kwargs)
-        self.declare_parameter("output", "", ParameterDescriptor(description="bag path ('' = runs/<time>)"))
-        self.declare_parameter("topics", [""], ParameterDescriptor(description="topics to record ([''] = all)"))
-        self.declare_parameter("split_size_mb", 0.0, ParameterDescriptor(description="MB per bag, 0 = no split"))
-        self.declare_parameter("split_duration_s", 0.0, ParameterDescriptor(description="s per bag, 0 = no split"))
-        self.declare_parameter("flush_period_s", 0.5, ParameterDescriptor(
-            description="a chunk is written at least this often, s (what a kill can lose)", read_only=True))
-        self.declare_parameter("fsync", True, ParameterDescriptor(
-            description="fsync every chunk and metadata.yaml (survives power loss)", read_only=True))
+        declare(self, "recorder")
+        guard(self, "recorder")
         wanted = [t for t in self.get_parameter("topics").value if t]
         unknown = [t for t in wanted if t not in STACK_TOPICS]
         if unknown:
             raise StartupError(f"topics {unknown} are not topics of the stack ({', '.join(STACK_TOPICS)})")
         flush = float(self.get_parameter("flush_period_s").value)
-        if not 0.0 < flush <= 60.0:
-            raise StartupError(f"parameter flush_period_s: {flush} is outside (0, 60] s")
         topics = {self.resolve_topic_name(t): STACK_TOPICS[t] for t in (wanted or STACK_TOPICS)}
         out = self.get_parameter("output").value or \
             str(Path("runs") / datetime.now(timezone.utc).strftime("ebert_%Y%m%d_%H%M%S"))

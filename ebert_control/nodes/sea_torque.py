@@ -10,12 +10,12 @@ from __future__ import annotations
 import sys
 
 from ebert_msgs.msg import SeaPower
-from rcl_interfaces.msg import ParameterDescriptor
 from sensor_msgs.msg import JointState
 
 from ..estimation.sea import joint_torques, power_terms
 from ..robot import from_dict as robot_from_dict
 from .configuration import load_config
+from .parameters import declare, guard
 from .staleness import Latest, NowNs, StaleReporter
 from .startup import run
 from .streams import StreamNode, stream_publisher, stream_subscription
@@ -26,8 +26,8 @@ class SeaTorqueNode(StreamNode):
     def __init__(self, **kwargs):
         super().__init__("sea_torque", **kwargs)
         self._now = NowNs(self)
-        self.declare_parameter("robot_config", "", ParameterDescriptor(description="YAML path", read_only=True))
-        self.declare_parameter("max_age", 0.005, ParameterDescriptor(description="s: older inputs are stale"))
+        declare(self, "sea_torque")
+        guard(self, "sea_torque")
         robot = robot_from_dict(load_config(self, "robot", "robot_config"))
         self.k_leg = robot.leg_stiffness()
         self.motor = Latest()

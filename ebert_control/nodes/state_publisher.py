@@ -23,7 +23,6 @@ from __future__ import annotations
 import sys
 
 from geometry_msgs.msg import PoseStamped, TransformStamped
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -34,6 +33,7 @@ from ..model.urdf import generate, to_urdf_efforts, to_urdf_joints
 from ..robot import JOINT_NAMES
 from ..robot import from_dict as robot_from_dict
 from .configuration import StartupError, load_config
+from .parameters import declare, guard
 from .startup import run
 from .streams import LATCHED_QOS, StreamNode, stream_subscription
 from .wire import WireError, joint_state_codec
@@ -73,21 +73,9 @@ class StatePublisherNode(StreamNode):
         from tf2_msgs.msg import TFMessage
 
         self._TFMessage = TFMessage
-        self.declare_parameter("robot_config", "", ParameterDescriptor(description="YAML path ('' = config/)",
-                                                                       read_only=True))
-        self.declare_parameter("rate", 100.0, ParameterDescriptor(
-            description="Hz: joint_states and /tf", read_only=True,
-            floating_point_range=[FloatingPointRange(from_value=1.0, to_value=1000.0)]))
-        self.declare_parameter("publish_model", True, ParameterDescriptor(
-            description="robot_description, leg transforms, /tf_static (false: robot_state_publisher does)",
-            read_only=True))
-        self.declare_parameter("frame_prefix", "", ParameterDescriptor(description="prefix of every frame id",
-                                                                       read_only=True))
-        self.declare_parameter("max_age", 0.005, ParameterDescriptor(
-            description="s: joint_torques this far behind link_states still give the efforts"))
+        declare(self, "state_publisher")
+        guard(self, "state_publisher")
         rate = float(self.get_parameter("rate").value)
-        if not 1.0 <= rate <= 1000.0:
-            raise StartupError(f"rate {rate} Hz is outside [1, 1000]")
         robot = robot_from_dict(load_config(self, "robot", "robot_config"))
         prefix = self.get_parameter("frame_prefix").value
         self._frame = lambda name: prefix + name                      # noqa: E731

@@ -23,15 +23,16 @@ import sys
 import numpy as np
 from ebert_msgs.msg import ControllerState, ModeProjection
 from geometry_msgs.msg import TwistStamped
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from ..config import MODES, POSTURES, config_dir
-from ..estimation.projection import PROJECTIONS, projector_from_modes
+from ..config import config_dir
+from ..estimation.projection import projector_from_modes
 from ..robot import from_dict as robot_from_dict
 from .configuration import StartupError, load_config
+from .parameters import declare, guard
 from .staleness import Latest, NowNs, StaleReporter
 from .startup import run
 from .streams import LATCHED_QOS, StreamNode, stream_publisher, stream_subscription
@@ -42,14 +43,7 @@ class TauZNode(StreamNode):
     def __init__(self, **kwargs):
         super().__init__("tau_z", **kwargs)
         self._now = NowNs(self)
-        for name in ("robot_config", "modes_config"):
-            self.declare_parameter(name, "", ParameterDescriptor(description="YAML path", read_only=True))
-        self.declare_parameter("mode", 3, ParameterDescriptor(description="active mode 1..6"))
-        self.declare_parameter("posture", "standing", ParameterDescriptor(description="standing|stepping"))
-        self.declare_parameter("follow_controller", True, ParameterDescriptor(description="track controller_state"))
-        self.declare_parameter("projection", "linear", ParameterDescriptor(
-            description="linear | nnm: tau_z along w, or along the nnm table's direction at the mode's energy"))
-        self.declare_parameter("max_age", 0.005, ParameterDescriptor(description="s: older inputs are stale"))
+        declare(self, "tau_z")
         self.robot = robot_from_dict(load_config(self, "robot", "robot_config"))
         self.modes_cfg = load_config(self, "modes", "modes_config")
         try:
@@ -59,7 +53,7 @@ class TauZNode(StreamNode):
             raise StartupError(str(exc)) from None
         self.pub_info = self.create_publisher(String, "mode_projection/info", LATCHED_QOS)
         self._publish_info(self.get_parameter("posture").value, self.get_parameter("mode").value)
-        self.add_on_set_parameters_callback(self._on_parameters)
+        guard(self, "tau_z", self._on_parameters)
         self.twist = Latest()
         # 1 kHz topics as serialized bytes (nodes/wire.py says why)
         self._c_tau = joint_state_codec(position=False, velocity=False)
@@ -74,12 +68,6 @@ class TauZNode(StreamNode):
         self._max_age_ns = int(self.get_parameter("max_age").value * 1e9)
 
     def _projector(self, posture, mode, projection):
-        if posture not in POSTURES:
-            raise ValueError(f"unknown posture {posture!r}")
-        if mode not in MODES:
-            raise ValueError(f"unknown mode {mode} (1..6)")
-        if projection not in PROJECTIONS:
-            raise ValueError(f"projection: unknown projection {projection!r} ({' | '.join(PROJECTIONS)})")
         proj = projector_from_modes(self.modes_cfg, posture, mode, self.robot, projection,
                                     where=self._modes_source())
         if proj.fallback:

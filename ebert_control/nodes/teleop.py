@@ -24,7 +24,6 @@ import sys
 import time
 
 from ebert_msgs.msg import ControllerState
-from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.srv import SetParametersAtomically
 from geometry_msgs.msg import Twist
 from rclpy.node import Node
@@ -36,6 +35,7 @@ from ..control import joy_layouts
 from ..control.teleop import MOVING, Current, TeleopMapper
 from ..schema import ConfigError
 from .configuration import StartupError, load_config
+from .parameters import declare, guard
 from .startup import run
 from .streams import LATCHED_QOS
 
@@ -56,12 +56,8 @@ class _Pending:
 class TeleopNode(Node):
     def __init__(self, **kwargs):
         super().__init__("teleop", **kwargs)
-        self.declare_parameter("teleop_config", "", ParameterDescriptor(description="YAML path ('' = config/)"))
-        self.declare_parameter("controller_node", "controller", ParameterDescriptor(description="controller name"))
-        self.declare_parameter("request_timeout", 0.5, ParameterDescriptor(description="s: an unanswered request is sent again"))
-        self.declare_parameter("retry_period", 0.1, ParameterDescriptor(description="s between attempts"))
-        self.declare_parameter("joy_layout", "joy_node", ParameterDescriptor(
-            description="layout of the Joy messages: joy_node | game_controller_node (config/teleop/)", read_only=True))
+        declare(self, "teleop")
+        guard(self, "teleop")
         self.mapping = load_config(self, "teleop", "teleop_config")
         try:
             self.layout = joy_layouts.load(self.get_parameter("joy_layout").value)
