@@ -43,6 +43,7 @@ from . import print_json
 from ..analysis import animate
 from ..errors import (EXIT_INVALID, UsageError, check_at_least, check_output_dir, check_output_file, check_positive,
                       check_range, interrupted, main_guard, one_line)
+from ..params import choices
 
 
 def _record(r: dict, path: Path, as_json: bool) -> bool:
@@ -500,12 +501,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="ebert-sim", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)
     e = sub.add_parser("excite", help="bang-bang excitation of one mode, pinned feet")
-    e.add_argument("--mode", type=int, required=True, choices=range(1, 7))
+    e.add_argument("--mode", type=int, required=True, choices=choices("controller", "mode"))
     e.add_argument("--seconds", type=float, default=12.0)
     e.add_argument("--velocity-limit", type=float, default=None,
                    help="rad/s (default: published; 5 for the fast modes M5, M6)")
-    e.add_argument("--profile", default="sim", choices=("sim", "hardware"))
-    e.add_argument("--injection", default="linear", choices=("linear", "nnm"),
+    e.add_argument("--profile", default="sim", choices=choices("controller", "profile"))
+    e.add_argument("--injection", default="linear", choices=choices("controller", "injection"),
                    help="push along w (linear) or along the mode's direction at its energy (nnm: the modes "
                         "file's nnm table, ebert-modes nnm)")
     e.add_argument("--projection", default="linear", choices=("linear", "nnm"),
@@ -518,17 +519,17 @@ def main(argv=None) -> int:
     animate.add_arguments(e)
     e.set_defaults(func=cmd_excite)
     st = sub.add_parser("step", help="excitation then stepping, free feet, stepping posture")
-    st.add_argument("--mode", type=int, required=True, choices=range(1, 7))
+    st.add_argument("--mode", type=int, required=True, choices=choices("controller", "mode"))
     st.add_argument("--excite", type=float, default=3.0, help="seconds of excitation before stepping")
     st.add_argument("--seconds", type=float, default=8.0, help="seconds of stepping")
-    st.add_argument("--profile", default="sim", choices=("sim", "hardware"))
+    st.add_argument("--profile", default="sim", choices=choices("controller", "profile"))
     st.add_argument("--out", default="out/sim")
     st.add_argument("--json", action="store_true")
     add_controller_config(st)
     animate.add_arguments(st)
     st.set_defaults(func=cmd_step)
     o = sub.add_parser("optimise", help="CMA-ES over the step lengths and theta_hat (Optuna)")
-    o.add_argument("--mode", type=int, required=True, choices=range(1, 7))
+    o.add_argument("--mode", type=int, required=True, choices=choices("controller", "mode"))
     o.add_argument("--trials", type=int, required=True, help="trials to run now (a study continues)")
     o.add_argument("--workers", type=int, default=1, help="worker processes sharing the study")
     o.add_argument("--storage", default=None,
@@ -555,7 +556,7 @@ def main(argv=None) -> int:
     gm.add_argument("--step-scales", default="0.5,0.75,1,1.25", help="x the row's steps")
     gm.add_argument("--excite", type=float, default=3.0, help="seconds of excitation before stepping")
     gm.add_argument("--seconds", type=float, default=8.0, help="seconds of stepping per point")
-    gm.add_argument("--profile", default="sim", choices=("sim", "hardware"))
+    gm.add_argument("--profile", default="sim", choices=choices("controller", "profile"))
     gm.add_argument("--workers", type=int, default=1)
     gm.add_argument("--storage", default=None, help="Optuna RDB URL (default sqlite:///OUT/optuna.db)")
     gm.add_argument("--heartbeat", type=int, default=10, help="s between a running point's heartbeats")
@@ -576,7 +577,7 @@ def main(argv=None) -> int:
     d.add_argument("--json", action="store_true")
     d.set_defaults(func=cmd_drive)
     rb = sub.add_parser("robustness", help="a locomotion row over randomised models (mass, springs, friction, delay)")
-    rb.add_argument("--mode", type=int, required=True, choices=range(1, 7))
+    rb.add_argument("--mode", type=int, required=True, choices=choices("controller", "mode"))
     rb.add_argument("--models", type=int, default=20, help="randomised models to run")
     rb.add_argument("--seed", type=int, default=0, help="seed of the models' sampler")
     rb.add_argument("--excite", type=float, default=3.0, help="seconds of excitation before stepping")

@@ -24,6 +24,7 @@ from pathlib import Path
 
 from ..bringup.graph import GENERATED_INPUT_NODES, NODES, chain_specs, in_process, node_entry
 from ..errors import EXIT_INVALID, UsageError, check_output_file, check_range, one_line
+from ..params import choices
 
 
 def _client_calls(node, ex, flag):
@@ -400,10 +401,10 @@ def build_parser() -> argparse.ArgumentParser:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--composed", action="store_true", help="all nodes in this process (default)")
     g.add_argument("--processes", action="store_true", help="one process per node")
-    p.add_argument("--mode", type=int, default=3, choices=range(1, 7))
-    p.add_argument("--posture", default="standing", choices=("standing", "stepping"))
-    p.add_argument("--profile", default="sim", choices=("sim", "hardware"))
-    p.add_argument("--transport", default="", choices=("", "loopback", "can", "ethercat"),
+    p.add_argument("--mode", type=int, default=3, choices=choices("controller", "mode"))
+    p.add_argument("--posture", default="standing", choices=choices("controller", "posture"))
+    p.add_argument("--profile", default="sim", choices=choices("controller", "profile"))
+    p.add_argument("--transport", default="", choices=choices("hardware_bridge", "transport"),
                    help="drive transport (default: bridge.yaml)")
     p.add_argument("--emulated-segment", action="store_true",
                    help="with --transport ethercat: 12 emulated slaves on a veth pair in a network namespace "
