@@ -94,7 +94,8 @@ class Param:
         if strict:
             got = value_type(value)
             want = self.type
-            if got != want and not (want.endswith("array") and got == "empty array"):
+            empty_ok = self.default is UNSET or self.default == []
+            if got != want and not (want.endswith("array") and got == "empty array" and empty_ok):
                 known = "" if self.from_config or self.default is UNSET else f" (the default is {self.default!r})"
                 raise ConfigError(source, self.name, f"expected a {want}{known}, got {got} {value!r}")
         return self.spec.check(value, self.name, source)
