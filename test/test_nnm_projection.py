@@ -148,7 +148,7 @@ def test_tau_z_node_projection_parameter_and_info():
         assert node.set_parameters([Parameter("projection", value="linear")])[0].successful
         wait(lambda i: i["projection"] == "linear", "info: linear")
         bad = node.set_parameters([Parameter("projection", value="sideways")])[0]
-        assert not bad.successful and "unknown projection 'sideways'" in bad.reason
+        assert not bad.successful and "projection: value 'sideways' is not one of ['linear', 'nnm']" in bad.reason
         assert node.get_parameter("projection").value == "linear"
         # nnm where the modes file has no table: along w, the info says why
         assert node.set_parameters([Parameter("projection", value="nnm"), Parameter("posture", value="stepping")]
