@@ -272,6 +272,16 @@ _NODES: dict[str, tuple[Param, ...]] = {
               "a chunk is written at least this often (what a kill can lose)", True),
         Param("fsync", Bool(), True, "fsync every chunk and metadata.yaml (survives power loss)", True),
     ),
+    "gait": (
+        Param("gaitmap", Str(), "", "gait map YAML ('' = config/gaitmap.yaml)", True),
+        Param("controller_node", Str(), "controller", "whose set_parameters_atomically service the node calls", True),
+        Param("rate_hz", Num(0.5, 100.0, unit="Hz"), 10.0, "selector updates per second", True),
+        Param("cmd_vel_timeout", Num(unit="s"), 0.5, "without cmd_vel this long: a zero command"),
+        Param("switch_margin", Num(), 0.15, "another mode must be this much cheaper (relative)", True),
+        Param("dwell_s", Num(unit="s"), 3.0, "time between two mode switches at least", True),
+        Param("decay_s", Num(unit="s"), 1.0, "time at rest before the next mode is excited", True),
+        Param("wind_s", Num(unit="s"), 2.0, "time in which a gait winds down before a stop", True),
+    ),
     "state_publisher": (
         _path("robot"),
         Param("rate", Num(1.0, 1000.0, unit="Hz"), 100.0, "joint_states and /tf", True),

@@ -68,7 +68,7 @@ def _sample(rng, p):
     s = p.spec
     r = rng.random()
     if isinstance(s, Num):
-        lo, hi = s.lo, s.hi
+        lo, hi = (-10.0 if s.lo is None else s.lo), (10.0 if s.hi is None else s.hi)
         if s.integer:
             return rng.choice([rng.randint(int(lo) - 3, int(hi) + 3), int(lo), int(hi), float(lo)])
         span = hi - lo
@@ -183,7 +183,7 @@ def test_every_node_declares_exactly_its_spec(nodes, name):
         if isinstance(s, Num) and s.integer:
             assert [(r.from_value, r.to_value) for r in d.integer_range] == [(s.lo, s.hi)], (name, pname)
             assert not d.floating_point_range
-        elif isinstance(s, Num):
+        elif isinstance(s, Num) and s.lo is not None:
             assert [(r.from_value, r.to_value) for r in d.floating_point_range] == [(s.lo, s.hi)], (name, pname)
             assert not d.integer_range
         else:

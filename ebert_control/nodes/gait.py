@@ -24,7 +24,6 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from ebert_msgs.msg import ControllerState
 from geometry_msgs.msg import Twist
-from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.srv import SetParametersAtomically
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -32,6 +31,7 @@ from rclpy.parameter import Parameter
 from ..control.gait_selector import Selector, maps_from_gaitmap
 from ..schema import ConfigError
 from .configuration import StartupError
+from .parameters import declare, guard
 from .startup import run
 from .streams import LATCHED_QOS
 
@@ -41,16 +41,8 @@ UNSUPPORTED = (("linear", "y"), ("linear", "z"), ("angular", "x"), ("angular", "
 class GaitNode(Node):
     def __init__(self, **kwargs):
         super().__init__("gait", **kwargs)
-        d = ParameterDescriptor
-        self.declare_parameter("gaitmap", "", d(description="gait map YAML ('' = config/gaitmap.yaml)", read_only=True))
-        self.declare_parameter("controller_node", "controller", d(description="controller name", read_only=True))
-        self.declare_parameter("rate_hz", 10.0, d(description="selector updates per second", read_only=True))
-        self.declare_parameter("cmd_vel_timeout", 0.5, d(description="s without cmd_vel: a zero command"))
-        ro = {"read_only": True}
-        self.declare_parameter("switch_margin", 0.15, d(description="another mode must be this much cheaper", **ro))
-        self.declare_parameter("dwell_s", 3.0, d(description="s between two mode switches at least", **ro))
-        self.declare_parameter("decay_s", 1.0, d(description="s at rest before the next mode is excited", **ro))
-        self.declare_parameter("wind_s", 2.0, d(description="s in which a gait winds down before a stop", **ro))
+        declare(self, "gait")
+        guard(self, "gait")
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         from ..sim import gaitmap as gm
 
@@ -62,8 +54,6 @@ class GaitNode(Node):
         except (ConfigError, ValueError) as exc:
             raise StartupError(str(exc)) from None
         rate = float(g("rate_hz"))
-        if not 0.5 <= rate <= 100.0:
-            raise StartupError(f"rate_hz {rate}: must be in [0.5, 100]")
         self.client = self.create_client(SetParametersAtomically, f"{g('controller_node')}/set_parameters_atomically")
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, 10)
