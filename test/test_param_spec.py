@@ -170,9 +170,11 @@ def test_every_node_declares_exactly_its_spec(nodes, name):
         d = node.describe_parameter(pname)
         assert d.type == _ROS_TYPE[p.type], (name, pname, d.type)
         assert d.read_only == p.read_only, (name, pname)
-        if pname in params.COMMON_BY_NAME:
-            continue
+        if pname in ("use_sim_time", "start_type_description_service"):
+            continue                                      # rclpy's own
         assert d.description == p.text(), (name, pname, d.description)
+        if pname == "cpu_affinity":
+            continue                                      # unset
         value = node.get_parameter(pname).value
         value = list(value) if isinstance(value, (list, tuple)) or hasattr(value, "typecode") else value
         want = _config_default(name, p) if p.from_config else p.default

@@ -31,12 +31,11 @@ def apply_cpu_affinity(node) -> None:
     to (ros2_control_node has the same), none = the scheduler's choice. Measured here: with the
     bridge and the estimation process each on its own core the bridge delivered 996.7 Hz,
     unpinned 963 Hz."""
-    from rcl_interfaces.msg import ParameterDescriptor
     from rclpy.exceptions import ParameterUninitializedException
-    from rclpy.parameter import Parameter
 
-    node.declare_parameter("cpu_affinity", Parameter.Type.INTEGER_ARRAY,
-                           ParameterDescriptor(description="CPUs to pin this process to (empty: any)", read_only=True))
+    from .parameters import declare
+
+    declare(node, None, ("cpu_affinity",))                      # params.COMMON
     try:
         cpus = list(node.get_parameter("cpu_affinity").value)
     except ParameterUninitializedException:

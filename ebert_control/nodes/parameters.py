@@ -21,7 +21,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter
 
 from .. import params as spec
-from ..schema import List, Num, Str
+from ..schema import ConfigError, List, Num, Str
 from .configuration import StartupError
 
 _TYPES = {
@@ -61,8 +61,9 @@ def _plain(value):
 
 def declare(node, node_name: str, names=None, defaults: dict | None = None) -> None:
     """Declare `names` (None: every parameter of the node) as the spec has them; `defaults`
-    gives the values of those whose default is read from config/."""
-    table = spec.node(node_name)
+    gives the values of those whose default is read from config/. node_name None: the
+    parameters every node has (params.COMMON)."""
+    table = spec.COMMON_BY_NAME if node_name is None else spec.node(node_name)
     defaults = defaults or {}
     for name in (table if names is None else names):
         p = table[name]
@@ -79,13 +80,23 @@ def declare(node, node_name: str, names=None, defaults: dict | None = None) -> N
         except ParameterException as exc:
             # rclpy refused the value it was given (a -p override): say why in the spec's words
             given = getattr(node, "_parameter_overrides", {}).get(name)
-            why = spec.reason(node_name, name, _plain(given.value)) if given is not None else None
+            why = _reason(node_name, name, _plain(given.value)) if given is not None else None
             raise StartupError(f"parameter {why or f'{name}: {exc}'}") from None
         if value is _TYPES.get(p.type):
             continue                                  # declared without a value
-        why = spec.reason(node_name, name, _plain(node.get_parameter(name).value))
+        why = _reason(node_name, name, _plain(node.get_parameter(name).value))
         if why:
             raise StartupError(f"parameter {why}")
+
+
+def _reason(node_name, name, value):
+    if node_name is None:
+        try:
+            spec.COMMON_BY_NAME[name].check(value, "")
+        except ConfigError as exc:
+            return f"{exc.key or name}: {exc.reason}"
+        return None
+    return spec.reason(node_name, name, value)
 
 
 def refusal(node_name: str, parameters) -> SetParametersResult | None:

@@ -127,11 +127,10 @@ _REGISTERED: dict = {}       # id(node) -> [(topic entry, callback)], released b
 def intra_process(node) -> bool:
     """Whether the node takes part in in-process delivery (read-only parameter
     use_intra_process_comms, declared on first use)."""
-    from rcl_interfaces.msg import ParameterDescriptor
+    from .parameters import declare
 
     if not node.has_parameter(INTRA_PROCESS_PARAMETER):
-        node.declare_parameter(INTRA_PROCESS_PARAMETER, False, ParameterDescriptor(
-            read_only=True, description="deliver 1 kHz streams to nodes in this process directly, not over DDS"))
+        declare(node, None, (INTRA_PROCESS_PARAMETER,))          # params.COMMON
     return bool(node.get_parameter(INTRA_PROCESS_PARAMETER).value)
 
 
