@@ -232,7 +232,8 @@ GAITMAP_POINT = Map({
     "velocity_mps": Num(-10.0, 10.0, unit="m/s"), "lateral_mps": Num(-10.0, 10.0, unit="m/s"),
     "yaw_rate_rps": Num(-100.0, 100.0, unit="rad/s"), "stride_hz": Num(0.0, 1000.0, unit="Hz"),
     "stride_m": Num(-10.0, 10.0, unit="m"), "upright": Bool(), "cost_of_transport": Num(0.0, 1e6),
-}, optional=frozenset({"stride_hz", "stride_m", "cost_of_transport"}))
+    "velocity_min_mps": Num(-10.0, 10.0, unit="m/s"),
+}, optional=frozenset({"stride_hz", "stride_m", "cost_of_transport", "velocity_min_mps"}))
 GAITMAP_SCHEMA = Map({
     "source": Map({
         "generated_utc": Str(), "code_version": Str(), "model_hash": Str(), "controller_config": Str(),
@@ -240,7 +241,8 @@ GAITMAP_SCHEMA = Map({
         "step_seconds": Num(0.0, 600.0, unit="s"),
         "theta_hat_factors": List(Num(0.0, 10.0), min_len=1), "step_scales": List(Num(0.0, 10.0), min_len=1),
         "feet": Str(("free",)), "ground": Str(), "study": Str(), "cost_of_transport": Str(("measured", "not measured")),
-    }),
+        "window_seconds": Num(0.0, 600.0, unit="s"),
+    }, optional=frozenset({"window_seconds"})),
     "modes": Table(MODES, Map({
         "base": Map({"theta_hat": _THETA_HAT, "eps_tau": _EPS, "velocity_limit": _VEL, "step": _STEP}),
         "points": List(GAITMAP_POINT),

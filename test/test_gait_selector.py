@@ -94,6 +94,21 @@ def test_front_drops_a_point_beaten_on_cost_by_a_little_faster_one():
     assert [p.velocity_mps for p in f] == [0.01, 0.02]
 
 
+def test_a_point_that_stalls_within_its_window_is_not_in_the_front():
+    """A point whose mean speed is forward but whose slowest segment is not (a gait that walks,
+    stalls or walks back, and walks again) is not a gait to serve a speed with."""
+    data = {"modes": {4: {"base": {"theta_hat": 0.6, "eps_tau": 0.0, "velocity_limit": 5.0,
+                                   "step": [[0.1, -0.05]] * 4},
+                          "points": [{"theta_hat": 0.6, "step_scale": 0.75, "velocity_mps": 0.146, "upright": True,
+                                      "velocity_min_mps": 0.13, "cost_of_transport": 2.7},
+                                     {"theta_hat": 0.75, "step_scale": 0.75, "velocity_mps": 0.15, "upright": True,
+                                      "velocity_min_mps": -0.14, "cost_of_transport": 3.3},
+                                     {"theta_hat": 0.6, "step_scale": 1.0, "velocity_mps": 0.197, "upright": True,
+                                      "cost_of_transport": 2.1}]}}}
+    front = maps_from_gaitmap(data)[4].front
+    assert [(p.theta_hat, p.velocity_mps) for p in front] == [(0.6, 0.146), (0.6, 0.197)]   # no minimum: kept
+
+
 def test_interpolation_between_the_bracketing_points():
     m = two_modes()[1]
     th, sc, v, c = m.at(0.04)

@@ -16,11 +16,11 @@ from ebert_control.sim import gaitmap as gm
 
 optuna = pytest.importorskip("optuna")
 REPO = Path(__file__).resolve().parent.parent
-OPTIMISED = REPO / "config" / "controller_optimised.yaml"
+ROBUST = REPO / "config" / "controller_robust.yaml"
 
 
 def test_points_outside_the_controller_bounds_are_not_run():
-    with config.use_file("controller", OPTIMISED):
+    with config.use_file("controller", ROBUST):
         row = gm.base_row(3)
         knee = max(abs(v) for pair in row["step"] for v in pair)
         assert gm.point_params(3, 1.0, 0.99 / knee) is not None
@@ -51,7 +51,7 @@ def test_the_map_holds_every_point_of_the_grid_study(tiny_map):
     assert sorted(set(t.params["step_scale"] for t in trials)) == [0.5, 1.0, 3.0]
     data = gm.load(out / "gaitmap.yaml")
     src = data["source"]
-    assert src["controller_config"] == "config/controller_optimised.yaml" and src["feet"] == "free"
+    assert src["controller_config"] == "config/controller_robust.yaml" and src["feet"] == "free"
     assert src["cost_of_transport"] in ("measured", "not measured") and src["step_scales"] == [0.5, 1.0, 3.0]
     pts = data["modes"][3]["points"]
     assert [p["step_scale"] for p in pts] == [0.5, 1.0]                        # x3 exceeds 1 rad: not run
@@ -73,7 +73,7 @@ def test_the_map_holds_every_point_of_the_grid_study(tiny_map):
 def test_rerunning_the_sweep_runs_no_point_again(tiny_map):
     out, rec = tiny_map
     before = len(optuna.load_study(study_name=rec["study"], storage=rec["storage"]).trials)
-    with config.use_file("controller", OPTIMISED):
+    with config.use_file("controller", ROBUST):
         again = gm.sweep((3,), rec["storage"], 1, (1.0,), (0.5, 1.0, 3.0), 0.3, 0.6)
         data = gm.gaitmap_data(again, (3,), (1.0,), (0.5, 1.0, 3.0), 0.3, 0.6, "sim")
     study = optuna.load_study(study_name=rec["study"], storage=rec["storage"])
@@ -82,11 +82,22 @@ def test_rerunning_the_sweep_runs_no_point_again(tiny_map):
     assert data["modes"] == gm.load(out / "gaitmap.yaml")["modes"]
 
 
+def test_a_sweep_of_other_run_times_is_another_study(tiny_map):
+    """The same grid with another stepping time is measured again, not read from the first
+    sweep's trials."""
+    out, rec = tiny_map
+    with config.use_file("controller", ROBUST):
+        other = gm.sweep((3,), rec["storage"], 1, (1.0,), (0.5, 1.0, 3.0), 0.3, 0.9)
+    assert other["study"] != rec["study"] and other["complete"]
+    first = {p["step_scale"]: p["velocity_mps"] for p in gm.load(out / "gaitmap.yaml")["modes"][3]["points"]}
+    assert all(p["velocity_mps"] != first[p["step_scale"]] for p in other["points"][3])
+
+
 def test_a_map_of_other_rows_is_refused(tiny_map, tmp_path):
     out, _ = tiny_map
-    data = yaml.safe_load(OPTIMISED.read_text())
+    data = yaml.safe_load(ROBUST.read_text())
     data["profiles"]["sim"]["locomotion"][3]["theta_hat"] = 0.2
-    changed = tmp_path / "controller_optimised.yaml"
+    changed = tmp_path / "controller_robust.yaml"
     changed.write_text(yaml.safe_dump(data))
     stale = yaml.safe_load((out / "gaitmap.yaml").read_text())
     stale["source"]["controller_config"] = str(changed)
@@ -137,7 +148,7 @@ def test_a_mode_change_in_the_chain_goes_through_rest(tiny_map):
 
     out, _ = tiny_map
     data = gm.load(out / "gaitmap.yaml")
-    with config.use_file("controller", OPTIMISED):
+    with config.use_file("controller", ROBUST):
         row = gm.base_row(6)
     top = max(p["velocity_mps"] for p in data["modes"][3]["points"])
     data["modes"][6] = {"base": row, "points": [
@@ -153,3 +164,28 @@ def test_a_mode_change_in_the_chain_goes_through_rest(tiny_map):
     assert "winding" in before[-40:] and "stopping" in before[-20:] and before[-1] == "decay"   # wound down, at rest
     assert tr["phase"][i] == "exciting"
     assert all(run["upright"] for run in r["runs"])
+
+
+def test_a_map_point_s_speed_is_what_drive_reports_for_it(tmp_path):
+    """A point is measured over the window `ebert-sim drive` reports (the last 10 s of 3 s
+    excitation + 17 s stepping), not over its whole stepping time: the chain driven at that
+    point's speed for 20 s achieves it. The M4 point (theta_hat x 1.25, steps x 0.75) of the
+    robust rows walks at 0.15 m/s for its first 8 s of stepping, then stalls and walks back."""
+    from ebert_control.robot import default
+    from ebert_control.sim.drive import drive
+
+    p = subprocess.run([sys.executable, "-m", "ebert_control.cli.sim", "gaitmap", "--modes", "4",
+                        "--theta-hat-factors", "1.25", "--step-scales", "0.75", "--excite", "3", "--seconds", "17",
+                        "--out", str(tmp_path), "--map-out", str(tmp_path / "gaitmap.yaml"), "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    data = gm.load(tmp_path / "gaitmap.yaml")
+    point = data["modes"][4]["points"][0]
+    # the selector leaves a point that stalls out of its front (test_gait_selector): here the
+    # point is driven as it is, whatever its slowest segment
+    slowest = point.pop("velocity_min_mps", None)
+    r = drive(default(), data, [point["velocity_mps"]], seconds=20.0)
+    run = r["runs"][0]
+    assert run["window_s"] == pytest.approx(10.0) and run["theta_hat"] == pytest.approx(point["theta_hat"])
+    assert run["achieved_mps"] == pytest.approx(point["velocity_mps"], abs=5e-3)
+    assert point["upright"] and slowest is not None and slowest <= point["velocity_mps"]

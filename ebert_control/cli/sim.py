@@ -9,6 +9,7 @@
                      [--profile-out PATH] [--out DIR] [--json]
 
   ebert-sim gaitmap [--modes 1,3,..] [--theta-hat-factors 0.5,1,..] [--step-scales 0.5,1,..]
+                    [--excite S] [--seconds S] [--window S] [--controller-config FILE]
                     [--workers W] [--storage URL] [--map-out FILE] [--out DIR] [--json]
 
   ebert-sim robustness --mode 1..6 [--models 20] [--seed 0] [--controller-config FILE] [--out DIR] [--json]
@@ -21,7 +22,7 @@
 
 --controller-config FILE runs the rows of another controller file (e.g.
 config/controller_optimised.yaml) instead of config/controller.yaml, here and in the worker
-processes.
+processes; gaitmap maps config/controller_robust.yaml's rows unless told otherwise.
 
 Each prints a table and writes a JSON record and PNG plots into --out; --json prints the
 record on stdout instead of the table. Bad arguments, output paths or configuration files
@@ -419,7 +420,7 @@ def cmd_gaitmap(args) -> int:
             bar.refresh()
 
     r = gm.sweep(modes, storage, args.workers, factors, scales, args.excite, args.seconds, args.profile,
-                 progress=progress if bar else None, heartbeat=(args.heartbeat, args.grace))
+                 progress=progress if bar else None, heartbeat=(args.heartbeat, args.grace), window_seconds=args.window)
     if bar is not None:
         bar.close()
     data = gm.gaitmap_data(r, modes, factors, scales, args.excite, args.seconds, args.profile)
@@ -438,12 +439,14 @@ def cmd_gaitmap(args) -> int:
     path = out / "gaitmap.json"
     resume = (f"ebert-sim gaitmap --modes {','.join(map(str, modes))} --theta-hat-factors {args.theta_hat_factors} "
               f"--step-scales {args.step_scales} --excite {args.excite:g} --seconds {args.seconds:g} "
+              f"--window {r['window_seconds']:g} "
               f"--storage {storage} --out {args.out} --map-out {map_path} --controller-config {controller_source()}")
     if not _record(rec, path, args.json):
         print(f"gait map: {r['points_done']} of {r['grid_points']} points ({len(modes)} modes x "
               f"{len(factors)} theta_hat "
               f"x {len(scales)} step scales), {args.workers} worker(s), {r['wall_s']:.0f} s; study {r['study']}")
-        print(f"  model hash {r['model_hash']}, code {r['run']['code_version']}, rows of {controller_source()}")
+        print(f"  model hash {r['model_hash']}, code {r['run']['code_version']}, rows of {controller_source()}; "
+              f"speeds over the last {r['window_seconds']:g} s of stepping")
         print(f"  {'mode':>4s} {'th_hat':>7s} {'scale':>5s} {'speed':>9s} {'lateral':>9s} {'yaw':>8s} {'stride':>7s} "
               f"{'length':>7s} {'CoT':>6s} upright")
         for m in modes:
@@ -556,6 +559,9 @@ def main(argv=None) -> int:
     gm.add_argument("--step-scales", default="0.5,0.75,1,1.25", help="x the row's steps")
     gm.add_argument("--excite", type=float, default=3.0, help="seconds of excitation before stepping")
     gm.add_argument("--seconds", type=float, default=8.0, help="seconds of stepping per point")
+    gm.add_argument("--window", type=float, default=None,
+                    help="seconds at the end of the stepping over which the speeds are measured (default 10, "
+                         "at most --seconds)")
     gm.add_argument("--profile", default="sim", choices=choices("controller", "profile"))
     gm.add_argument("--workers", type=int, default=1)
     gm.add_argument("--storage", default=None, help="Optuna RDB URL (default sqlite:///OUT/optuna.db)")
@@ -565,7 +571,7 @@ def main(argv=None) -> int:
     gm.add_argument("--out", default="out/sim")
     gm.add_argument("--json", action="store_true")
     gm.add_argument("--controller-config", default=None, metavar="FILE",
-                    help="controller YAML whose locomotion rows are mapped (default config/controller_optimised.yaml)")
+                    help="controller YAML whose locomotion rows are mapped (default config/controller_robust.yaml)")
     gm.set_defaults(func=cmd_gaitmap)
     d = sub.add_parser("drive", help="commanded speeds through gait selector, controller and plant, free feet")
     d.add_argument("--speeds", required=True, help="commanded forward speeds, m/s, comma-separated")
@@ -604,7 +610,7 @@ def _check(args) -> None:
     """Every argument, output path and configuration file, before any work."""
     from ..config import VELOCITY_LIMIT_MAX
 
-    for option in ("seconds", "excite"):
+    for option in ("seconds", "excite", "window"):
         if getattr(args, option, None) is not None:
             check_positive(f"--{option}", getattr(args, option), "s")
     if getattr(args, "grace", None) is not None and not args.grace > getattr(args, "heartbeat", 0):
@@ -651,8 +657,8 @@ def _run(args) -> int:
     from .. import config
 
     ctl = getattr(args, "controller_config", None)
-    if ctl is None and args.command == "gaitmap":        # the map is of the optimised gaits
-        ctl = config.config_dir() / "controller_optimised.yaml"
+    if ctl is None and args.command == "gaitmap":        # the map is of the robust gaits
+        ctl = config.config_dir() / "controller_robust.yaml"
     with config.use_file("controller", ctl):
         _check(args)
         return args.func(args)

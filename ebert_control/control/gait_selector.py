@@ -2,9 +2,11 @@
 gait map (config/gaitmap.yaml, written by `ebert-sim gaitmap`), and how to get there.
 
 The map holds, per mode, measured points: theta_hat, a scale of the mode's step lengths, and
-what the simulation saw (forward speed, cost of transport when measured, upright). Per mode the
-selector keeps the *front*: the upright forward-walking points, sorted by speed, less those
-that a point at most FRONT_BAND (1 cm/s) faster beats on cost. A commanded speed inside a
+what the simulation saw (forward speed, its slowest segment, cost of transport when measured,
+upright). Per mode the selector keeps the *front*: the upright points that walk forward in every
+segment of their measuring window (a point that stalls or walks back for a while is no gait to
+hold a speed with), sorted by speed, less those that a point at most FRONT_BAND (1 cm/s)
+faster beats on cost. A commanded speed inside a
 mode's front is served by interpolating
 theta_hat and the step scale linearly between the two front points that bracket it; the expected
 cost is interpolated the same way. The mode is the one with the lowest expected cost at that
@@ -49,6 +51,7 @@ class Point:
     step_scale: float                 # x the mode's base step
     velocity_mps: float
     cost: float | None = None         # cost of transport (dimensionless), None when not measured
+    velocity_min_mps: float | None = None   # the slowest segment of the measuring window, None: not measured
 
 
 @dataclass(frozen=True)
@@ -92,11 +95,13 @@ FRONT_BAND = 0.01         # m/s: a point is dropped when one at most this much f
 
 
 def front_of(points: list[Point], band: float = FRONT_BAND) -> tuple:
-    """Forward, upright points (the caller filters upright) sorted by speed; with costs, a point is
+    """Forward, upright points (the caller filters upright; forward: the mean speed and, where
+    measured, the slowest segment's) sorted by speed; with costs, a point is
     dropped when another at most `band` faster costs less (it would serve the same speeds for
     less). Slower points stay however much they cost: the selector is to reach a speed, not to
     run the cheapest gait faster than asked."""
-    pts = sorted((p for p in points if p.velocity_mps > 0 and math.isfinite(p.velocity_mps)),
+    pts = sorted((p for p in points if p.velocity_mps > 0 and math.isfinite(p.velocity_mps)
+                  and (p.velocity_min_mps is None or p.velocity_min_mps > 0)),
                  key=lambda p: p.velocity_mps)
     if not pts or any(p.cost is None for p in pts):
         return tuple(pts)
@@ -108,7 +113,8 @@ def maps_from_gaitmap(data: dict) -> dict[int, ModeMap]:
     """config/gaitmap.yaml (as loaded and validated) -> {mode: ModeMap}, modes with no forward point left out."""
     out = {}
     for mode, m in data["modes"].items():
-        pts = [Point(p["theta_hat"], p["step_scale"], p["velocity_mps"], p.get("cost_of_transport"))
+        pts = [Point(p["theta_hat"], p["step_scale"], p["velocity_mps"], p.get("cost_of_transport"),
+                     p.get("velocity_min_mps"))
                for p in m["points"] if p["upright"]]
         front = front_of(pts)
         if front:

@@ -10,11 +10,14 @@ records the point's measurements in its user attributes. The map file is built f
 study's finished trials (a point run twice, as a grid sampler can do with parallel workers,
 counts once).
 
-Measured per point: forward velocity (trunk x displacement / stepping time), lateral drift
-(y), yaw rate, stride frequency and length (experiments.gait_metrics: from the feet's
-touchdowns), upright (experiments.upright), and the cost of transport (positive motor work /
-(m g distance), gait_metrics), which exists only for a point that moved forward: elsewhere the
-field is left out.
+Measured per point, over the last `window_seconds` of the stepping time (WINDOW_S, the window
+`ebert-sim drive` reports, or the whole stepping time if shorter): forward velocity (trunk x
+displacement / window), the slowest forward velocity over consecutive SEGMENT_S segments of the
+window (a gait that stalls or walks back for a while shows there, not in the mean), lateral
+drift (y) and yaw rate. Over the whole stepping time: stride frequency and length
+(experiments.gait_metrics: from the feet's touchdowns), upright (experiments.upright), and the
+cost of transport (positive motor work / (m g distance), gait_metrics), which exists only for a
+point that moved forward: elsewhere the field is left out.
 
 The map records the model hash (robot, modes and controller files as validated) it was built
 for; `load` refuses a map whose hash differs from the current files' (the rows changed:
@@ -36,6 +39,8 @@ from ..control.controller import table_values
 THETA_HAT_FACTORS = (0.5, 0.75, 1.0, 1.25)
 STEP_SCALES = (0.5, 0.75, 1.0, 1.25)
 STEP_MAX = 1.0            # rad: the controller's bound on a step (config's schema, Params' check)
+WINDOW_S = 10.0           # s: speeds over the last WINDOW_S of stepping (sim/drive.py's WINDOW_S)
+SEGMENT_S = 2.0           # s: the segments of the window whose slowest speed is recorded
 
 
 def base_row(mode: int, profile: str = "sim") -> dict:
@@ -56,8 +61,31 @@ def point_params(mode: int, factor: float, scale: float, profile: str = "sim") -
     return {"theta_hat": theta_hat, "step": step}
 
 
+def window_of(step_seconds: float, window_seconds: float | None = None) -> float:
+    """The measuring window: `window_seconds` (default WINDOW_S), at most the stepping time."""
+    return min(WINDOW_S if window_seconds is None else window_seconds, step_seconds)
+
+
+def window_speeds(t: np.ndarray, x: np.ndarray, window: float) -> dict:
+    """Over the last `window` s of a log (t, trunk pose x): mean forward and lateral speed, yaw
+    rate, and the slowest mean forward speed over consecutive SEGMENT_S segments (the whole
+    window if shorter)."""
+    t0 = t[-1] - window
+    k = min(int(np.searchsorted(t, t0 - 1e-9)), len(t) - 1)
+    span = t[-1] - t[k]
+    yaw = np.unwrap(x[:, 5])
+    if span <= 0:
+        return {"velocity_mps": 0.0, "velocity_min_mps": 0.0, "lateral_mps": 0.0, "yaw_rate_rps": 0.0}
+    n = max(1, int(span / SEGMENT_S + 1e-9))
+    edges = [min(int(np.searchsorted(t, t[k] + i * span / n - 1e-9)), len(t) - 1) for i in range(n + 1)]
+    seg = [(x[b, 0] - x[a, 0]) / (t[b] - t[a]) for a, b in zip(edges, edges[1:], strict=False)
+           if t[b] > t[a]]
+    return {"velocity_mps": float((x[-1, 0] - x[k, 0]) / span), "velocity_min_mps": float(min(seg)),
+            "lateral_mps": float((x[-1, 1] - x[k, 1]) / span), "yaw_rate_rps": float((yaw[-1] - yaw[k]) / span)}
+
+
 def measure(mode: int, factor: float, scale: float, excite_seconds: float, step_seconds: float,
-            profile: str = "sim") -> dict:
+            profile: str = "sim", window_seconds: float | None = None) -> dict:
     """One point: run it and return its measurements (a point outside the bounds: skipped)."""
     from ..robot import default
     from .experiments import step
@@ -68,12 +96,9 @@ def measure(mode: int, factor: float, scale: float, excite_seconds: float, step_
     r = step(default(), mode, excite_seconds=excite_seconds, step_seconds=step_seconds, profile=profile, params=p,
              keep_log=False, gait=True)
     log = r["_log"]
-    yaw = np.unwrap(log["x"][:, 5])
-    t = log["t"]
-    yaw_rate = float((yaw[-1] - yaw[0]) / (t[-1] - t[0])) if len(t) > 1 else 0.0
+    w = window_speeds(np.asarray(log["t"]), np.asarray(log["x"]), window_of(step_seconds, window_seconds))
     g = r["gait"]
-    out = {"theta_hat": p["theta_hat"], "theta_hat_factor": factor, "step_scale": scale,
-           "velocity_mps": r["forward_velocity_mps"], "lateral_mps": r["lateral_drift_mps"], "yaw_rate_rps": yaw_rate,
+    out = {"theta_hat": p["theta_hat"], "theta_hat_factor": factor, "step_scale": scale, **w,
            "stride_hz": g["stride_frequency_hz"], "stride_m": g["stride_length_m"], "upright": bool(r["upright"]),
            "valid": bool(r["valid"])}
     if g["cost_of_transport"] is not None:
@@ -85,29 +110,32 @@ def search_space(modes, factors, scales) -> dict:
     return {"mode": list(modes), "theta_hat_factor": list(factors), "step_scale": list(scales)}
 
 
-MEASURES = 2              # what a point records; a change of it is another study
+MEASURES = 3              # what a point records; a change of it is another study
 
 
-def study_name(modes, factors, scales, profile: str, model: str) -> str:
+def study_name(modes, factors, scales, profile: str, model: str, excite_seconds: float, step_seconds: float,
+               window_seconds: float) -> str:
+    """The sweep's study: one per grid, model, run times and measuring window (and MEASURES)."""
     import hashlib
 
-    key = repr((sorted(modes), sorted(factors), sorted(scales), profile, model, MEASURES))
+    key = repr((sorted(modes), sorted(factors), sorted(scales), profile, model, MEASURES,
+                float(excite_seconds), float(step_seconds), float(window_seconds)))
     return f"ebert_gaitmap_{profile}_{hashlib.sha256(key.encode()).hexdigest()[:10]}"
 
 
-def _objective(trial, space, excite_seconds, step_seconds, profile):
+def _objective(trial, space, excite_seconds, step_seconds, window_seconds, profile):
     import socket
 
     trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
     mode = trial.suggest_categorical("mode", space["mode"])
     factor = trial.suggest_categorical("theta_hat_factor", space["theta_hat_factor"])
     scale = trial.suggest_categorical("step_scale", space["step_scale"])
-    r = measure(mode, factor, scale, excite_seconds, step_seconds, profile)
+    r = measure(mode, factor, scale, excite_seconds, step_seconds, profile, window_seconds)
     trial.set_user_attr("point", r)
     return r.get("velocity_mps", 0.0) if r.get("upright", False) else -1.0
 
 
-def _worker(storage, name, space, excite_seconds, step_seconds, profile, heartbeat):
+def _worker(storage, name, space, excite_seconds, step_seconds, window_seconds, profile, heartbeat):
     import signal
 
     import optuna
@@ -124,7 +152,7 @@ def _worker(storage, name, space, excite_seconds, step_seconds, profile, heartbe
         if stop:
             study.stop()
 
-    study.optimize(lambda t: _objective(t, space, excite_seconds, step_seconds, profile), n_trials=None,
+    study.optimize(lambda t: _objective(t, space, excite_seconds, step_seconds, window_seconds, profile), n_trials=None,
                    callbacks=[after], gc_after_trial=False)
 
 
@@ -148,8 +176,9 @@ def points_of(study) -> dict:
 
 def sweep(modes, storage: str, workers: int = 1, factors=THETA_HAT_FACTORS, scales=STEP_SCALES,
           excite_seconds: float = 3.0, step_seconds: float = 8.0, profile: str = "sim", progress=None,
-          heartbeat=(10, 60)) -> dict:
-    """Run (or continue) the grid study; returns its summary and the points by mode."""
+          heartbeat=(10, 60), window_seconds: float | None = None) -> dict:
+    """Run (or continue) the grid study; returns its summary and the points by mode. The speeds
+    are measured over window_of(step_seconds, window_seconds)."""
     import multiprocessing as mp
     import signal
 
@@ -160,16 +189,18 @@ def sweep(modes, storage: str, workers: int = 1, factors=THETA_HAT_FACTORS, scal
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     space = search_space(modes, factors, scales)
     mh = model_hash()
-    name = study_name(modes, factors, scales, profile, mh)
+    window = window_of(step_seconds, window_seconds)
+    name = study_name(modes, factors, scales, profile, mh, excite_seconds, step_seconds, window)
     study = optuna.create_study(study_name=name, storage=storage_of(storage, *heartbeat), direction="maximize",
                                 load_if_exists=True, sampler=optuna.samplers.GridSampler(space))
     total = len(modes) * len(factors) * len(scales)
     run = record_run(study, {"kind": "gaitmap", "grid_points": total, "workers": workers, "seed": None,
                              "trials": total, "excite_seconds": excite_seconds, "step_seconds": step_seconds,
-                             "profile": profile, "modes": list(modes)})
+                             "window_seconds": window, "profile": profile, "modes": list(modes)})
     ctx = mp.get_context("spawn")
     # a grid sampler on a finished grid would still run one trial per worker: start none
-    procs = [ctx.Process(target=_worker, args=(storage, name, space, excite_seconds, step_seconds, profile, heartbeat))
+    procs = [ctx.Process(target=_worker, args=(storage, name, space, excite_seconds, step_seconds, window, profile,
+                                                         heartbeat))
              for _ in range(workers if len(points_done(study)) < total else 0)]
     wall = time.perf_counter()
     interrupts, interrupted = [], False
@@ -195,8 +226,8 @@ def sweep(modes, storage: str, workers: int = 1, factors=THETA_HAT_FACTORS, scal
         raise RuntimeError(f"gait map worker(s) failed with exit codes {failed}")
     pts = points_of(study)
     done = len(points_done(study))
-    return {"study": name, "storage": storage, "model_hash": mh, "run": run, "grid_points": total,
-            "points_done": done, "complete": done >= total, "interrupted": interrupted,
+    return {"study": name, "storage": storage, "model_hash": mh, "run": run, "window_seconds": window,
+            "grid_points": total,            "points_done": done, "complete": done >= total, "interrupted": interrupted,
             "wall_s": time.perf_counter() - wall, "points": pts}
 
 
@@ -218,6 +249,7 @@ def gaitmap_data(r: dict, modes, factors, scales, excite_seconds, step_seconds, 
             "code_version": code_version(), "model_hash": r["model_hash"],
             "controller_config": _relative(config.file_of("controller")), "profile": profile,
             "excite_seconds": float(excite_seconds), "step_seconds": float(step_seconds),
+            "window_seconds": float(r["window_seconds"]),
             "theta_hat_factors": [float(f) for f in factors], "step_scales": [float(s) for s in scales],
             "feet": "free", "ground": "flat plane, friction 1 (the simulation's)", "study": r["study"],
             "cost_of_transport": "measured" if cot else "not measured",
@@ -248,7 +280,8 @@ def write(path: Path, data: dict) -> None:
     header = (f"# Gait map (ebert-sim gaitmap): per mode, theta_hat x {src['theta_hat_factors']} and steps x "
               f"{src['step_scales']} of the locomotion rows of\n# {src['controller_config']}, "
               "free feet on flat ground, "
-              f"{src['excite_seconds']:g} s excitation + {src['step_seconds']:g} s stepping per point.\n"
+              f"{src['excite_seconds']:g} s excitation + {src['step_seconds']:g} s stepping per point,\n"
+              f"# speeds over its last {src['window_seconds']:g} s.\n"
               f"# Generated {src['generated_utc']} at {src['code_version']}; model hash {src['model_hash']}. "
               "Simulation only: not measured on the robot.\n")
     config.write_yaml(Path(path), data, header=header)
