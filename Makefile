@@ -35,7 +35,7 @@ help:
 	@echo "make run     the main job: the stack on the fake hardware, mode 3 excited, recorded, summarised"
 	@echo "make bench   the benchmarks, written to docs/results/ (about 20 minutes)"
 	@echo "make gaits   the gait figures (eta variants, gait costs, robustness) to docs/results/"
-	@echo "make gaitmap config/gaitmap.yaml for the optimised gaits (ebert-sim gaitmap: 72 points, 11 s simulated each)"
+	@echo "make gaitmap config/gaitmap.yaml for the robust gaits (ebert-sim gaitmap: 72 points, 20 s simulated each)"
 	@echo "make results the quick experiments (modal analysis, excitation), written to docs/results/"
 	@echo "make experiments  the long ones (step optimisation, posture grid), written to docs/results/"
 	@echo "make clean   remove build/, install/, log/ (keeps .venv)"
@@ -109,12 +109,14 @@ gaits:
 	$(ENV) && nice -n 10 python tools/eta_variants.py && nice -n 10 python tools/gait_table.py \
 	  && nice -n 10 python tools/robustness_table.py
 
-# config/gaitmap.yaml from the rows of config/controller_optimised.yaml (72 points of 11 s of
-# simulation; GAITMAP_WORKERS processes; a study in out/sim/optuna.db, continued if interrupted)
+# config/gaitmap.yaml from the robust rows of config/controller_robust.yaml (72 points of 3 s
+# excitation + 17 s stepping, speeds over the last 10 s: what `ebert-sim drive --seconds 20`
+# reports; GAITMAP_WORKERS processes; a study in out/sim/optuna.db, continued if interrupted)
 GAITMAP_WORKERS ?= 1
 gaitmap:
-	$(ENV) && nice -n 10 python -m ebert_control.cli.sim gaitmap --theta-hat-factors 0.75,1,1.25 \
-	  --step-scales 0.5,0.75,1,1.25 --workers $(GAITMAP_WORKERS) --map-out config/gaitmap.yaml --out out/sim
+	$(ENV) && nice -n 10 python -m ebert_control.cli.sim gaitmap --controller-config config/controller_robust.yaml \
+	  --theta-hat-factors 0.75,1,1.25 --step-scales 0.5,0.75,1,1.25 --excite 3 --seconds 17 --window 10 \
+	  --workers $(GAITMAP_WORKERS) --map-out config/gaitmap.yaml --out out/sim
 	cp out/sim/gaitmap_speed.png out/sim/gaitmap_cost.png docs/img/
 
 clean:
