@@ -346,6 +346,12 @@ def choices(node_name: str, key: str) -> tuple:
     raise ValueError(f"{node_name}.{key} has no finite set of values")
 
 
+def bounds(node_name: str, key: str) -> tuple:
+    """(lo, hi, unit, lo excluded) of a numeric parameter, for a CLI option taking the same value."""
+    s = NODES[node_name][key].spec
+    return s.lo, s.hi, s.unit, s.lo_open
+
+
 def constant_defaults(node_name: str) -> dict[str, Any]:
     """{name: default} of the parameters whose default is a constant (config/ros/<node>.yaml)."""
     return {n: p.default for n, p in NODES[node_name].items() if not p.from_config and p.default is not UNSET}

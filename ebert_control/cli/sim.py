@@ -608,7 +608,7 @@ def main(argv=None) -> int:
 
 def _check(args) -> None:
     """Every argument, output path and configuration file, before any work."""
-    from ..config import VELOCITY_LIMIT_MAX
+    from ..params import bounds
 
     for option in ("seconds", "excite", "window"):
         if getattr(args, option, None) is not None:
@@ -633,7 +633,8 @@ def _check(args) -> None:
     if getattr(args, "theta_hat", None) is not None:
         check_range("--theta-hat", args.theta_hat, 0.0, 1.0, "rad")
     if getattr(args, "velocity_limit", None) is not None:
-        check_range("--velocity-limit", args.velocity_limit, 0.0, VELOCITY_LIMIT_MAX, "rad/s")
+        lo, hi, unit, lo_open = bounds("controller", "velocity_limit")
+        check_range("--velocity-limit", args.velocity_limit, lo, hi, unit, low_open=lo_open)
     if getattr(args, "storage", None):
         _check_storage(args.storage)
     if getattr(args, "resume", None) and not Path(args.resume).is_file():

@@ -314,10 +314,11 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
 
 def check_arguments(args, transport: str) -> None:
     """Argument values and what the plant can do, before anything starts (UsageError)."""
-    from .. import config
+    from .. import config, params
 
     if args.velocity_limit is not None:
-        check_range("--velocity-limit", args.velocity_limit, 0.0, config.VELOCITY_LIMIT_MAX, "rad/s")
+        lo, hi, unit, lo_open = params.bounds("controller", "velocity_limit")
+        check_range("--velocity-limit", args.velocity_limit, lo, hi, unit, low_open=lo_open)
     if args.controller_config:
         config.load("controller", args.controller_config)      # ConfigError: file, key, value
     if args.cmd_vel is not None:
