@@ -1,10 +1,10 @@
 # Gait map (ebert-sim gaitmap): per mode, theta_hat x [0.75, 1.0, 1.25] and steps x [0.5, 0.75, 1.0, 1.25] of the locomotion rows of
 # config/controller_robust.yaml, free feet on flat ground, 3 s excitation + 17 s stepping per point,
 # speeds over its last 10 s.
-# Generated 2026-12-20T16:22:18Z at git e569e1a; model hash 263dd53362a8d8d0. Simulation only: not measured on the robot.
+# Generated 2026-12-20T16:24:17Z at git 9a7647c; model hash 263dd53362a8d8d0. Simulation only: not measured on the robot.
 source:
-  generated_utc: '2026-12-20T16:22:18Z'
-  code_version: git e569e1a
+  generated_utc: '2026-12-20T16:24:17Z'
+  code_version: git 9a7647c
   model_hash: 263dd53362a8d8d0
   controller_config: config/controller_robust.yaml
   profile: sim
