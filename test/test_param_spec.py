@@ -114,6 +114,41 @@ def test_the_yaml_check_refuses_out_of_range_with_file_node_and_key(tmp_path, no
             assert refusal.startswith(f"{path}: node '{node}': key '{name}': value {value!r} is "), refusal
 
 
+def test_a_wildcard_key_is_checked_against_every_node_that_has_it(tmp_path):
+    path = tmp_path / "all.yaml"
+    path.write_text("/**:\n  ros__parameters:\n    use_sim_time: true\n    max_age: 2.0\n")
+    with pytest.raises(ConfigError) as exc:
+        ros_params.ParameterFiles([path])
+    assert f"{path}: node '/**': key 'max_age': value 2.0 is above the maximum 1.0 s" in str(exc.value)
+    path.write_text("/**:\n  ros__parameters:\n    use_sim_time: true\n    max_age: 0.002\n    not_ours: 3\n")
+    ros_params.ParameterFiles([path])                       # a key no node has: rclpy ignores it under /**
+
+
+def test_yaml_check_and_the_controller_core_agree_on_random_values(tmp_path):
+    """Seeded, ROS-free: the controller core's validate() (the simulator's path) refuses a
+    value of the right type exactly when the --params-file check does."""
+    from ebert_control.control.controller import Params, validate
+
+    rng = random.Random(2222)
+    ctl = params.NODES["controller"]
+    names = [n for n in Params.__dataclass_fields__]
+    seen = {True: 0, False: 0}
+    for _ in range(300):
+        p = ctl[rng.choice(names)]
+        value = _sample(rng, p)
+        if params.value_type(value) != p.type:
+            continue                                          # validate() converts types, rclpy refuses them
+        _, yaml_refusal = _yaml_refusal(tmp_path, "controller", p.name, value)
+        try:
+            validate(p.name, tuple(value) if isinstance(value, list) else value)
+            core = None
+        except ValueError as exc:
+            core = str(exc)
+        assert (core is None) == (yaml_refusal is None), (p.name, value, core, yaml_refusal)
+        seen[core is None] += 1
+    assert seen[True] >= 30 and seen[False] >= 30, seen
+
+
 # ---- the nodes, in this process ---------------------------------------------------------------
 
 rclpy = pytest.importorskip("rclpy")
