@@ -13,8 +13,7 @@ pytest.importorskip("mujoco")
 from ebert_msgs.msg import ControlSignal  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-from ebert_control.bringup.graph import chain_specs, in_process  # noqa: E402
-from ebert_control.nodes.spinning import make_executor  # noqa: E402
+from ebert_control.bringup.graph import Graph, chain_specs, in_process  # noqa: E402
 from ebert_control.nodes.streams import STREAM_QOS  # noqa: E402
 
 
@@ -36,11 +35,11 @@ def test_kick_from_rest_in_all_six_modes_behind_the_bridge(tmp_path):
     for spec in specs:
         if spec.name != "hardware_bridge":
             spec.params["use_sim_time"] = True
-    nodes = {s.name: s.create() for s in specs}
+    graph = Graph(specs, executor="single").build()
+    nodes = {n.get_name(): n for n in graph.nodes}
     probe = rclpy.create_node("kick_probe")
-    ex = make_executor("single")
-    for n in [*nodes.values(), probe]:
-        ex.add_node(n)
+    ex = graph.executor
+    ex.add_node(probe)
     signals = []
     probe.create_subscription(ControlSignal, "control_signal", signals.append, STREAM_QOS)
     ctl, bridge = nodes["controller"], nodes["hardware_bridge"]
@@ -99,9 +98,7 @@ def test_kick_from_rest_in_all_six_modes_behind_the_bridge(tmp_path):
         assert all(k >= 50 for k in kicks.values()), kicks
         assert len(dropouts) <= 3, dropouts
     finally:
-        for n in nodes.values():
-            if hasattr(n, "on_shutdown"):
-                n.on_shutdown()
-            n.destroy_node()
+        ex.remove_node(probe)
         probe.destroy_node()
+        graph.close()
         rclpy.shutdown()

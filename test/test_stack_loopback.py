@@ -14,8 +14,8 @@ from geometry_msgs.msg import TwistStamped  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
-from ebert_control.bringup.graph import chain_specs  # noqa: E402
-from ebert_control.nodes.spinning import make_executor, spin_for  # noqa: E402
+from ebert_control.bringup.graph import Graph, chain_specs  # noqa: E402
+from ebert_control.nodes.spinning import spin_for  # noqa: E402
 from ebert_control.nodes.streams import STREAM_QOS  # noqa: E402
 
 pytestmark = pytest.mark.ros_graph
@@ -26,17 +26,12 @@ def stack():
     rclpy.init()
     # composed on 2 cores the chain runs below 1 kHz: allow older inputs than the 5 ms default
     relaxed = {n: {"max_age": 0.05} for n in ("sea_torque", "imu_fusion", "tau_z")}
-    nodes = [s.create() for s in chain_specs(mode=3, posture="standing", profile="sim", overrides=relaxed)]
-    probe = rclpy.create_node("stack_probe")
-    ex = make_executor("events")
-    for n in nodes + [probe]:
-        ex.add_node(n)
-    yield {n.get_name(): n for n in nodes}, probe, ex
-    for n in nodes:
-        if hasattr(n, "on_shutdown"):
-            n.on_shutdown()
-        n.destroy_node()
-    probe.destroy_node()
+    with Graph(chain_specs(mode=3, posture="standing", profile="sim", overrides=relaxed)) as graph:
+        probe = rclpy.create_node("stack_probe")
+        graph.executor.add_node(probe)
+        yield {n.get_name(): n for n in graph.nodes}, probe, graph.executor
+        graph.executor.remove_node(probe)
+        probe.destroy_node()
     rclpy.shutdown()
 
 

@@ -471,13 +471,11 @@ def _loop_setup(name: str, duration: float) -> dict:
     emulated segment: 12 slaves in their own process on a veth pair in a network namespace;
     this process's CPU is then what the robot's would be, less the emulated board's pty)."""
     import resource
-    import signal
     import subprocess
 
     from rclpy.parameter import Parameter
 
-    from ..bringup.graph import NODES, chain_specs, in_process
-    from ..nodes.spinning import make_executor, spin_for
+    from ..bringup.graph import Graph, chain_specs, in_process
     from ..nodes.startup import freeze_heap
 
     import shutil
@@ -500,32 +498,22 @@ def _loop_setup(name: str, duration: float) -> dict:
     if name in ("composed", "composed_recording", "composed_ethercat"):
         in_process(specs)          # the baseline is stock rclpy: every message over DDS
     executor = "single" if name == "baseline" else "events"
-    ex = make_executor(executor)
-    nodes, procs = [], []
-    bridge = specs[0].create()
-    ex.add_node(bridge)
-    for s in specs[1:]:
-        if name == "processes":
-            procs.append((s.name, subprocess.Popen([sys.executable, "-m", NODES[s.name][0]] + s.ros_args(),
-                                                   env=dict(os.environ), stderr=subprocess.DEVNULL)))
-        else:
-            n = s.create()
-            nodes.append(n)
-            ex.add_node(n)
-
+    separate = name == "processes"
+    graph = Graph(specs[:1] if separate else specs, executor=executor, processes=specs[1:] if separate else (),
+                  process_stderr=subprocess.DEVNULL)
     timer = None
-    if name in ("composed", "composed_ethercat"):
-        timer = PartTimer()
-        timer.instrument(bridge, "bridge", 1e9 / bridge.settings["rate_hz"])
-        for n, s in zip(nodes, specs[1:]):
-            if s.name in PartTimer.PARTS:
-                timer.instrument(n, s.name)
-    freeze_heap()
-
-    def spin(seconds):
-        spin_for(ex, seconds)
-
     try:
+        graph.build()
+        bridge, nodes = graph.nodes[0], graph.nodes[1:]
+        procs = graph.processes
+        if name in ("composed", "composed_ethercat"):
+            timer = PartTimer()
+            timer.instrument(bridge, "bridge", 1e9 / bridge.settings["rate_hz"])
+            for n, s in zip(nodes, specs[1:]):
+                if s.name in PartTimer.PARTS:
+                    timer.instrument(n, s.name)
+        freeze_heap()
+        spin = graph.spin_for
         spin(3.0 if name == "processes" else 1.0)
         ok, why = bridge.enable()
         if not ok:
@@ -552,14 +540,11 @@ def _loop_setup(name: str, duration: float) -> dict:
         lat = bridge.loop_latency.values() * 1e6
         recorded = {}
         if recording:
-            rec = nodes[-1]
-            rec.on_shutdown()                   # the last chunk, summary and metadata.yaml
+            rec = graph.node("recorder")
+            graph.close_node("recorder")        # the last chunk, summary and metadata.yaml
             recorded = {"recorded_messages": sum(rec.bag.counts.values()),
                         "bag_bytes": sum(f.stat().st_size for f in Path(recording, "bag").glob("*")),
                         "recorder_failed": rec.bag.failed}
-            nodes.remove(rec)
-            ex.remove_node(rec)
-            rec.destroy_node()
         cycles = max(bridge.loop_cycles, 1)
         out = {"name": name, "executor": executor, "cycles": int(bridge.loop_cycles), **recorded,
                "cycles_per_s": bridge.loop_cycles / wall,
@@ -578,21 +563,7 @@ def _loop_setup(name: str, duration: float) -> dict:
     finally:
         if timer is not None:
             timer.restore()
-        for n in nodes:
-            if hasattr(n, "on_shutdown"):
-                n.on_shutdown()
-            ex.remove_node(n)
-            n.destroy_node()
-        for _, p in procs:
-            p.send_signal(signal.SIGINT)
-        for _, p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        bridge.on_shutdown()
-        ex.remove_node(bridge)
-        bridge.destroy_node()
+        graph.close()
         if recording:
             shutil.rmtree(recording, ignore_errors=True)
         if segment is not None:
@@ -676,28 +647,22 @@ def cmd_soak(args) -> int:
     import json
     import subprocess
 
-    from ..bringup.graph import chain_specs, in_process
-    from ..nodes.spinning import make_executor, spin_for
+    from ..bringup.graph import Graph, chain_specs, in_process
     from ..nodes.startup import freeze_heap
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    nodes = [s.create() for s in in_process(chain_specs(mode=3))]
-    bridge = nodes[0]
-    ex = make_executor("events")
-    for n in nodes:
-        ex.add_node(n)
-    freeze_heap()
-
-    def spin(seconds):
-        spin_for(ex, seconds)
-
+    graph = Graph(in_process(chain_specs(mode=3)))
     minutes = []
     ticks = None
     try:
+        graph.build()
+        bridge = graph.node("hardware_bridge")
+        freeze_heap()
+        spin = graph.spin_for
         spin(1.0)
         bridge.enable()
         spin(0.5)
-        nodes[-1].set_parameters([Parameter("operating_mode", value="excite")])
+        graph.node("controller").set_parameters([Parameter("operating_mode", value="excite")])
         spin(args.warmup)
         rss_start = _rss_mb()
         bridge.max_command_gap = 0.0
@@ -722,10 +687,7 @@ def cmd_soak(args) -> int:
     finally:
         if ticks is not None and ticks.poll() is None:
             ticks.kill()
-        for n in nodes:
-            if hasattr(n, "on_shutdown"):
-                n.on_shutdown()
-            n.destroy_node()
+        graph.close()
         rclpy.shutdown()
     bare = [m["bare_loop_max_gap_ms"] for m in minutes if m["bare_loop_max_gap_ms"] is not None]
     record = {"rss_start_mb": rss_start, "rss_end_mb": rss_end,

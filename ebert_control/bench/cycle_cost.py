@@ -170,18 +170,15 @@ def _child(argv) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from ..bridge.core import BridgeState
-    from ..bringup.graph import chain_specs, in_process
-    from ..nodes.spinning import make_executor
+    from ..bringup.graph import Graph, chain_specs, in_process
     from ..nodes.startup import freeze_heap
     from .cli import PartTimer
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     specs = in_process(chain_specs(mode=3, posture="standing", profile="sim"))
-    ex = make_executor("events")
-    nodes = [s.create() for s in specs]
-    for n in nodes:
-        ex.add_node(n)
-    bridge = nodes[0]
+    graph = Graph(specs).build()
+    ex, nodes = graph.executor, graph.nodes
+    bridge = graph.node("hardware_bridge")
     period = 1.0 / bridge.settings["rate_hz"]
     for t in bridge.timers:                          # the cycles are called by hand: no 1 kHz timer
         if abs(t.timer_period_ns - period * 1e9) < 1:  # (one slower than its period keeps the executor
@@ -212,7 +209,7 @@ def _child(argv) -> int:
     if not ok:
         raise RuntimeError(f"cycle-cost: bridge did not enable: {why}")
     until("ACTIVE", lambda: bridge.bridge.mode is BridgeState.ACTIVE)
-    controller = nodes[-1]
+    controller = graph.node("controller")
     controller.set_parameters([Parameter("operating_mode", value="excite")])
     cycles(args.warmup)
     reporters = {n.get_name(): n.reporter for n in nodes if hasattr(n, "reporter")}
@@ -292,10 +289,8 @@ def _child(argv) -> int:
     sys.stdout.write("CYCLE-COST " + json.dumps(out) + "\n")
     sys.stdout.flush()
     clock.frozen = False                             # real time again: the stop sequence's hold and ramp
-    for n in nodes:
-        if hasattr(n, "on_shutdown"):
-            n.on_shutdown()
-    os._exit(0)                                      # the graph's threads: no orderly teardown needed
+    graph.close()
+    os._exit(0)                                      # rclpy's and DDS's threads: no orderly exit needed
 
 
 # ---- the parent ---------------------------------------------------------------------------------------

@@ -15,14 +15,11 @@ launch files. Ctrl-C / SIGTERM: controller to hold, drives disabled, every proce
 from __future__ import annotations
 
 import argparse
-import os
-import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
 
-from ..bringup.graph import GENERATED_INPUT_NODES, NODES, chain_specs, in_process, node_entry
+from ..bringup.graph import GENERATED_INPUT_NODES, NODES, Graph, NodeBuildError, chain_specs, in_process
 from ..errors import EXIT_INVALID, UsageError, check_output_file, check_range, one_line
 from ..params import choices
 
@@ -99,14 +96,13 @@ def start_emulated_segment(args, overrides: dict, transport: str):
     return seg
 
 
-def _exit_status(nodes) -> int | None:
+def _exit_status(graph) -> int | None:
     """A composed node's request to end the process (the bridge after an unrecoverable error)."""
-    for n in nodes:
-        status = getattr(n, "exit_status", None)
-        if status is not None:
-            print(f"ebert-up: {n.get_name()} ended the run (status {status})", file=sys.stderr)
-            return status
-    return None
+    asked = graph.exit_status()
+    if asked is None:
+        return None
+    print(f"ebert-up: {asked[0]} ended the run (status {asked[1]})", file=sys.stderr)
+    return asked[1]
 
 
 def run_graph(args) -> int:
@@ -169,8 +165,8 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from ..nodes.configuration import StartupError, checked_parameter_files, create_checked
-    from ..nodes.spinning import ShutdownFlag, make_executor, spin_for
+    from ..nodes.configuration import checked_parameter_files
+    from ..nodes.spinning import ShutdownFlag
     from ..nodes.startup import freeze_heap
 
     files = checked_parameter_files([a for f in args.params_file for a in ("--ros-args", "--params-file", f)])
@@ -185,123 +181,39 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
                 spec.params["use_sim_time"] = True
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     flag = ShutdownFlag()
-    procs: list[subprocess.Popen] = []
-    nodes = []
-    status = 0
-    ex = make_executor(args.executor)
-    client = rclpy.create_node("ebert_up", namespace=args.namespace or None)
-    ex.add_node(client)
-    from diagnostic_msgs.msg import DiagnosticArray
-
-    diag: dict = {}
-
-    def on_diag(msg):
-        for st in msg.status:
-            if st.name.startswith("hardware_bridge"):
-                diag.update({kv.key: kv.value for kv in st.values}, _t=time.monotonic())
-
-    client.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
-    stats = {}
+    graph = Graph([] if args.processes else in_process(specs), executor=args.executor,
+                  processes=specs if args.processes else (), files=files, flag=flag)
+    stats: dict = {}
     try:
-        if args.processes:
-            for s in specs:
-                module = node_entry(s.name)[0]
-                procs.append(subprocess.Popen([sys.executable, "-m", module] + s.ros_args(), env=dict(os.environ)))
-        else:
-            for s in in_process(specs):
-                try:
-                    n = create_checked(s.create, files)
-                except StartupError as exc:
-                    print(f"ebert-up: {s.name}: {exc}", file=sys.stderr)
-                    return 2                  # finally: the nodes made so far shut down
-                nodes.append(n)
-                ex.add_node(n)
+        try:
+            graph.build()
+        except NodeBuildError as exc:
+            print(f"ebert-up: {exc}", file=sys.stderr)
+            return 2                          # the nodes made so far are shut down
+        if not args.processes:
             freeze_heap()
-        trigger, set_params = _client_calls(client, ex, flag)
-        if not enable:
-            print(f"ebert-up: drives disabled ({transport}); enable with "
-                  "`ros2 service call /hardware_bridge/enable std_srvs/srv/Trigger`", file=sys.stderr)
-            start = time.monotonic()
-            while not flag.set and not (args.duration and time.monotonic() - start > args.duration):
-                spin_for(ex, 0.02, flag)
-                if (failed := _exit_status(nodes)) is not None:
-                    return failed
-            return status
-        res = trigger("hardware_bridge/enable")
-        # the service can be up before the first sensor-board frame is parsed: that refusal
-        # is about start-up, not safety, so ask again for a few seconds (nothing else is retried)
-        deadline = time.monotonic() + 5.0
-        while (res is not None and not res.success and "no sensor-board data yet" in res.message
-               and time.monotonic() < deadline and not flag.set):
-            spin_for(ex, 0.1, flag)
-            res = trigger("hardware_bridge/enable")
-        if res is None or not res.success:
-            print(f"ebert-up: bridge did not enable: {res.message if res else 'no answer'}", file=sys.stderr)
-            status = 1
-        else:
-            print("ebert-up: drives enabled", file=sys.stderr)
-            start = time.monotonic()
-            while "cycles" not in diag and time.monotonic() - start < 5 and not flag.set:
-                ex.spin_once(timeout_sec=0.01)
-            first = dict(diag)
-            if args.excite:
-                ok, res = set_params("controller", operating_mode="excite")
-                print(f"ebert-up: excite mode {args.mode}: {'ok' if ok else res}", file=sys.stderr)
-            if args.cmd_vel is not None:
-                from geometry_msgs.msg import Twist
-
-                twist = Twist()
-                twist.linear.x = float(args.cmd_vel)
-                pub_twist = client.create_publisher(Twist, "cmd_vel", 10)
-                client.create_timer(0.1, lambda: pub_twist.publish(twist))
-                print(f"ebert-up: cmd_vel {args.cmd_vel:g} m/s to the gait node", file=sys.stderr)
-            excite_from = time.monotonic()
-            while not flag.set:
-                spin_for(ex, 0.02, flag)
-                if (failed := _exit_status(nodes)) is not None:
-                    status = failed                   # the bridge's unrecoverable error: it said why
-                    break
-                elapsed = time.monotonic() - start
-                if args.excite and elapsed > args.excite:
-                    args.excited_s = time.monotonic() - excite_from
-                    set_params("controller", operating_mode="stop")
-                    args.excite = 0
-                if args.duration and elapsed > args.duration:
-                    break
-            args.ran_s = time.monotonic() - start
-            if args.excite:                                  # stopped (Ctrl-C) before the excitation ended
-                args.excited_s = time.monotonic() - excite_from
-            args.interrupted = flag.set
-            if "cycles" in first and "cycles" in diag and diag["_t"] > first["_t"]:
-                stats = {"bridge_rate_hz": (int(diag["cycles"]) - int(first["cycles"])) / (diag["_t"] - first["_t"]),
-                         "feedback_frames_lost": int(diag["feedback_frames_lost"]) - int(first["feedback_frames_lost"]),
-                         "watchdog_holds": int(diag["watchdog_holds"]) - int(first["watchdog_holds"]),
-                         "commands_accepted": int(diag["commands_accepted"]) - int(first["commands_accepted"]),
-                         "seconds": diag["_t"] - first["_t"], "bridge_mode": diag.get("mode", "?")}
+        client = rclpy.create_node("ebert_up", namespace=args.namespace or None)
+        graph.executor.add_node(client)
+        try:
+            status, ran = _drive(args, graph, client, flag, transport, enable, stats)
+            if not ran:
+                return status
+        finally:
+            # Ctrl-C: controller to hold, then the bridge disables the drives as it shuts down
+            flag.set = False                      # let the last calls through
+            if args.processes or graph.has_node("controller"):
+                try:
+                    _client_calls(client, graph.executor, flag)[1]("controller", operating_mode="hold")
+                except Exception:  # noqa: BLE001 - the graph may already be gone; shutdown goes on
+                    pass
+            graph.executor.remove_node(client)
+            client.destroy_node()
     finally:
-        # Ctrl-C: controller to hold, then the bridge disables the drives as it shuts down
-        flag.set = False                      # let the last calls through
-        if procs or any(n.get_name() == "controller" for n in nodes):
-            try:
-                _client_calls(client, ex, flag)[1]("controller", operating_mode="hold")
-            except Exception:  # noqa: BLE001 - the graph may already be gone; shutdown goes on
-                pass
-        for n in nodes:
-            if hasattr(n, "on_shutdown"):
-                n.on_shutdown()
-            ex.remove_node(n)
-            n.destroy_node()
-        for p in procs:
-            p.send_signal(signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                status = 1
-        client.destroy_node()
+        graph.close()
         if rclpy.ok():
             rclpy.shutdown()
+    if graph.killed:                          # a node process did not end on SIGINT
+        status = 1
     if args.record and status == 0:
         status = summarise(args, stats)
     if getattr(args, "interrupted", False) and args.excite_requested and \
@@ -310,6 +222,84 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
         print(f"ebert-up: interrupted after {args.excited_s:.1f} s of the {args.excite_requested:g} s excitation",
               file=sys.stderr)
     return status
+
+
+def _drive(args, graph, client, flag, transport, enable, stats) -> tuple[int, bool]:
+    """The run itself, on a built graph: enable (or not), excite, drive, until the end.
+    (status, whether the enabled run went to its end: then the summary follows)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    ex = graph.executor
+    diag: dict = {}
+
+    def on_diag(msg):
+        for st in msg.status:
+            if st.name.startswith("hardware_bridge"):
+                diag.update({kv.key: kv.value for kv in st.values}, _t=time.monotonic())
+
+    client.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
+    trigger, set_params = _client_calls(client, ex, flag)
+    if not enable:
+        print(f"ebert-up: drives disabled ({transport}); enable with "
+              "`ros2 service call /hardware_bridge/enable std_srvs/srv/Trigger`", file=sys.stderr)
+        start = time.monotonic()
+        while not flag.set and not (args.duration and time.monotonic() - start > args.duration):
+            graph.spin_for(0.02)
+            if (failed := _exit_status(graph)) is not None:
+                return failed, False
+        return 0, False
+    res = trigger("hardware_bridge/enable")
+    # the service can be up before the first sensor-board frame is parsed: that refusal
+    # is about start-up, not safety, so ask again for a few seconds (nothing else is retried)
+    deadline = time.monotonic() + 5.0
+    while (res is not None and not res.success and "no sensor-board data yet" in res.message
+           and time.monotonic() < deadline and not flag.set):
+        graph.spin_for(0.1)
+        res = trigger("hardware_bridge/enable")
+    if res is None or not res.success:
+        print(f"ebert-up: bridge did not enable: {res.message if res else 'no answer'}", file=sys.stderr)
+        return 1, True
+    status = 0
+    print("ebert-up: drives enabled", file=sys.stderr)
+    start = time.monotonic()
+    while "cycles" not in diag and time.monotonic() - start < 5 and not flag.set:
+        ex.spin_once(timeout_sec=0.01)
+    first = dict(diag)
+    if args.excite:
+        ok, res = set_params("controller", operating_mode="excite")
+        print(f"ebert-up: excite mode {args.mode}: {'ok' if ok else res}", file=sys.stderr)
+    if args.cmd_vel is not None:
+        from geometry_msgs.msg import Twist
+
+        twist = Twist()
+        twist.linear.x = float(args.cmd_vel)
+        pub_twist = client.create_publisher(Twist, "cmd_vel", 10)
+        client.create_timer(0.1, lambda: pub_twist.publish(twist))
+        print(f"ebert-up: cmd_vel {args.cmd_vel:g} m/s to the gait node", file=sys.stderr)
+    excite_from = time.monotonic()
+    while not flag.set:
+        graph.spin_for(0.02)
+        if (failed := _exit_status(graph)) is not None:
+            status = failed                   # the bridge's unrecoverable error: it said why
+            break
+        elapsed = time.monotonic() - start
+        if args.excite and elapsed > args.excite:
+            args.excited_s = time.monotonic() - excite_from
+            set_params("controller", operating_mode="stop")
+            args.excite = 0
+        if args.duration and elapsed > args.duration:
+            break
+    args.ran_s = time.monotonic() - start
+    if args.excite:                                  # stopped (Ctrl-C) before the excitation ended
+        args.excited_s = time.monotonic() - excite_from
+    args.interrupted = flag.set
+    if "cycles" in first and "cycles" in diag and diag["_t"] > first["_t"]:
+        stats.update({"bridge_rate_hz": (int(diag["cycles"]) - int(first["cycles"])) / (diag["_t"] - first["_t"]),
+                      "feedback_frames_lost": int(diag["feedback_frames_lost"]) - int(first["feedback_frames_lost"]),
+                      "watchdog_holds": int(diag["watchdog_holds"]) - int(first["watchdog_holds"]),
+                      "commands_accepted": int(diag["commands_accepted"]) - int(first["commands_accepted"]),
+                      "seconds": diag["_t"] - first["_t"], "bridge_mode": diag.get("mode", "?")})
+    return status, True
 
 
 def check_arguments(args, transport: str) -> None:

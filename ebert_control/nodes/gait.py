@@ -25,7 +25,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from ebert_msgs.msg import ControllerState
 from geometry_msgs.msg import Twist
 from rcl_interfaces.srv import SetParametersAtomically
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from ..control.gait_selector import Selector, maps_from_gaitmap
@@ -33,12 +32,12 @@ from ..schema import ConfigError
 from .configuration import StartupError
 from .parameters import declare, guard
 from .startup import run
-from .streams import LATCHED_QOS
+from .streams import LATCHED_QOS, StreamNode
 
 UNSUPPORTED = (("linear", "y"), ("linear", "z"), ("angular", "x"), ("angular", "y"), ("angular", "z"))
 
 
-class GaitNode(Node):
+class GaitNode(StreamNode):
     def __init__(self, **kwargs):
         super().__init__("gait", **kwargs)
         declare(self, "gait")

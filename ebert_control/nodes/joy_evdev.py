@@ -10,16 +10,16 @@ from __future__ import annotations
 
 import sys
 
-from rclpy.node import Node
 from sensor_msgs.msg import Joy
 
 from ..control.joystick import JoyState, find_gamepad
 from .configuration import StartupError
 from .parameters import declare, guard
 from .startup import run
+from .streams import StreamNode
 
 
-class JoyEvdevNode(Node):
+class JoyEvdevNode(StreamNode):
     def __init__(self, **kwargs):
         super().__init__("joy_evdev", **kwargs)
         declare(self, "joy_evdev")

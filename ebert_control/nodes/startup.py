@@ -68,9 +68,7 @@ def run(node_factory, args=None, executor: str = "events") -> int:
         pass
     finally:
         if node is not None:
-            shutdown = getattr(node, "on_shutdown", None)
-            if shutdown is not None:
-                shutdown()
+            node.on_shutdown()
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()

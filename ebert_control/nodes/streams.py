@@ -187,7 +187,12 @@ class StreamPublisher:
 
 
 class StreamNode(Node):
-    """An rclpy Node whose in-process stream subscriptions go when it is destroyed."""
+    """A node of the stack: on_shutdown() is what it does before it goes (run() and the
+    Graph call it once, then destroy_node()); its in-process stream subscriptions go when it
+    is destroyed. The bridge, a lifecycle node, has the same two methods."""
+
+    def on_shutdown(self) -> None:
+        """Finish and release what the node holds (a bag, a device); nothing by default."""
 
     def destroy_node(self):
         release_streams(self)

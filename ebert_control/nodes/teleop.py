@@ -26,7 +26,6 @@ import time
 from ebert_msgs.msg import ControllerState
 from rcl_interfaces.srv import SetParametersAtomically
 from geometry_msgs.msg import Twist
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Joy
 from std_msgs.msg import Bool
@@ -37,7 +36,7 @@ from ..schema import ConfigError
 from .configuration import StartupError, load_config
 from .parameters import declare, guard
 from .startup import run
-from .streams import LATCHED_QOS
+from .streams import LATCHED_QOS, StreamNode
 
 OP_NAMES = {0: "hold", 1: "excite", 2: "step", 3: "ramp", 4: "stop"}
 
@@ -53,7 +52,7 @@ class _Pending:
         self.sent_at = 0.0
 
 
-class TeleopNode(Node):
+class TeleopNode(StreamNode):
     def __init__(self, **kwargs):
         super().__init__("teleop", **kwargs)
         declare(self, "teleop")
