@@ -512,7 +512,7 @@ def main(argv=None) -> int:
     e.add_argument("--injection", default="linear", choices=choices("controller", "injection"),
                    help="push along w (linear) or along the mode's direction at its energy (nnm: the modes "
                         "file's nnm table, ebert-modes nnm)")
-    e.add_argument("--projection", default="linear", choices=("linear", "nnm"),
+    e.add_argument("--projection", default="linear", choices=choices("tau_z", "projection"),
                    help="tau_z along w (linear) or along the mode's direction at its energy (nnm: the same table; "
                         "without one for the mode, along w, saying so)")
     e.add_argument("--theta-hat", type=float, default=None, help="rad (default: the profile's excitation row)")
