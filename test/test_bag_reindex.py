@@ -388,8 +388,8 @@ def test_composed_graph_killed_while_recording(tmp_path):
     stamp against the cycle count the bridge reports in /diagnostics (recorded in the same bag)."""
     rng = random.Random(SEED + 3)
     bag = tmp_path / "composed"
-    proc = subprocess.Popen([sys.executable, "-m", "ebert_control.cli.up", "--composed", "--excite", "60", "--allow-rigid",
-                             "--record",
+    proc = subprocess.Popen([sys.executable, "-m", "ebert_control.cli.up", "--composed", "--excite", "60",
+                             "--allow-rigid", "--record",
                              str(bag)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         lines = []
@@ -406,9 +406,8 @@ def test_composed_graph_killed_while_recording(tmp_path):
             proc.kill()
     r = subprocess.run(REINDEX + [str(bag)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
-    from rosbags.highlevel import AnyReader
-
     from mcap_ros2.reader import read_ros2_messages
+    from rosbags.highlevel import AnyReader
 
     motor, diag, total = [], [], 0
     with AnyReader([bag], default_typestore=typestore()) as reader:

@@ -121,7 +121,8 @@ def test_the_bridge_on_the_loopback_reports_coordinates_and_commands_raw(robot):
         return b.cycle()
 
     try:
-        wait_for(lambda: b.board.parser.frames > 0 and all(s is State.SWITCH_ON_DISABLED for s in lb.transport.states()),
+        wait_for(lambda: b.board.parser.frames > 0
+                 and all(s is State.SWITCH_ON_DISABLED for s in lb.transport.states()),
                  EVENT, "a board frame and every drive switch-on disabled", step=cycle)
         res = cycle()
         np.testing.assert_allclose(res.theta, theta0, atol=1e-3)      # raw theta0 + offset, reported as theta0
@@ -139,8 +140,8 @@ def test_the_bridge_on_the_loopback_reports_coordinates_and_commands_raw(robot):
         upper = b.limiter.upper[j]
         far = goal.copy()
         far[j] = upper + 1.0
-        wait_for(lambda: b.feedback.theta[j] >= upper - 1e-3, EVENT, "joint 4 at its upper limit", step=lambda: cycle(far),
-                 observe=lambda: (b.feedback.theta[j], upper))
+        wait_for(lambda: b.feedback.theta[j] >= upper - 1e-3, EVENT, "joint 4 at its upper limit",
+                 step=lambda: cycle(far), observe=lambda: (b.feedback.theta[j], upper))
         for _ in range(200):
             cycle(far)
         assert b.feedback.theta[j] <= upper + 1e-6

@@ -6,12 +6,18 @@ sensor-board dropouts and invalid flags, exceptions, good, NaN and missing comma
 The drives are CiA 402 state machines behind an in-memory transport (no CAN), so every
 controlword the bridge sends is seen with the state it was sent to."""
 import numpy as np
-import pytest
 
 from ebert_control import config
 from ebert_control.boards.protocol import Sample
-from ebert_control.bridge.core import (DISABLED_STATES, EXCEPTION_LIMIT, FAULT_RESET_CYCLES, STOP_TIMEOUT, Bridge,
-                                       BridgeState, _toward_enabled)
+from ebert_control.bridge.core import (
+    DISABLED_STATES,
+    EXCEPTION_LIMIT,
+    FAULT_RESET_CYCLES,
+    STOP_TIMEOUT,
+    Bridge,
+    BridgeState,
+    _toward_enabled,
+)
 from ebert_control.drives.cia402 import DriveStateMachine, State
 from ebert_control.drives.interface import DriveInterface, Feedback
 
@@ -93,8 +99,8 @@ class FakeBoard:
         pass
 
 
-FAULT_EVENTS = ("e_stop", "disable", "drive_fault", "drop_out", "deaf", "deaf_and_disable", "board_dropout", "link_invalid",
-                "imu_invalid", "nan_link", "exchange_exception", "board_exception")
+FAULT_EVENTS = ("e_stop", "disable", "drive_fault", "drop_out", "deaf", "deaf_and_disable", "board_dropout",
+                "link_invalid", "imu_invalid", "nan_link", "exchange_exception", "board_exception")
 OTHER_EVENTS = ("enable", "enable", "enable", "enable", "reset_e_stop", "reset_faults", "heal", "heal", "commands_on",
                 "commands_off", "nan_command", "short_command")
 
@@ -195,7 +201,7 @@ def run_sequence(robot, seed, cycles):
         bridge.cycle()                                        # never raises
         counts["cycles"] += 1
         for mode, before, cws in drives.sent[n_sent:]:
-            for j, (st, cw) in enumerate(zip(before, cws)):
+            for j, (st, cw) in enumerate(zip(before, cws, strict=True)):
                 if _toward_enabled(cw, st):
                     counts["toward_enabled_words"] += 1
                     if cw & 0x80:

@@ -81,11 +81,13 @@ def test_drives_stay_disabled_until_enable_is_requested(rig, robot):
 def test_trajectory_is_followed_within_limits(rig, robot):
     sent = {}                                    # board time stamp -> the link positions the board sent
     board_send = rig.board.send
-    rig.board.send = lambda t_us, q, gyro, accel: (sent.__setitem__(t_us, np.array(q)), board_send(t_us, q, gyro, accel))
+    rig.board.send = lambda t_us, q, gyro, accel: (sent.__setitem__(t_us, np.array(q)),
+                                                   board_send(t_us, q, gyro, accel))
     enable(rig)
     theta0 = robot.theta0("standing")
     amp, f = 0.2, 0.5                                                # peak 0.63 rad/s < 1 rad/s
-    cmd = lambda k: theta0 + amp * np.sin(2 * np.pi * f * k * 1e-3)  # noqa: E731
+    def cmd(k):
+        return theta0 + amp * np.sin(2 * np.pi * f * k * 1e-3)
     res = run(rig, 2000, cmd)
     sent_cmd = np.array([r.command for r in res])
     theta = np.array([r.theta for r in res])

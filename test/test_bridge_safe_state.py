@@ -8,15 +8,14 @@ import struct
 import can
 import numpy as np
 import pytest
+from test_bridge_loopback import StepClock, run
+from waiting import EVENT, wait_for
 
 from ebert_control import config
 from ebert_control.boards.protocol import FLAG_IMU_VALID, FLAG_LINK_VALID, encode_sample
 from ebert_control.bridge.core import EXCEPTION_LIMIT, STOP_TIMEOUT, BridgeState, make_loopback
 from ebert_control.drives.cia402 import State
 from ebert_control.plants import RigidPlant
-
-from test_bridge_loopback import StepClock, run
-from waiting import EVENT, wait_for
 
 
 @pytest.fixture
@@ -169,7 +168,7 @@ def test_persistent_exception_disables_what_it_can_and_closes_the_buses(rig, rob
     assert b.fatal and "CanError" in b.fatal and "receive failed" in b.fatal
     assert all(s is State.SWITCH_ON_DISABLED for s in drive_states(rig))
     assert b._closed
-    with pytest.raises(Exception):
+    with pytest.raises(can.CanOperationError, match="closed bus"):
         rig.transport.buses[0].send(can.Message(arbitration_id=0x80))   # let go
     assert b.shutdown()                                      # disabled and confirmed before closing
     ok, why = b.request_enable()

@@ -1,8 +1,7 @@
 """CiA 402 power state machine: every transition of the table, statusword bit patterns."""
 import pytest
 
-from ebert_control.drives.cia402 import (Command, DriveStateMachine, State, controlword_towards,
-                                         decode_statusword)
+from ebert_control.drives.cia402 import Command, DriveStateMachine, State, controlword_towards, decode_statusword
 
 S = State
 

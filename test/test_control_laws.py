@@ -4,8 +4,16 @@ import pytest
 
 from ebert_control import config
 from ebert_control.control.controller import Controller, OperatingMode, Params, table_values, validate
-from ebert_control.control.laws import (B_STEP_METHOD, SteppingLaw, SwitchingLaw, SwitchState, b_step, compose,
-                                        rate_limit, step_matrix)
+from ebert_control.control.laws import (
+    B_STEP_METHOD,
+    SteppingLaw,
+    SwitchingLaw,
+    SwitchState,
+    b_step,
+    compose,
+    rate_limit,
+    step_matrix,
+)
 
 EPS, HAT = 0.05, 0.1
 
@@ -53,7 +61,7 @@ def test_rearming_on_each_half_cycle():
     t = np.arange(0, 2.0, 0.001)
     tau = -0.3 * np.sin(2 * np.pi * 2 * t)            # spring torque opposes the displacement
     xd = np.cos(2 * np.pi * 2 * t)                    # velocity of the displacement sin(...)
-    out, law = run_law(zip(tau, xd))
+    out, law = run_law(zip(tau, xd, strict=True))
     assert law.fired_count == 8                       # two pushes per cycle, 4 cycles
     theta = np.array([th for th, _ in out])
     assert np.all(np.sign(theta[theta != 0]) == np.sign(tau[theta != 0]))
@@ -63,8 +71,8 @@ def test_state_machine_equals_the_law():
     rng = np.random.default_rng(3)
     tau = np.cumsum(rng.normal(0, 0.02, 5000))
     xd = np.cumsum(rng.normal(0, 0.05, 5000))
-    out, _ = run_law(zip(tau, xd))
-    assert [th for th, _ in out] == [reference(a, b) for a, b in zip(tau, xd)]
+    out, _ = run_law(zip(tau, xd, strict=True))
+    assert [th for th, _ in out] == [reference(a, b) for a, b in zip(tau, xd, strict=True)]
 
 
 def test_kick_held_until_tau_leaves_the_band():

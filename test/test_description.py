@@ -39,7 +39,7 @@ def test_urdf_agrees_with_the_description(robot):
 
 def test_tree_frames_and_geometry(robot):
     root = ET.fromstring(CHECKED_IN.read_text())
-    links = {l.get("name"): l for l in root.findall("link")}
+    links = {link.get("name"): link for link in root.findall("link")}
     joints = {j.get("name"): j for j in root.findall("joint")}
     assert links["base_link"].find("inertial") is None                 # KDL refuses a root inertia
     assert joints["imu_fixed"].find("parent").get("link") == "base_link"
@@ -114,7 +114,8 @@ def test_a_urdf_that_does_not_match_the_description_is_caught(tmp_path):
     assert str(CHECKED_IN) in proc.stderr and "fr_thigh" in proc.stderr and "0.13" in proc.stderr
     # a hand edit that keeps the sizes but moves a knee: caught by the kinematics
     edited = tmp_path / "edited.urdf"
-    edited.write_text(CHECKED_IN.read_text().replace('<origin xyz="0 0 -0.12" rpy="0 -0.', '<origin xyz="0.01 0 -0.12" rpy="0 -0.', 1))
+    edited.write_text(CHECKED_IN.read_text().replace('<origin xyz="0 0 -0.12" rpy="0 -0.',
+                                                     '<origin xyz="0.01 0 -0.12" rpy="0 -0.', 1))
     assert edited.read_text() != CHECKED_IN.read_text()
     proc = _cli("--check", str(edited))
     assert proc.returncode == 2 and "forward kinematics" in proc.stderr, proc.stderr

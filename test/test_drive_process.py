@@ -81,7 +81,8 @@ def test_a_cut_wire_stops_every_drive_and_the_bridge(robot, process_settings, tm
             b.cycle()
             time.sleep(0.0005)
 
-        wait_for(lambda: b.board.parser.frames > 0 and all(s is State.SWITCH_ON_DISABLED for s in lb.transport.states()),
+        wait_for(lambda: b.board.parser.frames > 0
+                 and all(s is State.SWITCH_ON_DISABLED for s in lb.transport.states()),
                  START, "a sensor-board frame and every drive switch-on disabled", step=cycle,
                  observe=lambda: (b.board.parser.frames, [s.name for s in lb.transport.states()]))
         ok, why = b.request_enable()

@@ -10,7 +10,6 @@ from ebert_control.drives.cia402 import DriveStateMachine, State
 from ebert_control.drives.ethercat import RXPDO_ENTRIES, TXPDO_ENTRIES, EtherCatMaster
 from ebert_control.drives.interface import DriveError
 
-
 IDENTITY = {"vendor_id": 0x00000EBE, "product_code": 0x00402001}
 
 
@@ -220,7 +219,7 @@ def test_process_images_equal_the_scalar_codec_over_random_values(order):
             assert slave.output == pdo.pack_ecat_rx(int(cws[j]), targets[j], 0.0, 0.0, int(cia402.OperationMode.CSP))
         raw = [(int(rng.choice(words)), int(rng.integers(-2**31, 2**31)), int(rng.integers(-2**31, 2**31)),
                 int(rng.integers(-2**15, 2**15)), 8, int(rng.integers(0, 2**16))) for _ in range(12)]
-        for slave, r in zip(m.master.slaves, raw):
+        for slave, r in zip(m.master.slaves, raw, strict=True):
             slave.input = pdo.ECAT_TX.pack(*r)
         m._read_inputs()
         fb = m._feedback

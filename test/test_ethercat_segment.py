@@ -198,7 +198,8 @@ CAUSES = {
     "slave_to_safe_op_with_al_code": r"EtherCAT slave 4, fl_hip .* in SAFE-OP \+ ERROR, AL status code 0x001A "
                                      r"\(synchronization error\)",
     "slave_to_safe_op": r"EtherCAT slave 9, hl_shoulder .* in SAFE-OP$",
-    "working_counter_mismatch": r"EtherCAT: working counter 33 != expected 36 for \d+ cycles .*; every slave reports OP",
+    "working_counter_mismatch": (r"EtherCAT: working counter 33 != expected 36 for \d+ cycles .*; "
+                                 r"every slave reports OP"),
 }
 
 
@@ -225,8 +226,8 @@ def test_fault_brings_the_bridge_to_its_safe_state_with_the_cause_named(fault):
         assert all(d["drive"] == "switch on disabled" for d in r["drives"])
     if fault == "link_down":
         assert all(d["al_code"] == 0x001B and d["watchdog_expiries"] == 1 for d in r["drives"])
-    print(f"{fault}: safe hold after {r['ms_to_safe_hold']:.0f} ms, {r['bridge_mode']} after {r['ms_to_disabled']:.0f} ms: "
-          f"{r['cause']}", file=sys.stderr)
+    print(f"{fault}: safe hold after {r['ms_to_safe_hold']:.0f} ms, "
+          f"{r['bridge_mode']} after {r['ms_to_disabled']:.0f} ms: {r['cause']}", file=sys.stderr)
 
 
 def test_bridge_process_killed_the_slaves_watchdog_drops_outputs_and_the_drives_quick_stop():

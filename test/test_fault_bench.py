@@ -5,7 +5,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from ebert_control.bench.faults import FAULTS, run_faults  # noqa: E402
+from ebert_control.bench.faults import FAULTS, run_faults
 
 REQUIRED = {"e_stop", "command_watchdog", "nan_command", "short_command", "drive_fault", "drive_drops_out_of_enabled",
             "drive_ignores_disable", "silent_drive", "bus_error", "board_dropout", "board_link_invalid",

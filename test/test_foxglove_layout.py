@@ -41,7 +41,7 @@ def test_layout_panels_topics_and_fields():
     assert any(p.startswith("3D!") for p in panels)
     store = typestore()
     paths = []
-    for pid, cfg in layout["configById"].items():
+    for cfg in layout["configById"].values():
         paths += [p["value"] for p in cfg.get("paths", [])]
         for layer in cfg.get("layers", {}).values():
             if layer.get("sourceType") == "topic":

@@ -64,7 +64,8 @@ def test_zero_order_hold_work_closes_the_spring_energy_balance():
     q = np.cumsum(rng.normal(0, 2e-3, (n, 2)), axis=0)
     motor, link = sea_work_rates(theta, q, k, dt)
     # the motor jumps to theta[i + 1] at sample i while the link is at q[i], then the link moves to q[i + 1]
-    energy = lambda th, qq: 0.5 * (th - qq) @ k @ (th - qq)             # noqa: E731
+    def energy(th, qq):
+        return 0.5 * (th - qq) @ k @ (th - qq)
     spring_change = energy(theta[-1], q[-1]) - energy(theta[0], q[0])
     assert (motor.sum() - link.sum()) * dt == pytest.approx(spring_change, rel=1e-9, abs=1e-12)
     # the pairing of the backward difference with the torque after the jump does not close it

@@ -35,7 +35,8 @@ def write_map(path, speeds=(0.02, 0.06)):
                        "cost_of_transport": "not measured"},
             "modes": {3: {"base": row, "points": [
                 {"theta_hat": f * row["theta_hat"], "theta_hat_factor": f, "step_scale": 1.0, "velocity_mps": v,
-                 "lateral_mps": 0.0, "yaw_rate_rps": 0.0, "upright": True} for f, v in zip((0.5, 1.0), speeds)]}}}
+                 "lateral_mps": 0.0, "yaw_rate_rps": 0.0, "upright": True}
+                for f, v in zip((0.5, 1.0), speeds, strict=True)]}}}
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     return path, row
 
@@ -67,7 +68,8 @@ def graph(tmp_path):
 
 def test_cmd_vel_drives_the_controller_through_the_selector(graph):
     ex, ctl, pub, diags, row = graph
-    p = lambda name: ctl.get_parameter(name).value  # noqa: E731
+    def p(name):
+        return ctl.get_parameter(name).value
     twist = Twist()
     twist.linear.x, twist.angular.z = 0.04, 0.2
     last = [0.0]
@@ -155,9 +157,9 @@ def test_teleop_left_stick_is_cmd_vel_while_the_deadman_is_held():
                                                           / (1 - drive["deadzone"])),
                  (True, 0.05, 0.0), (False, 1.0, 0.0), (True, -1.0, -drive["max_speed"])]
         for lb, y, want in cases:
-            n = len(got)
+            n0 = len(got)
             pub.publish(joy(lb, y))
-            wait_for(lambda: len(got) > n, EVENT, f"cmd_vel for LB={lb} stick={y}",
+            wait_for(lambda n0=n0: len(got) > n0, EVENT, f"cmd_vel for LB={lb} stick={y}",
                      step=lambda: ex.spin_once(timeout_sec=0.005))
             m = got[-1]
             assert m.linear.x == pytest.approx(want) and (m.linear.y, m.angular.z) == (0.0, 0.0), (lb, y)

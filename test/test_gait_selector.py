@@ -1,6 +1,7 @@
 """The gait selector (control/gait_selector.py): choice, interpolation, hysteresis and controlled
 mode transitions, as seeded property tests over random maps and command sequences, plus one
 test per rule."""
+import itertools
 import math
 
 import numpy as np
@@ -17,8 +18,10 @@ def mode_map(mode, pts, eps=0.1, vl=5.0):
 
 def two_modes():
     # M1: slow and cheap; M3: faster, dearer at low speed, cheaper above ~0.06
-    return {1: mode_map(1, [(0.05, 0.5, 0.01, 1.0), (0.07, 0.75, 0.03, 1.2), (0.09, 1.0, 0.05, 1.6), (0.1, 1.25, 0.07, 2.4)]),
-            3: mode_map(3, [(0.08, 0.5, 0.02, 2.0), (0.1, 0.75, 0.05, 1.8), (0.12, 1.0, 0.08, 1.9), (0.14, 1.25, 0.12, 2.2)])}
+    return {1: mode_map(1, [(0.05, 0.5, 0.01, 1.0), (0.07, 0.75, 0.03, 1.2), (0.09, 1.0, 0.05, 1.6),
+                            (0.1, 1.25, 0.07, 2.4)]),
+            3: mode_map(3, [(0.08, 0.5, 0.02, 2.0), (0.1, 0.75, 0.05, 1.8), (0.12, 1.0, 0.08, 1.9),
+                            (0.14, 1.25, 0.12, 2.2)])}
 
 
 class FakeController:
@@ -79,13 +82,14 @@ def random_maps(rng, min_points=1):
         v = np.sort(rng.uniform(0.005, 0.15, n))
         cost = rng.uniform(0.5, 5.0, n)
         pts = [(float(rng.uniform(0.02, 0.9)), float(rng.uniform(0.25, 1.5)), float(vi), float(ci))
-               for vi, ci in zip(v, cost)]
+               for vi, ci in zip(v, cost, strict=True)]
         maps[int(mode)] = mode_map(int(mode), pts)
     return maps
 
 
 def test_front_drops_a_point_beaten_on_cost_by_a_little_faster_one():
-    f = front_of([Point(0.1, 1, 0.02, 3.0), Point(0.1, 1, 0.01, 1.0), Point(0.1, 1, 0.03, 2.0), Point(0.1, 1, -0.01, 0.1)])
+    f = front_of([Point(0.1, 1, 0.02, 3.0), Point(0.1, 1, 0.01, 1.0), Point(0.1, 1, 0.03, 2.0),
+                  Point(0.1, 1, -0.01, 0.1)])
     assert [p.velocity_mps for p in f] == [0.01, 0.03]               # 0.02 costs more than 0.03: never chosen
     # a slow point stays however much it costs when the cheaper one is much faster: speeds are to be reached
     f = front_of([Point(0.1, 1, 0.005, 6.5), Point(0.1, 1, 0.049, 1.9), Point(0.1, 1, 0.024, 2.4)])
@@ -184,7 +188,7 @@ def test_invariants_over_random_maps_and_commands(seed):
         speeds += list(v + rng.normal(0, 0.002, int(rng.integers(20, 400))))
     cmds = run(sel, speeds[:3000], ctl=FakeController(stop_s=float(rng.uniform(0.05, 1.0))))   # (1), (2)
     switches = [i for i in range(1, len(cmds)) if cmds[i].mode != cmds[i - 1].mode]
-    for a, b in zip(switches, switches[1:]):
+    for a, b in itertools.pairwise(switches):
         assert (b - a) * 0.02 >= min(sel.dwell_s, sel.decay_s + 0.02) - 1e-9   # never two switches in a rush
     for c in cmds:
         assert c.mode in maps and 0.0 <= c.theta_hat <= 1.0
@@ -200,7 +204,7 @@ def test_dither_around_a_boundary_switches_at_most_once(seed):
     speeds = [0.03] * 300 + list(rng.uniform(0.052, 0.062, 2000))
     cmds = run(sel, speeds)
     modes = [c.mode for c in cmds[300:]]
-    assert sum(1 for a, b in zip(modes, modes[1:]) if a != b) <= 1
+    assert sum(1 for a, b in itertools.pairwise(modes) if a != b) <= 1
 
 
 @pytest.mark.parametrize("seed", range(20))

@@ -65,7 +65,8 @@ def test_the_map_holds_every_point_of_the_grid_study(tiny_map):
         # the cost of transport exists exactly for the points that moved forward
         assert ("cost_of_transport" in p) == (p["velocity_mps"] > 0)
         if "cost_of_transport" in p:
-            assert p["cost_of_transport"] == pytest.approx(t["cost_of_transport"], rel=1e-5) and p["cost_of_transport"] > 0
+            assert p["cost_of_transport"] == pytest.approx(t["cost_of_transport"], rel=1e-5)
+            assert p["cost_of_transport"] > 0
     assert "skipped" in by_trial[3.0]
     assert all(Path(png).is_file() for png in rec["plots"]) and len(rec["plots"]) == 2
 

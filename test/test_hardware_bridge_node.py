@@ -164,7 +164,8 @@ def test_bridge_node_end_to_end(client, tmp_path):
             cmd_pub.publish(msg)
 
         n0, l0, i0 = len(stamps), len(link), len(imu)
-        got = lambda: (len(stamps) - n0, len(link) - l0, len(imu) - i0)  # noqa: E731
+        def got():
+            return (len(stamps) - n0, len(link) - l0, len(imu) - i0)
         wait_for(lambda: min(got()) > 500, EVENT, "500 motor_states, link_states and imu/data_raw while commanding",
                  observe=lambda: (got(), diag.latest), step=_spinner(client, send))
         t = np.array([s[0] for s in stamps[n0:]])

@@ -140,7 +140,8 @@ def test_modes_recover_damping_and_com(pluck, truth, nominal, sweep):
     assert abs(p["com_x"] - truth.trunk_com[0]) < 1e-3
     assert abs(p["com_y"] - truth.trunk_com[1]) < 1e-3
     # the description's damping (0.02) and COM (0) are far outside those tolerances
-    assert abs(nominal.damping_ratio / truth.damping_ratio - 1) > 0.3 and truth.trunk_com[0] - nominal.trunk_com[0] > 4e-3
+    assert abs(nominal.damping_ratio / truth.damping_ratio - 1) > 0.3
+    assert truth.trunk_com[0] - nominal.trunk_com[0] > 4e-3
     # the statics' mass carries the part of the legs' weight the trunk holds
     assert truth.trunk_mass < p["trunk_mass"] < truth.trunk_mass + 12 * SEGMENT_MASS
     assert mf.held == ("spring_scale_shoulder", "spring_scale_hip_knee")

@@ -8,7 +8,8 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 INSTALL = REPO / "install"
 # Console scripts that exist today (each issue adds its own).
-EXECUTABLES = ["ebert-modes", "ebert-bench", "ebert-up", "ebert-analyze", "ebert-sim", "ebert-bag", "hardware_bridge", "sea_torque", "tau_z", "imu_fusion", "controller", "teleop", "joy_evdev", "recorder", "state_publisher"]
+EXECUTABLES = ["ebert-modes", "ebert-bench", "ebert-up", "ebert-analyze", "ebert-sim", "ebert-bag", "hardware_bridge",
+               "sea_torque", "tau_z", "imu_fusion", "controller", "teleop", "joy_evdev", "recorder", "state_publisher"]
 
 pytestmark = pytest.mark.skipif(not INSTALL.is_dir(), reason="workspace not built (run make setup)")
 

@@ -2,12 +2,10 @@
 finished, prints how to resume and exits 130. SIGINT is sent once the first piece of work
 is done (a condition watched with a deadline, not a fixed sleep)."""
 import json
-import os
 import signal
 import sqlite3
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -91,7 +89,7 @@ def test_grid_stops_after_the_cells_in_progress_and_resumes(tmp_path):
 def test_grid_resume_runs_only_the_missing_cells():
     from ebert_control.sim.experiments import GRID, grid
 
-    done = [{"posture": "grid_%d%d%d%d" % g, "ijkl": list(g), "mode": 1, "dx_m": 0.0, "upright": True,
+    done = [{"posture": f"grid_{g[0]}{g[1]}{g[2]}{g[3]}", "ijkl": list(g), "mode": 1, "dx_m": 0.0, "upright": True,
              "forward": False} for g in GRID[1:]]
     r = grid((1,), 0.3, 1, done_cells=done)
     assert r["complete"] is True and len(r["cells"]) == 16

@@ -72,7 +72,8 @@ def matched(ex, what, publisher, subscriptions=None, readers=1):
     """Spin until the publisher sees `readers` DDS readers and each subscription a writer."""
     wait_for(lambda: publisher.get_subscription_count() >= readers
              and all(s.get_publisher_count() >= 1 for s in subscriptions or []), START, what,
-             observe=lambda: (publisher.get_subscription_count(), [s.get_publisher_count() for s in subscriptions or []]),
+             observe=lambda: (publisher.get_subscription_count(),
+                              [s.get_publisher_count() for s in subscriptions or []]),
              step=lambda: spin_for(ex, 0.02))
 
 

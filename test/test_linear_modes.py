@@ -120,4 +120,5 @@ def test_cli_linear_json(tmp_path):
     assert 0.5 < modes[0]["frequency_hz"] < modes[5]["frequency_hz"] < 20
     written = config.load("modes", out)
     assert list(written["postures"]) == ["standing"]
-    assert written["postures"]["standing"]["modes"][4]["frequency_hz"] == pytest.approx(modes[3]["frequency_hz"], abs=1e-6)
+    assert written["postures"]["standing"]["modes"][4]["frequency_hz"] == pytest.approx(modes[3]["frequency_hz"],
+                                                                                         abs=1e-6)

@@ -92,7 +92,8 @@ def test_validity_at_equilibrium_and_its_faults(solver):
     assert v.limiting == "reach" and v.margin < 0
     # tilted hard to one side: the uphill feet would pull on the ground
     rolled = solver.x_eq + np.array([0, 0, 0, 0.35, 0, 0])
-    v = nnm.ValidityChecker(model, position_limits={"shoulder": [-2, 2], "hip": [-3, 3], "knee": [-3, 3]}).check(rolled[None])
+    limits = {"shoulder": [-2, 2], "hip": [-3, 3], "knee": [-3, 3]}
+    v = nnm.ValidityChecker(model, position_limits=limits).check(rolled[None])
     assert v.normal_force_min < 0 and v.limiting == "normal_force"
     with pytest.raises(ValueError, match="unknown validity margin"):
         nnm.ValidityChecker(model, ignore=("friction",))

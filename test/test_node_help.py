@@ -10,8 +10,8 @@ from waiting import START, communicate
 
 pytest.importorskip("rclpy")
 
-from ebert_control.bringup.graph import NODES  # noqa: E402
-from ebert_control.nodes.node_help import help_text, interface, wants_help  # noqa: E402
+from ebert_control.bringup.graph import NODES
+from ebert_control.nodes.node_help import help_text, interface, wants_help
 
 COMMON = {"use_sim_time", "start_type_description_service", "cpu_affinity", "use_intra_process_comms"}
 

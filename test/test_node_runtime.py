@@ -32,7 +32,8 @@ def test_cpu_affinity_pins_every_thread_of_the_process():
     proc = subprocess.Popen(SEA + ["-p", f"cpu_affinity:=[{cpu}]"], stderr=subprocess.PIPE, text=True)
     try:
         # up: the main thread plus the DDS threads, every one pinned
-        threads = wait_for(lambda: (t := _allowed_cpus(proc.pid)) and len(t) > 3 and set(t.values()) == {str(cpu)} and t,
+        threads = wait_for(lambda: (t := _allowed_cpus(proc.pid)) and len(t) > 3
+                           and set(t.values()) == {str(cpu)} and t,
                            START, f"every thread of the node pinned to CPU {cpu}",
                            observe=lambda: (proc.poll(), _allowed_cpus(proc.pid)), interval=0.1)
         assert len(threads) > 3 and set(threads.values()) == {str(cpu)}, threads
@@ -59,7 +60,8 @@ def test_stream_inputs_are_one_deep_unless_overridden():
     try:
         default = SeaTorqueNode()
         deep = SeaTorqueNode(parameter_overrides=[Parameter("qos_overrides./link_states.subscription.depth", value=5)])
-        depth = lambda node: {s.topic_name: s.qos_profile.depth for s in node.subscriptions}  # noqa: E731
+        def depth(node):
+            return {s.topic_name: s.qos_profile.depth for s in node.subscriptions}
         assert depth(default)["/link_states"] == 1 and depth(default)["/motor_states"] == 1
         assert depth(deep)["/link_states"] == 5 and depth(deep)["/motor_states"] == 1
         from ebert_control.nodes.streams import STREAM_QOS

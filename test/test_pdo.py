@@ -43,7 +43,7 @@ def test_tpdo2_layout():
 
 def test_mapping_entries_match_layouts():
     # index << 16 | subindex << 8 | bits; the byte sizes add up to the struct sizes
-    for plan, layout in zip(pdo.CAN_PDOS, (pdo.RPDO1, pdo.RPDO2, pdo.TPDO1, pdo.TPDO2)):
+    for plan, layout in zip(pdo.CAN_PDOS, (pdo.RPDO1, pdo.RPDO2, pdo.TPDO1, pdo.TPDO2), strict=True):
         assert plan.bits // 8 == layout.size <= 8
     assert [e >> 16 for e in pdo.TPDO1_MAPPING] == [0x6064, 0x606C]
     assert [e >> 16 for e in pdo.TPDO2_MAPPING] == [0x6041, 0x6061, 0x603F, 0x6077]

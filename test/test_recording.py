@@ -111,7 +111,8 @@ def test_sigterm_leaves_a_readable_bag(tmp_path):
         probe.create_subscription(JointState, "motor_states", lambda data: seen.append(1), RECORD_QOS, raw=True)
         pub = subprocess.Popen([sys.executable, *PUBLISHER, "20", "motor_states"], stdout=subprocess.PIPE, text=True)
         wait_for(lambda: len(seen) >= 2000, START + EVENT, "2000 motor_states streamed (2 s of it)",
-                 observe=lambda: (len(seen), pub.poll(), rec.poll()), step=lambda: rclpy.spin_once(probe, timeout_sec=0.05))
+                 observe=lambda: (len(seen), pub.poll(), rec.poll()),
+                 step=lambda: rclpy.spin_once(probe, timeout_sec=0.05))
         # the recorder matches the publisher on its own discovery: wait until its own
         # metadata.yaml (refreshed as chunks reach the disk) shows the stream being written
         wait_for(lambda: _recorded_so_far(bag, "/motor_states") > 500, START + EVENT,

@@ -77,7 +77,7 @@ def test_pinocchio_model_matches_analytic_kinematics(robot):
     x = np.array([0.01, -0.02, 0.19, 0.05, -0.04, 0.1])
     config = urdf.pinocchio_configuration(model, x[:3], rot_rpy(x[3:]), trunk.joints(x))
     pin.framesForwardKinematics(model, data, config)
-    for leg, foot in zip(R.LEGS, trunk.feet):
+    for leg, foot in zip(R.LEGS, trunk.feet, strict=True):
         np.testing.assert_allclose(data.oMf[model.getFrameId(f"{leg}_foot")].translation, foot, atol=1e-12)
     # trunk inertia carried over: total mass, COM
     assert pin.computeTotalMass(model) == pytest.approx(robot.trunk_mass)

@@ -102,7 +102,7 @@ def test_late_joiners_get_the_description_and_static_transforms(recorded, robot)
     assert seen.get("description") == urdf.generate(robot), "robot_description not received by a late joiner"
     frames = {(t.header.frame_id, t.child_frame_id) for t in seen["static"].transforms}
     assert ("base_link", "imu_link") in frames and ("base_link", "trunk") in frames
-    assert {("%s_shank" % leg, "%s_foot" % leg) for leg in LEGS} <= frames
+    assert {(f"{leg}_shank", f"{leg}_foot") for leg in LEGS} <= frames
 
 
 @pytest.mark.ros_graph

@@ -163,7 +163,7 @@ def test_limiter_invariants_over_100k_random_cycles_of_the_bridge_path(robot):
     lim = _setup(robot)
     target, prev, q, _ = _random_cycles(robot, lim, 130_000, 10)
     assert len(q) >= 100_000
-    out = np.array([lim.limit(t, p, l)[0] for t, p, l in zip(target, prev, q)])
+    out = np.array([lim.limit(t, p, qi)[0] for t, p, qi in zip(target, prev, q, strict=True)])
     _check_invariants(lim, target, prev, q, out)
 
 
@@ -172,7 +172,7 @@ def test_limiter_moves_a_joint_whose_target_is_reachable(robot):
     the velocity-limited target exactly (most random small steps)."""
     lim = _setup(robot)
     target, prev, q, _ = _random_cycles(robot, lim, 50_000, 11)
-    out = np.array([lim.apply(t, p, l) for t, p, l in zip(target, prev, q)])
+    out = np.array([lim.apply(t, p, qi) for t, p, qi in zip(target, prev, q, strict=True)])
     full = np.minimum(np.maximum(np.clip(target, lim.lower, lim.upper), prev - lim.step), prev + lim.step)
     tau_full = np.abs((full - q).reshape(-1, 4, 3) @ lim.k_leg.T).max(axis=(1, 2))
     ok = tau_full <= lim.deflection_limit
@@ -210,7 +210,7 @@ def test_limiter_yields_when_the_link_pushed_the_spring_over_the_limit(robot):
     assert reduced.mean() > 0.5                   # it does move (blocked only at a position limit)
     # the bridge's path too
     some = slice(0, 20_000)
-    out2 = np.array([lim.apply(t, p, l) for t, p, l in zip(target[some], prev[some], q[some])])
+    out2 = np.array([lim.apply(t, p, qi) for t, p, qi in zip(target[some], prev[some], q[some], strict=True)])
     t2 = (out2 - q[some]).reshape(-1, 4, 3) @ lim.k_leg.T
     assert np.all(np.abs(t2) <= np.maximum(np.abs(t0[some]), L) + 1e-9)
     assert np.abs(out2 - prev[some]).max() <= lim.step + 1e-12

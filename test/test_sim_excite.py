@@ -1,15 +1,17 @@
 """MuJoCo, pinned feet: each mode excited from rest with the published simulation parameters
 (the fast modes' velocity limit raised to 5 rad/s) settles into an oscillation at its linear
 frequency; the bang-bang fires at turning points; without the controller it decays."""
+import itertools
+
 import numpy as np
 import pytest
 
 pytest.importorskip("mujoco")
 
-from ebert_control.analysis.run import amplitude  # noqa: E402
-from ebert_control.control.controller import Controller, Params  # noqa: E402
-from ebert_control.sim.experiments import excite  # noqa: E402
-from ebert_control.sim.model import anatomical, mjcf, robot_coords  # noqa: E402
+from ebert_control.analysis.run import amplitude
+from ebert_control.control.controller import Controller, Params
+from ebert_control.sim.experiments import excite
+from ebert_control.sim.model import anatomical, mjcf, robot_coords
 
 
 def test_model_generation_refuses_bad_options(robot):
@@ -154,10 +156,10 @@ def test_simulation_commands_go_through_the_bridge_limiter(robot):
     sim.run(ctl, proj, 1.0, limiter=Spy(), record=())
     assert len(calls) == 1000
     np.testing.assert_array_equal(calls[0][1], first)
-    for (_, _, _, out), (_, prev, _, _) in zip(calls, calls[1:]):
+    for (_, _, _, out), (_, prev, _, _) in itertools.pairwise(calls):
         np.testing.assert_array_equal(prev, out)                # the output is what was applied
     np.testing.assert_array_equal(sim.theta, calls[-1][3])
-    target, prev, q, out = (np.array(x) for x in zip(*calls))
+    target, prev, q, out = (np.array(x) for x in zip(*calls, strict=True))
     tau = np.abs((out - q).reshape(-1, 4, 3) @ real.k_leg.T)
     assert tau.max() <= 2.5 + 1e-9
     assert np.mean(np.any(np.abs(out - np.clip(target, real.lower, real.upper)) > 1e-12, axis=1)) > 0.1  # it acted

@@ -9,10 +9,10 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-import mujoco  # noqa: E402
+import mujoco
 
-from ebert_control.sim import robust  # noqa: E402
-from ebert_control.sim.simulator import Simulation  # noqa: E402
+from ebert_control.sim import robust
+from ebert_control.sim.simulator import Simulation
 
 
 def test_sampler_stays_in_its_ranges_covers_them_and_is_seeded():

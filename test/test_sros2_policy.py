@@ -26,7 +26,8 @@ def _rules():
 def test_enclaves_and_what_each_may_do():
     rules = _rules()
     assert {r[0] for r in rules} == {"/ebert/control", "/ebert/teleop", "/ebert/observer"}
-    assert [r[:2] for r in rules if r[3] == "publish" and r[4] == "motor_commands"] == [("/ebert/control", "controller")]
+    assert [r[:2] for r in rules
+            if r[3] == "publish" and r[4] == "motor_commands"] == [("/ebert/control", "controller")]
     bridge = {r[4] for r in rules if r[1] == "hardware_bridge" and r[3] == "reply"}
     assert {"~/enable", "~/disable", "~/e_stop", "~/reset_e_stop", "~/change_state"} <= bridge
     servers = {(r[0], r[1]) for r in rules if r[3] == "reply"}

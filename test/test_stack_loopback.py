@@ -38,22 +38,29 @@ def stack():
 def test_chain_runs_and_excite_commands_stay_within_limits(stack, robot):
     nodes, probe, ex = stack
     rec = {k: [] for k in ("cmd", "link", "tau", "power", "proj", "twist", "imu", "signal")}
-    stamp = lambda m: m.header.stamp.sec + m.header.stamp.nanosec * 1e-9  # noqa: E731
+    def stamp(m):
+        return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
     # every command (a deep queue): the step bound below holds between consecutive ones
     from ebert_control.nodes.recorder import RECORD_QOS
 
-    probe.create_subscription(JointState, "motor_commands", lambda m: rec["cmd"].append((time.monotonic(), np.array(m.position), stamp(m))), RECORD_QOS)
-    probe.create_subscription(JointState, "link_states", lambda m: rec["link"].append((time.monotonic(), np.array(m.position))), STREAM_QOS)
+    probe.create_subscription(JointState, "motor_commands",
+                              lambda m: rec["cmd"].append((time.monotonic(), np.array(m.position), stamp(m))),
+                              RECORD_QOS)
+    probe.create_subscription(JointState, "link_states",
+                              lambda m: rec["link"].append((time.monotonic(), np.array(m.position))), STREAM_QOS)
     probe.create_subscription(JointState, "joint_torques", lambda m: rec["tau"].append(stamp(m)), STREAM_QOS)
     probe.create_subscription(SeaPower, "sea_power", lambda m: rec["power"].append(m.stale), STREAM_QOS)
-    probe.create_subscription(ModeProjection, "mode_projection", lambda m: rec["proj"].append((stamp(m), m.stale)), STREAM_QOS)
+    probe.create_subscription(ModeProjection, "mode_projection", lambda m: rec["proj"].append((stamp(m), m.stale)),
+                              STREAM_QOS)
     probe.create_subscription(TwistStamped, "trunk/twist", lambda m: rec["twist"].append(stamp(m)), STREAM_QOS)
     probe.create_subscription(Imu, "imu/data", lambda m: rec["imu"].append(m), STREAM_QOS)
     probe.create_subscription(ControlSignal, "control_signal", lambda m: rec["signal"].append(m), STREAM_QOS)
 
     b = nodes["hardware_bridge"].bridge
-    step = lambda: spin_for(ex, 0.05)  # noqa: E731
-    wait_for(lambda: b.board.parser.frames > 0 and rec["link"], START, "a sensor-board frame and link_states at the probe",
+    def step():
+        return spin_for(ex, 0.05)
+    wait_for(lambda: b.board.parser.frames > 0 and rec["link"], START,
+             "a sensor-board frame and link_states at the probe",
              observe=lambda: (b.board.parser.frames, {k: len(v) for k, v in rec.items()}), step=step)
     ok, why = nodes["hardware_bridge"].enable()
     assert ok, why
@@ -64,7 +71,8 @@ def test_chain_runs_and_excite_commands_stay_within_limits(stack, robot):
     assert res[0].successful, res[0].reason
     for v in rec.values():
         v.clear()
-    counts = lambda: {k: len(v) for k, v in rec.items()}  # noqa: E731
+    def counts():
+        return {k: len(v) for k, v in rec.items()}
     wait_for(lambda: min(counts().values()) > 300 and any(abs(s.theta_z) > 0 for s in rec["signal"]), EVENT,
              "300 messages of every stream, the excitation pushing", observe=counts, step=step)
 

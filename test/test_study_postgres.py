@@ -11,11 +11,10 @@ import time
 import warnings
 
 import pytest
-
-from ebert_control.sim import optimise as opt
-
 from pg_cluster import Cluster, unavailable
 from waiting import wait_for
+
+from ebert_control.sim import optimise as opt
 
 optuna = pytest.importorskip("optuna")
 
@@ -68,7 +67,8 @@ def test_a_worker_killed_mid_trial_leaves_the_study_consistent(postgres, tmp_pat
         b = _cli(postgres, tmp_path / "b", B_TRIALS)
         wait_for(lambda: [t for t in _trials(postgres) if t.state == S.COMPLETE and t.user_attrs["worker"] != a_tag],
                  120, "a trial completed by worker B (both adding trials to one study)",
-                 lambda: [(t.number, t.state.name, t.user_attrs.get("worker")) for t in _trials(postgres)], interval=0.2)
+                 lambda: [(t.number, t.state.name, t.user_attrs.get("worker")) for t in _trials(postgres)],
+                 interval=0.2)
         wait_for(lambda: [t for t in _trials(postgres) if t.state == S.RUNNING and t.params
                           and t.user_attrs.get("worker") == a_tag],
                  30, "worker A in a trial with its parameters drawn",
@@ -91,8 +91,9 @@ def test_a_worker_killed_mid_trial_leaves_the_study_consistent(postgres, tmp_pat
     killed = unfinished[0]
     assert [t.number for t in trials if t.state in (S.RUNNING, S.WAITING)] == [], \
         [(t.number, t.state.name) for t in trials]
+    # the dead worker's trial, marked failed
     assert by[killed.number].state == S.FAIL, \
-        [(t.number, t.state.name, t.user_attrs.get("worker")) for t in trials]    # the dead worker's trial, marked failed
+        [(t.number, t.state.name, t.user_attrs.get("worker")) for t in trials]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         retries = [t for t in trials if optuna.storages.RetryHeartbeatStaleTrialCallback.retried_trial_number(t)

@@ -68,8 +68,8 @@ def test_step_runs_the_rows_of_the_given_controller_file(tmp_path):
 
 def test_up_refuses_a_bad_controller_file_before_starting(tmp_path):
     bad = _controller_file(tmp_path, lambda d: d["common"].update(tau_eq="guessed"))
-    p = subprocess.run([sys.executable, "-m", "ebert_control.cli.up", "--controller-config", str(bad), "--duration", "1"],
-                       capture_output=True, text=True, timeout=60)
+    p = subprocess.run([sys.executable, "-m", "ebert_control.cli.up", "--controller-config", str(bad),
+                        "--duration", "1"], capture_output=True, text=True, timeout=60)
     assert p.returncode == 2, p.stderr[-2000:]
     last = [ln for ln in p.stderr.splitlines() if ln.strip()][-1]
     assert last.startswith(f"ebert-up: {bad}: key 'common.tau_eq'") and "guessed" in last, p.stderr[-2000:]
@@ -80,7 +80,8 @@ def test_the_model_hash_follows_values_not_layout(tmp_path):
     base = opt.model_hash()
     with config.use_file("controller", _controller_file(tmp_path, lambda d: None, "same.yaml")):
         assert opt.model_hash() == base                        # same values, other layout, no comments
-    changed = _controller_file(tmp_path, lambda d: d["profiles"]["sim"]["locomotion"][1].update(theta_hat=0.06), "c.yaml")
+    changed = _controller_file(tmp_path, lambda d: d["profiles"]["sim"]["locomotion"][1].update(theta_hat=0.06),
+                               "c.yaml")
     with config.use_file("controller", changed):
         assert opt.model_hash() != base
     assert opt.model_hash() == base

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("rclpy")
-from ebert_control.cli.up import build_parser, enable_at_start, effective_transport  # noqa: E402
+from ebert_control.cli.up import build_parser, effective_transport, enable_at_start
 
 
 @pytest.mark.parametrize("argv, transport, expected", [

@@ -11,7 +11,6 @@ import subprocess
 import sys
 import time
 
-import numpy as np
 import pytest
 from waiting import EVENT, START, communicate, wait_for
 
@@ -58,8 +57,8 @@ def run(tmp_path_factory):
     params = tmp_path_factory.mktemp("up_composed") / "imu_fusion.yaml"
     params.write_text(f"imu_fusion:\n  ros__parameters:\n    max_age: {MAX_AGE_S}\n")
     proc = subprocess.Popen([sys.executable, "-m", "ebert_control.cli.up", "--composed", "--mode", "3",
-                             "--excite", "60", "--allow-rigid", "--params-file", str(params)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                             "--excite", "60", "--allow-rigid", "--params-file", str(params)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     rclpy.init()
     node = rclpy.create_node("up_probe")
     stamps = {t: [] for t in TOPICS}
@@ -77,13 +76,16 @@ def run(tmp_path_factory):
 
     ex = EventsExecutor()
     ex.add_node(node)
-    step = lambda: spin_for(ex, 0.2)  # noqa: E731
-    counts = lambda: {t: len(v) for t, v in stamps.items()}  # noqa: E731
+    def step():
+        return spin_for(ex, 0.2)
+    def counts():
+        return {t: len(v) for t, v in stamps.items()}
     try:
         wait_for(lambda: len(stamps["control_signal"]) >= 200 or proc.poll() is not None, START,
                  "200 control_signal messages (up, enabled, exciting, discovered)", observe=counts, step=step)
         t0 = time.time_ns() + 1_000_000_000       # a second after that: steady state
-        after = lambda t: [s for s in stamps["motor_states"][-2 * WINDOW:] if s >= t]  # noqa: E731
+        def after(t):
+            return [s for s in stamps["motor_states"][-2 * WINDOW:] if s >= t]
         wait_for(lambda: len(after(t0)) > WINDOW or proc.poll() is not None, EVENT,
                  f"{WINDOW} bridge cycles after the start of the window", observe=counts, step=step)
         t1 = sorted(after(t0))[WINDOW] if proc.poll() is None else t0 + 1

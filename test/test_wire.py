@@ -60,7 +60,8 @@ def _codecs():
                                                             *rng.normal(size=(3, 12))]),
         "link_states": (wire.joint_state_codec(effort=False), lambda: [1, 2, *rng.normal(size=(2, 12))]),
         "joint_torques": (wire.joint_state_codec(position=False, velocity=False), lambda: [3, 4, rng.normal(size=12)]),
-        "imu": (wire.imu_codec("imu_link", {"orientation_covariance": [0.1] * 9}), lambda: [5, 6, *rng.normal(size=10)]),
+        "imu": (wire.imu_codec("imu_link", {"orientation_covariance": [0.1] * 9}),
+                lambda: [5, 6, *rng.normal(size=10)]),
         "twist": (wire.twist_codec("base_link"), lambda: [7, 8, *rng.normal(size=6)]),
         "projection": (wire.mode_projection_codec(), lambda: [9, 10, 3, 0.25, -0.5, True]),
         "power": (wire.sea_power_codec(), lambda: [11, 12, 1.5, -2.5, False]),
@@ -77,14 +78,14 @@ def test_codec_round_trips_through_rclpy(name):
         data = codec.encode(*v)
         msg = deserialize_message(data, codec.msg_type)           # what any typed subscriber sees
         assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (v[0], v[1])
-        for (path, code, count, _), expected in zip(codec._layout, v):
+        for (path, _, _, _), expected in zip(codec._layout, v, strict=True):
             got = wire._get(msg, path)
             np.testing.assert_array_equal(np.asarray(got), np.asarray(expected), err_msg=path)
         # and a message rclpy serialized is read in place, to the same values
         before = codec.fast
         decoded = codec.decode(serialize_message(msg))
         assert codec.fast == before + 1
-        for got, expected in zip(decoded, v):
+        for got, expected in zip(decoded, v, strict=True):
             np.testing.assert_array_equal(np.asarray(got), np.asarray(expected))
     if codec.msg_type is JointState:
         assert list(msg.name) == list(JOINT_NAMES)

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import subprocess
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 # Deadlines sized for a loaded 2-core machine: far above what anything takes on an idle one.
 START = 60.0          # s: a process or a node coming up, discovery, a service appearing
@@ -63,4 +64,5 @@ def communicate(proc: subprocess.Popen, timeout: float, what: str) -> tuple[Any,
         proc.kill()
         out, err = proc.communicate()
         tail = (err or b"")[-2000:] if not isinstance(err, str) else err[-2000:]
-        raise WaitTimeout(f"timed out after {timeout:.0f} s waiting for {what} (killed); stderr ends: {tail!r}") from None
+        raise WaitTimeout(f"timed out after {timeout:.0f} s waiting for {what} (killed); "
+                          f"stderr ends: {tail!r}") from None
