@@ -43,7 +43,7 @@ def unavailable() -> str | None:
         if shutil.which("runuser") is None:
             return "running as root and there is no runuser to start the server as 'postgres'"
     try:
-        import psycopg2  # noqa: F401
+        import psycopg2  # noqa: F401 - imported to learn whether the driver loads
     except ImportError:
         return "no PostgreSQL driver for SQLAlchemy (psycopg2-binary, requirements/python.txt)"
     return None

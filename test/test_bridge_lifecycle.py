@@ -7,15 +7,16 @@ import time
 
 import pytest
 
-rclpy = pytest.importorskip("rclpy")
-from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
-from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
+pytest.importorskip("rclpy")
+import rclpy
+from lifecycle_msgs.srv import ChangeState, GetState
+from rclpy.lifecycle import TransitionCallbackReturn
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
 
-from ebert_control.bridge.core import BridgeState  # noqa: E402
-from ebert_control.drives.cia402 import State  # noqa: E402
-from ebert_control.nodes.spinning import make_executor  # noqa: E402
+from ebert_control.bridge.core import BridgeState
+from ebert_control.drives.cia402 import State
+from ebert_control.nodes.spinning import make_executor
 
 SUCCESS = TransitionCallbackReturn.SUCCESS
 

@@ -11,8 +11,9 @@ import pytest
 import yaml
 from waiting import EVENT, START, wait_for
 
-rclpy = pytest.importorskip("rclpy")
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+pytest.importorskip("rclpy")
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 
 pytestmark = pytest.mark.ros_graph
 

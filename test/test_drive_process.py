@@ -20,8 +20,9 @@ from ebert_control.bridge.core import BridgeState, make_loopback
 from ebert_control.drives.cia402 import State
 from ebert_control.robot import JOINT_NAMES
 
-rclpy = pytest.importorskip("rclpy")
-from std_srvs.srv import Trigger  # noqa: E402
+pytest.importorskip("rclpy")
+import rclpy
+from std_srvs.srv import Trigger
 
 
 def events(path):

@@ -8,17 +8,19 @@ import pytest
 import yaml
 from waiting import EVENT, wait_for
 
-rclpy = pytest.importorskip("rclpy")
-pytestmark = pytest.mark.ros_graph
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from geometry_msgs.msg import Twist  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
+pytest.importorskip("rclpy")
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist
+from rclpy.parameter import Parameter
 
-from ebert_control import config  # noqa: E402
-from ebert_control.nodes.configuration import StartupError  # noqa: E402
-from ebert_control.nodes.spinning import make_executor  # noqa: E402
-from ebert_control.sim import gaitmap as gm  # noqa: E402
-from ebert_control.sim.optimise import code_version, model_hash  # noqa: E402
+from ebert_control import config
+from ebert_control.nodes.configuration import StartupError
+from ebert_control.nodes.spinning import make_executor
+from ebert_control.sim import gaitmap as gm
+from ebert_control.sim.optimise import code_version, model_hash
+
+pytestmark = pytest.mark.ros_graph
 
 REPO = Path(__file__).resolve().parent.parent
 OPTIMISED = REPO / "config" / "controller_optimised.yaml"

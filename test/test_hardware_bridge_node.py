@@ -11,15 +11,16 @@ import pytest
 import yaml
 from waiting import EVENT, START, wait_for
 
-rclpy = pytest.importorskip("rclpy")
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from sensor_msgs.msg import Imu, JointState  # noqa: E402
-from std_msgs.msg import Bool  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
+pytest.importorskip("rclpy")
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
 
-from ebert_control import config  # noqa: E402
-from ebert_control.nodes.streams import STREAM_QOS  # noqa: E402
-from ebert_control.robot import JOINT_NAMES, default  # noqa: E402
+from ebert_control import config
+from ebert_control.nodes.streams import STREAM_QOS
+from ebert_control.robot import JOINT_NAMES, default
 
 pytestmark = pytest.mark.ros_graph
 

@@ -8,17 +8,19 @@ import numpy as np
 import pytest
 import yaml
 
-rclpy = pytest.importorskip("rclpy")
-pytestmark = pytest.mark.ros_graph
-from ebert_msgs.msg import ControlSignal  # noqa: E402
-from geometry_msgs.msg import TwistStamped  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from sensor_msgs.msg import Imu, JointState  # noqa: E402
+pytest.importorskip("rclpy")
+import rclpy
+from ebert_msgs.msg import ControlSignal
+from geometry_msgs.msg import TwistStamped
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Imu, JointState
 
-from ebert_control import config  # noqa: E402
-from ebert_control.nodes.spinning import make_executor  # noqa: E402
-from ebert_control.nodes.streams import STREAM_QOS  # noqa: E402
-from ebert_control.nodes.wire import control_signal_codec, joint_state_codec, raw_imu_codec  # noqa: E402
+from ebert_control import config
+from ebert_control.nodes.spinning import make_executor
+from ebert_control.nodes.streams import STREAM_QOS
+from ebert_control.nodes.wire import control_signal_codec, joint_state_codec, raw_imu_codec
+
+pytestmark = pytest.mark.ros_graph
 
 
 @pytest.fixture

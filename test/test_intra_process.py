@@ -4,13 +4,14 @@ other processes' publishers still heard, and nothing left behind by a destroyed 
 import pytest
 from waiting import EVENT, START, wait_for
 
-rclpy = pytest.importorskip("rclpy")
-from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
+pytest.importorskip("rclpy")
+import rclpy
+from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
 
-from ebert_control.nodes.spinning import make_executor, spin_for  # noqa: E402
-from ebert_control.nodes.streams import STREAM_QOS, StreamNode, stream_publisher, stream_subscription  # noqa: E402
+from ebert_control.nodes.spinning import make_executor, spin_for
+from ebert_control.nodes.streams import STREAM_QOS, StreamNode, stream_publisher, stream_subscription
 
 pytestmark = pytest.mark.ros_graph
 

@@ -7,14 +7,16 @@ import time
 
 import pytest
 
-rclpy = pytest.importorskip("rclpy")
-pytestmark = pytest.mark.ros_graph
+pytest.importorskip("rclpy")
 pytest.importorskip("mujoco")
-from ebert_msgs.msg import ControlSignal  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
+import rclpy
+from ebert_msgs.msg import ControlSignal
+from rclpy.parameter import Parameter
 
-from ebert_control.bringup.graph import Graph, chain_specs, in_process  # noqa: E402
-from ebert_control.nodes.streams import STREAM_QOS  # noqa: E402
+from ebert_control.bringup.graph import Graph, chain_specs, in_process
+from ebert_control.nodes.streams import STREAM_QOS
+
+pytestmark = pytest.mark.ros_graph
 
 
 def test_kick_from_rest_in_all_six_modes_behind_the_bridge(tmp_path):

@@ -2,8 +2,9 @@
 import pytest
 from waiting import START, wait_for
 
-rclpy = pytest.importorskip("rclpy")
-from ebert_msgs.msg import ControllerState, ControlSignal, ModeProjection, SeaPower  # noqa: E402
+pytest.importorskip("rclpy")
+import rclpy
+from ebert_msgs.msg import ControllerState, ControlSignal, ModeProjection, SeaPower
 
 pytestmark = pytest.mark.ros_graph
 

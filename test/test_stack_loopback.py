@@ -8,15 +8,16 @@ import numpy as np
 import pytest
 from waiting import EVENT, START, wait_for
 
-rclpy = pytest.importorskip("rclpy")
-from ebert_msgs.msg import ControlSignal, ModeProjection, SeaPower  # noqa: E402
-from geometry_msgs.msg import TwistStamped  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from sensor_msgs.msg import Imu, JointState  # noqa: E402
+pytest.importorskip("rclpy")
+import rclpy
+from ebert_msgs.msg import ControlSignal, ModeProjection, SeaPower
+from geometry_msgs.msg import TwistStamped
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Imu, JointState
 
-from ebert_control.bringup.graph import Graph, chain_specs  # noqa: E402
-from ebert_control.nodes.spinning import spin_for  # noqa: E402
-from ebert_control.nodes.streams import STREAM_QOS  # noqa: E402
+from ebert_control.bringup.graph import Graph, chain_specs
+from ebert_control.nodes.spinning import spin_for
+from ebert_control.nodes.streams import STREAM_QOS
 
 pytestmark = pytest.mark.ros_graph
 

@@ -9,15 +9,17 @@ import time
 import pytest
 from waiting import EVENT, wait_for
 
-rclpy = pytest.importorskip("rclpy")
-pytestmark = pytest.mark.ros_graph
-from ebert_msgs.msg import ControllerState  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from sensor_msgs.msg import Joy  # noqa: E402
-from std_msgs.msg import Bool  # noqa: E402
+pytest.importorskip("rclpy")
+import rclpy
+from ebert_msgs.msg import ControllerState
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Joy
+from std_msgs.msg import Bool
 
-from ebert_control.nodes.spinning import make_executor  # noqa: E402
-from ebert_control.nodes.streams import LATCHED_QOS  # noqa: E402
+from ebert_control.nodes.spinning import make_executor
+from ebert_control.nodes.streams import LATCHED_QOS
+
+pytestmark = pytest.mark.ros_graph
 
 A, B, X, Y, LB = 0, 1, 2, 3, 4
 

@@ -14,12 +14,13 @@ import time
 import pytest
 from waiting import EVENT, START, communicate, wait_for
 
-rclpy = pytest.importorskip("rclpy")
-from ebert_msgs.msg import ControlSignal, ModeProjection, SeaPower  # noqa: E402
-from geometry_msgs.msg import TwistStamped  # noqa: E402
-from sensor_msgs.msg import Imu, JointState  # noqa: E402
+pytest.importorskip("rclpy")
+import rclpy
+from ebert_msgs.msg import ControlSignal, ModeProjection, SeaPower
+from geometry_msgs.msg import TwistStamped
+from sensor_msgs.msg import Imu, JointState
 
-from ebert_control.nodes.recorder import RECORD_QOS  # noqa: E402
+from ebert_control.nodes.recorder import RECORD_QOS
 
 pytestmark = pytest.mark.ros_graph
 

@@ -20,14 +20,15 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from provenance import commit
+
+from ebert_control.analysis.run import eta, whole_cycles
+from ebert_control.robot import default
+from ebert_control.sim import experiments as ex
+
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from provenance import commit  # noqa: E402
-
-from ebert_control.analysis.run import eta, whole_cycles  # noqa: E402
-from ebert_control.robot import default  # noqa: E402
-from ebert_control.sim import experiments as ex  # noqa: E402
 
 ENCODER_STEP = 2 * np.pi / 2 ** 14        # rad: the 14-bit motor encoders and link hall sensors
 

@@ -20,16 +20,17 @@ import sys
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from provenance import commit
+
+from ebert_control import config
+from ebert_control.control.controller import table_values
+from ebert_control.robot import default
+from ebert_control.sim import robust
+from ebert_control.sim.experiments import step
+
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from provenance import commit  # noqa: E402
-
-from ebert_control import config  # noqa: E402
-from ebert_control.control.controller import table_values  # noqa: E402
-from ebert_control.robot import default  # noqa: E402
-from ebert_control.sim import robust  # noqa: E402
-from ebert_control.sim.experiments import step  # noqa: E402
 
 SOURCES = (("published", "controller.yaml"), ("optimised", "controller_optimised.yaml"),
            ("robust", "controller_robust.yaml"))

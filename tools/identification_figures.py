@@ -20,12 +20,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ebert_control import config  # noqa: E402
-from ebert_control import robot as R  # noqa: E402
-from ebert_control.identification import fake  # noqa: E402
-from ebert_control.identification import fit as F  # noqa: E402
-from ebert_control.identification import modes as M  # noqa: E402
-from ebert_control.identification import springs as S  # noqa: E402
+from ebert_control import config
+from ebert_control import robot as R
+from ebert_control.identification import fake
+from ebert_control.identification import fit as F
+from ebert_control.identification import modes as M
+from ebert_control.identification import springs as S
 
 STIFFNESS, COM_SHIFT, DAMPING = 0.92, (0.005, 0.0, 0.0), 1.5
 

@@ -10,10 +10,11 @@ import argparse
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ebert_control import params  # noqa: E402 (the checkout's package, whatever is installed)
+from ebert_control import params  # the checkout's package, whatever is installed
+
+ROOT = Path(__file__).resolve().parent.parent
 
 DOC = ROOT / "docs" / "interfaces.md"
 BEGIN = "<!-- BEGIN parameters: written by tools/param_tables.py from ebert_control/params.py -->"

@@ -20,11 +20,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from ebert_control import config  # noqa: E402
-from ebert_control.estimation.projection import projector_from_modes  # noqa: E402
-from ebert_control.robot import default  # noqa: E402
+from ebert_control import config
+from ebert_control.estimation.projection import projector_from_modes
+from ebert_control.robot import default
 
 
 def main(argv=None) -> int:

@@ -20,12 +20,13 @@ import sys
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from provenance import commit
+
+from ebert_control.sim import robust
+
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from provenance import commit  # noqa: E402
-
-from ebert_control.sim import robust  # noqa: E402
 
 
 def one(args):

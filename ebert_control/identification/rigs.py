@@ -19,7 +19,9 @@ COMMAND_PERIOD = 0.004       # s between motor commands over ROS (the bridge hol
 
 
 def _samples(rows) -> Samples:
-    arr = [np.array(c) for c in zip(*rows, strict=True)] if rows else [np.zeros((0, N_JOINTS))] * 4 + [np.zeros((0, 3))] * 2
+    if not rows:
+        return Samples(*([np.zeros((0, N_JOINTS))] * 4 + [np.zeros((0, 3))] * 2))
+    arr = [np.array(c) for c in zip(*rows, strict=True)]
     return Samples(*arr)
 
 
@@ -151,7 +153,8 @@ class RosRig(Rig):
         self.srv_disable = self.node.create_client(Trigger, f"{self.bridge_node}/disable")
         self.Trigger = Trigger
         self.JointState = JointState
-        self._last = {"q": np.zeros(N_JOINTS), "qd": np.zeros(N_JOINTS), "gyro": np.zeros(3), "accel": np.full(3, np.nan)}
+        self._last = {"q": np.zeros(N_JOINTS), "qd": np.zeros(N_JOINTS), "gyro": np.zeros(3),
+                      "accel": np.full(3, np.nan)}
 
     def close(self) -> None:
         self.node.destroy_node()

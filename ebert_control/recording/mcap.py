@@ -125,7 +125,8 @@ def summary(data_end_offset: int, schemas: list[bytes], channels: list[bytes], c
         meta_index.append((data_end_offset + len(out), len(rec), name))
         out += rec
     out += _record(OP_DATA_END, struct.pack("<I", 0))
-    pos = lambda: data_end_offset + len(out)  # noqa: E731
+    def pos():
+        return data_end_offset + len(out)
     groups = []
     for op, recs in ((OP_SCHEMA, schemas), (OP_CHANNEL, channels)):
         if recs:
