@@ -23,6 +23,7 @@ from pathlib import Path
 
 from ..errors import EXIT_INVALID, UsageError, main_guard
 from ..identification import commission as C
+from ..params import PLANTS
 from ..robot import calibration_path, load
 
 PROMPT = "Step {step} MOVES the robot: {what}. Keep clear, hand on the e-stop. Type go to continue: "
@@ -138,7 +139,7 @@ def main(argv=None) -> int:
     ap.add_argument("--status", action="store_true", help="show the state and exit")
     ap.add_argument("--robot", help="robot description (default config/robot.yaml)")
     ap.add_argument("--bridge", default="/hardware_bridge", help="the hardware_bridge node's name")
-    ap.add_argument("--fake", choices=("sim", "rigid"),
+    ap.add_argument("--fake", choices=PLANTS,              # the hardware_bridge's loopback plants
                     help="run against the in-process loopback with this plant instead of a running bridge")
     args = ap.parse_args(argv)
     return main_guard("ebert-commission", _main, args)
