@@ -45,26 +45,24 @@ def write_map(path, speeds=(0.02, 0.06)):
 
 @pytest.fixture
 def graph(tmp_path):
-    from ebert_control.nodes.controller import ControllerNode
-    from ebert_control.nodes.gait import GaitNode
+    from ebert_control.bringup.graph import Graph, NodeSpec
 
     path, row = write_map(tmp_path / "gaitmap.yaml")
     rclpy.init()
-    ex = make_executor("single")
-    ctl = ControllerNode(parameter_overrides=[Parameter("profile", value="sim")])
-    gait = GaitNode(parameter_overrides=[Parameter("gaitmap", value=str(path)), Parameter("cmd_vel_timeout", value=0.3),
-                                         Parameter("wind_s", value=0.3), Parameter("decay_s", value=0.2)])
+    graph = Graph([NodeSpec("controller", {"profile": "sim"}),
+                   NodeSpec("gait", {"gaitmap": str(path), "cmd_vel_timeout": 0.3, "wind_s": 0.3, "decay_s": 0.2})],
+                  executor="single").build()
+    ex, ctl = graph.executor, graph.node("controller")
     probe = rclpy.create_node("gait_probe")
     diags = []
     probe.create_subscription(DiagnosticArray, "/diagnostics",
                               lambda m: diags.extend(s for s in m.status if s.name == "gait: selector"), 10)
     pub = probe.create_publisher(Twist, "cmd_vel", 10)
-    for n in (ctl, gait, probe):
-        ex.add_node(n)
+    ex.add_node(probe)
     yield ex, ctl, pub, diags, row
-    for n in (ctl, gait, probe):
-        ex.remove_node(n)
-        n.destroy_node()
+    ex.remove_node(probe)
+    probe.destroy_node()
+    graph.close()
     rclpy.shutdown()
 
 

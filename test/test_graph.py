@@ -60,11 +60,14 @@ def test_teardown_goes_in_reverse_order_of_construction_once(ros):
         ex = graph.executor
         assert set(ex.get_nodes()) == set(graph.nodes)
         graph.spin_for(0.2)
+        graph.add(NodeSpec("teleop", factory=_recording("teleop", log)))    # built last: torn down first
+        assert graph.node("teleop") in ex.get_nodes()
         assert log == []
-    assert log == [(call, n) for n in reversed(CHAIN) for call in ("on_shutdown", "destroy_node")]
+    built = [*CHAIN, "teleop"]
+    assert log == [(call, n) for n in reversed(built) for call in ("on_shutdown", "destroy_node")]
     assert graph.nodes == [] and graph.executor is None and ex.get_nodes() == []
     graph.close()                                    # a second close does nothing
-    assert len(log) == 2 * len(CHAIN)
+    assert len(log) == 2 * len(built)
 
 
 def test_a_failing_teardown_does_not_stop_the_others_and_is_raised(ros):

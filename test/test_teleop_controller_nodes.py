@@ -16,7 +16,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import Joy
 from std_msgs.msg import Bool
 
-from ebert_control.nodes.spinning import make_executor
+from ebert_control.bringup.graph import Graph, NodeSpec
 from ebert_control.nodes.streams import LATCHED_QOS
 
 pytestmark = pytest.mark.ros_graph
@@ -31,11 +31,13 @@ def joy(buttons=(), axes=None):
     return Joy(axes=[0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0] if axes is None else axes, buttons=b)
 
 
-class Graph:
+class Rig:
+    """The nodes under test in one Graph (added by each test), and a probe node."""
+
     def __init__(self):
         rclpy.init()
-        self.ex = make_executor("single")
-        self.nodes = []
+        self.graph = Graph([], executor="single").build()
+        self.ex = self.graph.executor
         self.probe = rclpy.create_node("teleop_probe")
         self.ex.add_node(self.probe)
         self.pub_joy = self.probe.create_publisher(Joy, "joy", 10)
@@ -46,10 +48,7 @@ class Graph:
         self.probe.create_subscription(Bool, "deadman", lambda m: self.deadman.append(m.data), 10)
 
     def add(self, cls, **params):
-        node = cls(parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
-        self.nodes.append(node)
-        self.ex.add_node(node)
-        return node
+        return self.graph.add(NodeSpec(cls.__name__, params, factory=cls))
 
     def spin(self, seconds):
         end = time.monotonic() + seconds
@@ -61,15 +60,15 @@ class Graph:
                  observe=lambda: f"last controller_state: {self.states[-1] if self.states else None}")
 
     def close(self):
-        for n in self.nodes:
-            n.destroy_node()
+        self.ex.remove_node(self.probe)
+        self.graph.close()
         self.probe.destroy_node()
         rclpy.shutdown()
 
 
 @pytest.fixture
 def graph():
-    g = Graph()
+    g = Rig()
     yield g
     g.close()
 
@@ -234,7 +233,6 @@ def test_velocity_limit_reaches_the_bridge_and_the_state_reports_the_one_in_forc
     assert bridge.set_parameters([Parameter("velocity_limit", value=5.0)])[0].successful
     assert ctl.set_parameters([Parameter("velocity_limit", value=5.0)])[0].successful
     graph.wait(lambda: limiter.velocity_limit == 5.0, "5 rad/s in the bridge")
-    bridge.on_shutdown()
 
 
 def test_controller_holds_while_tau_z_projects_on_another_posture_or_w(graph):

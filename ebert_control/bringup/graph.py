@@ -177,7 +177,6 @@ class Graph:
         self.close()
 
     def build(self) -> Graph:
-        from ..nodes.configuration import create_checked
         from ..nodes.spinning import make_executor
 
         if self.executor is not None or self._closed:
@@ -185,16 +184,7 @@ class Graph:
         self.executor = make_executor(self.executor_kind)
         try:
             for spec in self.specs:
-                try:
-                    node = create_checked(spec.create, self.files) if self.files is not None else spec.create()
-                except StartupError as exc:
-                    raise NodeBuildError(spec.name, exc) from exc
-                except BaseException as exc:
-                    exc.add_note(f"while building node {spec.name!r} of the graph")
-                    raise
-                self.nodes.append(node)
-                self._built.append(("node", node))
-                self.executor.add_node(node)
+                self._create(spec)
             for spec in self.process_specs:
                 module = node_entry(spec.name)[0]
                 proc = subprocess.Popen([sys.executable, "-m", module] + spec.ros_args(), env=dict(os.environ),
@@ -208,6 +198,28 @@ class Graph:
                 exc.add_note(f"and tearing down what was built raised {teardown!r}")
             raise
         return self
+
+    def _create(self, spec: NodeSpec):
+        from ..nodes.configuration import create_checked
+
+        try:
+            node = create_checked(spec.create, self.files) if self.files is not None else spec.create()
+        except StartupError as exc:
+            raise NodeBuildError(spec.name, exc) from exc
+        except BaseException as exc:
+            exc.add_note(f"while building node {spec.name!r} of the graph")
+            raise
+        self.nodes.append(node)
+        self._built.append(("node", node))
+        self.executor.add_node(node)
+        return node
+
+    def add(self, spec: NodeSpec):
+        """Build one more composed node into the built graph (last in construction order, so
+        first at teardown) and return it; a failure raises as in build(), the rest runs on."""
+        if self.executor is None:
+            raise RuntimeError("Graph.add: build the graph first")
+        return self._create(spec)
 
     def node(self, name: str):
         """The composed node of that name (KeyError naming the nodes there are)."""
