@@ -187,23 +187,21 @@ def _estimation_run(duration: float, pin: bool, depth: int = 1) -> dict:
     pin: the bridge on CPU 0 (its cpu_affinity parameter), this process on CPU 1; depth: the
     nodes' input queue depth (qos_overrides parameters)."""
     import resource
-    import signal
     import subprocess
 
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from ..bringup.graph import NodeSpec
+    from ..bringup.graph import Graph, NodeSpec
     from ..nodes.affinity import pin_process
-    from ..nodes.spinning import make_executor, spin_for
 
-    cmd = [sys.executable, "-m", "ebert_control.nodes.hardware_bridge"]
-    if pin:
-        cmd += ["--ros-args", "-p", "cpu_affinity:=[0]"]
-    bridge = subprocess.Popen(cmd, env=dict(os.environ), stderr=subprocess.DEVNULL)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     times: dict = {}
     allowed = os.sched_getaffinity(0)
+    graph = Graph([NodeSpec(n, {f"qos_overrides./{t}.subscription.depth": depth for t in topics})
+                   for n, topics in ESTIMATION_INPUTS.items()],
+                  processes=[NodeSpec("hardware_bridge", {"cpu_affinity": [0]} if pin else {})],
+                  process_stderr=subprocess.DEVNULL)
     try:
         # callbacks are bound at subscription time: instrument before they are created
         import ebert_control.nodes.imu_fusion as imf
@@ -223,8 +221,8 @@ def _estimation_run(duration: float, pin: bool, depth: int = 1) -> dict:
                     times.setdefault(self.get_name(), []).append(time.perf_counter() - t0)
 
                 setattr(cls, name, timed)
-        nodes = [NodeSpec(n, {f"qos_overrides./{t}.subscription.depth": depth for t in topics}).create()
-                 for n, topics in ESTIMATION_INPUTS.items()]
+        graph.build()                                         # the estimation nodes, then the bridge's process
+        nodes = graph.nodes
         for (cls, name), fn in originals.items():
             setattr(cls, name, fn)
         # the input rate: what the bridge delivered (raw subscription, no deserialization)
@@ -236,18 +234,16 @@ def _estimation_run(duration: float, pin: bool, depth: int = 1) -> dict:
         inputs = [0]
         probe.create_subscription(JointState, "link_states", lambda _d: inputs.__setitem__(0, inputs[0] + 1),
                                   STREAM_QOS, raw=True)
-        ex = make_executor("events")
-        for n in nodes + [probe]:
-            ex.add_node(n)
+        graph.executor.add_node(probe)
         if pin:
             pin_process([1])                                  # every thread, DDS's included, now that they exist
-        spin_for(ex, 3.0)                                     # discovery and warm-up
+        graph.spin_for(3.0)                                   # discovery and warm-up
         times.clear()
         inputs[0] = 0
         c0 = {n.get_name(): n.reporter.ok_count + n.reporter.stale_count for n in nodes}
         s0 = {n.get_name(): n.reporter.stale_count for n in nodes}
         ru0, w0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
-        spin_for(ex, duration)
+        graph.spin_for(duration)
         ru1, w1 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
         wall = w1 - w0
         cpu = 100.0 * ((ru1.ru_utime + ru1.ru_stime) - (ru0.ru_utime + ru0.ru_stime)) / wall
@@ -260,11 +256,10 @@ def _estimation_run(duration: float, pin: bool, depth: int = 1) -> dict:
                          "stale_share": (n.reporter.stale_count - s0[name]) / max(outputs, 1),
                          "callback_us": {"p50": float(np.percentile(d, 50)), "p99": float(np.percentile(d, 99))},
                          "cpu_share_percent": 100.0 * d.sum() * 1e-6 / wall})
-        for n in nodes + [probe]:
-            n.destroy_node()
+        graph.executor.remove_node(probe)
+        probe.destroy_node()
     finally:
-        bridge.send_signal(signal.SIGINT)
-        bridge.wait(timeout=30)
+        graph.close()
         rclpy.shutdown()
         if pin:
             pin_process(allowed)
