@@ -59,7 +59,9 @@ def test_teardown_goes_in_reverse_order_of_construction_once(ros):
         assert [n.get_name() for n in graph.nodes] == list(CHAIN)
         ex = graph.executor
         assert set(ex.get_nodes()) == set(graph.nodes)
-        graph.spin_for(0.2)
+        graph.spin_for(0.5)
+        bridge = graph.node("hardware_bridge")       # configured as it was built, never enabled by the Graph
+        assert bridge.lifecycle_state() == "inactive" and bridge.bridge.mode.value == "disabled"
         graph.add(NodeSpec("teleop", factory=_recording("teleop", log)))    # built last: torn down first
         assert graph.node("teleop") in ex.get_nodes()
         assert log == []

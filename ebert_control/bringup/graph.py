@@ -141,10 +141,10 @@ class Graph:
     this process on one executor of kind `executor` ("events", "single"), then starts the
     `processes` specs each as its own process (python -m <node module> with the spec's ROS
     arguments). The bridge configures itself as it is built (opens the buses, checks the
-    drives; they stay disabled); enable() activates it, the only way a graph enables the
-    drives. A node that fails to build tears down what was built and the error is raised with
-    the node named: a StartupError as NodeBuildError ("<node>: <reason>"), anything else as
-    itself with a note naming the node.
+    drives; they stay disabled); enable() activates it on request (as its ~/enable service
+    does): the Graph never enables the drives by itself. A node that fails to build tears down
+    what was built and the error is raised with the node named: a StartupError as
+    NodeBuildError ("<node>: <reason>"), anything else as itself with a note naming the node.
 
     Teardown (leaving the context, or close(); once, whatever called it) goes in reverse order
     of construction: a node process is sent SIGINT and waited for (killed after

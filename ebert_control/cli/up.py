@@ -209,9 +209,11 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
             graph.executor.remove_node(client)
             client.destroy_node()
     finally:
-        graph.close()
-        if rclpy.ok():
-            rclpy.shutdown()
+        try:
+            graph.close()
+        finally:
+            if rclpy.ok():
+                rclpy.shutdown()
     if graph.killed:                          # a node process did not end on SIGINT
         status = 1
     if args.record and status == 0:
