@@ -116,7 +116,7 @@ def delivery_failed(entry: _LocalTopic, callback, exc: BaseException) -> None:
             "(caught at delivery; its output for this message is missing: stale downstream; reported once)")
     try:
         (node.get_logger().error if node is not None else print)(text)
-    except Exception:                        # noqa: BLE001: reporting must not raise either
+    except Exception:                        # noqa: BLE001 - reporting must not raise either
         print(text, file=sys.stderr)
 
 
@@ -180,7 +180,7 @@ class StreamPublisher:
             for callback in local.callbacks:
                 try:                                 # free in 3.11 when nothing raises
                     callback(data)
-                except Exception as exc:             # noqa: BLE001: never unwinds the publisher's cycle
+                except Exception as exc:             # noqa: BLE001 - never unwinds the publisher's cycle
                     delivery_failed(local, callback, exc)
         if self._dds:
             self.pub.publish(data)
