@@ -113,6 +113,36 @@ def test_a_point_that_stalls_within_its_window_is_not_in_the_front():
     assert [(p.theta_hat, p.velocity_mps) for p in front] == [(0.6, 0.146), (0.6, 0.197)]   # no minimum: kept
 
 
+def _point(theta_hat, scale, v, v_min, cost, upright=True):
+    return {"theta_hat": theta_hat, "step_scale": scale, "velocity_mps": v, "velocity_min_mps": v_min,
+            "cost_of_transport": cost, "upright": upright}
+
+
+def test_no_interpolation_across_a_measured_point_that_failed():
+    """Two front points of one theta_hat line with a stalling point between them (steps x 0.75,
+    1 and 1.25: the middle one stalls): the speeds between them are not served by that mode
+    (the interpolated gait would be next to one measured to fail); the nearest speed a mode
+    serves is chosen instead. A failed point outside the pair's parameter box breaks nothing."""
+    base = {"theta_hat": 0.6, "eps_tau": 0.0, "velocity_limit": 5.0, "step": [[0.1, -0.05]] * 4}
+    data = {"modes": {
+        4: {"base": base, "points": [_point(0.6, 0.75, 0.137, 0.087, 2.9), _point(0.6, 1.0, 0.063, -0.15, 3.6),
+                                     _point(0.6, 1.25, 0.204, 0.114, 2.1), _point(0.75, 1.0, -0.007, -0.2, 7.4),
+                                     _point(0.6, 0.5, 0.061, 0.059, 5.8), _point(0.75, 0.6, 0.02, 0.01, 9.0, False)]},
+        5: {"base": base, "points": [_point(0.3, 0.75, 0.12, 0.118, 3.5), _point(0.5, 1.25, 0.166, 0.162, 3.4)]}}}
+    maps = maps_from_gaitmap(data)
+    sel = Selector(maps)
+    assert sel.best_mode(0.18) == (5, False)                    # M5's 0.166 is nearer than M4's 0.204
+    assert sel.best_mode(0.2) == (4, False) and sel.best_mode(0.25) == (4, True)
+    m4 = maps[4]
+    assert [p.step_scale for p in m4.front] == [0.5, 0.75, 1.25]
+    assert m4.reaches(0.1) and m4.reaches(0.137) and m4.reaches(0.204)          # 0.5 -> 0.75: nothing failed between
+    assert not m4.reaches(0.15) and not m4.reaches(0.2)
+    assert m4.at(0.2)[:3] == (0.6, 1.25, 0.204) and m4.at(0.15)[:3] == (0.6, 0.75, 0.137)   # the nearer end
+    cmds = run(sel, [0.2] * 600)
+    assert cmds[-1].phase == "stepping" and cmds[-1].theta_hat == pytest.approx(0.6)
+    assert _scale(cmds[-1]) == pytest.approx(1.25) and cmds[-1].expected_mps == pytest.approx(0.204)
+
+
 def test_interpolation_between_the_bracketing_points():
     m = two_modes()[1]
     th, sc, v, c = m.at(0.04)

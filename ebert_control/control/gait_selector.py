@@ -6,12 +6,15 @@ what the simulation saw (forward speed, its slowest segment, cost of transport w
 upright). Per mode the selector keeps the *front*: the upright points that walk forward in every
 segment of their measuring window (a point that stalls or walks back for a while is no gait to
 hold a speed with), sorted by speed, less those that a point at most FRONT_BAND (1 cm/s)
-faster beats on cost. A commanded speed inside a
-mode's front is served by interpolating
+faster beats on cost. A commanded speed inside a mode's front is served by interpolating
 theta_hat and the step scale linearly between the two front points that bracket it; the expected
-cost is interpolated the same way. The mode is the one with the lowest expected cost at that
-speed (lowest mode number where the map has no cost); a faster command than any mode reaches
-gets the fastest point (`saturated`), one below STOP_SPEED (5 mm/s) stops stepping.
+cost is interpolated the same way. Two neighbours of the front with a failed point of the map
+between them (in the box their theta_hat and step scales span; failed: fallen, not forward, or
+stalling) are not interpolated: that mode does not serve the speeds between them. The mode is
+the one with the lowest expected cost at that speed (lowest mode number where the map has no
+cost); a speed no mode serves gets the nearest served speed's point (the fastest point for a
+faster command than any mode reaches: `saturated`), one below STOP_SPEED (5 mm/s) stops
+stepping.
 
 Hysteresis: the running mode is kept while it reaches the command and no other mode is cheaper
 by more than `switch_margin` (relative), nor is a switch made within `dwell_s` of the last one.
@@ -31,7 +34,7 @@ Invariants (property-tested): (1) the mode changes only while the controller rep
 (HOLD), after DECAY; (2) while the controller moves in one mode, |delta theta_hat| <=
 theta_hat_rate x dt and |delta scale| <= scale_rate x dt per update, or (WINDING) the value at
 its start x dt / wind_s (from rest the next mode starts at its point: the controller's kick moves
-the output there at its velocity limit); (3) a steady command inside a front ends in STEP at the
+the output there at its velocity limit); (3) a steady command a front serves ends in STEP at the
 interpolated point, whose expected speed is the command; (4) a command that dithers around a
 boundary between two modes by less than the margin makes at most one switch per dwell; (5)
 operating_mode is only one of hold/stop/excite/step, and step only in the stepping posture's
@@ -61,6 +64,31 @@ class ModeMap:
     eps_tau: float
     velocity_limit: float
     front: tuple                      # Points, slow to fast
+    breaks: frozenset = frozenset()   # i: no interpolation between front[i] and front[i + 1]
+
+    def _broken(self, v: float) -> int | None:
+        """The index i of the broken segment whose open speed interval holds v, else None."""
+        f = self.front
+        for i in self.breaks:
+            if f[i].velocity_mps < v < f[i + 1].velocity_mps:
+                return i
+        return None
+
+    def reaches(self, v: float) -> bool:
+        """v lies on the front: within its speeds and in no broken segment."""
+        return self.v_min <= v <= self.v_max and self._broken(v) is None
+
+    def nearest(self, v: float) -> float:
+        """The speed nearest v that the front serves (v itself when it reaches v)."""
+        if v <= self.v_min:
+            return self.v_min
+        if v >= self.v_max:
+            return self.v_max
+        i = self._broken(v)
+        if i is None:
+            return v
+        lo, hi = self.front[i].velocity_mps, self.front[i + 1].velocity_mps
+        return lo if v - lo <= hi - v else hi
 
     @property
     def v_min(self) -> float:
@@ -71,7 +99,9 @@ class ModeMap:
         return self.front[-1].velocity_mps
 
     def at(self, v: float) -> tuple[float, float, float, float | None]:
-        """(theta_hat, step_scale, expected speed, expected cost) for speed v, clamped to the front."""
+        """(theta_hat, step_scale, expected speed, expected cost) for speed v, clamped to the front
+        (in a broken segment: its nearer end)."""
+        v = self.nearest(v)
         f = self.front
         if v <= f[0].velocity_mps or len(f) == 1:
             p = f[0] if v <= f[0].velocity_mps else f[-1]
@@ -79,7 +109,7 @@ class ModeMap:
         if v >= f[-1].velocity_mps:
             p = f[-1]
             return p.theta_hat, p.step_scale, p.velocity_mps, p.cost
-        for a, b in zip(f, f[1:]):
+        for a, b in zip(f, f[1:], strict=False):
             if a.velocity_mps <= v <= b.velocity_mps:
                 u = (v - a.velocity_mps) / (b.velocity_mps - a.velocity_mps)
                 cost = None if a.cost is None or b.cost is None else a.cost + u * (b.cost - a.cost)
@@ -100,8 +130,7 @@ def front_of(points: list[Point], band: float = FRONT_BAND) -> tuple:
     dropped when another at most `band` faster costs less (it would serve the same speeds for
     less). Slower points stay however much they cost: the selector is to reach a speed, not to
     run the cheapest gait faster than asked."""
-    pts = sorted((p for p in points if p.velocity_mps > 0 and math.isfinite(p.velocity_mps)
-                  and (p.velocity_min_mps is None or p.velocity_min_mps > 0)),
+    pts = sorted((p for p in points if walks(p)),
                  key=lambda p: p.velocity_mps)
     if not pts or any(p.cost is None for p in pts):
         return tuple(pts)
@@ -109,17 +138,38 @@ def front_of(points: list[Point], band: float = FRONT_BAND) -> tuple:
                  if not any(q.cost < p.cost and q.velocity_mps - p.velocity_mps <= band for q in pts[i + 1:]))
 
 
+def walks(p: Point) -> bool:
+    """Forward in the mean and, where measured, in every segment of the window."""
+    return (p.velocity_mps > 0 and math.isfinite(p.velocity_mps)
+            and (p.velocity_min_mps is None or p.velocity_min_mps > 0))
+
+
+def breaks_of(front: tuple, failed: list[Point]) -> frozenset:
+    """The indices i of the front's neighbours (front[i], front[i + 1]) with a failed point in the
+    box their theta_hat and step scales span (its edges included, the two points themselves not)."""
+    out = set()
+    for i, (a, b) in enumerate(zip(front, front[1:], strict=False)):
+        th = sorted((a.theta_hat, b.theta_hat))
+        sc = sorted((a.step_scale, b.step_scale))
+        if any(th[0] <= q.theta_hat <= th[1] and sc[0] <= q.step_scale <= sc[1]
+               and (q.theta_hat, q.step_scale) not in ((a.theta_hat, a.step_scale), (b.theta_hat, b.step_scale))
+               for q in failed):
+            out.add(i)
+    return frozenset(out)
+
+
 def maps_from_gaitmap(data: dict) -> dict[int, ModeMap]:
     """config/gaitmap.yaml (as loaded and validated) -> {mode: ModeMap}, modes with no forward point left out."""
     out = {}
     for mode, m in data["modes"].items():
-        pts = [Point(p["theta_hat"], p["step_scale"], p["velocity_mps"], p.get("cost_of_transport"),
-                     p.get("velocity_min_mps"))
-               for p in m["points"] if p["upright"]]
-        front = front_of(pts)
+        pts = [(Point(p["theta_hat"], p["step_scale"], p["velocity_mps"], p.get("cost_of_transport"),
+                      p.get("velocity_min_mps")), p["upright"]) for p in m["points"]]
+        front = front_of([p for p, up in pts if up])
         if front:
+            failed = [p for p, up in pts if not up or not walks(p)]
             base = tuple(v for pair in m["base"]["step"] for v in pair)
-            out[int(mode)] = ModeMap(int(mode), base, m["base"]["eps_tau"], m["base"]["velocity_limit"], front)
+            out[int(mode)] = ModeMap(int(mode), base, m["base"]["eps_tau"], m["base"]["velocity_limit"], front,
+                                     breaks_of(front, failed))
     return out
 
 
@@ -169,7 +219,7 @@ class Selector:
     # ---- choosing ----------------------------------------------------------------------------
     def _cost(self, mode: int, v: float):
         m = self.maps[mode]
-        if not m.v_min <= v <= m.v_max:
+        if not m.reaches(v):
             return None
         c = m.at(v)[3]
         return mode if c is None else c          # no cost measured: prefer the lower mode number
@@ -181,9 +231,9 @@ class Selector:
         if not reach:
             # no front covers v: the mode whose front comes closest (the current one on a tie)
             def gap(m):
-                return max(m.v_min - v, v - m.v_max, 0.0)
+                return abs(m.nearest(v) - v)
             near = min(self.maps.values(), key=lambda m: (gap(m), m.mode != current, m.mode))
-            return near.mode, v > near.v_max
+            return near.mode, v > max(m.v_max for m in self.maps.values())     # faster than every mode
         best = min(reach, key=lambda m: (reach[m], m))
         if current in reach and best != current:
             if reach[best] >= reach[current] * (1 - self.switch_margin):
