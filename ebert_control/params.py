@@ -27,11 +27,17 @@ from .config import MODES, POSTURES, PROFILES
 from .estimation.projection import PROJECTIONS
 from .schema import Bool, ConfigError, List, Map, Num, Spec, Str, Table
 
-OPERATING_MODES = ("hold", "excite", "step", "ramp", "stop")   # the controller's (control/controller.py OpMode)
+
+def _choices(spec: Spec) -> tuple[str, ...]:
+    assert isinstance(spec, Str) and spec.choices is not None, spec
+    return spec.choices
+
+
+OPERATING_MODES = ("hold", "excite", "step", "ramp", "stop")   # control/controller.py's OperatingMode
 INJECTIONS = ("linear", "nnm")
-JOY_LAYOUTS = config.TELEOP_LAYOUT_SCHEMA.fields["driver"].choices   # config/teleop/<layout>.yaml
-TRANSPORTS = config.BRIDGE_SCHEMA.fields["transport"].choices
-PLANTS = config.BRIDGE_SCHEMA.fields["plant"].choices
+JOY_LAYOUTS = _choices(config.TELEOP_LAYOUT_SCHEMA.fields["driver"])   # config/teleop/<layout>.yaml
+TRANSPORTS = _choices(config.BRIDGE_SCHEMA.fields["transport"])
+PLANTS = _choices(config.BRIDGE_SCHEMA.fields["plant"])
 
 
 @dataclass(frozen=True)
@@ -173,6 +179,12 @@ _ROW = "profiles.*.excitation.*"
 _STEP = _at(_CTRL, "profiles.*.locomotion.*.step")          # [FR, FL, HR, HL] x [hip, knee]
 
 
+def _flat(spec: Spec) -> List:
+    """A fixed-size list of fixed-size lists as one flat list (a ROS array parameter)."""
+    assert isinstance(spec, List) and isinstance(spec.item, List) and spec.length and spec.item.length, spec
+    return List(spec.item.item, length=spec.length * spec.item.length)
+
+
 def _path(kind: str, read_only: bool = True) -> Param:
     return Param(f"{kind}_config", Str(), "", f"{kind} YAML ('' = config/{kind}.yaml)", read_only)
 
@@ -237,7 +249,7 @@ _NODES: dict[str, tuple[Param, ...]] = {
         _table("theta_hat", "excitation amplitude along the mode"),
         _table("eps_tau", "switching band on tau_z"),
         _table("velocity_limit", "motor velocity limit"),
-        Param("step", List(_STEP.item.item, length=_STEP.length * _STEP.item.length),
+        Param("step", _flat(_STEP),
               FromConfig("controller", "profiles.<profile>.locomotion.<mode>.step"),
               "step vectors [FR, FL, HR, HL] x [hip, knee] (zeros outside STEP)"),
         _ctrl_common("ramp_time", "time RAMP takes to reach theta_hat"),
@@ -349,6 +361,8 @@ def choices(node_name: str, key: str) -> tuple:
 def bounds(node_name: str, key: str) -> tuple:
     """(lo, hi, unit, lo excluded) of a numeric parameter, for a CLI option taking the same value."""
     s = NODES[node_name][key].spec
+    if not isinstance(s, Num):
+        raise ValueError(f"{node_name}.{key} is not a number")
     return s.lo, s.hi, s.unit, s.lo_open
 
 
