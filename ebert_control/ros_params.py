@@ -76,7 +76,8 @@ def read(path) -> dict:
         node = node_of(str(section))
         if node != WILDCARD and node not in NODES:
             raise _node_error(source, str(section), f"unknown node (the stack's nodes: {', '.join(NODES)}; or /**)")
-        if not isinstance(body, dict) or set(body) != {"ros__parameters"} or not isinstance(body["ros__parameters"], dict):
+        if not isinstance(body, dict) or set(body) != {"ros__parameters"} \
+                or not isinstance(body["ros__parameters"], dict):
             raise _node_error(source, str(section), "expected exactly one key, ros__parameters, holding a mapping")
         params: dict = {}
         _flatten(body["ros__parameters"], "", params, source, str(section))
