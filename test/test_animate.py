@@ -8,12 +8,13 @@ from PIL import Image
 
 from ebert_control.analysis import animate
 from ebert_control.model.kinematics import leg_fk
+from ebert_control.robot import N_JOINTS
 
 rclpy = pytest.importorskip("rclpy")
 
 
 def test_stick_figure_points_are_the_kinematics(robot):
-    q = np.random.default_rng(1).uniform(-0.6, 0.6, 12)
+    q = np.random.default_rng(1).uniform(-0.6, 0.6, N_JOINTS)
     pts = animate.leg_points(robot, q)
     shoulders = np.array([leg.shoulder for leg in robot.legs])
     np.testing.assert_allclose(pts[:, 0], shoulders, atol=1e-15)
@@ -73,7 +74,7 @@ def _bag(path, robot, with_tf: bool, with_links: bool = True):
         header = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=ns), frame_id="odom")
         if with_links:
             js = T["sensor_msgs/msg/JointState"](header, list(robot.joint_names), theta0 + 0.1 * np.sin(i / 50),
-                                                 np.zeros(12), np.zeros(0))
+                                                 np.zeros(N_JOINTS), np.zeros(0))
             bag.write("/link_states", t_ns, store.serialize_cdr(js, "sensor_msgs/msg/JointState"))
         if i % 10 == 0:
             pose = T["geometry_msgs/msg/Pose"](T["geometry_msgs/msg/Point"](x=0.5, y=0.0, z=0.2), quat)

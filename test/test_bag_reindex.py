@@ -19,6 +19,7 @@ from waiting import EVENT, START, wait_for
 from ebert_control.recording import mcap
 from ebert_control.recording.bag import BagRecorder, typestore
 from ebert_control.recording.reindex import ReindexError, check, reindex
+from ebert_control.robot import N_JOINTS
 
 SEED = int(os.environ.get("EBERT_TEST_SEED", "18"))
 PUBLISHER = [sys.executable, "-m", "ebert_control.bench.synthetic_publisher"]
@@ -56,7 +57,7 @@ def _read_mcap(bag):
 def _joint_state(store, k: int) -> bytes:
     T = store.types
     msg = T["sensor_msgs/msg/JointState"](T["std_msgs/msg/Header"](T["builtin_interfaces/msg/Time"](k, 0), ""), [],
-                                          np.full(12, float(k)), np.zeros(0), np.zeros(0))
+                                          np.full(N_JOINTS, float(k)), np.zeros(0), np.zeros(0))
     return bytes(store.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
 
 

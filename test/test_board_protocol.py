@@ -7,10 +7,11 @@ from waiting import EVENT, wait_for
 
 from ebert_control.boards import protocol as P
 from ebert_control.boards.serial_link import BoardEmulator, BoardReader
+from ebert_control.robot import N_JOINTS
 
 
 def _frame(seq=7, q=None):
-    q = np.linspace(-1.0, 1.0, 12) if q is None else q
+    q = np.linspace(-1.0, 1.0, N_JOINTS) if q is None else q
     return P.encode_sample(seq, 123456, q, [0.1, -0.2, 0.3], [0.0, 0.5, 9.81])
 
 
@@ -27,7 +28,7 @@ def test_frame_layout():
 
 
 def test_round_trip_resolution():
-    q = np.linspace(-1.0, 1.0, 12)
+    q = np.linspace(-1.0, 1.0, N_JOINTS)
     (s,) = P.StreamParser().feed(_frame(q=q))
     assert s.seq == 7 and s.t_us == 123456
     np.testing.assert_allclose(s.q, q, atol=0.5 / P.Q_COUNTS_PER_RAD)
@@ -72,10 +73,10 @@ def test_pty_emulator_to_pyserial_reader():
     reader = BoardReader(emu.port)
     try:
         for k in range(5):
-            emu.send(k * 1000, np.full(12, 0.01 * k), np.zeros(3), [0, 0, 9.81])
+            emu.send(k * 1000, np.full(N_JOINTS, 0.01 * k), np.zeros(3), [0, 0, 9.81])
         emu.corrupt_next = True
-        emu.send(5000, np.zeros(12), np.zeros(3), [0, 0, 9.81])
-        emu.send(6000, np.full(12, 0.06), np.zeros(3), [0, 0, 9.81])
+        emu.send(5000, np.zeros(N_JOINTS), np.zeros(3), [0, 0, 9.81])
+        emu.send(6000, np.full(N_JOINTS, 0.06), np.zeros(3), [0, 0, 9.81])
         samples = []
         wait_for(lambda: len(samples) >= 6, EVENT, "6 frames through the pty", observe=lambda: [s.seq for s in samples],
                  step=lambda: samples.extend(reader.poll()))
@@ -96,7 +97,7 @@ def test_emulated_frame_is_readable_when_send_returns(busy_core):
     try:
         late = []
         for k in range(2000):
-            emu.send(k * 1000, np.full(12, 1e-4 * k), np.zeros(3), [0, 0, 9.81])
+            emu.send(k * 1000, np.full(N_JOINTS, 1e-4 * k), np.zeros(3), [0, 0, 9.81])
             got = [s.seq for s in reader.poll()]
             if got != [k]:
                 late.append((k, got))
@@ -116,7 +117,7 @@ def test_emulated_board_never_blocks_when_nobody_reads():
 
     def flood():
         for k in range(20000):
-            emu.send(k * 1000, np.zeros(12), np.zeros(3), [0, 0, 9.81])
+            emu.send(k * 1000, np.zeros(N_JOINTS), np.zeros(3), [0, 0, 9.81])
         done.set()
 
     worker = threading.Thread(target=flood, daemon=True)
@@ -128,7 +129,7 @@ def test_emulated_board_never_blocks_when_nobody_reads():
         samples = []
 
         def step():
-            emu.send(0, np.full(12, 0.02), np.zeros(3), [0, 0, 9.81])
+            emu.send(0, np.full(N_JOINTS, 0.02), np.zeros(3), [0, 0, 9.81])
             samples.extend(reader.poll())
 
         wait_for(lambda: any(s.q[0] > 0.01 for s in samples), EVENT, "a whole frame once the reader reads again",

@@ -20,6 +20,7 @@ from ebert_control.bridge.core import (
 )
 from ebert_control.drives.cia402 import DriveStateMachine, State
 from ebert_control.drives.interface import DriveInterface, Feedback
+from ebert_control.robot import N_JOINTS
 
 
 class Clock:
@@ -32,7 +33,7 @@ class Clock:
 
 class FakeDrives(DriveInterface):
     def __init__(self, theta0):
-        self.sms = [DriveStateMachine() for _ in range(12)]
+        self.sms = [DriveStateMachine() for _ in range(N_JOINTS)]
         for sm in self.sms:
             sm.initialise()
         self.theta = np.array(theta0, dtype=float)
@@ -138,7 +139,7 @@ def run_sequence(robot, seed, cycles):
         elif rng.random() < 0.008:
             kind = rng.choice(FAULT_EVENTS) if rng.random() < 0.4 else rng.choice(OTHER_EVENTS)
             counts["events"] += 1
-            j = int(rng.integers(12))
+            j = int(rng.integers(N_JOINTS))
             if kind == "enable":
                 ok, _ = bridge.request_enable()
                 if ok:
@@ -158,7 +159,7 @@ def run_sequence(robot, seed, cycles):
             elif kind == "commands_off":
                 commanding = False
             elif kind == "nan_command":
-                bridge.set_command([np.nan] * 12)
+                bridge.set_command([np.nan] * N_JOINTS)
             elif kind == "short_command":
                 bridge.set_command(theta0[:5])
             else:
@@ -196,7 +197,7 @@ def run_sequence(robot, seed, cycles):
                 if fault_now and bridge.mode is not BridgeState.DISABLED and last_fault_at is None:
                     last_fault_at = clock.t       # the first fault the bridge has not yet come to rest from
         if commanding and rng.random() < 0.95:
-            bridge.set_command(theta0 + rng.normal(0, 0.05, 12))
+            bridge.set_command(theta0 + rng.normal(0, 0.05, N_JOINTS))
         n_sent = len(drives.sent)
         bridge.cycle()                                        # never raises
         counts["cycles"] += 1

@@ -16,6 +16,7 @@ from ebert_control.boards.protocol import FLAG_IMU_VALID, FLAG_LINK_VALID, encod
 from ebert_control.bridge.core import EXCEPTION_LIMIT, STOP_TIMEOUT, BridgeState, make_loopback
 from ebert_control.drives.cia402 import State
 from ebert_control.plants import RigidPlant
+from ebert_control.robot import N_JOINTS
 
 
 @pytest.fixture
@@ -29,7 +30,7 @@ def rig(robot):
 
 def drive_states(lb):
     """What the emulated drives themselves are in (not what the bridge believes)."""
-    out = [None] * 12
+    out = [None] * N_JOINTS
     for d in lb.emulator.drives:
         out[d.joint] = d.sm.state
     return out

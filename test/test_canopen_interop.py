@@ -22,6 +22,7 @@ from ebert_control.drives import canopen as master_mod
 from ebert_control.drives import drive_config, pdo
 from ebert_control.drives.canopen import CanOpenMaster, CanSettings
 from ebert_control.drives.interface import DriveError
+from ebert_control.robot import N_JOINTS
 
 NODE = 1           # joint 0, fr_shoulder
 
@@ -121,9 +122,9 @@ def test_cyclic_exchange_with_the_map_the_master_wrote(rig):
     rig.master.configure()
     rig.node.data_store.setdefault(0x6064, {})[0] = struct.pack("<i", 2608)        # 1 rad
     rig.node.data_store.setdefault(0x606C, {})[0] = struct.pack("<i", -250000)     # -0.25 rad/s
-    targets = np.zeros(12)
+    targets = np.zeros(N_JOINTS)
     targets[0] = -0.5
-    fb = rig.master.exchange(targets, np.zeros(12, dtype=np.int64))
+    fb = rig.master.exchange(targets, np.zeros(N_JOINTS, dtype=np.int64))
     assert fb.fresh[0] and fb.theta[0] == pytest.approx(1.0, abs=1e-3) and fb.thetad[0] == pytest.approx(-0.25)
     assert struct.unpack("<i", rig.node.get_data(0x607A, 0))[0] == pdo.rad_to_counts(-0.5)
 
@@ -138,7 +139,7 @@ def test_nmt_and_heartbeat_both_ways(rig, settings):
         return [f for f in rig.frames if f[1] == master_hb]
 
     def cycle():                                        # the bridge cycling (slowly)
-        rig.master.exchange(np.zeros(12), np.zeros(12, dtype=np.int64))
+        rig.master.exchange(np.zeros(N_JOINTS), np.zeros(N_JOINTS, dtype=np.int64))
         time.sleep(0.001)
 
     # the master's heartbeat goes out periodically while it cycles, saying operational
@@ -152,13 +153,13 @@ def test_nmt_and_heartbeat_both_ways(rig, settings):
     # a drive that leaves operational is reported by its heartbeat
     rig.node.nmt.state = "PRE-OPERATIONAL"
     seen = []
-    wait_for(lambda: (rig.master.exchange(np.zeros(12), np.zeros(12, dtype=np.int64)),
+    wait_for(lambda: (rig.master.exchange(np.zeros(N_JOINTS), np.zeros(N_JOINTS, dtype=np.int64)),
                       seen.extend(rig.master.faults()), any("NMT state pre-operational" in f for f in seen))[-1],
              EVENT, "the master to report the pre-operational heartbeat", observe=lambda: seen[-5:], interval=0.002)
     # a silent drive: heartbeat lost
     rig.node.nmt.stop_heartbeat()
     seen.clear()
-    wait_for(lambda: (rig.master.exchange(np.zeros(12), np.zeros(12, dtype=np.int64)),
+    wait_for(lambda: (rig.master.exchange(np.zeros(N_JOINTS), np.zeros(N_JOINTS, dtype=np.int64)),
                       seen.extend(rig.master.faults()), any("heartbeat lost" in f for f in seen))[-1],
              EVENT, "the master to report the lost heartbeat", observe=lambda: seen[-5:], interval=0.002)
     assert any(f.startswith("drive fr_shoulder (node 1): heartbeat lost") for f in seen), seen

@@ -19,6 +19,7 @@ from ebert_control.cli.commission import confirm_factory, run_steps
 from ebert_control.identification import commission as C
 from ebert_control.identification.rigs import BridgeRig, StepClock
 from ebert_control.plants import RigidPlant, SimPlant
+from ebert_control.robot import N_JOINTS
 
 JOINT = 4                 # fl_hip
 OFFSET = 0.08             # rad
@@ -106,10 +107,10 @@ def test_jig_pose_on_the_rigid_plant_measures_offsets_exactly(robot, tmp_path):
     finally:
         lb.close()
     z = state.result("zero")
-    expect = np.zeros(12)
+    expect = np.zeros(N_JOINTS)
     expect[JOINT] = -0.03
     np.testing.assert_allclose(z["link_offset"], expect, atol=1e-3)       # one hall-sensor count is 0.38 mrad
-    np.testing.assert_allclose(z["motor_offset"], np.zeros(12), atol=1e-3)
+    np.testing.assert_allclose(z["motor_offset"], np.zeros(N_JOINTS), atol=1e-3)
     assert state.result("imu")["mount_rpy"][:2] == [0.0, 0.0]
 
 
@@ -195,7 +196,7 @@ def test_state_file_resumes_and_the_cli_refuses_without_a_go(tmp_path):
 def test_a_re_run_on_a_calibrated_robot_measures_the_whole_offset(robot, tmp_path):
     """The bridge applies the calibration it loaded (raw - offset); the zero step adds it back,
     so commissioning a calibrated robot measures the sensor's whole offset, not the remainder."""
-    link = np.zeros(12)
+    link = np.zeros(N_JOINTS)
     link[JOINT] = -0.03
     calibrated = dataclasses.replace(robot, link_offset=link)
     clock = StepClock()

@@ -15,6 +15,8 @@ pytest.importorskip("rclpy")
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 
+from ebert_control.robot import N_JOINTS
+
 pytestmark = pytest.mark.ros_graph
 
 
@@ -42,7 +44,7 @@ def test_commission_against_the_bridge_node(tmp_path):
         assert r.returncode == 0, r.stdout + r.stderr
         data = json.loads(state.read_text())
         assert all(data["steps"][s]["status"] == "ok" for s in ("drives", "zero", "imu", "directions")), data
-        np.testing.assert_allclose(data["steps"]["zero"]["result"]["link_offset"], np.zeros(12), atol=2e-3)
+        np.testing.assert_allclose(data["steps"]["zero"]["result"]["link_offset"], np.zeros(N_JOINTS), atol=2e-3)
         for name, v in data["steps"]["directions"]["result"]["joints"].items():
             assert 0.5 < v["motor"] / v["commanded"] < 1.5 and v["link"] > 0, (name, v)
         assert "joints" in yaml.safe_load(cal.read_text())

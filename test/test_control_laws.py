@@ -14,6 +14,7 @@ from ebert_control.control.laws import (
     rate_limit,
     step_matrix,
 )
+from ebert_control.robot import N_JOINTS
 
 EPS, HAT = 0.05, 0.1
 
@@ -112,7 +113,7 @@ def test_step_matrix_and_theta_composition():
     law.update(0.3)                                        # b_step M1: FR and HR step
     ts = law.theta_step()
     np.testing.assert_allclose(ts, [0, -0.25, -0.2, 0, 0, 0, 0, -0.07, -0.07, 0, 0, 0])
-    theta0 = np.linspace(-0.5, 0.5, 12)
+    theta0 = np.linspace(-0.5, 0.5, N_JOINTS)
     w = np.arange(1.0, 13.0)
     theta = compose(theta0, w, 0.05, ts)
     np.testing.assert_allclose(theta, theta0 + w / np.linalg.norm(w) * 0.05 + ts)

@@ -11,6 +11,7 @@ import yaml
 
 from ebert_control.model import urdf
 from ebert_control.model.kinematics import leg_fk
+from ebert_control.robot import N_JOINTS
 
 REPO = Path(__file__).resolve().parent.parent
 CHECKED_IN = REPO / "ebert_description" / "urdf" / "ebert.urdf"
@@ -78,7 +79,7 @@ def test_knee_conversion_by_forward_kinematics(robot):
     idx = [model.joints[model.getJointId(n)].idx_q for n in robot.joint_names]
     rng = np.random.default_rng(7)
     for _ in range(100):
-        q = rng.uniform(-1.0, 1.0, 12)
+        q = rng.uniform(-1.0, 1.0, N_JOINTS)
         config = np.zeros(model.nq)
         config[idx] = urdf.to_urdf_joints(q)
         pin.framesForwardKinematics(model, data, config)
@@ -86,11 +87,11 @@ def test_knee_conversion_by_forward_kinematics(robot):
         closed = np.array([leg.shoulder for leg in robot.legs]) + leg_fk(robot, q)[0]
         np.testing.assert_allclose(feet, closed, atol=1e-12)
         np.testing.assert_allclose(urdf.from_urdf_joints(urdf.to_urdf_joints(q)), q, atol=1e-15)
-        qd, tau = rng.normal(size=12), rng.normal(size=12)
+        qd, tau = rng.normal(size=N_JOINTS), rng.normal(size=N_JOINTS)
         # the same power in both coordinates
         assert urdf.to_urdf_efforts(tau) @ urdf.to_urdf_joints(qd) == pytest.approx(tau @ qd, abs=1e-12)
     # the unconverted knee (relative to the trunk) would put the feet elsewhere
-    q = np.zeros(12)
+    q = np.zeros(N_JOINTS)
     q[1::3] = 0.5
     config = np.zeros(model.nq)
     config[idx] = q

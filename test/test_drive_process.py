@@ -18,7 +18,7 @@ from waiting import EVENT, START, wait_for
 from ebert_control import config
 from ebert_control.bridge.core import BridgeState, make_loopback
 from ebert_control.drives.cia402 import State
-from ebert_control.robot import JOINT_NAMES
+from ebert_control.robot import JOINT_NAMES, N_JOINTS
 
 pytest.importorskip("rclpy")
 import rclpy
@@ -158,7 +158,7 @@ def test_the_pty_wire_carries_a_cycle_of_frames_in_both_directions(robot, proces
         m = lb.transport
         m.feedback_timeout = 0.05
         for _ in range(200):
-            fb = m.exchange(np.tile(robot.theta0("standing"), 1), np.zeros(12, dtype=np.int64))
+            fb = m.exchange(np.tile(robot.theta0("standing"), 1), np.zeros(N_JOINTS, dtype=np.int64))
             assert fb.fresh.all(), fb.fresh
         assert all(s is State.SWITCH_ON_DISABLED for s in m.states())
     finally:

@@ -9,11 +9,12 @@ from ebert_control.estimation.sea import joint_torques, power_terms
 from ebert_control.estimation.trunk_velocity import LegOdometry
 from ebert_control.model.conservative import PinnedTrunkModel
 from ebert_control.model.kinematics import body_rate_matrix, rot_rpy
+from ebert_control.robot import N_JOINTS
 
 
 def test_torques_by_hand_with_coupling(robot):
-    theta = np.zeros(12)
-    q = np.zeros(12)
+    theta = np.zeros(N_JOINTS)
+    q = np.zeros(N_JOINTS)
     theta[0], q[0] = 0.1, 0.0          # fr shoulder: 13.0 * 0.1
     theta[1], q[1] = 0.2, 0.1          # fr hip   deflection 0.1
     theta[2], q[2] = -0.3, -0.25       # fr knee  deflection -0.05
@@ -22,13 +23,13 @@ def test_torques_by_hand_with_coupling(robot):
     assert tau[1] == pytest.approx(13.1 * 0.1 - 6.55 * -0.05)          # 1.6375
     assert tau[2] == pytest.approx(-6.55 * 0.1 + 6.55 * -0.05)         # -0.9825
     assert np.all(tau[3:] == 0)
-    assert power_terms(np.ones(12), 2 * np.ones(12), tau) == pytest.approx((tau.sum(), 2 * tau.sum()))
+    assert power_terms(np.ones(N_JOINTS), 2 * np.ones(N_JOINTS), tau) == pytest.approx((tau.sum(), 2 * tau.sum()))
 
 
 def test_tau_z_for_a_known_w():
-    w = np.zeros(12)
+    w = np.zeros(N_JOINTS)
     w[1], w[4] = 3.0, 4.0                                    # ||w|| = 5
-    tau_eq = np.full(12, 0.5)
+    tau_eq = np.full(N_JOINTS, 0.5)
     p = ModeProjector(w, np.array([0, 0, 1.0, 0, 0, 0]), tau_eq, np.ones(6))
     tau = tau_eq.copy()
     tau[1] += 1.0
@@ -70,7 +71,7 @@ def test_kinematics_backends_agree(robot):
     rng = np.random.default_rng(2)
     a, p = LegOdometry(robot, "analytic"), LegOdometry(robot, "pinocchio")
     for _ in range(5):
-        q = robot.theta0("stepping") + 0.2 * rng.standard_normal(12)
+        q = robot.theta0("stepping") + 0.2 * rng.standard_normal(N_JOINTS)
         fa, ja = a.feet_and_jacobians(q)
         fp, jp = p.feet_and_jacobians(q)
         np.testing.assert_allclose(fa, fp, atol=1e-12)

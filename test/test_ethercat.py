@@ -9,6 +9,7 @@ from ebert_control.drives import cia402, pdo
 from ebert_control.drives.cia402 import DriveStateMachine, State
 from ebert_control.drives.ethercat import RXPDO_ENTRIES, TXPDO_ENTRIES, EtherCatMaster
 from ebert_control.drives.interface import DriveError
+from ebert_control.robot import N_JOINTS
 
 IDENTITY = {"vendor_id": 0x00000EBE, "product_code": 0x00402001}
 
@@ -60,7 +61,7 @@ class StandInSlave:
         return pdo.ECAT_TX.pack(self.sm.statusword(), pdo.rad_to_counts(self.theta), 0, 0, self.mode, 0)
 
 
-def stand_in_pysoem(n_slaves=12, products=None):
+def stand_in_pysoem(n_slaves=N_JOINTS, products=None):
     mod = types.SimpleNamespace(INIT_STATE=1, PREOP_STATE=2, SAFEOP_STATE=4, OP_STATE=8)
 
     class Master:
@@ -131,7 +132,7 @@ def test_configure_maps_pdos_byte_exact_and_sets_csp():
 
 def test_wrong_slave_count_refused():
     with pytest.raises(DriveError, match="found 11 slaves"):
-        EtherCatMaster("eth0", 12, pysoem_module=stand_in_pysoem(11)).configure()
+        EtherCatMaster("eth0", N_JOINTS, pysoem_module=stand_in_pysoem(N_JOINTS - 1)).configure()
 
 
 def test_config_func_sets_abort_connection_quick_stop_and_the_sm_watchdog():
@@ -139,20 +140,20 @@ def test_config_func_sets_abort_connection_quick_stop_and_the_sm_watchdog():
                        abort_connection_option=3, quick_stop_option=2)
     m.configure()
     assert m.master.state != 8                   # the first cycles request OP
-    m.exchange(np.zeros(12), np.zeros(12))
-    m.exchange(np.zeros(12), np.zeros(12))
+    m.exchange(np.zeros(N_JOINTS), np.zeros(N_JOINTS))
+    m.exchange(np.zeros(N_JOINTS), np.zeros(N_JOINTS))
     for slave in m.master.slaves:
         assert (0x6007, 0, struct.pack("<h", 3)) in slave.sdo_writes
         assert (0x605A, 0, struct.pack("<h", 2)) in slave.sdo_writes
         assert slave.registers[0x0420] == struct.pack("<H", 500)     # 50 ms in 100 us units (divider 0x09C2)
-    assert m.configured_watchdog_s == [pytest.approx(0.05)] * 12
+    assert m.configured_watchdog_s == [pytest.approx(0.05)] * N_JOINTS
     assert m.master.state == 8
 
 
 @pytest.mark.parametrize("where", ["SII", "CoE"])
 def test_a_slave_with_another_identity_is_refused_before_anything_is_mapped(where):
     mod = stand_in_pysoem(products=[IDENTITY["product_code"]] * 4 + [0x1234] + [IDENTITY["product_code"]] * 7)
-    m = EtherCatMaster("eth0", pysoem_module=mod, identity=IDENTITY, joint_names=[f"j{k}" for k in range(12)])
+    m = EtherCatMaster("eth0", pysoem_module=mod, identity=IDENTITY, joint_names=[f"j{k}" for k in range(N_JOINTS)])
     if where == "CoE":                      # SII as configured, the object dictionary differs
         orig = mod.Master.config_init
 
@@ -171,7 +172,7 @@ def test_a_slave_with_another_identity_is_refused_before_anything_is_mapped(wher
 def test_cyclic_enable_and_position_exchange():
     m = EtherCatMaster("eth0", pysoem_module=stand_in_pysoem())
     m.configure()
-    targets = np.full(12, 0.25)
+    targets = np.full(N_JOINTS, 0.25)
     for _ in range(6):
         cw = np.array([cia402.controlword_towards(s, State.OPERATION_ENABLED) for s in m.states()])
         fb = m.exchange(targets, cw)
@@ -184,20 +185,20 @@ def test_cyclic_enable_and_position_exchange():
 def test_working_counter_misses():
     m = EtherCatMaster("eth0", wkc_misses=3, pysoem_module=stand_in_pysoem())
     m.configure()
-    m.exchange(np.zeros(12), np.zeros(12))                      # first frame out
+    m.exchange(np.zeros(N_JOINTS), np.zeros(N_JOINTS))                      # first frame out
     m.master.drop = 2
     for _ in range(2):
-        fb = m.exchange(np.zeros(12), np.zeros(12))
-        assert not fb.fresh.any() and fb.lost_frames == 12
-    fb = m.exchange(np.zeros(12), np.zeros(12))                 # frame back: counter reset
+        fb = m.exchange(np.zeros(N_JOINTS), np.zeros(N_JOINTS))
+        assert not fb.fresh.any() and fb.lost_frames == N_JOINTS
+    fb = m.exchange(np.zeros(N_JOINTS), np.zeros(N_JOINTS))                 # frame back: counter reset
     assert fb.fresh.all()
     m.master.drop = 5
-    m.exchange(np.zeros(12), np.zeros(12))
-    m.exchange(np.zeros(12), np.zeros(12))
+    m.exchange(np.zeros(N_JOINTS), np.zeros(N_JOINTS))
+    m.exchange(np.zeros(N_JOINTS), np.zeros(N_JOINTS))
     with pytest.raises(DriveError, match=r"no frame returned for 3 cycles .*; every slave reports OP"):
-        m.exchange(np.zeros(12), np.zeros(12))
-    fb = m.exchange(np.zeros(12), np.zeros(12))                 # reported once, not every cycle
-    assert fb.lost_frames == 12
+        m.exchange(np.zeros(N_JOINTS), np.zeros(N_JOINTS))
+    fb = m.exchange(np.zeros(N_JOINTS), np.zeros(N_JOINTS))                 # reported once, not every cycle
+    assert fb.lost_frames == N_JOINTS
 
 
 @pytest.mark.parametrize("order", ["identity", "permuted"])
@@ -205,20 +206,20 @@ def test_process_images_equal_the_scalar_codec_over_random_values(order):
     """The cycle builds and decodes all twelve images at once (numpy records): byte for byte
     what drives/pdo.py packs and unpacks, for any slave-to-joint order (seeded, 500 cycles)."""
     rng = np.random.default_rng(7)
-    joints = list(range(12)) if order == "identity" else list(rng.permutation(12))
+    joints = list(range(N_JOINTS)) if order == "identity" else list(rng.permutation(N_JOINTS))
     m = EtherCatMaster("eth0", pysoem_module=stand_in_pysoem(), slave_joints=joints)
     m.master = types.SimpleNamespace(slaves=[types.SimpleNamespace(output=b"", input=b"", name=f"s{k}")
-                                             for k in range(12)], send_processdata=lambda: None)
+                                             for k in range(N_JOINTS)], send_processdata=lambda: None)
     words = [int(cia402.STATUS_BITS[s]) | 0x0200 for s in cia402.STATUS_BITS]
     for _ in range(500):
-        targets = rng.uniform(-3.0, 3.0, 12)
-        cws = rng.choice([0, 6, 7, 15, 2, 128], 12)
+        targets = rng.uniform(-3.0, 3.0, N_JOINTS)
+        cws = rng.choice([0, 6, 7, 15, 2, 128], N_JOINTS)
         m._send(targets, cws)
         for pos, slave in enumerate(m.master.slaves):
             j = joints[pos]
             assert slave.output == pdo.pack_ecat_rx(int(cws[j]), targets[j], 0.0, 0.0, int(cia402.OperationMode.CSP))
         raw = [(int(rng.choice(words)), int(rng.integers(-2**31, 2**31)), int(rng.integers(-2**31, 2**31)),
-                int(rng.integers(-2**15, 2**15)), 8, int(rng.integers(0, 2**16))) for _ in range(12)]
+                int(rng.integers(-2**15, 2**15)), 8, int(rng.integers(0, 2**16))) for _ in range(N_JOINTS)]
         for slave, r in zip(m.master.slaves, raw, strict=True):
             slave.input = pdo.ECAT_TX.pack(*r)
         m._read_inputs()

@@ -20,6 +20,7 @@ from ebert_control.drives.cia402 import State
 from ebert_control.drives.ecat_segment import EmulatedSegment, SegmentUnavailable, unavailable_reason
 from ebert_control.drives.ethercat import RXPDO_ENTRIES, TXPDO_ENTRIES, EtherCatMaster
 from ebert_control.drives.interface import DriveError
+from ebert_control.robot import N_JOINTS
 
 WHY = unavailable_reason()
 if WHY:
@@ -54,15 +55,15 @@ def test_soem_configures_every_slave_over_coe_and_reaches_op(segment):
     m = _master(segment)
     try:
         m.configure()
-        assert [s["al_state"] for s in segment.status()["slaves"]] == ["SAFE-OP"] * 12
+        assert [s["al_state"] for s in segment.status()["slaves"]] == ["SAFE-OP"] * N_JOINTS
         def cycle():                                     # the first cycles request OP
-            m.exchange(m._feedback.theta.copy(), np.zeros(12, dtype=np.int64))
+            m.exchange(m._feedback.theta.copy(), np.zeros(N_JOINTS, dtype=np.int64))
             time.sleep(0.001)
 
         wait_for(lambda: m.operational, EVENT, "the master to report OP", step=cycle,
                  observe=lambda: [s["al_state"] for s in segment.status()["slaves"]])
         st = segment.status()
-        assert [s["al_state"] for s in st["slaves"]] == ["OP"] * 12
+        assert [s["al_state"] for s in st["slaves"]] == ["OP"] * N_JOINTS
         for s in st["slaves"]:
             assert not s["al_error"] and s["al_code"] == 0
             # the vendor default mapping (2 entries each way) was replaced by ours, over SDO in config_func
@@ -71,7 +72,7 @@ def test_soem_configures_every_slave_over_coe_and_reaches_op(segment):
             assert (s["abort_connection_option"], s["quick_stop_option"]) == (3, 2)    # vendor defaults 0 and 6
             assert s["watchdog_ms"] == pytest.approx(100.0)                          # ESC 0x0400/0x0420 as written
             assert s["mode"] == int(cia402.OperationMode.CSP) and s["drive"] == "switch on disabled"
-        assert m.configured_watchdog_s == [pytest.approx(0.1)] * 12
+        assert m.configured_watchdog_s == [pytest.approx(0.1)] * N_JOINTS
         assert m.master.expected_wkc == 36               # LRW: 2 (outputs) + 1 (inputs) per slave
         assert [s.name for s in m.master.slaves][0].startswith("eBert CiA 402 servo")   # SII strings category
     finally:
@@ -164,7 +165,7 @@ def test_al_state_machine_refuses_a_skipped_transition_with_its_status_code(segm
     m.master = pysoem.Master()
     m._open()
     try:
-        assert m.master.config_init() == 12
+        assert m.master.config_init() == N_JOINTS
         assert m.master.state_check(pysoem.PREOP_STATE, 50_000) == pysoem.PREOP_STATE
         slave = m.master.slaves[2]
         slave.state = pysoem.OP_STATE                    # PRE-OP -> OP skips SAFE-OP
@@ -236,7 +237,8 @@ def test_bridge_process_killed_the_slaves_watchdog_drops_outputs_and_the_drives_
     r = run_bridge_killed(SETTINGS)
     assert all(s["al_state"] == "SAFE-OP" and s["al_error"] and s["al_code"] == 0x001B for s in r["slaves"])
     assert all(s["drive"] == "switch on disabled" for s in r["slaves"])
-    assert len(r["ms_to_watchdog_expiry"]) == len(r["ms_to_quick_stop"]) == len(r["ms_to_disabled"]) == 12, r["events"]
+    assert (len(r["ms_to_watchdog_expiry"]) == len(r["ms_to_quick_stop"]) == len(r["ms_to_disabled"])
+            == N_JOINTS), r["events"]
     wd = r["watchdog_ms"]
     assert wd - 1 <= min(r["ms_to_watchdog_expiry"]) and max(r["ms_to_watchdog_expiry"]) < wd + 500
     print(f"bridge SIGKILLed: SM watchdog ({wd:.0f} ms) expired after {min(r['ms_to_watchdog_expiry']):.0f}-"

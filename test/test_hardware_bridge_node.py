@@ -20,7 +20,7 @@ from std_srvs.srv import Trigger
 
 from ebert_control import config
 from ebert_control.nodes.streams import STREAM_QOS
-from ebert_control.robot import JOINT_NAMES, default
+from ebert_control.robot import JOINT_NAMES, N_JOINTS, default
 
 pytestmark = pytest.mark.ros_graph
 
@@ -180,7 +180,7 @@ def test_bridge_node_end_to_end(client, tmp_path):
         assert np.abs(stamps[-1][1] - theta0).max() < 0.08
 
         # only NaN commands: rejected, the last safe command held, still active
-        nan = JointState(name=list(JOINT_NAMES), position=[float("nan")] * 12)
+        nan = JointState(name=list(JOINT_NAMES), position=[float("nan")] * N_JOINTS)
         holds0, rejected0 = int(diag["watchdog_holds"]), int(diag["commands_rejected"])
         wait_for(lambda: int(diag["commands_rejected"]) > rejected0 and int(diag["watchdog_holds"]) > holds0, EVENT,
                  "NaN commands rejected and the last safe command held",

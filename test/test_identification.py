@@ -22,6 +22,7 @@ from ebert_control.identification import springs as S
 from ebert_control.model.kinematics import rot_rpy
 from ebert_control.modes.linear import analyse
 from ebert_control.recording.bag import BagRecorder
+from ebert_control.robot import N_JOINTS
 
 STIFFNESS, COM_SHIFT, DAMPING = 0.92, (0.005, 0.0, 0.0), 1.5
 SEGMENT_MASS = 0.02
@@ -100,7 +101,7 @@ def test_statics_give_the_mass_and_com_of_the_model_exactly(truth):
     # the model's own equilibrium: torques, link positions and gravity in the trunk frame
     a = analyse(truth, "standing")
     accel = rot_rpy(a.x_eq[3:]).T @ np.array([0.0, 0.0, truth.gravity])
-    rest = M.RestState(None, a.q_eq, a.tau_eq, accel, np.zeros(3), np.full(12, 1e-3), 1)
+    rest = M.RestState(None, a.q_eq, a.tau_eq, accel, np.zeros(3), np.full(N_JOINTS, 1e-3), 1)
     st = F.statics(truth, rest)
     assert st.mass == pytest.approx(truth.trunk_mass, rel=1e-6)
     np.testing.assert_allclose(st.com_xy, truth.trunk_com[:2], atol=1e-7)
@@ -109,7 +110,7 @@ def test_statics_give_the_mass_and_com_of_the_model_exactly(truth):
 
 def test_statics_refuse_an_accelerometer_that_does_not_read_gravity(truth):
     a = analyse(truth, "standing")
-    rest = M.RestState(None, a.q_eq, a.tau_eq, np.array([0.0, 0.0, 1.0]), np.zeros(3), np.full(12, 1e-3), 1)
+    rest = M.RestState(None, a.q_eq, a.tau_eq, np.array([0.0, 0.0, 1.0]), np.zeros(3), np.full(N_JOINTS, 1e-3), 1)
     with pytest.raises(S.IdentificationError, match="accelerometer reads 1.00"):
         F.statics(truth, rest)
 

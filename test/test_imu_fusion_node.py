@@ -19,6 +19,7 @@ from ebert_control import config
 from ebert_control.nodes.spinning import make_executor
 from ebert_control.nodes.streams import STREAM_QOS
 from ebert_control.nodes.wire import control_signal_codec, joint_state_codec, raw_imu_codec
+from ebert_control.robot import N_JOINTS
 
 pytestmark = pytest.mark.ros_graph
 
@@ -71,7 +72,7 @@ def _send(rig, robot, gyro=(0.2, 0.0, 0.0), accel=(0.0, 0.0, 9.81), q=None, qd=N
     # the IMU sample first (two topics: DDS does not keep their order between them)
     _wait(ex, lambda: node.imu.stamp_ns == ns or node.imu_skipped > skipped, "the IMU sample taken")
     q = robot.theta0("standing") if q is None else q
-    qd = np.zeros(12) if qd is None else qd
+    qd = np.zeros(N_JOINTS) if qd is None else qd
     pubs["link"].publish(codecs["link"].encode(sec, nsec, q, qd))
     return n_imu, n_twist
 
@@ -113,7 +114,7 @@ def test_bad_samples_skipped_ages_checked_mounting_applied(rig, robot):
     node_before = len(got["twist"])
     ns = time.time_ns()
     sec, nsec = divmod(ns - 200_000_000, 1_000_000_000)
-    pubs["link"].publish(codecs["link"].encode(sec, nsec, robot.theta0("standing"), np.zeros(12)))
+    pubs["link"].publish(codecs["link"].encode(sec, nsec, robot.theta0("standing"), np.zeros(N_JOINTS)))
     before = node.reporter.stale_count
     _wait(ex, lambda: node.reporter.stale_count > before, "the old link sample marked stale")
     assert node.reporter.cause == "link_states too old" and len(got["twist"]) == node_before
@@ -129,7 +130,7 @@ def test_stance_feet_from_the_step_bits(rig, robot):
     _wait(ex, lambda: node._stance is not None, "the step bits")
     assert node._stance == (False, True, True, False)            # FR and HL swing
     # joint rates on the swinging legs only: the trunk velocity stays zero
-    qd = np.zeros(12)
+    qd = np.zeros(N_JOINTS)
     qd[0:3] = [1.0, -2.0, 1.5]
     qd[9:12] = [-1.0, 0.5, 2.0]
     _cycle(rig, robot, gyro=(0.0, 0.0, 0.0), qd=qd)

@@ -12,6 +12,7 @@ from sensor_msgs.msg import JointState
 
 from ebert_control.nodes.spinning import make_executor, spin_for
 from ebert_control.nodes.streams import STREAM_QOS, StreamNode, stream_publisher, stream_subscription
+from ebert_control.robot import N_JOINTS
 
 pytestmark = pytest.mark.ros_graph
 
@@ -21,7 +22,7 @@ def payload(i: int) -> bytes:
     a string is not cleared, so two serializations of one message may differ in those bytes."""
     m = JointState()
     m.header.stamp.sec = i
-    m.position = [float(i)] * 12
+    m.position = [float(i)] * N_JOINTS
     return serialize_message(m)
 
 
@@ -162,7 +163,7 @@ def test_message_objects_reach_in_process_subscribers_serialized(graph):
     node, _ = graph
     pub, got = local_pair(node)
     m = JointState()
-    m.position = [1.0] * 12
+    m.position = [1.0] * N_JOINTS
     pub.publish(m)
     assert len(got) == 1 and isinstance(got[0], bytes)
     assert deserialize_message(got[0], JointState) == m

@@ -8,6 +8,7 @@ from ebert_control.control.controller import Controller, Params
 from ebert_control.control.laws import SwitchState
 from ebert_control.modes.hysteresis import hysteresis
 from ebert_control.modes.injection import InjectionTable, tables_from_modes
+from ebert_control.robot import N_JOINTS
 
 MODE = 3
 
@@ -15,7 +16,7 @@ MODE = 3
 def _rotated(w_unit, angle, seed):
     """A unit vector at `angle` rad from w_unit."""
     rng = np.random.default_rng(seed)
-    r = rng.normal(size=12)
+    r = rng.normal(size=N_JOINTS)
     r -= (r @ w_unit) * w_unit
     r /= np.linalg.norm(r)
     return np.cos(angle) * w_unit + np.sin(angle) * r

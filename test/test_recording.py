@@ -13,6 +13,7 @@ import pytest
 from waiting import EVENT, START, communicate, wait_for
 
 from ebert_control.recording.bag import BagRecorder, typestore
+from ebert_control.robot import N_JOINTS
 
 PUBLISHER = ["-m", "ebert_control.bench.synthetic_publisher"]
 
@@ -162,7 +163,7 @@ def test_split_by_size_gives_complete_bags(tmp_path):
     rec = BagRecorder(tmp_path / "split", {"motor_states": "sensor_msgs/msg/JointState"}, split_bytes=20_000,
                       store=store)
     for k in range(1000):
-        msg = JointState(Header(Time(k, 0), ""), [], np.full(12, float(k)), np.zeros(0), np.zeros(0))
+        msg = JointState(Header(Time(k, 0), ""), [], np.full(N_JOINTS, float(k)), np.zeros(0), np.zeros(0))
         rec.write("motor_states", k * 1_000_000, store.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
     rec.close()
     assert len(rec.paths) > 3
@@ -187,10 +188,10 @@ def _synthetic_bag(path, f=2.5, seconds=10.0, eta_true=0.7, amp_theta=0.05, amp_
         link_p = 2.0 * np.sin(2 * np.pi * f * t)           # the springs' power, positive half each cycle
         rec.write("sea_power", ns, store.serialize_cdr(
             T["ebert_msgs/msg/SeaPower"](hdr, (1 - eta_true) * link_p, link_p, False), topics["sea_power"]))
-        th = np.full(12, amp_theta * np.sin(2 * np.pi * f * t))
-        q = np.full(12, amp_q * np.sin(2 * np.pi * f * t - 0.3))
+        th = np.full(N_JOINTS, amp_theta * np.sin(2 * np.pi * f * t))
+        q = np.full(N_JOINTS, amp_q * np.sin(2 * np.pi * f * t - 0.3))
         for topic, pos in (("motor_states", th), ("link_states", q)):
-            rec.write(topic, ns, store.serialize_cdr(T["sensor_msgs/msg/JointState"](hdr, [], pos, np.zeros(12),
+            rec.write(topic, ns, store.serialize_cdr(T["sensor_msgs/msg/JointState"](hdr, [], pos, np.zeros(N_JOINTS),
                                                                                      np.zeros(0)), topics[topic]))
     rec.close()
 
@@ -243,7 +244,7 @@ def test_full_disk_at_the_writer_seam_truncates_to_the_last_chunk(tmp_path, monk
     msgs = []
     for k in range(200):
         msg = T["sensor_msgs/msg/JointState"](T["std_msgs/msg/Header"](T["builtin_interfaces/msg/Time"](k, 0), ""),
-                                              [], np.full(12, float(k)), np.zeros(0), np.zeros(0))
+                                              [], np.full(N_JOINTS, float(k)), np.zeros(0), np.zeros(0))
         msgs.append(store.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
     written = [0]
 

@@ -13,7 +13,7 @@ from waiting import EVENT, START, communicate, wait_for
 from ebert_control.model import urdf
 from ebert_control.model.kinematics import leg_fk
 from ebert_control.model.tf_tree import TransformTree, compose, quaternion_matrix
-from ebert_control.robot import JOINT_NAMES, LEGS
+from ebert_control.robot import JOINT_NAMES, LEGS, N_JOINTS
 
 rclpy = pytest.importorskip("rclpy")
 
@@ -29,7 +29,7 @@ def test_transform_tree_puts_the_feet_where_the_closed_form_does(robot):
     rng = np.random.default_rng(3)
     shoulders = np.array([leg.shoulder for leg in robot.legs])
     for _ in range(50):
-        q = rng.uniform(-1.0, 1.0, 12)
+        q = rng.uniform(-1.0, 1.0, N_JOINTS)
         frames = dict(static)
         frames.update({child: (parent, t, rot) for parent, child, t, rot in tree.moving(urdf.to_urdf_joints(q))})
         feet = np.array([compose(frames, f"{leg}_foot")[0] for leg in LEGS])

@@ -4,6 +4,7 @@ import pytest
 
 from ebert_control import config
 from ebert_control.bridge.safety import CommandLimiter, validate_command
+from ebert_control.robot import N_JOINTS
 
 
 @pytest.fixture
@@ -16,21 +17,21 @@ def limiter(robot):
     ([0.0] * 11, "expected 12 positions, got 11"),
     ([0.0] * 5 + [float("nan")] + [0.0] * 6, "non-finite position at joint index 5"),
     ([0.0] * 11 + [float("inf")], "joint index 11"),
-    (["a"] * 12, "not numbers"),
+    (["a"] * N_JOINTS, "not numbers"),
 ])
 def test_bad_commands_refused(cmd, needle):
     assert needle in validate_command(cmd)
 
 
 def test_good_command_accepted():
-    assert validate_command(np.zeros(12)) is None
+    assert validate_command(np.zeros(N_JOINTS)) is None
 
 
 def test_velocity_limit(limiter, robot):
     q = robot.theta0("standing")
     out, flags = limiter.limit(q + 0.3, q, q)
     np.testing.assert_allclose(out - q, 0.001)                 # 1 rad/s x 1 ms
-    assert flags["velocity"] == list(range(12))
+    assert flags["velocity"] == list(range(N_JOINTS))
 
 
 def test_velocity_limit_bounds(limiter):
@@ -112,22 +113,22 @@ def _random_cycles(robot, limiter, n, seed, over_fraction=0.0):
     lo, hi = limiter.lower, limiter.upper
     span = hi - lo
     L = limiter.deflection_limit
-    prev = rng.uniform(lo, hi, size=(n, 12))
-    edge = rng.random((n, 12)) < 0.05                      # previous commands at a position limit
-    prev = np.where(edge, np.where(rng.random((n, 12)) < 0.5, lo, hi), prev)
+    prev = rng.uniform(lo, hi, size=(n, N_JOINTS))
+    edge = rng.random((n, N_JOINTS)) < 0.05                      # previous commands at a position limit
+    prev = np.where(edge, np.where(rng.random((n, N_JOINTS)) < 0.5, lo, hi), prev)
     tau = rng.uniform(-L, L, size=(n, 4, 3))
     over = rng.random(n) < over_fraction
     tau[over] *= rng.uniform(1.0, 4.0, size=(over.sum(), 4, 3))
     edge = rng.random((n, 4, 3)) < 0.2                    # torques exactly at the limit
     tau = np.where(edge & ~over[:, None, None], np.sign(tau) * L, tau)
-    q = prev - (tau @ limiter.k_leg_inv.T).reshape(n, 12)  # the links that give these torques
+    q = prev - (tau @ limiter.k_leg_inv.T).reshape(n, N_JOINTS)  # the links that give these torques
     m = len(q)
-    kind = rng.integers(0, 4, size=(m, 12))
+    kind = rng.integers(0, 4, size=(m, N_JOINTS))
     target = np.select([kind == 0, kind == 1, kind == 2],
-                       [rng.uniform(lo - 0.5 * span, hi + 0.5 * span, size=(m, 12)),   # anywhere
-                        prev + rng.normal(0, 0.002, size=(m, 12)),                       # small steps
+                       [rng.uniform(lo - 0.5 * span, hi + 0.5 * span, size=(m, N_JOINTS)),   # anywhere
+                        prev + rng.normal(0, 0.002, size=(m, N_JOINTS)),                       # small steps
                         prev],                                                           # unchanged
-                       rng.uniform(lo, hi, size=(m, 12)))
+                       rng.uniform(lo, hi, size=(m, N_JOINTS)))
     return target, prev, q, over
 
 

@@ -10,6 +10,7 @@ pytest.importorskip("mujoco")
 
 from ebert_control.analysis.run import amplitude
 from ebert_control.control.controller import Controller, Params
+from ebert_control.robot import N_JOINTS
 from ebert_control.sim.experiments import excite
 from ebert_control.sim.model import anatomical, mjcf, robot_coords
 
@@ -111,7 +112,7 @@ def test_the_log_computed_after_the_run_equals_the_state_in_the_loop(robot, feet
     from ebert_control.estimation.projection import ModeProjector
 
     rng = np.random.default_rng(3)
-    proj = ModeProjector(rng.normal(size=12), rng.normal(size=6), proj.tau_eq, proj.scale)
+    proj = ModeProjector(rng.normal(size=N_JOINTS), rng.normal(size=6), proj.tau_eq, proj.scale)
     rows = []
     for _ in range(40):
         before = {"x": sim.pose(), "twist": sim.twist(), "q": sim.joints()[0], "qd": sim.joints()[1],

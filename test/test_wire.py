@@ -9,14 +9,14 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Imu, JointState
 
 from ebert_control.nodes import wire
-from ebert_control.robot import JOINT_NAMES
+from ebert_control.robot import JOINT_NAMES, N_JOINTS
 
 rng = np.random.default_rng(7)
 SIZES = {"boolean": ("?", 1), "uint8": ("B", 1), "int32": ("i", 4), "uint32": ("I", 4), "double": ("d", 8)}
 
 
 def _random_joint_state(**fields):
-    m = JointState(name=list(JOINT_NAMES), **{k: rng.normal(size=12).tolist() for k in fields})
+    m = JointState(name=list(JOINT_NAMES), **{k: rng.normal(size=N_JOINTS).tolist() for k in fields})
     m.header.stamp.sec, m.header.stamp.nanosec = int(rng.integers(0, 2**31)), int(rng.integers(0, 10**9))
     return m
 
@@ -57,9 +57,10 @@ def test_layout_walk_finds_every_value_where_rclpy_wrote_it(msg):
 def _codecs():
     return {
         "motor_states": (wire.joint_state_codec(), lambda: [int(rng.integers(2**31)), int(rng.integers(10**9)),
-                                                            *rng.normal(size=(3, 12))]),
-        "link_states": (wire.joint_state_codec(effort=False), lambda: [1, 2, *rng.normal(size=(2, 12))]),
-        "joint_torques": (wire.joint_state_codec(position=False, velocity=False), lambda: [3, 4, rng.normal(size=12)]),
+                                                            *rng.normal(size=(3, N_JOINTS))]),
+        "link_states": (wire.joint_state_codec(effort=False), lambda: [1, 2, *rng.normal(size=(2, N_JOINTS))]),
+        "joint_torques": (wire.joint_state_codec(position=False, velocity=False),
+                          lambda: [3, 4, rng.normal(size=N_JOINTS)]),
         "imu": (wire.imu_codec("imu_link", {"orientation_covariance": [0.1] * 9}),
                 lambda: [5, 6, *rng.normal(size=10)]),
         "twist": (wire.twist_codec("base_link"), lambda: [7, 8, *rng.normal(size=6)]),
@@ -110,7 +111,7 @@ def test_foreign_layouts_take_the_full_path():
     m.name = list(reversed(JOINT_NAMES))             # same length, other names: refused
     with pytest.raises(wire.WireError, match="joint names"):
         codec.decode(serialize_message(m))
-    short = JointState(name=list(JOINT_NAMES), position=[0.0] * 11, velocity=[0.0] * 12, effort=[0.0] * 12)
+    short = JointState(name=list(JOINT_NAMES), position=[0.0] * 11, velocity=[0.0] * N_JOINTS, effort=[0.0] * N_JOINTS)
     with pytest.raises(wire.WireError, match="position has 11 values, expected 12"):
         codec.decode(serialize_message(short))
     unnamed = _random_joint_state(position=1, velocity=1, effort=1)
