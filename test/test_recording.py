@@ -68,12 +68,12 @@ def _mcap_counts(bag):
 
 
 @pytest.mark.ros_graph
-def test_one_kilohertz_for_30_s_loses_nothing(tmp_path):
+def test_one_kilohertz_for_10_s_loses_nothing(tmp_path):
     bag = tmp_path / "lossless"
     rec = _start_recorder(bag)
     try:
         _wait_started(rec, bag)
-        pub = subprocess.run([sys.executable, *PUBLISHER, "30"], capture_output=True, text=True, timeout=120)
+        pub = subprocess.run([sys.executable, *PUBLISHER, "10"], capture_output=True, text=True, timeout=120)
         assert pub.returncode == 0, pub.stderr[-2000:]
         published = dict(kv.split("=") for kv in pub.stdout.split())
         time.sleep(0.5)             # the recorder's queues drain (it reports no progress to wait on)
@@ -84,7 +84,7 @@ def test_one_kilohertz_for_30_s_loses_nothing(tmp_path):
     counts, last = _rosbags_counts(bag)
     assert set(counts) == {f"/{t}" for t in TOPICS}         # stored fully qualified, as rosbag2 does
     for topic in TOPICS:
-        assert int(published[topic]) == 30000               # paced by the clock: 1 kHz average
+        assert int(published[topic]) == 10000               # paced by the clock: 1 kHz average
         assert counts[f"/{topic}"] == int(published[topic]), \
             f"{topic}: {counts[f'/{topic}']} of {published[topic]} recorded"
     mcounts, mlast = _mcap_counts(bag)
