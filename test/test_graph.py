@@ -1,5 +1,6 @@
-"""The Graph (bringup/graph.py), the one owner of a running graph: it tears its nodes down in
-reverse order of construction, once; a node that fails to build leaves nothing behind and is
+"""The Graph (bringup/graph.py), the one owner of a running graph: it tears its nodes down once,
+the hardware bridge first (its drives disabled before anything else goes), then in reverse
+order of construction; a node that fails to build leaves nothing behind and is
 named; SIGINT during a spin ends in one teardown with the drives disabled."""
 import os
 import signal
@@ -52,7 +53,7 @@ def ros():
 CHAIN = ("hardware_bridge", "sea_torque", "imu_fusion", "tau_z", "controller")
 
 
-def test_teardown_goes_in_reverse_order_of_construction_once(ros):
+def test_teardown_disables_the_drives_first_then_goes_in_reverse_order_once(ros):
     log: list = []
     specs = in_process([NodeSpec(n, factory=_recording(n, log)) for n in CHAIN])
     with Graph(specs) as graph:
@@ -66,7 +67,9 @@ def test_teardown_goes_in_reverse_order_of_construction_once(ros):
         assert graph.node("teleop") in ex.get_nodes()
         assert log == []
     built = [*CHAIN, "teleop"]
-    assert log == [(call, n) for n in reversed(built) for call in ("on_shutdown", "destroy_node")]
+    # the bridge first (its drives disabled before anything else goes), then the reverse order
+    order = ["hardware_bridge", *reversed(built[1:])]
+    assert log == [(call, n) for n in order for call in ("on_shutdown", "destroy_node")]
     assert graph.nodes == [] and graph.executor is None and ex.get_nodes() == []
     graph.close()                                    # a second close does nothing
     assert len(log) == 2 * len(built)
@@ -80,9 +83,9 @@ def test_a_failing_teardown_does_not_stop_the_others_and_is_raised(ros):
     bridge = graph.node("hardware_bridge")
     with pytest.raises(RuntimeError, match="imu_fusion failed to shut down"):
         graph.close()
-    assert log == [("on_shutdown", "imu_fusion"), ("destroy_node", "imu_fusion"),
-                   ("on_shutdown", "sea_torque"), ("destroy_node", "sea_torque"),
-                   ("on_shutdown", "hardware_bridge"), ("destroy_node", "hardware_bridge")]
+    assert log == [("on_shutdown", "hardware_bridge"), ("destroy_node", "hardware_bridge"),
+                   ("on_shutdown", "imu_fusion"), ("destroy_node", "imu_fusion"),
+                   ("on_shutdown", "sea_torque"), ("destroy_node", "sea_torque")]
     assert bridge.bridge is None and bridge._finished   # the bridge disabled its drives, let the buses go
 
 
@@ -110,9 +113,9 @@ def test_a_node_that_fails_to_build_leaves_nothing_behind_and_is_named(ros, exc,
         assert raised.value.node == "tau_z" and raised.value.__cause__ is exc
     else:
         assert raised.value is exc and "while building node 'tau_z' of the graph" in exc.__notes__
-    # what was built is torn down, in reverse order; the node after the failing one never built
-    assert log == [("on_shutdown", "sea_torque"), ("destroy_node", "sea_torque"),
-                   ("on_shutdown", "hardware_bridge"), ("destroy_node", "hardware_bridge")]
+    # what was built is torn down, the bridge first; the node after the failing one never built
+    assert log == [("on_shutdown", "hardware_bridge"), ("destroy_node", "hardware_bridge"),
+                   ("on_shutdown", "sea_torque"), ("destroy_node", "sea_torque")]
     assert graph.nodes == [] and graph.executor is None and graph.processes == []
     wait_for(lambda: set(threading.enumerate()) <= threads, EVENT, "the threads the build started to end",
              observe=lambda: [t.name for t in set(threading.enumerate()) - threads])
@@ -175,6 +178,6 @@ def test_sigint_during_spin_tears_down_once_with_the_drives_disabled():
     assert err.count("teardown: sea_torque") == 1, err[-3000:]
     assert err.count("hardware_bridge: drives disabled at shutdown") == 1, err[-3000:]
     assert "NOT confirmed disabled" not in err
-    # in reverse order: sea_torque (built second) before the bridge; the spin ended first
-    assert err.index("spin ended") < err.index("teardown: sea_torque") < \
-        err.index("hardware_bridge: drives disabled at shutdown") < err.index("exit"), err[-3000:]
+    # the bridge (its drives disabled) before sea_torque; the spin ended first
+    assert err.index("spin ended") < err.index("hardware_bridge: drives disabled at shutdown") < \
+        err.index("teardown: sea_torque") < err.index("exit"), err[-3000:]

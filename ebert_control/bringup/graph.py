@@ -39,6 +39,9 @@ def node_entry(name: str) -> tuple[str, str]:
     return NODES[name] if name in NODES else GENERATED_INPUT_NODES[name]
 
 
+# composed nodes torn down before the others: the drives are disabled first
+TEARDOWN_FIRST = ("hardware_bridge",)
+
 CONTROL_CHAIN = ["hardware_bridge", "sea_torque", "imu_fusion", "tau_z", "controller"]
 
 
@@ -146,8 +149,9 @@ class Graph:
     what was built and the error is raised with the node named: a StartupError as
     NodeBuildError ("<node>: <reason>"), anything else as itself with a note naming the node.
 
-    Teardown (leaving the context, or close(); once, whatever called it) goes in reverse order
-    of construction: a node process is sent SIGINT and waited for (killed after
+    Teardown (leaving the context, or close(); once, whatever called it): a composed hardware
+    bridge first, so that its drives are disabled before anything else is torn down, then the
+    rest in reverse order of construction: a node process is sent SIGINT and waited for (killed after
     PROCESS_STOP_TIMEOUT s; `killed` names it), a composed node's on_shutdown() is called (the
     bridge disables the drives and lets the buses go) and the node is removed from the
     executor and destroyed; then the executor is shut down. An exception in one node's teardown
@@ -270,7 +274,9 @@ class Graph:
             node.destroy_node()
 
     def close(self) -> None:
-        """Tear everything down, in reverse order of construction; once."""
+        """Tear everything down, once: a composed hardware bridge first (its drives are disabled
+        before anything else is torn down, however long the others take, e.g. a recorder
+        finishing its bag), then the rest in reverse order of construction."""
         if self._closed:
             return
         self._closed = True
@@ -279,7 +285,8 @@ class Graph:
         for kind, item in built:                     # every process asked at once, then waited for
             if kind == "process" and item[1].poll() is None:
                 item[1].send_signal(signal.SIGINT)
-        for kind, item in reversed(built):
+        bridges = [b for b in built if b[0] == "node" and b[1].get_name() in TEARDOWN_FIRST]
+        for kind, item in bridges + [b for b in reversed(built) if b not in bridges]:
             try:
                 if kind == "process":
                     name, proc = item
