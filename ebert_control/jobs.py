@@ -11,12 +11,23 @@ arrives (the caller saves it at once). Invariants:
   and are delivered, then run_jobs returns False. SIGINT is only counted while run_jobs
   runs (its handler raises nothing), so a result being saved by on_result is saved whole. A second Ctrl-C abandons the items in
   flight. Returns True when every item was done (also when Ctrl-C came during the last ones).
+
+`supervise` watches worker processes that fetch their own work (Optuna study workers: each
+stops after its trial in progress on SIGINT). Invariants:
+- Every process is started and joined (also when on_poll raises); the caller's SIGINT handler
+  is back in place when it returns.
+- Ctrl-C (SIGINT in the parent) is counted, never raised, and the first one is forwarded once
+  to each worker still alive; with abandon=True a second one terminates the workers.
+- It returns what the caller needs to tell an interrupted run from a failed one: the exit codes,
+  how many SIGINTs came, and whether they were forwarded.
 """
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import time
+from dataclasses import dataclass
 
 from .errors import in_worker
 
@@ -68,3 +79,48 @@ def run_jobs(func, items, workers: int, on_result, label: str = "item", log=None
         signal.signal(signal.SIGINT, previous)
         pool.terminate()
         pool.join()
+
+
+@dataclass(frozen=True)
+class Supervised:
+    exitcodes: tuple          # per process, after join
+    interrupts: int           # SIGINTs received while supervising
+    forwarded: bool           # the first one was passed on to the workers alive then
+    abandoned: bool           # a second one terminated them (abandon=True)
+
+    def failed(self) -> list:
+        """The exit codes of the processes that did not end cleanly."""
+        return [c for c in self.exitcodes if c not in (0, None)]
+
+
+def supervise(procs, poll_s: float = 0.1, on_poll=None, on_interrupt=None, abandon: bool = False) -> Supervised:
+    """Start `procs` (multiprocessing processes, not yet started), wait until none is alive,
+    calling on_poll() every poll_s; the first Ctrl-C calls on_interrupt() and is sent to each
+    live worker as SIGINT, a second (abandon=True) terminates them."""
+    interrupts: list = []
+    previous = signal.signal(signal.SIGINT, lambda *_: interrupts.append(True))
+    forwarded = abandoned = False
+    try:
+        for p in procs:
+            p.start()
+        while any(p.is_alive() for p in procs):
+            if abandon and len(interrupts) > 1:
+                abandoned = True
+                for p in procs:
+                    p.terminate()
+                break
+            if interrupts and not forwarded:
+                forwarded = True
+                if on_interrupt is not None:
+                    on_interrupt()
+                for p in procs:
+                    if p.is_alive():
+                        os.kill(p.pid, signal.SIGINT)
+            time.sleep(poll_s)
+            if on_poll is not None:
+                on_poll()
+    finally:
+        for p in procs:
+            p.join()
+        signal.signal(signal.SIGINT, previous)
+    return Supervised(tuple(p.exitcode for p in procs), len(interrupts), forwarded, abandoned)

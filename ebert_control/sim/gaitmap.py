@@ -180,10 +180,10 @@ def sweep(modes, storage: str, workers: int = 1, factors=THETA_HAT_FACTORS, scal
     """Run (or continue) the grid study; returns its summary and the points by mode. The speeds
     are measured over window_of(step_seconds, window_seconds)."""
     import multiprocessing as mp
-    import signal
 
     import optuna
 
+    from ..jobs import supervise
     from .optimise import model_hash, record_run, storage_of
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -203,25 +203,10 @@ def sweep(modes, storage: str, workers: int = 1, factors=THETA_HAT_FACTORS, scal
                                                          heartbeat))
              for _ in range(workers if len(points_done(study)) < total else 0)]
     wall = time.perf_counter()
-    interrupts, interrupted = [], False
-    previous = signal.signal(signal.SIGINT, lambda *_: interrupts.append(True))
-    try:
-        for p in procs:
-            p.start()
-        while any(p.is_alive() for p in procs):
-            if interrupts and not interrupted:
-                interrupted = True
-                for p in procs:
-                    if p.is_alive():
-                        os.kill(p.pid, signal.SIGINT)
-            time.sleep(1.0)
-            if progress is not None:
-                progress(len(points_done(study)), total)
-    finally:
-        for p in procs:
-            p.join()
-        signal.signal(signal.SIGINT, previous)
-    failed = [p.exitcode for p in procs if p.exitcode not in (0, None)]
+    done = supervise(procs, poll_s=1.0,
+                     on_poll=None if progress is None else lambda: progress(len(points_done(study)), total))
+    interrupted = done.forwarded
+    failed = done.failed()
     if failed and not interrupted:
         raise RuntimeError(f"gait map worker(s) failed with exit codes {failed}")
     pts = points_of(study)

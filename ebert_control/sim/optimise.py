@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
-import signal
 import sys
 import time
 from pathlib import Path
@@ -30,6 +29,7 @@ import numpy as np
 
 from .. import config
 from ..control.controller import table_values
+from ..jobs import supervise
 
 PARAMS = ("front_hip", "front_knee", "hind_hip", "hind_knee", "theta_hat")
 STEP_RANGE = 0.5          # rad: each step searched within +-0.5 of its published value: wide
@@ -209,47 +209,32 @@ def optimise(mode: int, trials: int, storage: str, study_name: str | None = None
     procs = [ctx.Process(target=_worker, args=(storage, study_name, mode, n, None if seed is None else seed + k,
                                                excite_seconds, step_seconds, profile, heartbeat))
              for k, n in enumerate(shares) if n]
-    for pr in procs:
-        pr.start()
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=trials, desc=f"mode {mode} CMA-ES", unit="trial")
-    # Ctrl-C is a flag set by a handler, not a KeyboardInterrupt: one raised inside the storage
-    # layer's calls (SQLAlchemy, sqlite) can be swallowed there, and the run would go on
-    interrupts = []
-    previous = signal.signal(signal.SIGINT, lambda *_: interrupts.append(time.monotonic()))
-    forwarded = 0
+
+    def show():
+        done = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))) - done0
+        bar.n = min(done, trials)
+        best = _best(study)
+        if best is not None:
+            bar.set_postfix(best=f"{best.value:+.4f} m/s")
+        bar.refresh()
+
+    # Ctrl-C is counted by a handler, not raised as a KeyboardInterrupt: one raised inside the
+    # storage layer's calls (SQLAlchemy, sqlite) can be swallowed there, and the run would go on
     try:
-        while any(pr.is_alive() for pr in procs):
-            if len(interrupts) > 1:                               # a second Ctrl-C: abandon the trials
-                for pr in procs:
-                    pr.terminate()
-                break
-            if interrupts and not forwarded:
-                forwarded = 1
-                print("stopping after the trials in progress (Ctrl-C again to abandon them)", file=sys.stderr)
-                for pr in procs:                                  # a Ctrl-C on the terminal has told them already
-                    if pr.is_alive():
-                        os.kill(pr.pid, signal.SIGINT)
-            time.sleep(0.1)
-            if bar is not None:
-                done = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))) - done0
-                bar.n = min(done, trials)
-                best = _best(study)
-                if best is not None:
-                    bar.set_postfix(best=f"{best.value:+.4f} m/s")
-                bar.refresh()
+        done = supervise(procs, poll_s=0.1, on_poll=show if bar is not None else None, abandon=True,
+                         on_interrupt=lambda: print("stopping after the trials in progress (Ctrl-C again to "
+                                                    "abandon them)", file=sys.stderr))
     finally:
-        for pr in procs:
-            pr.join()
-        signal.signal(signal.SIGINT, previous)
         if bar is not None:
             bar.close()
-    interrupted = bool(interrupts)
+    interrupted = done.interrupts > 0
     wall = time.perf_counter() - wall
-    failed = [pr.exitcode for pr in procs if pr.exitcode != 0]
+    failed = done.failed()
     if failed and not interrupted:
         raise RuntimeError(f"optimisation worker(s) failed with exit codes {failed}")
     best = _best(study)
