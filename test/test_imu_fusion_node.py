@@ -14,6 +14,7 @@ from ebert_msgs.msg import ControlSignal
 from geometry_msgs.msg import TwistStamped
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
+from waiting import EVENT, wait_for
 
 from ebert_control import config
 from ebert_control.nodes.spinning import make_executor
@@ -22,6 +23,11 @@ from ebert_control.nodes.wire import control_signal_codec, joint_state_codec, ra
 from ebert_control.robot import N_JOINTS
 
 pytestmark = pytest.mark.ros_graph
+
+
+# the node's max_age here: far above the delivery delay of a loaded host, so that only the
+# samples this test makes old are stale
+MAX_AGE_S = 1.0
 
 
 @pytest.fixture
@@ -34,7 +40,7 @@ def rig(tmp_path, robot):
     from ebert_control.nodes.imu_fusion import ImuFusionNode
 
     node = ImuFusionNode(parameter_overrides=[Parameter("robot_config", value=str(path)),
-                                              Parameter("max_age", value=0.05)])
+                                              Parameter("max_age", value=MAX_AGE_S)])
     probe = rclpy.create_node("imu_probe")
     ex = make_executor("single")
     ex.add_node(node)
@@ -53,13 +59,8 @@ def rig(tmp_path, robot):
     rclpy.shutdown()
 
 
-def _wait(ex, cond, what, timeout=5.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return
-        ex.spin_once(timeout_sec=0.005)
-    raise AssertionError(f"waited {timeout} s for {what}")
+def _wait(ex, cond, what):
+    wait_for(cond, EVENT, what, step=lambda: ex.spin_once(timeout_sec=0.005))
 
 
 def _send(rig, robot, gyro=(0.2, 0.0, 0.0), accel=(0.0, 0.0, 9.81), q=None, qd=None, age=0.0):
@@ -113,7 +114,7 @@ def test_bad_samples_skipped_ages_checked_mounting_applied(rig, robot):
     _cycle(rig, robot)
     node_before = len(got["twist"])
     ns = time.time_ns()
-    sec, nsec = divmod(ns - 200_000_000, 1_000_000_000)
+    sec, nsec = divmod(ns - int(2 * MAX_AGE_S * 1e9), 1_000_000_000)
     pubs["link"].publish(codecs["link"].encode(sec, nsec, robot.theta0("standing"), np.zeros(N_JOINTS)))
     before = node.reporter.stale_count
     _wait(ex, lambda: node.reporter.stale_count > before, "the old link sample marked stale")
