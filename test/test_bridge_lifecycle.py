@@ -3,9 +3,8 @@ unconfigured -> configure (buses open, drives configured and disabled) -> inacti
 activate (refused with the reason while the e-stop is latched) -> active -> deactivate
 (the stop sequence) -> inactive -> cleanup (buses let go) -> unconfigured; a fault in the
 bridge deactivates the node; the ~/enable alias is the activate transition."""
-import time
-
 import pytest
+from waiting import EVENT, wait_for
 
 pytest.importorskip("rclpy")
 import rclpy
@@ -37,15 +36,12 @@ def node():
     rclpy.shutdown()
 
 
-def spin_until(node, cond, seconds, what):
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        node.ex.spin_once(timeout_sec=0.005)
-        if cond():
-            return
-    b = node.bridge
-    raise AssertionError(f"{what}: not within {seconds} s; lifecycle {node.lifecycle_state()}, "
-                         f"bridge {b.mode.value if b else None}, cause {b.cause if b else ''!r}")
+def spin_until(node, cond, what):
+    def seen():
+        b = node.bridge
+        return (f"lifecycle {node.lifecycle_state()}, bridge {b.mode.value if b else None}, "
+                f"cause {b.cause if b else ''!r}")
+    wait_for(cond, EVENT, what, observe=seen, step=lambda: node.ex.spin_once(timeout_sec=0.005))
 
 
 def test_lifecycle_transitions_drive_the_bridge(node):
@@ -53,7 +49,7 @@ def test_lifecycle_transitions_drive_the_bridge(node):
     assert node.enable() == (False, "cannot enable while unconfigured")
     assert node.trigger_configure() == SUCCESS
     assert node.lifecycle_state() == "inactive" and node.bridge.mode is BridgeState.DISABLED
-    spin_until(node, lambda: node.bridge._have_sample and node.bridge._link_valid, 10, "first sensor sample")
+    spin_until(node, lambda: node.bridge._have_sample and node.bridge._link_valid, "first sensor sample")
     assert all(s is State.SWITCH_ON_DISABLED for s in node.bridge.transport.states())
     node.bridge.e_stop("e-stop (test)")
     assert node.trigger_activate() != SUCCESS                    # refused, with the reason
@@ -62,10 +58,10 @@ def test_lifecycle_transitions_drive_the_bridge(node):
     assert not ok and "e-stop latched" in why
     assert node.bridge.reset_e_stop()[0]
     assert node.trigger_activate() == SUCCESS
-    spin_until(node, lambda: node.bridge.mode is BridgeState.ACTIVE, 10, "drives enabled")
+    spin_until(node, lambda: node.bridge.mode is BridgeState.ACTIVE, "drives enabled")
     assert node.lifecycle_state() == "active"
     assert node.trigger_deactivate() == SUCCESS
-    spin_until(node, lambda: node.bridge.mode is BridgeState.DISABLED, 10, "stop sequence")
+    spin_until(node, lambda: node.bridge.mode is BridgeState.DISABLED, "stop sequence")
     assert all(s is State.SWITCH_ON_DISABLED for s in node.bridge.transport.states())
     transport = node.bridge.transport
     assert node.trigger_cleanup() == SUCCESS
@@ -77,13 +73,13 @@ def test_lifecycle_transitions_drive_the_bridge(node):
 
 def test_a_fault_in_the_bridge_deactivates_the_node(node):
     assert node.trigger_configure() == SUCCESS
-    spin_until(node, lambda: node.bridge._have_sample and node.bridge._link_valid, 10, "first sensor sample")
+    spin_until(node, lambda: node.bridge._have_sample and node.bridge._link_valid, "first sensor sample")
     assert node.enable()[0]
-    spin_until(node, lambda: node.bridge.mode is BridgeState.ACTIVE, 10, "drives enabled")
+    spin_until(node, lambda: node.bridge.mode is BridgeState.ACTIVE, "drives enabled")
     node.loopback.emulator.inject_fault(4, 0x2310)
-    spin_until(node, lambda: node.lifecycle_state() == "inactive", 10, "deactivated by the fault")
+    spin_until(node, lambda: node.lifecycle_state() == "inactive", "deactivated by the fault")
     assert "fl_hip" in node.bridge.cause
-    spin_until(node, lambda: node.bridge.mode is BridgeState.DISABLED, 10, "stop sequence")
+    spin_until(node, lambda: node.bridge.mode is BridgeState.DISABLED, "stop sequence")
     ok, why = node.enable()
     assert not ok and "fl_hip" in why and "reset_faults" in why
 
@@ -97,11 +93,11 @@ def test_lifecycle_and_alias_services_answer(node):
             cli = client.create_client(srv_type, name)
             assert cli.wait_for_service(timeout_sec=10), name
             fut = cli.call_async(req)
-            spin_until(node, fut.done, 10, f"{name} answer")
+            spin_until(node, fut.done, f"{name} answer")
             return fut.result()
 
         assert call(GetState, "hardware_bridge/get_state", GetState.Request()).current_state.label == "inactive"
-        spin_until(node, lambda: node.bridge._have_sample and node.bridge._link_valid, 10, "first sensor sample")
+        spin_until(node, lambda: node.bridge._have_sample and node.bridge._link_valid, "first sensor sample")
         assert call(Trigger, "hardware_bridge/enable", Trigger.Request()).success
         assert node.lifecycle_state() == "active"
         req = ChangeState.Request()

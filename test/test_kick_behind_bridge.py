@@ -3,9 +3,8 @@ loopback fake with the MuJoCo plant, sea_torque, imu_fusion, tau_z, controller, 
 simulation's /clock as ebert-up runs it), each mode excited from hold with tau_eq measured;
 the controller kicks (theta_z = +theta_hat, control_signal fired, not armed) for more than
 zero cycles before the law takes over, then stops back to hold."""
-import time
-
 import pytest
+from waiting import EVENT, wait_for
 
 pytest.importorskip("rclpy")
 pytest.importorskip("mujoco")
@@ -46,15 +45,11 @@ def test_kick_from_rest_in_all_six_modes_behind_the_bridge(tmp_path):
     probe.create_subscription(ControlSignal, "control_signal", signals.append, STREAM_QOS)
     ctl, bridge = nodes["controller"], nodes["hardware_bridge"]
 
-    def wait(cond, what, timeout=20.0):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if cond():
-                return
-            ex.spin_once(timeout_sec=0.005)
-        raise AssertionError(f"waited {timeout} s for {what}: controller {ctl.core.params.operating_mode}, "
-                             f"state {ctl.core.switching.state.name}, hold reason {ctl._hold_reason!r}, "
-                             f"bridge {bridge.bridge.mode.value} {bridge.bridge.cause}")
+    def wait(cond, what):
+        wait_for(cond, EVENT, what, step=lambda: ex.spin_once(timeout_sec=0.005),
+                 observe=lambda: f"controller {ctl.core.params.operating_mode}, "
+                                 f"state {ctl.core.switching.state.name}, hold reason {ctl._hold_reason!r}, "
+                                 f"bridge {bridge.bridge.mode.value} {bridge.bridge.cause}")
 
     try:
         wait(lambda: bridge.bridge.request_enable()[0], "the bridge to enable")

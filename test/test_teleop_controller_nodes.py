@@ -250,15 +250,12 @@ def test_controller_holds_while_tau_z_projects_on_another_posture_or_w(graph):
     w = np.asarray(ctl.core.w, dtype=float)
 
     def feed_until(cond, what):
-        end = time.monotonic() + 5.0
-        while time.monotonic() < end:
+        def feed():
             msg = ModeProjection(mode=3, tau_z=0.0, xd_b=0.0, stale=False)
             msg.header.stamp = graph.probe.get_clock().now().to_msg()
             pub_proj.publish(msg)
             graph.spin(0.003)
-            if cond():
-                return
-        raise AssertionError(f"waited 5 s for {what}: hold reason {ctl._hold_reason!r}")
+        wait_for(cond, EVENT, what, step=feed, observe=lambda: f"hold reason {ctl._hold_reason!r}")
 
     feed_until(lambda: not ctl._stale_reported, "fresh input without any info (mode checked only)")
     pub_info.publish(String(data=json.dumps({"mode": 3, "posture": "stepping", "w": w.tolist()})))
