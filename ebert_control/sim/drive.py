@@ -12,6 +12,7 @@ segment, divided by window_s; upright is experiments.upright over the whole run.
 """
 from __future__ import annotations
 
+import itertools
 import time
 
 import numpy as np
@@ -99,7 +100,7 @@ def segment_record(chain: Chain, start: int, commanded: float, window_s: float) 
             "error": (achieved - commanded) / commanded if commanded > 0 else None,
             "lateral_mps": float((x[-1, 1] - x[k, 1]) / span) if span > 0 else 0.0,
             "mode": int(modes[-1]), "modes_used": sorted(set(int(m) for m in modes)),
-            "mode_changes": int(sum(1 for a, b in zip(modes, modes[1:]) if a != b)),
+            "mode_changes": int(sum(1 for a, b in itertools.pairwise(modes) if a != b)),
             "phase_at_end": phases[-1], "expected_mps": float(last.expected_mps), "saturated": bool(last.saturated),
             "theta_hat": float(last.theta_hat), "upright": upright(x), "seconds": float(t[-1] - t[0] + SELECT_DT),
             "window_s": float(span)}

@@ -6,7 +6,17 @@ import time
 import numpy as np
 
 from .. import config
-from ..analysis.run import DISPLACEMENT_FLOOR, MIN_PERIODS, XD_B_FLOOR, amplitude, eta, peaks, spectrum, validity, whole_cycles
+from ..analysis.run import (
+    DISPLACEMENT_FLOOR,
+    MIN_PERIODS,
+    XD_B_FLOOR,
+    amplitude,
+    eta,
+    peaks,
+    spectrum,
+    validity,
+    whole_cycles,
+)
 from ..control.controller import Controller, Params, table_values
 from ..estimation.projection import projector_from_modes
 from ..robot import N_JOINTS, Robot
@@ -130,11 +140,13 @@ def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim",
         "eta": eta_v, "injection": injection, "projection": proj.projection,
         "projection_fallback": proj.fallback or None, "theta_hat": table["theta_hat"],
         "hysteresis": hyst["hysteresis"], "hysteresis_detail": hyst,
-        "motor_work_per_second_j": work / max(float(a["t"][half][-1] - a["t"][half][0]), 1e-9) if half.sum() > 1 else None,
+        "motor_work_per_second_j": (work / max(float(a["t"][half][-1] - a["t"][half][0]), 1e-9)
+                                    if half.sum() > 1 else None),
         "amplification": {n: (float(q_amp[i] / th_amp[i]) if th_amp[i] > 1e-6 else None)
                           for i, n in enumerate(sim.robot.joint_names)},
         "tau_eq": ctl.params.tau_eq, "tau_offset": ctl.tau_offset, "kick_cycles": ctl.kick_cycles,
-        "firings": int(len(starts)), "xd_b_at_firing_over_amplitude_median": float(np.median(at_fire)) if len(at_fire) else None,
+        "firings": int(len(starts)),
+        "xd_b_at_firing_over_amplitude_median": float(np.median(at_fire)) if len(at_fire) else None,
         "realtime_factor": seconds / wall,
         "_log": a, "_displacement": disp,
     }
@@ -157,7 +169,8 @@ def step(robot: Robot, mode: int, excite_seconds: float = 3.0, step_seconds: flo
     sim.run(ctl, proj, excite_seconds, record=())
     x0 = sim.pose()
     ctl.set(operating_mode="step")
-    fields = ("t", "x", "xd_b", "tau_z", "state") + (("q",) if keep_log or gait else ()) + (("theta", "contact") if gait else ())
+    fields = (("t", "x", "xd_b", "tau_z", "state") + (("q",) if keep_log or gait else ())
+              + (("theta", "contact") if gait else ()))
     log = sim.run(ctl, proj, step_seconds, record=fields)
     wall = time.perf_counter() - wall
     a = log.arrays()
@@ -200,7 +213,7 @@ def gait_metrics(sim, a: dict, distance_m: float, seconds: float) -> dict:
     return {"cost_of_transport": g.cost_of_transport(work, mass, sim.plant.gravity, distance_m),
             "positive_motor_work_j": work, "mass_kg": mass, "distance_m": distance_m,
             "mean_positive_power_w": work / seconds, "eta": eta_v,
-            "duty_factor": dict(zip(("fr", "fl", "hr", "hl"), g.duty_factor(c))),
+            "duty_factor": dict(zip(("fr", "fl", "hr", "hl"), g.duty_factor(c), strict=True)),
             **g.stride(t, c, distance_m / seconds)}
 
 
@@ -211,23 +224,24 @@ def proj_frequency(sim, mode: int) -> float:
 
 # ---- posture grid search (docs/method.md section 7) ------------------------------------------------
 
-GRID = [(i, j, k, l) for i in (0, 1) for j in (0, 1) for k in (0, 1) for l in (0, 1)]
+GRID = [(i, j, k, m) for i in (0, 1) for j in (0, 1) for k in (0, 1) for m in (0, 1)]
 
 
-def grid_posture(robot: Robot, i: int, j: int, k: int, l: int) -> tuple[str, Robot]:
-    """hip_F = 0.4 + 0.1 i, knee_F = -0.4 - 0.1 j, hip_H = 0.4 - 0.1 k, knee_H = -0.4 + 0.1 l, shoulders
+def grid_posture(robot: Robot, i: int, j: int, k: int, m: int) -> tuple[str, Robot]:
+    """hip_F = 0.4 + 0.1 i, knee_F = -0.4 - 0.1 j, hip_H = 0.4 - 0.1 k, knee_H = -0.4 + 0.1 m, shoulders
     as standing; returns the posture's name and a Robot that knows it."""
     import dataclasses
 
-    name = f"grid_{i}{j}{k}{l}"
+    name = f"grid_{i}{j}{k}{m}"
     s = robot.theta0("standing")
     front = [s[0], 0.4 + 0.1 * i, -0.4 - 0.1 * j]
-    hind = [s[6], 0.4 - 0.1 * k, -0.4 + 0.1 * l]
+    hind = [s[6], 0.4 - 0.1 * k, -0.4 + 0.1 * m]
     theta0 = np.array(front + front + hind + hind, dtype=float)
     return name, dataclasses.replace(robot, postures={**robot.postures, name: theta0})
 
 
-def roam(robot: Robot, ijkl: tuple, mode: int, seconds: float = 40.0, profile: str = "sim", settle: float = 1.0) -> dict:
+def roam(robot: Robot, ijkl: tuple, mode: int, seconds: float = 40.0, profile: str = "sim",
+         settle: float = 1.0) -> dict:
     """One grid cell: bang-bang excitation only (no steps), free feet, `seconds` long; the trunk's
     displacement in the xy-plane scores the posture."""
     from ..modes.linear import analyse, modes_file_entry

@@ -230,7 +230,7 @@ def gaitmap_data(r: dict, modes, factors, scales, excite_seconds, step_seconds, 
     cot = any("cost_of_transport" in p for pts in r["points"].values() for p in pts)
     return {
         "source": {
-            "generated_utc": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "generated_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
             "code_version": code_version(), "model_hash": r["model_hash"],
             "controller_config": _relative(config.file_of("controller")), "profile": profile,
             "excite_seconds": float(excite_seconds), "step_seconds": float(step_seconds),

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.conservative import standing_footprint
-from ..robot import DAMPING_RATIO, LEGS, N_JOINTS, Robot  # noqa: F401 - DAMPING_RATIO: the default D gain / k (s)
+from ..robot import LEGS, N_JOINTS, Robot
 
 
 def mjcf(robot: Robot, feet: str = "pinned", segment_mass: float = 0.02, timestep: float = 2e-4,
@@ -55,16 +55,17 @@ def mjcf(robot: Robot, feet: str = "pinned", segment_mass: float = 0.02, timeste
            '  <default><geom contype="0" conaffinity="0"/></default>',
            '  <worldbody>',
            f'    <geom name="floor" type="plane" size="5 5 0.1" contype="1" conaffinity="1" friction="{mu}"/>']
-    for leg, foot in zip(LEGS, standing_footprint(robot)):
+    for leg, foot in zip(LEGS, standing_footprint(robot), strict=True):
         out.append(f'    <site name="{leg}_anchor" pos="{foot[0]:.9g} {foot[1]:.9g} {foot[2]:.9g}" size="0.005"/>')
     out.append(f'    <body name="{robot.frames["base"]}" pos="0 0 {robot.standing_height:g}">')
     out.append('      <freejoint name="trunk"/>')
     out.append(f'      <inertial pos="{c[0]:.9g} {c[1]:.9g} {c[2]:.9g}" mass="{robot.trunk_mass:.9g}" '
                f'diaginertia="{ic[0]:.9g} {ic[1]:.9g} {ic[2]:.9g}"/>')
     # the trunk collides with the floor only (a fall lands), never with its own legs
-    out.append('      <geom type="box" size="0.2 0.1 0.03" mass="0" rgba="0.3 0.5 0.8 0.6" contype="2" conaffinity="1"/>')
+    out.append('      <geom type="box" size="0.2 0.1 0.03" mass="0" rgba="0.3 0.5 0.8 0.6" contype="2" '
+               'conaffinity="1"/>')
     out.append(f'      <site name="{robot.frames["imu"]}" pos="0 0 0" size="0.005"/>')
-    for leg, geo in zip(LEGS, robot.legs):
+    for leg, geo in zip(LEGS, robot.legs, strict=True):
         s = geo.shoulder
         out += [
             f'      <body name="{leg}_shoulder_link" pos="{s[0]:.9g} {s[1]:.9g} {s[2]:.9g}">',
@@ -72,11 +73,13 @@ def mjcf(robot: Robot, feet: str = "pinned", segment_mass: float = 0.02, timeste
             f'        <inertial pos="0 0 0" mass="{m:g}" diaginertia="1e-6 1e-6 1e-6"/>',
             f'        <body name="{leg}_thigh" pos="0 0 {-robot.hip_offset:.9g}" euler="0 {off[1]:.12g} 0">',
             f'          <joint name="{leg}_hip" type="hinge" axis="0 1 0"/>',
-            f'          <inertial pos="0 0 {-robot.thigh / 2:.9g}" mass="{m:g}" diaginertia="{i_thigh:.6g} {i_thigh:.6g} 1e-7"/>',
+            f'          <inertial pos="0 0 {-robot.thigh / 2:.9g}" mass="{m:g}" '
+            f'diaginertia="{i_thigh:.6g} {i_thigh:.6g} 1e-7"/>',
             f'          <geom type="capsule" fromto="0 0 0 0 0 {-robot.thigh:.9g}" size="0.01" mass="0"/>',
             f'          <body name="{leg}_shank" pos="0 0 {-robot.thigh:.9g}" euler="0 {off[2] - off[1]:.12g} 0">',
             f'            <joint name="{leg}_knee" type="hinge" axis="0 1 0"/>',
-            f'            <inertial pos="0 0 {-robot.shank / 2:.9g}" mass="{m:g}" diaginertia="{i_shank:.6g} {i_shank:.6g} 1e-7"/>',
+            f'            <inertial pos="0 0 {-robot.shank / 2:.9g}" mass="{m:g}" '
+            f'diaginertia="{i_shank:.6g} {i_shank:.6g} 1e-7"/>',
             f'            <geom type="capsule" fromto="0 0 0 0 0 {-robot.shank:.9g}" size="0.008" mass="0"/>',
             f'            <site name="{leg}_foot" pos="0 0 {-robot.shank:.9g}" size="0.005"/>',
             f'            <geom name="{leg}_foot" type="sphere" pos="0 0 {-robot.shank:.9g}" size="0.001" mass="0" '

@@ -74,7 +74,8 @@ def search_space(mode: int, profile: str = "sim") -> dict:
     for k in PARAMS[:4]:
         c = min(max(x0[k], -STEP_BOUND + STEP_RANGE), STEP_BOUND - STEP_RANGE)
         space[k] = (c - STEP_RANGE, c + STEP_RANGE)
-    space["theta_hat_log2"] = (np.log2(x0["theta_hat"]) - THETA_HAT_OCTAVES, np.log2(x0["theta_hat"]) + THETA_HAT_OCTAVES)
+    log2 = np.log2(x0["theta_hat"])
+    space["theta_hat_log2"] = (log2 - THETA_HAT_OCTAVES, log2 + THETA_HAT_OCTAVES)
     return space
 
 
@@ -252,7 +253,8 @@ def optimise(mode: int, trials: int, storage: str, study_name: str | None = None
     improved = best.number != 0 and (start is None or best.value > start.value)
     return {**base,
             "improved": improved,
-            "best_params": best.user_attrs["params"], "best_forward_velocity_mps": best.user_attrs["forward_velocity_mps"],
+            "best_params": best.user_attrs["params"],
+            "best_forward_velocity_mps": best.user_attrs["forward_velocity_mps"],
             "best_upright": best.user_attrs["upright"], "best_trial": best.number,
             "best_gait_frequency_peaks_hz": best.user_attrs.get("gait_frequency_peaks_hz")}
 
@@ -274,7 +276,7 @@ def record_run(study, budget: dict) -> dict:
                          "run it as another --study")
     if "model_hash" not in attrs:
         study.set_user_attr("model_hash", mh)
-    now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+    now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
     run = {**budget, "model_hash": mh, "code_version": code_version(),
            "controller_config": str(config.file_of("controller")),
            "host": socket.gethostname(), "pid": os.getpid(), "started_utc": now}

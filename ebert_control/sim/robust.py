@@ -200,9 +200,9 @@ def start_values(start: dict, extensions=()) -> dict:
     if "velocity_limit" in extensions:
         v["velocity_limit"] = float(np.clip(start["velocity_limit"], *VELOCITY_RANGE))
     if "asymmetric" in extensions:
-        for k, (r, l) in {"front_hip": (s[0], s[2]), "front_knee": (s[1], s[3]),
-                          "hind_hip": (s[4], s[6]), "hind_knee": (s[5], s[7])}.items():
-            v[f"asym_{k}"] = float(np.clip(r - l, -ASYMMETRY_RANGE, ASYMMETRY_RANGE))
+        for k, (right, left) in {"front_hip": (s[0], s[2]), "front_knee": (s[1], s[3]),
+                                 "hind_hip": (s[4], s[6]), "hind_knee": (s[5], s[7])}.items():
+            v[f"asym_{k}"] = float(np.clip(right - left, -ASYMMETRY_RANGE, ASYMMETRY_RANGE))
     return v
 
 

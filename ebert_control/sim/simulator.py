@@ -2,9 +2,10 @@
 
 Control at 1 kHz, physics at 1 ms by default: one physics step per control cycle, a step
 short enough that a finer one leaves the excited modes' frequencies, amplitudes and eta
-unchanged to within the experiments' resolution, and several times cheaper than 0.2 ms. The motors are ideal position sources behind the
-velocity limiter (the controller's) and the bridge's own limiter (bridge/safety.py, the same call the bridge
-makes every cycle: position limits, the 5 rad/s motor maximum, the coupled spring-deflection limit).
+unchanged to within the experiments' resolution, and several times cheaper than 0.2 ms. The
+motors are ideal position sources behind the velocity limiter (the controller's) and the
+bridge's own limiter (bridge/safety.py, the same call the bridge makes every cycle: position
+limits, the 5 rad/s motor maximum, the coupled spring-deflection limit).
 The trunk starts at the static equilibrium of the posture and settles before an experiment.
 """
 from __future__ import annotations
@@ -268,13 +269,15 @@ class Simulation:
         if not keep:
             return log
         sc = np.array(scalars, dtype=float).reshape(n, 4)
-        q_log = lambda: state_log[:, jq] @ TO_ROBOT.T                                     # noqa: E731
+        def q_log():
+            return state_log[:, jq] @ TO_ROBOT.T
         theta_log = (np.array(applied_log) if applied_log is not None
                      else state_log[:, nq + nv:nq + nv + N_JOINTS] @ TO_ROBOT.T)          # ctrl -> theta
         fields = {"t": lambda: t0 + np.arange(n) * self.dt,
                   "x": lambda: np.concatenate([state_log[:, :3], _rpy_from_quats(state_log[:, 3:7])], axis=1),
                   "twist": lambda: np.concatenate([np.einsum("nji,nj->ni", _quats_to_matrices(state_log[:, 3:7]),
-                                                             state_log[:, nq:nq + 3]), state_log[:, nq + 3:nq + 6]], axis=1),
+                                                             state_log[:, nq:nq + 3]),
+                                                   state_log[:, nq + 3:nq + 6]], axis=1),
                   "q": q_log,
                   "qd": lambda: state_log[:, nq + self.jv] @ TO_ROBOT.T,
                   "theta": lambda: theta_log,
