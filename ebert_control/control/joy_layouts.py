@@ -30,7 +30,7 @@ class Layout:
     dpad_buttons: dict
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Layout":
+    def from_dict(cls, d: dict) -> Layout:
         return cls(**d)
 
     def check(self, axes, buttons) -> str:

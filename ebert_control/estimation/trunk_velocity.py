@@ -98,8 +98,8 @@ class LegOdometry:
         """(v, omega) of the trunk in base_link. omega from the gyro if given, else from the legs."""
         if omega is not None and self.backend == "analytic":
             w = np.asarray(omega, dtype=float).tolist()
-            return (np.array(self.velocity(np.asarray(q, dtype=float).tolist(), np.asarray(qd, dtype=float).tolist(), w)),
-                    np.array(w))
+            q_list, qd_list = np.asarray(q, dtype=float).tolist(), np.asarray(qd, dtype=float).tolist()
+            return np.array(self.velocity(q_list, qd_list, w)), np.array(w)
         feet, jacs = self.feet_and_jacobians(q)
         rhs = -np.einsum("lij,lj->li", jacs, np.asarray(qd).reshape(4, 3)).reshape(N_JOINTS)
         if omega is None:
