@@ -9,8 +9,9 @@ arrives (the caller saves it at once). Invariants:
 - Ctrl-C (SIGINT in the parent; the workers ignore it, so a terminal's Ctrl-C reaching the
   whole process group changes nothing) stops handing out items: the items in flight finish
   and are delivered, then run_jobs returns False. SIGINT is only counted while run_jobs
-  runs (its handler raises nothing), so a result being saved by on_result is saved whole. A second Ctrl-C abandons the items in
-  flight. Returns True when every item was done (also when Ctrl-C came during the last ones).
+  runs (its handler raises nothing), so a result being saved by on_result is saved whole. A
+  second Ctrl-C abandons the items in flight. Returns True when every item was done (also
+  when Ctrl-C came during the last ones).
 
 `supervise` watches worker processes that fetch their own work (Optuna study workers: each
 stops after its trial in progress on SIGINT). Invariants:

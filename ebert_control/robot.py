@@ -33,7 +33,7 @@ B_STEP_ORDER = ("hl", "fl", "fr", "hr")
 
 def reorder(values, from_order, to_order=LEGS):
     """Reorder per-leg values given in `from_order` into `to_order` (default canonical)."""
-    lookup = dict(zip(from_order, values))
+    lookup = dict(zip(from_order, values, strict=True))
     return [lookup[leg] for leg in to_order]
 
 

@@ -212,7 +212,7 @@ class LaunchFile:
             if not isinstance(n, ast.Dict):
                 continue
             keys |= {_const(k) for k in n.keys if _const(k)}
-            for k, v in zip(n.keys, n.values):
+            for k, v in zip(n.keys, n.values, strict=True):
                 if k is not None or site is None:
                     continue
                 for name in (x.id for x in ast.walk(v) if isinstance(x, ast.Name)):
@@ -250,7 +250,8 @@ class LaunchFile:
         if isinstance(first, ast.Call) and _name(first) == "PathJoinSubstitution":
             elts = first.args[0].elts
             if isinstance(elts[0], ast.Call) and _name(elts[0]) == "FindPackagePrefix" and \
-                    _const(elts[0].args[0]) == "ebert_control" and [_const(e) for e in elts[1:3]] == ["lib", "ebert_control"]:
+                    _const(elts[0].args[0]) == "ebert_control" and \
+                    [_const(e) for e in elts[1:3]] == ["lib", "ebert_control"]:
                 exe = _const(elts[-1])
         if exe is None:
             return [f"ExecuteProcess at line {c.lineno}: the command is not an installed ebert_control executable "
@@ -283,7 +284,8 @@ class LaunchFile:
             elif isinstance(e, ast.JoinedStr):                  # f"{node}.yaml": every value node takes
                 owner = self._enclosing_function(c)
                 fmt = "".join(v.value if isinstance(v, ast.Constant) else "{}" for v in e.values)
-                names = [x for v in e.values if isinstance(v, ast.FormattedValue) for x in self._resolve(v.value, owner)]
+                names = [x for v in e.values if isinstance(v, ast.FormattedValue)
+                         for x in self._resolve(v.value, owner)]
                 rel.append([fmt.format(n) for n in names] or [None])
             else:
                 return []
