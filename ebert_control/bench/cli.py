@@ -20,17 +20,18 @@ from pathlib import Path
 
 import numpy as np
 
-from ..robot import N_JOINTS
 from ..cli import print_json
+from ..robot import N_JOINTS
 
 
 def bench_modes(args) -> dict:
+    from concurrent.futures import ProcessPoolExecutor
+
+    from ..cli.modes import _solve_mode
     from ..model.conservative import PinnedTrunkModel
     from ..modes import nnm
     from ..modes.linear import analyse
     from ..robot import default
-    from ..cli.modes import _solve_mode
-    from concurrent.futures import ProcessPoolExecutor
 
     robot = default()
     t0 = time.perf_counter()
@@ -172,7 +173,8 @@ def cmd_bridge(args) -> int:
     for r in runs:
         p = r["period_ms"]
         print(f"{r['executor']:>8} {r['rate_hz']:9.1f} {p['p50']:7.3f} {p['p99']:7.3f} {p['max']:7.2f} "
-              f"{r['feedback_frames_lost']:8d} {r['board_frames_lost']:10d} {r['cpu_percent']:6.1f}  {r['mode_at_end']}")
+              f"{r['feedback_frames_lost']:8d} {r['board_frames_lost']:10d} {r['cpu_percent']:6.1f}  "
+              f"{r['mode_at_end']}")
     print(f"period p99 excess over 1 ms, stock SingleThreadedExecutor / EventsExecutor: "
           f"{record['jitter_p99_ratio_single_over_events']:.1f}x")
     return 0
@@ -263,8 +265,8 @@ def _estimation_run(duration: float, pin: bool, depth: int = 1) -> dict:
         rclpy.shutdown()
         if pin:
             pin_process(allowed)
-    return {"pinned": pin, "input_depth": depth, "process_cpu_percent": cpu, "duration_s": wall, "input_rate_hz": inputs[0] / wall,
-            "nodes": rows}
+    return {"pinned": pin, "input_depth": depth, "process_cpu_percent": cpu, "duration_s": wall,
+            "input_rate_hz": inputs[0] / wall, "nodes": rows}
 
 
 def cmd_estimation(args) -> int:
@@ -283,7 +285,8 @@ def cmd_estimation(args) -> int:
         print(f"estimation nodes composed (EventsExecutor), hardware_bridge on the loopback fake in its own process, "
               f"{counts['duration_s']:.0f} s; {where}")
         print(f"bridge delivered link_states at {counts['input_rate_hz']:.1f} Hz")
-        print(f"{'node':>11} {'callbacks':>9} {'out Hz':>8} {'stale':>6} {'cb p50 us':>9} {'cb p99 us':>9} {'CPU %':>6}")
+        print(f"{'node':>11} {'callbacks':>9} {'out Hz':>8} {'stale':>6} {'cb p50 us':>9} {'cb p99 us':>9} "
+              f"{'CPU %':>6}")
         for r in counts["nodes"]:
             print(f"{r['node']:>11} {r['callbacks']:9d} {r['output_rate_hz']:8.1f} {r['stale_share']:6.1%} "
                   f"{r['callback_us']['p50']:9.1f} {r['callback_us']['p99']:9.1f} {r['cpu_share_percent']:6.1f}")
@@ -365,8 +368,8 @@ def cmd_recorder(args) -> int:
             if pub.returncode != 0:
                 raise RuntimeError(f"{name}: {pub.stderr[-500:]}")
             r = _published(pub.stdout)
-            results[name] = {"cpu_s": r["cpu_s"], "wall_s": r["wall_s"], "cpu_percent": 100.0 * r["cpu_s"] / r["wall_s"],
-                             "published": sum(r[t] for t in TOPICS)}
+            results[name] = {"cpu_s": r["cpu_s"], "wall_s": r["wall_s"],
+                             "cpu_percent": 100.0 * r["cpu_s"] / r["wall_s"], "published": sum(r[t] for t in TOPICS)}
         ip = results["in_process_recorder"]
         ip["bag_bytes"] = bag_bytes(Path(tmp, "bag_ip"))
     finally:
@@ -466,15 +469,14 @@ def _loop_setup(name: str, duration: float) -> dict:
     emulated segment: 12 slaves in their own process on a veth pair in a network namespace;
     this process's CPU is then what the robot's would be, less the emulated board's pty)."""
     import resource
+    import shutil
     import subprocess
+    import tempfile
 
     from rclpy.parameter import Parameter
 
     from ..bringup.graph import Graph, chain_specs, in_process
     from ..nodes.startup import freeze_heap
-
-    import shutil
-    import tempfile
 
     recording = tempfile.mkdtemp(prefix="ebert-bench-loop-") if name == "composed_recording" else None
     overrides = {"recorder": {"output": f"{recording}/bag"}} if recording else {}
@@ -504,7 +506,7 @@ def _loop_setup(name: str, duration: float) -> dict:
         if name in ("composed", "composed_ethercat"):
             timer = PartTimer()
             timer.instrument(bridge, "bridge", 1e9 / bridge.settings["rate_hz"])
-            for n, s in zip(nodes, specs[1:]):
+            for n, s in zip(nodes, specs[1:], strict=True):
                 if s.name in PartTimer.PARTS:
                     timer.instrument(n, s.name)
         freeze_heap()
@@ -635,12 +637,12 @@ for m in range(minutes):
 
 def cmd_soak(args) -> int:
     """The composed graph on the fake for N minutes: memory, command gaps, missed cycles."""
+    import json
+    import subprocess
+
     import rclpy
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
-
-    import json
-    import subprocess
 
     from ..bringup.graph import Graph, chain_specs, in_process
     from ..nodes.startup import freeze_heap
@@ -673,10 +675,12 @@ def cmd_soak(args) -> int:
                             "command_gaps_over_5ms": bridge.command_gaps_over_5ms,
                             "bare_loop_max_gap_ms": tick.get("max_gap_ms"),
                             "bare_loop_gaps_over_5ms": tick.get("gaps_over_5ms")})
-            print(f"  minute {m + 1}: RSS {minutes[-1]['rss_mb']:.1f} MB, cycles missed {minutes[-1]['cycles_missed']:.0f}, "
+            print(f"  minute {m + 1}: RSS {minutes[-1]['rss_mb']:.1f} MB, "
+                  f"cycles missed {minutes[-1]['cycles_missed']:.0f}, "
                   f"largest command gap so far {bridge.max_command_gap * 1e3:.1f} ms "
                   f"({bridge.command_gaps_over_5ms} over 5 ms); bare loop this minute: largest gap "
-                  f"{tick.get('max_gap_ms', float('nan')):.1f} ms, {tick.get('gaps_over_5ms')} over 5 ms", file=sys.stderr)
+                  f"{tick.get('max_gap_ms', float('nan')):.1f} ms, {tick.get('gaps_over_5ms')} over 5 ms",
+                  file=sys.stderr)
         ticks.wait(timeout=120)
         rss_end = _rss_mb()
     finally:
@@ -747,7 +751,8 @@ def cmd_loop(args) -> int:
     print(f"{'setup':>18} {'cycles':>7} {'per s':>7} {'fresh':>7} {'lat p50':>8} {'p99':>8} {'max':>8}  CPU %")
     for s in setups:
         la = s["latency_us"]
-        f = lambda v: "   -" if v is None else f"{v:8.0f}"  # noqa: E731
+        def f(v):
+            return "   -" if v is None else f"{v:8.0f}"
         print(f"{s['name']:>18} {s['cycles']:7d} {s['cycles_per_s']:7.1f} {s['fresh_command_ratio']:7.1%} "
               f"{f(la['p50'])} {f(la['p99'])} {f(la['max'])}  " +
               ", ".join(f"{k} {v:.0f}" for k, v in s["cpu_percent"].items()))
@@ -783,8 +788,8 @@ def cmd_loop(args) -> int:
 def cmd_ethercat_faults(args) -> int:
     """EtherCAT faults through pysoem/SOEM on the emulated segment: cause named, times to the
     bridge's safe state; the bridge process killed: the slaves' watchdog and the drives' quick stop."""
-    from .ecat_faults import run_all
     from ..drives.ecat_segment import unavailable_reason
+    from .ecat_faults import run_all
 
     why = unavailable_reason()
     if why:
@@ -870,8 +875,9 @@ def cmd_sim(args) -> int:
     if args.trials:
         o = rec["optimise"]
         print(f"  optimisation: {o['trials']} trials on {o['workers']} workers {o['wall_s']:.0f} s "
-              f"({o['wall_s'] / o['trials']:.2f} s/trial); one worker {o['baseline_wall_s'] / o['baseline_trials']:.2f} "
-              f"s/trial -> {o['speedup_vs_one_worker']:.2f}x")
+              f"({o['wall_s'] / o['trials']:.2f} s/trial); "
+              f"one worker {o['baseline_wall_s'] / o['baseline_trials']:.2f} s/trial "
+              f"-> {o['speedup_vs_one_worker']:.2f}x")
     return 0
 
 
@@ -923,7 +929,7 @@ def cmd_can_wire(args) -> int:
             cws = np.zeros(N_JOINTS, dtype=np.int64)
             rtt, lost = [], 0
             next_t = time.perf_counter()
-            for k in range(args.cycles):
+            for _ in range(args.cycles):
                 t0 = time.perf_counter()
                 fb = m.exchange(theta0, cws)
                 rtt.append(time.perf_counter() - t0)
@@ -943,7 +949,8 @@ def cmd_can_wire(args) -> int:
     print(f"{'emulated drives':>16} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7} {'< 1 ms':>7} {'TPDO1 lost':>10}")
     for where, r in runs.items():
         q = r["round_trip_ms"]
-        print(f"{where:>16} {q['p50']:7.3f} {q['p99']:7.3f} {q['max']:7.2f} {r['within_period']:7.1%} {r['tpdo1_lost']:10d}")
+        print(f"{where:>16} {q['p50']:7.3f} {q['p99']:7.3f} {q['max']:7.2f} {r['within_period']:7.1%} "
+              f"{r['tpdo1_lost']:10d}")
     return 0
 
 
@@ -957,15 +964,16 @@ SUBCOMMANDS = {
                    {"--duration": (float, 30.0, "seconds")}),
     "recorder": (cmd_recorder, "recorder bytes/s and CPU per message at 4 x 1 kHz, over DDS and in-process",
                  {"--duration": (float, 20.0, "seconds")}),
-    "loop": (cmd_loop, "the closed 1 kHz loop: composed, composed with the recorder, processes, stock-executor baseline",
+    "loop": (cmd_loop,
+             "the closed 1 kHz loop: composed, composed with the recorder, processes, stock-executor baseline",
              {"--duration": (float, 60.0, "seconds per setup"),
               "--composed-over-dds": (bool, False, "also run the composed graph without in-process delivery "
                                                    "(setup composed_dds)"),
               "--setups": (str, "", "only these setups, comma-separated (default: all)"),
               "--transport": (str, "loopback", "ethercat: also the composed graph on the emulated EtherCAT segment "
                                                "(setup composed_ethercat; root)")}),
-    "ethercat-faults": (cmd_ethercat_faults, "EtherCAT faults on the emulated segment: cause and time to the safe state",
-                        {}),
+    "ethercat-faults": (cmd_ethercat_faults,
+                        "EtherCAT faults on the emulated segment: cause and time to the safe state", {}),
     "can-wire": (cmd_can_wire, "the 28 frames of a cycle over the pty CAN wires to the drives' own process",
                  {"--cycles": (int, 3000, "cycles")}),
     "cycle-cost": (cmd_cycle_cost, "the composed chain's work per cycle: instructions (callgrind) and CPU, "

@@ -275,7 +275,8 @@ def _child(argv) -> int:
                 delattr(obj, name)
             else:
                 setattr(obj, name, before)
-        med = lambda v: sorted(v)[len(v) // 2]       # noqa: E731
+        def med(v):
+            return sorted(v)[len(v) // 2]
         out["time"] = {"blocks": args.blocks, "cycles_per_block": per,
                        "cycle_cpu_us": med(cyc_ns) / 1e3, "reference_cpu_us": med(ref_ns) / 1e3,
                        "ratio": ratios[len(ratios) // 2], "ratio_p10": ratios[len(ratios) // 10],

@@ -37,8 +37,8 @@ FAULTS = {
 def _bridge(seg, settings):
     from ..boards.serial_link import BoardReader
     from ..bridge.core import Bridge
-    from ..robot import default
     from ..drives.ethercat import EtherCatMaster
+    from ..robot import default
 
     robot = default()
     s = seg.bridge_settings(settings)

@@ -56,8 +56,8 @@ class _Commander:
     """The downstream node: a command for every motor_states sample (in-process)."""
 
     def __init__(self, theta0):
-        from sensor_msgs.msg import JointState
         from rclpy.parameter import Parameter
+        from sensor_msgs.msg import JointState
 
         from ..nodes.streams import StreamNode, stream_publisher, stream_subscription
         from ..nodes.wire import joint_state_codec
@@ -146,12 +146,13 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
             b, lb = node.bridge, node.loopback
             commander.behaviour = "good"
             commander.t0 = time.monotonic()
-            if not spin_until(lambda: b._have_sample and b._link_valid, 10.0):
+            if not spin_until(lambda b=b: b._have_sample and b._link_valid, 10.0):
                 raise RuntimeError("no sensor-board sample")
             commands: list[np.ndarray] = []
             motors: list[np.ndarray] = []
 
-            def sample():
+            # the closures below bind this fault's objects (they run within its iteration)
+            def sample(motors=motors, lb=lb):
                 motors.append(lb.emulator.theta.copy())
 
             inject_at = None
@@ -168,12 +169,12 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
                 ok, why = node.enable()
                 if not ok:
                     raise RuntimeError(f"enable refused: {why}")
-                if not spin_until(lambda: b.mode is BridgeState.ACTIVE, 5.0):
+                if not spin_until(lambda b=b: b.mode is BridgeState.ACTIVE, 5.0):
                     raise RuntimeError(f"not active: {b.mode.value} {b.cause}")
                 spin_until(lambda: False, settle_s)
             orig_exchange = lb.transport.exchange
 
-            def recording_exchange(targets, cws):
+            def recording_exchange(targets, cws, commands=commands, orig_exchange=orig_exchange):
                 commands.append(np.array(targets, dtype=float))
                 return orig_exchange(targets, cws)
 
@@ -188,7 +189,7 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
                 rejected0 = b.counters.commands_rejected
             detected = [None]
 
-            def watch():
+            def watch(b=b, detected=detected, rejected0=rejected0):
                 sample()
                 if detected[0] is None and (b.mode is not BridgeState.ACTIVE
                                             or b.counters.commands_rejected > rejected0):
@@ -198,7 +199,7 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
                 # the fault shows only when the drives are told to disable
                 spin_until(lambda: False, 0.05, watch)
                 node._srv_disable(None, type("R", (), {})())
-            spin_until(lambda: b.mode in (BridgeState.DISABLED, BridgeState.ERROR) or b._closed, deadline_s, watch)
+            spin_until(lambda b=b: b.mode in (BridgeState.DISABLED, BridgeState.ERROR) or b._closed, deadline_s, watch)
             spin_until(lambda: False, 0.05, sample)           # the drives' last steps after the bridge is at rest
             lb.transport.exchange = orig_exchange
             states = _drive_states(lb)

@@ -45,10 +45,10 @@ def main(duration: float, wait_for=None, progress: bool = False, record: str = "
     node = StreamNode("synthetic_publisher", parameter_overrides=intra)
     from ..nodes.wire import control_signal_codec, joint_state_codec, mode_projection_codec
 
-    classes = dict(zip(TOPICS, (JointState, JointState, ModeProjection, ControlSignal)))
+    classes = dict(zip(TOPICS, (JointState, JointState, ModeProjection, ControlSignal), strict=True))
     # serialized as the stack's nodes serialize them (nodes/wire.py), and as large
     codecs = dict(zip(TOPICS, (joint_state_codec(), joint_state_codec(effort=False), mode_projection_codec(),
-                               control_signal_codec())))
+                               control_signal_codec()), strict=True))
     zeros = np.zeros(N_JOINTS)
     extra = {"motor_states": (zeros, zeros), "link_states": (zeros,), "mode_projection": (0.0, False),
              "control_signal": (0.0, False, False, 0.0, (False,) * 4)}
