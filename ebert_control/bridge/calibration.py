@@ -51,7 +51,8 @@ class CalibratedBoard:
             raise ValueError(f"gyro_bias: {self.bias.tolist()} is not 3 finite values")
 
     def poll(self):
-        return [replace(s, q=np.asarray(s.q, dtype=float) - self.offset, gyro=np.asarray(s.gyro, dtype=float) - self.bias)
+        return [replace(s, q=np.asarray(s.q, dtype=float) - self.offset,
+                        gyro=np.asarray(s.gyro, dtype=float) - self.bias)
                 for s in self.inner.poll()]
 
     def __getattr__(self, name):

@@ -352,7 +352,7 @@ class Bridge:
             result = self._cycle()
             self._exceptions_in_row = 0
             return result
-        except Exception as exc:                 # noqa: BLE001: nothing may leave a drive powered
+        except Exception as exc:                 # noqa: BLE001 - nothing may leave a drive powered
             return self._on_exception(exc)
 
     def _on_exception(self, exc: BaseException) -> CycleResult:
@@ -363,7 +363,7 @@ class Bridge:
             kind = f"{type(exc).__module__}.{kind}"
         try:
             cause = f"exception in cycle: {kind}: {exc}"
-        except Exception:                        # noqa: BLE001: a str() that raises
+        except Exception:                        # noqa: BLE001 - a str() that raises
             cause = f"exception in cycle: {kind}"
         if self._exceptions_in_row == 1:
             self.events.append(f"fault: {cause}")
@@ -389,17 +389,17 @@ class Bridge:
                 self._states = list(states)
                 if all(st in DISABLED_STATES for st in states):
                     break
-            except Exception:                    # noqa: BLE001
+            except Exception:                    # noqa: BLE001 - a failed try is retried
                 pass
             try:
                 self.sleep(self.dt)
-            except Exception:                    # noqa: BLE001
+            except Exception:                    # noqa: BLE001 - a failed sleep only shortens the wait
                 pass
         try:
             states = self.transport.states()
             self._states = list(states)
             powered = [j for j, st in enumerate(states) if st not in DISABLED_STATES]
-        except Exception:                        # noqa: BLE001
+        except Exception:                        # noqa: BLE001 - unreadable states count as powered
             powered = list(range(N_JOINTS))
         if powered:
             self.fatal = f"{cause}; drives not confirmed disabled: {', '.join(self.names[j] for j in powered)}"
@@ -412,7 +412,7 @@ class Bridge:
         for closer in (self.transport.close, self.board.close):
             try:
                 closer()
-            except Exception:                    # noqa: BLE001
+            except Exception:                    # noqa: BLE001 - each closer runs whatever the other raised
                 pass
 
     def _result(self, target, holding) -> CycleResult:
@@ -549,7 +549,8 @@ class Bridge:
         if not self._link_valid:
             self._invalid_link_cycles += 1
             if now - self._last_valid_link > self.sensor_timeout and self._invalid_link_cycles >= self._timeout_cycles:
-                why = "link positions not finite" if not self._link_finite else "link sensors invalid (flag bit 1 clear)"
+                why = ("link positions not finite" if not self._link_finite
+                       else "link sensors invalid (flag bit 1 clear)")
                 self._fault(f"sensor board: {why} for {(now - self._last_valid_link) * 1e3:.0f} ms")
                 self._last_valid_link = now
                 self._invalid_link_cycles = 0
@@ -599,11 +600,11 @@ class Bridge:
             self.cycle()
             try:
                 self.sleep(self.dt)
-            except Exception:                    # noqa: BLE001
+            except Exception:                    # noqa: BLE001 - a failed sleep ends the wait
                 break
         try:
             ok = all(s in DISABLED_STATES for s in self.transport.states())
-        except Exception:                        # noqa: BLE001
+        except Exception:                        # noqa: BLE001 - unreadable states are not confirmed disabled
             ok = False
         if not self._closed:
             self._close_io()
@@ -674,7 +675,6 @@ def make_loopback(robot: Robot, settings: dict, plant, initial_theta=None, clock
     if cfg["emulator"] == "process":
         from ..drives import remote
         from ..drives.pty_bus import SerialCanBus
-
         from ..plants import PLANTS
 
         name = plant if isinstance(plant, str) else next(k for k, v in PLANTS.items() if isinstance(plant, v))

@@ -21,18 +21,17 @@ from __future__ import annotations
 import logging
 import struct
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import can
 import canopen as co
-from canopen.sdo.exceptions import SdoError as _LibrarySdoError
 import numpy as np
+from canopen.sdo.exceptions import SdoError as _LibrarySdoError
 
-from ..robot import N_JOINTS
+from ..robot import JOINT_NAMES, N_JOINTS
 from . import cia402, drive_config, pdo
 from .cia402 import State
-from ..robot import JOINT_NAMES
 from .interface import DriveError, DriveInterface, Feedback
 
 NMT, SYNC = 0x000, 0x080
@@ -63,7 +62,7 @@ class CanSettings:
     sdo_timeout: float = 0.3
 
     @classmethod
-    def from_settings(cls, settings: dict, config_root=None) -> "CanSettings":
+    def from_settings(cls, settings: dict, config_root=None) -> CanSettings:
         c = settings["can"]
         return cls(drive_config.from_settings(settings, config_root), c["master_node_id"],
                    c["master_heartbeat_ms"], c["heartbeat_producer_ms"], c["consumer_heartbeat_ms"],

@@ -67,7 +67,7 @@ def load_od(path: str | os.PathLike, node_id: int | None, who: str = "drive") ->
     if od is None:
         try:
             od = cod.import_od(str(path), node_id)
-        except Exception as exc:              # configparser, ValueError, KeyError...: any parse failure
+        except Exception as exc:  # noqa: BLE001 - configparser, ValueError, KeyError...: any parse failure
             raise DriveError(f"{who}: EDS {path} does not parse: {type(exc).__name__}: {exc}") from None
         for index, what in ((0x1000, "device type"), (OD_IDENTITY, "identity object")):
             if index not in od:

@@ -8,9 +8,10 @@ from the host's network namespace: `EtherCatMaster(netns=...)` creates its socke
 namespace and nothing else of its process moves there.
 
 The emulator process (SCHED_FIFO priority 10 by default: it stands in for hardware, which the
-host's scheduler does not delay; about a quarter of a core at 1 kHz) answers the frames (AF_PACKET, ethertype 0x88A4) as twelve slaves
-(drives/ecat_slaves.py), hosts the sensor board on a pseudo-terminal (the bridge opens it as
-the real board's port) and takes JSON commands on stdin (status, fault injection); it prints
+host's scheduler does not delay; about a quarter of a core at 1 kHz) answers the frames
+(AF_PACKET, ethertype 0x88A4) as twelve slaves (drives/ecat_slaves.py), hosts the sensor
+board on a pseudo-terminal (the bridge opens it as the real board's port) and takes JSON
+commands on stdin (status, fault injection); it prints
 JSON lines on stdout: `ready` with the board's port, `event` lines (state changes, watchdog
 expiries), `status` answers. It exits when its stdin closes.
 """
@@ -46,7 +47,7 @@ def unavailable_reason() -> str | None:
     if shutil.which("ip") is None:
         return "iproute2's `ip` is not installed"
     try:
-        import pysoem  # noqa: F401
+        import pysoem  # noqa: F401 - imported to learn whether it loads
     except ImportError as exc:
         return f"pysoem is not installed ({exc})"
     return None
@@ -277,7 +278,8 @@ class EmulatedSegment:
         cmd = ["ip", "netns", "exec", self.netns, sys.executable, "-m", "ebert_control.drives.ecat_segment",
                "--ifname", self.slave_if, "--slaves", str(self.slaves),
                "--vendor-id", hex(self.identity["vendor_id"]), "--product-code", hex(self.identity["product_code"]),
-               "--revision", hex(self.identity.get("revision", 1)), "--plant", self.plant, "--rt-priority", str(self.rt_priority)]
+               "--revision", hex(self.identity.get("revision", 1)), "--plant", self.plant,
+               "--rt-priority", str(self.rt_priority)]
         if not self.board_port:
             self._pty_master, self._pty_slave, self.board_port = _open_board_pty()
         cmd += ["--board-fd", str(self._pty_master), "--board-slave-fd", str(self._pty_slave)]

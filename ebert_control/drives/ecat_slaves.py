@@ -173,7 +173,7 @@ class _Drives(CanDriveEmulator):
 class Slave:
     """One ESC with its CoE object dictionary; the drive behind it is `drives.drives[pos]`."""
 
-    def __init__(self, pos: int, segment: "Segment", identity: dict):
+    def __init__(self, pos: int, segment: Segment, identity: dict):
         self.pos = pos
         self.segment = segment
         self.drive = segment.drives.drives[pos]
@@ -480,7 +480,8 @@ class Slave:
     def _parse_fmmus(self) -> None:
         fm = []
         for n in range(8):
-            log, length, _lsb, _leb, phys, _psb, kind, act = struct.unpack_from("<IHBBHBBB", self.mem, REG_FMMU + 16 * n)
+            fmmu = struct.unpack_from("<IHBBHBBB", self.mem, REG_FMMU + 16 * n)
+            log, length, _lsb, _leb, phys, _psb, kind, act = fmmu
             if act & 1 and length:
                 fm.append((log, length, phys, kind & 3))
         self.fmmus = fm
@@ -543,7 +544,8 @@ class Slave:
             if abort:
                 self._abort(index, sub, abort)
             elif len(data) <= 4 and self.od[(index, sub)][0] not in "sd":
-                self._mailbox_reply(struct.pack("<BHB", 0x43 | ((4 - len(data)) << 2), index, sub) + data.ljust(4, b"\0"))
+                self._mailbox_reply(struct.pack("<BHB", 0x43 | ((4 - len(data)) << 2), index, sub)
+                                    + data.ljust(4, b"\0"))
             else:
                 room = MBX_SIZE - 16
                 first = data[:room]
@@ -621,7 +623,7 @@ class Slave:
         self.last_output = now
         if self.al_state == AL_OP and self._rx_struct is not None:
             values = self._rx_struct.unpack_from(self.mem, PD_OUT)
-            self.segment.apply_outputs(self, dict(zip((e >> 16 for e in self.rx_map), values)))
+            self.segment.apply_outputs(self, dict(zip((e >> 16 for e in self.rx_map), values, strict=True)))
 
     def update_inputs(self) -> None:
         if self.al_state >= AL_SAFEOP and self._tx_struct is not None:
@@ -819,7 +821,7 @@ class Segment:
         for s in targets:
             if cmd in (BRD,):
                 got = s.read(ado, n)
-                frame[at:at + n] = bytes(a | b for a, b in zip(frame[at:at + n], got))
+                frame[at:at + n] = bytes(a | b for a, b in zip(frame[at:at + n], got, strict=True))
                 wkc += 1
             elif cmd in (APRD, FPRD):
                 frame[at:at + n] = s.read(ado, n)

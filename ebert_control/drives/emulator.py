@@ -24,9 +24,22 @@ from canopen import objectdictionary as cod
 from ..plants import Plant
 from ..robot import N_JOINTS
 from . import cia402, drive_config, pdo
-from .canopen import (EMCY, EMCY_HEARTBEAT, HB_OPERATIONAL, HB_PRE_OPERATIONAL, HEARTBEAT, NMT,
-                      NMT_PRE_OPERATIONAL, NMT_RESET_COMM, NMT_RESET_NODE, NMT_START, NMT_STOP, SDO_RX, SDO_TX,
-                      SYNC)
+from .canopen import (
+    EMCY,
+    EMCY_HEARTBEAT,
+    HB_OPERATIONAL,
+    HB_PRE_OPERATIONAL,
+    HEARTBEAT,
+    NMT,
+    NMT_PRE_OPERATIONAL,
+    NMT_RESET_COMM,
+    NMT_RESET_NODE,
+    NMT_START,
+    NMT_STOP,
+    SDO_RX,
+    SDO_TX,
+    SYNC,
+)
 from .cia402 import OperationMode, State
 
 SDO_ABORT_TOGGLE = 0x05030000
@@ -471,7 +484,7 @@ class CanDriveEmulator:
         if len(data) != p.struct.size:
             self._send(d.bus, EMCY + d.node_id, struct.pack("<HB5x", 0x8210, d.error_register))  # PDO length
             return
-        for index, value in zip(p.indices, p.struct.unpack(data)):
+        for index, value in zip(p.indices, p.struct.unpack(data), strict=True):
             if index == cia402.OD_TARGET_POSITION:
                 d.pending_target = value / pdo.COUNTS_PER_RAD
             elif index == cia402.OD_CONTROLWORD:

@@ -12,8 +12,9 @@ assignment 0x1C12/0x1C13, mode of operation CSP, abort connection option 0x6007 
 stop option 0x605A, each read back and compared; the sync-manager watchdog time (ESC 0x0420
 in units of the divider 0x0400) written and read back -> SAFE-OP -> one cycle of outputs.
 The first cycle requests OP (so a pause between configuration and the cycle cannot trip the
-slaves' watchdogs); the states are read every cycle until all slaves are in OP (OP_TIMEOUT). A slave that differs from the configuration stops the configuration with its position,
-joint and what differs; the drives stay disabled.
+slaves' watchdogs); the states are read every cycle until all slaves are in OP (OP_TIMEOUT).
+A slave that differs from the configuration stops the configuration with its position, joint
+and what differs; the drives stay disabled.
 
 Cyclic exchange, pipelined as a free-running SOEM master: at the start of a cycle the frame
 sent in the previous cycle is received (it came back long ago: no busy wait for the round
@@ -169,7 +170,7 @@ class EtherCatMaster(DriveInterface):
         self.cycles = 0
 
     @classmethod
-    def from_settings(cls, cfg: dict, rate_hz: float, joint_names=None, pysoem_module=None) -> "EtherCatMaster":
+    def from_settings(cls, cfg: dict, rate_hz: float, joint_names=None, pysoem_module=None) -> EtherCatMaster:
         """From bridge.yaml's `ethercat` section."""
         return cls(cfg["ifname"], cfg["expected_slaves"], cfg["working_counter_misses"], pysoem_module,
                    timeout_us=int(round(cfg["receive_timeout"] * 1e6)), netns=cfg["netns"],
@@ -191,13 +192,13 @@ class EtherCatMaster(DriveInterface):
     def _sdo_write(self, pos: int, index: int, sub: int, data: bytes) -> None:
         try:
             self.master.slaves[pos].sdo_write(index, sub, data)
-        except Exception as exc:  # pysoem: SdoError (abort code), WkcError, MailboxError, PacketError
+        except Exception as exc:  # noqa: BLE001 - pysoem: SdoError (abort code), WkcError, MailboxError, PacketError
             raise DriveError(f"{self._who(pos)}: SDO write 0x{index:04X}:{sub} failed: {_sdo_reason(exc)}") from None
 
     def _sdo_read(self, pos: int, index: int, sub: int, fmt: str):
         try:
             raw = self.master.slaves[pos].sdo_read(index, sub)
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - pysoem's errors, as for the write
             raise DriveError(f"{self._who(pos)}: SDO read 0x{index:04X}:{sub} failed: {_sdo_reason(exc)}") from None
         size = struct.calcsize(fmt)
         if len(raw) < size:
@@ -245,7 +246,8 @@ class EtherCatMaster(DriveInterface):
                                  f"{[hex(e) for e in got]}, wrote {[hex(e) for e in entries]}")
         for assign, pdo_index in ((0x1C12, cia402.OD_RPDO1_MAPPING), (0x1C13, cia402.OD_TPDO1_MAPPING)):
             if self._sdo_read(pos, assign, 0, "<B") != 1 or self._sdo_read(pos, assign, 1, "<H") != pdo_index:
-                raise DriveError(f"{self._who(pos)}: PDO assignment 0x{assign:04X} does not read back 0x{pdo_index:04X}")
+                raise DriveError(f"{self._who(pos)}: PDO assignment 0x{assign:04X} "
+                                 f"does not read back 0x{pdo_index:04X}")
         self._set(pos, cia402.OD_MODES_OF_OPERATION, 0, "<b", int(cia402.OperationMode.CSP), "mode of operation")
         self._set(pos, OD_ABORT_CONNECTION, 0, "<h", self.abort_connection_option, "abort connection option")
         self._set(pos, OD_QUICK_STOP_OPTION, 0, "<h", self.quick_stop_option, "quick stop option")
@@ -265,7 +267,7 @@ class EtherCatMaster(DriveInterface):
             back = struct.unpack("<H", slave._fprd(REG_WD_SM, 2))[0]
         except DriveError:
             raise
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - any failure of the register access is the slave's
             raise DriveError(f"{self._who(pos)}: SM watchdog registers 0x0400/0x0420: {exc!r}") from None
         if back != ticks:
             raise DriveError(f"{self._who(pos)}: SM watchdog 0x0420 reads back {back}, wrote {ticks}")
@@ -322,7 +324,7 @@ class EtherCatMaster(DriveInterface):
             self.master.config_map()
         except DriveError:
             pass                                  # collected per slave below
-        except Exception as exc:  # pysoem's ConfigMapError (mailbox errors during mapping)
+        except Exception as exc:  # noqa: BLE001 - pysoem's ConfigMapError (mailbox errors during mapping)
             if not self._config_errors:
                 raise DriveError(f"EtherCAT: mapping the process data failed: {exc}") from None
         if self._config_errors:
@@ -353,7 +355,7 @@ class EtherCatMaster(DriveInterface):
         """The slaves not in `wanted`, with their AL states and status codes."""
         try:
             self.master.read_state()
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - a report of the states must not raise
             return f"AL states unreadable ({exc})"
         slaves = self.master.slaves
         if slaves and all(s.state == 0 for s in slaves):

@@ -195,7 +195,8 @@ def cyclic_bus_load(channel: str, drives: int, bitrate: int, rate_hz: float, fd:
     """Bus load of the periodic traffic: SYNC + RPDO1 + TPDO1 per drive every cycle, TPDO2 per
     drive every STATUS_EVENT_TIMER_MS, the drives' heartbeats and the master's."""
     if fd:
-        bits = lambda n: canfd_frame_bits(n, bitrate, data_bitrate or bitrate)  # noqa: E731
+        def bits(n):
+            return canfd_frame_bits(n, bitrate, data_bitrate or bitrate)
     else:
         bits = can_frame_bits
     per_cycle = bits(0) + drives * (bits(RPDO1.size) + bits(TPDO1.size))

@@ -20,8 +20,14 @@ import time
 import tty
 
 import can
-from can.interfaces.serial.serial_can import CAN_EFF_FLAG, CAN_ERR_FLAG, CAN_ID_MASK_EXT, CAN_ID_MASK_STD, \
-    CAN_RTR_FLAG, SerialBus
+from can.interfaces.serial.serial_can import (
+    CAN_EFF_FLAG,
+    CAN_ERR_FLAG,
+    CAN_ID_MASK_EXT,
+    CAN_ID_MASK_STD,
+    CAN_RTR_FLAG,
+    SerialBus,
+)
 
 _HEAD = struct.Struct("<BIBI")            # 0xAA, timestamp ms, dlc, arbitration id
 
@@ -72,7 +78,8 @@ class FrameParser:
                 self.bad += 1
                 continue
             ext = bool(aid & CAN_EFF_FLAG)
-            out.append(can.Message(timestamp=stamp / 1000, arbitration_id=aid & (CAN_ID_MASK_EXT if ext else CAN_ID_MASK_STD),
+            mask = CAN_ID_MASK_EXT if ext else CAN_ID_MASK_STD
+            out.append(can.Message(timestamp=stamp / 1000, arbitration_id=aid & mask,
                                    is_extended_id=ext, is_error_frame=bool(aid & CAN_ERR_FLAG),
                                    is_remote_frame=bool(aid & CAN_RTR_FLAG), dlc=dlc, data=bytes(buf[_HEAD.size:end]),
                                    check=False))
