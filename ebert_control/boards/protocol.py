@@ -18,6 +18,7 @@ import struct
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 SYNC = b"\xEB\x5A"
 HEADER = struct.Struct("<BHB")          # type, seq, len
@@ -49,7 +50,8 @@ _SCALE = np.concatenate((np.full(12, Q_COUNTS_PER_RAD), np.full(3, 1.0 / GYRO_LS
 _UNSCALE = 1.0 / _SCALE
 
 
-def encode_sample(seq: int, t_us: int, q, gyro, accel, flags: int = FLAG_IMU_VALID | FLAG_LINK_VALID) -> bytes:
+def encode_sample(seq: int, t_us: int, q: ArrayLike, gyro: ArrayLike, accel: ArrayLike,
+                  flags: int = FLAG_IMU_VALID | FLAG_LINK_VALID) -> bytes:
     raw = np.concatenate((q, gyro, accel)) * _SCALE          # one pass: these run every millisecond
     counts = np.minimum(np.maximum(np.rint(raw), -32768.0), 32767.0).astype(np.int64).tolist()
     payload = SAMPLE.pack(t_us & 0xFFFFFFFF, *counts, flags)
@@ -66,7 +68,7 @@ def decode_sample(seq: int, payload: bytes) -> Sample:
 class StreamParser:
     """Incremental parser: feed bytes, get samples; resynchronises after garbage or a bad CRC."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.buf = bytearray()
         self.crc_errors = 0
         self.framing_errors = 0

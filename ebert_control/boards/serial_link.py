@@ -7,6 +7,7 @@ import termios
 import tty
 
 import serial
+from numpy.typing import ArrayLike
 
 from .protocol import Sample, StreamParser, encode_sample
 
@@ -59,7 +60,7 @@ class BoardEmulator:
     the pty fills and further frames are dropped and counted in `dropped`, instead of
     stopping the thread that also runs the plant and the bridge."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.master_fd, slave_fd = os.openpty()
         tty.setraw(slave_fd)
         attrs = termios.tcgetattr(slave_fd)
@@ -75,7 +76,7 @@ class BoardEmulator:
         self.corrupt_next = False        # flip one payload bit of the next frame (CRC test)
         self.dropped = 0                 # frames (or parts of them) the full pty did not take
 
-    def send(self, t_us: int, q, gyro, accel) -> None:
+    def send(self, t_us: int, q: ArrayLike, gyro: ArrayLike, accel: ArrayLike) -> None:
         if not self.alive:
             return
         frame = bytearray(encode_sample(self.seq, t_us, q, gyro, accel))

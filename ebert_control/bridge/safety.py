@@ -34,6 +34,7 @@ from __future__ import annotations
 from math import isfinite
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..config import VELOCITY_LIMIT_MAX
 from ..robot import LEG_JOINTS, N_JOINTS, Robot
@@ -41,7 +42,7 @@ from ..robot import LEG_JOINTS, N_JOINTS, Robot
 TORQUE_TOLERANCE = 1e-9       # N m: a previous command this close to the limit counts as within it
 
 
-def validate_command(positions, n: int = N_JOINTS) -> str | None:
+def validate_command(positions: object, n: int = N_JOINTS) -> str | None:
     """Reason a command is refused, or None when it is usable."""
     try:
         values = np.asarray(positions, dtype=float)
@@ -56,7 +57,9 @@ def validate_command(positions, n: int = N_JOINTS) -> str | None:
     return None
 
 
-def limit_kernel(target, previous, q, lower, upper, step, k_leg, k_leg_inv, lim):
+def limit_kernel(target: ArrayLike, previous: ArrayLike, q: ArrayLike, lower: np.ndarray, upper: np.ndarray,
+                 step: float | np.ndarray, k_leg: np.ndarray, k_leg_inv: np.ndarray,
+                 lim: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The limiter on a batch: arrays (..., 12) of targets, previous commands and link
     positions; returns (out, alpha, over). alpha (..., 4) is each leg's step fraction, over
     (..., 4) the legs that yielded. lower, upper: (12,); step: the velocity step (s);
@@ -133,7 +136,7 @@ class CommandLimiter:
         """This cycle's command (no flags): the simulator's loop calls this every cycle."""
         return self._apply(target, previous, q)[0]
 
-    def _apply(self, target: np.ndarray, previous: np.ndarray, q: np.ndarray):
+    def _apply(self, target: np.ndarray, previous: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
         """(command, g: the target clipped to the position limits, whether the full step was safe).
 
         The usual cycle, where the full velocity-limited step keeps every torque within the

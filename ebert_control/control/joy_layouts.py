@@ -9,7 +9,9 @@ layout into it, `from_canonical` makes a layout's message from it (joy_evdev).
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 LAYOUTS = ("joy_node", "game_controller_node")
 # the canonical (joy_node, F710 at X) order
@@ -33,7 +35,7 @@ class Layout:
     def from_dict(cls, d: dict) -> Layout:
         return cls(**d)
 
-    def check(self, axes, buttons) -> str:
+    def check(self, axes: Sequence[float], buttons: Sequence[int]) -> str:
         """'' when a Joy message has this layout's lengths, else why not."""
         if len(axes) != self.axes or len(buttons) != self.buttons:
             return (f"Joy with {len(axes)} axes and {len(buttons)} buttons; the {self.driver} layout has "
@@ -47,7 +49,7 @@ class Layout:
     def _trigger_out(self, v: float) -> float:
         return v if self.trigger_released == 1.0 else (v - 1.0) / 2.0
 
-    def to_canonical(self, axes, buttons) -> tuple[list[float], list[int]]:
+    def to_canonical(self, axes: Sequence[float], buttons: Sequence[int]) -> tuple[list[float], list[int]]:
         out_b = [int(buttons[self.button_index[name]]) for name in BUTTONS]
         out_a = []
         for name in AXES:
@@ -62,7 +64,7 @@ class Layout:
                 out_a.append(float(int(buttons[d[pos]]) - int(buttons[d[neg]])))
         return out_a, out_b
 
-    def from_canonical(self, axes, buttons) -> tuple[list[float], list[int]]:
+    def from_canonical(self, axes: Sequence[float], buttons: Sequence[int]) -> tuple[list[float], list[int]]:
         out_a = [0.0] * self.axes
         out_b = [0] * self.buttons
         for k, name in enumerate(BUTTONS):
@@ -80,7 +82,7 @@ class Layout:
         return out_a, out_b
 
 
-def load(name: str, path=None) -> Layout:
+def load(name: str, path: str | Path | None = None) -> Layout:
     """config/teleop/<name>.yaml (validated), or the file at `path`."""
     from .. import config
 

@@ -25,7 +25,7 @@ class JoyState:
     def __init__(self, absinfo: dict, deadzone: float = 0.05):
         self.absinfo = absinfo                # code -> (min, max)
         self.deadzone = deadzone
-        self._raw = {code: None for code, _ in AXES}
+        self._raw: dict[int, int | None] = {code: None for code, _ in AXES}
         self._buttons = {code: 0 for code in BUTTONS}
 
     def apply(self, etype: int, code: int, value: int) -> bool:
@@ -40,7 +40,7 @@ class JoyState:
             return changed
         return False
 
-    def _norm(self, code: int, sign: int, raw) -> float:
+    def _norm(self, code: int, sign: int, raw: int | None) -> float:
         lo, hi = self.absinfo.get(code, (-1, 1))
         if raw is None:
             return 1.0 if sign == 0 else 0.0          # trigger released / stick centred
@@ -57,7 +57,7 @@ class JoyState:
         return [self._buttons[c] for c in BUTTONS]
 
 
-def read_recording(path) -> list[tuple[int, int, int]]:
+def read_recording(path: str | Path) -> list[tuple[int, int, int]]:
     """(type, code, value) of every event in a raw input_event dump (what /dev/input/eventN yields)."""
     data = Path(path).read_bytes()
     return [INPUT_EVENT.unpack_from(data, k)[2:] for k in range(0, len(data) - INPUT_EVENT.size + 1, INPUT_EVENT.size)]

@@ -12,6 +12,7 @@ reads as idle (the e-stop too, which acts on its edge only), the deadman as not 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from ..config import VELOCITY_LIMIT_MAX
@@ -48,7 +49,7 @@ class TeleopMapper:
         self.bad_inputs = 0                  # Joy messages taken as a release
         self.bad_reason = ""
 
-    def sanitise(self, axes, buttons) -> tuple[list, list]:
+    def sanitise(self, axes: Sequence[float], buttons: Sequence[int]) -> tuple[list, list]:
         """The arrays as floats and ints, or empty ones (a release) when unusable."""
         try:
             axes = [float(a) for a in axes]
@@ -69,16 +70,16 @@ class TeleopMapper:
         self.bad_reason = reason
         return [], []
 
-    def deadman(self, buttons) -> bool:
+    def deadman(self, buttons: Sequence[int]) -> bool:
         m = self.m
         return (not m["require_deadman"]) or (m["deadman_button"] < len(buttons) and buttons[m["deadman_button"]] == 1)
 
-    def _pressed(self, buttons, index) -> bool:
+    def _pressed(self, buttons: Sequence[int], index: int) -> bool:
         now = index < len(buttons) and buttons[index] == 1
         before = index < len(self._buttons) and self._buttons[index] == 1
         return now and not before
 
-    def _axis_edge(self, axes, index) -> int:
+    def _axis_edge(self, axes: Sequence[float], index: int) -> int:
         now = round(axes[index]) if index < len(axes) else 0
         before = round(self._axes[index]) if index < len(self._axes) else 0
         return int(now) if now != 0 and before == 0 else 0
@@ -95,7 +96,7 @@ class TeleopMapper:
             return 0.0
         return d["max_speed"] * math.copysign((abs(a) - d["deadzone"]) / (1.0 - d["deadzone"]), a)
 
-    def update(self, axes, buttons, cur: Current) -> list[Action]:
+    def update(self, axes: Sequence[float], buttons: Sequence[int], cur: Current) -> list[Action]:
         m, b = self.m, self.m["buttons"]
         axes, buttons = self.sanitise(axes, buttons)
         out: list[Action] = []

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 
 # ---- scaling -----------------------------------------------------------------------------
@@ -151,7 +152,7 @@ def pack_ecat_rx(controlword: int, theta: float, velocity: float, torque: float,
                         torque_to_raw(torque), mode)
 
 
-def unpack_ecat_tx(data: bytes):
+def unpack_ecat_tx(data: bytes) -> tuple[int, float, float, float, int, int]:
     sw, pos, vel, tq, mode, err = ECAT_TX.unpack(data)
     return sw, counts_to_rad(pos), vel * ETHERCAT_VELOCITY_UNIT, raw_to_torque(tq), mode, err
 
@@ -194,11 +195,10 @@ def cyclic_bus_load(channel: str, drives: int, bitrate: int, rate_hz: float, fd:
                     master_heartbeat_hz: float = 100.0) -> BusLoad:
     """Bus load of the periodic traffic: SYNC + RPDO1 + TPDO1 per drive every cycle, TPDO2 per
     drive every STATUS_EVENT_TIMER_MS, the drives' heartbeats and the master's."""
-    if fd:
-        def bits(n):
-            return canfd_frame_bits(n, bitrate, data_bitrate or bitrate)
-    else:
-        bits = can_frame_bits
+    def fd_bits(n: int) -> float:
+        return canfd_frame_bits(n, bitrate, data_bitrate or bitrate)
+
+    bits: Callable[[int], float] = fd_bits if fd else can_frame_bits
     per_cycle = bits(0) + drives * (bits(RPDO1.size) + bits(TPDO1.size))
     per_cycle += drives * bits(TPDO2.size) * (1000.0 / STATUS_EVENT_TIMER_MS) / rate_hz
     per_cycle += (drives * heartbeat_hz + master_heartbeat_hz) * bits(1) / rate_hz

@@ -13,6 +13,7 @@ times dearer than the closed form.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -40,7 +41,7 @@ class LegOdometry:
             t[3 * leg + 2, 3 * leg + 1] = -1.0
         self.to_urdf = t
 
-    def feet_and_jacobians(self, q: np.ndarray):
+    def feet_and_jacobians(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.backend == "analytic":
             r, jac = leg_fk(self.robot, q)
             return self.shoulders + r, jac
@@ -58,7 +59,8 @@ class LegOdometry:
             jacs.append(jr[:, 3 * leg:3 * leg + 3])
         return np.array(feet), np.array(jacs)
 
-    def velocity(self, q, qd, omega, stance=None) -> tuple:
+    def velocity(self, q: Sequence[float], qd: Sequence[float], omega: Sequence[float],
+                 stance: Sequence[bool] | None = None) -> tuple[float, float, float]:
         """v (base_link) from the analytic kinematics with the gyro's omega; sequences of
         floats in and a tuple out, in scalar arithmetic (the 1 kHz path). stance: four bools
         [FR, FL, HR, HL], the feet in contact (None or none in contact: all four)."""
@@ -94,7 +96,7 @@ class LegOdometry:
             sz -= fvz + (wx * py - wy * px)
         return sx / legs, sy / legs, sz / legs
 
-    def twist(self, q: np.ndarray, qd: np.ndarray, omega: np.ndarray | None = None):
+    def twist(self, q: np.ndarray, qd: np.ndarray, omega: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(v, omega) of the trunk in base_link. omega from the gyro if given, else from the legs."""
         if omega is not None and self.backend == "analytic":
             w = np.asarray(omega, dtype=float).tolist()

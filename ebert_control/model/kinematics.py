@@ -10,12 +10,15 @@ each shoulder axis point, in the trunk frame.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..robot import Robot
 
 
-def leg_fk(robot: Robot, q: np.ndarray):
+def leg_fk(robot: Robot, q: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Foot positions r (4, 3) relative to the shoulders, trunk frame, and Jacobians dr/dq (4, 3, 3)."""
     q = np.asarray(q, dtype=float).reshape(4, 3)
     side = np.array([leg.side for leg in robot.legs])
@@ -53,7 +56,7 @@ def leg_ik(robot: Robot, r: np.ndarray) -> np.ndarray:
     return q
 
 
-def rot_rpy(rpy) -> np.ndarray:
+def rot_rpy(rpy: Sequence[float] | np.ndarray) -> np.ndarray:
     """R = Rz(yaw) Ry(pitch) Rx(roll): trunk to world."""
     cr, sr = np.cos(rpy[0]), np.sin(rpy[0])
     cp, sp = np.cos(rpy[1]), np.sin(rpy[1])
@@ -65,7 +68,7 @@ def rot_rpy(rpy) -> np.ndarray:
     ])
 
 
-def rot_rpy_derivatives(rpy) -> np.ndarray:
+def rot_rpy_derivatives(rpy: Sequence[float] | np.ndarray) -> np.ndarray:
     """dR/d(roll, pitch, yaw), shape (3, 3, 3) with the derivative index first."""
     cr, sr = np.cos(rpy[0]), np.sin(rpy[0])
     cp, sp = np.cos(rpy[1]), np.sin(rpy[1])
@@ -79,12 +82,12 @@ def rot_rpy_derivatives(rpy) -> np.ndarray:
     return np.stack([rz @ ry @ drx, rz @ dry @ rx, drz @ ry @ rx])
 
 
-def body_rate_matrix(rpy) -> np.ndarray:
+def body_rate_matrix(rpy: Sequence[float] | np.ndarray) -> np.ndarray:
     """E with omega_body = E(rpy) d(rpy)/dt for the ZYX convention of rot_rpy."""
     cr, sr = np.cos(rpy[0]), np.sin(rpy[0])
     cp, sp = np.cos(rpy[1]), np.sin(rpy[1])
     return np.array([[1.0, 0.0, -sp], [0.0, cr, sr * cp], [0.0, -sr, cr * cp]])
 
 
-def skew(v) -> np.ndarray:
+def skew(v: Sequence[float] | np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])

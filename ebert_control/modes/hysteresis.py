@@ -15,7 +15,14 @@ which is 0 on the mode, pi for a circle and pi A2 / A1 for an ellipse of half-ax
 ebert-sim excite's amplitude)."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from ..robot import Robot
 
 
 def mode_plane(displacement: np.ndarray, direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -60,7 +67,8 @@ def hysteresis(displacement: np.ndarray, direction: np.ndarray) -> dict:
             "cross_amplitude_m": 0.5 * float(hi2 - lo2), "cycles": int(len(areas))}
 
 
-def nnm_orbit_near(robot, posture: str, mode: int, modes_entry: dict, amplitude: float, samples: int = 200):
+def nnm_orbit_near(robot: Robot, posture: str, mode: int, modes_entry: dict, amplitude: float,
+                   samples: int = 200) -> tuple[np.ndarray, np.ndarray, float, float] | None:
     """The brake orbit of the modes file's nnm table whose amplitude is nearest `amplitude`
     (m), integrated over one period from its turning point: poses (samples, 6) and velocities
     (samples, 6), or None without a table."""
@@ -78,7 +86,8 @@ def nnm_orbit_near(robot, posture: str, mode: int, modes_entry: dict, amplitude:
     return y[:6].T, xd, table["amplitude"][k], table["energy"][k]
 
 
-def plane_figure(t, x, x_eq, scale, v, nnm_orbit=None, title: str = ""):
+def plane_figure(t: np.ndarray, x: np.ndarray, x_eq: np.ndarray, scale: np.ndarray, v: np.ndarray,
+                 nnm_orbit: tuple[np.ndarray, np.ndarray, float, float] | None = None, title: str = "") -> Figure:
     """The run's path in the mode plane and its phase portrait along u1 (second half of the
     run), over the NNM orbit nearest its amplitude."""
     from matplotlib.figure import Figure

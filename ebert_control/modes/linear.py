@@ -62,7 +62,7 @@ def analyse(robot: Robot, posture: str) -> LinearAnalysis:
 
 def modes_file_entry(result: LinearAnalysis) -> dict:
     """The modes-file section of one posture (config/modes.yaml)."""
-    def r(a, n=9):
+    def r(a: np.ndarray, n: int = 9) -> list[float]:
         return [round(float(v), n) for v in a]
     return {
         "equilibrium": {"x": r(result.x_eq), "q": r(result.q_eq), "tau": r(result.tau_eq)},
