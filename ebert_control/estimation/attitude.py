@@ -14,32 +14,34 @@ estimate, and the filter goes on with the next good one.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
-def quat_multiply(a, b) -> np.ndarray:
+def quat_multiply(a: Iterable[float], b: Iterable[float]) -> np.ndarray:
     aw, ax, ay, az = a
     bw, bx, by, bz = b
     return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
                      aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
 
 
-def quat_to_matrix(q) -> np.ndarray:
+def quat_to_matrix(q: Iterable[float]) -> np.ndarray:
     w, x, y, z = q
     return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
-def quat_from_rpy(roll, pitch, yaw) -> np.ndarray:
+def quat_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     cr, sr, cp, sp, cy, sy = (np.cos(roll / 2), np.sin(roll / 2), np.cos(pitch / 2), np.sin(pitch / 2),
                               np.cos(yaw / 2), np.sin(yaw / 2))
     return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
                      cr * cp * sy - sr * sp * cy])
 
 
-def quat_angle(a, b) -> float:
+def quat_angle(a: ArrayLike, b: ArrayLike) -> float:
     """Angle (rad) of the rotation between two orientations."""
     return float(2 * np.arccos(min(1.0, abs(float(np.dot(a, b))))))
 
@@ -48,11 +50,11 @@ class Mahony:
     """State kept as Python floats: at 1 kHz numpy's per-call overhead on 3- and 4-vectors
     costs more than the math (update_scalar is the hot path; update/q/bias give arrays)."""
 
-    def __init__(self, kp: float = 2.0, ki: float = 1.0, q0=None, max_rate: float = 35.0,
-                 max_accel: float = 160.0):      # kp = 2 sqrt(ki): critically damped
+    def __init__(self, kp: float = 2.0, ki: float = 1.0, q0: Iterable[float] | None = None, max_rate: float = 35.0,
+                 max_accel: float = 160.0) -> None:      # kp = 2 sqrt(ki): critically damped
         self.kp, self.ki = kp, ki
-        self._q = (1.0, 0.0, 0.0, 0.0) if q0 is None else tuple(float(v) for v in q0)
-        self._b = (0.0, 0.0, 0.0)
+        self._q: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0) if q0 is None else tuple(float(v) for v in q0)
+        self._b: tuple[float, ...] = (0.0, 0.0, 0.0)
         self.max_rate = max_rate          # rad/s per axis (a 2000 deg/s gyro's range)
         self.max_accel = max_accel        # m/s^2 per axis (16 g)
         self.skipped = 0
@@ -62,7 +64,7 @@ class Mahony:
         return np.array(self._q)
 
     @q.setter
-    def q(self, value) -> None:
+    def q(self, value: Iterable[float]) -> None:
         self._q = tuple(float(v) for v in value)
 
     @property
@@ -78,10 +80,10 @@ class Mahony:
         return np.array(self._b)
 
     @bias.setter
-    def bias(self, value) -> None:
+    def bias(self, value: Iterable[float]) -> None:
         self._b = tuple(float(v) for v in value)
 
-    def update(self, gyro, accel, dt: float) -> np.ndarray:
+    def update(self, gyro: Iterable[float], accel: Iterable[float], dt: float) -> np.ndarray:
         gx, gy, gz = (float(v) for v in gyro)
         ax, ay, az = (float(v) for v in accel)
         return np.array(self.update_scalar(gx, gy, gz, ax, ay, az, dt))
