@@ -17,9 +17,13 @@ from __future__ import annotations
 import os
 import sys
 import traceback
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 from .schema import ConfigError
+
+T = TypeVar("T")
 
 EXIT_USAGE = 2
 EXIT_INVALID = 1          # the run finished but its result cannot be stood behind
@@ -30,14 +34,14 @@ EXIT_BROKEN_PIPE = 141
 class UsageError(ValueError):
     """A bad argument, path or value; the message names it and says why."""
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[type, tuple[str]]:
         return (type(self), (str(self),))
 
 
 class WorkerError(RuntimeError):
     """An unexpected exception in a worker process: its type, message and traceback as text."""
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[type, tuple[str]]:
         return (type(self), (str(self),))
 
 
@@ -73,7 +77,7 @@ def _probe_writable(directory: Path, what: str) -> None:
         raise UsageError(f"{what}: cannot write in {directory}: {exc.strerror or exc}") from None
 
 
-def check_output_dir(option: str, path) -> Path:
+def check_output_dir(option: str, path: str | os.PathLike[str]) -> Path:
     """An output directory: created if missing, refused if it cannot be created or written."""
     p = Path(path)
     if p.exists() and not p.is_dir():
@@ -86,7 +90,7 @@ def check_output_dir(option: str, path) -> Path:
     return p
 
 
-def check_output_file(option: str, path) -> Path:
+def check_output_file(option: str, path: str | os.PathLike[str]) -> Path:
     """An output file: its directory must exist and be writable; the file itself not a directory."""
     p = Path(path)
     if p.is_dir():
@@ -109,7 +113,7 @@ def one_line(exc: BaseException) -> str:
     return " ".join(text.split())
 
 
-def in_worker(func, *args):
+def in_worker(func: Callable[..., T], *args: object) -> tuple[str, T | BaseException]:
     """Call func(*args) in a worker process and return ("ok", result) or ("error", exc):
     expected errors (ConfigError, UsageError, ValueError, OSError) as UsageError with their
     one-line message, anything else as WorkerError with its traceback; both pickle."""
@@ -153,7 +157,7 @@ def _broken_pipe() -> int:
     return EXIT_BROKEN_PIPE
 
 
-def main_guard(prog: str, func, *args) -> int:
+def main_guard(prog: str, func: Callable[..., int], *args: object) -> int:
     """Run a CLI body with the convention: expected errors -> one line, exit 2; Ctrl-C -> 130;
     closed stdout -> 141. Unexpected exceptions keep their traceback (they are defects)."""
     if os.environ.get("EBERT_TRACEBACK"):

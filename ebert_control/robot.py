@@ -11,13 +11,17 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
 from . import config
+
+T = TypeVar("T")
 
 LEGS = ("fr", "fl", "hr", "hl")
 LEG_JOINTS = ("shoulder", "hip", "knee")
@@ -31,7 +35,7 @@ CALIBRATION_ENV = "EBERT_CALIBRATION"
 B_STEP_ORDER = ("hl", "fl", "fr", "hr")
 
 
-def reorder(values, from_order, to_order=LEGS):
+def reorder(values: Iterable[T], from_order: Iterable[str], to_order: Iterable[str] = LEGS) -> list[T]:
     """Reorder per-leg values given in `from_order` into `to_order` (default canonical)."""
     lookup = dict(zip(from_order, values, strict=True))
     return [lookup[leg] for leg in to_order]
@@ -75,7 +79,7 @@ class Robot:
     zero_offset: np.ndarray            # (3,) physical angle = coordinate + offset, per leg joint
     imu_xyz: tuple = (0.0, 0.0, 0.0)   # imu_link origin in base_link (m)
     imu_rpy: tuple = (0.0, 0.0, 0.0)   # imu_link orientation in base_link (rad, fixed-axis roll, pitch, yaw)
-    visual: dict = None                # drawing sizes: trunk_box (x, y, z), segment_radius, foot_radius (m)
+    visual: dict = field(default_factory=dict)  # drawing sizes: trunk_box (x, y, z), segment_radius, foot_radius (m)
     # SEA damping as a simulator models it: D gain = damping_ratio x spring rate (s)
     damping_ratio: float = DAMPING_RATIO
     # joint calibration (config/calibration/<name>.yaml): raw reading - offset = coordinate
@@ -172,7 +176,7 @@ def from_dict(d: dict) -> Robot:
     )
 
 
-def calibration_path(name: str, config_dir=None) -> Path:
+def calibration_path(name: str, config_dir: str | os.PathLike[str] | None = None) -> Path:
     """Where the calibration of robot `name` lives: <config dir>/calibration/<name>.yaml."""
     return Path(config_dir if config_dir is not None else config.config_dir()) / "calibration" / f"{name}.yaml"
 
@@ -192,7 +196,8 @@ def merge_calibration(d: dict, cal: dict, source: str = "calibration") -> dict:
     return out
 
 
-def load(path=None, calibration="auto") -> Robot:
+def load(path: str | os.PathLike[str] | None = None,
+         calibration: str | os.PathLike[str] | None = "auto") -> Robot:
     """Load the robot description (config/robot.yaml unless `path` is given), with its
     calibration merged: calibration "auto" takes $EBERT_CALIBRATION if set ("none": no
     calibration), else <config dir>/calibration/<name>.yaml when it exists (the default
@@ -210,15 +215,16 @@ def load(path=None, calibration="auto") -> Robot:
     cal = config.load("calibration", calibration)
     robot = from_dict(merge_calibration(d, cal, str(calibration)))
     joints = cal.get("joints", {})
-    extra = {"calibration": str(Path(calibration).resolve())}
+    robot = dataclasses.replace(robot, calibration=str(Path(calibration).resolve()))
     if "damping_ratio" in cal:
-        extra["damping_ratio"] = cal["damping_ratio"]
-    for key in ("motor_offset", "link_offset"):
-        if key in joints:
-            extra[key] = np.array(joints[key], dtype=float)
+        robot = dataclasses.replace(robot, damping_ratio=cal["damping_ratio"])
+    if "motor_offset" in joints:
+        robot = dataclasses.replace(robot, motor_offset=np.array(joints["motor_offset"], dtype=float))
+    if "link_offset" in joints:
+        robot = dataclasses.replace(robot, link_offset=np.array(joints["link_offset"], dtype=float))
     if "imu_bias" in cal:
-        extra["gyro_bias"] = tuple(cal["imu_bias"]["gyro"])
-    return dataclasses.replace(robot, **extra)
+        robot = dataclasses.replace(robot, gyro_bias=tuple(cal["imu_bias"]["gyro"]))
+    return robot
 
 
 def calibration_record(robot: Robot) -> dict:
