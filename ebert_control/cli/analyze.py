@@ -17,11 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import print_json
-
 from ..analysis import animate
 from ..analysis.run import read_bag, spectrum
 from ..errors import EXIT_INVALID, UsageError, check_output_dir, main_guard, one_line
+from . import print_json
 
 
 def plots(data, out: Path, predicted_hz: float | None = None, dominant_hz: float | None = None) -> list[Path]:

@@ -25,10 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import print_json
 from .. import config
 from ..errors import EXIT_INVALID, UsageError, check_output_file, main_guard, one_line
 from ..robot import calibration_path, load, merge_calibration
+from . import print_json
 
 SPRING_BOUNDS = (0.5, 2.0)           # fitted / description: outside this the sweep or the sensors are wrong
 DAMPING_BOUNDS = (0.001, 0.2)        # s, D gain / spring rate
@@ -80,7 +80,7 @@ def write_calibration(path: Path, cal: dict) -> None:
 
 def _provenance(kind: str, bags) -> dict:
     return {"bags": [str(Path(b).resolve()) for b in bags],
-            "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
             "commit": _commit(), "tool": f"ebert-identify {kind}"}
 
 
@@ -94,7 +94,8 @@ def springs_command(args) -> tuple[dict, dict, str]:
     ratios = [res.k_shoulder / base.k_shoulder] + list((res.k_hip_knee / base.k_hip_knee).ravel())
     if not all(SPRING_BOUNDS[0] <= r <= SPRING_BOUNDS[1] for r in ratios):
         why = (f"fitted springs {np.round(ratios, 3).tolist()} x the description's (shoulder, hip-knee block) "
-               f"are outside {list(SPRING_BOUNDS)}: check the sweep, the torque feedback's scale and the sensors' signs")
+               f"are outside {list(SPRING_BOUNDS)}: check the sweep, the torque feedback's scale "
+               "and the sensors' signs")
     report = {**res.report(base), **_provenance("springs", args.bags)}
     section = {"shoulder": round(res.k_shoulder, 5), "hip_knee": np.round(res.k_hip_knee, 5).tolist()}
     return {"springs": section}, report, why
@@ -167,7 +168,8 @@ def _table(kind: str, report: dict) -> str:
                      f"{v['model_zeta']:.4f} | {v['fitted_zeta']:.4f} |")
     lines += ["", "| parameter | description | fitted | std |", "|---|---|---|---|"]
     for k, v in report["parameters"].items():
-        lines.append(f"| {k} | {v['nominal']:.6g} | {v['fitted']:.6g}{' (held)' if v.get('held') else ''} | {v['std']:.2g} |")
+        held = " (held)" if v.get("held") else ""
+        lines.append(f"| {k} | {v['nominal']:.6g} | {v['fitted']:.6g}{held} | {v['std']:.2g} |")
     return "\n".join(lines)
 
 

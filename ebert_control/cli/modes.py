@@ -21,14 +21,21 @@ from pathlib import Path
 
 import numpy as np
 
-from . import print_json
-
 from .. import config
-from ..robot import JOINT_NAMES, load as load_robot
-from ..errors import (UsageError, check_at_least, check_output_dir, check_output_file, check_positive, check_range,
-                      interrupted, main_guard)
+from ..errors import (
+    UsageError,
+    check_at_least,
+    check_output_dir,
+    check_output_file,
+    check_positive,
+    check_range,
+    interrupted,
+    main_guard,
+)
+from ..robot import JOINT_NAMES
+from ..robot import load as load_robot
 from ..schema import ConfigError
-
+from . import print_json
 
 
 def _progress(done: int, total: int, label: str, start: float) -> None:
@@ -163,9 +170,9 @@ def _solve_mode(robot_path, posture: str, mode: int, n_energies: int, amplitude:
     # the joint-space direction of the motion that starts from it
     w_unit = lin.w / np.linalg.norm(lin.w)
     tau_z = np.array([[w_unit @ (model.spring_torque(model.joints(g)) - analysis.tau_eq) for g in (a, b)]
-                      for a, b in zip(family.generators, opposite)])
+                      for a, b in zip(family.generators, opposite, strict=True)])
     direction = np.array([[nnm.motion_direction(model, g) for g in (a, b)]
-                          for a, b in zip(family.generators, opposite)])
+                          for a, b in zip(family.generators, opposite, strict=True)])
     return {
         "mode": mode, "posture": posture, "dominant": lin.dominant, "stop_reason": family.stop_reason,
         "linear_period": family.linear_period, "energies": family.energies, "periods": family.periods,
@@ -217,7 +224,8 @@ def nnm_run_id(args) -> str:
     import hashlib
 
     inputs = {"posture": args.posture, "energies": args.energies, "amplitude": args.amplitude,
-              "max_steps": args.max_steps, "feet": args.feet, "rtol": args.rtol, "samples": args.samples, "robot": config.load("robot", args.robot),
+              "max_steps": args.max_steps, "feet": args.feet, "rtol": args.rtol, "samples": args.samples,
+              "robot": config.load("robot", args.robot),
               "position_limits": config.load("bridge")["safety"]["position_limits"]}
     return hashlib.sha1(json.dumps(inputs, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
@@ -285,7 +293,8 @@ def cmd_nnm(args) -> int:
         np.savez_compressed(out / f"nnm_{args.posture}_mode{res['mode']}.npz",
                             **{k: v for k, v in res.items() if isinstance(v, np.ndarray)},
                             mode=res["mode"], linear_period=res["linear_period"], dominant=res["dominant"],
-                            stop_reason=res["stop_reason"], feet=res["feet"], run_id=run_id, energies_requested=args.energies,
+                            stop_reason=res["stop_reason"], feet=res["feet"], run_id=run_id,
+                            energies_requested=args.energies,
                             amplitude_m=np.nan if args.amplitude is None else args.amplitude)
         summaries.append(nnm_summary(res))
         results.append(res)
@@ -299,8 +308,8 @@ def cmd_nnm(args) -> int:
     summaries.sort(key=lambda s: s["mode"])
     if modes_path is not None and results:
         write_nnm_tables(modes_path, args.posture, sorted(results, key=lambda r: r["mode"]))
-        print(f"wrote the injection tables of M{', M'.join(str(r['mode']) for r in sorted(results, key=lambda r: r['mode']))}"
-              f" into {modes_path}", file=sys.stderr)
+        written = ", M".join(str(r["mode"]) for r in sorted(results, key=lambda r: r["mode"]))
+        print(f"wrote the injection tables of M{written} into {modes_path}", file=sys.stderr)
     record = {"posture": args.posture, "amplitude_m": args.amplitude, "run_id": run_id, "complete": complete,
               "pca_scaling": PCA_SCALING, "modes_file": None if modes_path is None else str(modes_path),
               "modes": sorted(earlier + summaries, key=lambda s: s["mode"]), "wall_time_s": time.monotonic() - start,
@@ -312,7 +321,8 @@ def cmd_nnm(args) -> int:
         how = ((f"to the edge of the pinned-feet model, feet {args.feet}") if args.amplitude is None
                else f"{args.energies} energies up to {args.amplitude:g} m")
         print(f"Nonlinear normal modes, {args.posture} posture (brake orbits, {how})")
-        print(f"{'mode':>4} {'dom':>5} {'orbits':>6} {'E_max [J]':>10} {'A [mm]':>7} {'T/T0':>8} {'sig.sv':>6}  stop reason")
+        print(f"{'mode':>4} {'dom':>5} {'orbits':>6} {'E_max [J]':>10} {'A [mm]':>7} {'T/T0':>8} {'sig.sv':>6}  "
+              "stop reason")
         for s in summaries:
             print(f"{s['mode']:>4} {s['dominant']:>5} {len(s['energies_j']):>6} {s['e_max_j']:10.4g} "
                   f"{1e3 * s['amplitude_at_e_max_m']:7.2f} {s['period_ratio_at_e_max']:8.4f} "
@@ -418,7 +428,8 @@ def cmd_sweep(args) -> int:
     stamp = f"ebert-modes sweep, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, commit {_commit()}"
     csv_path, json_path, png = out / "sweep.csv", out / "sweep.json", out / "sweep.png"
     codesign.write_csv(csv_path, r["points"], names)
-    plots.save(codesign.plot(r["points"], {n: v.tolist() for n, v in grids.items()}, spec["reference"], stamp), png, 110)
+    plots.save(codesign.plot(r["points"], {n: v.tolist() for n, v in grids.items()}, spec["reference"], stamp),
+               png, 110)
     record = {**r, "posture": args.posture, "parameters": spec["grids"], "reference": spec["reference"],
               "sim": spec["sim"], "identity": "frequencies_hz[k] and dominant[k]: the mode that continues the "
               "unchanged robot's M(k+1) (MAC tracking through the grid)", "stamp": stamp,
@@ -431,7 +442,7 @@ def cmd_sweep(args) -> int:
               f"{r['wall_s']:.1f} s on {args.workers} worker(s))")
         print(" ".join(f"{n:>22}" for n in names) + " " + " ".join(f"{'M' + str(k):>12}" for k in range(1, 7)))
         for p in r["points"]:
-            f_txt = (" ".join(f"{f:6.3f} {d:>5}" for f, d in zip(p["frequencies_hz"], p["dominant"]))
+            f_txt = (" ".join(f"{f:6.3f} {d:>5}" for f, d in zip(p["frequencies_hz"], p["dominant"], strict=True))
                      if p["frequencies_hz"] else p.get("error", ""))
             print(" ".join(f"{p['params'][n]:22.4g}" for n in names) + " " + f_txt)
         print(f"wrote {csv_path}, {json_path} and {png}")

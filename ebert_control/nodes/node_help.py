@@ -74,7 +74,7 @@ def _bindings(target, value) -> dict:
         return {target.id: value}
     if isinstance(target, ast.Tuple) and isinstance(value, (tuple, list)) and len(value) == len(target.elts):
         out = {}
-        for t, v in zip(target.elts, value):
+        for t, v in zip(target.elts, value, strict=True):
             out.update(_bindings(t, v))
         return out
     return {}

@@ -19,7 +19,7 @@ from __future__ import annotations
 import importlib
 import sys
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -55,7 +55,7 @@ class RecorderNode(StreamNode):
         flush = float(self.get_parameter("flush_period_s").value)
         topics = {self.resolve_topic_name(t): STACK_TOPICS[t] for t in (wanted or STACK_TOPICS)}
         out = self.get_parameter("output").value or \
-            str(Path("runs") / datetime.now(timezone.utc).strftime("ebert_%Y%m%d_%H%M%S"))
+            str(Path("runs") / datetime.now(UTC).strftime("ebert_%Y%m%d_%H%M%S"))
         from .. import robot as robot_description
 
         try:

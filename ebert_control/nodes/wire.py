@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import re
 import struct
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
@@ -138,7 +138,7 @@ class Codec:
         # constant data bytes (frame id, names, lengths): the decode fast path needs them unchanged
         const = data_bytes & ~varying
         edges = np.flatnonzero(np.diff(np.concatenate(([0], const.astype(np.int8), [0]))))
-        self._const = [(int(lo), int(hi), self.template[lo:hi]) for lo, hi in zip(edges[::2], edges[1::2])]
+        self._const = [(int(lo), int(hi), self.template[lo:hi]) for lo, hi in zip(edges[::2], edges[1::2], strict=True)]
         self._buf = bytearray(self.template)
         # runs of scalar fields in layout order become one Struct each: one pack/unpack call
         # per run instead of per field. Decoding may skip the bytes between two fields; encoding
@@ -149,7 +149,7 @@ class Codec:
     def _scalar_runs(self, gaps: bool) -> list:
         """(Struct, offset, number of fields) per run of scalars, (array view, dtype, count, offset) per array."""
         ops, run = [], None
-        for path, code, count, off in self._layout:
+        for _path, code, count, off in self._layout:
             if count:
                 run = None
                 ops.append((np.frombuffer(self._buf, _DTYPE[code], count, off), _DTYPE[code], count, off))
