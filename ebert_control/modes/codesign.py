@@ -22,10 +22,19 @@ import dataclasses
 import itertools
 import math
 from collections import deque
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..robot import Robot
+
+if TYPE_CHECKING:
+    import optuna
+    from matplotlib.figure import Figure
+
+    from .linear import LinearAnalysis
 
 JOINTS = ("shoulder", "hip", "knee")
 PARAMETERS = ("springs.hip_knee_scale", "springs.shoulder_scale", "trunk.mass") + tuple(
@@ -164,7 +173,7 @@ def tracked(point: dict) -> dict:
 
 # ---- simulated excitation and gait per design point ------------------------------------------------
 
-def _matching_mode(analysis, reference, mode: int) -> int:
+def _matching_mode(analysis: LinearAnalysis, reference: LinearAnalysis, mode: int) -> int:
     """The design's mode (1..6) with the largest MAC against the reference analysis's `mode`."""
     # LinearMode.v: the mode shapes in task-scaled coordinates, unit once scaled
     ref = reference.modes[mode - 1].v
@@ -246,14 +255,14 @@ def evaluate(spec: dict, params: dict) -> dict:
     return point
 
 
-def _objective(trial, spec):
+def _objective(trial: optuna.Trial, spec: dict) -> float:
     params = {n: trial.suggest_float(n, float(min(v)), float(max(v))) for n, v in spec["grids"].items()}
     point = evaluate(spec, params)
     trial.set_user_attr("point", point)
     return point["frequencies_hz"][0] if "frequencies_hz" in point else float("nan")
 
 
-def _sampler(grids: dict, seed: int = 0):
+def _sampler(grids: dict, seed: int = 0) -> optuna.samplers.GridSampler:
     import optuna
 
     return optuna.samplers.GridSampler({n: [float(x) for x in v] for n, v in grids.items()}, seed=seed)
@@ -270,7 +279,7 @@ def worker(storage: str, study_name: str, spec: dict, seed: int) -> None:
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.load_study(study_name=study_name, storage=storage, sampler=_sampler(spec["grids"], seed))
 
-    def after(study, _trial):
+    def after(study: optuna.Study, _trial: optuna.trial.FrozenTrial) -> None:
         if stop:
             study.stop()
 
@@ -279,7 +288,7 @@ def worker(storage: str, study_name: str, spec: dict, seed: int) -> None:
         study.optimize(lambda t: _objective(t, spec), n_trials=left, callbacks=[after], gc_after_trial=False)
 
 
-def _left(study, grids: dict) -> int:
+def _left(study: optuna.Study, grids: dict) -> int:
     import optuna
 
     done = {tuple(round(t.params[n], 12) for n in grids) for t in study.get_trials(
@@ -296,7 +305,8 @@ def study_name_for(spec: dict) -> str:
     return "ebert_sweep_" + hashlib.sha1(key.encode()).hexdigest()[:10]
 
 
-def sweep(spec: dict, storage: str, study_name: str | None = None, workers: int = 1, progress=None) -> dict:
+def sweep(spec: dict, storage: str, study_name: str | None = None, workers: int = 1,
+          progress: Callable[[int, int], object] | None = None) -> dict:
     """Every grid point of spec["grids"] (a study continues: finished points are kept), then
     mode identity by MAC. Returns {"points": [...], "study", "storage", "complete", "wall_s"}."""
     import multiprocessing as mp
@@ -322,7 +332,7 @@ def sweep(spec: dict, storage: str, study_name: str | None = None, workers: int 
             if interrupts == [1]:
                 interrupts.append(0)
                 for pr in procs:
-                    if pr.is_alive():
+                    if pr.is_alive() and pr.pid is not None:
                         import os
 
                         os.kill(pr.pid, signal.SIGINT)
@@ -353,7 +363,7 @@ AXIS_COLORS = {"x": "tab:blue", "y": "tab:orange", "z": "tab:green", "roll": "ta
                "yaw": "tab:brown"}
 
 
-def write_csv(path, points: list, names: list) -> None:
+def write_csv(path: str | Path, points: list, names: list) -> None:
     import csv
 
     with open(path, "w", newline="") as f:
@@ -369,7 +379,7 @@ def write_csv(path, points: list, names: list) -> None:
                          + [p.get("mac_min", ""), p.get("error", "")] + [sim.get(k, "") for k in sim_keys])
 
 
-def plot(points: list, grids: dict, reference: dict, stamp: str):
+def plot(points: list, grids: dict, reference: dict, stamp: str) -> Figure:
     """Frequency against each parameter (the others at the grid value nearest the unchanged
     robot), one line per tracked mode, markers coloured by the dominant motion there."""
     from matplotlib.figure import Figure
