@@ -2,8 +2,10 @@
 
 Conventions: a test that starts a ROS graph (rclpy nodes in the test process, or node
 processes) is marked `@pytest.mark.ros_graph` (a module: `pytestmark = pytest.mark.ros_graph`);
-those run after all the others, in their collected order. A test that waits for something
-uses waiting.wait_for, never a fixed sleep or number of cycles."""
+those run after all the others, in their collected order. A test without the marker runs with
+ROS_DOMAIN_ID set to a value that is not a number, so rclpy.init fails in it and in every
+process it starts: a test that starts a graph without the marker fails. A test that waits for
+something uses waiting.wait_for, never a fixed sleep or number of cycles."""
 import os
 import random
 import signal
@@ -45,6 +47,34 @@ def pytest_sessionfinish(session, exitstatus):
     if changed:
         print(f"\nconftest: the test run changed the repository's config files: {', '.join(changed)}", file=sys.stderr)
         session.exitstatus = 1
+
+
+# ROS_DOMAIN_ID while a test without the ros_graph marker runs (setup, call and teardown)
+NOT_A_GRAPH_DOMAIN = "none-test-not-marked-ros_graph"
+UNMARKED_INIT = "ROS_DOMAIN_ID is not an integral number"     # rcl's refusal of that value
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """The domain of the run for a ros_graph test, NOT_A_GRAPH_DOMAIN for any other. Module
+    fixtures are set up with their module's first test, so they are checked the same way."""
+    domain = os.environ["ROS_DOMAIN_ID"]
+    if item.get_closest_marker("ros_graph") is None:
+        os.environ["ROS_DOMAIN_ID"] = NOT_A_GRAPH_DOMAIN
+    try:
+        yield
+    finally:
+        os.environ["ROS_DOMAIN_ID"] = domain
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """Name the cause when a test without the marker failed on rcl's refusal of the domain."""
+    outcome = yield
+    report = outcome.get_result()
+    if report.failed and item.get_closest_marker("ros_graph") is None and UNMARKED_INIT in report.longreprtext:
+        report.sections.append(("conftest", "this test starts a ROS graph (rclpy.init here or in a process it "
+                                            "starts) but is not marked pytest.mark.ros_graph"))
 
 
 def pytest_collection_modifyitems(session, config, items):

@@ -17,6 +17,8 @@ from ebert_control.bridge.core import BridgeState
 from ebert_control.drives.cia402 import State
 from ebert_control.nodes.spinning import make_executor
 
+pytestmark = pytest.mark.ros_graph
+
 SUCCESS = TransitionCallbackReturn.SUCCESS
 
 

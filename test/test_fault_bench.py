@@ -7,6 +7,8 @@ pytest.importorskip("rclpy")
 
 from ebert_control.bench.faults import FAULTS, run_faults
 
+pytestmark = pytest.mark.ros_graph
+
 REQUIRED = {"e_stop", "command_watchdog", "nan_command", "short_command", "drive_fault", "drive_drops_out_of_enabled",
             "drive_ignores_disable", "silent_drive", "bus_error", "board_dropout", "board_link_invalid",
             "board_garbage_bytes", "exception_in_cycle", "exception_in_downstream_node", "e_stop_during_enabling"}

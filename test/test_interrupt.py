@@ -113,6 +113,7 @@ def test_nnm_stops_after_the_mode_in_progress(tmp_path):
     assert sorted(int(p.stem[-1]) for p in out_dir.glob("nnm_standing_mode*.npz")) == done
 
 
+@pytest.mark.ros_graph
 def test_up_interrupted_says_how_long_it_excited(tmp_path):
     import threading
 

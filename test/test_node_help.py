@@ -28,6 +28,7 @@ def test_help_is_asked_before_ros_args_only():
     assert not wants_help(["x", "--ros-args", "-p", "help:=-h"]) and not wants_help(["x"])
 
 
+@pytest.mark.ros_graph                      # node processes (asked for --help only)
 @pytest.mark.parametrize("name, argv", [
     ("hardware_bridge", ["--help", "--ros-args", "-p", "transport:=can"]),   # would open the CAN buses
     ("recorder", ["-h"]),                                                     # would write a bag in the cwd
@@ -67,6 +68,7 @@ def ros():
     rclpy.shutdown()
 
 
+@pytest.mark.ros_graph
 @pytest.mark.parametrize("name", sorted(NODES))
 def test_help_matches_the_node_as_constructed(name, ros, tmp_path):
     from rclpy.parameter import Parameter
@@ -93,6 +95,7 @@ def test_help_matches_the_node_as_constructed(name, ros, tmp_path):
         node.destroy_node()
 
 
+@pytest.mark.ros_graph
 def test_startup_is_not_a_stale_fault(ros):
     from rclpy.node import Node
 
@@ -127,6 +130,7 @@ def test_startup_is_not_a_stale_fault(ros):
         node.destroy_node()
 
 
+@pytest.mark.ros_graph
 def test_a_node_process_logs_one_up_line_with_its_connections():
     import os
     import signal

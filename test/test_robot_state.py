@@ -18,7 +18,6 @@ from ebert_control.robot import JOINT_NAMES, LEGS, N_JOINTS
 rclpy = pytest.importorskip("rclpy")
 
 MIN_SAMPLES = 50       # /tf samples a run must hold to judge the transforms by (a loaded host records fewer)
-pytestmark = pytest.mark.ros_graph          # ebert-up's composed graph (the first test excepted)
 
 
 def test_transform_tree_puts_the_feet_where_the_closed_form_does(robot):
@@ -191,6 +190,7 @@ def _quat(t):
     return q
 
 
+@pytest.mark.ros_graph
 def test_every_diagnostic_status_has_a_hardware_id_and_an_aggregator_group(recorded):
     import yaml
 
