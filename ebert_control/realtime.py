@@ -61,7 +61,7 @@ class fifo:
         self.priority = priority
         self.applied = False
 
-    def __enter__(self):
+    def __enter__(self) -> fifo:
         try:
             set_thread_priority(self.priority)
             self.applied = True
@@ -69,7 +69,7 @@ class fifo:
             pass
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         if self.applied:
             reset_thread_priority()
 
