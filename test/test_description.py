@@ -134,6 +134,31 @@ def test_root_inertia_refused(robot):
     assert any("root link base_link has an inertia" in p for p in urdf.verify(text, robot))
 
 
+@pytest.mark.parametrize("old, new, reported", [
+    ('<child link="fr_thigh"/>', "", "joint fr_hip: no <child link=...>"),
+    ('<axis xyz="0 1.0 0"/>', "<axis/>", "joint fr_hip axis None"),
+    ('length="0.12"', "", "link fr_thigh: cylinder length None"),
+])
+def test_a_urdf_missing_an_element_is_reported_not_raised(robot, old, new, reported):
+    text = CHECKED_IN.read_text()
+    i = text.index('<joint name="fr_hip"') if "joint" in reported else text.index('<link name="fr_thigh"')
+    j = text.index(old, i)
+    edited = text[:j] + new + text[j + len(old):]
+    problems = urdf.verify(edited, robot)
+    assert any(reported in p for p in problems), problems
+
+
+def test_transform_tree_names_a_joint_without_its_parent(robot):
+    from ebert_control.model.tf_tree import TransformTree
+
+    text = urdf.generate(robot)
+    i = text.index('<joint name="fr_hip"')
+    j = text.index("<parent ", i)
+    edited = text[:j] + text[text.index("/>", j) + 2:]
+    with pytest.raises(ValueError, match=r"URDF joint fr_hip: no <parent link=\.\.\.>"):
+        TransformTree(edited)
+
+
 def test_bad_description_exits_2(tmp_path):
     bad = _write_robot(tmp_path, lambda d: d["visual"].update(foot_radius=-1.0))
     proc = _cli("--robot", str(bad))

@@ -7,10 +7,29 @@ tests and tools that rebuild frames from recorded transforms. A transform is
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Iterable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 MOVABLE = ("revolute", "continuous", "prismatic")
+
+Transform = tuple[str, str, np.ndarray, np.ndarray]      # parent, child, translation, quaternion (x, y, z, w)
+
+
+def _required(element: ET.Element, name: str) -> str:
+    value = element.get(name)
+    if value is None:
+        raise ValueError(f"URDF <{element.tag}> without a {name}")
+    return value
+
+
+def _link(joint: ET.Element, tag: str) -> str:
+    sub = joint.find(tag)
+    link = None if sub is None else sub.get("link")
+    if link is None:
+        raise ValueError(f"URDF joint {joint.get('name')}: no <{tag} link=...>")
+    return link
 
 
 class TransformTree:
@@ -19,7 +38,7 @@ class TransformTree:
 
         self.pin = pin
         root = ET.fromstring(urdf_text)
-        self.joints = [(j.get("name"), j.get("type"), j.find("parent").get("link"), j.find("child").get("link"))
+        self.joints = [(_required(j, "name"), j.get("type"), _link(j, "parent"), _link(j, "child"))
                        for j in root.findall("joint")]
         self.model = pin.buildModelFromXML(urdf_text)          # fixed base: base_link is the origin
         self.data = self.model.createData()
@@ -27,7 +46,7 @@ class TransformTree:
         self.fixed = [(n, p, c) for n, t, p, c in self.joints if t not in MOVABLE]
         self.names = tuple(n for n, _, _ in self.movable)
         self._idx = np.array([self.model.joints[self.model.getJointId(n)].idx_q for n in self.names], dtype=int)
-        self._frame = {}
+        self._frame: dict[str, int] = {}
         for _, _, parent, child in self.joints:
             for link in (parent, child):
                 if link not in self._frame:
@@ -40,7 +59,7 @@ class TransformTree:
             self._moving_parts.append((jid, self.model.frames[self._frame[parent]].placement.inverse(),
                                        self.model.frames[self._frame[child]].placement))
 
-    def _relative(self, pairs):
+    def _relative(self, pairs: list[tuple[str, str, str]]) -> list[Transform]:
         oMf = self.data.oMf
         out = []
         for _, parent, child in pairs:
@@ -48,12 +67,12 @@ class TransformTree:
             out.append((parent, child, m.translation.copy(), self.pin.Quaternion(m.rotation).coeffs().copy()))
         return out
 
-    def static(self):
+    def static(self) -> list[Transform]:
         """The fixed joints' transforms (constant)."""
         self.pin.framesForwardKinematics(self.model, self.data, self._config)
         return self._relative(self.fixed)
 
-    def moving(self, values):
+    def moving(self, values: ArrayLike) -> list[Transform]:
         """The movable joints' transforms for joint values in the order of `names` (URDF convention)."""
         config = self._config.copy()
         config[self._idx] = values
@@ -67,7 +86,7 @@ class TransformTree:
         return out
 
 
-def compose(transforms: dict, target: str, source: str = "base_link"):
+def compose(transforms: dict, target: str, source: str = "base_link") -> tuple[np.ndarray, np.ndarray]:
     """Position and rotation (3x3) of frame `target` in `source` from {child: (parent, t, q_xyzw)}."""
     chain = []
     frame = target
@@ -83,7 +102,7 @@ def compose(transforms: dict, target: str, source: str = "base_link"):
     return p, r
 
 
-def quaternion_matrix(q) -> np.ndarray:
+def quaternion_matrix(q: Iterable[float]) -> np.ndarray:
     """3x3 rotation of a unit quaternion (x, y, z, w)."""
     x, y, z, w = (float(v) for v in q)
     return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],

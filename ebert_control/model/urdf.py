@@ -31,11 +31,17 @@ from __future__ import annotations
 import argparse
 import sys
 import xml.etree.ElementTree as ET
+from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..robot import JOINT_NAMES, LEGS, N_JOINTS, Robot
+
+if TYPE_CHECKING:
+    import pinocchio as pin
 
 
 # ---- robot coordinates <-> URDF joint values ------------------------------------------------
@@ -68,24 +74,25 @@ def _f(x: float) -> str:
     return "0" if x == 0.0 else repr(x)          # shortest text that reads back exactly
 
 
-def _xyz(v) -> str:
+def _xyz(v: Iterable[float]) -> str:
     return " ".join(_f(x) for x in v)
 
 
-def _inertial(mass: float, com, inertia) -> str:
+def _inertial(mass: float, com: Iterable[float], inertia: Iterable[float]) -> str:
     ixx, iyy, izz = inertia
     return (f'    <inertial>\n      <origin xyz="{_xyz(com)}" rpy="0 0 0"/>\n      <mass value="{_f(mass)}"/>\n'
             f'      <inertia ixx="{_f(ixx)}" ixy="0" ixz="0" iyy="{_f(iyy)}" iyz="0" izz="{_f(izz)}"/>\n'
             f'    </inertial>\n')
 
 
-def _geometry(tag: str, origin_xyz, shape: str, material: str) -> str:
+def _geometry(tag: str, origin_xyz: Iterable[float], shape: str, material: str) -> str:
     mat = f'\n      <material name="{material}"/>' if tag == "visual" else ""
     return (f'    <{tag}>\n      <origin xyz="{_xyz(origin_xyz)}" rpy="0 0 0"/>\n'
             f'      <geometry>{shape}</geometry>{mat}\n    </{tag}>\n')
 
 
-def _link(name: str, inertial: str = "", shape: str = "", at=(0.0, 0.0, 0.0), material: str = "") -> str:
+def _link(name: str, inertial: str = "", shape: str = "", at: Iterable[float] = (0.0, 0.0, 0.0),
+          material: str = "") -> str:
     if not inertial and not shape:
         return f'  <link name="{name}"/>\n'
     body = inertial
@@ -101,7 +108,8 @@ def _segment_inertial(mass: float, length: float) -> str:
     return _inertial(mass, (0.0, 0.0, -length / 2), (i, i, 1e-6 * mass))
 
 
-def _joint(name: str, kind: str, parent: str, child: str, xyz, rpy, axis=None, limit: str = "") -> str:
+def _joint(name: str, kind: str, parent: str, child: str, xyz: Iterable[float], rpy: Iterable[float],
+           axis: Iterable[float] | None = None, limit: str = "") -> str:
     extra = f'\n    <axis xyz="{_xyz(axis)}"/>' if axis is not None else ""
     extra += f"\n    {limit}" if limit else ""
     return (f'  <joint name="{name}" type="{kind}">\n    <parent link="{parent}"/>\n    <child link="{child}"/>\n'
@@ -132,7 +140,7 @@ def generate(robot: Robot, segment_mass: float | None = None, source: str = "con
            _link(robot.frames["imu"]),
            _joint("imu_fixed", "fixed", base, robot.frames["imu"], robot.imu_xyz, robot.imu_rpy)]
 
-    def cylinder(length):
+    def cylinder(length: float) -> str:
         return f'<cylinder radius="{_f(r_seg)}" length="{_f(length)}"/>'
 
     for leg, geo in zip(LEGS, robot.legs, strict=True):
@@ -173,7 +181,12 @@ def verify(text: str, robot: Robot, samples: int = 20, seed: int = 0) -> list[st
         return [f"not XML: {exc}"]
     links = {link.get("name"): link for link in root.findall("link")}
     joints = {j.get("name"): j for j in root.findall("joint")}
-    children = {j.find("child").get("link") for j in joints.values()}
+    children = set()
+    for name, joint in joints.items():
+        child = _attribute(joint, "child", "link")
+        if child is None:
+            problems.append(f"joint {name}: no <child link=...>")
+        children.add(child)
     roots = [n for n in links if n not in children]
     base = robot.frames["base"]
     if roots != [base]:
@@ -190,7 +203,8 @@ def verify(text: str, robot: Robot, samples: int = 20, seed: int = 0) -> list[st
             continue
         if j.get("type") not in ("revolute", "continuous"):
             problems.append(f"joint {name} is {j.get('type')}, not revolute")
-        axis = np.array([float(x) for x in j.find("axis").get("xyz").split()]) if j.find("axis") is not None else None
+        xyz = _attribute(j, "axis", "xyz")
+        axis = np.array([float(x) for x in xyz.split()]) if xyz is not None else None
         side = robot.legs[LEGS.index(name[:2])].side
         want = np.array([side, 0, 0]) if name.endswith("shoulder") else np.array([0.0, 1.0, 0.0])
         if axis is None or not np.allclose(axis, want):
@@ -199,10 +213,9 @@ def verify(text: str, robot: Robot, samples: int = 20, seed: int = 0) -> list[st
         return problems
     for leg in LEGS:
         for seg, length in (("shoulder_link", robot.hip_offset), ("thigh", robot.thigh), ("shank", robot.shank)):
-            cyl = links[f"{leg}_{seg}"].find("visual/geometry/cylinder")
-            if cyl is None or abs(float(cyl.get("length")) - length) > 1e-9:
-                problems.append(f"link {leg}_{seg}: cylinder length {None if cyl is None else cyl.get('length')}, "
-                                f"the description says {length}")
+            have = _attribute(links[f"{leg}_{seg}"], "visual/geometry/cylinder", "length")
+            if have is None or abs(float(have) - length) > 1e-9:
+                problems.append(f"link {leg}_{seg}: cylinder length {have}, the description says {length}")
     try:
         model = pin.buildModelFromXML(text, pin.JointModelFreeFlyer())
     except Exception as exc:  # noqa: BLE001 - Pinocchio raises plain RuntimeError/ValueError
@@ -237,8 +250,14 @@ def verify(text: str, robot: Robot, samples: int = 20, seed: int = 0) -> list[st
     return problems
 
 
+def _attribute(element: ET.Element, path: str, name: str) -> str | None:
+    """Attribute `name` of the sub-element at `path`, None when either is missing."""
+    sub = element.find(path)
+    return None if sub is None else sub.get(name)
+
+
 # ---- Pinocchio ------------------------------------------------------------------------------
-def pinocchio_model(robot: Robot, floating: bool = True):
+def pinocchio_model(robot: Robot, floating: bool = True) -> tuple[pin.Model, pin.Data]:
     """(model, data) of Pinocchio built from the generated URDF; free-flyer base if floating."""
     import pinocchio as pin
 
@@ -247,7 +266,7 @@ def pinocchio_model(robot: Robot, floating: bool = True):
     return model, model.createData()
 
 
-def pinocchio_configuration(model, position, rotation, q: np.ndarray) -> np.ndarray:
+def pinocchio_configuration(model: pin.Model, position: ArrayLike, rotation: ArrayLike, q: np.ndarray) -> np.ndarray:
     """Pinocchio configuration vector from a trunk pose (position, 3x3 rotation) and robot q (12,)."""
     import pinocchio as pin
 
@@ -260,7 +279,7 @@ def pinocchio_configuration(model, position, rotation, q: np.ndarray) -> np.ndar
 
 
 # ---- command line ---------------------------------------------------------------------------
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     from ..robot import load
     from ..schema import ConfigError
 
