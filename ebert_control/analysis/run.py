@@ -48,7 +48,7 @@ def read_bag(paths) -> RunData:
 
     paths = [Path(p) for p in ([paths] if isinstance(paths, (str, Path)) else paths)]
     rows: dict[str, list] = {}
-    mode = 0
+    mode_index = 0
     posture = ""
     with AnyReader(paths, default_typestore=typestore()) as reader:
         for conn, _t_ns, raw in reader.messages():
@@ -66,7 +66,7 @@ def read_bag(paths) -> RunData:
             elif topic == "mode_projection":
                 if not msg.stale:
                     rows.setdefault("projection", []).append((_stamp(msg), np.array([msg.tau_z, msg.xd_b])))
-                    mode = msg.mode
+                    mode_index = msg.mode
             elif topic == "control_signal":
                 rows.setdefault("signal", []).append((_stamp(msg), np.array(
                     [msg.tau_z, msg.xd_b, float(msg.armed), float(msg.fired), msg.theta_z]
@@ -76,7 +76,7 @@ def read_bag(paths) -> RunData:
             elif topic == "trunk/pose":
                 p = msg.pose.position
                 rows.setdefault("pose", []).append((_stamp(msg), np.array([p.x, p.y, p.z])))
-    data = RunData(mode=mode, posture=posture)
+    data = RunData(mode=mode_index, posture=posture)
     for k, r in rows.items():
         r.sort(key=lambda x: x[0])
         data.streams[k] = Series(np.array([a for a, _ in r]), np.array([b for _, b in r]))
@@ -107,13 +107,13 @@ def same_run(spans, max_gap_s: float = 2.0) -> str:
     return ""
 
 
-def predicted_frequency(mode: int, posture: str) -> float | None:
+def predicted_frequency(mode_index: int, posture: str) -> float | None:
     """The mode's linear frequency from the modes file, None when unknown."""
     from .. import config
     from ..schema import ConfigError
 
     try:
-        return float(config.load("modes")["postures"][posture or "standing"]["modes"][mode]["frequency_hz"])
+        return float(config.load("modes")["postures"][posture or "standing"]["modes"][mode_index]["frequency_hz"])
     except (ConfigError, KeyError, TypeError):
         return None
 

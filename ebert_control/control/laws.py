@@ -75,11 +75,11 @@ class SwitchingLaw:
 B_STEP_METHOD = {1: (0, 0, 1, 1), 6: (0, 0, 1, 1), 2: (0, 1, 1, 0), 5: (0, 1, 1, 0), 3: (1, 0, 1, 0), 4: (1, 1, 1, 1)}
 
 
-def b_step(mode: int) -> np.ndarray:
+def b_step(mode_index: int) -> np.ndarray:
     """The stepping pattern of a mode in canonical leg order [FR, FL, HR, HL]."""
-    if mode not in B_STEP_METHOD:
-        raise ValueError(f"unknown mode {mode} (1..6)")
-    return np.array(reorder(B_STEP_METHOD[mode], B_STEP_ORDER, LEGS), dtype=bool)
+    if mode_index not in B_STEP_METHOD:
+        raise ValueError(f"unknown mode {mode_index} (1..6)")
+    return np.array(reorder(B_STEP_METHOD[mode_index], B_STEP_ORDER, LEGS), dtype=bool)
 
 
 def step_matrix(step: list) -> np.ndarray:
@@ -92,8 +92,8 @@ def step_matrix(step: list) -> np.ndarray:
 class SteppingLaw:
     """s_feet = b_step if tau_z > eps; !b_step if tau_z < -eps; latched otherwise."""
 
-    def __init__(self, mode: int, eps_tau: float, step: list):
-        self.b = b_step(mode)
+    def __init__(self, mode_index: int, eps_tau: float, step: list):
+        self.b = b_step(mode_index)
         self._patterns = (self.b, ~self.b)
         self.eps_tau = eps_tau
         self.s_feet = np.zeros(4, dtype=bool)     # no leg stepped before the first crossing

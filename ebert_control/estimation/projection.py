@@ -152,7 +152,7 @@ class _Sides:
         self.next_amp = {1: 0.0, -1: 0.0}
 
 
-def projector_from_modes(modes_cfg: dict, posture: str, mode: int, robot, projection: str = "linear",
+def projector_from_modes(modes_cfg: dict, posture: str, mode_index: int, robot, projection: str = "linear",
                          eps_tau: float = EPS_TAU, where: str = "modes file") -> ModeProjector:
     """The mode's projector. projection nnm without an nnm table for the mode: the linear one,
     its `fallback` naming the file and key; an nnm table that does not continue w: ValueError."""
@@ -164,13 +164,13 @@ def projector_from_modes(modes_cfg: dict, posture: str, mode: int, robot, projec
     section = modes_cfg["postures"].get(posture)
     if section is None or "equilibrium" not in section:
         raise ValueError(f"modes file has no computed section for posture {posture!r} (run ebert-modes linear)")
-    entry = section["modes"][mode]
+    entry = section["modes"][mode_index]
     if "v" not in entry:
-        raise ValueError(f"modes file has no task-space vector v for mode {mode} at {posture}")
+        raise ValueError(f"modes file has no task-space vector v for mode {mode_index} at {posture}")
     args = (np.array(entry["w"]), np.array(entry["v"]), np.array(section["equilibrium"]["tau"]), task_scale(robot))
     if projection == "linear":
         return ModeProjector(*args)
-    key = f"{where}: postures.{posture}.modes.{mode}"
+    key = f"{where}: postures.{posture}.modes.{mode_index}"
     if "nnm" not in entry:
         return ModeProjector(*args, fallback=f"{key}: no nnm table (run ebert-modes nnm): projecting along w")
     return NnmProjector(*args, table=InjectionTable.from_entry(entry, key), eps_tau=eps_tau)

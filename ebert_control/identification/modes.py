@@ -177,12 +177,12 @@ class ModeEstimate:
     decays: tuple[DecayFit, ...]
 
 
-def _combine(mode: int, fits: list[DecayFit]) -> ModeEstimate:
+def _combine(mode_index: int, fits: list[DecayFit]) -> ModeEstimate:
     wf = np.array([1 / max(f.frequency_std, 1e-9) ** 2 for f in fits])
     wz = np.array([1 / max(f.damping_std, 1e-9) ** 2 for f in fits])
     f = float(np.sum(wf * [x.frequency_hz for x in fits]) / wf.sum())
     z = float(np.sum(wz * [x.damping_ratio for x in fits]) / wz.sum())
-    return ModeEstimate(mode, f, float(1 / np.sqrt(wf.sum())), z, float(1 / np.sqrt(wz.sum())), tuple(fits))
+    return ModeEstimate(mode_index, f, float(1 / np.sqrt(wf.sum())), z, float(1 / np.sqrt(wz.sum())), tuple(fits))
 
 
 def identify(rec, robot: Robot, posture: str = "standing", min_share: float = 0.3, max_rms: float = 0.1):

@@ -173,15 +173,15 @@ def tracked(point: dict) -> dict:
 
 # ---- simulated excitation and gait per design point ------------------------------------------------
 
-def _matching_mode(analysis: LinearAnalysis, reference: LinearAnalysis, mode: int) -> int:
+def _matching_mode(analysis: LinearAnalysis, reference: LinearAnalysis, mode_index: int) -> int:
     """The design's mode (1..6) with the largest MAC against the reference analysis's `mode`."""
     # LinearMode.v: the mode shapes in task-scaled coordinates, unit once scaled
-    ref = reference.modes[mode - 1].v
+    ref = reference.modes[mode_index - 1].v
     vs = np.array([m.v for m in analysis.modes])
     return int(np.argmax(mac(ref[None], vs)[0])) + 1
 
 
-def simulate_point(robot: Robot, params: dict, posture: str, kind: str, mode: int, seconds: float,
+def simulate_point(robot: Robot, params: dict, posture: str, kind: str, mode_index: int, seconds: float,
                    excite_seconds: float = 3.0, profile: str = "sim") -> dict:
     """kind excite: bang-bang excitation with pinned feet at `posture` for `seconds` (amplitude,
     frequency, eta); kind step: the gait of `mode` at the stepping posture (excite_seconds of
@@ -199,11 +199,11 @@ def simulate_point(robot: Robot, params: dict, posture: str, kind: str, mode: in
         analysis = analyse(rob, where)
     except (ValueError, RuntimeError) as exc:
         return {"error": str(exc)}
-    m = _matching_mode(analysis, analyse(robot, where), mode)
+    m = _matching_mode(analysis, analyse(robot, where), mode_index)
     modes_cfg = {"postures": {where: modes_file_entry(analysis)}}
-    table = table_values(config.load("controller"), profile, mode, stepping=kind == "step")
+    table = table_values(config.load("controller"), profile, mode_index, stepping=kind == "step")
     if kind == "excite":
-        vel = FAST_MODE_VELOCITY.get(mode, table["velocity_limit"])
+        vel = FAST_MODE_VELOCITY.get(mode_index, table["velocity_limit"])
         sim, proj, ctl = _setup(rob, modes_cfg, where, m, "pinned", profile, table, vel, 1.0)
         ctl.set(operating_mode="excite")
         a = sim.run(ctl, proj, seconds).arrays()
@@ -214,7 +214,7 @@ def simulate_point(robot: Robot, params: dict, posture: str, kind: str, mode: in
         pk = peaks(f, p, n=1, f_min=0.3)
         window = whole_cycles(a["t"][half], a["xd_b"][half])
         e = eta(a["t"], np.einsum("ij,ij->i", a["thetad"], a["tau"]), np.einsum("ij,ij->i", a["qd"], a["tau"]), window)
-        return {"kind": kind, "mode": mode, "design_mode": m, "amplitude_m": float(amplitude(disp[half])),
+        return {"kind": kind, "mode": mode_index, "design_mode": m, "amplitude_m": float(amplitude(disp[half])),
                 "frequency_hz": pk[0] if pk else None, "linear_hz": analysis.modes[m - 1].frequency_hz, "eta": e}
     sim, proj, ctl = _setup(rob, modes_cfg, where, m, "free", profile, table, table["velocity_limit"], 1.0,
                             step=table["step"])
@@ -229,7 +229,7 @@ def simulate_point(robot: Robot, params: dict, posture: str, kind: str, mode: in
     work = float(np.sum(np.maximum(power, 0.0)) * sim.dt)                  # no regeneration: each motor's positive work
     mass = float(np.sum(sim.model.body_mass))
     dist = abs(dx)
-    return {"kind": kind, "mode": mode, "design_mode": m, "forward_velocity_mps": dx / seconds,
+    return {"kind": kind, "mode": mode_index, "design_mode": m, "forward_velocity_mps": dx / seconds,
             "upright": upright(a["x"]), "positive_work_j": work,
             "cost_of_transport": work / (mass * rob.gravity * dist) if dist > 1e-4 else None,
             "linear_hz": analysis.modes[m - 1].frequency_hz}

@@ -67,7 +67,7 @@ def hysteresis(displacement: np.ndarray, direction: np.ndarray) -> dict:
             "cross_amplitude_m": 0.5 * float(hi2 - lo2), "cycles": int(len(areas))}
 
 
-def nnm_orbit_near(robot: Robot, posture: str, mode: int, modes_entry: dict, amplitude: float,
+def nnm_orbit_near(robot: Robot, posture: str, mode_index: int, modes_entry: dict, amplitude: float,
                    samples: int = 200) -> tuple[np.ndarray, np.ndarray, float, float] | None:
     """The brake orbit of the modes file's nnm table whose amplitude is nearest `amplitude`
     (m), integrated over one period from its turning point: poses (samples, 6) and velocities

@@ -100,8 +100,8 @@ class BrakeOrbitSolver:
             jac[:, k] = (self.residual(z + dz, energy) - f0) / h
         return jac
 
-    def initial_guess(self, mode: int, energy: float):
-        m = self.analysis.modes[mode - 1]
+    def initial_guess(self, mode_index: int, energy: float):
+        m = self.analysis.modes[mode_index - 1]
         omega = 2 * np.pi * m.frequency_hz
         amp = np.sqrt(2 * energy) / omega                   # V - V_eq = 0.5 a^2 omega^2 along v_mass
         return np.concatenate([self.scale * amp * m.v_mass, [np.pi / omega]])
@@ -130,19 +130,19 @@ class BrakeOrbitSolver:
         raise ContinuationError(f"Newton did not converge at E = {energy:.3e} J (|residual| = {norm:.2e})")
 
 
-def default_max_energy(solver: BrakeOrbitSolver, mode: int, amplitude: float = 0.02) -> float:
+def default_max_energy(solver: BrakeOrbitSolver, mode_index: int, amplitude: float = 0.02) -> float:
     """Energy (J) at which the linear mode's amplitude, rotations scaled, reaches `amplitude` (m)."""
-    m = solver.analysis.modes[mode - 1]
+    m = solver.analysis.modes[mode_index - 1]
     omega = 2 * np.pi * m.frequency_hz
     return 0.5 * (amplitude * omega / np.linalg.norm(solver.scale * m.v_mass)) ** 2
 
 
-def continue_family(solver: BrakeOrbitSolver, mode: int, energies, progress=None) -> ModeFamily:
+def continue_family(solver: BrakeOrbitSolver, mode_index: int, energies, progress=None) -> ModeFamily:
     """Brake orbits of `mode` at increasing `energies` (J), continued from the linear mode."""
     energies = np.asarray(sorted(energies), dtype=float)
-    lin = solver.analysis.modes[mode - 1]
-    family = ModeFamily(mode, 1.0 / lin.frequency_hz)
-    z = solver.initial_guess(mode, energies[0])
+    lin = solver.analysis.modes[mode_index - 1]
+    family = ModeFamily(mode_index, 1.0 / lin.frequency_hz)
+    z = solver.initial_guess(mode_index, energies[0])
     jac = solver.jacobian(z, energies[0])
     previous: list[tuple[float, np.ndarray]] = []
     for energy in energies:
@@ -160,7 +160,7 @@ def continue_family(solver: BrakeOrbitSolver, mode: int, energies, progress=None
         family.orbits.append(BrakeOrbit(float(energy), g, float(2 * tau), float(res)))
         previous.append((energy, z.copy()))
         if progress is not None:
-            progress(mode, energy)
+            progress(mode_index, energy)
     return family
 
 
@@ -279,15 +279,15 @@ class ArclengthContinuation:
     """Brake-orbit family in u = (S (G - x_eq) / A_ref, tau / tau0, sqrt(E) / a_ref): each
     unknown moves by about 1 when the mode's amplitude grows by A_ref (m, rotations scaled)."""
 
-    def __init__(self, solver: BrakeOrbitSolver, mode: int, checker: ValidityChecker | None = None,
+    def __init__(self, solver: BrakeOrbitSolver, mode_index: int, checker: ValidityChecker | None = None,
                  a_ref: float = 0.02, tol: float | None = None, samples: int = 60):
         self.solver = solver
-        self.mode = mode
+        self.mode = mode_index
         self.checker = checker or ValidityChecker(solver.model)
-        lin = solver.analysis.modes[mode - 1]
+        lin = solver.analysis.modes[mode_index - 1]
         self.tau0 = 0.5 / lin.frequency_hz
         self.a_ref = a_ref
-        self.e_ref = default_max_energy(solver, mode, a_ref)
+        self.e_ref = default_max_energy(solver, mode_index, a_ref)
         self.w = np.concatenate([np.full(6, 1.0 / a_ref), [1.0 / self.tau0], [1.0 / math.sqrt(self.e_ref)]])
         self.tol = max(1e-9, 10 * solver.rtol) if tol is None else tol     # |velocity residual|, m/s
         self.samples = samples
@@ -470,10 +470,10 @@ def lift_off_energy(family: ModeFamily, checker: ValidityChecker, edge_tol: floa
 
 # ---- quantities along a family ----------------------------------------------------------------------
 
-def mode_amplitude(solver: BrakeOrbitSolver, mode: int, poses: np.ndarray) -> float:
+def mode_amplitude(solver: BrakeOrbitSolver, mode_index: int, poses: np.ndarray) -> float:
     """Half the range of the displacement along the linear mode's unit direction (rotations
     scaled), as ebert-sim excite measures it."""
-    sv = solver.scale * solver.analysis.modes[mode - 1].v
+    sv = solver.scale * solver.analysis.modes[mode_index - 1].v
     d = ((poses - solver.x_eq) * solver.scale) @ (sv / np.linalg.norm(sv))
     return 0.5 * float(d.max() - d.min())
 
