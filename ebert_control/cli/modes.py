@@ -127,7 +127,7 @@ def cmd_linear(args) -> int:
 
 # ---- nnm -----------------------------------------------------------------------------------
 
-def _solve_mode(robot_path, posture: str, mode: int, n_energies: int, amplitude: float | None, samples: int,
+def _solve_mode(robot_path, posture: str, mode_index: int, n_energies: int, amplitude: float | None, samples: int,
                 max_steps: int = 80, feet: str = "lift", rtol: float = 1e-11):
     """One mode's family (runs in a worker process): to the edge of validity by arclength
     continuation, or (amplitude given) at n_energies levels up to that linear amplitude."""
@@ -141,13 +141,13 @@ def _solve_mode(robot_path, posture: str, mode: int, n_energies: int, amplitude:
     solver = nnm.BrakeOrbitSolver(model, analysis, rtol=rtol, atol=rtol * 1e-2)
     checker = nnm.ValidityChecker(model, ignore=("normal_force",) if feet == "held" else ())
     if amplitude is None:
-        family = nnm.ArclengthContinuation(solver, mode, checker).run(max_steps=max_steps)
+        family = nnm.ArclengthContinuation(solver, mode_index, checker).run(max_steps=max_steps)
     else:
-        e_max = nnm.default_max_energy(solver, mode, amplitude)
-        family = nnm.continue_family(solver, mode, e_max * np.arange(1, n_energies + 1) / n_energies)
+        e_max = nnm.default_max_energy(solver, mode_index, amplitude)
+        family = nnm.continue_family(solver, mode_index, e_max * np.arange(1, n_energies + 1) / n_energies)
         family.stop_reason = f"the requested linear amplitude ({amplitude:g} m)"
     lift = nnm.lift_off_energy(family, checker) if family.orbits[0].validity is not None else None
-    lin = analysis.modes[mode - 1]
+    lin = analysis.modes[mode_index - 1]
     omega0 = 2 * np.pi * lin.frequency_hz
     clouds, opposite, validity = [], [], []
     for o in family.orbits:
@@ -165,7 +165,7 @@ def _solve_mode(robot_path, posture: str, mode: int, n_energies: int, amplitude:
     raw = np.concatenate([np.ones(6), np.full(6, 1.0 / omega0)])
     sv_rad = nnm.nonlinearity((clouds * raw).reshape(-1, 12))
     com = np.array([[model_com(model, c[k, :6]) for k in range(c.shape[0])] for c in clouds])
-    amp = np.array([nnm.mode_amplitude(solver, mode, c[:, :6]) for c in clouds])
+    amp = np.array([nnm.mode_amplitude(solver, mode_index, c[:, :6]) for c in clouds])
     # the injection table: each turning point, tau_z there (linear w, motors at theta0) and
     # the joint-space direction of the motion that starts from it
     w_unit = lin.w / np.linalg.norm(lin.w)
@@ -174,7 +174,7 @@ def _solve_mode(robot_path, posture: str, mode: int, n_energies: int, amplitude:
     direction = np.array([[nnm.motion_direction(model, g) for g in (a, b)]
                           for a, b in zip(family.generators, opposite, strict=True)])
     return {
-        "mode": mode, "posture": posture, "dominant": lin.dominant, "stop_reason": family.stop_reason,
+        "mode": mode_index, "posture": posture, "dominant": lin.dominant, "stop_reason": family.stop_reason,
         "linear_period": family.linear_period, "energies": family.energies, "periods": family.periods,
         "generators": family.generators, "opposite": opposite,
         "residuals": np.array([o.residual for o in family.orbits]),
@@ -371,8 +371,8 @@ def cmd_plot(args) -> int:
             d = dict(z)
         data[int(d["mode"])] = d
     runs = {}
-    for mode, d in data.items():
-        runs.setdefault(str(d["run_id"]) if "run_id" in d else "unknown", []).append(mode)
+    for mode_index, d in data.items():
+        runs.setdefault(str(d["run_id"]) if "run_id" in d else "unknown", []).append(mode_index)
     if len(runs) > 1 and not args.mix_runs:
         desc = "; ".join(f"run {k}: M{', M'.join(map(str, sorted(v)))}" for k, v in runs.items())
         raise UsageError(f"--input {src}: the .npz files come from nnm runs with different inputs ({desc}); "

@@ -90,16 +90,16 @@ def validate(name: str, value):
     return tuple(checked) if kind is tuple else checked
 
 
-def table_values(controller_cfg: dict, profile: str, mode: int, stepping: bool) -> dict:
+def table_values(controller_cfg: dict, profile: str, mode_index: int, stepping: bool) -> dict:
     """The published parameter set for a profile, mode and excitation/locomotion."""
     prof = controller_cfg["profiles"][profile]
     if stepping:
-        row = prof["locomotion"].get(mode)
+        row = prof["locomotion"].get(mode_index)
         if row is None:
-            raise ValueError(f"profile {profile} has no locomotion parameters for mode {mode}")
+            raise ValueError(f"profile {profile} has no locomotion parameters for mode {mode_index}")
         return {"theta_hat": row["theta_hat"], "eps_tau": row["eps_tau"], "velocity_limit": row["velocity_limit"],
                 "step": tuple(v for pair in row["step"] for v in pair)}
-    row = prof["excitation"][mode]
+    row = prof["excitation"][mode_index]
     return {"theta_hat": row["theta_hat"], "eps_tau": row["eps_tau"], "velocity_limit": row["velocity_limit"]}
 
 

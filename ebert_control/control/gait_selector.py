@@ -161,15 +161,15 @@ def breaks_of(front: tuple, failed: list[Point]) -> frozenset:
 def maps_from_gaitmap(data: dict) -> dict[int, ModeMap]:
     """config/gaitmap.yaml (as loaded and validated) -> {mode: ModeMap}, modes with no forward point left out."""
     out = {}
-    for mode, m in data["modes"].items():
+    for mode_index, m in data["modes"].items():
         pts = [(Point(p["theta_hat"], p["step_scale"], p["velocity_mps"], p.get("cost_of_transport"),
                       p.get("velocity_min_mps")), p["upright"]) for p in m["points"]]
         front = front_of([p for p, up in pts if up])
         if front:
             failed = [p for p, up in pts if not up or not walks(p)]
             base = tuple(v for pair in m["base"]["step"] for v in pair)
-            out[int(mode)] = ModeMap(int(mode), base, m["base"]["eps_tau"], m["base"]["velocity_limit"], front,
-                                     breaks_of(front, failed))
+            out[int(mode_index)] = ModeMap(int(mode_index), base, m["base"]["eps_tau"], m["base"]["velocity_limit"],
+                                           front, breaks_of(front, failed))
     return out
 
 
@@ -217,12 +217,12 @@ class Selector:
             raise ValueError("gait map: no mode has an upright forward point")
 
     # ---- choosing ----------------------------------------------------------------------------
-    def _cost(self, mode: int, v: float):
-        m = self.maps[mode]
+    def _cost(self, mode_index: int, v: float):
+        m = self.maps[mode_index]
         if not m.reaches(v):
             return None
         c = m.at(v)[3]
-        return mode if c is None else c          # no cost measured: prefer the lower mode number
+        return mode_index if c is None else c          # no cost measured: prefer the lower mode number
 
     def best_mode(self, v: float, current: int | None = None) -> tuple[int, bool]:
         """(mode, saturated) for speed v > 0, with hysteresis around `current`."""
@@ -258,8 +258,8 @@ class Selector:
                     and self._target == self._mode:
                 want = self._mode                                       # too soon after the last switch
         self._advance(stop, want, controller_at_rest, v)
-        mode = self._mode if self._mode is not None else (want or min(self.maps))
-        m = self.maps[mode]
+        mode_index = self._mode if self._mode is not None else (want or min(self.maps))
+        m = self.maps[mode_index]
         if self._phase == "stepping" and not stop:
             th_t, sc_t, expected, _ = m.at(v)
         elif self._phase == "exciting":
@@ -275,21 +275,21 @@ class Selector:
             self._scale = _towards(self._scale, 0.0, self._wind_from[1] * dt / w)
         op = {"idle": "hold", "stopping": "stop", "decay": "hold", "exciting": "excite", "stepping": "step",
               "winding": self._wind_op}[self._phase]
-        self._cmd = Command(op, mode, self._theta_hat, m.step(self._scale), m.eps_tau, m.velocity_limit, self._phase,
-                            v, expected if not stop else 0.0, self._target if self._target is not None else mode,
-                            saturated)
+        self._cmd = Command(op, mode_index, self._theta_hat, m.step(self._scale), m.eps_tau, m.velocity_limit,
+                            self._phase, v, expected if not stop else 0.0,
+                            self._target if self._target is not None else mode_index, saturated)
         return self._cmd
 
     def _enter(self, phase: str) -> None:
         self._phase, self._phase_t = phase, 0.0
 
-    def _start(self, mode: int, v: float) -> None:
+    def _start(self, mode_index: int, v: float) -> None:
         """From rest: the mode is set and excited at the command's interpolated point, as the map
         measured its points (excitation from rest at the point's theta_hat, then stepping)."""
-        if mode != self._mode:
+        if mode_index != self._mode:
             self._since_switch = 0.0
-        self._mode = self._target = mode
-        self._theta_hat, self._scale = self.maps[mode].at(v)[:2]
+        self._mode = self._target = mode_index
+        self._theta_hat, self._scale = self.maps[mode_index].at(v)[:2]
         self._enter("exciting")
 
     def _advance(self, stop: bool, want: int | None, at_rest: bool, v: float) -> None:

@@ -67,8 +67,8 @@ class TauZNode(StreamNode):
         self._mode = int(self.get_parameter("mode").value)
         self._max_age_ns = int(self.get_parameter("max_age").value * 1e9)
 
-    def _projector(self, posture, mode, projection):
-        proj = projector_from_modes(self.modes_cfg, posture, mode, self.robot, projection,
+    def _projector(self, posture, mode_index, projection):
+        proj = projector_from_modes(self.modes_cfg, posture, mode_index, self.robot, projection,
                                     where=self._modes_source())
         if proj.fallback:
             self.get_logger().warning(f"projection {projection}: {proj.fallback}")
@@ -80,22 +80,22 @@ class TauZNode(StreamNode):
     def _on_parameters(self, params):
         values = {p.name: p.value for p in params}
         if "mode" in values or "posture" in values or "projection" in values:
-            mode = values.get("mode", self.get_parameter("mode").value)
+            mode_index = values.get("mode", self.get_parameter("mode").value)
             posture = values.get("posture", self.get_parameter("posture").value)
             projection = values.get("projection", self.get_parameter("projection").value)
             try:
-                self.projector = self._projector(posture, mode, projection)
+                self.projector = self._projector(posture, mode_index, projection)
             except ValueError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
-            self._mode = int(mode)
-            self._publish_info(posture, mode)
-            self.get_logger().info(f"projecting on mode {mode} at {posture} ({self.projector.projection})")
+            self._mode = int(mode_index)
+            self._publish_info(posture, mode_index)
+            self.get_logger().info(f"projecting on mode {mode_index} at {posture} ({self.projector.projection})")
         if "max_age" in values:
             self._max_age_ns = int(float(values["max_age"]) * 1e9)
         return SetParametersResult(successful=True)
 
-    def _publish_info(self, posture, mode) -> None:
-        self.pub_info.publish(String(data=json.dumps({"mode": int(mode), "posture": posture,
+    def _publish_info(self, posture, mode_index) -> None:
+        self.pub_info.publish(String(data=json.dumps({"mode": int(mode_index), "posture": posture,
                                                       "w": [float(v) for v in self.projector.w],
                                                       **self.projector.info()})))
 

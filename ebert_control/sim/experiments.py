@@ -30,7 +30,7 @@ TRUNK_CLEARANCE = 0.05    # m: trunk height below which its box (3 cm half-heigh
 FORWARD_MIN_SPEED = 0.001  # m/s: a grid cell whose trunk gains less than this on average drifts, it does not walk
 
 
-def _setup(robot: Robot, modes_cfg: dict, posture: str, mode: int, feet: str, profile: str, table: dict,
+def _setup(robot: Robot, modes_cfg: dict, posture: str, mode_index: int, feet: str, profile: str, table: dict,
            velocity_limit: float, settle: float, physics_dt: float | None = None, step=None, tau_eq: str | None = None,
            injection: str = "linear", sim_options: dict | None = None, projection: str = "linear"):
     """A settled simulation, the mode's projector and a controller with the given table row;
@@ -44,9 +44,10 @@ def _setup(robot: Robot, modes_cfg: dict, posture: str, mode: int, feet: str, pr
     sim = Simulation(robot, posture, feet=feet, **({} if physics_dt is None else {"physics_dt": physics_dt}),
                      **(sim_options or {}))
     sim.settle(settle)
-    proj = projector_from_modes(modes_cfg, posture, mode, robot, projection)
+    proj = projector_from_modes(modes_cfg, posture, mode_index, robot, projection)
     w = {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes_cfg["postures"].items()}
-    params = Params(mode=mode, posture=posture, profile=profile, theta_hat=table["theta_hat"], eps_tau=table["eps_tau"],
+    params = Params(mode=mode_index, posture=posture, profile=profile, theta_hat=table["theta_hat"],
+                    eps_tau=table["eps_tau"],
                     velocity_limit=velocity_limit, tau_eq=tau_eq or common["tau_eq"],
                     tau_eq_settle=common["tau_eq_settle"], injection=injection,
                     **({} if step is None else {"step": tuple(step)}))
@@ -78,7 +79,7 @@ def upright(x: np.ndarray) -> bool:
     return bool(np.all(np.abs(x[:, 3:5]) < 0.8) and x[:, 2].min() > TRUNK_CLEARANCE)
 
 
-def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim", posture: str = "standing",
+def excite(robot: Robot, mode_index: int, seconds: float = 12.0, profile: str = "sim", posture: str = "standing",
            velocity_limit: float | None = None, controller_on: bool = True, settle: float = 1.0,
            physics_dt: float | None = None, tau_eq: str | None = None, injection: str = "linear",
            theta_hat: float | None = None, sim_options: dict | None = None, projection: str = "linear") -> dict:
@@ -90,12 +91,12 @@ def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim",
     the table's. eta: over the whole cycles of the second half, powers from sea_work_rates."""
     from ..modes.hysteresis import hysteresis
 
-    table = table_values(config.load("controller"), profile, mode, stepping=False)
+    table = table_values(config.load("controller"), profile, mode_index, stepping=False)
     if theta_hat is not None:
         table["theta_hat"] = theta_hat
     if velocity_limit is None:
-        velocity_limit = FAST_MODE_VELOCITY.get(mode, table["velocity_limit"])
-    sim, proj, ctl = _setup(robot, config.load("modes"), posture, mode, "pinned", profile, table, velocity_limit,
+        velocity_limit = FAST_MODE_VELOCITY.get(mode_index, table["velocity_limit"])
+    sim, proj, ctl = _setup(robot, config.load("modes"), posture, mode_index, "pinned", profile, table, velocity_limit,
                             settle, physics_dt, tau_eq=tau_eq, injection=injection, sim_options=sim_options,
                             projection=projection)
     if controller_on:
@@ -107,7 +108,7 @@ def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim",
     half = a["t"] >= seconds / 2                      # the sustained part
     f, p = spectrum(a["t"][half], a["xd_b"][half])
     pk = peaks(f, p, n=2, f_min=0.3)
-    lin = sim.analysis.modes[mode - 1]
+    lin = sim.analysis.modes[mode_index - 1]
     # amplitude along the mode: displacement projected on the unit (scaled) mode direction
     sv = sim.scale * lin.v
     disp = ((a["x"] - sim.analysis.x_eq) * sim.scale) @ (sv / np.linalg.norm(sv))
@@ -132,7 +133,7 @@ def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim",
         reason += f" (the second half of the run is analysed: run at least {2 * MIN_PERIODS / f_ref:.2g} s)"
     return {
         "valid": valid, "reason": reason,
-        "mode": mode, "posture": posture, "profile": profile, "velocity_limit": velocity_limit,
+        "mode": mode_index, "posture": posture, "profile": profile, "velocity_limit": velocity_limit,
         "controller": controller_on, "seconds": seconds,
         "frequency_hz": pk[0] if pk else None, "secondary_frequency_hz": pk[1] if len(pk) > 1 else None,
         "predicted_frequency_hz": lin.frequency_hz,
@@ -152,7 +153,7 @@ def excite(robot: Robot, mode: int, seconds: float = 12.0, profile: str = "sim",
     }
 
 
-def step(robot: Robot, mode: int, excite_seconds: float = 3.0, step_seconds: float = 8.0, profile: str = "sim",
+def step(robot: Robot, mode_index: int, excite_seconds: float = 3.0, step_seconds: float = 8.0, profile: str = "sim",
          params: dict | None = None, settle: float = 1.0, keep_log: bool = False, sim_options: dict | None = None,
          gait: bool = False, controller_cfg: dict | None = None) -> dict:
     """Stepping posture, free feet on a friction plane: excite the mode, then stepping on for
@@ -160,9 +161,9 @@ def step(robot: Robot, mode: int, excite_seconds: float = 3.0, step_seconds: flo
     part's log (t, x, xd_b, tau_z, state; q too with keep_log) is "_log". gait: also what the
     gait costs over the stepping time (record "gait": gait_metrics). sim_options: more
     Simulation keywords (a perturbed plant, friction, delay)."""
-    table = table_values(controller_cfg or config.load("controller"), profile, mode, stepping=True)
+    table = table_values(controller_cfg or config.load("controller"), profile, mode_index, stepping=True)
     table.update(params or {})
-    sim, proj, ctl = _setup(robot, config.load("modes"), "stepping", mode, "free", profile, table,
+    sim, proj, ctl = _setup(robot, config.load("modes"), "stepping", mode_index, "free", profile, table,
                             table["velocity_limit"], settle, step=table["step"], sim_options=sim_options)
     wall = time.perf_counter()
     ctl.set(operating_mode="excite")
@@ -182,9 +183,9 @@ def step(robot: Robot, mode: int, excite_seconds: float = 3.0, step_seconds: flo
     firings = int(np.count_nonzero(fired[1:] & ~fired[:-1]))
     valid, reason = validity(float(a["t"][-1] - a["t"][0]) if len(a["t"]) > 1 else 0.0, pk[0] if pk else None,
                              float(amplitude(a["xd_b"])) if len(a["t"]) else 0.0, XD_B_FLOOR, firings=firings,
-                             predicted_hz=proj_frequency(sim, mode), what="xd_b [m/s]")
+                             predicted_hz=proj_frequency(sim, mode_index), what="xd_b [m/s]")
     return {"valid": valid, "reason": reason, "firings": firings, "_log": a,
-            "mode": mode, "profile": profile, "params": {k: (list(v) if isinstance(v, tuple) else v)
+            "mode": mode_index, "profile": profile, "params": {k: (list(v) if isinstance(v, tuple) else v)
                                                          for k, v in table.items()},
             "forward_velocity_mps": float((x1[0] - x0[0]) / step_seconds),
             "lateral_drift_mps": float((x1[1] - x0[1]) / step_seconds),
@@ -217,9 +218,9 @@ def gait_metrics(sim, a: dict, distance_m: float, seconds: float) -> dict:
             **g.stride(t, c, distance_m / seconds)}
 
 
-def proj_frequency(sim, mode: int) -> float:
+def proj_frequency(sim, mode_index: int) -> float:
     """The mode's linear frequency at the simulation's posture."""
-    return float(sim.analysis.modes[mode - 1].frequency_hz)
+    return float(sim.analysis.modes[mode_index - 1].frequency_hz)
 
 
 # ---- posture grid search (docs/method.md section 7) ------------------------------------------------
@@ -240,7 +241,7 @@ def grid_posture(robot: Robot, i: int, j: int, k: int, m: int) -> tuple[str, Rob
     return name, dataclasses.replace(robot, postures={**robot.postures, name: theta0})
 
 
-def roam(robot: Robot, ijkl: tuple, mode: int, seconds: float = 40.0, profile: str = "sim",
+def roam(robot: Robot, ijkl: tuple, mode_index: int, seconds: float = 40.0, profile: str = "sim",
          settle: float = 1.0) -> dict:
     """One grid cell: bang-bang excitation only (no steps), free feet, `seconds` long; the trunk's
     displacement in the xy-plane scores the posture."""
@@ -249,9 +250,9 @@ def roam(robot: Robot, ijkl: tuple, mode: int, seconds: float = 40.0, profile: s
     name, rob = grid_posture(robot, *ijkl)
     analysis = analyse(rob, name)
     modes_cfg = {"postures": {name: modes_file_entry(analysis)}}
-    table = table_values(config.load("controller"), profile, mode, stepping=False)
-    velocity_limit = FAST_MODE_VELOCITY.get(mode, table["velocity_limit"])
-    sim, proj, ctl = _setup(rob, modes_cfg, name, mode, "free", profile, table, velocity_limit, settle)
+    table = table_values(config.load("controller"), profile, mode_index, stepping=False)
+    velocity_limit = FAST_MODE_VELOCITY.get(mode_index, table["velocity_limit"])
+    sim, proj, ctl = _setup(rob, modes_cfg, name, mode_index, "free", profile, table, velocity_limit, settle)
     ctl.set(operating_mode="excite")
     x0 = sim.pose()
     wall = time.perf_counter()
@@ -260,18 +261,18 @@ def roam(robot: Robot, ijkl: tuple, mode: int, seconds: float = 40.0, profile: s
     x = np.array(log.x)
     x1 = sim.pose()
     dx, dy = float(x1[0] - x0[0]), float(x1[1] - x0[1])
-    return {"posture": name, "ijkl": list(ijkl), "mode": mode, "seconds": seconds, "dx_m": dx, "dy_m": dy,
+    return {"posture": name, "ijkl": list(ijkl), "mode": mode_index, "seconds": seconds, "dx_m": dx, "dy_m": dy,
             "distance_m": float(np.hypot(dx, dy)), "path_m": float(np.sum(np.hypot(*np.diff(x[:, :2], axis=0).T))),
             "forward": dx >= FORWARD_MIN_SPEED * seconds,
             "upright": upright(x),
-            "frequency_hz": analysis.modes[mode - 1].frequency_hz, "realtime_factor": seconds / wall}
+            "frequency_hz": analysis.modes[mode_index - 1].frequency_hz, "realtime_factor": seconds / wall}
 
 
 def _roam_cell(args):
     from ..robot import default
 
-    ijkl, mode, seconds, profile = args
-    return roam(default(), ijkl, mode, seconds, profile)
+    ijkl, mode_index, seconds, profile = args
+    return roam(default(), ijkl, mode_index, seconds, profile)
 
 
 def grid(modes=(1, 2, 3, 4, 5, 6), seconds: float = 40.0, workers: int = 2, profile: str = "sim",

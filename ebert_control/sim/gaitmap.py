@@ -43,17 +43,17 @@ WINDOW_S = 10.0           # s: speeds over the last WINDOW_S of stepping (sim/dr
 SEGMENT_S = 2.0           # s: the segments of the window whose slowest speed is recorded
 
 
-def base_row(mode: int, profile: str = "sim") -> dict:
+def base_row(mode_index: int, profile: str = "sim") -> dict:
     """The mode's locomotion row of the controller file in use."""
-    t = table_values(config.load("controller"), profile, mode, stepping=True)
+    t = table_values(config.load("controller"), profile, mode_index, stepping=True)
     return {"theta_hat": t["theta_hat"], "eps_tau": t["eps_tau"], "velocity_limit": t["velocity_limit"],
             "step": [[t["step"][2 * k], t["step"][2 * k + 1]] for k in range(4)]}
 
 
-def point_params(mode: int, factor: float, scale: float, profile: str = "sim") -> dict | None:
+def point_params(mode_index: int, factor: float, scale: float, profile: str = "sim") -> dict | None:
     """The controller parameters of a grid point, or None when they leave the controller's bounds
     (theta_hat <= 1 rad, steps within +-1 rad)."""
-    row = base_row(mode, profile)
+    row = base_row(mode_index, profile)
     theta_hat = factor * row["theta_hat"]
     step = tuple(scale * v for pair in row["step"] for v in pair)
     if not 0.0 < theta_hat <= 1.0 or any(abs(v) > STEP_MAX for v in step):
@@ -84,16 +84,16 @@ def window_speeds(t: np.ndarray, x: np.ndarray, window: float) -> dict:
             "lateral_mps": float((x[-1, 1] - x[k, 1]) / span), "yaw_rate_rps": float((yaw[-1] - yaw[k]) / span)}
 
 
-def measure(mode: int, factor: float, scale: float, excite_seconds: float, step_seconds: float,
+def measure(mode_index: int, factor: float, scale: float, excite_seconds: float, step_seconds: float,
             profile: str = "sim", window_seconds: float | None = None) -> dict:
     """One point: run it and return its measurements (a point outside the bounds: skipped)."""
     from ..robot import default
     from .experiments import step
 
-    p = point_params(mode, factor, scale, profile)
+    p = point_params(mode_index, factor, scale, profile)
     if p is None:
         return {"skipped": "theta_hat or a step outside the controller's bounds"}
-    r = step(default(), mode, excite_seconds=excite_seconds, step_seconds=step_seconds, profile=profile, params=p,
+    r = step(default(), mode_index, excite_seconds=excite_seconds, step_seconds=step_seconds, profile=profile, params=p,
              keep_log=False, gait=True)
     log = r["_log"]
     w = window_speeds(np.asarray(log["t"]), np.asarray(log["x"]), window_of(step_seconds, window_seconds))
@@ -127,10 +127,10 @@ def _objective(trial, space, excite_seconds, step_seconds, window_seconds, profi
     import socket
 
     trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
-    mode = trial.suggest_categorical("mode", space["mode"])
+    mode_index = trial.suggest_categorical("mode", space["mode"])
     factor = trial.suggest_categorical("theta_hat_factor", space["theta_hat_factor"])
     scale = trial.suggest_categorical("step_scale", space["step_scale"])
-    r = measure(mode, factor, scale, excite_seconds, step_seconds, profile, window_seconds)
+    r = measure(mode_index, factor, scale, excite_seconds, step_seconds, profile, window_seconds)
     trial.set_user_attr("point", r)
     return r.get("velocity_mps", 0.0) if r.get("upright", False) else -1.0
 

@@ -42,9 +42,9 @@ HEARTBEAT_S = 10.0        # s between a running trial's heartbeats in the storag
 GRACE_S = 60.0            # s without a heartbeat after which a running trial counts as its worker's death
 
 
-def start_point(mode: int, profile: str = "sim") -> dict:
+def start_point(mode_index: int, profile: str = "sim") -> dict:
     """The published locomotion row as the optimiser's x0 (left and right averaged)."""
-    t = table_values(config.load("controller"), profile, mode, stepping=True)
+    t = table_values(config.load("controller"), profile, mode_index, stepping=True)
     s = t["step"]                        # FR hip, FR knee, FL hip, FL knee, HR hip, HR knee, HL hip, HL knee
     return {"front_hip": (s[0] + s[2]) / 2, "front_knee": (s[1] + s[3]) / 2, "hind_hip": (s[4] + s[6]) / 2,
             "hind_knee": (s[5] + s[7]) / 2, "theta_hat": t["theta_hat"]}
@@ -56,20 +56,21 @@ def as_controller_params(p: dict) -> dict:
     return {"step": (*front, *front, *hind, *hind), "theta_hat": p["theta_hat"]}
 
 
-def evaluate(mode: int, p: dict, excite_seconds: float = 3.0, step_seconds: float = 8.0, profile: str = "sim") -> dict:
+def evaluate(mode_index: int, p: dict, excite_seconds: float = 3.0, step_seconds: float = 8.0,
+             profile: str = "sim") -> dict:
     from ..robot import default
     from .experiments import step
 
-    r = step(default(), mode, excite_seconds=excite_seconds, step_seconds=step_seconds, profile=profile,
+    r = step(default(), mode_index, excite_seconds=excite_seconds, step_seconds=step_seconds, profile=profile,
              params=as_controller_params(p))
     r["objective"] = r["forward_velocity_mps"] if r["upright"] else FALLEN_PENALTY
     return r
 
 
-def search_space(mode: int, profile: str = "sim") -> dict:
+def search_space(mode_index: int, profile: str = "sim") -> dict:
     """(low, high) per searched variable, centred on the published values: CMA-ES starts
     at the centre of the box (Optuna 4.9 deprecated x0/sigma0; sigma0 is a sixth of the range)."""
-    x0 = start_point(mode, profile)
+    x0 = start_point(mode_index, profile)
     space = {}
     for k in PARAMS[:4]:
         c = min(max(x0[k], -STEP_BOUND + STEP_RANGE), STEP_BOUND - STEP_RANGE)
@@ -140,13 +141,13 @@ def code_version() -> str:
         return "unknown"
 
 
-def _objective(trial, mode, excite_seconds, step_seconds, profile):
+def _objective(trial, mode_index, excite_seconds, step_seconds, profile):
     import socket
 
     trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
-    values = {k: trial.suggest_float(k, lo, hi) for k, (lo, hi) in search_space(mode, profile).items()}
+    values = {k: trial.suggest_float(k, lo, hi) for k, (lo, hi) in search_space(mode_index, profile).items()}
     p = trial_params(values)
-    r = evaluate(mode, p, excite_seconds, step_seconds, profile)
+    r = evaluate(mode_index, p, excite_seconds, step_seconds, profile)
     trial.set_user_attr("params", p)
     trial.set_user_attr("forward_velocity_mps", r["forward_velocity_mps"])
     trial.set_user_attr("upright", r["upright"])
@@ -161,7 +162,7 @@ def _sampler(seed: int | None):
     return optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False)
 
 
-def _worker(storage: str, study_name: str, mode: int, n_trials: int, seed, excite_seconds, step_seconds, profile,
+def _worker(storage: str, study_name: str, mode_index: int, n_trials: int, seed, excite_seconds, step_seconds, profile,
             heartbeat=(HEARTBEAT_S, GRACE_S)):
     """One worker process. SIGINT (the parent's, or a terminal's Ctrl-C) ends it after the
     trial in progress, which is completed and stored: no trial is left half-run in the study."""
@@ -178,7 +179,7 @@ def _worker(storage: str, study_name: str, mode: int, n_trials: int, seed, excit
         if stop:
             study.stop()
 
-    study.optimize(lambda t: _objective(t, mode, excite_seconds, step_seconds, profile), n_trials=n_trials,
+    study.optimize(lambda t: _objective(t, mode_index, excite_seconds, step_seconds, profile), n_trials=n_trials,
                    gc_after_trial=False, callbacks=[after_trial])
 
 
@@ -187,7 +188,7 @@ def default_storage(out_dir: Path) -> str:
     return f"sqlite:///{(out_dir / 'optuna.db').resolve()}"
 
 
-def optimise(mode: int, trials: int, storage: str, study_name: str | None = None, workers: int = 1,
+def optimise(mode_index: int, trials: int, storage: str, study_name: str | None = None, workers: int = 1,
              seed: int | None = 0, excite_seconds: float = 3.0, step_seconds: float = 8.0, profile: str = "sim",
              progress: bool = True, heartbeat=(HEARTBEAT_S, GRACE_S)) -> dict:
     """Run `trials` more trials of the study (created if new, continued if it exists).
@@ -195,26 +196,26 @@ def optimise(mode: int, trials: int, storage: str, study_name: str | None = None
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study_name = study_name or f"ebert_step_mode{mode}_{profile}"
+    study_name = study_name or f"ebert_step_mode{mode_index}_{profile}"
     study = optuna.create_study(study_name=study_name, storage=storage_of(storage, *heartbeat), direction="maximize",
                                 load_if_exists=True, sampler=_sampler(seed))
     run = record_run(study, {"seed": seed, "trials": trials, "workers": workers, "excite_seconds": excite_seconds,
-                             "step_seconds": step_seconds, "profile": profile, "mode": mode})
+                             "step_seconds": step_seconds, "profile": profile, "mode": mode_index})
     done0 = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)))
     if not study.get_trials(deepcopy=False):
-        x0 = start_point(mode, profile)                       # the published values are trial 0
+        x0 = start_point(mode_index, profile)                       # the published values are trial 0
         study.enqueue_trial({**{k: x0[k] for k in PARAMS[:4]}, "theta_hat_log2": float(np.log2(x0["theta_hat"]))})
     shares = [trials // workers + (1 if k < trials % workers else 0) for k in range(workers)]
     ctx = mp.get_context("spawn")                             # no forked ROS/MuJoCo state
     wall = time.perf_counter()
-    procs = [ctx.Process(target=_worker, args=(storage, study_name, mode, n, None if seed is None else seed + k,
+    procs = [ctx.Process(target=_worker, args=(storage, study_name, mode_index, n, None if seed is None else seed + k,
                                                excite_seconds, step_seconds, profile, heartbeat))
              for k, n in enumerate(shares) if n]
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=trials, desc=f"mode {mode} CMA-ES", unit="trial")
+        bar = tqdm(total=trials, desc=f"mode {mode_index} CMA-ES", unit="trial")
 
     def show():
         done = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))) - done0
@@ -241,11 +242,11 @@ def optimise(mode: int, trials: int, storage: str, study_name: str | None = None
     best = _best(study)
     completed = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
     start = next((t for t in completed if t.number == 0), None)
-    base = {"mode": mode, "profile": profile, "study": study_name, "storage": storage, "trials": trials,
+    base = {"mode": mode_index, "profile": profile, "study": study_name, "storage": storage, "trials": trials,
             "trials_done": len(completed) - done0, "trials_in_study": len(completed), "workers": workers,
             "wall_s": wall, "interrupted": interrupted, "run": run,
             "trials_failed_in_study": len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.FAIL,))),
-            "start_params": start_point(mode, profile),
+            "start_params": start_point(mode_index, profile),
             "start_forward_velocity_mps": start.user_attrs.get("forward_velocity_mps") if start else None}
     if best is None:
         return {**base, "best_params": None, "best_forward_velocity_mps": None, "best_upright": None,
@@ -296,20 +297,21 @@ def _best(study):
     return max(done, key=lambda t: t.value) if done else None
 
 
-def write_profile(path: Path, mode: int, params: dict, profile: str = "sim") -> dict:
+def write_profile(path: Path, mode_index: int, params: dict, profile: str = "sim") -> dict:
     """Write the best parameters into a controller profile file: a complete controller YAML
     (a copy of config/controller.yaml, or the file itself if it exists) with the mode's
     locomotion row of `profile` replaced; the controller node loads it via controller_config."""
     base = config.load("controller", path if Path(path).is_file() else None)
     p = as_controller_params(params)
-    row = dict(base["profiles"][profile]["locomotion"].get(mode) or {})
+    row = dict(base["profiles"][profile]["locomotion"].get(mode_index) or {})
     step = p["step"]
     row.update(theta_hat=round(float(p["theta_hat"]), 6),
                step=[[round(float(step[2 * k]), 6), round(float(step[2 * k + 1]), 6)] for k in range(4)])
-    row.setdefault("velocity_limit", table_values(config.load("controller"), profile, mode, True)["velocity_limit"])
-    row.setdefault("eps_tau", table_values(config.load("controller"), profile, mode, True)["eps_tau"])
-    base["profiles"][profile]["locomotion"][mode] = row
+    published = table_values(config.load("controller"), profile, mode_index, True)
+    row.setdefault("velocity_limit", published["velocity_limit"])
+    row.setdefault("eps_tau", published["eps_tau"])
+    base["profiles"][profile]["locomotion"][mode_index] = row
     config.write_yaml(Path(path), base, header=f"# Controller parameters with optimised locomotion rows "
-                                                f"(ebert-sim optimise); last: mode {mode}, profile {profile}.\n")
+                                                f"(ebert-sim optimise); last: mode {mode_index}, profile {profile}.\n")
     config.load("controller", path)                 # what we wrote passes the schema
     return row

@@ -87,47 +87,47 @@ def sample(n: int, seed: int = 0) -> list[Perturbation]:
     return out
 
 
-def load_row(mode: int, path: str | Path | None = None, profile: str = "sim") -> tuple[dict, str]:
+def load_row(mode_index: int, path: str | Path | None = None, profile: str = "sim") -> tuple[dict, str]:
     """The mode's locomotion row of a controller file as step() params, and the file it came
     from. Default: config/controller_robust.yaml, else config/controller_optimised.yaml, the
     first whose row differs from the published one (a file that keeps the published row has
     no result for that mode), else controller.yaml's published row."""
     if path is None:
         published = config.config_dir() / "controller.yaml"
-        base = table_values(config.load("controller", published), profile, mode, stepping=True)
+        base = table_values(config.load("controller", published), profile, mode_index, stepping=True)
         path = published
         for name in ("controller_robust.yaml", "controller_optimised.yaml"):
             p = config.config_dir() / name
             if p.is_file():
                 cfg = config.load("controller", p)
-                if mode in cfg["profiles"][profile]["locomotion"] and \
-                        table_values(cfg, profile, mode, stepping=True) != base:
+                if mode_index in cfg["profiles"][profile]["locomotion"] and \
+                        table_values(cfg, profile, mode_index, stepping=True) != base:
                     path = p
                     break
     cfg = config.load("controller", Path(path))
-    return dict(table_values(cfg, profile, mode, stepping=True)), str(path)
+    return dict(table_values(cfg, profile, mode_index, stepping=True)), str(path)
 
 
-def run_model(mode: int, params: dict, perturbation: Perturbation = NOMINAL, excite_seconds: float = 3.0,
+def run_model(mode_index: int, params: dict, perturbation: Perturbation = NOMINAL, excite_seconds: float = 3.0,
               step_seconds: float = 8.0, gait: bool = False) -> dict:
     """One stepping run of a row in one (perturbed) model; the record of experiments.step."""
     from ..robot import default
     from .experiments import step
 
     robot = default()
-    r = step(robot, mode, excite_seconds=excite_seconds, step_seconds=step_seconds, params=params,
+    r = step(robot, mode_index, excite_seconds=excite_seconds, step_seconds=step_seconds, params=params,
              sim_options=perturbation.sim_options(robot), gait=gait)
     r.pop("_log", None)
     return r
 
 
-def robust_objective(mode: int, params: dict, models=TRIAL_SET, excite_seconds: float = 3.0,
+def robust_objective(mode_index: int, params: dict, models=TRIAL_SET, excite_seconds: float = 3.0,
                      step_seconds: float = 8.0) -> dict:
     """Mean forward velocity over `models`; FALLEN_PENALTY if any model falls (the remaining
     models are not run: the trial has failed)."""
     runs = []
     for p in models:
-        r = run_model(mode, params, p, excite_seconds, step_seconds)
+        r = run_model(mode_index, params, p, excite_seconds, step_seconds)
         runs.append({**p.as_dict(), "forward_velocity_mps": r["forward_velocity_mps"], "upright": r["upright"]})
         if not r["upright"]:
             break
@@ -137,21 +137,21 @@ def robust_objective(mode: int, params: dict, models=TRIAL_SET, excite_seconds: 
             "velocity_min_mps": float(min(v))}
 
 
-def robustness(mode: int, params: dict, n: int = 20, seed: int = 0, excite_seconds: float = 3.0,
+def robustness(mode_index: int, params: dict, n: int = 20, seed: int = 0, excite_seconds: float = 3.0,
                step_seconds: float = 8.0, progress=None) -> dict:
     """A row over n randomised models (sample(n, seed)): success = upright and forward
     velocity > WALK_MIN_SPEED."""
     wall = time.perf_counter()
     rows = []
     for k, p in enumerate(sample(n, seed)):
-        r = run_model(mode, params, p, excite_seconds, step_seconds)
+        r = run_model(mode_index, params, p, excite_seconds, step_seconds)
         ok = bool(r["upright"] and r["forward_velocity_mps"] > WALK_MIN_SPEED)
         rows.append({**p.as_dict(), "forward_velocity_mps": r["forward_velocity_mps"], "upright": r["upright"],
                      "success": ok})
         if progress is not None:
             progress(k + 1, n)
     v = np.array([r["forward_velocity_mps"] for r in rows])
-    return {"mode": mode, "success_rate": float(np.mean([r["success"] for r in rows])),
+    return {"mode": mode_index, "success_rate": float(np.mean([r["success"] for r in rows])),
             "velocity_mps": {"mean": float(v.mean()), "min": float(v.min())},
             "perturbations": rows, "models": n, "seed": seed, "ranges": {k: list(v) for k, v in RANGES.items()},
             "walk_min_speed_mps": WALK_MIN_SPEED, "params": {k: (list(v) if isinstance(v, tuple) else v)
@@ -219,7 +219,7 @@ def values_to_params(values: dict, start: dict) -> dict:
             "velocity_limit": round(float(values.get("velocity_limit", start["velocity_limit"])), 6)}
 
 
-def optimise_robust(mode: int, trials: int, storage: str, start: dict, extensions=(), seed: int = 0,
+def optimise_robust(mode_index: int, trials: int, storage: str, start: dict, extensions=(), seed: int = 0,
                     study_name: str | None = None, excite_seconds: float = 3.0, step_seconds: float = 8.0,
                     on_trial=None, models=TRIAL_SET, step_range: float = STEP_RANGE) -> dict:
     """CMA-ES over robust_space(start, extensions, step_range) with robust_objective over
@@ -228,7 +228,7 @@ def optimise_robust(mode: int, trials: int, storage: str, start: dict, extension
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    name = study_name or f"ebert_robust_mode{mode}_" + ("_".join(sorted(extensions)) or "steps")
+    name = study_name or f"ebert_robust_mode{mode_index}_" + ("_".join(sorted(extensions)) or "steps")
     sampler = optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False)
     study = optuna.create_study(study_name=name, storage=storage, direction="maximize", load_if_exists=True,
                                 sampler=sampler)
@@ -242,7 +242,7 @@ def optimise_robust(mode: int, trials: int, storage: str, start: dict, extension
         values = {k: trial.suggest_float(k, lo, hi) for k, (lo, hi) in space.items()}
         params = values_to_params(values, start)
         t0 = time.perf_counter()
-        r = robust_objective(mode, params, models, excite_seconds=excite_seconds, step_seconds=step_seconds)
+        r = robust_objective(mode_index, params, models, excite_seconds=excite_seconds, step_seconds=step_seconds)
         trial.set_user_attr("params", {k: (list(v) if isinstance(v, tuple) else v) for k, v in params.items()})
         trial.set_user_attr("runs", r["runs"])
         trial.set_user_attr("fell", r["fell"])
@@ -256,7 +256,7 @@ def optimise_robust(mode: int, trials: int, storage: str, start: dict, extension
     done = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
     best = max(done, key=lambda t: t.value)
     first = next((t for t in done if t.number == 0), None)
-    return {"mode": mode, "study": name, "storage": storage, "extensions": list(extensions), "seed": seed,
+    return {"mode": mode_index, "study": name, "storage": storage, "extensions": list(extensions), "seed": seed,
             "trials_in_study": len(done), "wall_s": time.perf_counter() - wall,
             "start_params": {k: (list(v) if isinstance(v, tuple) else v) for k, v in start.items()},
             "start_objective": first.value if first else None, "best_trial": best.number,
@@ -269,9 +269,9 @@ def write_rows(path: Path, rows: dict, header: str, profile: str = "sim") -> Non
     """A complete controller YAML (controller.yaml's published values) with the locomotion rows
     of `rows` (mode -> step() params) replaced; checked against the schema after writing."""
     base = config.load("controller", path if Path(path).is_file() else None)
-    for mode, p in rows.items():
+    for mode_index, p in rows.items():
         s = p["step"]
-        base["profiles"][profile]["locomotion"][int(mode)] = {
+        base["profiles"][profile]["locomotion"][int(mode_index)] = {
             "velocity_limit": float(p["velocity_limit"]), "theta_hat": float(p["theta_hat"]),
             "eps_tau": float(p["eps_tau"]), "step": [[float(s[2 * k]), float(s[2 * k + 1])] for k in range(4)]}
     config.write_yaml(Path(path), base, header=header)
