@@ -112,8 +112,8 @@ def unpack_rpdo1(data: bytes) -> float:
     return counts_to_rad(RPDO1.unpack(data)[0])
 
 
-def pack_rpdo2(controlword: int, mode: int) -> bytes:
-    return RPDO2.pack(controlword, mode)
+def pack_rpdo2(controlword: int, operation_mode: int) -> bytes:
+    return RPDO2.pack(controlword, operation_mode)
 
 
 def unpack_rpdo2(data: bytes) -> tuple[int, int]:
@@ -133,13 +133,13 @@ def unpack_tpdo1(data: bytes) -> tuple[float, float]:
     return counts_to_rad(pos), vel * VELOCITY_UNIT
 
 
-def pack_tpdo2(statusword: int, mode: int, error_code: int, torque: float = 0.0) -> bytes:
-    return TPDO2.pack(statusword, mode, error_code, torque_to_raw(torque))
+def pack_tpdo2(statusword: int, operation_mode: int, error_code: int, torque: float = 0.0) -> bytes:
+    return TPDO2.pack(statusword, operation_mode, error_code, torque_to_raw(torque))
 
 
 def unpack_tpdo2(data: bytes) -> tuple[int, int, int, float]:
-    sw, mode, err, tq = TPDO2.unpack(data)
-    return sw, mode, err, raw_to_torque(tq)
+    sw, operation_mode, err, tq = TPDO2.unpack(data)
+    return sw, operation_mode, err, raw_to_torque(tq)
 
 
 # ---- EtherCAT process image -------------------------------------------------------------------
@@ -147,14 +147,14 @@ ECAT_RX = struct.Struct("<HiihB")    # B: modes of operation is int8; values 8..
 ECAT_TX = struct.Struct("<HiihbH")
 
 
-def pack_ecat_rx(controlword: int, theta: float, velocity: float, torque: float, mode: int) -> bytes:
+def pack_ecat_rx(controlword: int, theta: float, velocity: float, torque: float, operation_mode: int) -> bytes:
     return ECAT_RX.pack(controlword, rad_to_counts(theta), int(round(velocity / ETHERCAT_VELOCITY_UNIT)),
-                        torque_to_raw(torque), mode)
+                        torque_to_raw(torque), operation_mode)
 
 
 def unpack_ecat_tx(data: bytes) -> tuple[int, float, float, float, int, int]:
-    sw, pos, vel, tq, mode, err = ECAT_TX.unpack(data)
-    return sw, counts_to_rad(pos), vel * ETHERCAT_VELOCITY_UNIT, raw_to_torque(tq), mode, err
+    sw, pos, vel, tq, operation_mode, err = ECAT_TX.unpack(data)
+    return sw, counts_to_rad(pos), vel * ETHERCAT_VELOCITY_UNIT, raw_to_torque(tq), operation_mode, err
 
 
 # ---- CAN bus load ---------------------------------------------------------------------------------
