@@ -36,7 +36,7 @@ SOURCES = (("published", "controller.yaml"), ("optimised", "controller_optimised
            ("robust", "controller_robust.yaml"))
 
 
-def rows_for(mode: int):
+def rows_for(mode_index: int):
     """(label, params) of every controller file that has a locomotion row for the mode."""
     out = []
     for label, name in SOURCES:
@@ -44,8 +44,8 @@ def rows_for(mode: int):
         if not path.is_file():
             continue
         cfg = config.load("controller", path)
-        if mode in cfg["profiles"]["sim"]["locomotion"]:
-            p = dict(table_values(cfg, "sim", mode, stepping=True))
+        if mode_index in cfg["profiles"]["sim"]["locomotion"]:
+            p = dict(table_values(cfg, "sim", mode_index, stepping=True))
             if label != "published" and out and p == out[0][1]:
                 continue                          # the file keeps the published row: nothing of its own
             out.append((label, p))

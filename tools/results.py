@@ -90,11 +90,11 @@ def _nnm_edge_table(outputs: list[str]) -> str:
 INJECTION_FACTORS = (1.0, 2.0)            # theta_hat x the profile's excitation row
 
 
-def _theta_hat(mode: int) -> float:
+def _theta_hat(mode_index: int) -> float:
     import yaml
 
     return float(yaml.safe_load((REPO / "config" / "controller.yaml").read_text())["profiles"]["sim"]["excitation"]
-                 [mode]["theta_hat"])
+                 [mode_index]["theta_hat"])
 
 
 def _edge_amplitudes() -> dict:

@@ -30,9 +30,9 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def one(args):
-    mode, models, seed = args
-    params, source = robust.load_row(mode)
-    r = robust.robustness(mode, params, n=models, seed=seed)
+    mode_index, models, seed = args
+    params, source = robust.load_row(mode_index)
+    r = robust.robustness(mode_index, params, n=models, seed=seed)
     r["controller_file"] = Path(source).name
     return r
 

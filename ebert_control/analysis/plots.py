@@ -271,8 +271,8 @@ def _energy_legend(ax, lines, energies) -> None:
 def period_ratio(data: dict, posture: str) -> Figure:
     fig = Figure(figsize=(7, 4.5), layout="constrained")
     ax = fig.subplots()
-    for mode, d in sorted(data.items()):
-        ax.plot(d["energies"], d["periods"] / d["linear_period"], "o-", ms=3, label=f"M{mode}")
+    for mode_index, d in sorted(data.items()):
+        ax.plot(d["energies"], d["periods"] / d["linear_period"], "o-", ms=3, label=f"M{mode_index}")
     ax.set_xscale("log")
     ax.set_xlabel("energy above equilibrium E [J]")
     ax.set_ylabel("period ratio T(E) / T(0) [-]")
@@ -295,13 +295,13 @@ def _mode_grid(n: int):
 def phase_portraits(data: dict, posture: str) -> Figure:
     """Each mode's orbits in the phase plane of its dominant coordinate, coloured by energy."""
     fig, axes = _mode_grid(len(data))
-    for ax, (mode, d) in zip(axes, sorted(data.items()), strict=True):
+    for ax, (mode_index, d) in zip(axes, sorted(data.items()), strict=True):
         k = AXIS_NAMES.index(str(d.get("dominant", "z")))
         pos, vel = _unit(k)
         colors = _energy_colors(d["energies"])
         lines = [ax.plot(c[:, k] - d["x_eq"][k], c[:, 6 + k], lw=0.8, color=col)[0]
                  for c, col in zip(d["clouds"], colors, strict=True)]
-        ax.set_title(f"M{mode}: phase portrait along {AXIS_NAMES[k]}")
+        ax.set_title(f"M{mode_index}: phase portrait along {AXIS_NAMES[k]}")
         ax.set_xlabel(f"{AXIS_NAMES[k]} - equilibrium [{pos}]")
         ax.set_ylabel(f"d{AXIS_NAMES[k]}/dt [{vel}]")
         ax.grid(True, alpha=0.3)
@@ -322,13 +322,13 @@ def _energy_bar(fig, axes, data) -> None:
 
 def com_paths(data: dict, posture: str) -> Figure:
     fig, axes = _mode_grid(len(data))
-    for ax, (mode, d) in zip(axes, sorted(data.items()), strict=True):
+    for ax, (mode_index, d) in zip(axes, sorted(data.items()), strict=True):
         colors = _energy_colors(d["energies"])
         com = np.asarray(d["com"])
         ref = com[0].mean(axis=0) if len(com) else np.zeros(3)
         lines = [ax.plot((c[:, 0] - ref[0]) * 1e3, (c[:, 2] - ref[2]) * 1e3, lw=0.8, color=col)[0]
                  for c, col in zip(com, colors, strict=True)]
-        ax.set_title(f"M{mode}: COM path, side view")
+        ax.set_title(f"M{mode_index}: COM path, side view")
         ax.set_xlabel("x from the lowest orbit's centre [mm]")
         ax.set_ylabel("z from the lowest orbit's centre [mm]")
         ax.set_aspect("equal", adjustable="datalim")
@@ -343,9 +343,9 @@ def singular_values(data: dict, posture: str) -> Figure:
     fig = Figure(figsize=(8, 4.5), layout="constrained")
     ax = fig.subplots()
     width = 0.8 / max(len(data), 1)
-    for i, (mode, d) in enumerate(sorted(data.items())):
+    for i, (mode_index, d) in enumerate(sorted(data.items())):
         sv = np.asarray(d["singular_values"])[:6]
-        ax.bar(np.arange(1, len(sv) + 1) + (i - (len(data) - 1) / 2) * width, sv, width, label=f"M{mode}")
+        ax.bar(np.arange(1, len(sv) + 1) + (i - (len(data) - 1) / 2) * width, sv, width, label=f"M{mode_index}")
     ax.set_yscale("log")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("singular value index")

@@ -78,11 +78,11 @@ def _configs(args) -> None:
     default()
     ctl = config.load("controller")
     config.load("modes")
-    mode, profile = getattr(args, "mode", None), getattr(args, "profile", "sim")
-    if mode is not None and args.command in ("step", "optimise", "robustness") \
-            and mode not in ctl["profiles"][profile]["locomotion"]:
-        raise UsageError(f"{config.file_of('controller')}: key 'profiles.{profile}.locomotion.{mode}': missing "
-                         f"(no locomotion row for mode {mode} in profile {profile})")
+    mode_index, profile = getattr(args, "mode", None), getattr(args, "profile", "sim")
+    if mode_index is not None and args.command in ("step", "optimise", "robustness") \
+            and mode_index not in ctl["profiles"][profile]["locomotion"]:
+        raise UsageError(f"{config.file_of('controller')}: key 'profiles.{profile}.locomotion.{mode_index}': missing "
+                         f"(no locomotion row for mode {mode_index} in profile {profile})")
 
 
 def controller_source() -> str:
