@@ -114,8 +114,8 @@ class TeleopMapper:
             d = self._axis_edge(axes, m["axes"]["mode_select"])
             if d:
                 # d-pad left is +1 in the joy driver: left = previous mode
-                mode = (cur.mode - 1 - d) % 6 + 1
-                out.append(Action("set", {"mode": mode}, "mode select"))
+                mode_index = (cur.mode - 1 - d) % 6 + 1
+                out.append(Action("set", {"mode": mode_index}, "mode select"))
             a = self._axis_edge(axes, m["axes"]["amplitude"])
             if a:
                 inc = m["increments"]

@@ -129,8 +129,8 @@ def tables_from_modes(modes_cfg: dict) -> dict:
     """posture -> {mode: InjectionTable} for every mode of the modes file with an nnm table."""
     out: dict = {}
     for posture, section in modes_cfg["postures"].items():
-        for mode, entry in section["modes"].items():
+        for mode_index, entry in section["modes"].items():
             if "nnm" in entry:
-                out.setdefault(posture, {})[mode] = InjectionTable.from_entry(
-                    entry, f"modes file: postures.{posture}.modes.{mode}")
+                out.setdefault(posture, {})[mode_index] = InjectionTable.from_entry(
+                    entry, f"modes file: postures.{posture}.modes.{mode_index}")
     return out

@@ -273,13 +273,13 @@ class ControllerNode(StreamNode):
     # ---- the cycle ---------------------------------------------------------------------------
     def _on_input(self, data: bytes):
         try:
-            sec, nanosec, mode, tau_z, xd_b, in_stale = self._c_input.decode(data)
+            sec, nanosec, mode_index, tau_z, xd_b, in_stale = self._c_input.decode(data)
         except WireError:
             return                             # unusable input: the watchdog holds
         self._last_input = time.monotonic()
-        stale = in_stale or mode != self.core.params.mode
+        stale = in_stale or mode_index != self.core.params.mode
         reason = "input stale" if in_stale else (
-            f"input is for mode {mode}, controller at {self.core.params.mode}" if stale else "")
+            f"input is for mode {mode_index}, controller at {self.core.params.mode}" if stale else "")
         if not stale and self._projection_block:
             stale, reason = True, self._projection_block
         self._step(tau_z, xd_b, stale, reason, (sec, nanosec))
