@@ -7,8 +7,9 @@ and the reason. No ROS here: nodes, the simulator and the analysis share it.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 
 class ConfigError(ValueError):

@@ -11,11 +11,12 @@ import threading
 import pytest
 from waiting import EVENT, START, communicate, wait_for
 
-rclpy = pytest.importorskip("rclpy")
-from rclpy.signals import SignalHandlerOptions  # noqa: E402
+pytest.importorskip("rclpy")
+import rclpy
+from rclpy.signals import SignalHandlerOptions
 
-from ebert_control.bringup.graph import Graph, NodeBuildError, NodeSpec, in_process, node_entry  # noqa: E402
-from ebert_control.nodes.configuration import StartupError  # noqa: E402
+from ebert_control.bringup.graph import Graph, NodeBuildError, NodeSpec, in_process, node_entry
+from ebert_control.nodes.configuration import StartupError
 
 pytestmark = pytest.mark.ros_graph
 

@@ -47,7 +47,8 @@ def confirm_factory(yes_steps, stdin=None, stdout=None):
 
 
 def write_calibration(out: Path, state: C.State, robot) -> None:
-    from .identify import existing, write_calibration as write
+    from .identify import existing
+    from .identify import write_calibration as write
 
     cal = existing(out, robot.name)
     cal.update(C.calibration_sections(state, robot))
@@ -79,8 +80,8 @@ def _status(state: C.State) -> str:
     lines = [f"state file {state.path}"]
     for step in C.STEPS:
         e = state.data["steps"].get(step)
-        lines.append(f"  {step:11s} " + ("not run" if e is None else
-                                         f"{e['status']} {e['time']}" + (f": {e['reason']}" if e.get("reason") else "")))
+        reason = f": {e['reason']}" if e is not None and e.get("reason") else ""
+        lines.append(f"  {step:11s} " + ("not run" if e is None else f"{e['status']} {e['time']}{reason}"))
     return "\n".join(lines)
 
 

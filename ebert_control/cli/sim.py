@@ -40,11 +40,21 @@ from pathlib import Path
 
 import numpy as np
 
-from . import print_json
 from ..analysis import animate
-from ..errors import (EXIT_INVALID, UsageError, check_at_least, check_output_dir, check_output_file, check_positive,
-                      check_range, interrupted, main_guard, one_line)
+from ..errors import (
+    EXIT_INVALID,
+    UsageError,
+    check_at_least,
+    check_output_dir,
+    check_output_file,
+    check_positive,
+    check_range,
+    interrupted,
+    main_guard,
+    one_line,
+)
 from ..params import choices
+from . import print_json
 
 
 def _record(r: dict, path: Path, as_json: bool) -> bool:
@@ -194,7 +204,8 @@ def cmd_step(args) -> int:
         return _invalid(f"step mode {args.mode} ({args.seconds:g} s stepping)", r)
     print(f"step mode {args.mode} (stepping posture, free feet; {args.excite:g} s excitation, then "
           f"{args.seconds:g} s stepping; {args.profile} row of {r['controller_config']})")
-    print(f"  forward velocity   {r['forward_velocity_mps']:+.4f} m/s (lateral drift {r['lateral_drift_mps']:+.4f} m/s)")
+    print(f"  forward velocity   {r['forward_velocity_mps']:+.4f} m/s "
+          f"(lateral drift {r['lateral_drift_mps']:+.4f} m/s)")
     print("  gait frequency     " + ", ".join(f"{f:.2f} Hz" for f in r["gait_frequency_peaks_hz"]))
     print(f"  upright            {r['upright']} (lowest trunk height {r['min_height_m']:.3f} m)")
     print(f"  firings            {r['firings']}")
@@ -356,12 +367,13 @@ def cmd_grid(args) -> int:
              done_cells=done, on_cell=save_partial)
     if bar is not None:
         bar.close()
-    names = [f"grid_{i}{j}{k}{l}" for i, j, k, l in GRID]
+    names = [f"grid_{i}{j}{k}{m}" for i, j, k, m in GRID]
     by = {(c["posture"], c["mode"]): c for c in r["cells"]}
     dist = np.array([[by[(nm, m)]["dx_m"] if (nm, m) in by else np.nan for m in modes] for nm in names])
     fell = np.array([[(nm, m) in by and not by[(nm, m)]["upright"] for m in modes] for nm in names])
     png = out / "grid.png"
-    plots.save(plots.grid(names, modes, dist * 1e3, fell, args.seconds, forward_min_mm=r["forward_min_dx_m"] * 1e3), png)
+    plots.save(plots.grid(names, modes, dist * 1e3, fell, args.seconds, forward_min_mm=r["forward_min_dx_m"] * 1e3),
+               png)
     r["plots"] = [str(png)]
     resume = (f"ebert-sim grid --seconds {args.seconds:g} --modes {args.modes} --workers {args.workers} "
               f"--out {args.out} --resume {path}")
@@ -371,12 +383,15 @@ def cmd_grid(args) -> int:
               + ("" if r["complete"] else f"; interrupted: {len(r['cells'])} of {len(names) * len(modes)} cells"))
         print("  ijkl  hip_F  knee_F hip_H  knee_H  " + "  ".join(f"{'M' + str(m):>8s}" for m in modes)
               + "   (x displacement mm; * fell)")
-        for nm, row in zip(names, dist):
-            i, j, k, l = (int(c) for c in nm[-4:])
+        for nm, row in zip(names, dist, strict=True):
+            i, j, k, n = (int(c) for c in nm[-4:])
             vals = "  ".join("     n/a " if not np.isfinite(v) else
-                             f"{1e3 * v:+7.1f}{'*' if not by[(nm, m)]['upright'] else ' '}" for v, m in zip(row, modes))
-            print(f"  {nm[-4:]}  {0.4 + 0.1 * i:5.2f} {-0.4 - 0.1 * j:6.2f} {0.4 - 0.1 * k:5.2f} {-0.4 + 0.1 * l:6.2f}  {vals}")
-        scope = "every mode" if r["all_modes"] else "every mode run (" + ", ".join(f"M{m}" for m in modes) + "; not all six)"
+                             f"{1e3 * v:+7.1f}{'*' if not by[(nm, m)]['upright'] else ' '}"
+                             for v, m in zip(row, modes, strict=True))
+            print(f"  {nm[-4:]}  {0.4 + 0.1 * i:5.2f} {-0.4 - 0.1 * j:6.2f} {0.4 - 0.1 * k:5.2f} "
+                  f"{-0.4 + 0.1 * n:6.2f}  {vals}")
+        scope = ("every mode" if r["all_modes"]
+                 else "every mode run (" + ", ".join(f"M{m}" for m in modes) + "; not all six)")
         print(f"  forward (>= {r['forward_min_dx_m'] * 1e3:g} mm, upright) in {scope}: "
               + (", ".join(r["forward_in_all_modes"]) or "none") + ("" if r["complete"] else " (of the cells run)"))
         print(f"  wrote {path} and {png}")
@@ -501,7 +516,8 @@ def cmd_drive(args) -> int:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="ebert-sim", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog="ebert-sim", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)
     e = sub.add_parser("excite", help="bang-bang excitation of one mode, pinned feet")
     e.add_argument("--mode", type=int, required=True, choices=choices("controller", "mode"))

@@ -363,14 +363,16 @@ def summarise(args, stats: dict) -> int:
     out.mkdir(parents=True, exist_ok=True)
     pngs = plots(data, out, predicted, r.get("dominant_frequency_hz"))
     rep = report(r, pngs, out, [bag])
-    fmt = lambda v, unit="": "n/a" if v is None else f"{v:.4g}{unit}"  # noqa: E731
+    def fmt(v, unit=""):
+        return "n/a" if v is None else f"{v:.4g}{unit}"
     print("")
     excited = getattr(args, "excited_s", None)
     ran = (f"excited for {excited:.1f} s" + (f" of the {args.excite_requested:g} s asked (interrupted)"
                                             if excited < args.excite_requested - 0.05 else "")
            if excited is not None else "not excited") + f", ran {getattr(args, 'ran_s', 0.0):.1f} s"
     print(f"eBert main job: mode {args.mode} {ran}, posture {args.posture}, "
-          f"profile {args.profile}, plant {args.plant or 'bridge.yaml'}, {'processes' if args.processes else 'composed'}")
+          f"profile {args.profile}, plant {args.plant or 'bridge.yaml'}, "
+          f"{'processes' if args.processes else 'composed'}")
     if not r["valid"]:
         print(f"  NOT A VALID RESULT   {r['reason']}")
     print(f"  dominant frequency   {fmt(r.get('dominant_frequency_hz'), ' Hz')}"
@@ -383,14 +385,16 @@ def summarise(args, stats: dict) -> int:
               f"{stats['commands_accepted']} commands, {stats['watchdog_holds']} watchdog holds, "
               f"{stats['feedback_frames_lost']} feedback frames lost; bridge {stats['bridge_mode']}")
     counts = r["topics"]
-    print(f"  recorded             {sum(counts.values())} messages: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+    print(f"  recorded             {sum(counts.values())} messages: "
+          + ", ".join(f"{k} {v}" for k, v in counts.items()))
     print(f"  bag                  {bag}")
     print(f"  report and plots     {rep} ({len(pngs)} PNGs)")
     return 0 if r["valid"] else EXIT_INVALID
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="ebert-up", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="ebert-up", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     g = p.add_mutually_exclusive_group()
     g.add_argument("--composed", action="store_true", help="all nodes in this process (default)")
     g.add_argument("--processes", action="store_true", help="one process per node")
@@ -426,7 +430,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ROS parameter file (ros__parameters) for the nodes; ebert-up's own options win")
     p.add_argument("--no-state-publisher", action="store_true",
                    help="without state_publisher (robot_description, joint_states, /tf, /tf_static)")
-    p.add_argument("--extra", action="append", default=[], choices=sorted((set(NODES) | set(GENERATED_INPUT_NODES)) - {"hardware_bridge"}),
+    p.add_argument("--extra", action="append", default=[],
+                   choices=sorted((set(NODES) | set(GENERATED_INPUT_NODES)) - {"hardware_bridge"}),
                    help="more nodes (teleop, ...)")
     return p
 

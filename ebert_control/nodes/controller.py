@@ -30,7 +30,6 @@ import sys
 import time
 
 import numpy as np
-
 from ebert_msgs.msg import ControllerState, ControlSignal, ModeProjection
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
@@ -72,7 +71,8 @@ class ControllerNode(StreamNode):
             raise StartupError(str(exc)) from None
         common = self.cfg["common"]
         declare(self, "controller", ("operating_mode", "mode", "posture", "profile", "injection"))
-        g = lambda name: self.get_parameter(name).value  # noqa: E731
+        def g(name):
+            return self.get_parameter(name).value
         try:
             table = table_values(self.cfg, g("profile"), g("mode"), stepping=g("operating_mode") == "step")
         except ValueError as exc:
@@ -135,8 +135,9 @@ class ControllerNode(StreamNode):
         self.create_timer(0.1, self._publish_state)
         self._publish_limit()
         p0 = self.core.params
+        deadman = "required" if self.deadman_required else "not required"
         self.get_logger().info(f"controller up: mode {p0.mode}, posture {p0.posture}, profile {p0.profile}, "
-                               f"{p0.operating_mode}, deadman {'required' if self.deadman_required else 'not required'}")
+                               f"{p0.operating_mode}, deadman {deadman}")
 
     # ---- deadman ----------------------------------------------------------------------------
     def deadman_held(self) -> bool:
@@ -187,9 +188,11 @@ class ControllerNode(StreamNode):
             if "error" in info:
                 block = info["error"]
             elif (info["mode"], info["posture"]) != (p.mode, p.posture):
-                block = f"tau_z projects on mode {info['mode']} at {info['posture']}, controller at mode {p.mode} at {p.posture}"
+                block = (f"tau_z projects on mode {info['mode']} at {info['posture']}, "
+                         f"controller at mode {p.mode} at {p.posture}")
             elif info["w"].shape != self.core.w.shape or not np.allclose(info["w"], self.core.w, rtol=0, atol=1e-9):
-                block = f"tau_z's w for mode {p.mode} at {p.posture} differs from the controller's (not the same modes file)"
+                block = (f"tau_z's w for mode {p.mode} at {p.posture} differs from the controller's "
+                         "(not the same modes file)")
         if block != self._projection_block:
             if block:
                 self.get_logger().warning(f"holding: {block}")

@@ -42,7 +42,8 @@ class GaitNode(StreamNode):
         super().__init__("gait", **kwargs)
         declare(self, "gait")
         guard(self, "gait")
-        g = lambda n: self.get_parameter(n).value  # noqa: E731
+        def g(n):
+            return self.get_parameter(n).value
         from ..sim import gaitmap as gm
 
         try:

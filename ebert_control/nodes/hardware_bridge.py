@@ -32,6 +32,7 @@ import can
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
@@ -41,8 +42,6 @@ from ..bridge.core import Bridge, BridgeState, check_bus_load, make_loopback
 from ..drives.interface import DriveError
 from ..robot import from_dict as robot_from_dict
 from ..schema import ConfigError
-from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
-
 from .configuration import StartupError, load_config
 from .parameters import declare, guard
 from .staleness import NowNs
@@ -231,7 +230,7 @@ class HardwareBridgeNode(LifecycleNode):
             try:
                 if self.lifecycle_state() in ("unconfigured", "inactive", "active"):
                     self.trigger_shutdown()
-            except Exception:                    # noqa: BLE001: the drives are disabled below anyway
+            except Exception:                    # noqa: BLE001 - the drives are disabled below anyway
                 pass
             self._release("shutdown")
             return None
@@ -252,7 +251,7 @@ class HardwareBridgeNode(LifecycleNode):
         if self.loopback is not None:
             try:
                 self.loopback.emulator.close()
-            except Exception:                    # noqa: BLE001
+            except Exception:                    # noqa: BLE001 - the drives are disabled already
                 pass
         cause = f" ({self.bridge.fatal})" if self.bridge.fatal else ""
         print(f"hardware_bridge: drives {'disabled' if ok else 'NOT confirmed disabled'} at {why}{cause}",
@@ -428,7 +427,7 @@ class HardwareBridgeNode(LifecycleNode):
             self._thread_priority = 0
         try:
             self._cycle_inner()
-        except Exception as exc:                 # noqa: BLE001: publishing must not leave a drive powered
+        except Exception as exc:                 # noqa: BLE001 - publishing must not leave a drive powered
             self.bridge.events.append(f"fault: exception in the node's cycle: {type(exc).__name__}: {exc}")
             self.bridge.request_disable(f"exception in the node's cycle: {type(exc).__name__}: {exc}")
             self._errors_in_row = getattr(self, "_errors_in_row", 0) + 1
@@ -438,7 +437,7 @@ class HardwareBridgeNode(LifecycleNode):
             self._errors_in_row = 0
         try:
             self._sync_lifecycle()
-        except Exception as exc:                 # noqa: BLE001
+        except Exception as exc:                 # noqa: BLE001 - reported; the cycle goes on
             self.get_logger().error(f"lifecycle transition failed: {exc}")
         if self.bridge.fatal and self.exit_status is None:
             self._drain_events()
@@ -498,7 +497,8 @@ class HardwareBridgeNode(LifecycleNode):
         else:
             status.level, status.message = DiagnosticStatus.WARN, f"{b.mode.value}: {b.cause}"
         c = b.counters
-        values = {"lifecycle": self.lifecycle_state(), "mode": b.mode.value, "cause": b.cause, "e_stop_latched": str(b.estop_latched),
+        values = {"lifecycle": self.lifecycle_state(), "mode": b.mode.value, "cause": b.cause,
+                  "e_stop_latched": str(b.estop_latched),
                   "cycles": str(c.cycles), "commands_accepted": str(c.commands_accepted),
                   "commands_rejected": str(c.commands_rejected), "feedback_frames_lost": str(c.feedback_frames_lost),
                   "watchdog_holds": str(c.watchdog_holds), "imu_valid": str(b._imu_valid),
@@ -510,7 +510,7 @@ class HardwareBridgeNode(LifecycleNode):
         if parser is not None:
             values.update(board_frames=str(parser.frames), board_crc_errors=str(parser.crc_errors),
                           board_lost=str(parser.lost))
-        for name, state in zip(self.robot.joint_names, b._states if b._closed else b.transport.states()):
+        for name, state in zip(self.robot.joint_names, b._states if b._closed else b.transport.states(), strict=True):
             values[f"drive_{name}"] = state.value
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])

@@ -17,26 +17,23 @@ as not valid: they age). Feet in contact: in STEP the legs whose step bit is set
 """
 from __future__ import annotations
 
+import math
 import sys
 
+import numpy as np
+from ebert_msgs.msg import ControlSignal
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from sensor_msgs.msg import Imu, JointState
 
-import math
-
-import numpy as np
-
 from ..estimation.attitude import Mahony, quat_multiply
-from ..model.kinematics import rot_rpy
 from ..estimation.trunk_velocity import LegOdometry
+from ..model.kinematics import rot_rpy
 from ..robot import from_dict as robot_from_dict
 from .configuration import load_config
 from .parameters import declare, guard
 from .staleness import Latest, NowNs, StaleReporter
 from .startup import run
 from .streams import StreamNode, stream_publisher, stream_subscription
-from ebert_msgs.msg import ControlSignal
-
 from .wire import WireError, control_signal_codec, imu_codec, joint_state_codec, raw_imu_codec, twist_codec
 
 
@@ -70,9 +67,10 @@ class ImuFusionNode(StreamNode):
         stream_subscription(self, JointState, "link_states", self._on_link)
         stream_subscription(self, ControlSignal, "control_signal", self._on_signal)
         g = self.get_parameter
-        diag = lambda v: [v if i % 4 == 0 else 0.0 for i in range(9)]  # noqa: E731
-        covariances = {"orientation_covariance": [g("tilt_stddev").value ** 2, 0.0, 0.0, 0.0,
-                                                  g("tilt_stddev").value ** 2, 0.0, 0.0, 0.0, g("yaw_stddev").value ** 2],
+        def diag(v):
+            return [v if i % 4 == 0 else 0.0 for i in range(9)]
+        tilt, yaw = g("tilt_stddev").value ** 2, g("yaw_stddev").value ** 2
+        covariances = {"orientation_covariance": [tilt, 0.0, 0.0, 0.0, tilt, 0.0, 0.0, 0.0, yaw],
                        "angular_velocity_covariance": diag(g("gyro_stddev").value ** 2),
                        "linear_acceleration_covariance": diag(g("accel_stddev").value ** 2)}
         # 1 kHz topics as serialized bytes (nodes/wire.py says why)

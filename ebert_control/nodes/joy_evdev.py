@@ -57,7 +57,7 @@ class JoyEvdevNode(StreamNode):
                 changed |= self.state.apply(event.type, event.code, event.value)
         except OSError as exc:
             self.get_logger().error(f"gamepad lost: {exc}")
-            raise SystemExit(1)
+            raise SystemExit(1) from None
         if changed:
             self._publish()
 

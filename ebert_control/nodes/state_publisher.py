@@ -38,6 +38,7 @@ from .startup import run
 from .streams import LATCHED_QOS, StreamNode, stream_subscription
 from .wire import WireError, joint_state_codec
 
+
 def tf_codec(pairs):
     """TFMessage of fixed (parent, child) frame pairs as serialized bytes (nodes/wire.py's Codec):
     encode(sec, nanosec, tx, ty, tz, qx, qy, qz, qw, ... per transform). Building and publishing
@@ -78,7 +79,7 @@ class StatePublisherNode(StreamNode):
         rate = float(self.get_parameter("rate").value)
         robot = robot_from_dict(load_config(self, "robot", "robot_config"))
         prefix = self.get_parameter("frame_prefix").value
-        self._frame = lambda name: prefix + name                      # noqa: E731
+        self._frame = lambda name: prefix + name
         self.frames = {k: self._frame(v) for k, v in robot.frames.items()}
         self.publish_model = bool(self.get_parameter("publish_model").value)
         self.urdf = generate(robot)

@@ -24,8 +24,8 @@ import sys
 import time
 
 from ebert_msgs.msg import ControllerState
-from rcl_interfaces.srv import SetParametersAtomically
 from geometry_msgs.msg import Twist
+from rcl_interfaces.srv import SetParametersAtomically
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Joy
 from std_msgs.msg import Bool
