@@ -28,20 +28,27 @@ import os
 import signal
 import sys
 import time
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from multiprocessing.process import BaseProcess
+from typing import TypeVar
 
 from .errors import in_worker
+
+T = TypeVar("T")
+R = TypeVar("R")
 
 
 def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _call(func, item):
+def _call(func: Callable[[T], R], item: T) -> tuple[str, R | BaseException]:
     return in_worker(func, item)
 
 
-def run_jobs(func, items, workers: int, on_result, label: str = "item", log=None) -> bool:
+def run_jobs(func: Callable[[T], R], items: Iterable[T], workers: int, on_result: Callable[[T, R], object],
+             label: str = "item", log: Callable[[str], object] | None = None) -> bool:
     import multiprocessing as mp
 
     log = log or (lambda text: print(text, file=sys.stderr))
@@ -72,7 +79,7 @@ def run_jobs(func, items, workers: int, on_result, label: str = "item", log=None
                 continue
             for i in done:                               # a SIGINT meanwhile only counts: the result is saved whole
                 kind, value = running.pop(i).get()
-                if kind == "error":
+                if isinstance(value, BaseException) and kind == "error":
                     raise value
                 on_result(items[i], value)
         return not pending
@@ -94,7 +101,8 @@ class Supervised:
         return [c for c in self.exitcodes if c not in (0, None)]
 
 
-def supervise(procs, poll_s: float = 0.1, on_poll=None, on_interrupt=None, abandon: bool = False) -> Supervised:
+def supervise(procs: Sequence[BaseProcess], poll_s: float = 0.1, on_poll: Callable[[], object] | None = None,
+              on_interrupt: Callable[[], object] | None = None, abandon: bool = False) -> Supervised:
     """Start `procs` (multiprocessing processes, not yet started), wait until none is alive,
     calling on_poll() every poll_s; the first Ctrl-C calls on_interrupt() and is sent to each
     live worker as SIGINT, a second (abandon=True) terminates them."""
@@ -115,7 +123,7 @@ def supervise(procs, poll_s: float = 0.1, on_poll=None, on_interrupt=None, aband
                 if on_interrupt is not None:
                     on_interrupt()
                 for p in procs:
-                    if p.is_alive():
+                    if p.is_alive() and p.pid is not None:
                         os.kill(p.pid, signal.SIGINT)
             time.sleep(poll_s)
             if on_poll is not None:
