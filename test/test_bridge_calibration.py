@@ -129,8 +129,8 @@ def test_the_bridge_on_the_loopback_reports_coordinates_and_commands_raw(robot):
         np.testing.assert_allclose(res.q, theta0 + motor - link, atol=2e-3)   # rigid: raw link = raw motor
         ok, why = b.request_enable()
         assert ok, why
-        wait_for(lambda: b.mode is BridgeState.ACTIVE, EVENT, "the bridge active", step=lambda: cycle(theta0),
-                 observe=lambda: (b.mode, b.cause))
+        wait_for(lambda: b.state is BridgeState.ACTIVE, EVENT, "the bridge active", step=lambda: cycle(theta0),
+                 observe=lambda: (b.state, b.cause))
         goal = theta0.copy()
         goal[j] += 0.05
         wait_for(lambda: abs(b.feedback.theta[j] - goal[j]) < 1e-3, EVENT, "joint 4 at its goal in coordinates",

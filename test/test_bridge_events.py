@@ -52,7 +52,7 @@ class FakeDrives(DriveInterface):
             raise exc
         before = [sm.state for sm in self.sms]
         cws = [int(c) for c in controlwords]
-        self.sent.append((self.bridge.mode, before, cws))
+        self.sent.append((self.bridge.state, before, cws))
         for j, sm in enumerate(self.sms):
             if j not in self.deaf:
                 sm.apply(cws[j])
@@ -124,7 +124,7 @@ def run_sequence(robot, seed, cycles):
               "checks_in_error": 0, "checks_disabled": 0}
     for _ in range(cycles):
         clock.t += 0.001
-        if bridge.mode is BridgeState.DISABLED and rng.random() < 0.01:
+        if bridge.state is BridgeState.DISABLED and rng.random() < 0.01:
             # an operator: clear what is wrong, release the e-stop, reset faults, enable
             drives.deaf.clear()
             board.alive, board.flags, board.nan = True, 0x03, False
@@ -194,7 +194,7 @@ def run_sequence(robot, seed, cycles):
                     drives.raise_next = ValueError("bad plant value")
                 elif kind == "board_exception":
                     board.raising = int(rng.choice([1, 2, EXCEPTION_LIMIT + 1]))
-                if fault_now and bridge.mode is not BridgeState.DISABLED and last_fault_at is None:
+                if fault_now and bridge.state is not BridgeState.DISABLED and last_fault_at is None:
                     last_fault_at = clock.t       # the first fault the bridge has not yet come to rest from
         if commanding and rng.random() < 0.95:
             bridge.set_command(theta0 + rng.normal(0, 0.05, N_JOINTS))
@@ -212,7 +212,7 @@ def run_sequence(robot, seed, cycles):
                             f"seed {seed}: controlword 0x{cw:02X} to drive {j} in {st} while {mode}"
             if reset_window:
                 reset_window -= 1
-        if bridge.mode is BridgeState.DISABLED:
+        if bridge.state is BridgeState.DISABLED:
             enable_accepted = False
             last_fault_at = None
             # DISABLED is what the drives themselves are in, not what the bridge believes
@@ -229,8 +229,8 @@ def run_sequence(robot, seed, cycles):
             powered = [j for j, st in enumerate(drives.states()) if st not in DISABLED_STATES]
             if powered:
                 counts["checks_in_error"] += 1
-                assert bridge.mode is BridgeState.ERROR, \
-                    f"seed {seed}: {T:.2f} s after a fault: {bridge.mode}, powered {powered}, cause {bridge.cause}"
+                assert bridge.state is BridgeState.ERROR, \
+                    f"seed {seed}: {T:.2f} s after a fault: {bridge.state}, powered {powered}, cause {bridge.cause}"
                 assert all(bridge.names[j] in bridge.error for j in powered), (seed, bridge.error)
     return counts
 

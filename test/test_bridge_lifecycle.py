@@ -41,7 +41,7 @@ def node():
 def spin_until(node, cond, what):
     def seen():
         b = node.bridge
-        return (f"lifecycle {node.lifecycle_state()}, bridge {b.mode.value if b else None}, "
+        return (f"lifecycle {node.lifecycle_state()}, bridge {b.state.value if b else None}, "
                 f"cause {b.cause if b else ''!r}")
     wait_for(cond, EVENT, what, observe=seen, step=lambda: node.ex.spin_once(timeout_sec=0.005))
 
@@ -50,7 +50,7 @@ def test_lifecycle_transitions_drive_the_bridge(node):
     assert node.lifecycle_state() == "unconfigured" and node.bridge is None
     assert node.enable() == (False, "cannot enable while unconfigured")
     assert node.trigger_configure() == SUCCESS
-    assert node.lifecycle_state() == "inactive" and node.bridge.mode is BridgeState.DISABLED
+    assert node.lifecycle_state() == "inactive" and node.bridge.state is BridgeState.DISABLED
     spin_until(node, lambda: node.bridge._have_sample and node.bridge._link_valid, "first sensor sample")
     assert all(s is State.SWITCH_ON_DISABLED for s in node.bridge.transport.states())
     node.bridge.e_stop("e-stop (test)")
@@ -60,10 +60,10 @@ def test_lifecycle_transitions_drive_the_bridge(node):
     assert not ok and "e-stop latched" in why
     assert node.bridge.reset_e_stop()[0]
     assert node.trigger_activate() == SUCCESS
-    spin_until(node, lambda: node.bridge.mode is BridgeState.ACTIVE, "drives enabled")
+    spin_until(node, lambda: node.bridge.state is BridgeState.ACTIVE, "drives enabled")
     assert node.lifecycle_state() == "active"
     assert node.trigger_deactivate() == SUCCESS
-    spin_until(node, lambda: node.bridge.mode is BridgeState.DISABLED, "stop sequence")
+    spin_until(node, lambda: node.bridge.state is BridgeState.DISABLED, "stop sequence")
     assert all(s is State.SWITCH_ON_DISABLED for s in node.bridge.transport.states())
     transport = node.bridge.transport
     assert node.trigger_cleanup() == SUCCESS
@@ -77,11 +77,11 @@ def test_a_fault_in_the_bridge_deactivates_the_node(node):
     assert node.trigger_configure() == SUCCESS
     spin_until(node, lambda: node.bridge._have_sample and node.bridge._link_valid, "first sensor sample")
     assert node.enable()[0]
-    spin_until(node, lambda: node.bridge.mode is BridgeState.ACTIVE, "drives enabled")
+    spin_until(node, lambda: node.bridge.state is BridgeState.ACTIVE, "drives enabled")
     node.loopback.emulator.inject_fault(4, 0x2310)
     spin_until(node, lambda: node.lifecycle_state() == "inactive", "deactivated by the fault")
     assert "fl_hip" in node.bridge.cause
-    spin_until(node, lambda: node.bridge.mode is BridgeState.DISABLED, "stop sequence")
+    spin_until(node, lambda: node.bridge.state is BridgeState.DISABLED, "stop sequence")
     ok, why = node.enable()
     assert not ok and "fl_hip" in why and "reset_faults" in why
 

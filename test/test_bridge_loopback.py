@@ -51,7 +51,7 @@ def run_until(lb, predicate, what, command=None):
     """Cycles (each 1 ms of the step clock) until predicate(); fails with the bridge's mode,
     cause and cycle count when it does not come."""
     return wait_for(predicate, EVENT, what, step=lambda: run(lb, 1, command),
-                    observe=lambda: {"mode": lb.bridge.mode.value, "cause": lb.bridge.cause,
+                    observe=lambda: {"mode": lb.bridge.state.value, "cause": lb.bridge.cause,
                                      "cycles": lb.bridge.counters.cycles, "board_frames": lb.bridge.board.parser.frames,
                                      "drives": [s.value for s in lb.transport.states()]})
 
@@ -64,14 +64,14 @@ def enable(lb):
               "a sensor-board frame and every drive switch-on disabled")
     ok, msg = lb.bridge.request_enable()
     assert ok, msg
-    run_until(lb, lambda: lb.bridge.mode is not BridgeState.ENABLING, "the bridge to leave ENABLING")
-    assert lb.bridge.mode is BridgeState.ACTIVE, lb.bridge.cause
+    run_until(lb, lambda: lb.bridge.state is not BridgeState.ENABLING, "the bridge to leave ENABLING")
+    assert lb.bridge.state is BridgeState.ACTIVE, lb.bridge.cause
 
 
 def test_drives_stay_disabled_until_enable_is_requested(rig, robot):
     theta0 = robot.theta0("standing")
     res = run(rig, 100, lambda k: theta0 + 0.2)
-    assert rig.bridge.mode is BridgeState.DISABLED
+    assert rig.bridge.state is BridgeState.DISABLED
     assert all(s is State.SWITCH_ON_DISABLED for s in rig.transport.states())
     np.testing.assert_allclose(res[-1].theta, theta0, atol=2e-3)     # commands did not move anything
     np.testing.assert_allclose(res[-1].q, theta0, atol=2e-3)
@@ -123,7 +123,7 @@ def test_nan_and_wrong_length_commands_rejected_last_safe_kept(rig, robot):
     assert "expected 12" in rig.bridge.set_command(theta0[:6])
     res = run(rig, 5)
     assert rig.bridge.counters.commands_rejected == 2
-    assert rig.bridge.mode is BridgeState.ACTIVE
+    assert rig.bridge.state is BridgeState.ACTIVE
     assert np.all(np.isfinite(res[-1].command))
     np.testing.assert_allclose(res[-1].command, theta0, atol=1e-9)
 
@@ -135,13 +135,13 @@ def test_watchdog_holds_then_disables(rig, robot):
     held = rig.bridge._output.copy()
     s = rig.bridge.settings["safety"]
     res = run(rig, int(s["command_timeout"] * 1000) + 5)
-    assert res[-1].holding and rig.bridge.mode is BridgeState.ACTIVE
+    assert res[-1].holding and rig.bridge.state is BridgeState.ACTIVE
     np.testing.assert_allclose(res[-1].command, held)
     run(rig, int((s["disable_timeout"] - s["command_timeout"]) * 1000) + 5)
-    assert rig.bridge.mode is BridgeState.SAFE_HOLD
+    assert rig.bridge.state is BridgeState.SAFE_HOLD
     assert "command watchdog" in rig.bridge.cause
     run(rig, int(s["safe_hold_time"] * 1000) + 200)
-    assert rig.bridge.mode is BridgeState.DISABLED
+    assert rig.bridge.state is BridgeState.DISABLED
     assert all(st is State.SWITCH_ON_DISABLED for st in rig.transport.states())
 
 
@@ -150,10 +150,10 @@ def test_drive_fault_leads_to_safe_state_with_cause(rig, robot):
     theta0 = robot.theta0("standing")
     rig.emulator.inject_fault(4, 0x2310)                       # fl_hip over-current
     run(rig, 5, lambda k: theta0)
-    assert rig.bridge.mode is BridgeState.SAFE_HOLD
+    assert rig.bridge.state is BridgeState.SAFE_HOLD
     assert "fl_hip" in rig.bridge.cause and "0x2310" in rig.bridge.cause
     run(rig, 500, lambda k: theta0)
-    assert rig.bridge.mode is BridgeState.DISABLED
+    assert rig.bridge.state is BridgeState.DISABLED
     states = rig.transport.states()
     assert states[4] is State.FAULT
     assert all(s is State.SWITCH_ON_DISABLED for j, s in enumerate(states) if j != 4)
@@ -164,7 +164,7 @@ def test_e_stop_latches_and_disables(rig, robot):
     theta0 = robot.theta0("standing")
     rig.bridge.e_stop("e-stop (test)")
     t0 = rig.clock.t
-    run_until(rig, lambda: rig.bridge.mode is BridgeState.DISABLED, "the drives disabled after the e-stop",
+    run_until(rig, lambda: rig.bridge.state is BridgeState.DISABLED, "the drives disabled after the e-stop",
               lambda k: theta0)
     assert rig.clock.t - t0 < 0.5                          # hold 0.2 s, then quick stop and disable
     assert rig.bridge.estop_latched
@@ -182,7 +182,7 @@ def test_one_corrupted_serial_frame_is_counted_not_fatal(rig, robot):
     run_until(rig, lambda: rig.bridge.board.parser.crc_errors > 0, "the corrupted frame read", lambda k: theta0)
     run(rig, 20, lambda k: theta0)
     assert rig.bridge.board.parser.crc_errors == 1
-    assert rig.bridge.mode is BridgeState.ACTIVE
+    assert rig.bridge.state is BridgeState.ACTIVE
 
 
 def test_sensor_board_dropout_leads_to_safe_state(rig, robot):
@@ -190,7 +190,7 @@ def test_sensor_board_dropout_leads_to_safe_state(rig, robot):
     theta0 = robot.theta0("standing")
     rig.board.alive = False
     run(rig, int(rig.bridge.sensor_timeout * 1000) + 3, lambda k: theta0)
-    assert rig.bridge.mode is BridgeState.SAFE_HOLD and "sensor board dropout" in rig.bridge.cause
+    assert rig.bridge.state is BridgeState.SAFE_HOLD and "sensor board dropout" in rig.bridge.cause
 
 
 def test_silent_drive_leads_to_safe_state(rig, robot):
@@ -198,7 +198,7 @@ def test_silent_drive_leads_to_safe_state(rig, robot):
     theta0 = robot.theta0("standing")
     rig.emulator.silence(7)
     run(rig, int(rig.bridge.sensor_timeout * 1000) + 3, lambda k: theta0)
-    assert rig.bridge.mode is BridgeState.SAFE_HOLD
+    assert rig.bridge.state is BridgeState.SAFE_HOLD
     assert "hr_hip" in rig.bridge.cause and "no feedback" in rig.bridge.cause
     assert rig.bridge.counters.feedback_frames_lost > 0
 
@@ -212,7 +212,7 @@ def test_bus_off_leads_to_safe_state(rig, robot, monkeypatch):
 
     monkeypatch.setattr(rig.transport.buses[2], "send", bus_off)
     res = run(rig, 3, lambda k: theta0)
-    assert rig.bridge.mode is BridgeState.SAFE_HOLD and "bus-off" in rig.bridge.cause
+    assert rig.bridge.state is BridgeState.SAFE_HOLD and "bus-off" in rig.bridge.cause
     assert np.all(np.isfinite(res[-1].command))
 
 
@@ -254,7 +254,7 @@ def test_shutdown_disables_every_drive(rig, robot):
     enable(rig)
     run(rig, 20, lambda k: robot.theta0("standing"))
     assert rig.bridge.shutdown()
-    assert rig.bridge.mode is BridgeState.DISABLED
+    assert rig.bridge.state is BridgeState.DISABLED
 
 
 def test_link_velocity_follows_board_time_not_host_time(rig, robot):
@@ -291,6 +291,6 @@ def test_board_frames_reach_the_bridge_in_the_cycle_that_sent_them_on_a_busy_hos
         if r.board_time_us != rig.emulator.t_us:
             late.append((k, r.board_time_us, rig.emulator.t_us))
     assert not late, f"{len(late)} of 1500 cycles read an older frame than they sent (cycle, read, sent): {late[:8]}"
-    assert rig.bridge.mode is BridgeState.ACTIVE, rig.bridge.cause
+    assert rig.bridge.state is BridgeState.ACTIVE, rig.bridge.cause
     assert not [e for e in rig.bridge.events if e.startswith("fault: sensor board")]
     assert rig.bridge.board.parser.lost == 0

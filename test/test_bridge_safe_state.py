@@ -37,7 +37,7 @@ def drive_states(lb):
 
 
 def _seen(lb):
-    return {"mode": lb.bridge.mode.value, "cause": lb.bridge.cause, "cycles": lb.bridge.counters.cycles,
+    return {"mode": lb.bridge.state.value, "cause": lb.bridge.cause, "cycles": lb.bridge.counters.cycles,
             "board_frames": lb.bridge.board.parser.frames}
 
 
@@ -51,9 +51,9 @@ def enable(lb):
     wait_for_sample(lb)
     ok, msg = lb.bridge.request_enable()
     assert ok, msg
-    wait_for(lambda: lb.bridge.mode is not BridgeState.ENABLING, EVENT, "the bridge to leave ENABLING",
+    wait_for(lambda: lb.bridge.state is not BridgeState.ENABLING, EVENT, "the bridge to leave ENABLING",
              observe=lambda: _seen(lb), step=lambda: run(lb, 1))
-    assert lb.bridge.mode is BridgeState.ACTIVE, _seen(lb)
+    assert lb.bridge.state is BridgeState.ACTIVE, _seen(lb)
 
 
 def test_safe_state_during_enabling_never_enables_a_drive(rig, robot):
@@ -68,14 +68,14 @@ def test_safe_state_during_enabling_never_enables_a_drive(rig, robot):
         run(rig, 1)
         seen.update(drive_states(rig))
     assert State.OPERATION_ENABLED not in seen and State.SWITCHED_ON not in seen, seen
-    assert rig.bridge.mode is BridgeState.DISABLED
+    assert rig.bridge.state is BridgeState.DISABLED
     assert all(s is State.SWITCH_ON_DISABLED for s in drive_states(rig))
 
 
 def test_e_stop_quick_stops_at_once_without_holding(rig, robot):
     enable(rig)
     rig.bridge.e_stop("e-stop (test)")
-    assert rig.bridge.mode is BridgeState.STOPPING
+    assert rig.bridge.state is BridgeState.STOPPING
     run(rig, 5)
     assert all(s in (State.QUICK_STOP_ACTIVE, State.SWITCH_ON_DISABLED) for s in drive_states(rig))
 
@@ -91,7 +91,7 @@ def test_drive_leaving_operation_enabled_sends_the_bridge_to_the_safe_state_nami
         seen.append(drive_states(rig)[4])
     assert "fl_hip" in rig.bridge.cause and "left operation enabled" in rig.bridge.cause, rig.bridge.cause
     assert State.OPERATION_ENABLED not in seen            # never driven back up
-    assert rig.bridge.mode is BridgeState.DISABLED
+    assert rig.bridge.state is BridgeState.DISABLED
     assert all(s is State.SWITCH_ON_DISABLED for s in drive_states(rig))
 
 
@@ -101,7 +101,7 @@ def test_stop_with_a_drive_that_ignores_disable_ends_in_error_naming_it(rig, rob
     rig.bridge.request_disable("test")
     run(rig, int((rig.bridge.safe_hold_time + STOP_TIMEOUT) * 1000) + 50)
     b = rig.bridge
-    assert b.mode is BridgeState.ERROR, b.mode
+    assert b.state is BridgeState.ERROR, b.state
     assert "hr_hip" in b.error and "still powered" in b.error and "fl_hip" not in b.error
     assert b.cause == "test"
     assert drive_states(rig)[7] is State.OPERATION_ENABLED
@@ -109,7 +109,7 @@ def test_stop_with_a_drive_that_ignores_disable_ends_in_error_naming_it(rig, rob
     assert not ok and "hr_hip" in why
     rig.emulator.ignore_controlwords(7, False)            # it listens again: the error clears
     run(rig, 100)
-    assert b.mode is BridgeState.DISABLED
+    assert b.state is BridgeState.DISABLED
     assert all(s is State.SWITCH_ON_DISABLED for s in drive_states(rig))
 
 
@@ -151,9 +151,9 @@ def test_exception_in_the_cycle_is_a_fault_and_the_drives_disable(rig, robot, mo
 
     monkeypatch.setattr(rig.bridge.board, "poll", bad_poll)
     run(rig, 1)                                               # must not raise
-    assert rig.bridge.mode is BridgeState.SAFE_HOLD and "struct.error" in rig.bridge.cause
+    assert rig.bridge.state is BridgeState.SAFE_HOLD and "struct.error" in rig.bridge.cause
     run(rig, int((rig.bridge.safe_hold_time + STOP_TIMEOUT) * 1000))
-    assert rig.bridge.mode is BridgeState.DISABLED
+    assert rig.bridge.state is BridgeState.DISABLED
     assert all(s is State.SWITCH_ON_DISABLED for s in drive_states(rig))
 
 
@@ -206,7 +206,7 @@ def test_invalid_link_flag_holds_the_command_then_safe_state(rig, robot):
     assert held and all(r.holding and not r.link_valid for r in held)
     np.testing.assert_array_equal(held[-1].command, held[0].command)   # nothing computed from it
     run(rig, int(rig.bridge.sensor_timeout * 1000) + 10, lambda k: start + 0.3)
-    assert rig.bridge.mode in (BridgeState.SAFE_HOLD, BridgeState.STOPPING)
+    assert rig.bridge.state in (BridgeState.SAFE_HOLD, BridgeState.STOPPING)
     assert "link sensors invalid" in rig.bridge.cause
 
 
@@ -216,7 +216,7 @@ def test_invalid_imu_flag_is_published_and_sustained_means_safe_state(rig, robot
     res = run(rig, 10)
     assert not res[-1].imu_valid and res[-1].link_valid
     run(rig, int(rig.bridge.sensor_timeout * 1000) + 10)
-    assert rig.bridge.mode in (BridgeState.SAFE_HOLD, BridgeState.STOPPING) and "IMU invalid" in rig.bridge.cause
+    assert rig.bridge.state in (BridgeState.SAFE_HOLD, BridgeState.STOPPING) and "IMU invalid" in rig.bridge.cause
 
 
 def test_non_finite_link_position_is_invalid(rig, robot, monkeypatch):
@@ -238,7 +238,7 @@ def test_non_finite_link_position_is_invalid(rig, robot, monkeypatch):
         res = run(rig, 1, lambda k: robot.theta0("standing") + 0.1)
     assert not res[-1].link_valid and np.all(np.isfinite(res[-1].command)) and res[-1].holding
     run(rig, int(rig.bridge.sensor_timeout * 1000) + 10)
-    assert rig.bridge.mode in (BridgeState.SAFE_HOLD, BridgeState.STOPPING) and "not finite" in rig.bridge.cause
+    assert rig.bridge.state in (BridgeState.SAFE_HOLD, BridgeState.STOPPING) and "not finite" in rig.bridge.cause
 
 
 def test_enable_refused_while_link_data_is_invalid(rig, robot):

@@ -75,7 +75,7 @@ def test_sequence_on_the_simulated_plant_finds_the_injected_zero_offset(robot, t
         cal = tmp_path / "ebert.yaml"
         assert run_steps(rig, robot, state, list(C.STEPS), "standing", go, cal, log=lambda s: None) == 0
         assert go.asked == ["directions"]                       # the go asked for the moving step only
-        assert lb.bridge.mode is BridgeState.DISABLED                    # and the drives left disabled
+        assert lb.bridge.state is BridgeState.DISABLED                    # and the drives left disabled
     finally:
         lb.close()
     link = np.array(state.result("zero")["link_offset"])
@@ -122,7 +122,7 @@ def test_refusals_name_the_joint_and_the_reason(robot, tmp_path):
         assert rc == 1
         why = state.data["steps"]["directions"]["reason"]
         assert "hr_hip: the link sensor moved" in why and "reversed" in why, why
-        assert lb.bridge.mode is BridgeState.DISABLED                   # disabled after the refusal too
+        assert lb.bridge.state is BridgeState.DISABLED                   # disabled after the refusal too
         assert state.data["steps"]["directions"]["measured"]["hr_hip"]["link"] < 0
         assert not state.done("directions")
         # a zero far outside the plausible bound: refused, nothing stored as a result
@@ -148,7 +148,7 @@ def test_a_moving_step_without_a_go_enables_nothing(robot, tmp_path):
         confirm = confirm_factory(set(), stdin=NotATerminal())
         assert run_steps(rig, robot, state, ["directions"], "jig", confirm, None, log=lambda s: None) == 1
         assert "needs the user's go" in state.data["steps"]["directions"]["reason"]
-        assert enabled == [] and lb.bridge.mode is BridgeState.DISABLED
+        assert enabled == [] and lb.bridge.state is BridgeState.DISABLED
 
         class Typed:
             def __init__(self, text):

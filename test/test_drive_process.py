@@ -88,13 +88,13 @@ def test_a_cut_wire_stops_every_drive_and_the_bridge(robot, process_settings, tm
                  observe=lambda: (b.board.parser.frames, [s.name for s in lb.transport.states()]))
         ok, why = b.request_enable()
         assert ok, why
-        wait_for(lambda: b.mode is BridgeState.ACTIVE, EVENT, "the bridge to become active", step=cycle,
-                 observe=lambda: (b.mode, b.cause))
+        wait_for(lambda: b.state is BridgeState.ACTIVE, EVENT, "the bridge to become active", step=cycle,
+                 observe=lambda: (b.state, b.cause))
         consumer = process_settings["can"]["consumer_heartbeat_ms"] * 1e-3
         t_cut = time.monotonic()
         lb.emulator.cut()
-        wait_for(lambda: b.mode in (BridgeState.SAFE_HOLD, BridgeState.STOPPING, BridgeState.DISABLED), EVENT,
-                 "the bridge to see the cut wire", step=cycle, observe=lambda: (b.mode, b.cause))
+        wait_for(lambda: b.state in (BridgeState.SAFE_HOLD, BridgeState.STOPPING, BridgeState.DISABLED), EVENT,
+                 "the bridge to see the cut wire", step=cycle, observe=lambda: (b.state, b.cause))
         times = stopped_by_themselves(log, t_cut, consumer)
         print(f"cut wire: every drive disabled itself {max(t[2] for t in times.values()) * 1e3:.0f} ms after the "
               f"cut (consumer heartbeat time {consumer * 1e3:.0f} ms); bridge: {b.cause}")

@@ -63,7 +63,7 @@ def test_teardown_disables_the_drives_first_then_goes_in_reverse_order_once(ros)
         assert set(ex.get_nodes()) == set(graph.nodes)
         graph.spin_for(0.5)
         bridge = graph.node("hardware_bridge")       # configured as it was built, never enabled by the Graph
-        assert bridge.lifecycle_state() == "inactive" and bridge.bridge.mode.value == "disabled"
+        assert bridge.lifecycle_state() == "inactive" and bridge.bridge.state.value == "disabled"
         graph.add(NodeSpec("teleop", factory=_recording("teleop", log)))    # built last: torn down first
         assert graph.node("teleop") in ex.get_nodes()
         assert log == []
@@ -145,9 +145,9 @@ with graph:
         graph.spin_for(0.02)
     ok, why = graph.enable()
     print(f"enabled {ok} {why}", file=sys.stderr, flush=True)
-    while bridge.bridge.mode.value != "active" and time.monotonic() < end:
+    while bridge.bridge.state.value != "active" and time.monotonic() < end:
         graph.spin_for(0.02)
-    print(f"spinning, bridge {graph.node('hardware_bridge').bridge.mode.value}", file=sys.stderr, flush=True)
+    print(f"spinning, bridge {graph.node('hardware_bridge').bridge.state.value}", file=sys.stderr, flush=True)
     graph.spin_until_shutdown()
     print("spin ended", file=sys.stderr, flush=True)
 graph.close()

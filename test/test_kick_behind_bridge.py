@@ -49,11 +49,11 @@ def test_kick_from_rest_in_all_six_modes_behind_the_bridge(tmp_path):
         wait_for(cond, EVENT, what, step=lambda: ex.spin_once(timeout_sec=0.005),
                  observe=lambda: f"controller {ctl.core.params.operating_mode}, "
                                  f"state {ctl.core.switching.state.name}, hold reason {ctl._hold_reason!r}, "
-                                 f"bridge {bridge.bridge.mode.value} {bridge.bridge.cause}")
+                                 f"bridge {bridge.bridge.state.value} {bridge.bridge.cause}")
 
     try:
         wait(lambda: bridge.bridge.request_enable()[0], "the bridge to enable")
-        wait(lambda: bridge.bridge.mode.value == "active", "the drives active")
+        wait(lambda: bridge.bridge.state.value == "active", "the drives active")
         wait(lambda: not ctl._stale_reported, "fresh input at the controller")
         kicks, dropouts = {}, []
 
@@ -65,8 +65,8 @@ def test_kick_from_rest_in_all_six_modes_behind_the_bridge(tmp_path):
             assert ctl.set_parameters([Parameter("operating_mode", value="excite")])[0].successful
             hat = ctl.core.params.theta_hat
             wait(lambda: (ctl.core.kick_cycles > before and ctl.core.switching.state.name != "KICK")
-                 or bridge.bridge.mode.value != "active", f"the kick of mode {mode} to end")
-            if bridge.bridge.mode.value != "active":
+                 or bridge.bridge.state.value != "active", f"the kick of mode {mode} to end")
+            if bridge.bridge.state.value != "active":
                 return False
             kicks[mode] = ctl.core.kick_cycles - before
             # what control_signal said during it: fired with +theta_hat, not armed
@@ -86,9 +86,9 @@ def test_kick_from_rest_in_all_six_modes_behind_the_bridge(tmp_path):
                 # the host stalled the emulated sensor board's pty (a loaded machine): not the
                 # subject here; enable again and repeat this mode, at most twice
                 dropouts.append((mode, bridge.bridge.cause))
-                wait(lambda: bridge.bridge.mode.value == "disabled", "the safe state to end")
+                wait(lambda: bridge.bridge.state.value == "disabled", "the safe state to end")
                 wait(lambda: bridge.bridge.request_enable()[0], "the bridge to enable again")
-                wait(lambda: bridge.bridge.mode.value == "active", "the drives active again")
+                wait(lambda: bridge.bridge.state.value == "active", "the drives active again")
                 wait(lambda: not ctl._stale_reported, "fresh input at the controller")
             assert mode in kicks, f"the bridge dropped out in every trial of mode {mode}: {dropouts}"
         # theta_hat / velocity_limit of the sim excitation rows at 1 ms: 50 or 100 cycles

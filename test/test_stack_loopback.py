@@ -65,9 +65,9 @@ def test_chain_runs_and_excite_commands_stay_within_limits(stack, robot):
              observe=lambda: (b.board.parser.frames, {k: len(v) for k, v in rec.items()}), step=step)
     ok, why = nodes["hardware_bridge"].enable()
     assert ok, why
-    wait_for(lambda: b.mode.value != "enabling", EVENT, "the bridge to leave ENABLING", observe=lambda: b.cause,
+    wait_for(lambda: b.state.value != "enabling", EVENT, "the bridge to leave ENABLING", observe=lambda: b.cause,
              step=step)
-    assert b.mode.value == "active", b.cause
+    assert b.state.value == "active", b.cause
     res = nodes["controller"].set_parameters([Parameter("operating_mode", value="excite")])
     assert res[0].successful, res[0].reason
     for v in rec.values():
@@ -103,4 +103,4 @@ def test_chain_runs_and_excite_commands_stay_within_limits(stack, robot):
         q = links[min(np.searchsorted(link_t, t), len(links) - 1)]
         tau = ((c - q).reshape(4, 3) @ k_leg.T)
         assert np.abs(tau).max() <= 5.0
-    assert b.mode.value == "active", b.cause
+    assert b.state.value == "active", b.cause

@@ -144,7 +144,7 @@ def _bridge_run(duration: float, executor_kind: str) -> dict:
         "feedback_frames_lost": node.bridge.counters.feedback_frames_lost - lost0,
         "board_frames_lost": node.bridge.board.parser.lost + node.bridge.board.parser.crc_errors - board0,
         "commands_per_s": (node.bridge.counters.commands_accepted - cmd0) / (w1 - w0),
-        "mode_at_end": node.bridge.mode.value,
+        "mode_at_end": node.bridge.state.value,
         "cpu_percent": 100.0 * ((ru1.ru_utime + ru1.ru_stime) - (ru0.ru_utime + ru0.ru_stime)) / (w1 - w0),
     }
     node.on_shutdown()
@@ -549,7 +549,7 @@ def _loop_setup(name: str, duration: float) -> dict:
                "latency_us": {"p50": float(np.percentile(lat, 50)) if len(lat) else None,
                               "p99": float(np.percentile(lat, 99)) if len(lat) else None,
                               "max": float(lat.max()) if len(lat) else None},
-               "cpu_percent": cpu, "bridge_mode": bridge.bridge.mode.value}
+               "cpu_percent": cpu, "bridge_mode": bridge.bridge.state.value}
         if timer is not None:
             process_us = ((ru.ru_utime + ru.ru_stime) - (r0.ru_utime + r0.ru_stime)) * 1e6 / cycles
             by_part = {k: v / 1e3 / cycles for k, v in timer.ns.items()}

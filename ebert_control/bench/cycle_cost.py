@@ -202,13 +202,13 @@ def _child(argv) -> int:
                 return
             cycles(1)
         raise RuntimeError(f"cycle-cost: {what} not reached in {limit} cycles "
-                           f"(bridge {bridge.bridge.mode.value}: {bridge.bridge.cause})")
+                           f"(bridge {bridge.bridge.state.value}: {bridge.bridge.cause})")
 
     until("a sensor-board frame", lambda: bridge.bridge._have_sample)
     ok, why = bridge.enable()
     if not ok:
         raise RuntimeError(f"cycle-cost: bridge did not enable: {why}")
-    until("ACTIVE", lambda: bridge.bridge.mode is BridgeState.ACTIVE)
+    until("ACTIVE", lambda: bridge.bridge.state is BridgeState.ACTIVE)
     controller = graph.node("controller")
     controller.set_parameters([Parameter("operating_mode", value="excite")])
     cycles(args.warmup)
@@ -286,7 +286,7 @@ def _child(argv) -> int:
     done = c1["cycles"] - c0["cycles"]
     out.update(measured_cycles=done, fresh_ratio=(c1["fresh"] - c0["fresh"]) / max(done, 1),
                stale_outputs={k: c1["stale"][k] - c0["stale"][k] for k in reporters},
-               bridge_mode=bridge.bridge.mode.value, bridge_cause=bridge.bridge.cause)
+               bridge_mode=bridge.bridge.state.value, bridge_cause=bridge.bridge.cause)
     sys.stdout.write("CYCLE-COST " + json.dumps(out) + "\n")
     sys.stdout.flush()
     clock.frozen = False                             # real time again: the stop sequence's hold and ramp

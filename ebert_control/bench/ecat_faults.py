@@ -63,13 +63,13 @@ def _cycle_until(bridge, seconds: float, until, what: str) -> float:
     nxt = time.monotonic()
     while time.monotonic() < end:
         bridge.cycle()
-        if bridge.mode.value == "active":
+        if bridge.state.value == "active":
             bridge.set_command(bridge._output)
         if until(bridge):
             return time.monotonic()
         nxt += 0.001
         time.sleep(max(0.0, nxt - time.monotonic()))
-    raise AssertionError(f"{what}: not within {seconds} s; bridge {bridge.mode.value}, cause {bridge.cause!r}, "
+    raise AssertionError(f"{what}: not within {seconds} s; bridge {bridge.state.value}, cause {bridge.cause!r}, "
                          f"events {bridge.events[-5:]}")
 
 
@@ -79,7 +79,7 @@ def active_bridge(seg, settings):
     ok, why = bridge.request_enable()
     if not ok:
         raise AssertionError(f"enable refused: {why}")
-    cycle_until(bridge, 5.0, lambda b: b.mode.value == "active", "drives enabled")
+    cycle_until(bridge, 5.0, lambda b: b.state.value == "active", "drives enabled")
     return bridge
 
 
@@ -98,9 +98,9 @@ process is gone)."""
         try:
             t0 = time.monotonic()
             inject(seg)
-            t_hold = cycle_until(bridge, 5.0, lambda b: b.mode.value != "active", "bridge leaves ACTIVE")
+            t_hold = cycle_until(bridge, 5.0, lambda b: b.state.value != "active", "bridge leaves ACTIVE")
             # disabled, or ERROR naming the drives it cannot confirm disabled (it no longer hears them)
-            t_off = cycle_until(bridge, 5.0, lambda b: b.mode.value in ("disabled", "error"),
+            t_off = cycle_until(bridge, 5.0, lambda b: b.state.value in ("disabled", "error"),
                                 "bridge disabled (or in error naming the drives)")
             drives = None
             if name != "emulator_killed":
@@ -108,7 +108,7 @@ process is gone)."""
                                      3.0, "every drive disabled")
                 drives = [{k: s[k] for k in ("al_state", "al_error", "al_code", "drive", "watchdog_expiries")}
                           for s in st["slaves"]]
-            return {"fault": name, "what": what, "cause": bridge.cause, "bridge_mode": bridge.mode.value,
+            return {"fault": name, "what": what, "cause": bridge.cause, "bridge_mode": bridge.state.value,
                     "bridge_error": bridge.error, "joints": list(bridge.names),
                     "ms_to_safe_hold": 1e3 * (t_hold - t0), "ms_to_disabled": 1e3 * (t_off - t0),
                     "drives": drives, "events": list(bridge.events)}
@@ -134,9 +134,9 @@ b = Bridge(robot, settings, m, BoardReader(settings["sensor_board"]["port"], 200
 nxt = t0 = time.monotonic(); said = False; start = None
 while True:
     b.cycle()
-    if b._have_sample and b.mode.value == "disabled" and not said:
+    if b._have_sample and b.state.value == "disabled" and not said:
         b.request_enable()
-    if b.mode.value == "active":
+    if b.state.value == "active":
         start = b._output.copy() if start is None else start
         b.set_command(start + 0.1 * np.sin(2 * np.pi * (time.monotonic() - t0)))   # moving when killed
         if not said:

@@ -169,8 +169,8 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
                 ok, why = node.enable()
                 if not ok:
                     raise RuntimeError(f"enable refused: {why}")
-                if not spin_until(lambda b=b: b.mode is BridgeState.ACTIVE, 5.0):
-                    raise RuntimeError(f"not active: {b.mode.value} {b.cause}")
+                if not spin_until(lambda b=b: b.state is BridgeState.ACTIVE, 5.0):
+                    raise RuntimeError(f"not active: {b.state.value} {b.cause}")
                 spin_until(lambda: False, settle_s)
             orig_exchange = lb.transport.exchange
 
@@ -191,7 +191,7 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
 
             def watch(b=b, detected=detected, rejected0=rejected0):
                 sample()
-                if detected[0] is None and (b.mode is not BridgeState.ACTIVE
+                if detected[0] is None and (b.state is not BridgeState.ACTIVE
                                             or b.counters.commands_rejected > rejected0):
                     detected[0] = time.monotonic()
 
@@ -199,7 +199,7 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
                 # the fault shows only when the drives are told to disable
                 spin_until(lambda: False, 0.05, watch)
                 node._srv_disable(None, type("R", (), {})())
-            spin_until(lambda b=b: b.mode in (BridgeState.DISABLED, BridgeState.ERROR) or b._closed, deadline_s, watch)
+            spin_until(lambda b=b: b.state in (BridgeState.DISABLED, BridgeState.ERROR) or b._closed, deadline_s, watch)
             spin_until(lambda: False, 0.05, sample)           # the drives' last steps after the bridge is at rest
             lb.transport.exchange = orig_exchange
             states = _drive_states(lb)
@@ -219,11 +219,11 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
             rec = {"name": name,
                    "detected_ms": None if detected[0] is None else round((detected[0] - inject_at) * 1e3, 1),
                    "drives_disabled": disabled, "cause_reported": bool(reported),
-                   "uncommanded_motion_rad": round(excursion, 6), "end_mode": b.mode.value,
+                   "uncommanded_motion_rad": round(excursion, 6), "end_mode": b.state.value,
                    "cause": b.cause, "error": b.error, "drives_powered": powered,
                    "passed": bool(reported and excursion < 1e-3 and (
                        disabled if end == "disabled" else
-                       (b.mode is BridgeState.ERROR and bool(powered) and all(p in b.error for p in powered)
+                       (b.state is BridgeState.ERROR and bool(powered) and all(p in b.error for p in powered)
                         and (disabled or name == "drive_ignores_disable"))))}
             stall = "sensor board dropout" in b.cause and not name.startswith("board_")
             if not rec["passed"] and stall and name not in retried:

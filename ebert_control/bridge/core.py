@@ -23,7 +23,7 @@ Invariants (tested over random event sequences in test/test_bridge_events.py):
     operation from any state but operation enabled, fault reset) is sent only in ENABLING,
     which only an accepted request_enable() enters, or (fault reset) by reset_faults();
   - within safe_hold_time + STOP_TIMEOUT + 0.1 s of any fault every drive reports disabled,
-    or the mode is ERROR and `error` names every drive still powered;
+    or the state is ERROR and `error` names every drive still powered;
   - cycle() never raises: an exception is a fault (the safe state); EXCEPTION_LIMIT of them
     in a row is unrecoverable: disable what can be disabled, close the buses, `fatal` says why.
 """
@@ -82,7 +82,7 @@ class Counters:
 
 @dataclass
 class CycleResult:
-    mode: BridgeState
+    state: BridgeState
     theta: np.ndarray
     thetad: np.ndarray
     torque: np.ndarray
@@ -131,7 +131,7 @@ class Bridge:
         self.disable_timeout = safety["disable_timeout"]
         self.sensor_timeout = safety["sensor_timeout"]
         self.safe_hold_time = safety["safe_hold_time"]
-        self.mode = BridgeState.DISABLED
+        self.state = BridgeState.DISABLED
         self.cause = ""                         # why the bridge last left ACTIVE or refused
         self.fatal = ""                         # set when an unrecoverable error closed the buses
         self.error = ""                         # ERROR: the drives still powered after the stop
@@ -142,7 +142,7 @@ class Bridge:
         self._raw_command: np.ndarray | None = None
         self._command_time = 0.0
         self._output = np.zeros(N_JOINTS)
-        self._mode_since = clock()
+        self._state_since = clock()
         self._reset_cycles = 0                  # > 0: reset_faults in progress
         self._reset_joints: list[int] = []
         self._q = np.zeros(N_JOINTS)
@@ -194,10 +194,10 @@ class Bridge:
             return f"unrecoverable error: {self.fatal}"
         if self.estop_latched:
             return f"e-stop latched ({self.cause}): reset it first"
-        if self.mode is BridgeState.ERROR:
+        if self.state is BridgeState.ERROR:
             return f"error: {self.error} ({self.cause})"
-        if self.mode is not BridgeState.DISABLED:
-            return f"cannot enable while {self.mode.value}"
+        if self.state is not BridgeState.DISABLED:
+            return f"cannot enable while {self.state.value}"
         states = self.transport.states()
         faulted = [j for j, st in enumerate(states) if st in FAULT_STATES]
         if faulted:
@@ -223,38 +223,38 @@ class Bridge:
         if reason is not None:
             return False, reason
         self.cause = ""
-        self._set_mode(BridgeState.ENABLING, "enable requested")
+        self._set_state(BridgeState.ENABLING, "enable requested")
         self._output = self.feedback.theta.copy()
         self._raw_command = None
         self._command_time = self.clock()
         return True, "enabling"
 
     def request_disable(self, cause: str = "disable requested") -> None:
-        if self.mode in (BridgeState.ACTIVE, BridgeState.ENABLING):
+        if self.state in (BridgeState.ACTIVE, BridgeState.ENABLING):
             self._safe_state(cause)
 
     def e_stop(self, cause: str = "e-stop") -> None:
-        """Latch the e-stop: quick stop at once (no hold) from any powered mode."""
+        """Latch the e-stop: quick stop at once (no hold) from any powered state."""
         self.estop_latched = True
-        if self.mode in (BridgeState.ACTIVE, BridgeState.ENABLING, BridgeState.SAFE_HOLD):
+        if self.state in (BridgeState.ACTIVE, BridgeState.ENABLING, BridgeState.SAFE_HOLD):
             self.cause = cause
-            self._set_mode(BridgeState.STOPPING, cause)
+            self._set_state(BridgeState.STOPPING, cause)
         else:
-            if self.mode is BridgeState.DISABLED:
+            if self.state is BridgeState.DISABLED:
                 self.cause = cause
             self.events.append(f"{cause}: latched")
 
     def reset_e_stop(self) -> tuple[bool, str]:
-        if self.mode is not BridgeState.DISABLED:
-            return False, f"cannot reset while {self.mode.value}"
+        if self.state is not BridgeState.DISABLED:
+            return False, f"cannot reset while {self.state.value}"
         self.estop_latched = False
         return True, "e-stop reset"
 
     def reset_faults(self) -> tuple[bool, str]:
         """The only fault reset: a rising edge of the fault-reset bit to every drive in FAULT,
         while DISABLED. The drives go to switch on disabled; nothing is enabled."""
-        if self.mode is not BridgeState.DISABLED:
-            return False, f"cannot reset faults while {self.mode.value}"
+        if self.state is not BridgeState.DISABLED:
+            return False, f"cannot reset faults while {self.state.value}"
         faulted = [j for j, st in enumerate(self.transport.states()) if st is State.FAULT]
         if not faulted:
             return True, "no drive in fault"
@@ -279,55 +279,55 @@ class Bridge:
             out.append(text + ")")
         return ", ".join(out)
 
-    def _set_mode(self, mode: BridgeState, cause: str) -> None:
-        self.mode = mode
-        self._mode_since = self.clock()
+    def _set_state(self, state: BridgeState, cause: str) -> None:
+        self.state = state
+        self._state_since = self.clock()
         self._cw_key = None
-        self.events.append(f"{mode.value}: {cause}")
+        self.events.append(f"{state.value}: {cause}")
 
     def _safe_state(self, cause: str) -> None:
         """Hold, then stop. Never raises (no I/O, no formatting of foreign objects)."""
-        if self.mode not in (BridgeState.ACTIVE, BridgeState.ENABLING):
+        if self.state not in (BridgeState.ACTIVE, BridgeState.ENABLING):
             return
         self.cause = cause
-        self._set_mode(BridgeState.SAFE_HOLD, cause)
+        self._set_state(BridgeState.SAFE_HOLD, cause)
 
     def _controlwords(self, states: list[State]) -> np.ndarray:
-        # Steady state (all drives as they should be in this mode): the same words as last cycle.
-        key = (self.mode, tuple(states))
-        if key == self._cw_key and self.mode in (BridgeState.ACTIVE, BridgeState.DISABLED) and not self._reset_cycles:
+        # Steady state (all drives as they should be in this state): the same words as last cycle.
+        key = (self.state, tuple(states))
+        if key == self._cw_key and self.state in (BridgeState.ACTIVE, BridgeState.DISABLED) and not self._reset_cycles:
             return self._cw_last
         self._cw_key = key
         self._cw_last = self._controlwords_for(states)
         return self._cw_last
 
     def _controlwords_for(self, states: list[State]) -> np.ndarray:
-        mode = self.mode
-        if mode is BridgeState.DISABLED:
+        state = self.state
+        if state is BridgeState.DISABLED:
             cw = [_DISABLE] * N_JOINTS
             if self._reset_cycles:
                 high = self._reset_cycles == FAULT_RESET_CYCLES - 1
                 for j in self._reset_joints:
                     cw[j] = int(Command.FAULT_RESET) if high else _DISABLE
             return np.array(cw, dtype=np.int64)
-        if mode is BridgeState.ENABLING:
+        if state is BridgeState.ENABLING:
             return np.array([_enable_step(s) for s in states], dtype=np.int64)
-        if mode in (BridgeState.ACTIVE, BridgeState.SAFE_HOLD):
+        if state in (BridgeState.ACTIVE, BridgeState.SAFE_HOLD):
             # drives that are enabled stay enabled (holding); any other is told to disable
             return np.array([_ENABLE if s is State.OPERATION_ENABLED else _DISABLE for s in states],
                             dtype=np.int64)
-        if mode is BridgeState.ERROR:
+        if state is BridgeState.ERROR:
             # drives still powered: quick stop and disable voltage in turn, 10 cycles each, so
             # that a drive which missed one (event PDOs go out on change only) gets it again
             word = _QUICK_STOP if (self.counters.cycles // 10) % 2 else _DISABLE
             return np.array([_DISABLE if s in DISABLED_STATES else word for s in states], dtype=np.int64)
         # STOPPING: quick stop the enabled ones, disable voltage once at rest
-        late = self.clock() - self._mode_since > QUICK_STOP_TIME
+        late = self.clock() - self._state_since > QUICK_STOP_TIME
         return np.array([_QUICK_STOP if s is State.OPERATION_ENABLED or (s is State.QUICK_STOP_ACTIVE and not late)
                          else _DISABLE for s in states], dtype=np.int64)
 
     def _target(self, now: float) -> tuple[np.ndarray, bool]:
-        if self.mode is BridgeState.ACTIVE:
+        if self.state is BridgeState.ACTIVE:
             age = now - self._command_time
             if age > self.disable_timeout:
                 self._safe_state(f"command watchdog: no fresh command for {age * 1e3:.0f} ms")
@@ -339,7 +339,7 @@ class Bridge:
             for k in flags:
                 self.counters.limiter[k] += 1
             return out, False
-        if self.mode in (BridgeState.SAFE_HOLD, BridgeState.STOPPING, BridgeState.ERROR):
+        if self.state in (BridgeState.SAFE_HOLD, BridgeState.STOPPING, BridgeState.ERROR):
             return self._output, True
         # disabled or enabling: follow the measured position so enabling never jumps
         return self.feedback.theta.copy(), False
@@ -367,7 +367,7 @@ class Bridge:
             cause = f"exception in cycle: {kind}"
         if self._exceptions_in_row == 1:
             self.events.append(f"fault: {cause}")
-        if self.mode in (BridgeState.ACTIVE, BridgeState.ENABLING):
+        if self.state in (BridgeState.ACTIVE, BridgeState.ENABLING):
             self._safe_state(cause)
         if self._exceptions_in_row >= EXCEPTION_LIMIT:
             self.emergency_close(f"{cause} ({self._exceptions_in_row} cycles in a row)")
@@ -404,7 +404,7 @@ class Bridge:
         if powered:
             self.fatal = f"{cause}; drives not confirmed disabled: {', '.join(self.names[j] for j in powered)}"
         self._shutdown_ok = not powered
-        self.mode = BridgeState.ERROR
+        self.state = BridgeState.ERROR
         self._close_io()
 
     def _close_io(self) -> None:
@@ -417,7 +417,7 @@ class Bridge:
 
     def _result(self, target, holding) -> CycleResult:
         fb = self.feedback
-        return CycleResult(self.mode, fb.theta.copy(), fb.thetad.copy(), fb.torque.copy(), self._q.copy(),
+        return CycleResult(self.state, fb.theta.copy(), fb.thetad.copy(), fb.torque.copy(), self._q.copy(),
                            self._qd.copy(), self._gyro.copy(), self._accel.copy(), self._imu_valid,
                            np.array(target, dtype=float), holding, self._board_t_us, self._link_valid)
 
@@ -425,7 +425,7 @@ class Bridge:
         now = self.clock()
         self.counters.cycles += 1
         target, holding = self._target(now)
-        if self.mode is not BridgeState.DISABLED:
+        if self.state is not BridgeState.DISABLED:
             self._output = target
         states = self.transport.states()
         try:
@@ -447,10 +447,10 @@ class Bridge:
             self._fault(cause)
         states = self.transport.states()
         self._states = states
-        if self.mode in (BridgeState.ACTIVE, BridgeState.ENABLING) and State.FAULT in states:
+        if self.state in (BridgeState.ACTIVE, BridgeState.ENABLING) and State.FAULT in states:
             faulted = [j for j, s in enumerate(states) if s is State.FAULT]
             self._safe_state(f"drive fault: {self._describe(faulted, show_error=True)}")
-        if self.mode is BridgeState.ACTIVE and any(s is not State.OPERATION_ENABLED for s in states):
+        if self.state is BridgeState.ACTIVE and any(s is not State.OPERATION_ENABLED for s in states):
             out = [j for j, s in enumerate(states) if s is not State.OPERATION_ENABLED]
             self._safe_state(f"{DROP_OUT}: {self._describe(out)}")
         self._read_board(now)
@@ -477,11 +477,11 @@ class Bridge:
         if cause != self._last_fault[0] or now - self._last_fault[1] > 1.0:
             self.events.append(f"fault: {cause}")        # the same fault every cycle: logged once a second
             self._last_fault = (cause, now)
-        if self.mode in (BridgeState.ACTIVE, BridgeState.ENABLING):
+        if self.state in (BridgeState.ACTIVE, BridgeState.ENABLING):
             self._safe_state(cause)
         elif cause not in self.cause and (
-                (self.mode is BridgeState.SAFE_HOLD and self.clock() - self._mode_since < CAUSE_WINDOW)
-                or (self.mode in (BridgeState.SAFE_HOLD, BridgeState.STOPPING) and self.cause.startswith(DROP_OUT))):
+                (self.state is BridgeState.SAFE_HOLD and self.clock() - self._state_since < CAUSE_WINDOW)
+                or (self.state in (BridgeState.SAFE_HOLD, BridgeState.STOPPING) and self.cause.startswith(DROP_OUT))):
             # reported a few cycles after what started the safe state (a drive's own reaction,
             # leaving operation enabled, shows before its master's diagnosis): part of the cause
             self.cause = f"{self.cause}; {cause}"
@@ -541,7 +541,7 @@ class Bridge:
                 self._fault(f"sensor board dropout: no frame for {(now - last) * 1e3:.0f} ms")
                 self._last_any_sample = now
                 self._missed_samples = 0
-                if self.mode is not BridgeState.DISABLED:
+                if self.state is not BridgeState.DISABLED:
                     self._link_valid = self._imu_valid = False
         if not self._have_sample:
             return
@@ -563,27 +563,27 @@ class Bridge:
                 self._invalid_imu_cycles = 0
 
     def _advance(self, now: float, states: list[State]) -> None:
-        mode = self.mode
-        if mode is BridgeState.ENABLING:
+        state = self.state
+        if state is BridgeState.ENABLING:
             if all(s is State.OPERATION_ENABLED for s in states):
                 self._command_time = now
-                self._set_mode(BridgeState.ACTIVE, "all drives operation enabled")
-            elif now - self._mode_since > 1.0:
+                self._set_state(BridgeState.ACTIVE, "all drives operation enabled")
+            elif now - self._state_since > 1.0:
                 bad = [j for j, s in enumerate(states) if s is not State.OPERATION_ENABLED]
                 self._safe_state(f"enable timed out: {self._describe(bad)} not enabled")
-        elif mode is BridgeState.SAFE_HOLD:
-            if now - self._mode_since >= self.safe_hold_time or \
+        elif state is BridgeState.SAFE_HOLD:
+            if now - self._state_since >= self.safe_hold_time or \
                     not any(s is State.OPERATION_ENABLED for s in states):
-                self._set_mode(BridgeState.STOPPING, f"quick stop after holding ({self.cause})")
-        elif mode in (BridgeState.STOPPING, BridgeState.ERROR):
+                self._set_state(BridgeState.STOPPING, f"quick stop after holding ({self.cause})")
+        elif state in (BridgeState.STOPPING, BridgeState.ERROR):
             powered = [j for j, s in enumerate(states) if s not in DISABLED_STATES]
             if not powered:
                 self.error = ""
-                self._set_mode(BridgeState.DISABLED, f"drives disabled ({self.cause})")
-            elif mode is BridgeState.STOPPING and now - self._mode_since > STOP_TIMEOUT:
+                self._set_state(BridgeState.DISABLED, f"drives disabled ({self.cause})")
+            elif state is BridgeState.STOPPING and now - self._state_since > STOP_TIMEOUT:
                 self.error = f"drives still powered after the stop: {self._describe(powered)}"
-                self._set_mode(BridgeState.ERROR, f"{self.error} ({self.cause})")
-            elif mode is BridgeState.ERROR:
+                self._set_state(BridgeState.ERROR, f"{self.error} ({self.cause})")
+            elif state is BridgeState.ERROR:
                 error = f"drives still powered after the stop: {self._describe(powered)}"
                 if error != self.error:
                     self.error = error
@@ -595,7 +595,7 @@ class Bridge:
             return self._shutdown_ok
         self.request_disable("shutdown")
         for _ in range(max_cycles):
-            if self.mode in (BridgeState.DISABLED, BridgeState.ERROR) or self._closed:
+            if self.state in (BridgeState.DISABLED, BridgeState.ERROR) or self._closed:
                 break                            # ERROR: the stop gave up after STOP_TIMEOUT
             self.cycle()
             try:

@@ -88,18 +88,18 @@ class BridgeRig(Rig):
 
         for _ in range(int(3.0 / self.dt)):
             r = self._cycle()
-            if r.mode is BridgeState.ACTIVE:
+            if r.state is BridgeState.ACTIVE:
                 return
-            if r.mode not in (BridgeState.ENABLING,):
+            if r.state not in (BridgeState.ENABLING,):
                 break
-        raise CommissionError(f"the drives did not enable: {self.bridge.mode.value} ({self.bridge.cause})")
+        raise CommissionError(f"the drives did not enable: {self.bridge.state.value} ({self.bridge.cause})")
 
     def disable(self) -> None:
         from ..bridge.core import BridgeState
 
         self.bridge.request_disable("commissioning step done")
         for _ in range(int(3.0 / self.dt)):
-            if self._cycle().mode in (BridgeState.DISABLED, BridgeState.ERROR):
+            if self._cycle().state in (BridgeState.DISABLED, BridgeState.ERROR):
                 return
 
     def move(self, targets, seconds: float) -> Samples:
@@ -111,8 +111,9 @@ class BridgeRig(Rig):
             if reason:
                 raise CommissionError(f"the bridge refused a command: {reason}")
             r = self._cycle()
-            if r.mode is not BridgeState.ACTIVE:
-                raise CommissionError(f"the bridge left active during the motion: {r.mode.value} ({self.bridge.cause})")
+            if r.state is not BridgeState.ACTIVE:
+                raise CommissionError(f"the bridge left active during the motion: {r.state.value} "
+                                      f"({self.bridge.cause})")
             rows.append(self._row(r))
         return _samples(rows)
 

@@ -205,7 +205,7 @@ class HardwareBridgeNode(LifecycleNode):
     def on_activate(self, state) -> TransitionCallbackReturn:
         """Enable the drives (refused with the reason)."""
         b = self.bridge
-        if b.mode in (BridgeState.ENABLING, BridgeState.ACTIVE):
+        if b.state in (BridgeState.ENABLING, BridgeState.ACTIVE):
             return TransitionCallbackReturn.SUCCESS
         ok, why = b.request_enable()
         self._refusal = "" if ok else why
@@ -262,7 +262,7 @@ class HardwareBridgeNode(LifecycleNode):
         """The node's state follows the bridge's: leaving the enabled modes by itself (a fault,
         the e-stop) deactivates; an enable made on the core directly activates."""
         state = self.lifecycle_state()
-        enabled = self.bridge.mode in (BridgeState.ENABLING, BridgeState.ACTIVE)
+        enabled = self.bridge.state in (BridgeState.ENABLING, BridgeState.ACTIVE)
         if state == "active" and not enabled:
             self.trigger_deactivate()
         elif state == "inactive" and enabled:
@@ -273,7 +273,7 @@ class HardwareBridgeNode(LifecycleNode):
         state = self.lifecycle_state()
         if self.bridge is None or state != "inactive":
             if state == "active":
-                return False, f"already active ({self.bridge.mode.value})"
+                return False, f"already active ({self.bridge.state.value})"
             return False, f"cannot enable while {state}"
         ok = self.trigger_activate() == TransitionCallbackReturn.SUCCESS
         return ok, "enabling" if ok else self._refusal
@@ -386,7 +386,7 @@ class HardwareBridgeNode(LifecycleNode):
         if self.lifecycle_state() == "active":
             self.trigger_deactivate()
         self.bridge.request_disable()
-        resp.success, resp.message = True, f"{self.bridge.mode.value}: hold, quick stop, disable"
+        resp.success, resp.message = True, f"{self.bridge.state.value}: hold, quick stop, disable"
         return resp
 
     def _srv_estop(self, _req, resp):
@@ -486,18 +486,18 @@ class HardwareBridgeNode(LifecycleNode):
             return
         if b.fatal:
             status.level, status.message = DiagnosticStatus.ERROR, f"unrecoverable: {b.fatal}"
-        elif b.mode is BridgeState.ACTIVE:
+        elif b.state is BridgeState.ACTIVE:
             status.level, status.message = DiagnosticStatus.OK, "active"
-        elif b.mode is BridgeState.DISABLED and not b.cause:
+        elif b.state is BridgeState.DISABLED and not b.cause:
             status.level, status.message = DiagnosticStatus.OK, "disabled"
-        elif b.mode is BridgeState.ERROR:
+        elif b.state is BridgeState.ERROR:
             status.level, status.message = DiagnosticStatus.ERROR, f"error: {b.error} ({b.cause})"
-        elif b.mode in (BridgeState.SAFE_HOLD, BridgeState.STOPPING) or b.estop_latched:
-            status.level, status.message = DiagnosticStatus.ERROR, f"{b.mode.value}: {b.cause}"
+        elif b.state in (BridgeState.SAFE_HOLD, BridgeState.STOPPING) or b.estop_latched:
+            status.level, status.message = DiagnosticStatus.ERROR, f"{b.state.value}: {b.cause}"
         else:
-            status.level, status.message = DiagnosticStatus.WARN, f"{b.mode.value}: {b.cause}"
+            status.level, status.message = DiagnosticStatus.WARN, f"{b.state.value}: {b.cause}"
         c = b.counters
-        values = {"lifecycle": self.lifecycle_state(), "mode": b.mode.value, "cause": b.cause,
+        values = {"lifecycle": self.lifecycle_state(), "mode": b.state.value, "cause": b.cause,
                   "e_stop_latched": str(b.estop_latched),
                   "cycles": str(c.cycles), "commands_accepted": str(c.commands_accepted),
                   "commands_rejected": str(c.commands_rejected), "feedback_frames_lost": str(c.feedback_frames_lost),
