@@ -344,10 +344,10 @@ class CanOpenMaster(DriveInterface):
             self._write(slot, node, drive_config.OD_INTERPOLATION_PERIOD, 2, index)
         self._write(slot, node, cia402.OD_MODES_OF_OPERATION, 0, int(cia402.OperationMode.CSP))
         deadline = time.monotonic() + cfg.sdo_timeout
-        while (mode := self._read(slot, node, cia402.OD_MODES_DISPLAY)) != cia402.OperationMode.CSP:
+        while (operation_mode := self._read(slot, node, cia402.OD_MODES_DISPLAY)) != cia402.OperationMode.CSP:
             if time.monotonic() > deadline:
                 raise DriveError(f"{slot.name}: refuses cyclic synchronous position mode "
-                                 f"(0x6061 shows {mode} after 0x6060 = {int(cia402.OperationMode.CSP)})")
+                                 f"(0x6061 shows {operation_mode} after 0x6060 = {int(cia402.OperationMode.CSP)})")
             time.sleep(0.005)
         slot.statusword = self._read(slot, node, cia402.OD_STATUSWORD)
         try:

@@ -254,7 +254,7 @@ class Slave:
         d, drives = self.drive, self.segment.drives
         j = d.joint
         if index == cia402.OD_STATUSWORD:
-            return d.statusword(d.sm.state is State.OPERATION_ENABLED and d.mode == OperationMode.CSP)
+            return d.statusword(d.sm.state is State.OPERATION_ENABLED and d.operation_mode == OperationMode.CSP)
         if index == cia402.OD_POSITION_ACTUAL:
             return pdo.rad_to_counts(drives.theta[j])
         if index == cia402.OD_VELOCITY_ACTUAL:
@@ -262,7 +262,7 @@ class Slave:
         if index == cia402.OD_TORQUE_ACTUAL:
             return pdo.torque_to_raw(drives.torque[j])
         if index in (cia402.OD_MODES_OF_OPERATION, cia402.OD_MODES_DISPLAY):
-            return d.mode
+            return d.operation_mode
         if index == cia402.OD_ERROR_CODE:
             return d.error_code
         return None
@@ -303,7 +303,7 @@ class Slave:
         entry[1] = value
         d = self.drive
         if index == cia402.OD_MODES_OF_OPERATION:
-            d.mode = value
+            d.operation_mode = value
             self.segment.drives._mask_key = None
         elif index == cia402.OD_CONTROLWORD:
             self.segment.apply_controlword(d, value)
@@ -674,9 +674,10 @@ class Segment:
 
     def apply_outputs(self, slave: Slave, values: dict) -> None:
         d = slave.drive
-        mode = values.get(cia402.OD_MODES_OF_OPERATION)
-        if mode is not None and mode != d.mode and mode in (OperationMode.CSP, OperationMode.CSV, OperationMode.CST):
-            d.mode = mode
+        operation_mode = values.get(cia402.OD_MODES_OF_OPERATION)
+        if operation_mode is not None and operation_mode != d.operation_mode \
+                and operation_mode in (OperationMode.CSP, OperationMode.CSV, OperationMode.CST):
+            d.operation_mode = operation_mode
             self.drives._mask_key = None
         cw = values.get(cia402.OD_CONTROLWORD)
         if cw is not None:
@@ -844,7 +845,7 @@ class Segment:
         for s in self.slaves:
             d = s.drive
             out.append({"pos": s.pos, "al_state": _al_name(s.al_state), "al_error": s.al_error,
-                        "al_code": s.al_code, "drive": d.sm.state.value, "mode": d.mode,
+                        "al_code": s.al_code, "drive": d.sm.state.value, "mode": d.operation_mode,
                         "theta": float(self.drives.theta[d.joint]), "thetad": float(self.drives.thetad[d.joint]),
                         "watchdog_ms": s.watchdog_time() * 1e3, "watchdog_expiries": s.watchdog_expiries,
                         "abort_connection_option": s.od[(OD_ABORT_CONNECTION, 0)][1],

@@ -121,11 +121,11 @@ class EmulatedDrive:
         self.compile()
 
     @property
-    def mode(self) -> int:
+    def operation_mode(self) -> int:
         return int(self.values.get((cia402.OD_MODES_OF_OPERATION, 0), 0))
 
-    @mode.setter
-    def mode(self, value: int) -> None:
+    @operation_mode.setter
+    def operation_mode(self, value: int) -> None:
         self.values[(cia402.OD_MODES_OF_OPERATION, 0)] = int(value)
 
     @property
@@ -175,7 +175,7 @@ class EmulatedDrive:
         if index == cia402.OD_STATUSWORD:
             return self.statusword()
         if index == cia402.OD_MODES_DISPLAY:
-            return self.mode
+            return self.operation_mode
         if index == cia402.OD_ERROR_CODE:
             return self.error_code
         if index == cia402.OD_ERROR_REGISTER:
@@ -184,7 +184,7 @@ class EmulatedDrive:
 
     def statusword(self, following: bool | None = None) -> int:
         if following is None:
-            following = self.sm.state is State.OPERATION_ENABLED and self.mode == OperationMode.CSP
+            following = self.sm.state is State.OPERATION_ENABLED and self.operation_mode == OperationMode.CSP
         return self.sm.statusword(cia402.SW_FOLLOWING if following else 0)
 
     def write(self, index: int, sub: int, data: bytes) -> int:
@@ -490,7 +490,7 @@ class CanDriveEmulator:
             elif index == cia402.OD_CONTROLWORD:
                 self._controlword(d, value)
             elif index == cia402.OD_MODES_OF_OPERATION:
-                if value in (OperationMode.CSP, OperationMode.CSV, OperationMode.CST) and value != d.mode:
+                if value in (OperationMode.CSP, OperationMode.CSV, OperationMode.CST) and value != d.operation_mode:
                     d.values[(index, 0)] = value
                     d.dirty = True
                     self._mask_key = None
@@ -726,7 +726,7 @@ class CanDriveEmulator:
         stopping = np.zeros(N_JOINTS, dtype=bool)
         for d in self.drives:
             if not d.silent:
-                active[d.joint] = d.sm.state is State.OPERATION_ENABLED and d.mode == OperationMode.CSP
+                active[d.joint] = d.sm.state is State.OPERATION_ENABLED and d.operation_mode == OperationMode.CSP
                 stopping[d.joint] = d.sm.state is State.QUICK_STOP_ACTIVE
         self._active, self._stopping, self._braked = active, stopping, ~(active | stopping)
         self._all_active = bool(active.all())
