@@ -69,10 +69,22 @@ def test_a_worker_killed_mid_trial_leaves_the_study_consistent(postgres, tmp_pat
                  120, "a trial completed by worker B (both adding trials to one study)",
                  lambda: [(t.number, t.state.name, t.user_attrs.get("worker")) for t in _trials(postgres)],
                  interval=0.2)
-        wait_for(lambda: [t for t in _trials(postgres) if t.state == S.RUNNING and t.params
-                          and t.user_attrs.get("worker") == a_tag],
-                 30, "worker A in a trial with its parameters drawn",
-                 lambda: [(t.number, t.state.name) for t in _trials(postgres)], interval=0.05)
+        def a_running():
+            return [t for t in _trials(postgres) if t.state == S.RUNNING and t.params
+                    and t.user_attrs.get("worker") == a_tag]
+
+        # A trial seen running can complete before a signal lands (A then dies between two trials):
+        # A is frozen (SIGSTOP) first and the study read again; if the trial had completed, A goes
+        # on (SIGCONT) to its next one
+        for _ in range(5):
+            wait_for(a_running, 30, "worker A in a trial with its parameters drawn",
+                     lambda: [(t.number, t.state.name) for t in _trials(postgres)], interval=0.05)
+            os.killpg(a.pid, signal.SIGSTOP)
+            if a_running():
+                break
+            os.killpg(a.pid, signal.SIGCONT)
+        else:
+            raise AssertionError("worker A completed each of 5 trials seen running before it was stopped")
         t_kill = time.monotonic() - t0
         os.killpg(a.pid, signal.SIGKILL)                  # the whole of A: its CLI and its worker process
         a.wait(timeout=10)
