@@ -16,6 +16,7 @@ from pathlib import Path
 
 DB = "optuna"
 USER = "ebert"
+MAX_CONNECTIONS = 200
 
 
 def bin_dir() -> Path | None:
@@ -72,7 +73,9 @@ class Cluster:
     def start(self) -> str:
         """Start the cluster; returns the SQLAlchemy URL of its database."""
         self._run("initdb", "-D", str(self.data), "-A", "trust", "-U", USER, "-E", "UTF8", "--no-sync")
-        opts = f"-k {self.dir} -c listen_addresses='' -c fsync=off -c max_connections=40"
+        # every process of a study holds its own SQLAlchemy pool (up to 5 + 10 overflow connections):
+        # two workers (CLI and worker process each) and the test's poll reach 75 at most
+        opts = f"-k {self.dir} -c listen_addresses='' -c fsync=off -c max_connections={MAX_CONNECTIONS}"
         self._run("pg_ctl", "-D", str(self.data), "-o", opts, "-l", str(self.dir / "log"), "-w", "-t", "60", "start")
         self._run("createdb", "-h", str(self.dir), "-U", USER, DB)
         return f"postgresql+psycopg2://{USER}@/{DB}?host={self.dir}"
