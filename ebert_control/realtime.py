@@ -7,14 +7,18 @@
   because its DDS threads then run at real-time priority too.
 - `lock_memory()`: mlockall(MCL_CURRENT | MCL_FUTURE): no page of the process is paged out
   or faulted in lazily during the cycle.
+- `freeze_heap()`: one collection, then every object alive out of the collector's reach;
+  `frozen_heap()` for a stretch of a longer-lived process (unfrozen after).
 Both are refused with a RealtimeError saying what is missing (CAP_SYS_NICE / an rtprio limit,
 CAP_IPC_LOCK / a memlock limit) and where to set it (docs/realtime.md).
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 import resource
+from collections.abc import Iterator
 
 SCHED_RESET_ON_FORK = 0x40000000
 MCL_CURRENT, MCL_FUTURE = 1, 2
@@ -97,3 +101,28 @@ def locked_kb() -> int:
         if line.startswith("VmLck:"):
             return int(line.split()[1])
     return 0
+
+
+def freeze_heap() -> None:
+    """Collect once, then move every object alive (modules, nodes, models) out of the
+    collector's reach (gc.freeze), so that later collections walk only objects made since.
+    A full collection over a built graph takes tens of milliseconds, which would stall the
+    1 kHz loop that long, and the middle generation's pauses shrink too. Call when the graph
+    is built."""
+    import gc
+
+    gc.collect()
+    gc.freeze()
+
+
+@contextlib.contextmanager
+def frozen_heap() -> Iterator[None]:
+    """freeze_heap() for the block; the heap is unfrozen after it, so that what was alive
+    before and has become garbage since is collected again."""
+    import gc
+
+    freeze_heap()
+    try:
+        yield
+    finally:
+        gc.unfreeze()

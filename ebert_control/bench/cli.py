@@ -476,7 +476,7 @@ def _loop_setup(name: str, duration: float) -> dict:
     from rclpy.parameter import Parameter
 
     from ..bringup.graph import Graph, chain_specs, in_process
-    from ..nodes.startup import freeze_heap
+    from ..realtime import freeze_heap
 
     recording = tempfile.mkdtemp(prefix="ebert-bench-loop-") if name == "composed_recording" else None
     overrides = {"recorder": {"output": f"{recording}/bag"}} if recording else {}
@@ -645,7 +645,7 @@ def cmd_soak(args) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from ..bringup.graph import Graph, chain_specs, in_process
-    from ..nodes.startup import freeze_heap
+    from ..realtime import freeze_heap
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     graph = Graph(in_process(chain_specs(mode=3)))

@@ -167,7 +167,7 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
 
     from ..nodes.configuration import checked_parameter_files
     from ..nodes.spinning import ShutdownFlag
-    from ..nodes.startup import freeze_heap
+    from ..realtime import freeze_heap
 
     files = checked_parameter_files([a for f in args.params_file for a in ("--ros-args", "--params-file", f)])
     specs = chain_specs(args.mode, args.posture, args.profile, args.velocity_limit, args.plant,

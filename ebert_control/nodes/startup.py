@@ -8,21 +8,10 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 
+from ..realtime import freeze_heap
 from .affinity import apply_cpu_affinity
 from .configuration import StartupError, checked_parameter_files, create_checked
 from .spinning import ShutdownFlag, make_executor, spin_until_shutdown
-
-
-def freeze_heap() -> None:
-    """Collect once, then move every object alive (modules, nodes, models) out of the
-    collector's reach (gc.freeze), so that later collections walk only objects made since.
-    A full collection over a built graph takes tens of milliseconds, which would stall the
-    1 kHz loop that long, and the middle generation's pauses shrink too. Call when the graph
-    is built."""
-    import gc
-
-    gc.collect()
-    gc.freeze()
 
 
 def log_up(node) -> None:
