@@ -44,10 +44,16 @@ class StandInSlave:
         if index == cia402.OD_MODES_OF_OPERATION:
             self.mode = struct.unpack("<b", data)[0]
 
-    def _fprd(self, address, size):
+    def state_check(self, state, timeout):
+        return self.state
+
+    def write_state(self):
+        pass
+
+    def _fprd(self, address, size, timeout_us=2000):
         return self.registers[address][:size]
 
-    def _fpwr(self, address, data):
+    def _fpwr(self, address, data, timeout_us=2000):
         self.registers[address] = bytes(data)
 
     def cycle(self):
@@ -167,6 +173,112 @@ def test_a_slave_with_another_identity_is_refused_before_anything_is_mapped(wher
                                          r"0x00000EBE product 0x00001234 does not match"):
         m.configure()
     assert m.master.state != 8                   # never reached OP
+
+
+class WkcError(Exception):
+    """pysoem's: no frame came back with a working counter."""
+
+
+class SdoError(Exception):
+    """pysoem's: the slave answered with an SDO abort."""
+
+    abort_code = 0x06090030
+
+
+def _flaky(mod, seed: int, abort_at: tuple[int, int] | None = None):
+    """Every slave's SDO and register accesses go unanswered 0-3 times (random) before each
+    answer; with `abort_at` (slave, index), that object's write is answered with an abort."""
+    rng = np.random.default_rng(seed)
+    calls = {"unanswered": 0, "aborts": 0}
+
+    def unanswered(slave):
+        if slave.misses_left is None:
+            slave.misses_left = int(rng.integers(0, 4))
+        if slave.misses_left:
+            slave.misses_left -= 1
+            calls["unanswered"] += 1
+            raise WkcError()
+        slave.misses_left = None
+
+    class Flaky(StandInSlave):
+        misses_left = None
+
+        def sdo_read(self, index, sub):
+            unanswered(self)
+            return super().sdo_read(index, sub)
+
+        def sdo_write(self, index, sub, data):
+            unanswered(self)
+            if abort_at == (self.pos, index):
+                calls["aborts"] += 1
+                raise SdoError()
+            super().sdo_write(index, sub, data)
+
+        def _fprd(self, address, size, timeout_us=2000):
+            assert timeout_us >= 20_000
+            unanswered(self)
+            return super()._fprd(address, size)
+
+        def _fpwr(self, address, data, timeout_us=2000):
+            assert timeout_us >= 20_000
+            unanswered(self)
+            super()._fpwr(address, data)
+
+    orig = mod.Master.config_init
+
+    def config_init(self):
+        n = orig(self)
+        self.slaves = [Flaky(k) for k in range(n)]
+        for k, sl in enumerate(self.slaves):
+            sl.pos = k
+        return n
+    mod.Master.config_init = config_init
+    return calls
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_configuration_repeats_unanswered_accesses_and_ends_as_without_them(seed):
+    """Invariant: accesses that go unanswered a few times are repeated until answered, and
+    the configuration written is what it is without them."""
+    clean = EtherCatMaster("eth0", pysoem_module=stand_in_pysoem(), identity=IDENTITY)
+    clean.configure()
+    mod = stand_in_pysoem()
+    calls = _flaky(mod, seed)
+    m = EtherCatMaster("eth0", pysoem_module=mod, identity=IDENTITY)
+    m.configure()
+    assert m.config_repeats == calls["unanswered"] > 0
+    for a, b in zip(clean.master.slaves, m.master.slaves, strict=True):
+        assert a.sdo_writes == b.sdo_writes and a.registers == b.registers
+    assert m.configured_watchdog_s == clean.configured_watchdog_s
+
+
+def test_a_slave_that_never_answers_stops_the_configuration_after_one_more_start():
+    mod = stand_in_pysoem()
+    _flaky(mod, 0)
+    orig = mod.Master.config_init
+
+    def config_init(self):
+        n = orig(self)
+        def silent(*_a, **_k):
+            raise WkcError()
+        self.slaves[6].sdo_read = silent
+        return n
+    mod.Master.config_init = config_init
+    m = EtherCatMaster("eth0", pysoem_module=mod, identity=IDENTITY, joint_names=[f"j{k}" for k in range(N_JOINTS)])
+    who = r"EtherCAT slave 6, j6 'ebert-drive-6': SDO read 0x1000:0 failed: no answer for 0\.5 s"
+    with pytest.raises(DriveError, match=rf"^{who} \(started again after: {who}\)$"):
+        m.configure()
+    assert m.config_restarts == 1
+
+
+def test_an_sdo_abort_is_not_repeated_and_stops_the_configuration_naming_it():
+    mod = stand_in_pysoem()
+    calls = _flaky(mod, 0, abort_at=(6, 0x605A))
+    m = EtherCatMaster("eth0", pysoem_module=mod, identity=IDENTITY, joint_names=[f"j{k}" for k in range(N_JOINTS)])
+    with pytest.raises(DriveError, match=r"^EtherCAT slave 6, j6 'ebert-drive-6': SDO write 0x605A:0 failed: "
+                                         r"abort 0x06090030$"):
+        m.configure()
+    assert calls["aborts"] == 1 and m.config_restarts == 0
 
 
 def test_cyclic_enable_and_position_exchange():

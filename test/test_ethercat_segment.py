@@ -3,6 +3,7 @@ in another process on a veth pair inside a network namespace each test creates a
 
 Skipped, with the reason printed, where namespaces or raw sockets are not available (not root,
 no iproute2, no pysoem)."""
+import copy
 import os
 import struct
 import subprocess
@@ -122,6 +123,48 @@ def test_cycle_enables_the_drives_and_tracks_targets_with_the_working_counter_ch
         m.close()
 
 
+@pytest.mark.parametrize("register, after, what", [(0x1000, 40, "a mailbox request"),
+                                                   (0x0420, 5, "the SM watchdog time"),
+                                                   (0x0120, 12, "the last slave's PRE-OP request"),
+                                                   (0x0120, 13, "the first slave's SAFE-OP request")])
+def test_configuration_outlasts_a_deaf_spell_of_the_slaves(segment, register, after, what):
+    """No frame answered for 60 ms from the `after`-th write of `what` on: longer than SOEM's
+    own repeats of one datagram (2-6 ms) and its wait for an empty mailbox (20 ms), so the
+    master repeats the unanswered access, or the state request, itself; the sync-manager and
+    FMMU writes SOEM sends after a SAFE-OP request without checking them are lost with it, so
+    that case starts the configuration once more."""
+    m = _master(segment)
+    segment.deaf(register, after=after, ms=60)
+    try:
+        m.configure()
+        st = segment.status()
+        assert st["ignored_frames"] > 0, st
+        assert m.config_repeats > 0
+        assert m.config_restarts == (1 if (register, after) == (0x0120, 13) else 0)
+        assert [s["al_state"] for s in st["slaves"]] == ["SAFE-OP"] * N_JOINTS
+        assert all(s["rx_map"] == [f"0x{e:08X}" for e in RXPDO_ENTRIES] and s["watchdog_ms"] == pytest.approx(100.0)
+                   for s in st["slaves"])
+    finally:
+        m.close()
+
+
+def test_configuration_starts_again_after_an_access_given_up(segment):
+    """Deaf for 0.8 s: one access goes unanswered past the master's patience (0.5 s); the
+    configuration starts once more from INIT and completes. (A segment deaf for good: SOEM's
+    own PDO-assignment reads of every remaining slave wait 700 ms each before the master can
+    give up, about a minute; that case is tested at the pysoem boundary, test_ethercat.py.)"""
+    m = _master(segment)
+    segment.deaf(0x1000, after=40, ms=800)
+    try:
+        m.configure()
+        assert m.config_restarts == 1 and m.config_repeats > 0
+        st = segment.status()
+        assert st["ignored_frames"] > 0
+        assert [s["al_state"] for s in st["slaves"]] == ["SAFE-OP"] * N_JOINTS
+    finally:
+        m.close()
+
+
 def test_a_slave_whose_identity_differs_is_refused_and_nothing_is_enabled():
     ident = dict(SETTINGS["ethercat"]["identity"], product_code=0x00402999)
     try:
@@ -193,14 +236,27 @@ def test_namespace_is_deleted_after_use_and_after_a_failure():
 
 # ---- faults on the real path: the bridge reaches its safe state with the cause named ----------
 
+# The shipped values, but for two timeouts: 10 ms of unanswered frames is a fault on the robot;
+# on this virtual machine the SCHED_FIFO emulator was seen to stall 10-31 ms before any fault
+# was injected. Here the master waits as long as the slaves' SM watchdog (100 ms: a longer
+# stall trips the slaves, which the tests would then see as a fault anyway), and the bridge's
+# own timeout for drive feedback and sensor frames (50 ms) is longer still, 150 ms, so that a
+# bus fault is named by the master first, as on the robot.
+FAULT_SETTINGS = copy.deepcopy(SETTINGS)
+FAULT_SETTINGS["ethercat"]["working_counter_timeout"] = SETTINGS["ethercat"]["sm_watchdog"]
+FAULT_SETTINGS["safety"]["sensor_timeout"] = 1.5 * SETTINGS["ethercat"]["sm_watchdog"]
+
 CAUSES = {
     "link_down": r"EtherCAT: (no frame returned for \d+ cycles .*; )?link no carrier on ecat0",
     "emulator_killed": r"EtherCAT: (no frame returned .*; )?no slave answers on ecat0 \(link up\)",
     "slave_to_safe_op_with_al_code": r"EtherCAT slave 4, fl_hip .* in SAFE-OP \+ ERROR, AL status code 0x001A "
                                      r"\(synchronization error\)",
     "slave_to_safe_op": r"EtherCAT slave 9, hl_shoulder .* in SAFE-OP$",
+    # the slave that dropped out of process data trips its own SM watchdog as long after as the
+    # master's timeout here: the master's diagnosis then names it
     "working_counter_mismatch": (r"EtherCAT: working counter 33 != expected 36 for \d+ cycles .*; "
-                                 r"every slave reports OP"),
+                                 r"(every slave reports OP|EtherCAT slave 7, hr_hip .* in SAFE-OP \+ ERROR, "
+                                 r"AL status code 0x001B \(sync manager watchdog\))$"),
 }
 
 
@@ -211,7 +267,7 @@ def test_fault_brings_the_bridge_to_its_safe_state_with_the_cause_named(fault):
     from ebert_control.bench.ecat_faults import FAULTS, run_fault
 
     assert set(CAUSES) == set(FAULTS)
-    r = run_fault(fault, SETTINGS)
+    r = run_fault(fault, FAULT_SETTINGS)
     assert any(e.startswith("safe hold") for e in r["events"]), r["events"]
     # disabled, or (drives the master no longer hears) the error state naming every one of them
     assert r["bridge_mode"] == "disabled" or all(n in r["bridge_error"] for n in r["joints"]), r["bridge_error"]
@@ -228,13 +284,14 @@ def test_fault_brings_the_bridge_to_its_safe_state_with_the_cause_named(fault):
     if fault == "link_down":
         assert all(d["al_code"] == 0x001B and d["watchdog_expiries"] == 1 for d in r["drives"])
     print(f"{fault}: safe hold after {r['ms_to_safe_hold']:.0f} ms, "
-          f"{r['bridge_mode']} after {r['ms_to_disabled']:.0f} ms: {r['cause']}", file=sys.stderr)
+          f"{r['bridge_mode']} after {r['ms_to_disabled']:.0f} ms: {r['cause']}; emulator {r['emulator']}",
+          file=sys.stderr)
 
 
 def test_bridge_process_killed_the_slaves_watchdog_drops_outputs_and_the_drives_quick_stop():
     from ebert_control.bench.ecat_faults import run_bridge_killed
 
-    r = run_bridge_killed(SETTINGS)
+    r = run_bridge_killed(FAULT_SETTINGS)
     assert all(s["al_state"] == "SAFE-OP" and s["al_error"] and s["al_code"] == 0x001B for s in r["slaves"])
     assert all(s["drive"] == "switch on disabled" for s in r["slaves"])
     assert (len(r["ms_to_watchdog_expiry"]) == len(r["ms_to_quick_stop"]) == len(r["ms_to_disabled"])
@@ -249,9 +306,9 @@ def test_bridge_process_killed_the_slaves_watchdog_drops_outputs_and_the_drives_
 @pytest.mark.ros_graph
 def test_ebert_up_composed_runs_mode_3_on_the_emulated_segment_and_cleans_up(tmp_path):
     """The whole composed graph at normal priority on this shared 2-core machine, where other
-    engineers' runs load it: the slaves' SM watchdog (100 ms) and the sensor timeout (50 ms)
-    are widened to 0.5 s and 0.2 s here (EBERT_CONFIG_DIR), so that a scheduling stall of the
-    graph is not taken for a fault; the fault tests above keep the shipped values."""
+    engineers' runs load it: the slaves' SM watchdog (100 ms), the master's bus timeout (10 ms)
+    and the sensor timeout (50 ms) are widened to 0.5 s, 0.2 s and 0.2 s here (EBERT_CONFIG_DIR),
+    so that a scheduling stall of the graph is not taken for a fault."""
     import shutil
 
     import yaml
@@ -260,6 +317,7 @@ def test_ebert_up_composed_runs_mode_3_on_the_emulated_segment_and_cleans_up(tmp
     shutil.copytree(Path(config.__file__).resolve().parent.parent / "config", cfg)
     bridge = yaml.safe_load((cfg / "bridge.yaml").read_text())
     bridge["ethercat"]["sm_watchdog"] = 0.5
+    bridge["ethercat"]["working_counter_timeout"] = 0.2
     bridge["safety"]["sensor_timeout"] = 0.2
     (cfg / "bridge.yaml").write_text(yaml.safe_dump(bridge, sort_keys=False))
     proc = subprocess.Popen([sys.executable, "-m", "ebert_control.cli.up", "--transport", "ethercat",

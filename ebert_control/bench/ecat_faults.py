@@ -75,11 +75,16 @@ def _cycle_until(bridge, seconds: float, until, what: str) -> float:
 
 def active_bridge(seg, settings):
     bridge = _bridge(seg, settings)
-    cycle_until(bridge, 5.0, lambda b: b._have_sample, "first sensor-board sample")
-    ok, why = bridge.request_enable()
-    if not ok:
-        raise AssertionError(f"enable refused: {why}")
-    cycle_until(bridge, 5.0, lambda b: b.state.value == "active", "drives enabled")
+    try:
+        cycle_until(bridge, 5.0, lambda b: b._have_sample, "first sensor-board sample")
+        ok, why = bridge.request_enable()
+        if not ok:
+            raise AssertionError(f"enable refused: {why}")
+        cycle_until(bridge, 5.0, lambda b: b.state.value == "active", "drives enabled")
+    except AssertionError as exc:
+        st = seg.status()
+        raise AssertionError(f"{exc}; emulator {seg.scheduling}, longest loop gap {st['max_loop_gap_ms']} ms, "
+                             f"{st['loop_gaps_over_5ms']} gaps over 5 ms") from None
     return bridge
 
 
@@ -90,10 +95,11 @@ the drives it cannot confirm disabled) and the emulated drives' final states (No
 process is gone)."""
     from .. import config
     from ..drives.ecat_segment import EmulatedSegment
+    from ..realtime import frozen_heap
 
     settings = settings or config.load("bridge")
     what, inject = FAULTS[name]
-    with EmulatedSegment() as seg:
+    with frozen_heap(), EmulatedSegment() as seg:       # the bridge node's heap is frozen once built
         bridge = active_bridge(seg, settings)
         try:
             t0 = time.monotonic()
@@ -103,12 +109,15 @@ process is gone)."""
             t_off = cycle_until(bridge, 5.0, lambda b: b.state.value in ("disabled", "error"),
                                 "bridge disabled (or in error naming the drives)")
             drives = None
+            emulator = {"scheduling": seg.scheduling}
             if name != "emulator_killed":
                 st = seg.wait_status(lambda st: all(s["drive"] == "switch on disabled" for s in st["slaves"]),
                                      3.0, "every drive disabled")
                 drives = [{k: s[k] for k in ("al_state", "al_error", "al_code", "drive", "watchdog_expiries")}
                           for s in st["slaves"]]
+                emulator.update(max_loop_gap_ms=st["max_loop_gap_ms"], loop_gaps_over_5ms=st["loop_gaps_over_5ms"])
             return {"fault": name, "what": what, "cause": bridge.cause, "bridge_mode": bridge.state.value,
+                    "emulator": emulator,
                     "bridge_error": bridge.error, "joints": list(bridge.names),
                     "ms_to_safe_hold": 1e3 * (t_hold - t0), "ms_to_disabled": 1e3 * (t_off - t0),
                     "drives": drives, "events": list(bridge.events)}
@@ -124,13 +133,14 @@ settings = json.loads(sys.argv[1])
 from ebert_control.boards.serial_link import BoardReader
 from ebert_control.bridge.core import Bridge
 from ebert_control.drives.ethercat import EtherCatMaster
-from ebert_control.realtime import fifo
+from ebert_control.realtime import fifo, freeze_heap
 from ebert_control.robot import default
 fifo(20).__enter__()                                # as the robot's bridge runs (where permitted)
 robot = default()
 m = EtherCatMaster.from_settings(settings["ethercat"], 1000, list(robot.joint_names))
 m.configure()
 b = Bridge(robot, settings, m, BoardReader(settings["sensor_board"]["port"], 2000000))
+freeze_heap()                                       # as the bridge node, once built
 nxt = t0 = time.monotonic(); said = False; start = None
 while True:
     b.cycle()

@@ -8,16 +8,21 @@ from the host's network namespace: `EtherCatMaster(netns=...)` creates its socke
 namespace and nothing else of its process moves there.
 
 The emulator process (SCHED_FIFO priority 10 by default: it stands in for hardware, which the
-host's scheduler does not delay; about a quarter of a core at 1 kHz) answers the frames
-(AF_PACKET, ethertype 0x88A4) as twelve slaves (drives/ecat_slaves.py), hosts the sensor
-board on a pseudo-terminal (the bridge opens it as the real board's port) and takes JSON
-commands on stdin (status, fault injection); it prints
-JSON lines on stdout: `ready` with the board's port, `event` lines (state changes, watchdog
-expiries), `status` answers. It exits when its stdin closes.
+host's scheduler does not delay; about a quarter of a core at 1 kHz; its heap frozen once
+built, so that no full collection pauses it) answers the frames (AF_PACKET, ethertype 0x88A4)
+as twelve slaves (drives/ecat_slaves.py), hosts the sensor board on a pseudo-terminal (the
+bridge opens it as the real board's port) and takes JSON commands on stdin (status, fault
+injection: al_fault, pd_fault, drive_fault, deaf); it prints JSON lines on stdout: `ready`
+with the scheduling it got, `event` lines (state changes, watchdog expiries), `status`
+answers (with its longest loop gap and the frames a deaf spell left unanswered). Its stderr
+is read continuously (the last lines kept for error messages). It exits when its stdin closes.
+While the segment runs, one SCHED_IDLE spinner per CPU keeps the CPUs out of idle
+(`keep_awake`, see _keep_awake).
 """
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import os
 import select
@@ -105,8 +110,58 @@ def _open_board_pty() -> tuple[int, int, str]:
 
 # ---- the emulator process ---------------------------------------------------------------------
 
+class _Wire:
+    """What happens on the emulator's end of the cable besides the slaves: an injected deaf
+    spell (no frame answered for a while, as when a cable is disturbed or the slaves' host
+    stalls) and the emulator loop's own gaps, which show when this process was not scheduled."""
+
+    GAP = 0.005                                      # s: a loop iteration this long apart is counted
+
+    def __init__(self):
+        self.armed: tuple[int, int, float] | None = None     # (register, countdown, seconds)
+        self.deaf_until = 0.0
+        self.ignored = 0
+        self.max_gap = 0.0
+        self.gaps = 0
+        self._last = None
+
+    def arm(self, register: int, after: int, seconds: float) -> None:
+        """The `after`-th FPWR to `register` from now on, and every frame for `seconds` from it,
+        go unanswered."""
+        if after < 1 or seconds <= 0:
+            raise ValueError(f"deaf: after {after} and ms {seconds * 1e3:g} must be positive")
+        self.armed = (register, after, seconds)
+
+    def deaf(self, frame: bytes, now: float) -> bool:
+        if self.armed is not None:
+            from .ecat_slaves import Segment
+
+            register, left, seconds = self.armed
+            if Segment.first_write_to(frame) == register:
+                left -= 1
+                self.armed = None if left == 0 else (register, left, seconds)
+                if left == 0:
+                    self.deaf_until = now + seconds
+        if now < self.deaf_until:
+            self.ignored += 1
+            return True
+        return False
+
+    def loop(self, now: float) -> None:
+        if self._last is not None:
+            gap = now - self._last
+            self.max_gap = max(self.max_gap, gap)
+            self.gaps += gap >= self.GAP
+        self._last = now
+
+    def status(self) -> dict:
+        return {"ignored_frames": self.ignored, "max_loop_gap_ms": round(self.max_gap * 1e3, 2),
+                "loop_gaps_over_5ms": self.gaps}
+
+
 def serve(args) -> int:
     from ..plants import make_plant
+    from ..realtime import freeze_heap
     from ..robot import default
     from .ecat_slaves import ETHERTYPE, Segment
 
@@ -117,13 +172,15 @@ def serve(args) -> int:
     board = _Board(args.board_fd, args.board_slave_fd)
     identity = {"vendor_id": args.vendor_id, "product_code": args.product_code, "revision": args.revision}
     seg = Segment(robot, make_plant(args.plant, robot), identity, args.slaves, board=board)
+    wire = _Wire()
     out = sys.stdout
 
     def emit(obj) -> None:
         out.write(json.dumps(obj) + "\n")
         out.flush()
 
-    emit({"ready": True, "pid": os.getpid(), "ifname": args.ifname})
+    freeze_heap()                                    # hardware does not pause to collect garbage
+    emit({"ready": True, "pid": os.getpid(), "ifname": args.ifname, "scheduling": args.scheduling})
     stdin = sys.stdin.fileno()
     os.set_blocking(stdin, False)
     pending = b""
@@ -131,6 +188,7 @@ def serve(args) -> int:
     while True:
         r, _, _ = select.select(fds, [], [], 0.0005)
         now = time.monotonic()
+        wire.loop(now)
         if sock in r:
             while True:
                 try:
@@ -139,7 +197,7 @@ def serve(args) -> int:
                     break
                 except OSError:
                     break                            # the link went down: nothing arrives
-                if addr[2] == socket.PACKET_OUTGOING:
+                if addr[2] == socket.PACKET_OUTGOING or wire.deaf(data, now):
                     continue
                 reply = seg.process(bytearray(data), now)
                 if reply is not None:
@@ -159,18 +217,24 @@ def serve(args) -> int:
             while b"\n" in pending:
                 line, pending = pending.split(b"\n", 1)
                 if line.strip():
-                    emit(_command(seg, json.loads(line)))
+                    emit(_command(seg, wire, json.loads(line)))
         seg.tick(now)
         for ev in seg.drain_events():
             emit({"event": ev, "t": now})
 
 
-def _command(seg, cmd: dict) -> dict:
+def _command(seg, wire: _Wire, cmd: dict) -> dict:
     from .ecat_slaves import AL_STATES, _al_name
 
     kind = cmd.get("cmd")
     if kind == "status":
-        return {"status": seg.status(), "id": cmd.get("id")}
+        return {"status": dict(seg.status(), **wire.status()), "id": cmd.get("id")}
+    if kind == "deaf":
+        try:
+            wire.arm(int(cmd["register"]), int(cmd.get("after", 1)), float(cmd["ms"]) / 1e3)
+        except (KeyError, ValueError) as exc:
+            return {"error": f"deaf: {exc}", "id": cmd.get("id")}
+        return {"ok": kind, "id": cmd.get("id")}
     slave = seg.slaves[int(cmd["slave"])]
     if kind == "al_fault":                           # the slave leaves its state by itself
         state = {_al_name(s): s for s in AL_STATES}[cmd.get("state", "SAFE-OP")]
@@ -198,23 +262,41 @@ def main(argv=None) -> int:
                    help="SCHED_FIFO priority of this process (0: normal scheduling)")
     args = p.parse_args(argv)
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+    args.scheduling = "normal"
     if args.rt_priority:
         # The emulator stands in for hardware, which the host's scheduler does not delay.
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.rt_priority))
+            args.scheduling = f"SCHED_FIFO {args.rt_priority}"
         except OSError as exc:
-            print(f"ecat_segment: SCHED_FIFO {args.rt_priority} refused ({exc.strerror}): normal scheduling",
-                  file=sys.stderr)
+            args.scheduling = f"normal (SCHED_FIFO {args.rt_priority} refused: {exc.strerror})"
     return serve(args)
 
 
 # ---- the host side ----------------------------------------------------------------------------
 
+# Spins at SCHED_IDLE on one CPU (argv[1]) until killed or until its parent is gone.
+KEEP_AWAKE = ("import os, sys\nparent = os.getppid()\nos.sched_setaffinity(0, {int(sys.argv[1])})\n"
+              "os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))\n"
+              "while os.getppid() == parent:\n    for _ in range(100000):\n        pass\n")
+
+
+def _keep_awake() -> list[subprocess.Popen]:
+    """One SCHED_IDLE spinner per CPU this process may use, so that no CPU halts while the
+    slaves run. On a virtual machine a halted vCPU wakes late: an idle 2-vCPU VM here woke the
+    SCHED_FIFO emulator 3-23 ms late about twice a second, which the master sees as frames
+    lost; with the spinners, about once in ten seconds. A SCHED_IDLE thread yields to any
+    other thread at once, so the spinners take only time nothing else wants."""
+    return [subprocess.Popen([sys.executable, "-c", KEEP_AWAKE, str(cpu)], stdin=subprocess.DEVNULL,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            for cpu in sorted(os.sched_getaffinity(0))]
+
+
 class EmulatedSegment:
     """Namespace + veth pair + emulator process; a context manager that always cleans up."""
 
     def __init__(self, slaves: int = N_JOINTS, identity: dict | None = None, plant: str = "rigid",
-                 ready_timeout: float = 30.0, rt_priority: int = 10):
+                 ready_timeout: float = 30.0, rt_priority: int = 10, keep_awake: bool = True):
         from .. import config
 
         why = unavailable_reason()
@@ -226,6 +308,10 @@ class EmulatedSegment:
         self.plant = plant
         self.ready_timeout = ready_timeout
         self.rt_priority = rt_priority
+        self.keep_awake = keep_awake
+        self.scheduling = ""
+        self._awake: list[subprocess.Popen] = []
+        self._stderr: collections.deque[str] = collections.deque(maxlen=50)
         self.netns = f"ebert-ecat-{os.getpid()}-{uuid.uuid4().hex[:6]}"
         self.master_if, self.slave_if = MASTER_IF, SLAVE_IF
         self.proc: subprocess.Popen | None = None
@@ -272,6 +358,8 @@ class EmulatedSegment:
         for name in ("all", "default", self.master_if, self.slave_if):   # no IPv6 chatter on the segment
             subprocess.run(["ip", "netns", "exec", self.netns, "sysctl", "-q", "-w",
                             f"net.ipv6.conf.{name}.disable_ipv6=1"], capture_output=True, timeout=10)
+        if self.keep_awake:
+            self._awake = _keep_awake()
         self.start_emulator()
 
     def start_emulator(self) -> None:
@@ -308,13 +396,32 @@ class EmulatedSegment:
                         self._cv.notify_all()
             got.set()
 
+        def drain(proc=self.proc, tail=self._stderr):
+            for line in proc.stderr:                 # never left to fill the pipe and block the slaves
+                tail.append(line.rstrip("\n"))
+
         threading.Thread(target=reader, daemon=True, name="ecat-segment-reader").start()
+        drain_thread = threading.Thread(target=drain, daemon=True, name="ecat-segment-stderr")
+        drain_thread.start()
         if not got.wait(self.ready_timeout) or not ready:
-            err = self.proc.stderr.read() if self.proc.poll() is not None else "(still starting)"
+            if self.proc.poll() is not None:
+                drain_thread.join(2.0)
+                err = "\n".join(self._stderr)
+            else:
+                err = "(still starting)"
             raise SegmentUnavailable(f"the slave emulator did not start: {err.strip()[-500:]}")
         self.pid = ready["pid"]
+        self.scheduling = ready.get("scheduling", "")
+
+    def stderr_tail(self) -> str:
+        """The emulator's last lines on stderr."""
+        return "\n".join(self._stderr)
 
     def close(self) -> None:
+        for proc in self._awake:
+            proc.kill()
+            proc.wait()
+        self._awake = []
         if self.proc is not None and self.proc.poll() is None:
             self.proc.kill()
             try:
@@ -381,6 +488,13 @@ class EmulatedSegment:
             time.sleep(0.01)
             st = self.status()
         return st
+
+    def deaf(self, register: int, after: int = 1, ms: float = 50.0) -> None:
+        """From the `after`-th FPWR to `register` on (0x1000: a mailbox request; 0x0420: the SM
+        watchdog time), no frame is answered for `ms`."""
+        reply = self.command(cmd="deaf", register=register, after=after, ms=ms)
+        if "error" in reply:
+            raise ValueError(reply["error"])
 
     def set_link(self, up: bool, which: str | None = None) -> None:
         _ip("-n", self.netns, "link", "set", which or self.slave_if, "up" if up else "down")

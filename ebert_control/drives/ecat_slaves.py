@@ -748,6 +748,13 @@ class Segment:
             self.step(now)
 
     # ---- frames ---------------------------------------------------------------------------------
+    @staticmethod
+    def first_write_to(frame: bytes | bytearray) -> int | None:
+        """The register address of the frame's first datagram when it is an FPWR, else None."""
+        if len(frame) < 22 or frame[12] != 0x88 or frame[13] != 0xA4 or frame[16] != FPWR:
+            return None
+        return struct.unpack_from("<H", frame, 20)[0]
+
     def process(self, frame: bytearray, now: float) -> bytearray | None:
         """Pass one Ethernet frame (from the destination MAC on) through the line; returns it
         as the last slave sends it back, or None when it is not an EtherCAT frame."""

@@ -11,6 +11,15 @@ CoE identity (0x1018) checked, PDO mapping 0x1600/0x1A00 written (disable, entri
 assignment 0x1C12/0x1C13, mode of operation CSP, abort connection option 0x6007 and quick
 stop option 0x605A, each read back and compared; the sync-manager watchdog time (ESC 0x0420
 in units of the divider 0x0400) written and read back -> SAFE-OP -> one cycle of outputs.
+An access that gets no answer (SOEM's WkcError: the frame was lost or not answered within
+SOEM's own repeats of 2-20 ms) is repeated for CONFIG_PATIENCE before the configuration stops
+naming it; an answer, an SDO abort included, is never repeated. A state request (PRE-OP per
+slave before its configuration, SAFE-OP for all after the mapping) is repeated while the
+state is not reached, for as long. A configuration that failed for want of answers anyway
+(SOEM's own writes of sync managers and FMMUs are not checked: a frame lost among them shows
+as a slave missing from SAFE-OP or from the first process-data frame) starts once more from
+INIT; a refusal does not. The register accesses wait
+for SOEM's EC_TIMEOUTSAFE (20 ms) each instead of pysoem's default 2 ms.
 The first cycle requests OP (so a pause between configuration and the cycle cannot trip the
 slaves' watchdogs); the states are read every cycle until all slaves are in OP (OP_TIMEOUT).
 A slave that differs from the configuration stops the configuration with its position, joint
@@ -75,6 +84,8 @@ _CLONE_NEWNET = 0x40000000
 _SIOCGIFFLAGS = 0x8913
 _IFF_UP, _IFF_RUNNING = 0x1, 0x40
 OP_TIMEOUT = 1.0          # s from the OP request to every slave in OP
+CONFIG_PATIENCE = 0.5     # s an unanswered configuration access is repeated
+REGISTER_TIMEOUT_US = 20_000   # per register access during configuration (SOEM's EC_TIMEOUTSAFE)
 _STATE_OF: dict = {}      # statusword -> CiA 402 state, filled as words are seen
 # The process images of drives/pdo.py (ECAT_RX, ECAT_TX) as packed numpy records
 _RX_DTYPE = np.dtype([("controlword", "<u2"), ("position", "<i4"), ("velocity", "<i4"), ("torque", "<i2"),
@@ -167,6 +178,9 @@ class EtherCatMaster(DriveInterface):
         self._config_errors: dict[int, str] = {}
         self._link = None
         self.configured_watchdog_s: list[float] = []
+        self.config_repeats = 0                  # unanswered configuration accesses repeated
+        self.config_restarts = 0                 # configurations started again for want of answers
+        self._unanswered_slaves: set[int] = set()
         self.cycles = 0
 
     @classmethod
@@ -189,17 +203,30 @@ class EtherCatMaster(DriveInterface):
         return f"EtherCAT slave {pos}{joint}{name}"
 
     # ---- configuration ----------------------------------------------------------------------------
+    def _patiently(self, access):
+        """access(), repeated while it gets no answer (WkcError) for up to CONFIG_PATIENCE."""
+        start = time.monotonic()
+        while True:
+            try:
+                return access()
+            except Exception as exc:
+                if not _unanswered(exc):
+                    raise
+                if time.monotonic() - start >= CONFIG_PATIENCE:
+                    raise _Unanswered(f"no answer for {CONFIG_PATIENCE:g} s") from None
+                self.config_repeats += 1
+
     def _sdo_write(self, pos: int, index: int, sub: int, data: bytes) -> None:
         try:
-            self.master.slaves[pos].sdo_write(index, sub, data)
+            self._patiently(lambda: self.master.slaves[pos].sdo_write(index, sub, data))
         except Exception as exc:  # noqa: BLE001 - pysoem: SdoError (abort code), WkcError, MailboxError, PacketError
-            raise DriveError(f"{self._who(pos)}: SDO write 0x{index:04X}:{sub} failed: {_sdo_reason(exc)}") from None
+            raise _failure(exc)(f"{self._who(pos)}: SDO write 0x{index:04X}:{sub} failed: {_sdo_reason(exc)}") from None
 
     def _sdo_read(self, pos: int, index: int, sub: int, fmt: str):
         try:
-            raw = self.master.slaves[pos].sdo_read(index, sub)
+            raw = self._patiently(lambda: self.master.slaves[pos].sdo_read(index, sub))
         except Exception as exc:  # noqa: BLE001 - pysoem's errors, as for the write
-            raise DriveError(f"{self._who(pos)}: SDO read 0x{index:04X}:{sub} failed: {_sdo_reason(exc)}") from None
+            raise _failure(exc)(f"{self._who(pos)}: SDO read 0x{index:04X}:{sub} failed: {_sdo_reason(exc)}") from None
         size = struct.calcsize(fmt)
         if len(raw) < size:
             raise DriveError(f"{self._who(pos)}: 0x{index:04X}:{sub} answered {len(raw)} bytes, expected {size}")
@@ -221,8 +248,29 @@ class EtherCatMaster(DriveInterface):
                              f"does not match the configured vendor_id 0x{want['vendor_id']:08X} "
                              f"product_code 0x{want['product_code']:08X}: refused")
 
+    def _in_state(self, slave, state: int, request) -> bool:
+        """Whether `slave` (one, or the master for all) reaches `state`, requesting it again
+        while it does not for up to CONFIG_PATIENCE: SOEM sends each state request once and
+        does not look at its working counter, so a request lost on the wire is lost for good."""
+        start = time.monotonic()
+        while slave.state_check(state, 50_000) & 0x0F != state:
+            if time.monotonic() - start >= CONFIG_PATIENCE:
+                return False
+            self.config_repeats += 1
+            request()
+        return True
+
     def _configure_slave(self, pos: int) -> None:
         """PRE-OP configuration of one slave (SOEM calls it from config_map)."""
+        slave = self.master.slaves[pos]
+
+        def preop():
+            slave.state = PREOP
+            slave.write_state()
+
+        if not self._in_state(slave, PREOP, preop):
+            raise _Lost(f"{self._who(pos)}: not in PRE-OP for the configuration: {state_name(slave.state)}"
+                             + (f", {al_code_text(slave.al_status)}" if slave.al_status else ""))
         dev = self._sdo_read(pos, cia402.OD_DEVICE_TYPE, 0, "<I")
         if dev & 0xFFFF != cia402.DEVICE_TYPE_SERVO & 0xFFFF:
             raise DriveError(f"{self._who(pos)}: device type 0x{dev:08X} is not CiA 402")
@@ -256,17 +304,20 @@ class EtherCatMaster(DriveInterface):
     def _set_watchdog(self, pos: int) -> None:
         """SM watchdog time (0x0420) in units of the watchdog divider (0x0400): (div + 2) x 40 ns."""
         slave = self.master.slaves[pos]
+        t = REGISTER_TIMEOUT_US
         try:
-            div = struct.unpack("<H", slave._fprd(REG_WD_DIV, 2))[0]
+            div = struct.unpack("<H", self._patiently(lambda: slave._fprd(REG_WD_DIV, 2, t)))[0]
             unit = (div + 2) * 40e-9
             ticks = int(round(self.sm_watchdog / unit))
             if not 1 <= ticks <= 0xFFFF:
                 raise DriveError(f"{self._who(pos)}: SM watchdog {self.sm_watchdog} s is outside 1..65535 "
                                  f"units of {unit * 1e6:.1f} us (divider {div})")
-            slave._fpwr(REG_WD_SM, struct.pack("<H", ticks))
-            back = struct.unpack("<H", slave._fprd(REG_WD_SM, 2))[0]
+            self._patiently(lambda: slave._fpwr(REG_WD_SM, struct.pack("<H", ticks), t))
+            back = struct.unpack("<H", self._patiently(lambda: slave._fprd(REG_WD_SM, 2, t)))[0]
         except DriveError:
             raise
+        except _Unanswered as exc:
+            raise _Lost(f"{self._who(pos)}: SM watchdog registers 0x0400/0x0420: {exc}") from None
         except Exception as exc:  # noqa: BLE001 - any failure of the register access is the slave's
             raise DriveError(f"{self._who(pos)}: SM watchdog registers 0x0400/0x0420: {exc!r}") from None
         if back != ticks:
@@ -274,10 +325,16 @@ class EtherCatMaster(DriveInterface):
         self.configured_watchdog_s.append(back * unit)
 
     def _config_func(self, pos: int) -> None:
+        if self._config_errors:
+            # SOEM calls this for every slave even after one failed; the configuration stops
+            # at the first (the others would each wait CONFIG_PATIENCE on a silent segment)
+            return
         try:
             self._configure_slave(pos)
         except DriveError as exc:
             self._config_errors[pos] = exc.cause
+            if isinstance(exc, _Lost):
+                self._unanswered_slaves.add(pos)
             raise
 
     def _open(self) -> None:
@@ -309,13 +366,32 @@ class EtherCatMaster(DriveInterface):
         return "up" if flags & _IFF_RUNNING else "no carrier"
 
     def configure(self) -> None:
+        """The configuration above; once more from the start (INIT, scan) when it failed for
+        want of answers: SOEM does not check every write of its own (sync managers, FMMUs),
+        so a frame lost among them shows only later, as a slave missing from SAFE-OP or from
+        the first process-data frame. A refusal (identity, SDO abort, a value read back
+        different) is not repeated."""
+        try:
+            self._configure_once()
+        except _Lost as first:
+            self.config_restarts += 1
+            self._close_master()
+            try:
+                self._configure_once()
+            except DriveError as second:
+                raise DriveError(f"{second.cause} (started again after: {first.cause})") from None
+
+    def _configure_once(self) -> None:
         soem = self.soem
+        self._config_errors = {}
+        self._unanswered_slaves: set[int] = set()
+        self.configured_watchdog_s = []
         self.master = soem.Master()
         self._open()
         found = self.master.config_init()
         if found != self.expected_slaves:
-            raise DriveError(f"EtherCAT: found {found if found > 0 else 'no'} slaves on {self.ifname}, "
-                             f"expected {self.expected_slaves}")
+            raise _Lost(f"EtherCAT: found {found if found > 0 else 'no'} slaves on {self.ifname}, "
+                        f"expected {self.expected_slaves}")
         for pos, slave in enumerate(self.master.slaves):
             if hasattr(slave, "man"):             # the identity in the slave's SII EEPROM
                 self._check_identity(pos, slave.man, slave.id, "SII")
@@ -329,20 +405,29 @@ class EtherCatMaster(DriveInterface):
                 raise DriveError(f"EtherCAT: mapping the process data failed: {exc}") from None
         if self._config_errors:
             pos = min(self._config_errors)
-            more = f" (and {len(self._config_errors) - 1} more slaves)" if len(self._config_errors) > 1 else ""
-            raise DriveError(self._config_errors[pos] + more)
-        if self.master.state_check(soem.SAFEOP_STATE, 50_000) != soem.SAFEOP_STATE:
-            raise DriveError("EtherCAT: slaves did not reach SAFE-OP: " + self._describe_states(SAFEOP))
+            raise (_Lost if pos in self._unanswered_slaves else DriveError)(self._config_errors[pos])
+        def safeop():
+            self.master.state = soem.SAFEOP_STATE
+            self.master.write_state()
+
+        if not self._in_state(self.master, soem.SAFEOP_STATE, safeop):
+            raise _Lost("EtherCAT: slaves did not reach SAFE-OP: " + self._describe_states(SAFEOP))
         for pos, slave in enumerate(self.master.slaves):
             if len(slave.output) != pdo.ECAT_RX.size or len(slave.input) != pdo.ECAT_TX.size:
                 raise DriveError(f"{self._who(pos)}: process image {len(slave.output)}/{len(slave.input)} "
                                  f"bytes, expected {pdo.ECAT_RX.size}/{pdo.ECAT_TX.size}")
             slave.output = pdo.pack_ecat_rx(int(cia402.Command.DISABLE_VOLTAGE), 0.0, 0.0, 0.0,
                                             int(cia402.OperationMode.CSP))
-        self.master.send_processdata()
-        if self.master.receive_processdata(20_000) != self.master.expected_wkc:
-            raise DriveError("EtherCAT: the first process-data frame in SAFE-OP came back with working counter "
-                             f"!= {self.master.expected_wkc}: " + self._describe_states(SAFEOP))
+        start = time.monotonic()
+        while True:                               # a frame lost or unanswered is sent again
+            self.master.send_processdata()
+            wkc = self.master.receive_processdata(20_000)
+            if wkc >= 0 or time.monotonic() - start >= CONFIG_PATIENCE:
+                break
+            self.config_repeats += 1
+        if wkc != self.master.expected_wkc:
+            raise _Lost(f"EtherCAT: the first process-data frame in SAFE-OP came back with working counter {wkc} "
+                        f"!= {self.master.expected_wkc}: " + self._describe_states(SAFEOP))
         # CSP: the target must equal the actual position before enabling
         self._read_inputs()
         # OP is requested by the first cycles, with outputs flowing: the slaves' SM watchdogs
@@ -508,7 +593,7 @@ class EtherCatMaster(DriveInterface):
         out, self._faults = self._faults, []
         return out
 
-    def close(self) -> None:
+    def _close_master(self) -> None:
         if self.master is not None:
             try:
                 self.master.state = self.soem.INIT_STATE
@@ -520,8 +605,30 @@ class EtherCatMaster(DriveInterface):
             self._link.close()
             self._link = None
 
+    def close(self) -> None:
+        self._close_master()
+
+
+class _Unanswered(Exception):
+    """A configuration access that got no answer for CONFIG_PATIENCE."""
+
+
+class _Lost(DriveError):
+    """The configuration failed for want of answers (not a refusal): worth one more start."""
+
+
+def _failure(exc: Exception) -> type[DriveError]:
+    return _Lost if isinstance(exc, _Unanswered) else DriveError
+
+
+def _unanswered(exc: Exception) -> bool:
+    """pysoem's WkcError: no frame came back, or none with a working counter (no slave took it)."""
+    return type(exc).__name__ == "WkcError"
+
 
 def _sdo_reason(exc: Exception) -> str:
+    if isinstance(exc, _Unanswered):
+        return str(exc)
     code = getattr(exc, "abort_code", None)
     desc = getattr(exc, "desc", None)
     if code is not None:
