@@ -5,7 +5,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -76,7 +75,11 @@ def test_one_kilohertz_for_10_s_loses_nothing(tmp_path):
         pub = subprocess.run([sys.executable, *PUBLISHER, "10"], capture_output=True, text=True, timeout=120)
         assert pub.returncode == 0, pub.stderr[-2000:]
         published = dict(kv.split("=") for kv in pub.stdout.split())
-        time.sleep(0.5)             # the recorder's queues drain (it reports no progress to wait on)
+        # the recorder has drained its queues: its metadata (rewritten with each chunk, at least
+        # every flush period) counts every published message
+        wait_for(lambda: all(_recorded_so_far(bag, f"/{t}") >= int(published[t]) for t in TOPICS), EVENT,
+                 "the recorder's metadata to count every published message",
+                 observe=lambda: ({t: _recorded_so_far(bag, f"/{t}") for t in TOPICS}, published, rec.poll()))
     finally:
         rec.send_signal(signal.SIGINT)
         err = communicate(rec, START, "the recorder to end after SIGINT")[1]
