@@ -283,10 +283,12 @@ KEEP_AWAKE = ("import os, sys\nparent = os.getppid()\nos.sched_setaffinity(0, {i
 
 def _keep_awake() -> list[subprocess.Popen]:
     """One SCHED_IDLE spinner per CPU this process may use, so that no CPU halts while the
-    slaves run. On a virtual machine a halted vCPU wakes late: an idle 2-vCPU VM here woke the
-    SCHED_FIFO emulator 3-23 ms late about twice a second, which the master sees as frames
-    lost; with the spinners, about once in ten seconds. A SCHED_IDLE thread yields to any
-    other thread at once, so the spinners take only time nothing else wants."""
+    slaves run. On a virtual machine a halted vCPU can wake late: once, on an idle 2-vCPU VM,
+    the SCHED_FIFO emulator's 0.5 ms waits ended 3-23 ms late about twice a second (40 times
+    in 20 s), which the master sees as frames lost, against twice in 20 s with the spinners
+    and once with a busy core; at other times the late wake-ups did not occur with or without
+    them. A SCHED_IDLE thread yields to any other thread at once, so the spinners take only
+    time nothing else wants."""
     return [subprocess.Popen([sys.executable, "-c", KEEP_AWAKE, str(cpu)], stdin=subprocess.DEVNULL,
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             for cpu in sorted(os.sched_getaffinity(0))]
