@@ -138,10 +138,11 @@ class _Wire:
 
             register, left, seconds = self.armed
             if Segment.first_write_to(frame) == register:
-                left -= 1
-                self.armed = None if left == 0 else (register, left, seconds)
-                if left == 0:
+                if left == 1:
+                    self.armed = None
                     self.deaf_until = now + seconds
+                else:
+                    self.armed = (register, left - 1, seconds)
         if now < self.deaf_until:
             self.ignored += 1
             return True
@@ -408,7 +409,7 @@ class EmulatedSegment:
         if not got.wait(self.ready_timeout) or not ready:
             if self.proc.poll() is not None:
                 drain_thread.join(2.0)
-                err = "\n".join(self._stderr)
+                err = self.stderr_tail()
             else:
                 err = "(still starting)"
             raise SegmentUnavailable(f"the slave emulator did not start: {err.strip()[-500:]}")

@@ -18,8 +18,8 @@ slave before its configuration, SAFE-OP for all after the mapping) is repeated w
 state is not reached, for as long. A configuration that failed for want of answers anyway
 (SOEM's own writes of sync managers and FMMUs are not checked: a frame lost among them shows
 as a slave missing from SAFE-OP or from the first process-data frame) starts once more from
-INIT; a refusal does not. The register accesses wait
-for SOEM's EC_TIMEOUTSAFE (20 ms) each instead of pysoem's default 2 ms.
+INIT; a refusal does not. The register accesses wait for SOEM's EC_TIMEOUTSAFE (20 ms)
+each instead of pysoem's default 2 ms.
 The first cycle requests OP (so a pause between configuration and the cycle cannot trip the
 slaves' watchdogs); the states are read every cycle until all slaves are in OP (OP_TIMEOUT).
 A slave that differs from the configuration stops the configuration with its position, joint
@@ -175,12 +175,11 @@ class EtherCatMaster(DriveInterface):
         self._sw_key = None
         self._out = np.zeros(len(self.slave_joints), dtype=_RX_DTYPE)
         self._out["mode"] = int(cia402.OperationMode.CSP)
-        self._config_errors: dict[int, str] = {}
+        self._config_error: DriveError | None = None      # the first slave's, collected in config_func
         self._link = None
         self.configured_watchdog_s: list[float] = []
         self.config_repeats = 0                  # unanswered configuration accesses repeated
         self.config_restarts = 0                 # configurations started again for want of answers
-        self._unanswered_slaves: set[int] = set()
         self.cycles = 0
 
     @classmethod
@@ -270,7 +269,7 @@ class EtherCatMaster(DriveInterface):
 
         if not self._in_state(slave, PREOP, preop):
             raise _Lost(f"{self._who(pos)}: not in PRE-OP for the configuration: {state_name(slave.state)}"
-                             + (f", {al_code_text(slave.al_status)}" if slave.al_status else ""))
+                        + (f", {al_code_text(slave.al_status)}" if slave.al_status else ""))
         dev = self._sdo_read(pos, cia402.OD_DEVICE_TYPE, 0, "<I")
         if dev & 0xFFFF != cia402.DEVICE_TYPE_SERVO & 0xFFFF:
             raise DriveError(f"{self._who(pos)}: device type 0x{dev:08X} is not CiA 402")
@@ -325,16 +324,14 @@ class EtherCatMaster(DriveInterface):
         self.configured_watchdog_s.append(back * unit)
 
     def _config_func(self, pos: int) -> None:
-        if self._config_errors:
+        if self._config_error is not None:
             # SOEM calls this for every slave even after one failed; the configuration stops
             # at the first (the others would each wait CONFIG_PATIENCE on a silent segment)
             return
         try:
             self._configure_slave(pos)
         except DriveError as exc:
-            self._config_errors[pos] = exc.cause
-            if isinstance(exc, _Lost):
-                self._unanswered_slaves.add(pos)
+            self._config_error = exc
             raise
 
     def _open(self) -> None:
@@ -375,7 +372,7 @@ class EtherCatMaster(DriveInterface):
             self._configure_once()
         except _Lost as first:
             self.config_restarts += 1
-            self._close_master()
+            self.close()
             try:
                 self._configure_once()
             except DriveError as second:
@@ -383,8 +380,7 @@ class EtherCatMaster(DriveInterface):
 
     def _configure_once(self) -> None:
         soem = self.soem
-        self._config_errors = {}
-        self._unanswered_slaves: set[int] = set()
+        self._config_error = None
         self.configured_watchdog_s = []
         self.master = soem.Master()
         self._open()
@@ -401,11 +397,11 @@ class EtherCatMaster(DriveInterface):
         except DriveError:
             pass                                  # collected per slave below
         except Exception as exc:  # noqa: BLE001 - pysoem's ConfigMapError (mailbox errors during mapping)
-            if not self._config_errors:
+            if self._config_error is None:
                 raise DriveError(f"EtherCAT: mapping the process data failed: {exc}") from None
-        if self._config_errors:
-            pos = min(self._config_errors)
-            raise (_Lost if pos in self._unanswered_slaves else DriveError)(self._config_errors[pos])
+        if self._config_error is not None:
+            raise self._config_error from None
+
         def safeop():
             self.master.state = soem.SAFEOP_STATE
             self.master.write_state()
@@ -593,7 +589,7 @@ class EtherCatMaster(DriveInterface):
         out, self._faults = self._faults, []
         return out
 
-    def _close_master(self) -> None:
+    def close(self) -> None:
         if self.master is not None:
             try:
                 self.master.state = self.soem.INIT_STATE
@@ -604,9 +600,6 @@ class EtherCatMaster(DriveInterface):
         if self._link is not None:
             self._link.close()
             self._link = None
-
-    def close(self) -> None:
-        self._close_master()
 
 
 class _Unanswered(Exception):
