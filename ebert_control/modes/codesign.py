@@ -310,10 +310,11 @@ def sweep(spec: dict, storage: str, study_name: str | None = None, workers: int 
     """Every grid point of spec["grids"] (a study continues: finished points are kept), then
     mode identity by MAC. Returns {"points": [...], "study", "storage", "complete", "wall_s"}."""
     import multiprocessing as mp
-    import signal
     import time
 
     import optuna
+
+    from ..jobs import supervise
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     name = study_name or study_name_for(spec)
@@ -323,28 +324,13 @@ def sweep(spec: dict, storage: str, study_name: str | None = None, workers: int 
     ctx = mp.get_context("spawn")
     procs = [ctx.Process(target=worker, args=(storage, name, spec, k)) for k in range(workers)] \
         if _left(study, spec["grids"]) else []
-    interrupts = []
-    previous = signal.signal(signal.SIGINT, lambda *_: interrupts.append(1))
-    for pr in procs:
-        pr.start()
-    try:
-        while any(pr.is_alive() for pr in procs):
-            if interrupts == [1]:
-                interrupts.append(0)
-                for pr in procs:
-                    if pr.is_alive() and pr.pid is not None:
-                        import os
+    def show() -> None:
+        if progress is not None:
+            progress(len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))), total)
 
-                        os.kill(pr.pid, signal.SIGINT)
-            time.sleep(0.2)
-            if progress is not None:
-                progress(len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))), total)
-    finally:
-        for pr in procs:
-            pr.join()
-        signal.signal(signal.SIGINT, previous)
-    failed = [pr.exitcode for pr in procs if pr.exitcode not in (0, None)]
-    if failed and not interrupts:
+    done = supervise(procs, poll_s=0.2, on_poll=show)
+    failed = done.failed()
+    if failed and not done.interrupts:
         raise RuntimeError(f"sweep worker(s) failed with exit codes {failed}")
     by_key = {}
     for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)):
