@@ -15,7 +15,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -215,16 +215,15 @@ def load(path: str | os.PathLike[str] | None = None,
     cal = config.load("calibration", calibration)
     robot = from_dict(merge_calibration(d, cal, str(calibration)))
     joints = cal.get("joints", {})
-    robot = dataclasses.replace(robot, calibration=str(Path(calibration).resolve()))
+    extra: dict[str, Any] = {"calibration": str(Path(calibration).resolve())}
     if "damping_ratio" in cal:
-        robot = dataclasses.replace(robot, damping_ratio=cal["damping_ratio"])
-    if "motor_offset" in joints:
-        robot = dataclasses.replace(robot, motor_offset=np.array(joints["motor_offset"], dtype=float))
-    if "link_offset" in joints:
-        robot = dataclasses.replace(robot, link_offset=np.array(joints["link_offset"], dtype=float))
+        extra["damping_ratio"] = cal["damping_ratio"]
+    for key in ("motor_offset", "link_offset"):
+        if key in joints:
+            extra[key] = np.array(joints[key], dtype=float)
     if "imu_bias" in cal:
-        robot = dataclasses.replace(robot, gyro_bias=tuple(cal["imu_bias"]["gyro"]))
-    return robot
+        extra["gyro_bias"] = tuple(cal["imu_bias"]["gyro"])
+    return dataclasses.replace(robot, **extra)
 
 
 def calibration_record(robot: Robot) -> dict:

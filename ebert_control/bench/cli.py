@@ -749,10 +749,11 @@ def cmd_loop(args) -> int:
     print(f"closed loop bridge -> sea_torque -> imu_fusion -> tau_z -> controller -> bridge, loopback fake "
           f"(composed_ethercat: emulated EtherCAT segment in another process), {args.duration:.0f} s each")
     print(f"{'setup':>18} {'cycles':>7} {'per s':>7} {'fresh':>7} {'lat p50':>8} {'p99':>8} {'max':>8}  CPU %")
+    def f(v):
+        return "   -" if v is None else f"{v:8.0f}"
+
     for s in setups:
         la = s["latency_us"]
-        def f(v):
-            return "   -" if v is None else f"{v:8.0f}"
         print(f"{s['name']:>18} {s['cycles']:7d} {s['cycles_per_s']:7.1f} {s['fresh_command_ratio']:7.1%} "
               f"{f(la['p50'])} {f(la['p99'])} {f(la['max'])}  " +
               ", ".join(f"{k} {v:.0f}" for k, v in s["cpu_percent"].items()))
