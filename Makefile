@@ -91,7 +91,10 @@ test: lint
 test-stress:
 	$(ENV) && python tools/stress_test.py --runs $(STRESS_RUNS) $(or $(TESTS),test)
 
+# the bag's parent directory (runs/ on a fresh clone) is made here; ebert-up refuses a
+# --record whose directory is missing
 run:
+	mkdir -p $(dir $(RUN_DIR))
 	$(ENV) && ebert-up --composed --plant sim --mode 3 --posture standing --excite $(EXCITE) \
 	  --duration $$(( $(EXCITE) + 2 )) --record $(RUN_DIR)
 
