@@ -15,7 +15,7 @@ from typing import Any
 
 import yaml
 
-from .schema import Bool, ConfigError, List, Map, Num, Spec, Str, Table, Vec
+from .schema import Bool, ConfigError, Interval, List, Map, Num, Spec, Str, Table, Vec
 
 MODES = (1, 2, 3, 4, 5, 6)
 POSTURES = ("standing", "stepping")
@@ -93,15 +93,19 @@ BRIDGE_SCHEMA = Map({
     "rate_hz": Num(1.0, 10000.0, unit="Hz"),
     "transport": Str(("loopback", "can", "ethercat")),
     "plant": Str(("rigid", "sim")),
+    # Every value the bridge's safety uses is refused here, when the file is loaded (before a
+    # node opens a bus): a deflection limit of 0 would refuse every motion, a disable timeout
+    # not above the command timeout would skip the hold, equal or inverted position limits
+    # admit no position. robot.yaml states no joint range: the limits stay within a turn.
     "safety": Map({
         "velocity_limit": _VEL,
-        "deflection_limit": Num(0.0, 5.0, unit="N m"),
+        "deflection_limit": Num(0.0, 5.0, unit="N m", lo_open=True),
         "command_timeout": Num(0.001, 1.0, unit="s"),
         "disable_timeout": Num(0.001, 10.0, unit="s"),
         "sensor_timeout": Num(0.001, 1.0, unit="s"),
         "safe_hold_time": Num(0.0, 5.0, unit="s"),
-        "position_limits": Map({j: Vec(2, -3.2, 3.2, "rad") for j in ("shoulder", "hip", "knee")}),
-    }),
+        "position_limits": Map({j: Interval(-3.2, 3.2, "rad") for j in ("shoulder", "hip", "knee")}),
+    }, above=(("command_timeout", "disable_timeout"),)),
     "can": Map({
         "interface": Str(("virtual", "socketcan", "pcan", "kvaser", "slcan")),
         "bitrate": Num(10_000, 1_000_000, integer=True, unit="bit/s"),

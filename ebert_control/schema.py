@@ -109,12 +109,33 @@ def Vec(n: int, lo: float | None = None, hi: float | None = None, unit: str = ""
 
 
 @dataclass(frozen=True)
+class Interval(Spec):
+    """A [lower, upper] pair of numbers in [lo, hi] with lower strictly below upper: equal or
+    inverted limits are refused (a range of no width admits nothing)."""
+
+    lo: float | None = None
+    hi: float | None = None
+    unit: str = ""
+
+    def check(self, value, key, source):
+        lower, upper = Vec(2, self.lo, self.hi, self.unit).check(value, key, source)
+        if not lower < upper:
+            unit = f" {self.unit}" if self.unit else ""
+            raise ConfigError(source, key, f"value {value!r}: the lower limit [0] {lower!r}{unit} is not below "
+                                           f"the upper limit [1] {upper!r}{unit}")
+        return [lower, upper]
+
+
+@dataclass(frozen=True)
 class Map(Spec):
-    """A mapping with fixed keys; keys in `optional` may be absent (default from `defaults`)."""
+    """A mapping with fixed keys; keys in `optional` may be absent (default from `defaults`).
+    Each pair (a, b) of `above` demands the value of field b strictly above that of field a
+    (checked once both are; the refusal names b)."""
 
     fields: Mapping[str, Spec]
     optional: frozenset[str] = field(default_factory=frozenset)
     defaults: Mapping[str, Any] = field(default_factory=dict)
+    above: tuple[tuple[str, str], ...] = ()
 
     def check(self, value, key, source):
         if not isinstance(value, dict):
@@ -133,6 +154,12 @@ class Map(Spec):
                     continue
                 raise ConfigError(source, prefix + name, "missing required key")
             out[name] = spec.check(value[name], prefix + name, source)
+        for low, high in self.above:
+            if low in out and high in out and not out[high] > out[low]:
+                spec = self.fields[high]
+                unit = f" {spec.unit}" if isinstance(spec, Num) and spec.unit else ""
+                raise ConfigError(source, prefix + high, f"value {value[high]!r}{unit} is not above "
+                                                         f"{prefix}{low} ({value[low]!r}{unit})")
         return out
 
 

@@ -143,3 +143,61 @@ def test_config_dir_env_override(tmp_path, monkeypatch):
     monkeypatch.setenv("EBERT_CONFIG_DIR", str(tmp_path / "nowhere"))
     with pytest.raises(ConfigError, match="EBERT_CONFIG_DIR"):
         config.config_dir()
+
+
+# Every value the bridge's safety uses, refused by config.load("bridge"): (key path, value,
+# the dotted key named, text of the reason). The bridge node loads the file before it opens a
+# bus (test_bridge_config_refusals.py), so these are refusals before any hardware is touched.
+BRIDGE_REFUSALS = [
+    (("safety", "deflection_limit"), 0.0, "safety.deflection_limit",
+     "value 0.0 is not above the minimum 0.0 N m (excluded)"),
+    (("safety", "deflection_limit"), -1.0, "safety.deflection_limit", "value -1.0 is not above the minimum"),
+    (("safety", "velocity_limit"), 0.0, "safety.velocity_limit", "value 0.0 is not above the minimum 0.0 rad/s"),
+    (("safety", "velocity_limit"), 5.5, "safety.velocity_limit", "value 5.5 is above the maximum 5.0 rad/s"),
+    (("safety", "command_timeout"), 0.0, "safety.command_timeout", "value 0.0 is below the minimum 0.001 s"),
+    (("safety", "disable_timeout"), 0.02, "safety.disable_timeout",
+     "value 0.02 s is not above safety.command_timeout (0.02 s)"),
+    (("safety", "disable_timeout"), 0.01, "safety.disable_timeout",
+     "value 0.01 s is not above safety.command_timeout (0.02 s)"),
+    (("safety", "sensor_timeout"), 0.0, "safety.sensor_timeout", "value 0.0 is below the minimum 0.001 s"),
+    (("safety", "safe_hold_time"), -0.1, "safety.safe_hold_time", "value -0.1 is below the minimum 0.0 s"),
+    (("safety", "safe_hold_time"), 6.0, "safety.safe_hold_time", "value 6.0 is above the maximum 5.0 s"),
+    (("safety", "position_limits", "hip"), [1.4, -0.6], "safety.position_limits.hip",
+     "value [1.4, -0.6]: the lower limit [0] 1.4 rad is not below the upper limit [1] -0.6 rad"),
+    (("safety", "position_limits", "knee"), [0.3, 0.3], "safety.position_limits.knee",
+     "value [0.3, 0.3]: the lower limit [0] 0.3 rad is not below the upper limit [1] 0.3 rad"),
+    (("safety", "position_limits", "shoulder"), [-4.0, 0.5], "safety.position_limits.shoulder[0]",
+     "value -4.0 is below the minimum -3.2 rad"),
+    (("safety", "position_limits", "shoulder"), [-0.5], "safety.position_limits.shoulder", "expected 2 entries"),
+    (("rate_hz",), 0, "rate_hz", "value 0 is below the minimum 1.0 Hz"),
+]
+
+
+def _set(data, key_path, value):
+    node = data
+    for k in key_path[:-1]:
+        node = node[k]
+    node[key_path[-1]] = value
+
+
+@pytest.mark.parametrize("key_path,value,key,reason", BRIDGE_REFUSALS,
+                         ids=[f"{r[2]}={r[1]}" for r in BRIDGE_REFUSALS])
+def test_bridge_safety_value_refused_naming_file_key_and_value(tmp_path, key_path, value, key, reason):
+    data = _raw("bridge")
+    _set(data, key_path, value)
+    path = _write(tmp_path, "bridge", data)
+    with pytest.raises(ConfigError) as exc:
+        config.load("bridge", path)
+    assert exc.value.key == key
+    assert str(exc.value).startswith(f"{path}: key '{key}': ") and reason in exc.value.reason, str(exc.value)
+
+
+def test_bridge_position_limits_of_positive_width_and_ordered_timeouts_load(tmp_path):
+    data = _raw("bridge")
+    _set(data, ("safety", "position_limits", "knee"), [-0.001, 0.0])
+    _set(data, ("safety", "disable_timeout"), 0.021)
+    _set(data, ("safety", "deflection_limit"), 0.001)
+    _set(data, ("safety", "safe_hold_time"), 0.0)
+    safety = config.load("bridge", _write(tmp_path, "bridge", data))["safety"]
+    assert safety["position_limits"]["knee"] == [-0.001, 0.0]
+    assert (safety["disable_timeout"], safety["deflection_limit"], safety["safe_hold_time"]) == (0.021, 0.001, 0.0)
