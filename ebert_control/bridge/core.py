@@ -3,27 +3,43 @@
 Modes and what the drives are told (docs/safety.md has the full table):
   DISABLED   every drive: disable voltage. Enabling happens only on request_enable(), accepted
              only with the e-stop released, valid sensor data, the motors within the position
-             limits and no drive in fault.
+             limits and no drive in fault. A drive that reports a powered state here (it enabled
+             itself: its own logic, a local enable input, a second master) makes it ERROR at once,
+             named in the cause and the error.
   ENABLING   every drive towards operation enabled; ACTIVE once all are, the safe state after 1 s.
-  ACTIVE     the limited command; a drive that leaves operation enabled sends the bridge to the
-             safe state naming it, and is never driven back up.
-  SAFE_HOLD  drives that are operation enabled hold the last safe position for safe_hold_time;
-             every other drive is told to disable voltage (a safe state never enables anything).
+             A drive that leaves the enabling path (falls back to an earlier state, quick stop,
+             fault) sends the bridge to the safe state naming it, and gets no enabling word again.
+  ACTIVE     the limited command (only commands that arrived in ACTIVE); a drive that leaves
+             operation enabled sends the bridge to the safe state naming it, and is never driven
+             back up.
+  SAFE_HOLD  the drives that were operation enabled when it began hold the last safe position
+             for safe_hold_time; every other drive is told to disable voltage (a safe state never
+             enables anything).
   STOPPING   quick stop, then disable voltage. DISABLED once every drive reports disabled; after
              STOP_TIMEOUT with some still powered: ERROR.
-  ERROR      drives still powered after the stop (named in `error`): quick stop / disable voltage
-             every cycle, enabling refused; DISABLED once every drive reports disabled.
+  ERROR      drives still powered after the stop, or powered while disabled (named in `error`):
+             quick stop / disable voltage every cycle, enabling refused; DISABLED once every drive
+             reports disabled.
 
 Events: the e-stop quick-stops at once (STOPPING); the command watchdog, a sensor dropout or
 invalid sensor data, a drive fault or drop-out, a bus error, an exception in the cycle and a
 disable request hold first (SAFE_HOLD). Fault reset is only reset_faults() (DISABLED).
 
-Invariants (tested over random event sequences in test/test_bridge_events.py):
+Invariants (tested over random event sequences in test/test_bridge_events.py and, on both
+transports, test/test_bridge_drive_states.py):
   - a controlword that takes a drive towards operation enabled (shutdown, switch on, enable
     operation from any state but operation enabled, fault reset) is sent only in ENABLING,
-    which only an accepted request_enable() enters, or (fault reset) by reset_faults();
+    which only an accepted request_enable() enters, and never to a drive that has left the
+    enabling path since; or (fault reset) by reset_faults();
+  - whatever the bridge's state, a drive in a powered state it should not be in is told to
+    disable (or quick stop) in every cycle's controlwords; the transports never drop such a
+    word as unchanged (drives/canopen.py repeats a controlword until the drive reports the
+    state it leads to; EtherCAT sends the whole process image every cycle);
   - within safe_hold_time + STOP_TIMEOUT + 0.1 s of any fault every drive reports disabled,
     or the state is ERROR and `error` names every drive still powered;
+  - shutdown() returns once no drive is powered, or after safe_hold_time + QUICK_STOP_TIME +
+    STOP_TIMEOUT + SHUTDOWN_MARGIN of its clock naming the drives it could not disable
+    (`not_disabled`), whatever those values are;
   - cycle() never raises: an exception is a fault (the safe state); EXCEPTION_LIMIT of them
     in a row is unrecoverable: disable what can be disabled, close the buses, `fatal` says why.
 """
@@ -48,6 +64,10 @@ QUICK_STOP_TIME = 0.05        # s in quick stop active before disable voltage
 EXCEPTION_LIMIT = 5           # exceptions in consecutive cycles: unrecoverable
 FAULT_RESET_CYCLES = 3        # low, high (the rising edge), low
 DROP_OUT = "drive left operation enabled"
+LEFT_ENABLING = "drive left the enabling path"
+UNSOLICITED = "drive powered while disabled"
+SHUTDOWN_MARGIN = 0.1          # s beyond the hold and the stop that shutdown() keeps trying
+SHUTDOWN_MIN_CYCLES = 3        # cycles shutdown() always runs: fresh drive states before it decides
 CAUSE_WINDOW = 0.02           # s after entering SAFE_HOLD in which further faults join the cause
 FLAG_IMU_VALID, FLAG_LINK_VALID = 0x01, 0x02
 
@@ -56,6 +76,10 @@ FAULT_STATES = (State.FAULT, State.FAULT_REACTION_ACTIVE)
 _DISABLE = int(Command.DISABLE_VOLTAGE)
 _ENABLE = int(Command.ENABLE_OPERATION)
 _QUICK_STOP = int(Command.QUICK_STOP)
+# the enabling path, in order: a drive whose rank falls while ENABLING (or that is anywhere
+# else: quick stop, fault) has left it
+_PATH_RANK = {State.NOT_READY_TO_SWITCH_ON: 0, State.SWITCH_ON_DISABLED: 1, State.READY_TO_SWITCH_ON: 2,
+              State.SWITCHED_ON: 3, State.OPERATION_ENABLED: 4}
 
 
 class BridgeState(Enum):
@@ -169,6 +193,10 @@ class Bridge:
         self._states = [State.NOT_READY_TO_SWITCH_ON] * N_JOINTS
         self._cw_key = None
         self._cw_last = np.full(N_JOINTS, _DISABLE, dtype=np.int64)
+        self._path_rank = [0] * N_JOINTS         # ENABLING: the furthest each drive got on the path
+        self._held = [False] * N_JOINTS           # SAFE_HOLD: the drives enabled when it began
+        self.not_disabled: list[str] = []         # shutdown(): the drives it could not disable
+        self._error_what = "drives still powered after the stop"
         self.events: list[str] = []             # human-readable log, drained by the node
 
     # ---- requests ------------------------------------------------------------------------------
@@ -223,6 +251,7 @@ class Bridge:
         if reason is not None:
             return False, reason
         self.cause = ""
+        self._path_rank = [_PATH_RANK.get(s, -1) for s in self.transport.states()]
         self._set_state(BridgeState.ENABLING, "enable requested")
         self._output = self.feedback.theta.copy()
         self._raw_command = None
@@ -290,6 +319,7 @@ class Bridge:
         if self.state not in (BridgeState.ACTIVE, BridgeState.ENABLING):
             return
         self.cause = cause
+        self._held = [s is State.OPERATION_ENABLED for s in self._states]
         self._set_state(BridgeState.SAFE_HOLD, cause)
 
     def _controlwords(self, states: list[State]) -> np.ndarray:
@@ -312,10 +342,16 @@ class Bridge:
             return np.array(cw, dtype=np.int64)
         if state is BridgeState.ENABLING:
             return np.array([_enable_step(s) for s in states], dtype=np.int64)
-        if state in (BridgeState.ACTIVE, BridgeState.SAFE_HOLD):
-            # drives that are enabled stay enabled (holding); any other is told to disable
+        if state is BridgeState.ACTIVE:
+            # drives that are enabled stay enabled; any other is told to disable
             return np.array([_ENABLE if s is State.OPERATION_ENABLED else _DISABLE for s in states],
                             dtype=np.int64)
+        if state is BridgeState.SAFE_HOLD:
+            # the drives enabled when the hold began hold; any other (one that enabled itself
+            # since included) is told to disable
+            held = self._held
+            return np.array([_ENABLE if s is State.OPERATION_ENABLED and held[j] else _DISABLE
+                             for j, s in enumerate(states)], dtype=np.int64)
         if state is BridgeState.ERROR:
             # drives still powered: quick stop and disable voltage in turn, 10 cycles each, so
             # that a drive which missed one (event PDOs go out on change only) gets it again
@@ -447,6 +483,12 @@ class Bridge:
             self._fault(cause)
         states = self.transport.states()
         self._states = states
+        if self.state is BridgeState.DISABLED:
+            powered = [j for j, s in enumerate(states) if s not in DISABLED_STATES]
+            if powered:
+                self._unsolicited(powered)
+        elif self.state is BridgeState.ENABLING:
+            self._check_enabling_path(states)
         if self.state in (BridgeState.ACTIVE, BridgeState.ENABLING) and State.FAULT in states:
             faulted = [j for j, s in enumerate(states) if s is State.FAULT]
             self._safe_state(f"drive fault: {self._describe(faulted, show_error=True)}")
@@ -456,6 +498,29 @@ class Bridge:
         self._read_board(now)
         self._advance(now, states)
         return self._result(target, holding)
+
+    def _unsolicited(self, powered: list[int]) -> None:
+        """DISABLED, and drives report a powered state nobody asked for: ERROR, naming them (its
+        controlwords quick stop and disable them every cycle; DISABLED again once they are)."""
+        self._error_what = "drives powered while the bridge is disabled"
+        self.cause = f"{UNSOLICITED}: {self._describe(powered)}"
+        self.error = f"{self._error_what}: {self._describe(powered)}"
+        self._set_state(BridgeState.ERROR, self.cause)
+
+    def _check_enabling_path(self, states: list[State]) -> None:
+        """ENABLING: a drive that fell back on the path (or left it) ends enabling, named."""
+        ranks = self._path_rank
+        left = []
+        for j, s in enumerate(states):
+            r = _PATH_RANK.get(s, -1)
+            if r < ranks[j] or r < 0:
+                left.append(j)
+            elif r > ranks[j]:
+                ranks[j] = r
+        if left:
+            for j in left:
+                ranks[j] = 99                    # never on the path again in this enabling
+            self._safe_state(f"{LEFT_ENABLING}: {self._describe(left)}")
 
     def _missing_feedback(self, fb: Feedback, now: float) -> None:
         self.counters.feedback_frames_lost += fb.lost_frames
@@ -566,6 +631,9 @@ class Bridge:
         state = self.state
         if state is BridgeState.ENABLING:
             if all(s is State.OPERATION_ENABLED for s in states):
+                # a command that arrived while enabling is not fresh in ACTIVE: hold until one
+                # arrives now (the watchdog counts from here)
+                self._raw_command = None
                 self._command_time = now
                 self._set_state(BridgeState.ACTIVE, "all drives operation enabled")
             elif now - self._state_since > 1.0:
@@ -573,7 +641,7 @@ class Bridge:
                 self._safe_state(f"enable timed out: {self._describe(bad)} not enabled")
         elif state is BridgeState.SAFE_HOLD:
             if now - self._state_since >= self.safe_hold_time or \
-                    not any(s is State.OPERATION_ENABLED for s in states):
+                    not any(s is State.OPERATION_ENABLED and h for s, h in zip(states, self._held, strict=True)):
                 self._set_state(BridgeState.STOPPING, f"quick stop after holding ({self.cause})")
         elif state in (BridgeState.STOPPING, BridgeState.ERROR):
             powered = [j for j, s in enumerate(states) if s not in DISABLED_STATES]
@@ -581,35 +649,60 @@ class Bridge:
                 self.error = ""
                 self._set_state(BridgeState.DISABLED, f"drives disabled ({self.cause})")
             elif state is BridgeState.STOPPING and now - self._state_since > STOP_TIMEOUT:
-                self.error = f"drives still powered after the stop: {self._describe(powered)}"
+                self._error_what = "drives still powered after the stop"
+                self.error = f"{self._error_what}: {self._describe(powered)}"
                 self._set_state(BridgeState.ERROR, f"{self.error} ({self.cause})")
             elif state is BridgeState.ERROR:
-                error = f"drives still powered after the stop: {self._describe(powered)}"
+                error = f"{self._error_what}: {self._describe(powered)}"
                 if error != self.error:
                     self.error = error
                     self.events.append(f"error: {error}")
 
-    def shutdown(self, max_cycles: int = 2000) -> bool:
-        """Disable the drives before the process exits; True when all report disabled. Never raises."""
+    def shutdown(self) -> bool:
+        """Disable the drives before the process exits; True when all report disabled. Never raises.
+
+        Cycles (hold, quick stop, disable) until no drive is powered, or for at most
+        safe_hold_time + QUICK_STOP_TIME + STOP_TIMEOUT + SHUTDOWN_MARGIN of the bridge's clock;
+        then closes the buses. The drives still powered then are named in `not_disabled` (and
+        `error`)."""
         if self._closed:
             return self._shutdown_ok
+        budget = self.safe_hold_time + QUICK_STOP_TIME + STOP_TIMEOUT + SHUTDOWN_MARGIN
+        # the clock ends the wait; the cycle count only guards against a clock that stands still
+        max_cycles = 2 * int(math.ceil(budget / self.dt)) + 10
         self.request_disable("shutdown")
-        for _ in range(max_cycles):
-            if self.state in (BridgeState.DISABLED, BridgeState.ERROR) or self._closed:
-                break                            # ERROR: the stop gave up after STOP_TIMEOUT
+        start = self.clock()
+        for k in range(max_cycles):
+            if self._closed:
+                break
+            try:
+                # the first cycles refresh what the drives report (a drive that enabled itself
+                # since the last cycle shows in their feedback)
+                at_rest = k >= SHUTDOWN_MIN_CYCLES and self.state in (BridgeState.DISABLED, BridgeState.ERROR) and \
+                    all(s in DISABLED_STATES for s in self.transport.states())
+                late = self.clock() - start > budget
+            except Exception:                    # noqa: BLE001 - unreadable states: keep telling them to stop
+                at_rest, late = False, False
+            if at_rest or late:
+                break
             self.cycle()
             try:
                 self.sleep(self.dt)
             except Exception:                    # noqa: BLE001 - a failed sleep ends the wait
                 break
         try:
-            ok = all(s in DISABLED_STATES for s in self.transport.states())
+            states = list(self.transport.states()) if not self._closed else list(self._states)
+            powered = [j for j, s in enumerate(states) if s not in DISABLED_STATES]
         except Exception:                        # noqa: BLE001 - unreadable states are not confirmed disabled
-            ok = False
+            powered = list(range(N_JOINTS))
         if not self._closed:
             self._close_io()
-        self._shutdown_ok = ok
-        return ok
+        self.not_disabled = [self.names[j] for j in powered]
+        if powered:
+            self.error = f"drives not confirmed disabled at shutdown: {', '.join(self.not_disabled)}"
+            self.events.append(f"error: {self.error}")
+        self._shutdown_ok = not powered
+        return self._shutdown_ok
 
 
 def _enable_step(state: State) -> int:

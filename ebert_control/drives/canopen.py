@@ -12,6 +12,11 @@ Invariant: configure() either leaves every drive configured, verified and NMT-op
 or raises DriveError (drive, object, reason) with every drive it reached sent back to
 pre-operational; the drives stay disabled either way (configure never sends a controlword).
 
+Invariant of the cycle: a drive's controlword (RPDO2) goes out when it changes and in every
+cycle in which the drive does not report the state the word leads to (cia402.settled), so a
+disable or quick stop is never lost as "unchanged" while the drive is still powered; the
+drive's state is refreshed by TPDO2 on change and at least every STATUS_EVENT_TIMER_MS.
+
 COB-IDs (pre-defined connection set): NMT 0x000, SYNC 0x080, EMCY 0x080+id,
 TPDO1 0x180+id, RPDO1 0x200+id, TPDO2 0x280+id, RPDO2 0x300+id, SDO server->client
 0x580+id, client->server 0x600+id, heartbeat 0x700+id.
@@ -31,7 +36,7 @@ from canopen.sdo.exceptions import SdoError as _LibrarySdoError
 
 from ..robot import JOINT_NAMES, N_JOINTS
 from . import cia402, drive_config, pdo
-from .cia402 import State
+from .cia402 import State, settled
 from .interface import DriveError, DriveInterface, Feedback
 
 NMT, SYNC = 0x000, 0x080
@@ -431,7 +436,9 @@ class CanOpenMaster(DriveInterface):
                     self._send(b, self._hb_cob, b"\x05")
                 for slot in slots:
                     cw = cws[slot.joint]
-                    if cw != slot.last_controlword:
+                    # RPDO2 on change, and every cycle while the drive is not where the word
+                    # leads (a drive that enabled itself hears disable voltage every cycle)
+                    if cw != slot.last_controlword or not settled(cw, slot.state):
                         self._send(b, RPDO2 + slot.node_id, pack2(cw, self._rpdo2_mode))
                         slot.last_controlword = cw
                     self._send(b, RPDO1 + slot.node_id, pack1(counts[slot.joint]))

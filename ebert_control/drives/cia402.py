@@ -208,6 +208,29 @@ class DriveStateMachine:
         return sw
 
 
+_RESTING = (State.SWITCH_ON_DISABLED, State.NOT_READY_TO_SWITCH_ON, State.FAULT, State.FAULT_REACTION_ACTIVE)
+
+
+def settled(cw: int, state: State) -> bool:
+    """Whether a drive in `state` is where controlword `cw` leads, so that sending `cw` again
+    changes nothing: disable voltage in a disabled or fault state, quick stop in quick stop
+    active or disabled, shutdown in ready to switch on, switch on in switched on, enable
+    operation in operation enabled. A fault reset is never settled (it acts on its edge)."""
+    if cw & CW_FAULT_RESET:
+        return False
+    if _is(cw, 0x82, 0x00):                           # disable voltage
+        return state in _RESTING
+    if _is(cw, 0x86, 0x02):                           # quick stop
+        return state in _RESTING or state is State.QUICK_STOP_ACTIVE
+    if _is(cw, 0x87, 0x06):                           # shutdown
+        return state is State.READY_TO_SWITCH_ON
+    if _is(cw, 0x8F, 0x07):                           # switch on (disable operation)
+        return state is State.SWITCHED_ON
+    if _is(cw, 0x8F, 0x0F):                           # enable operation
+        return state is State.OPERATION_ENABLED
+    return False
+
+
 def controlword_towards(state: State, goal: State, reset_toggle: bool = False) -> int:
     """Master side: the next controlword that moves a drive from `state` towards `goal`.
 
