@@ -111,3 +111,83 @@ def test_lifecycle_and_alias_services_answer(node):
     finally:
         node.ex.remove_node(client)
         client.destroy_node()
+
+
+def test_an_exception_in_activate_is_a_refusal_that_names_it(node, monkeypatch):
+    assert node.trigger_configure() == SUCCESS
+    spin_until(node, lambda: node.bridge._have_sample and node.bridge._link_valid, "first sensor sample")
+
+    def broken():
+        raise ZeroDivisionError("an enable check divided by zero")
+    monkeypatch.setattr(node.bridge, "request_enable", broken)
+    ok, why = node.enable()
+    assert not ok and "ZeroDivisionError" in why and "divided by zero" in why, why
+    assert node.lifecycle_state() == "inactive"                 # configured still, nothing enabled
+    assert node.bridge.state is BridgeState.DISABLED
+    assert all(s is State.SWITCH_ON_DISABLED for s in node.bridge.transport.states())
+
+
+def _commands(node, stamp_ns, n=30):
+    """n motor commands at the standing posture, stamped stamp_ns(k) (0: unstamped)."""
+    import numpy as np
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    theta0 = node.robot.theta0("standing")
+    for k in range(n):
+        ns = stamp_ns(k)
+        msg = JointState(position=(np.asarray(theta0) + 0.001).tolist())
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+        node._on_command(serialize_message(msg))
+
+
+def test_commands_stamped_ahead_of_the_clock_or_stale_are_refused_and_counted(node):
+    assert node.trigger_configure() == SUCCESS
+    c = node.bridge.counters
+    now = node._now()
+    _commands(node, lambda k: now + 3600 * 1_000_000_000)          # an hour ahead
+    assert c.commands_rejected == 30 and c.commands_accepted == 0
+    assert "ahead of the bridge's clock" in node._last_reject
+    _commands(node, lambda k: node._now() - 10 * 1_000_000_000)    # ten seconds old
+    assert c.commands_rejected == 60 and c.commands_accepted == 0
+    assert "old (command_timeout" in node._last_reject
+    _commands(node, lambda k: node._now())                          # this cycle's
+    _commands(node, lambda k: 0)                                    # unstamped
+    assert c.commands_accepted == 60 and c.commands_rejected == 60
+
+
+def test_only_the_controllers_velocity_limit_counts(node):
+    """A second publisher on controller/velocity_limit cannot raise the limit in force."""
+    from std_msgs.msg import Float64
+
+    from ebert_control.nodes.streams import LATCHED_QOS
+
+    assert node.trigger_configure() == SUCCESS
+    controller = rclpy.create_node("controller")
+    other = rclpy.create_node("some_tool")
+    in_force = []
+    probe = rclpy.create_node("limit_probe")
+    probe.create_subscription(Float64, "hardware_bridge/velocity_limit", lambda m: in_force.append(m.data),
+                              LATCHED_QOS)
+    for n in (controller, other, probe):
+        node.ex.add_node(n)
+    try:
+        pub_c = controller.create_publisher(Float64, "controller/velocity_limit", LATCHED_QOS)
+        pub_c.publish(Float64(data=0.5))
+        spin_until(node, lambda: node.bridge.limiter.velocity_limit == 0.5, "the controller's limit in force")
+        pub_o = other.create_publisher(Float64, "controller/velocity_limit", LATCHED_QOS)
+        spin_until(node, lambda: node.count_publishers("/controller/velocity_limit") == 2,
+                   "the other publisher in the graph")
+        pub_o.publish(Float64(data=5.0))
+        spin_until(node, lambda: getattr(node, "velocity_limit_foreign", 0) >= 1
+                   or node.bridge.limiter.velocity_limit != 0.5, "the other publisher's value")
+        for _ in range(50):
+            node.ex.spin_once(timeout_sec=0.002)
+        assert node.bridge.limiter.velocity_limit == 0.5 and in_force[-1] == 0.5, in_force
+        assert node._foreign_limit_publishers() == ["/some_tool"]
+        pub_o.publish(Float64(data=0.2))                            # lowering is always taken
+        spin_until(node, lambda: node.bridge.limiter.velocity_limit == 0.2, "the lower limit in force")
+    finally:
+        for n in (controller, other, probe):
+            node.ex.remove_node(n)
+            n.destroy_node()

@@ -20,7 +20,14 @@ configure_at_start, thread_priority (SCHED_FIFO for the cycle's thread only) and
 (mlockall), as ros2_control_node has them; refused at start where the process lacks the
 permission.
 The velocity limiter applies min(velocity_limit, the controller's controller/velocity_limit)
-and publishes the one in force, latched, on ~/velocity_limit (std_msgs/Float64).
+and publishes the one in force, latched, on ~/velocity_limit (std_msgs/Float64). Only the
+controller node's publication counts: while another node also publishes on
+controller/velocity_limit (rclpy gives a subscriber no publisher identity, so a message cannot
+be told apart), a value may lower the limit in force but never raise it, and the other
+publishers are named in a warning and in /diagnostics (velocity_limit_foreign).
+A motor command stamped ahead of the bridge's clock, or stamped (non-zero) older than the
+command timeout, is refused and counted (commands_rejected; a zero stamp is an unstamped
+command, judged by its arrival only); the command watchdog runs on arrival time.
 """
 from __future__ import annotations
 
@@ -48,6 +55,11 @@ from .staleness import NowNs
 from .startup import run
 from .streams import LATCHED_QOS, release_streams, stream_publisher, stream_subscription
 from .wire import WireError, joint_state_codec, raw_imu_codec
+
+CONTROLLER_NODE = "controller"       # the one node whose controller/velocity_limit counts
+# a command may be stamped this far ahead of the bridge's clock (the controller's clock, read
+# a little after the bridge stamped the cycle it answers, on another clock of the same kind)
+STAMP_AHEAD_TOLERANCE_NS = 5_000_000
 
 
 def build_bridge(robot, settings, transport: str, plant: str, node_logger=None):
@@ -126,6 +138,8 @@ class HardwareBridgeNode(LifecycleNode):
         self.bridge, self.loopback = None, None
         # the limit in force: min(velocity_limit, the controller's), published latched
         self._controller_limit: float | None = None
+        self.velocity_limit_foreign = 0          # messages on controller/velocity_limit with another publisher present
+        self._foreign_reported: tuple = ()
         self.pub_velocity_limit = self.create_publisher(Float64, "~/velocity_limit", LATCHED_QOS)
         self._apply_velocity_limit()
         self.create_subscription(Float64, "controller/velocity_limit", self._on_controller_limit, LATCHED_QOS)
@@ -169,6 +183,7 @@ class HardwareBridgeNode(LifecycleNode):
         self.sim_time = plant == "sim" and transport == "loopback"
         self._sim_ns = self.get_clock().now().nanoseconds
         self._period_ns = int(round(1e9 / settings["rate_hz"]))
+        self._command_timeout_ns = int(settings["safety"]["command_timeout"] * 1e9)
         timer_clock = None
         if self.sim_time:
             from rclpy.clock import Clock, ClockType
@@ -203,11 +218,25 @@ class HardwareBridgeNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state) -> TransitionCallbackReturn:
-        """Enable the drives (refused with the reason)."""
+        """Enable the drives (refused with the reason). An exception here is a refusal that
+        names it, logged with its traceback; the bridge is told to disable (rclpy itself
+        would turn it into an unexplained ERROR transition)."""
         b = self.bridge
-        if b.state in (BridgeState.ENABLING, BridgeState.ACTIVE):
-            return TransitionCallbackReturn.SUCCESS
-        ok, why = b.request_enable()
+        try:
+            if b.state in (BridgeState.ENABLING, BridgeState.ACTIVE):
+                return TransitionCallbackReturn.SUCCESS
+            ok, why = b.request_enable()
+        except Exception as exc:                 # noqa: BLE001 - reported as the refusal, drives told to disable
+            import traceback
+
+            why = f"activate failed: {type(exc).__name__}: {exc}"
+            self.get_logger().error(f"{why}\n{traceback.format_exc()}")
+            try:
+                b.request_disable(why)
+            except Exception:                    # noqa: BLE001 - the cycle's own safe state still applies
+                pass
+            self._refusal = why
+            return TransitionCallbackReturn.FAILURE
         self._refusal = "" if ok else why
         if not ok:
             self.get_logger().warning(f"activate refused: {why}")
@@ -254,7 +283,8 @@ class HardwareBridgeNode(LifecycleNode):
             except Exception:                    # noqa: BLE001 - the drives are disabled already
                 pass
         cause = f" ({self.bridge.fatal})" if self.bridge.fatal else ""
-        print(f"hardware_bridge: drives {'disabled' if ok else 'NOT confirmed disabled'} at {why}{cause}",
+        which = f": {', '.join(self.bridge.not_disabled)}" if not ok and self.bridge.not_disabled else ""
+        print(f"hardware_bridge: drives {'disabled' if ok else 'NOT confirmed disabled'}{which} at {why}{cause}",
               file=sys.stderr)
         self._last_bridge, self.bridge, self.loopback = self.bridge, None, None
 
@@ -317,12 +347,31 @@ class HardwareBridgeNode(LifecycleNode):
             self.bridge.set_velocity_limit(v)
         self.pub_velocity_limit.publish(Float64(data=float(v)))
 
+    def _foreign_limit_publishers(self) -> list[str]:
+        """The nodes other than the controller that publish on controller/velocity_limit."""
+        ns = self.get_namespace().rstrip("/")
+        topic = self.resolve_topic_name("controller/velocity_limit")
+        out = []
+        for info in self.get_publishers_info_by_topic(topic):
+            if not (info.node_name == CONTROLLER_NODE and info.node_namespace.rstrip("/") == ns):
+                out.append(f"{info.node_namespace.rstrip('/')}/{info.node_name}")
+        return sorted(out)
+
     def _on_controller_limit(self, msg: Float64):
         v = float(msg.data)
         why = params.reason("hardware_bridge", "velocity_limit", v)       # the bridge's own range; NaN too
         if why:
             self.get_logger().warning(f"controller velocity limit refused: {why}")
             return
+        foreign = self._foreign_limit_publishers()
+        if foreign:
+            self.velocity_limit_foreign += 1
+            if tuple(foreign) != self._foreign_reported:
+                self._foreign_reported = tuple(foreign)
+                self.get_logger().warning(f"controller/velocity_limit has publishers other than the controller: "
+                                          f"{', '.join(foreign)}; their values can only lower the limit")
+            if self._controller_limit is not None and v > self._controller_limit:
+                return                           # cannot be told from a foreign raise: ignored
         self._controller_limit = v
         self._apply_velocity_limit()
 
@@ -364,11 +413,23 @@ class HardwareBridgeNode(LifecycleNode):
         self._last_command_at = now
         if self.bridge is None:
             return
+        if reason is None and ns:
+            reason = self._stamp_refusal(ns)
         reason = self.bridge.reject_command(reason) if reason else self.bridge.set_command(position)
         if reason is not None:
             if reason != self._last_reject:
                 self.get_logger().warning(f"motor command rejected: {reason} (last safe command kept)")
                 self._last_reject = reason
+
+    def _stamp_refusal(self, ns: int) -> str | None:
+        """Why a command stamped ns is refused (ahead of the bridge's clock, or older than the
+        command timeout), or None."""
+        now = self._sim_ns if self.sim_time else self._now()
+        if ns > now + STAMP_AHEAD_TOLERANCE_NS:
+            return f"stamp {(ns - now) * 1e-6:.1f} ms ahead of the bridge's clock"
+        if now - ns > self._command_timeout_ns:
+            return f"stamp {(now - ns) * 1e-6:.1f} ms old (command_timeout {self._command_timeout_ns * 1e-6:g} ms)"
+        return None
 
     def _on_estop_topic(self, msg: Bool):
         if msg.data and self.bridge is not None:
@@ -504,7 +565,7 @@ class HardwareBridgeNode(LifecycleNode):
                   "watchdog_holds": str(c.watchdog_holds), "imu_valid": str(b._imu_valid),
                   "link_valid": str(b._link_valid), "invalid_link_samples": str(c.invalid_link_samples),
                   "invalid_imu_samples": str(c.invalid_imu_samples), "exceptions": str(c.exceptions),
-                  "fatal": b.fatal, "error": b.error,
+                  "fatal": b.fatal, "error": b.error, "velocity_limit_foreign": str(self.velocity_limit_foreign),
                   **{f"limiter_{k}": str(v) for k, v in c.limiter.items()}}
         parser = getattr(b.board, "parser", None)
         if parser is not None:
