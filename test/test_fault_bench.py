@@ -11,7 +11,8 @@ pytestmark = pytest.mark.ros_graph
 
 REQUIRED = {"e_stop", "command_watchdog", "nan_command", "short_command", "drive_fault", "drive_drops_out_of_enabled",
             "drive_ignores_disable", "silent_drive", "bus_error", "board_dropout", "board_link_invalid",
-            "board_garbage_bytes", "exception_in_cycle", "exception_in_downstream_node", "e_stop_during_enabling"}
+            "board_garbage_bytes", "exception_in_cycle", "exception_in_downstream_node", "e_stop_during_enabling",
+            "drive_enables_itself", "drive_drops_during_enabling", "future_stamp", "long_safe_hold_shutdown"}
 
 
 def test_every_fault_ends_disabled_with_the_cause_and_no_uncommanded_motion():
@@ -30,3 +31,11 @@ def test_every_fault_ends_disabled_with_the_cause_and_no_uncommanded_motion():
     # the reactions' timing: the e-stop and exceptions at once, the watchdog after disable_timeout
     assert results["e_stop"]["detected_ms"] < 50
     assert results["command_watchdog"]["detected_ms"] >= 400 or "dropout" in results["command_watchdog"]["cause"]
+    # a drive that enabled itself: named as such; one that fell back while enabling: named as such
+    assert "powered while disabled: fl_knee" in results["drive_enables_itself"]["cause"]
+    assert "left the enabling path: hr_hip" in results["drive_drops_during_enabling"]["cause"]
+    # commands an hour ahead are refused at once, and the watchdog stops the drives
+    assert results["future_stamp"]["cause"].startswith("command watchdog")
+    # shutdown with a 2.5 s hold: it holds, then disables every drive before it returns
+    r = results["long_safe_hold_shutdown"]
+    assert r["drives_disabled"] and 2.5 <= r["shutdown_s"], r

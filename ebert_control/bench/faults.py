@@ -20,7 +20,12 @@ board's frames come through a pty, which a loaded host stalls) is run once more
 passed. drive_ignores_disable passes with the error state naming the drive (it stays
 powered); silent_drive (the drive drops off the bus and, as real drives are configured to,
 faults on the loss of communication, unseen) passes with every drive disabled and the error
-state naming the drive the bridge can no longer confirm.
+state naming the drive the bridge can no longer confirm. drive_enables_itself is injected
+while the bridge is disabled (detected: the bridge leaving DISABLED); drive_drops_during_enabling
+while it is enabling, one drive held back so that enabling lasts (detected: leaving ENABLING);
+long_safe_hold_shutdown is the bridge's shutdown() from ACTIVE with safe_hold_time
+LONG_SAFE_HOLD (shutdown_s: how long it took; passed only within safe_hold_time + quick stop +
+stop timeout + margin).
 """
 from __future__ import annotations
 
@@ -48,7 +53,12 @@ EXPECTED = {
     "exception_in_cycle": ("exception in cycle", "disabled"),
     "exception_in_downstream_node": ("command watchdog", "disabled"),
     "e_stop_during_enabling": ("e-stop", "disabled"),
+    "drive_enables_itself": ("powered while disabled: fl_knee", "disabled"),
+    "drive_drops_during_enabling": ("left the enabling path: hr_hip", "disabled"),
+    "future_stamp": ("command watchdog", "disabled"),
+    "long_safe_hold_shutdown": ("shutdown", "disabled"),
 }
+LONG_SAFE_HOLD = 2.5          # s: long_safe_hold_shutdown's safe_hold_time (the schema allows up to 5)
 FAULTS = list(EXPECTED)
 
 
@@ -65,7 +75,7 @@ class _Commander:
         self.node = StreamNode("bench_commander", parameter_overrides=[
             Parameter("use_intra_process_comms", value=True)])
         self.theta0 = np.asarray(theta0, dtype=float)
-        self.behaviour = "good"          # good | nan | short | silent | raise
+        self.behaviour = "good"          # good | nan | short | silent | raise | future
         self.pub = stream_publisher(self.node, JointState, "motor_commands")
         self.codec = joint_state_codec(velocity=False, effort=False, check_lengths=False)
         stream_subscription(self.node, JointState, "motor_states", self._on_state)
@@ -78,6 +88,10 @@ class _Commander:
         if b == "raise":
             raise ZeroDivisionError("a downstream law divided by zero")
         cmd = self.theta0 + 0.02 * np.sin(2 * np.pi * 0.5 * (time.monotonic() - self.t0))
+        if b == "future":                        # stamped an hour ahead of every clock here
+            sec, nanosec = divmod(time.time_ns() + 3600 * 1_000_000_000, 1_000_000_000)
+            self.pub.publish(self.codec.encode(sec, nanosec, cmd))
+            return
         if b == "nan":
             cmd = np.full(N_JOINTS, np.nan)
         elif b == "short":                       # a well-formed JointState with 5 positions
@@ -105,7 +119,8 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
     from std_msgs.msg import Bool
 
     from ..boards.protocol import FLAG_IMU_VALID, encode_sample
-    from ..bridge.core import DISABLED_STATES, BridgeState
+    from ..bridge.core import DISABLED_STATES, QUICK_STOP_TIME, SHUTDOWN_MARGIN, STOP_TIMEOUT, BridgeState
+    from ..drives.cia402 import State
     from ..nodes.hardware_bridge import HardwareBridgeNode
     from ..nodes.spinning import make_executor
 
@@ -156,7 +171,26 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
                 motors.append(lb.emulator.theta.copy())
 
             inject_at = None
-            if name == "e_stop_during_enabling":
+            enabling_drop = name == "drive_drops_during_enabling"
+            if name == "drive_enables_itself":
+                spin_until(lambda: False, settle_s)
+                commands.append(b._output.copy())
+                motors.append(lb.emulator.theta.copy())
+                inject_at = time.monotonic()
+                lb.emulator.drop_out(5, State.OPERATION_ENABLED)              # fl_knee
+            elif enabling_drop:
+                lb.emulator.ignore_controlwords(0)                          # fr_shoulder: enabling lasts
+                ok, why = node.enable()
+                if not ok:
+                    raise RuntimeError(f"enable refused: {why}")
+                if not spin_until(lambda lb=lb: _drive_states(lb)[7] is State.OPERATION_ENABLED, 2.0):
+                    raise RuntimeError(f"hr_hip not enabled: {_drive_states(lb)[7]}")
+                motors.append(lb.emulator.theta.copy())
+                commands.append(b._output.copy())
+                inject_at = time.monotonic()
+                lb.emulator.drop_out(7)                                     # hr_hip falls back
+                lb.emulator.ignore_controlwords(0, False)
+            elif name == "e_stop_during_enabling":
                 ok, why = node.enable()
                 if not ok:
                     raise RuntimeError(f"enable refused: {why}")
@@ -179,27 +213,46 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
                 return orig_exchange(targets, cws)
 
             lb.transport.exchange = recording_exchange
+            shutdown_s = None
             if inject_at is None:
                 commands.append(b._output.copy())
                 motors.append(lb.emulator.theta.copy())
                 rejected0 = b.counters.commands_rejected
                 inject_at = time.monotonic()
-                _inject(name, node, b, lb, commander, can, struct, encode_sample, FLAG_IMU_VALID)
+                if name == "long_safe_hold_shutdown":
+                    b.safe_hold_time = LONG_SAFE_HOLD
+                    b.shutdown()                                             # the process's exit path
+                    shutdown_s = time.monotonic() - inject_at
+                else:
+                    _inject(name, node, b, lb, commander, can, struct, encode_sample, FLAG_IMU_VALID)
             else:
                 rejected0 = b.counters.commands_rejected
             detected = [None]
+            # what the bridge was in when the fault came: leaving it is the reaction
+            if name == "drive_enables_itself":
+                calm = BridgeState.DISABLED
+            elif enabling_drop:
+                calm = BridgeState.ENABLING
+            else:
+                calm = BridgeState.ACTIVE
 
-            def watch(b=b, detected=detected, rejected0=rejected0):
+            def watch(b=b, detected=detected, rejected0=rejected0, calm=calm):
                 sample()
-                if detected[0] is None and (b.state is not BridgeState.ACTIVE
+                if detected[0] is None and (b.state is not calm or b._closed
                                             or b.counters.commands_rejected > rejected0):
                     detected[0] = time.monotonic()
+
+            if shutdown_s is not None and b.state is not BridgeState.ACTIVE:
+                detected[0] = inject_at          # shutdown() leaves ACTIVE at its call (the hold begins)
 
             if name == "drive_ignores_disable":
                 # the fault shows only when the drives are told to disable
                 spin_until(lambda: False, 0.05, watch)
                 node._srv_disable(None, type("R", (), {})())
-            spin_until(lambda b=b: b.state in (BridgeState.DISABLED, BridgeState.ERROR) or b._closed, deadline_s, watch)
+            spin_until(lambda b=b, detected=detected: detected[0] is not None and (
+                b.state in (BridgeState.DISABLED, BridgeState.ERROR) or b._closed), deadline_s, watch)
+            if name == "drive_enables_itself":       # ERROR until the drive is disabled again
+                spin_until(lambda b=b: b.state is BridgeState.DISABLED, deadline_s, watch)
             spin_until(lambda: False, 0.05, sample)           # the drives' last steps after the bridge is at rest
             lb.transport.exchange = orig_exchange
             states = _drive_states(lb)
@@ -216,12 +269,14 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
             excursion = float(np.max(np.maximum(mot - hi, lo - mot).clip(min=0.0))) if len(mot) else 0.0
             seen = b.transport.states() if not b._closed else b._states
             powered = [node.robot.joint_names[j] for j, s in enumerate(seen) if s not in DISABLED_STATES]
+            budget = LONG_SAFE_HOLD + QUICK_STOP_TIME + STOP_TIMEOUT + SHUTDOWN_MARGIN
+            in_time = shutdown_s is None or shutdown_s <= budget + 0.5      # + the host's own cycles
             rec = {"name": name,
                    "detected_ms": None if detected[0] is None else round((detected[0] - inject_at) * 1e3, 1),
                    "drives_disabled": disabled, "cause_reported": bool(reported),
                    "uncommanded_motion_rad": round(excursion, 6), "end_mode": b.state.value,
                    "cause": b.cause, "error": b.error, "drives_powered": powered,
-                   "passed": bool(reported and excursion < 1e-3 and (
+                   "passed": bool(reported and excursion < 1e-3 and in_time and (
                        disabled if end == "disabled" else
                        (b.state is BridgeState.ERROR and bool(powered) and all(p in b.error for p in powered)
                         and (disabled or name == "drive_ignores_disable"))))}
@@ -233,6 +288,8 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
                 queue.insert(0, name)
                 continue
             rec["retried_after_host_stall"] = name in retried
+            if shutdown_s is not None:
+                rec["shutdown_s"] = round(shutdown_s, 3)
             results.append(rec)
             if log is not None:
                 log(rec)
@@ -304,6 +361,8 @@ def _inject(name, node, b, lb, commander, can, struct, encode_sample, flag_imu_v
         b.board.poll = bad_poll
     elif name == "exception_in_downstream_node":
         commander.behaviour = "raise"
+    elif name == "future_stamp":
+        commander.behaviour = "future"
     else:
         raise ValueError(name)
 
