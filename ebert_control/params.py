@@ -15,6 +15,10 @@ the parameter tables of docs/interfaces.md (tools/param_tables.py).
 
 Types follow ROS: a double parameter refuses an integer, an integer one a double, as rclpy
 does; a bool is never a number.
+
+`moves` says when a change of a parameter moves a joint (`Moves`); with deadman_required the
+controller takes such a change only while the deadman is held (control/controller.py
+`deadman_refusal` reads it from here).
 """
 from __future__ import annotations
 
@@ -52,6 +56,29 @@ class FromConfig:
         return f"config/{self.kind}.yaml {self.key}"
 
 
+@dataclass(frozen=True)
+class Moves:
+    """When a change of a parameter moves a joint: a change (a value other than the one in
+    force) to one of `to` (empty: to any value), from rest too (`at_rest`) or only while the
+    controller is not at rest (HOLD with the output at theta0 is rest: what the parameter
+    governs is not under way, and its value takes effect with the next motion, which itself
+    needs the deadman). `what`: what it moves, for the refusal."""
+
+    at_rest: bool = True
+    to: tuple = ()
+    what: str = ""
+
+    def applies(self, value: Any, current: Any, at_rest: bool) -> bool:
+        if value == current or (self.to and value not in self.to):
+            return False
+        return self.at_rest or not at_rest
+
+    def text(self) -> str:
+        """The condition, for the parameter tables."""
+        to = f"to {' / '.join(self.to)}" if self.to else "any change"
+        return to if self.at_rest else f"{to} unless at rest"
+
+
 class _Unset:
     def __repr__(self) -> str:
         return "UNSET"
@@ -67,6 +94,7 @@ class Param:
     default: Any
     description: str
     read_only: bool = False
+    moves: Moves | None = None           # when a change moves a joint (None: never)
 
     @property
     def type(self) -> str:
@@ -189,13 +217,24 @@ def _path(kind: str, read_only: bool = True) -> Param:
     return Param(f"{kind}_config", Str(), "", f"{kind} YAML ('' = config/{kind}.yaml)", read_only)
 
 
+# what moves a joint (Moves): posture at once (theta0 is the posture's); operating_mode into a
+# motion; what shapes a motion (amplitude, band, rates, steps, mode, profile, injection, the
+# tau_eq offset) while one is under way; input_timeout never (it only decides when the
+# controller holds); stop and hold are never refused
+MOVES_POSTURE = Moves(what="theta0 is the posture's")
+MOVES_INTO_MOTION = Moves(to=tuple(m for m in OPERATING_MODES if m not in ("hold", "stop")))
+IN_MOTION = Moves(at_rest=False, what="it changes the motion under way")
+
+
 def _table(name: str, description: str) -> Param:
     return Param(name, _at(_CTRL, f"{_ROW}.{name}"),
-                 FromConfig("controller", f"profiles.<profile>.excitation|locomotion.<mode>.{name}"), description)
+                 FromConfig("controller", f"profiles.<profile>.excitation|locomotion.<mode>.{name}"), description,
+                 moves=IN_MOTION)
 
 
-def _ctrl_common(name: str, description: str, read_only: bool = False) -> Param:
-    return Param(name, _at(_CTRL, f"common.{name}"), FromConfig("controller", f"common.{name}"), description, read_only)
+def _ctrl_common(name: str, description: str, read_only: bool = False, moves: Moves | None = None) -> Param:
+    return Param(name, _at(_CTRL, f"common.{name}"), FromConfig("controller", f"common.{name}"), description, read_only,
+                 moves)
 
 
 _NODES: dict[str, tuple[Param, ...]] = {
@@ -240,23 +279,25 @@ _NODES: dict[str, tuple[Param, ...]] = {
         _path("robot"),
         _path("controller"),
         _path("modes"),
-        Param("operating_mode", Str(OPERATING_MODES), "hold", "what the controller does"),
-        Param("mode", _MODE, 3, "active mode"),
-        Param("posture", Str(POSTURES), "standing", "posture of the mode"),
-        Param("profile", Str(PROFILES), "sim", "parameter set of controller.yaml"),
+        Param("operating_mode", Str(OPERATING_MODES), "hold", "what the controller does", moves=MOVES_INTO_MOTION),
+        Param("mode", _MODE, 3, "active mode", moves=IN_MOTION),
+        Param("posture", Str(POSTURES), "standing", "posture of the mode", moves=MOVES_POSTURE),
+        Param("profile", Str(PROFILES), "sim", "parameter set of controller.yaml", moves=IN_MOTION),
         Param("injection", Str(INJECTIONS), "linear",
-              "linear: push along w; nnm: along the mode's direction at its energy (modes file nnm table)"),
+              "linear: push along w; nnm: along the mode's direction at its energy (modes file nnm table)",
+              moves=IN_MOTION),
         _table("theta_hat", "excitation amplitude along the mode"),
         _table("eps_tau", "switching band on tau_z"),
         _table("velocity_limit", "motor velocity limit"),
         Param("step", _flat(_STEP),
               FromConfig("controller", "profiles.<profile>.locomotion.<mode>.step"),
-              "step vectors [FR, FL, HR, HL] x [hip, knee] (zeros outside STEP)"),
-        _ctrl_common("ramp_time", "time RAMP takes to reach theta_hat"),
-        _ctrl_common("stop_rate", "motor velocity of STOP and of holds"),
+              "step vectors [FR, FL, HR, HL] x [hip, knee] (zeros outside STEP)", moves=IN_MOTION),
+        _ctrl_common("ramp_time", "time RAMP takes to reach theta_hat", moves=IN_MOTION),
+        _ctrl_common("stop_rate", "motor velocity of STOP and of holds", moves=IN_MOTION),
         _ctrl_common("input_timeout", "mode_projection older than this is stale"),
-        _ctrl_common("tau_eq", "tau_z's offset: the model's, or measured (averaged at theta0 before the kick)"),
-        _ctrl_common("tau_eq_settle", "time averaged when tau_eq is measured"),
+        _ctrl_common("tau_eq", "tau_z's offset: the model's, or measured (averaged at theta0 before the kick)",
+                     moves=IN_MOTION),
+        _ctrl_common("tau_eq_settle", "time averaged when tau_eq is measured", moves=IN_MOTION),
         Param("deadman_required", _at(_CTRL, "profiles.*.deadman_required"),
               FromConfig("controller", "profiles.<profile>.deadman_required"),
               "move only while teleop's deadman is held", True),
@@ -346,6 +387,11 @@ def reason(node_name: str, key: str, value: Any) -> str | None:
     except ConfigError as exc:
         return f"{exc.key or key}: {exc.reason}"
     return None
+
+
+def moving(node_name: str) -> dict[str, Moves]:
+    """{name: Moves} of the node's parameters whose change can move a joint."""
+    return {n: p.moves for n, p in NODES[node_name].items() if p.moves is not None}
 
 
 def choices(node_name: str, key: str) -> tuple:

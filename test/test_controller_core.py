@@ -145,3 +145,103 @@ def test_missing_posture_is_refused_before_anything_is_replaced(robot):
     c.update(0.0, 0.0)                                    # and it still runs
     with pytest.raises(ValueError, match="no w"):
         Controller(w, {p: robot.theta0(p) for p in robot.postures}, Params(posture="stepping"))
+
+
+# ---- the deadman: which parameter changes move a joint (the spec's `moves`) ------------------
+
+TUNABLE = ("operating_mode", "mode", "posture", "profile", "theta_hat", "eps_tau", "velocity_limit", "step",
+           "ramp_time", "stop_rate", "input_timeout", "tau_eq", "tau_eq_settle", "injection")
+
+
+def _needs_deadman(name, value, current, at_rest):
+    """The rule, stated here on its own: posture at any change; operating_mode into a motion;
+    input_timeout never; every other tunable parameter at any change unless at rest."""
+    if value == current:
+        return False
+    if name == "posture":
+        return True
+    if name == "operating_mode":
+        return value in ("excite", "step", "ramp")
+    if name == "input_timeout":
+        return False
+    return not at_rest
+
+
+def _random_value(rng, name):
+    from ebert_control import params
+    from ebert_control.schema import List, Num, Str
+
+    s = params.NODES["controller"][name].spec
+    if isinstance(s, Str):
+        return rng.choice(s.choices)
+    if isinstance(s, List):
+        return tuple(round(rng.uniform(-0.05, 0.05), 4) for _ in range(s.length))
+    assert isinstance(s, Num), name
+    if s.integer:
+        return rng.randint(int(s.lo), int(s.hi))
+    lo = s.lo + 1e-3 if s.lo_open else s.lo
+    return round(rng.uniform(lo, min(s.hi, lo + 2.0)), 4)
+
+
+def test_the_spec_names_the_parameters_that_move_a_joint():
+    from ebert_control import params
+
+    moving = params.moving("controller")
+    assert set(moving) == set(TUNABLE) - {"input_timeout"}
+    assert moving["posture"].at_rest and not moving["posture"].to
+    assert moving["operating_mode"].to == ("excite", "step", "ramp")
+    assert all(not m.at_rest for n, m in moving.items() if n not in ("posture", "operating_mode"))
+
+
+def test_changes_that_move_a_joint_are_named_and_no_other_moves_one_from_rest(robot):
+    """Seeded: 400 random changes (one to three parameters, valid values) in random states
+    of the controller (at rest, exciting, ramping, stopping, holding on the way back). The
+    refusal without a deadman comes exactly for the changes the rule above says move a
+    joint, names the first such parameter, and a change let through from rest leaves the
+    output at theta0 for the next 200 cycles whatever the input."""
+    import copy
+    import random
+
+    from ebert_control.control.controller import deadman_refusal
+
+    rng = random.Random(4)
+    w = _w()
+    seen = {"refused": 0, "passed": 0, "passed_from_rest": 0, "at_rest": 0}
+    for draw in range(400):
+        c = _controller(robot, w, theta_hat=0.08, velocity_limit=2.0, stop_rate=1.0)
+        op = rng.choice(["hold", "excite", "ramp", "excite_then_stop", "posture_hold"])
+        if op == "posture_hold":
+            c.set(posture="stepping")                    # holding, on the way to the other theta0
+        elif op != "hold":
+            c.set(operating_mode="excite" if op == "excite_then_stop" else op)
+        for _ in range(rng.randint(0, 120)):
+            c.update(rng.gauss(0, 0.2), 0.0)
+        if op == "excite_then_stop":
+            c.set(operating_mode="stop")
+            for _ in range(rng.randint(0, 400)):
+                c.update(0.0, 0.0)
+        at_rest = c.at_rest
+        seen["at_rest"] += at_rest
+        names = rng.sample(TUNABLE, rng.randint(1, 3))
+        changes = {n: _random_value(rng, n) for n in names}
+        refusal = deadman_refusal(changes, c.params, at_rest)
+        expected = [n for n in changes if _needs_deadman(n, changes[n], getattr(c.params, n), at_rest)]
+        if expected:
+            assert refusal is not None and refusal.startswith(f"{expected[0]}: "), (draw, changes, refusal)
+            seen["refused"] += 1
+            continue
+        assert refusal is None, (draw, changes, refusal)
+        seen["passed"] += 1
+        if not at_rest:
+            continue
+        trial = copy.deepcopy(c)
+        try:
+            trial.set(**changes)
+        except ValueError:
+            continue                                     # refused for another reason: nothing applied
+        seen["passed_from_rest"] += 1
+        theta0 = trial.theta0[trial.params.posture]
+        for _ in range(200):
+            out = trial.update(rng.gauss(0, 0.3), rng.gauss(0, 0.1))
+            assert out.theta.tolist() == theta0.tolist(), (draw, changes)
+    assert min(seen.values()) >= 20, seen

@@ -34,10 +34,16 @@ def _cell(text: str) -> str:
 
 
 def _table(ps) -> list[str]:
-    rows = ["| parameter | type | default | range | unit | read-only | meaning |", "|---|---|---|---|---|---|---|"]
+    """A node's table; one that has parameters whose change moves a joint gets a column saying
+    which change needs the deadman (deadman_required)."""
+    ps = list(ps)
+    moves = any(p.moves is not None for p in ps)
+    head = "| parameter | type | default | range | unit | read-only |" + (" needs the deadman |" if moves else "")
+    rows = [head + " meaning |", "|---|---|---|---|---|---|" + ("---|" if moves else "") + "---|"]
     for p in ps:
+        deadman = f" {p.moves.text() if p.moves is not None else '-'} |" if moves else ""
         rows.append(f"| `{p.name}` | {p.type} | {_cell(_default(p))} | {_cell(p.range_text()) or '-'} | "
-                    f"{p.unit or '-'} | {'yes' if p.read_only else 'no'} | {_cell(p.description)} |")
+                    f"{p.unit or '-'} | {'yes' if p.read_only else 'no'} |{deadman} {_cell(p.description)} |")
     return rows
 
 

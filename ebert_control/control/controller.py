@@ -90,6 +90,23 @@ def validate(name: str, value):
     return tuple(checked) if kind is tuple else checked
 
 
+def deadman_refusal(changes: dict, current: Params, at_rest: bool) -> str | None:
+    """Why a change (validated values) needs the deadman, naming the first parameter of it that
+    moves a joint (the spec's `moves`, params.py), or None when none does. at_rest: the
+    controller holds with the output at theta0 (`Controller.at_rest`)."""
+    for name, value in changes.items():
+        p = params.NODES["controller"].get(name)
+        m = p.moves if p is not None else None
+        if m is None or not m.applies(value, getattr(current, name, None), at_rest):
+            continue
+        if m.to:
+            return f"{name}: {value} moves the joints"
+        if m.at_rest:
+            return f"{name}: a change to {value!r} moves the joints ({m.what})"
+        return f"{name}: a change while the controller is not at rest moves the joints ({m.what})"
+    return None
+
+
 def table_values(controller_cfg: dict, profile: str, mode_index: int, stepping: bool) -> dict:
     """The published parameter set for a profile, mode and excitation/locomotion."""
     prof = controller_cfg["profiles"][profile]
@@ -179,6 +196,11 @@ class Controller:
     @property
     def op(self) -> OperatingMode:
         return OP_NAMES[self.params.operating_mode]
+
+    @property
+    def at_rest(self) -> bool:
+        """HOLD with the output at theta0: nothing moves until a parameter change asks for it."""
+        return self.op is OperatingMode.HOLD and self._out.tolist() == self.theta0[self.params.posture].tolist()
 
     def _rebuild_laws(self, kick: bool) -> None:
         p = self.params

@@ -10,8 +10,23 @@ in force (the automatic STOP -> HOLD, a deadman stop).
 
 Deadman (deadman_required, read-only, default from the profile: true on hardware): the
 controller moves only while the last `deadman` message (std_msgs/Bool, teleop publishes it
-with every Joy) said pressed and is younger than joy_timeout; otherwise a request to move
-is refused and a motion in progress goes to STOP, then HOLD, whatever asked for it.
+with every Joy) said pressed and arrived within joy_timeout; otherwise a parameter change
+that moves a joint (the parameter spec's `moves`, params.py: posture, operating_mode into a
+motion, and what shapes a motion while one is under way) is refused naming the parameter and
+the reason, and a motion in progress goes to STOP, then HOLD, whatever asked for it. Refusals
+are counted (`deadman_refusals`).
+
+Clocks: the state machine's clock (the STOP -> theta0 return, the ramp, the kick, every rate)
+advances at each input by the time.monotonic seconds since the one before; the return to
+theta0 (STOP, HOLD, a hold on a stale input) by exactly those, so no stamp and no step of the
+wall clock can freeze, slow or hurry it. While moving on fresh input it advances by the lesser
+of those and the seconds between the accepted stamps of consecutive inputs: under
+use_sim_time a graph slower than real time still kicks and ramps in seconds of the
+simulation the plant moves in, and never faster than the monotonic clock. The stamp of each
+mode_projection is judged against the node's ROS clock (simulation time under use_sim_time):
+one older than input_timeout or ahead by more than staleness.AHEAD_TOLERANCE_NS is rejected
+and counted (`stamps_rejected`, in /diagnostics) and the controller holds on it as on a
+stale input.
 
 Projection check: tau_z's mode_projection/info (latched: the mode, posture and w it projects
 on) must match the controller's own mode, posture and w (same modes file); while it does
@@ -30,18 +45,28 @@ import sys
 import time
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from ebert_msgs.msg import ControllerState, ControlSignal, ModeProjection
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, String
 
-from ..control.controller import MOVING, OP_NAMES, Controller, OperatingMode, Params, table_values, validate
+from ..control.controller import (
+    MOVING,
+    OP_NAMES,
+    Controller,
+    OperatingMode,
+    Params,
+    deadman_refusal,
+    table_values,
+    validate,
+)
 from ..modes.injection import tables_from_modes
 from ..robot import from_dict as robot_from_dict
 from .configuration import StartupError, load_config
 from .parameters import declare, guard
-from .staleness import NowNs
+from .staleness import NowNs, StampCheck
 from .startup import run
 from .streams import LATCHED_QOS, StreamNode, stream_publisher, stream_subscription
 from .wire import WireError, control_signal_codec, joint_state_codec, mode_projection_codec
@@ -62,6 +87,7 @@ class ControllerNode(StreamNode):
         self._now = NowNs(self)
         declare(self, "controller", ("robot_config", "controller_config", "modes_config"))
         robot = robot_from_dict(load_config(self, "robot", "robot_config"))
+        self._hardware_id = robot.name
         self.cfg = load_config(self, "controller", "controller_config")
         modes_cfg = load_config(self, "modes", "modes_config")
         modes = modes_for_controller(modes_cfg)
@@ -88,12 +114,14 @@ class ControllerNode(StreamNode):
         self.deadman_required = bool(g("deadman_required"))
         self.joy_timeout = float(g("joy_timeout"))
         self._deadman_at: float | None = None          # monotonic time of the last pressed deadman
+        self.deadman_refusals = 0                       # parameter changes refused for the deadman
+        self._input_check = StampCheck()                # mode_projection stamps against the node's clock
         # launch-time values pass the same checks as run-time ones
         launch = {name: (tuple(g(name)) if name == "step" else g(name)) for name in TUNABLE}
         try:
             clean = {name: validate(name, v) for name, v in launch.items()}
             self._check_profile(clean["profile"])
-            self._check_deadman(clean["operating_mode"])
+            self._check_deadman({"operating_mode": clean["operating_mode"]}, Params(), at_rest=True)
             self.core = Controller(modes, {p: robot.theta0(p) for p in robot.postures},
                                    Params(**{**clean, "operating_mode": "hold"}), 1.0 / common["rate_hz"],
                                    injection_tables)
@@ -124,7 +152,9 @@ class ControllerNode(StreamNode):
         self._projection_block = ""                # why the projection does not match, "" if it does
         self.create_subscription(String, "mode_projection/info", self._on_projection_info, LATCHED_QOS)
         self._last_input = 0.0
-        self._clock_ns = 0
+        self._clock_s = 0.0                        # the state machine's clock (_advance)
+        self._mono_last: float | None = None
+        self._stamp_last: int | None = None        # ns: the last accepted stamp of a fresh input
         self._last_state_key = None
         self._stale_reported = False
         self._ever_fresh = False
@@ -133,6 +163,8 @@ class ControllerNode(StreamNode):
         # Stale input: hold commands at 100 Hz keep the bridge's 20 ms command watchdog satisfied.
         self.create_timer(0.01, self._watchdog)
         self.create_timer(0.1, self._publish_state)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(1.0, self._publish_diagnostics)
         self._publish_limit()
         p0 = self.core.params
         deadman = "required" if self.deadman_required else "not required"
@@ -147,10 +179,20 @@ class ControllerNode(StreamNode):
         at = self._deadman_at
         return at is not None and time.monotonic() - at <= self.joy_timeout
 
-    def _check_deadman(self, operating_mode: str) -> None:
-        if OP_NAMES[operating_mode] in MOVING and not self.deadman_held():
-            raise ValueError(f"operating_mode: {operating_mode} needs the deadman held (deadman_required; "
-                             f"no pressed deadman on 'deadman' within {self.joy_timeout:g} s)")
+    @property
+    def stamps_rejected(self) -> int:
+        """mode_projection samples whose stamp was older than input_timeout or ahead of the clock."""
+        return self._input_check.rejected
+
+    def _check_deadman(self, changes: dict, current: Params, at_rest: bool) -> None:
+        """Raise ValueError naming the parameter when a change that moves a joint comes without the deadman."""
+        if self.deadman_held():
+            return
+        why = deadman_refusal(changes, current, at_rest)
+        if why is not None:
+            self.deadman_refusals += 1
+            raise ValueError(f"{why} and needs the deadman held (deadman_required; no pressed deadman on "
+                             f"'deadman' within {self.joy_timeout:g} s)")
 
     def _check_profile(self, profile: str) -> None:
         if self.cfg["profiles"][profile]["deadman_required"] and not self.deadman_required:
@@ -209,6 +251,11 @@ class ControllerNode(StreamNode):
             changes[p.name] = tuple(p.value) if p.name == "step" else p.value
         if not changes:
             return SetParametersResult(successful=True)
+        try:                                    # the deadman first: a refusal for it names the parameter
+            clean = {k: validate(k, v) for k, v in changes.items()}
+            self._check_deadman(clean, self.core.params, self.core.at_rest)
+        except ValueError as exc:
+            return self._refuse(changes, str(exc))
         table = {}
         selects = {"mode", "profile", "operating_mode"} & set(changes)
         merged = {**self.core.params.__dict__, **changes}
@@ -221,8 +268,6 @@ class ControllerNode(StreamNode):
         try:
             if "profile" in changes:
                 self._check_profile(validate("profile", changes["profile"]))
-            if "operating_mode" in changes:
-                self._check_deadman(validate("operating_mode", changes["operating_mode"]))
             self.core.set(**changes, **table)
         except ValueError as exc:
             return self._refuse(changes, str(exc))
@@ -280,30 +325,45 @@ class ControllerNode(StreamNode):
         except WireError:
             return                             # unusable input: the watchdog holds
         self._last_input = time.monotonic()
+        stamp: tuple | None = (sec, nanosec)
         stale = in_stale or mode_index != self.core.params.mode
         reason = "input stale" if in_stale else (
             f"input is for mode {mode_index}, controller at {self.core.params.mode}" if stale else "")
-        if not stale and self._projection_block:
+        if not self._input_check.accept(self._now(), sec * 1_000_000_000 + nanosec,
+                                        int(self.core.params.input_timeout * 1e9)):
+            # never adopted: the command carries the node's own stamp, the controller holds
+            stale, reason, stamp = True, f"mode_projection {self._input_check.last_reason}", None
+        elif not stale and self._projection_block:
             stale, reason = True, self._projection_block
-        self._step(tau_z, xd_b, stale, reason, (sec, nanosec))
+        self._step(tau_z, xd_b, stale, reason, stamp)
 
     def _watchdog(self):
         self._enforce_deadman()
         if time.monotonic() - self._last_input > max(self.core.params.input_timeout, 0.01):
             self._step(0.0, 0.0, True, "no mode_projection input")
 
+    def _advance(self, stamp_ns: int | None) -> float:
+        """The state machine's clock (s) for this call: on by the monotonic seconds since the
+        last call, or, moving on fresh input (stamp_ns: its accepted stamp), by the lesser of
+        those and the seconds since the last such stamp (never negative)."""
+        mono = time.monotonic()
+        dt = 0.0 if self._mono_last is None else mono - self._mono_last
+        self._mono_last = mono
+        if stamp_ns is not None:
+            if self._stamp_last is not None and self.core.op in MOVING:
+                dt = min(dt, (stamp_ns - self._stamp_last) * 1e-9)
+            self._stamp_last = stamp_ns
+        self._clock_s += max(dt, 0.0)
+        return self._clock_s
+
     def _step(self, tau_z, xd_b, stale, reason, stamp=None):
-        # rates in seconds of ROS time: the sensor cycle's stamp when answering one, else the
-        # node's clock; never backwards (a hold call's clock can be ahead of the next stamp)
-        now = self._now()
-        t = (stamp[0] * 1_000_000_000 + stamp[1]) if stamp is not None else now
-        if t > self._clock_ns:
-            self._clock_ns = t
-        out = self.core.update(tau_z, xd_b, stale, self._clock_ns * 1e-9)
+        # the state machine's clock: monotonic, or slower with the stamps while moving (_advance)
+        fresh_stamp = None if stale or stamp is None else stamp[0] * 1_000_000_000 + stamp[1]
+        out = self.core.update(tau_z, xd_b, stale, self._advance(fresh_stamp))
         if self.core.params.operating_mode != self._shown_op:       # STOP -> HOLD
             self._reflect_operating_mode()
         # the command carries the stamp of the sensor cycle it answers (latency is measurable)
-        sec, nanosec = stamp if stamp is not None else divmod(now, 1_000_000_000)
+        sec, nanosec = stamp if stamp is not None else divmod(self._now(), 1_000_000_000)
         self.pub_cmd.publish(self._c_cmd.encode(sec, nanosec, out.theta))
         state = int(out.switch_state)
         self.pub_signal.publish(self._c_signal.encode(sec, nanosec, self.core.params.mode, float(tau_z), float(xd_b),
@@ -333,6 +393,18 @@ class ControllerNode(StreamNode):
         if last is None or last[0] is not self.core.params or last[1] != state:
             self._last_state_key = (self.core.params, state)
             self._publish_state()
+
+    def _publish_diagnostics(self) -> None:
+        st = DiagnosticStatus(name="controller: inputs", hardware_id=self._hardware_id)
+        st.level = DiagnosticStatus.WARN if self._stale_reported and self._ever_fresh else DiagnosticStatus.OK
+        st.message = f"holding: {self._hold_reason}" if self._stale_reported else "fresh"
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in (
+            ("stamps_rejected", self.stamps_rejected), ("stamps_ahead", self._input_check.ahead),
+            ("stamps_behind", self._input_check.behind), ("deadman_refusals", self.deadman_refusals),
+            ("deadman_held", self.deadman_held()))]
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(msg)
 
     def _publish_state(self):
         p = self.core.params

@@ -12,8 +12,14 @@ Bad input: an IMU sample with a NaN or inf or out of range is skipped and counte
 is a link_states sample with a non-finite value; the next good sample goes on from there.
 Every input's age is checked against max_age by its stamp (imu/data_raw and link_states):
 no twist from an old one (the bridge does not publish the samples the sensor board flags
-as not valid: they age). Feet in contact: in STEP the legs whose step bit is set
-(control_signal's step_bits) swing, the odometry uses the others; all four otherwise.
+as not valid: they age). A stamp ahead of the node's clock (beyond
+staleness.AHEAD_TOLERANCE_NS) or older than max_age is rejected and counted
+(`stamps_rejected`, in the diagnostics): a rejected IMU sample is not taken (no filter update),
+a rejected link sample gives no twist. An estimate that is not finite (twist, orientation) is
+not published (trunk/twist and imu/data have no validity flag), counted
+(`outputs_not_finite`), and reported stale; the pose is not integrated from it. Feet in
+contact: in STEP the legs whose step bit is set (control_signal's step_bits) swing, the
+odometry uses the others; all four otherwise.
 """
 from __future__ import annotations
 
@@ -31,7 +37,7 @@ from ..model.kinematics import rot_rpy
 from ..robot import from_dict as robot_from_dict
 from .configuration import load_config
 from .parameters import declare, guard
-from .staleness import Latest, NowNs, StaleReporter
+from .staleness import Latest, NowNs, StaleReporter, StampCheck
 from .startup import run
 from .streams import StreamNode, stream_publisher, stream_subscription
 from .wire import WireError, control_signal_codec, imu_codec, joint_state_codec, raw_imu_codec, twist_codec
@@ -81,10 +87,22 @@ class ImuFusionNode(StreamNode):
         self._pose = PoseStamped()
         self._pose.header.frame_id = robot.frames["odom"]
         self.reporter = StaleReporter(self, "imu_fusion", ("imu/data_raw", "link_states"))
-        self.reporter.extra = {"imu_samples_skipped": 0, "link_samples_skipped": 0}
+        self._link_check = StampCheck()
+        self.outputs_not_finite = 0
+        self.reporter.extra = {"imu_samples_skipped": 0, "link_samples_skipped": 0, "stamps_rejected": 0,
+                               "outputs_not_finite": 0}
         self._pose_count = 0
         self._pose_every = 10            # trunk/pose at 100 Hz: it drifts anyway, nobody closes a loop on it
         self._max_age_ns = int(self.get_parameter("max_age").value * 1e9)
+
+    @property
+    def stamps_rejected(self) -> int:
+        """Input samples whose stamp was ahead of the node's clock or older than max_age."""
+        return self.imu.check.rejected + self._link_check.rejected
+
+    def _count(self) -> None:
+        self.reporter.extra["stamps_rejected"] = self.stamps_rejected
+        self.reporter.extra["outputs_not_finite"] = self.outputs_not_finite
 
     def _to_base(self, x: float, y: float, z: float) -> tuple:
         m = self._mount
@@ -97,6 +115,10 @@ class ImuFusionNode(StreamNode):
         try:
             sec, nanosec, gx, gy, gz, ax, ay, az = self._c_raw.decode(data)
         except WireError:
+            return
+        stamp = sec * 1_000_000_000 + nanosec
+        if not self.imu.check.accept(self._now(), stamp, self._max_age_ns):
+            self._count()                            # not taken: the IMU input ages
             return
         t = sec + nanosec * 1e-9
         dt = 0.001 if self._last_imu_t is None else min(max(t - self._last_imu_t, 0.0), 0.02)
@@ -111,8 +133,12 @@ class ImuFusionNode(StreamNode):
         self._last_imu_t = t
         bx, by, bz = self.filter.bias_tuple
         wx, wy, wz = gx - bx, gy - by, gz - bz
+        if not math.isfinite(qw + qx + qy + qz + wx + wy + wz):
+            self.outputs_not_finite += 1             # not taken, not published: the IMU input ages
+            self._count()
+            return
         self._omega = self._to_base(wx, wy, wz)
-        self.imu.set(sec * 1_000_000_000 + nanosec, True)
+        self.imu.set(stamp, True)
         self.pub_imu.publish(self._c_imu.encode(sec, nanosec, qx, qy, qz, qw, wx, wy, wz, ax, ay, az))
 
     def _on_signal(self, data: bytes):
@@ -136,16 +162,24 @@ class ImuFusionNode(StreamNode):
                 self.link_skipped += 1
                 self.reporter.extra["link_samples_skipped"] = self.link_skipped
                 cause = "link_states not finite"
-            elif now - (sec * 1_000_000_000 + nanosec) > self._max_age_ns:
-                link_ok, cause = False, "link_states too old"
+            elif not self._link_check.accept(now, sec * 1_000_000_000 + nanosec, self._max_age_ns):
+                self._count()
+                link_ok = False
+                cause = ("link_states stamped ahead of the clock" if "ahead" in self._link_check.last_reason
+                         else "link_states too old")
         except WireError:
             link_ok, cause = False, "link_states undecodable"
         stale = imu is None or not link_ok
-        self.reporter.update(stale, "imu/data_raw" if imu is None else cause if not link_ok else "")
+        if not stale:
+            vx, vy, vz = self.odometry.velocity(ql, qdl, self._omega, self._stance)
+            wx, wy, wz = self._omega
+            if not math.isfinite(vx + vy + vz + wx + wy + wz):
+                self.outputs_not_finite += 1         # never published as a valid twist
+                self._count()
+                stale, cause = True, "trunk twist not finite"
+        self.reporter.update(stale, "imu/data_raw" if imu is None else cause if stale else "")
         if stale:
             return                                   # no twist from data we cannot trust
-        vx, vy, vz = self.odometry.velocity(ql, qdl, self._omega, self._stance)
-        wx, wy, wz = self._omega
         self.pub_twist.publish(self._c_twist.encode(sec, nanosec, vx, vy, vz, wx, wy, wz))
         t = sec + nanosec * 1e-9
         if self._last_link_t is not None:

@@ -3,10 +3,15 @@
 Subscribes motor_states and link_states; on each link_states publishes joint_torques
 (sensor_msgs/JointState, effort in N m) and sea_power (ebert_msgs/SeaPower). An input older
 than max_age (s, by header stamp) makes the output stale: no torque is published from it,
-sea_power carries stale=true, and /diagnostics reports it.
+sea_power carries stale=true, and /diagnostics reports it. A stamp ahead of the node's clock
+(beyond staleness.AHEAD_TOLERANCE_NS) or older than max_age is rejected and counted
+(`stamps_rejected`, in the diagnostics): a rejected motor sample is not taken, a rejected link
+sample gives a stale output. A torque or power that is not finite (a NaN or inf input) is not
+published as a torque: the output is stale, counted (`outputs_not_finite`).
 """
 from __future__ import annotations
 
+import math
 import sys
 
 from ebert_msgs.msg import SeaPower
@@ -16,7 +21,7 @@ from ..estimation.sea import joint_torques, power_terms
 from ..robot import from_dict as robot_from_dict
 from .configuration import load_config
 from .parameters import declare, guard
-from .staleness import Latest, NowNs, StaleReporter
+from .staleness import Latest, NowNs, StaleReporter, StampCheck
 from .startup import run
 from .streams import StreamNode, stream_publisher, stream_subscription
 from .wire import WireError, joint_state_codec, sea_power_codec
@@ -41,34 +46,55 @@ class SeaTorqueNode(StreamNode):
         stream_subscription(self, JointState, "motor_states", self._on_motor)
         stream_subscription(self, JointState, "link_states", self._on_link)
         self.reporter = StaleReporter(self, "sea_torque", ("motor_states", "link_states"))
+        self._link_check = StampCheck()
+        self.outputs_not_finite = 0
+        self.reporter.extra = {"stamps_rejected": 0, "outputs_not_finite": 0}
         self._max_age_ns = int(self.get_parameter("max_age").value * 1e9)
+
+    @property
+    def stamps_rejected(self) -> int:
+        """Input samples whose stamp was ahead of the node's clock or older than max_age."""
+        return self.motor.check.rejected + self._link_check.rejected
+
+    def _count(self) -> None:
+        self.reporter.extra["stamps_rejected"] = self.stamps_rejected
+        self.reporter.extra["outputs_not_finite"] = self.outputs_not_finite
 
     def _on_motor(self, data: bytes):
         try:
             sec, nanosec, theta, thetad, _ = self._c_motor.decode(data)
         except WireError:
             return                                   # unusable: the stream goes stale
-        self.motor.set(sec * 1_000_000_000 + nanosec, (theta, thetad))
+        if not self.motor.offer(self._now(), sec * 1_000_000_000 + nanosec, (theta, thetad), self._max_age_ns):
+            self._count()
 
     def _on_link(self, data: bytes):
         now = self._now()
         motor = self.motor.get(now, self._max_age_ns)
         try:
             sec, nanosec, q, qd = self._c_link.decode(data)
-            stamp = sec * 1_000_000_000 + nanosec
-            link_ok = now - stamp <= self._max_age_ns
+            link_ok = self._link_check.accept(now, sec * 1_000_000_000 + nanosec, self._max_age_ns)
+            if not link_ok:
+                self._count()
         except WireError:
             sec = nanosec = 0
             link_ok = False
         stale = motor is None or not link_ok
-        self.reporter.update(stale, "motor_states" if motor is None else "link_states")
+        cause = "motor_states" if motor is None else "link_states"
+        if not stale:
+            theta, thetad = motor
+            tau = joint_torques(self.k_leg, theta, q)
+            motor_power, link_power = power_terms(thetad, qd, tau)
+            total = float(tau.sum()) + motor_power + link_power
+            if not math.isfinite(total):                 # one NaN or inf anywhere makes the sum so
+                self.outputs_not_finite += 1
+                self._count()
+                stale, cause = True, "torque not finite"
+        self.reporter.update(stale, cause)
         if stale:
             # no torque from data we cannot trust: only the stale power record goes out
             self.pub_power.publish(self._c_power.encode(sec, nanosec, 0.0, 0.0, True))
             return
-        theta, thetad = motor
-        tau = joint_torques(self.k_leg, theta, q)
-        motor_power, link_power = power_terms(thetad, qd, tau)
         self.pub_tau.publish(self._c_tau.encode(sec, nanosec, tau))
         self.pub_power.publish(self._c_power.encode(sec, nanosec, motor_power, link_power, False))
 

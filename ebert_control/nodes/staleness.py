@@ -1,8 +1,61 @@
-"""Freshness of a node's inputs: the node's clock read cheaply, the latest sample of a stream,
-and the reporting of stale outputs (log lines and diagnostics)."""
+"""Freshness of a node's inputs: the node's clock read cheaply, the judgement of a stamp
+against it, the latest sample of a stream, and the reporting of stale outputs (log lines and
+diagnostics).
+
+A stamp is judged against the node's ROS clock (`NowNs`: the system clock, or /clock under
+use_sim_time, so that stamps of simulation time compare with simulation time). It is taken
+only within [now - timeout, now + AHEAD_TOLERANCE_NS]; one outside is rejected and counted
+(`StampCheck`), never adopted. A sample taken is fresh while its stamp is within that window
+and it arrived (time.monotonic) at most its timeout ago: a stamp ahead of the clock never
+keeps a stream fresh longer than one that is not, and a step of the wall clock makes a
+stored sample stale, never fresh for longer.
+"""
 from __future__ import annotations
 
 import time
+
+# How far ahead of the node's clock a stamp may be and still be taken (ns). On one host every
+# stamp and every node clock read the same clock, so a stamp taken on arrival is not ahead of
+# it; ahead are: under use_sim_time, the samples of a bridge cycle that reach a node before
+# that cycle's /clock has been handled by the node's executor (the bridge publishes /clock and
+# the samples together; composed, the samples are delivered first, and /clock waits in the
+# executor: one 1 ms period, more when the executor is behind); across hosts (teleop's Joy
+# from a laptop), the hosts' clock offset (NTP or chrony on a LAN: about a millisecond). 50 ms
+# is 50 control periods above the first and far above the second, and far below any error
+# worth catching (a stamp of another clock, an hour off). A stamp taken ahead still goes
+# stale its timeout after it arrived (`Latest.get`).
+AHEAD_TOLERANCE_NS = 50_000_000
+
+
+class StampCheck:
+    """Judges the stamps of one input against the node's clock, counting the rejected ones:
+    `ahead` (beyond AHEAD_TOLERANCE_NS ahead of the clock), `behind` (older than the timeout)."""
+
+    __slots__ = ("ahead", "behind", "tolerance_ns", "last_reason")
+
+    def __init__(self, tolerance_ns: int = AHEAD_TOLERANCE_NS):
+        self.ahead = 0
+        self.behind = 0
+        self.tolerance_ns = tolerance_ns
+        self.last_reason = ""
+
+    @property
+    def rejected(self) -> int:
+        return self.ahead + self.behind
+
+    def accept(self, now_ns: int, stamp_ns: int, max_age_ns: int) -> bool:
+        """Whether now_ns - max_age_ns <= stamp_ns <= now_ns + tolerance; a rejection is counted."""
+        age = now_ns - stamp_ns
+        if age > max_age_ns:
+            self.behind += 1
+            self.last_reason = f"stamp {age * 1e-9:.6g} s old (timeout {max_age_ns * 1e-9:g} s)"
+            return False
+        if age < -self.tolerance_ns:
+            self.ahead += 1
+            self.last_reason = (f"stamp {-age * 1e-9:.6g} s ahead of the clock "
+                                f"(tolerance {self.tolerance_ns * 1e-9:g} s)")
+            return False
+        return True
 
 
 class NowNs:
@@ -33,20 +86,37 @@ class NowNs:
 
 
 class Latest:
-    """The newest sample of a stream (decoded fields) and its header stamp in nanoseconds."""
+    """The newest sample of a stream (decoded fields) taken by `offer`: its header stamp in
+    nanoseconds and its arrival (time.monotonic_ns)."""
 
-    __slots__ = ("stamp_ns", "values")
+    __slots__ = ("stamp_ns", "values", "arrived_ns", "check")
 
     def __init__(self):
         self.stamp_ns = 0
         self.values = None
+        self.arrived_ns = 0
+        self.check = StampCheck()
 
     def set(self, stamp_ns: int, values) -> None:
-        self.stamp_ns, self.values = stamp_ns, values
+        """Take a sample without judging its stamp (it arrived now)."""
+        self.stamp_ns, self.values, self.arrived_ns = stamp_ns, values, time.monotonic_ns()
+
+    def offer(self, now_ns: int, stamp_ns: int, values, max_age_ns: int) -> bool:
+        """Take the sample if its stamp is within [now - max_age, now + tolerance]; else keep
+        the one before, count the rejection (`check`) and return False."""
+        if not self.check.accept(now_ns, stamp_ns, max_age_ns):
+            return False
+        self.set(stamp_ns, values)
+        return True
 
     def get(self, now_ns: int, max_age_ns: int):
-        """The values, or None when missing or older than max_age_ns."""
-        if self.values is None or now_ns - self.stamp_ns > max_age_ns:
+        """The values, or None when missing, older than max_age_ns (stamp or arrival) or
+        stamped beyond the tolerance ahead of now_ns."""
+        if self.values is None:
+            return None
+        age = now_ns - self.stamp_ns
+        if age > max_age_ns or age < -self.check.tolerance_ns or \
+                time.monotonic_ns() - self.arrived_ns > max_age_ns:
             return None
         return self.values
 

@@ -9,7 +9,9 @@ projection (linear | nnm, default linear): tau_z along w, or along the direction
 mode's nnm table at its current energy (estimation/projection.py); for a mode the modes file
 has no nnm table for, nnm projects along w and says why (a fallback, not a refusal: the
 projection has to follow the controller's mode, and along w is the linear projection
-itself); a table that does not continue w is refused. Inputs older than max_age:
+itself); a table that does not continue w is refused. Inputs older than max_age, or stamped
+ahead of the node's clock (beyond staleness.AHEAD_TOLERANCE_NS; rejected and counted,
+`stamps_rejected`), and a tau_z or xd_b that is not finite (counted, `outputs_not_finite`):
 stale=true and tau_z = xd_b = 0. What it projects on goes out latched on
 mode_projection/info (std_msgs/String, JSON: mode, posture, w, projection, fallback)
 whenever it changes, for the controller to check against its own (ModeProjection carries
@@ -18,6 +20,7 @@ the mode only).
 from __future__ import annotations
 
 import json
+import math
 import sys
 
 import numpy as np
@@ -33,7 +36,7 @@ from ..estimation.projection import projector_from_modes
 from ..robot import from_dict as robot_from_dict
 from .configuration import StartupError, load_config
 from .parameters import declare, guard
-from .staleness import Latest, NowNs, StaleReporter
+from .staleness import Latest, NowNs, StaleReporter, StampCheck
 from .startup import run
 from .streams import LATCHED_QOS, StreamNode, stream_publisher, stream_subscription
 from .wire import WireError, joint_state_codec, mode_projection_codec, twist_codec
@@ -64,8 +67,20 @@ class TauZNode(StreamNode):
         stream_subscription(self, TwistStamped, "trunk/twist", self._on_twist)
         self.create_subscription(ControllerState, "controller_state", self._on_controller, LATCHED_QOS)
         self.reporter = StaleReporter(self, "tau_z", ("joint_torques", "trunk/twist"))
+        self._tau_check = StampCheck()
+        self.outputs_not_finite = 0
+        self.reporter.extra = {"stamps_rejected": 0, "outputs_not_finite": 0}
         self._mode = int(self.get_parameter("mode").value)
         self._max_age_ns = int(self.get_parameter("max_age").value * 1e9)
+
+    @property
+    def stamps_rejected(self) -> int:
+        """Input samples whose stamp was ahead of the node's clock or older than max_age."""
+        return self.twist.check.rejected + self._tau_check.rejected
+
+    def _count(self) -> None:
+        self.reporter.extra["stamps_rejected"] = self.stamps_rejected
+        self.reporter.extra["outputs_not_finite"] = self.outputs_not_finite
 
     def _projector(self, posture, mode_index, projection):
         proj = projector_from_modes(self.modes_cfg, posture, mode_index, self.robot, projection,
@@ -110,24 +125,35 @@ class TauZNode(StreamNode):
             sec, nanosec, *twist = self._c_twist.decode(data)
         except WireError:
             return
-        self.twist.set(sec * 1_000_000_000 + nanosec, twist)
+        if not self.twist.offer(self._now(), sec * 1_000_000_000 + nanosec, twist, self._max_age_ns):
+            self._count()
 
     def _on_torques(self, data: bytes):
         now = self._now()
         twist = self.twist.get(now, self._max_age_ns)
         try:
             sec, nanosec, tau = self._c_tau.decode(data)
-            tau_ok = now - (sec * 1_000_000_000 + nanosec) <= self._max_age_ns
+            tau_ok = self._tau_check.accept(now, sec * 1_000_000_000 + nanosec, self._max_age_ns)
+            if not tau_ok:
+                self._count()
         except WireError:
             sec = nanosec = 0
             tau_ok = False
         stale = twist is None or not tau_ok
-        self.reporter.update(stale, "trunk/twist" if twist is None else "joint_torques")
-        if stale:
-            tau_z = xd_b = 0.0
-        else:
-            xd_b = self.projector.xd_b(np.array(twist))
-            tau_z = self.projector.tau_z(tau, xd_b)
+        cause = "trunk/twist" if twist is None else "joint_torques"
+        tau_z = xd_b = 0.0
+        if not stale:
+            # a NaN or inf input never reaches the projector (the nnm one keeps state): flagged
+            if math.isfinite(float(tau.sum()) + sum(twist)):
+                xd_b = float(self.projector.xd_b(np.array(twist)))
+                tau_z = float(self.projector.tau_z(tau, xd_b))
+            else:
+                xd_b = tau_z = math.nan
+            if not math.isfinite(tau_z + xd_b):
+                self.outputs_not_finite += 1
+                self._count()
+                stale, cause, tau_z, xd_b = True, "tau_z not finite", 0.0, 0.0
+        self.reporter.update(stale, cause)
         self.pub.publish(self._c_out.encode(sec, nanosec, self._mode, tau_z, xd_b, stale))
 
 

@@ -17,12 +17,21 @@ joy_timeout: deadman released, and while the controller moves, hold is requested
 every joy_timeout until it holds or Joy is back. joy_layout (joy_node | game_controller_node)
 says which joy driver's layout the Joy messages have (config/teleop/<layout>.yaml); a message
 of other lengths is a release too, with an error.
+
+Stamps: a Joy is judged by its header stamp against the node's ROS clock (simulation time
+under use_sim_time: the Joy publisher must then run on /clock too, as joy_evdev in the graph
+does): one older than joy_timeout, or ahead of the clock by more than
+staleness.AHEAD_TOLERANCE_NS, is ignored (not acted on, not taken as a Joy: the time-out goes
+on) and counted (`joy_rejected`, `joy_ahead`, `joy_behind`, in /diagnostics). A Joy with a
+zero stamp carries no time (ROS's unset stamp): it is judged by its arrival only, like the
+deadman and cmd_vel, and counted (`joy_unstamped`).
 """
 from __future__ import annotations
 
 import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from ebert_msgs.msg import ControllerState
 from geometry_msgs.msg import Twist
 from rcl_interfaces.srv import SetParametersAtomically
@@ -35,6 +44,7 @@ from ..control.teleop import MOVING, Current, TeleopMapper
 from ..schema import ConfigError
 from .configuration import StartupError, load_config
 from .parameters import declare, guard
+from .staleness import NowNs, StampCheck
 from .startup import run
 from .streams import LATCHED_QOS, StreamNode
 
@@ -81,14 +91,65 @@ class TeleopNode(StreamNode):
         self._last_bad_log = -1e9
         self.pending: list[_Pending] = []
         self.results: list[tuple[dict, bool, str]] = []       # (request, accepted, reason), newest last
+        self._now = NowNs(self)
+        self._joy_check = StampCheck()
+        self._joy_timeout_ns = int(float(self.mapping["joy_timeout"]) * 1e9)
+        self.joy_unstamped = 0
+        self._last_reject_log = -1e9
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(0.05, self._check_timeout)
         self.create_timer(0.02, self._service_requests)
+        self.create_timer(1.0, self._publish_diagnostics)
+
+    @property
+    def joy_rejected(self) -> int:
+        """Joy messages ignored for their stamp (older than joy_timeout or ahead of the clock)."""
+        return self._joy_check.rejected
+
+    @property
+    def joy_ahead(self) -> int:
+        return self._joy_check.ahead
+
+    @property
+    def joy_behind(self) -> int:
+        return self._joy_check.behind
+
+    def joy_acceptable(self, msg: Joy) -> bool:
+        """Whether a Joy's stamp lets it be acted on (counted when not)."""
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if stamp == 0:
+            self.joy_unstamped += 1
+            return True
+        if self._joy_check.accept(self._now(), stamp, self._joy_timeout_ns):
+            return True
+        now = time.monotonic()
+        if now - self._last_reject_log >= 1.0:
+            self._last_reject_log = now
+            self.get_logger().warning(f"Joy ignored: {self._joy_check.last_reason} "
+                                      f"({self.joy_rejected} so far)")
+        return False
+
+    def _publish_diagnostics(self) -> None:
+        from ..robot import default
+
+        st = DiagnosticStatus(name="teleop: joy", hardware_id=default().name)
+        st.level = DiagnosticStatus.WARN if self._timed_out else DiagnosticStatus.OK
+        st.message = "no Joy: deadman released" if self._timed_out else "ok"
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in (
+            ("joy_rejected", self.joy_rejected), ("joy_ahead", self.joy_ahead), ("joy_behind", self.joy_behind),
+            ("joy_unstamped", self.joy_unstamped), ("joy_bad_inputs", self.mapper.bad_inputs),
+            ("deadman_held", self._held))]
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(msg)
 
     def _on_state(self, msg: ControllerState):
         self.current = Current(OP_NAMES.get(msg.operating_mode, "hold"), msg.mode, msg.theta_hat_target,
                                msg.eps_tau, msg.velocity_limit)
 
     def _on_joy(self, msg: Joy):
+        if not self.joy_acceptable(msg):
+            return
         self._last_joy = time.monotonic()
         if self._timed_out:
             self.get_logger().info("joy back")
