@@ -75,7 +75,7 @@ def test_enclaves_and_what_each_may_do():
     assert {name for enclave, _, name in callers if enclave == "/ebert/teleop"} == \
         {"controller/set_parameters_atomically"}
     teleop_pub = {r[4] for r in rules if r[0] == "/ebert/teleop" and r[3] == "publish"}
-    assert teleop_pub == {"e_stop", "deadman", "cmd_vel", "joy"}
+    assert teleop_pub == {"e_stop", "deadman", "cmd_vel", "joy", "diagnostics"}
     assert of("teleop", "subscribe") == {"joy", "controller_state"}
     observer = [r for r in rules if r[0] == "/ebert/observer"]
     assert observer and {r[3] for r in observer if r[2] == "topics"} == {"subscribe"}

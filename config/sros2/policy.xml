@@ -109,6 +109,7 @@
             <topic>control_signal</topic>
             <topic>controller_state</topic>
             <topic>~/velocity_limit</topic>
+            <topic>diagnostics</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>mode_projection</topic>
@@ -209,6 +210,7 @@
             <topic>e_stop</topic>
             <topic>deadman</topic>
             <topic>cmd_vel</topic>
+            <topic>diagnostics</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>joy</topic>
