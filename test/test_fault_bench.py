@@ -12,7 +12,8 @@ pytestmark = pytest.mark.ros_graph
 REQUIRED = {"e_stop", "command_watchdog", "nan_command", "short_command", "drive_fault", "drive_drops_out_of_enabled",
             "drive_ignores_disable", "silent_drive", "bus_error", "board_dropout", "board_link_invalid",
             "board_garbage_bytes", "exception_in_cycle", "exception_in_downstream_node", "e_stop_during_enabling",
-            "drive_enables_itself", "drive_drops_during_enabling", "future_stamp", "long_safe_hold_shutdown"}
+            "drive_enables_itself", "drive_drops_during_enabling", "future_stamp", "long_safe_hold_shutdown",
+            "stale_joy"}
 
 
 def test_every_fault_ends_disabled_with_the_cause_and_no_uncommanded_motion():
@@ -39,3 +40,6 @@ def test_every_fault_ends_disabled_with_the_cause_and_no_uncommanded_motion():
     # shutdown with a 2.5 s hold: it holds, then disables every drive before it returns
     r = results["long_safe_hold_shutdown"]
     assert r["drives_disabled"] and 2.5 <= r["shutdown_s"], r
+    # a Joy 10 s old with the deadman and excite held: ignored by teleop, the bridge stopped on request only
+    assert results["stale_joy"]["cause"] == "deactivate", results["stale_joy"]
+    assert len(FAULTS) == 20

@@ -25,7 +25,10 @@ while the bridge is disabled (detected: the bridge leaving DISABLED); drive_drop
 while it is enabling, one drive held back so that enabling lasts (detected: leaving ENABLING);
 long_safe_hold_shutdown is the bridge's shutdown() from ACTIVE with safe_hold_time
 LONG_SAFE_HOLD (shutdown_s: how long it took; passed only within safe_hold_time + quick stop +
-stop timeout + margin).
+stop timeout + margin). stale_joy runs the teleop node beside the bridge and sends it, on
+`joy`, a Joy STALE_JOY_AGE old with the deadman and excite held: passed when teleop ignores it
+(joy_rejected, detected: the rejection), publishes no held deadman and asks the controller for
+nothing; the bridge is then disabled on request (`~/disable`: the cause is deactivate).
 """
 from __future__ import annotations
 
@@ -57,7 +60,9 @@ EXPECTED = {
     "drive_drops_during_enabling": ("left the enabling path: hr_hip", "disabled"),
     "future_stamp": ("command watchdog", "disabled"),
     "long_safe_hold_shutdown": ("shutdown", "disabled"),
+    "stale_joy": ("deactivate", "disabled"),
 }
+STALE_JOY_AGE = 10.0          # s: stale_joy's Joy (deadman + excite held) is this old
 LONG_SAFE_HOLD = 2.5          # s: long_safe_hold_shutdown's safe_hold_time (the schema allows up to 5)
 FAULTS = list(EXPECTED)
 
@@ -137,6 +142,17 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
     ex = make_executor("events")
     ex.add_node(node)
     ex.add_node(commander.node)
+    teleop = None
+    if "stale_joy" in names:
+        from sensor_msgs.msg import Joy
+
+        from ..nodes.teleop import TeleopNode
+
+        teleop = TeleopNode()
+        ex.add_node(teleop)
+        joy_pub = commander.node.create_publisher(Joy, "joy", 10)
+        held_deadman: list[bool] = []
+        commander.node.create_subscription(Bool, "deadman", lambda m: held_deadman.append(bool(m.data)), 10)
     results = []
 
     def spin_until(cond, seconds, each=None):
@@ -223,6 +239,21 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
                     b.safe_hold_time = LONG_SAFE_HOLD
                     b.shutdown()                                             # the process's exit path
                     shutdown_s = time.monotonic() - inject_at
+                elif name == "stale_joy":
+                    rejected_joy0, n_deadman = teleop.joy_rejected, len(held_deadman)
+                    buttons = [0] * 11
+                    buttons[int(teleop.mapping["deadman_button"])] = 1
+                    buttons[int(teleop.mapping["buttons"]["excite"])] = 1
+                    joy = Joy(axes=[0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0], buttons=buttons)
+                    joy.header.stamp.sec, joy.header.stamp.nanosec = divmod(
+                        time.time_ns() - int(STALE_JOY_AGE * 1e9), 1_000_000_000)
+                    joy_pub.publish(joy)
+                    spin_until(lambda r0=rejected_joy0: teleop.joy_rejected > r0, 2.0)
+                    joy_detected = time.monotonic() if teleop.joy_rejected > rejected_joy0 else None
+                    spin_until(lambda: False, 0.2)
+                    joy_safe = (joy_detected is not None and not any(held_deadman[n_deadman:])
+                                and not teleop.pending and b.state is BridgeState.ACTIVE)
+                    node._srv_disable(None, type("R", (), {})())
                 else:
                     _inject(name, node, b, lb, commander, can, struct, encode_sample, FLAG_IMU_VALID)
             else:
@@ -244,6 +275,8 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
 
             if shutdown_s is not None and b.state is not BridgeState.ACTIVE:
                 detected[0] = inject_at          # shutdown() leaves ACTIVE at its call (the hold begins)
+            if name == "stale_joy":
+                detected[0] = joy_detected       # teleop's rejection (the bridge's stop is on request)
 
             if name == "drive_ignores_disable":
                 # the fault shows only when the drives are told to disable
@@ -270,13 +303,15 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
             seen = b.transport.states() if not b._closed else b._states
             powered = [node.robot.joint_names[j] for j, s in enumerate(seen) if s not in DISABLED_STATES]
             budget = LONG_SAFE_HOLD + QUICK_STOP_TIME + STOP_TIMEOUT + SHUTDOWN_MARGIN
-            in_time = shutdown_s is None or shutdown_s <= budget + 0.5      # + the host's own cycles
+            extra_ok = shutdown_s is None or shutdown_s <= budget + 0.5      # + the host's own cycles
+            if name == "stale_joy":
+                extra_ok = joy_safe                # ignored: no held deadman, nothing asked, still active
             rec = {"name": name,
                    "detected_ms": None if detected[0] is None else round((detected[0] - inject_at) * 1e3, 1),
                    "drives_disabled": disabled, "cause_reported": bool(reported),
                    "uncommanded_motion_rad": round(excursion, 6), "end_mode": b.state.value,
                    "cause": b.cause, "error": b.error, "drives_powered": powered,
-                   "passed": bool(reported and excursion < 1e-3 and in_time and (
+                   "passed": bool(reported and excursion < 1e-3 and extra_ok and (
                        disabled if end == "disabled" else
                        (b.state is BridgeState.ERROR and bool(powered) and all(p in b.error for p in powered)
                         and (disabled or name == "drive_ignores_disable"))))}
@@ -299,6 +334,9 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
         finally:
             ex.remove_node(node)
             ex.remove_node(commander.node)
+            if teleop is not None:
+                ex.remove_node(teleop)
+                teleop.destroy_node()
             commander.node.destroy_node()
             node.destroy_node()
             if own_context:
