@@ -9,7 +9,7 @@ VPY    := $(VENV)/bin/python
 # tf2_msgs (TFMessage for /tf): the ROS the build uses provides it (an apt Jazzy, a future wheel),
 # or vendor/tf2_msgs builds its TFMessage here (the PyPI wheels have no tf2_msgs).
 TF2_MSGS := $(if $(wildcard $(VENV)/share/tf2_msgs/package.xml),,vendor/tf2_msgs)
-COLCON_PATHS := . ebert_msgs ebert_bringup ebert_description $(TF2_MSGS)
+COLCON_PATHS := . ebert_msgs ebert_bringup ebert_description ebert_emulation $(TF2_MSGS)
 
 # DDS never leaves the machine: shared-memory-only Fast DDS profile, a domain per run.
 export FASTRTPS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_shm_only.xml
@@ -78,6 +78,8 @@ build: $(VENV)/.ros-stamp $(VENV)/.py-stamp
 	  colcon --log-base log build --base-paths $(COLCON_PATHS) --symlink-install \
 	    --event-handlers console_cohesion- summary+
 	$(VPY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	# a path entry, not an import hook: ebert_emulation/ (the project) must not shadow the package
+	$(VPY) -m pip install --quiet --no-deps --no-build-isolation -e ebert_emulation --config-settings editable_mode=compat
 
 # ruff over the repository, mypy over the typed core modules; both configured in pyproject.toml
 lint:

@@ -13,11 +13,12 @@ from waiting import EVENT, wait_for
 from ebert_control import config
 from ebert_control.boards.protocol import Sample
 from ebert_control.bridge.calibration import CalibratedBoard, CalibratedDrives, calibrated
-from ebert_control.bridge.core import BridgeState, make_loopback
+from ebert_control.bridge.core import BridgeState
 from ebert_control.drives.cia402 import State
 from ebert_control.drives.interface import Feedback
 from ebert_control.plants import RigidPlant
 from ebert_control.robot import N_JOINTS
+from ebert_emulation.loopback import make_loopback
 
 
 class StepClock:

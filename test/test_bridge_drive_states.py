@@ -21,13 +21,13 @@ from ebert_control.bridge.core import (
     STOP_TIMEOUT,
     Bridge,
     BridgeState,
-    make_loopback,
 )
 from ebert_control.drives.canopen import RPDO2
 from ebert_control.drives.cia402 import State
 from ebert_control.drives.ethercat import EtherCatMaster
 from ebert_control.plants import RigidPlant
 from ebert_control.robot import N_JOINTS
+from ebert_emulation.loopback import make_loopback
 
 # (state the drive is in, controlword) pairs that move it towards operation enabled: shutdown
 # from switch on disabled, switch on / enable operation from ready to switch on, enable

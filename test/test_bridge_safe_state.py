@@ -13,10 +13,11 @@ from waiting import EVENT, wait_for
 
 from ebert_control import config
 from ebert_control.boards.protocol import FLAG_IMU_VALID, FLAG_LINK_VALID, encode_sample
-from ebert_control.bridge.core import EXCEPTION_LIMIT, STOP_TIMEOUT, BridgeState, make_loopback
+from ebert_control.bridge.core import EXCEPTION_LIMIT, STOP_TIMEOUT, BridgeState
 from ebert_control.drives.cia402 import State
 from ebert_control.plants import RigidPlant
 from ebert_control.robot import N_JOINTS
+from ebert_emulation.loopback import make_loopback
 
 
 @pytest.fixture

@@ -14,12 +14,13 @@ import yaml
 
 from ebert_control import config
 from ebert_control import robot as R
-from ebert_control.bridge.core import BridgeState, make_loopback
+from ebert_control.bridge.core import BridgeState
 from ebert_control.cli.commission import confirm_factory, run_steps
 from ebert_control.identification import commission as C
 from ebert_control.identification.rigs import BridgeRig, StepClock
 from ebert_control.plants import RigidPlant, SimPlant
 from ebert_control.robot import N_JOINTS
+from ebert_emulation.loopback import make_loopback
 
 JOINT = 4                 # fl_hip
 OFFSET = 0.08             # rad

@@ -16,9 +16,10 @@ import yaml
 from waiting import EVENT, START, wait_for
 
 from ebert_control import config
-from ebert_control.bridge.core import BridgeState, make_loopback
+from ebert_control.bridge.core import BridgeState
 from ebert_control.drives.cia402 import State
 from ebert_control.robot import JOINT_NAMES, N_JOINTS
+from ebert_emulation.loopback import make_loopback
 
 pytest.importorskip("rclpy")
 import rclpy

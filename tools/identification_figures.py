@@ -40,10 +40,10 @@ def _commit() -> str:
 
 def standing_zero(robot) -> np.ndarray:
     """The zero step's link offsets on the simulated plant, standing, nothing injected."""
-    from ebert_control.bridge.core import make_loopback
     from ebert_control.identification import commission as C
     from ebert_control.identification.rigs import BridgeRig, StepClock
     from ebert_control.plants import SimPlant
+    from ebert_emulation.loopback import make_loopback
 
     clock = StepClock()
     lb = make_loopback(robot, config.load("bridge"), SimPlant(robot), clock=clock, sleep=clock.advance)

@@ -911,8 +911,9 @@ def cmd_can_wire(args) -> int:
     process): per cycle the master sends its 16 frames (4 SYNC, 12 RPDO1) and waits for the 12
     TPDO1; the round trip of the 28 frames against the 1 ms period; the in-process virtual bus
     (the default) in the same run as the baseline."""
+    from ebert_emulation.loopback import make_loopback
+
     from .. import config
-    from ..bridge.core import make_loopback
     from ..robot import default
 
     robot = default()

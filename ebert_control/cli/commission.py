@@ -116,8 +116,9 @@ def _rig(args, robot):
     from ..identification.rigs import BridgeRig, RosRig, StepClock
 
     if args.fake:
+        from ebert_emulation.loopback import make_loopback
+
         from .. import config
-        from ..bridge.core import make_loopback
 
         clock = StepClock()
         settings = config.load("bridge")

@@ -40,7 +40,7 @@ class StepClock:
 
 
 class BridgeRig(Rig):
-    """The bridge core and its loopback (bridge/core.py make_loopback), cycled by this rig."""
+    """The bridge core and its loopback (ebert_emulation.loopback make_loopback), cycled by this rig."""
 
     def __init__(self, loopback, clock: StepClock | None = None):
         self.lb = loopback

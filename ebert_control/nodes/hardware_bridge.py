@@ -45,7 +45,7 @@ from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
 from .. import params
-from ..bridge.core import Bridge, BridgeState, check_bus_load, make_loopback
+from ..bridge.core import Bridge, BridgeState, check_bus_load
 from ..drives.interface import DriveError
 from ..robot import from_dict as robot_from_dict
 from ..schema import ConfigError
@@ -65,6 +65,8 @@ STAMP_AHEAD_TOLERANCE_NS = 5_000_000
 def build_bridge(robot, settings, transport: str, plant: str, node_logger=None):
     """The Bridge for a transport; the loopback returns its emulator too (for the sim plant)."""
     if transport == "loopback":
+        from ebert_emulation.loopback import make_loopback
+
         lb = make_loopback(robot, settings, plant)
         return lb.bridge, lb
     if transport == "can":
