@@ -5,11 +5,11 @@ enabling. One test per fault, and a seeded random test of forced drive states at
 cycles on the CANopen loopback (emulated drives on virtual buses) and on the EtherCAT master
 against its stand-in at the pysoem boundary.
 
-The oracle for "a word towards operation enabled" is the literal CiA 402 table below, not the
-bridge's own helpers."""
+The oracle for "a word towards operation enabled" is the literal CiA 402 table of
+test_bridge_events (TOWARD_ENABLED), not the bridge's own helpers."""
 import numpy as np
 import pytest
-from test_bridge_events import FakeBoard
+from test_bridge_events import TOWARD_ENABLED, FakeBoard
 from test_bridge_loopback import StepClock, run, run_until
 from test_ethercat import stand_in_pysoem
 
@@ -25,16 +25,10 @@ from ebert_control.bridge.core import (
 from ebert_control.drives.canopen import RPDO2
 from ebert_control.drives.cia402 import State
 from ebert_control.drives.ethercat import EtherCatMaster
-from ebert_control.plants import RigidPlant
 from ebert_control.robot import N_JOINTS
 from ebert_emulation.loopback import make_loopback
+from ebert_emulation.plants import RigidPlant
 
-# (state the drive is in, controlword) pairs that move it towards operation enabled: shutdown
-# from switch on disabled, switch on / enable operation from ready to switch on, enable
-# operation from switched on and from quick stop active, a fault reset from fault
-TOWARD_ENABLED = {(State.SWITCH_ON_DISABLED, 0x06), (State.READY_TO_SWITCH_ON, 0x07),
-                  (State.READY_TO_SWITCH_ON, 0x0F), (State.SWITCHED_ON, 0x0F), (State.QUICK_STOP_ACTIVE, 0x0F),
-                  (State.FAULT, 0x80)}
 PATH = [State.NOT_READY_TO_SWITCH_ON, State.SWITCH_ON_DISABLED, State.READY_TO_SWITCH_ON, State.SWITCHED_ON,
         State.OPERATION_ENABLED]
 POWERED = (State.READY_TO_SWITCH_ON, State.SWITCHED_ON, State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE)
@@ -66,7 +60,7 @@ class CanRig:
         return run(self.lb, n, command)
 
     def ready(self):
-        run_until(self.lb, lambda: self.bridge._have_sample and self.bridge._link_valid
+        run_until(self.lb, lambda: self.bridge.sensors.have_sample and self.bridge.sensors.link_valid
                   and all(s is State.SWITCH_ON_DISABLED for s in self.bridge.transport.states()),
                   "a valid sample and every drive switch on disabled")
 
@@ -121,7 +115,7 @@ class EcatRig:
         self.run(3)                                       # the images read at configure are gone
         for _ in range(50):
             self.run(1)
-            if self.bridge._have_sample and all(s is State.SWITCH_ON_DISABLED for s in self.bridge.transport.states()):
+            if self.bridge.sensors.have_sample and all(s is State.SWITCH_ON_DISABLED for s in self.bridge.transport.states()):
                 return
         raise AssertionError(f"not ready: {self.bridge.transport.states()}")
 

@@ -16,11 +16,17 @@ from ebert_control.bridge.core import (
     STOP_TIMEOUT,
     Bridge,
     BridgeState,
-    _toward_enabled,
 )
 from ebert_control.drives.cia402 import DriveStateMachine, State
 from ebert_control.drives.interface import DriveInterface, Feedback
 from ebert_control.robot import N_JOINTS
+
+# (state, controlword) pairs that move a drive towards operation enabled, as CiA 402 has them:
+# shutdown from switch on disabled, switch on / enable operation from ready to switch on,
+# enable operation from switched on and from quick stop active; a fault reset from fault
+TOWARD_ENABLED = {(State.SWITCH_ON_DISABLED, 0x06), (State.READY_TO_SWITCH_ON, 0x07),
+                  (State.READY_TO_SWITCH_ON, 0x0F), (State.SWITCHED_ON, 0x0F), (State.QUICK_STOP_ACTIVE, 0x0F),
+                  (State.FAULT, 0x80), (State.FAULT_REACTION_ACTIVE, 0x80)}
 
 
 class Clock:
@@ -66,6 +72,9 @@ class FakeDrives(DriveInterface):
 
     def states(self):
         return [sm.state for sm in self.sms]
+
+    def configure(self):
+        pass
 
     def faults(self):
         out, self.pending_faults = self.pending_faults, []
@@ -203,7 +212,7 @@ def run_sequence(robot, seed, cycles):
         counts["cycles"] += 1
         for mode, before, cws in drives.sent[n_sent:]:
             for j, (st, cw) in enumerate(zip(before, cws, strict=True)):
-                if _toward_enabled(cw, st):
+                if (st, cw) in TOWARD_ENABLED:
                     counts["toward_enabled_words"] += 1
                     if cw & 0x80:
                         assert reset_window > 0, f"seed {seed}: fault reset of {j} without reset_faults"

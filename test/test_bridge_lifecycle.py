@@ -51,7 +51,7 @@ def test_lifecycle_transitions_drive_the_bridge(node):
     assert node.enable() == (False, "cannot enable while unconfigured")
     assert node.trigger_configure() == SUCCESS
     assert node.lifecycle_state() == "inactive" and node.bridge.state is BridgeState.DISABLED
-    spin_until(node, lambda: node.bridge._have_sample and node.bridge._link_valid, "first sensor sample")
+    spin_until(node, lambda: node.bridge.sensors.have_sample and node.bridge.sensors.link_valid, "first sensor sample")
     assert all(s is State.SWITCH_ON_DISABLED for s in node.bridge.transport.states())
     node.bridge.e_stop("e-stop (test)")
     assert node.trigger_activate() != SUCCESS                    # refused, with the reason
@@ -75,7 +75,7 @@ def test_lifecycle_transitions_drive_the_bridge(node):
 
 def test_a_fault_in_the_bridge_deactivates_the_node(node):
     assert node.trigger_configure() == SUCCESS
-    spin_until(node, lambda: node.bridge._have_sample and node.bridge._link_valid, "first sensor sample")
+    spin_until(node, lambda: node.bridge.sensors.have_sample and node.bridge.sensors.link_valid, "first sensor sample")
     assert node.enable()[0]
     spin_until(node, lambda: node.bridge.state is BridgeState.ACTIVE, "drives enabled")
     node.loopback.emulator.inject_fault(4, 0x2310)
@@ -99,7 +99,7 @@ def test_lifecycle_and_alias_services_answer(node):
             return fut.result()
 
         assert call(GetState, "hardware_bridge/get_state", GetState.Request()).current_state.label == "inactive"
-        spin_until(node, lambda: node.bridge._have_sample and node.bridge._link_valid, "first sensor sample")
+        spin_until(node, lambda: node.bridge.sensors.have_sample and node.bridge.sensors.link_valid, "first sensor sample")
         assert call(Trigger, "hardware_bridge/enable", Trigger.Request()).success
         assert node.lifecycle_state() == "active"
         req = ChangeState.Request()
@@ -115,7 +115,7 @@ def test_lifecycle_and_alias_services_answer(node):
 
 def test_an_exception_in_activate_is_a_refusal_that_names_it(node, monkeypatch):
     assert node.trigger_configure() == SUCCESS
-    spin_until(node, lambda: node.bridge._have_sample and node.bridge._link_valid, "first sensor sample")
+    spin_until(node, lambda: node.bridge.sensors.have_sample and node.bridge.sensors.link_valid, "first sensor sample")
 
     def broken():
         raise ZeroDivisionError("an enable check divided by zero")

@@ -15,9 +15,9 @@ from ebert_control import config
 from ebert_control.boards.protocol import FLAG_IMU_VALID, FLAG_LINK_VALID, encode_sample
 from ebert_control.bridge.core import EXCEPTION_LIMIT, STOP_TIMEOUT, BridgeState
 from ebert_control.drives.cia402 import State
-from ebert_control.plants import RigidPlant
 from ebert_control.robot import N_JOINTS
 from ebert_emulation.loopback import make_loopback
+from ebert_emulation.plants import RigidPlant
 
 
 @pytest.fixture
@@ -43,7 +43,7 @@ def _seen(lb):
 
 
 def wait_for_sample(lb):
-    wait_for(lambda: lb.bridge._have_sample and getattr(lb.bridge, "_link_valid", True), EVENT,
+    wait_for(lambda: lb.bridge.sensors.have_sample and lb.bridge.sensors.link_valid, EVENT,
              "a valid sensor-board sample", observe=lambda: _seen(lb), step=lambda: run(lb, 1))
 
 

@@ -141,7 +141,7 @@ graph = Graph(in_process([NodeSpec("hardware_bridge"), NodeSpec("sea_torque", fa
 with graph:
     bridge = graph.node("hardware_bridge")
     end = time.monotonic() + 30
-    while not bridge.bridge._have_sample and time.monotonic() < end:    # the first sensor-board frame
+    while not bridge.bridge.sensors.have_sample and time.monotonic() < end:    # the first sensor-board frame
         graph.spin_for(0.02)
     ok, why = graph.enable()
     print(f"enabled {ok} {why}", file=sys.stderr, flush=True)

@@ -47,16 +47,19 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import Any
 
 import numpy as np
 
-from ..drives.cia402 import Command, State
+from ..drives.cia402 import PATH_RANK, Command, State, controlword_towards
 from ..drives.interface import DriveError, DriveInterface, Feedback
 from ..robot import N_JOINTS, Robot
 from .calibration import calibrated
 from .safety import CommandLimiter, validate_command
+from .sensors import FeedbackWatchdog, SensorMonitor
 
 STOP_TIMEOUT = 1.0            # s in STOPPING before drives still powered make it ERROR
 QUICK_STOP_TIME = 0.05        # s in quick stop active before disable voltage
@@ -68,17 +71,17 @@ UNSOLICITED = "drive powered while disabled"
 SHUTDOWN_MARGIN = 0.1          # s beyond the hold and the stop that shutdown() keeps trying
 SHUTDOWN_MIN_CYCLES = 3        # cycles shutdown() always runs: fresh drive states before it decides
 CAUSE_WINDOW = 0.02           # s after entering SAFE_HOLD in which further faults join the cause
-FLAG_IMU_VALID, FLAG_LINK_VALID = 0x01, 0x02
 
 DISABLED_STATES = (State.SWITCH_ON_DISABLED, State.NOT_READY_TO_SWITCH_ON, State.FAULT)
 FAULT_STATES = (State.FAULT, State.FAULT_REACTION_ACTIVE)
 _DISABLE = int(Command.DISABLE_VOLTAGE)
 _ENABLE = int(Command.ENABLE_OPERATION)
 _QUICK_STOP = int(Command.QUICK_STOP)
-# the enabling path, in order: a drive whose rank falls while ENABLING (or that is anywhere
-# else: quick stop, fault) has left it
-_PATH_RANK = {State.NOT_READY_TO_SWITCH_ON: 0, State.SWITCH_ON_DISABLED: 1, State.READY_TO_SWITCH_ON: 2,
-              State.SWITCHED_ON: 3, State.OPERATION_ENABLED: 4}
+# ENABLING: the word for each state on the enabling path (cia402.TOWARDS); a drive anywhere
+# else (quick stop, fault) is not taken up from there but told to disable voltage. A drive
+# whose rank on the path (cia402.PATH_RANK) falls while ENABLING has left the path.
+_ENABLING_WORD: dict[State, int] = {s: int(controlword_towards(s, State.OPERATION_ENABLED)) for s in PATH_RANK
+                  if s is not State.NOT_READY_TO_SWITCH_ON}
 
 
 class BridgeState(Enum):
@@ -120,24 +123,27 @@ class CycleResult:
     link_valid: bool = True    # q, qd come from a sample the board marked valid (and finite)
 
 
-def _toward_enabled(cw: int, state: State) -> bool:
-    """Whether controlword cw moves a drive in `state` towards operation enabled."""
-    if state in FAULT_STATES:
-        return bool(cw & 0x80)
-    if cw & 0x80:
-        return False
-    if state is State.SWITCH_ON_DISABLED:
-        return cw & 0x87 == 0x06
-    if state in (State.READY_TO_SWITCH_ON, State.SWITCHED_ON):
-        return cw & 0x8F in (0x07, 0x0F) and not (state is State.SWITCHED_ON and cw & 0x8F == 0x07)
-    if state is State.QUICK_STOP_ACTIVE:
-        return cw & 0x8F == 0x0F
-    return False
+@dataclass(frozen=True)
+class BridgeStatus:
+    """What the bridge reports (the node's diagnostics): its state and why, the sensors'
+    validity, the drives' states as last seen, and a copy of the counters."""
+
+    state: BridgeState
+    cause: str
+    error: str
+    fatal: str
+    estop_latched: bool
+    closed: bool
+    have_sample: bool
+    link_valid: bool
+    imu_valid: bool
+    drive_states: tuple[State, ...]
+    counters: Counters
 
 
 class Bridge:
-    def __init__(self, robot: Robot, settings: dict, transport: DriveInterface, board, clock=time.monotonic,
-                 sleep=time.sleep):
+    def __init__(self, robot: Robot, settings: dict, transport: DriveInterface, board: Any,
+                 clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep):
         self.robot = robot
         self.settings = settings
         safety = settings["safety"]
@@ -168,38 +174,40 @@ class Bridge:
         self._state_since = clock()
         self._reset_cycles = 0                  # > 0: reset_faults in progress
         self._reset_joints: list[int] = []
-        self._q = np.zeros(N_JOINTS)
-        self._qd = np.zeros(N_JOINTS)
-        self._gyro = np.zeros(3)
-        self._accel = np.zeros(3)
-        self._imu_valid = False
-        self._link_valid = False
-        self._board_t_us = -1
-        self._last_sample_time = clock()
-        self._last_valid_link = clock()
-        self._last_valid_imu = clock()
-        self._invalid_link_cycles = 0
-        self._invalid_imu_cycles = 0
-        self._link_finite = True
-        self._last_any_sample = clock()
-        self._last_feedback = np.full(N_JOINTS, clock())
-        self._have_sample = False
-        self._missed_samples = 0
-        self._missed_feedback = np.zeros(N_JOINTS, dtype=np.int64)
-        self._timeout_cycles = max(1, int(round(self.sensor_timeout / self.dt)))
+        self.events: list[str] = []             # human-readable log, drained by the node
+        # the parts: what the sensor board says, and whether every drive's feedback comes
+        self.sensors = SensorMonitor(N_JOINTS, self.dt, self.sensor_timeout, clock(), self.events, self.counters)
+        self.feedback_watchdog = FeedbackWatchdog(self.names, self.dt, self.sensor_timeout, clock(), self.counters)
         self._exceptions_in_row = 0
         self._last_fault = ("", 0.0)
         self._states = [State.NOT_READY_TO_SWITCH_ON] * N_JOINTS
-        self._cw_key = None
+        self._cw_key: tuple | None = None
         self._cw_last = np.full(N_JOINTS, _DISABLE, dtype=np.int64)
         self._path_rank = [0] * N_JOINTS         # ENABLING: the furthest each drive got on the path
         self._held = [False] * N_JOINTS           # SAFE_HOLD: the drives enabled when it began
         self.not_disabled: list[str] = []         # shutdown(): the drives it could not disable
         self._error_what = "drives still powered after the stop"
-        self.events: list[str] = []             # human-readable log, drained by the node
 
     # ---- requests ------------------------------------------------------------------------------
-    def set_command(self, positions, now: float | None = None) -> str | None:
+    @property
+    def closed(self) -> bool:
+        """The buses and the board are closed (shutdown, or an unrecoverable error)."""
+        return self._closed
+
+    def status(self) -> BridgeStatus:
+        """The bridge's state for a report; never raises (drive states as last seen once closed)."""
+        sn, c = self.sensors, self.counters
+        counters = Counters(c.cycles, c.commands_accepted, c.commands_rejected, c.feedback_frames_lost,
+                            c.watchdog_holds, c.invalid_link_samples, c.invalid_imu_samples, c.exceptions,
+                            dict(c.limiter))
+        try:
+            states = tuple(self._states if self._closed else self.transport.states())
+        except Exception:                        # noqa: BLE001 - a report never fails: the last states seen
+            states = tuple(self._states)
+        return BridgeStatus(self.state, self.cause, self.error, self.fatal, self.estop_latched, self._closed,
+                            sn.have_sample, sn.link_valid, sn.imu_valid, states, counters)
+
+    def set_command(self, positions: Any, now: float | None = None) -> str | None:
         """Offer a motor command; returns the refusal reason or None. The last good one is kept."""
         reason = validate_command(positions)
         if reason is not None:
@@ -235,11 +243,11 @@ class Bridge:
             return f"drives not disabled: {self._describe(powered)}"
         if self._reset_cycles:
             return "fault reset in progress"
-        if not self._have_sample:
+        if not self.sensors.have_sample:
             return "no sensor-board data yet"
-        if not self._link_valid:
+        if not self.sensors.link_valid:
             return "link sensors invalid (sensor-board flags)"
-        if not self._imu_valid:
+        if not self.sensors.imu_valid:
             return "IMU invalid (sensor-board flags)"
         if not self.limiter.within_position_limits(self.feedback.theta):
             return "motor positions outside the joint position limits"
@@ -250,7 +258,7 @@ class Bridge:
         if reason is not None:
             return False, reason
         self.cause = ""
-        self._path_rank = [_PATH_RANK.get(s, -1) for s in self.transport.states()]
+        self._path_rank = [PATH_RANK.get(s, -1) for s in self.transport.states()]
         self._set_state(BridgeState.ENABLING, "enable requested")
         self._output = self.feedback.theta.copy()
         self._raw_command = None
@@ -297,7 +305,7 @@ class Bridge:
         self.limiter.set_velocity_limit(v)
 
     # ---- the cycle -------------------------------------------------------------------------------
-    def _describe(self, joints, show_error: bool = False) -> str:
+    def _describe(self, joints: list[int], show_error: bool = False) -> str:
         states = self.transport.states() if not self._closed else self._states
         out = []
         for j in joints:
@@ -340,7 +348,7 @@ class Bridge:
                     cw[j] = int(Command.FAULT_RESET) if high else _DISABLE
             return np.array(cw, dtype=np.int64)
         if state is BridgeState.ENABLING:
-            return np.array([_enable_step(s) for s in states], dtype=np.int64)
+            return np.array([_ENABLING_WORD.get(s, _DISABLE) for s in states], dtype=np.int64)
         if state is BridgeState.ACTIVE:
             # drives that are enabled stay enabled; any other is told to disable
             return np.array([_ENABLE if s is State.OPERATION_ENABLED else _DISABLE for s in states],
@@ -367,10 +375,10 @@ class Bridge:
             if age > self.disable_timeout:
                 self._safe_state(f"command watchdog: no fresh command for {age * 1e3:.0f} ms")
                 return self._output, True
-            if self._raw_command is None or age > self.command_timeout or not self._link_valid:
+            if self._raw_command is None or age > self.command_timeout or not self.sensors.link_valid:
                 self.counters.watchdog_holds += 1
                 return self._output, True
-            out, flags = self.limiter.limit(self._raw_command, self._output, self._q)
+            out, flags = self.limiter.limit(self._raw_command, self._output, self.sensors.q)
             for k in flags:
                 self.counters.limiter[k] += 1
             return out, False
@@ -450,11 +458,11 @@ class Bridge:
             except Exception:                    # noqa: BLE001 - each closer runs whatever the other raised
                 pass
 
-    def _result(self, target, holding) -> CycleResult:
-        fb = self.feedback
-        return CycleResult(self.state, fb.theta.copy(), fb.thetad.copy(), fb.torque.copy(), self._q.copy(),
-                           self._qd.copy(), self._gyro.copy(), self._accel.copy(), self._imu_valid,
-                           np.array(target, dtype=float), holding, self._board_t_us, self._link_valid)
+    def _result(self, target: np.ndarray, holding: bool) -> CycleResult:
+        fb, sn = self.feedback, self.sensors
+        return CycleResult(self.state, fb.theta.copy(), fb.thetad.copy(), fb.torque.copy(), sn.q.copy(),
+                           sn.qd.copy(), sn.gyro.copy(), sn.accel.copy(), sn.imu_valid,
+                           np.array(target, dtype=float), holding, sn.board_t_us, sn.link_valid)
 
     def _cycle(self) -> CycleResult:
         now = self.clock()
@@ -473,11 +481,7 @@ class Bridge:
             self._reset_cycles -= 1
             if not self._reset_cycles:
                 self._cw_key = None
-        if fb.lost_frames == 0:                  # the usual cycle: every drive answered
-            self._last_feedback.fill(now)
-            self._missed_feedback.fill(0)
-        else:
-            self._missing_feedback(fb, now)
+        self.feedback_watchdog.update(fb, now, self._fault)
         for cause in self.transport.faults():
             self._fault(cause)
         states = self.transport.states()
@@ -511,7 +515,7 @@ class Bridge:
         ranks = self._path_rank
         left = []
         for j, s in enumerate(states):
-            r = _PATH_RANK.get(s, -1)
+            r = PATH_RANK.get(s, -1)
             if r < ranks[j] or r < 0:
                 left.append(j)
             elif r > ranks[j]:
@@ -520,21 +524,6 @@ class Bridge:
             for j in left:
                 ranks[j] = 99                    # never on the path again in this enabling
             self._safe_state(f"{LEFT_ENABLING}: {self._describe(left)}")
-
-    def _missing_feedback(self, fb: Feedback, now: float) -> None:
-        self.counters.feedback_frames_lost += fb.lost_frames
-        self._last_feedback[fb.fresh] = now
-        self._missed_feedback[fb.fresh] = 0
-        self._missed_feedback[~fb.fresh] += 1
-        # A dropout is timeout seconds *and* as many cycles without data: a late cycle of our
-        # own (the process was not scheduled) is not a lost frame.
-        stale = (now - self._last_feedback > self.sensor_timeout) & (self._missed_feedback >= self._timeout_cycles)
-        if stale.any():
-            j = int(np.argmax(stale))
-            self._fault(f"drive {self.names[j]}: no feedback for "
-                        f"{(now - self._last_feedback[j]) * 1e3:.0f} ms")
-            self._last_feedback[stale] = now     # report once per timeout period
-            self._missed_feedback[stale] = 0
 
     def _fault(self, cause: str) -> None:
         now = self.clock()
@@ -556,75 +545,7 @@ class Bridge:
         except OSError as exc:
             samples = []
             self._fault(f"sensor board: {exc}")
-        if samples:
-            s = samples[-1]
-            q = np.asarray(s.q, dtype=float)
-            finite = bool(np.isfinite(q).all()) if not math.isfinite(float(q.sum())) else True
-            link_ok = bool(s.flags & FLAG_LINK_VALID) and finite
-            imu_ok = bool(s.flags & FLAG_IMU_VALID) and math.isfinite(float(s.gyro.sum() + s.accel.sum()))
-            if link_ok:
-                if self._have_sample and self._link_valid:
-                    # differentiate over the board's own time stamps: free of the host's scheduling
-                    # jitter, and right when the host runs slower than the board's time (the
-                    # simulation plant on sim time: host time had scaled qd by the graph's rate)
-                    dt_us = (s.t_us - self._board_t_us) & 0xFFFFFFFF
-                    if 0 < dt_us <= 100_000:
-                        dt = dt_us * 1e-6
-                    else:                                          # no usable board time: the host's
-                        dt = max(self.dt, now - self._last_sample_time) if len(samples) == 1 \
-                            else self.dt * len(samples)
-                    raw = (q - self._q) / dt
-                    self._qd = (self._qd + raw) * 0.5             # light low-pass on the hall-sensor difference
-                else:
-                    self._qd = np.zeros(N_JOINTS)
-                self._q = q
-                self._board_t_us = s.t_us
-                self._last_sample_time = now
-                self._last_valid_link = now
-                self._invalid_link_cycles = 0
-            else:
-                self.counters.invalid_link_samples += 1
-            if imu_ok:
-                self._gyro, self._accel = s.gyro, s.accel
-                self._last_valid_imu = now
-                self._invalid_imu_cycles = 0
-            else:
-                self.counters.invalid_imu_samples += 1
-            self._link_finite = finite
-            if link_ok != self._link_valid or imu_ok != self._imu_valid:
-                self.events.append(f"sensor board: link sensors {'valid' if link_ok else 'INVALID'}, "
-                                   f"IMU {'valid' if imu_ok else 'INVALID'} (flags 0x{s.flags:02X})")
-            self._link_valid, self._imu_valid = link_ok, imu_ok
-            self._missed_samples = 0
-            self._have_sample = True
-            self._last_any_sample = now
-        else:
-            self._missed_samples += 1
-            last = self._last_any_sample
-            if now - last > self.sensor_timeout and self._missed_samples >= self._timeout_cycles:
-                self._fault(f"sensor board dropout: no frame for {(now - last) * 1e3:.0f} ms")
-                self._last_any_sample = now
-                self._missed_samples = 0
-                if self.state is not BridgeState.DISABLED:
-                    self._link_valid = self._imu_valid = False
-        if not self._have_sample:
-            return
-        # sustained invalid data (timeout seconds and as many cycles): the safe state, the flag as the cause
-        if not self._link_valid:
-            self._invalid_link_cycles += 1
-            if now - self._last_valid_link > self.sensor_timeout and self._invalid_link_cycles >= self._timeout_cycles:
-                why = ("link positions not finite" if not self._link_finite
-                       else "link sensors invalid (flag bit 1 clear)")
-                self._fault(f"sensor board: {why} for {(now - self._last_valid_link) * 1e3:.0f} ms")
-                self._last_valid_link = now
-                self._invalid_link_cycles = 0
-        if not self._imu_valid:
-            self._invalid_imu_cycles += 1
-            if now - self._last_valid_imu > self.sensor_timeout and self._invalid_imu_cycles >= self._timeout_cycles:
-                self._fault(f"sensor board: IMU invalid (flag bit 0 clear) for "
-                            f"{(now - self._last_valid_imu) * 1e3:.0f} ms")
-                self._last_valid_imu = now
-                self._invalid_imu_cycles = 0
+        self.sensors.update(samples, now, self.state is not BridgeState.DISABLED, self._fault)
 
     def _advance(self, now: float, states: list[State]) -> None:
         state = self.state
@@ -702,17 +623,6 @@ class Bridge:
             self.events.append(f"error: {self.error}")
         self._shutdown_ok = not powered
         return self._shutdown_ok
-
-
-def _enable_step(state: State) -> int:
-    """ENABLING: the next controlword towards operation enabled (a faulted drive is not reset)."""
-    if state is State.SWITCH_ON_DISABLED:
-        return int(Command.SHUTDOWN)
-    if state is State.READY_TO_SWITCH_ON:
-        return int(Command.SWITCH_ON)
-    if state in (State.SWITCHED_ON, State.OPERATION_ENABLED):
-        return _ENABLE
-    return _DISABLE
 
 
 def check_bus_load(settings: dict, source: str = "bridge.yaml") -> list:

@@ -231,24 +231,50 @@ def settled(cw: int, state: State) -> bool:
     return False
 
 
-def controlword_towards(state: State, goal: State, reset_toggle: bool = False) -> int:
-    """Master side: the next controlword that moves a drive from `state` towards `goal`.
+# The master's side of the power state machine, one table: for each goal, the controlword
+# that takes a drive one transition towards it from each state (CiA 402 transitions 2, 3, 4
+# and 16 towards operation enabled; 11 towards quick stop active); every other state is told
+# to disable voltage (transitions 7, 9, 10, 12). A drive in fault needs a rising edge of the
+# fault-reset bit (15): controlword_towards alternates it.
+TOWARDS: dict[State, dict[State, Command]] = {
+    State.OPERATION_ENABLED: {
+        State.SWITCH_ON_DISABLED: Command.SHUTDOWN,
+        State.READY_TO_SWITCH_ON: Command.SWITCH_ON,
+        State.SWITCHED_ON: Command.ENABLE_OPERATION,
+        State.OPERATION_ENABLED: Command.ENABLE_OPERATION,
+        State.QUICK_STOP_ACTIVE: Command.ENABLE_OPERATION,
+    },
+    State.QUICK_STOP_ACTIVE: {
+        State.OPERATION_ENABLED: Command.QUICK_STOP,
+        State.QUICK_STOP_ACTIVE: Command.QUICK_STOP,
+    },
+    State.SWITCH_ON_DISABLED: {},
+}
 
-    goal is OPERATION_ENABLED (enable), SWITCH_ON_DISABLED (disable) or QUICK_STOP_ACTIVE.
+# the enabling path, in order (transitions 1, 2, 3, 4)
+ENABLING_PATH: tuple[State, ...] = (State.NOT_READY_TO_SWITCH_ON, State.SWITCH_ON_DISABLED, State.READY_TO_SWITCH_ON,
+                                    State.SWITCHED_ON, State.OPERATION_ENABLED)
+PATH_RANK: dict[State, int] = {s: k for k, s in enumerate(ENABLING_PATH)}
+
+
+def controlword_towards(state: State, goal: State, reset_toggle: bool = False) -> int:
+    """Master side: the next controlword that moves a drive from `state` towards `goal`
+    (OPERATION_ENABLED, QUICK_STOP_ACTIVE or SWITCH_ON_DISABLED), from TOWARDS.
     In FAULT the reset bit must see a rising edge: alternate reset_toggle between calls.
     """
-    if goal is State.OPERATION_ENABLED:
-        if state is State.FAULT:
-            return Command.FAULT_RESET if reset_toggle else 0
-        if state is State.SWITCH_ON_DISABLED:
-            return Command.SHUTDOWN
-        if state is State.READY_TO_SWITCH_ON:
-            return Command.SWITCH_ON
-        if state in (State.SWITCHED_ON, State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE):
-            return Command.ENABLE_OPERATION
-        return Command.DISABLE_VOLTAGE
-    if goal is State.QUICK_STOP_ACTIVE:
-        if state is State.OPERATION_ENABLED or state is State.QUICK_STOP_ACTIVE:
-            return Command.QUICK_STOP
-        return Command.DISABLE_VOLTAGE
-    return Command.DISABLE_VOLTAGE
+    if goal is State.OPERATION_ENABLED and state is State.FAULT:
+        return Command.FAULT_RESET if reset_toggle else 0
+    return TOWARDS[goal].get(state, Command.DISABLE_VOLTAGE)
+
+
+def moves_towards_enabled(cw: int, state: State) -> bool:
+    """Whether controlword cw takes a drive in `state` further along the enabling path (or,
+    in fault, out of it by a fault reset): judged by the drive-side state machine itself."""
+    if state in (State.FAULT, State.FAULT_REACTION_ACTIVE):
+        return bool(cw & CW_FAULT_RESET)
+    sm = DriveStateMachine()
+    sm.state = state
+    after = sm.apply(cw)
+    if state is State.QUICK_STOP_ACTIVE:
+        return after is State.OPERATION_ENABLED
+    return PATH_RANK.get(after, -1) > PATH_RANK.get(state, -1)
