@@ -115,7 +115,8 @@ class EcatRig:
         self.run(3)                                       # the images read at configure are gone
         for _ in range(50):
             self.run(1)
-            if self.bridge.sensors.have_sample and all(s is State.SWITCH_ON_DISABLED for s in self.bridge.transport.states()):
+            states = self.bridge.transport.states()
+            if self.bridge.sensors.have_sample and all(s is State.SWITCH_ON_DISABLED for s in states):
                 return
         raise AssertionError(f"not ready: {self.bridge.transport.states()}")
 

@@ -99,7 +99,8 @@ def test_lifecycle_and_alias_services_answer(node):
             return fut.result()
 
         assert call(GetState, "hardware_bridge/get_state", GetState.Request()).current_state.label == "inactive"
-        spin_until(node, lambda: node.bridge.sensors.have_sample and node.bridge.sensors.link_valid, "first sensor sample")
+        spin_until(node, lambda: node.bridge.sensors.have_sample and node.bridge.sensors.link_valid,
+                   "first sensor sample")
         assert call(Trigger, "hardware_bridge/enable", Trigger.Request()).success
         assert node.lifecycle_state() == "active"
         req = ChangeState.Request()
