@@ -17,31 +17,34 @@ bridge reports is the drive's raw position minus the offset.
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
+
+from ..drives.interface import Feedback
 
 
 class CalibratedDrives:
     """A drive transport seen in joint coordinates: targets shifted out, positions shifted back."""
 
-    def __init__(self, inner, motor_offset):
+    def __init__(self, inner: Any, motor_offset: Any):
         self.inner = inner
         self.offset = np.asarray(motor_offset, dtype=float).copy()
         if self.offset.shape != (inner.n,) or not np.isfinite(self.offset).all():
             raise ValueError(f"motor_offset: {self.offset.tolist()} is not {inner.n} finite values")
 
-    def exchange(self, targets, controlwords):
+    def exchange(self, targets: np.ndarray, controlwords: np.ndarray) -> Feedback:
         fb = self.inner.exchange(np.asarray(targets, dtype=float) + self.offset, controlwords)
         return replace(fb, theta=fb.theta - self.offset)
 
-    def __getattr__(self, name):
+    def __getattr__(self, name: str) -> Any:
         return getattr(self.inner, name)
 
 
 class CalibratedBoard:
     """A sensor board seen in joint coordinates: link angles minus their offsets, gyro minus its bias."""
 
-    def __init__(self, inner, link_offset, gyro_bias):
+    def __init__(self, inner: Any, link_offset: Any, gyro_bias: Any):
         self.inner = inner
         self.offset = np.asarray(link_offset, dtype=float).copy()
         self.bias = np.asarray(gyro_bias, dtype=float).copy()
@@ -50,16 +53,16 @@ class CalibratedBoard:
         if self.bias.shape != (3,) or not np.isfinite(self.bias).all():
             raise ValueError(f"gyro_bias: {self.bias.tolist()} is not 3 finite values")
 
-    def poll(self):
+    def poll(self) -> list:
         return [replace(s, q=np.asarray(s.q, dtype=float) - self.offset,
                         gyro=np.asarray(s.gyro, dtype=float) - self.bias)
                 for s in self.inner.poll()]
 
-    def __getattr__(self, name):
+    def __getattr__(self, name: str) -> Any:
         return getattr(self.inner, name)
 
 
-def calibrated(robot, transport, board):
+def calibrated(robot: Any, transport: Any, board: Any) -> tuple[Any, Any]:
     """(transport, board) wrapped where the robot's description carries a calibration; as given otherwise."""
     if np.any(np.asarray(robot.motor_offset, dtype=float) != 0.0):
         transport = CalibratedDrives(transport, robot.motor_offset)
