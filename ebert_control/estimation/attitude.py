@@ -6,6 +6,10 @@ bias is learned). Yaw is unobservable without the magnetometer and drifts with t
 residual bias; the published covariance says so.
 Quaternions are [w, x, y, z], body (imu_link) to world (odom), REP 103 axes.
 
+`ImuAttitude` is the estimate stage the imu_fusion node and the simulator call per IMU
+sample: the filter, its clock from the samples' stamps, and the bias-corrected rate turned
+into base_link through the IMU's mounting rotation.
+
 Bad samples (invariant, tested): a sample with a NaN or inf, a rate beyond max_rate or a
 specific force beyond max_accel, or a dt outside [0, 1] s changes nothing and is counted
 in `skipped`; the state stays finite, so one bad sample costs one sample, never the
@@ -14,7 +18,7 @@ estimate, and the filter goes on with the next good one.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -124,3 +128,58 @@ class Mahony:
         return ((1 - 2 * (y * y + z * z)) * vx + 2 * (x * y - w * z) * vy + 2 * (x * z + w * y) * vz,
                 2 * (x * y + w * z) * vx + (1 - 2 * (x * x + z * z)) * vy + 2 * (y * z - w * x) * vz,
                 2 * (x * z - w * y) * vx + 2 * (y * z + w * x) * vy + (1 - 2 * (x * x + y * y)) * vz)
+
+
+def body_twist(q: Sequence[float], v: Sequence[float]) -> tuple:
+    """The twist in the body frame, (R(q)^T v_lin, omega), of a rigid body's orientation q =
+    (w, x, y, z) and velocity v = (linear in the world frame, angular in the body frame: a
+    MuJoCo free joint's), six floats, in scalar arithmetic."""
+    w, x, y, z = q
+    vx, vy, vz, wx, wy, wz = v
+    return ((1 - 2 * (y * y + z * z)) * vx + 2 * (x * y + w * z) * vy + 2 * (x * z - w * y) * vz,
+            2 * (x * y - w * z) * vx + (1 - 2 * (x * x + z * z)) * vy + 2 * (y * z + w * x) * vz,
+            2 * (x * z + w * y) * vx + 2 * (y * z - w * x) * vy + (1 - 2 * (x * x + y * y)) * vz, wx, wy, wz)
+
+
+TAKEN, SKIPPED, NOT_FINITE = 0, 1, 2       # what ImuAttitude.update did with a sample
+DT_FIRST = 0.001       # s: the first sample's step (no stamp before it)
+DT_MAX = 0.02          # s: the longest step one sample integrates (a gap in the stream)
+
+
+class ImuAttitude:
+    """One IMU sample per update(): the Mahony filter, stepped by the time between the stamps
+    of the samples it took (DT_FIRST for the first, at most DT_MAX), and the gyro rate less the
+    filter's bias in imu_link (`rate`) and in base_link (`omega`, through `mount`: the
+    imu_link -> base_link rotation, None when it is the identity). State as Python floats."""
+
+    __slots__ = ("filter", "mount", "rate", "omega", "_last_ns")
+
+    def __init__(self, kp: float, ki: float, mount: np.ndarray | None = None):
+        self.filter = Mahony(kp, ki)
+        m = np.eye(3) if mount is None else np.asarray(mount, dtype=float)
+        self.mount = None if np.allclose(m, np.eye(3), atol=1e-15) else tuple(map(tuple, m.tolist()))
+        self.rate = (0.0, 0.0, 0.0)        # imu_link, rad/s
+        self.omega = (0.0, 0.0, 0.0)       # base_link, rad/s
+        self._last_ns: int | None = None
+
+    def update(self, stamp_ns: int, gx: float, gy: float, gz: float, ax: float, ay: float, az: float) -> int:
+        """TAKEN; SKIPPED (a bad sample: the filter skipped it, nothing changed); NOT_FINITE
+        (the estimate is not: `omega` and the clock keep the last finite sample's)."""
+        f = self.filter
+        last = self._last_ns
+        dt = DT_FIRST if last is None else min(max((stamp_ns - last) * 1e-9, 0.0), DT_MAX)
+        skipped = f.skipped
+        qw, qx, qy, qz = f.update_scalar(gx, gy, gz, ax, ay, az, dt)
+        if f.skipped != skipped:
+            return SKIPPED
+        self._last_ns = stamp_ns
+        bx, by, bz = f.bias_tuple
+        wx, wy, wz = gx - bx, gy - by, gz - bz
+        self.rate = (wx, wy, wz)
+        if not math.isfinite(qw + qx + qy + qz + wx + wy + wz):
+            return NOT_FINITE
+        m = self.mount
+        self.omega = (wx, wy, wz) if m is None else (m[0][0] * wx + m[0][1] * wy + m[0][2] * wz,
+                                                     m[1][0] * wx + m[1][1] * wy + m[1][2] * wz,
+                                                     m[2][0] * wx + m[2][1] * wy + m[2][2] * wz)
+        return TAKEN

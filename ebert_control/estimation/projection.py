@@ -45,7 +45,6 @@ class ModeProjector:
     fallback: str = ""
 
     projection = "linear"
-    stateful = False        # tau_z depends on the sample alone: loops may inline it (w_unit, tau_offset)
 
     def __post_init__(self):
         w = np.asarray(self.w, dtype=float)
@@ -53,9 +52,9 @@ class ModeProjector:
         object.__setattr__(self, "_w_unit", w / np.linalg.norm(w))
         object.__setattr__(self, "_direction", sv / np.linalg.norm(sv) * np.asarray(self.scale, dtype=float))
         object.__setattr__(self, "_tau_offset", float(self._w_unit @ np.asarray(self.tau_eq, dtype=float)))
+        object.__setattr__(self, "_d", tuple(self._direction.tolist()))
 
-    # the projection as numbers, for loops that inline it (the simulator):
-    # tau_z = w_unit . tau - tau_offset, xd_b = direction . twist
+    # the projection as numbers: tau_z = w_unit . tau - tau_offset, xd_b = direction . twist
     @property
     def w_unit(self) -> np.ndarray:
         return self._w_unit
@@ -69,11 +68,16 @@ class ModeProjector:
         return self._direction
 
     def tau_z(self, tau: np.ndarray, xd_b: float = 0.0) -> float:
-        """xd_b: this sample's (unused here; the nnm projection reads it)."""
-        return float(self._w_unit.dot(np.asarray(tau) - self.tau_eq))      # .dot: `@` costs twice as much
+        """tau: (12,) array; xd_b: this sample's (unused here; the nnm projection reads it).
+        One numpy call: w_unit . tau_eq is taken once (.dot: `@` costs twice as much)."""
+        return float(self._w_unit.dot(tau)) - self._tau_offset
 
-    def xd_b(self, twist: np.ndarray) -> float:
-        return float(self._direction.dot(np.asarray(twist)))
+    def xd_b(self, twist) -> float:
+        """twist: six floats (v, omega in base_link), in scalar arithmetic (a numpy call on six
+        values costs more than the products)."""
+        d0, d1, d2, d3, d4, d5 = self._d
+        vx, vy, vz, wx, wy, wz = twist
+        return float(d0 * vx + d1 * vy + d2 * vz + d3 * wx + d4 * wy + d5 * wz)
 
     def info(self) -> dict:
         return {"projection": self.projection, "fallback": self.fallback or None}
@@ -88,7 +92,6 @@ class NnmProjector(ModeProjector):
     eps_tau: float = EPS_TAU
 
     projection = "nnm"
-    stateful = True
 
     def __post_init__(self):
         from ..control.laws import SwitchingLaw
@@ -98,6 +101,7 @@ class NnmProjector(ModeProjector):
         if not np.allclose(self.table.w_unit, self._w_unit, rtol=0, atol=1e-9):
             raise ValueError("nnm projection: the table belongs to another w")
         object.__setattr__(self, "_tau_eq", np.asarray(self.tau_eq, dtype=float))
+        object.__setattr__(self, "_dtau", np.zeros(len(self._tau_eq)))      # tau - tau_eq, every sample
         object.__setattr__(self, "_law", SwitchingLaw(self.eps_tau, 0.0))
         object.__setattr__(self, "_turning", TurningPointDirection(self.table))
         object.__setattr__(self, "_s", _Sides(self._w_unit))
@@ -117,7 +121,8 @@ class NnmProjector(ModeProjector):
         object.__setattr__(self, "_s", _Sides(self._w_unit))
 
     def tau_z(self, tau: np.ndarray, xd_b: float = 0.0) -> float:
-        dtau = np.asarray(tau) - self._tau_eq
+        dtau = self._dtau
+        np.subtract(tau, self._tau_eq, dtau)
         st = self._s
         # (w_unit, d) of the side in force, in one product; on a zero crossing d changes
         lin, out = st.m[st.side].dot(dtau).tolist()

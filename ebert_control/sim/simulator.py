@@ -5,7 +5,9 @@ short enough that a finer one leaves the excited modes' frequencies, amplitudes 
 unchanged to within the experiments' resolution, and several times cheaper than 0.2 ms. The
 motors are ideal position sources behind the velocity limiter (the controller's) and the
 bridge's own limiter (bridge/safety.py, the same call the bridge makes every cycle: position
-limits, the 5 rad/s motor maximum, the coupled spring-deflection limit).
+limits, the 5 rad/s motor maximum, the coupled spring-deflection limit). Each cycle runs the
+stages the nodes run (ebert_control/pipeline.py): SEA torque, the tau_z projection, the
+controller core, the limiter.
 The trunk starts at the static equilibrium of the posture and settles before an experiment.
 """
 from __future__ import annotations
@@ -16,9 +18,12 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from ..estimation.sea import joint_torques
+from .. import params
+from ..estimation.attitude import ImuAttitude, body_twist
+from ..estimation.sea import SeaTorques, joint_torques
 from ..model.kinematics import rot_rpy
 from ..modes.linear import analyse, task_scale
+from ..pipeline import Cycle, stance
 from ..robot import JOINT_NAMES, LEGS, N_JOINTS, Robot
 from .model import TO_ANATOMICAL, TO_ROBOT, anatomical, mjcf, robot_coords
 
@@ -73,19 +78,27 @@ def _rpy_from_quats(quat: np.ndarray) -> np.ndarray:
                      np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))], -1)
 
 
+TRUNK_TWISTS = ("state", "estimated")
+
+
 class Simulation:
     def __init__(self, robot: Robot, posture: str = "standing", feet: str = "pinned", segment_mass: float = 0.02,
                  physics_dt: float = 1e-3, control_dt: float = 1e-3, damping: bool = True,
                  damping_ratio: float | None = None, damping_on: str = "link", plant: Robot | None = None,
-                 friction: float = 1.0, delay_cycles: int = 0):
+                 friction: float = 1.0, delay_cycles: int = 0, trunk_twist: str = "state"):
         """robot: the model the controller and the estimators know (stiffness for tau, the
         equilibrium the trunk starts from); plant: the physical robot simulated (default the
         same; a perturbed copy for robustness trials). damping_on: "link" (D on the link's
         velocity, the friction stand-in) or "deflection" (D on the spring's deflection rate
         thetad - qd, a damper in parallel with the spring). delay_cycles: control cycles between
-        a command and the motors reaching it (a transport delay)."""
+        a command and the motors reaching it (a transport delay). trunk_twist: where xd_b's
+        twist comes from: "state" (the simulated trunk's, exact) or "estimated" (imu_fusion's
+        estimators on the simulated IMU and joints: the attitude filter's bias-corrected rate
+        and the leg odometry of the feet in contact)."""
         if damping_on not in ("link", "deflection"):
             raise ValueError(f"damping_on must be 'link' or 'deflection', not {damping_on!r}")
+        if trunk_twist not in TRUNK_TWISTS:
+            raise ValueError(f"trunk_twist must be one of {', '.join(TRUNK_TWISTS)}, not {trunk_twist!r}")
         if delay_cycles < 0 or int(delay_cycles) != delay_cycles:
             raise ValueError(f"delay_cycles must be a whole number >= 0, not {delay_cycles!r}")
         self.robot = robot
@@ -102,6 +115,13 @@ class Simulation:
         self.substeps = int(round(control_dt / physics_dt))
         self.dt = control_dt
         self.k_leg = robot.leg_stiffness()
+        self.sea = SeaTorques(self.k_leg)
+        self.trunk_twist = trunk_twist
+        self.odometry = None
+        if trunk_twist == "estimated":
+            from ..estimation.trunk_velocity import LegOdometry
+
+            self.odometry = LegOdometry(robot)
         self.analysis = analyse(robot, posture)
         self.scale = task_scale(robot)
         self.jq = np.array([self.model.jnt_qposadr[self.model.joint(n).id] for n in JOINT_NAMES])
@@ -120,6 +140,9 @@ class Simulation:
         self.data.ctrl[:] = anatomical(self.theta)
         mujoco.mj_forward(self.model, self.data)
         self.time = 0.0
+        self.clock_ns = 0               # the samples' stamps (trunk_twist estimated): one dt a cycle
+        spec = params.NODES["imu_fusion"]
+        self.attitude = ImuAttitude(spec["kp"].default, spec["ki"].default, rot_rpy(self.robot.imu_rpy))
 
     # ---- state ------------------------------------------------------------------------------
     def pose(self) -> np.ndarray:
@@ -172,7 +195,8 @@ class Simulation:
 
     def run(self, controller, projector, seconds: float, deflection_limit: float | None = None, record=None,
             limiter=None) -> Log:
-        """Closed loop: read, project, control, limit, apply, step. Returns the log.
+        """Closed loop: read, then the cycle pipeline (ebert_control/pipeline.py: the nodes'
+        estimate, project, control and limit stages), write, step. Returns the log.
 
         limiter: a bridge CommandLimiter (default: self.limiter(deflection_limit)).
 
@@ -184,25 +208,23 @@ class Simulation:
         n = int(round(seconds / self.dt))
         model, data = self.model, self.data
         nq, nv = model.nq, model.nv
-        # 12 x 12 maps: the block-diagonal stiffness, its inverse, and stiffness x (MJCF -> robot).
-        # In the loop: ndarray.dot, not `@` (the matmul ufunc costs twice as much on 12 values)
-        k_full = np.kron(np.eye(4), self.k_leg)
-        safe = (limiter or self.limiter(deflection_limit)).apply
+        k_full = self.sea.k_full
         jq = self.jq
         qpos, qvel, ctrl = data.qpos, data.qvel, data.ctrl
         # the joints sit in one block of qpos: a slice is a view, refreshed by every step
         contiguous = np.array_equal(jq, np.arange(jq[0], jq[0] + N_JOINTS))
         qa = qpos[jq[0]:jq[0] + N_JOINTS] if contiguous else None
-        k_map = k_full @ TO_ROBOT
-        # tau = K theta - K T qa; K theta is carried from the previous cycle's command, so
-        # tau_z = w_unit . tau - offset and the limiter's K (theta_cmd - q) share K T qa
-        w_unit, tz_offset = projector.w_unit, projector.tau_offset
-        # a stateful projection (nnm: its direction follows the energy) is called, not inlined
-        project = projector.tau_z if projector.stateful else None
-        # xd_b = d . (R^T v, omega) = (R d_lin) . v + d_ang . omega, R from the quaternion, in
-        # scalar arithmetic (numpy or mju_quat2Mat cost ~1-2 us per call on 3-vectors)
-        d0, d1, d2, d3, d4, d5 = projector.direction.tolist()
+        estimated = self.trunk_twist == "estimated"
+        cycle = Cycle(self.sea, projector, controller, limiter or self.limiter(deflection_limit),
+                      self.attitude if estimated else None, self.odometry if estimated else None)
+        step_cycle = cycle.step
+        # the trunk's state (its twist read exactly), or the IMU's sensors for the estimators
         quat, vel6 = qpos[3:7], qvel[0:6]
+        jv = self.jv
+        gyro = accel = None
+        if estimated:
+            adr = {name: model.sensor_adr[model.sensor(name).id] for name in ("gyro", "accel")}
+            gyro, accel = data.sensordata[adr["gyro"]:adr["gyro"] + 3], data.sensordata[adr["accel"]:adr["accel"] + 3]
         # the log: qpos, qvel and ctrl (= the applied theta, anatomical) in one C call a cycle
         spec = int(mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL | mujoco.mjtState.mjSTATE_CTRL)
         state_log = np.empty((n, mujoco.mj_stateSize(model, spec))) if keep else None
@@ -210,7 +232,6 @@ class Simulation:
         get_state = mujoco.mj_getState
         theta_prev = self.theta
         theta = self.theta
-        k_theta = k_full.dot(theta)
         # the commands on their way to the motors (delay_cycles of them), oldest first; the
         # motors (and the torque the estimators see) are at the oldest
         pending = [theta] * self.delay_cycles
@@ -223,37 +244,35 @@ class Simulation:
             assert adr == list(range(adr[0], adr[0] + 4))
             touch, touch_log = data.sensordata[adr[0]:adr[0] + 4], []
         t0 = self.time
-        step, update = mujoco.mj_step, controller.update
+        step = mujoco.mj_step
         to_robot = TO_ROBOT
+        clock_ns, dt_ns = self.clock_ns, int(round(self.dt * 1e9))
         substeps = range(self.substeps)
         for i in range(n):
+            # read
             qj = qa if contiguous else qpos[jq]
-            k_q = k_map.dot(qj)
-            w, x, y, z = quat.tolist()
-            vx, vy, vz, wx, wy, wz = vel6.tolist()
-            tx, ty, tw = 2 * (y * d2 - z * d1), 2 * (z * d0 - x * d2), 2 * (x * d1 - y * d0)   # t = 2 u x d
-            xb = ((d0 + w * tx + y * tw - z * ty) * vx + (d1 + w * ty + z * tx - x * tw) * vy
-                  + (d2 + w * tw + x * ty - y * tx) * vz + d3 * wx + d4 * wy + d5 * wz)     # R d = d + w t + u x t
-            if project is None:
-                tz = float(w_unit.dot(k_theta - k_q)) - tz_offset      # a float: the control laws compare it
+            q = to_robot.dot(qj)
+            if estimated:
+                feet = None if cycle.output is None else stance(cycle.output.s_feet.tolist())
+                twist = cycle.twist(clock_ns, gyro.tolist(), accel.tolist(), q.tolist(),
+                                    to_robot.dot(qvel[jv]).tolist(), feet)
             else:
-                tz = project(k_theta - k_q, xb)
-            out = update(tz, xb)
-            # the bridge's limiter, as on the robot: the controller's target, the previous command, q
-            new = safe(out.theta, cmd, to_robot.dot(qj))
-            k_new = k_full.dot(new)
+                twist = body_twist(quat.tolist(), vel6.tolist())
+            # estimate, project, control, limit: the controller's target, the previous command, q
+            new = step_cycle(theta, q, twist, cmd)
             if keep:
+                out = cycle.output
                 get_state(model, data, state_log[i], spec)
-                scalars.append((tz, xb, out.theta_z, out.switch_state))
+                scalars.append((cycle.tau_z, cycle.xd_b, out.theta_z, out.switch_state))
                 if applied_log is not None:
                     applied_log.append(theta)               # as ctrl: the theta held until now
             cmd = new
             if pending:
                 pending.append(new)
                 theta = pending.pop(0)
-                k_theta = k_full.dot(theta)
             else:
-                theta, k_theta = new, k_new
+                theta = new
+            # write
             if c_defl:
                 np.dot(TO_ANATOMICAL, theta + c_defl * (theta - applied_prev), ctrl)
                 applied_prev = theta
@@ -261,9 +280,11 @@ class Simulation:
                 np.dot(TO_ANATOMICAL, theta, ctrl)
             for _ in substeps:
                 step(model, data)
+            clock_ns += dt_ns
             if touch is not None:
                 touch_log.append(touch.copy())
         self.time = t0 + n * self.dt
+        self.clock_ns = clock_ns
         self.theta = theta
         log = Log()
         if not keep:
