@@ -31,9 +31,10 @@ from ebert_msgs.msg import ControlSignal
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from sensor_msgs.msg import Imu, JointState
 
-from ..estimation.attitude import Mahony, quat_multiply
+from ..estimation.attitude import NOT_FINITE, SKIPPED, ImuAttitude, quat_multiply
 from ..estimation.trunk_velocity import LegOdometry
 from ..model.kinematics import rot_rpy
+from ..pipeline import stance
 from ..robot import from_dict as robot_from_dict
 from .configuration import load_config
 from .parameters import declare, guard
@@ -51,16 +52,15 @@ class ImuFusionNode(StreamNode):
         guard(self, "imu_fusion")
         robot = robot_from_dict(load_config(self, "robot", "robot_config"))
         self.frames = robot.frames
-        self.filter = Mahony(self.get_parameter("kp").value, self.get_parameter("ki").value)
+        mount = rot_rpy(robot.imu_rpy)          # imu_link -> base_link: v_base = R v_imu
+        # the estimate stages (ebert_control/pipeline.py): attitude, trunk velocity
+        self.attitude = ImuAttitude(self.get_parameter("kp").value, self.get_parameter("ki").value, mount)
+        self.filter = self.attitude.filter
         self.odometry = LegOdometry(robot)
         self._position = (0.0, 0.0, float(robot.standing_height))     # odom, floats (1 kHz path)
         self.imu = Latest()
-        self._last_imu_t = None
         self._last_link_t = None
-        self._omega = (0.0, 0.0, 0.0)            # base_link
-        # imu_link -> base_link: v_base = R v_imu (identity: no rotation on the 1 kHz path)
-        mount = rot_rpy(robot.imu_rpy)
-        self._mount = None if np.allclose(mount, np.eye(3), atol=1e-15) else tuple(map(tuple, mount.tolist()))
+        self._mount = self.attitude.mount        # None: the identity, no rotation on the 1 kHz path
         self._base_in_imu = _quat_from_matrix(mount.T)
         self.imu_skipped = 0
         self.link_skipped = 0
@@ -104,13 +104,6 @@ class ImuFusionNode(StreamNode):
         self.reporter.extra["stamps_rejected"] = self.stamps_rejected
         self.reporter.extra["outputs_not_finite"] = self.outputs_not_finite
 
-    def _to_base(self, x: float, y: float, z: float) -> tuple:
-        m = self._mount
-        if m is None:
-            return x, y, z
-        return (m[0][0] * x + m[0][1] * y + m[0][2] * z, m[1][0] * x + m[1][1] * y + m[1][2] * z,
-                m[2][0] * x + m[2][1] * y + m[2][2] * z)
-
     def _on_imu(self, data: bytes):
         try:
             sec, nanosec, gx, gy, gz, ax, ay, az = self._c_raw.decode(data)
@@ -120,24 +113,19 @@ class ImuFusionNode(StreamNode):
         if not self.imu.check.accept(self._now(), stamp, self._max_age_ns):
             self._count()                            # not taken: the IMU input ages
             return
-        t = sec + nanosec * 1e-9
-        dt = 0.001 if self._last_imu_t is None else min(max(t - self._last_imu_t, 0.0), 0.02)
-        skipped = self.filter.skipped
-        qw, qx, qy, qz = self.filter.update_scalar(gx, gy, gz, ax, ay, az, dt)
-        if self.filter.skipped != skipped:
+        taken = self.attitude.update(stamp, gx, gy, gz, ax, ay, az)        # the attitude stage
+        if taken == SKIPPED:
             # not finite, out of range or flagged by the board: no update, no output; the
             # IMU input ages, and after max_age the twist is not computed
             self.imu_skipped += 1
             self.reporter.extra["imu_samples_skipped"] = self.imu_skipped
             return
-        self._last_imu_t = t
-        bx, by, bz = self.filter.bias_tuple
-        wx, wy, wz = gx - bx, gy - by, gz - bz
-        if not math.isfinite(qw + qx + qy + qz + wx + wy + wz):
+        if taken == NOT_FINITE:
             self.outputs_not_finite += 1             # not taken, not published: the IMU input ages
             self._count()
             return
-        self._omega = self._to_base(wx, wy, wz)
+        qw, qx, qy, qz = self.filter.q_tuple
+        wx, wy, wz = self.attitude.rate
         self.imu.set(stamp, True)
         self.pub_imu.publish(self._c_imu.encode(sec, nanosec, qx, qy, qz, qw, wx, wy, wz, ax, ay, az))
 
@@ -146,9 +134,8 @@ class ImuFusionNode(StreamNode):
             *_, bits = self._c_signal.decode(data)
         except WireError:
             return
-        b0, b1, b2, b3 = bits.tolist()
         # step bit set: that leg takes the step (swings); none set: all four in contact
-        self._stance = None if not (b0 or b1 or b2 or b3) else (not b0, not b1, not b2, not b3)
+        self._stance = stance(bits.tolist())
 
     def _on_link(self, data: bytes):
         now = self._now()
@@ -171,8 +158,9 @@ class ImuFusionNode(StreamNode):
             link_ok, cause = False, "link_states undecodable"
         stale = imu is None or not link_ok
         if not stale:
-            vx, vy, vz = self.odometry.velocity(ql, qdl, self._omega, self._stance)
-            wx, wy, wz = self._omega
+            omega = self.attitude.omega
+            vx, vy, vz = self.odometry.velocity(ql, qdl, omega, self._stance)       # the trunk velocity stage
+            wx, wy, wz = omega
             if not math.isfinite(vx + vy + vz + wx + wy + wz):
                 self.outputs_not_finite += 1         # never published as a valid twist
                 self._count()

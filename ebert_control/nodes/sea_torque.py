@@ -17,7 +17,7 @@ import sys
 from ebert_msgs.msg import SeaPower
 from sensor_msgs.msg import JointState
 
-from ..estimation.sea import joint_torques, power_terms
+from ..estimation.sea import SeaTorques, power_terms
 from ..robot import from_dict as robot_from_dict
 from .configuration import load_config
 from .parameters import declare, guard
@@ -35,6 +35,7 @@ class SeaTorqueNode(StreamNode):
         guard(self, "sea_torque")
         robot = robot_from_dict(load_config(self, "robot", "robot_config"))
         self.k_leg = robot.leg_stiffness()
+        self.sea = SeaTorques(self.k_leg)           # the estimate stage (ebert_control/pipeline.py)
         self.motor = Latest()
         # 1 kHz topics as serialized bytes (nodes/wire.py says why)
         self._c_motor = joint_state_codec()
@@ -83,7 +84,7 @@ class SeaTorqueNode(StreamNode):
         cause = "motor_states" if motor is None else "link_states"
         if not stale:
             theta, thetad = motor
-            tau = joint_torques(self.k_leg, theta, q)
+            tau = self.sea.update(theta, q)
             motor_power, link_power = power_terms(thetad, qd, tau)
             total = float(tau.sum()) + motor_power + link_power
             if not math.isfinite(total):                 # one NaN or inf anywhere makes the sum so

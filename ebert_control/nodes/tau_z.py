@@ -23,7 +23,6 @@ import json
 import math
 import sys
 
-import numpy as np
 from ebert_msgs.msg import ControllerState, ModeProjection
 from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import SetParametersResult
@@ -33,6 +32,7 @@ from std_msgs.msg import String
 
 from ..config import config_dir
 from ..estimation.projection import projector_from_modes
+from ..pipeline import project
 from ..robot import from_dict as robot_from_dict
 from .configuration import StartupError, load_config
 from .parameters import declare, guard
@@ -145,8 +145,7 @@ class TauZNode(StreamNode):
         if not stale:
             # a NaN or inf input never reaches the projector (the nnm one keeps state): flagged
             if math.isfinite(float(tau.sum()) + sum(twist)):
-                xd_b = float(self.projector.xd_b(np.array(twist)))
-                tau_z = float(self.projector.tau_z(tau, xd_b))
+                tau_z, xd_b = project(self.projector, tau, twist)      # the project stage (pipeline.py)
             else:
                 xd_b = tau_z = math.nan
             if not math.isfinite(tau_z + xd_b):
