@@ -170,3 +170,45 @@ def test_leg_odometry_uses_only_the_feet_in_contact(robot):
         assert np.abs(np.array(v) - v_true).max() < 1e-9
         v_all = odo.velocity(q.tolist(), qd.tolist(), w_true.tolist())
         assert np.abs(np.array(v_all) - v_true).max() > 1e-3
+
+
+def test_imu_attitude_steps_the_filter_by_the_stamps_and_turns_the_rate_into_base_link():
+    """ImuAttitude is Mahony stepped by the stamps' differences (0.001 s for the first, at
+    most 0.02 s), its bias-corrected rate turned by the mounting rotation; a bad sample is
+    SKIPPED and changes nothing, its stamp included."""
+    from ebert_control.estimation.attitude import SKIPPED, TAKEN, ImuAttitude
+
+    mount = rot_rpy([0.0, 0.0, np.pi / 2])
+    att, ref = ImuAttitude(2.0, 1.0, mount), Mahony(2.0, 1.0)
+    assert ImuAttitude(2.0, 1.0, np.eye(3)).mount is None
+    rng = np.random.default_rng(8)
+    stamps = [5_000_000, 6_000_000, 6_500_000, 6_500_000, 106_500_000, 107_000_000]
+    last = None
+    for stamp in stamps:
+        g, a = rng.normal(0, 0.1, 3), np.array([0.0, 0.0, 9.81]) + rng.normal(0, 0.1, 3)
+        dt = 0.001 if last is None else min(max((stamp - last) * 1e-9, 0.0), 0.02)
+        assert att.update(stamp, *g.tolist(), *a.tolist()) == TAKEN
+        ref.update_scalar(*g.tolist(), *a.tolist(), dt)
+        last = stamp
+        assert att.filter.q_tuple == ref.q_tuple
+        rate = np.array(g) - ref.bias
+        np.testing.assert_allclose(att.rate, rate, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(att.omega, mount @ rate, rtol=0, atol=1e-12)
+    before = (att.filter.q_tuple, att.omega)
+    assert att.update(stamps[-1] + 1_000_000, np.nan, 0.0, 0.0, 0.0, 0.0, 9.81) == SKIPPED
+    assert (att.filter.q_tuple, att.omega) == before
+    att.update(stamps[-1] + 2_000_000, 0.0, 0.0, 0.0, 0.0, 0.0, 9.81)
+    ref.update_scalar(0.0, 0.0, 0.0, 0.0, 0.0, 9.81, 0.002)            # from the last sample taken
+    assert att.filter.q_tuple == ref.q_tuple
+
+
+def test_body_twist_is_the_rotated_world_velocity():
+    from ebert_control.estimation.attitude import body_twist
+
+    rng = np.random.default_rng(9)
+    for _ in range(5):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        v = rng.normal(size=6)
+        np.testing.assert_allclose(body_twist(q.tolist(), v.tolist()),
+                                   np.concatenate([quat_to_matrix(q).T @ v[:3], v[3:]]), rtol=0, atol=1e-12)
