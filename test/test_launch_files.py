@@ -3,7 +3,7 @@ declared, executables exist in the install layout, parameters are declared by th
 ebert-up's options are its own, referenced files exist, included files take what they get."""
 import pytest
 
-from ebert_control.bringup import launch_check as LC
+from ebert_control.cli import launch_check as LC
 
 FILES = LC.launch_files()
 

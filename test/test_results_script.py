@@ -27,7 +27,11 @@ def test_a_generated_file_states_date_commit_machine_and_the_commands(results, t
     text = (tmp_path / "demo.md").read_text()
     assert text.startswith("# A demo figure\n")
     assert "- date: " in text and " UTC (" in text
-    assert f"- commit: {results._git('rev-parse', '--short=12', 'HEAD')}" in text
+    import subprocess
+
+    head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True,
+                          cwd=Path(__file__).resolve().parent).stdout.strip()
+    assert f"- commit: {head}" in text
     assert "- machine: " in text and "CPUs" in text and "- load average (1/5/15 min) before: " in text
     assert "What the figure is." in text
     assert "figure TMP/x" in text                      # the scratch directory is not kept in the file

@@ -12,7 +12,6 @@ import argparse
 import dataclasses
 import datetime
 import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -22,33 +21,31 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from ebert_control import config
 from ebert_control import robot as R
-from ebert_control.identification import fake
 from ebert_control.identification import fit as F
 from ebert_control.identification import modes as M
 from ebert_control.identification import springs as S
+from ebert_emulation.identification import fake
 
 STIFFNESS, COM_SHIFT, DAMPING = 0.92, (0.005, 0.0, 0.0), 1.5
 
 
 def _commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              cwd=Path(__file__).resolve().parent).stdout.strip()
-    except OSError:
-        return "unknown"
+    from ebert_control import provenance
+
+    return provenance.commit(length=7, marker="")
 
 
 def standing_zero(robot) -> np.ndarray:
     """The zero step's link offsets on the simulated plant, standing, nothing injected."""
     from ebert_control.identification import commission as C
     from ebert_control.identification.rigs import BridgeRig, StepClock
-    from ebert_control.plants import SimPlant
     from ebert_emulation.loopback import make_loopback
+    from ebert_emulation.plants import SimPlant
 
     clock = StepClock()
     lb = make_loopback(robot, config.load("bridge"), SimPlant(robot), clock=clock, sleep=clock.advance)
     try:
-        return np.array(C.step_zero(BridgeRig(lb, clock), robot, "standing")["link_offset"])
+        return np.array(C.step_zero(BridgeRig(lb.bridge, clock), robot, "standing")["link_offset"])
     finally:
         lb.close()
 

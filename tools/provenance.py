@@ -2,20 +2,10 @@
 changes) that the tools scripts stamp on the files they write under docs/results/."""
 from __future__ import annotations
 
-import subprocess
-from pathlib import Path
-
-ROOT = Path(__file__).resolve().parent.parent
+from ebert_control import provenance
 
 
 def commit(paths: tuple[str, ...] = ()) -> str:
     """The short commit of HEAD, marked when tracked files (under `paths`, default all) differ from it."""
-    try:
-        sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
-                             text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no", "--",
-                                *paths], capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
     where = f" in {' or '.join(p + '/' for p in paths)}" if paths else ""
-    return sha + (f" (with uncommitted changes{where})" if dirty else "")
+    return provenance.commit(paths, length=7, marker=f" (with uncommitted changes{where})")

@@ -39,7 +39,7 @@ def _cli(module: str, *args: str) -> list[str]:
 
 
 def _bench(*args: str) -> list[str]:
-    return [PY, "-m", "ebert_control.bench.cli", *args]
+    return [PY, "-m", "ebert_emulation.bench.cli", *args]
 
 
 @dataclass
@@ -349,17 +349,11 @@ GENERATORS: list[Generator] = [
 ]
 
 
-def _git(*args: str) -> str:
-    try:
-        return subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 def _commit() -> str:
-    commit = _git("rev-parse", "--short=12", "HEAD")
-    dirty = _git("status", "--porcelain", "--untracked-files=no", "--", "ebert_control", "config")
-    return commit + (" (with uncommitted changes in ebert_control/ or config/)" if dirty and dirty != "unknown" else "")
+    from ebert_control import provenance
+
+    return provenance.commit(("ebert_control", "config"), length=12,
+                             marker=" (with uncommitted changes in ebert_control/ or config/)")
 
 
 def _machine() -> str:

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import subprocess
 import sys
 from pathlib import Path
 
@@ -27,6 +26,7 @@ import numpy as np
 
 from .. import config
 from ..errors import EXIT_INVALID, UsageError, check_output_file, main_guard, one_line
+from ..provenance import commit
 from ..robot import calibration_path, load, merge_calibration
 from . import print_json
 
@@ -34,14 +34,6 @@ SPRING_BOUNDS = (0.5, 2.0)           # fitted / description: outside this the sw
 DAMPING_BOUNDS = (0.001, 0.2)        # s, D gain / spring rate
 COM_SHIFT_MAX = 0.03                 # m from the description's COM
 MASS_BOUNDS = (0.7, 1.3)             # fitted / description
-
-
-def _commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5,
-                              cwd=Path(__file__).resolve().parent).stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
 
 
 def _read(bags):
@@ -81,7 +73,7 @@ def write_calibration(path: Path, cal: dict) -> None:
 def _provenance(kind: str, bags) -> dict:
     return {"bags": [str(Path(b).resolve()) for b in bags],
             "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-            "commit": _commit(), "tool": f"ebert-identify {kind}"}
+            "commit": commit(length=7, marker=""), "tool": f"ebert-identify {kind}"}
 
 
 def springs_command(args) -> tuple[dict, dict, str]:

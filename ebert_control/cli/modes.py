@@ -32,6 +32,7 @@ from ..errors import (
     interrupted,
     main_guard,
 )
+from ..provenance import commit
 from ..robot import JOINT_NAMES
 from ..robot import load as load_robot
 from ..schema import ConfigError
@@ -340,21 +341,6 @@ def cmd_nnm(args) -> int:
     return 0
 
 
-def _commit() -> str:
-    """The source tree's commit (with -dirty when it has changes), or unknown."""
-    import subprocess
-
-    root = Path(__file__).resolve().parent.parent.parent
-    try:
-        head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short=10", "HEAD"], capture_output=True,
-                              text=True, timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return (head + ("-dirty" if dirty else "")) if head else "unknown"
-
-
 # ---- plot ----------------------------------------------------------------------------------
 
 def cmd_plot(args) -> int:
@@ -377,7 +363,7 @@ def cmd_plot(args) -> int:
         desc = "; ".join(f"run {k}: M{', M'.join(map(str, sorted(v)))}" for k, v in runs.items())
         raise UsageError(f"--input {src}: the .npz files come from nnm runs with different inputs ({desc}); "
                          "plot one run (its own --out) or pass --mix-runs")
-    stamp = f"ebert-modes plot, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, commit {_commit()}"
+    stamp = f"ebert-modes plot, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, commit {commit()}"
     figures = {"period_ratio": plots.period_ratio(data, args.posture),
                "phase_portraits": plots.phase_portraits(data, args.posture),
                "com_paths": plots.com_paths(data, args.posture),
@@ -401,7 +387,7 @@ def cmd_sweep(args) -> int:
     from ..analysis import plots
     from ..modes import codesign
     from ..sim import optimise as opt
-    from .sim import _check_storage
+    from .arguments import check_storage
 
     try:
         grids = {}
@@ -412,7 +398,7 @@ def cmd_sweep(args) -> int:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if args.storage:
-        _check_storage(args.storage)
+        check_storage(args.storage)
     if args.sim and args.sim_mode is None:
         raise UsageError("--sim needs --sim-mode 1..6")
     out = check_output_dir("--out", args.out)
@@ -425,7 +411,7 @@ def cmd_sweep(args) -> int:
     r = codesign.sweep(spec, storage, args.study, args.workers,
                        progress=None if args.json else (lambda d, t: _progress(min(d, t), t, "points", start)))
     names = list(grids)
-    stamp = f"ebert-modes sweep, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, commit {_commit()}"
+    stamp = f"ebert-modes sweep, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, commit {commit()}"
     csv_path, json_path, png = out / "sweep.csv", out / "sweep.json", out / "sweep.png"
     codesign.write_csv(csv_path, r["points"], names)
     plots.save(codesign.plot(r["points"], {n: v.tolist() for n, v in grids.items()}, spec["reference"], stamp),

@@ -54,7 +54,9 @@ from ..errors import (
     one_line,
 )
 from ..params import choices
+from ..provenance import commit
 from . import print_json
+from .arguments import check_storage
 
 
 def _record(r: dict, path: Path, as_json: bool) -> bool:
@@ -121,9 +123,7 @@ def _plane_plot(robot, r: dict, log: dict, out: Path) -> Path:
                        f"{r['amplitude'] * 1e3:.2f} mm, hysteresis {h}")
     import time
 
-    from .modes import _commit
-
-    fig.text(0.99, 0.005, f"ebert-sim excite, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, commit {_commit()}",
+    fig.text(0.99, 0.005, f"ebert-sim excite, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, commit {commit()}",
              fontsize=6, ha="right", va="bottom", color="0.4")
     proj = "" if r["projection"] == "linear" else f"_projection-{r['projection']}"
     return plots.save(fig, out / f"excite_mode{r['mode']}_{r['injection']}_{r['theta_hat']:g}{proj}_plane.png")
@@ -220,19 +220,6 @@ def cmd_step(args) -> int:
     print(f"  speed              {r['realtime_factor']:.1f}x real time")
     print(f"  wrote {path} and {png}" + (f" and {r['animation']}" if args.animate else ""))
     return 0
-
-
-STORAGE_DIALECTS = ("sqlite", "postgresql", "mysql", "oracle", "mssql")   # the RDB back-ends Optuna supports
-
-
-def _check_storage(url: str) -> str:
-    """An Optuna RDB URL (dialect[+driver]://...) of a database Optuna can use, checked before any trial."""
-    scheme, sep, _ = url.partition("://")
-    if not sep or scheme.split("+")[0] not in STORAGE_DIALECTS:
-        raise UsageError(f"--storage {url}: not a usable database URL (dialect {scheme.split('+')[0] or '?'!r}; "
-                         f"known: {', '.join(STORAGE_DIALECTS)}); e.g. sqlite:///out/sim/optuna.db or "
-                         "postgresql://user@host/db")
-    return url
 
 
 def cmd_optimise(args) -> int:
@@ -652,7 +639,7 @@ def _check(args) -> None:
         lo, hi, unit, lo_open = bounds("controller", "velocity_limit")
         check_range("--velocity-limit", args.velocity_limit, lo, hi, unit, low_open=lo_open)
     if getattr(args, "storage", None):
-        _check_storage(args.storage)
+        check_storage(args.storage)
     if getattr(args, "resume", None) and not Path(args.resume).is_file():
         raise UsageError(f"--resume {args.resume}: no such grid record")
     check_output_dir("--out", args.out)

@@ -123,16 +123,11 @@ def model_hash() -> str:
 def code_version() -> str:
     """`git describe --always --dirty` of the source tree this package runs from, else the
     installed package's version."""
-    import subprocess
+    from ..provenance import describe
 
-    root = Path(__file__).resolve().parents[2]
-    try:
-        out = subprocess.run(["git", "-C", str(root), "describe", "--always", "--dirty", "--tags"],
-                             capture_output=True, text=True, timeout=10)
-        if out.returncode == 0 and out.stdout.strip():
-            return "git " + out.stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        pass
+    described = describe()
+    if described:
+        return "git " + described
     from importlib.metadata import PackageNotFoundError, version
 
     try:

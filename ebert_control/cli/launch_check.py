@@ -13,7 +13,7 @@ file is parsed (ast), not run. What is checked, by file:
   package (source tree and, when built, the install tree);
 - every argument passed to an included launch file is one that file declares.
 
-`python -m ebert_control.bringup.launch_check [FILES]` prints the problems (exit 1 if any).
+`python -m ebert_control.cli.launch_check [FILES]` prints the problems (exit 1 if any).
 """
 from __future__ import annotations
 
@@ -260,7 +260,7 @@ class LaunchFile:
             return [f"ExecuteProcess: {exe!r} is not an executable of ebert_control"]
         out = []
         if exe == "ebert-up":
-            from ..cli.up import build_parser
+            from .up import build_parser
 
             accepted = set(build_parser()._option_string_actions)
             for p in parts[1:]:
