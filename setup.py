@@ -20,13 +20,19 @@ ENTRY_POINTS = [
     "state_publisher = ebert_control.nodes.state_publisher:main",
     "gait = ebert_control.nodes.gait:main",
     "ebert-modes = ebert_control.cli.modes:main",
-    "ebert-bench = ebert_control.bench.cli:main",
+    "ebert-bench = ebert_emulation.bench.cli:main",
     "ebert-up = ebert_control.cli.up:main",
     "ebert-analyze = ebert_control.cli.analyze:main",
     "ebert-sim = ebert_control.cli.sim:main",
     "ebert-bag = ebert_control.cli.bag:main",
     "ebert-identify = ebert_control.cli.identify:main",
     "ebert-commission = ebert_control.cli.commission:main",
+]
+
+# bridge.yaml `transport` names (ebert_control/drives/transports.py); ebert_emulation adds `loopback`
+TRANSPORTS = [
+    "can = ebert_control.drives.canopen:CanOpenMaster",
+    "ethercat = ebert_control.drives.ethercat:EtherCatMaster",
 ]
 
 setup(
@@ -49,5 +55,5 @@ setup(
     maintainer_email="ebert-dev@example.org",
     description="eBert quadruped stack (nodes, control laws, modal analysis, simulation, analysis)",
     license="Apache-2.0",
-    entry_points={"console_scripts": ENTRY_POINTS},
+    entry_points={"console_scripts": ENTRY_POINTS, "ebert_control.transports": TRANSPORTS},
 )

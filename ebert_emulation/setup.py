@@ -1,9 +1,8 @@
 """ament_python package ebert_emulation: emulated hardware, rigs and benches of the eBert stack.
 
 The entry points register what the product finds by name: the `loopback` transport of
-bridge.yaml (group ebert_control.transports), the loopback's link-side plants
-(ebert_control.plants) and the emulated EtherCAT segment of `ebert-up --emulated-segment`
-(ebert_control.segments).
+bridge.yaml (group ebert_control.transports) and the emulated EtherCAT segment of
+`ebert-up --emulated-segment` (ebert_control.segments).
 """
 from setuptools import find_packages, setup
 
@@ -23,5 +22,9 @@ setup(
     maintainer_email="ebert-dev@example.org",
     description="eBert's emulated hardware, rigs and benchmark harness",
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={
+        "console_scripts": ["ebert-bench = ebert_emulation.bench.cli:main"],
+        "ebert_control.transports": ["loopback = ebert_emulation.loopback:LoopbackTransport"],
+        "ebert_control.segments": ["ethercat = ebert_emulation.drives.ecat_segment:EmulatedSegment"],
+    },
 )

@@ -22,7 +22,7 @@ from ebert_control.recording.reindex import ReindexError, check, reindex
 from ebert_control.robot import N_JOINTS
 
 SEED = int(os.environ.get("EBERT_TEST_SEED", "18"))
-PUBLISHER = [sys.executable, "-m", "ebert_control.bench.synthetic_publisher"]
+PUBLISHER = [sys.executable, "-m", "ebert_emulation.bench.synthetic_publisher"]
 REINDEX = [sys.executable, "-m", "ebert_control.cli.bag", "reindex"]
 TOPICS = ["motor_states", "link_states", "mode_projection", "control_signal"]
 

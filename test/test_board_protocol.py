@@ -6,8 +6,9 @@ import pytest
 from waiting import EVENT, wait_for
 
 from ebert_control.boards import protocol as P
-from ebert_control.boards.serial_link import BoardEmulator, BoardReader
+from ebert_control.boards.serial_link import BoardReader
 from ebert_control.robot import N_JOINTS
+from ebert_emulation.board import BoardEmulator
 
 
 def _frame(seq=7, q=None):

@@ -16,9 +16,9 @@ from ebert_control.bridge.calibration import CalibratedBoard, CalibratedDrives, 
 from ebert_control.bridge.core import BridgeState
 from ebert_control.drives.cia402 import State
 from ebert_control.drives.interface import Feedback
-from ebert_control.plants import RigidPlant
 from ebert_control.robot import N_JOINTS
 from ebert_emulation.loopback import make_loopback
+from ebert_emulation.plants import RigidPlant
 
 
 class StepClock:

@@ -10,8 +10,8 @@ from waiting import EVENT, wait_for
 from ebert_control import config
 from ebert_control.bridge.core import BridgeState
 from ebert_control.drives.cia402 import State
-from ebert_control.plants import RigidPlant
 from ebert_emulation.loopback import make_loopback
+from ebert_emulation.plants import RigidPlant
 
 
 class StepClock:

@@ -18,9 +18,9 @@ from ebert_control.bridge.core import BridgeState
 from ebert_control.cli.commission import confirm_factory, run_steps
 from ebert_control.identification import commission as C
 from ebert_control.identification.rigs import BridgeRig, StepClock
-from ebert_control.plants import RigidPlant, SimPlant
 from ebert_control.robot import N_JOINTS
 from ebert_emulation.loopback import make_loopback
+from ebert_emulation.plants import RigidPlant, SimPlant
 
 JOINT = 4                 # fl_hip
 OFFSET = 0.08             # rad
@@ -50,7 +50,7 @@ def _rig(robot, plant, **board):
     lb = make_loopback(robot, config.load("bridge"), plant, clock=clock, sleep=clock.advance)
     if board:
         lb.bridge.board = OffsetBoard(lb.bridge.board, **board)
-    return lb, BridgeRig(lb, clock)
+    return lb, BridgeRig(lb.bridge, clock)
 
 
 @pytest.fixture(scope="module")
@@ -203,7 +203,7 @@ def test_a_re_run_on_a_calibrated_robot_measures_the_whole_offset(robot, tmp_pat
     clock = StepClock()
     lb = make_loopback(calibrated, config.load("bridge"), RigidPlant(), clock=clock, sleep=clock.advance)
     lb.bridge.board.inner = OffsetBoard(lb.bridge.board.inner, JOINT, offset=-0.03)   # the raw sensor is off
-    rig = BridgeRig(lb, clock)
+    rig = BridgeRig(lb.bridge, clock)
     try:
         state = C.State(tmp_path / "state.json", robot.name)
         assert run_steps(rig, calibrated, state, ["zero"], "jig", Recorder(), None, log=lambda s: None) == 0

@@ -3,7 +3,7 @@ virtual clock, the callgrind requests outside valgrind, the checks that the meas
 cycles were the whole chain's work."""
 import time
 
-from ebert_control.bench import cycle_cost
+from ebert_emulation.bench import cycle_cost
 
 
 def test_virtual_clock_is_real_until_frozen_then_moves_only_by_reads_and_advance():

@@ -18,10 +18,10 @@ from waiting import EVENT, START, communicate, wait_for
 from ebert_control import config
 from ebert_control.drives import cia402
 from ebert_control.drives.cia402 import State
-from ebert_control.drives.ecat_segment import EmulatedSegment, SegmentUnavailable, unavailable_reason
 from ebert_control.drives.ethercat import RXPDO_ENTRIES, TXPDO_ENTRIES, EtherCatMaster
 from ebert_control.drives.interface import DriveError
 from ebert_control.robot import N_JOINTS
+from ebert_emulation.drives.ecat_segment import EmulatedSegment, SegmentUnavailable, unavailable_reason
 
 WHY = unavailable_reason()
 if WHY:
@@ -45,7 +45,7 @@ def _master(seg, **overrides):
     cfg = dict(seg.bridge_settings(SETTINGS)["ethercat"], **overrides)
     from ebert_control.robot import JOINT_NAMES
 
-    return EtherCatMaster.from_settings(cfg, 1000, list(JOINT_NAMES))
+    return EtherCatMaster.from_settings(dict(SETTINGS, ethercat=cfg), joint_names=list(JOINT_NAMES))
 
 
 def _namespaces() -> set:
@@ -264,7 +264,7 @@ CAUSES = {
 def test_fault_brings_the_bridge_to_its_safe_state_with_the_cause_named(fault):
     import re
 
-    from ebert_control.bench.ecat_faults import FAULTS, run_fault
+    from ebert_emulation.bench.ecat_faults import FAULTS, run_fault
 
     assert set(CAUSES) == set(FAULTS)
     r = run_fault(fault, FAULT_SETTINGS)
@@ -289,7 +289,7 @@ def test_fault_brings_the_bridge_to_its_safe_state_with_the_cause_named(fault):
 
 
 def test_bridge_process_killed_the_slaves_watchdog_drops_outputs_and_the_drives_quick_stop():
-    from ebert_control.bench.ecat_faults import run_bridge_killed
+    from ebert_emulation.bench.ecat_faults import run_bridge_killed
 
     r = run_bridge_killed(FAULT_SETTINGS)
     assert all(s["al_state"] == "SAFE-OP" and s["al_error"] and s["al_code"] == 0x001B for s in r["slaves"])

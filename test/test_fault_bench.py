@@ -5,7 +5,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from ebert_control.bench.faults import FAULTS, run_faults
+from ebert_emulation.bench.faults import FAULTS, run_faults
 
 pytestmark = pytest.mark.ros_graph
 

@@ -15,7 +15,7 @@ import yaml
 
 from ebert_control import config
 from ebert_control import robot as R
-from ebert_control.identification import bagio, fake
+from ebert_control.identification import bagio
 from ebert_control.identification import fit as F
 from ebert_control.identification import modes as M
 from ebert_control.identification import springs as S
@@ -23,6 +23,7 @@ from ebert_control.model.kinematics import rot_rpy
 from ebert_control.modes.linear import analyse
 from ebert_control.recording.bag import BagRecorder
 from ebert_control.robot import N_JOINTS
+from ebert_emulation.identification import fake
 
 STIFFNESS, COM_SHIFT, DAMPING = 0.92, (0.005, 0.0, 0.0), 1.5
 SEGMENT_MASS = 0.02
@@ -185,7 +186,7 @@ def test_identify_cli_refuses_and_writes_nothing(bags, sweep, tmp_path):
     sweep_bag, pluck_bag = bags
     cal = tmp_path / "ebert.yaml"
     n = int((0.2 + SWEEP_PERIOD) * 1000)                      # the shoulder sweep only
-    part = bagio.write(tmp_path / "shoulders", fake.Recording(*(getattr(sweep, f.name)[:n]
+    part = bagio.write(tmp_path / "shoulders", bagio.Recording(*(getattr(sweep, f.name)[:n]
                                                                 for f in dataclasses.fields(sweep))))
     r = _identify("springs", part, "--out", cal)
     assert r.returncode == 1 and "less than 0.02 rad" in r.stderr and not cal.exists()
@@ -242,7 +243,7 @@ def test_bag_metadata_records_the_calibration(tmp_path):
 
 
 def test_bag_round_trip_keeps_every_sample(sweep, tmp_path):
-    part = fake.Recording(*(getattr(sweep, f.name)[:500] for f in dataclasses.fields(sweep)))
+    part = bagio.Recording(*(getattr(sweep, f.name)[:500] for f in dataclasses.fields(sweep)))
     back = bagio.read(bagio.write(tmp_path / "b", part))
     for f in dataclasses.fields(part):
         if f.name != "t":

@@ -14,7 +14,7 @@ from waiting import EVENT, START, communicate, wait_for
 from ebert_control.recording.bag import BagRecorder, typestore
 from ebert_control.robot import N_JOINTS
 
-PUBLISHER = ["-m", "ebert_control.bench.synthetic_publisher"]
+PUBLISHER = ["-m", "ebert_emulation.bench.synthetic_publisher"]
 
 RECORDER = [sys.executable, "-m", "ebert_control.nodes.recorder"]
 TOPICS = ["motor_states", "link_states", "mode_projection", "control_signal"]

@@ -4,8 +4,8 @@
   ebert-commission zero imu                 # these steps (again), in order
   ebert-commission --status                 # what is done, what was refused and why
   ebert-commission directions --yes-step directions    # scripted: the go given up front
-  ebert-commission --fake sim               # against the in-process loopback (emulated drives,
-                                            # simulated plant) instead of a running bridge
+  ebert-commission --fake sim               # against the in-process loopback transport (emulated
+                                            # drives, simulated plant; ebert_emulation) instead of a running bridge
 
 Steps: drives, zero, imu (no motion) and directions (moves every joint by 0.05 rad, one at a
 time). A moving step enables the drives only after the user's go: typed `go` at the prompt,
@@ -116,15 +116,21 @@ def _rig(args, robot):
     from ..identification.rigs import BridgeRig, RosRig, StepClock
 
     if args.fake:
-        from ebert_emulation.loopback import make_loopback
-
         from .. import config
+        from ..bridge.core import Bridge
+        from ..drives.transports import open_board, open_transport
 
         clock = StepClock()
         settings = config.load("bridge")
-        lb = make_loopback(robot, settings, args.fake, clock=clock, sleep=clock.advance)
-        rig = BridgeRig(lb, clock)
-        rig.close = lb.close
+        transport = open_transport("loopback", settings, robot, plant=args.fake, clock=clock)
+        try:
+            board = open_board(settings, transport)
+        except BaseException:
+            transport.close()
+            raise
+        bridge = Bridge(robot, settings, transport, board, clock, clock.advance)
+        rig = BridgeRig(bridge, clock)
+        rig.close = bridge.shutdown                  # drives disabled, then the transport and its emulator closed
         return rig
     return RosRig(args.bridge)
 

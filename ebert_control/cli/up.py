@@ -23,6 +23,8 @@ from ..bringup.graph import GENERATED_INPUT_NODES, NODES, Graph, NodeBuildError,
 from ..errors import EXIT_INVALID, UsageError, check_output_file, check_range, one_line
 from ..params import choices
 
+SEGMENTS = "ebert_control.segments"   # entry points: emulated segments by transport (ebert_emulation)
+
 
 def _client_calls(node, ex, flag):
     """Helpers that talk to the graph through ROS only (same in both modes)."""
@@ -75,18 +77,29 @@ def start_emulated_segment(args, overrides: dict, transport: str):
     if not getattr(args, "emulated_segment", False):
         return None
     import tempfile
+    from importlib.metadata import entry_points
     from pathlib import Path
 
     from .. import config
-    from ..drives.ecat_segment import EmulatedSegment, SegmentUnavailable
 
     if transport != "ethercat":
-        raise SegmentUnavailable("--emulated-segment needs --transport ethercat")
+        raise UsageError("--emulated-segment needs --transport ethercat")
+    found = {ep.name: ep for ep in entry_points(group=SEGMENTS)}
+    if "ethercat" not in found:
+        raise UsageError(f"--emulated-segment: no installed package provides an emulated EtherCAT segment "
+                         f"(entry point group {SEGMENTS}; ebert_emulation has it)")
+    segment_class = found["ethercat"].load()
     settings = config.load("bridge")
-    seg = EmulatedSegment(plant=args.plant or settings["plant"])
+    try:
+        seg = segment_class(plant=args.plant or settings["plant"])
+    except segment_class.Unavailable as exc:
+        raise UsageError(str(exc)) from None
     try:
         seg.start()
         path = seg.write_bridge_yaml(settings, Path(tempfile.mkdtemp(prefix="ebert-ecat-")) / "bridge.yaml")
+    except segment_class.Unavailable as exc:
+        seg.close()
+        raise UsageError(str(exc)) from None
     except BaseException:
         seg.close()
         raise
@@ -144,11 +157,9 @@ def run_graph(args) -> int:
     except StartupError as exc:
         print(f"ebert-up: {exc}", file=sys.stderr)
         return 2
-    from ..drives.ecat_segment import SegmentUnavailable
-
     try:
         segment = start_emulated_segment(args, overrides, transport)
-    except (SegmentUnavailable, ConfigError) as exc:
+    except (UsageError, ConfigError) as exc:
         print(f"ebert-up: emulated segment: {exc}", file=sys.stderr)
         return 2
     try:
@@ -328,7 +339,7 @@ def check_arguments(args, transport: str) -> None:
             raise UsageError(f"--record {args.record}: exists; name a new bag")
         check_output_file("--record", args.record)
     if transport == "loopback":
-        from ..plants import PLANTS
+        from ..params import PLANTS
 
         plant = args.plant or config.load("bridge")["plant"]
         if plant not in PLANTS:

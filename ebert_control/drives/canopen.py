@@ -144,6 +144,25 @@ class CanOpenMaster(DriveInterface):
         self._hb_next = 0.0
         self.master_heartbeats = 0
 
+    @classmethod
+    def from_settings(cls, settings: dict, robot=None, *, buses: list[can.BusABC] | None = None,
+                      after_send: Callable[[], None] | None = None, clock=time.monotonic,
+                      **options) -> CanOpenMaster:
+        """The master of bridge.yaml's `can` section: its bus load checked (check_bus_load), the
+        nodes assigned per bus, a python-can bus opened per `can.buses` entry unless `buses`
+        are given (a loopback's), the drives not yet configured."""
+        from ..bridge.core import check_bus_load
+
+        check_bus_load(settings)
+        cfg = settings["can"]
+        if buses is None:
+            kwargs = {"fd": True, "data_bitrate": cfg["data_bitrate"]} if cfg["fd"] else {}
+            buses = [can.Bus(interface=cfg["interface"], channel=b["channel"], bitrate=cfg["bitrate"], **kwargs)
+                     for b in cfg["buses"]]
+        return cls(buses, assign_nodes(cfg["buses"], cfg["node_id_base"]), settings["rate_hz"],
+                   cfg["heartbeat_timeout"], after_send=after_send, clock=clock,
+                   settings=CanSettings.from_settings(settings))
+
     # ---- low level -----------------------------------------------------------------------
     def _send(self, bus: int, cob_id: int, data: bytes) -> None:
         msg = self._msg

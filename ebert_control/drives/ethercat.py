@@ -183,8 +183,13 @@ class EtherCatMaster(DriveInterface):
         self.cycles = 0
 
     @classmethod
-    def from_settings(cls, cfg: dict, rate_hz: float, joint_names=None, pysoem_module=None) -> EtherCatMaster:
-        """From bridge.yaml's `ethercat` section."""
+    def from_settings(cls, settings: dict, robot=None, *, joint_names=None, pysoem_module=None,
+                      **options) -> EtherCatMaster:
+        """The master of bridge.yaml's `ethercat` section; joints named as the robot's unless
+        `joint_names` are given."""
+        cfg = settings["ethercat"]
+        if joint_names is None and robot is not None:
+            joint_names = list(robot.joint_names)
         return cls(cfg["ifname"], cfg["expected_slaves"], cfg["working_counter_misses"], pysoem_module,
                    timeout_us=int(round(cfg["receive_timeout"] * 1e6)), netns=cfg["netns"],
                    identity=cfg["identity"], sm_watchdog=cfg["sm_watchdog"],

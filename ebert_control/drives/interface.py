@@ -1,6 +1,12 @@
-"""The drive interface both transports implement, and what one exchange returns."""
+"""The drive interface every transport implements, and what one exchange returns.
+
+A transport is one entry of the transport table (drives/transports.py): a DriveInterface
+subclass registered by name under the entry-point group `ebert_control.transports` that
+builds itself from bridge.yaml's settings (`from_settings`).
+"""
 from __future__ import annotations
 
+import abc
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,25 +36,36 @@ class Feedback:
     lost_frames: int = 0          # cyclic feedback frames that did not arrive this cycle
 
 
-class DriveInterface:
+class DriveInterface(abc.ABC):
     """CiA 402 drives behind a transport. Canonical joint order everywhere."""
 
     n: int = N_JOINTS
+    # where this transport's sensor board answers when not at bridge.yaml's sensor_board.port
+    # (an emulated board on a pseudo-terminal); None: the configured port
+    board_port: str | None = None
 
+    @classmethod
+    def from_settings(cls, settings: dict, robot: object = None, **options: object) -> DriveInterface:
+        """The transport from bridge.yaml's settings (its buses opened, its drives not yet
+        configured); `options` are the transport's own (a loopback's plant and clock)."""
+        raise NotImplementedError(f"{cls.__name__} is not built from settings")
+
+    @abc.abstractmethod
     def configure(self) -> None:
         """Find the drives, check their identity and PDO mapping, set CSP mode; drives stay disabled."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def exchange(self, targets: np.ndarray, controlwords: np.ndarray) -> Feedback:
         """One cyclic exchange: send targets (rad) and controlwords, return the feedback."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def states(self) -> list[State]:
-        raise NotImplementedError
+        """Every drive's CiA 402 state as last reported."""
 
+    @abc.abstractmethod
     def faults(self) -> list[str]:
         """Causes of drive or bus faults seen since the last call (emergencies, timeouts, bus errors)."""
-        return []
 
+    @abc.abstractmethod
     def close(self) -> None:
-        pass
+        """Let the buses go (the drives are disabled first by the bridge)."""

@@ -9,16 +9,37 @@ recording's time; used to store the simulated identification runs as the robot's
 """
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .fake import Recording
 from .springs import IdentificationError
 
 TOPICS = {"motor_states": "sensor_msgs/msg/JointState", "link_states": "sensor_msgs/msg/JointState",
           "imu/data_raw": "sensor_msgs/msg/Imu"}
 EPOCH = 1_700_000_000          # s: written recordings start here (a plausible wall-clock time)
+
+
+@dataclass
+class Recording:
+    """What the robot's topics carry, one row per 1 kHz cycle, canonical joint order."""
+    t: np.ndarray
+    theta: np.ndarray          # motor positions (motor_states position)
+    thetad: np.ndarray         # motor velocities (motor_states velocity)
+    tau: np.ndarray            # drive torque feedback (motor_states effort)
+    q: np.ndarray              # link positions (link_states position)
+    qd: np.ndarray             # link velocities (link_states velocity)
+    gyro: np.ndarray           # imu/data_raw angular velocity
+    accel: np.ndarray          # imu/data_raw linear acceleration
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def cat(self, other: Recording) -> Recording:
+        return Recording(*(np.concatenate([getattr(self, f.name), getattr(other, f.name)])
+                           for f in dataclasses.fields(self)))
 
 
 def _codecs(frame_id: str = "imu_link"):

@@ -1,6 +1,7 @@
 """Rigs for the commissioning steps: the hardware_bridge node over ROS (the robot, or the
-stack's loopback fake), and the bridge core in-process on its loopback (the fake, for
-tests: emulated CANopen drives and a plant, on a step clock).
+stack's loopback fake), and the bridge core in-process on a transport of the table (the
+loopback fake of ebert-commission --fake and the tests: emulated CANopen drives and a plant,
+on a step clock).
 
 Both enable the drives only when a step calls enable(), through the bridge's own enable
 (its refusals, limits and watchdogs in force), and command positions only through the
@@ -40,11 +41,11 @@ class StepClock:
 
 
 class BridgeRig(Rig):
-    """The bridge core and its loopback (ebert_emulation.loopback make_loopback), cycled by this rig."""
+    """The bridge core in this process on any transport of the table (ebert-commission --fake:
+    the loopback on a step clock), cycled by this rig: on `clock` when given, else in real time."""
 
-    def __init__(self, loopback, clock: StepClock | None = None):
-        self.lb = loopback
-        self.bridge = loopback.bridge
+    def __init__(self, bridge, clock: StepClock | None = None):
+        self.bridge = bridge
         self.clock = clock
         self.dt = self.bridge.dt
         self._next = time.monotonic()

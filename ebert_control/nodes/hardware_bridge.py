@@ -45,8 +45,9 @@ from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
 from .. import params
-from ..bridge.core import Bridge, BridgeState, check_bus_load
+from ..bridge.core import Bridge, BridgeState
 from ..drives.interface import DriveError
+from ..drives.transports import open_board, open_transport
 from ..robot import from_dict as robot_from_dict
 from ..schema import ConfigError
 from .configuration import StartupError, load_config
@@ -63,44 +64,16 @@ STAMP_AHEAD_TOLERANCE_NS = 5_000_000
 
 
 def build_bridge(robot, settings, transport: str, plant: str, node_logger=None):
-    """The Bridge for a transport; the loopback returns its emulator too (for the sim plant)."""
-    if transport == "loopback":
-        from ebert_emulation.loopback import make_loopback
-
-        lb = make_loopback(robot, settings, plant)
-        return lb.bridge, lb
-    if transport == "can":
-        from ..boards.serial_link import BoardReader
-        from ..drives.canopen import CanOpenMaster, CanSettings, assign_nodes
-
-        cfg = settings["can"]
-        check_bus_load(settings)
-        kwargs = {"fd": True, "data_bitrate": cfg["data_bitrate"]} if cfg["fd"] else {}
-        buses = [can.Bus(interface=cfg["interface"], channel=b["channel"], bitrate=cfg["bitrate"], **kwargs)
-                 for b in cfg["buses"]]
-        master = CanOpenMaster(buses, assign_nodes(cfg["buses"], cfg["node_id_base"]), settings["rate_hz"],
-                               cfg["heartbeat_timeout"], settings=CanSettings.from_settings(settings))
-        try:
-            master.configure()
-        except DriveError:
-            for bus in buses:                # no drive answered: nothing to disable, just let go
-                bus.shutdown()
-            raise
-        board = BoardReader(settings["sensor_board"]["port"], settings["sensor_board"]["baudrate"])
-        return Bridge(robot, settings, master, board), None
-    if transport == "ethercat":
-        from ..boards.serial_link import BoardReader
-        from ..drives.ethercat import EtherCatMaster
-
-        master = EtherCatMaster.from_settings(settings["ethercat"], settings["rate_hz"], robot.joint_names)
-        try:
-            master.configure()
-        except DriveError:
-            master.close()                   # slaves back to INIT, the socket let go; drives never enabled
-            raise
-        board = BoardReader(settings["sensor_board"]["port"], settings["sensor_board"]["baudrate"])
-        return Bridge(robot, settings, master, board), None
-    raise StartupError(f"unknown transport {transport!r} (loopback, can, ethercat)")
+    """The Bridge on the transport table's `transport` (drives/transports.py), configured, and
+    the sensor board's reader; (bridge, None): the transport's close takes down whatever it
+    started (a loopback's emulated drives)."""
+    master = open_transport(transport, settings, robot, plant=plant)
+    try:
+        board = open_board(settings, master)
+    except BaseException:
+        master.close()
+        raise
+    return Bridge(robot, settings, master, board), None
 
 
 class LatencyRing:

@@ -38,9 +38,10 @@ import time
 
 import numpy as np
 
-from ..robot import N_JOINTS
-from . import cia402, pdo
-from .cia402 import OperationMode, State
+from ebert_control.drives import cia402, pdo
+from ebert_control.drives.cia402 import OperationMode, State
+from ebert_control.robot import N_JOINTS
+
 from .emulator import CanDriveEmulator
 
 ETHERTYPE = 0x88A4

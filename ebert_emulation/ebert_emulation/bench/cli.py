@@ -20,18 +20,18 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cli import print_json
-from ..robot import N_JOINTS
+from ebert_control.cli import print_json
+from ebert_control.robot import N_JOINTS
 
 
 def bench_modes(args) -> dict:
     from concurrent.futures import ProcessPoolExecutor
 
-    from ..cli.modes import _solve_mode
-    from ..model.conservative import PinnedTrunkModel
-    from ..modes import nnm
-    from ..modes.linear import analyse
-    from ..robot import default
+    from ebert_control.cli.modes import _solve_mode
+    from ebert_control.model.conservative import PinnedTrunkModel
+    from ebert_control.modes import nnm
+    from ebert_control.modes.linear import analyse
+    from ebert_control.robot import default
 
     robot = default()
     t0 = time.perf_counter()
@@ -102,8 +102,8 @@ def _bridge_run(duration: float, executor_kind: str) -> dict:
     import signal
     import subprocess
 
-    from ..nodes.hardware_bridge import HardwareBridgeNode
-    from ..nodes.spinning import make_executor, spin_for
+    from ebert_control.nodes.hardware_bridge import HardwareBridgeNode
+    from ebert_control.nodes.spinning import make_executor, spin_for
 
     commander = subprocess.Popen([sys.executable, "-c", COMMANDER], env=dict(os.environ))
     node = HardwareBridgeNode()
@@ -194,8 +194,8 @@ def _estimation_run(duration: float, pin: bool, depth: int = 1) -> dict:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from ..bringup.graph import Graph, NodeSpec
-    from ..nodes.affinity import pin_process
+    from ebert_control.bringup.graph import Graph, NodeSpec
+    from ebert_control.nodes.affinity import pin_process
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     times: dict = {}
@@ -230,7 +230,7 @@ def _estimation_run(duration: float, pin: bool, depth: int = 1) -> dict:
         # the input rate: what the bridge delivered (raw subscription, no deserialization)
         from sensor_msgs.msg import JointState
 
-        from ..nodes.streams import STREAM_QOS
+        from ebert_control.nodes.streams import STREAM_QOS
 
         probe = rclpy.create_node("estimation_probe")
         inputs = [0]
@@ -338,7 +338,7 @@ def cmd_recorder(args) -> int:
         spin_until_shutdown(ex, flag)
         print(n[0], file=sys.stderr)
     """)
-    publisher = [sys.executable, "-m", "ebert_control.bench.synthetic_publisher", str(args.duration)]
+    publisher = [sys.executable, "-m", "ebert_emulation.bench.synthetic_publisher", str(args.duration)]
     tmp = tempfile.mkdtemp(prefix="ebert-bench-rec-")
     results = {}
 
@@ -437,7 +437,7 @@ class PartTimer:
 
     def instrument(self, node, part: str, period_ns: float | None = None) -> None:
         """The node's in-process stream callbacks, and its timer of `period_ns` (the bridge's cycle)."""
-        from ..nodes.streams import _REGISTERED
+        from ebert_control.nodes.streams import _REGISTERED
 
         for entry, callback in _REGISTERED.get(id(node), []):
             k = entry.callbacks.index(callback)
@@ -475,15 +475,15 @@ def _loop_setup(name: str, duration: float) -> dict:
 
     from rclpy.parameter import Parameter
 
-    from ..bringup.graph import Graph, chain_specs, in_process
-    from ..realtime import freeze_heap
+    from ebert_control.bringup.graph import Graph, chain_specs, in_process
+    from ebert_control.realtime import freeze_heap
 
     recording = tempfile.mkdtemp(prefix="ebert-bench-loop-") if name == "composed_recording" else None
     overrides = {"recorder": {"output": f"{recording}/bag"}} if recording else {}
     segment = None
     if name == "composed_ethercat":
-        from .. import config
-        from ..drives.ecat_segment import EmulatedSegment
+        from ebert_control import config
+        from ebert_emulation.drives.ecat_segment import EmulatedSegment
 
         segment = EmulatedSegment()
         segment.__enter__()
@@ -644,8 +644,8 @@ def cmd_soak(args) -> int:
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
-    from ..bringup.graph import Graph, chain_specs, in_process
-    from ..realtime import freeze_heap
+    from ebert_control.bringup.graph import Graph, chain_specs, in_process
+    from ebert_control.realtime import freeze_heap
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     graph = Graph(in_process(chain_specs(mode=3)))
@@ -730,7 +730,7 @@ def cmd_loop(args) -> int:
             return 2
         names = [n for n in names + sorted(known - set(names)) if n in wanted]
     if "composed_ethercat" in names:
-        from ..drives.ecat_segment import unavailable_reason
+        from ebert_emulation.drives.ecat_segment import unavailable_reason
 
         why = unavailable_reason()
         if why:
@@ -789,7 +789,8 @@ def cmd_loop(args) -> int:
 def cmd_ethercat_faults(args) -> int:
     """EtherCAT faults through pysoem/SOEM on the emulated segment: cause named, times to the
     bridge's safe state; the bridge process killed: the slaves' watchdog and the drives' quick stop."""
-    from ..drives.ecat_segment import unavailable_reason
+    from ebert_emulation.drives.ecat_segment import unavailable_reason
+
     from .ecat_faults import run_all
 
     why = unavailable_reason()
@@ -836,10 +837,10 @@ def cmd_sim(args) -> int:
     """Headless simulation speed (controller in the loop, one core) and the optimisation's wall time."""
     import tempfile
 
-    from ..robot import default
-    from ..sim import experiments
-    from ..sim import optimise as opt
-    from ..sim.simulator import Simulation
+    from ebert_control.robot import default
+    from ebert_control.sim import experiments
+    from ebert_control.sim import optimise as opt
+    from ebert_control.sim.simulator import Simulation
 
     robot = default()
     rec = {"seconds": args.seconds}
@@ -911,10 +912,9 @@ def cmd_can_wire(args) -> int:
     process): per cycle the master sends its 16 frames (4 SYNC, 12 RPDO1) and waits for the 12
     TPDO1; the round trip of the 28 frames against the 1 ms period; the in-process virtual bus
     (the default) in the same run as the baseline."""
+    from ebert_control import config
+    from ebert_control.robot import default
     from ebert_emulation.loopback import make_loopback
-
-    from .. import config
-    from ..robot import default
 
     robot = default()
     theta0 = robot.theta0("standing")

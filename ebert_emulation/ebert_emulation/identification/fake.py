@@ -15,37 +15,17 @@ command limiter (position, velocity and deflection limits), as on the robot.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 
 import numpy as np
 
-from ..drives import pdo
-from ..modes.linear import analyse
-from ..robot import N_JOINTS, Robot
+from ebert_control.drives import pdo
+from ebert_control.identification.bagio import Recording
+from ebert_control.modes.linear import analyse
+from ebert_control.robot import N_JOINTS, Robot
 
 ENCODER_STEP = 2 * np.pi / 16384          # rad, 14-bit motor encoder and hall sensors
 TORQUE_STEP = pdo.RATED_TORQUE / 1000.0   # N m, drive torque feedback resolution
 SEGMENT_MASS = 0.02                       # kg per leg segment, the simulator's default (the model's are massless)
-
-
-@dataclass
-class Recording:
-    """What the robot's topics carry, one row per 1 kHz cycle, canonical joint order."""
-    t: np.ndarray
-    theta: np.ndarray          # motor positions (motor_states position)
-    thetad: np.ndarray         # motor velocities (motor_states velocity)
-    tau: np.ndarray            # drive torque feedback (motor_states effort)
-    q: np.ndarray              # link positions (link_states position)
-    qd: np.ndarray             # link velocities (link_states velocity)
-    gyro: np.ndarray           # imu/data_raw angular velocity
-    accel: np.ndarray          # imu/data_raw linear acceleration
-
-    def __len__(self) -> int:
-        return len(self.t)
-
-    def cat(self, other: Recording) -> Recording:
-        return Recording(*(np.concatenate([getattr(self, f.name), getattr(other, f.name)])
-                           for f in dataclasses.fields(self)))
 
 
 def perturbed(robot: Robot, stiffness: float = 1.0, com_shift=(0.0, 0.0, 0.0), damping: float = 1.0,
@@ -67,8 +47,8 @@ class _Runner:
     def __init__(self, true_robot: Robot, segment_mass: float = SEGMENT_MASS, settle: float = 3.0):
         import mujoco
 
-        from ..sim.model import TO_ANATOMICAL
-        from ..sim.simulator import Simulation
+        from ebert_control.sim.model import TO_ANATOMICAL
+        from ebert_control.sim.simulator import Simulation
 
         self.mujoco = mujoco
         self.sim = Simulation(true_robot, "standing", feet="pinned", segment_mass=segment_mass)

@@ -1,7 +1,7 @@
 """A 1 kHz publisher of four stack topics with a counter in each payload and its publish time
 as the header stamp, for the recorder's tests and benchmark:
 
-  python -m ebert_control.bench.synthetic_publisher SECONDS [TOPIC ...]
+  python -m ebert_emulation.bench.synthetic_publisher SECONDS [TOPIC ...]
       publishes once the topics named (default: all four) have subscribers; prints
       `topic=count ...` when done
   ... --progress         also prints `published K T_NS` every 20 ms: every topic's messages
@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from ..robot import N_JOINTS
+from ebert_control.robot import N_JOINTS
 
 TOPICS = ("motor_states", "link_states", "mode_projection", "control_signal")
 
@@ -35,15 +35,15 @@ def main(duration: float, wait_for=None, progress: bool = False, record: str = "
     from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import JointState
 
-    from ..nodes.spinning import ShutdownFlag, make_executor
-    from ..nodes.streams import STREAM_QOS, StreamNode, stream_publisher
+    from ebert_control.nodes.spinning import ShutdownFlag, make_executor
+    from ebert_control.nodes.streams import STREAM_QOS, StreamNode, stream_publisher
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     flag = ShutdownFlag()
     intra = bool(record) or intra
     intra = [Parameter("use_intra_process_comms", value=intra)]
     node = StreamNode("synthetic_publisher", parameter_overrides=intra)
-    from ..nodes.wire import control_signal_codec, joint_state_codec, mode_projection_codec
+    from ebert_control.nodes.wire import control_signal_codec, joint_state_codec, mode_projection_codec
 
     classes = dict(zip(TOPICS, (JointState, JointState, ModeProjection, ControlSignal), strict=True))
     # serialized as the stack's nodes serialize them (nodes/wire.py), and as large
@@ -61,7 +61,7 @@ def main(duration: float, wait_for=None, progress: bool = False, record: str = "
     ex.add_node(node)
     recorder = None
     if record:
-        from ..nodes.recorder import RecorderNode
+        from ebert_control.nodes.recorder import RecorderNode
 
         recorder = RecorderNode(parameter_overrides=intra + [Parameter("output", value=record),
                                                              Parameter("topics", value=list(TOPICS))])

@@ -7,7 +7,7 @@ the master's (0x1016): a bridge that dies (SIGKILL) or a cut wire stops the mast
 and every drive applies its abort connection option. The process outlives its parent for
 `LINGER` seconds, so a dead bridge's drives can be seen stopping.
 
-Parent side: `spawn()`. Child side: `python -m ebert_control.drives.remote`, the spec pickled
+Parent side: `spawn()`. Child side: `python -m ebert_emulation.drives.remote`, the spec pickled
 on stdin (stdin stays open: EOF means the parent is gone), the wires' device paths as one
 JSON line on stdout. SIGUSR1 cuts every wire, SIGUSR2 joins them again, SIGTERM ends.
 Events (each drive's state changes, lost heartbeats, EMCYs) go as JSON lines to the file
@@ -25,7 +25,7 @@ import sys
 import time
 from dataclasses import dataclass
 
-from .cia402 import State
+from ebert_control.drives.cia402 import State
 
 LINGER = 3.0          # s the drives keep running after their parent died
 RT_PRIORITY = 10      # SCHED_FIFO priority of the drives' process (0: normal scheduling)
@@ -66,7 +66,7 @@ def spawn(robot, settings: dict, plant: str, initial_theta, log: str | None = No
     log = log or os.environ.get("EBERT_DRIVE_EMULATOR_LOG") or None
     spec = {"robot": robot, "settings": settings, "plant": plant, "theta0": list(map(float, initial_theta)),
             "log": log, "rt_priority": RT_PRIORITY}
-    proc = subprocess.Popen([sys.executable, "-m", "ebert_control.drives.remote"], stdin=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-m", "ebert_emulation.drives.remote"], stdin=subprocess.PIPE,
                             stdout=subprocess.PIPE, env=dict(os.environ))
     proc.stdin.write(pickle.dumps(spec))
     proc.stdin.flush()
@@ -111,10 +111,11 @@ def _serve() -> int:
         except OSError as exc:
             print(f"emulated drives: SCHED_FIFO {spec['rt_priority']} refused ({exc.strerror}): normal scheduling",
                   file=sys.stderr)
-    from ..boards.serial_link import BoardEmulator
-    from ..plants import make_plant
-    from .canopen import assign_nodes
-    from .drive_config import from_settings
+    from ebert_control.drives.canopen import assign_nodes
+    from ebert_control.drives.drive_config import from_settings
+    from ebert_emulation.board import BoardEmulator
+    from ebert_emulation.plants import make_plant
+
     from .emulator import CanDriveEmulator
     from .pty_bus import PtyEndBus
 

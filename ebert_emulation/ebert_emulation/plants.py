@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..robot import N_JOINTS
+from ebert_control.robot import N_JOINTS
 
 
 @dataclass
@@ -57,7 +57,7 @@ class SimPlant(Plant):
     name = "sim"
 
     def __init__(self, robot, posture: str = "standing", feet: str = "pinned"):
-        from ..sim.simulator import Simulation
+        from ebert_control.sim.simulator import Simulation
 
         self.sim = Simulation(robot, posture, feet=feet)
         self.sim.settle(0.5)

@@ -22,7 +22,7 @@ The reference workload is a fixed mix of what a cycle does (bytecode, small nump
 struct packing, dict look-ups); its instruction count changes only with the Python or numpy
 build, so "cycle / reference" compares across machines and builds as well.
 
-Child: python -m ebert_control.bench.cycle_cost --child ...; prints one JSON line.
+Child: python -m ebert_emulation.bench.cycle_cost --child ...; prints one JSON line.
 """
 from __future__ import annotations
 
@@ -169,9 +169,10 @@ def _child(argv) -> int:
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
-    from ..bridge.core import BridgeState
-    from ..bringup.graph import Graph, chain_specs, in_process
-    from ..nodes.startup import freeze_heap
+    from ebert_control.bridge.core import BridgeState
+    from ebert_control.bringup.graph import Graph, chain_specs, in_process
+    from ebert_control.nodes.startup import freeze_heap
+
     from .cli import PartTimer
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
@@ -204,7 +205,7 @@ def _child(argv) -> int:
         raise RuntimeError(f"cycle-cost: {what} not reached in {limit} cycles "
                            f"(bridge {bridge.bridge.state.value}: {bridge.bridge.cause})")
 
-    until("a sensor-board frame", lambda: bridge.bridge._have_sample)
+    until("a sensor-board frame", lambda: bridge.bridge.sensors.have_sample)
     ok, why = bridge.enable()
     if not ok:
         raise RuntimeError(f"cycle-cost: bridge did not enable: {why}")
@@ -297,7 +298,7 @@ def _child(argv) -> int:
 # ---- the parent ---------------------------------------------------------------------------------------
 
 def _run_child(args: list[str], prefix: list[str] | None = None, timeout: float = 1800.0) -> dict:
-    cmd = (prefix or []) + [sys.executable, "-m", "ebert_control.bench.cycle_cost", "--child"] + args
+    cmd = (prefix or []) + [sys.executable, "-m", "ebert_emulation.bench.cycle_cost", "--child"] + args
     # the venv's interpreter re-executes itself once to set its library path, unless this
     # environment (the parent's, already re-executed) says it is done: valgrind would lose it
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,

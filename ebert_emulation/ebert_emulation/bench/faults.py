@@ -37,7 +37,7 @@ import time
 
 import numpy as np
 
-from ..robot import N_JOINTS
+from ebert_control.robot import N_JOINTS
 
 # name -> (substring the cause or error must contain, end state: "disabled" or "error")
 EXPECTED = {
@@ -74,8 +74,8 @@ class _Commander:
         from rclpy.parameter import Parameter
         from sensor_msgs.msg import JointState
 
-        from ..nodes.streams import StreamNode, stream_publisher, stream_subscription
-        from ..nodes.wire import joint_state_codec
+        from ebert_control.nodes.streams import StreamNode, stream_publisher, stream_subscription
+        from ebert_control.nodes.wire import joint_state_codec
 
         self.node = StreamNode("bench_commander", parameter_overrides=[
             Parameter("use_intra_process_comms", value=True)])
@@ -123,11 +123,11 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
     from rclpy.parameter import Parameter
     from std_msgs.msg import Bool
 
-    from ..boards.protocol import FLAG_IMU_VALID, encode_sample
-    from ..bridge.core import DISABLED_STATES, QUICK_STOP_TIME, SHUTDOWN_MARGIN, STOP_TIMEOUT, BridgeState
-    from ..drives.cia402 import State
-    from ..nodes.hardware_bridge import HardwareBridgeNode
-    from ..nodes.spinning import make_executor
+    from ebert_control.boards.protocol import FLAG_IMU_VALID, encode_sample
+    from ebert_control.bridge.core import DISABLED_STATES, QUICK_STOP_TIME, SHUTDOWN_MARGIN, STOP_TIMEOUT, BridgeState
+    from ebert_control.drives.cia402 import State
+    from ebert_control.nodes.hardware_bridge import HardwareBridgeNode
+    from ebert_control.nodes.spinning import make_executor
 
     names = FAULTS if names is None else list(names)
     unknown = [n for n in names if n not in EXPECTED]
@@ -146,7 +146,7 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
     if "stale_joy" in names:
         from sensor_msgs.msg import Joy
 
-        from ..nodes.teleop import TeleopNode
+        from ebert_control.nodes.teleop import TeleopNode
 
         teleop = TeleopNode()
         ex.add_node(teleop)
@@ -177,7 +177,7 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
             b, lb = node.bridge, node.loopback
             commander.behaviour = "good"
             commander.t0 = time.monotonic()
-            if not spin_until(lambda b=b: b._have_sample and b._link_valid, 10.0):
+            if not spin_until(lambda b=b: b.sensors.have_sample and b.sensors.link_valid, 10.0):
                 raise RuntimeError("no sensor-board sample")
             commands: list[np.ndarray] = []
             motors: list[np.ndarray] = []

@@ -21,10 +21,8 @@ import can
 import numpy as np
 from canopen import objectdictionary as cod
 
-from ..plants import Plant
-from ..robot import N_JOINTS
-from . import cia402, drive_config, pdo
-from .canopen import (
+from ebert_control.drives import cia402, drive_config, pdo
+from ebert_control.drives.canopen import (
     EMCY,
     EMCY_HEARTBEAT,
     HB_OPERATIONAL,
@@ -40,7 +38,9 @@ from .canopen import (
     SDO_TX,
     SYNC,
 )
-from .cia402 import OperationMode, State
+from ebert_control.drives.cia402 import OperationMode, State
+from ebert_control.robot import N_JOINTS
+from ebert_emulation.plants import Plant
 
 SDO_ABORT_TOGGLE = 0x05030000
 SDO_ABORT_COMMAND = 0x05040001
@@ -315,7 +315,7 @@ class CanDriveEmulator:
     def __init__(self, buses: list[can.BusABC], assignment, robot, plant: Plant, initial_theta: np.ndarray,
                  dt: float = 0.001, board=None, clock=None, eds=None):
         if eds is None:
-            from .. import config
+            from ebert_control import config
 
             eds = drive_config.from_settings(config.load("bridge")).eds
         self.buses = buses

@@ -35,14 +35,14 @@ FAULTS = {
 
 
 def _bridge(seg, settings):
-    from ..boards.serial_link import BoardReader
-    from ..bridge.core import Bridge
-    from ..drives.ethercat import EtherCatMaster
-    from ..robot import default
+    from ebert_control.boards.serial_link import BoardReader
+    from ebert_control.bridge.core import Bridge
+    from ebert_control.drives.ethercat import EtherCatMaster
+    from ebert_control.robot import default
 
     robot = default()
     s = seg.bridge_settings(settings)
-    m = EtherCatMaster.from_settings(s["ethercat"], s["rate_hz"], list(robot.joint_names))
+    m = EtherCatMaster.from_settings(s, robot)
     m.configure()
     return Bridge(robot, s, m, BoardReader(seg.board_port, s["sensor_board"]["baudrate"]))
 
@@ -52,7 +52,7 @@ CYCLE_PRIORITY = 20       # SCHED_FIFO of the cycling thread where permitted, as
 
 def cycle_until(bridge, seconds: float, until, what: str) -> float:
     """Cycle at 1 kHz, commanding the held position, until `until(bridge)`; returns when (monotonic)."""
-    from ..realtime import fifo
+    from ebert_control.realtime import fifo
 
     with fifo(CYCLE_PRIORITY):
         return _cycle_until(bridge, seconds, until, what)
@@ -76,7 +76,7 @@ def _cycle_until(bridge, seconds: float, until, what: str) -> float:
 def active_bridge(seg, settings):
     bridge = _bridge(seg, settings)
     try:
-        cycle_until(bridge, 5.0, lambda b: b._have_sample, "first sensor-board sample")
+        cycle_until(bridge, 5.0, lambda b: b.sensors.have_sample, "first sensor-board sample")
         ok, why = bridge.request_enable()
         if not ok:
             raise AssertionError(f"enable refused: {why}")
@@ -93,9 +93,9 @@ def run_fault(name: str, settings: dict | None = None) -> dict:
     (ms from the injection: to leaving ACTIVE, and to DISABLED or to ERROR, where the bridge names
 the drives it cannot confirm disabled) and the emulated drives' final states (None once their
 process is gone)."""
-    from .. import config
-    from ..drives.ecat_segment import EmulatedSegment
-    from ..realtime import frozen_heap
+    from ebert_control import config
+    from ebert_control.realtime import frozen_heap
+    from ebert_emulation.drives.ecat_segment import EmulatedSegment
 
     settings = settings or config.load("bridge")
     what, inject = FAULTS[name]
@@ -137,14 +137,14 @@ from ebert_control.realtime import fifo, freeze_heap
 from ebert_control.robot import default
 fifo(20).__enter__()                                # as the robot's bridge runs (where permitted)
 robot = default()
-m = EtherCatMaster.from_settings(settings["ethercat"], 1000, list(robot.joint_names))
+m = EtherCatMaster.from_settings(settings, robot)
 m.configure()
 b = Bridge(robot, settings, m, BoardReader(settings["sensor_board"]["port"], 2000000))
 freeze_heap()                                       # as the bridge node, once built
 nxt = t0 = time.monotonic(); said = False; start = None
 while True:
     b.cycle()
-    if b._have_sample and b.state.value == "disabled" and not said:
+    if b.sensors.have_sample and b.state.value == "disabled" and not said:
         b.request_enable()
     if b.state.value == "active":
         start = b._output.copy() if start is None else start
@@ -159,8 +159,8 @@ while True:
 def run_bridge_killed(settings: dict | None = None) -> dict:
     """SIGKILL of a bridge process with the drives enabled and moving: when each slave's SM
     watchdog expired, when each drive entered quick stop and when it was disabled (ms from the kill)."""
-    from .. import config
-    from ..drives.ecat_segment import EmulatedSegment
+    from ebert_control import config
+    from ebert_emulation.drives.ecat_segment import EmulatedSegment
 
     settings = settings or config.load("bridge")
     with EmulatedSegment() as seg:

@@ -2,7 +2,7 @@
 
 `EmulatedSegment` (the host side) creates the namespace and the veth pair (both ends inside
 it: nothing touches the host's interfaces), starts the slave emulator in another process
-(`python -m ebert_control.drives.ecat_segment`, run with `ip netns exec`) on one end, and
+(`python -m ebert_emulation.drives.ecat_segment`, run with `ip netns exec`) on one end, and
 deletes the namespace again on close, also after a failure. The master opens the other end
 from the host's network namespace: `EtherCatMaster(netns=...)` creates its socket inside the
 namespace and nothing else of its process moves there.
@@ -36,7 +36,7 @@ import time
 import uuid
 from pathlib import Path
 
-from ..robot import N_JOINTS
+from ebert_control.robot import N_JOINTS
 
 MASTER_IF, SLAVE_IF = "ecat0", "ecat1"
 
@@ -74,7 +74,7 @@ class _Board:
         self.fd = fd
         os.set_blocking(fd, False)
         # poll(2) on the slave end moves what was written to the reader's queue before it
-        # answers (as boards/serial_link.BoardEmulator does): a frame is readable once sent,
+        # answers (as ebert_emulation.board.BoardEmulator does): a frame is readable once sent,
         # however long the host keeps the pty's kernel worker waiting
         self._hand_over = select.poll()
         self._hand_over.register(slave_fd, select.POLLIN)
@@ -82,7 +82,7 @@ class _Board:
         self.dropped = 0
 
     def send(self, t_us, q, gyro, accel) -> None:
-        from ..boards.protocol import encode_sample
+        from ebert_control.boards.protocol import encode_sample
 
         try:
             os.write(self.fd, encode_sample(self.seq, t_us, q, gyro, accel))
@@ -161,9 +161,10 @@ class _Wire:
 
 
 def serve(args) -> int:
-    from ..plants import make_plant
-    from ..realtime import freeze_heap
-    from ..robot import default
+    from ebert_control.realtime import freeze_heap
+    from ebert_control.robot import default
+    from ebert_emulation.plants import make_plant
+
     from .ecat_slaves import ETHERTYPE, Segment
 
     sock = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(ETHERTYPE))
@@ -296,11 +297,14 @@ def _keep_awake() -> list[subprocess.Popen]:
 
 
 class EmulatedSegment:
-    """Namespace + veth pair + emulator process; a context manager that always cleans up."""
+    """Namespace + veth pair + emulator process; a context manager that always cleans up.
+    Entry point `ethercat` of group ebert_control.segments (ebert-up --emulated-segment)."""
+
+    Unavailable = SegmentUnavailable             # what construction and start() raise where it cannot run
 
     def __init__(self, slaves: int = N_JOINTS, identity: dict | None = None, plant: str = "rigid",
                  ready_timeout: float = 30.0, rt_priority: int = 10, keep_awake: bool = True):
-        from .. import config
+        from ebert_control import config
 
         why = unavailable_reason()
         if why:
@@ -366,7 +370,7 @@ class EmulatedSegment:
         self.start_emulator()
 
     def start_emulator(self) -> None:
-        cmd = ["ip", "netns", "exec", self.netns, sys.executable, "-m", "ebert_control.drives.ecat_segment",
+        cmd = ["ip", "netns", "exec", self.netns, sys.executable, "-m", "ebert_emulation.drives.ecat_segment",
                "--ifname", self.slave_if, "--slaves", str(self.slaves),
                "--vendor-id", hex(self.identity["vendor_id"]), "--product-code", hex(self.identity["product_code"]),
                "--revision", hex(self.identity.get("revision", 1)), "--plant", self.plant,

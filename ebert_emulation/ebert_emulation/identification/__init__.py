@@ -1,0 +1,1 @@
+"""Simulated identification recordings (the robot as the identification would record it)."""
