@@ -126,7 +126,7 @@ def test_cli_nnm_writes_the_injection_table(tmp_path):
     import shutil
 
     from ebert_control import config
-    from ebert_control.modes.injection import tables_from_modes
+    from ebert_control.control.injection import tables_from_modes
 
     modes_file = tmp_path / "modes.yaml"
     shutil.copy(config.config_dir() / "modes.yaml", modes_file)

@@ -5,9 +5,9 @@ import pytest
 
 from ebert_control import config
 from ebert_control.control.controller import Controller, Params
+from ebert_control.control.injection import InjectionTable, tables_from_modes
 from ebert_control.control.laws import SwitchState
 from ebert_control.modes.hysteresis import hysteresis
-from ebert_control.modes.injection import InjectionTable, tables_from_modes
 from ebert_control.robot import N_JOINTS
 
 MODE = 3

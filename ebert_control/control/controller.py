@@ -26,8 +26,8 @@ from enum import IntEnum
 import numpy as np
 
 from .. import params
-from ..modes.injection import TurningPointDirection
 from ..schema import ConfigError
+from .injection import TurningPointDirection
 from .laws import SteppingLaw, SwitchingLaw, SwitchState, rate_limit, step_matrix
 
 

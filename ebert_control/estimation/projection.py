@@ -5,7 +5,7 @@ Two projections of the joint torques on the mode (`projection: linear | nnm`):
 - nnm: tau_z = d^T (tau - tau_eq), d the unit joint-space direction of the motion from the
   mode's turning point at its current energy, read from the modes file's nnm table with the
   same energy estimate and interpolation as the controller's `injection: nnm`
-  (modes/injection.py TurningPointDirection): the extreme linear tau_z of the half-cycle, from
+  (control/injection.py TurningPointDirection): the extreme linear tau_z of the half-cycle, from
   the sample |tau_z| leaves the band eps until the turning point (xd_b takes tau_z's sign).
   A direction looked up at a turning point is used from the next time tau_z enters that side
   (once a cycle per side, at a zero crossing, where tau - tau_eq is small: tau_z has no jump
@@ -88,14 +88,14 @@ class NnmProjector(ModeProjector):
     """tau_z along the nnm table's direction at the mode's current energy (module docstring);
     one instance per run of a mode (it follows the oscillation sample by sample)."""
 
-    table: object = None            # modes/injection.py InjectionTable of this mode
+    table: object = None            # control/injection.py InjectionTable of this mode
     eps_tau: float = EPS_TAU
 
     projection = "nnm"
 
     def __post_init__(self):
+        from ..control.injection import TurningPointDirection
         from ..control.laws import SwitchingLaw
-        from ..modes.injection import TurningPointDirection
 
         super().__post_init__()
         if not np.allclose(self.table.w_unit, self._w_unit, rtol=0, atol=1e-9):
@@ -161,7 +161,7 @@ def projector_from_modes(modes_cfg: dict, posture: str, mode_index: int, robot, 
                          eps_tau: float = EPS_TAU, where: str = "modes file") -> ModeProjector:
     """The mode's projector. projection nnm without an nnm table for the mode: the linear one,
     its `fallback` naming the file and key; an nnm table that does not continue w: ValueError."""
-    from ..modes.injection import InjectionTable
+    from ..control.injection import InjectionTable
     from ..modes.linear import task_scale
 
     if projection not in PROJECTIONS:

@@ -62,7 +62,7 @@ from ..control.controller import (
     table_values,
     validate,
 )
-from ..modes.injection import tables_from_modes
+from ..control.injection import tables_from_modes
 from ..robot import from_dict as robot_from_dict
 from .configuration import StartupError, load_config
 from .parameters import declare, guard

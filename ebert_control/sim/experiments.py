@@ -38,7 +38,7 @@ def _setup(robot: Robot, modes_cfg: dict, posture: str, mode_index: int, feet: s
     unless given; injection nnm reads the modes file's nnm tables, projection nnm the same
     table through estimation/projection.py (as the tau_z node does). sim_options: more
     Simulation keywords (plant, friction, delay_cycles, damping ...)."""
-    from ..modes.injection import tables_from_modes
+    from ..control.injection import tables_from_modes
 
     common = config.load("controller")["common"]
     sim = Simulation(robot, posture, feet=feet, **({} if physics_dt is None else {"physics_dt": physics_dt}),

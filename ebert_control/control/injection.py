@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..control.laws import SwitchState
+from .laws import SwitchState
 
 MIN_ALIGNMENT = 0.9     # cos of the angle between the smallest orbit's d and w_unit, at least
 
