@@ -9,9 +9,13 @@ registers `can` (CanOpenMaster) and `ethercat` (EtherCatMaster); ebert_emulation
 from __future__ import annotations
 
 from importlib.metadata import EntryPoint, entry_points
+from typing import TYPE_CHECKING
 
 from ..schema import ConfigError
 from .interface import DriveError, DriveInterface
+
+if TYPE_CHECKING:
+    from ..boards.serial_link import BoardReader
 
 GROUP = "ebert_control.transports"
 
@@ -34,8 +38,8 @@ def transport_class(name: str, source: str = "bridge.yaml") -> type[DriveInterfa
     return cls
 
 
-def open_transport(name: str, settings: dict, robot=None, source: str = "bridge.yaml",
-                   **options) -> DriveInterface:
+def open_transport(name: str, settings: dict, robot: object = None, source: str = "bridge.yaml",
+                   **options: object) -> DriveInterface:
     """The transport `name` built from `settings` and configured (the drives found, checked and
     left disabled); closed again when configuring fails."""
     transport = transport_class(name, source).from_settings(settings, robot, **options)
@@ -50,7 +54,7 @@ def open_transport(name: str, settings: dict, robot=None, source: str = "bridge.
     return transport
 
 
-def open_board(settings: dict, transport: DriveInterface):
+def open_board(settings: dict, transport: DriveInterface) -> BoardReader:
     """The sensor board's reader: at the transport's board port (an emulated board), else at
     bridge.yaml's sensor_board.port."""
     from ..boards.serial_link import BoardReader
