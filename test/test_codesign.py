@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from ebert_control.modes import codesign
+from ebert_control.sim import codesign
 
 
 def test_design_changes_only_what_it_names(robot):

@@ -97,12 +97,12 @@ def test_the_simulator_projects_with_the_nodes_core(robot, modes):
     torques and xd_b through a fresh one gives its tau_z sample for sample, and the direction
     has turned away from w by then."""
     from ebert_control.control.controller import table_values
-    from ebert_control.sim.experiments import _setup
+    from ebert_control.sim.experiments import setup_run
 
     table = table_values(config.load("controller"), "sim", MODE, stepping=False)
     table["theta_hat"] *= 2
-    sim, proj, ctl = _setup(robot, modes, "standing", MODE, "pinned", "sim", table, 1.0, 0.2, tau_eq="model",
-                            projection="nnm")
+    sim, proj, ctl = setup_run(robot, modes, "standing", MODE, "pinned", "sim", table, 1.0, 0.2, tau_eq="model",
+                               projection="nnm")
     assert isinstance(proj, NnmProjector)
     ctl.set(operating_mode="excite")
     log = sim.run(ctl, proj, 2.0, record=("tau", "tau_z", "xd_b"))

@@ -12,7 +12,7 @@ from ebert_control import config
 from ebert_control.control.controller import table_values
 from ebert_control.estimation.attitude import body_twist
 from ebert_control.pipeline import Cycle, project, stance
-from ebert_control.sim.experiments import _setup
+from ebert_control.sim.experiments import setup_run
 from ebert_control.sim.model import TO_ROBOT
 
 CYCLES = 300           # from rest: the kick (50 cycles) and the first swing
@@ -20,8 +20,8 @@ CYCLES = 300           # from rest: the kick (50 cycles) and the first swing
 
 def _simulation(robot, trunk_twist):
     table = table_values(config.load("controller"), "sim", 3, stepping=False)
-    sim, proj, ctl = _setup(robot, config.load("modes"), "standing", 3, "pinned", "sim", table, 1.0, 0.3,
-                            tau_eq="model", sim_options={"trunk_twist": trunk_twist})
+    sim, proj, ctl = setup_run(robot, config.load("modes"), "standing", 3, "pinned", "sim", table, 1.0, 0.3,
+                               tau_eq="model", sim_options={"trunk_twist": trunk_twist})
     ctl.set(operating_mode="excite")
     return sim, proj, ctl
 

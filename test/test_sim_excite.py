@@ -101,10 +101,10 @@ def test_the_log_computed_after_the_run_equals_the_state_in_the_loop(robot, feet
     afterwards: each row must equal what the per-step accessors and the projector give."""
     from ebert_control import config
     from ebert_control.control.controller import table_values
-    from ebert_control.sim.experiments import _setup
+    from ebert_control.sim.experiments import setup_run
 
     table = table_values(config.load("controller"), "sim", 3, stepping=False)
-    sim, proj, ctl = _setup(robot, config.load("modes"), "standing", 3, feet, "sim", table, 1.0, 0.2, tau_eq="model")
+    sim, proj, ctl = setup_run(robot, config.load("modes"), "standing", 3, feet, "sim", table, 1.0, 0.2, tau_eq="model")
     ctl.set(operating_mode="excite")
     sim.run(ctl, proj, 1.0)                                  # away from rest: a rotating, moving trunk
     # from here a projector with every component of w and v set, so that no term of the

@@ -385,7 +385,7 @@ def cmd_plot(args) -> int:
 
 def cmd_sweep(args) -> int:
     from ..analysis import plots
-    from ..modes import codesign
+    from ..sim import codesign
     from ..sim import optimise as opt
     from .arguments import check_storage
 

@@ -30,9 +30,10 @@ TRUNK_CLEARANCE = 0.05    # m: trunk height below which its box (3 cm half-heigh
 FORWARD_MIN_SPEED = 0.001  # m/s: a grid cell whose trunk gains less than this on average drifts, it does not walk
 
 
-def _setup(robot: Robot, modes_cfg: dict, posture: str, mode_index: int, feet: str, profile: str, table: dict,
-           velocity_limit: float, settle: float, physics_dt: float | None = None, step=None, tau_eq: str | None = None,
-           injection: str = "linear", sim_options: dict | None = None, projection: str = "linear"):
+def setup_run(robot: Robot, modes_cfg: dict, posture: str, mode_index: int, feet: str, profile: str, table: dict,
+              velocity_limit: float, settle: float, physics_dt: float | None = None, step=None,
+              tau_eq: str | None = None, injection: str = "linear", sim_options: dict | None = None,
+              projection: str = "linear"):
     """A settled simulation, the mode's projector and a controller with the given table row;
     tau_eq (model | measured) and its settle period from controller.yaml's common section
     unless given; injection nnm reads the modes file's nnm tables, projection nnm the same
@@ -96,9 +97,9 @@ def excite(robot: Robot, mode_index: int, seconds: float = 12.0, profile: str = 
         table["theta_hat"] = theta_hat
     if velocity_limit is None:
         velocity_limit = FAST_MODE_VELOCITY.get(mode_index, table["velocity_limit"])
-    sim, proj, ctl = _setup(robot, config.load("modes"), posture, mode_index, "pinned", profile, table, velocity_limit,
-                            settle, physics_dt, tau_eq=tau_eq, injection=injection, sim_options=sim_options,
-                            projection=projection)
+    sim, proj, ctl = setup_run(robot, config.load("modes"), posture, mode_index, "pinned", profile, table,
+                               velocity_limit, settle, physics_dt, tau_eq=tau_eq, injection=injection,
+                               sim_options=sim_options, projection=projection)
     if controller_on:
         ctl.set(operating_mode="excite")
     wall = time.perf_counter()
@@ -163,8 +164,8 @@ def step(robot: Robot, mode_index: int, excite_seconds: float = 3.0, step_second
     Simulation keywords (a perturbed plant, friction, delay)."""
     table = table_values(controller_cfg or config.load("controller"), profile, mode_index, stepping=True)
     table.update(params or {})
-    sim, proj, ctl = _setup(robot, config.load("modes"), "stepping", mode_index, "free", profile, table,
-                            table["velocity_limit"], settle, step=table["step"], sim_options=sim_options)
+    sim, proj, ctl = setup_run(robot, config.load("modes"), "stepping", mode_index, "free", profile, table,
+                               table["velocity_limit"], settle, step=table["step"], sim_options=sim_options)
     wall = time.perf_counter()
     ctl.set(operating_mode="excite")
     sim.run(ctl, proj, excite_seconds, record=())
@@ -252,7 +253,7 @@ def roam(robot: Robot, ijkl: tuple, mode_index: int, seconds: float = 40.0, prof
     modes_cfg = {"postures": {name: modes_file_entry(analysis)}}
     table = table_values(config.load("controller"), profile, mode_index, stepping=False)
     velocity_limit = FAST_MODE_VELOCITY.get(mode_index, table["velocity_limit"])
-    sim, proj, ctl = _setup(rob, modes_cfg, name, mode_index, "free", profile, table, velocity_limit, settle)
+    sim, proj, ctl = setup_run(rob, modes_cfg, name, mode_index, "free", profile, table, velocity_limit, settle)
     ctl.set(operating_mode="excite")
     x0 = sim.pose()
     wall = time.perf_counter()

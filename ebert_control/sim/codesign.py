@@ -34,7 +34,7 @@ if TYPE_CHECKING:
     import optuna
     from matplotlib.figure import Figure
 
-    from .linear import LinearAnalysis
+    from ..modes.linear import LinearAnalysis
 
 JOINTS = ("shoulder", "hip", "knee")
 PARAMETERS = ("springs.hip_knee_scale", "springs.shoulder_scale", "trunk.mass") + tuple(
@@ -190,8 +190,8 @@ def simulate_point(robot: Robot, params: dict, posture: str, kind: str, mode_ind
     from .. import config
     from ..analysis.run import amplitude, eta, peaks, spectrum, whole_cycles
     from ..control.controller import table_values
-    from ..sim.experiments import FAST_MODE_VELOCITY, _setup, upright
-    from .linear import analyse, modes_file_entry
+    from ..modes.linear import analyse, modes_file_entry
+    from .experiments import FAST_MODE_VELOCITY, setup_run, upright
 
     where = posture if kind == "excite" else "stepping"
     rob = design(robot, params, posture)
@@ -204,7 +204,7 @@ def simulate_point(robot: Robot, params: dict, posture: str, kind: str, mode_ind
     table = table_values(config.load("controller"), profile, mode_index, stepping=kind == "step")
     if kind == "excite":
         vel = FAST_MODE_VELOCITY.get(mode_index, table["velocity_limit"])
-        sim, proj, ctl = _setup(rob, modes_cfg, where, m, "pinned", profile, table, vel, 1.0)
+        sim, proj, ctl = setup_run(rob, modes_cfg, where, m, "pinned", profile, table, vel, 1.0)
         ctl.set(operating_mode="excite")
         a = sim.run(ctl, proj, seconds).arrays()
         half = a["t"] >= seconds / 2
@@ -216,8 +216,8 @@ def simulate_point(robot: Robot, params: dict, posture: str, kind: str, mode_ind
         e = eta(a["t"], np.einsum("ij,ij->i", a["thetad"], a["tau"]), np.einsum("ij,ij->i", a["qd"], a["tau"]), window)
         return {"kind": kind, "mode": mode_index, "design_mode": m, "amplitude_m": float(amplitude(disp[half])),
                 "frequency_hz": pk[0] if pk else None, "linear_hz": analysis.modes[m - 1].frequency_hz, "eta": e}
-    sim, proj, ctl = _setup(rob, modes_cfg, where, m, "free", profile, table, table["velocity_limit"], 1.0,
-                            step=table["step"])
+    sim, proj, ctl = setup_run(rob, modes_cfg, where, m, "free", profile, table, table["velocity_limit"], 1.0,
+                               step=table["step"])
     ctl.set(operating_mode="excite")
     sim.run(ctl, proj, excite_seconds, record=())
     x0 = sim.pose()
