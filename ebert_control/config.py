@@ -20,6 +20,7 @@ from .schema import Bool, ConfigError, Interval, List, Map, Num, Spec, Str, Tabl
 MODES = (1, 2, 3, 4, 5, 6)
 POSTURES = ("standing", "stepping")
 PROFILES = ("sim", "hardware")
+PROJECTIONS = ("linear", "nnm")   # how tau_z projects the joint torques on the mode (estimation/projection.py)
 DOMINANT_AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 VELOCITY_LIMIT_MAX = 5.0  # rad/s, the hardware's capability for commanded motor velocity
 

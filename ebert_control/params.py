@@ -27,8 +27,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from . import config
-from .config import MODES, POSTURES, PROFILES
-from .estimation.projection import PROJECTIONS
+from .config import MODES, POSTURES, PROFILES, PROJECTIONS
 from .schema import Bool, ConfigError, List, Map, Num, Spec, Str, Table
 
 

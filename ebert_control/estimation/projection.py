@@ -21,7 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-PROJECTIONS = ("linear", "nnm")
+from ..config import PROJECTIONS
+
 EPS_TAU = 0.05          # N m: the band whose leaving starts a half-cycle (the excitation tables' eps_tau)
 
 
