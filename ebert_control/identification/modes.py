@@ -37,7 +37,7 @@ from scipy.optimize import least_squares
 
 from ..modes.linear import LinearAnalysis, analyse
 from ..robot import N_JOINTS, Robot
-from .springs import IdentificationError, _ar1_factor
+from .springs import IdentificationError, ar1_factor
 
 STILL_MOTOR = 1e-3          # rad: a motor within this of its rest position counts as at rest
 MIN_DECAY = 0.8             # s: a shorter still span is not a free decay
@@ -139,7 +139,7 @@ def fit_decay(t: np.ndarray, y: np.ndarray, f_guess: float) -> tuple[float, floa
         p[k] += eps[k]
         cols.append((_decay_basis(t, 2 * np.pi * p[0], p[1]) @ coef - b @ coef) / eps[k])
     jac = np.column_stack(cols + [b])
-    s2 = float(res @ res) / max(len(t) - 5, 1) * _ar1_factor(res)
+    s2 = float(res @ res) / max(len(t) - 5, 1) * ar1_factor(res)
     cov = np.linalg.pinv(jac.T @ jac) * s2
     return (float(f), float(zeta), float(np.sqrt(cov[0, 0])), float(np.sqrt(cov[1, 1])), amp,
             float(np.sqrt(np.mean(res ** 2)) / max(amp, 1e-12)))
@@ -161,7 +161,7 @@ def rest_state(rec, span) -> RestState:
     s, e = span
     n = e - s
     tau = rec.tau[s:e]
-    f = np.array([_ar1_factor(tau[:, j]) for j in range(tau.shape[1])])
+    f = np.array([ar1_factor(tau[:, j]) for j in range(tau.shape[1])])
     return RestState(rec.theta[s:e].mean(0), rec.q[s:e].mean(0), tau.mean(0), rec.accel[s:e].mean(0),
                      rec.gyro[s:e].mean(0), tau.std(0) * np.sqrt(f / n) + 1e-4, n)
 

@@ -76,7 +76,7 @@ class StiffnessResult:
         return out
 
 
-def _ar1_factor(residual: np.ndarray) -> float:
+def ar1_factor(residual: np.ndarray) -> float:
     """n / n_eff for AR(1) residuals: (1 + r1) / (1 - r1), at least 1."""
     e = residual - residual.mean()
     den = float(e @ e)
@@ -120,7 +120,7 @@ def fit_leg(leg: str, theta: np.ndarray, q: np.ndarray, tau: np.ndarray, thetad:
     w = np.zeros(3 * n)
     std = np.zeros(14)
     for j in range(3):
-        w[j::3] = 1.0 / max(float(res[:, j].var()) * _ar1_factor(res[:, j]), 1e-16)
+        w[j::3] = 1.0 / max(float(res[:, j].var()) * ar1_factor(res[:, j]), 1e-16)
     aw = a[:, keep] * w[:, None]
     cov = np.linalg.pinv(a[:, keep].T @ aw)
     std[keep] = np.sqrt(np.maximum(np.diag(cov), 0.0))
