@@ -520,33 +520,34 @@ class HardwareBridgeNode(LifecycleNode):
             msg.header.stamp = self.get_clock().now().to_msg()
             self.pub_diag.publish(msg)
             return
-        if b.fatal:
-            status.level, status.message = DiagnosticStatus.ERROR, f"unrecoverable: {b.fatal}"
-        elif b.state is BridgeState.ACTIVE:
+        st = b.status()
+        if st.fatal:
+            status.level, status.message = DiagnosticStatus.ERROR, f"unrecoverable: {st.fatal}"
+        elif st.state is BridgeState.ACTIVE:
             status.level, status.message = DiagnosticStatus.OK, "active"
-        elif b.state is BridgeState.DISABLED and not b.cause:
+        elif st.state is BridgeState.DISABLED and not st.cause:
             status.level, status.message = DiagnosticStatus.OK, "disabled"
-        elif b.state is BridgeState.ERROR:
-            status.level, status.message = DiagnosticStatus.ERROR, f"error: {b.error} ({b.cause})"
-        elif b.state in (BridgeState.SAFE_HOLD, BridgeState.STOPPING) or b.estop_latched:
-            status.level, status.message = DiagnosticStatus.ERROR, f"{b.state.value}: {b.cause}"
+        elif st.state is BridgeState.ERROR:
+            status.level, status.message = DiagnosticStatus.ERROR, f"error: {st.error} ({st.cause})"
+        elif st.state in (BridgeState.SAFE_HOLD, BridgeState.STOPPING) or st.estop_latched:
+            status.level, status.message = DiagnosticStatus.ERROR, f"{st.state.value}: {st.cause}"
         else:
-            status.level, status.message = DiagnosticStatus.WARN, f"{b.state.value}: {b.cause}"
-        c = b.counters
-        values = {"lifecycle": self.lifecycle_state(), "mode": b.state.value, "cause": b.cause,
-                  "e_stop_latched": str(b.estop_latched),
+            status.level, status.message = DiagnosticStatus.WARN, f"{st.state.value}: {st.cause}"
+        c = st.counters
+        values = {"lifecycle": self.lifecycle_state(), "mode": st.state.value, "cause": st.cause,
+                  "e_stop_latched": str(st.estop_latched),
                   "cycles": str(c.cycles), "commands_accepted": str(c.commands_accepted),
                   "commands_rejected": str(c.commands_rejected), "feedback_frames_lost": str(c.feedback_frames_lost),
-                  "watchdog_holds": str(c.watchdog_holds), "imu_valid": str(b._imu_valid),
-                  "link_valid": str(b._link_valid), "invalid_link_samples": str(c.invalid_link_samples),
+                  "watchdog_holds": str(c.watchdog_holds), "imu_valid": str(st.imu_valid),
+                  "link_valid": str(st.link_valid), "invalid_link_samples": str(c.invalid_link_samples),
                   "invalid_imu_samples": str(c.invalid_imu_samples), "exceptions": str(c.exceptions),
-                  "fatal": b.fatal, "error": b.error, "velocity_limit_foreign": str(self.velocity_limit_foreign),
+                  "fatal": st.fatal, "error": st.error, "velocity_limit_foreign": str(self.velocity_limit_foreign),
                   **{f"limiter_{k}": str(v) for k, v in c.limiter.items()}}
         parser = getattr(b.board, "parser", None)
         if parser is not None:
             values.update(board_frames=str(parser.frames), board_crc_errors=str(parser.crc_errors),
                           board_lost=str(parser.lost))
-        for name, state in zip(self.robot.joint_names, b._states if b._closed else b.transport.states(), strict=True):
+        for name, state in zip(self.robot.joint_names, st.drive_states, strict=True):
             values[f"drive_{name}"] = state.value
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
