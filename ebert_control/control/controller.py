@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from enum import IntEnum
+from typing import Any
 
 import numpy as np
 
@@ -53,7 +54,7 @@ class Params:
     theta_hat: float = 0.05          # rad
     eps_tau: float = 0.05            # N m
     velocity_limit: float = 1.0      # rad/s
-    step: tuple = (0.0,) * 8         # [FR, FL, HR, HL] x [hip, knee], rad
+    step: tuple[float, ...] = (0.0,) * 8  # [FR, FL, HR, HL] x [hip, knee], rad
     ramp_time: float = 4.0           # s
     stop_rate: float = 0.5           # rad/s
     input_timeout: float = 0.02      # s
@@ -65,7 +66,7 @@ class Params:
 _KINDS = {"double": float, "integer": int, "string": str, "bool": bool, "double array": tuple}
 
 
-def validate(name: str, value):
+def validate(name: str, value: Any) -> Any:
     """Normalised value, or raise ValueError naming the parameter and the reason; the range
     or choices are the controller node's parameter spec (params.py)."""
     if name not in Params.__dataclass_fields__:
@@ -142,13 +143,14 @@ class Controller:
     dt: float = 0.001             # s a call counts when update() is given no clock
     injection_tables: dict = field(default_factory=dict)   # posture -> {mode: InjectionTable} (injection nnm)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self._check_modes(self.params)
         self._out = self.theta0[self.params.posture].copy()
-        self._held = self._held_rate = None       # the target the output has reached, and at which rate
+        self._held: np.ndarray | None = None       # the target the output has reached,
+        self._held_rate: float | None = None       # and at which rate
         self._ramp_t = 0.0
         self._kick_t = 0.0
-        self._now = None                          # the clock of the last update(now=...)
+        self._now: float | None = None            # the clock of the last update(now=...)
         self.tau_offset = 0.0                     # subtracted from tau_z (tau_eq measured)
         self._offsets: dict = {}                  # (posture, mode) -> measured offset
         self._settle_t = self._settle_sum = 0.0
@@ -166,7 +168,7 @@ class Controller:
                              f"{p.posture!r} (run ebert-modes nnm)")
 
     # ---- parameters ---------------------------------------------------------------------
-    def set(self, **changes) -> Params:
+    def set(self, **changes: Any) -> Params:
         """Validate and apply parameter changes atomically; raises ValueError with the reason."""
         clean = {k: validate(k, v) for k, v in changes.items()}
         new = replace(self.params, **clean)
@@ -206,7 +208,8 @@ class Controller:
         p = self.params
         self.w = np.asarray(self.modes[p.posture][p.mode], dtype=float)
         self.w_unit = self.w / np.linalg.norm(self.w)
-        self._targets = {}                # (theta_z, step) -> theta0 + w_unit theta_z + step, this mode and posture
+        # (theta_z, step, push) -> theta0 + push theta_z + step, this mode and posture
+        self._targets: dict[tuple[float, int | None, int], np.ndarray] = {}
         self.switching = SwitchingLaw(p.eps_tau, p.theta_hat)
         self.stepping = SteppingLaw(p.mode, p.eps_tau, p.step)
         self._set_injection()
@@ -242,7 +245,8 @@ class Controller:
             return 0.0
         return min(max(now - last, 0.0), MAX_STEP)
 
-    def _moving(self, op, p, theta0, theta_hat, tau_z, xd_b, dt):
+    def _moving(self, op: OperatingMode, p: Params, theta0: np.ndarray, theta_hat: float, tau_z: float, xd_b: float,
+                dt: float) -> tuple[np.ndarray, float, float]:
         """EXCITE / RAMP / STEP: (target, rate, theta_z)."""
         kick_done = True
         if self.switching.state is SwitchState.KICK:

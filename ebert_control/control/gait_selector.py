@@ -132,10 +132,11 @@ def front_of(points: list[Point], band: float = FRONT_BAND) -> tuple:
     run the cheapest gait faster than asked."""
     pts = sorted((p for p in points if walks(p)),
                  key=lambda p: p.velocity_mps)
-    if not pts or any(p.cost is None for p in pts):
+    costed = [(p, p.cost) for p in pts if p.cost is not None]
+    if not pts or len(costed) < len(pts):
         return tuple(pts)
-    return tuple(p for i, p in enumerate(pts)
-                 if not any(q.cost < p.cost and q.velocity_mps - p.velocity_mps <= band for q in pts[i + 1:]))
+    return tuple(p for i, (p, c) in enumerate(costed)
+                 if not any(qc < c and q.velocity_mps - p.velocity_mps <= band for q, qc in costed[i + 1:]))
 
 
 def walks(p: Point) -> bool:
@@ -191,7 +192,7 @@ class Command:
 
 @dataclass
 class Selector:
-    maps: dict                                   # {mode: ModeMap}
+    maps: dict[int, ModeMap]
     switch_margin: float = 0.15                  # another mode must be this much cheaper (relative)
     dwell_s: float = 3.0                         # s between two mode switches at least
     decay_s: float = 1.0                         # s in HOLD before the next mode is excited
@@ -207,17 +208,17 @@ class Selector:
     _since_switch: float = math.inf
     _theta_hat: float = 0.0
     _scale: float = 0.0
-    _wind_from: tuple = (0.0, 0.0)
+    _wind_from: tuple[float, float] = (0.0, 0.0)
     _wind_op: str = "step"
     _now: float | None = None
     _cmd: Command | None = field(default=None, repr=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not self.maps:
             raise ValueError("gait map: no mode has an upright forward point")
 
     # ---- choosing ----------------------------------------------------------------------------
-    def _cost(self, mode_index: int, v: float):
+    def _cost(self, mode_index: int, v: float) -> float | None:
         m = self.maps[mode_index]
         if not m.reaches(v):
             return None
@@ -230,12 +231,12 @@ class Selector:
         reach = {m: c for m, c in costs.items() if c is not None}
         if not reach:
             # no front covers v: the mode whose front comes closest (the current one on a tie)
-            def gap(m):
+            def gap(m: ModeMap) -> float:
                 return abs(m.nearest(v) - v)
             near = min(self.maps.values(), key=lambda m: (gap(m), m.mode != current, m.mode))
             return near.mode, v > max(m.v_max for m in self.maps.values())     # faster than every mode
         best = min(reach, key=lambda m: (reach[m], m))
-        if current in reach and best != current:
+        if current is not None and current in reach and best != current:
             if reach[best] >= reach[current] * (1 - self.switch_margin):
                 return current, False                # not cheaper by the margin: stay
         return best, False
@@ -295,7 +296,7 @@ class Selector:
     def _advance(self, stop: bool, want: int | None, at_rest: bool, v: float) -> None:
         ph = self._phase
         if ph == "idle":
-            if not stop:
+            if want is not None:                     # None exactly when stopping
                 self._start(want, v)
         elif ph in ("exciting", "stepping"):
             if stop or want != self._mode:
@@ -324,7 +325,7 @@ class Selector:
                 if stop:
                     self._target = self._mode
                     self._enter("idle")
-                else:
+                elif want is not None:
                     self._start(want, v)
 
 

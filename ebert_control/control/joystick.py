@@ -70,7 +70,7 @@ def find_gamepad() -> str | None:
         return None
     for path in evdev.list_devices():
         dev = evdev.InputDevice(path)
-        caps = dev.capabilities()
-        if BTN_SOUTH in caps.get(EV_KEY, []) and any(c == ABS_X for c, _ in caps.get(EV_ABS, [])):
+        caps = dev.capabilities(absinfo=False)      # codes only, EV_ABS's without their ranges
+        if BTN_SOUTH in caps.get(EV_KEY, []) and ABS_X in caps.get(EV_ABS, []):
             return path
     return None

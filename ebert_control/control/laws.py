@@ -16,6 +16,7 @@ KICK:     entering excitation from rest, one push +theta_hat along w, held until
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from enum import IntEnum
 
 import numpy as np
@@ -82,7 +83,7 @@ def b_step(mode_index: int) -> np.ndarray:
     return np.array(reorder(B_STEP_METHOD[mode_index], B_STEP_ORDER, LEGS), dtype=bool)
 
 
-def step_matrix(step: list) -> np.ndarray:
+def step_matrix(step: Sequence[float]) -> np.ndarray:
     """4x3 step matrix, rows [FR, FL, HR, HL], columns [shoulder, hip, knee]; shoulders take no step."""
     m = np.zeros((4, 3))
     m[:, 1:] = np.asarray(step, dtype=float).reshape(4, 2)
@@ -92,7 +93,7 @@ def step_matrix(step: list) -> np.ndarray:
 class SteppingLaw:
     """s_feet = b_step if tau_z > eps; !b_step if tau_z < -eps; latched otherwise."""
 
-    def __init__(self, mode_index: int, eps_tau: float, step: list):
+    def __init__(self, mode_index: int, eps_tau: float, step: Sequence[float]):
         self.b = b_step(mode_index)
         self._patterns = (self.b, ~self.b)
         self.eps_tau = eps_tau
