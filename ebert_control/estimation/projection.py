@@ -17,11 +17,18 @@ direction.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..config import PROJECTIONS
+
+if TYPE_CHECKING:
+    from ..control.injection import InjectionTable, TurningPointDirection
+    from ..control.laws import SwitchingLaw
+    from ..robot import Robot
 
 EPS_TAU = 0.05          # N m: the band whose leaving starts a half-cycle (the excitation tables' eps_tau)
 
@@ -44,10 +51,15 @@ class ModeProjector:
     tau_eq: np.ndarray
     scale: np.ndarray
     fallback: str = ""
+    # derived in __post_init__ (not arguments, not compared, not shown)
+    _w_unit: np.ndarray = field(init=False, repr=False, compare=False)
+    _direction: np.ndarray = field(init=False, repr=False, compare=False)
+    _tau_offset: float = field(init=False, repr=False, compare=False)
+    _d: tuple[float, ...] = field(init=False, repr=False, compare=False)
 
     projection = "linear"
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         w = np.asarray(self.w, dtype=float)
         sv = np.asarray(self.scale, dtype=float) * np.asarray(self.v, dtype=float)
         object.__setattr__(self, "_w_unit", w / np.linalg.norm(w))
@@ -73,14 +85,14 @@ class ModeProjector:
         One numpy call: w_unit . tau_eq is taken once (.dot: `@` costs twice as much)."""
         return float(self._w_unit.dot(tau)) - self._tau_offset
 
-    def xd_b(self, twist) -> float:
+    def xd_b(self, twist: Iterable[float]) -> float:
         """twist: six floats (v, omega in base_link), in scalar arithmetic (a numpy call on six
         values costs more than the products)."""
         d0, d1, d2, d3, d4, d5 = self._d
         vx, vy, vz, wx, wy, wz = twist
         return float(d0 * vx + d1 * vy + d2 * vz + d3 * wx + d4 * wy + d5 * wz)
 
-    def info(self) -> dict:
+    def info(self) -> dict[str, str | None]:
         return {"projection": self.projection, "fallback": self.fallback or None}
 
 
@@ -89,16 +101,23 @@ class NnmProjector(ModeProjector):
     """tau_z along the nnm table's direction at the mode's current energy (module docstring);
     one instance per run of a mode (it follows the oscillation sample by sample)."""
 
-    table: object = None            # control/injection.py InjectionTable of this mode
+    table: InjectionTable | None = None    # control/injection.py InjectionTable of this mode
     eps_tau: float = EPS_TAU
+    _tau_eq: np.ndarray = field(init=False, repr=False, compare=False)
+    _dtau: np.ndarray = field(init=False, repr=False, compare=False)
+    _law: SwitchingLaw = field(init=False, repr=False, compare=False)
+    _turning: TurningPointDirection = field(init=False, repr=False, compare=False)
+    _s: _Sides = field(init=False, repr=False, compare=False)
 
     projection = "nnm"
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         from ..control.injection import TurningPointDirection
         from ..control.laws import SwitchingLaw
 
         super().__post_init__()
+        if self.table is None:
+            raise ValueError("nnm projection: no nnm table")
         if not np.allclose(self.table.w_unit, self._w_unit, rtol=0, atol=1e-9):
             raise ValueError("nnm projection: the table belongs to another w")
         object.__setattr__(self, "_tau_eq", np.asarray(self.tau_eq, dtype=float))
@@ -108,7 +127,7 @@ class NnmProjector(ModeProjector):
         object.__setattr__(self, "_s", _Sides(self._w_unit))
 
     @property
-    def amplitudes(self) -> dict:
+    def amplitudes(self) -> dict[int, float]:
         """|tau_z| per side (+1, -1) at which the direction in use was looked up (0: w)."""
         return dict(self._s.amp)
 
@@ -158,7 +177,7 @@ class _Sides:
         self.next_amp = {1: 0.0, -1: 0.0}
 
 
-def projector_from_modes(modes_cfg: dict, posture: str, mode_index: int, robot, projection: str = "linear",
+def projector_from_modes(modes_cfg: dict, posture: str, mode_index: int, robot: Robot, projection: str = "linear",
                          eps_tau: float = EPS_TAU, where: str = "modes file") -> ModeProjector:
     """The mode's projector. projection nnm without an nnm table for the mode: the linear one,
     its `fallback` naming the file and key; an nnm table that does not continue w: ValueError."""
