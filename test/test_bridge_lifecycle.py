@@ -78,7 +78,7 @@ def test_a_fault_in_the_bridge_deactivates_the_node(node):
     spin_until(node, lambda: node.bridge.sensors.have_sample and node.bridge.sensors.link_valid, "first sensor sample")
     assert node.enable()[0]
     spin_until(node, lambda: node.bridge.state is BridgeState.ACTIVE, "drives enabled")
-    node.loopback.emulator.inject_fault(4, 0x2310)
+    node.bridge.transport.emulator.inject_fault(4, 0x2310)
     spin_until(node, lambda: node.lifecycle_state() == "inactive", "deactivated by the fault")
     assert "fl_hip" in node.bridge.cause
     spin_until(node, lambda: node.bridge.state is BridgeState.DISABLED, "stop sequence")

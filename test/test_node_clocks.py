@@ -85,6 +85,10 @@ class Capture:
     def publish(self, data):
         self.sent.append(data)
 
+    def send(self, codec, *values):
+        """StreamPublisher.send: the message as its bytes."""
+        self.publish(codec.encode(*values))
+
 
 @pytest.fixture(scope="module")
 def ros():

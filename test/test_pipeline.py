@@ -92,6 +92,10 @@ class Capture:
     def publish(self, data):
         self.sent.append(data)
 
+    def send(self, codec, *values):
+        """StreamPublisher.send: the message as its bytes."""
+        self.publish(codec.encode(*values))
+
 
 @pytest.mark.ros_graph
 def test_the_nodes_give_what_the_simulator_gives(robot):

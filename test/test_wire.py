@@ -153,3 +153,44 @@ def test_encoded_bytes_read_back_with_rosbags(name):
     msg = typestore().deserialize_cdr(data, codec.msg_type.__module__.split(".")[0]
                                                            + "/msg/" + codec.msg_type.__name__)
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (v[0], v[1])
+
+
+@pytest.mark.parametrize("name", list(_codecs()))
+def test_an_in_process_sample_decodes_to_what_its_bytes_decode_to(name):
+    """codec.local(*v) is decode(encode(*v)) without CDR: same values, arrays read-only copies,
+    bytes made once on demand; a codec of another layout takes it through the bytes."""
+    codec, values = _codecs()[name]
+    for _ in range(5):
+        v = values()
+        sample = codec.local(*v)
+        via_bytes = codec.decode(codec.encode(*v))
+        taken = codec.local_taken
+        got = codec.decode(sample)
+        assert codec.local_taken == taken + 1
+        assert len(got) == len(via_bytes)
+        for a, b in zip(got, via_bytes, strict=True):
+            np.testing.assert_array_equal(a, b)
+            if isinstance(b, np.ndarray):
+                assert isinstance(a, np.ndarray) and not a.flags.writeable and a.dtype == b.dtype
+            else:
+                assert type(a) is type(b)
+        if isinstance(v[2], np.ndarray):
+            v[2][...] = 99.0                    # the publisher reusing its array does not reach the sample
+            assert not np.any(got[2] == 99.0)
+        data = sample.data
+        assert sample.data is data
+        assert deserialize_message(data, codec.msg_type) is not None
+    if codec.msg_type is JointState and len(codec._layout) > 3:
+        # a subscriber of another layout (positions only) reads the sample through its bytes
+        narrow = wire.joint_state_codec(velocity=False, effort=False)
+        v = values()
+        slow = narrow.slow
+        sec, nanosec, position = narrow.decode(codec.local(*v))
+        assert narrow.slow == slow + 1 and (sec, nanosec) == (v[0], v[1])
+        np.testing.assert_array_equal(position, v[2])
+
+
+def test_an_in_process_sample_of_the_wrong_length_is_refused_at_the_publisher():
+    codec = wire.joint_state_codec(velocity=False, effort=False)
+    with pytest.raises(ValueError, match="5 values where the layout holds 12"):
+        codec.local(1, 2, np.zeros(5))

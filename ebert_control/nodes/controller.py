@@ -364,11 +364,10 @@ class ControllerNode(StreamNode):
             self._reflect_operating_mode()
         # the command carries the stamp of the sensor cycle it answers (latency is measurable)
         sec, nanosec = stamp if stamp is not None else divmod(self._now(), 1_000_000_000)
-        self.pub_cmd.publish(self._c_cmd.encode(sec, nanosec, out.theta))
+        self.pub_cmd.send(self._c_cmd, sec, nanosec, out.theta)
         state = int(out.switch_state)
-        self.pub_signal.publish(self._c_signal.encode(sec, nanosec, self.core.params.mode, float(tau_z), float(xd_b),
-                                                      state in (1, 2), state >= 2 and not stale, float(out.theta_z),
-                                                      out.s_feet))
+        self.pub_signal.send(self._c_signal, sec, nanosec, self.core.params.mode, float(tau_z), float(xd_b),
+                             state in (1, 2), state >= 2 and not stale, float(out.theta_z), out.s_feet)
         if stale != self._stale_reported:
             self._stale_changes += 1
             now = time.monotonic()

@@ -63,17 +63,17 @@ CONTROLLER_NODE = "controller"       # the one node whose controller/velocity_li
 STAMP_AHEAD_TOLERANCE_NS = 5_000_000
 
 
-def build_bridge(robot, settings, transport: str, plant: str, node_logger=None):
+def build_bridge(robot, settings, transport: str, plant: str) -> Bridge:
     """The Bridge on the transport table's `transport` (drives/transports.py), configured, and
-    the sensor board's reader; (bridge, None): the transport's close takes down whatever it
-    started (a loopback's emulated drives)."""
+    the sensor board's reader; the transport's close takes down whatever it started (a
+    loopback's emulated drives)."""
     master = open_transport(transport, settings, robot, plant=plant)
     try:
         board = open_board(settings, master)
     except BaseException:
         master.close()
         raise
-    return Bridge(robot, settings, master, board), None
+    return Bridge(robot, settings, master, board)
 
 
 class LatencyRing:
@@ -110,7 +110,7 @@ class HardwareBridgeNode(LifecycleNode):
         self.robot, self.settings = robot, settings
         self._thread_priority = self._realtime_knobs()
         self.plant_name = plant
-        self.bridge, self.loopback = None, None
+        self.bridge: Bridge | None = None
         # the limit in force: min(velocity_limit, the controller's), published latched
         self._controller_limit: float | None = None
         self.velocity_limit_foreign = 0          # messages on controller/velocity_limit with another publisher present
@@ -182,12 +182,12 @@ class HardwareBridgeNode(LifecycleNode):
     def on_configure(self, state) -> TransitionCallbackReturn:
         """Open the buses, check and configure the drives (they stay disabled)."""
         try:
-            self.bridge, self.loopback = build_bridge(self.robot, self.settings, self.transport_name, self.plant_name)
+            self.bridge = build_bridge(self.robot, self.settings, self.transport_name, self.plant_name)
             self._apply_velocity_limit()
         except (ConfigError, ValueError, OSError, DriveError, can.CanError, StartupError) as exc:
             self._refusal = f"{self.transport_name}: {exc}"
             self.get_logger().error(f"configure refused: {self._refusal}")
-            self.bridge, self.loopback = None, None
+            self.bridge = None
             return TransitionCallbackReturn.FAILURE
         self._finished = False
         return TransitionCallbackReturn.SUCCESS
@@ -252,16 +252,11 @@ class HardwareBridgeNode(LifecycleNode):
         self._finished = True
         ok = self.bridge.shutdown()
         self._drain_events()
-        if self.loopback is not None:
-            try:
-                self.loopback.emulator.close()
-            except Exception:                    # noqa: BLE001 - the drives are disabled already
-                pass
         cause = f" ({self.bridge.fatal})" if self.bridge.fatal else ""
         which = f": {', '.join(self.bridge.not_disabled)}" if not ok and self.bridge.not_disabled else ""
         print(f"hardware_bridge: drives {'disabled' if ok else 'NOT confirmed disabled'}{which} at {why}{cause}",
               file=sys.stderr)
-        self._last_bridge, self.bridge, self.loopback = self.bridge, None, None
+        self._last_bridge, self.bridge = self.bridge, None
 
     def _sync_lifecycle(self) -> None:
         """The node's state follows the bridge's: leaving the enabled modes by itself (a fault,
@@ -500,13 +495,13 @@ class HardwareBridgeNode(LifecycleNode):
         if len(self._published) > 64:
             self._published.pop(next(iter(self._published)))
         sec, nanosec = divmod(ns, 1_000_000_000)
-        self.pub_motor.publish(self._c_motor.encode(sec, nanosec, r.theta, r.thetad, r.torque))
+        self.pub_motor.send(self._c_motor, sec, nanosec, r.theta, r.thetad, r.torque)
         # data the sensor board marked invalid is not published: its readers see it stale
         if r.link_valid:
-            self.pub_link.publish(self._c_link.encode(sec, nanosec, r.q, r.qd))
+            self.pub_link.send(self._c_link, sec, nanosec, r.q, r.qd)
         if r.imu_valid:
             g, a = r.gyro.tolist(), r.accel.tolist()
-            self.pub_imu.publish(self._c_imu.encode(sec, nanosec, g[0], g[1], g[2], a[0], a[1], a[2]))
+            self.pub_imu.send(self._c_imu, sec, nanosec, g[0], g[1], g[2], a[0], a[1], a[2])
         if self.bridge.events:
             self._drain_events()
 

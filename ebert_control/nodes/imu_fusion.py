@@ -127,7 +127,7 @@ class ImuFusionNode(StreamNode):
         qw, qx, qy, qz = self.filter.q_tuple
         wx, wy, wz = self.attitude.rate
         self.imu.set(stamp, True)
-        self.pub_imu.publish(self._c_imu.encode(sec, nanosec, qx, qy, qz, qw, wx, wy, wz, ax, ay, az))
+        self.pub_imu.send(self._c_imu, sec, nanosec, qx, qy, qz, qw, wx, wy, wz, ax, ay, az)
 
     def _on_signal(self, data: bytes):
         try:
@@ -168,7 +168,7 @@ class ImuFusionNode(StreamNode):
         self.reporter.update(stale, "imu/data_raw" if imu is None else cause if stale else "")
         if stale:
             return                                   # no twist from data we cannot trust
-        self.pub_twist.publish(self._c_twist.encode(sec, nanosec, vx, vy, vz, wx, wy, wz))
+        self.pub_twist.send(self._c_twist, sec, nanosec, vx, vy, vz, wx, wy, wz)
         t = sec + nanosec * 1e-9
         if self._last_link_t is not None:
             h = min(max(t - self._last_link_t, 0.0), 0.02)

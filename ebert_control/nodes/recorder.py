@@ -89,9 +89,10 @@ class RecorderNode(StreamNode):
         runs inside the publisher's publish(), so it only appends to the chunk in memory."""
         write, now, logger = self.bag.write, time.time_ns, self.get_logger()
 
-        def on(data: bytes) -> None:
+        def on(data) -> None:
             try:
-                write(topic, now(), data)
+                # an in-process sample is made bytes here, once (shared with its DDS publish)
+                write(topic, now(), data if type(data) is bytes else data.data)
             except RecordingError as exc:
                 logger.error(f"recording stopped: {exc}; what was written is kept")
 

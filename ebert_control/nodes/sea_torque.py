@@ -94,10 +94,10 @@ class SeaTorqueNode(StreamNode):
         self.reporter.update(stale, cause)
         if stale:
             # no torque from data we cannot trust: only the stale power record goes out
-            self.pub_power.publish(self._c_power.encode(sec, nanosec, 0.0, 0.0, True))
+            self.pub_power.send(self._c_power, sec, nanosec, 0.0, 0.0, True)
             return
-        self.pub_tau.publish(self._c_tau.encode(sec, nanosec, tau))
-        self.pub_power.publish(self._c_power.encode(sec, nanosec, motor_power, link_power, False))
+        self.pub_tau.send(self._c_tau, sec, nanosec, tau)
+        self.pub_power.send(self._c_power, sec, nanosec, motor_power, link_power, False)
 
 
 def main(args=None) -> int:

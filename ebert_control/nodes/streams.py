@@ -155,7 +155,12 @@ class StreamPublisher:
     to its end inside the callback that started it). It publishes over DDS only while a
     subscriber other than those is matched, looked up every 0.1 s: a DDS publish costs
     10-20 us even with no reader (3-4 such streams a cycle); a subscriber that joins gets the
-    stream within 0.1 s."""
+    stream within 0.1 s.
+
+    send(codec, *values) is publish() of codec.encode(*values) without the CDR in between: the
+    in-process subscribers get a wire.LocalSample (the values; their codec's decode() returns
+    them as it would from the bytes) and the bytes are made only for DDS or for a subscriber
+    that asks for them (a recorder), once: rclcpp's intra-process delivery, for rclpy."""
 
     __slots__ = ("pub", "local", "_dds", "_check_at")
 
@@ -184,6 +189,31 @@ class StreamPublisher:
                     delivery_failed(local, callback, exc)
         if self._dds:
             self.pub.publish(data)
+
+    def send(self, codec, *values) -> None:
+        """publish(codec.encode(*values)), in-process without CDR."""
+        local = self.local
+        if local is None or not local.callbacks:
+            t = time.monotonic()
+            if t >= self._check_at:
+                local_readers = len(local.callbacks) if local is not None else 0
+                self._dds, self._check_at = self.pub.get_subscription_count() > local_readers, t + 0.1
+            if self._dds:
+                self.pub.publish(codec.encode(*values))
+            return
+        t = time.monotonic()
+        if t >= self._check_at:
+            self._dds, self._check_at = self.pub.get_subscription_count() > len(local.callbacks), t + 0.1
+        sample = codec.local(*values)
+        if self._dds:
+            local.recent.add(sample.data)
+        for callback in local.callbacks:
+            try:                                     # free in 3.11 when nothing raises
+                callback(sample)
+            except Exception as exc:                 # noqa: BLE001 - never unwinds the publisher's cycle
+                delivery_failed(local, callback, exc)
+        if self._dds:
+            self.pub.publish(sample.data)
 
 
 class StreamNode(Node):

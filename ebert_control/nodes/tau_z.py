@@ -153,7 +153,7 @@ class TauZNode(StreamNode):
                 self._count()
                 stale, cause, tau_z, xd_b = True, "tau_z not finite", 0.0, 0.0
         self.reporter.update(stale, cause)
-        self.pub.publish(self._c_out.encode(sec, nanosec, self._mode, tau_z, xd_b, stale))
+        self.pub.send(self._c_out, sec, nanosec, self._mode, tau_z, xd_b, stale)
 
 
 def main(args=None) -> int:

@@ -28,6 +28,7 @@ import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
 
 _DTYPE = {"d": "<f8", "i": "<i4", "I": "<u4", "B": "u1", "?": "?"}
+_SCALAR = {"d": float, "i": int, "I": int, "B": int, "?": bool}
 _PRIMITIVE = {"boolean": 1, "byte": 1, "char": 1, "octet": 1, "uint8": 1, "int8": 1, "int16": 2, "uint16": 2,
               "int32": 4, "uint32": 4, "float": 4, "int64": 8, "uint64": 8, "double": 8}
 _HEADER = 4                                   # encapsulation: 0x00 0x01 (CDR_LE), 2 option bytes
@@ -89,6 +90,31 @@ class WireError(ValueError):
     """A message that decodes but is not usable (names, lengths): the reason says why."""
 
 
+_LAYOUT_IDS: dict = {}                        # (type, template, layout) -> small int: codecs of one layout
+
+
+class LocalSample:
+    """A message handed from a publisher to a subscriber in the same process without CDR: the
+    publisher's codec layout (`layout_id`), its field values as decode() would return them
+    (arrays copied and read-only), and the bytes made only when something asks for them (a
+    DDS publish, a recorder, a subscriber of another layout), once."""
+
+    __slots__ = ("layout_id", "values", "_codec", "_data")
+
+    def __init__(self, codec: Codec, values: tuple):
+        self.layout_id = codec.layout_id
+        self.values = values
+        self._codec = codec
+        self._data: bytes | None = None
+
+    @property
+    def data(self) -> bytes:
+        d = self._data
+        if d is None:
+            d = self._data = self._codec.encode(*self.values)
+        return d
+
+
 def _get(msg, path: str):
     for part in path.split("."):
         msg = getattr(msg, part)
@@ -103,6 +129,7 @@ class Codec:
         self.msg_type = msg_type
         self.check = check
         self.fast = self.slow = 0             # decodes by path (tests and diagnostics)
+        self.local_taken = 0                  # in-process samples of this layout taken without CDR
         template = bytearray(serialize_message(prototype))
         if template[:2] != b"\x00\x01":
             raise ValueError("expected little-endian CDR (encapsulation 0x0001)")
@@ -145,6 +172,11 @@ class Codec:
         # may not ('x' packs zeros over the constant bytes there), so its runs are gapless.
         self._enc_ops = self._scalar_runs(gaps=False)
         self._dec_ops = self._scalar_runs(gaps=True)
+        key = (msg_type, self.template, tuple((path, code, count) for path, code, count, _ in self._layout))
+        self.layout_id = _LAYOUT_IDS.setdefault(key, len(_LAYOUT_IDS))
+        # local(): per field, how a published value becomes what decode() would give
+        self._local_kinds = tuple((_DTYPE[code], count) if count else _SCALAR[code]
+                                  for _path, code, count, _off in self._layout)
 
     def _scalar_runs(self, gaps: bool) -> list:
         """(Struct, offset, number of fields) per run of scalars, (array view, dtype, count, offset) per array."""
@@ -179,9 +211,31 @@ class Codec:
                 i += 1
         return bytes(buf)
 
+    def local(self, *values) -> LocalSample:
+        """The fields as an in-process sample: what decode(encode(*values)) gives (arrays as
+        read-only float copies of the chosen length, scalars as Python numbers), without CDR."""
+        out = []
+        for v, kind in zip(values, self._local_kinds, strict=True):
+            if type(kind) is tuple:
+                a = np.array(v, dtype=kind[0])
+                if a.shape != (kind[1],):
+                    raise ValueError(f"{self.msg_type.__name__}: {a.shape[0] if a.ndim else 1} values where the "
+                                     f"layout holds {kind[1]}")
+                a.flags.writeable = False
+                out.append(a)
+            else:
+                out.append(kind(v))
+        return LocalSample(self, tuple(out))
+
     # ---- decode ------------------------------------------------------------------------------
-    def decode(self, data: bytes) -> list:
-        """The fields of a serialized message; WireError when the message is not usable."""
+    def decode(self, data) -> list:
+        """The fields of a serialized message (or of an in-process sample); WireError when the
+        message is not usable."""
+        if type(data) is LocalSample:
+            if data.layout_id == self.layout_id:
+                self.local_taken += 1
+                return data.values           # type: ignore[return-value]  # a tuple: unpacked like the list
+            data = data.data
         # same layout: at least our length (serializers may leave slack after the data; the
         # sequence lengths among the constant bytes pin every offset) and the same constants
         if len(data) < self._data_end:

@@ -253,7 +253,8 @@ def _child(argv) -> int:
                 timer.instrument(n, s.name)
         # the bridge's cycle split further: what stays under "bridge" is the core, the node's
         # glue and publishing; the emulated hardware's parts are not the robot's
-        b, emulator = bridge.bridge, bridge.loopback.emulator
+        b = bridge.bridge
+        emulator = b.transport.emulator
         undo = []
         for obj, name, part in ((b.transport, "exchange", "bridge_can_master"),
                                 (b.transport, "after_send", "emulated_drives"),

@@ -108,6 +108,13 @@ class _Commander:
         self.pub.publish(self.codec.encode(0, 0, cmd))
 
 
+class _Rig:
+    """The loopback transport under test: its emulated drives and board, and itself."""
+
+    def __init__(self, transport):
+        self.transport, self.emulator, self.board = transport, transport.emulator, transport.board
+
+
 def _drive_states(lb):
     out = [None] * N_JOINTS
     for d in lb.emulator.drives:
@@ -174,7 +181,8 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
                 node.trigger_cleanup()
             if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
                 raise RuntimeError(f"configure failed: {node._refusal}")
-            b, lb = node.bridge, node.loopback
+            b = node.bridge
+            lb = _Rig(b.transport)
             commander.behaviour = "good"
             commander.t0 = time.monotonic()
             if not spin_until(lambda b=b: b.sensors.have_sample and b.sensors.link_valid, 10.0):
