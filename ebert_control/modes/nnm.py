@@ -23,6 +23,7 @@ arclength, so the last orbit of the family is the one at the edge.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -54,15 +55,15 @@ class ModeFamily:
     stop_reason: str = ""          # continue_to_edge: why the family ends
 
     @property
-    def energies(self):
+    def energies(self) -> np.ndarray:
         return np.array([o.energy for o in self.orbits])
 
     @property
-    def periods(self):
+    def periods(self) -> np.ndarray:
         return np.array([o.period for o in self.orbits])
 
     @property
-    def generators(self):
+    def generators(self) -> np.ndarray:
         return np.array([o.generator for o in self.orbits])
 
 
@@ -78,10 +79,10 @@ class BrakeOrbitSolver:
         self.broyden = broyden      # False: plain Newton, a fresh FD Jacobian every iteration
 
     # Unknowns z = (S (G - x_eq), tau): scaled so translations and rotations weigh alike.
-    def _unpack(self, z):
+    def _unpack(self, z: np.ndarray) -> tuple[np.ndarray, float]:
         return self.x_eq + z[:6] / self.scale, z[6]
 
-    def residual(self, z, energy):
+    def residual(self, z: np.ndarray, energy: float) -> np.ndarray:
         g, tau = self._unpack(z)
         if tau <= 0:
             raise ContinuationError(f"non-positive half period {tau}")
@@ -90,7 +91,7 @@ class BrakeOrbitSolver:
         vel = np.concatenate([end[6:9], end[9:12] * self.scale[3:]])
         return np.concatenate([vel, [(self.model.potential(g) - self.v_eq - energy) / max(energy, 1e-12)]])
 
-    def jacobian(self, z, energy, f0=None):
+    def jacobian(self, z: np.ndarray, energy: float, f0: np.ndarray | None = None) -> np.ndarray:
         f0 = self.residual(z, energy) if f0 is None else f0
         jac = np.empty((7, 7))
         for k in range(7):
@@ -100,13 +101,14 @@ class BrakeOrbitSolver:
             jac[:, k] = (self.residual(z + dz, energy) - f0) / h
         return jac
 
-    def initial_guess(self, mode_index: int, energy: float):
+    def initial_guess(self, mode_index: int, energy: float) -> np.ndarray:
         m = self.analysis.modes[mode_index - 1]
         omega = 2 * np.pi * m.frequency_hz
         amp = np.sqrt(2 * energy) / omega                   # V - V_eq = 0.5 a^2 omega^2 along v_mass
         return np.concatenate([self.scale * amp * m.v_mass, [np.pi / omega]])
 
-    def correct(self, z, energy, jac, tol=1e-10, max_iter=12):
+    def correct(self, z: np.ndarray, energy: float, jac: np.ndarray, tol: float = 1e-10,
+                max_iter: int = 12) -> tuple[np.ndarray, np.ndarray, np.floating]:
         """Newton with Broyden rank-one updates of jac; returns (z, jac, |residual|)."""
         f = self.residual(z, energy)
         for _ in range(max_iter):
@@ -137,7 +139,8 @@ def default_max_energy(solver: BrakeOrbitSolver, mode_index: int, amplitude: flo
     return 0.5 * (amplitude * omega / np.linalg.norm(solver.scale * m.v_mass)) ** 2
 
 
-def continue_family(solver: BrakeOrbitSolver, mode_index: int, energies, progress=None) -> ModeFamily:
+def continue_family(solver: BrakeOrbitSolver, mode_index: int, energies: Iterable[float],
+                    progress: Callable[[int, float], object] | None = None) -> ModeFamily:
     """Brake orbits of `mode` at increasing `energies` (J), continued from the linear mode."""
     energies = np.asarray(sorted(energies), dtype=float)
     lin = solver.analysis.modes[mode_index - 1]
@@ -164,7 +167,8 @@ def continue_family(solver: BrakeOrbitSolver, mode_index: int, energies, progres
     return family
 
 
-def orbit(model: PinnedTrunkModel, generator, period, samples: int = 200, rtol=1e-11, atol=1e-13):
+def orbit(model: PinnedTrunkModel, generator: np.ndarray, period: float, samples: int = 200, rtol: float = 1e-11,
+          atol: float = 1e-13) -> tuple[np.ndarray, np.ndarray]:
     """Integrate one full period from the generator at rest: times, states (12, samples)."""
     t = np.linspace(0.0, period, samples)
     sol = model.integrate(np.concatenate([generator, np.zeros(6)]), period, rtol=rtol, atol=atol, t_eval=t)
@@ -202,7 +206,7 @@ class Validity:
     spring_torque_max: float       # N m
     reach_margin_min: float        # m
     position_margin_min: float     # rad
-    margins: dict
+    margins: dict[str, float]
 
     @property
     def margin(self) -> float:
@@ -210,12 +214,12 @@ class Validity:
 
     @property
     def limiting(self) -> str:
-        return min(self.margins, key=self.margins.get)
+        return min(self.margins, key=self.margins.__getitem__)
 
 
 class ValidityChecker:
     def __init__(self, model: PinnedTrunkModel, torque_limit: float | None = None,
-                 position_limits: dict | None = None, ignore=()):
+                 position_limits: dict | None = None, ignore: Iterable[str] = ()) -> None:
         """ignore: margins that do not end the family (("normal_force",): feet held down, as
         the simulator's pinned feet are; the normal force is still reported)."""
         unknown = set(ignore) - set(VALIDITY_REASONS)
@@ -235,7 +239,7 @@ class ValidityChecker:
         self.reach = (abs(robot.thigh - robot.shank), robot.thigh + robot.shank)
         self.share = model.weight / 4
 
-    def foot_forces(self, x, q=None) -> np.ndarray:
+    def foot_forces(self, x: np.ndarray, q: np.ndarray | None = None) -> np.ndarray:
         """Ground forces on the feet (4, 3), world frame: massless legs pass the spring torques
         through, tau + J_leg^T f = 0 in the trunk frame."""
         q = self.model.joints(x) if q is None else q
@@ -265,6 +269,13 @@ class ValidityChecker:
         return Validity(n_min, t_max, r_min, p_min, {k: v for k, v in margins.items() if k not in self.ignore})
 
 
+def checked(o: BrakeOrbit) -> Validity:
+    """The validity of an orbit the pseudo-arclength continuation produced (it checks each)."""
+    if o.validity is None:
+        raise ValueError(f"the orbit at E = {o.energy:.3e} J was not checked for validity")
+    return o.validity
+
+
 # ---- pseudo-arclength continuation to the edge of validity ---------------------------------------
 
 @dataclass
@@ -280,7 +291,7 @@ class ArclengthContinuation:
     unknown moves by about 1 when the mode's amplitude grows by A_ref (m, rotations scaled)."""
 
     def __init__(self, solver: BrakeOrbitSolver, mode_index: int, checker: ValidityChecker | None = None,
-                 a_ref: float = 0.02, tol: float | None = None, samples: int = 60):
+                 a_ref: float = 0.02, tol: float | None = None, samples: int = 60) -> None:
         self.solver = solver
         self.mode = mode_index
         self.checker = checker or ValidityChecker(solver.model)
@@ -293,10 +304,10 @@ class ArclengthContinuation:
         self.samples = samples
         self.integrations = 0
 
-    def _y(self, u):
+    def _y(self, u: np.ndarray) -> np.ndarray:
         return u / self.w                  # (z (6), tau, a)
 
-    def residual(self, u) -> np.ndarray:
+    def residual(self, u: np.ndarray) -> np.ndarray:
         y = self._y(u)
         g, tau = self.solver._unpack(y[:7])
         if tau <= 0 or y[7] <= 0:
@@ -314,7 +325,7 @@ class ArclengthContinuation:
         de = self.solver.model.potential(g) - self.solver.v_eq
         return np.concatenate([vel, [math.sqrt(max(de, 0.0)) - y[7]]])
 
-    def jacobian(self, u, f0=None) -> np.ndarray:
+    def jacobian(self, u: np.ndarray, f0: np.ndarray | None = None) -> np.ndarray:
         f0 = self.residual(u) if f0 is None else f0
         jac = np.empty((7, 8))
         for k in range(7):
@@ -327,13 +338,14 @@ class ArclengthContinuation:
         return jac
 
     @staticmethod
-    def tangent(jac, previous=None) -> np.ndarray:
+    def tangent(jac: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
         t = np.linalg.svd(jac)[2][-1]
         if previous is not None:
             return t if t @ previous > 0 else -t
         return t if t[7] > 0 else -t
 
-    def _point(self, u, jac, previous_tangent, residual) -> _Point:
+    def _point(self, u: np.ndarray, jac: np.ndarray, previous_tangent: np.ndarray | None,
+               residual: np.ndarray) -> _Point:
         y = self._y(u)
         g, tau = self.solver._unpack(y[:7])
         self.integrations += 1
@@ -355,7 +367,7 @@ class ArclengthContinuation:
         jac = self.jacobian(u, f)
         return self._point(u, jac, None, f)
 
-    def step(self, p: _Point, ds: float, max_iter: int = 8):
+    def step(self, p: _Point, ds: float, max_iter: int = 8) -> tuple[_Point, int]:
         """Predictor along the tangent, Newton-Broyden corrector on the arclength condition
         t.(u - u_p) = ds. Returns (point, iterations)."""
         u = p.u + ds * p.tangent
@@ -380,14 +392,14 @@ class ArclengthContinuation:
         raise ContinuationError(f"corrector did not converge (|residual| {np.linalg.norm(f):.2e})")
 
     def run(self, ds: float = 0.1, ds_min: float = 1e-3, ds_max: float = 0.3, max_steps: int = 80,
-            edge_tol: float = 0.01, progress=None) -> ModeFamily:
+            edge_tol: float = 0.01, progress: Callable[[int, BrakeOrbit], object] | None = None) -> ModeFamily:
         """The family from 2 mm to the edge of validity (or the step budget)."""
         lin = self.solver.analysis.modes[self.mode - 1]
         family = ModeFamily(self.mode, 1.0 / lin.frequency_hz)
         p = self.start()
-        if p.orbit.validity.margin <= 0:
+        if checked(p.orbit).margin <= 0:
             family.orbits.append(p.orbit)
-            family.stop_reason = f"invalid at the smallest amplitude: {VALIDITY_REASONS[p.orbit.validity.limiting]}"
+            family.stop_reason = f"invalid at the smallest amplitude: {VALIDITY_REASONS[checked(p.orbit).limiting]}"
             return family
         family.orbits.append(p.orbit)
         stalled = 0
@@ -402,9 +414,9 @@ class ArclengthContinuation:
                 p.jac = self.jacobian(p.u)
                 p.tangent = self.tangent(p.jac, p.tangent)
                 continue
-            if q.orbit.validity.margin <= 0:
+            if checked(q.orbit).margin <= 0:
                 family.orbits.append(self._edge(p, q, ds, edge_tol))
-                v = family.orbits[-1].validity
+                v = checked(family.orbits[-1])
                 family.stop_reason = VALIDITY_REASONS[v.limiting]
                 return family
             if q.orbit.energy < p.orbit.energy and q.orbit.energy < family.orbits[0].energy:
@@ -432,7 +444,7 @@ class ArclengthContinuation:
     def _edge(self, p: _Point, q: _Point, ds: float, edge_tol: float, max_iter: int = 6) -> BrakeOrbit:
         """The orbit where the validity margin is 0, by regula falsi on the step length from p."""
         lo, hi = 0.0, ds
-        m_lo, m_hi = p.orbit.validity.margin, q.orbit.validity.margin
+        m_lo, m_hi = checked(p.orbit).margin, checked(q.orbit).margin
         best = q.orbit
         for _ in range(max_iter):
             s = lo + (hi - lo) * m_lo / (m_lo - m_hi)
@@ -441,13 +453,13 @@ class ArclengthContinuation:
                 r, _ = self.step(p, s)
             except ContinuationError:
                 break
-            m = r.orbit.validity.margin
+            m = checked(r.orbit).margin
             if m > 0:
                 lo, m_lo = s, m
                 best = r.orbit
             else:
                 hi, m_hi = s, m
-                best = r.orbit if abs(m) < abs(best.validity.margin) or best.validity.margin > 0 else best
+                best = r.orbit if abs(m) < abs(checked(best).margin) or checked(best).margin > 0 else best
             if abs(m) < edge_tol:
                 return r.orbit
         return best
@@ -458,7 +470,7 @@ def lift_off_energy(family: ModeFamily, checker: ValidityChecker, edge_tol: floa
     zero (to edge_tol of a foot's static share, the edge's tolerance), interpolated between
     orbits; None if it never does."""
     e = family.energies
-    n = np.array([o.validity.normal_force_min for o in family.orbits]) - edge_tol * checker.share
+    n = np.array([checked(o).normal_force_min for o in family.orbits]) - edge_tol * checker.share
     below = np.nonzero(n <= 0)[0]
     if not len(below):
         return None
@@ -478,7 +490,7 @@ def mode_amplitude(solver: BrakeOrbitSolver, mode_index: int, poses: np.ndarray)
     return 0.5 * float(d.max() - d.min())
 
 
-def motion_direction(model: PinnedTrunkModel, x) -> np.ndarray:
+def motion_direction(model: PinnedTrunkModel, x: np.ndarray) -> np.ndarray:
     """Unit joint-space direction of the motion that starts from rest at x: the trunk's
     acceleration M_x^-1 (-grad V) mapped through the leg kinematics (at rest qdd = J_ik xdd)."""
     xdd = np.linalg.solve(model.mass_matrix(x), -model.gradient(x))
