@@ -1,6 +1,8 @@
 """Byte-exact PDO layouts, unit scaling, and the CAN bus-load budget."""
 import math
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from ebert_control import config
@@ -93,3 +95,54 @@ def test_one_bus_per_leg_fits_and_one_bus_for_all_is_refused():
     settings = config.load("bridge")
     settings["can"]["fd"] = True
     assert all(ld.load < classic for ld in check_bus_load(settings))
+
+
+# the CiA 402 objects and CoE mapping entries of each process image, stated here
+MAPPINGS = {
+    "RPDO1": (0x607A0020,),
+    "RPDO2": (0x60400010, 0x60600008),
+    "TPDO1": (0x60640020, 0x606C0020),
+    "TPDO2": (0x60410010, 0x60610008, 0x603F0010, 0x60770010),
+    "RxPDO": (0x60400010, 0x607A0020, 0x60FF0020, 0x60710010, 0x60600008),
+    "TxPDO": (0x60410010, 0x60640020, 0x606C0020, 0x60770010, 0x60610008, 0x603F0010),
+}
+
+
+def test_each_process_image_table_gives_its_mapping_struct_and_dtype():
+    from ebert_control.drives import ethercat
+
+    assert {i.name: i.mapping for i in pdo.PROCESS_IMAGES} == MAPPINGS
+    for image in pdo.PROCESS_IMAGES:
+        assert image.size == sum(m & 0xFF for m in MAPPINGS[image.name]) // 8
+        assert image.dtype.itemsize == image.struct.size == image.size
+    assert [p.mapping for p in pdo.CAN_PDOS] == [MAPPINGS[n] for n in ("RPDO1", "RPDO2", "TPDO1", "TPDO2")]
+    assert ethercat.RXPDO_ENTRIES == MAPPINGS["RxPDO"] and ethercat.TXPDO_ENTRIES == MAPPINGS["TxPDO"]
+
+
+def test_the_hot_paths_record_dtype_and_the_struct_agree_over_random_images():
+    """The EtherCAT master reads and writes images through the record dtype; the emulators and
+    the CAN master through the struct: both from one table, the same bytes."""
+    rng = np.random.default_rng(5)
+    for image in (pdo.ECAT_RX_IMAGE, pdo.ECAT_TX_IMAGE, pdo.TPDO2_IMAGE):
+        for _ in range(200):
+            values = []
+            for e in image.entries:
+                info = np.iinfo(np.dtype(pdo._NUMPY[e.code]))
+                values.append(int(rng.integers(info.min, info.max, endpoint=True)))
+            packed = image.struct.pack(*values)
+            rec = np.frombuffer(packed, dtype=image.dtype)[0]
+            assert [int(rec[e.name]) for e in image.entries] == values
+            out = np.zeros(1, dtype=image.dtype)
+            for e, v in zip(image.entries, values, strict=True):
+                out[e.name] = v
+            assert out.tobytes() == packed
+
+
+def test_the_docs_tables_are_the_generators_output():
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parent.parent
+    proc = subprocess.run([sys.executable, str(root / "tools" / "pdo_tables.py"), "--check"], capture_output=True,
+                          text=True)
+    assert proc.returncode == 0, proc.stderr

@@ -50,8 +50,8 @@ from . import cia402, pdo
 from .cia402 import State
 from .interface import DriveError, DriveInterface, Feedback
 
-RXPDO_ENTRIES = (0x60400010, 0x607A0020, 0x60FF0020, 0x60710010, 0x60600008)
-TXPDO_ENTRIES = (0x60410010, 0x60640020, 0x606C0020, 0x60770010, 0x60610008, 0x603F0010)
+RXPDO_ENTRIES = pdo.ECAT_RX_IMAGE.mapping
+TXPDO_ENTRIES = pdo.ECAT_TX_IMAGE.mapping
 
 REG_WD_DIV = 0x0400
 REG_WD_SM = 0x0420
@@ -87,12 +87,9 @@ OP_TIMEOUT = 1.0          # s from the OP request to every slave in OP
 CONFIG_PATIENCE = 0.5     # s an unanswered configuration access is repeated
 REGISTER_TIMEOUT_US = 20_000   # per register access during configuration (SOEM's EC_TIMEOUTSAFE)
 _STATE_OF: dict = {}      # statusword -> CiA 402 state, filled as words are seen
-# The process images of drives/pdo.py (ECAT_RX, ECAT_TX) as packed numpy records
-_RX_DTYPE = np.dtype([("controlword", "<u2"), ("position", "<i4"), ("velocity", "<i4"), ("torque", "<i2"),
-                      ("mode", "i1")])
-_TX_DTYPE = np.dtype([("statusword", "<u2"), ("position", "<i4"), ("velocity", "<i4"), ("torque", "<i2"),
-                      ("mode", "i1"), ("error_code", "<u2")])
-assert _RX_DTYPE.itemsize == pdo.ECAT_RX.size and _TX_DTYPE.itemsize == pdo.ECAT_TX.size
+# the process images as packed numpy records (drives/pdo.py's tables)
+_RX_DTYPE = pdo.ECAT_RX_IMAGE.dtype
+_TX_DTYPE = pdo.ECAT_TX_IMAGE.dtype
 
 
 def state_name(state: int) -> str:

@@ -1,5 +1,7 @@
 """Process data layouts (byte-exact, little endian as CANopen and CoE require), unit
-scaling, and the CAN bus-load budget.
+scaling, and the CAN bus-load budget. Each PDO is one ProcessImage table below; the structs,
+the EtherCAT master's record dtypes, the mapping entries written to the drives and the tables
+in docs/interfaces.md (tools/pdo_tables.py) are derived from it.
 
 CANopen (classic CAN, 8 bytes a frame), per drive; every object at its CiA 402 length:
   RPDO1 cyclic, on SYNC:  0x607A target position int32 counts                    (4 bytes)
@@ -25,6 +27,8 @@ import math
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass
+
+import numpy as np
 
 # ---- scaling -----------------------------------------------------------------------------
 COUNTS_PER_RAD = 16384 / (2 * math.pi)     # 14-bit encoder on the joint's motor side
@@ -53,17 +57,89 @@ def raw_to_torque(raw: int) -> float:
     return raw * RATED_TORQUE / 1000.0
 
 
-# ---- CANopen PDOs ----------------------------------------------------------------------------
-RPDO1 = struct.Struct("<i")
-RPDO2 = struct.Struct("<Hb")
-TPDO1 = struct.Struct("<ii")
-TPDO2 = struct.Struct("<HbHh")
+# ---- process images: one table per PDO, everything else derived ------------------------------
+_NUMPY = {"H": "<u2", "h": "<i2", "I": "<u4", "i": "<i4", "B": "u1", "b": "i1"}
+_TYPE_NAME = {"H": "uint16", "h": "int16", "I": "uint32", "i": "int32", "B": "uint8", "b": "int8"}
 
-# Mapping entries (index << 16 | subindex << 8 | bit length), as written to 0x16xx / 0x1Axx.
-RPDO1_MAPPING = (0x607A0020,)
-RPDO2_MAPPING = (0x60400010, 0x60600008)
-TPDO1_MAPPING = (0x60640020, 0x606C0020)
-TPDO2_MAPPING = (0x60410010, 0x60610008, 0x603F0010, 0x60770010)
+
+@dataclass(frozen=True)
+class Entry:
+    """One object of a process image: the name the code uses, the CiA 402 object, its type
+    (a struct code) and what it carries."""
+
+    name: str
+    index: int
+    sub: int
+    code: str
+    what: str
+
+    @property
+    def bits(self) -> int:
+        return struct.calcsize("<" + self.code) * 8
+
+    @property
+    def mapping(self) -> int:
+        """The PDO mapping entry written to 0x16xx / 0x1Axx: index << 16 | subindex << 8 | bit length."""
+        return self.index << 16 | self.sub << 8 | self.bits
+
+
+class ProcessImage:
+    """A PDO's objects in order, and what follows from them: the struct that packs and unpacks
+    one image (every scalar path), the numpy record dtype of it (the vectorised EtherCAT path),
+    the mapping entries the master writes, and the rows of the docs table
+    (tools/pdo_tables.py)."""
+
+    def __init__(self, name: str, entries: tuple[Entry, ...]):
+        self.name = name
+        self.entries = entries
+        self.struct = struct.Struct("<" + "".join(e.code for e in entries))
+        self.dtype = np.dtype([(e.name, _NUMPY[e.code]) for e in entries])
+        self.mapping = tuple(e.mapping for e in entries)
+        self.size = self.struct.size
+        assert self.dtype.itemsize == self.size
+
+    def rows(self) -> list[tuple[str, str, str, str, str]]:
+        """(byte offset, object, type, field, what) per entry."""
+        out, off = [], 0
+        for e in self.entries:
+            out.append((str(off), f"0x{e.index:04X}:{e.sub:02X}", _TYPE_NAME[e.code], e.name, e.what))
+            off += e.bits // 8
+        return out
+
+
+_TARGET_POSITION = Entry("position", 0x607A, 0, "i", "target position, counts")
+_CONTROLWORD = Entry("controlword", 0x6040, 0, "H", "controlword")
+_MODE = Entry("mode", 0x6060, 0, "b", "modes of operation (8: CSP)")
+_POSITION_ACTUAL = Entry("position", 0x6064, 0, "i", "position actual, counts")
+_VELOCITY_ACTUAL = Entry("velocity", 0x606C, 0, "i", "velocity actual, urad/s")
+_STATUSWORD = Entry("statusword", 0x6041, 0, "H", "statusword")
+_MODE_DISPLAY = Entry("mode", 0x6061, 0, "b", "modes of operation display")
+_ERROR_CODE = Entry("error_code", 0x603F, 0, "H", "error code")
+_TORQUE_ACTUAL = Entry("torque", 0x6077, 0, "h", "torque actual, per mille of the rated torque")
+
+# CANopen (classic CAN: at most 8 bytes a PDO)
+RPDO1_IMAGE = ProcessImage("RPDO1", (_TARGET_POSITION,))
+RPDO2_IMAGE = ProcessImage("RPDO2", (_CONTROLWORD, _MODE))
+TPDO1_IMAGE = ProcessImage("TPDO1", (_POSITION_ACTUAL, _VELOCITY_ACTUAL))
+TPDO2_IMAGE = ProcessImage("TPDO2", (_STATUSWORD, _MODE_DISPLAY, _ERROR_CODE, _TORQUE_ACTUAL))
+# EtherCAT (CoE): one PDO each way with everything in it
+ECAT_RX_IMAGE = ProcessImage("RxPDO", (_CONTROLWORD, _TARGET_POSITION,
+                                       Entry("velocity", 0x60FF, 0, "i", "target velocity (offset), urad/s: 0"),
+                                       Entry("torque", 0x6071, 0, "h", "target torque (offset), per mille: 0"),
+                                       _MODE))
+ECAT_TX_IMAGE = ProcessImage("TxPDO", (_STATUSWORD, _POSITION_ACTUAL, _VELOCITY_ACTUAL, _TORQUE_ACTUAL,
+                                       _MODE_DISPLAY, _ERROR_CODE))
+PROCESS_IMAGES = (RPDO1_IMAGE, RPDO2_IMAGE, TPDO1_IMAGE, TPDO2_IMAGE, ECAT_RX_IMAGE, ECAT_TX_IMAGE)
+
+RPDO1 = RPDO1_IMAGE.struct
+RPDO2 = RPDO2_IMAGE.struct
+TPDO1 = TPDO1_IMAGE.struct
+TPDO2 = TPDO2_IMAGE.struct
+
+RPDO1_MAPPING = RPDO1_IMAGE.mapping
+RPDO2_MAPPING = RPDO2_IMAGE.mapping
+TPDO1_MAPPING = TPDO1_IMAGE.mapping
+TPDO2_MAPPING = TPDO2_IMAGE.mapping
 
 TRANSMISSION_SYNC = 1          # acyclic/cyclic synchronous: every SYNC
 TRANSMISSION_EVENT = 0xFF      # event driven (device profile): on change, and on the event timer
@@ -143,8 +219,8 @@ def unpack_tpdo2(data: bytes) -> tuple[int, int, int, float]:
 
 
 # ---- EtherCAT process image -------------------------------------------------------------------
-ECAT_RX = struct.Struct("<HiihB")    # B: modes of operation is int8; values 8..10 fit either way
-ECAT_TX = struct.Struct("<HiihbH")
+ECAT_RX = ECAT_RX_IMAGE.struct
+ECAT_TX = ECAT_TX_IMAGE.struct
 
 
 def pack_ecat_rx(controlword: int, theta: float, velocity: float, torque: float, operation_mode: int) -> bytes:
