@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from ebert_control import config
-from ebert_control.bridge.core import check_bus_load
 from ebert_control.drives import pdo
+from ebert_control.drives.canopen import check_bus_load
 from ebert_control.schema import ConfigError
 
 

@@ -623,23 +623,3 @@ class Bridge:
             self.events.append(f"error: {self.error}")
         self._shutdown_ok = not powered
         return self._shutdown_ok
-
-
-def check_bus_load(settings: dict, source: str = "bridge.yaml") -> list:
-    """Bus load of every CAN bus from the PDO map; refuses a configuration above max_bus_load."""
-    from ..drives.pdo import cyclic_bus_load
-    from ..schema import ConfigError
-
-    cfg = settings["can"]
-    loads = []
-    for k, bus in enumerate(cfg["buses"]):
-        load = cyclic_bus_load(bus["channel"], 3 * len(bus["legs"]), cfg["bitrate"], settings["rate_hz"],
-                               cfg["fd"], cfg["data_bitrate"], 1000.0 / cfg["heartbeat_producer_ms"],
-                               1000.0 / cfg["master_heartbeat_ms"])
-        if load.load > cfg["max_bus_load"]:
-            raise ConfigError(source, f"can.buses[{k}]",
-                              f"bus {bus['channel']} with {load.drives} drives at {settings['rate_hz']:g} Hz needs "
-                              f"{load.load:.0%} of {cfg['bitrate']} bit/s, above the {cfg['max_bus_load']:.0%} limit: "
-                              "use one bus per leg or CAN FD")
-        loads.append(load)
-    return loads

@@ -128,7 +128,7 @@ def cmd_linear(args) -> int:
 
 # ---- nnm -----------------------------------------------------------------------------------
 
-def _solve_mode(robot_path, posture: str, mode_index: int, n_energies: int, amplitude: float | None, samples: int,
+def solve_mode(robot_path, posture: str, mode_index: int, n_energies: int, amplitude: float | None, samples: int,
                 max_steps: int = 80, feet: str = "lift", rtol: float = 1e-11):
     """One mode's family (runs in a worker process): to the edge of validity by arclength
     continuation, or (amplitude given) at n_energies levels up to that linear amplitude."""
@@ -214,7 +214,7 @@ PCA_SCALING = ("positions with rotations x the trunk's radius of gyration about 
 
 
 def _solve_job(job):
-    return _solve_mode(*job)
+    return solve_mode(*job)
 
 
 def nnm_run_id(args) -> str:

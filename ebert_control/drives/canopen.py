@@ -35,6 +35,7 @@ import numpy as np
 from canopen.sdo.exceptions import SdoError as _LibrarySdoError
 
 from ..robot import JOINT_NAMES, N_JOINTS
+from ..schema import ConfigError
 from . import cia402, drive_config, pdo
 from .cia402 import State, settled
 from .interface import DriveError, DriveInterface, Feedback
@@ -111,6 +112,23 @@ def assign_nodes(buses_cfg: list[dict], node_id_base: int, legs=("fr", "fl", "hr
     return out
 
 
+def check_bus_load(settings: dict, source: str = "bridge.yaml") -> list:
+    """Bus load of every CAN bus from the PDO map; refuses a configuration above max_bus_load."""
+    cfg = settings["can"]
+    loads = []
+    for k, bus in enumerate(cfg["buses"]):
+        load = pdo.cyclic_bus_load(bus["channel"], 3 * len(bus["legs"]), cfg["bitrate"], settings["rate_hz"],
+                               cfg["fd"], cfg["data_bitrate"], 1000.0 / cfg["heartbeat_producer_ms"],
+                               1000.0 / cfg["master_heartbeat_ms"])
+        if load.load > cfg["max_bus_load"]:
+            raise ConfigError(source, f"can.buses[{k}]",
+                              f"bus {bus['channel']} with {load.drives} drives at {settings['rate_hz']:g} Hz needs "
+                              f"{load.load:.0%} of {cfg['bitrate']} bit/s, above the {cfg['max_bus_load']:.0%} limit: "
+                              "use one bus per leg or CAN FD")
+        loads.append(load)
+    return loads
+
+
 class CanOpenMaster(DriveInterface):
     def __init__(self, buses: list[can.BusABC], assignment: list[tuple[int, int, int]], rate_hz: float = 1000.0,
                  heartbeat_timeout: float = 0.1, feedback_timeout: float = 0.0008,
@@ -151,8 +169,6 @@ class CanOpenMaster(DriveInterface):
         """The master of bridge.yaml's `can` section: its bus load checked (check_bus_load), the
         nodes assigned per bus, a python-can bus opened per `can.buses` entry unless `buses`
         are given (a loopback's), the drives not yet configured."""
-        from ..bridge.core import check_bus_load
-
         check_bus_load(settings)
         cfg = settings["can"]
         if buses is None:

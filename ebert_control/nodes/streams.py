@@ -142,6 +142,12 @@ def _local_topic(node, topic_name: str, msg_type) -> _LocalTopic:
     return entry
 
 
+def stream_callbacks(node) -> list:
+    """The node's in-process stream subscriptions: (topic entry, callback) pairs (a benchmark
+    wraps them to time them)."""
+    return list(_REGISTERED.get(id(node), []))
+
+
 def release_streams(node) -> None:
     """Take the node's in-process subscriptions off their topics (before destroy_node)."""
     for entry, callback in _REGISTERED.pop(id(node), []):

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ebert_control.bridge.core import Bridge, check_bus_load
-from ebert_control.drives.canopen import CanOpenMaster, CanSettings, assign_nodes
+from ebert_control.bridge.core import Bridge
+from ebert_control.drives.canopen import CanOpenMaster, CanSettings, assign_nodes, check_bus_load
 from ebert_control.drives.transports import open_board
 from ebert_control.robot import Robot
 

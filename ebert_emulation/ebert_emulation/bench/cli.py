@@ -27,7 +27,7 @@ from ebert_control.robot import N_JOINTS
 def bench_modes(args) -> dict:
     from concurrent.futures import ProcessPoolExecutor
 
-    from ebert_control.cli.modes import _solve_mode
+    from ebert_control.cli.modes import solve_mode
     from ebert_control.model.conservative import PinnedTrunkModel
     from ebert_control.modes import nnm
     from ebert_control.modes.linear import analyse
@@ -51,7 +51,7 @@ def bench_modes(args) -> dict:
 
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        list(pool.map(_solve_mode, [None] * 6, ["standing"] * 6, range(1, 7), [args.energies] * 6,
+        list(pool.map(solve_mode, [None] * 6, ["standing"] * 6, range(1, 7), [args.energies] * 6,
                       [0.02] * 6, [200] * 6))
     t_nnm = time.perf_counter() - t0
     return {"linear_analysis_s": t_linear, "nnm_6_modes_s": t_nnm, "energies_per_mode": args.energies,
@@ -406,58 +406,6 @@ def cmd_recorder(args) -> int:
     return 0
 
 
-class PartTimer:
-    """CPU time of the executor thread by part of the composed graph, exclusive of the parts a
-    part calls (in-process delivery runs the next node inside the publishing callback).
-
-    Each wrapped callback costs two thread-CPU clock reads (about 1 us)."""
-
-    PARTS = ("bridge", "sea_torque", "imu_fusion", "tau_z", "controller")
-
-    def __init__(self):
-        self.ns = dict.fromkeys(self.PARTS, 0)
-        self._stack: list[int] = []
-        self._undo: list = []
-
-    def wrap(self, part: str, fn):
-        clock, stack, ns = time.thread_time_ns, self._stack, self.ns
-
-        def timed(*args):
-            t0 = clock()
-            stack.append(0)
-            try:
-                return fn(*args)
-            finally:
-                inner = stack.pop()
-                dt = clock() - t0
-                ns[part] += dt - inner
-                if stack:
-                    stack[-1] += dt
-        return timed
-
-    def instrument(self, node, part: str, period_ns: float | None = None) -> None:
-        """The node's in-process stream callbacks, and its timer of `period_ns` (the bridge's cycle)."""
-        from ebert_control.nodes.streams import _REGISTERED
-
-        for entry, callback in _REGISTERED.get(id(node), []):
-            k = entry.callbacks.index(callback)
-            entry.callbacks[k] = self.wrap(part, callback)
-            self._undo.append((entry, k, callback))
-        if period_ns is not None:
-            for t in node.timers:
-                if abs(t.timer_period_ns - period_ns) < 1:
-                    t.callback = self.wrap(part, t.callback)
-
-    def reset(self) -> None:
-        for k in self.ns:
-            self.ns[k] = 0
-
-    def restore(self) -> None:
-        for entry, k, callback in self._undo:
-            entry.callbacks[k] = callback
-        self._undo.clear()
-
-
 def _loop_setup(name: str, duration: float) -> dict:
     """bridge -> sea_torque -> imu_fusion -> tau_z -> controller -> bridge on the loopback fake.
 
@@ -504,6 +452,8 @@ def _loop_setup(name: str, duration: float) -> dict:
         bridge, nodes = graph.nodes[0], graph.nodes[1:]
         procs = graph.processes
         if name in ("composed", "composed_ethercat"):
+            from .timing import PartTimer
+
             timer = PartTimer()
             timer.instrument(bridge, "bridge", 1e9 / bridge.settings["rate_hz"])
             for n, s in zip(nodes, specs[1:], strict=True):

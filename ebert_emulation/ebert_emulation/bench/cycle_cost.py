@@ -173,7 +173,7 @@ def _child(argv) -> int:
     from ebert_control.bringup.graph import Graph, chain_specs, in_process
     from ebert_control.nodes.startup import freeze_heap
 
-    from .cli import PartTimer
+    from .timing import PartTimer
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     specs = in_process(chain_specs(mode=3, posture="standing", profile="sim"))

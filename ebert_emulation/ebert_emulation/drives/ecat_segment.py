@@ -226,7 +226,7 @@ def serve(args) -> int:
 
 
 def _command(seg, wire: _Wire, cmd: dict) -> dict:
-    from .ecat_slaves import AL_STATES, _al_name
+    from .ecat_slaves import AL_STATES, al_name
 
     kind = cmd.get("cmd")
     if kind == "status":
@@ -239,7 +239,7 @@ def _command(seg, wire: _Wire, cmd: dict) -> dict:
         return {"ok": kind, "id": cmd.get("id")}
     slave = seg.slaves[int(cmd["slave"])]
     if kind == "al_fault":                           # the slave leaves its state by itself
-        state = {_al_name(s): s for s in AL_STATES}[cmd.get("state", "SAFE-OP")]
+        state = {al_name(s): s for s in AL_STATES}[cmd.get("state", "SAFE-OP")]
         slave.fault(state, int(cmd.get("code", 0)), "application")
     elif kind == "pd_fault":                         # the slave stops taking part in process data
         slave.pd_fault = bool(cmd.get("on", True))

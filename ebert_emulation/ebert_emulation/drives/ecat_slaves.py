@@ -416,7 +416,7 @@ class Slave:
             self.mbx_pending.clear()
             self.mbx_last_counter = 0
         self._write_al()
-        self.events.append(f"slave {self.pos}: {_al_name(was)} -> {_al_name(state)} ({why})")
+        self.events.append(f"slave {self.pos}: {al_name(was)} -> {al_name(state)} ({why})")
 
     def fault(self, state: int, code: int, why: str) -> None:
         """The slave leaves its state by itself (watchdog, application error)."""
@@ -638,7 +638,7 @@ class Slave:
         return t * (div + 2) * 40e-9 if act & 1 and ctrl & 0x40 else 0.0
 
 
-def _al_name(state: int) -> str:
+def al_name(state: int) -> str:
     return {AL_INIT: "INIT", AL_PREOP: "PRE-OP", AL_BOOT: "BOOT", AL_SAFEOP: "SAFE-OP", AL_OP: "OP"}.get(state & 0x0F,
                                                                                                    f"0x{state:X}")
 
@@ -852,7 +852,7 @@ class Segment:
         out = []
         for s in self.slaves:
             d = s.drive
-            out.append({"pos": s.pos, "al_state": _al_name(s.al_state), "al_error": s.al_error,
+            out.append({"pos": s.pos, "al_state": al_name(s.al_state), "al_error": s.al_error,
                         "al_code": s.al_code, "drive": d.sm.state.value, "mode": d.operation_mode,
                         "theta": float(self.drives.theta[d.joint]), "thetad": float(self.drives.thetad[d.joint]),
                         "watchdog_ms": s.watchdog_time() * 1e3, "watchdog_expiries": s.watchdog_expiries,
