@@ -26,8 +26,10 @@ from __future__ import annotations
 import logging
 import struct
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
+from typing import Any
 
 import can
 import canopen as co
@@ -68,7 +70,7 @@ class CanSettings:
     sdo_timeout: float = 0.3
 
     @classmethod
-    def from_settings(cls, settings: dict, config_root=None) -> CanSettings:
+    def from_settings(cls, settings: dict, config_root: Any = None) -> CanSettings:
         c = settings["can"]
         return cls(drive_config.from_settings(settings, config_root), c["master_node_id"],
                    c["master_heartbeat_ms"], c["heartbeat_producer_ms"], c["consumer_heartbeat_ms"],
@@ -97,7 +99,8 @@ class DriveSlot:
         return f"drive {JOINT_NAMES[self.joint]} (node {self.node_id})"
 
 
-def assign_nodes(buses_cfg: list[dict], node_id_base: int, legs=("fr", "fl", "hr", "hl")) -> list[tuple[int, int, int]]:
+def assign_nodes(buses_cfg: list[dict], node_id_base: int,
+                 legs: tuple[str, ...] = ("fr", "fl", "hr", "hl")) -> list[tuple[int, int, int]]:
     """(bus index, node id, joint index) for every joint from the bridge's bus list."""
     seen, out = set(), []
     for b, bus in enumerate(buses_cfg):
@@ -129,12 +132,17 @@ def check_bus_load(settings: dict, source: str = "bridge.yaml") -> list:
     return loads
 
 
+def _done(pending: list[int], bus: int) -> bool:
+    """Every TPDO1 this bus owes this cycle has come."""
+    return pending[bus] <= 0
+
+
 class CanOpenMaster(DriveInterface):
-    def __init__(self, buses: list[can.BusABC], assignment: list[tuple[int, int, int]], rate_hz: float = 1000.0,
+    def __init__(self, buses: Sequence[can.BusABC], assignment: list[tuple[int, int, int]], rate_hz: float = 1000.0,
                  heartbeat_timeout: float = 0.1, feedback_timeout: float = 0.0008,
-                 after_send: Callable[[], None] | None = None, clock=time.monotonic,
+                 after_send: Callable[[], None] | None = None, clock: Callable[[], float] = time.monotonic,
                  settings: CanSettings | None = None):
-        self.buses = buses
+        self.buses = list(buses)
         self.slots = [DriveSlot(node, joint, b) for b, node, joint in assignment]
         self.by_node = [{s.node_id: s for s in self.slots if s.bus == b} for b in range(len(buses))]
         self.rate_hz = rate_hz
@@ -163,9 +171,9 @@ class CanOpenMaster(DriveInterface):
         self.master_heartbeats = 0
 
     @classmethod
-    def from_settings(cls, settings: dict, robot=None, *, buses: list[can.BusABC] | None = None,
-                      after_send: Callable[[], None] | None = None, clock=time.monotonic,
-                      **options) -> CanOpenMaster:
+    def from_settings(cls, settings: dict, robot: Any = None, *, buses: Sequence[can.BusABC] | None = None,
+                      after_send: Callable[[], None] | None = None, clock: Callable[[], float] = time.monotonic,
+                      **options: Any) -> CanOpenMaster:
         """The master of bridge.yaml's `can` section: its bus load checked (check_bus_load), the
         nodes assigned per bus, a python-can bus opened per `can.buses` entry unless `buses`
         are given (a loopback's), the drives not yet configured."""
@@ -182,14 +190,16 @@ class CanOpenMaster(DriveInterface):
     # ---- low level -----------------------------------------------------------------------
     def _send(self, bus: int, cob_id: int, data: bytes) -> None:
         msg = self._msg
-        msg.arbitration_id, msg.data, msg.dlc = cob_id, data, len(data)
+        msg.arbitration_id, msg.dlc = cob_id, len(data)
+        msg.data = data                     # type: ignore[assignment]  # python-can takes bytes as they are
         try:
             self.buses[bus].send(msg)       # python-can copies the frame: one Message object suffices
         except can.CanError as exc:
             raise DriveError(f"CAN bus {self.buses[bus].channel_info}: send failed (bus-off?): {exc}") from exc
         self.frames_sent += 1
 
-    def _drain(self, bus: int, handler, until: Callable[[], bool] | None = None, timeout: float = 0.0) -> None:
+    def _drain(self, bus: int, handler: Callable[[int, can.Message], None], until: Callable[[], bool] | None = None,
+               timeout: float = 0.0) -> None:
         deadline = self.clock() + timeout
         b = self.buses[bus]
         while True:
@@ -275,6 +285,7 @@ class CanOpenMaster(DriveInterface):
         networks = []
         try:
             for bus in self.buses:
+                net: co.Network
                 if self.after_send is not None:
                     net = _InProcessNetwork(bus, self.after_send)
                 else:
@@ -322,7 +333,7 @@ class CanOpenMaster(DriveInterface):
                             f"{SDO_ATTEMPTS} attempts; drive absent or not answering?)")
         return SdoError(f"{slot.name}: SDO {what} {where}: {type(exc).__name__}: {exc}")
 
-    def _read(self, slot: DriveSlot, node, index: int, sub: int = 0):
+    def _read(self, slot: DriveSlot, node: co.RemoteNode, index: int, sub: int = 0) -> Any:
         var = drive_config.variable(node.object_dictionary, index, sub, slot.name)
         try:
             data = node.sdo.upload(index, sub)
@@ -333,7 +344,8 @@ class CanOpenMaster(DriveInterface):
                            f"the object has {len(var) // 8}")
         return var.decode_raw(data)
 
-    def _write(self, slot: DriveSlot, node, index: int, sub: int, value, verify: bool = True) -> None:
+    def _write(self, slot: DriveSlot, node: co.RemoteNode, index: int, sub: int, value: Any,
+               verify: bool = True) -> None:
         var = drive_config.variable(node.object_dictionary, index, sub, slot.name)
         try:
             data = var.encode_raw(value)
@@ -350,7 +362,7 @@ class CanOpenMaster(DriveInterface):
                 raise DriveError(f"{slot.name}: 0x{index:04X}:{sub:02X} ({var.name}) reads back "
                                  f"{back!r} after writing {value!r}")
 
-    def _configure_drive(self, slot: DriveSlot, node) -> None:
+    def _configure_drive(self, slot: DriveSlot, node: co.RemoteNode) -> None:
         cfg = self.settings
         od = node.object_dictionary
         dev = self._read(slot, node, cia402.OD_DEVICE_TYPE)
@@ -396,12 +408,12 @@ class CanOpenMaster(DriveInterface):
             raise DriveError(f"{slot.name}: 0x6041: {exc}") from None
         self._feedback.statusword[slot.joint] = slot.statusword
 
-    def _disable_pdo(self, slot: DriveSlot, node, comm_index: int) -> None:
+    def _disable_pdo(self, slot: DriveSlot, node: co.RemoteNode, comm_index: int) -> None:
         cob = self._read(slot, node, comm_index, 1)
         if not cob & pdo.COB_ID_INVALID:
             self._write(slot, node, comm_index, 1, cob | pdo.COB_ID_INVALID)
 
-    def _write_pdo(self, slot: DriveSlot, node, plan: pdo.PdoPlan) -> None:
+    def _write_pdo(self, slot: DriveSlot, node: co.RemoteNode, plan: pdo.PdoPlan) -> None:
         """CiA 301 PDO set-up: invalidate, clear the mapping, map, count, type, validate; verified."""
         comm, mapi = plan.comm_index, plan.map_index
         self._disable_pdo(slot, node, comm)
@@ -411,7 +423,7 @@ class CanOpenMaster(DriveInterface):
         self._write(slot, node, mapi, 0, len(plan.mapping))
         self._write(slot, node, comm, 2, plan.transmission_type)
         if not plan.receive:
-            comm_obj = node.object_dictionary[comm]
+            comm_obj: Any = node.object_dictionary[comm]          # a record: its subindices
             if 3 in comm_obj:
                 self._write(slot, node, comm, 3, 0)                     # no inhibit time
             if 5 in comm_obj:
@@ -426,13 +438,14 @@ class CanOpenMaster(DriveInterface):
             raise DriveError(f"{slot.name}: {plan.name} mapping 0x{mapi:04X} reads back "
                              f"{[hex(m) for m in mapped]}, written {[hex(m) for m in plan.mapping]}")
 
-    def _write_consumer_heartbeat(self, slot: DriveSlot, node) -> None:
+    def _write_consumer_heartbeat(self, slot: DriveSlot, node: co.RemoteNode) -> None:
         od = node.object_dictionary
         if drive_config.OD_CONSUMER_HEARTBEAT not in od:
             raise DriveError(f"{slot.name}: the EDS has no consumer heartbeat 0x1016: the drive could "
                              "not stop on a dead master; refused")
         master = self.settings.master_node_id
-        subs = [s for s in od[drive_config.OD_CONSUMER_HEARTBEAT] if s != 0]
+        heartbeats: Any = od[drive_config.OD_CONSUMER_HEARTBEAT]        # an array: its subindices
+        subs = [s for s in heartbeats if s != 0]
         free = None
         for sub in subs:
             entry = self._read(slot, node, drive_config.OD_CONSUMER_HEARTBEAT, sub)
@@ -489,7 +502,7 @@ class CanOpenMaster(DriveInterface):
             self.after_send()
         pending = self._pending
         for b in range(len(self.buses)):
-            self._drain(b, self._handle, until=lambda b=b: pending[b] <= 0, timeout=self.feedback_timeout)
+            self._drain(b, self._handle, until=partial(_done, pending, b), timeout=self.feedback_timeout)
         fresh = [r is not None for r in raw]
         fb.fresh[:] = fresh
         if all(fresh):
@@ -539,12 +552,14 @@ class _InProcessNetwork(co.Network):
         super().__init__(bus)
         self._turn = turn
 
-    def connect(self, *args, **kwargs):
+    def connect(self, *args: Any, **kwargs: Any) -> _InProcessNetwork:
         return self
 
     def send_message(self, can_id: int, data: bytes, remote: bool = False) -> None:
         super().send_message(can_id, data, remote)
         self._turn()
-        while (msg := self.bus.recv(timeout=0.0)) is not None:
+        bus = self.bus
+        assert bus is not None                    # given at construction
+        while (msg := bus.recv(timeout=0.0)) is not None:
             if not msg.is_error_frame:
                 self.notify(msg.arbitration_id, msg.data, msg.timestamp)

@@ -42,6 +42,8 @@ import os
 import socket
 import struct
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -108,7 +110,7 @@ class _NetNs:
     def __init__(self, name: str):
         self.name = name
 
-    def __enter__(self):
+    def __enter__(self) -> _NetNs:
         libc = ctypes.CDLL(None, use_errno=True)
         self._setns = libc.setns
         try:
@@ -125,7 +127,7 @@ class _NetNs:
             os.close(target)
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         ok = self._setns(self._own, _CLONE_NEWNET) == 0
         os.close(self._own)
         if not ok:
@@ -133,14 +135,16 @@ class _NetNs:
 
 
 class EtherCatMaster(DriveInterface):
-    def __init__(self, ifname: str, expected_slaves: int = N_JOINTS, wkc_misses: int = 3, pysoem_module=None,
+    def __init__(self, ifname: str, expected_slaves: int = N_JOINTS, wkc_misses: int = 3, pysoem_module: Any = None,
                  slave_joints: list[int] | None = None, timeout_us: int = 500, netns: str = "",
                  identity: dict | None = None, sm_watchdog: float = 0.05, abort_connection_option: int = 3,
                  quick_stop_option: int = 2, wkc_timeout: float = 0.0, state_check_period: float = 0.01,
-                 joint_names: list[str] | None = None, clock=time.monotonic):
+                 joint_names: list[str] | None = None, clock: Callable[[], float] = time.monotonic):
         if pysoem_module is None:
-            import pysoem as pysoem_module
-        self.soem = pysoem_module
+            import pysoem
+
+            pysoem_module = pysoem
+        self.soem: Any = pysoem_module
         self.ifname = ifname
         self.netns = netns
         self.expected_slaves = expected_slaves
@@ -155,11 +159,11 @@ class EtherCatMaster(DriveInterface):
         self.clock = clock
         self.slave_joints = list(range(expected_slaves)) if slave_joints is None else slave_joints
         self.joint_names = joint_names
-        self.master = None
+        self.master: Any = None                  # pysoem.Master once configure() runs
         self._misses = 0
         self._wkc_reported = False
         self._state_reported = False
-        self._op_requested = None
+        self._op_requested: float | None = None
         self._op_reached = False
         self._last_good = clock()
         self._next_state_check = 0.0
@@ -169,19 +173,19 @@ class EtherCatMaster(DriveInterface):
         self._feedback = Feedback()
         self._rx_order = np.asarray(self.slave_joints, dtype=np.int64)    # slave position -> joint
         self._in_joint_order = list(self.slave_joints) == list(range(len(self.slave_joints)))
-        self._sw_key = None
+        self._sw_key: bytes | None = None
         self._out = np.zeros(len(self.slave_joints), dtype=_RX_DTYPE)
         self._out["mode"] = int(cia402.OperationMode.CSP)
         self._config_error: DriveError | None = None      # the first slave's, collected in config_func
-        self._link = None
+        self._link: socket.socket | None = None
         self.configured_watchdog_s: list[float] = []
         self.config_repeats = 0                  # unanswered configuration accesses repeated
         self.config_restarts = 0                 # configurations started again for want of answers
         self.cycles = 0
 
     @classmethod
-    def from_settings(cls, settings: dict, robot=None, *, joint_names=None, pysoem_module=None,
-                      **options) -> EtherCatMaster:
+    def from_settings(cls, settings: dict, robot: Any = None, *, joint_names: list[str] | None = None,
+                      pysoem_module: Any = None, **options: Any) -> EtherCatMaster:
         """The master of bridge.yaml's `ethercat` section; joints named as the robot's unless
         `joint_names` are given."""
         cfg = settings["ethercat"]
@@ -204,7 +208,7 @@ class EtherCatMaster(DriveInterface):
         return f"EtherCAT slave {pos}{joint}{name}"
 
     # ---- configuration ----------------------------------------------------------------------------
-    def _patiently(self, access):
+    def _patiently(self, access: Callable[[], Any]) -> Any:
         """access(), repeated while it gets no answer (WkcError) for up to CONFIG_PATIENCE."""
         start = time.monotonic()
         while True:
@@ -223,7 +227,7 @@ class EtherCatMaster(DriveInterface):
         except Exception as exc:  # noqa: BLE001 - pysoem: SdoError (abort code), WkcError, MailboxError, PacketError
             raise _failure(exc)(f"{self._who(pos)}: SDO write 0x{index:04X}:{sub} failed: {_sdo_reason(exc)}") from None
 
-    def _sdo_read(self, pos: int, index: int, sub: int, fmt: str):
+    def _sdo_read(self, pos: int, index: int, sub: int, fmt: str) -> Any:
         try:
             raw = self._patiently(lambda: self.master.slaves[pos].sdo_read(index, sub))
         except Exception as exc:  # noqa: BLE001 - pysoem's errors, as for the write
@@ -249,7 +253,7 @@ class EtherCatMaster(DriveInterface):
                              f"does not match the configured vendor_id 0x{want['vendor_id']:08X} "
                              f"product_code 0x{want['product_code']:08X}: refused")
 
-    def _in_state(self, slave, state: int, request) -> bool:
+    def _in_state(self, slave: Any, state: int, request: Callable[[], None]) -> bool:
         """Whether `slave` (one, or the master for all) reaches `state`, requesting it again
         while it does not for up to CONFIG_PATIENCE: SOEM sends each state request once and
         does not look at its working counter, so a request lost on the wire is lost for good."""
@@ -265,7 +269,7 @@ class EtherCatMaster(DriveInterface):
         """PRE-OP configuration of one slave (SOEM calls it from config_map)."""
         slave = self.master.slaves[pos]
 
-        def preop():
+        def preop() -> None:
             slave.state = PREOP
             slave.write_state()
 
@@ -404,7 +408,7 @@ class EtherCatMaster(DriveInterface):
         if self._config_error is not None:
             raise self._config_error from None
 
-        def safeop():
+        def safeop() -> None:
             self.master.state = soem.SAFEOP_STATE
             self.master.write_state()
 
@@ -535,7 +539,7 @@ class EtherCatMaster(DriveInterface):
         self._send(targets, controlwords)
         return fb
 
-    def _send(self, targets, controlwords) -> None:
+    def _send(self, targets: np.ndarray, controlwords: np.ndarray) -> None:
         """Every slave's RxPDO (controlword, target position; velocity and torque offsets 0, CSP)
         built as one numpy record array, then the frame."""
         out = self._out

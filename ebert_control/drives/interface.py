@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -45,7 +46,7 @@ class DriveInterface(abc.ABC):
     board_port: str | None = None
 
     @classmethod
-    def from_settings(cls, settings: dict, robot: object = None, **options: object) -> DriveInterface:
+    def from_settings(cls, settings: dict, robot: Any = None, **options: Any) -> DriveInterface:
         """The transport from bridge.yaml's settings (its buses opened, its drives not yet
         configured); `options` are the transport's own (a loopback's plant and clock)."""
         raise NotImplementedError(f"{cls.__name__} is not built from settings")
