@@ -157,8 +157,9 @@ def test_encoded_bytes_read_back_with_rosbags(name):
 
 @pytest.mark.parametrize("name", list(_codecs()))
 def test_an_in_process_sample_decodes_to_what_its_bytes_decode_to(name):
-    """codec.local(*v) is decode(encode(*v)) without CDR: same values, arrays read-only copies,
-    bytes made once on demand; a codec of another layout takes it through the bytes."""
+    """codec.local(*v) is decode(encode(*v)) without CDR: the same values (scalars as the
+    publisher gave them), arrays read-only copies, bytes made once on demand; a codec of
+    another layout takes it through the bytes."""
     codec, values = _codecs()[name]
     for _ in range(5):
         v = values()
@@ -172,8 +173,6 @@ def test_an_in_process_sample_decodes_to_what_its_bytes_decode_to(name):
             np.testing.assert_array_equal(a, b)
             if isinstance(b, np.ndarray):
                 assert isinstance(a, np.ndarray) and not a.flags.writeable and a.dtype == b.dtype
-            else:
-                assert type(a) is type(b)
         if isinstance(v[2], np.ndarray):
             v[2][...] = 99.0                    # the publisher reusing its array does not reach the sample
             assert not np.any(got[2] == 99.0)

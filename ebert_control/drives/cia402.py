@@ -7,6 +7,7 @@ Statusword bits: 0 ready to switch on, 1 switched on, 2 operation enabled, 3 fau
 """
 from __future__ import annotations
 
+import functools
 from enum import Enum, IntEnum
 
 # Object dictionary entries used by the bridge.
@@ -211,6 +212,7 @@ class DriveStateMachine:
 _RESTING = (State.SWITCH_ON_DISABLED, State.NOT_READY_TO_SWITCH_ON, State.FAULT, State.FAULT_REACTION_ACTIVE)
 
 
+@functools.cache
 def settled(cw: int, state: State) -> bool:
     """Whether a drive in `state` is where controlword `cw` leads, so that sending `cw` again
     changes nothing: disable voltage in a disabled or fault state, quick stop in quick stop

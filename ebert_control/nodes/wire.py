@@ -28,7 +28,6 @@ import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
 
 _DTYPE = {"d": "<f8", "i": "<i4", "I": "<u4", "B": "u1", "?": "?"}
-_SCALAR = {"d": float, "i": int, "I": int, "B": int, "?": bool}
 _PRIMITIVE = {"boolean": 1, "byte": 1, "char": 1, "octet": 1, "uint8": 1, "int8": 1, "int16": 2, "uint16": 2,
               "int32": 4, "uint32": 4, "float": 4, "int64": 8, "uint64": 8, "double": 8}
 _HEADER = 4                                   # encapsulation: 0x00 0x01 (CDR_LE), 2 option bytes
@@ -174,9 +173,10 @@ class Codec:
         self._dec_ops = self._scalar_runs(gaps=True)
         key = (msg_type, self.template, tuple((path, code, count) for path, code, count, _ in self._layout))
         self.layout_id = _LAYOUT_IDS.setdefault(key, len(_LAYOUT_IDS))
-        # local(): per field, how a published value becomes what decode() would give
-        self._local_kinds = tuple((_DTYPE[code], count) if count else _SCALAR[code]
-                                  for _path, code, count, _off in self._layout)
+        # local(): the array fields, copied read-only (a publisher may reuse its arrays); the
+        # scalars pass as given (Python or numpy numbers, as the publisher computed them)
+        self._local_arrays = tuple((k, _DTYPE[code], count) for k, (_path, code, count, _off) in enumerate(self._layout)
+                                   if count)
 
     def _scalar_runs(self, gaps: bool) -> list:
         """(Struct, offset, number of fields) per run of scalars, (array view, dtype, count, offset) per array."""
@@ -212,19 +212,19 @@ class Codec:
         return bytes(buf)
 
     def local(self, *values) -> LocalSample:
-        """The fields as an in-process sample: what decode(encode(*values)) gives (arrays as
-        read-only float copies of the chosen length, scalars as Python numbers), without CDR."""
-        out = []
-        for v, kind in zip(values, self._local_kinds, strict=True):
-            if type(kind) is tuple:
-                a = np.array(v, dtype=kind[0])
-                if a.shape != (kind[1],):
-                    raise ValueError(f"{self.msg_type.__name__}: {a.shape[0] if a.ndim else 1} values where the "
-                                     f"layout holds {kind[1]}")
-                a.flags.writeable = False
-                out.append(a)
-            else:
-                out.append(kind(v))
+        """The fields as an in-process sample, without CDR: what decode(encode(*values)) gives,
+        arrays as read-only copies of the layout's dtype and length, scalars as given."""
+        arrays = self._local_arrays
+        if not arrays:
+            return LocalSample(self, values)
+        out = list(values)
+        for k, dtype, count in arrays:
+            a = np.array(out[k], dtype=dtype)
+            if a.shape != (count,):
+                raise ValueError(f"{self.msg_type.__name__}: {a.shape[0] if a.ndim else 1} values where the "
+                                 f"layout holds {count}")
+            a.flags.writeable = False
+            out[k] = a
         return LocalSample(self, tuple(out))
 
     # ---- decode ------------------------------------------------------------------------------
