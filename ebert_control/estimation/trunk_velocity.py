@@ -40,6 +40,11 @@ class LegOdometry:
         for leg in range(4):
             t[3 * leg + 2, 3 * leg + 1] = -1.0
         self.to_urdf = t
+        # the 1 kHz path's constants as Python floats (numpy scalars cost more in scalar code)
+        self._legs = tuple((float(leg.side), float(leg.shoulder[0]), float(leg.shoulder[1]), float(leg.shoulder[2]))
+                           for leg in robot.legs)
+        self._lengths = (float(robot.thigh), float(robot.shank), float(robot.hip_offset),
+                         *(float(o) for o in robot.zero_offset))
 
     def feet_and_jacobians(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.backend == "analytic":
@@ -64,9 +69,7 @@ class LegOdometry:
         """v (base_link) from the analytic kinematics with the gyro's omega; sequences of
         floats in and a tuple out, in scalar arithmetic (the 1 kHz path). stance: four bools
         [FR, FL, HR, HL], the feet in contact (None or none in contact: all four)."""
-        rb = self.robot
-        l1, l2, h0 = rb.thigh, rb.shank, rb.hip_offset
-        o0, o1, o2 = rb.zero_offset
+        l1, l2, h0, o0, o1, o2 = self._lengths
         wx, wy, wz = omega
         sx = sy = sz = 0.0
         legs = 4
@@ -74,22 +77,22 @@ class LegOdometry:
             legs = sum(1 for s in stance if s)
         else:
             stance = (True, True, True, True)
-        for i, leg in enumerate(rb.legs):
+        sin, cos = math.sin, math.cos
+        for i, (side, shx, shy, shz) in enumerate(self._legs):
             if not stance[i]:
                 continue
             qs, qh, qk = q[3 * i], q[3 * i + 1], q[3 * i + 2]
             ds, dh, dk = qd[3 * i], qd[3 * i + 1], qd[3 * i + 2]
-            side = leg.side
             phi, a, b = side * (qs + o0), qh + o1, qk + o2
-            sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
-            sp, cp = math.sin(phi), math.cos(phi)
+            sa, ca, sb, cb = sin(a), cos(a), sin(b), cos(b)
+            sp, cp = sin(phi), cos(phi)
             ux = -l1 * sa - l2 * sb
             uz = -h0 - l1 * ca - l2 * cb
             # foot velocity relative to the trunk: J qd (columns as in kinematics.leg_fk)
             fvx = -l1 * ca * dh - l2 * cb * dk
             fvy = side * (-cp * uz) * ds - sp * (l1 * sa * dh + l2 * sb * dk)
             fvz = side * (-sp * uz) * ds + cp * (l1 * sa * dh + l2 * sb * dk)
-            px, py, pz = leg.shoulder[0] + ux, leg.shoulder[1] - sp * uz, leg.shoulder[2] + cp * uz
+            px, py, pz = shx + ux, shy - sp * uz, shz + cp * uz
             # v = -(J qd + omega x r)
             sx -= fvx + (wy * pz - wz * py)
             sy -= fvy + (wz * px - wx * pz)
