@@ -8,10 +8,12 @@ which `--controller-config FILE` of ebert-sim sets for its run and its worker pr
 """
 from __future__ import annotations
 
+import dataclasses
 import os
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import yaml
 
@@ -151,7 +153,7 @@ BRIDGE_SCHEMA = Map({
 class Free(Spec):
     """Any YAML value, taken as it is (the identification report kept beside the values)."""
 
-    def check(self, value, key, source):
+    def check(self, value: Any, key: str, source: str) -> Any:
         return value
 
 
@@ -267,6 +269,186 @@ SCHEMAS: dict[str, Spec] = {
 }
 
 
+# Settings are typed values: every Map of a schema is a frozen dataclass with a field per key
+# (an optional key that is absent is None), every Table an immutable mapping (its keys are
+# values chosen at run time: a mode, a posture, a profile), every List and Interval a tuple.
+# The types are generated from the schemas above, which stay the one statement of each file.
+
+class Settings:
+    """Base of the generated settings types (frozen dataclasses, one per Map of a schema)."""
+
+    if TYPE_CHECKING:
+        # the fields are generated from the schema: statically any name is a value
+        def __getattr__(self, name: str) -> Any: ...
+
+
+
+K = TypeVar("K")
+V = TypeVar("V")
+S = TypeVar("S", bound=Settings)
+
+
+class Entries(Mapping[K, V]):
+    """A Table's values: an immutable mapping from its keys (modes, postures, profiles)."""
+
+    __slots__ = ("_items",)
+
+    def __init__(self, items: Mapping[K, V]):
+        self._items = dict(items)
+
+    def __getitem__(self, key: K) -> V:
+        return self._items[key]
+
+    def __iter__(self) -> Iterator[K]:
+        return iter(self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __hash__(self) -> int:
+        return hash(tuple(self._items.items()))
+
+    def __repr__(self) -> str:
+        return f"Entries({self._items!r})"
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (Entries, (self._items,))
+
+
+_TYPES: dict[int, type[Settings]] = {}         # id(Map spec) -> its settings type
+_SPECS: dict[type[Settings], Map] = {}          # and back
+
+
+def _camel(part: str) -> str:
+    return "".join(w[:1].upper() + w[1:] for w in part.split("_"))
+
+
+def _annotation(spec: Spec) -> Any:
+    if isinstance(spec, Map):
+        return _TYPES[id(spec)]
+    if isinstance(spec, Table):
+        return Entries
+    if isinstance(spec, (List, Interval)):
+        return tuple
+    if isinstance(spec, Num):
+        return int if spec.integer else float
+    if isinstance(spec, Str):
+        return str
+    if isinstance(spec, Bool):
+        return bool
+    return Any
+
+
+def _generate(spec: Spec, name: str) -> None:
+    """Create (once per spec object: a shared sub-schema shares its type) the settings types
+    of `spec` and everything below it, named after where they first appear."""
+    if isinstance(spec, List):
+        _generate(spec.item, name)
+    elif isinstance(spec, Table):
+        _generate(spec.value, name)
+    elif isinstance(spec, Map) and id(spec) not in _TYPES:
+        for key, sub in spec.fields.items():
+            # an entry of a table or a list is named in the singular: ControllerProfile, BridgeCanBus
+            one = key[:-2] if key.endswith("ses") else key[:-1] if key.endswith("s") else key
+            _generate(sub, name + _camel(one if isinstance(sub, (List, Table)) else key))
+        fields = [(key, _annotation(sub) if key not in spec.optional or key in spec.defaults
+                   else _annotation(sub) | None,
+                   dataclasses.field(default=None) if key in spec.optional and key not in spec.defaults
+                   else dataclasses.field())
+                  for key, sub in spec.fields.items()]
+        cls = dataclasses.make_dataclass(name, fields, bases=(Settings,), frozen=True, kw_only=True)
+        cls.__module__, cls.__qualname__ = __name__, name
+        globals()[name] = cls                  # found by name: settings pickle to worker processes
+        _TYPES[id(spec)] = cls
+        _SPECS[cls] = spec
+
+
+for _kind, _spec in SCHEMAS.items():
+    _generate(_spec, _camel(_kind))
+
+
+def settings_type(kind: str) -> type[Settings]:
+    """The frozen dataclass load(kind) returns."""
+    return _TYPES[id(SCHEMAS[kind])]
+
+
+def _build(spec: Spec, value: Any) -> Any:
+    """The typed value of data `spec` has checked."""
+    if isinstance(spec, Map):
+        return _TYPES[id(spec)](**{key: _build(sub, value[key]) for key, sub in spec.fields.items()
+                                   if key in value})
+    if isinstance(spec, Table):
+        return Entries({k: _build(spec.value, v) for k, v in value.items()})
+    if isinstance(spec, List):
+        return tuple(_build(spec.item, v) for v in value)
+    if isinstance(spec, Interval):
+        return tuple(value)
+    return value
+
+
+def as_dict(value: Any) -> Any:
+    """Settings (or any value within them) as plain YAML data: dicts, lists, numbers,
+    strings; absent optional keys left out. The one conversion for the edges where a dict is
+    the interface: YAML written back, ROS parameters, JSON."""
+    if isinstance(value, Settings):
+        return {f.name: as_dict(getattr(value, f.name)) for f in dataclasses.fields(value)  # type: ignore[arg-type]
+                if getattr(value, f.name) is not None}
+    if isinstance(value, Mapping):
+        return {k: as_dict(v) for k, v in value.items()}
+    if isinstance(value, (tuple, list)):
+        return [as_dict(v) for v in value]
+    return value
+
+
+def _key_part(spec: Spec, part: str) -> Any:
+    """A dotted key's part as the key of `spec`'s mapping (a Table of modes takes 3, not '3')."""
+    if isinstance(spec, Table):
+        for k in spec.keys:
+            if str(k) == part:
+                return k
+    return part
+
+
+def with_values(settings: S, values: Mapping[str, Any], source: str = "settings") -> S:
+    """`settings` with the values at the dotted keys of `values` replaced
+    ({"safety.safe_hold_time": 2.5}, {"profiles.sim.excitation.3.velocity_limit": 1.0}, or a
+    whole section), checked by the same schema (ConfigError names `source`, the key, the value)."""
+    spec = _SPECS[type(settings)]
+    data = as_dict(settings)
+    for dotted, value in values.items():
+        node: dict[Any, Any] = data
+        sub: Spec = spec
+        parts = dotted.split(".")
+        for i, part in enumerate(parts):
+            key = _key_part(sub, part)
+            if i == len(parts) - 1:
+                node[key] = as_dict(value)
+                break
+            nxt = sub.fields.get(part) if isinstance(sub, Map) else sub.value if isinstance(sub, Table) else None
+            if nxt is None or not isinstance(node.get(key), dict):
+                raise ConfigError(source, ".".join(parts[:i + 1]), "not a section of the settings")
+            node, sub = node[key], nxt
+    return _build(spec, spec.check(data, "", source))
+
+
+def from_data(kind: str, data: Any, source: str = "settings") -> Settings:
+    """Settings of `kind` from plain data (as_dict's, a JSON's), checked as load(kind) checks a file."""
+    spec = SCHEMAS[kind]
+    return _build(spec, spec.check(data, "", source))
+
+
+def value_at(settings: Any, dotted: str) -> Any:
+    """The value at a dotted key of settings ('profiles.sim.excitation.3.velocity_limit'), for
+    what names a key as text (params.FromConfig)."""
+    value = settings
+    for part in dotted.split("."):
+        if isinstance(value, Settings):
+            value = getattr(value, part)
+        else:
+            value = value[next((k for k in value if str(k) == part), part)]
+    return value
+
+
 def config_dir() -> Path:
     """The directory holding the YAML files (see module docstring for the search order)."""
     env = os.environ.get("EBERT_CONFIG_DIR")
@@ -297,7 +479,7 @@ def file_of(kind: str) -> Path:
 
 
 @contextmanager
-def use_file(kind: str, path: str | os.PathLike | None):
+def use_file(kind: str, path: str | os.PathLike | None) -> Iterator[None]:
     """Within the block (and in the processes it starts) load(kind) reads `path`, validated
     first (ConfigError names the file, key and value); None changes nothing."""
     if path is None:
@@ -327,8 +509,9 @@ def _read_yaml(path: Path) -> Any:
         raise ConfigError(str(path), "", f"not valid YAML: {exc}") from None
 
 
-def load(kind: str, path: str | os.PathLike | None = None) -> dict:
-    """Load and validate config file `kind` (robot, controller, bridge, modes, ...).
+def load(kind: str, path: str | os.PathLike | None = None) -> Settings:
+    """Load and validate config file `kind` (robot, controller, bridge, modes, ...): a frozen
+    dataclass of settings_type(kind), its sections dataclasses too.
 
     `path` overrides the file location. Raises ConfigError on any problem.
     """
@@ -340,12 +523,13 @@ def load(kind: str, path: str | os.PathLike | None = None) -> dict:
     data = _read_yaml(file)
     if data is None:
         raise ConfigError(str(file), "", "file is empty")
-    return SCHEMAS[kind].check(data, "", str(file))
+    return from_data(kind, data, str(file))
 
 
-def write_yaml(path: Path, data: dict, header: str = "") -> None:
-    """Write data as YAML (atomically: a crash never leaves a half-written config)."""
+def write_yaml(path: Path, data: Any, header: str = "") -> None:
+    """Write data (settings or plain data, as_dict) as YAML (atomically: a crash never leaves a
+    half-written config)."""
     tmp = path.with_suffix(path.suffix + ".tmp")
-    body = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=120)
+    body = yaml.safe_dump(as_dict(data), sort_keys=False, default_flow_style=None, width=120)
     tmp.write_text(header + body)
     os.replace(tmp, path)

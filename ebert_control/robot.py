@@ -134,45 +134,46 @@ def _zero_offsets(hip_offset: float, thigh: float, shank: float, shoulder_z: flo
     return np.array([0.0 - standing[0], a - standing[1], b - standing[2]])
 
 
-def from_dict(d: dict) -> Robot:
-    if tuple(d["legs"]) != LEGS or tuple(d["leg_joints"]) != LEG_JOINTS:
+def from_settings(d: config.Settings) -> Robot:
+    """The robot of config.load("robot", ...)."""
+    if tuple(d.legs) != LEGS or tuple(d.leg_joints) != LEG_JOINTS:
         raise config.ConfigError("robot.yaml", "legs", f"the canonical order is legs {list(LEGS)} "
-                                 f"x joints {list(LEG_JOINTS)}; the file says {d['legs']} x {d['leg_joints']}")
-    g = d["geometry"]
+                                 f"x joints {list(LEG_JOINTS)}; the file says {list(d.legs)} x {list(d.leg_joints)}")
+    g = d.geometry
     legs = []
     for name in LEGS:
-        sx = g["shoulder_x"] if name[0] == "f" else -g["shoulder_x"]
-        sy = -g["shoulder_y"] if name[1] == "r" else g["shoulder_y"]
-        legs.append(LegGeometry(name, np.array([sx, sy, g["shoulder_z"]]),
+        sx = g.shoulder_x if name[0] == "f" else -g.shoulder_x
+        sy = -g.shoulder_y if name[1] == "r" else g.shoulder_y
+        legs.append(LegGeometry(name, np.array([sx, sy, g.shoulder_z]),
                                 1.0 if name[1] == "r" else -1.0, name[0] == "f"))
     postures = {}
-    for pname, p in d["postures"].items():
-        postures[pname] = np.array(p["front"] + p["front"] + p["hind"] + p["hind"], dtype=float)
-    standing = np.array(d["postures"]["standing"]["front"])
-    if not np.allclose(d["postures"]["standing"]["front"], d["postures"]["standing"]["hind"]):
+    for pname, p in d.postures.items():
+        postures[pname] = np.array(p.front + p.front + p.hind + p.hind, dtype=float)
+    standing_posture = d.postures["standing"]
+    standing = np.array(standing_posture.front)
+    if not np.allclose(standing_posture.front, standing_posture.hind):
         raise config.ConfigError("robot.yaml", "postures.standing",
                                  "front and hind must match: the joint zeros are defined by the standing pose")
-    k_hk = np.array(d["springs"]["hip_knee"], dtype=float)
+    k_hk = np.array(d.springs.hip_knee, dtype=float)
     if not np.allclose(k_hk, k_hk.T) or np.any(np.linalg.eigvalsh(0.5 * (k_hk + k_hk.T)) <= 0):
         raise config.ConfigError("robot.yaml", "springs.hip_knee",
                                  f"{k_hk.tolist()} must be symmetric positive definite (a spring stores energy "
                                  f"whichever way it is deflected); its eigenvalues are "
                                  f"{np.round(np.linalg.eigvals(k_hk).real, 4).tolist()}")
-    t = d["trunk"]
-    imu = d.get("imu_mount", {"xyz": [0.0, 0.0, 0.0], "rpy": [0.0, 0.0, 0.0]})
-    visual = d.get("visual", {"trunk_box": [0.33, 0.14, 0.06], "segment_radius": 0.012, "foot_radius": 0.015})
+    t = d.trunk
+    imu = d.imu_mount
     return Robot(
-        name=d["name"], frames=dict(d["frames"]), legs=tuple(legs),
-        hip_offset=g["hip_offset"], thigh=g["thigh_length"], shank=g["shank_length"],
-        standing_height=g["standing_height"],
-        trunk_mass=t["mass"], trunk_com=np.array(t["com"]), trunk_inertia_origin=np.diag(t["inertia"]),
-        sim_segment_mass=t["sim_segment_mass"],
-        k_shoulder=d["springs"]["shoulder"], k_hip_knee=np.array(d["springs"]["hip_knee"]),
-        motor_max_velocity=d["motor"]["max_velocity"], motor_max_torque=d["motor"]["max_torque"],
-        joint_max_torque=d["joint_max_torque"], postures=postures, gravity=d["gravity"],
-        zero_offset=_zero_offsets(g["hip_offset"], g["thigh_length"], g["shank_length"],
-                                  g["shoulder_z"], g["standing_height"], standing),
-        imu_xyz=tuple(imu["xyz"]), imu_rpy=tuple(imu["rpy"]), visual=dict(visual),
+        name=d.name, frames=config.as_dict(d.frames), legs=tuple(legs),
+        hip_offset=g.hip_offset, thigh=g.thigh_length, shank=g.shank_length,
+        standing_height=g.standing_height,
+        trunk_mass=t.mass, trunk_com=np.array(t.com), trunk_inertia_origin=np.diag(t.inertia),
+        sim_segment_mass=t.sim_segment_mass,
+        k_shoulder=d.springs.shoulder, k_hip_knee=np.array(d.springs.hip_knee),
+        motor_max_velocity=d.motor.max_velocity, motor_max_torque=d.motor.max_torque,
+        joint_max_torque=d.joint_max_torque, postures=postures, gravity=d.gravity,
+        zero_offset=_zero_offsets(g.hip_offset, g.thigh_length, g.shank_length,
+                                  g.shoulder_z, g.standing_height, standing),
+        imu_xyz=tuple(imu.xyz), imu_rpy=tuple(imu.rpy), visual=config.as_dict(d.visual),
     )
 
 
@@ -181,19 +182,19 @@ def calibration_path(name: str, config_dir: str | os.PathLike[str] | None = None
     return Path(config_dir if config_dir is not None else config.config_dir()) / "calibration" / f"{name}.yaml"
 
 
-def merge_calibration(d: dict, cal: dict, source: str = "calibration") -> dict:
-    """The description dict `d` with the calibration's sections in place of its values."""
-    if cal["robot"] != d["name"]:
-        raise config.ConfigError(source, "robot", f"the calibration is of robot {cal['robot']!r}, "
-                                 f"the description is {d['name']!r}")
-    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in d.items()}
-    if "springs" in cal:
-        out["springs"] = dict(cal["springs"])
-    if "trunk" in cal:
-        out["trunk"].update(cal["trunk"])
-    if "imu_mount" in cal:
-        out["imu_mount"] = dict(cal["imu_mount"])
-    return out
+def merge_calibration(d: config.Settings, cal: config.Settings, source: str = "calibration") -> config.Settings:
+    """The description `d` with the calibration's sections in place of its values."""
+    if cal.robot != d.name:
+        raise config.ConfigError(source, "robot", f"the calibration is of robot {cal.robot!r}, "
+                                 f"the description is {d.name!r}")
+    values: dict[str, Any] = {}
+    if cal.springs is not None:
+        values["springs"] = cal.springs
+    if cal.trunk is not None:
+        values.update({f"trunk.{k}": v for k, v in config.as_dict(cal.trunk).items()})
+    if cal.imu_mount is not None:
+        values["imu_mount"] = cal.imu_mount
+    return config.with_values(d, values, source)
 
 
 def load(path: str | os.PathLike[str] | None = None,
@@ -208,21 +209,21 @@ def load(path: str | os.PathLike[str] | None = None,
         if env:
             calibration = None if env == "none" else env
         else:
-            cand = calibration_path(d["name"]) if path is None else None
+            cand = calibration_path(d.name) if path is None else None
             calibration = cand if cand is not None and cand.is_file() else None
     if calibration is None:
-        return from_dict(d)
+        return from_settings(d)
     cal = config.load("calibration", calibration)
-    robot = from_dict(merge_calibration(d, cal, str(calibration)))
-    joints = cal.get("joints", {})
+    robot = from_settings(merge_calibration(d, cal, str(calibration)))
     extra: dict[str, Any] = {"calibration": str(Path(calibration).resolve())}
-    if "damping_ratio" in cal:
-        extra["damping_ratio"] = cal["damping_ratio"]
+    if cal.damping_ratio is not None:
+        extra["damping_ratio"] = cal.damping_ratio
     for key in ("motor_offset", "link_offset"):
-        if key in joints:
-            extra[key] = np.array(joints[key], dtype=float)
-    if "imu_bias" in cal:
-        extra["gyro_bias"] = tuple(cal["imu_bias"]["gyro"])
+        offset = getattr(cal.joints, key) if cal.joints is not None else None
+        if offset is not None:
+            extra[key] = np.array(offset, dtype=float)
+    if cal.imu_bias is not None:
+        extra["gyro_bias"] = tuple(cal.imu_bias.gyro)
     return dataclasses.replace(robot, **extra)
 
 

@@ -20,7 +20,7 @@ class ConfigError(ValueError):
         where = f"key '{key}'" if key else "top level"
         super().__init__(f"{source}: {where}: {reason}")
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[Any, ...]:
         # re-created from its three fields, so that one raised in a worker process reaches the
         # parent as itself (default pickling passes only the message, which __init__ cannot take)
         return (type(self), (self.source, self.key, self.reason))
@@ -47,7 +47,7 @@ class Num(Spec):
     unit: str = ""
     lo_open: bool = False
 
-    def check(self, value, key, source):
+    def check(self, value: Any, key: str, source: str) -> Any:
         # bool is an int subclass in Python; a YAML true is never a number here.
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(source, key, f"expected a number, got {_type_name(value)} {value!r}")
@@ -69,7 +69,7 @@ class Num(Spec):
 class Str(Spec):
     choices: tuple[str, ...] | None = None
 
-    def check(self, value, key, source):
+    def check(self, value: Any, key: str, source: str) -> Any:
         if not isinstance(value, str):
             raise ConfigError(source, key, f"expected a string, got {_type_name(value)} {value!r}")
         if self.choices is not None and value not in self.choices:
@@ -79,7 +79,7 @@ class Str(Spec):
 
 @dataclass(frozen=True)
 class Bool(Spec):
-    def check(self, value, key, source):
+    def check(self, value: Any, key: str, source: str) -> Any:
         if not isinstance(value, bool):
             raise ConfigError(source, key, f"expected true or false, got {_type_name(value)} {value!r}")
         return value
@@ -93,7 +93,7 @@ class List(Spec):
     length: int | None = None
     min_len: int = 0
 
-    def check(self, value, key, source):
+    def check(self, value: Any, key: str, source: str) -> Any:
         if not isinstance(value, list):
             raise ConfigError(source, key, f"expected a list, got {_type_name(value)} {value!r}")
         if self.length is not None and len(value) != self.length:
@@ -117,7 +117,7 @@ class Interval(Spec):
     hi: float | None = None
     unit: str = ""
 
-    def check(self, value, key, source):
+    def check(self, value: Any, key: str, source: str) -> Any:
         lower, upper = Vec(2, self.lo, self.hi, self.unit).check(value, key, source)
         if not lower < upper:
             unit = f" {self.unit}" if self.unit else ""
@@ -137,7 +137,7 @@ class Map(Spec):
     defaults: Mapping[str, Any] = field(default_factory=dict)
     above: tuple[tuple[str, str], ...] = ()
 
-    def check(self, value, key, source):
+    def check(self, value: Any, key: str, source: str) -> Any:
         if not isinstance(value, dict):
             raise ConfigError(source, key, f"expected a mapping, got {_type_name(value)} {value!r}")
         prefix = f"{key}." if key else ""
@@ -145,7 +145,7 @@ class Map(Spec):
         if unknown:
             raise ConfigError(source, prefix + str(unknown[0]),
                               f"unknown key (allowed: {', '.join(self.fields)})")
-        out = {}
+        out: dict[str, Any] = {}
         for name, spec in self.fields.items():
             if name not in value:
                 if name in self.optional:
@@ -171,7 +171,7 @@ class Table(Spec):
     value: Spec
     partial: bool = False
 
-    def check(self, value, key, source):
+    def check(self, value: Any, key: str, source: str) -> Any:
         if not isinstance(value, dict):
             raise ConfigError(source, key, f"expected a mapping, got {_type_name(value)} {value!r}")
         prefix = f"{key}." if key else ""

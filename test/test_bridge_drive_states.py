@@ -244,8 +244,7 @@ def test_a_drive_falling_back_while_enabling_gets_no_enabling_word_and_enabling_
 
 @pytest.mark.parametrize("safe_hold_time", [2.5, 5.0])
 def test_shutdown_with_a_long_safe_hold_disables_every_drive_within_its_budget(robot, safe_hold_time):
-    settings = config.load("bridge")
-    settings["safety"]["safe_hold_time"] = safe_hold_time
+    settings = config.with_values(config.load("bridge"), {"safety.safe_hold_time": safe_hold_time})
     r = CanRig(robot, settings)
     try:
         enable(r)

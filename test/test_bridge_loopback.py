@@ -134,14 +134,14 @@ def test_watchdog_holds_then_disables(rig, robot):
     theta0 = robot.theta0("standing")
     run(rig, 50, lambda k: theta0 + 0.02)
     held = rig.bridge._output.copy()
-    s = rig.bridge.settings["safety"]
-    res = run(rig, int(s["command_timeout"] * 1000) + 5)
+    s = rig.bridge.settings.safety
+    res = run(rig, int(s.command_timeout * 1000) + 5)
     assert res[-1].holding and rig.bridge.state is BridgeState.ACTIVE
     np.testing.assert_allclose(res[-1].command, held)
-    run(rig, int((s["disable_timeout"] - s["command_timeout"]) * 1000) + 5)
+    run(rig, int((s.disable_timeout - s.command_timeout) * 1000) + 5)
     assert rig.bridge.state is BridgeState.SAFE_HOLD
     assert "command watchdog" in rig.bridge.cause
-    run(rig, int(s["safe_hold_time"] * 1000) + 200)
+    run(rig, int(s.safe_hold_time * 1000) + 200)
     assert rig.bridge.state is BridgeState.DISABLED
     assert all(st is State.SWITCH_ON_DISABLED for st in rig.transport.states())
 

@@ -94,9 +94,9 @@ def test_sequence_on_the_simulated_plant_finds_the_injected_zero_offset(robot, t
     imu = state.result("imu")
     assert max(abs(a) for a in imu["mount_rpy"][:2]) < 0.01 and max(map(abs, imu["gyro_bias"])) < 1e-3
     data = config.load("calibration", cal)
-    np.testing.assert_allclose(data["joints"]["link_offset"], link)
-    assert data["imu_bias"]["gyro"] == imu["gyro_bias"]
-    assert set(data["drives"]) == set(R.JOINT_NAMES)
+    np.testing.assert_allclose(data.joints.link_offset, link)
+    assert list(data.imu_bias.gyro) == list(imu["gyro_bias"])
+    assert set(data.drives) == set(R.JOINT_NAMES)
     assert R.load(calibration=cal).link_offset[JOINT] == pytest.approx(link[JOINT])
 
 

@@ -23,7 +23,7 @@ def kind(request):
 
 def test_shipped_files_validate(kind):
     data = config.load(kind)
-    assert isinstance(data, dict) and data
+    assert isinstance(data, config.settings_type(kind)) and config.as_dict(data)
 
 
 def _raw(kind):
@@ -198,6 +198,6 @@ def test_bridge_position_limits_of_positive_width_and_ordered_timeouts_load(tmp_
     _set(data, ("safety", "disable_timeout"), 0.021)
     _set(data, ("safety", "deflection_limit"), 0.001)
     _set(data, ("safety", "safe_hold_time"), 0.0)
-    safety = config.load("bridge", _write(tmp_path, "bridge", data))["safety"]
-    assert safety["position_limits"]["knee"] == [-0.001, 0.0]
-    assert (safety["disable_timeout"], safety["deflection_limit"], safety["safe_hold_time"]) == (0.021, 0.001, 0.0)
+    safety = config.load("bridge", _write(tmp_path, "bridge", data)).safety
+    assert safety.position_limits.knee == (-0.001, 0.0)
+    assert (safety.disable_timeout, safety.deflection_limit, safety.safe_hold_time) == (0.021, 0.001, 0.0)

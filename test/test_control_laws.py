@@ -144,8 +144,8 @@ def test_parameter_refusals(name, value, needle):
 
 
 def _controller(robot):
-    modes = config.load("modes")["postures"]
-    w = {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes.items()}
+    modes = config.load("modes").postures
+    w = {p: {m: e.w for m, e in s.modes.items()} for p, s in modes.items()}
     return Controller(w, {p: robot.theta0(p) for p in robot.postures}, Params(), 0.001)
 
 
@@ -217,7 +217,7 @@ def test_controller_output_equals_the_law_computed_afresh_every_cycle(robot):
     random inputs, operating modes and parameter changes every output must still equal the
     composed law rate-limited from the previous output, exactly."""
     modes = config.load("modes")
-    w = {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes["postures"].items()}
+    w = {p: {m: e.w for m, e in s.modes.items()} for p, s in modes.postures.items()}
     c = Controller(w, {p: robot.theta0(p) for p in robot.postures},
                    Params(mode=3, posture="stepping", theta_hat=0.02, eps_tau=0.05, velocity_limit=2.0), 0.001)
     rng = np.random.default_rng(11)

@@ -8,8 +8,8 @@ from ebert_control.control.laws import SwitchState
 
 
 def _w():
-    modes = config.load("modes")["postures"]
-    return {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes.items()}
+    modes = config.load("modes").postures
+    return {p: {m: e.w for m, e in s.modes.items()} for p, s in modes.items()}
 
 
 def _controller(robot, w=None, **params):

@@ -83,20 +83,20 @@ def test_method_parameter_tables_equal_the_config_files():
 
     section = (REPO / "docs" / "method.md").read_text().split("## 5.")[1].split("\n## ")[0]
     excitation, locomotion, vectors = _tables(section)
-    ctrl = config.load("controller")["profiles"]
+    ctrl = config.load("controller").profiles
     assert len(excitation) == 7 and len(locomotion) == 11 and len(vectors) == 13
     for row in excitation[1:]:
         mode = int(row[0][1:])
         for profile, cells in (("sim", row[1:4]), ("hardware", row[4:7])):
-            want = ctrl[profile]["excitation"][mode]
+            want = ctrl[profile].excitation[mode]
             got = [float(c) for c in cells]
-            assert got == [want["velocity_limit"], want["theta_hat"], want["eps_tau"]], (profile, mode)
+            assert got == [want.velocity_limit, want.theta_hat, want.eps_tau], (profile, mode)
     rows = {(r[0], int(r[1][1:])): r for r in locomotion[1:]}
-    assert set(rows) == {(p, m) for p in ctrl for m in ctrl[p]["locomotion"]}
+    assert set(rows) == {(p, m) for p in ctrl for m in ctrl[p].locomotion}
     for (profile, mode), row in rows.items():
-        want = ctrl[profile]["locomotion"][mode]
-        assert [float(c) for c in row[2:5]] == [want["velocity_limit"], want["theta_hat"], want["eps_tau"]]
-        assert _numbers(row[5]) == [hip for hip, _knee in want["step"]], (profile, mode)
-    published = config.load("modes_published")["postures"]["stepping"]["modes"]
+        want = ctrl[profile].locomotion[mode]
+        assert [float(c) for c in row[2:5]] == [want.velocity_limit, want.theta_hat, want.eps_tau]
+        assert _numbers(row[5]) == [hip for hip, _knee in want.step], (profile, mode)
+    published = config.load("modes_published").postures["stepping"].modes
     for j, row in enumerate(vectors[1:]):
-        assert [float(c) for c in row[1:]] == [published[m]["w"][j] for m in range(1, 7)], row[0]
+        assert [float(c) for c in row[1:]] == [published[m].w[j] for m in range(1, 7)], row[0]

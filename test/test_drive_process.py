@@ -65,9 +65,7 @@ def stopped_by_themselves(log, t0, consumer):
 
 @pytest.fixture
 def process_settings():
-    settings = config.load("bridge")
-    settings["can"]["emulator"] = "process"
-    return settings
+    return config.with_values(config.load("bridge"), {"can.emulator": "process"})
 
 
 def test_a_cut_wire_stops_every_drive_and_the_bridge(robot, process_settings, tmp_path, monkeypatch):
@@ -91,7 +89,7 @@ def test_a_cut_wire_stops_every_drive_and_the_bridge(robot, process_settings, tm
         assert ok, why
         wait_for(lambda: b.state is BridgeState.ACTIVE, EVENT, "the bridge to become active", step=cycle,
                  observe=lambda: (b.state, b.cause))
-        consumer = process_settings["can"]["consumer_heartbeat_ms"] * 1e-3
+        consumer = process_settings.can.consumer_heartbeat_ms * 1e-3
         t_cut = time.monotonic()
         lb.emulator.cut()
         wait_for(lambda: b.state in (BridgeState.SAFE_HOLD, BridgeState.STOPPING, BridgeState.DISABLED), EVENT,

@@ -3,7 +3,6 @@ in another process on a veth pair inside a network namespace each test creates a
 
 Skipped, with the reason printed, where namespaces or raw sockets are not available (not root,
 no iproute2, no pysoem)."""
-import copy
 import os
 import struct
 import subprocess
@@ -42,10 +41,10 @@ def segment():
 
 
 def _master(seg, **overrides):
-    cfg = dict(seg.bridge_settings(SETTINGS)["ethercat"], **overrides)
+    settings = config.with_values(seg.bridge_settings(SETTINGS), {f"ethercat.{k}": v for k, v in overrides.items()})
     from ebert_control.robot import JOINT_NAMES
 
-    return EtherCatMaster.from_settings(dict(SETTINGS, ethercat=cfg), joint_names=list(JOINT_NAMES))
+    return EtherCatMaster.from_settings(settings, joint_names=list(JOINT_NAMES))
 
 
 def _namespaces() -> set:
@@ -166,7 +165,7 @@ def test_configuration_starts_again_after_an_access_given_up(segment):
 
 
 def test_a_slave_whose_identity_differs_is_refused_and_nothing_is_enabled():
-    ident = dict(SETTINGS["ethercat"]["identity"], product_code=0x00402999)
+    ident = dict(config.as_dict(SETTINGS.ethercat.identity), product_code=0x00402999)
     try:
         seg = EmulatedSegment(identity=ident)
     except SegmentUnavailable as exc:
@@ -242,9 +241,8 @@ def test_namespace_is_deleted_after_use_and_after_a_failure():
 # stall trips the slaves, which the tests would then see as a fault anyway), and the bridge's
 # own timeout for drive feedback and sensor frames (50 ms) is longer still, 150 ms, so that a
 # bus fault is named by the master first, as on the robot.
-FAULT_SETTINGS = copy.deepcopy(SETTINGS)
-FAULT_SETTINGS["ethercat"]["working_counter_timeout"] = SETTINGS["ethercat"]["sm_watchdog"]
-FAULT_SETTINGS["safety"]["sensor_timeout"] = 1.5 * SETTINGS["ethercat"]["sm_watchdog"]
+FAULT_SETTINGS = config.with_values(SETTINGS, {"ethercat.working_counter_timeout": SETTINGS.ethercat.sm_watchdog,
+                                               "safety.sensor_timeout": 1.5 * SETTINGS.ethercat.sm_watchdog})
 
 CAUSES = {
     "link_down": r"EtherCAT: (no frame returned for \d+ cycles .*; )?link no carrier on ecat0",

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from ebert_control import config
 from ebert_control.control.gait_selector import ModeMap, Point, Selector, front_of, maps_from_gaitmap
 
 BASE = (0.1, -0.2, 0.1, -0.2, -0.05, 0.3, -0.05, 0.3)
@@ -98,6 +99,15 @@ def test_front_drops_a_point_beaten_on_cost_by_a_little_faster_one():
     assert [p.velocity_mps for p in f] == [0.01, 0.02]
 
 
+
+def _map(data):
+    """Gait-map settings of the modes in `data`, the values maps_from_gaitmap does not read filled in."""
+    filled = {"theta_hat_factor": 1.0, "lateral_mps": 0.0, "yaw_rate_rps": 0.0}
+    modes = {m: {"base": {"theta_hat": 0.1, **e["base"]}, "points": [{**filled, **p} for p in e["points"]]}
+             for m, e in data["modes"].items()}
+    return config.with_values(config.load("gaitmap"), {"modes": modes})
+
+
 def test_a_point_that_stalls_within_its_window_is_not_in_the_front():
     """A point whose mean speed is forward but whose slowest segment is not (a gait that walks,
     stalls or walks back, and walks again) is not a gait to serve a speed with."""
@@ -109,7 +119,7 @@ def test_a_point_that_stalls_within_its_window_is_not_in_the_front():
                                       "velocity_min_mps": -0.14, "cost_of_transport": 3.3},
                                      {"theta_hat": 0.6, "step_scale": 1.0, "velocity_mps": 0.197, "upright": True,
                                       "cost_of_transport": 2.1}]}}}
-    front = maps_from_gaitmap(data)[4].front
+    front = maps_from_gaitmap(_map(data))[4].front
     assert [(p.theta_hat, p.velocity_mps) for p in front] == [(0.6, 0.146), (0.6, 0.197)]   # no minimum: kept
 
 
@@ -129,7 +139,7 @@ def test_no_interpolation_across_a_measured_point_that_failed():
                                      _point(0.6, 1.25, 0.204, 0.114, 2.1), _point(0.75, 1.0, -0.007, -0.2, 7.4),
                                      _point(0.6, 0.5, 0.061, 0.059, 5.8), _point(0.75, 0.6, 0.02, 0.01, 9.0, False)]},
         5: {"base": base, "points": [_point(0.3, 0.75, 0.12, 0.118, 3.5), _point(0.5, 1.25, 0.166, 0.162, 3.4)]}}}
-    maps = maps_from_gaitmap(data)
+    maps = maps_from_gaitmap(_map(data))
     sel = Selector(maps)
     assert sel.best_mode(0.18) == (5, False)                    # M5's 0.166 is nearer than M4's 0.204
     assert sel.best_mode(0.2) == (4, False) and sel.best_mode(0.25) == (4, True)
@@ -202,7 +212,7 @@ def test_a_map_without_a_forward_point_is_refused():
     data = {"modes": {2: {"base": {"step": [[0, 0]] * 4, "eps_tau": 0.1, "velocity_limit": 2.0},
                           "points": [{"theta_hat": 0.1, "step_scale": 1.0, "velocity_mps": -0.01, "upright": True},
                                      {"theta_hat": 0.2, "step_scale": 1.0, "velocity_mps": 0.05, "upright": False}]}}}
-    assert maps_from_gaitmap(data) == {}
+    assert maps_from_gaitmap(_map(data)) == {}
 
 
 @pytest.mark.parametrize("seed", range(40))

@@ -50,23 +50,23 @@ def test_the_map_holds_every_point_of_the_grid_study(tiny_map):
     # two worker processes shared the grid: every point ran (a grid sampler may give one to both)
     assert sorted(set(t.params["step_scale"] for t in trials)) == [0.5, 1.0, 3.0]
     data = gm.load(out / "gaitmap.yaml")
-    src = data["source"]
-    assert src["controller_config"] == "config/controller_robust.yaml" and src["feet"] == "free"
-    assert src["cost_of_transport"] in ("measured", "not measured") and src["step_scales"] == [0.5, 1.0, 3.0]
-    pts = data["modes"][3]["points"]
-    assert [p["step_scale"] for p in pts] == [0.5, 1.0]                        # x3 exceeds 1 rad: not run
+    src = data.source
+    assert src.controller_config == "config/controller_robust.yaml" and src.feet == "free"
+    assert src.cost_of_transport in ("measured", "not measured") and src.step_scales == (0.5, 1.0, 3.0)
+    pts = data.modes[3].points
+    assert [p.step_scale for p in pts] == [0.5, 1.0]                        # x3 exceeds 1 rad: not run
     by_trial = {t.params["step_scale"]: t.user_attrs["point"] for t in trials}
     for p in pts:
-        t = by_trial[p["step_scale"]]
-        assert p["velocity_mps"] == pytest.approx(t["velocity_mps"], abs=1e-6)
-        if "stride_hz" in p:                          # a foot touched down twice in the stepping time
-            assert p["stride_m"] == pytest.approx(p["velocity_mps"] / p["stride_hz"], abs=1e-5)
-        assert isinstance(p["upright"], bool) and abs(p["lateral_mps"]) < 1.0
+        t = by_trial[p.step_scale]
+        assert p.velocity_mps == pytest.approx(t["velocity_mps"], abs=1e-6)
+        if p.stride_hz is not None:                          # a foot touched down twice in the stepping time
+            assert p.stride_m == pytest.approx(p.velocity_mps / p.stride_hz, abs=1e-5)
+        assert isinstance(p.upright, bool) and abs(p.lateral_mps) < 1.0
         # the cost of transport exists exactly for the points that moved forward
-        assert ("cost_of_transport" in p) == (p["velocity_mps"] > 0)
-        if "cost_of_transport" in p:
-            assert p["cost_of_transport"] == pytest.approx(t["cost_of_transport"], rel=1e-5)
-            assert p["cost_of_transport"] > 0
+        assert (p.cost_of_transport is not None) == (p.velocity_mps > 0)
+        if p.cost_of_transport is not None:
+            assert p.cost_of_transport == pytest.approx(t["cost_of_transport"], rel=1e-5)
+            assert p.cost_of_transport > 0
     assert "skipped" in by_trial[3.0]
     assert all(Path(png).is_file() for png in rec["plots"]) and len(rec["plots"]) == 2
 
@@ -80,7 +80,7 @@ def test_rerunning_the_sweep_runs_no_point_again(tiny_map):
     study = optuna.load_study(study_name=rec["study"], storage=rec["storage"])
     assert again["study"] == rec["study"] and len(study.trials) == before            # the grid was done
     assert again["complete"] and len(gm.points_done(study)) == 3
-    assert data["modes"] == gm.load(out / "gaitmap.yaml")["modes"]
+    assert data["modes"] == config.as_dict(gm.load(out / "gaitmap.yaml").modes)
 
 
 def test_a_sweep_of_other_run_times_is_another_study(tiny_map):
@@ -90,7 +90,7 @@ def test_a_sweep_of_other_run_times_is_another_study(tiny_map):
     with config.use_file("controller", ROBUST):
         other = gm.sweep((3,), rec["storage"], 1, (1.0,), (0.5, 1.0, 3.0), 0.3, 0.9)
     assert other["study"] != rec["study"] and other["complete"]
-    first = {p["step_scale"]: p["velocity_mps"] for p in gm.load(out / "gaitmap.yaml")["modes"][3]["points"]}
+    first = {p.step_scale: p.velocity_mps for p in gm.load(out / "gaitmap.yaml").modes[3].points}
     assert all(p["velocity_mps"] != first[p["step_scale"]] for p in other["points"][3])
 
 
@@ -105,19 +105,19 @@ def test_a_map_of_other_rows_is_refused(tiny_map, tmp_path):
     (tmp_path / "gaitmap.yaml").write_text(yaml.safe_dump(stale))
     with pytest.raises(ConfigError, match="regenerate it"):
         gm.load(tmp_path / "gaitmap.yaml")
-    assert gm.load(tmp_path / "gaitmap.yaml", check_model=False)["modes"][3]
+    assert gm.load(tmp_path / "gaitmap.yaml", check_model=False).modes[3]
 
 
 def test_the_selector_reads_the_map(tiny_map):
     out, _ = tiny_map
     data = gm.load(out / "gaitmap.yaml")
     maps = maps_from_gaitmap(data)
-    forward = [p for p in data["modes"][3]["points"] if p["upright"] and p["velocity_mps"] > 0]
+    forward = [p for p in data.modes[3].points if p.upright and p.velocity_mps > 0]
     if not forward:
         assert maps == {}
         return
     sel = Selector(maps)
-    v = max(p["velocity_mps"] for p in forward)
+    v = max(p.velocity_mps for p in forward)
     assert sel.best_mode(v) == (3, False) and sel.best_mode(2 * v) == (3, True)
 
 
@@ -129,16 +129,16 @@ def test_driving_at_a_map_point_s_speed_reproduces_it(tiny_map):
 
     out, _ = tiny_map
     data = gm.load(out / "gaitmap.yaml")
-    src = data["source"]
-    forward = [p for p in data["modes"][3]["points"] if p["upright"] and p["velocity_mps"] > 0]
-    assert forward, data["modes"][3]["points"]
-    target = max(forward, key=lambda p: p["velocity_mps"])
-    r = drive(default(), data, [target["velocity_mps"]], seconds=src["excite_seconds"] + src["step_seconds"],
-              window_s=src["step_seconds"])
+    src = data.source
+    forward = [p for p in data.modes[3].points if p.upright and p.velocity_mps > 0]
+    assert forward, data.modes[3].points
+    target = max(forward, key=lambda p: p.velocity_mps)
+    r = drive(default(), data, [target.velocity_mps], seconds=src.excite_seconds + src.step_seconds,
+              window_s=src.step_seconds)
     run = r["runs"][0]
-    assert run["mode"] == 3 and run["phase_at_end"] == "stepping" and run["upright"] == target["upright"]
-    assert run["theta_hat"] == pytest.approx(target["theta_hat"], rel=1e-6)
-    assert run["achieved_mps"] == pytest.approx(target["velocity_mps"], rel=0.05, abs=2e-3)
+    assert run["mode"] == 3 and run["phase_at_end"] == "stepping" and run["upright"] == target.upright
+    assert run["theta_hat"] == pytest.approx(target.theta_hat, rel=1e-6)
+    assert run["achieved_mps"] == pytest.approx(target.velocity_mps, rel=0.05, abs=2e-3)
 
 
 def test_a_mode_change_in_the_chain_goes_through_rest(tiny_map):
@@ -151,10 +151,10 @@ def test_a_mode_change_in_the_chain_goes_through_rest(tiny_map):
     data = gm.load(out / "gaitmap.yaml")
     with config.use_file("controller", ROBUST):
         row = gm.base_row(6)
-    top = max(p["velocity_mps"] for p in data["modes"][3]["points"])
-    data["modes"][6] = {"base": row, "points": [
+    top = max(p.velocity_mps for p in data.modes[3].points)
+    data = config.with_values(data, {"modes.6": {"base": row, "points": [
         {"theta_hat": row["theta_hat"], "theta_hat_factor": 1.0, "step_scale": s, "velocity_mps": v, "lateral_mps": 0.0,
-         "yaw_rate_rps": 0.0, "upright": True} for s, v in ((0.5, 2 * top), (1.0, 3 * top))]}
+         "yaw_rate_rps": 0.0, "upright": True} for s, v in ((0.5, 2 * top), (1.0, 3 * top))]}})
     r = drive(default(), data, [top, 2.5 * top], seconds=4.0, continuous=True, window_s=1.0,
               selector_kw={"decay_s": 0.3, "dwell_s": 0.5})
     first, second = r["runs"]
@@ -181,12 +181,15 @@ def test_a_map_point_s_speed_is_what_drive_reports_for_it(tmp_path):
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-3000:]
     data = gm.load(tmp_path / "gaitmap.yaml")
-    point = data["modes"][4]["points"][0]
+    point = data.modes[4].points[0]
     # the selector leaves a point that stalls out of its front (test_gait_selector): here the
     # point is driven as it is, whatever its slowest segment
-    slowest = point.pop("velocity_min_mps", None)
-    r = drive(default(), data, [point["velocity_mps"]], seconds=20.0)
+    slowest = point.velocity_min_mps
+    plain = config.as_dict(data)
+    plain["modes"][4]["points"][0].pop("velocity_min_mps", None)
+    data = config.from_data("gaitmap", plain)
+    r = drive(default(), data, [point.velocity_mps], seconds=20.0)
     run = r["runs"][0]
-    assert run["window_s"] == pytest.approx(10.0) and run["theta_hat"] == pytest.approx(point["theta_hat"])
-    assert run["achieved_mps"] == pytest.approx(point["velocity_mps"], abs=5e-3)
-    assert point["upright"] and slowest is not None and slowest <= point["velocity_mps"]
+    assert run["window_s"] == pytest.approx(10.0) and run["theta_hat"] == pytest.approx(point.theta_hat)
+    assert run["achieved_mps"] == pytest.approx(point.velocity_mps, abs=5e-3)
+    assert point.upright and slowest is not None and slowest <= point.velocity_mps

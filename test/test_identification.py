@@ -168,18 +168,18 @@ def test_identify_cli_writes_a_calibration_the_description_merges(bags, truth, t
     assert out["report"]["springs_held"] is True
     assert set(out["report"]["modes"]) == {"1", "2", "3", "4", "5", "6"}
     data = config.load("calibration", cal)
-    assert abs(data["springs"]["shoulder"] / truth.k_shoulder - 1) < 0.02
-    np.testing.assert_allclose(data["springs"]["hip_knee"], truth.k_hip_knee, rtol=0.02)
-    assert abs(data["damping_ratio"] / truth.damping_ratio - 1) < 0.2
-    assert abs(data["trunk"]["com"][0] - truth.trunk_com[0]) < 1e-3
-    assert set(data["report"]) == {"springs", "modes"}
-    assert data["report"]["springs"]["bags"] == [str(sweep_bag.resolve())]
+    assert abs(data.springs.shoulder / truth.k_shoulder - 1) < 0.02
+    np.testing.assert_allclose(data.springs.hip_knee, truth.k_hip_knee, rtol=0.02)
+    assert abs(data.damping_ratio / truth.damping_ratio - 1) < 0.2
+    assert abs(data.trunk.com[0] - truth.trunk_com[0]) < 1e-3
+    assert set(data.report) == {"springs", "modes"}
+    assert data.report["springs"]["bags"] == [str(sweep_bag.resolve())]
     merged = R.load(calibration=cal)
     assert merged.calibration == str(cal.resolve())
-    assert merged.k_shoulder == data["springs"]["shoulder"]
-    assert merged.damping_ratio == data["damping_ratio"]
-    np.testing.assert_allclose(merged.trunk_com, data["trunk"]["com"])
-    assert merged.trunk_mass == data["trunk"]["mass"]
+    assert merged.k_shoulder == data.springs.shoulder
+    assert merged.damping_ratio == data.damping_ratio
+    np.testing.assert_allclose(merged.trunk_com, data.trunk.com)
+    assert merged.trunk_mass == data.trunk.mass
 
 
 def test_identify_cli_refuses_and_writes_nothing(bags, sweep, tmp_path):

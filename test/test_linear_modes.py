@@ -78,11 +78,11 @@ def test_linear_frequency_matches_small_free_oscillation(robot, standing, mode):
 
 def test_stepping_symmetry_pattern_matches_published(stepping):
     """Sign of each leg's entries relative to FR, where both vectors have a clear entry (>= 20 % of max)."""
-    published = config.load("modes_published")["postures"]["stepping"]["modes"]
+    published = config.load("modes_published").postures["stepping"].modes
     compared = 0
     for m in stepping.modes:
         ours = m.w.reshape(4, 3)
-        pub = np.array(published[m.index]["w"]).reshape(4, 3)
+        pub = np.array(published[m.index].w).reshape(4, 3)
         clear = (np.abs(ours) >= 0.2 * np.abs(ours).max()) & (np.abs(pub) >= 0.2 * np.abs(pub).max())
         for leg in range(1, 4):
             for joint in range(3):
@@ -96,16 +96,16 @@ def test_stepping_symmetry_pattern_matches_published(stepping):
 def test_committed_modes_file_is_current(standing, stepping):
     """config/modes.yaml (read by the tau_z node) equals what the analysis computes now."""
     data = config.load("modes")
-    assert data["source"] == "computed"
+    assert data.source == "computed"
     for res in (standing, stepping):
-        entry = data["postures"][res.posture]
-        np.testing.assert_allclose(entry["equilibrium"]["x"], res.x_eq, atol=1e-8)
-        np.testing.assert_allclose(entry["equilibrium"]["tau"], res.tau_eq, atol=1e-8)
+        entry = data.postures[res.posture]
+        np.testing.assert_allclose(entry.equilibrium.x, res.x_eq, atol=1e-8)
+        np.testing.assert_allclose(entry.equilibrium.tau, res.tau_eq, atol=1e-8)
         for m in res.modes:
-            e = entry["modes"][m.index]
-            assert e["dominant"] == m.dominant
-            assert e["frequency_hz"] == pytest.approx(m.frequency_hz, abs=1e-6)
-            np.testing.assert_allclose(e["w"], m.w, atol=1e-7)
+            e = entry.modes[m.index]
+            assert e.dominant == m.dominant
+            assert e.frequency_hz == pytest.approx(m.frequency_hz, abs=1e-6)
+            np.testing.assert_allclose(e.w, m.w, atol=1e-7)
 
 
 def test_cli_linear_json(tmp_path):
@@ -119,6 +119,6 @@ def test_cli_linear_json(tmp_path):
     assert all(len(m["v"]) == 6 and len(m["w"]) == 12 for m in modes)
     assert 0.5 < modes[0]["frequency_hz"] < modes[5]["frequency_hz"] < 20
     written = config.load("modes", out)
-    assert list(written["postures"]) == ["standing"]
-    assert written["postures"]["standing"]["modes"][4]["frequency_hz"] == pytest.approx(modes[3]["frequency_hz"],
+    assert list(written.postures) == ["standing"]
+    assert written.postures["standing"].modes[4].frequency_hz == pytest.approx(modes[3]["frequency_hz"],
                                                                                          abs=1e-6)

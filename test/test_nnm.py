@@ -139,16 +139,16 @@ def test_cli_nnm_writes_the_injection_table(tmp_path):
     assert m["stop_reason"].startswith("step budget") and len(m["energies_j"]) == 3
     assert m["significant_singular_values"] >= 2
     data = config.load("modes", modes_file)
-    table = data["postures"]["standing"]["modes"][6]["nnm"]
-    assert len(table["turning_points"]) == 2 * len(table["energy"]) == 6
+    table = data.postures["standing"].modes[6].nnm
+    assert len(table.turning_points) == 2 * len(table.energy) == 6
     # the turning points lie on both sides of tau_z; the controller's table loads and starts at w
-    assert sorted(np.sign([tp["tau_z"] for tp in table["turning_points"]])) == [-1, -1, -1, 1, 1, 1]
+    assert sorted(np.sign([tp.tau_z for tp in table.turning_points])) == [-1, -1, -1, 1, 1, 1]
     t = tables_from_modes(data)["standing"][6]
-    w = np.asarray(data["postures"]["standing"]["modes"][6]["w"])
+    w = np.asarray(data.postures["standing"].modes[6].w)
     for side in (1, -1):
         assert t.direction(side, 1e-3) @ w / np.linalg.norm(w) > 0.999
     # a linear run keeps the table (same w)
     proc = subprocess.run([sys.executable, "-m", "ebert_control.cli.modes", "linear", "--output", str(modes_file),
                            "--json"], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    assert "nnm" in config.load("modes", modes_file)["postures"]["standing"]["modes"][6]
+    assert config.load("modes", modes_file).postures["standing"].modes[6].nnm is not None

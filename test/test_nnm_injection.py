@@ -38,15 +38,21 @@ def _entry(w, angles=(0.02, 0.1, 0.3, 0.5), amps=(0.1, 0.4, 0.8, 1.2), seed=0):
                                   "amplitude": [0.01] * len(amps), "turning_points": tps}}
 
 
+
+def _typed(entry):
+    """A modes-file mode entry as config.load("modes") gives it."""
+    modes = config.with_values(config.load("modes"), {f"postures.standing.modes.{MODE}": entry})
+    return modes.postures["standing"].modes[MODE]
+
 @pytest.fixture(scope="module")
 def w_modes():
-    modes = config.load("modes")["postures"]
-    return {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes.items()}
+    modes = config.load("modes").postures
+    return {p: {m: e.w for m, e in s.modes.items()} for p, s in modes.items()}
 
 
 def test_table_directions_are_unit_continuous_and_linear_at_zero(w_modes):
     w = np.asarray(w_modes["standing"][MODE])
-    table = InjectionTable.from_entry(_entry(w))
+    table = InjectionTable.from_entry(_typed(_entry(w)))
     w_unit = w / np.linalg.norm(w)
     rng = np.random.default_rng(21)
     for side in (1, -1):
@@ -70,23 +76,23 @@ def test_table_of_another_w_is_refused(w_modes):
     w = np.asarray(w_modes["standing"][MODE])
     bad = _entry(w, angles=(0.9, 1.0, 1.1, 1.2))          # its smallest orbit pushes 52 degrees off w
     with pytest.raises(ValueError, match="another w"):
-        InjectionTable.from_entry(bad, "modes.yaml: postures.standing.modes.3")
+        InjectionTable.from_entry(_typed(bad), "modes.yaml: postures.standing.modes.3")
     one_sided = _entry(w)
     one_sided["nnm"]["turning_points"] = [tp for tp in one_sided["nnm"]["turning_points"] if tp["tau_z"] > 0]
     with pytest.raises(ValueError, match="sign -1"):
-        InjectionTable.from_entry(one_sided)
+        InjectionTable.from_entry(_typed(one_sided))
     with pytest.raises(ValueError, match="no nnm table"):
-        InjectionTable.from_entry({"w": list(w)})
+        InjectionTable.from_entry(_typed({"w": list(w)}))
 
 
 def test_modes_schema_takes_the_table_and_refuses_a_bad_one(w_modes, tmp_path):
-    data = config.load("modes")
-    data["postures"]["standing"]["modes"][MODE]["nnm"] = _entry(w_modes["standing"][MODE])["nnm"]
-    config.MODES_SCHEMA.check(data, "", "modes.yaml")
+    data = config.with_values(config.load("modes"), {f"postures.standing.modes.{MODE}.nnm":
+                                                     _entry(w_modes["standing"][MODE])["nnm"]}, "modes.yaml")
     assert MODE in tables_from_modes(data)["standing"]
-    data["postures"]["standing"]["modes"][MODE]["nnm"]["turning_points"][0]["direction"] = [0.0] * 11
+    bad = config.as_dict(data)
+    bad["postures"]["standing"]["modes"][MODE]["nnm"]["turning_points"][0]["direction"] = [0.0] * 11
     with pytest.raises(config.ConfigError, match=r"turning_points\[0\]\.direction.*12 entries"):
-        config.MODES_SCHEMA.check(data, "", "modes.yaml")
+        config.MODES_SCHEMA.check(bad, "", "modes.yaml")
 
 
 def _controller(robot, w_modes, tables, **params):
@@ -127,7 +133,7 @@ def _drive(c, amp, cycles=4, f=3.0, dt=0.001):
 def test_controller_pushes_along_the_tables_direction_at_the_half_cycles_amplitude(robot, w_modes):
     w = np.asarray(w_modes["standing"][MODE])
     w_unit = w / np.linalg.norm(w)
-    tables = {"standing": {MODE: InjectionTable.from_entry(_entry(w))}}
+    tables = {"standing": {MODE: InjectionTable.from_entry(_typed(_entry(w)))}}
     amp = 0.6
     nnm = _controller(robot, w_modes, tables, injection="nnm")
     pushes = _drive(nnm, amp)
@@ -146,7 +152,7 @@ def test_controller_pushes_along_the_tables_direction_at_the_half_cycles_amplitu
 
 def test_switching_to_linear_while_exciting_returns_to_w(robot, w_modes):
     w = np.asarray(w_modes["standing"][MODE])
-    tables = {"standing": {MODE: InjectionTable.from_entry(_entry(w))}}
+    tables = {"standing": {MODE: InjectionTable.from_entry(_typed(_entry(w)))}}
     c = _controller(robot, w_modes, tables, injection="nnm")
     _drive(c, 0.6, cycles=2)
     c.set(injection="linear")

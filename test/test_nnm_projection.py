@@ -74,18 +74,15 @@ def test_large_energy_projects_along_the_tables_direction(robot, modes):
 
 
 def test_without_a_table_linear_with_the_reason_and_a_bad_table_refused(robot, modes):
-    assert all("nnm" not in e for e in modes["postures"]["stepping"]["modes"].values())
+    assert all(e.nnm is None for e in modes.postures["stepping"].modes.values())
     p = projector_from_modes(modes, "stepping", MODE, robot, "nnm", where="cfg/modes.yaml")
     assert type(p) is ModeProjector and p.projection == "linear"
     assert p.fallback.startswith("cfg/modes.yaml: postures.stepping.modes.3: no nnm table")
     assert p.info() == {"projection": "linear", "fallback": p.fallback}
     assert projector_from_modes(modes, "standing", MODE, robot).info() == {"projection": "linear", "fallback": None}
-    import copy
-
-    bad = copy.deepcopy(modes)
-    entry = bad["postures"]["standing"]["modes"][MODE]
-    for tp in entry["nnm"]["turning_points"]:
-        tp["direction"] = list(np.roll(tp["direction"], 3))            # another w's directions
+    turning_points = [{**config.as_dict(tp), "direction": list(np.roll(tp.direction, 3))}   # another w's directions
+                      for tp in modes.postures["standing"].modes[MODE].nnm.turning_points]
+    bad = config.with_values(modes, {f"postures.standing.modes.{MODE}.nnm.turning_points": turning_points})
     with pytest.raises(ValueError, match=r"cfg/modes.yaml: postures.standing.modes.3: .*another w"):
         projector_from_modes(bad, "standing", MODE, robot, "nnm", where="cfg/modes.yaml")
     with pytest.raises(ValueError, match="unknown projection 'sideways'"):

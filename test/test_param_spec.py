@@ -187,9 +187,7 @@ def _config_default(node, p):
     data = config.load(p.default.kind)
     key = p.default.key.replace("<profile>", "sim").replace("<mode>", "3").replace("excitation|locomotion",
                                                                                   "excitation")
-    for part in key.split("."):
-        data = data[int(part) if part.isdigit() else part]
-    return data
+    return config.value_at(data, key)
 
 
 @pytest.mark.ros_graph

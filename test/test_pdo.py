@@ -86,14 +86,13 @@ def test_one_bus_per_leg_fits_and_one_bus_for_all_is_refused():
         assert load.load == pytest.approx((55 + 3 * (95 + 135) + 3 * 125 * 0.1 + (3 * 0.01 + 0.1) * 65) / 1000,
                                           rel=1e-3)
         assert load.load < 0.8
-    settings["can"]["buses"] = [{"channel": "can0", "legs": ["fr", "fl", "hr", "hl"]}]
+    settings = config.with_values(settings, {"can.buses": [{"channel": "can0", "legs": ["fr", "fl", "hr", "hl"]}]})
     with pytest.raises(ConfigError) as exc:
         check_bus_load(settings)
     assert "can.buses[0]" in str(exc.value) and "above the 80% limit" in str(exc.value)
     # CAN FD's fast data phase shortens the same frames
     classic = loads[0].load
-    settings = config.load("bridge")
-    settings["can"]["fd"] = True
+    settings = config.with_values(config.load("bridge"), {"can.fd": True})
     assert all(ld.load < classic for ld in check_bus_load(settings))
 
 

@@ -9,8 +9,8 @@ from ebert_control.robot import N_JOINTS
 
 @pytest.fixture
 def limiter(robot):
-    s = config.load("bridge")["safety"]
-    return CommandLimiter(robot, s["position_limits"], 1.0, 5.0, 0.001)
+    s = config.load("bridge").safety
+    return CommandLimiter(robot, s.position_limits, 1.0, 5.0, 0.001)
 
 
 @pytest.mark.parametrize("cmd,needle", [
@@ -68,8 +68,8 @@ def test_coupled_deflection_limit(limiter, robot):
 # ---- the limiter's invariants (ebert_control/bridge/safety.py docstring) ----------------------
 
 def _setup(robot):
-    s = config.load("bridge")["safety"]
-    return CommandLimiter(robot, s["position_limits"], 1.0, s["deflection_limit"], 0.001)
+    s = config.load("bridge").safety
+    return CommandLimiter(robot, s.position_limits, 1.0, s.deflection_limit, 0.001)
 
 
 def test_hip_step_moves_neither_knee_nor_shoulder(limiter, robot):

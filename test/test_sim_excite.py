@@ -50,7 +50,7 @@ def test_without_the_controller_the_oscillation_decays(robot):
     sim = Simulation(robot, "standing")
     sim.settle(0.5)
     modes = config.load("modes")
-    w = {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes["postures"].items()}
+    w = {p: {m: e.w for m, e in s.modes.items()} for p, s in modes.postures.items()}
     ctl = Controller(w, {p: robot.theta0(p) for p in robot.postures},
                      Params(mode=4, theta_hat=0.1, eps_tau=0.05, velocity_limit=1.0), sim.dt)
     proj = projector_from_modes(modes, "standing", 4, robot)
@@ -139,7 +139,7 @@ def test_simulation_commands_go_through_the_bridge_limiter(robot):
     sim = Simulation(robot, "standing")
     sim.settle(0.3)
     modes = config.load("modes")
-    w = {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes["postures"].items()}
+    w = {p: {m: e.w for m, e in s.modes.items()} for p, s in modes.postures.items()}
     ctl = Controller(w, {p: robot.theta0(p) for p in robot.postures},
                      Params(mode=3, theta_hat=0.3, eps_tau=0.05, velocity_limit=5.0), sim.dt)
     proj = projector_from_modes(modes, "standing", 3, robot)

@@ -120,14 +120,14 @@ def test_optimise_writes_no_profile_when_the_best_row_is_the_published_one(tmp_p
 def test_optimised_profile_is_the_published_one_but_for_its_locomotion_rows():
     published = config.load("controller")
     optimised = config.load("controller", config.config_dir() / "controller_optimised.yaml")
-    rows = optimised["profiles"]["sim"].pop("locomotion")
-    base_rows = published["profiles"]["sim"].pop("locomotion")
-    assert optimised == published                    # regenerate it when controller.yaml changes
+    rows = optimised.profiles["sim"].locomotion
+    base_rows = published.profiles["sim"].locomotion
+    # regenerate it when controller.yaml changes
+    assert config.with_values(optimised, {"profiles.sim.locomotion": base_rows}) == published
     assert rows[2] == base_rows[2]                   # M2 gained nothing: published row kept
     for m in (1, 3, 4, 5, 6):
         assert rows[m] != base_rows[m]
-        assert {k: rows[m][k] for k in ("velocity_limit", "eps_tau")} == \
-            {k: base_rows[m][k] for k in ("velocity_limit", "eps_tau")}
+        assert (rows[m].velocity_limit, rows[m].eps_tau) == (base_rows[m].velocity_limit, base_rows[m].eps_tau)
 
 
 def test_at_least_four_optimised_gaits_walk_forward(robot):

@@ -127,5 +127,5 @@ def test_write_rows_gives_a_controller_file_the_schema_accepts(tmp_path):
     robust.write_rows(path, {2: row}, "# test\n")
     loaded, source = robust.load_row(2, path)
     assert source == str(path) and loaded["step"] == row["step"] and loaded["velocity_limit"] == 4.5
-    published = config.load("controller")["profiles"]["sim"]["locomotion"][3]
-    assert config.load("controller", path)["profiles"]["sim"]["locomotion"][3] == published
+    published = config.load("controller").profiles["sim"].locomotion[3]
+    assert config.load("controller", path).profiles["sim"].locomotion[3] == published

@@ -44,7 +44,7 @@ def rows_for(mode_index: int):
         if not path.is_file():
             continue
         cfg = config.load("controller", path)
-        if mode_index in cfg["profiles"]["sim"]["locomotion"]:
+        if mode_index in cfg.profiles["sim"].locomotion:
             p = dict(table_values(cfg, "sim", mode_index, stepping=True))
             if label != "published" and out and p == out[0][1]:
                 continue                          # the file keeps the published row: nothing of its own

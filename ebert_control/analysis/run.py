@@ -113,7 +113,7 @@ def predicted_frequency(mode_index: int, posture: str) -> float | None:
     from ..schema import ConfigError
 
     try:
-        return float(config.load("modes")["postures"][posture or "standing"]["modes"][mode_index]["frequency_hz"])
+        return float(config.load("modes").postures[posture or "standing"].modes[mode_index].frequency_hz)
     except (ConfigError, KeyError, TypeError):
         return None
 

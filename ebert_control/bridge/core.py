@@ -142,24 +142,24 @@ class BridgeStatus:
 
 
 class Bridge:
-    def __init__(self, robot: Robot, settings: dict, transport: DriveInterface, board: Any,
+    def __init__(self, robot: Robot, settings: Any, transport: DriveInterface, board: Any,
                  clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep):
         self.robot = robot
         self.settings = settings
-        safety = settings["safety"]
-        self.dt = 1.0 / settings["rate_hz"]
+        safety = settings.safety
+        self.dt = 1.0 / settings.rate_hz
         # the description's calibration (joint zeros, gyro bias) applied at the hardware's edge
         self.transport, self.board = calibrated(robot, transport, board)
         self.clock = clock
         self.sleep = sleep
         self._closed = False
         self._shutdown_ok = False
-        self.limiter = CommandLimiter(robot, safety["position_limits"], safety["velocity_limit"],
-                                      safety["deflection_limit"], self.dt)
-        self.command_timeout = safety["command_timeout"]
-        self.disable_timeout = safety["disable_timeout"]
-        self.sensor_timeout = safety["sensor_timeout"]
-        self.safe_hold_time = safety["safe_hold_time"]
+        self.limiter = CommandLimiter(robot, safety.position_limits, safety.velocity_limit,
+                                      safety.deflection_limit, self.dt)
+        self.command_timeout = safety.command_timeout
+        self.disable_timeout = safety.disable_timeout
+        self.sensor_timeout = safety.sensor_timeout
+        self.safe_hold_time = safety.safe_hold_time
         self.state = BridgeState.DISABLED
         self.cause = ""                         # why the bridge last left ACTIVE or refused
         self.fatal = ""                         # set when an unrecoverable error closed the buses

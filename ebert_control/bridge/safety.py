@@ -32,6 +32,7 @@ Malformed commands never get in (validate_command).
 from __future__ import annotations
 
 from math import isfinite
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -105,10 +106,10 @@ class CommandLimiter:
     """Position, velocity and coupled spring-deflection limits of the motor command, as one
     step along the commanded direction per leg (invariants: module docstring)."""
 
-    def __init__(self, robot: Robot, position_limits: dict, velocity_limit: float, deflection_limit: float,
+    def __init__(self, robot: Robot, position_limits: Any, velocity_limit: float, deflection_limit: float,
                  dt: float):
-        lower = np.array([position_limits[j][0] for j in LEG_JOINTS] * 4, dtype=float)
-        upper = np.array([position_limits[j][1] for j in LEG_JOINTS] * 4, dtype=float)
+        lower = np.array([getattr(position_limits, j)[0] for j in LEG_JOINTS] * 4, dtype=float)
+        upper = np.array([getattr(position_limits, j)[1] for j in LEG_JOINTS] * 4, dtype=float)
         if np.any(lower >= upper):
             raise ValueError("position limits: lower must be below upper for every joint")
         self.lower, self.upper = lower, upper

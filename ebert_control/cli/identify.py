@@ -27,7 +27,7 @@ import numpy as np
 from .. import config
 from ..errors import EXIT_INVALID, UsageError, check_output_file, main_guard, one_line
 from ..provenance import commit
-from ..robot import calibration_path, load, merge_calibration
+from ..robot import calibration_path, load
 from . import print_json
 
 SPRING_BOUNDS = (0.5, 2.0)           # fitted / description: outside this the sweep or the sensors are wrong
@@ -51,14 +51,21 @@ def _read(bags):
         raise UsageError(f"cannot read {', '.join(map(str, bags))}: {one_line(exc)}") from None
 
 
-def existing(path: Path, robot_name: str) -> dict:
-    """The calibration file's content ({'robot': name} when there is none yet)."""
+def calibration_of(path: Path, robot_name: str) -> config.Settings | None:
+    """The calibration file of robot `robot_name` at `path`, None when there is none yet."""
     if not path.is_file():
-        return {"robot": robot_name}
+        return None
     cal = config.load("calibration", path)
-    if cal["robot"] != robot_name:
-        raise UsageError(f"{path}: key 'robot': the file calibrates {cal['robot']!r}, not {robot_name!r}")
+    if cal.robot != robot_name:
+        raise UsageError(f"{path}: key 'robot': the file calibrates {cal.robot!r}, not {robot_name!r}")
     return cal
+
+
+def existing(path: Path, robot_name: str) -> dict:
+    """The calibration file's content as YAML data to add to and write back ({'robot': name}
+    when there is none yet)."""
+    cal = calibration_of(path, robot_name)
+    return {"robot": robot_name} if cal is None else config.as_dict(cal)
 
 
 def write_calibration(path: Path, cal: dict) -> None:
@@ -97,17 +104,17 @@ def modes_command(args) -> tuple[dict, dict, str]:
     from ..identification import fit as F
     from ..identification import modes as M
 
-    base_dict = config.load("robot", args.robot)
-    out = Path(args.out) if args.out else calibration_path(base_dict["name"])
-    cal = existing(out, base_dict["name"])
-    have_springs = "springs" in cal and not args.fit_springs
+    base = config.load("robot", args.robot)
+    out = Path(args.out) if args.out else calibration_path(base.name)
+    cal = calibration_of(out, base.name)
+    have_springs = cal is not None and cal.springs is not None and not args.fit_springs
     robot = load(args.robot, calibration=None)
     if have_springs:
         import dataclasses
 
-        from ..robot import from_dict
+        from ..robot import from_settings
 
-        merged = from_dict(merge_calibration(base_dict, {"robot": cal["robot"], "springs": cal["springs"]}))
+        merged = from_settings(config.with_values(base, {"springs": cal.springs}, str(out)))
         robot = dataclasses.replace(robot, k_shoulder=merged.k_shoulder, k_hip_knee=merged.k_hip_knee)
     rec = _read(args.bags)
     if not np.all(np.isfinite(rec.accel)):
@@ -166,13 +173,13 @@ def _table(kind: str, report: dict) -> str:
 
 
 def _main(args) -> int:
-    base_dict = config.load("robot", args.robot)
-    out = Path(args.out) if args.out else calibration_path(base_dict["name"])
+    base = config.load("robot", args.robot)
+    out = Path(args.out) if args.out else calibration_path(base.name)
     if not args.dry_run:
         if not args.out:
             out.parent.mkdir(parents=True, exist_ok=True)
         check_output_file("--out", out)
-    cal = existing(out, base_dict["name"])
+    cal = existing(out, base.name)
     from ..identification.springs import IdentificationError
 
     try:

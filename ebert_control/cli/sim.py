@@ -92,7 +92,7 @@ def _configs(args) -> None:
     config.load("modes")
     mode_index, profile = getattr(args, "mode", None), getattr(args, "profile", "sim")
     if mode_index is not None and args.command in ("step", "optimise", "robustness") \
-            and mode_index not in ctl["profiles"][profile]["locomotion"]:
+            and mode_index not in ctl.profiles[profile].locomotion:
         raise UsageError(f"{config.file_of('controller')}: key 'profiles.{profile}.locomotion.{mode_index}': missing "
                          f"(no locomotion row for mode {mode_index} in profile {profile})")
 
@@ -113,7 +113,7 @@ def _plane_plot(robot, r: dict, log: dict, out: Path) -> Path:
     from ..modes.linear import analyse, task_scale
 
     a = analyse(robot, r["posture"])
-    entry = config.load("modes")["postures"][r["posture"]]["modes"][r["mode"]]
+    entry = config.load("modes").postures[r["posture"]].modes[r["mode"]]
     half = log["t"] >= r["seconds"] / 2
     orbit = nnm_orbit_near(robot, r["posture"], r["mode"], entry, r["amplitude"])
     h = "n/a" if r["hysteresis"] is None else f"{r['hysteresis']:.4f}"
@@ -407,7 +407,7 @@ def cmd_gaitmap(args) -> int:
     storage = args.storage or opt.default_storage(out)
     ctl = config.load("controller")
     modes = (tuple(int(m) for m in args.modes.split(",")) if args.modes
-             else tuple(sorted(ctl["profiles"][args.profile]["locomotion"])))
+             else tuple(sorted(ctl.profiles[args.profile].locomotion)))
     factors = _floats("--theta-hat-factors", args.theta_hat_factors, 0.0, 10.0)
     scales = _floats("--step-scales", args.step_scales, 0.0, 10.0)
     bar = None
@@ -627,7 +627,7 @@ def _check(args) -> None:
             from .. import config
 
             missing = [m for m in parts if m in "123456" and int(m) not in
-                       config.load("controller")["profiles"][args.profile]["locomotion"]]
+                       config.load("controller").profiles[args.profile].locomotion]
             if missing:
                 raise UsageError(f"--modes {args.modes}: {config.file_of('controller')} has no {args.profile} "
                                  f"locomotion row for mode {missing[0]}")

@@ -61,7 +61,7 @@ def effective_transport(args) -> str:
     """--transport, else bridge.yaml's."""
     from .. import config
 
-    return args.transport or config.load("bridge")["transport"]
+    return args.transport or config.load("bridge").transport
 
 
 def enable_at_start(args, transport: str) -> bool:
@@ -91,7 +91,7 @@ def start_emulated_segment(args, overrides: dict, transport: str):
     segment_class = found["ethercat"].load()
     settings = config.load("bridge")
     try:
-        seg = segment_class(plant=args.plant or settings["plant"])
+        seg = segment_class(plant=args.plant or settings.plant)
     except segment_class.Unavailable as exc:
         raise UsageError(str(exc)) from None
     try:
@@ -341,7 +341,7 @@ def check_arguments(args, transport: str) -> None:
     if transport == "loopback":
         from ..params import PLANTS
 
-        plant = args.plant or config.load("bridge")["plant"]
+        plant = args.plant or config.load("bridge").plant
         if plant not in PLANTS:
             raise UsageError(f"--plant {plant}: unknown (known: {', '.join(sorted(PLANTS))})")
         args.still_plant = plant == "rigid"

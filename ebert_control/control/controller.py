@@ -108,17 +108,17 @@ def deadman_refusal(changes: dict, current: Params, at_rest: bool) -> str | None
     return None
 
 
-def table_values(controller_cfg: dict, profile: str, mode_index: int, stepping: bool) -> dict:
+def table_values(controller_cfg: Any, profile: str, mode_index: int, stepping: bool) -> dict:
     """The published parameter set for a profile, mode and excitation/locomotion."""
-    prof = controller_cfg["profiles"][profile]
+    prof = controller_cfg.profiles[profile]
     if stepping:
-        row = prof["locomotion"].get(mode_index)
+        row = prof.locomotion.get(mode_index)
         if row is None:
             raise ValueError(f"profile {profile} has no locomotion parameters for mode {mode_index}")
-        return {"theta_hat": row["theta_hat"], "eps_tau": row["eps_tau"], "velocity_limit": row["velocity_limit"],
-                "step": tuple(v for pair in row["step"] for v in pair)}
-    row = prof["excitation"][mode_index]
-    return {"theta_hat": row["theta_hat"], "eps_tau": row["eps_tau"], "velocity_limit": row["velocity_limit"]}
+        return {"theta_hat": row.theta_hat, "eps_tau": row.eps_tau, "velocity_limit": row.velocity_limit,
+                "step": tuple(v for pair in row.step for v in pair)}
+    row = prof.excitation[mode_index]
+    return {"theta_hat": row.theta_hat, "eps_tau": row.eps_tau, "velocity_limit": row.velocity_limit}
 
 
 @dataclass(slots=True)

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 STOP_SPEED = 0.005        # m/s: a command below this stops stepping
 
@@ -159,17 +160,17 @@ def breaks_of(front: tuple, failed: list[Point]) -> frozenset:
     return frozenset(out)
 
 
-def maps_from_gaitmap(data: dict) -> dict[int, ModeMap]:
-    """config/gaitmap.yaml (as loaded and validated) -> {mode: ModeMap}, modes with no forward point left out."""
+def maps_from_gaitmap(data: Any) -> dict[int, ModeMap]:
+    """config/gaitmap.yaml (config.load("gaitmap")) -> {mode: ModeMap}, modes with no forward point left out."""
     out = {}
-    for mode_index, m in data["modes"].items():
-        pts = [(Point(p["theta_hat"], p["step_scale"], p["velocity_mps"], p.get("cost_of_transport"),
-                      p.get("velocity_min_mps")), p["upright"]) for p in m["points"]]
+    for mode_index, m in data.modes.items():
+        pts = [(Point(p.theta_hat, p.step_scale, p.velocity_mps, p.cost_of_transport,
+                      p.velocity_min_mps), p.upright) for p in m.points]
         front = front_of([p for p, up in pts if up])
         if front:
             failed = [p for p, up in pts if not up or not walks(p)]
-            base = tuple(v for pair in m["base"]["step"] for v in pair)
-            out[int(mode_index)] = ModeMap(int(mode_index), base, m["base"]["eps_tau"], m["base"]["velocity_limit"],
+            base = tuple(v for pair in m.base.step for v in pair)
+            out[int(mode_index)] = ModeMap(int(mode_index), base, m.base.eps_tau, m.base.velocity_limit,
                                            front, breaks_of(front, failed))
     return out
 

@@ -23,6 +23,8 @@ table: the controller's push and the tau_z projection `nnm` (estimation/projecti
 """
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .laws import SwitchState
@@ -47,18 +49,18 @@ class InjectionTable:
             self._sides[side] = (np.concatenate([[0.0], amp]), np.vstack([self.w_unit, d]))
 
     @classmethod
-    def from_entry(cls, entry: dict, where: str = "modes file") -> InjectionTable:
+    def from_entry(cls, entry: Any, where: str = "modes file") -> InjectionTable:
         """From a modes-file mode entry with an `nnm` table; ValueError if it has none or its
         directions do not continue the linear w."""
-        table = entry.get("nnm")
+        table = entry.nnm
         if table is None:
             raise ValueError(f"{where}: no nnm table (run ebert-modes nnm)")
-        w_unit = np.asarray(entry["w"], dtype=float) / np.linalg.norm(entry["w"])
+        w_unit = np.asarray(entry.w, dtype=float) / np.linalg.norm(entry.w)
         sides: dict = {1: ([], []), -1: ([], [])}
-        for tp in table["turning_points"]:
-            side = 1 if tp["tau_z"] > 0 else -1
-            sides[side][0].append(abs(tp["tau_z"]))
-            sides[side][1].append(side * np.asarray(tp["direction"], dtype=float))
+        for tp in table.turning_points:
+            side = 1 if tp.tau_z > 0 else -1
+            sides[side][0].append(abs(tp.tau_z))
+            sides[side][1].append(side * np.asarray(tp.direction, dtype=float))
         for side, (amp, d) in sides.items():
             if not amp:
                 raise ValueError(f"{where}: the nnm table has no turning point with tau_z of sign {side:+d}")
@@ -68,7 +70,7 @@ class InjectionTable:
                 raise ValueError(f"{where}: the nnm table's smallest orbit pushes at {np.degrees(np.arccos(cos)):.0f} "
                                  f"degrees from w on side {side:+d} (at most "
                                  f"{np.degrees(np.arccos(MIN_ALIGNMENT)):.0f}): it belongs to another w")
-        return cls(entry["w"], sides)
+        return cls(entry.w, sides)
 
     def amplitude_range(self, side: int) -> float:
         return float(self._sides[side][0][-1])
@@ -125,12 +127,12 @@ class TurningPointDirection:
         return False
 
 
-def tables_from_modes(modes_cfg: dict) -> dict:
+def tables_from_modes(modes_cfg: Any) -> dict:
     """posture -> {mode: InjectionTable} for every mode of the modes file with an nnm table."""
     out: dict = {}
-    for posture, section in modes_cfg["postures"].items():
-        for mode_index, entry in section["modes"].items():
-            if "nnm" in entry:
+    for posture, section in modes_cfg.postures.items():
+        for mode_index, entry in section.modes.items():
+            if entry.nnm is not None:
                 out.setdefault(posture, {})[mode_index] = InjectionTable.from_entry(
                     entry, f"modes file: postures.{posture}.modes.{mode_index}")
     return out

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 LAYOUTS = ("joy_node", "game_controller_node")
 # the canonical (joy_node, F710 at X) order
@@ -32,8 +33,12 @@ class Layout:
     dpad_buttons: dict
 
     @classmethod
-    def from_dict(cls, d: dict) -> Layout:
-        return cls(**d)
+    def from_settings(cls, d: Any) -> Layout:
+        """From config.load("teleop_layout", ...): the index sections as lookup tables by name."""
+        from .. import config
+
+        return cls(d.driver, d.axes, d.buttons, config.as_dict(d.button_index), config.as_dict(d.axis_index),
+                   d.trigger_released, config.as_dict(d.dpad_axes), config.as_dict(d.dpad_buttons))
 
     def check(self, axes: Sequence[float], buttons: Sequence[int]) -> str:
         """'' when a Joy message has this layout's lengths, else why not."""
@@ -90,15 +95,17 @@ def load(name: str, path: str | Path | None = None) -> Layout:
         raise config.ConfigError("joy_layout", "", f"unknown layout {name!r} (known: {', '.join(LAYOUTS)})")
     file = path if path is not None else config.config_dir() / "teleop" / f"{name}.yaml"
     d = config.load("teleop_layout", file)
-    if d["trigger_released"] not in (0.0, 1.0):
+    if d.trigger_released not in (0.0, 1.0):
         raise config.ConfigError(str(file), "trigger_released", "0 (0 .. -1) or 1 (1 .. -1)")
-    if sorted(d["dpad_axes"]) != ["x", "y"] and sorted(d["dpad_buttons"]) != ["down", "left", "right", "up"]:
+    layout = Layout.from_settings(d)
+    if sorted(layout.dpad_axes) != ["x", "y"] and sorted(layout.dpad_buttons) != ["down", "left", "right", "up"]:
         raise config.ConfigError(str(file), "dpad_axes", "the d-pad is either two axes (x, y) or four buttons")
-    for section, size in (("button_index", d["buttons"]), ("axis_index", d["axes"]), ("dpad_axes", d["axes"]),
-                          ("dpad_buttons", d["buttons"])):
-        for k, v in d[section].items():
+    for section, table, size in (("button_index", layout.button_index, d.buttons),
+                                 ("axis_index", layout.axis_index, d.axes), ("dpad_axes", layout.dpad_axes, d.axes),
+                                 ("dpad_buttons", layout.dpad_buttons, d.buttons)):
+        for k, v in table.items():
             if v >= size:
                 raise config.ConfigError(str(file), f"{section}.{k}", f"index {v} is beyond the layout's {size}")
-    if d["driver"] != name:
-        raise config.ConfigError(str(file), "driver", f"the file is for {d['driver']}, not {name}")
-    return Layout.from_dict(d)
+    if d.driver != name:
+        raise config.ConfigError(str(file), "driver", f"the file is for {d.driver}, not {name}")
+    return layout

@@ -14,7 +14,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
+from .. import config
 from ..config import VELOCITY_LIMIT_MAX
 
 MOVING = ("excite", "step", "ramp")
@@ -39,13 +41,14 @@ class Current:
 
 
 class TeleopMapper:
-    def __init__(self, mapping: dict):
+    def __init__(self, mapping: Any):
+        """`mapping`: config.load("teleop")."""
         self.m = mapping
         self._buttons: list[int] = []
         self._axes: list[float] = []
-        b = mapping["buttons"]
-        self._n_buttons = 1 + max([mapping["deadman_button"], *b.values()])
-        self._n_axes = 1 + max(mapping["axes"].values())
+        b = mapping.buttons
+        self._n_buttons = 1 + max([mapping.deadman_button, *config.as_dict(b).values()])
+        self._n_axes = 1 + max(config.as_dict(mapping.axes).values())
         self.bad_inputs = 0                  # Joy messages taken as a release
         self.bad_reason = ""
 
@@ -72,7 +75,7 @@ class TeleopMapper:
 
     def deadman(self, buttons: Sequence[int]) -> bool:
         m = self.m
-        return (not m["require_deadman"]) or (m["deadman_button"] < len(buttons) and buttons[m["deadman_button"]] == 1)
+        return (not m.require_deadman) or (m.deadman_button < len(buttons) and buttons[m.deadman_button] == 1)
 
     def _pressed(self, buttons: Sequence[int], index: int) -> bool:
         now = index < len(buttons) and buttons[index] == 1
@@ -87,48 +90,48 @@ class TeleopMapper:
     def forward_speed(self) -> float:
         """The forward speed (m/s) the drive stick commands after the last update(): drive.max_speed
         x the stick's travel beyond drive.deadzone; 0 without the deadman or with unusable input."""
-        d = self.m["drive"]
+        d = self.m.drive
         axes, buttons = self._axes, self._buttons
-        if not buttons or not axes or d["axis"] >= len(axes) or not self.deadman(buttons):
+        if not buttons or not axes or d.axis >= len(axes) or not self.deadman(buttons):
             return 0.0
-        a = max(-1.0, min(1.0, axes[d["axis"]]))
-        if abs(a) <= d["deadzone"]:
+        a = max(-1.0, min(1.0, axes[d.axis]))
+        if abs(a) <= d.deadzone:
             return 0.0
-        return d["max_speed"] * math.copysign((abs(a) - d["deadzone"]) / (1.0 - d["deadzone"]), a)
+        return d.max_speed * math.copysign((abs(a) - d.deadzone) / (1.0 - d.deadzone), a)
 
     def update(self, axes: Sequence[float], buttons: Sequence[int], cur: Current) -> list[Action]:
-        m, b = self.m, self.m["buttons"]
+        m, b = self.m, self.m.buttons
         axes, buttons = self.sanitise(axes, buttons)
         out: list[Action] = []
-        if self._pressed(buttons, b["e_stop"]):
+        if self._pressed(buttons, b.e_stop):
             out.append(Action("e_stop", why="e-stop button"))
         deadman = bool(buttons) and self.deadman(buttons)
         was_deadman = bool(self._buttons) and self.deadman(self._buttons)
         if deadman:
             for name in ("excite", "step", "ramp", "stop"):
-                if self._pressed(buttons, b[name]):
+                if self._pressed(buttons, getattr(b, name)):
                     params = {"operating_mode": name}
                     if name == "step":
                         params["posture"] = "stepping"
                     out.append(Action("set", params, f"{name} button"))
-            d = self._axis_edge(axes, m["axes"]["mode_select"])
+            d = self._axis_edge(axes, m.axes.mode_select)
             if d:
                 # d-pad left is +1 in the joy driver: left = previous mode
                 mode_index = (cur.mode - 1 - d) % 6 + 1
                 out.append(Action("set", {"mode": mode_index}, "mode select"))
-            a = self._axis_edge(axes, m["axes"]["amplitude"])
+            a = self._axis_edge(axes, m.axes.amplitude)
             if a:
-                inc = m["increments"]
-                eps_mod = b["eps_modifier"] < len(buttons) and buttons[b["eps_modifier"]] == 1
+                inc = m.increments
+                eps_mod = b.eps_modifier < len(buttons) and buttons[b.eps_modifier] == 1
                 if eps_mod:
-                    out.append(Action("set", {"eps_tau": round(max(0.0, cur.eps_tau + a * inc["eps_tau"]), 6)},
+                    out.append(Action("set", {"eps_tau": round(max(0.0, cur.eps_tau + a * inc.eps_tau), 6)},
                                       "eps_tau step"))
                 else:
-                    out.append(Action("set", {"theta_hat": round(max(0.0, cur.theta_hat + a * inc["theta_hat"]), 6)},
+                    out.append(Action("set", {"theta_hat": round(max(0.0, cur.theta_hat + a * inc.theta_hat), 6)},
                                       "theta_hat step"))
             for name, sign in (("velocity_up", 1), ("velocity_down", -1)):
-                if self._pressed(buttons, b[name]):
-                    v = cur.velocity_limit + sign * m["increments"]["velocity_limit"]
+                if self._pressed(buttons, getattr(b, name)):
+                    v = cur.velocity_limit + sign * m.increments.velocity_limit
                     out.append(Action("set", {"velocity_limit": round(min(VELOCITY_LIMIT_MAX, max(0.1, v)), 6)},
                                       name.replace("_", " ")))
         elif was_deadman:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from canopen import objectdictionary as cod
 
@@ -44,12 +45,12 @@ def resolve_eds(name: str, config_root: str | os.PathLike | None = None) -> Path
     return Path(config_root) / path
 
 
-def from_settings(settings: dict, config_root: str | os.PathLike | None = None) -> DriveConfig:
+def from_settings(settings: Any, config_root: str | os.PathLike | None = None) -> DriveConfig:
     """The drive expectations of a validated bridge.yaml (EDS path resolved against config_root)."""
-    d = settings["drives"]
-    ident = d["identity"]
-    return DriveConfig(resolve_eds(d["eds"], config_root), ident["vendor_id"], ident["product_code"],
-                       ident.get("revision"), d["abort_connection_option"], d["quick_stop_option"])
+    d = settings.drives
+    ident = d.identity
+    return DriveConfig(resolve_eds(d.eds, config_root), ident.vendor_id, ident.product_code,
+                       ident.revision, d.abort_connection_option, d.quick_stop_option)
 
 
 _OD_CACHE: dict[tuple[str, float, int | None], cod.ObjectDictionary] = {}

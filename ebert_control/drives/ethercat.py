@@ -184,19 +184,21 @@ class EtherCatMaster(DriveInterface):
         self.cycles = 0
 
     @classmethod
-    def from_settings(cls, settings: dict, robot: Any = None, *, joint_names: list[str] | None = None,
+    def from_settings(cls, settings: Any, robot: Any = None, *, joint_names: list[str] | None = None,
                       pysoem_module: Any = None, **options: Any) -> EtherCatMaster:
         """The master of bridge.yaml's `ethercat` section; joints named as the robot's unless
         `joint_names` are given."""
-        cfg = settings["ethercat"]
+        from .. import config
+
+        cfg = settings.ethercat
         if joint_names is None and robot is not None:
             joint_names = list(robot.joint_names)
-        return cls(cfg["ifname"], cfg["expected_slaves"], cfg["working_counter_misses"], pysoem_module,
-                   timeout_us=int(round(cfg["receive_timeout"] * 1e6)), netns=cfg["netns"],
-                   identity=cfg["identity"], sm_watchdog=cfg["sm_watchdog"],
-                   abort_connection_option=cfg["abort_connection_option"],
-                   quick_stop_option=cfg["quick_stop_option"], wkc_timeout=cfg["working_counter_timeout"],
-                   state_check_period=cfg["state_check_period"], joint_names=joint_names)
+        return cls(cfg.ifname, cfg.expected_slaves, cfg.working_counter_misses, pysoem_module,
+                   timeout_us=int(round(cfg.receive_timeout * 1e6)), netns=cfg.netns,
+                   identity=config.as_dict(cfg.identity), sm_watchdog=cfg.sm_watchdog,
+                   abort_connection_option=cfg.abort_connection_option,
+                   quick_stop_option=cfg.quick_stop_option, wkc_timeout=cfg.working_counter_timeout,
+                   state_check_period=cfg.state_check_period, joint_names=joint_names)
 
     # ---- naming ------------------------------------------------------------------------------------
     def _who(self, pos: int) -> str:

@@ -9,7 +9,7 @@ registers `can` (CanOpenMaster) and `ethercat` (EtherCatMaster); ebert_emulation
 from __future__ import annotations
 
 from importlib.metadata import EntryPoint, entry_points
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ..schema import ConfigError
 from .interface import DriveError, DriveInterface
@@ -38,7 +38,7 @@ def transport_class(name: str, source: str = "bridge.yaml") -> type[DriveInterfa
     return cls
 
 
-def open_transport(name: str, settings: dict, robot: object = None, source: str = "bridge.yaml",
+def open_transport(name: str, settings: Any, robot: object = None, source: str = "bridge.yaml",
                    **options: object) -> DriveInterface:
     """The transport `name` built from `settings` and configured (the drives found, checked and
     left disabled); closed again when configuring fails."""
@@ -54,10 +54,10 @@ def open_transport(name: str, settings: dict, robot: object = None, source: str 
     return transport
 
 
-def open_board(settings: dict, transport: DriveInterface) -> BoardReader:
+def open_board(settings: Any, transport: DriveInterface) -> BoardReader:
     """The sensor board's reader: at the transport's board port (an emulated board), else at
     bridge.yaml's sensor_board.port."""
     from ..boards.serial_link import BoardReader
 
-    board = settings["sensor_board"]
-    return BoardReader(transport.board_port or board["port"], board["baudrate"])
+    board = settings.sensor_board
+    return BoardReader(transport.board_port or board.port, board.baudrate)

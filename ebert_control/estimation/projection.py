@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -177,7 +177,7 @@ class _Sides:
         self.next_amp = {1: 0.0, -1: 0.0}
 
 
-def projector_from_modes(modes_cfg: dict, posture: str, mode_index: int, robot: Robot, projection: str = "linear",
+def projector_from_modes(modes_cfg: Any, posture: str, mode_index: int, robot: Robot, projection: str = "linear",
                          eps_tau: float = EPS_TAU, where: str = "modes file") -> ModeProjector:
     """The mode's projector. projection nnm without an nnm table for the mode: the linear one,
     its `fallback` naming the file and key; an nnm table that does not continue w: ValueError."""
@@ -186,16 +186,16 @@ def projector_from_modes(modes_cfg: dict, posture: str, mode_index: int, robot: 
 
     if projection not in PROJECTIONS:
         raise ValueError(f"unknown projection {projection!r} ({', '.join(PROJECTIONS)})")
-    section = modes_cfg["postures"].get(posture)
-    if section is None or "equilibrium" not in section:
+    section = modes_cfg.postures.get(posture)
+    if section is None or section.equilibrium is None:
         raise ValueError(f"modes file has no computed section for posture {posture!r} (run ebert-modes linear)")
-    entry = section["modes"][mode_index]
-    if "v" not in entry:
+    entry = section.modes[mode_index]
+    if entry.v is None:
         raise ValueError(f"modes file has no task-space vector v for mode {mode_index} at {posture}")
-    args = (np.array(entry["w"]), np.array(entry["v"]), np.array(section["equilibrium"]["tau"]), task_scale(robot))
+    args = (np.array(entry.w), np.array(entry.v), np.array(section.equilibrium.tau), task_scale(robot))
     if projection == "linear":
         return ModeProjector(*args)
     key = f"{where}: postures.{posture}.modes.{mode_index}"
-    if "nnm" not in entry:
+    if entry.nnm is None:
         return ModeProjector(*args, fallback=f"{key}: no nnm table (run ebert-modes nnm): projecting along w")
     return NnmProjector(*args, table=InjectionTable.from_entry(entry, key), eps_tau=eps_tau)

@@ -15,7 +15,7 @@ which is 0 on the mode, pi for a circle and pi A2 / A1 for an ellipse of half-ax
 ebert-sim excite's amplitude)."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -67,7 +67,7 @@ def hysteresis(displacement: np.ndarray, direction: np.ndarray) -> dict:
             "cross_amplitude_m": 0.5 * float(hi2 - lo2), "cycles": int(len(areas))}
 
 
-def nnm_orbit_near(robot: Robot, posture: str, mode_index: int, modes_entry: dict, amplitude: float,
+def nnm_orbit_near(robot: Robot, posture: str, mode_index: int, modes_entry: Any, amplitude: float,
                    samples: int = 200) -> tuple[np.ndarray, np.ndarray, float, float] | None:
     """The brake orbit of the modes file's nnm table whose amplitude is nearest `amplitude`
     (m), integrated over one period from its turning point: poses (samples, 6) and velocities
@@ -75,15 +75,15 @@ def nnm_orbit_near(robot: Robot, posture: str, mode_index: int, modes_entry: dic
     from ..model.conservative import PinnedTrunkModel
     from . import nnm
 
-    table = modes_entry.get("nnm")
+    table = modes_entry.nnm
     if table is None:
         return None
-    k = int(np.argmin(np.abs(np.asarray(table["amplitude"]) - amplitude)))
-    g = np.asarray(table["turning_points"][2 * k]["x"])
+    k = int(np.argmin(np.abs(np.asarray(table.amplitude) - amplitude)))
+    g = np.asarray(table.turning_points[2 * k].x)
     model = PinnedTrunkModel.for_posture(robot, posture)
-    _, y = nnm.orbit(model, g, table["period"][k], samples, rtol=1e-9, atol=1e-11)
+    _, y = nnm.orbit(model, g, table.period[k], samples, rtol=1e-9, atol=1e-11)
     xd = np.array([model.xdot(y[:, i]) for i in range(y.shape[1])])
-    return y[:6].T, xd, table["amplitude"][k], table["energy"][k]
+    return y[:6].T, xd, table.amplitude[k], table.energy[k]
 
 
 def plane_figure(t: np.ndarray, x: np.ndarray, x_eq: np.ndarray, scale: np.ndarray, v: np.ndarray,

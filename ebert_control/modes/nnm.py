@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -219,7 +220,7 @@ class Validity:
 
 class ValidityChecker:
     def __init__(self, model: PinnedTrunkModel, torque_limit: float | None = None,
-                 position_limits: dict | None = None, ignore: Iterable[str] = ()) -> None:
+                 position_limits: Any = None, ignore: Iterable[str] = ()) -> None:
         """ignore: margins that do not end the family (("normal_force",): feet held down, as
         the simulator's pinned feet are; the normal force is still reported)."""
         unknown = set(ignore) - set(VALIDITY_REASONS)
@@ -232,9 +233,9 @@ class ValidityChecker:
         if position_limits is None:
             from .. import config
 
-            position_limits = config.load("bridge")["safety"]["position_limits"]
-        lo = np.array([position_limits[j][0] for j in ("shoulder", "hip", "knee")] * 4)
-        hi = np.array([position_limits[j][1] for j in ("shoulder", "hip", "knee")] * 4)
+            position_limits = config.load("bridge").safety.position_limits
+        lo = np.array([getattr(position_limits, j)[0] for j in ("shoulder", "hip", "knee")] * 4)
+        hi = np.array([getattr(position_limits, j)[1] for j in ("shoulder", "hip", "knee")] * 4)
         self.lo, self.hi = lo, hi
         self.reach = (abs(robot.thigh - robot.shank), robot.thigh + robot.shank)
         self.share = model.weight / 4

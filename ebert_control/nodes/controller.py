@@ -63,7 +63,7 @@ from ..control.controller import (
     validate,
 )
 from ..control.injection import tables_from_modes
-from ..robot import from_dict as robot_from_dict
+from ..robot import from_settings as robot_from_settings
 from .configuration import StartupError, load_config
 from .parameters import declare, guard
 from .staleness import NowNs, StampCheck
@@ -76,9 +76,9 @@ TUNABLE = ("operating_mode", "mode", "posture", "profile", "theta_hat", "eps_tau
 TABLE_KEYS = ("theta_hat", "eps_tau", "velocity_limit", "step")
 
 
-def modes_for_controller(modes_cfg: dict) -> dict:
-    return {posture: {m: entry["w"] for m, entry in section["modes"].items()}
-            for posture, section in modes_cfg["postures"].items()}
+def modes_for_controller(modes_cfg) -> dict:
+    return {posture: {m: entry.w for m, entry in section.modes.items()}
+            for posture, section in modes_cfg.postures.items()}
 
 
 class ControllerNode(StreamNode):
@@ -86,7 +86,7 @@ class ControllerNode(StreamNode):
         super().__init__("controller", **kwargs)
         self._now = NowNs(self)
         declare(self, "controller", ("robot_config", "controller_config", "modes_config"))
-        robot = robot_from_dict(load_config(self, "robot", "robot_config"))
+        robot = robot_from_settings(load_config(self, "robot", "robot_config"))
         self._hardware_id = robot.name
         self.cfg = load_config(self, "controller", "controller_config")
         modes_cfg = load_config(self, "modes", "modes_config")
@@ -95,7 +95,7 @@ class ControllerNode(StreamNode):
             injection_tables = tables_from_modes(modes_cfg)
         except ValueError as exc:
             raise StartupError(str(exc)) from None
-        common = self.cfg["common"]
+        common = self.cfg.common
         declare(self, "controller", ("operating_mode", "mode", "posture", "profile", "injection"))
         def g(name):
             return self.get_parameter(name).value
@@ -103,11 +103,11 @@ class ControllerNode(StreamNode):
             table = table_values(self.cfg, g("profile"), g("mode"), stepping=g("operating_mode") == "step")
         except ValueError as exc:
             raise StartupError(str(exc)) from None
-        defaults = {"step": Params().step, **table, "ramp_time": common["ramp_time"], "stop_rate": common["stop_rate"],
-                    "input_timeout": common["input_timeout"], "tau_eq": common["tau_eq"],
-                    "tau_eq_settle": common["tau_eq_settle"]}
-        defaults["deadman_required"] = bool(self.cfg["profiles"][g("profile")]["deadman_required"])
-        defaults["joy_timeout"] = float(common["joy_timeout"])
+        defaults = {"step": Params().step, **table, "ramp_time": common.ramp_time, "stop_rate": common.stop_rate,
+                    "input_timeout": common.input_timeout, "tau_eq": common.tau_eq,
+                    "tau_eq_settle": common.tau_eq_settle}
+        defaults["deadman_required"] = bool(self.cfg.profiles[g("profile")].deadman_required)
+        defaults["joy_timeout"] = float(common.joy_timeout)
         declare(self, "controller", ("theta_hat", "eps_tau", "velocity_limit", "step", "ramp_time", "stop_rate",
                                      "input_timeout", "tau_eq", "tau_eq_settle", "deadman_required", "joy_timeout"),
                 {**defaults, "step": list(defaults["step"])})
@@ -123,7 +123,7 @@ class ControllerNode(StreamNode):
             self._check_profile(clean["profile"])
             self._check_deadman({"operating_mode": clean["operating_mode"]}, Params(), at_rest=True)
             self.core = Controller(modes, {p: robot.theta0(p) for p in robot.postures},
-                                   Params(**{**clean, "operating_mode": "hold"}), 1.0 / common["rate_hz"],
+                                   Params(**{**clean, "operating_mode": "hold"}), 1.0 / common.rate_hz,
                                    injection_tables)
             if clean["operating_mode"] != "hold":
                 self.core.set(operating_mode=clean["operating_mode"])
@@ -195,7 +195,7 @@ class ControllerNode(StreamNode):
                              f"'deadman' within {self.joy_timeout:g} s)")
 
     def _check_profile(self, profile: str) -> None:
-        if self.cfg["profiles"][profile]["deadman_required"] and not self.deadman_required:
+        if self.cfg.profiles[profile].deadman_required and not self.deadman_required:
             raise ValueError(f"profile: {profile} requires the deadman; deadman_required is false "
                              "(read-only, set at launch)")
 

@@ -50,7 +50,7 @@ class GaitNode(StreamNode):
             data = gm.load(g("gaitmap") or None)
             self.selector = Selector(maps_from_gaitmap(data), switch_margin=float(g("switch_margin")),
                                      dwell_s=float(g("dwell_s")), decay_s=float(g("decay_s")),
-                                     wind_s=float(g("wind_s")), excite_s=float(data["source"]["excite_seconds"]))
+                                     wind_s=float(g("wind_s")), excite_s=float(data.source.excite_seconds))
         except (ConfigError, ValueError) as exc:
             raise StartupError(str(exc)) from None
         rate = float(g("rate_hz"))

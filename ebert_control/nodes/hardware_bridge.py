@@ -48,7 +48,7 @@ from .. import params
 from ..bridge.core import Bridge, BridgeState
 from ..drives.interface import DriveError
 from ..drives.transports import open_board, open_transport
-from ..robot import from_dict as robot_from_dict
+from ..robot import from_settings as robot_from_settings
 from ..schema import ConfigError
 from .configuration import StartupError, load_config
 from .parameters import declare, guard
@@ -99,13 +99,13 @@ class HardwareBridgeNode(LifecycleNode):
         super().__init__("hardware_bridge", **kwargs)
         self._now = NowNs(self)
         declare(self, "hardware_bridge", ("robot_config", "bridge_config", "transport", "plant", "configure_at_start"))
-        robot = robot_from_dict(load_config(self, "robot", "robot_config"))
+        robot = robot_from_settings(load_config(self, "robot", "robot_config"))
         settings = load_config(self, "bridge", "bridge_config")
-        transport = self.get_parameter("transport").value or settings["transport"]
-        plant = self.get_parameter("plant").value or settings["plant"]
+        transport = self.get_parameter("transport").value or settings.transport
+        plant = self.get_parameter("plant").value or settings.plant
         # every refusal (the spec's checks of each value) before any bus is opened
         declare(self, "hardware_bridge", ("velocity_limit",),
-                {"velocity_limit": float(settings["safety"]["velocity_limit"])})
+                {"velocity_limit": float(settings.safety.velocity_limit)})
         self.velocity_limit = float(self.get_parameter("velocity_limit").value)
         self.robot, self.settings = robot, settings
         self._thread_priority = self._realtime_knobs()
@@ -157,8 +157,8 @@ class HardwareBridgeNode(LifecycleNode):
         # with use_sim_time. Then a graph slower than real time still measures true frequencies.
         self.sim_time = plant == "sim" and transport == "loopback"
         self._sim_ns = self.get_clock().now().nanoseconds
-        self._period_ns = int(round(1e9 / settings["rate_hz"]))
-        self._command_timeout_ns = int(settings["safety"]["command_timeout"] * 1e9)
+        self._period_ns = int(round(1e9 / settings.rate_hz))
+        self._command_timeout_ns = int(settings.safety.command_timeout * 1e9)
         timer_clock = None
         if self.sim_time:
             from rclpy.clock import Clock, ClockType
@@ -167,7 +167,7 @@ class HardwareBridgeNode(LifecycleNode):
             self.pub_clock = self.create_publisher(ClockMsg, "/clock", 10)
             self._clock_msg = ClockMsg()
             timer_clock = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(1.0 / settings["rate_hz"], self._cycle, clock=timer_clock)
+        self.create_timer(1.0 / settings.rate_hz, self._cycle, clock=timer_clock)
         self.create_timer(0.1, self._diagnostics)
         if self.get_parameter("configure_at_start").value:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:

@@ -35,7 +35,7 @@ from ..estimation.attitude import NOT_FINITE, SKIPPED, ImuAttitude, quat_multipl
 from ..estimation.trunk_velocity import LegOdometry
 from ..model.kinematics import rot_rpy
 from ..pipeline import stance
-from ..robot import from_dict as robot_from_dict
+from ..robot import from_settings as robot_from_settings
 from .configuration import load_config
 from .parameters import declare, guard
 from .staleness import Latest, NowNs, StaleReporter, StampCheck
@@ -50,7 +50,7 @@ class ImuFusionNode(StreamNode):
         self._now = NowNs(self)
         declare(self, "imu_fusion")          # the *_stddev: 1-sigma figures behind the published covariances
         guard(self, "imu_fusion")
-        robot = robot_from_dict(load_config(self, "robot", "robot_config"))
+        robot = robot_from_settings(load_config(self, "robot", "robot_config"))
         self.frames = robot.frames
         mount = rot_rpy(robot.imu_rpy)          # imu_link -> base_link: v_base = R v_imu
         # the estimate stages (ebert_control/pipeline.py): attitude, trunk velocity

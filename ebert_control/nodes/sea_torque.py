@@ -18,7 +18,7 @@ from ebert_msgs.msg import SeaPower
 from sensor_msgs.msg import JointState
 
 from ..estimation.sea import SeaTorques, power_terms
-from ..robot import from_dict as robot_from_dict
+from ..robot import from_settings as robot_from_settings
 from .configuration import load_config
 from .parameters import declare, guard
 from .staleness import Latest, NowNs, StaleReporter, StampCheck
@@ -33,7 +33,7 @@ class SeaTorqueNode(StreamNode):
         self._now = NowNs(self)
         declare(self, "sea_torque")
         guard(self, "sea_torque")
-        robot = robot_from_dict(load_config(self, "robot", "robot_config"))
+        robot = robot_from_settings(load_config(self, "robot", "robot_config"))
         self.k_leg = robot.leg_stiffness()
         self.sea = SeaTorques(self.k_leg)           # the estimate stage (ebert_control/pipeline.py)
         self.motor = Latest()

@@ -31,7 +31,7 @@ from std_msgs.msg import String
 from ..model.tf_tree import TransformTree
 from ..model.urdf import generate, to_urdf_efforts, to_urdf_joints
 from ..robot import JOINT_NAMES
-from ..robot import from_dict as robot_from_dict
+from ..robot import from_settings as robot_from_settings
 from .configuration import StartupError, load_config
 from .parameters import declare, guard
 from .startup import run
@@ -77,7 +77,7 @@ class StatePublisherNode(StreamNode):
         declare(self, "state_publisher")
         guard(self, "state_publisher")
         rate = float(self.get_parameter("rate").value)
-        robot = robot_from_dict(load_config(self, "robot", "robot_config"))
+        robot = robot_from_settings(load_config(self, "robot", "robot_config"))
         prefix = self.get_parameter("frame_prefix").value
         self._frame = lambda name: prefix + name
         self.frames = {k: self._frame(v) for k, v in robot.frames.items()}

@@ -33,7 +33,7 @@ from std_msgs.msg import String
 from ..config import config_dir
 from ..estimation.projection import projector_from_modes
 from ..pipeline import project
-from ..robot import from_dict as robot_from_dict
+from ..robot import from_settings as robot_from_settings
 from .configuration import StartupError, load_config
 from .parameters import declare, guard
 from .staleness import Latest, NowNs, StaleReporter, StampCheck
@@ -47,7 +47,7 @@ class TauZNode(StreamNode):
         super().__init__("tau_z", **kwargs)
         self._now = NowNs(self)
         declare(self, "tau_z")
-        self.robot = robot_from_dict(load_config(self, "robot", "robot_config"))
+        self.robot = robot_from_settings(load_config(self, "robot", "robot_config"))
         self.modes_cfg = load_config(self, "modes", "modes_config")
         try:
             self.projector = self._projector(self.get_parameter("posture").value, self.get_parameter("mode").value,

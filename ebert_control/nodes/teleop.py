@@ -93,7 +93,7 @@ class TeleopNode(StreamNode):
         self.results: list[tuple[dict, bool, str]] = []       # (request, accepted, reason), newest last
         self._now = NowNs(self)
         self._joy_check = StampCheck()
-        self._joy_timeout_ns = int(float(self.mapping["joy_timeout"]) * 1e9)
+        self._joy_timeout_ns = int(float(self.mapping.joy_timeout) * 1e9)
         self.joy_unstamped = 0
         self._last_reject_log = -1e9
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -252,17 +252,17 @@ class TeleopNode(StreamNode):
             self.get_logger().warning(f"{r.why}: {r.params} refused by the controller: {result.reason}")
 
     def _check_timeout(self):
-        if not self.mapping["require_deadman"]:
+        if not self.mapping.require_deadman:
             return
         now = time.monotonic()
-        if now - self._last_joy <= self.mapping["joy_timeout"]:
+        if now - self._last_joy <= self.mapping.joy_timeout:
             return
         if not self._timed_out:
             self._timed_out = True
             self.get_logger().warning("no Joy: deadman released")
             self._set_held(False)
         # not latched: as long as Joy is missing, a controller that moves is asked to hold
-        if self.current.operating_mode in MOVING and now - self._last_timeout_request >= self.mapping["joy_timeout"]:
+        if self.current.operating_mode in MOVING and now - self._last_timeout_request >= self.mapping.joy_timeout:
             self._last_timeout_request = now
             self.get_logger().warning("no Joy while the deadman is required: controller to hold")
             self.request({"operating_mode": "hold"}, "joy timeout")

@@ -200,7 +200,7 @@ def simulate_point(robot: Robot, params: dict, posture: str, kind: str, mode_ind
     except (ValueError, RuntimeError) as exc:
         return {"error": str(exc)}
     m = _matching_mode(analysis, analyse(robot, where), mode_index)
-    modes_cfg = {"postures": {where: modes_file_entry(analysis)}}
+    modes_cfg = config.with_values(config.load("modes"), {"postures": {where: modes_file_entry(analysis)}})
     table = table_values(config.load("controller"), profile, mode_index, stepping=kind == "step")
     if kind == "excite":
         vel = FAST_MODE_VELOCITY.get(mode_index, table["velocity_limit"])

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import itertools
 import time
+from typing import Any
 
 import numpy as np
 
@@ -33,19 +34,19 @@ class Chain:
     """Selector + controller + simulation, advanced in SELECT_DT chunks."""
 
     def __init__(self, robot: Robot, selector: Selector, settle: float = 1.0):
-        common = config.load("controller")["common"]
+        common = config.load("controller").common
         modes_cfg = config.load("modes")
         self.sim = Simulation(robot, "stepping", feet="free")
         self.sim.settle(settle)
         self.proj = {m: projector_from_modes(modes_cfg, "stepping", m, robot) for m in selector.maps}
-        w = {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes_cfg["postures"].items()}
+        w = {p: {m: e.w for m, e in s.modes.items()} for p, s in modes_cfg.postures.items()}
         first = min(selector.maps)
         mm = selector.maps[first]
         params = Params(mode=first, posture="stepping", profile="sim", theta_hat=mm.front[0].theta_hat,
-                        eps_tau=mm.eps_tau, velocity_limit=mm.velocity_limit, tau_eq=common["tau_eq"],
-                        tau_eq_settle=common["tau_eq_settle"], ramp_time=common["ramp_time"],
-                        stop_rate=common["stop_rate"])
-        self.ctl = Controller(w, {p: robot.theta0(p) for p in modes_cfg["postures"]}, params, self.sim.dt)
+                        eps_tau=mm.eps_tau, velocity_limit=mm.velocity_limit, tau_eq=common.tau_eq,
+                        tau_eq_settle=common.tau_eq_settle, ramp_time=common.ramp_time,
+                        stop_rate=common.stop_rate)
+        self.ctl = Controller(w, {p: robot.theta0(p) for p in modes_cfg.postures}, params, self.sim.dt)
         self.selector = selector
         self.limiter = self.sim.limiter()
         self.t = 0.0
@@ -106,7 +107,7 @@ def segment_record(chain: Chain, start: int, commanded: float, window_s: float) 
             "window_s": float(span)}
 
 
-def drive(robot: Robot, gaitmap: dict, speeds, seconds: float = 20.0, continuous: bool = False,
+def drive(robot: Robot, gaitmap: Any, speeds, seconds: float = 20.0, continuous: bool = False,
           window_s: float = WINDOW_S, selector_kw: dict | None = None) -> dict:
     """Each commanded speed for `seconds`: from rest each (default), or one after another in one
     run (continuous: the speed steps, with the mode changes they need). The selector excites a
@@ -115,7 +116,7 @@ def drive(robot: Robot, gaitmap: dict, speeds, seconds: float = 20.0, continuous
 
     maps = maps_from_gaitmap(gaitmap)
     # excited from rest for as long as the map's points were, so that a point runs as it was measured
-    selector_kw = {"excite_s": gaitmap["source"]["excite_seconds"], **(selector_kw or {})}
+    selector_kw = {"excite_s": gaitmap.source.excite_seconds, **(selector_kw or {})}
     wall = time.perf_counter()
     runs, traces = [], []
     chain = None

@@ -30,8 +30,8 @@ TRUNK_CLEARANCE = 0.05    # m: trunk height below which its box (3 cm half-heigh
 FORWARD_MIN_SPEED = 0.001  # m/s: a grid cell whose trunk gains less than this on average drifts, it does not walk
 
 
-def setup_run(robot: Robot, modes_cfg: dict, posture: str, mode_index: int, feet: str, profile: str, table: dict,
-              velocity_limit: float, settle: float, physics_dt: float | None = None, step=None,
+def setup_run(robot: Robot, modes_cfg: config.Settings, posture: str, mode_index: int, feet: str, profile: str,
+              table: dict, velocity_limit: float, settle: float, physics_dt: float | None = None, step=None,
               tau_eq: str | None = None, injection: str = "linear", sim_options: dict | None = None,
               projection: str = "linear"):
     """A settled simulation, the mode's projector and a controller with the given table row;
@@ -41,19 +41,19 @@ def setup_run(robot: Robot, modes_cfg: dict, posture: str, mode_index: int, feet
     Simulation keywords (plant, friction, delay_cycles, damping ...)."""
     from ..control.injection import tables_from_modes
 
-    common = config.load("controller")["common"]
+    common = config.load("controller").common
     sim = Simulation(robot, posture, feet=feet, **({} if physics_dt is None else {"physics_dt": physics_dt}),
                      **(sim_options or {}))
     sim.settle(settle)
     proj = projector_from_modes(modes_cfg, posture, mode_index, robot, projection)
-    w = {p: {m: e["w"] for m, e in s["modes"].items()} for p, s in modes_cfg["postures"].items()}
+    w = {p: {m: e.w for m, e in s.modes.items()} for p, s in modes_cfg.postures.items()}
     params = Params(mode=mode_index, posture=posture, profile=profile, theta_hat=table["theta_hat"],
                     eps_tau=table["eps_tau"],
-                    velocity_limit=velocity_limit, tau_eq=tau_eq or common["tau_eq"],
-                    tau_eq_settle=common["tau_eq_settle"], injection=injection,
+                    velocity_limit=velocity_limit, tau_eq=tau_eq or common.tau_eq,
+                    tau_eq_settle=common.tau_eq_settle, injection=injection,
                     **({} if step is None else {"step": tuple(step)}))
     tables = tables_from_modes(modes_cfg) if injection == "nnm" else {}
-    ctl = Controller(w, {p: robot.theta0(p) for p in modes_cfg["postures"]}, params, sim.dt, tables)
+    ctl = Controller(w, {p: robot.theta0(p) for p in modes_cfg.postures}, params, sim.dt, tables)
     return sim, proj, ctl
 
 

@@ -273,7 +273,7 @@ def write(path: Path, data: dict) -> None:
     config.load("gaitmap", path)
 
 
-def load(path=None, check_model: bool = True) -> dict:
+def load(path=None, check_model: bool = True) -> config.Settings:
     """The gait map (config/gaitmap.yaml by default), validated; with check_model, refused
     (ConfigError) when the model it was built for is not the current one."""
     from ..schema import ConfigError
@@ -282,14 +282,14 @@ def load(path=None, check_model: bool = True) -> dict:
     file = Path(path) if path is not None else config.file_of("gaitmap")
     data = config.load("gaitmap", file)
     if check_model:
-        src = data["source"]
-        ctl = Path(src["controller_config"])
+        src = data.source
+        ctl = Path(src.controller_config)
         ctl = ctl if ctl.is_absolute() else config.config_dir().parent / ctl
         with config.use_file("controller", ctl if ctl.is_file() else None):
             now = model_hash()
-        if now != src["model_hash"]:
+        if now != src.model_hash:
             raise ConfigError(str(file), "source.model_hash",
-                              f"built for model {src['model_hash']}, the current "
-                              f"robot/modes/{src['controller_config']} "
+                              f"built for model {src.model_hash}, the current "
+                              f"robot/modes/{src.controller_config} "
                               f"hash to {now}: regenerate it (ebert-sim gaitmap, `make gaitmap`)")
     return data

@@ -109,7 +109,7 @@ def model_hash() -> str:
     import hashlib
     import json
 
-    data = {kind: config.load(kind) for kind in ("robot", "modes", "controller")}
+    data = {kind: config.as_dict(config.load(kind)) for kind in ("robot", "modes", "controller")}
     modes = data["modes"]
     # of the modes file, what a simulated run reads (equilibria, w, v, frequencies): not its
     # description, nor the nnm tables, which only the nnm injection of `ebert-sim excite` uses
@@ -298,14 +298,14 @@ def write_profile(path: Path, mode_index: int, params: dict, profile: str = "sim
     locomotion row of `profile` replaced; the controller node loads it via controller_config."""
     base = config.load("controller", path if Path(path).is_file() else None)
     p = as_controller_params(params)
-    row = dict(base["profiles"][profile]["locomotion"].get(mode_index) or {})
+    row = config.as_dict(base.profiles[profile].locomotion.get(mode_index)) or {}
     step = p["step"]
     row.update(theta_hat=round(float(p["theta_hat"]), 6),
                step=[[round(float(step[2 * k]), 6), round(float(step[2 * k + 1]), 6)] for k in range(4)])
     published = table_values(config.load("controller"), profile, mode_index, True)
     row.setdefault("velocity_limit", published["velocity_limit"])
     row.setdefault("eps_tau", published["eps_tau"])
-    base["profiles"][profile]["locomotion"][mode_index] = row
+    base = config.with_values(base, {f"profiles.{profile}.locomotion.{mode_index}": row}, str(path))
     config.write_yaml(Path(path), base, header=f"# Controller parameters with optimised locomotion rows "
                                                 f"(ebert-sim optimise); last: mode {mode_index}, profile {profile}.\n")
     config.load("controller", path)                 # what we wrote passes the schema

@@ -100,7 +100,7 @@ def load_row(mode_index: int, path: str | Path | None = None, profile: str = "si
             p = config.config_dir() / name
             if p.is_file():
                 cfg = config.load("controller", p)
-                if mode_index in cfg["profiles"][profile]["locomotion"] and \
+                if mode_index in cfg.profiles[profile].locomotion and \
                         table_values(cfg, profile, mode_index, stepping=True) != base:
                     path = p
                     break
@@ -269,10 +269,12 @@ def write_rows(path: Path, rows: dict, header: str, profile: str = "sim") -> Non
     """A complete controller YAML (controller.yaml's published values) with the locomotion rows
     of `rows` (mode -> step() params) replaced; checked against the schema after writing."""
     base = config.load("controller", path if Path(path).is_file() else None)
+    rows_at = {}
     for mode_index, p in rows.items():
         s = p["step"]
-        base["profiles"][profile]["locomotion"][int(mode_index)] = {
+        rows_at[f"profiles.{profile}.locomotion.{int(mode_index)}"] = {
             "velocity_limit": float(p["velocity_limit"]), "theta_hat": float(p["theta_hat"]),
             "eps_tau": float(p["eps_tau"]), "step": [[float(s[2 * k]), float(s[2 * k + 1])] for k in range(4)]}
+    base = config.with_values(base, rows_at, str(path))
     config.write_yaml(Path(path), base, header=header)
     config.load("controller", path)

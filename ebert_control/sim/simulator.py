@@ -189,9 +189,9 @@ class Simulation:
         from ..bridge.safety import CommandLimiter
         from ..config import VELOCITY_LIMIT_MAX
 
-        safety = config.load("bridge")["safety"]
-        limit = safety["deflection_limit"] if deflection_limit is None else deflection_limit
-        return CommandLimiter(self.robot, safety["position_limits"], VELOCITY_LIMIT_MAX, limit, self.dt)
+        safety = config.load("bridge").safety
+        limit = safety.deflection_limit if deflection_limit is None else deflection_limit
+        return CommandLimiter(self.robot, safety.position_limits, VELOCITY_LIMIT_MAX, limit, self.dt)
 
     def run(self, controller, projector, seconds: float, deflection_limit: float | None = None, record=None,
             limiter=None) -> Log:

@@ -42,9 +42,9 @@ class LoopbackTransport(CanOpenMaster):
 
         robot = robot if robot is not None else default()
         check_bus_load(settings)             # before anything is started
-        cfg = settings["can"]
+        cfg = settings.can
         theta0 = robot.theta0("standing") if initial_theta is None else np.asarray(initial_theta, float)
-        if cfg["emulator"] == "process":
+        if cfg.emulator == "process":
             from .drives import remote
             from .drives.pty_bus import SerialCanBus
 
@@ -68,12 +68,12 @@ class LoopbackTransport(CanOpenMaster):
         if isinstance(plant, str):
             plant = make_plant(plant, robot)
         tag = uuid.uuid4().hex[:8]           # private channels: parallel fakes never meet
-        channels = [f"{b['channel']}-{tag}" for b in cfg["buses"]]
+        channels = [f"{b.channel}-{tag}" for b in cfg.buses]
         master_buses = [LoopbackBus(channel=c) for c in channels]
         drive_buses = [LoopbackBus(channel=c) for c in channels]
         board = BoardEmulator()
-        emulator = CanDriveEmulator(drive_buses, assign_nodes(cfg["buses"], cfg["node_id_base"]), robot, plant,
-                                    theta0, 1.0 / settings["rate_hz"], board=board, clock=clock,
+        emulator = CanDriveEmulator(drive_buses, assign_nodes(cfg.buses, cfg.node_id_base), robot, plant,
+                                    theta0, 1.0 / settings.rate_hz, board=board, clock=clock,
                                     eds=CanSettings.from_settings(settings).drives.eds)
         master = super().from_settings(settings, robot, buses=master_buses, after_send=emulator.poll, clock=clock)
         master.emulator, master.board, master.board_port = emulator, board, board.port

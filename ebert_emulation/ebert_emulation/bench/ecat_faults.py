@@ -129,7 +129,8 @@ process is gone)."""
 BRIDGE_PROCESS = """
 import json, sys, time
 import numpy as np
-settings = json.loads(sys.argv[1])
+from ebert_control import config
+settings = config.from_data("bridge", json.loads(sys.argv[1]))
 from ebert_control.boards.serial_link import BoardReader
 from ebert_control.bridge.core import Bridge
 from ebert_control.drives.ethercat import EtherCatMaster
@@ -139,7 +140,7 @@ fifo(20).__enter__()                                # as the robot's bridge runs
 robot = default()
 m = EtherCatMaster.from_settings(settings, robot)
 m.configure()
-b = Bridge(robot, settings, m, BoardReader(settings["sensor_board"]["port"], 2000000))
+b = Bridge(robot, settings, m, BoardReader(settings.sensor_board.port, 2000000))
 freeze_heap()                                       # as the bridge node, once built
 nxt = t0 = time.monotonic(); said = False; start = None
 while True:
@@ -164,7 +165,8 @@ def run_bridge_killed(settings: dict | None = None) -> dict:
 
     settings = settings or config.load("bridge")
     with EmulatedSegment() as seg:
-        proc = subprocess.Popen([sys.executable, "-c", BRIDGE_PROCESS, json.dumps(seg.bridge_settings(settings))],
+        data = json.dumps(config.as_dict(seg.bridge_settings(settings)))
+        proc = subprocess.Popen([sys.executable, "-c", BRIDGE_PROCESS, data],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             line = proc.stdout.readline()
@@ -188,7 +190,7 @@ def run_bridge_killed(settings: dict | None = None) -> dict:
         return [1e3 * (t - killed) for t, e in events if text in e]
 
     return {"fault": "bridge_killed", "what": "SIGKILL of the bridge process",
-            "watchdog_ms": settings["ethercat"]["sm_watchdog"] * 1e3,
+            "watchdog_ms": settings.ethercat.sm_watchdog * 1e3,
             "ms_to_watchdog_expiry": times("SM watchdog expired"),
             "ms_to_quick_stop": times("drive operation enabled -> quick stop active"),
             "ms_to_disabled": times("quick stop done, drive switch on disabled"),
@@ -196,5 +198,5 @@ def run_bridge_killed(settings: dict | None = None) -> dict:
             "events": [e for _, e in events]}
 
 
-def run_all(settings: dict | None = None) -> list[dict]:
+def run_all(settings=None) -> list[dict]:
     return [run_fault(name, settings) for name in FAULTS] + [run_bridge_killed(settings)]

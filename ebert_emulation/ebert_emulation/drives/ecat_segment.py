@@ -309,8 +309,7 @@ class EmulatedSegment:
         why = unavailable_reason()
         if why:
             raise SegmentUnavailable(why)
-        ident = identity or config.load("bridge")["ethercat"]["identity"]
-        self.identity = dict(ident)
+        self.identity = dict(identity or config.as_dict(config.load("bridge").ethercat.identity))
         self.slaves = slaves
         self.plant = plant
         self.ready_timeout = ready_timeout
@@ -447,20 +446,18 @@ class EmulatedSegment:
             self.board_port = ""
 
     # ---- what the bridge needs ----
-    def bridge_settings(self, settings: dict) -> dict:
-        """A copy of bridge settings pointing the EtherCAT transport and the board at this segment."""
-        import copy
+    def bridge_settings(self, settings):
+        """Bridge settings pointing the EtherCAT transport and the board at this segment."""
+        from ebert_control import config
 
-        out = copy.deepcopy(settings)
-        out["transport"] = "ethercat"
-        out["ethercat"].update(ifname=self.master_if, netns=self.netns, expected_slaves=self.slaves)
-        out["sensor_board"]["port"] = self.board_port
-        return out
+        return config.with_values(settings, {"transport": "ethercat", "ethercat.ifname": self.master_if,
+                                             "ethercat.netns": self.netns, "ethercat.expected_slaves": self.slaves,
+                                             "sensor_board.port": self.board_port})
 
-    def write_bridge_yaml(self, settings: dict, path: Path) -> Path:
-        import yaml
+    def write_bridge_yaml(self, settings, path: Path) -> Path:
+        from ebert_control import config
 
-        Path(path).write_text(yaml.safe_dump(self.bridge_settings(settings), sort_keys=False))
+        config.write_yaml(Path(path), self.bridge_settings(settings))
         return Path(path)
 
     # ---- control ----

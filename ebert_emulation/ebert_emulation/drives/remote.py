@@ -120,11 +120,11 @@ def _serve() -> int:
     from .pty_bus import PtyEndBus
 
     robot, settings = spec["robot"], spec["settings"]
-    cfg = settings["can"]
-    assignment = assign_nodes(cfg["buses"], cfg["node_id_base"])
-    wires = [PtyEndBus(channel=b["channel"]) for b in cfg["buses"]]
+    cfg = settings.can
+    assignment = assign_nodes(cfg.buses, cfg.node_id_base)
+    wires = [PtyEndBus(channel=b.channel) for b in cfg.buses]
     board = _Board(BoardEmulator())
-    dt = 1.0 / settings["rate_hz"]
+    dt = 1.0 / settings.rate_hz
     emulator = CanDriveEmulator(wires, assignment, robot, make_plant(spec["plant"], robot), spec["theta0"], dt,
                                 board=board, eds=from_settings(settings).eds)
     log = open(spec["log"], "a", buffering=1) if spec["log"] else None
