@@ -42,6 +42,7 @@ from . import cia402, drive_config, pdo
 from .cia402 import State, settled
 from .interface import DriveError, DriveInterface, Feedback
 
+HB_CHECK_PERIOD = 0.01    # s between looks at the drives' heartbeat times (their timeout: can.heartbeat_timeout)
 NMT, SYNC = 0x000, 0x080
 EMCY, TPDO1, RPDO1, TPDO2, RPDO2 = 0x080, 0x180, 0x200, 0x280, 0x300
 SDO_RX, SDO_TX, HEARTBEAT = 0x580, 0x600, 0x700       # named from the master's side: RX = responses
@@ -70,11 +71,11 @@ class CanSettings:
     sdo_timeout: float = 0.3
 
     @classmethod
-    def from_settings(cls, settings: dict, config_root: Any = None) -> CanSettings:
-        c = settings["can"]
-        return cls(drive_config.from_settings(settings, config_root), c["master_node_id"],
-                   c["master_heartbeat_ms"], c["heartbeat_producer_ms"], c["consumer_heartbeat_ms"],
-                   c["sdo_timeout"])
+    def from_settings(cls, settings: Any, config_root: Any = None) -> CanSettings:
+        c = settings.can
+        return cls(drive_config.from_settings(settings, config_root), c.master_node_id,
+                   c.master_heartbeat_ms, c.heartbeat_producer_ms, c.consumer_heartbeat_ms,
+                   c.sdo_timeout)
 
 
 class SdoError(DriveError):
@@ -99,12 +100,12 @@ class DriveSlot:
         return f"drive {JOINT_NAMES[self.joint]} (node {self.node_id})"
 
 
-def assign_nodes(buses_cfg: list[dict], node_id_base: int,
+def assign_nodes(buses_cfg: Sequence[Any], node_id_base: int,
                  legs: tuple[str, ...] = ("fr", "fl", "hr", "hl")) -> list[tuple[int, int, int]]:
     """(bus index, node id, joint index) for every joint from the bridge's bus list."""
     seen, out = set(), []
     for b, bus in enumerate(buses_cfg):
-        for k, leg in enumerate(bus["legs"]):
+        for k, leg in enumerate(bus.legs):
             if leg in seen:
                 raise ValueError(f"leg {leg} is on more than one CAN bus")
             seen.add(leg)
@@ -115,18 +116,18 @@ def assign_nodes(buses_cfg: list[dict], node_id_base: int,
     return out
 
 
-def check_bus_load(settings: dict, source: str = "bridge.yaml") -> list:
+def check_bus_load(settings: Any, source: str = "bridge.yaml") -> list:
     """Bus load of every CAN bus from the PDO map; refuses a configuration above max_bus_load."""
-    cfg = settings["can"]
+    cfg = settings.can
     loads = []
-    for k, bus in enumerate(cfg["buses"]):
-        load = pdo.cyclic_bus_load(bus["channel"], 3 * len(bus["legs"]), cfg["bitrate"], settings["rate_hz"],
-                               cfg["fd"], cfg["data_bitrate"], 1000.0 / cfg["heartbeat_producer_ms"],
-                               1000.0 / cfg["master_heartbeat_ms"])
-        if load.load > cfg["max_bus_load"]:
+    for k, bus in enumerate(cfg.buses):
+        load = pdo.cyclic_bus_load(bus.channel, 3 * len(bus.legs), cfg.bitrate, settings.rate_hz,
+                               cfg.fd, cfg.data_bitrate, 1000.0 / cfg.heartbeat_producer_ms,
+                               1000.0 / cfg.master_heartbeat_ms)
+        if load.load > cfg.max_bus_load:
             raise ConfigError(source, f"can.buses[{k}]",
-                              f"bus {bus['channel']} with {load.drives} drives at {settings['rate_hz']:g} Hz needs "
-                              f"{load.load:.0%} of {cfg['bitrate']} bit/s, above the {cfg['max_bus_load']:.0%} limit: "
+                              f"bus {bus.channel} with {load.drives} drives at {settings.rate_hz:g} Hz needs "
+                              f"{load.load:.0%} of {cfg.bitrate} bit/s, above the {cfg.max_bus_load:.0%} limit: "
                               "use one bus per leg or CAN FD")
         loads.append(load)
     return loads
@@ -161,8 +162,14 @@ class CanOpenMaster(DriveInterface):
         self.frames_received = 0
         self._msg = can.Message(is_extended_id=False)
         self._bus_slots = [[s for s in self.slots if s.bus == b] for b in range(len(buses))]
+        # per bus, what the cycle sends each drive: (slot, joint, RPDO1 COB-ID, RPDO2 COB-ID)
+        self._bus_plan = [[(s, s.joint, RPDO1 + s.node_id, RPDO2 + s.node_id) for s in slots]
+                          for slots in self._bus_slots]
         self._raw: list = [None] * N_JOINTS              # this cycle's TPDO1 tuples per joint
+        self._nones = [None] * N_JOINTS
         self._pending = [0] * len(buses)           # TPDO1s still expected per bus this cycle
+        self._until = [partial(_done, self._pending, b) for b in range(len(buses))]
+        self._hb_check_at = 0.0                    # the drives' heartbeats are looked at every HB_CHECK_PERIOD
         self._rpdo2_mode = int(cia402.OperationMode.CSP)
         self.configured = False
         self._hb_cob = HEARTBEAT + settings.master_node_id
@@ -171,20 +178,20 @@ class CanOpenMaster(DriveInterface):
         self.master_heartbeats = 0
 
     @classmethod
-    def from_settings(cls, settings: dict, robot: Any = None, *, buses: Sequence[can.BusABC] | None = None,
+    def from_settings(cls, settings: Any, robot: Any = None, *, buses: Sequence[can.BusABC] | None = None,
                       after_send: Callable[[], None] | None = None, clock: Callable[[], float] = time.monotonic,
                       **options: Any) -> CanOpenMaster:
         """The master of bridge.yaml's `can` section: its bus load checked (check_bus_load), the
         nodes assigned per bus, a python-can bus opened per `can.buses` entry unless `buses`
         are given (a loopback's), the drives not yet configured."""
         check_bus_load(settings)
-        cfg = settings["can"]
+        cfg = settings.can
         if buses is None:
-            kwargs = {"fd": True, "data_bitrate": cfg["data_bitrate"]} if cfg["fd"] else {}
-            buses = [can.Bus(interface=cfg["interface"], channel=b["channel"], bitrate=cfg["bitrate"], **kwargs)
-                     for b in cfg["buses"]]
-        return cls(buses, assign_nodes(cfg["buses"], cfg["node_id_base"]), settings["rate_hz"],
-                   cfg["heartbeat_timeout"], after_send=after_send, clock=clock,
+            kwargs = {"fd": True, "data_bitrate": cfg.data_bitrate} if cfg.fd else {}
+            buses = [can.Bus(interface=cfg.interface, channel=b.channel, bitrate=cfg.bitrate, **kwargs)
+                     for b in cfg.buses]
+        return cls(buses, assign_nodes(cfg.buses, cfg.node_id_base), settings.rate_hz,
+                   cfg.heartbeat_timeout, after_send=after_send, clock=clock,
                    settings=CanSettings.from_settings(settings))
 
     # ---- low level -----------------------------------------------------------------------
@@ -465,11 +472,11 @@ class CanOpenMaster(DriveInterface):
     def exchange(self, targets: np.ndarray, controlwords: np.ndarray) -> Feedback:
         fb = self._feedback
         raw = self._raw
-        for j in range(N_JOINTS):
-            raw[j] = None
-        counts = np.rint(np.asarray(targets) * pdo.COUNTS_PER_RAD).astype(np.int64).tolist()
+        raw[:] = self._nones
+        counts = np.rint(np.multiply(targets, pdo.COUNTS_PER_RAD)).astype(np.int64).tolist()
         cws = np.asarray(controlwords).tolist()
-        pack1, pack2 = pdo.RPDO1.pack, pdo.RPDO2.pack
+        pack1, pack2, mode = pdo.RPDO1.pack, pdo.RPDO2.pack, self._rpdo2_mode
+        send = self._send
         now = self.clock()
         heartbeat = now >= self._hb_next
         if heartbeat:
@@ -477,49 +484,53 @@ class CanOpenMaster(DriveInterface):
             # heartbeat (0x1016) sees it as long as the bridge cycles
             self._hb_next = max(self._hb_next + self._hb_period, now)
             self.master_heartbeats += 1
-        for b, slots in enumerate(self._bus_slots):
-            self._pending[b] = len(slots)
+        pending = self._pending
+        for b, plan in enumerate(self._bus_plan):
+            pending[b] = len(plan)
             try:
                 if heartbeat:
-                    self._send(b, self._hb_cob, b"\x05")
-                for slot in slots:
-                    cw = cws[slot.joint]
+                    send(b, self._hb_cob, b"\x05")
+                for slot, j, cob1, cob2 in plan:
+                    cw = cws[j]
                     # RPDO2 on change, and every cycle while the drive is not where the word
                     # leads (a drive that enabled itself hears disable voltage every cycle)
                     if cw != slot.last_controlword or not settled(cw, slot.state):
-                        self._send(b, RPDO2 + slot.node_id, pack2(cw, self._rpdo2_mode))
+                        send(b, cob2, pack2(cw, mode))
                         slot.last_controlword = cw
-                    self._send(b, RPDO1 + slot.node_id, pack1(counts[slot.joint]))
-                self._send(b, SYNC, b"")
+                    send(b, cob1, pack1(counts[j]))
+                send(b, SYNC, b"")
             except DriveError as exc:
                 # this bus is done for the cycle (its drives' feedback counts as lost); the
                 # others still get theirs: their drives keep hearing the master and obey its stop
                 self._faults.append(exc.cause)
-                self._pending[b] = 0
-                for slot in slots:
+                pending[b] = 0
+                for slot, *_ in plan:
                     slot.last_controlword = -1      # sent again once the bus takes frames
         if self.after_send is not None:
             self.after_send()
-        pending = self._pending
+        until = self._until
         for b in range(len(self.buses)):
-            self._drain(b, self._handle, until=partial(_done, pending, b), timeout=self.feedback_timeout)
-        fresh = [r is not None for r in raw]
-        fb.fresh[:] = fresh
-        if all(fresh):
+            self._drain(b, self._handle, until=until[b], timeout=self.feedback_timeout)
+        missing = raw.count(None)
+        if missing == 0:
+            fb.fresh.fill(True)
             arr = np.array(raw, dtype=float)
-            fb.theta[:] = arr[:, 0] / pdo.COUNTS_PER_RAD
-            fb.thetad[:] = arr[:, 1] * pdo.VELOCITY_UNIT
+            np.multiply(arr[:, 0], 1.0 / pdo.COUNTS_PER_RAD, out=fb.theta)
+            np.multiply(arr[:, 1], pdo.VELOCITY_UNIT, out=fb.thetad)
         else:
+            fb.fresh[:] = [r is not None for r in raw]
             for j, r in enumerate(raw):
                 if r is not None:
                     fb.theta[j], fb.thetad[j] = r[0] / pdo.COUNTS_PER_RAD, r[1] * pdo.VELOCITY_UNIT
-        fb.lost_frames = N_JOINTS - sum(fresh)
+        fb.lost_frames = missing
         now = self.clock()
-        for slot in self.slots:                    # (statusword, error code, torque: set when TPDO2 arrives)
-            if now - slot.last_heartbeat > self.heartbeat_timeout:
-                self._faults.append(f"{slot.name}: heartbeat lost "
-                                    f"({(now - slot.last_heartbeat) * 1e3:.0f} ms)")
-                slot.last_heartbeat = now           # report once per timeout period
+        if now >= self._hb_check_at:                # (statusword, error code, torque: set when TPDO2 arrives)
+            self._hb_check_at = now + HB_CHECK_PERIOD
+            for slot in self.slots:
+                if now - slot.last_heartbeat > self.heartbeat_timeout:
+                    self._faults.append(f"{slot.name}: heartbeat lost "
+                                        f"({(now - slot.last_heartbeat) * 1e3:.0f} ms)")
+                    slot.last_heartbeat = now       # report once per timeout period
         return fb
 
     def states(self) -> list[State]:
