@@ -1,7 +1,11 @@
 """ebert-bench cycle-cost's pieces that decide what is measured (no timing asserted): the
 virtual clock, the callgrind requests outside valgrind, the checks that the measured
 cycles were the whole chain's work."""
+import shutil
+import sys
 import time
+
+import pytest
 
 from ebert_emulation.bench import cycle_cost
 
@@ -42,3 +46,43 @@ def test_problems_name_what_was_not_the_whole_chain():
     bad = {"bridge_mode": "safe hold", "fresh_ratio": 0.5, "stale_outputs": {"tau_z": 3}}
     text = " ".join(cycle_cost.problems({"checks": good, "checks_callgrind": bad}))
     assert "safe hold" in text and "50.00%" in text and "tau_z" in text
+
+
+# ---- a short run under callgrind, per transport: the record's shape and the split's sum ----------
+
+VALGRIND = shutil.which("valgrind")
+if VALGRIND is None:
+    print("test_cycle_cost: the callgrind runs are skipped: valgrind is not installed", file=sys.stderr)
+SHORT = {"cycles": 50, "warmup": 50}
+
+
+def _why_not(transport: str) -> str | None:
+    if VALGRIND is None:
+        return "valgrind is not installed"
+    return cycle_cost.unavailable(transport)
+
+
+@pytest.mark.ros_graph                                # the child process starts rclpy
+@pytest.mark.parametrize("transport", cycle_cost.VALIDATED)
+def test_a_short_callgrind_run_splits_the_cycle_into_parts_that_add_up_to_the_total(transport):
+    why = _why_not(transport)
+    if why:
+        pytest.skip(f"cycle-cost {transport}: {why}")
+    record = cycle_cost.measure(transport, timed=False, **SHORT)
+    assert cycle_cost.problems(record) == []
+    per = record["instructions_per_cycle"]
+    assert set(per) == {"total", "robot_side", "by_part"}
+    assert set(per["by_part"]) == set(cycle_cost.PARTS)
+    ins = record["instructions"]
+    print(f"\ncycle-cost {transport}, {SHORT['cycles']} cycles: total {per['total']}, robot side "
+          f"{per['robot_side']} (budget {record['robot_side_budget']}), parts "
+          f"{ins['parts_vs_total']:+.2%} off the total: {per['by_part']}")
+    emulated = per["by_part"]["emulated"]
+    if transport == "loopback":
+        assert emulated > 0 and per["robot_side"] == pytest.approx(per["total"] - emulated, abs=1)
+    else:                                             # the emulator's process is not under callgrind
+        assert emulated is None and per["robot_side"] == per["total"] and "emulated" in ins["not_measured"]
+    assert all(v > 0 for k, v in per["by_part"].items() if k != "emulated")
+    assert abs(ins["parts_vs_total"]) < 0.05
+    assert 0 < record["reference_ratio"] < 10
+    assert record["robot_side_budget"] == cycle_cost.ROBOT_SIDE_BUDGET.get(transport)

@@ -152,10 +152,10 @@ def test_teleop_left_stick_is_cmd_vel_while_the_deadman_is_held():
         pub = probe.create_publisher(Joy, "joy", 10)
         for n in (teleop, probe):
             ex.add_node(n)
-        drive = teleop.mapping["drive"]
-        cases = [(True, 1.0, drive["max_speed"]), (True, 0.55, drive["max_speed"] * (0.55 - drive["deadzone"])
-                                                          / (1 - drive["deadzone"])),
-                 (True, 0.05, 0.0), (False, 1.0, 0.0), (True, -1.0, -drive["max_speed"])]
+        drive = teleop.mapping.drive
+        cases = [(True, 1.0, drive.max_speed), (True, 0.55, drive.max_speed * (0.55 - drive.deadzone)
+                                                        / (1 - drive.deadzone)),
+                 (True, 0.05, 0.0), (False, 1.0, 0.0), (True, -1.0, -drive.max_speed)]
         for lb, y, want in cases:
             n0 = len(got)
             pub.publish(joy(lb, y))

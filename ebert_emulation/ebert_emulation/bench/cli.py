@@ -8,7 +8,8 @@
   ebert-bench soak [--minutes N] [--json]
   ebert-bench ethercat-faults [--json]
   ebert-bench can-wire [--cycles N] [--json]
-  ebert-bench cycle-cost [--cycles N] [--warmup N] [--blocks N] [--no-callgrind] [--json]
+  ebert-bench cycle-cost [--transport loopback|can|ethercat] [--cycles N] [--warmup N] [--blocks N]
+                         [--no-callgrind] [--json]
 """
 from __future__ import annotations
 
@@ -115,7 +116,7 @@ def _bridge_run(duration: float, executor_kind: str) -> dict:
         inner()
 
     for t in list(node.timers):                      # re-point the 1 kHz timer at the timed cycle
-        if abs(t.timer_period_ns - 1e9 / node.settings["rate_hz"]) < 1:
+        if abs(t.timer_period_ns - 1e9 / node.settings.rate_hz) < 1:
             t.callback = timed_cycle
     ex = make_executor(executor_kind)
     ex.add_node(node)
@@ -455,7 +456,7 @@ def _loop_setup(name: str, duration: float) -> dict:
             from .timing import PartTimer
 
             timer = PartTimer()
-            timer.instrument(bridge, "bridge", 1e9 / bridge.settings["rate_hz"])
+            timer.instrument(bridge, "bridge", 1e9 / bridge.settings.rate_hz)
             for n, s in zip(nodes, specs[1:], strict=True):
                 if s.name in PartTimer.PARTS:
                     timer.instrument(n, s.name)
@@ -772,8 +773,17 @@ def cmd_cycle_cost(args) -> int:
     cycle, each against a reference workload in the same run (bench/cycle_cost.py says how)."""
     from . import cycle_cost
 
+    if args.transport not in cycle_cost.TRANSPORTS:
+        print(f"ebert-bench cycle-cost: --transport {args.transport}: one of {', '.join(cycle_cost.TRANSPORTS)}",
+              file=sys.stderr)
+        return 2
+    why = cycle_cost.unavailable(args.transport)
+    if why:
+        print(f"ebert-bench cycle-cost: transport {args.transport} unavailable here: {why}", file=sys.stderr)
+        return 2
     host = HostShare()
-    record = cycle_cost.measure(args.cycles, args.warmup, args.blocks, callgrind=not args.no_callgrind)
+    record = cycle_cost.measure(args.transport, args.cycles, args.warmup, args.blocks,
+                                callgrind=not args.no_callgrind)
     record["host"] = host.shares()
     if args.json:
         print_json(record)
@@ -870,8 +880,7 @@ def cmd_can_wire(args) -> int:
     theta0 = robot.theta0("standing")
     runs = {}
     for where in ("in_process", "process"):
-        settings = config.load("bridge")
-        settings["can"]["emulator"] = where
+        settings = config.with_values(config.load("bridge"), {"can.emulator": where})
         lb = make_loopback(robot, settings, "rigid")
         try:
             m = lb.transport
@@ -930,7 +939,10 @@ SUBCOMMANDS = {
                  {"--cycles": (int, 3000, "cycles")}),
     "cycle-cost": (cmd_cycle_cost, "the composed chain's work per cycle: instructions (callgrind) and CPU, "
                                    "each against a reference workload in the same run",
-                   {"--cycles": (int, 500, "measured cycles"), "--warmup": (int, 200, "cycles before"),
+                   {"--transport": (str, "loopback", "loopback (emulated drives and board in the process), can "
+                                                     "(the drives' own process over pty CAN wires) or ethercat "
+                                                     "(SOEM to the emulated segment; root)"),
+                    "--cycles": (int, 500, "measured cycles (per pass)"), "--warmup": (int, 200, "cycles before"),
                     "--blocks": (int, 20, "timed blocks, each beside a reference run"),
                     "--no-callgrind": (bool, False, "thread CPU only (no valgrind run)")}),
     "sim": (cmd_sim, "headless simulation speed and a 150-trial optimisation's wall time",

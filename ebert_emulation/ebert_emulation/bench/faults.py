@@ -250,8 +250,8 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
                 elif name == "stale_joy":
                     rejected_joy0, n_deadman = teleop.joy_rejected, len(held_deadman)
                     buttons = [0] * 11
-                    buttons[int(teleop.mapping["deadman_button"])] = 1
-                    buttons[int(teleop.mapping["buttons"]["excite"])] = 1
+                    buttons[int(teleop.mapping.deadman_button)] = 1
+                    buttons[int(teleop.mapping.buttons.excite)] = 1
                     joy = Joy(axes=[0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0], buttons=buttons)
                     joy.header.stamp.sec, joy.header.stamp.nanosec = divmod(
                         time.time_ns() - int(STALE_JOY_AGE * 1e9), 1_000_000_000)
