@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+from test_node_clocks import Capture
 
 from ebert_control import config
 from ebert_control.control.controller import table_values
@@ -82,20 +83,6 @@ def test_the_stages_allocate_no_array_a_cycle(robot):
 
 
 # ---- the nodes ----------------------------------------------------------------------------------
-
-class Capture:
-    """Stands in for a node's stream publisher: keeps what is published."""
-
-    def __init__(self):
-        self.sent = []
-
-    def publish(self, data):
-        self.sent.append(data)
-
-    def send(self, codec, *values):
-        """StreamPublisher.send: the message as its bytes."""
-        self.publish(codec.encode(*values))
-
 
 @pytest.mark.ros_graph
 def test_the_nodes_give_what_the_simulator_gives(robot):

@@ -175,50 +175,49 @@ class StreamPublisher:
         self.local = _local_topic(node, node.resolve_topic_name(topic), msg_type) if intra_process(node) else None
         self._dds, self._check_at = True, 0.0
 
-    def publish(self, data) -> None:
+    def _dds_wanted(self) -> bool:
+        """Whether a subscriber other than this process's stream subscriptions is matched
+        (looked up every 0.1 s)."""
         t = time.monotonic()
         if t >= self._check_at:
             local_readers = len(self.local.callbacks) if self.local is not None else 0
             self._dds, self._check_at = self.pub.get_subscription_count() > local_readers, t + 0.1
+        return self._dds
+
+    def _deliver(self, local: _LocalTopic, message) -> None:
+        for callback in local.callbacks:
+            try:                                     # free in 3.11 when nothing raises
+                callback(message)
+            except Exception as exc:                 # noqa: BLE001 - never unwinds the publisher's cycle
+                delivery_failed(local, callback, exc)
+
+    def publish(self, data) -> None:
+        dds = self._dds_wanted()
         local = self.local
         if local is not None and local.callbacks:
             if not isinstance(data, bytes):
                 from rclpy.serialization import serialize_message
 
                 data = serialize_message(data)
-            if self._dds:
+            if dds:
                 local.recent.add(data)
-            for callback in local.callbacks:
-                try:                                 # free in 3.11 when nothing raises
-                    callback(data)
-                except Exception as exc:             # noqa: BLE001 - never unwinds the publisher's cycle
-                    delivery_failed(local, callback, exc)
-        if self._dds:
+            self._deliver(local, data)
+        if dds:
             self.pub.publish(data)
 
     def send(self, codec, *values) -> None:
         """publish(codec.encode(*values)), in-process without CDR."""
+        dds = self._dds_wanted()
         local = self.local
         if local is None or not local.callbacks:
-            t = time.monotonic()
-            if t >= self._check_at:
-                local_readers = len(local.callbacks) if local is not None else 0
-                self._dds, self._check_at = self.pub.get_subscription_count() > local_readers, t + 0.1
-            if self._dds:
+            if dds:
                 self.pub.publish(codec.encode(*values))
             return
-        t = time.monotonic()
-        if t >= self._check_at:
-            self._dds, self._check_at = self.pub.get_subscription_count() > len(local.callbacks), t + 0.1
         sample = codec.local(*values)
-        if self._dds:
+        if dds:
             local.recent.add(sample.data)
-        for callback in local.callbacks:
-            try:                                     # free in 3.11 when nothing raises
-                callback(sample)
-            except Exception as exc:                 # noqa: BLE001 - never unwinds the publisher's cycle
-                delivery_failed(local, callback, exc)
-        if self._dds:
+        self._deliver(local, sample)
+        if dds:
             self.pub.publish(sample.data)
 
 
