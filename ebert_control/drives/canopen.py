@@ -167,6 +167,9 @@ class CanOpenMaster(DriveInterface):
                           for slots in self._bus_slots]
         self._raw: list = [None] * N_JOINTS              # this cycle's TPDO1 tuples per joint
         self._nones = [None] * N_JOINTS
+        self._state_list = [State.NOT_READY_TO_SWITCH_ON] * N_JOINTS   # each drive's slot.state, by joint
+        for s in self.slots:
+            self._state_list[s.joint] = s.state
         self._pending = [0] * len(buses)           # TPDO1s still expected per bus this cycle
         self._until = [partial(_done, self._pending, b) for b in range(len(buses))]
         self._hb_check_at = 0.0                    # the drives' heartbeats are looked at every HB_CHECK_PERIOD
@@ -250,7 +253,7 @@ class CanOpenMaster(DriveInterface):
             fb.statusword[j], fb.error_code[j] = sw, err
             fb.torque[j] = tq * (pdo.RATED_TORQUE / 1000.0)
             try:
-                slot.state = cia402.decode_statusword(sw)
+                slot.state = self._state_list[slot.joint] = cia402.decode_statusword(sw)
             except ValueError as exc:
                 self._faults.append(f"{slot.name}: {exc}")
         elif func == HEARTBEAT:
@@ -410,7 +413,7 @@ class CanOpenMaster(DriveInterface):
             time.sleep(0.005)
         slot.statusword = self._read(slot, node, cia402.OD_STATUSWORD)
         try:
-            slot.state = cia402.decode_statusword(slot.statusword)
+            slot.state = self._state_list[slot.joint] = cia402.decode_statusword(slot.statusword)
         except ValueError as exc:
             raise DriveError(f"{slot.name}: 0x6041: {exc}") from None
         self._feedback.statusword[slot.joint] = slot.statusword
@@ -534,10 +537,7 @@ class CanOpenMaster(DriveInterface):
         return fb
 
     def states(self) -> list[State]:
-        out = [State.NOT_READY_TO_SWITCH_ON] * N_JOINTS
-        for s in self.slots:
-            out[s.joint] = s.state
-        return out
+        return list(self._state_list)
 
     def faults(self) -> list[str]:
         out, self._faults = self._faults, []

@@ -175,8 +175,8 @@ class Codec:
         self.layout_id = _LAYOUT_IDS.setdefault(key, len(_LAYOUT_IDS))
         # local(): the array fields, copied read-only (a publisher may reuse its arrays); the
         # scalars pass as given (Python or numpy numbers, as the publisher computed them)
-        self._local_arrays = tuple((k, _DTYPE[code], count) for k, (_path, code, count, _off) in enumerate(self._layout)
-                                   if count)
+        self._local_arrays = tuple((k, np.dtype(_DTYPE[code]), count)
+                                   for k, (_path, code, count, _off) in enumerate(self._layout) if count)
 
     def _scalar_runs(self, gaps: bool) -> list:
         """(Struct, offset, number of fields) per run of scalars, (array view, dtype, count, offset) per array."""
