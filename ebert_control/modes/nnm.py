@@ -23,7 +23,7 @@ arclength, so the last orbit of the family is the one at the edge.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -234,8 +234,11 @@ class ValidityChecker:
             from .. import config
 
             position_limits = config.load("bridge").safety.position_limits
-        lo = np.array([getattr(position_limits, j)[0] for j in ("shoulder", "hip", "knee")] * 4)
-        hi = np.array([getattr(position_limits, j)[1] for j in ("shoulder", "hip", "knee")] * 4)
+        # the bridge's settings (typed) or a plain {joint type: [lower, upper]}
+        limits = position_limits if isinstance(position_limits, Mapping) else {
+            j: getattr(position_limits, j) for j in ("shoulder", "hip", "knee")}
+        lo = np.array([limits[j][0] for j in ("shoulder", "hip", "knee")] * 4)
+        hi = np.array([limits[j][1] for j in ("shoulder", "hip", "knee")] * 4)
         self.lo, self.hi = lo, hi
         self.reach = (abs(robot.thigh - robot.shank), robot.thigh + robot.shank)
         self.share = model.weight / 4

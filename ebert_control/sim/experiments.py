@@ -1,6 +1,7 @@
 """Simulation experiments of docs/method.md section 7 (headless, as fast as possible)."""
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -250,7 +251,11 @@ def roam(robot: Robot, ijkl: tuple, mode_index: int, seconds: float = 40.0, prof
 
     name, rob = grid_posture(robot, *ijkl)
     analysis = analyse(rob, name)
-    modes_cfg = {"postures": {name: modes_file_entry(analysis)}}
+    # the cell's modes checked as a modes file's posture section, then filed under its own name
+    checked = config.from_data("modes", {"source": "computed", "description": f"linear modes of {name}",
+                                         "postures": {"standing": modes_file_entry(analysis)}},
+                               f"the grid cell {name}'s modes")
+    modes_cfg = dataclasses.replace(checked, postures=config.Entries({name: checked.postures["standing"]}))
     table = table_values(config.load("controller"), profile, mode_index, stepping=False)
     velocity_limit = FAST_MODE_VELOCITY.get(mode_index, table["velocity_limit"])
     sim, proj, ctl = setup_run(rob, modes_cfg, name, mode_index, "free", profile, table, velocity_limit, settle)

@@ -44,7 +44,7 @@ def _bridge(seg, settings):
     s = seg.bridge_settings(settings)
     m = EtherCatMaster.from_settings(s, robot)
     m.configure()
-    return Bridge(robot, s, m, BoardReader(seg.board_port, s["sensor_board"]["baudrate"]))
+    return Bridge(robot, s, m, BoardReader(seg.board_port, s.sensor_board.baudrate))
 
 
 CYCLE_PRIORITY = 20       # SCHED_FIFO of the cycling thread where permitted, as the robot's bridge runs
