@@ -193,4 +193,3 @@ def test_an_in_process_sample_of_the_wrong_length_is_refused_at_the_publisher():
     codec = wire.joint_state_codec(velocity=False, effort=False)
     with pytest.raises(ValueError, match="5 values where the layout holds 12"):
         codec.local(1, 2, np.zeros(5))
-
