@@ -621,7 +621,7 @@ def measure(transport: str = "loopback", cycles: int = 500, warmup: int = 200, b
             totals = _callgrind_totals(Path(tmp))
         record["instructions"] = instructions(counted, totals)
         record["checks_callgrind"] = {k: counted[k] for k in ("measured_cycles", "fresh_ratio",
-                                                              "stale_outputs", "bridge_mode")}
+                                                              "stale_outputs", "bridge_mode", "bridge_cause")}
     ins = record.get("instructions", {})
     if "total" in ins:
         record["instructions_per_cycle"] = {"total": round(ins["total"]), "robot_side": round(ins["robot_side"]),
