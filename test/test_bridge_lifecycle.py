@@ -192,3 +192,17 @@ def test_only_the_controllers_velocity_limit_counts(node):
         for n in (controller, other, probe):
             node.ex.remove_node(n)
             n.destroy_node()
+
+
+def test_refused_command_stamps_are_logged_once_per_kind_not_once_per_command(node, monkeypatch):
+    assert node.trigger_configure() == SUCCESS
+    warnings = []
+    logger = node.get_logger()
+    monkeypatch.setattr(node, "get_logger", lambda: type("L", (), {
+        "warning": lambda self, text: warnings.append(text), "info": logger.info, "error": logger.error})())
+    now = node._now()
+    _commands(node, lambda k: now + 3600 * 1_000_000_000 + k * 1_000_000)    # each an hour and k ms ahead
+    _commands(node, lambda k: node._now() - 10 * 1_000_000_000 - k * 1_000_000)
+    refusals = [w for w in warnings if "motor command rejected" in w]
+    assert len(refusals) == 2, refusals
+    assert node.command_stamps.ahead == 30 and node.command_stamps.behind == 30

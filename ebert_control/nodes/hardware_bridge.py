@@ -52,7 +52,7 @@ from ..robot import from_settings as robot_from_settings
 from ..schema import ConfigError
 from .configuration import StartupError, load_config
 from .parameters import declare, guard
-from .staleness import NowNs
+from .staleness import NowNs, StampCheck
 from .startup import run
 from .streams import LATCHED_QOS, release_streams, stream_publisher, stream_subscription
 from .wire import WireError, joint_state_codec, raw_imu_codec
@@ -159,6 +159,7 @@ class HardwareBridgeNode(LifecycleNode):
         self._sim_ns = self.get_clock().now().nanoseconds
         self._period_ns = int(round(1e9 / settings.rate_hz))
         self._command_timeout_ns = int(settings.safety.command_timeout * 1e9)
+        self.command_stamps = StampCheck(STAMP_AHEAD_TOLERANCE_NS)     # motor commands' stamps, judged
         timer_clock = None
         if self.sim_time:
             from rclpy.clock import Clock, ClockType
@@ -383,23 +384,26 @@ class HardwareBridgeNode(LifecycleNode):
         self._last_command_at = now
         if self.bridge is None:
             return
+        detail = ""
         if reason is None and ns:
             reason = self._stamp_refusal(ns)
+            detail = f"{self.command_stamps.last_reason}; " if reason else ""
         reason = self.bridge.reject_command(reason) if reason else self.bridge.set_command(position)
         if reason is not None:
-            if reason != self._last_reject:
-                self.get_logger().warning(f"motor command rejected: {reason} (last safe command kept)")
+            if reason != self._last_reject:              # logged once per kind of refusal
+                self.get_logger().warning(f"motor command rejected: {reason} ({detail}last safe command kept)")
                 self._last_reject = reason
 
     def _stamp_refusal(self, ns: int) -> str | None:
         """Why a command stamped ns is refused (ahead of the bridge's clock, or older than the
-        command timeout), or None."""
-        now = self._sim_ns if self.sim_time else self._now()
-        if ns > now + STAMP_AHEAD_TOLERANCE_NS:
-            return f"stamp {(ns - now) * 1e-6:.1f} ms ahead of the bridge's clock"
-        if now - ns > self._command_timeout_ns:
-            return f"stamp {(now - ns) * 1e-6:.1f} ms old (command_timeout {self._command_timeout_ns * 1e-6:g} ms)"
-        return None
+        command timeout; counted in command_stamps), or None."""
+        check = self.command_stamps
+        ahead = check.ahead
+        if check.accept(self._sim_ns if self.sim_time else self._now(), ns, self._command_timeout_ns):
+            return None
+        if check.ahead > ahead:
+            return f"stamp ahead of the bridge's clock (beyond {check.tolerance_ns * 1e-6:g} ms)"
+        return f"stamp too old (command_timeout {self._command_timeout_ns * 1e-6:g} ms)"
 
     def _on_estop_topic(self, msg: Bool):
         if msg.data and self.bridge is not None:
