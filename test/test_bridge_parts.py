@@ -2,12 +2,11 @@
 drives/cia402.py, Bridge.status): each against figures stated here."""
 import numpy as np
 import pytest
-from test_bridge_events import TOWARD_ENABLED
 
 from ebert_control.boards.protocol import Sample
 from ebert_control.bridge.sensors import FeedbackWatchdog, SensorMonitor
 from ebert_control.drives import cia402
-from ebert_control.drives.cia402 import Command, State
+from ebert_control.drives.cia402 import State
 from ebert_control.drives.interface import Feedback
 
 DT, TIMEOUT = 0.001, 0.05
@@ -63,12 +62,6 @@ def test_the_feedback_watchdog_names_the_silent_drive_once_per_timeout():
         w.update(fb, 0.001 * k, faults.append)
     assert faults == ["drive b: no feedback for 51 ms", "drive b: no feedback for 51 ms"]
     assert w.counts.feedback_frames_lost == 109
-
-
-@pytest.mark.parametrize("state", list(State))
-@pytest.mark.parametrize("cw", sorted({int(c) for c in Command} | {0x80}))
-def test_the_drive_side_judgement_of_enabling_words_is_the_cia402_table(state, cw):
-    assert cia402.moves_towards_enabled(cw, state) == ((state, cw) in TOWARD_ENABLED)
 
 
 # where repeated master-side words take a drive (quick stop option 6: quick stop active stays)

@@ -45,6 +45,7 @@ transports, test/test_bridge_drive_states.py):
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -80,8 +81,8 @@ _QUICK_STOP = int(Command.QUICK_STOP)
 # ENABLING: the word for each state on the enabling path (cia402.TOWARDS); a drive anywhere
 # else (quick stop, fault) is not taken up from there but told to disable voltage. A drive
 # whose rank on the path (cia402.PATH_RANK) falls while ENABLING has left the path.
-_ENABLING_WORD: dict[State, int] = {s: int(controlword_towards(s, State.OPERATION_ENABLED)) for s in PATH_RANK
-                  if s is not State.NOT_READY_TO_SWITCH_ON}
+_ENABLING_WORD: dict[State, int] = {s: int(controlword_towards(s, State.OPERATION_ENABLED))
+                                   for s in PATH_RANK if s is not State.NOT_READY_TO_SWITCH_ON}
 
 
 class BridgeState(Enum):
@@ -196,10 +197,8 @@ class Bridge:
 
     def status(self) -> BridgeStatus:
         """The bridge's state for a report; never raises (drive states as last seen once closed)."""
-        sn, c = self.sensors, self.counters
-        counters = Counters(c.cycles, c.commands_accepted, c.commands_rejected, c.feedback_frames_lost,
-                            c.watchdog_holds, c.invalid_link_samples, c.invalid_imu_samples, c.exceptions,
-                            dict(c.limiter))
+        sn = self.sensors
+        counters = dataclasses.replace(self.counters, limiter=dict(self.counters.limiter))
         try:
             states = tuple(self._states if self._closed else self.transport.states())
         except Exception:                        # noqa: BLE001 - a report never fails: the last states seen
@@ -506,8 +505,9 @@ class Bridge:
         """DISABLED, and drives report a powered state nobody asked for: ERROR, naming them (its
         controlwords quick stop and disable them every cycle; DISABLED again once they are)."""
         self._error_what = "drives powered while the bridge is disabled"
-        self.cause = f"{UNSOLICITED}: {self._describe(powered)}"
-        self.error = f"{self._error_what}: {self._describe(powered)}"
+        names = self._describe(powered)
+        self.cause = f"{UNSOLICITED}: {names}"
+        self.error = f"{self._error_what}: {names}"
         self._set_state(BridgeState.ERROR, self.cause)
 
     def _check_enabling_path(self, states: list[State]) -> None:

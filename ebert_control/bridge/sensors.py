@@ -19,9 +19,9 @@ from typing import Protocol
 
 import numpy as np
 
+from ..boards.protocol import FLAG_IMU_VALID, FLAG_LINK_VALID
 from ..drives.interface import Feedback
 
-FLAG_IMU_VALID, FLAG_LINK_VALID = 0x01, 0x02
 BOARD_TIME_WRAP = 0xFFFFFFFF
 MAX_BOARD_DT_US = 100_000          # a longer gap between board stamps is no usable board time
 

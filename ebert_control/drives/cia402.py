@@ -268,15 +268,3 @@ def controlword_towards(state: State, goal: State, reset_toggle: bool = False) -
         return Command.FAULT_RESET if reset_toggle else 0
     return TOWARDS[goal].get(state, Command.DISABLE_VOLTAGE)
 
-
-def moves_towards_enabled(cw: int, state: State) -> bool:
-    """Whether controlword cw takes a drive in `state` further along the enabling path (or,
-    in fault, out of it by a fault reset): judged by the drive-side state machine itself."""
-    if state in (State.FAULT, State.FAULT_REACTION_ACTIVE):
-        return bool(cw & CW_FAULT_RESET)
-    sm = DriveStateMachine()
-    sm.state = state
-    after = sm.apply(cw)
-    if state is State.QUICK_STOP_ACTIVE:
-        return after is State.OPERATION_ENABLED
-    return PATH_RANK.get(after, -1) > PATH_RANK.get(state, -1)
