@@ -12,10 +12,14 @@ A file maps node names to `ros__parameters`:
 `config/ros/<node>.yaml` are the defaults: every parameter of each node whose default is a
 constant, with that default (written from params.py; a test keeps them equal). What is
 refused, each with the file, the node, the key and the reason (exit 2 before the node does
-anything): a file that is not such a mapping; a node that is not one of the stack's; a key
-that node does not declare; a value of another type than the parameter's (an integer where
-a double is expected is refused, as rclpy refuses it); a value outside its range or
-choices. A key under /** is checked against every node that has it. The robot description
+anything): a file that is not such a mapping; a section of one of the stack's nodes that is
+not exactly `ros__parameters`; a key that node does not declare; a value of another type
+than the parameter's (an integer where a double is expected is refused, as rclpy refuses
+it); a value outside its range or choices. A key under /** (or any wildcard section) is
+checked against every node that has it. Sections for other nodes (a robot-wide file given
+as `params_file:=`, with robot_state_publisher, joy_node, ...) are skipped, as ROS nodes skip sections that do not
+name them; `ParameterFiles.ignored` lists them. Namespaces may nest as rcl allows
+(`ebert: {controller: {ros__parameters: ...}}` is `ebert/controller`). The robot description
 stays in config/robot.yaml, as a URDF stays outside parameter files.
 """
 from __future__ import annotations
@@ -56,12 +60,55 @@ def _flatten(d: dict, prefix: str, out: dict, source: str, node: str) -> None:
 
 
 def node_of(section: str) -> str:
-    """The node a section names: 'controller', '/controller', '/ns/controller' -> 'controller'."""
-    return section if section == WILDCARD else section.rstrip("/").rsplit("/", 1)[-1]
+    """The node a section names: 'controller', '/controller', '/ns/controller' -> 'controller';
+    a wildcard name ('/**', '/ns/*', '/*/**') -> WILDCARD."""
+    leaf = section.rstrip("/").rsplit("/", 1)[-1]
+    return WILDCARD if section == WILDCARD or "*" in leaf else leaf
+
+
+def ours(section: str) -> bool:
+    """A section one of the stack's nodes reads (its name, or a wildcard)."""
+    node = node_of(section)
+    return node == WILDCARD or node in NODES
+
+
+def _sections(data: dict, prefix: str = ""):
+    """(section name, body) of a file's top level, rcl's nested namespaces joined with '/':
+    a mapping without ros__parameters whose values are mappings is a namespace."""
+    for key, body in data.items():
+        name = f"{prefix}/{key}" if prefix else str(key)
+        if isinstance(body, dict) and body and "ros__parameters" not in body \
+                and all(isinstance(v, dict) for v in body.values()) and not ours(name):
+            yield from _sections(body, name)
+        else:
+            yield name, body
 
 
 def read(path) -> dict:
-    """{section: {dotted key: value}} of a parameter file, its structure and nodes checked."""
+    """{section: {dotted key: value}} of the stack's sections of a parameter file (other nodes'
+    sections skipped), their structure checked."""
+    source = str(path)
+    data = _load(path)
+    return _read_sections(source, data)[0]
+
+
+def _read_sections(source: str, data: dict) -> tuple[dict, list]:
+    """({section: params} of the stack's nodes, [sections of other nodes, skipped])."""
+    out, ignored = {}, []
+    for section, body in _sections(data):
+        if not ours(section):
+            ignored.append(section)
+            continue
+        if not isinstance(body, dict) or set(body) != {"ros__parameters"} \
+                or not isinstance(body["ros__parameters"], dict):
+            raise _node_error(source, section, "expected exactly one key, ros__parameters, holding a mapping")
+        params: dict = {}
+        _flatten(body["ros__parameters"], "", params, source, section)
+        out[section] = params
+    return out, ignored
+
+
+def _load(path) -> dict:
     source = str(path)
     try:
         data = yaml.safe_load(Path(path).read_text())
@@ -71,18 +118,7 @@ def read(path) -> dict:
         raise ConfigError(source, "", f"not valid YAML: {exc}") from None
     if not isinstance(data, dict) or not data:
         raise ConfigError(source, "", "expected a mapping of node names to ros__parameters")
-    out = {}
-    for section, body in data.items():
-        node = node_of(str(section))
-        if node != WILDCARD and node not in NODES:
-            raise _node_error(source, str(section), f"unknown node (the stack's nodes: {', '.join(NODES)}; or /**)")
-        if not isinstance(body, dict) or set(body) != {"ros__parameters"} \
-                or not isinstance(body["ros__parameters"], dict):
-            raise _node_error(source, str(section), "expected exactly one key, ros__parameters, holding a mapping")
-        params: dict = {}
-        _flatten(body["ros__parameters"], "", params, source, str(section))
-        out[str(section)] = params
-    return out
+    return data
 
 
 def defaults(node: str) -> dict:
@@ -135,7 +171,11 @@ class ParameterFiles:
     """The parameter files of one node process, read and checked before the node exists."""
 
     def __init__(self, paths):
-        self.files = [(str(p), read(p)) for p in paths]
+        self.files, self.ignored = [], []          # ignored: (file, section) of other nodes
+        for p in paths:
+            sections, ignored = _read_sections(str(p), _load(p))
+            self.files.append((str(p), sections))
+            self.ignored += [(str(p), s) for s in ignored]
         for source, sections in self.files:
             for section, params in sections.items():
                 check_values(source, section, params)
@@ -145,7 +185,7 @@ class ParameterFiles:
         full = (namespace.rstrip("/") + "/" + node_name) if namespace else "/" + node_name
         for source, sections in self.files:
             for section, params in sections.items():
-                if section in (node_name, "/" + node_name, full):
+                if section == node_name or "/" + section.lstrip("/") in ("/" + node_name, full):
                     yield source, section, params
 
     def source_of(self, key: str) -> str:

@@ -1,6 +1,7 @@
 """Standard parameter files: config/ros/<node>.yaml are the nodes' defaults, every node takes
 `--ros-args --params-file FILE`, and a bad file (unknown node or key, wrong type, out of
-range) is refused naming file, node, key and reason, exit 2."""
+range) is refused naming file, node, key and reason, exit 2; sections for other nodes are
+skipped, as ROS nodes skip them."""
 import subprocess
 import sys
 from pathlib import Path
@@ -69,7 +70,8 @@ def test_defaults_files_are_what_the_nodes_declare(ros, name, tmp_path):
 
 
 @pytest.mark.parametrize("text,needle", [
-    ("contrller:\n  ros__parameters:\n    mode: 3\n", "node 'contrller': unknown node"),
+    ("ebert:\n  controller:\n    ros__parameters:\n      mode: 9\n", "node 'ebert/controller': key 'mode'"),
+    ("/ebert/*:\n  ros__parameters:\n    max_age: 2.0\n", "node '/ebert/*': key 'max_age'"),
     ("controller:\n  mode: 3\n", "node 'controller': expected exactly one key, ros__parameters"),
     ("controller:\n  ros__parameters:\n    mode: 7\n", "node 'controller': key 'mode': value 7 is above the maximum 6"),
     ("controller:\n  ros__parameters:\n    posture: sitting\n", "key 'posture': value 'sitting' is not one of"),
@@ -121,3 +123,72 @@ def test_node_and_ebert_up_exit_2_on_a_bad_file(tmp_path):
 def test_params_files_found_only_inside_ros_args():
     assert ros_params.files_from_args(["x", "--params-file", "a", "--ros-args", "-p", "k:=1", "--params-file", "b",
                                        "--", "--params-file", "c", "--ros-args", "--params-file", "d"]) == ["b", "d"]
+
+
+# a robot-wide file (params_file:=): sections for nodes not of this stack, one nested as rcl
+# allows, a wildcard, and sections of ours
+ROBOT_WIDE = """\
+/**:
+  ros__parameters:
+    use_sim_time: false
+robot_state_publisher:
+  ros__parameters:
+    publish_frequency: 50.0
+    frame_prefix: ""
+joy_node:
+  ros__parameters:
+    device_id: 0
+    deadzone: 0.05
+/perception:
+  camera_driver:
+    ros__parameters:
+      fps: 30
+      exposure: {auto: true}
+sea_torque:
+  ros__parameters:
+    max_age: 0.003
+"""
+
+
+def test_sections_for_other_nodes_are_skipped(tmp_path):
+    path = _write(tmp_path, ROBOT_WIDE)
+    files = ros_params.ParameterFiles([path])
+    assert sorted(s for _, s in files.ignored) == ["/perception/camera_driver", "joy_node", "robot_state_publisher"]
+    assert ros_params.read(path) == {"/**": {"use_sim_time": False}, "sea_torque": {"max_age": 0.003}}
+    assert [s for _, s, _ in files.sections_for("sea_torque")] == ["sea_torque"]
+    nested = _write(tmp_path, "ebert:\n  controller:\n    ros__parameters:\n      mode: 4\n", "nested.yaml")
+    files = ros_params.ParameterFiles([nested])
+    assert [(s, p) for _, s, p in files.sections_for("controller", "/ebert")] == [("ebert/controller", {"mode": 4})]
+    assert list(files.sections_for("controller", "/")) == []
+
+
+@pytest.mark.ros_graph
+def test_a_robot_wide_file_starts_our_node_and_its_own_unknown_key_is_refused(ros, tmp_path):
+    from ebert_control.nodes.configuration import StartupError, checked_parameter_files, create_checked
+    from ebert_control.nodes.sea_torque import SeaTorqueNode
+
+    path = _write(tmp_path, ROBOT_WIDE)
+    args = ["--ros-args", "--params-file", str(path)]
+    node = create_checked(lambda: SeaTorqueNode(cli_args=args), checked_parameter_files(args))
+    try:
+        assert node.get_parameter("max_age").value == 0.003           # its own section applied by rclpy
+        assert not node.has_parameter("publish_frequency")
+    finally:
+        node.destroy_node()
+    bad = _write(tmp_path, ROBOT_WIDE + "    max_agee: 0.002\n", "bad.yaml")
+    with pytest.raises(ConfigError) as exc:
+        ros_params.ParameterFiles([bad])
+    assert f"{bad}: node 'sea_torque': key 'max_agee': unknown parameter" in str(exc.value)
+    args = ["--ros-args", "--params-file", str(bad)]
+    with pytest.raises(StartupError) as exc:
+        create_checked(lambda: SeaTorqueNode(cli_args=args), checked_parameter_files(args))
+    assert "key 'max_agee'" in str(exc.value)
+
+
+def test_ebert_up_refuses_a_robot_wide_file_only_for_its_own_sections(tmp_path):
+    bad = _write(tmp_path, ROBOT_WIDE.replace("max_age: 0.003", "max_age: 5.0"))
+    proc = subprocess.run([sys.executable, "-m", "ebert_control.cli.up", "--params-file", str(bad), "--duration", "1"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert f"{bad}: node 'sea_torque': key 'max_age': value 5.0 is above the maximum" in proc.stderr
+    assert "robot_state_publisher" not in proc.stderr and "joy_node" not in proc.stderr
