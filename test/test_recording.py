@@ -273,3 +273,139 @@ def test_full_disk_at_the_writer_seam_truncates_to_the_last_chunk(tmp_path, monk
     assert counts == mcounts == {"/motor_states": rec.counts["motor_states"]}
     assert 0 < rec.counts["motor_states"] < k                  # the three complete chunks, not the torn one
     assert last["/motor_states"].position[0] == (rec.counts["motor_states"] - 1) % 200
+
+
+def _qos_of(profiles):
+    """(history, depth, reliability, durability) of rosbags' parsed profiles, as rmw numbers."""
+    return [(q.history.value, q.depth, q.reliability.value, q.durability.value) for q in profiles]
+
+
+def test_offered_qos_in_metadata_and_mcap_channels_as_rosbag2_reads_them(tmp_path):
+    """Each topic's offered QoS, as rosbag2 stores it: metadata.yaml (version 8: the enums as
+    rmw's numbers, which is what `ros2 bag play` decodes for version 8) and the MCAP channel's
+    offered_qos_profiles; robot_description and /tf_static transient local and reliable."""
+    import yaml
+    from mcap.reader import make_reader
+    from rosbags.rosbag2 import Reader
+    from rosbags.rosbag2.metadata import parse_qos
+    from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__String as String
+
+    from ebert_control.recording.bag import OFFERED_QOS, STACK_TOPICS, qualified
+
+    store = typestore()
+    bag = tmp_path / "qos"
+    rec = BagRecorder(bag, STACK_TOPICS, store=store, qos=OFFERED_QOS)
+    rec.write("robot_description", 5, store.serialize_cdr(String(data="<robot/>"), "std_msgs/msg/String"))
+    rec.close()
+    want = {qualified(t): [q] for t, q in OFFERED_QOS.items() if t in STACK_TOPICS}
+    with Reader(bag) as r:                                    # metadata.yaml
+        got = {c.topic: _qos_of(c.ext.offered_qos_profiles) for c in r.connections}
+    assert got == want
+    for topic in ("/robot_description", "/tf_static"):
+        assert got[topic] == [(1, 1, 1, 1)]                   # keep_last 1, reliable, transient_local
+    assert got["/motor_states"] == [(1, 1, 2, 2)]             # best effort, volatile: the 1 kHz streams
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["version"] == 8
+    text = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+            for t in info["topics_with_message_count"]}
+    plain = yaml.safe_load(text["/tf_static"])                # a YAML list of one profile, as rosbag2 writes
+    assert plain[0]["durability"] == 1 and plain[0]["reliability"] == 1 and plain[0]["depth"] == 1
+    assert plain[0]["deadline"] == {"sec": 9223372036, "nsec": 854775807}
+    with open(bag / "qos.mcap", "rb") as f:                   # the MCAP channels, read independently
+        summary = make_reader(f).get_summary()
+    channels = {c.topic: c.metadata for c in summary.channels.values()}
+    assert {t: _qos_of(parse_qos(m["offered_qos_profiles"])) for t, m in channels.items()} == want
+    assert all(m["offered_qos_profiles"] == text[t] for t, m in channels.items())
+    assert channels["/robot_description"]["topic_type_hash"].startswith("RIHS01_")
+
+
+@pytest.mark.ros_graph
+def test_a_sim_run_logs_simulation_time_records_clock_and_offers_what_the_graph_offers(tmp_path):
+    """ebert-up --plant sim --record: the log time of every message is the simulation's (the
+    newest /clock), not the wall clock, /clock is in the bag, and the QoS the bag stores for
+    each topic is what the graph's publishers offer (reliability, durability), read from the
+    ROS graph while it runs."""
+    import threading
+    import time
+
+    import rclpy
+    from rosbags.highlevel import AnyReader
+
+    from ebert_control.recording.bag import OFFERED_QOS, qualified
+
+    bag = tmp_path / "sim"
+    proc = subprocess.Popen([sys.executable, "-m", "ebert_control.cli.up", "--composed", "--plant", "sim",
+                             "--duration", "6", "--record", str(bag)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stderr.readline, "")), daemon=True)
+    reader.start()
+    rclpy.init()
+    live = {}
+    try:
+        node = rclpy.create_node("qos_probe")
+        try:
+            wait_for(lambda: any("drives enabled" in ln for ln in lines) or proc.poll() is not None, 3 * START,
+                     "the drives enabled", observe=lambda: lines[-5:])
+            topics = [qualified(t) for t in OFFERED_QOS]
+
+            def offered():
+                for t in topics:
+                    if t not in live:
+                        pubs = node.get_publishers_info_by_topic(t)
+                        if pubs:
+                            live[t] = {(p.qos_profile.reliability.value, p.qos_profile.durability.value)
+                                       for p in pubs}
+                return len(live) == len(topics) or proc.poll() is not None
+
+            wait_for(offered, START, "a publisher on every recorded topic",
+                     observe=lambda: sorted(set(topics) - set(live)))
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.shutdown()
+        out = communicate(proc, 3 * START, "ebert-up to end after --duration")[0]
+        reader.join(timeout=10)
+    assert proc.returncode in (0, 1), "".join(lines)[-3000:]   # 1: not excited, so not a valid oscillation
+    for t, (_h, _d, reliability, durability) in OFFERED_QOS.items():
+        # /diagnostics has several publishers (one per node): all offer the same
+        assert live[qualified(t)] == {(reliability, durability)}, t
+    log, stamps = {}, {}
+    with AnyReader([bag], default_typestore=typestore()) as r:
+        qos = {c.topic: _qos_of(c.ext.offered_qos_profiles) for c in r.connections}
+        for conn, t, raw in r.messages():
+            log.setdefault(conn.topic, []).append(t)
+            if conn.topic in ("/clock", "/joint_states", "/motor_states"):
+                msg = r.deserialize(raw, conn.msgtype)
+                stamp = msg.clock if conn.topic == "/clock" else msg.header.stamp
+                stamps.setdefault(conn.topic, []).append(stamp.sec * 10**9 + stamp.nanosec)
+    assert qos["/robot_description"] == [(1, 1, 1, 1)] and qos["/tf_static"] == [(1, 1, 1, 1)]
+    assert len(log["/clock"]) > 500, {k: len(v) for k, v in log.items()}
+    assert log["/clock"] == stamps["/clock"]                   # /clock logged at its own time
+    for topic in ("/joint_states", "/motor_states"):
+        lag = np.array(log[topic]) - np.array(stamps[topic])
+        # logged at the newest /clock received: a cycle or two from the header stamp
+        # (wall receive time was seconds away from the simulation's stamps)
+        assert np.median(np.abs(lag)) < 20e6 and np.max(np.abs(lag)) < 0.5e9, (topic, np.percentile(lag, [0, 50, 100]))
+    wall = time.time_ns()
+    assert all(wall - max(v) > 0 for v in log.values())
+    first = min(min(v) for v in log.values())
+    assert first >= stamps["/clock"][0] - 1, "a message logged before the first /clock"
+    assert "recorded" in out
+
+
+def test_the_qos_table_is_the_publishers_profiles():
+    """History and depth are not visible over discovery (a remote endpoint reports history
+    unknown, depth 0): the table is held to the profiles the nodes create their publishers with."""
+    pytest.importorskip("rclpy")
+    from ebert_control.nodes.state_publisher import TF_QOS, TF_STATIC_QOS
+    from ebert_control.nodes.streams import LATCHED_QOS, STREAM_QOS
+    from ebert_control.recording.bag import OFFERED_QOS
+
+    def rmw(q):
+        return (q.history.value, q.depth, q.reliability.value, q.durability.value)
+
+    assert OFFERED_QOS["motor_states"] == rmw(STREAM_QOS) == (1, 1, 2, 2)
+    assert OFFERED_QOS["robot_description"] == OFFERED_QOS["controller_state"] == rmw(LATCHED_QOS)
+    assert OFFERED_QOS["/tf_static"] == rmw(TF_STATIC_QOS) and OFFERED_QOS["/tf"] == rmw(TF_QOS)
+    assert OFFERED_QOS["/diagnostics"] == OFFERED_QOS["/clock"] == (1, 10, 1, 2)   # create_publisher(..., 10)

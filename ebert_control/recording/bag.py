@@ -51,6 +51,25 @@ STACK_TOPICS = {
     "joint_states": "sensor_msgs/msg/JointState",
 }
 
+# What the stack's publishers offer on each topic (nodes/streams.py STREAM_QOS and
+# LATCHED_QOS, state_publisher's TF_QOS, rclpy's depth-10 default), as (history, depth,
+# reliability, durability) with rmw's enum values: history 1 keep_last; reliability 1
+# reliable, 2 best_effort; durability 1 transient_local, 2 volatile. A test holds the table
+# to the QoS the running graph's publishers report.
+_STREAM, _LATCHED, _DEFAULT = (1, 1, 2, 2), (1, 1, 1, 1), (1, 10, 1, 2)
+OFFERED_QOS = {
+    **{t: _STREAM for t in ("motor_states", "link_states", "motor_commands", "joint_torques", "imu/data_raw",
+                            "imu/data", "trunk/twist", "trunk/pose", "sea_power", "mode_projection",
+                            "control_signal")},
+    "controller_state": _LATCHED, "/diagnostics": _DEFAULT, "/tf": (1, 100, 1, 2), "/tf_static": _LATCHED,
+    "robot_description": _LATCHED, "joint_states": _DEFAULT,
+    "/clock": _DEFAULT,                                   # the bridge's, with the physics plant
+}
+CLOCK_TOPIC, CLOCK_TYPE = "/clock", "rosgraph_msgs/msg/Clock"
+# rmw's RMW_DURATION_INFINITE as Jazzy's rmw implementations report it for deadline,
+# lifespan and liveliness lease (none is set by the stack's publishers)
+_INFINITE = (9223372036, 854775807)
+
 LIBRARY = "ebert_control recorder"
 
 
@@ -88,6 +107,26 @@ def _q(s: str) -> str:
     return "'" + s.replace("'", "''") + "'"
 
 
+def offered_qos_yaml(profile: tuple[int, int, int, int]) -> str:
+    """rosbag2's offered_qos_profiles string for one publisher offering `profile` (history,
+    depth, reliability, durability): a YAML list of one QoS mapping with rmw's enum values,
+    the form metadata.yaml version 8 stores and `ros2 bag play` decodes for it (version 9
+    spells the enums as names)."""
+    history, depth, reliability, durability = profile
+    sec, nsec = _INFINITE
+    inf = [f"    sec: {sec}", f"    nsec: {nsec}"]
+    return "\n".join([f"- history: {history}", f"  depth: {depth}", f"  reliability: {reliability}",
+                      f"  durability: {durability}", "  deadline:", *inf, "  lifespan:", *inf, "  liveliness: 1",
+                      "  liveliness_lease_duration:", *inf, "  avoid_ros_namespace_conventions: false"])
+
+
+def _dq(s: str) -> str:
+    """A YAML double-quoted scalar (a JSON string is one): newlines kept, as yaml-cpp writes them."""
+    import json
+
+    return json.dumps(s)
+
+
 def metadata_yaml(file_name: str, topics: list[dict], start_ns: int, end_ns: int,
                   custom_data: dict | None = None) -> str:
     """rosbag2's metadata.yaml (version 8, one MCAP file). topics: dicts with name, type,
@@ -104,7 +143,7 @@ def metadata_yaml(file_name: str, topics: list[dict], start_ns: int, end_ns: int
     for t in topics:
         lines += ["  - topic_metadata:", f"      name: {_q(t['name'])}", f"      type: {_q(t['type'])}",
                   f"      serialization_format: {_q(t['serialization_format'])}",
-                  f"      offered_qos_profiles: {_q(t['offered_qos_profiles'])}",
+                  f"      offered_qos_profiles: {_dq(t['offered_qos_profiles'])}",
                   f"      type_description_hash: {_q(t['type_description_hash'])}",
                   f"    message_count: {t['message_count']}"]
     if not topics:
@@ -162,7 +201,7 @@ class McapBagFile:
     which writes it, fsyncs, and refreshes metadata.yaml with the counts now on disk.
     `error` is set (and the file truncated to its last complete chunk) when a write fails."""
 
-    def __init__(self, path: Path, connections: list[tuple[str, str, str, str]], flush_period: float,
+    def __init__(self, path: Path, connections: list[tuple[str, str, str, str, str]], flush_period: float,
                  chunk_bytes: int, fsync: bool, custom_data: dict | None = None):
         self.path = path
         self.custom_data = dict(custom_data or {})
@@ -170,9 +209,9 @@ class McapBagFile:
         self.chunk_bytes = chunk_bytes
         self.fsync = fsync
         self.error = ""
-        self.topics = [{"name": topic, "type": msgtype, "serialization_format": "cdr", "offered_qos_profiles": "",
+        self.topics = [{"name": topic, "type": msgtype, "serialization_format": "cdr", "offered_qos_profiles": qos,
                         "type_description_hash": digest, "message_count": 0}
-                       for topic, msgtype, _msgdef, digest in connections]
+                       for topic, msgtype, _msgdef, digest, qos in connections]
         try:
             path.mkdir(mode=0o755)
         except FileExistsError:
@@ -182,13 +221,14 @@ class McapBagFile:
         self.file_name = f"{path.name}.mcap"
         self.mcap_path = path / self.file_name
         schemas, self._schema_records, self._channel_records = {}, [], []
-        for cid, (topic, msgtype, msgdef, _digest) in enumerate(connections, start=1):
+        for cid, (topic, msgtype, msgdef, digest, qos) in enumerate(connections, start=1):
             if msgtype not in schemas:
                 schemas[msgtype] = len(schemas) + 1
                 enc = "ros2idl" if msgdef.startswith("=" * 80 + "\nIDL: ") else "ros2msg"
                 self._schema_records.append(mcap.schema_record(schemas[msgtype], msgtype, enc, msgdef.encode()))
+            # the channel's metadata as rosbag2's MCAP storage writes it
             self._channel_records.append(mcap.channel_record(cid, schemas[msgtype], topic, "cdr",
-                                                             {"offered_qos_profiles": ""}))
+                                                             {"offered_qos_profiles": qos, "topic_type_hash": digest}))
         self._start, self._end = mcap.MAX_TIME, 0            # of what is on disk
         self._chunks: list[mcap.ChunkInfo] = []
         self._disk_counts = [0] * len(connections)
@@ -341,7 +381,11 @@ class BagRecorder:
 
     def __init__(self, base: str | os.PathLike, topics: dict[str, str], split_bytes: int = 0,
                  split_seconds: float = 0.0, store=None, flush_period: float = 0.5, fsync: bool = True,
-                 chunk_bytes: int = 4 << 20, custom_data: dict | None = None):
+                 chunk_bytes: int = 4 << 20, custom_data: dict | None = None,
+                 qos: dict[str, tuple[int, int, int, int]] | None = None):
+        """qos: the offered QoS (history, depth, reliability, durability) of topics (names as
+        in `topics`), written to metadata.yaml and the MCAP channels; a topic without one is
+        stored with none (a player then offers its default)."""
         self.base = Path(base)
         self.custom_data = dict(custom_data or {})     # metadata.yaml custom_data of every part
         self.topics = dict(topics)
@@ -359,7 +403,8 @@ class BagRecorder:
             if msgtype not in self.store.types:
                 raise RecordingError(f"topic {t}: unknown message type {msgtype}")
             msgdef, _ = self.store.generate_msgdef(msgtype, ros_version=2)
-            self._connections.append((qualified(t), msgtype, msgdef, self.store.hash_rihs01(msgtype)))
+            offered = offered_qos_yaml(qos[t]) if qos and t in qos else ""
+            self._connections.append((qualified(t), msgtype, msgdef, self.store.hash_rihs01(msgtype), offered))
         self.part = 0
         self.paths: list[Path] = []
         self.counts = {t: 0 for t in self.topics}
