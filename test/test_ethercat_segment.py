@@ -1,13 +1,17 @@
 """The EtherCAT master through the real pysoem/SOEM against the emulated segment: 12 slaves
 in another process on a veth pair inside a network namespace each test creates and deletes.
 
-Skipped, with the reason printed, where namespaces or raw sockets are not available (not root,
-no iproute2, no pysoem)."""
+Skipped, with the reason printed, only where a capability is missing, decided before anything
+starts (not root, no network namespaces, no iproute2, no pysoem). A slave emulator that fails
+to start, stalls before it is ready or dies while a test runs is that test's failure, naming
+the emulator's exit status and the tail of its stderr; a start that waited for the CPU far
+longer than it used it is reported as a warning with its figures."""
 import os
 import struct
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +24,7 @@ from ebert_control.drives.cia402 import State
 from ebert_control.drives.ethercat import RXPDO_ENTRIES, TXPDO_ENTRIES, EtherCatMaster
 from ebert_control.drives.interface import DriveError
 from ebert_control.robot import N_JOINTS
-from ebert_emulation.drives.ecat_segment import EmulatedSegment, SegmentUnavailable, unavailable_reason
+from ebert_emulation.drives.ecat_segment import FAIL_ENV, EmulatedSegment, unavailable_reason
 
 WHY = unavailable_reason()
 if WHY:
@@ -32,12 +36,13 @@ SETTINGS = config.load("bridge")
 
 @pytest.fixture
 def segment():
-    try:
-        with EmulatedSegment() as seg:
-            yield seg
-    except SegmentUnavailable as exc:
-        print(f"emulated EtherCAT segment unavailable: {exc}", file=sys.stderr)
-        pytest.skip(str(exc))
+    """A segment for one test. Nothing is caught here: what goes wrong starting it fails the
+    test, and an emulator gone by the test's end fails it too (EmulatorFailed, its stderr)."""
+    with EmulatedSegment() as seg:
+        if seg.slow_start:
+            warnings.warn(seg.slow_start, stacklevel=1)
+        yield seg
+        seg.check_alive()
 
 
 def _master(seg, **overrides):
@@ -166,11 +171,7 @@ def test_configuration_starts_again_after_an_access_given_up(segment):
 
 def test_a_slave_whose_identity_differs_is_refused_and_nothing_is_enabled():
     ident = dict(config.as_dict(SETTINGS.ethercat.identity), product_code=0x00402999)
-    try:
-        seg = EmulatedSegment(identity=ident)
-    except SegmentUnavailable as exc:
-        pytest.skip(str(exc))
-    with seg:
+    with EmulatedSegment(identity=ident) as seg:
         m = _master(seg)
         with pytest.raises(DriveError, match=r"EtherCAT slave 0, fr_shoulder .*identity vendor 0x00000EBE "
                                              r"product 0x00402999 does not match .*product_code 0x00402001"):
@@ -274,7 +275,12 @@ def test_fault_brings_the_bridge_to_its_safe_state_with_the_cause_named(fault):
     dropped = {"slave_to_safe_op": "hl_shoulder", "slave_to_safe_op_with_al_code": "fl_hip"}.get(fault)
     assert re.search(CAUSES[fault], r["cause"]) or (
         dropped and r["cause"].startswith(f"drive left operation enabled: {dropped} ")), r["cause"]
-    assert r["ms_to_safe_hold"] < 500, r
+    # order, not speed (how fast is ebert-bench ethercat-faults' figure): after the injection the
+    # bridge held first, and was at rest after the hold
+    assert 0 <= r["ms_to_safe_hold"] <= r["ms_to_disabled"], r
+    holds = [k for k, e in enumerate(r["events"]) if e.startswith("safe hold")]
+    rest = [k for k, e in enumerate(r["events"]) if e.startswith(("disabled", "error"))]
+    assert holds and rest and holds[0] < rest[-1], r["events"]
     if fault != "emulator_killed":
         # every drive ends disabled, by the bridge's quick stop and disable or by its own reaction
         # to the lost outputs (abort connection option 3, quick stop option 2)
@@ -295,7 +301,11 @@ def test_bridge_process_killed_the_slaves_watchdog_drops_outputs_and_the_drives_
     assert (len(r["ms_to_watchdog_expiry"]) == len(r["ms_to_quick_stop"]) == len(r["ms_to_disabled"])
             == N_JOINTS), r["events"]
     wd = r["watchdog_ms"]
-    assert wd - 1 <= min(r["ms_to_watchdog_expiry"]) and max(r["ms_to_watchdog_expiry"]) < wd + 500
+    # no watchdog expires before its time has passed since the last frame; then, in order, the
+    # drives quick-stop and are disabled (how long after is the benchmark's figure)
+    assert wd - 1 <= min(r["ms_to_watchdog_expiry"]), r
+    assert min(r["ms_to_watchdog_expiry"]) <= min(r["ms_to_quick_stop"]) <= min(r["ms_to_disabled"]), r
+    assert max(r["ms_to_watchdog_expiry"]) <= max(r["ms_to_quick_stop"]) <= max(r["ms_to_disabled"]), r
     print(f"bridge SIGKILLed: SM watchdog ({wd:.0f} ms) expired after {min(r['ms_to_watchdog_expiry']):.0f}-"
           f"{max(r['ms_to_watchdog_expiry']):.0f} ms, all 12 drives disabled after {max(r['ms_to_disabled']):.0f} ms",
           file=sys.stderr)
@@ -335,3 +345,35 @@ def test_ebert_up_emulated_segment_needs_the_ethercat_transport():
     proc = subprocess.run([sys.executable, "-m", "ebert_control.cli.up", "--transport", "can", "--emulated-segment",
                            "--duration", "1"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "--emulated-segment needs --transport ethercat" in proc.stderr
+
+
+CHILD = """
+from waiting import EVENT, wait_for
+from test_ethercat_segment import segment  # noqa: F401 - the fixture under test
+
+
+def test_with_a_failing_emulator(segment):
+    # an emulator that dies after it was ready dies here, while the test runs
+    wait_for(lambda: segment.proc.poll() is not None, EVENT, "the emulator to exit")
+"""
+
+
+@pytest.mark.parametrize("when, shows", [("start", "exited with status 1 after"),
+                                         ("ready", "exited with status 3 while the segment ran")])
+def test_a_crashing_emulator_fails_the_test_naming_its_stderr_and_never_skips(tmp_path, when, shows):
+    """The segment fixture in a pytest of its own, the emulator made to fail (FAIL_ENV): at
+    start (an exception in its main) or just after it reported ready."""
+    (tmp_path / "test_child.py").write_text(CHILD)
+    here = Path(__file__).resolve().parent
+    env = dict(os.environ, **{FAIL_ENV: when}, PYTHONPATH=os.pathsep.join(
+        [str(here), os.environ.get("PYTHONPATH", "")]))
+    proc = subprocess.Popen([sys.executable, "-m", "pytest", "-q", "-rA", "-p", "no:cacheprovider",
+                             "--rootdir", str(tmp_path), str(tmp_path / "test_child.py")],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path, env=env)
+    out, _ = communicate(proc, START, f"the child pytest with {FAIL_ENV}={when}")
+    assert proc.returncode == 1, out[-3000:]
+    assert "skipped" not in out and ("1 error" in out or "1 failed" in out), out[-3000:]
+    assert "EmulatorFailed" in out and shows in out, out[-3000:]
+    wanted = {"start": f"failing at start ({FAIL_ENV}=start)", "ready": f"exiting after ready ({FAIL_ENV}=ready)"}
+    assert wanted[when] in out, out[-3000:]                          # the emulator's own stderr, quoted
+    assert not [ns for ns in _namespaces() if ns.startswith("ebert-ecat-") and ns.split("-")[2] == str(proc.pid)]

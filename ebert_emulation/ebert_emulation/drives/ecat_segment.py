@@ -12,12 +12,22 @@ host's scheduler does not delay; about a quarter of a core at 1 kHz; its heap fr
 built, so that no full collection pauses it) answers the frames (AF_PACKET, ethertype 0x88A4)
 as twelve slaves (drives/ecat_slaves.py), hosts the sensor board on a pseudo-terminal (the
 bridge opens it as the real board's port) and takes JSON commands on stdin (status, fault
-injection: al_fault, pd_fault, drive_fault, deaf); it prints JSON lines on stdout: `ready`
-with the scheduling it got, `event` lines (state changes, watchdog expiries), `status`
-answers (with its longest loop gap and the frames a deaf spell left unanswered). Its stderr
-is read continuously (the last lines kept for error messages). It exits when its stdin closes.
+injection: al_fault, pd_fault, drive_fault, deaf); it prints JSON lines on stdout: `stage`
+lines for its start-up steps, `ready` with the scheduling it got, `event` lines (state
+changes, watchdog expiries), `status` answers (with its longest loop gap and the frames a
+deaf spell left unanswered). Its stderr is read continuously (the last lines kept for error
+messages). It exits when its stdin closes.
 While the segment runs, one SCHED_IDLE spinner per CPU keeps the CPUs out of idle
 (`keep_awake`, see _keep_awake).
+
+Starting, the host waits for the emulator's work, not for a fixed time: until `ready`, as
+long as the process lives and its CPU time grows (START_CPU_BUDGET seconds of it at most, and
+at most START_STALL seconds without any), so that a loaded machine makes the start slower,
+never a failure. An emulator that exits or stalls before `ready` is EmulatorFailed, naming
+its exit status, the step it reached and its stderr's tail; `start_figures` holds the
+start's wall and CPU seconds per step and the load, and `slow_start` describes a start that
+waited for the CPU far longer than it used it. EBERT_ECAT_EMULATOR_FAIL (`start`: exit at
+start with an error; `ready`: exit just after `ready`) makes the emulator fail on purpose.
 """
 from __future__ import annotations
 
@@ -41,14 +51,31 @@ from ebert_control.robot import N_JOINTS
 MASTER_IF, SLAVE_IF = "ecat0", "ecat1"
 
 
-class SegmentUnavailable(RuntimeError):
+FAIL_ENV = "EBERT_ECAT_EMULATOR_FAIL"         # start | ready: the emulator fails on purpose
+START_CPU_BUDGET = 20.0       # s of the emulator's CPU time to `ready` (about 0.5 s on a 2-core VM)
+START_STALL = 20.0            # s without CPU time or a step of the emulator before `ready`: stalled
+SLOW_START_RATIO = 5.0        # wall / CPU seconds of a start above which it is reported as slow
+
+
+class SegmentError(RuntimeError):
+    """The segment cannot run: a capability is missing, or its emulator failed."""
+
+
+class SegmentUnavailable(SegmentError):
     """Network namespaces or raw sockets are not available here (the reason is the message)."""
 
 
+class EmulatorFailed(SegmentError):
+    """The slave emulator exited or stalled before it was ready, or died while the segment ran
+    (the message names its exit status and the tail of its stderr)."""
+
+
 def unavailable_reason() -> str | None:
-    """Why an emulated segment cannot run here, or None."""
+    """Why an emulated segment cannot run here, or None (decided before anything starts)."""
     if os.geteuid() != 0:
         return "network namespaces and raw sockets need root (CAP_NET_ADMIN, CAP_NET_RAW, CAP_SYS_ADMIN)"
+    if not os.path.exists("/proc/self/ns/net"):
+        return "this kernel has no network namespaces (/proc/self/ns/net is missing)"
     if shutil.which("ip") is None:
         return "iproute2's `ip` is not installed"
     try:
@@ -160,7 +187,13 @@ class _Wire:
                 "loop_gaps_over_5ms": self.gaps}
 
 
+def _stage(name: str) -> None:
+    sys.stdout.write(json.dumps({"stage": name, "cpu_s": round(time.process_time(), 3)}) + "\n")
+    sys.stdout.flush()
+
+
 def serve(args) -> int:
+    _stage("interpreter")
     from ebert_control.realtime import freeze_heap
     from ebert_control.robot import default
     from ebert_emulation.plants import make_plant
@@ -170,6 +203,7 @@ def serve(args) -> int:
     sock = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(ETHERTYPE))
     sock.bind((args.ifname, ETHERTYPE))
     sock.setblocking(False)
+    _stage("imported")
     robot = default()
     board = _Board(args.board_fd, args.board_slave_fd)
     identity = {"vendor_id": args.vendor_id, "product_code": args.product_code, "revision": args.revision}
@@ -182,7 +216,11 @@ def serve(args) -> int:
         out.flush()
 
     freeze_heap()                                    # hardware does not pause to collect garbage
-    emit({"ready": True, "pid": os.getpid(), "ifname": args.ifname, "scheduling": args.scheduling})
+    emit({"ready": True, "pid": os.getpid(), "ifname": args.ifname, "scheduling": args.scheduling,
+          "cpu_s": round(time.process_time(), 3)})
+    if os.environ.get(FAIL_ENV) == "ready":
+        print(f"ecat_segment: exiting after ready ({FAIL_ENV}=ready)", file=sys.stderr)
+        return 3
     stdin = sys.stdin.fileno()
     os.set_blocking(stdin, False)
     pending = b""
@@ -263,6 +301,8 @@ def main(argv=None) -> int:
     p.add_argument("--rt-priority", type=int, default=0,
                    help="SCHED_FIFO priority of this process (0: normal scheduling)")
     args = p.parse_args(argv)
+    if os.environ.get(FAIL_ENV) == "start":
+        raise RuntimeError(f"ecat_segment: failing at start ({FAIL_ENV}=start)")
     signal.signal(signal.SIGINT, signal.SIG_DFL)
     args.scheduling = "normal"
     if args.rt_priority:
@@ -283,6 +323,17 @@ KEEP_AWAKE = ("import os, sys\nparent = os.getppid()\nos.sched_setaffinity(0, {i
               "while os.getppid() == parent:\n    for _ in range(100000):\n        pass\n")
 
 
+def _cpu_seconds(pid: int) -> float | None:
+    """User + system CPU seconds of a live process, None once it has exited (or is a zombie)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    if fields[0] in ("Z", "X"):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def _keep_awake() -> list[subprocess.Popen]:
     """One SCHED_IDLE spinner per CPU this process may use, so that no CPU halts while the
     slaves run. On a virtual machine a halted vCPU can wake late: once, on an idle 2-vCPU VM,
@@ -300,10 +351,10 @@ class EmulatedSegment:
     """Namespace + veth pair + emulator process; a context manager that always cleans up.
     Entry point `ethercat` of group ebert_control.segments (ebert-up --emulated-segment)."""
 
-    Unavailable = SegmentUnavailable             # what construction and start() raise where it cannot run
+    Unavailable = SegmentError                   # what construction and start() raise where it cannot run
 
     def __init__(self, slaves: int = N_JOINTS, identity: dict | None = None, plant: str = "rigid",
-                 ready_timeout: float = 30.0, rt_priority: int = 10, keep_awake: bool = True):
+                 rt_priority: int = 10, keep_awake: bool = True):
         from ebert_control import config
 
         why = unavailable_reason()
@@ -312,7 +363,8 @@ class EmulatedSegment:
         self.identity = dict(identity or config.as_dict(config.load("bridge").ethercat.identity))
         self.slaves = slaves
         self.plant = plant
-        self.ready_timeout = ready_timeout
+        self.start_figures: dict = {}
+        self.slow_start = ""
         self.rt_priority = rt_priority
         self.keep_awake = keep_awake
         self.scheduling = ""
@@ -381,7 +433,9 @@ class EmulatedSegment:
                                      text=True, bufsize=1, env=dict(os.environ),
                                      pass_fds=(self._pty_master, self._pty_slave))
         ready: dict = {}
+        stages: list[tuple[str, float, float]] = []          # (step, wall s since the start, its CPU s)
         got = threading.Event()
+        t0 = time.monotonic()
 
         def reader(proc=self.proc):
             for line in proc.stdout:
@@ -392,6 +446,8 @@ class EmulatedSegment:
                 if msg.get("ready"):
                     ready.update(msg)
                     got.set()
+                elif "stage" in msg:
+                    stages.append((msg["stage"], time.monotonic() - t0, float(msg.get("cpu_s", 0.0))))
                 elif "event" in msg:
                     with self._cv:
                         self.events.append((msg["t"], msg["event"]))
@@ -407,17 +463,55 @@ class EmulatedSegment:
                 tail.append(line.rstrip("\n"))
 
         threading.Thread(target=reader, daemon=True, name="ecat-segment-reader").start()
-        drain_thread = threading.Thread(target=drain, daemon=True, name="ecat-segment-stderr")
-        drain_thread.start()
-        if not got.wait(self.ready_timeout) or not ready:
-            if self.proc.poll() is not None:
-                drain_thread.join(2.0)
-                err = self.stderr_tail()
+        self._drain_thread = threading.Thread(target=drain, daemon=True, name="ecat-segment-stderr")
+        self._drain_thread.start()
+        # the emulator's start-up work, not a fixed time: wait while it lives and makes progress
+        cpu, progress_at, seen = 0.0, t0, 0
+        while not got.wait(0.05):
+            now, used = time.monotonic(), _cpu_seconds(self.proc.pid)
+            if used is None:
+                break                                # gone: reported below
+            if used > cpu or len(stages) > seen:
+                cpu, progress_at, seen = max(cpu, used), now, len(stages)
+            if cpu > START_CPU_BUDGET or now - progress_at > START_STALL:
+                break
+        wall = time.monotonic() - t0
+        cpu = ready.get("cpu_s", _cpu_seconds(self.proc.pid) or cpu)
+        self.start_figures = {"wall_s": round(wall, 3), "cpu_s": round(float(cpu), 3),
+                              "stages": [(n, round(w, 3), c) for n, w, c in stages],
+                              "loadavg": os.getloadavg()}
+        if not ready:
+            step = stages[-1][0] if stages else "none (it exited or stalled before its first)"
+            if got.is_set():                         # its stdout closed: it is exiting
+                try:
+                    self.proc.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    pass
+            if self.proc.poll() is None:
+                why = (f"still running after {wall:.1f} s, {cpu:.2f} s of CPU (budget {START_CPU_BUDGET:g} s, "
+                       f"{START_STALL:g} s without progress allowed): killed")
+                self.proc.kill()
+                self.proc.wait(timeout=10)
             else:
-                err = "(still starting)"
-            raise SegmentUnavailable(f"the slave emulator did not start: {err.strip()[-500:]}")
+                why = f"exited with status {self.proc.returncode} after {wall:.1f} s"
+            self._drain_thread.join(2.0)
+            raise EmulatorFailed(f"the slave emulator did not start: {why}; last step reached: {step}; "
+                                 f"load {self.start_figures['loadavg'][0]:.1f}; stderr ends:\n"
+                                 f"{self.stderr_tail().strip()[-1500:]}")
+        if wall > SLOW_START_RATIO * max(float(cpu), 0.2):
+            self.slow_start = (f"slow start of the slave emulator: ready after {wall:.1f} s of wall time for "
+                               f"{float(cpu):.2f} s of CPU (steps: " +
+                               ", ".join(f"{n} at {w:.1f} s" for n, w, _ in stages) +
+                               f"; load {self.start_figures['loadavg'][0]:.1f})")
         self.pid = ready["pid"]
         self.scheduling = ready.get("scheduling", "")
+
+    def check_alive(self) -> None:
+        """Raise EmulatorFailed, naming the exit status and stderr's tail, if the emulator died."""
+        if self.proc is not None and self.proc.poll() is not None:
+            self._drain_thread.join(2.0)
+            raise EmulatorFailed(f"the slave emulator exited with status {self.proc.returncode} while the "
+                                 f"segment ran; stderr ends:\n{self.stderr_tail().strip()[-1500:]}")
 
     def stderr_tail(self) -> str:
         """The emulator's last lines on stderr."""
