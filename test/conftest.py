@@ -152,10 +152,11 @@ def _cmdline(pid: int) -> str:
 
 
 @pytest.fixture(autouse=True, scope="module")
-def no_process_outlives_its_module():
+def no_process_outlives_its_module(request):
     """A test module leaves no process behind: one a failed test left running (a timed-out
     `communicate`, an exception before its `finally`) would block on a full pipe or keep
-    loading the machine for every later test. Leftovers are killed and named on stderr."""
+    loading the machine for every later test. Leftovers are killed, and the module fails
+    (an error at the teardown of its last test) naming each of them."""
     before = set(_children(os.getpid()))
     yield
     leftovers = [p for p in _children(os.getpid()) if p not in before
@@ -168,5 +169,10 @@ def no_process_outlives_its_module():
             os.kill(p, signal.SIGKILL)
         except ProcessLookupError:
             pass
-    for p, name in names.items():
-        print(f"conftest: killed process {p} left running by the module: {name}", file=sys.stderr)
+    for p in leftovers:                                              # reap our own children
+        try:
+            os.waitpid(p, os.WNOHANG)
+        except ChildProcessError:
+            pass
+    pytest.fail(f"{request.module.__name__} left {len(names)} process(es) running (killed): "
+                + "; ".join(f"{p}: {name}" for p, name in names.items()), pytrace=False)
