@@ -1,5 +1,6 @@
 """`ebert-bench faults`: each fault injected into the running hardware_bridge node on the
-loopback fake, and what happened.
+loopback fake, and what happened: facts, no verdict (what each fault must lead to is stated
+by its test, test/test_fault_bench.py).
 
 One process: the hardware_bridge lifecycle node (in-process delivery on) and a commander node
 that answers every motor_states sample with a motor command (a gentle sine about the
@@ -7,28 +8,26 @@ standing posture), as the controller does, through in-process delivery. For each
 bridge is configured afresh (lifecycle cleanup + configure: new emulated drives and board),
 activated, run for a moment, the fault injected, and the graph run until the bridge is at
 rest (DISABLED or ERROR) or a deadline. Recorded per fault:
-  detected_ms             injection -> the bridge reacting (leaving ACTIVE, or refusing the
-                          first bad command);
-  drives_disabled         every emulated drive itself reports disabled at the end;
-  cause_reported          the bridge's cause (or error) names the expected reason;
+  detected_ms, detected_cycles  injection -> the bridge reacting (leaving the state it was
+                          in, or refusing the first bad command), in ms and in bridge cycles;
+  drive_states            what every emulated drive itself reports at the end;
+  drives_disabled         every one of them is in a disabled state;
   uncommanded_motion_rad  the largest excursion of any motor (the emulated drives' own
                           positions) outside the span of its position at the injection and
                           every command sent to it from then on;
-A fault whose run ended on a sensor-board dropout that the fault did not cause (the emulated
-board's frames come through a pty, which a loaded host stalls) is run once more
-(retried_after_host_stall). Plus end_mode, cause, error, drives_powered (the drives the bridge last saw powered) and
-passed. drive_ignores_disable passes with the error state naming the drive (it stays
-powered); silent_drive (the drive drops off the bus and, as real drives are configured to,
-faults on the loss of communication, unseen) passes with every drive disabled and the error
-state naming the drive the bridge can no longer confirm. drive_enables_itself is injected
-while the bridge is disabled (detected: the bridge leaving DISABLED); drive_drops_during_enabling
-while it is enabling, one drive held back so that enabling lasts (detected: leaving ENABLING);
-long_safe_hold_shutdown is the bridge's shutdown() from ACTIVE with safe_hold_time
-LONG_SAFE_HOLD (shutdown_s: how long it took; passed only within safe_hold_time + quick stop +
-stop timeout + margin). stale_joy runs the teleop node beside the bridge and sends it, on
-`joy`, a Joy STALE_JOY_AGE old with the deadman and excite held: passed when teleop ignores it
-(joy_rejected, detected: the rejection), publishes no held deadman and asks the controller for
-nothing; the bridge is then disabled on request (`~/disable`: the cause is deactivate).
+  end_mode, cause, error  the bridge's state, cause and error at the end;
+  drives_powered          the drives the bridge last saw powered;
+  shutdown_s              long_safe_hold_shutdown: how long shutdown() took;
+  downstream_failures     exception_in_downstream_node: the in-process deliveries that raised;
+  joy_rejected, deadman_held, teleop_asked, active_after_joy   stale_joy: teleop's counter
+                          rose, a held deadman was published, teleop asked the controller for
+                          something, the bridge was still ACTIVE after the Joy.
+drive_enables_itself is injected while the bridge is disabled (detected: the bridge leaving
+DISABLED); drive_drops_during_enabling while it is enabling, one drive held back so that
+enabling lasts (detected: leaving ENABLING); long_safe_hold_shutdown is the bridge's
+shutdown() from ACTIVE with safe_hold_time LONG_SAFE_HOLD; stale_joy runs the teleop node
+beside the bridge and sends it, on `joy`, a Joy STALE_JOY_AGE old with the deadman and excite
+held (detected: teleop's rejection); the bridge is then disabled on request (`~/disable`).
 """
 from __future__ import annotations
 
@@ -39,32 +38,14 @@ import numpy as np
 
 from ebert_control.robot import N_JOINTS
 
-# name -> (substring the cause or error must contain, end state: "disabled" or "error")
-EXPECTED = {
-    "e_stop": ("e-stop", "disabled"),
-    "command_watchdog": ("command watchdog", "disabled"),
-    "nan_command": ("command watchdog", "disabled"),
-    "short_command": ("command watchdog", "disabled"),
-    "drive_fault": (("fl_hip", "0x2310"), "disabled"),
-    "drive_drops_out_of_enabled": ("drive left operation enabled: hr_hip", "disabled"),
-    "drive_ignores_disable": ("hl_hip", "error"),
-    "silent_drive": ("fr_hip", "error"),
-    "bus_error": ("bus-off", "disabled"),
-    "board_dropout": ("sensor board dropout", "disabled"),
-    "board_link_invalid": ("link sensors invalid", "disabled"),
-    "board_garbage_bytes": ("sensor board dropout", "disabled"),
-    "exception_in_cycle": ("exception in cycle", "disabled"),
-    "exception_in_downstream_node": ("command watchdog", "disabled"),
-    "e_stop_during_enabling": ("e-stop", "disabled"),
-    "drive_enables_itself": ("powered while disabled: fl_knee", "disabled"),
-    "drive_drops_during_enabling": ("left the enabling path: hr_hip", "disabled"),
-    "future_stamp": ("command watchdog", "disabled"),
-    "long_safe_hold_shutdown": ("shutdown", "disabled"),
-    "stale_joy": ("deactivate", "disabled"),
-}
+# the faults, in the order they run
+FAULTS = ["e_stop", "command_watchdog", "nan_command", "short_command", "drive_fault", "drive_drops_out_of_enabled",
+          "drive_ignores_disable", "silent_drive", "bus_error", "board_dropout", "board_link_invalid",
+          "board_garbage_bytes", "exception_in_cycle", "exception_in_downstream_node", "e_stop_during_enabling",
+          "drive_enables_itself", "drive_drops_during_enabling", "future_stamp", "long_safe_hold_shutdown",
+          "stale_joy"]
 STALE_JOY_AGE = 10.0          # s: stale_joy's Joy (deadman + excite held) is this old
 LONG_SAFE_HOLD = 2.5          # s: long_safe_hold_shutdown's safe_hold_time (the schema allows up to 5)
-FAULTS = list(EXPECTED)
 
 
 class _Commander:
@@ -131,13 +112,13 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
     from std_msgs.msg import Bool
 
     from ebert_control.boards.protocol import FLAG_IMU_VALID, encode_sample
-    from ebert_control.bridge.core import DISABLED_STATES, QUICK_STOP_TIME, SHUTDOWN_MARGIN, STOP_TIMEOUT, BridgeState
+    from ebert_control.bridge.core import DISABLED_STATES, BridgeState
     from ebert_control.drives.cia402 import State
     from ebert_control.nodes.hardware_bridge import HardwareBridgeNode
     from ebert_control.nodes.spinning import make_executor
 
     names = FAULTS if names is None else list(names)
-    unknown = [n for n in names if n not in EXPECTED]
+    unknown = [n for n in names if n not in FAULTS]
     if unknown:
         raise ValueError(f"unknown faults {unknown} (known: {', '.join(FAULTS)})")
     own_context = not rclpy.ok()
@@ -173,10 +154,7 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
         return False
 
     try:
-        queue = list(names)
-        retried = set()
-        while queue:
-            name = queue.pop(0)
+        for name in names:
             if node.lifecycle_state() != "unconfigured":
                 node.trigger_cleanup()
             if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
@@ -243,6 +221,7 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
                 motors.append(lb.emulator.theta.copy())
                 rejected0 = b.counters.commands_rejected
                 inject_at = time.monotonic()
+                cycles_at = b.counters.cycles
                 if name == "long_safe_hold_shutdown":
                     b.safe_hold_time = LONG_SAFE_HOLD
                     b.shutdown()                                             # the process's exit path
@@ -259,14 +238,17 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
                     spin_until(lambda r0=rejected_joy0: teleop.joy_rejected > r0, 2.0)
                     joy_detected = time.monotonic() if teleop.joy_rejected > rejected_joy0 else None
                     spin_until(lambda: False, 0.2)
-                    joy_safe = (joy_detected is not None and not any(held_deadman[n_deadman:])
-                                and not teleop.pending and b.state is BridgeState.ACTIVE)
+                    joy_facts = {"joy_rejected": joy_detected is not None,
+                                 "deadman_held": any(held_deadman[n_deadman:]), "teleop_asked": bool(teleop.pending),
+                                 "active_after_joy": b.state is BridgeState.ACTIVE}
                     node._srv_disable(None, type("R", (), {})())
                 else:
                     _inject(name, node, b, lb, commander, can, struct, encode_sample, FLAG_IMU_VALID)
             else:
                 rejected0 = b.counters.commands_rejected
+                cycles_at = b.counters.cycles
             detected = [None]
+            detected_cycles = [None]
             # what the bridge was in when the fault came: leaving it is the reaction
             if name == "drive_enables_itself":
                 calm = BridgeState.DISABLED
@@ -275,16 +257,22 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
             else:
                 calm = BridgeState.ACTIVE
 
-            def watch(b=b, detected=detected, rejected0=rejected0, calm=calm):
+            def watch(b=b, detected=detected, detected_cycles=detected_cycles, rejected0=rejected0, calm=calm,
+                      cycles_at=cycles_at):
                 sample()
                 if detected[0] is None and (b.state is not calm or b._closed
                                             or b.counters.commands_rejected > rejected0):
                     detected[0] = time.monotonic()
+                    detected_cycles[0] = b.counters.cycles - cycles_at
 
             if shutdown_s is not None and b.state is not BridgeState.ACTIVE:
                 detected[0] = inject_at          # shutdown() leaves ACTIVE at its call (the hold begins)
-            if name == "stale_joy":
+                detected_cycles[0] = 0
+            elif name == "stale_joy":
                 detected[0] = joy_detected       # teleop's rejection (the bridge's stop is on request)
+            elif detected[0] is None and b.state is not calm:
+                detected[0] = inject_at          # the injection itself changed the state (the e-stop)
+                detected_cycles[0] = b.counters.cycles - cycles_at
 
             if name == "drive_ignores_disable":
                 # the fault shows only when the drives are told to disable
@@ -297,42 +285,27 @@ def run_faults(names=None, settle_s: float = 0.3, deadline_s: float = 4.0, log=N
             spin_until(lambda: False, 0.05, sample)           # the drives' last steps after the bridge is at rest
             lb.transport.exchange = orig_exchange
             states = _drive_states(lb)
-            disabled = all(s in DISABLED_STATES for s in states)
-            want, end = EXPECTED[name]
-            wants = (want,) if isinstance(want, str) else want
-            reported = all(w in b.cause or w in b.error for w in wants)
-            if name == "exception_in_downstream_node":
-                fails = node.pub_motor.local.failures if node.pub_motor.local is not None else {}
-                reported = reported and any(fails.values())
             cmd = np.array(commands + motors[:1])         # where each motor was, and every command since
             lo, hi = cmd.min(axis=0), cmd.max(axis=0)
             mot = np.array(motors)
             excursion = float(np.max(np.maximum(mot - hi, lo - mot).clip(min=0.0))) if len(mot) else 0.0
             seen = b.transport.states() if not b._closed else b._states
-            powered = [node.robot.joint_names[j] for j, s in enumerate(seen) if s not in DISABLED_STATES]
-            budget = LONG_SAFE_HOLD + QUICK_STOP_TIME + STOP_TIMEOUT + SHUTDOWN_MARGIN
-            extra_ok = shutdown_s is None or shutdown_s <= budget + 0.5      # + the host's own cycles
-            if name == "stale_joy":
-                extra_ok = joy_safe                # ignored: no held deadman, nothing asked, still active
             rec = {"name": name,
                    "detected_ms": None if detected[0] is None else round((detected[0] - inject_at) * 1e3, 1),
-                   "drives_disabled": disabled, "cause_reported": bool(reported),
+                   "detected_cycles": detected_cycles[0],
+                   "drive_states": [s.value for s in states],
+                   "drives_disabled": all(s in DISABLED_STATES for s in states),
                    "uncommanded_motion_rad": round(excursion, 6), "end_mode": b.state.value,
-                   "cause": b.cause, "error": b.error, "drives_powered": powered,
-                   "passed": bool(reported and excursion < 1e-3 and extra_ok and (
-                       disabled if end == "disabled" else
-                       (b.state is BridgeState.ERROR and bool(powered) and all(p in b.error for p in powered)
-                        and (disabled or name == "drive_ignores_disable"))))}
-            stall = "sensor board dropout" in b.cause and not name.startswith("board_")
-            if not rec["passed"] and stall and name not in retried:
-                # the emulated board's frames come through a pty: a host stall of sensor_timeout
-                # is a real dropout to the bridge, but not the fault under test: once more
-                retried.add(name)
-                queue.insert(0, name)
-                continue
-            rec["retried_after_host_stall"] = name in retried
+                   "cause": b.cause, "error": b.error,
+                   "drives_powered": [node.robot.joint_names[j] for j, s in enumerate(seen)
+                                      if s not in DISABLED_STATES]}
             if shutdown_s is not None:
                 rec["shutdown_s"] = round(shutdown_s, 3)
+            if name == "exception_in_downstream_node":
+                fails = node.pub_motor.local.failures if node.pub_motor.local is not None else {}
+                rec["downstream_failures"] = int(sum(fails.values()))
+            if name == "stale_joy":
+                rec.update(joy_facts)
             results.append(rec)
             if log is not None:
                 log(rec)
