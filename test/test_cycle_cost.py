@@ -86,3 +86,35 @@ def test_a_short_callgrind_run_splits_the_cycle_into_parts_that_add_up_to_the_to
     assert abs(ins["parts_vs_total"]) < 0.05
     assert 0 < record["reference_ratio"] < 10
     assert record["robot_side_budget"] == cycle_cost.ROBOT_SIDE_BUDGET.get(transport)
+
+
+def _hammer_shared_clock(path: str, seconds: float) -> None:
+    clock = cycle_cost.SharedClock(path)
+    end, t = time.monotonic() + seconds, 0.0
+    while time.monotonic() < end:
+        t += 1e-3
+        clock.write(1234.5, t)
+
+
+def test_the_shared_clock_is_never_read_half_written(tmp_path):
+    """A reader in another process, while the bridge's process writes as fast as it can,
+    sees only whole writes: the freeze time unchanged, never (0, 0) ("not frozen"), and the
+    virtual time never going back."""
+    import multiprocessing
+
+    path = str(tmp_path / "clock")
+    shared = cycle_cost.SharedClock(path, create=True)
+    shared.write(1234.5, 0.0)
+    writer = multiprocessing.get_context("spawn").Process(target=_hammer_shared_clock, args=(path, 1.5))
+    writer.start()
+    reads, torn, back, last = 0, 0, 0, 0.0
+    while writer.is_alive() or reads == 0:
+        mono0, t = shared.read()
+        reads += 1
+        torn += mono0 != 1234.5
+        back += t < last
+        last = t
+    writer.join()
+    assert writer.exitcode == 0
+    assert reads > 10_000 and last > 0.0
+    assert (torn, back) == (0, 0), f"{torn} reads without the freeze time, {back} going back, of {reads}"

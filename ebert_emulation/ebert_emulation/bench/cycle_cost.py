@@ -140,9 +140,18 @@ class SharedClock:
     holding (monotonic at freeze, virtual seconds since), written by the bridge's process at
     freeze() and at every cycle's advance(). An emulator process follows it with
     follow_shared_clock(): its time.monotonic is real until the bridge freezes, then the
-    bridge's virtual time as of its last cycle."""
+    bridge's virtual time as of its last cycle.
 
-    LAYOUT = struct.Struct("<dd")
+    The page is a sequence lock: a counter (odd while a write is under way), the two values,
+    the counter again; a reader takes the values only when both counters are equal and even,
+    so it never sees a write half done. (struct's pack_into zero-fills its span before it
+    writes the values: a plain read racing a write can see (0, 0), i.e. "not frozen", and a
+    reader under valgrind, where a write takes microseconds, did: its slaves went back to
+    real time for a read, saw seconds without outputs and stopped on their SM watchdog.)"""
+
+    SEQ = struct.Struct("<Q")
+    VALUES = struct.Struct("<dd")
+    _VALUES_AT, _SEQ_AFTER = 8, 24
 
     def __init__(self, path: str, create: bool = False):
         self.path = path
@@ -151,12 +160,25 @@ class SharedClock:
                 f.write(b"\0" * mmap.PAGESIZE)
         with open(path, "r+b") as f:
             self._page = mmap.mmap(f.fileno(), mmap.PAGESIZE)
+        self._seq = self.SEQ.unpack_from(self._page, 0)[0]
 
     def write(self, mono0: float, t: float) -> None:
-        self.LAYOUT.pack_into(self._page, 0, mono0, t)
+        """One writer only (the bridge's process)."""
+        page, seq = self._page, self._seq + 1
+        page[0:8] = self.SEQ.pack(seq)                       # odd: a write under way
+        page[self._VALUES_AT:self._SEQ_AFTER] = self.VALUES.pack(mono0, t)
+        seq += 1
+        page[self._SEQ_AFTER:self._SEQ_AFTER + 8] = self.SEQ.pack(seq)
+        page[0:8] = self.SEQ.pack(seq)                       # even: done
+        self._seq = seq
 
     def read(self) -> tuple[float, float]:
-        return self.LAYOUT.unpack_from(self._page, 0)
+        page, seq, values = self._page, self.SEQ.unpack_from, self.VALUES.unpack_from
+        while True:
+            before = seq(page, self._SEQ_AFTER)[0]
+            mono0, t = values(page, self._VALUES_AT)
+            if not before & 1 and seq(page, 0)[0] == before:
+                return mono0, t
 
 
 def follow_shared_clock(path: str) -> None:
