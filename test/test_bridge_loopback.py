@@ -1,7 +1,8 @@
 """The bridge on its loopback fake: 12 emulated CiA 402 drives on python-can virtual buses
 and an emulated sensor board on a pty. Time is a step clock: deterministic, no sleeping;
 what the bridge needs before a step (the first sensor frame, the drives enabled) is waited
-for, cycle by cycle, never assumed after a number of cycles."""
+for, cycle by cycle, never assumed after a number of cycles. A drive's state is what the
+emulated drive itself is in (drive_states), not the master's decoding of its statusword."""
 import can
 import numpy as np
 import pytest
@@ -54,14 +55,23 @@ def run_until(lb, predicate, what, command=None):
     return wait_for(predicate, EVENT, what, step=lambda: run(lb, 1, command),
                     observe=lambda: {"mode": lb.bridge.state.value, "cause": lb.bridge.cause,
                                      "cycles": lb.bridge.counters.cycles, "board_frames": lb.bridge.board.parser.frames,
-                                     "drives": [s.value for s in lb.transport.states()]})
+                                     "drives": [s.value for s in drive_states(lb)],
+                                     "master_sees": [s.value for s in lb.transport.states()]})
+
+
+def drive_states(lb):
+    """What the emulated drives themselves are in (not the master's decoding of their words)."""
+    out = [None] * len(lb.emulator.drives)
+    for d in lb.emulator.drives:
+        out[d.joint] = d.sm.state
+    return out
 
 
 def enable(lb):
     """Enable once the first sensor frame is in and every drive reports switch-on disabled;
     return when the bridge is ACTIVE."""
     run_until(lb, lambda: lb.bridge.board.parser.frames > 0
-              and all(s is State.SWITCH_ON_DISABLED for s in lb.transport.states()),
+              and all(s is State.SWITCH_ON_DISABLED for s in drive_states(lb)),
               "a sensor-board frame and every drive switch-on disabled")
     ok, msg = lb.bridge.request_enable()
     assert ok, msg
@@ -73,7 +83,7 @@ def test_drives_stay_disabled_until_enable_is_requested(rig, robot):
     theta0 = robot.theta0("standing")
     res = run(rig, 100, lambda k: theta0 + 0.2)
     assert rig.bridge.state is BridgeState.DISABLED
-    assert all(s is State.SWITCH_ON_DISABLED for s in rig.transport.states())
+    assert all(s is State.SWITCH_ON_DISABLED for s in drive_states(rig))
     np.testing.assert_allclose(res[-1].theta, theta0, atol=2e-3)     # commands did not move anything
     np.testing.assert_allclose(res[-1].q, theta0, atol=2e-3)
     assert rig.bridge.counters.feedback_frames_lost == 0
@@ -143,7 +153,7 @@ def test_watchdog_holds_then_disables(rig, robot):
     assert "command watchdog" in rig.bridge.cause
     run(rig, int(s.safe_hold_time * 1000) + 200)
     assert rig.bridge.state is BridgeState.DISABLED
-    assert all(st is State.SWITCH_ON_DISABLED for st in rig.transport.states())
+    assert all(st is State.SWITCH_ON_DISABLED for st in drive_states(rig))
 
 
 def test_drive_fault_leads_to_safe_state_with_cause(rig, robot):
@@ -155,7 +165,7 @@ def test_drive_fault_leads_to_safe_state_with_cause(rig, robot):
     assert "fl_hip" in rig.bridge.cause and "0x2310" in rig.bridge.cause
     run(rig, 500, lambda k: theta0)
     assert rig.bridge.state is BridgeState.DISABLED
-    states = rig.transport.states()
+    states = drive_states(rig)
     assert states[4] is State.FAULT
     assert all(s is State.SWITCH_ON_DISABLED for j, s in enumerate(states) if j != 4)
 
@@ -169,7 +179,7 @@ def test_e_stop_latches_and_disables(rig, robot):
               lambda k: theta0)
     assert rig.clock.t - t0 < 0.5                          # hold 0.2 s, then quick stop and disable
     assert rig.bridge.estop_latched
-    assert all(s is State.SWITCH_ON_DISABLED for s in rig.transport.states())
+    assert all(s is State.SWITCH_ON_DISABLED for s in drive_states(rig))
     ok, msg = rig.bridge.request_enable()
     assert not ok and "e-stop latched" in msg
     assert rig.bridge.reset_e_stop()[0]
@@ -247,7 +257,7 @@ def test_permanent_bus_off_on_one_bus_leaves_the_other_buses_cycling(rig, robot,
     assert "bus-off" in rig.bridge.cause and "can0" in rig.bridge.cause, rig.bridge.cause
     others = [d for d in rig.emulator.drives if d.bus != 0]
     assert not [d.node_id for d in others if d.error_code == 0x8130], "a drive lost the master's heartbeat"
-    states = rig.transport.states()
+    states = drive_states(rig)
     assert all(states[d.joint] is State.SWITCH_ON_DISABLED for d in others), [s.value for s in states]
 
 
