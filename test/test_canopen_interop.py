@@ -207,16 +207,25 @@ def test_identity_mismatch_is_refused_and_named(settings):
 
 
 def test_sdo_timeout_is_refused(settings):
-    bus = can.Bus(interface="virtual", channel=f"silent-{uuid.uuid4().hex[:8]}")
-    fast = CanSettings(settings.drives, sdo_timeout=0.05)
-    m = CanOpenMaster([bus], [(0, NODE, 0)], settings=fast)
-    t0 = time.monotonic()
-    with pytest.raises(DriveError) as exc:
-        m.configure()
-    assert time.monotonic() - t0 < 1.0
-    text = str(exc.value)
+    """A silent node: configure() gives up after the SDO timeout, named. Its time follows the
+    timeout: at least the timeout, and shorter than with a timeout 20 times as long measured
+    here (a load that slows one run does not make it wrong)."""
+    def refused(timeout):
+        bus = can.Bus(interface="virtual", channel=f"silent-{uuid.uuid4().hex[:8]}")
+        m = CanOpenMaster([bus], [(0, NODE, 0)], settings=CanSettings(settings.drives, sdo_timeout=timeout))
+        t0 = time.monotonic()
+        try:
+            with pytest.raises(DriveError) as exc:
+                m.configure()
+            return time.monotonic() - t0, str(exc.value)
+        finally:
+            m.close()
+
+    fast, text = refused(0.05)
     assert "drive fr_shoulder (node 1)" in text and "0x1000:00" in text and "timeout 0.05 s" in text, text
-    m.close()
+    slow, text = refused(1.0)
+    assert "timeout 1 s" in text or "timeout 1.0 s" in text, text
+    assert 0.05 <= fast < slow and slow >= 1.0, (fast, slow)
 
 
 @pytest.mark.parametrize("body,expected", [

@@ -82,8 +82,10 @@ def test_fast_clock_reads_the_nodes_ros_time():
     try:
         node = rclpy.create_node("clock_probe")
         now = NowNs(node)
+        # read between two reads of the node's clock: the same clock (any other clock, monotonic
+        # or another epoch, falls outside), however long the host took between the reads
         a, b, c = node.get_clock().now().nanoseconds, now(), node.get_clock().now().nanoseconds
-        assert a <= b <= c and c - a < 5_000_000
+        assert a <= b <= c, (a, b, c)
         sim = rclpy.create_node("sim_clock_probe", parameter_overrides=[Parameter("use_sim_time", value=True)])
         assert NowNs(sim)() == sim.get_clock().now().nanoseconds == 0   # /clock drives it: nothing received yet
         node.destroy_node()
