@@ -1,6 +1,11 @@
 """Every launch file, checked statically (`launch` is not installable here): arguments read are
 declared, executables exist in the install layout, parameters are declared by their node,
 ebert-up's options are its own, referenced files exist, included files take what they get."""
+import ast
+import os
+import re
+import signal
+
 import pytest
 
 from ebert_control.cli import launch_check as LC
@@ -43,3 +48,75 @@ def test_a_broken_launch_file_is_caught(tmp_path, old, new, needle):
     lf.package = "ebert_bringup"
     problems = lf.problems()
     assert any(needle in p for p in problems), problems
+
+
+def _calls(tree, name):
+    return [n for n in ast.walk(tree) if isinstance(n, ast.Call) and LC._name(n) == name]
+
+
+def test_robot_launch_shuts_down_when_the_bridge_exits():
+    """robot.launch.py (and fake.launch.py, which includes it) registers an OnProcessExit on
+    the bridge's process, separate or composed, whose handler emits Shutdown; the handlers
+    are in the launch description."""
+    path = LC.REPO / "ebert_bringup" / "launch" / "robot.launch.py"
+    tree = ast.parse(path.read_text())
+    helper = next(f for f in tree.body if isinstance(f, ast.FunctionDef) and f.name == "shutdown_when_exits")
+    (register,) = _calls(helper, "RegisterEventHandler")
+    (on_exit,) = _calls(register, "OnProcessExit")
+    assert {k.arg for k in on_exit.keywords} == {"target_action", "on_exit"}
+    assert _calls(helper, "Shutdown") and _calls(helper, "EmitEvent") and _calls(helper, "LogInfo")
+    targets = {ast.unparse(c.args[0]) for c in _calls(tree, "shutdown_when_exits")}
+    assert targets == {"bridge", "up_process"}
+    gen = next(f for f in tree.body if isinstance(f, ast.FunctionDef) and f.name == "generate_launch_description")
+    assigned = {t.id: s.value for s in ast.walk(gen) if isinstance(s, ast.Assign)
+                for t in s.targets if isinstance(t, ast.Name)}
+    assert ast.unparse(assigned["bridge"]).startswith("node('hardware_bridge'")
+    loop = next(c for c in ast.walk(assigned["handlers"]) if isinstance(c, ast.ListComp))
+    assert ast.unparse(loop.generators[0].iter) == "composed"          # both ebert-up variants
+    (ret,) = [s for s in gen.body if isinstance(s, ast.Return)]
+    assert "handlers" in {n.id for n in ast.walk(ret) if isinstance(n, ast.Name)}
+    fake = (LC.REPO / "ebert_bringup" / "launch" / "fake.launch.py").read_text()
+    assert '"robot.launch.py"' in fake
+
+
+RUN_LAUNCH = """
+import sys
+from launch import LaunchDescription, LaunchService
+from launch.actions import IncludeLaunchDescription
+from launch.launch_description_sources import PythonLaunchDescriptionSource
+path, *args = sys.argv[1:]
+ls = LaunchService(argv=args)
+ls.include_launch_description(LaunchDescription([IncludeLaunchDescription(
+    PythonLaunchDescriptionSource(path), launch_arguments=[a.split(":=", 1) for a in args])]))
+sys.exit(ls.run())
+"""
+
+
+@pytest.mark.ros_graph
+@pytest.mark.parametrize("composed", ["false", "true"])
+def test_under_jazzy_launch_a_bridge_without_drives_ends_the_launch(composed, tmp_path):
+    """Under Jazzy's launch (skipped where `launch_ros` is not importable: it is not on PyPI),
+    transport:=can with no drive answering: the bridge says why and exits 2, and the launch
+    stops every other process and ends instead of running on without it."""
+    pytest.importorskip("launch_ros")
+    import subprocess
+    import sys
+
+    path = LC.REPO / "ebert_bringup" / "launch" / "robot.launch.py"
+    # a session of its own: a launch that never ends is killed with every process it started
+    proc = subprocess.Popen([sys.executable, "-c", RUN_LAUNCH, str(path), "transport:=can", f"composed:={composed}",
+                             "robot_state_publisher:=false", "record:=true"], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, cwd=tmp_path, start_new_session=True)  # runs/ there
+    try:
+        out = proc.communicate(timeout=120)[0]
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out = proc.communicate()[0]
+        pytest.fail(f"the launch did not end within 120 s after the bridge exited: {out[-3000:]}")
+    who = "hardware_bridge" if composed == "false" else "ebert-up (the composed graph)"
+    assert "No SDO response received" in out, out[-3000:]                  # the bridge's own message
+    assert f"{who} exited (status 2): shutting the launch down" in out, out[-3000:]
+    started = set(re.findall(r"\[INFO\] \[([\w-]+-\d+)\]: process started with pid", out))
+    assert len(started) == (7 if composed == "false" else 2), started      # 6 nodes + recorder; ebert-up + recorder
+    ended = set(re.findall(r"\[(?:INFO|ERROR)\] \[([\w-]+-\d+)\]: process (?:has finished cleanly|has died)", out))
+    assert ended == started, (started, ended)

@@ -18,10 +18,24 @@ URDF) publishes robot_description and the leg transforms from joint_states, with
 state_publisher adding odom -> base_link; robot_state_publisher:=false leaves all of it to
 state_publisher. The drives stay disabled until
 `ros2 service call /hardware_bridge/enable std_srvs/srv/Trigger`.
+
+When the hardware bridge exits (no drive answers, an unrecoverable fault; composed: the
+ebert-up process) the whole launch shuts down: the graph is nothing without it. The
+bridge's own message is on the console (output screen), followed by one line naming the
+process and its exit status.
 """
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, ExecuteProcess, IncludeLaunchDescription
+from launch.actions import (
+    DeclareLaunchArgument,
+    EmitEvent,
+    ExecuteProcess,
+    IncludeLaunchDescription,
+    LogInfo,
+    RegisterEventHandler,
+)
 from launch.conditions import IfCondition, UnlessCondition
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
 from launch.launch_description_sources import PythonLaunchDescriptionSource
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
 from launch_ros.actions import Node
@@ -40,6 +54,15 @@ ARGUMENTS = {
     "params_file": ("", "ros__parameters file for the nodes ('' = the defaults alone)"),
     "robot_state_publisher": ("true", "separate processes: robot_state_publisher draws the legs"),
 }
+
+
+def shutdown_when_exits(action, who: str):
+    """The launch ends when `action`'s process ends, whatever its status."""
+    def on_exit(event, _context):
+        why = f"{who} exited (status {event.returncode}): shutting the launch down"
+        return [LogInfo(msg=why), EmitEvent(event=Shutdown(reason=why))]
+
+    return RegisterEventHandler(OnProcessExit(target_action=action, on_exit=on_exit))
 
 
 def generate_launch_description():
@@ -69,8 +92,11 @@ def generate_launch_description():
         ExecuteProcess(cmd=up + ["--params-file", a["params_file"]], output="screen",
                        condition=IfCondition(PythonExpression(["'", a["composed"], "' == 'true' and ", has_file]))),
     ]
+    bridge = node("hardware_bridge", {"transport": a["transport"], "plant": a["plant"]}, output="screen")
+    handlers = [shutdown_when_exits(bridge, "hardware_bridge")] + \
+        [shutdown_when_exits(up_process, "ebert-up (the composed graph)") for up_process in composed]
     nodes = [
-        node("hardware_bridge", {"transport": a["transport"], "plant": a["plant"]}, output="screen"),
+        bridge,
         node("sea_torque"),
         node("imu_fusion"),
         node("tau_z", {"mode": mode, "posture": a["posture"]}),
@@ -85,4 +111,4 @@ def generate_launch_description():
              condition=IfCondition(a["record"]), parameters=files("recorder") + [{"use_sim_time": sim_time}]),
     ]
     return LaunchDescription([DeclareLaunchArgument(name, default_value=default, description=text)
-                              for name, (default, text) in ARGUMENTS.items()] + composed + nodes)
+                              for name, (default, text) in ARGUMENTS.items()] + handlers + composed + nodes)
