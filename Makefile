@@ -23,6 +23,7 @@ ENV := set +u && source $(VENV)/bin/activate && export AMENT_PREFIX_PATH=$(VENV)
 
 RUN_DIR ?= runs/main_$(shell date -u +%Y%m%d_%H%M%S)
 STRESS_RUNS ?= 3
+STRESS_CORES ?= 1
 EXCITE ?= 10
 
 .PHONY: help setup system-packages build lint test test-stress bench results experiments gaits gaitmap run clean
@@ -31,7 +32,7 @@ help:
 	@echo "make setup   create .venv, install ROS 2 Jazzy wheels + deps, build the workspace"
 	@echo "make lint    ruff over the repository, mypy over the typed core modules (pyproject.toml)"
 	@echo "make test    make lint, then the test suite (pytest over test/)"
-	@echo "make test-stress  the suite STRESS_RUNS times (default 3) with one core kept busy; failures per test"
+	@echo "make test-stress  the suite STRESS_RUNS times (default 3), STRESS_CORES cores (default 1) kept busy; failures per test"
 	@echo "make run     the main job: the stack on the fake hardware, mode 3 excited, recorded, summarised"
 	@echo "make bench   the benchmarks, written to docs/results/ (about 20 minutes)"
 	@echo "make gaits   the gait figures (eta variants, gait costs, robustness) to docs/results/"
@@ -91,7 +92,7 @@ test: lint
 	$(ENV) && python -m pytest -q $(or $(TESTS),test)
 
 test-stress:
-	$(ENV) && python tools/stress_test.py --runs $(STRESS_RUNS) $(or $(TESTS),test)
+	$(ENV) && python tools/stress_test.py --runs $(STRESS_RUNS) --cores $(STRESS_CORES) $(or $(TESTS),test)
 
 # the bag's parent directory (runs/ on a fresh clone) is made here; ebert-up refuses a
 # --record whose directory is missing

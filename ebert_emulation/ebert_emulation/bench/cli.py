@@ -853,17 +853,18 @@ def cmd_faults(args) -> int:
     except ValueError as exc:
         print(f"ebert-bench faults: {exc}", file=sys.stderr)
         return 2
-    ok = all(r["passed"] for r in results)
     if args.json:
-        print_json({"faults": results, "all_passed": ok})
-        return 0 if ok else 1
-    print("faults injected into the running hardware_bridge (loopback fake)")
-    print(f"  {'fault':30s} {'detected':>9s} {'disabled':>8s} {'cause':>5s} {'motion':>8s}  end")
+        print_json({"faults": results})
+        return 0
+    print("faults injected into the running hardware_bridge (loopback fake); what each must lead to: "
+          "test/test_fault_bench.py")
+    print(f"  {'fault':30s} {'detected':>9s} {'cycles':>6s} {'disabled':>8s} {'motion':>8s}  end")
     for r in results:
         det = "-" if r["detected_ms"] is None else f"{r['detected_ms']:.1f} ms"
-        print(f"  {r['name']:30s} {det:>9s} {str(r['drives_disabled']):>8s} {str(r['cause_reported']):>5s} "
-              f"{r['uncommanded_motion_rad']:8.1e}  {r['end_mode']}{'' if r['passed'] else '  FAILED'}: {r['cause']}")
-    return 0 if ok else 1
+        cyc = "-" if r["detected_cycles"] is None else str(r["detected_cycles"])
+        print(f"  {r['name']:30s} {det:>9s} {cyc:>6s} {str(r['drives_disabled']):>8s} "
+              f"{r['uncommanded_motion_rad']:8.1e}  {r['end_mode']}: {r['cause']}")
+    return 0
 
 
 # subcommand -> (function, help, {option: (type, default, help)})
