@@ -11,7 +11,9 @@ arrives (the caller saves it at once). Invariants:
   and are delivered, then run_jobs returns False. SIGINT is only counted while run_jobs
   runs (its handler raises nothing), so a result being saved by on_result is saved whole. A
   second Ctrl-C abandons the items in flight. Returns True when every item was done (also
-  when Ctrl-C came during the last ones).
+  when Ctrl-C came during the last ones). With abandon=True (items that take minutes) the
+  first Ctrl-C abandons the items in flight at once (the pool is terminated) and run_jobs
+  returns False; the results delivered before stay delivered.
 
 `supervise` watches worker processes that fetch their own work (Optuna study workers: each
 stops after its trial in progress on SIGINT). Invariants:
@@ -48,7 +50,7 @@ def _call(func: Callable[[T], R], item: T) -> tuple[str, R | BaseException]:
 
 
 def run_jobs(func: Callable[[T], R], items: Iterable[T], workers: int, on_result: Callable[[T, R], object],
-             label: str = "item", log: Callable[[str], object] | None = None) -> bool:
+             label: str = "item", log: Callable[[str], object] | None = None, abandon: bool = False) -> bool:
     import multiprocessing as mp
 
     log = log or (lambda text: print(text, file=sys.stderr))
@@ -61,12 +63,13 @@ def run_jobs(func: Callable[[T], R], items: Iterable[T], workers: int, on_result
     pool = mp.get_context("spawn").Pool(max(1, min(workers, len(items) or 1)), initializer=_ignore_sigint)
     try:
         while pending or running:
-            if interrupts and not stopping:
+            if interrupts and not stopping and not abandon:
                 stopping = True
                 if running:
                     log(f"stopping after the {len(running)} {label}(s) in progress (Ctrl-C again to abandon them)")
-            if len(interrupts) > 1:
-                log(f"abandoning the {len(running)} {label}(s) in progress")
+            if len(interrupts) > 1 or (interrupts and abandon):
+                if running:
+                    log(f"abandoning the {len(running)} {label}(s) in progress")
                 return False
             if stopping and not running:
                 break

@@ -134,3 +134,71 @@ def test_up_interrupted_says_how_long_it_excited(tmp_path):
     excited = float(out.split("excited for ")[1].split(" s")[0])
     assert excited < 60
     assert f"ebert-up: interrupted after {excited:.1f} s of the 60 s excitation" in err
+
+
+def _script(name):
+    return str(Path(sys.executable).parent / name)
+
+
+@pytest.mark.parametrize("argv", [["ebert-analyze", "/nonexistent/bag"]], ids=lambda a: a[0])
+def test_ctrl_c_while_a_tool_is_importing_is_one_line_and_130(argv, tmp_path):
+    """SIGINT 0.4 s after start lands in the tool's imports (numpy, scipy, rosbags: more than a
+    second), before main() and its guard run. One line, status 130, no traceback."""
+    import time
+
+    proc = subprocess.Popen([_script(argv[0]), *argv[1:]], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, cwd=tmp_path)
+    time.sleep(0.4)
+    assert proc.poll() is None, "the tool ended before the interrupt: it imports faster than the test assumes"
+    status, out, err = interrupt(proc, START)
+    assert status == 130 and err == f"{argv[0]}: interrupted\n", (status, err[-3000:])
+    assert out == ""
+
+
+def test_nnm_of_one_mode_ends_within_a_second_or_two_of_ctrl_c(tmp_path):
+    """ebert-modes nnm --mode 3 (minutes of continuation in a worker): Ctrl-C abandons the mode
+    in progress at once, names the resume command, exits 130."""
+    import time
+
+    out_dir = tmp_path / "nnm"
+    proc = start("modes", "nnm", "--mode", "3", "--workers", "1", "--out", out_dir, "--no-write")
+    lines: list[str] = []
+    import threading
+
+    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stderr.readline, "")), daemon=True)
+    reader.start()
+    time.sleep(5.0)                                        # the worker is inside the mode's continuation (a minute)
+    assert proc.poll() is None, "".join(lines)
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    proc.wait(timeout=START)
+    took = time.monotonic() - sent
+    reader.join(timeout=10)
+    err = "".join(lines)
+    assert proc.returncode == 130, err[-3000:]
+    assert took < 3.0, f"{took:.1f} s after Ctrl-C"
+    assert "Traceback" not in err
+    assert "ebert-modes: interrupted; resume with: ebert-modes nnm --mode 3 " in err
+    assert json.loads((out_dir / "nnm_standing.json").read_text())["complete"] is False
+
+
+@pytest.mark.ros_graph
+def test_up_interrupted_at_start_up_says_so_and_exits_130(tmp_path):
+    """Ctrl-C while the node processes start (before the drives are enabled) is an
+    interruption, not the bridge refusing to enable."""
+    import threading
+
+    pytest.importorskip("rclpy")
+    proc = start("up", "--processes", "--plant", "sim", "--duration", "30", "--record", tmp_path / "bag")
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stderr.readline, "")), daemon=True)
+    reader.start()
+    wait_for(proc, lambda: any("]: up: " in ln for ln in lines), "the first node up", 180)
+    assert not any("drives enabled" in ln for ln in lines)
+    proc.send_signal(signal.SIGINT)
+    proc.wait(timeout=120)
+    reader.join(timeout=10)
+    err = "".join(lines)
+    assert proc.returncode == 130, err[-3000:]
+    assert "ebert-up: interrupted during start-up" in err
+    assert "did not enable" not in err and "Traceback" not in err

@@ -8,8 +8,9 @@
                     --sim-mode M] [--out DIR] [--json]
 
 Bad arguments, output paths or configuration files are refused before any work (one line,
-exit 2). Ctrl-C stops nnm after the modes in progress, keeps the finished ones, prints how to
-resume and exits 130. plot refuses .npz files of different nnm runs unless --mix-runs.
+exit 2). Ctrl-C stops nnm at once, abandoning the modes in progress (a mode takes minutes),
+keeps the finished ones, prints how to resume and exits 130. plot refuses .npz files of
+different nnm runs unless --mix-runs.
 """
 from __future__ import annotations
 
@@ -308,7 +309,9 @@ def cmd_nnm(args) -> int:
              args.rtol)
             for m in modes]
     _progress(0, len(modes), "modes", start)
-    complete = run_jobs(_solve_job, jobs, args.workers, got, label="mode")
+    # a mode takes minutes: Ctrl-C abandons the modes in progress at once (finished ones are
+    # saved; the resume command names the rest)
+    complete = run_jobs(_solve_job, jobs, args.workers, got, label="mode", abandon=True)
     summaries.sort(key=lambda s: s["mode"])
     if modes_path is not None and results:
         write_nnm_tables(modes_path, args.posture, sorted(results, key=lambda r: r["mode"]))

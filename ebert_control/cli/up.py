@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from ..bringup.graph import GENERATED_INPUT_NODES, NODES, Graph, NodeBuildError, chain_specs, in_process
-from ..errors import EXIT_INVALID, UsageError, check_output_file, check_range, one_line
+from ..errors import EXIT_INTERRUPTED, EXIT_INVALID, UsageError, check_output_file, check_range, one_line
 from ..params import choices
 
 SEGMENTS = "ebert_control.segments"   # entry points: emulated segments by transport (ebert_emulation)
@@ -201,6 +201,9 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
         except NodeBuildError as exc:
             print(f"ebert-up: {exc}", file=sys.stderr)
             return 2                          # the nodes made so far are shut down
+        if flag.set:                          # Ctrl-C while the nodes were being made
+            print("ebert-up: interrupted during start-up", file=sys.stderr)
+            return EXIT_INTERRUPTED
         if not args.processes:
             freeze_heap()
         client = rclpy.create_node("ebert_up", namespace=args.namespace or None)
@@ -269,6 +272,9 @@ def _drive(args, graph, client, flag, transport, enable, stats) -> tuple[int, bo
            and time.monotonic() < deadline and not flag.set):
         graph.spin_for(0.1)
         res = trigger("hardware_bridge/enable")
+    if flag.set:                                     # Ctrl-C before the run began: not the bridge's refusal
+        print("ebert-up: interrupted during start-up (before the drives were enabled)", file=sys.stderr)
+        return EXIT_INTERRUPTED, False
     if res is None or not res.success:
         print(f"ebert-up: bridge did not enable: {res.message if res else 'no answer'}", file=sys.stderr)
         return 1, True
