@@ -72,7 +72,7 @@ def test_sim_refuses_bad_arguments_before_any_work(argv, needle, capsys, tmp_pat
     (["nnm", "--energies", "0"], "ebert-modes: --energies 0: must be at least 1"),
     (["nnm", "--amplitude", "-0.01"], "ebert-modes: --amplitude -0.01: must be positive (m)"),
     (["nnm", "--out", "/proc/x"], "ebert-modes: --out /proc/x: cannot create the directory"),
-    (["plot", "--input", "/nonexistent"], "ebert-modes: --input /nonexistent: no nnm_standing_mode*.npz"),
+    (["plot", "--input", "/nonexistent"], "ebert-modes: --input /nonexistent: no such directory"),
 ])
 def test_modes_refuses_bad_arguments_before_any_work(argv, needle, capsys):
     from ebert_control.cli.modes import main
@@ -262,3 +262,52 @@ def test_plot_refuses_npz_files_of_different_runs(tmp_path, capsys):
     assert not list(tmp_path.glob("*.png"))
     assert main(["plot", "--input", str(tmp_path), "--out", str(tmp_path), "--mix-runs"]) == 0
     assert len(list(tmp_path.glob("*.png"))) == 4
+
+
+@pytest.fixture()
+def not_bags(tmp_path):
+    """Files that are not bags: text named .mcap, a directory whose .mcap is text, a SQLite-less
+    directory, and a valid MCAP header for contrast."""
+    text = tmp_path / "notes.mcap"
+    text.write_text("hello\n")
+    d = tmp_path / "fake_bag"
+    d.mkdir()
+    (d / "fake_bag.mcap").write_bytes(b"PK\x03\x04 a zip file")
+    (d / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    empty = tmp_path / "empty_dir"
+    empty.mkdir()
+    return text, d, empty
+
+
+def test_a_file_that_is_not_mcap_is_named_as_such(not_bags, tmp_path):
+    """ebert-analyze, ebert-identify and ebert-bag reindex: a non-MCAP file is named as not
+    MCAP (it was called cut off, with a repair hint that cannot work)."""
+    text, d, empty = not_bags
+    for module, argv in (("analyze", [text]), ("analyze", [d]), ("identify", ["springs", d]),
+                         ("identify", ["springs", text]), ("bag", ["reindex", d])):
+        p = run(module, *argv)
+        target = d / "fake_bag.mcap" if argv[-1] == d else text
+        one_line_error(p, f"{target} is not an MCAP file (it starts with ")
+        assert "cut off" not in p.stderr and "repair it with" not in p.stderr, p.stderr
+    one_line_error(run("analyze", empty), f"{empty}: not a bag (no .mcap or .db3 file in it)")
+
+
+@pytest.mark.parametrize("module, argv, needle", [
+    ("analyze", ["{tmp}/MISSING"], "{tmp}/MISSING: no such bag"),
+    ("identify", ["springs", "{tmp}/MISSING"], "{tmp}/MISSING: no such bag"),
+    ("identify", ["springs", "{tmp}/MISSING", "--robot", "{tmp}/MISSING.yaml"], "{tmp}/MISSING.yaml"),
+    ("bag", ["reindex", "{tmp}/MISSING"], "{tmp}/MISSING: no such bag directory"),
+    ("commission", ["--bridge", "MISSING.yaml", "--status"], "--bridge MISSING.yaml: not a ROS node name"),
+    ("commission", ["--state", "{tmp}/MISSING.json", "--status"], "--state {tmp}/MISSING.json: no such state file"),
+    ("commission", ["--robot", "{tmp}/MISSING.yaml", "--status"], "{tmp}/MISSING.yaml"),
+    ("modes", ["plot", "--input", "{tmp}/MISSING"], "--input {tmp}/MISSING: no such directory"),
+    ("modes", ["--robot", "{tmp}/MISSING.yaml", "linear"], "{tmp}/MISSING.yaml"),
+    ("sim", ["excite", "--mode", "1", "--controller-config", "{tmp}/MISSING.yaml"], "{tmp}/MISSING.yaml"),
+    ("sim", ["drive", "--map", "{tmp}/MISSING.yaml", "--speed", "0.1"], "--map {tmp}/MISSING.yaml: no such gait map"),
+    ("sim", ["grid", "--resume", "{tmp}/MISSING.json"], "--resume {tmp}/MISSING.json: no such grid record"),
+    ("up", ["--controller-config", "{tmp}/MISSING.yaml", "--duration", "1"], "{tmp}/MISSING.yaml"),
+    ("up", ["--params-file", "{tmp}/MISSING.yaml", "--duration", "1"], "{tmp}/MISSING.yaml"),
+], ids=lambda v: v if isinstance(v, str) and "{" not in v else None)
+def test_every_missing_file_argument_exits_2_naming_it(module, argv, needle, tmp_path):
+    p = run(module, *[a.format(tmp=tmp_path) for a in argv])
+    one_line_error(p, needle.format(tmp=tmp_path))

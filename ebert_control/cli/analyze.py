@@ -70,12 +70,11 @@ def report(result: dict, pngs: list[Path], out: Path, bags) -> Path:
 def analyse_bags(bags, merge_runs: bool = False):
     """(data, result) of the bags of one run; refuses bags of different runs unless merge_runs."""
     from ..analysis.run import analyse, bag_spans, predicted_frequency, same_run
+    from ..recording.reindex import check, not_a_bag
 
     for b in bags:
-        if not Path(b).exists():
-            raise UsageError(f"{b}: no such bag")
-    from ..recording.reindex import check
-
+        if why := not_a_bag(b):
+            raise UsageError(why)
     for b in bags:
         if why := check(b):
             raise UsageError(f"{why}; repair it with `ebert-bag reindex {b}`")

@@ -18,6 +18,7 @@ a step outside its plausible bounds is refused with the reason (exit 1) and writ
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from pathlib import Path
 
@@ -85,7 +86,22 @@ def _status(state: C.State) -> str:
     return "\n".join(lines)
 
 
+# a ROS node name, absolute or relative, with namespaces (rcl's rules for the tokens)
+NODE_NAME = re.compile(r"/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")
+
+
+def check_arguments(args) -> None:
+    """What the arguments name, before anything is read or started (UsageError)."""
+    if not NODE_NAME.fullmatch(args.bridge):
+        hint = " (it names the running bridge node, not a file)" if "." in args.bridge else ""
+        raise UsageError(f"--bridge {args.bridge}: not a ROS node name such as /hardware_bridge{hint}")
+    if args.status and args.state and not Path(args.state).is_file():
+        raise UsageError(f"--state {args.state}: no such state file" if not Path(args.state).exists() else
+                         f"--state {args.state}: not a file")
+
+
 def _main(args) -> int:
+    check_arguments(args)
     robot = load(args.robot)
     state = C.State(args.state or Path("runs") / f"commission_{robot.name}.json", robot.name)
     if args.status:

@@ -38,11 +38,11 @@ MASS_BOUNDS = (0.7, 1.3)             # fitted / description
 
 def _read(bags):
     from ..identification import bagio
-    from ..recording.reindex import check
+    from ..recording.reindex import check, not_a_bag
 
     for b in bags:
-        if not Path(b).exists():
-            raise UsageError(f"{b}: no such bag")
+        if why := not_a_bag(b):
+            raise UsageError(why)
         if why := check(b):
             raise UsageError(f"{why}; repair it with `ebert-bag reindex {b}`")
     try:

@@ -353,6 +353,9 @@ def cmd_plot(args) -> int:
     from ..analysis import plots
 
     src = Path(args.input)
+    if not src.is_dir():
+        raise UsageError(f"--input {src}: no such directory" if not src.exists() else
+                         f"--input {src}: not a directory (the --out directory of `ebert-modes nnm`)")
     files = sorted(src.glob(f"nnm_{args.posture}_mode*.npz"))
     if not files:
         raise UsageError(f"--input {src}: no nnm_{args.posture}_mode*.npz: run `ebert-modes nnm` first")

@@ -71,6 +71,50 @@ def mcap_files(bag: Path) -> list[Path]:
     return files
 
 
+def _refuse_foreign(files: list[Path]) -> None:
+    for f in files:
+        if why := not_mcap(f):
+            raise ReindexError(f"{why}: nothing to reindex")
+
+
+SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+def _head(path: Path, n: int) -> bytes:
+    with path.open("rb") as fh:
+        return fh.read(n)
+
+
+def not_mcap(f: Path) -> str:
+    """'' if `f` starts as an MCAP file does, else the sentence saying it is not one."""
+    head = _head(f, len(mcap.MAGIC))
+    if head == mcap.MAGIC:
+        return ""
+    what = "empty" if not head else ("a SQLite file" if _head(f, 16) == SQLITE_MAGIC else
+                                     f"it starts with {head[:8]!r}, not the MCAP magic")
+    return f"{f} is not an MCAP file ({what})"
+
+
+def not_a_bag(path) -> str:
+    """'' if `path` can be a bag (a rosbag2 directory, an MCAP or SQLite file), else why not,
+    naming the file: a file that is neither, a directory whose .mcap files are not MCAP or
+    that holds no bag file."""
+    path = Path(path)
+    if path.is_file():
+        if _head(path, 16) == SQLITE_MAGIC or not not_mcap(path):
+            return ""
+        return f"{not_mcap(path)}; a bag is a rosbag2 directory, or an .mcap or .db3 file"
+    if not path.is_dir():
+        return f"{path}: no such bag"
+    files = [p for p in path.iterdir() if p.is_file()]
+    for f in sorted(p for p in files if p.suffix == ".mcap"):
+        if why := not_mcap(f):
+            return why
+    if not any(p.suffix in (".mcap", ".db3") for p in files):
+        return f"{path}: not a bag (no .mcap or .db3 file in it)"
+    return ""
+
+
 def check(bag) -> str:
     """'' if every MCAP file of the bag has its summary and metadata.yaml is there, else what
     is wrong (one sentence naming the file)."""
@@ -80,6 +124,8 @@ def check(bag) -> str:
     except ReindexError:
         return ""                                       # not an MCAP bag: not ours to judge
     for f in files:
+        if not_mcap(f):
+            return ""                                   # not MCAP at all: not_a_bag says so
         size = f.stat().st_size
         with f.open("rb") as fh:
             if size >= 8 + 37:
@@ -98,6 +144,7 @@ def reindex(bag, dry_run: bool = False) -> list[FileReport]:
     the files. dry_run: only report. Raises ReindexError for what is not a repairable bag."""
     bag = Path(bag)
     files = mcap_files(bag)
+    _refuse_foreign(files)
     old = _old_metadata(bag)
     old_topics = {t.get("topic_metadata", {}).get("name"): t for t in old.get("topics_with_message_count") or []}
     reports, topic_meta = [], {}
