@@ -1,5 +1,5 @@
 # ebert_description: the URDF generated at build time from config/robot.yaml (the one source
-# of truth) by ebert_control.model.urdf, installed to share/ebert_description/urdf/ebert.urdf.
+# of truth; the joint position limits from config/bridge.yaml) by ebert_control.model.urdf, installed to share/ebert_description/urdf/ebert.urdf.
 # urdf/ebert.urdf in the source tree is the same text, checked in for readers and kept equal
 # to the generator's output by the test suite.
 cmake_minimum_required(VERSION 3.8)
@@ -15,8 +15,8 @@ add_custom_command(
   OUTPUT "${URDF}"
   COMMAND ${CMAKE_COMMAND} -E env "PYTHONPATH=${REPO}"
           "${Python3_EXECUTABLE}" -m ebert_control.model.urdf --robot "${REPO}/config/robot.yaml" --output "${URDF}"
-  DEPENDS "${REPO}/config/robot.yaml" ${GENERATOR_SOURCES}
-  COMMENT "Generating the URDF from config/robot.yaml"
+  DEPENDS "${REPO}/config/robot.yaml" "${REPO}/config/bridge.yaml" ${GENERATOR_SOURCES}
+  COMMENT "Generating the URDF from config/robot.yaml and config/bridge.yaml"
   VERBATIM)
 add_custom_target(ebert_urdf ALL DEPENDS "${URDF}")
 

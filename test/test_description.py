@@ -59,10 +59,11 @@ def test_tree_frames_and_geometry(robot):
 
 def test_every_inertial_is_physical(robot):
     text = urdf.generate(robot, segment_mass=0.03)      # with leg masses, as a simulator would
-    assert urdf.verify(text, robot.__class__(**{**robot.__dict__, "sim_segment_mass": 0.03})) == []
+    assert urdf.verify(text, robot, segment_mass=0.03) == []
+    assert urdf.verify(text, robot) != []               # 0.03 kg segments are not the default 0.02
     root = ET.fromstring(text)
     inertials = root.findall("link/inertial")
-    assert len(inertials) == 1 + 8
+    assert len(inertials) == 1 + 12                     # the trunk; shoulder link, thigh, shank per leg
     for inertial in inertials:
         assert float(inertial.find("mass").get("value")) > 0
         i = inertial.find("inertia")
@@ -163,3 +164,108 @@ def test_bad_description_exits_2(tmp_path):
     bad = _write_robot(tmp_path, lambda d: d["visual"].update(foot_radius=-1.0))
     proc = _cli("--robot", str(bad))
     assert proc.returncode == 2 and "visual.foot_radius" in proc.stderr and str(bad) in proc.stderr
+
+
+def test_joint_limits_are_the_bridges_and_the_hardwares(robot):
+    """Each joint's limits: the bridge's position limits (config/bridge.yaml) in the URDF's
+    anatomical coordinates, the joint torque limit and the motors' velocity limit mapped the
+    same way; every robot configuration the bridge allows is inside them, and the knee's box
+    is the tightest (its ends are reached)."""
+    from ebert_control import config
+
+    lim = config.load("bridge").safety.position_limits
+    joints = {j.get("name"): j.find("limit") for j in ET.fromstring(CHECKED_IN.read_text()).findall("joint")}
+    want = {"shoulder": (lim.shoulder[0], lim.shoulder[1], robot.joint_max_torque, robot.motor_max_velocity),
+            "hip": (lim.hip[0], lim.hip[1], 2 * robot.joint_max_torque, robot.motor_max_velocity),
+            "knee": (lim.knee[0] - lim.hip[1], lim.knee[1] - lim.hip[0], robot.joint_max_torque,
+                     2 * robot.motor_max_velocity)}
+    assert want["knee"][:2] == (-2.8, 1.2) and want["hip"][:2] == (-0.6, 1.4)
+    for name in robot.joint_names:
+        got = tuple(float(joints[name].get(k)) for k in ("lower", "upper", "effort", "velocity"))
+        assert got == pytest.approx(want[name.split("_", 1)[1]], abs=1e-12), name
+    lo = np.tile([lim.shoulder[0], lim.hip[0], lim.knee[0]], 4)
+    hi = np.tile([lim.shoulder[1], lim.hip[1], lim.knee[1]], 4)
+    ulo = np.array([float(joints[n].get("lower")) for n in robot.joint_names])
+    uhi = np.array([float(joints[n].get("upper")) for n in robot.joint_names])
+    rng = np.random.default_rng(3)
+    for q in rng.uniform(lo, hi, (500, 12)):
+        u = urdf.to_urdf_joints(q)
+        assert np.all(u >= ulo - 1e-12) and np.all(u <= uhi + 1e-12)
+    corner = urdf.to_urdf_joints(np.tile([0.0, lim.hip[1], lim.knee[0]], 4))
+    assert corner[2] == pytest.approx(ulo[2])                       # the knee's lower end is reached
+    # torques and velocities: the anatomical hip torque and knee velocity at the robot's limits
+    t = robot.joint_max_torque
+    assert urdf.to_urdf_efforts(np.tile([t, t, t], 4))[1] == pytest.approx(float(joints["fr_hip"].get("effort")))
+
+
+def _mujoco_from_urdf(text):
+    """The URDF compiled by MuJoCo, its root given a free joint (MuJoCo welds a URDF's root)."""
+    import mujoco
+
+    spec = mujoco.MjSpec.from_string(text)
+    spec.worldbody.first_body().add_freejoint()
+    return spec.compile()
+
+
+def test_urdf_in_pinocchio_and_mujoco_weighs_and_stands_as_the_project_model(robot):
+    """The URDF loaded by Pinocchio and by MuJoCo has the project's MuJoCo model's total mass
+    (trunk + 12 segments of 0.02 kg) and the same gravity load on every joint, and the
+    standing equilibrium the project's simulation settles to is a static equilibrium of the
+    URDF (springs, gravity and foot forces balance); with the old massless legs it is not."""
+    import mujoco
+    import pinocchio as pin
+
+    from ebert_control.model.kinematics import rot_rpy
+    from ebert_control.robot import LEGS
+    from ebert_control.sim.simulator import Simulation
+
+    text = CHECKED_IN.read_text()
+    sim = Simulation(robot, "standing", feet="pinned")          # the project's MuJoCo model, 0.02 kg segments
+    sim.settle(5.0)
+    pose, (q, qd) = sim.pose(), sim.joints()
+    assert np.abs(qd).max() < 1e-3
+    want_mass = robot.trunk_mass + 12 * urdf.SEGMENT_MASS
+    assert sum(sim.model.body_mass) == pytest.approx(want_mass, abs=1e-12)
+    mj = _mujoco_from_urdf(text)
+    assert sum(mj.body_mass) == pytest.approx(want_mass, abs=1e-12)
+    pmodel = pin.buildModelFromXML(text, pin.JointModelFreeFlyer())
+    pdata = pmodel.createData()
+    assert pin.computeTotalMass(pmodel) == pytest.approx(want_mass, abs=1e-12)
+
+    # the gravity load on each joint at the settled configuration: MuJoCo (project), MuJoCo (URDF), Pinocchio
+    def mujoco_gravity(model, data):
+        data.qvel[:] = 0.0
+        mujoco.mj_forward(model, data)
+        return np.array([data.qfrc_bias[model.jnt_dofadr[model.joint(n).id]] for n in robot.joint_names])
+
+    sim.data.qvel[:] = 0.0
+    g_project = mujoco_gravity(sim.model, sim.data)
+    d = mujoco.MjData(mj)
+    d.qpos[:7] = sim.data.qpos[:7]
+    for n in robot.joint_names:
+        d.qpos[mj.jnt_qposadr[mj.joint(n).id]] = sim.data.qpos[sim.model.jnt_qposadr[sim.model.joint(n).id]]
+    g_urdf = mujoco_gravity(mj, d)
+    config = urdf.pinocchio_configuration(pmodel, pose[:3], rot_rpy(pose[3:]), q)
+    g_pin = pin.computeGeneralizedGravity(pmodel, pdata, config)
+    vidx = [pmodel.joints[pmodel.getJointId(n)].idx_v for n in robot.joint_names]
+    np.testing.assert_allclose(g_urdf, g_project, atol=1e-9)
+    np.testing.assert_allclose(g_pin[vidx], g_project, atol=1e-9)
+
+    def imbalance(model, data):
+        """Largest generalized force left when the springs' torques and the best foot forces
+        (least squares) hold the URDF's weight at the settled configuration."""
+        config = urdf.pinocchio_configuration(model, pose[:3], rot_rpy(pose[3:]), q)
+        g = pin.computeGeneralizedGravity(model, data, config)
+        pin.computeJointJacobians(model, data, config)
+        pin.framesForwardKinematics(model, data, config)
+        jac = np.vstack([pin.getFrameJacobian(model, data, model.getFrameId(f"{leg}_foot"),
+                                              pin.LOCAL_WORLD_ALIGNED)[:3] for leg in LEGS])
+        springs = np.zeros(model.nv)
+        springs[[model.joints[model.getJointId(n)].idx_v for n in robot.joint_names]] = \
+            urdf.to_urdf_efforts(sim.torques())
+        f = np.linalg.lstsq(jac.T, g - springs, rcond=None)[0]
+        return float(np.abs(g - springs - jac.T @ f).max())
+
+    assert imbalance(pmodel, pdata) < 2e-3                                  # N m: settled to 1e-3 rad/s
+    massless = pin.buildModelFromXML(urdf.generate(robot, segment_mass=0.0), pin.JointModelFreeFlyer())
+    assert imbalance(massless, massless.createData()) > 0.03                # the legs' weight unaccounted

@@ -101,11 +101,40 @@ def _link(name: str, inertial: str = "", shape: str = "", at: Iterable[float] = 
     return f'  <link name="{name}">\n{body}  </link>\n'
 
 
+# kg per leg segment (shoulder link, thigh, shank) when the description's sim_segment_mass is
+# 0: the simulator's (sim/model.py mjcf), so that the URDF in MuJoCo or Pinocchio weighs
+# what the project's MuJoCo model weighs (MuJoCo refuses massless moving bodies)
+SEGMENT_MASS = 0.02
+
+
 def _segment_inertial(mass: float, length: float) -> str:
+    """A leg segment's inertial as the simulator's MJCF has it: a thin rod along -z (its COM
+    at the middle), or, length 0, a point mass with a token inertia at the link origin."""
     if mass <= 0.0:
         return ""                                  # massless leg (the analysis model)
+    if length == 0.0:
+        return _inertial(mass, (0.0, 0.0, 0.0), (1e-6, 1e-6, 1e-6))
     i = mass * length * length / 12.0              # thin rod about its centre
-    return _inertial(mass, (0.0, 0.0, -length / 2), (i, i, 1e-6 * mass))
+    return _inertial(mass, (0.0, 0.0, -length / 2), (i, i, 1e-7))
+
+
+def urdf_limits(robot: Robot, position_limits=None) -> dict[str, tuple[float, float, float, float]]:
+    """{shoulder, hip, knee}: (lower, upper, effort, velocity) of the URDF's anatomical joints.
+
+    Positions: the bridge's position limits (config/bridge.yaml safety.position_limits, robot
+    coordinates, whose 0 is the URDF's 0); the URDF knee (q_knee - q_hip) spans what the
+    two boxes allow, [knee_lo - hip_hi, knee_hi - hip_lo]. Effort: the joint torque limit
+    (joint_max_torque, the spring-deflection limit on commands); the anatomical hip torque is
+    tau_hip + tau_knee, so twice that. Velocity: the motors' max_velocity; the anatomical knee
+    velocity is qd_knee - qd_hip, so twice that."""
+    if position_limits is None:
+        from .. import config
+
+        position_limits = config.load("bridge").safety.position_limits
+    sh, hip, knee = position_limits.shoulder, position_limits.hip, position_limits.knee
+    t, v = robot.joint_max_torque, robot.motor_max_velocity
+    return {"shoulder": (sh[0], sh[1], t, v), "hip": (hip[0], hip[1], 2 * t, v),
+            "knee": (knee[0] - hip[1], knee[1] - hip[0], t, 2 * v)}
 
 
 def _joint(name: str, kind: str, parent: str, child: str, xyz: Iterable[float], rpy: Iterable[float],
@@ -116,20 +145,36 @@ def _joint(name: str, kind: str, parent: str, child: str, xyz: Iterable[float], 
             f'    <origin xyz="{_xyz(xyz)}" rpy="{_xyz(rpy)}"/>{extra}\n  </joint>\n')
 
 
-def generate(robot: Robot, segment_mass: float | None = None, source: str = "config/robot.yaml") -> str:
-    """URDF text. segment_mass defaults to the description's sim_segment_mass (0: massless legs)."""
-    seg = robot.sim_segment_mass if segment_mass is None else segment_mass
+def segment_mass_of(robot: Robot, segment_mass: float | None = None) -> float:
+    """The URDF's mass per leg segment: given, else the description's sim_segment_mass, else
+    (that is 0) the simulator's SEGMENT_MASS."""
+    if segment_mass is not None:
+        return segment_mass
+    return robot.sim_segment_mass if robot.sim_segment_mass > 0.0 else SEGMENT_MASS
+
+
+def generate(robot: Robot, segment_mass: float | None = None, source: str = "config/robot.yaml and config/bridge.yaml",
+             position_limits=None) -> str:
+    """URDF text. segment_mass: kg on each shoulder link, thigh and shank (segment_mass_of:
+    default the simulator's; 0 gives the analysis model's massless legs, which MuJoCo cannot
+    load). position_limits: default config/bridge.yaml's (urdf_limits)."""
+    seg = segment_mass_of(robot, segment_mass)
     off = robot.zero_offset
     vis = robot.visual
     r_seg, r_foot = vis["segment_radius"], vis["foot_radius"]
     base = robot.frames["base"]
-    lim = (f'<limit lower="-3.14159265" upper="3.14159265" effort="{_f(robot.joint_max_torque)}" '
-           f'velocity="{_f(robot.motor_max_velocity)}"/>')
+    lim = {j: f'<limit lower="{_f(lo)}" upper="{_f(hi)}" effort="{_f(effort)}" velocity="{_f(vel)}"/>'
+           for j, (lo, hi, effort, vel) in urdf_limits(robot, position_limits).items()}
     out = ['<?xml version="1.0"?>\n',
            f"<!-- Generated from {source} by `python -m ebert_control.model.urdf`: do not edit.\n"
            "     Joint angles are anatomical (the knee is the shank relative to the thigh); the robot's\n"
-           "     coordinates measure the shank relative to the trunk: knee_urdf = q_knee - q_hip. -->\n",
+           "     coordinates measure the shank relative to the trunk: knee_urdf = q_knee - q_hip.\n"
+           "     Limits: the bridge's position limits, the joint torque and motor velocity limits, in those\n"
+           f"     coordinates. Leg segments: {_f(seg)} kg each, as the simulator's MuJoCo model. -->\n",
            f'<robot name="{robot.name}">\n',
+           # MuJoCo's URDF import: take the inertials as written (a massless link, a foot, would
+           # otherwise get a mass from its geometry's volume) and draw the collision geometry only
+           '  <mujoco><compiler inertiafromgeom="false" discardvisual="true" angle="radian"/></mujoco>\n',
            '  <material name="trunk"><color rgba="0.25 0.35 0.55 1"/></material>\n',
            '  <material name="leg"><color rgba="0.75 0.75 0.75 1"/></material>\n',
            '  <material name="foot"><color rgba="0.1 0.1 0.1 1"/></material>\n',
@@ -146,14 +191,15 @@ def generate(robot: Robot, segment_mass: float | None = None, source: str = "con
     for leg, geo in zip(LEGS, robot.legs, strict=True):
         out += [
             _joint(f"{leg}_shoulder", "revolute", base, f"{leg}_shoulder_link", geo.shoulder,
-                   (geo.side * off[0], 0, 0), (geo.side, 0, 0), lim),
-            _link(f"{leg}_shoulder_link", "", cylinder(robot.hip_offset), (0, 0, -robot.hip_offset / 2), "leg"),
+                   (geo.side * off[0], 0, 0), (geo.side, 0, 0), lim["shoulder"]),
+            _link(f"{leg}_shoulder_link", _segment_inertial(seg, 0.0), cylinder(robot.hip_offset),
+                  (0, 0, -robot.hip_offset / 2), "leg"),
             _joint(f"{leg}_hip", "revolute", f"{leg}_shoulder_link", f"{leg}_thigh", (0, 0, -robot.hip_offset),
-                   (0, off[1], 0), (0, 1, 0), lim),
+                   (0, off[1], 0), (0, 1, 0), lim["hip"]),
             _link(f"{leg}_thigh", _segment_inertial(seg, robot.thigh), cylinder(robot.thigh),
                   (0, 0, -robot.thigh / 2), "leg"),
             _joint(f"{leg}_knee", "revolute", f"{leg}_thigh", f"{leg}_shank", (0, 0, -robot.thigh),
-                   (0, off[2] - off[1], 0), (0, 1, 0), lim),
+                   (0, off[2] - off[1], 0), (0, 1, 0), lim["knee"]),
             _link(f"{leg}_shank", _segment_inertial(seg, robot.shank), cylinder(robot.shank),
                   (0, 0, -robot.shank / 2), "leg"),
             _joint(f"{leg}_foot_fixed", "fixed", f"{leg}_shank", f"{leg}_foot", (0, 0, -robot.shank), (0, 0, 0)),
@@ -164,12 +210,12 @@ def generate(robot: Robot, segment_mass: float | None = None, source: str = "con
 
 
 # ---- checking a URDF against the description ---------------------------------------------
-def verify(text: str, robot: Robot, samples: int = 20, seed: int = 0) -> list[str]:
+def verify(text: str, robot: Robot, samples: int = 20, seed: int = 0, segment_mass: float | None = None) -> list[str]:
     """What in URDF `text` disagrees with the description (empty: nothing). Checked: the
     tree (root base_link without inertia, imu_link, the 12 joints by name, type and axis),
     the feet by forward kinematics against the closed form at `samples` random joint
-    configurations (to 1e-9 m), the trunk's mass and COM, imu_link's pose, and the segment
-    and foot sizes."""
+    configurations (to 1e-9 m), the total mass (trunk and 12 segments of segment_mass_of),
+    the COM of massless legs, imu_link's pose, and the segment and foot sizes."""
     import pinocchio as pin
 
     from .kinematics import leg_fk
@@ -236,10 +282,11 @@ def verify(text: str, robot: Robot, samples: int = 20, seed: int = 0) -> list[st
     if worst > 1e-9:
         problems.append(f"feet by forward kinematics differ from the description's kinematics by up to {worst:.3g} m")
     mass = pin.computeTotalMass(model)
-    want_mass = robot.trunk_mass + 8 * robot.sim_segment_mass
+    seg = segment_mass_of(robot, segment_mass)
+    want_mass = robot.trunk_mass + 3 * len(LEGS) * seg
     if abs(mass - want_mass) > 1e-9:
-        problems.append(f"total mass {mass:.6g} kg, the description says {want_mass:.6g} kg")
-    if robot.sim_segment_mass == 0.0:
+        problems.append(f"total mass {mass:.6g} kg, the description with {seg:g} kg segments says {want_mass:.6g} kg")
+    if seg == 0.0:
         pin.centerOfMass(model, data, pin.neutral(model))
         if np.abs(data.com[0] - robot.trunk_com).max() > 1e-9:
             problems.append(f"COM {data.com[0]}, the description says {robot.trunk_com}")
@@ -257,11 +304,13 @@ def _attribute(element: ET.Element, path: str, name: str) -> str | None:
 
 
 # ---- Pinocchio ------------------------------------------------------------------------------
-def pinocchio_model(robot: Robot, floating: bool = True) -> tuple[pin.Model, pin.Data]:
-    """(model, data) of Pinocchio built from the generated URDF; free-flyer base if floating."""
+def pinocchio_model(robot: Robot, floating: bool = True, segment_mass: float = 0.0) -> tuple[pin.Model, pin.Data]:
+    """(model, data) of Pinocchio built from the generated URDF; free-flyer base if floating.
+    segment_mass 0 (default): the analysis model's massless legs (model/conservative.py);
+    None: the published URDF's (segment_mass_of)."""
     import pinocchio as pin
 
-    text = generate(robot)
+    text = generate(robot, segment_mass)
     model = pin.buildModelFromXML(text, pin.JointModelFreeFlyer()) if floating else pin.buildModelFromXML(text)
     return model, model.createData()
 

@@ -1,8 +1,11 @@
 <?xml version="1.0"?>
-<!-- Generated from config/robot.yaml by `python -m ebert_control.model.urdf`: do not edit.
+<!-- Generated from config/robot.yaml and config/bridge.yaml by `python -m ebert_control.model.urdf`: do not edit.
      Joint angles are anatomical (the knee is the shank relative to the thigh); the robot's
-     coordinates measure the shank relative to the trunk: knee_urdf = q_knee - q_hip. -->
+     coordinates measure the shank relative to the trunk: knee_urdf = q_knee - q_hip.
+     Limits: the bridge's position limits, the joint torque and motor velocity limits, in those
+     coordinates. Leg segments: 0.02 kg each, as the simulator's MuJoCo model. -->
 <robot name="ebert">
+  <mujoco><compiler inertiafromgeom="false" discardvisual="true" angle="radian"/></mujoco>
   <material name="trunk"><color rgba="0.25 0.35 0.55 1"/></material>
   <material name="leg"><color rgba="0.75 0.75 0.75 1"/></material>
   <material name="foot"><color rgba="0.1 0.1 0.1 1"/></material>
@@ -39,9 +42,14 @@
     <child link="fr_shoulder_link"/>
     <origin xyz="0.165 -0.09 -0.02" rpy="0 0 0"/>
     <axis xyz="1.0 0 0"/>
-    <limit lower="-3.14159265" upper="3.14159265" effort="5.0" velocity="12.0"/>
+    <limit lower="-0.5" upper="0.5" effort="5.0" velocity="12.0"/>
   </joint>
   <link name="fr_shoulder_link">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="0.02"/>
+      <inertia ixx="1e-06" ixy="0" ixz="0" iyy="1e-06" iyz="0" izz="1e-06"/>
+    </inertial>
     <visual>
       <origin xyz="0 0 -0.015" rpy="0 0 0"/>
       <geometry><cylinder radius="0.012" length="0.03"/></geometry>
@@ -57,9 +65,14 @@
     <child link="fr_thigh"/>
     <origin xyz="0 0 -0.03" rpy="0 0.43546442543564157 0"/>
     <axis xyz="0 1.0 0"/>
-    <limit lower="-3.14159265" upper="3.14159265" effort="5.0" velocity="12.0"/>
+    <limit lower="-0.6" upper="1.4" effort="10.0" velocity="12.0"/>
   </joint>
   <link name="fr_thigh">
+    <inertial>
+      <origin xyz="0 0 -0.06" rpy="0 0 0"/>
+      <mass value="0.02"/>
+      <inertia ixx="2.3999999999999997e-05" ixy="0" ixz="0" iyy="2.3999999999999997e-05" iyz="0" izz="1e-07"/>
+    </inertial>
     <visual>
       <origin xyz="0 0 -0.06" rpy="0 0 0"/>
       <geometry><cylinder radius="0.012" length="0.12"/></geometry>
@@ -75,9 +88,14 @@
     <child link="fr_shank"/>
     <origin xyz="0 0 -0.12" rpy="0 -0.8709288508712831 0"/>
     <axis xyz="0 1.0 0"/>
-    <limit lower="-3.14159265" upper="3.14159265" effort="5.0" velocity="12.0"/>
+    <limit lower="-2.8" upper="1.2" effort="5.0" velocity="24.0"/>
   </joint>
   <link name="fr_shank">
+    <inertial>
+      <origin xyz="0 0 -0.06" rpy="0 0 0"/>
+      <mass value="0.02"/>
+      <inertia ixx="2.3999999999999997e-05" ixy="0" ixz="0" iyy="2.3999999999999997e-05" iyz="0" izz="1e-07"/>
+    </inertial>
     <visual>
       <origin xyz="0 0 -0.06" rpy="0 0 0"/>
       <geometry><cylinder radius="0.012" length="0.12"/></geometry>
@@ -109,9 +127,14 @@
     <child link="fl_shoulder_link"/>
     <origin xyz="0.165 0.09 -0.02" rpy="0 0 0"/>
     <axis xyz="-1.0 0 0"/>
-    <limit lower="-3.14159265" upper="3.14159265" effort="5.0" velocity="12.0"/>
+    <limit lower="-0.5" upper="0.5" effort="5.0" velocity="12.0"/>
   </joint>
   <link name="fl_shoulder_link">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="0.02"/>
+      <inertia ixx="1e-06" ixy="0" ixz="0" iyy="1e-06" iyz="0" izz="1e-06"/>
+    </inertial>
     <visual>
       <origin xyz="0 0 -0.015" rpy="0 0 0"/>
       <geometry><cylinder radius="0.012" length="0.03"/></geometry>
@@ -127,9 +150,14 @@
     <child link="fl_thigh"/>
     <origin xyz="0 0 -0.03" rpy="0 0.43546442543564157 0"/>
     <axis xyz="0 1.0 0"/>
-    <limit lower="-3.14159265" upper="3.14159265" effort="5.0" velocity="12.0"/>
+    <limit lower="-0.6" upper="1.4" effort="10.0" velocity="12.0"/>
   </joint>
   <link name="fl_thigh">
+    <inertial>
+      <origin xyz="0 0 -0.06" rpy="0 0 0"/>
+      <mass value="0.02"/>
+      <inertia ixx="2.3999999999999997e-05" ixy="0" ixz="0" iyy="2.3999999999999997e-05" iyz="0" izz="1e-07"/>
+    </inertial>
     <visual>
       <origin xyz="0 0 -0.06" rpy="0 0 0"/>
       <geometry><cylinder radius="0.012" length="0.12"/></geometry>
@@ -145,9 +173,14 @@
     <child link="fl_shank"/>
     <origin xyz="0 0 -0.12" rpy="0 -0.8709288508712831 0"/>
     <axis xyz="0 1.0 0"/>
-    <limit lower="-3.14159265" upper="3.14159265" effort="5.0" velocity="12.0"/>
+    <limit lower="-2.8" upper="1.2" effort="5.0" velocity="24.0"/>
   </joint>
   <link name="fl_shank">
+    <inertial>
+      <origin xyz="0 0 -0.06" rpy="0 0 0"/>
+      <mass value="0.02"/>
+      <inertia ixx="2.3999999999999997e-05" ixy="0" ixz="0" iyy="2.3999999999999997e-05" iyz="0" izz="1e-07"/>
+    </inertial>
     <visual>
       <origin xyz="0 0 -0.06" rpy="0 0 0"/>
       <geometry><cylinder radius="0.012" length="0.12"/></geometry>
@@ -179,9 +212,14 @@
     <child link="hr_shoulder_link"/>
     <origin xyz="-0.165 -0.09 -0.02" rpy="0 0 0"/>
     <axis xyz="1.0 0 0"/>
-    <limit lower="-3.14159265" upper="3.14159265" effort="5.0" velocity="12.0"/>
+    <limit lower="-0.5" upper="0.5" effort="5.0" velocity="12.0"/>
   </joint>
   <link name="hr_shoulder_link">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="0.02"/>
+      <inertia ixx="1e-06" ixy="0" ixz="0" iyy="1e-06" iyz="0" izz="1e-06"/>
+    </inertial>
     <visual>
       <origin xyz="0 0 -0.015" rpy="0 0 0"/>
       <geometry><cylinder radius="0.012" length="0.03"/></geometry>
@@ -197,9 +235,14 @@
     <child link="hr_thigh"/>
     <origin xyz="0 0 -0.03" rpy="0 0.43546442543564157 0"/>
     <axis xyz="0 1.0 0"/>
-    <limit lower="-3.14159265" upper="3.14159265" effort="5.0" velocity="12.0"/>
+    <limit lower="-0.6" upper="1.4" effort="10.0" velocity="12.0"/>
   </joint>
   <link name="hr_thigh">
+    <inertial>
+      <origin xyz="0 0 -0.06" rpy="0 0 0"/>
+      <mass value="0.02"/>
+      <inertia ixx="2.3999999999999997e-05" ixy="0" ixz="0" iyy="2.3999999999999997e-05" iyz="0" izz="1e-07"/>
+    </inertial>
     <visual>
       <origin xyz="0 0 -0.06" rpy="0 0 0"/>
       <geometry><cylinder radius="0.012" length="0.12"/></geometry>
@@ -215,9 +258,14 @@
     <child link="hr_shank"/>
     <origin xyz="0 0 -0.12" rpy="0 -0.8709288508712831 0"/>
     <axis xyz="0 1.0 0"/>
-    <limit lower="-3.14159265" upper="3.14159265" effort="5.0" velocity="12.0"/>
+    <limit lower="-2.8" upper="1.2" effort="5.0" velocity="24.0"/>
   </joint>
   <link name="hr_shank">
+    <inertial>
+      <origin xyz="0 0 -0.06" rpy="0 0 0"/>
+      <mass value="0.02"/>
+      <inertia ixx="2.3999999999999997e-05" ixy="0" ixz="0" iyy="2.3999999999999997e-05" iyz="0" izz="1e-07"/>
+    </inertial>
     <visual>
       <origin xyz="0 0 -0.06" rpy="0 0 0"/>
       <geometry><cylinder radius="0.012" length="0.12"/></geometry>
@@ -249,9 +297,14 @@
     <child link="hl_shoulder_link"/>
     <origin xyz="-0.165 0.09 -0.02" rpy="0 0 0"/>
     <axis xyz="-1.0 0 0"/>
-    <limit lower="-3.14159265" upper="3.14159265" effort="5.0" velocity="12.0"/>
+    <limit lower="-0.5" upper="0.5" effort="5.0" velocity="12.0"/>
   </joint>
   <link name="hl_shoulder_link">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="0.02"/>
+      <inertia ixx="1e-06" ixy="0" ixz="0" iyy="1e-06" iyz="0" izz="1e-06"/>
+    </inertial>
     <visual>
       <origin xyz="0 0 -0.015" rpy="0 0 0"/>
       <geometry><cylinder radius="0.012" length="0.03"/></geometry>
@@ -267,9 +320,14 @@
     <child link="hl_thigh"/>
     <origin xyz="0 0 -0.03" rpy="0 0.43546442543564157 0"/>
     <axis xyz="0 1.0 0"/>
-    <limit lower="-3.14159265" upper="3.14159265" effort="5.0" velocity="12.0"/>
+    <limit lower="-0.6" upper="1.4" effort="10.0" velocity="12.0"/>
   </joint>
   <link name="hl_thigh">
+    <inertial>
+      <origin xyz="0 0 -0.06" rpy="0 0 0"/>
+      <mass value="0.02"/>
+      <inertia ixx="2.3999999999999997e-05" ixy="0" ixz="0" iyy="2.3999999999999997e-05" iyz="0" izz="1e-07"/>
+    </inertial>
     <visual>
       <origin xyz="0 0 -0.06" rpy="0 0 0"/>
       <geometry><cylinder radius="0.012" length="0.12"/></geometry>
@@ -285,9 +343,14 @@
     <child link="hl_shank"/>
     <origin xyz="0 0 -0.12" rpy="0 -0.8709288508712831 0"/>
     <axis xyz="0 1.0 0"/>
-    <limit lower="-3.14159265" upper="3.14159265" effort="5.0" velocity="12.0"/>
+    <limit lower="-2.8" upper="1.2" effort="5.0" velocity="24.0"/>
   </joint>
   <link name="hl_shank">
+    <inertial>
+      <origin xyz="0 0 -0.06" rpy="0 0 0"/>
+      <mass value="0.02"/>
+      <inertia ixx="2.3999999999999997e-05" ixy="0" ixz="0" iyy="2.3999999999999997e-05" iyz="0" izz="1e-07"/>
+    </inertial>
     <visual>
       <origin xyz="0 0 -0.06" rpy="0 0 0"/>
       <geometry><cylinder radius="0.012" length="0.12"/></geometry>
