@@ -33,7 +33,7 @@ import sys
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -118,7 +118,7 @@ def _segment_inertial(mass: float, length: float) -> str:
     return _inertial(mass, (0.0, 0.0, -length / 2), (i, i, 1e-7))
 
 
-def urdf_limits(robot: Robot, position_limits=None) -> dict[str, tuple[float, float, float, float]]:
+def urdf_limits(robot: Robot, position_limits: Any = None) -> dict[str, tuple[float, float, float, float]]:
     """{shoulder, hip, knee}: (lower, upper, effort, velocity) of the URDF's anatomical joints.
 
     Positions: the bridge's position limits (config/bridge.yaml safety.position_limits, robot
@@ -154,7 +154,7 @@ def segment_mass_of(robot: Robot, segment_mass: float | None = None) -> float:
 
 
 def generate(robot: Robot, segment_mass: float | None = None, source: str = "config/robot.yaml and config/bridge.yaml",
-             position_limits=None) -> str:
+             position_limits: Any = None) -> str:
     """URDF text. segment_mass: kg on each shoulder link, thigh and shank (segment_mass_of:
     default the simulator's; 0 gives the analysis model's massless legs, which MuJoCo cannot
     load). position_limits: default config/bridge.yaml's (urdf_limits)."""
@@ -282,11 +282,12 @@ def verify(text: str, robot: Robot, samples: int = 20, seed: int = 0, segment_ma
     if worst > 1e-9:
         problems.append(f"feet by forward kinematics differ from the description's kinematics by up to {worst:.3g} m")
     mass = pin.computeTotalMass(model)
-    seg = segment_mass_of(robot, segment_mass)
-    want_mass = robot.trunk_mass + 3 * len(LEGS) * seg
+    seg_mass = segment_mass_of(robot, segment_mass)
+    want_mass = robot.trunk_mass + 3 * len(LEGS) * seg_mass
     if abs(mass - want_mass) > 1e-9:
-        problems.append(f"total mass {mass:.6g} kg, the description with {seg:g} kg segments says {want_mass:.6g} kg")
-    if seg == 0.0:
+        problems.append(f"total mass {mass:.6g} kg, the description with {seg_mass:g} kg segments says "
+                        f"{want_mass:.6g} kg")
+    if seg_mass == 0.0:
         pin.centerOfMass(model, data, pin.neutral(model))
         if np.abs(data.com[0] - robot.trunk_com).max() > 1e-9:
             problems.append(f"COM {data.com[0]}, the description says {robot.trunk_com}")
