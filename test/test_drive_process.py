@@ -162,3 +162,45 @@ def test_the_pty_wire_carries_a_cycle_of_frames_in_both_directions(robot, proces
         assert all(s is State.SWITCH_ON_DISABLED for s in m.states())
     finally:
         lb.close()
+
+
+def test_the_emulated_drives_step_once_per_sync_round_whatever_order_the_buses_come_in(robot):
+    """A process of its own sees the buses' SYNCs one at a time: the physics (and the board's
+    sample) steps once the round has every bus's SYNC, not once per SYNC; a bus that falls
+    silent does not stop the others (its next SYNC ends the round so far)."""
+    import uuid
+
+    import can
+
+    from ebert_control.drives.canopen import SYNC, assign_nodes
+    from ebert_emulation.drives.emulator import CanDriveEmulator
+    from ebert_emulation.drives.loopback_bus import LoopbackBus
+    from ebert_emulation.plants import make_plant
+
+    cfg = config.load("bridge").can
+    tag = uuid.uuid4().hex[:8]
+    channels = [f"{b.channel}-{tag}" for b in cfg.buses]
+    master = [LoopbackBus(channel=c) for c in channels]
+    drives = [LoopbackBus(channel=c) for c in channels]
+    try:
+        emulator = CanDriveEmulator(drives, assign_nodes(cfg.buses, cfg.node_id_base), robot,
+                                    make_plant("rigid", robot), robot.theta0("standing"))
+        sync = can.Message(arbitration_id=SYNC, is_extended_id=False, data=b"")
+        for _ in range(3):                               # each bus's SYNC in a poll of its own
+            for bus in master:
+                bus.send(sync)
+                emulator.poll()
+        assert emulator.cycles == 3
+        for bus in master:                               # all four in one poll (the in-process fake)
+            bus.send(sync)
+        emulator.poll()
+        assert emulator.cycles == 4
+        for _ in range(2):                               # bus 2 silent: the others still step, once a round
+            for b, bus in enumerate(master):
+                if b != 2:
+                    bus.send(sync)
+                    emulator.poll()
+        assert emulator.cycles == 5                      # the second round's first SYNC ended the first
+    finally:
+        for bus in master + drives:
+            bus.shutdown()

@@ -348,6 +348,11 @@ class CanDriveEmulator:
         self.cycles = 0
         self.t_us = 0
         self._rx_map = None                           # per bus: RPDO COB-ID -> (drive, PDO)
+        # a SYNC round: the buses whose SYNC came since the physics last stepped; the physics
+        # steps once the round has every bus with drives on it (a process of its own sees the
+        # buses' SYNCs one by one, and stepping on each would run the plant up to 4x fast)
+        self._round: set = set()
+        self._round_of = frozenset(d.bus for d in self.drives)
         for d in self.drives:
             d.feedback = self._feedback_of(d)
             d.on_compile = self._stale_rx_map
@@ -427,7 +432,7 @@ class CanDriveEmulator:
 
     # ---- frame handling -----------------------------------------------------------------------
     def poll(self) -> None:
-        synced = set()
+        synced = self._round
         rx_map = self._rx_map or self._rx()
         counts = pdo.COUNTS_PER_RAD
         for b, bus in enumerate(self.buses):
@@ -445,11 +450,16 @@ class CanDriveEmulator:
                             self._rpdo(d, p, msg.data)
                         continue
                 if self._handle(b, msg):
+                    if b in synced:              # its next SYNC before the round was whole: a bus
+                        self._step()             # is silent; the round so far steps, a new one begins
+                        self._sync_tpdos(synced, self.clock())
+                        synced.clear()
                     synced.add(b)
         now = self.clock()
-        if synced:
+        if synced >= self._round_of:
             self._step()
             self._sync_tpdos(synced, now)
+            synced.clear()
         for d in self.drives:
             if d.silent:
                 continue
