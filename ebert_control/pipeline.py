@@ -15,10 +15,11 @@ so a sample gives the same numbers on either path (test/test_pipeline.py):
 | limit | bridge/safety.py `CommandLimiter.apply` | hardware_bridge |
 | write | the motor command (simulator: the actuators' controls) | hardware_bridge |
 
-Per cycle the estimate and project stages allocate no array: torques go into SeaTorques'
-own array, and what has three, four or six values (quaternion, rates, twist) is Python
-floats. What a node adds around its stage (stamps against its clock, staleness, values that
-are not finite, the wire format) stays in the node.
+Per cycle the estimate and project stages compute in Python floats: torques are a list of
+12 (SeaTorques), and what has three, four or six values (quaternion, rates, twist) is
+scalars; a numpy call on a dozen values costs as much as the arithmetic. What a node adds
+around its stage (stamps against its clock, staleness, values that are not finite, the wire
+format) stays in the node.
 """
 from __future__ import annotations
 

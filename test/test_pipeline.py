@@ -63,7 +63,7 @@ def test_the_simulator_loop_is_the_cycle_of_stages(robot):
 
 
 def test_the_stages_allocate_no_array_a_cycle(robot):
-    """SeaTorques writes into its own array; project takes the twist as floats."""
+    """SeaTorques computes in floats (a list, kept as `tau`); project takes the twist as floats."""
     from ebert_control.estimation.projection import projector_from_modes
     from ebert_control.estimation.sea import SeaTorques, joint_torques
 
@@ -71,13 +71,15 @@ def test_the_stages_allocate_no_array_a_cycle(robot):
     rng = np.random.default_rng(5)
     theta, q = rng.normal(size=12), rng.normal(size=12)
     tau = sea.update(theta, q)
-    assert tau is sea.tau and sea.update(q, theta) is tau
+    assert tau is sea.tau and isinstance(tau, list) and all(type(v) is float for v in tau)
+    np.testing.assert_allclose(tau, joint_torques(robot.leg_stiffness(), theta, q), rtol=0, atol=1e-12)
+    tau = sea.update(q.tolist(), tuple(theta.tolist()))                  # any sequences of floats
     np.testing.assert_allclose(tau, joint_torques(robot.leg_stiffness(), q, theta), rtol=0, atol=1e-12)
     proj = projector_from_modes(config.load("modes"), "standing", 3, robot)
     twist = rng.normal(size=6)
     tau_z, xd_b = project(proj, tau, twist.tolist())
     assert isinstance(tau_z, float) and isinstance(xd_b, float)
-    assert tau_z == pytest.approx(float(proj.w_unit @ (tau - proj.tau_eq)), abs=1e-12)
+    assert tau_z == pytest.approx(float(proj.w_unit @ (np.array(tau) - proj.tau_eq)), abs=1e-12)
     assert xd_b == pytest.approx(float(proj.direction @ twist), abs=1e-12)
     assert stance([0.0, 0.0, 0.0, 0.0]) is None and stance([1.0, 0.0, 0.0, 1.0]) == (False, True, True, False)
 

@@ -158,7 +158,7 @@ def test_encoded_bytes_read_back_with_rosbags(name):
 @pytest.mark.parametrize("name", list(_codecs()))
 def test_an_in_process_sample_decodes_to_what_its_bytes_decode_to(name):
     """codec.local(*v) is decode(encode(*v)) without CDR: the same values (scalars as the
-    publisher gave them), arrays read-only copies, bytes made once on demand; a codec of
+    publisher gave them), arrays as tuples (copies), bytes made once on demand; a codec of
     another layout takes it through the bytes."""
     codec, values = _codecs()[name]
     for _ in range(5):
@@ -171,8 +171,8 @@ def test_an_in_process_sample_decodes_to_what_its_bytes_decode_to(name):
         assert len(got) == len(via_bytes)
         for a, b in zip(got, via_bytes, strict=True):
             np.testing.assert_array_equal(a, b)
-            if isinstance(b, np.ndarray):
-                assert isinstance(a, np.ndarray) and not a.flags.writeable and a.dtype == b.dtype
+            if isinstance(b, tuple):
+                assert isinstance(a, tuple) and all(type(x) is type(y) for x, y in zip(a, b, strict=True)), (a, b)
         if isinstance(v[2], np.ndarray):
             v[2][...] = 99.0                    # the publisher reusing its array does not reach the sample
             assert not np.any(got[2] == 99.0)

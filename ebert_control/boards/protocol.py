@@ -16,6 +16,7 @@ import binascii
 import math
 import struct
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -38,11 +39,14 @@ def crc16(data: bytes) -> int:
 
 @dataclass
 class Sample:
+    """One board sample; decode_sample gives lists of Python floats (the 1 kHz path computes
+    in floats), arrays are accepted wherever a Sample is made by hand."""
+
     seq: int
     t_us: int
-    q: np.ndarray          # rad
-    gyro: np.ndarray       # rad/s
-    accel: np.ndarray      # m/s^2
+    q: Any                 # rad, 12 values
+    gyro: Any              # rad/s, 3 values
+    accel: Any             # m/s^2, 3 values
     flags: int
 
 
@@ -59,10 +63,18 @@ def encode_sample(seq: int, t_us: int, q: ArrayLike, gyro: ArrayLike, accel: Arr
     return SYNC + body + CRC.pack(crc16(body))
 
 
-def decode_sample(seq: int, payload: bytes) -> Sample:
-    v = SAMPLE.unpack(payload)
-    x = np.array(v[1:19], dtype=float) * _UNSCALE
-    return Sample(seq, v[0], x[:12], x[12:15], x[15:18], v[19])
+_Q_RAD, _GYRO, _ACCEL = float(_UNSCALE[0]), float(_UNSCALE[12]), float(_UNSCALE[15])   # as floats
+
+
+def decode_sample(seq: int, payload: bytes, offset: int = 0) -> Sample:
+    """The sample in payload (at offset: SAMPLE.size bytes)."""
+    v = SAMPLE.unpack_from(payload, offset)
+    k, g, a = _Q_RAD, _GYRO, _ACCEL
+    return Sample(seq, v[0], [c * k for c in v[1:13]], [v[13] * g, v[14] * g, v[15] * g],
+                  [v[16] * a, v[17] * a, v[18] * a], v[19])
+
+
+_FRAME = 2 + HEADER.size + SAMPLE.size + CRC.size        # a sample frame's bytes: sync, header, payload, CRC
 
 
 class StreamParser:
@@ -77,6 +89,16 @@ class StreamParser:
         self._last_seq: int | None = None
 
     def feed(self, data: bytes) -> list[Sample]:
+        if not self.buf and len(data) == _FRAME and data[:2] == SYNC:
+            # the usual read: exactly one whole sample frame (one a millisecond), read in place
+            ftype, seq, length = HEADER.unpack_from(data, 2)
+            if ftype == TYPE_SAMPLE and length == SAMPLE.size and \
+                    CRC.unpack_from(data, _FRAME - CRC.size)[0] == crc16(data[2:_FRAME - CRC.size]):
+                if self._last_seq is not None:
+                    self.lost += (seq - self._last_seq - 1) & 0xFFFF
+                self._last_seq = seq
+                self.frames += 1
+                return [decode_sample(seq, data, 2 + HEADER.size)]
         self.buf += data
         out = []
         buf = self.buf

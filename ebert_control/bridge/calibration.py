@@ -52,10 +52,12 @@ class CalibratedBoard:
             raise ValueError(f"link_offset: {self.offset.tolist()} is not finite values per joint")
         if self.bias.shape != (3,) or not np.isfinite(self.bias).all():
             raise ValueError(f"gyro_bias: {self.bias.tolist()} is not 3 finite values")
+        self._offset, self._bias = self.offset.tolist(), self.bias.tolist()      # the 1 kHz path's floats
 
     def poll(self) -> list:
-        return [replace(s, q=np.asarray(s.q, dtype=float) - self.offset,
-                        gyro=np.asarray(s.gyro, dtype=float) - self.bias)
+        offset, bias = self._offset, self._bias
+        return [replace(s, q=[v - o for v, o in zip(s.q, offset, strict=True)],
+                        gyro=[v - b for v, b in zip(s.gyro, bias, strict=True)])
                 for s in self.inner.poll()]
 
     def __getattr__(self, name: str) -> Any:

@@ -48,7 +48,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
@@ -107,16 +107,21 @@ class Counters:
     limiter: dict = field(default_factory=lambda: {"position": 0, "deflection": 0, "velocity": 0})
 
 
+def _floats(a: Any) -> tuple[float, ...]:
+    """A copy of 12 values as a tuple of Python floats (what the 1 kHz streams carry)."""
+    return tuple(a.tolist()) if type(a) is np.ndarray else tuple(a)
+
+
 @dataclass
 class CycleResult:
     state: BridgeState
-    theta: np.ndarray
-    thetad: np.ndarray
-    torque: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    gyro: np.ndarray
-    accel: np.ndarray
+    theta: tuple[float, ...]   # the drives' feedback of this cycle, floats
+    thetad: tuple[float, ...]
+    torque: tuple[float, ...]
+    q: Sequence[float]         # the sensor monitor's latest valid sample (lists of floats, replaced, never
+    qd: Sequence[float]        # changed in place: no copy needed)
+    gyro: Sequence[float]
+    accel: Sequence[float]
     imu_valid: bool
     command: np.ndarray        # what was sent to the drives this cycle
     holding: bool              # the watchdog holds the last safe command
@@ -169,9 +174,9 @@ class Bridge:
         self.counters = Counters()
         self.feedback = Feedback()
         self.names = list(robot.joint_names)
-        self._raw_command: np.ndarray | None = None
+        self._raw_command: list[float] | None = None     # the last accepted command, floats
         self._command_time = 0.0
-        self._output = np.zeros(N_JOINTS)
+        self._output: Any = np.zeros(N_JOINTS)          # the last command out (array or list of floats)
         self._state_since = clock()
         self._reset_cycles = 0                  # > 0: reset_faults in progress
         self._reset_joints: list[int] = []
@@ -212,7 +217,7 @@ class Bridge:
         if reason is not None:
             self.counters.commands_rejected += 1
             return reason
-        self._raw_command = np.array(positions, dtype=float)
+        self._raw_command = positions.tolist() if isinstance(positions, np.ndarray) else list(positions)
         self._command_time = self.clock() if now is None else now
         self.counters.commands_accepted += 1
         return None
@@ -368,7 +373,7 @@ class Bridge:
         return np.array([_QUICK_STOP if s is State.OPERATION_ENABLED or (s is State.QUICK_STOP_ACTIVE and not late)
                          else _DISABLE for s in states], dtype=np.int64)
 
-    def _target(self, now: float) -> tuple[np.ndarray, bool]:
+    def _target(self, now: float) -> tuple[Any, bool]:
         if self.state is BridgeState.ACTIVE:
             age = now - self._command_time
             if age > self.disable_timeout:
@@ -377,7 +382,7 @@ class Bridge:
             if self._raw_command is None or age > self.command_timeout or not self.sensors.link_valid:
                 self.counters.watchdog_holds += 1
                 return self._output, True
-            out, flags = self.limiter.limit(self._raw_command, self._output, self.sensors.q)
+            out, flags = self.limiter.limit_values(self._raw_command, self._output, self.sensors.q)
             for k in flags:
                 self.counters.limiter[k] += 1
             return out, False
@@ -459,9 +464,9 @@ class Bridge:
 
     def _result(self, target: np.ndarray, holding: bool) -> CycleResult:
         fb, sn = self.feedback, self.sensors
-        return CycleResult(self.state, fb.theta.copy(), fb.thetad.copy(), fb.torque.copy(), sn.q.copy(),
-                           sn.qd.copy(), sn.gyro.copy(), sn.accel.copy(), sn.imu_valid,
-                           np.array(target, dtype=float), holding, sn.board_t_us, sn.link_valid)
+        return CycleResult(self.state, _floats(fb.theta), _floats(fb.thetad), _floats(fb.torque), sn.q, sn.qd,
+                           sn.gyro, sn.accel, sn.imu_valid, np.array(target, dtype=float), holding, sn.board_t_us,
+                           sn.link_valid)
 
     def _cycle(self) -> CycleResult:
         now = self.clock()
@@ -494,7 +499,7 @@ class Bridge:
         if self.state in (BridgeState.ACTIVE, BridgeState.ENABLING) and State.FAULT in states:
             faulted = [j for j, s in enumerate(states) if s is State.FAULT]
             self._safe_state(f"drive fault: {self._describe(faulted, show_error=True)}")
-        if self.state is BridgeState.ACTIVE and any(s is not State.OPERATION_ENABLED for s in states):
+        if self.state is BridgeState.ACTIVE and states.count(State.OPERATION_ENABLED) != len(states):
             out = [j for j, s in enumerate(states) if s is not State.OPERATION_ENABLED]
             self._safe_state(f"{DROP_OUT}: {self._describe(out)}")
         self._read_board(now)

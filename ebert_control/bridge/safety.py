@@ -31,7 +31,7 @@ Malformed commands never get in (validate_command).
 """
 from __future__ import annotations
 
-from math import isfinite
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -45,6 +45,13 @@ TORQUE_TOLERANCE = 1e-9       # N m: a previous command this close to the limit 
 
 def validate_command(positions: object, n: int = N_JOINTS) -> str | None:
     """Reason a command is refused, or None when it is usable."""
+    if type(positions) in (tuple, list) and len(positions) == n:      # type: ignore[arg-type]
+        try:
+            total = sum(positions)                                     # type: ignore[call-overload]
+            if total - total == 0:                # every value finite (a NaN or inf makes the sum so)
+                return None
+        except TypeError:
+            pass                                  # the reason below
     try:
         values = np.asarray(positions, dtype=float)
     except (TypeError, ValueError):
@@ -115,6 +122,12 @@ class CommandLimiter:
         self.lower, self.upper = lower, upper
         self.k_leg = robot.leg_stiffness()
         self.k_leg_inv = np.linalg.inv(self.k_leg)
+        k = self.k_leg
+        if k[0, 1] or k[0, 2] or k[1, 0] or k[2, 0]:
+            raise ValueError("leg stiffness: the shoulder must be decoupled from hip and knee")
+        # the fast path's Python floats: shoulder, then the hip-knee block
+        self._k = (float(k[0, 0]), float(k[1, 1]), float(k[1, 2]), float(k[2, 1]), float(k[2, 2]))
+        self._lower, self._upper = lower.tolist(), upper.tolist()
         self.k_full = np.kron(np.eye(4), self.k_leg)
         self.deflection_limit = float(deflection_limit)
         self.dt = dt
@@ -135,40 +148,59 @@ class CommandLimiter:
 
     def apply(self, target: np.ndarray, previous: np.ndarray, q: np.ndarray) -> np.ndarray:
         """This cycle's command (no flags): the simulator's loop calls this every cycle."""
-        return self._apply(target, previous, q)[0]
-
-    def _apply(self, target: np.ndarray, previous: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
-        """(command, g: the target clipped to the position limits, whether the full step was safe).
-
-        The usual cycle, where the full velocity-limited step keeps every torque within the
-        limit, costs a handful of numpy calls (torque is affine in the step, so the step is
-        safe when both its ends are: the previous command's end is checked by the kernel
-        only when the full step is not). Anything else goes through limit_kernel."""
-        g = np.minimum(np.maximum(target, self.lower), self.upper)
-        s = self.step
-        out = np.minimum(np.maximum(g, previous - s), previous + s)
-        tl = self.k_full.dot(out - q).tolist()           # two Python reductions beat two numpy ones here
-        lim = self.deflection_limit
-        if max(tl) <= lim and min(tl) >= -lim and isfinite(sum(tl)):   # (max/min skip a NaN)
-            return out, g, True
-        out = limit_kernel(target, previous, q, self.lower, self.upper, s, self.k_leg, self.k_leg_inv, lim)[0]
-        return out, g, False
+        return np.array(self.limit_values(target, previous, q)[0], dtype=float)
 
     def limit(self, target: np.ndarray, previous: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, dict]:
-        """Safe output for this cycle and which limits acted (joint index lists)."""
-        out, g, full_step = self._apply(target, previous, q)
+        """Safe output for this cycle (an array) and which limits acted (joint index lists)."""
+        out, flags = self.limit_values(target, previous, q)
+        return np.array(out, dtype=float), flags
+
+    def limit_values(self, target: Sequence[float] | np.ndarray, previous: Sequence[float] | np.ndarray,
+                     q: Sequence[float] | np.ndarray) -> tuple[list[float], dict]:
+        """limit() on sequences of 12 floats (lists, tuples or arrays), the output a list: the
+        bridge's call every cycle.
+
+        The usual cycle, where the full velocity-limited step keeps every torque within the
+        limit, is one pass over the joints in Python floats (torque is affine in the step, so
+        the step is safe when both its ends are: the previous command's end is checked by the
+        kernel only when the full step is not); a 12-element numpy call costs as much as a
+        pass. Anything else goes through limit_kernel."""
+        if type(target) is not list:
+            target = target.tolist() if isinstance(target, np.ndarray) else list(target)
+        if type(previous) is not list:
+            previous = previous.tolist() if isinstance(previous, np.ndarray) else list(previous)
+        if type(q) is not list:
+            q = q.tolist() if isinstance(q, np.ndarray) else list(q)
+        s = self.step
+        g = [lo if t < lo else hi if t > hi else t for t, lo, hi in zip(target, self._lower, self._upper, strict=True)]
+        # clip(g, p - s, p + s), as numpy rounds it
+        out = [p - s if x < p - s else p + s if x > p + s else x for x, p in zip(g, previous, strict=True)]
         flags = {}
-        clipped = g != target
-        if clipped.any():                        # np.array_equal's Python checks cost 2 us
-            flags["position"] = np.nonzero(clipped)[0].tolist()
-        want = np.abs(g - previous)
-        over = want > self.step
-        if over.any():
-            flags["velocity"] = np.nonzero(over)[0].tolist()
-        if not full_step:
-            # (after the full step every joint moved min(want, step): nothing was cut short)
-            moved = np.abs(out - previous)
-            short = moved < np.minimum(want, self.step) - 1e-12
-            if short.any():
-                flags["deflection"] = np.nonzero(np.repeat(short.reshape(4, 3).any(axis=1), 3))[0].tolist()
+        if g != target:                          # (a NaN target differs from itself: flagged)
+            flags["position"] = [j for j, (a, b) in enumerate(zip(g, target, strict=True)) if a != b]
+        if out != g:
+            velocity = [j for j, (x, p) in enumerate(zip(g, previous, strict=True)) if abs(x - p) > s]
+            if velocity:
+                flags["velocity"] = velocity
+        lim = self.deflection_limit
+        ks, k11, k12, k21, k22 = self._k
+        for j in (0, 3, 6, 9):
+            d1, d2 = out[j + 1] - q[j + 1], out[j + 2] - q[j + 2]
+            t0, t1, t2 = ks * (out[j] - q[j]), k11 * d1 + k12 * d2, k21 * d1 + k22 * d2
+            if not (-lim <= t0 <= lim and -lim <= t1 <= lim and -lim <= t2 <= lim):    # (NaN fails too)
+                return self._kernel_path(target, previous, q, flags)
         return out, flags
+
+    def _kernel_path(self, target: list, previous: list, q: list, flags: dict) -> tuple[list[float], dict]:
+        """The full step is over the deflection limit somewhere (or q is not finite): the
+        kernel's step, and the legs whose step it cut short."""
+        t, p = np.array(target), np.array(previous)
+        out = limit_kernel(t, p, np.array(q), self.lower, self.upper, self.step, self.k_leg, self.k_leg_inv,
+                           self.deflection_limit)[0]
+        g = np.minimum(np.maximum(t, self.lower), self.upper)
+        want = np.abs(g - p)
+        moved = np.abs(out - p)
+        short = moved < np.minimum(want, self.step) - 1e-12
+        if short.any():
+            flags["deflection"] = np.nonzero(np.repeat(short.reshape(4, 3).any(axis=1), 3))[0].tolist()
+        return out.tolist(), flags

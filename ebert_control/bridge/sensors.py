@@ -51,10 +51,11 @@ class SensorMonitor:
         self.timeout_cycles = max(1, int(round(sensor_timeout / dt)))
         self.events = events if events is not None else []
         self.counts: Counts = counts if counts is not None else SensorCounts()
-        self.q = np.zeros(n_joints)
-        self.qd = np.zeros(n_joints)
-        self.gyro = np.zeros(3)
-        self.accel = np.zeros(3)
+        # the latest valid sample, lists of floats (q, qd: n_joints; gyro, accel: 3)
+        self.q: list = [0.0] * n_joints
+        self.qd: list = [0.0] * n_joints
+        self.gyro: Sequence[float] = [0.0] * 3
+        self.accel: Sequence[float] = [0.0] * 3
         self.imu_valid = False
         self.link_valid = False
         self.link_finite = True
@@ -87,10 +88,12 @@ class SensorMonitor:
 
     def _take(self, samples: Sequence, now: float) -> None:
         s = samples[-1]
-        q = np.asarray(s.q, dtype=float)
-        finite = bool(np.isfinite(q).all()) if not math.isfinite(float(q.sum())) else True
+        q = s.q.tolist() if isinstance(s.q, np.ndarray) else list(s.q)
+        total = sum(q)
+        finite = total - total == 0.0 or all(map(math.isfinite, q))      # (a sum that overflows)
         link_ok = bool(s.flags & FLAG_LINK_VALID) and finite
-        imu_ok = bool(s.flags & FLAG_IMU_VALID) and math.isfinite(float(s.gyro.sum() + s.accel.sum()))
+        imu = sum(s.gyro) + sum(s.accel)
+        imu_ok = bool(s.flags & FLAG_IMU_VALID) and imu - imu == 0.0
         if link_ok:
             if self.have_sample and self.link_valid:
                 # differentiate over the board's own time stamps: free of the host's scheduling
@@ -102,10 +105,10 @@ class SensorMonitor:
                 else:                                          # no usable board time: the host's
                     dt = max(self.dt, now - self._last_sample_time) if len(samples) == 1 \
                         else self.dt * len(samples)
-                raw = (q - self.q) / dt
-                self.qd = (self.qd + raw) * 0.5               # light low-pass on the hall-sensor difference
+                # light low-pass on the hall-sensor difference
+                self.qd = [(d + (a - b) / dt) * 0.5 for d, a, b in zip(self.qd, q, self.q, strict=True)]
             else:
-                self.qd = np.zeros(len(q))
+                self.qd = [0.0] * len(q)
             self.q = q
             self.board_t_us = s.t_us
             self._last_sample_time = now
@@ -114,7 +117,7 @@ class SensorMonitor:
         else:
             self.counts.invalid_link_samples += 1
         if imu_ok:
-            self.gyro, self.accel = s.gyro, s.accel
+            self.gyro, self.accel = s.gyro, s.accel       # as the board gives them (lists of floats)
             self._last_valid_imu = now
             self._invalid_imu_cycles = 0
         else:

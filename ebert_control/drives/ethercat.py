@@ -90,7 +90,6 @@ CONFIG_PATIENCE = 0.5     # s an unanswered configuration access is repeated
 REGISTER_TIMEOUT_US = 20_000   # per register access during configuration (SOEM's EC_TIMEOUTSAFE)
 _STATE_OF: dict = {}      # statusword -> CiA 402 state, filled as words are seen
 # the process images as packed numpy records (drives/pdo.py's tables)
-_RX_DTYPE = pdo.ECAT_RX_IMAGE.dtype
 _TX_DTYPE = pdo.ECAT_TX_IMAGE.dtype
 
 
@@ -174,8 +173,13 @@ class EtherCatMaster(DriveInterface):
         self._rx_order = np.asarray(self.slave_joints, dtype=np.int64)    # slave position -> joint
         self._in_joint_order = list(self.slave_joints) == list(range(len(self.slave_joints)))
         self._sw_key: bytes | None = None
-        self._out = np.zeros(len(self.slave_joints), dtype=_RX_DTYPE)
-        self._out["mode"] = int(cia402.OperationMode.CSP)
+        self._joint_of = [int(j) for j in self.slave_joints]           # slave position -> joint, ints
+        self._mode = int(cia402.OperationMode.CSP)
+        # the input images, joined into one buffer each cycle, and views of its fields made once
+        n = len(self.slave_joints)
+        self._in_buf = bytearray(n * _TX_DTYPE.itemsize)
+        rec = np.frombuffer(self._in_buf, dtype=_TX_DTYPE)
+        self._in_fields = tuple(rec[name] for name in ("position", "velocity", "torque", "statusword", "error_code"))
         self._config_error: DriveError | None = None      # the first slave's, collected in config_func
         self._link: socket.socket | None = None
         self.configured_watchdog_s: list[float] = []
@@ -462,29 +466,29 @@ class EtherCatMaster(DriveInterface):
         numpy record array; statuswords decoded only when one changed."""
         fb = self._feedback
         raw = b"".join([slave.input for slave in self.master.slaves])
-        if len(raw) != len(self._rx_order) * _TX_DTYPE.itemsize:
-            raise DriveError(f"EtherCAT: input images of {len(raw)} bytes, expected "
-                             f"{len(self._rx_order) * _TX_DTYPE.itemsize}")
-        rec = np.frombuffer(raw, dtype=_TX_DTYPE)
+        if len(raw) != len(self._in_buf):
+            raise DriveError(f"EtherCAT: input images of {len(raw)} bytes, expected {len(self._in_buf)}")
+        self._in_buf[:] = raw
+        position, velocity, torque, statusword, error_code = self._in_fields
         order = self._rx_order
         if self._in_joint_order:                 # slave k drives joint k: no reordering
-            np.multiply(rec["position"], 1.0 / pdo.COUNTS_PER_RAD, out=fb.theta)
-            np.multiply(rec["velocity"], pdo.ETHERCAT_VELOCITY_UNIT, out=fb.thetad)
-            np.multiply(rec["torque"], pdo.RATED_TORQUE / 1000.0, out=fb.torque)
-            fb.statusword[:] = rec["statusword"]
-            fb.error_code[:] = rec["error_code"]
+            np.multiply(position, 1.0 / pdo.COUNTS_PER_RAD, out=fb.theta)
+            np.multiply(velocity, pdo.ETHERCAT_VELOCITY_UNIT, out=fb.thetad)
+            np.multiply(torque, pdo.RATED_TORQUE / 1000.0, out=fb.torque)
+            fb.statusword[:] = statusword
+            fb.error_code[:] = error_code
         else:
-            fb.theta[order] = rec["position"] * (1.0 / pdo.COUNTS_PER_RAD)
-            fb.thetad[order] = rec["velocity"] * pdo.ETHERCAT_VELOCITY_UNIT
-            fb.torque[order] = rec["torque"] * (pdo.RATED_TORQUE / 1000.0)
-            fb.statusword[order] = rec["statusword"]
-            fb.error_code[order] = rec["error_code"]
-        key = rec["statusword"].tobytes()
+            fb.theta[order] = position * (1.0 / pdo.COUNTS_PER_RAD)
+            fb.thetad[order] = velocity * pdo.ETHERCAT_VELOCITY_UNIT
+            fb.torque[order] = torque * (pdo.RATED_TORQUE / 1000.0)
+            fb.statusword[order] = statusword
+            fb.error_code[order] = error_code
+        key = statusword.tobytes()
         if key == self._sw_key:
             return
         self._sw_key = key
         states, decoded = self._states, _STATE_OF
-        for pos, sw in enumerate(rec["statusword"].tolist()):
+        for pos, sw in enumerate(statusword.tolist()):
             state = decoded.get(sw)
             if state is None:
                 try:
@@ -542,20 +546,17 @@ class EtherCatMaster(DriveInterface):
         return fb
 
     def _send(self, targets: np.ndarray, controlwords: np.ndarray) -> None:
-        """Every slave's RxPDO (controlword, target position; velocity and torque offsets 0, CSP)
-        built as one numpy record array, then the frame."""
-        out = self._out
-        if self._in_joint_order:
-            out["controlword"] = controlwords
-            out["position"] = np.rint(np.multiply(targets, pdo.COUNTS_PER_RAD))
-        else:
-            order = self._rx_order
-            out["controlword"] = np.asarray(controlwords)[order]
-            out["position"] = np.rint(np.asarray(targets, dtype=float)[order] * pdo.COUNTS_PER_RAD)
-        buf = out.tobytes()
-        n = _RX_DTYPE.itemsize
-        for pos, slave in enumerate(self.master.slaves):
-            slave.output = buf[pos * n:(pos + 1) * n]
+        """Every slave's RxPDO (controlword, target position; velocity and torque offsets 0, CSP),
+        packed per slave from Python numbers (a numpy record array costs more at 12 rows), then
+        the frame."""
+        if type(targets) is np.ndarray:
+            targets = targets.tolist()
+        if type(controlwords) is np.ndarray:
+            controlwords = controlwords.astype(np.int64, copy=False).tolist()
+        pack, k, mode = pdo.ECAT_RX.pack, pdo.COUNTS_PER_RAD, self._mode
+        for slave, j in zip(self.master.slaves, self._joint_of, strict=True):
+            # round(): half to even, as np.rint
+            slave.output = pack(controlwords[j], round(targets[j] * k), 0, 0, mode)
         self.master.send_processdata()
         self._in_flight = True
 

@@ -17,8 +17,9 @@ direction.
 """
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from operator import mul
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -56,6 +57,7 @@ class ModeProjector:
     _direction: np.ndarray = field(init=False, repr=False, compare=False)
     _tau_offset: float = field(init=False, repr=False, compare=False)
     _d: tuple[float, ...] = field(init=False, repr=False, compare=False)
+    _w_floats: tuple[float, ...] = field(init=False, repr=False, compare=False)
 
     projection = "linear"
 
@@ -66,6 +68,7 @@ class ModeProjector:
         object.__setattr__(self, "_direction", sv / np.linalg.norm(sv) * np.asarray(self.scale, dtype=float))
         object.__setattr__(self, "_tau_offset", float(self._w_unit @ np.asarray(self.tau_eq, dtype=float)))
         object.__setattr__(self, "_d", tuple(self._direction.tolist()))
+        object.__setattr__(self, "_w_floats", tuple(self._w_unit.tolist()))
 
     # the projection as numbers: tau_z = w_unit . tau - tau_offset, xd_b = direction . twist
     @property
@@ -80,10 +83,13 @@ class ModeProjector:
     def direction(self) -> np.ndarray:
         return self._direction
 
-    def tau_z(self, tau: np.ndarray, xd_b: float = 0.0) -> float:
-        """tau: (12,) array; xd_b: this sample's (unused here; the nnm projection reads it).
-        One numpy call: w_unit . tau_eq is taken once (.dot: `@` costs twice as much)."""
-        return float(self._w_unit.dot(tau)) - self._tau_offset
+    def tau_z(self, tau: Sequence[float] | np.ndarray, xd_b: float = 0.0) -> float:
+        """tau: 12 values (a sequence of floats or an array); xd_b: this sample's (unused here;
+        the nnm projection reads it). w_unit . tau_eq is taken once; the product in Python
+        floats (a numpy call on 12 values, with the conversion of a sequence, costs more)."""
+        if type(tau) is np.ndarray:
+            tau = tau.tolist()
+        return sum(map(mul, self._w_floats, tau)) - self._tau_offset
 
     def xd_b(self, twist: Iterable[float]) -> float:
         """twist: six floats (v, omega in base_link), in scalar arithmetic (a numpy call on six
@@ -140,7 +146,7 @@ class NnmProjector(ModeProjector):
         self._turning.reset()
         object.__setattr__(self, "_s", _Sides(self._w_unit))
 
-    def tau_z(self, tau: np.ndarray, xd_b: float = 0.0) -> float:
+    def tau_z(self, tau: Sequence[float] | np.ndarray, xd_b: float = 0.0) -> float:
         dtau = self._dtau
         np.subtract(tau, self._tau_eq, dtau)
         st = self._s

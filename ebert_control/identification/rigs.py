@@ -61,8 +61,8 @@ class BridgeRig(Rig):
         return self.bridge.cycle()
 
     def _row(self, r):
-        return (r.theta.copy(), r.q.copy(), r.qd.copy(), r.torque.copy(), np.array(r.gyro, float),
-                np.array(r.accel, float))
+        return (np.array(r.theta, float), np.array(r.q, float), np.array(r.qd, float), np.array(r.torque, float),
+                np.array(r.gyro, float), np.array(r.accel, float))
 
     def drives(self) -> list[dict]:
         for _ in range(20):

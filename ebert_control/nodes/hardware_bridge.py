@@ -146,6 +146,8 @@ class HardwareBridgeNode(LifecycleNode):
         self.loop_cycles = 0
         self.loop_fresh = 0
         self.loop_latency = LatencyRing()
+        self._synced_enabled: bool | None = None     # _sync_lifecycle's last look
+        self._sync_skip = 0
         self._published: dict[int, float] = {}
         self._last_stamp_ns = -1
         self._answered = False
@@ -262,8 +264,12 @@ class HardwareBridgeNode(LifecycleNode):
     def _sync_lifecycle(self) -> None:
         """The node's state follows the bridge's: leaving the enabled modes by itself (a fault,
         the e-stop) deactivates; an enable made on the core directly activates."""
-        state = self.lifecycle_state()
         enabled = self.bridge.state in (BridgeState.ENABLING, BridgeState.ACTIVE)
+        if enabled is self._synced_enabled and self._sync_skip:
+            self._sync_skip -= 1                 # nothing changed: the state machine is looked at every 64th cycle
+            return
+        self._synced_enabled, self._sync_skip = enabled, 63
+        state = self.lifecycle_state()
         if state == "active" and not enabled:
             self.trigger_deactivate()
         elif state == "inactive" and enabled:
@@ -370,11 +376,11 @@ class HardwareBridgeNode(LifecycleNode):
         # sensor-to-command latency; one answering the latest cycle counts as fresh
         ns = sec * 1_000_000_000 + nanosec
         sent = self._published.get(ns)
+        now = time.perf_counter()
         if sent is not None:
-            self.loop_latency.append(time.perf_counter() - sent)
+            self.loop_latency.append(now - sent)
             if ns == self._last_stamp_ns:
                 self._answered = True
-        now = time.perf_counter()
         if self._last_command_at is not None:
             gap = now - self._last_command_at
             if gap > self.max_command_gap:
@@ -504,7 +510,7 @@ class HardwareBridgeNode(LifecycleNode):
         if r.link_valid:
             self.pub_link.send(self._c_link, sec, nanosec, r.q, r.qd)
         if r.imu_valid:
-            g, a = r.gyro.tolist(), r.accel.tolist()
+            g, a = r.gyro, r.accel
             self.pub_imu.send(self._c_imu, sec, nanosec, g[0], g[1], g[2], a[0], a[1], a[2])
         if self.bridge.events:
             self._drain_events()

@@ -135,14 +135,14 @@ class ImuFusionNode(StreamNode):
         except WireError:
             return
         # step bit set: that leg takes the step (swings); none set: all four in contact
-        self._stance = stance(bits.tolist())
+        self._stance = stance(bits)
 
     def _on_link(self, data: bytes):
         now = self._now()
         imu = self.imu.get(now, self._max_age_ns)
         try:
             sec, nanosec, q, qd = self._c_link.decode(data)
-            ql, qdl = q.tolist(), qd.tolist()
+            ql, qdl = q, qd                                 # tuples of floats (nodes/wire.py)
             total = sum(ql) + sum(qdl)
             link_ok = total - total == 0.0                  # NaN or inf: x - x is NaN
             if not link_ok:

@@ -62,7 +62,10 @@ class NowNs:
     """node.get_clock().now().nanoseconds without building an rclpy Time per call (several
     calls a cycle would cost a noticeable share of the composed loop). ROS time without an active /clock
     source is the system clock, CLOCK_REALTIME, which time.time_ns() reads; whether /clock
-    drives the clock (use_sim_time) is looked up every 0.1 s."""
+    drives the clock (use_sim_time) is looked up every 0.1 s, the monotonic clock read at
+    every LOOK_EVERY-th call only (several calls a cycle)."""
+
+    LOOK_EVERY = 16
 
     def __init__(self, node):
         from rclpy.clock import ClockType
@@ -72,17 +75,25 @@ class NowNs:
         self._system = self.clock.clock_type == ClockType.SYSTEM_TIME
         self._sim = True
         self._check_at = 0.0
+        self._skip = 0
+        self._wall = self._system           # time.time_ns() is the clock (else the rclpy clock's now())
 
     def __call__(self) -> int:
-        if self._system:
-            return time.time_ns()
+        skip = self._skip
+        if skip:
+            self._skip = skip - 1
+            return time.time_ns() if self._wall else self.clock.now().nanoseconds
+        return self._look()
+
+    def _look(self) -> int:
+        """Every LOOK_EVERY-th call: whether /clock drives the clock (every 0.1 s), then now."""
+        self._skip = self.LOOK_EVERY - 1
         if self._ros:
             t = time.monotonic()
             if t >= self._check_at:
                 self._sim, self._check_at = self.clock.ros_time_is_active, t + 0.1
-            if not self._sim:
-                return time.time_ns()
-        return self.clock.now().nanoseconds
+            self._wall = not self._sim
+        return time.time_ns() if self._wall else self.clock.now().nanoseconds
 
 
 class Latest:

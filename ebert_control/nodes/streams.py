@@ -161,23 +161,27 @@ class StreamPublisher:
     to its end inside the callback that started it). It publishes over DDS only while a
     subscriber other than those is matched, looked up every 0.1 s: a DDS publish costs
     10-20 us even with no reader (3-4 such streams a cycle); a subscriber that joins gets the
-    stream within 0.1 s.
+    stream within 0.1 s. (The clock is read at every 16th send only: at 1 kHz a look costs
+    more than the count.)
 
     send(codec, *values) is publish() of codec.encode(*values) without the CDR in between: the
     in-process subscribers get a wire.LocalSample (the values; their codec's decode() returns
     them as it would from the bytes) and the bytes are made only for DDS or for a subscriber
     that asks for them (a recorder), once: rclcpp's intra-process delivery, for rclpy."""
 
-    __slots__ = ("pub", "local", "_dds", "_check_at")
+    __slots__ = ("pub", "local", "_dds", "_check_at", "_skip")
+
+    LOOK_EVERY = 16                              # sends between two looks at the clock
 
     def __init__(self, node, msg_type, topic: str):
         self.pub = node.create_publisher(msg_type, topic, STREAM_QOS)
         self.local = _local_topic(node, node.resolve_topic_name(topic), msg_type) if intra_process(node) else None
-        self._dds, self._check_at = True, 0.0
+        self._dds, self._check_at, self._skip = True, 0.0, 0
 
     def _dds_wanted(self) -> bool:
         """Whether a subscriber other than this process's stream subscriptions is matched
-        (looked up every 0.1 s)."""
+        (looked up every 0.1 s; publish and send call this at every LOOK_EVERY-th message)."""
+        self._skip = self.LOOK_EVERY - 1
         t = time.monotonic()
         if t >= self._check_at:
             local_readers = len(self.local.callbacks) if self.local is not None else 0
@@ -192,7 +196,11 @@ class StreamPublisher:
                 delivery_failed(local, callback, exc)
 
     def publish(self, data) -> None:
-        dds = self._dds_wanted()
+        if self._skip:
+            self._skip -= 1
+            dds = self._dds
+        else:
+            dds = self._dds_wanted()
         local = self.local
         if local is not None and local.callbacks:
             if not isinstance(data, bytes):
@@ -207,7 +215,12 @@ class StreamPublisher:
 
     def send(self, codec, *values) -> None:
         """publish(codec.encode(*values)), in-process without CDR."""
-        dds = self._dds_wanted()
+        skip = self._skip
+        if skip:
+            self._skip = skip - 1
+            dds = self._dds
+        else:
+            dds = self._dds_wanted()
         local = self.local
         if local is None or not local.callbacks:
             if dds:
@@ -216,7 +229,11 @@ class StreamPublisher:
         sample = codec.local(*values)
         if dds:
             local.recent.add(sample.data)
-        self._deliver(local, sample)
+        for callback in local.callbacks:            # (_deliver, inline: one call less per message)
+            try:
+                callback(sample)
+            except Exception as exc:                 # noqa: BLE001 - never unwinds the publisher's cycle
+                delivery_failed(local, callback, exc)
         if dds:
             self.pub.publish(sample.data)
 

@@ -144,7 +144,7 @@ class TauZNode(StreamNode):
         tau_z = xd_b = 0.0
         if not stale:
             # a NaN or inf input never reaches the projector (the nnm one keeps state): flagged
-            if math.isfinite(float(tau.sum()) + sum(twist)):
+            if math.isfinite(sum(tau) + sum(twist)):
                 tau_z, xd_b = project(self.projector, tau, twist)      # the project stage (pipeline.py)
             else:
                 xd_b = tau_z = math.nan

@@ -17,6 +17,9 @@ the tests check every codec against rclpy's own serializer both ways.
   sequence lengths; padding is not compared: serializers leave it uninitialised) are read
   in place; anything else (a foreign publisher's frame_id, other names, other lengths)
   goes through rclpy's full deserialization, then the codec's `check`.
+- values: scalars as Python numbers, array fields as tuples of Python numbers (the 1 kHz
+  path computes in Python floats: a numpy call on 12 values costs as much as a pass over
+  them in Python, a numpy scalar read ten times a list's); decode_many gives numpy arrays.
 """
 from __future__ import annotations
 
@@ -92,25 +95,29 @@ class WireError(ValueError):
 _LAYOUT_IDS: dict = {}                        # (type, template, layout) -> small int: codecs of one layout
 
 
-class LocalSample:
-    """A message handed from a publisher to a subscriber in the same process without CDR: the
-    publisher's codec layout (`layout_id`), its field values as decode() would return them
-    (arrays copied and read-only), and the bytes made only when something asks for them (a
-    DDS publish, a recorder, a subscriber of another layout), once."""
+class LocalSample(list):
+    """A message handed from a publisher to a subscriber in the same process without CDR:
+    [layout id, values, codec, bytes or None]. The publisher's codec layout (`layout_id`), its
+    field values as decode() would return them (array fields as tuples: nothing the publisher
+    changes later reaches them), and the bytes made only when something asks for them (a DDS
+    publish, a recorder, a subscriber of another layout), once. (A list: made by one C call,
+    where a class of four attributes costs a Python __init__ per message.)"""
 
-    __slots__ = ("layout_id", "values", "_codec", "_data")
+    __slots__ = ()
 
-    def __init__(self, codec: Codec, values: tuple):
-        self.layout_id = codec.layout_id
-        self.values = values
-        self._codec = codec
-        self._data: bytes | None = None
+    @property
+    def layout_id(self) -> int:
+        return self[0]
+
+    @property
+    def values(self) -> tuple:
+        return self[1]
 
     @property
     def data(self) -> bytes:
-        d = self._data
+        d = self[3]
         if d is None:
-            d = self._data = self._codec.encode(*self.values)
+            d = self[3] = self[2].encode(*self[1])
         return d
 
 
@@ -124,7 +131,7 @@ class Codec:
     def __init__(self, msg_type, prototype, fields: dict[str, tuple[str, int]],
                  check: Callable[[object], str | None] | None = None):
         """fields: dotted path -> (struct code d|i|I|B|?, count); count 0 = scalar.
-        decode() returns the fields in this order (arrays as numpy arrays)."""
+        decode() returns the fields in this order (arrays as tuples)."""
         self.msg_type = msg_type
         self.check = check
         self.fast = self.slow = 0             # decodes by path (tests and diagnostics)
@@ -179,12 +186,13 @@ class Codec:
                                    for k, (_path, code, count, _off) in enumerate(self._layout) if count)
 
     def _scalar_runs(self, gaps: bool) -> list:
-        """(Struct, offset, number of fields) per run of scalars, (array view, dtype, count, offset) per array."""
+        """(Struct, offset, number of fields) per run of scalars, (Struct, offset, count, "array")
+        per array."""
         ops, run = [], None
         for _path, code, count, off in self._layout:
             if count:
                 run = None
-                ops.append((np.frombuffer(self._buf, _DTYPE[code], count, off), _DTYPE[code], count, off))
+                ops.append((struct.Struct(f"<{count}{code}"), off, count, "array"))
                 continue
             size = struct.calcsize("<" + code)
             if run is not None and (off >= run[2] if gaps else off == run[2]):
@@ -207,34 +215,36 @@ class Codec:
                 st.pack_into(buf, off, *values[i:i + n])
                 i += n
             else:
-                op[0][:] = values[i]
+                v = values[i]
+                if len(v) != op[2]:
+                    raise ValueError(f"{self.msg_type.__name__}: {len(v)} values where the layout holds {op[2]}")
+                op[0].pack_into(buf, op[1], *v)
                 i += 1
         return bytes(buf)
 
     def local(self, *values) -> LocalSample:
         """The fields as an in-process sample, without CDR: what decode(encode(*values)) gives,
-        arrays as read-only copies of the layout's dtype and length, scalars as given."""
-        arrays = self._local_arrays
-        if not arrays:
-            return LocalSample(self, values)
+        arrays as tuples of the layout's length (numbers as given: a tuple passes as it is, a
+        list or array is copied into one), scalars as given."""
+        if not self._local_arrays:
+            return LocalSample((self.layout_id, values, self, None))
         out = list(values)
-        for k, dtype, count in arrays:
-            a = np.array(out[k], dtype=dtype)
-            if a.shape != (count,):
-                raise ValueError(f"{self.msg_type.__name__}: {a.shape[0] if a.ndim else 1} values where the "
-                                 f"layout holds {count}")
-            a.flags.writeable = False
-            out[k] = a
-        return LocalSample(self, tuple(out))
+        for k, _dtype, count in self._local_arrays:
+            v = out[k]
+            if type(v) is not tuple:
+                v = out[k] = tuple(v.tolist()) if type(v) is np.ndarray else tuple(v)
+            if len(v) != count:
+                raise ValueError(f"{self.msg_type.__name__}: {len(v)} values where the layout holds {count}")
+        return LocalSample((self.layout_id, tuple(out), self, None))
 
     # ---- decode ------------------------------------------------------------------------------
     def decode(self, data) -> list:
         """The fields of a serialized message (or of an in-process sample); WireError when the
         message is not usable."""
         if type(data) is LocalSample:
-            if data.layout_id == self.layout_id:
+            if data[0] == self.layout_id:
                 self.local_taken += 1
-                return data.values           # type: ignore[return-value]  # a tuple: unpacked like the list
+                return data[1]               # type: ignore[no-any-return]  # a tuple: unpacked like the list
             data = data.data
         # same layout: at least our length (serializers may leave slack after the data; the
         # sequence lengths among the constant bytes pin every offset) and the same constants
@@ -249,7 +259,7 @@ class Codec:
             if len(op) == 3:
                 out.extend(op[0].unpack_from(data, op[1]))
             else:
-                out.append(np.frombuffer(data, op[1], op[2], op[3]))
+                out.append(op[0].unpack_from(data, op[1]))
         return out
 
     def decode_many(self, messages: list) -> list:
@@ -281,7 +291,7 @@ class Codec:
         out = []
         for path, code, count, _off in self._layout:
             v = _get(msg, path)
-            out.append(np.asarray(v, dtype=_DTYPE[code]) if count else v)
+            out.append(tuple(np.asarray(v, dtype=_DTYPE[code]).tolist()) if count else v)
         return out
 
 
