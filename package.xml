@@ -40,6 +40,7 @@
   <exec_depend>python3-pysoem-pip</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
   <exec_depend>python3-backports-zstd-pip</exec_depend>
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>mcap-ros2-support</test_depend>

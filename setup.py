@@ -27,6 +27,7 @@ ENTRY_POINTS = [
     "ebert-bag = ebert_control.cli.bag:main",
     "ebert-identify = ebert_control.cli.identify:main",
     "ebert-commission = ebert_control.cli.commission:main",
+    "foxglove = ebert_control.nodes.foxglove_bridge:main",
 ]
 
 # bridge.yaml `transport` names (ebert_control/drives/transports.py); ebert_emulation adds `loopback`

@@ -355,6 +355,17 @@ COMMON: tuple[Param, ...] = (
 )
 
 NODES: dict[str, dict[str, Param]] = {node: {p.name: p for p in ps} for node, ps in _NODES.items()}
+
+# Nodes that only watch the graph (nodes/foxglove_bridge.py): not part of the stack's graph
+# (ebert-up starts the foxglove node on --foxglove, a launch file on its own), so neither in
+# NODES nor in the parameter files' checks; their parameters declared the same way.
+OBSERVERS: dict[str, dict[str, Param]] = {"foxglove": {p.name: p for p in (
+    Param("host", Str(), "127.0.0.1", "address the WebSocket server binds ('0.0.0.0': every interface)", True),
+    Param("port", Num(0, 65535, integer=True), 8765, "WebSocket port (0: any free port)", True),
+    Param("stream_rate_hz", Num(0.0, 1000.0, unit="Hz", lo_open=True), 30.0,
+          "the 1 kHz streams are sent at most this often (the newest sample)", True),
+    Param("topics", List(Str()), [""], "topics to serve ([''] = every topic of the stack)", True),
+)}}
 COMMON_BY_NAME = {p.name: p for p in COMMON}
 
 

@@ -35,6 +35,7 @@ ROSDEP_KEYS = {
     "pysoem": "python3-pysoem-pip",
     "lz4": "python3-lz4",
     "backports": "python3-backports-zstd-pip",
+    "foxglove": "python3-foxglove-sdk-pip",
 }
 # ROS packages (the rosdep key is the package name): in the venv the Jazzy wheels ("ros-*"
 # distributions) and these, built by colcon in this workspace (ebert_msgs, vendor/)

@@ -81,6 +81,6 @@ def test_launch_files_installed_and_compile():
 
     launch = INSTALL / "ebert_bringup" / "share" / "ebert_bringup" / "launch"
     names = sorted(p.name for p in launch.glob("*.launch.py"))
-    assert names == ["fake.launch.py", "record.launch.py", "robot.launch.py", "teleop.launch.py"]
+    assert names == ["fake.launch.py", "foxglove.launch.py", "record.launch.py", "robot.launch.py", "teleop.launch.py"]
     for p in launch.glob("*.launch.py"):
         py_compile.compile(str(p), doraise=True)

@@ -14,7 +14,8 @@ FILES = LC.launch_files()
 
 
 def test_all_launch_files_are_checked():
-    assert sorted(p.name for p in FILES) == ["description.launch.py", "fake.launch.py", "record.launch.py",
+    assert sorted(p.name for p in FILES) == ["description.launch.py", "fake.launch.py", "foxglove.launch.py",
+                                             "record.launch.py",
                                              "robot.launch.py", "teleop.launch.py"]
 
 

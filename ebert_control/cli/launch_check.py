@@ -61,7 +61,7 @@ def _our_executables() -> set[str]:
 def _node_parameters(executable: str) -> set[str]:
     from .. import params
 
-    return set(params.NODES.get(executable, {})) | set(params.COMMON_BY_NAME)
+    return set(params.NODES.get(executable, params.OBSERVERS.get(executable, {}))) | set(params.COMMON_BY_NAME)
 
 
 def _exec_depends(package_xml: Path) -> set[str]:

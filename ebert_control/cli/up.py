@@ -10,7 +10,9 @@ ethercat: the EtherCAT drives emulated in another process on a veth pair in a ne
 of their own, deleted at exit). On the loopback fake and the emulated segment the drives are
 enabled at start; with a real transport (can, ethercat) only with --enable, otherwise they stay
 disabled until `ros2 service call /hardware_bridge/enable std_srvs/srv/Trigger`, as with the
-launch files. Ctrl-C / SIGTERM: controller to hold, drives disabled, every process stopped.
+launch files. --foxglove [PORT] serves the graph's topics live to Foxglove (WebSocket, bound
+to --foxglove-host, 127.0.0.1 by default; nodes/foxglove_bridge.py). Ctrl-C / SIGTERM:
+controller to hold, drives disabled, every process stopped.
 """
 from __future__ import annotations
 
@@ -176,7 +178,7 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from ..nodes.configuration import checked_parameter_files
+    from ..nodes.configuration import StartupError, checked_parameter_files
     from ..nodes.spinning import ShutdownFlag
     from ..realtime import freeze_heap
 
@@ -204,6 +206,11 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
         if flag.set:                          # Ctrl-C while the nodes were being made
             print("ebert-up: interrupted during start-up", file=sys.stderr)
             return EXIT_INTERRUPTED
+        try:
+            live = start_foxglove(args, graph)
+        except StartupError as exc:               # the port taken, the address not this machine's
+            print(f"ebert-up: foxglove: {exc}", file=sys.stderr)
+            return 2
         if not args.processes:
             freeze_heap()
         client = rclpy.create_node("ebert_up", namespace=args.namespace or None)
@@ -213,6 +220,10 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
             if not ran:
                 return status
         finally:
+            if live is not None:
+                graph.executor.remove_node(live)
+                live.on_shutdown()
+                live.destroy_node()
             # Ctrl-C: controller to hold, then the bridge disables the drives as it shuts down
             flag.set = False                      # let the last calls through
             if args.processes or graph.has_node("controller"):
@@ -238,6 +249,27 @@ def _run_graph(args, extra, overrides, transport, enable) -> int:
         print(f"ebert-up: interrupted after {args.excited_s:.1f} s of the {args.excite_requested:g} s excitation",
               file=sys.stderr)
     return status
+
+
+def start_foxglove(args, graph):
+    """--foxglove: the foxglove node (nodes/foxglove_bridge.py) in this process, on the graph's
+    executor: composed, it takes the 1 kHz streams in-process (their newest sample, sent at
+    its stream rate); with --processes it subscribes over DDS while a client watches. None
+    without the option."""
+    if args.foxglove is None:
+        return None
+    from rclpy.parameter import Parameter
+
+    from ..nodes.foxglove_bridge import FoxgloveNode
+    from ..nodes.streams import INTRA_PROCESS_PARAMETER
+
+    overrides = [Parameter("host", value=args.foxglove_host), Parameter("port", value=args.foxglove),
+                 Parameter(INTRA_PROCESS_PARAMETER, value=not args.processes),
+                 Parameter("use_sim_time", value=args.plant == "sim")]
+    node = FoxgloveNode(parameter_overrides=overrides, namespace=args.namespace or None)
+    graph.executor.add_node(node)
+    print(f"ebert-up: Foxglove live view on ws://{args.foxglove_host}:{node.port}", file=sys.stderr)
+    return node
 
 
 def _drive(args, graph, client, flag, transport, enable, stats) -> tuple[int, bool]:
@@ -340,6 +372,8 @@ def check_arguments(args, transport: str) -> None:
     for option in ("excite", "duration"):
         if getattr(args, option) < 0:
             raise UsageError(f"--{option} {getattr(args, option):g}: must be positive (s), or 0 for none")
+    if args.foxglove is not None:
+        check_range("--foxglove", args.foxglove, 0, 65535, low_open=False)
     if args.record:
         if Path(args.record).exists():
             raise UsageError(f"--record {args.record}: exists; name a new bag")
@@ -445,6 +479,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--namespace", default="", help="namespace of every node (e.g. /ebert)")
     p.add_argument("--params-file", action="append", default=[], metavar="FILE",
                    help="ROS parameter file (ros__parameters) for the nodes; ebert-up's own options win")
+    p.add_argument("--foxglove", nargs="?", type=int, const=8765, default=None, metavar="PORT",
+                   help="serve the graph's topics to Foxglove over its WebSocket protocol (default port 8765; "
+                        "0: any free port)")
+    p.add_argument("--foxglove-host", default="127.0.0.1", metavar="ADDRESS",
+                   help="address the Foxglove server binds (default 127.0.0.1: this machine only; on the robot "
+                        "the address a laptop reaches, or 0.0.0.0)")
     p.add_argument("--no-state-publisher", action="store_true",
                    help="without state_publisher (robot_description, joint_states, /tf, /tf_static)")
     p.add_argument("--extra", action="append", default=[],
