@@ -47,10 +47,17 @@ setup: system-packages $(VENV)/.ros-stamp $(VENV)/.py-stamp build
 	@echo "  source .venv/bin/activate && source install/setup.bash"
 	@echo "  export FASTRTPS_DEFAULT_PROFILES_FILE=$$PWD/config/fastdds_shm_only.xml"
 
-# Debian packages: postgresql (the server a shared optimisation study runs on, and the
-# throwaway cluster of its test), installed with apt where this runs as root; elsewhere the
-# test says why it skips.
+# Debian packages: valgrind (callgrind: the cycle-cost guard in the tests) and postgresql (the
+# server a shared optimisation study runs on, and the throwaway cluster of its test), installed
+# with apt where this runs as root; elsewhere the tests say why they skip.
 system-packages:
+	@if command -v valgrind >/dev/null 2>&1; then \
+	  echo "valgrind: installed"; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends valgrind; \
+	else \
+	  echo "valgrind: not installed (needs root and apt-get): the cycle-cost guard test will skip"; \
+	fi
 	@if command -v initdb >/dev/null 2>&1 || compgen -G '/usr/lib/postgresql/*/bin/initdb' >/dev/null; then \
 	  echo "postgresql: installed"; \
 	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \

@@ -64,7 +64,7 @@ def _why_not(transport: str) -> str | None:
 
 @pytest.mark.ros_graph                                # the child process starts rclpy
 @pytest.mark.parametrize("transport", cycle_cost.VALIDATED)
-def test_a_short_callgrind_run_splits_the_cycle_into_parts_that_add_up_to_the_total(transport):
+def test_a_short_callgrind_run_splits_the_cycle_into_parts_within_the_ceiling(transport):
     why = _why_not(transport)
     if why:
         pytest.skip(f"cycle-cost {transport}: {why}")
@@ -86,6 +86,12 @@ def test_a_short_callgrind_run_splits_the_cycle_into_parts_that_add_up_to_the_to
     assert abs(ins["parts_vs_total"]) < 0.05
     assert 0 < record["reference_ratio"] < 10
     assert record["robot_side_budget"] == cycle_cost.ROBOT_SIDE_BUDGET.get(transport)
+    # the guard: callgrind's count does not depend on the load, so a change that makes the
+    # robot's side of the cycle dearer than its ceiling (plus the margin) fails here
+    ceiling = cycle_cost.ROBOT_SIDE_CEILING[transport]
+    assert per["robot_side"] <= ceiling * (1 + cycle_cost.CEILING_MARGIN), (
+        f"cycle-cost {transport}: robot side {per['robot_side']} instructions per cycle, over its ceiling "
+        f"{ceiling} + {cycle_cost.CEILING_MARGIN:.0%}; by part: {per['by_part']}")
 
 
 def _hammer_shared_clock(path: str, seconds: float) -> None:

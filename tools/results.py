@@ -338,9 +338,10 @@ GENERATORS: list[Generator] = [
     Generator("bench_can_wire", "ebert-bench can-wire", "bench", [_bench("can-wire")]),
     Generator("bench_soak", "ebert-bench soak", "bench", [_bench("soak", "--minutes", "5")]),
     Generator("bench_cycle_cost", "ebert-bench cycle-cost: the composed chain's work per cycle", "bench",
-              [_bench("cycle-cost")],
-              note="Instructions per cycle (callgrind, load-independent) and thread CPU per cycle, each against "
-                   "a fixed reference workload in the same run; the host's steal and busy shares during the run."),
+              [_bench("cycle-cost", "--transport", t) for t in ("ethercat", "can", "loopback")],
+              note="Instructions per cycle (callgrind, load-independent) split by part, and thread CPU per cycle, "
+                   "each against a fixed reference workload in the same run, for each transport (ethercat needs "
+                   "root for its network namespace); the robot side against its budget."),
     Generator("bench_loop_budget", "The 1 kHz loop's CPU budget: composed, composed_ethercat, baseline", "bench",
               [_bench("loop", "--transport", "ethercat", "--setups", "composed,composed_ethercat,baseline",
                     "--duration", "20")],

@@ -23,9 +23,10 @@ The emulator processes run on the bridge's virtual clock (a shared page the brid
 writes at every cycle, read through their `time.monotonic`), so that under callgrind, where a
 cycle takes tens of milliseconds, their own clocks see 1 ms per cycle as the bridge does:
 no steps of their own between two cycles (each a board frame more), no watchdog expiry.
-Known not to hold yet: with `can` and `ethercat` the bridge ends disabled under callgrind
-(natively both run active): their records name that problem (problems()) and their split
-is not the cycle's; VALIDATED lists the transports whose split is checked by the tests.
+A record whose bridge did not stay active names that (problems()); VALIDATED lists the
+transports whose split the tests check. With `can` the count includes the master's polls of
+the pty while it waits for the peer's answers (a few per cycle, load-dependent within a few
+per cent); with `ethercat` SOEM waits in the kernel (not counted).
 
 The parts (exclusive: what runs while a part is the innermost active one; they nest because
 the in-process delivery runs the next node inside the publishing callback):
@@ -79,10 +80,14 @@ from pathlib import Path
 REQUEST_BASE = 0x43540000                # valgrind.h: VG_USERREQ_TOOL_BASE('C', 'T'), callgrind's requests
 REFERENCE_ROUNDS = 100
 TRANSPORTS = ("loopback", "can", "ethercat")
-VALIDATED = ("loopback",)               # the split adds up and the bridge stays active under callgrind
+VALIDATED = TRANSPORTS                  # the split adds up and the bridge stays active under callgrind
 PARTS = ("transport", "bridge", "board", "sea_torque", "imu_fusion", "tau_z", "controller", "delivery", "emulated")
-# instructions per cycle the robot's side should take (issue #33); not met yet: reported, not asserted
+# instructions per cycle the robot's side should take; not met yet: reported beside the figures
 ROBOT_SIDE_BUDGET = {"ethercat": 350_000, "can": 500_000}
+# what the robot's side takes now (measured, rounded up): test/test_cycle_cost.py fails a change
+# that adds more than CEILING_MARGIN to it, so the cycle only gets cheaper until the budget holds
+ROBOT_SIDE_CEILING = {"ethercat": 620_000, "can": 1_280_000, "loopback": 890_000}
+CEILING_MARGIN = 0.05
 CLOCK_ENV = "EBERT_CYCLE_COST_CLOCK"     # the shared clock's file, for the emulator processes
 
 
@@ -105,10 +110,26 @@ class VirtualClock:
         self.shared: SharedClock | None = None
 
     def install(self) -> None:
+        """Each replacement one Python function (the _ns forms too: a read of the robot's clock is
+        one C call, so the bench's reads should cost no more than they must)."""
+        clock, real_mono, real_wall = self, self.real["monotonic"], self.real["time"]
+
+        def monotonic_ns() -> int:
+            if not clock.frozen:
+                return int(real_mono() * 1e9)
+            clock.t += clock.per_read
+            return int((clock._mono0 + clock.t) * 1e9)
+
+        def time_ns() -> int:
+            if not clock.frozen:
+                return int(real_wall() * 1e9)
+            clock.t += clock.per_read
+            return int((clock._wall0 + clock.t) * 1e9)
+
         time.monotonic = time.perf_counter = self.monotonic
-        time.monotonic_ns = time.perf_counter_ns = lambda: int(self.monotonic() * 1e9)
+        time.monotonic_ns = time.perf_counter_ns = monotonic_ns
         time.time = self.wall
-        time.time_ns = lambda: int(self.wall() * 1e9)
+        time.time_ns = time_ns
 
     def freeze(self) -> None:
         self._mono0, self._wall0 = self.real["monotonic"](), self.real["time"]()
@@ -620,7 +641,8 @@ def measure(transport: str = "loopback", cycles: int = 500, warmup: int = 200, b
     import platform
 
     record: dict = {"transport": transport, "cycles": cycles, "warmup": warmup, "python": platform.python_version(),
-                    "robot_side_budget": ROBOT_SIDE_BUDGET.get(transport)}
+                    "robot_side_budget": ROBOT_SIDE_BUDGET.get(transport),
+                    "robot_side_ceiling": ROBOT_SIDE_CEILING.get(transport)}
     try:
         import numpy
 
@@ -628,7 +650,7 @@ def measure(transport: str = "loopback", cycles: int = 500, warmup: int = 200, b
     except ImportError:
         pass
     common = ["--cycles", str(cycles), "--warmup", str(warmup), "--transport", transport]
-    if timed:
+    if timed and blocks > 0:
         run = _run_child(common + ["--blocks", str(blocks)])
         record["time"] = run["time"]
         record["checks"] = {k: run[k] for k in ("measured_cycles", "fresh_ratio", "stale_outputs", "bridge_mode")}
