@@ -112,7 +112,10 @@ def test_a_worker_killed_mid_trial_leaves_the_study_consistent(postgres, tmp_pat
                    == killed.number]
     assert len(retries) == 1 and retries[0].state == S.COMPLETE and retries[0].user_attrs["worker"] != a_tag
     if killed.params:      # A could have finished that trial and started the next as the kill landed
-        assert retries[0].params == pytest.approx(killed.params)     # the same point, run again by the survivor
+        # the same point, run again by the survivor (the kill can land while A draws the point:
+        # the parameters it had drawn by then)
+        assert set(killed.params) <= set(retries[0].params)
+        assert {k: retries[0].params[k] for k in killed.params} == pytest.approx(killed.params)
     b_done = [t for t in trials if t.state == S.COMPLETE and t.user_attrs["worker"] != a_tag]
     assert len(b_done) == B_TRIALS                                 # B's whole budget (the retry among them)
     assert r["trials_failed_in_study"] == 1, (r, [(t.number, t.state.name, t.user_attrs.get("worker")) for t in trials])
