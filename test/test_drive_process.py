@@ -204,3 +204,35 @@ def test_the_emulated_drives_step_once_per_sync_round_whatever_order_the_buses_c
     finally:
         for bus in master + drives:
             bus.shutdown()
+
+
+def test_the_pty_wire_parses_frames_split_anywhere_and_resynchronises_after_garbage():
+    """python-can's serial framing (0xAA, stamp, DLC, id, data, 0xBB) back into the frames sent,
+    as python-can's keyword constructor makes them, whatever the chunks the pty hands over;
+    garbage and a bad delimiter are skipped and counted."""
+    import can
+
+    from ebert_emulation.drives.pty_bus import FrameParser, encode
+
+    rng = np.random.default_rng(3)
+    sent = [can.Message(arbitration_id=int(rng.integers(0, 0x800)), is_extended_id=False,
+                        data=bytes(rng.integers(0, 256, size=int(rng.integers(0, 9))).tolist()), timestamp=0.5 + i)
+            for i in range(200)]
+    sent.append(can.Message(arbitration_id=0x1ABCDEF, is_extended_id=True, data=b"\x01\x02", timestamp=7.0))
+    stream = b"".join(encode(m) for m in sent)
+    for trial in range(20):
+        parser, got, pos = FrameParser(), [], 0
+        while pos < len(stream):                           # chunks of 1 to 64 bytes
+            k = int(rng.integers(1, 65))
+            got += parser.feed(stream[pos:pos + k])
+            pos += k
+        assert parser.bad == 0 and len(got) == len(sent)
+        for a, b in zip(got, sent, strict=True):
+            want = can.Message(timestamp=b.timestamp, arbitration_id=b.arbitration_id, is_extended_id=b.is_extended_id,
+                               dlc=b.dlc, data=bytes(b.data), check=False)
+            assert a.equals(want, timestamp_delta=None) and a.timestamp == want.timestamp and a.is_rx
+    bad = bytearray(encode(sent[0]))
+    bad[-1] = 0x00                                         # its delimiter lost
+    parser = FrameParser()
+    got = parser.feed(b"\x11\x22" + bytes(bad) + encode(sent[1]) + encode(sent[2]))
+    assert [m.arbitration_id for m in got] == [sent[1].arbitration_id, sent[2].arbitration_id] and parser.bad >= 2

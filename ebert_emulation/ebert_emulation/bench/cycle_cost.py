@@ -86,7 +86,7 @@ PARTS = ("transport", "bridge", "board", "sea_torque", "imu_fusion", "tau_z", "c
 ROBOT_SIDE_BUDGET = {"ethercat": 350_000, "can": 500_000}
 # what the robot's side takes now (measured, rounded up): test/test_cycle_cost.py fails a change
 # that adds more than CEILING_MARGIN to it, so the cycle only gets cheaper until the budget holds
-ROBOT_SIDE_CEILING = {"ethercat": 620_000, "can": 1_280_000, "loopback": 890_000}
+ROBOT_SIDE_CEILING = {"ethercat": 620_000, "can": 1_030_000, "loopback": 890_000}
 CEILING_MARGIN = 0.05
 CLOCK_ENV = "EBERT_CYCLE_COST_CLOCK"     # the shared clock's file, for the emulator processes
 

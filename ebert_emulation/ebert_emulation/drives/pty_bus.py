@@ -12,6 +12,7 @@ drives' end stops the wire: frames either way are dropped, as when a cable is pu
 """
 from __future__ import annotations
 
+import collections
 import errno
 import os
 import select
@@ -33,6 +34,9 @@ _HEAD = struct.Struct("<BIBI")            # 0xAA, timestamp ms, dlc, arbitration
 
 
 def encode(msg: can.Message) -> bytes:
+    if not (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame):      # the cyclic frames
+        return _HEAD.pack(0xAA, int(msg.timestamp * 1000) & 0xFFFFFFFF, msg.dlc,
+                          msg.arbitration_id & CAN_ID_MASK_STD) + bytes(msg.data) + b"\xBB"
     aid = msg.arbitration_id & (CAN_ID_MASK_EXT if msg.is_extended_id else CAN_ID_MASK_STD)
     if msg.is_extended_id:
         aid |= CAN_EFF_FLAG
@@ -42,6 +46,25 @@ def encode(msg: can.Message) -> bytes:
         aid |= CAN_RTR_FLAG
     stamp = int(msg.timestamp * 1000) & 0xFFFFFFFF
     return _HEAD.pack(0xAA, stamp, msg.dlc, aid) + bytes(msg.data) + b"\xBB"
+
+
+_new = object.__new__
+
+
+def _message(stamp: int, aid: int, dlc: int, data: bytes) -> can.Message:
+    """The frame as can.Message(...) would make it (every slot set, check off), without the
+    keyword constructor's cost."""
+    m = _new(can.Message)
+    if aid <= CAN_ID_MASK_STD:               # a standard frame without flags (the cyclic PDOs)
+        m.arbitration_id = aid
+        m.is_extended_id = m.is_error_frame = m.is_remote_frame = False
+    else:
+        ext = bool(aid & CAN_EFF_FLAG)
+        m.arbitration_id = aid & (CAN_ID_MASK_EXT if ext else CAN_ID_MASK_STD)
+        m.is_extended_id, m.is_error_frame, m.is_remote_frame = ext, bool(aid & CAN_ERR_FLAG), bool(aid & CAN_RTR_FLAG)
+    m.timestamp, m.dlc, m.data, m.channel, m.is_rx = stamp / 1000, dlc, bytearray(data), None, True
+    m.is_fd = m.bitrate_switch = m.error_state_indicator = False
+    return m
 
 
 class FrameParser:
@@ -55,7 +78,19 @@ class FrameParser:
         buf = self.buf
         buf += data
         out = []
-        while True:
+        pos, n, head, unpack = 0, len(buf), _HEAD.size, _HEAD.unpack_from
+        while True:                          # whole frames in a row: read in place
+            if n - pos < head + 1 or buf[pos] != 0xAA:
+                break
+            _, stamp, dlc, aid = unpack(buf, pos)
+            end = pos + head + dlc
+            if dlc > 8 or n < end + 1 or buf[end] != 0xBB:
+                break
+            out.append(_message(stamp, aid, dlc, buf[pos + head:end]))
+            pos = end + 1
+        if pos:
+            del buf[:pos]
+        while buf:                           # anything else: one frame at a time, resynchronising
             start = buf.find(0xAA)
             if start < 0:
                 buf.clear()
@@ -63,27 +98,23 @@ class FrameParser:
             if start:
                 del buf[:start]
                 self.bad += 1
-            if len(buf) < _HEAD.size:
+            if len(buf) < head:
                 return out
-            _, stamp, dlc, aid = _HEAD.unpack_from(buf)
+            _, stamp, dlc, aid = unpack(buf)
             if dlc > 8:
                 del buf[:1]
                 self.bad += 1
                 continue
-            end = _HEAD.size + dlc
+            end = head + dlc
             if len(buf) < end + 1:
                 return out
             if buf[end] != 0xBB:
                 del buf[:1]
                 self.bad += 1
                 continue
-            ext = bool(aid & CAN_EFF_FLAG)
-            mask = CAN_ID_MASK_EXT if ext else CAN_ID_MASK_STD
-            out.append(can.Message(timestamp=stamp / 1000, arbitration_id=aid & mask,
-                                   is_extended_id=ext, is_error_frame=bool(aid & CAN_ERR_FLAG),
-                                   is_remote_frame=bool(aid & CAN_RTR_FLAG), dlc=dlc, data=bytes(buf[_HEAD.size:end]),
-                                   check=False))
+            out.append(_message(stamp, aid, dlc, buf[head:end]))
             del buf[:end + 1]
+        return out
 
 
 class _FdReceive:
@@ -93,7 +124,7 @@ class _FdReceive:
 
     def _init_receive(self) -> None:
         self._parser = FrameParser()
-        self._ready: list[can.Message] = []
+        self._ready: collections.deque[can.Message] = collections.deque()
 
     def _read_available(self) -> None:
         while True:
@@ -124,7 +155,7 @@ class _FdReceive:
                 if deadline is not None and time.monotonic() >= deadline:
                     break
         if self._ready:
-            return self._ready.pop(0), False
+            return self._ready.popleft(), False
         return None, False
 
     def _write_all(self, data: bytes, wait: float = 0.05) -> None:
@@ -151,7 +182,26 @@ class SerialCanBus(_FdReceive, SerialBus):
         self._init_receive()
 
     def send(self, msg: can.Message, timeout=None) -> None:
-        self._write_all(encode(msg))
+        data = encode(msg)
+        try:
+            n = os.write(self._fd, data)
+        except BlockingIOError:
+            n = 0
+        if n != len(data):
+            self._write_all(data[n:])
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """BusABC.recv; without filters, a frame already here (or in the pty) is taken without
+        its per-call clock reads and logging."""
+        if self._filters is None:
+            ready = self._ready
+            if not ready:
+                self._read_available()
+            if ready:
+                return ready.popleft()
+            if timeout == 0:
+                return None
+        return super().recv(timeout)
 
 
 class PtyEndBus(_FdReceive, can.BusABC):
