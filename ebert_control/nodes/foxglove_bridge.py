@@ -9,10 +9,10 @@ stream_rate_hz (the 1 kHz streams are sent at most this often, default 30), topi
 
 What a client receives: one channel per topic of the stack (recording/bag.py STACK_TOPICS),
 named fully qualified, schema the ROS 2 message definition (ros2msg, as rosbag2's MCAP
-stores it) and the CDR bytes the nodes already make. Topics up to 100 Hz (joint_states,
-/tf, /diagnostics, controller_state) go out as they arrive; the 1 kHz streams are sent at
-stream_rate_hz, the newest sample each time. The latched topics (robot_description,
-/tf_static, controller_state) are sent again to every client that subscribes later.
+stores it) and the CDR bytes the nodes already make. The 1 kHz streams, /tf and
+joint_states (100 Hz) are sent at stream_rate_hz, the newest sample each time; /diagnostics
+and the latched topics (robot_description, /tf_static, controller_state) as they arrive,
+the latched ones again to every client that subscribes later.
 
 What the 1 kHz loop pays: composed with the graph (`ebert-up --foxglove`), this node takes
 the streams in-process, and its callback inside the publisher's publish() only keeps a
@@ -44,6 +44,8 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=R
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 PLAIN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
+# every message sent, not only the newest: each node publishes its own statuses on /diagnostics
+EVERY_MESSAGE = {"/diagnostics"}
 WATCH_PERIOD_S = 0.5          # as its own process: DDS subscriptions follow the clients' subscriptions
 
 
@@ -88,8 +90,11 @@ class FoxgloveNode(StreamNode):
             cls = message_class(msgtype)
             if name in LATCHED_TOPICS:
                 self.create_subscription(cls, topic, self._latched_callback(topic), LATCHED_QOS, raw=True)
-            elif name in PLAIN_TOPICS:                # over DDS, while a client watches (_watch)
+            elif name in EVERY_MESSAGE:               # over DDS, while a client watches (_watch)
                 self._lazy[topic] = (cls, self._plain_callback(topic), PLAIN_QOS)
+            elif name in PLAIN_TOPICS:                # /tf, joint_states: the newest, in turn with the streams
+                self._lazy[topic] = (cls, self._keep_newest(topic), PLAIN_QOS)
+                self._streams.append(topic)
             elif self._in_process:
                 stream_subscription(self, cls, topic, self._keep_newest(topic), STREAM_QOS)
                 self._streams.append(topic)
