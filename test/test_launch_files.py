@@ -121,3 +121,47 @@ def test_under_jazzy_launch_a_bridge_without_drives_ends_the_launch(composed, tm
     assert len(started) == (7 if composed == "false" else 2), started      # 6 nodes + recorder; ebert-up + recorder
     ended = set(re.findall(r"\[(?:INFO|ERROR)\] \[([\w-]+-\d+)\]: process (?:has finished cleanly|has died)", out))
     assert ended == started, (started, ended)
+
+
+@pytest.mark.ros_graph
+def test_under_jazzy_launch_the_foxglove_launch_file_serves_the_stack(tmp_path):
+    """foxglove.launch.py under Jazzy's launch (skipped without launch_ros): the foxglove node
+    comes up on the port given, bound to 127.0.0.1, and advertises the stack's topics."""
+    pytest.importorskip("launch_ros")
+    pytest.importorskip("websockets")
+    import asyncio
+    import json
+    import subprocess
+    import sys
+
+    from ebert_control.recording.bag import STACK_TOPICS
+
+    async def advertised(url):
+        from websockets.asyncio.client import connect
+
+        async with connect(url, subprotocols=["foxglove.sdk.v1"]) as ws:
+            while True:
+                msg = json.loads(await asyncio.wait_for(ws.recv(), 10))
+                if msg["op"] == "advertise":
+                    return {c["topic"]: c["schemaName"] for c in msg["channels"]}
+
+    path = LC.REPO / "ebert_bringup" / "launch" / "foxglove.launch.py"
+    proc = subprocess.Popen([sys.executable, "-c", RUN_LAUNCH, str(path), "port:=0"], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, cwd=tmp_path, start_new_session=True)
+    out = []
+    try:
+        for line in iter(proc.stdout.readline, ""):
+            out.append(line)
+            if m := re.search(r"Foxglove WebSocket on ws://127\.0\.0\.1:(\d+)", line):
+                channels = asyncio.run(advertised(f"ws://127.0.0.1:{m.group(1)}"))
+                break
+        else:
+            pytest.fail("".join(out)[-3000:])
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert channels == {"/" + t.lstrip("/"): m for t, m in STACK_TOPICS.items()}
