@@ -161,8 +161,9 @@ class StreamPublisher:
     to its end inside the callback that started it). It publishes over DDS only while a
     subscriber other than those is matched, looked up every 0.1 s: a DDS publish costs
     10-20 us even with no reader (3-4 such streams a cycle); a subscriber that joins gets the
-    stream within 0.1 s. (The clock is read at every 16th send only: at 1 kHz a look costs
-    more than the count.)
+    stream at its next message after the match event (the executor delivers it), or within
+    0.1 s and 16 messages without one. (The clock is read at every 16th send only: at 1 kHz a
+    look costs more than the count.)
 
     send(codec, *values) is publish() of codec.encode(*values) without the CDR in between: the
     in-process subscribers get a wire.LocalSample (the values; their codec's decode() returns
@@ -174,9 +175,18 @@ class StreamPublisher:
     LOOK_EVERY = 16                              # sends between two looks at the clock
 
     def __init__(self, node, msg_type, topic: str):
-        self.pub = node.create_publisher(msg_type, topic, STREAM_QOS)
-        self.local = _local_topic(node, node.resolve_topic_name(topic), msg_type) if intra_process(node) else None
+        from rclpy.event_handler import PublisherEventCallbacks
+
         self._dds, self._check_at, self._skip = True, 0.0, 0
+        try:                                     # a (un)matched subscriber: looked up at the next message
+            self.pub = node.create_publisher(msg_type, topic, STREAM_QOS,
+                                             event_callbacks=PublisherEventCallbacks(matched=self._matched))
+        except Exception:                        # noqa: BLE001 - an RMW without matched events: the lookups alone
+            self.pub = node.create_publisher(msg_type, topic, STREAM_QOS)
+        self.local = _local_topic(node, node.resolve_topic_name(topic), msg_type) if intra_process(node) else None
+
+    def _matched(self, _info) -> None:
+        self._skip, self._check_at = 0, 0.0
 
     def _dds_wanted(self) -> bool:
         """Whether a subscriber other than this process's stream subscriptions is matched
