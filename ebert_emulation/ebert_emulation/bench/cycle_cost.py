@@ -69,6 +69,7 @@ from __future__ import annotations
 import json
 import mmap
 import os
+import random
 import shutil
 import struct
 import subprocess
@@ -545,9 +546,14 @@ def _child(argv) -> int:
                        "by_part_us": {k: v / 1e3 / part_cycles for k, v in timer.ns.items()}}
     c1 = counts()
     done = c1["cycles"] - c0["cycles"]
+    from ebert_control.nodes.streams import StreamPublisher
+
+    over_dds = sorted(p.pub.topic_name for n in nodes for p in vars(n).values()
+                      if isinstance(p, StreamPublisher) and p._dds)
     out.update(measured_cycles=done, fresh_ratio=(c1["fresh"] - c0["fresh"]) / max(done, 1),
                stale_outputs={k: c1["stale"][k] - c0["stale"][k] for k in reporters},
-               bridge_mode=bridge.bridge.state.value, bridge_cause=bridge.bridge.cause)
+               bridge_mode=bridge.bridge.state.value, bridge_cause=bridge.bridge.cause,
+               streams_over_dds=over_dds, ros_domain_id=os.environ.get("ROS_DOMAIN_ID"))
     sys.stdout.write("CYCLE-COST " + json.dumps(out) + "\n")
     sys.stdout.flush()
     clock.frozen = False                             # real time again: the stop sequence's hold and ramp
@@ -567,8 +573,11 @@ def _run_child(args: list[str], prefix: list[str] | None = None, timeout: float 
     cmd = (prefix or []) + [sys.executable, "-m", "ebert_emulation.bench.cycle_cost", "--child"] + args
     # the venv's interpreter re-executes itself once to set its library path, unless this
     # environment (the parent's, already re-executed) says it is done: valgrind would lose it
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
-                          env=dict(os.environ))
+    # a DDS domain of its own (above the 1-200 that make and the tests draw from): a subscriber
+    # elsewhere on the host (a test's node, ros2 topic echo) would make the streams publish over
+    # DDS too, a cost the composed chain does not have
+    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(201, 232)))
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
     line = next((ln for ln in proc.stdout.splitlines() if ln.startswith("CYCLE-COST ")), None)
     if proc.returncode != 0 or line is None:
         tail = "\n".join(proc.stderr.strip().splitlines()[-15:])
@@ -653,7 +662,8 @@ def measure(transport: str = "loopback", cycles: int = 500, warmup: int = 200, b
     if timed and blocks > 0:
         run = _run_child(common + ["--blocks", str(blocks)])
         record["time"] = run["time"]
-        record["checks"] = {k: run[k] for k in ("measured_cycles", "fresh_ratio", "stale_outputs", "bridge_mode")}
+        record["checks"] = {k: run[k] for k in ("measured_cycles", "fresh_ratio", "stale_outputs", "bridge_mode",
+                                                "streams_over_dds", "ros_domain_id")}
     valgrind = shutil.which("valgrind") if callgrind else None
     if callgrind and valgrind is None:
         record["instructions"] = {"skipped": "valgrind is not installed"}
@@ -664,8 +674,9 @@ def measure(transport: str = "loopback", cycles: int = 500, warmup: int = 200, b
             counted = _run_child(common, prefix=prefix)
             totals = _callgrind_totals(Path(tmp))
         record["instructions"] = instructions(counted, totals)
-        record["checks_callgrind"] = {k: counted[k] for k in ("measured_cycles", "fresh_ratio",
-                                                              "stale_outputs", "bridge_mode", "bridge_cause")}
+        record["checks_callgrind"] = {k: counted[k] for k in ("measured_cycles", "fresh_ratio", "stale_outputs",
+                                                              "bridge_mode", "bridge_cause", "streams_over_dds",
+                                                              "ros_domain_id")}
     ins = record.get("instructions", {})
     if "total" in ins:
         record["instructions_per_cycle"] = {"total": round(ins["total"]), "robot_side": round(ins["robot_side"]),
@@ -689,6 +700,9 @@ def problems(record: dict) -> list[str]:
         stale = {k: v for k, v in c["stale_outputs"].items() if v}
         if stale:
             out.append(f"{key}: stale outputs {stale}")
+        if c.get("streams_over_dds"):
+            out.append(f"{key}: streams published over DDS too (a subscriber outside the process on domain "
+                       f"{c.get('ros_domain_id')}): {', '.join(c['streams_over_dds'])}")
     return out
 
 
