@@ -61,10 +61,7 @@ def run_until(lb, predicate, what, command=None):
 
 def drive_states(lb):
     """What the emulated drives themselves are in (not the master's decoding of their words)."""
-    out = [None] * len(lb.emulator.drives)
-    for d in lb.emulator.drives:
-        out[d.joint] = d.sm.state
-    return out
+    return lb.emulator.drive_states()
 
 
 def enable(lb):

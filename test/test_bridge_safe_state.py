@@ -15,7 +15,6 @@ from ebert_control import config
 from ebert_control.boards.protocol import FLAG_IMU_VALID, FLAG_LINK_VALID, encode_sample
 from ebert_control.bridge.core import EXCEPTION_LIMIT, STOP_TIMEOUT, BridgeState
 from ebert_control.drives.cia402 import State
-from ebert_control.robot import N_JOINTS
 from ebert_emulation.loopback import make_loopback
 from ebert_emulation.plants import RigidPlant
 
@@ -30,11 +29,8 @@ def rig(robot):
 
 
 def drive_states(lb):
-    """What the emulated drives themselves are in (not what the bridge believes)."""
-    out = [None] * N_JOINTS
-    for d in lb.emulator.drives:
-        out[d.joint] = d.sm.state
-    return out
+    """What the emulated drives themselves are in (not the master's decoding of their words)."""
+    return lb.emulator.drive_states()
 
 
 def _seen(lb):

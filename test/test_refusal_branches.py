@@ -58,10 +58,7 @@ def rig(robot):
 
 def own_states(lb):
     """What the emulated drives themselves are in (not the master's decoding of their words)."""
-    out = [None] * N_JOINTS
-    for d in lb.emulator.drives:
-        out[d.joint] = d.sm.state
-    return out
+    return lb.emulator.drive_states()
 
 
 def ready(lb):

@@ -358,6 +358,14 @@ class CanDriveEmulator:
             d.on_compile = self._stale_rx_map
             self._send(d.bus, HEARTBEAT + d.node_id, bytes([0x00]))     # boot-up
 
+    def drive_states(self) -> list[State]:
+        """Every drive's own CiA 402 state, by joint (what the drives are in, not what a master
+        decodes from their statuswords)."""
+        out: list = [None] * len(self.drives)
+        for d in self.drives:
+            out[d.joint] = d.sm.state
+        return out
+
     def _stale_rx_map(self) -> None:
         self._rx_map = None
 
