@@ -220,7 +220,7 @@ def test_the_pty_wire_parses_frames_split_anywhere_and_resynchronises_after_garb
             for i in range(200)]
     sent.append(can.Message(arbitration_id=0x1ABCDEF, is_extended_id=True, data=b"\x01\x02", timestamp=7.0))
     stream = b"".join(encode(m) for m in sent)
-    for trial in range(20):
+    for _ in range(20):
         parser, got, pos = FrameParser(), [], 0
         while pos < len(stream):                           # chunks of 1 to 64 bytes
             k = int(rng.integers(1, 65))
