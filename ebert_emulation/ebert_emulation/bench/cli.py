@@ -407,6 +407,23 @@ def cmd_recorder(args) -> int:
     return 0
 
 
+# composed_foxglove's viewer: subscribes to every channel the foxglove node advertises and
+# reads what arrives (the websockets package, foxglove.sdk.v1) until killed
+FOXGLOVE_VIEWER = """
+import asyncio, json, sys
+from websockets.asyncio.client import connect
+async def main(port):
+    async with connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], max_size=None) as ws:
+        while True:
+            frame = await ws.recv()
+            if isinstance(frame, str) and json.loads(frame)["op"] == "advertise":
+                chs = json.loads(frame)["channels"]
+                await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                    {"id": i + 1, "channelId": c["id"]} for i, c in enumerate(chs)]}))
+asyncio.run(main(int(sys.argv[1])))
+"""
+
+
 def _loop_setup(name: str, duration: float) -> dict:
     """bridge -> sea_torque -> imu_fusion -> tau_z -> controller -> bridge on the loopback fake.
 
@@ -428,6 +445,7 @@ def _loop_setup(name: str, duration: float) -> dict:
     from ebert_control.realtime import freeze_heap
 
     recording = tempfile.mkdtemp(prefix="ebert-bench-loop-") if name == "composed_recording" else None
+    viewer = None
     overrides = {"recorder": {"output": f"{recording}/bag"}} if recording else {}
     segment = None
     if name == "composed_ethercat":
@@ -441,7 +459,12 @@ def _loop_setup(name: str, duration: float) -> dict:
                                                                                          tmp / "bridge.yaml"))}
     specs = chain_specs(mode=3, posture="standing", profile="sim",
                         extra=("recorder",) if recording else (), overrides=overrides)
-    if name in ("composed", "composed_recording", "composed_ethercat"):
+    if name == "composed_foxglove":
+        from ebert_control.bringup.graph import NodeSpec
+        from ebert_control.nodes.foxglove_bridge import FoxgloveNode
+
+        specs.append(NodeSpec("foxglove", {"port": 0}, factory=FoxgloveNode))
+    if name in ("composed", "composed_recording", "composed_ethercat", "composed_foxglove"):
         in_process(specs)          # the baseline is stock rclpy: every message over DDS
     executor = "single" if name == "baseline" else "events"
     separate = name == "processes"
@@ -452,7 +475,7 @@ def _loop_setup(name: str, duration: float) -> dict:
         graph.build()
         bridge, nodes = graph.nodes[0], graph.nodes[1:]
         procs = graph.processes
-        if name in ("composed", "composed_ethercat"):
+        if name in ("composed", "composed_ethercat", "composed_foxglove"):
             from .timing import PartTimer
 
             timer = PartTimer()
@@ -460,6 +483,9 @@ def _loop_setup(name: str, duration: float) -> dict:
             for n, s in zip(nodes, specs[1:], strict=True):
                 if s.name in PartTimer.PARTS:
                     timer.instrument(n, s.name)
+        if name == "composed_foxglove":       # a viewer subscribed to every channel, in its own process
+            viewer = subprocess.Popen([sys.executable, "-c", FOXGLOVE_VIEWER, str(graph.node("foxglove").port)],
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         freeze_heap()
         spin = graph.spin_for
         spin(3.0 if name == "processes" else 1.0)
@@ -509,6 +535,9 @@ def _loop_setup(name: str, duration: float) -> dict:
                        cpu_us_per_cycle_other=process_us - sum(by_part.values()))
         return out
     finally:
+        if viewer is not None:
+            viewer.kill()
+            viewer.wait()
         if timer is not None:
             timer.restore()
         graph.close()
@@ -672,11 +701,12 @@ def cmd_loop(args) -> int:
         (["composed_ethercat"] if args.transport == "ethercat" else [])
     if args.setups:
         wanted = args.setups.split(",")
-        known = {"composed_dds", "composed_ethercat"}
+        known = {"composed_dds", "composed_ethercat", "composed_foxglove"}
         unknown = sorted(set(wanted) - set(names) - known)
         if unknown:
             print(f"ebert-bench loop: --setups: unknown setup(s) {', '.join(unknown)} "
-                  f"(composed, composed_recording, processes, baseline, composed_dds, composed_ethercat)",
+                  f"(composed, composed_recording, processes, baseline, composed_dds, composed_ethercat, "
+                  f"composed_foxglove)",
                   file=sys.stderr)
             return 2
         names = [n for n in names + sorted(known - set(names)) if n in wanted]
