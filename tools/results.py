@@ -342,6 +342,10 @@ GENERATORS: list[Generator] = [
               note="Instructions per cycle (callgrind, load-independent) split by part, and thread CPU per cycle, "
                    "each against a fixed reference workload in the same run, for each transport (ethercat needs "
                    "root for its network namespace); the robot side against its budget."),
+    Generator("bench_loop_foxglove", "ebert-bench loop: the composed loop with and without the live view", "bench",
+              [_bench("loop", "--setups", "composed,composed_foxglove", "--duration", "20")],
+              note="composed_foxglove: the foxglove node composed beside the chain and a viewer in its own process "
+                   "subscribed to every channel; the host's load during the run beside the figures."),
     Generator("bench_loop_budget", "The 1 kHz loop's CPU budget: composed, composed_ethercat, baseline", "bench",
               [_bench("loop", "--transport", "ethercat", "--setups", "composed,composed_ethercat,baseline",
                     "--duration", "20")],
