@@ -264,9 +264,14 @@ def test_controller_returns_to_theta0_after_the_wall_clock_steps_back(ros):
 
 
 @pytest.mark.ros_graph
-def test_every_node_takes_a_stamp_iff_within_its_window(ros, robot):
+def test_every_node_takes_a_stamp_iff_within_its_window(ros, robot, monkeypatch):
     """Seeded, 200 draws per input of each node: taken iff within [now - timeout, now +
-    AHEAD_TOLERANCE], every other one counted in stamps_rejected, and the output stale."""
+    AHEAD_TOLERANCE], every other one counted in stamps_rejected, and the output stale.
+    The samples' arrival times (Latest's monotonic clock) follow the test's clock too: on a
+    busy host a draw's two calls can be more than the 5 ms timeout apart in real time."""
+    import types
+
+    from ebert_control.nodes import staleness
     from ebert_control.nodes.imu_fusion import ImuFusionNode
     from ebert_control.nodes.sea_torque import SeaTorqueNode
     from ebert_control.nodes.tau_z import TauZNode
@@ -295,6 +300,8 @@ def test_every_node_takes_a_stamp_iff_within_its_window(ros, robot):
     fusion.pub_twist, fusion.pub_imu, fusion.pub_pose = Capture(), Capture(), Capture()
     for node in (sea, tau, fusion):
         node._now = clock
+    monkeypatch.setattr(staleness, "time", types.SimpleNamespace(monotonic_ns=clock, monotonic=time.monotonic,
+                                                                time_ns=time.time_ns))
     timeout = sea._max_age_ns
     assert timeout == tau._max_age_ns == fusion._max_age_ns == 5_000_000
 
