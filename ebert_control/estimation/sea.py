@@ -15,9 +15,10 @@ def joint_torques(k_leg: np.ndarray, theta: np.ndarray, q: np.ndarray) -> np.nda
     return d.dot(k_leg.T).reshape(N_JOINTS)          # .dot: `@` costs twice as much on these sizes
 
 
-def power_terms(thetad: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> tuple[float, float]:
-    """(thetad^T tau, qd^T tau) in W: what the motors put into the springs, what the springs give the links."""
-    return float(np.dot(thetad, tau)), float(np.dot(qd, tau))
+def power_terms(thetad: Sequence[float], qd: Sequence[float], tau: Sequence[float]) -> tuple[float, float]:
+    """(thetad^T tau, qd^T tau) in W: what the motors put into the springs, what the springs give
+    the links. Sums of products in Python floats (sequences of 12: the 1 kHz path)."""
+    return float(sum(map(mul, thetad, tau))), float(sum(map(mul, qd, tau)))
 
 
 class SeaTorques:
@@ -54,8 +55,3 @@ class SeaTorques:
                         a20 * d0 + a21 * d1 + a22 * d2)
         self.tau = tau
         return tau
-
-
-def power_terms_floats(thetad: Sequence[float], qd: Sequence[float], tau: Sequence[float]) -> tuple[float, float]:
-    """power_terms() of sequences of floats (the 1 kHz path)."""
-    return sum(map(mul, thetad, tau)), sum(map(mul, qd, tau))

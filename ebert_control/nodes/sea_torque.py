@@ -17,7 +17,7 @@ import sys
 from ebert_msgs.msg import SeaPower
 from sensor_msgs.msg import JointState
 
-from ..estimation.sea import SeaTorques, power_terms_floats
+from ..estimation.sea import SeaTorques, power_terms
 from ..robot import from_settings as robot_from_settings
 from .configuration import load_config
 from .parameters import declare, guard
@@ -85,7 +85,7 @@ class SeaTorqueNode(StreamNode):
         if not stale:
             theta, thetad = motor
             tau = self.sea.update(theta, q)
-            motor_power, link_power = power_terms_floats(thetad, qd, tau)
+            motor_power, link_power = power_terms(thetad, qd, tau)
             total = sum(tau) + motor_power + link_power
             if not math.isfinite(total):                 # one NaN or inf anywhere makes the sum so
                 self.outputs_not_finite += 1
