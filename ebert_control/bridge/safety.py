@@ -161,7 +161,7 @@ class CommandLimiter:
         bridge's call every cycle.
 
         The usual cycle, where the full velocity-limited step keeps every torque within the
-        limit, is one pass over the joints in Python floats (torque is affine in the step, so
+        limit, is computed in Python floats (torque is affine in the step, so
         the step is safe when both its ends are: the previous command's end is checked by the
         kernel only when the full step is not); a 12-element numpy call costs as much as a
         pass. Anything else goes through limit_kernel."""

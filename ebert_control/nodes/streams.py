@@ -198,13 +198,6 @@ class StreamPublisher:
             self._dds, self._check_at = self.pub.get_subscription_count() > local_readers, t + 0.1
         return self._dds
 
-    def _deliver(self, local: _LocalTopic, message) -> None:
-        for callback in local.callbacks:
-            try:                                     # free in 3.11 when nothing raises
-                callback(message)
-            except Exception as exc:                 # noqa: BLE001 - never unwinds the publisher's cycle
-                delivery_failed(local, callback, exc)
-
     def publish(self, data) -> None:
         if self._skip:
             self._skip -= 1
@@ -219,7 +212,11 @@ class StreamPublisher:
                 data = serialize_message(data)
             if dds:
                 local.recent.add(data)
-            self._deliver(local, data)
+            for callback in local.callbacks:
+                try:                                 # free in 3.11 when nothing raises
+                    callback(data)
+                except Exception as exc:             # noqa: BLE001 - never unwinds the publisher's cycle
+                    delivery_failed(local, callback, exc)
         if dds:
             self.pub.publish(data)
 
@@ -239,8 +236,8 @@ class StreamPublisher:
         sample = codec.local(*values)
         if dds:
             local.recent.add(sample.data)
-        for callback in local.callbacks:            # (_deliver, inline: one call less per message)
-            try:
+        for callback in local.callbacks:
+            try:                                     # free in 3.11 when nothing raises
                 callback(sample)
             except Exception as exc:                 # noqa: BLE001 - never unwinds the publisher's cycle
                 delivery_failed(local, callback, exc)

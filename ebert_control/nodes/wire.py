@@ -180,10 +180,9 @@ class Codec:
         self._dec_ops = self._scalar_runs(gaps=True)
         key = (msg_type, self.template, tuple((path, code, count) for path, code, count, _ in self._layout))
         self.layout_id = _LAYOUT_IDS.setdefault(key, len(_LAYOUT_IDS))
-        # local(): the array fields, copied read-only (a publisher may reuse its arrays); the
-        # scalars pass as given (Python or numpy numbers, as the publisher computed them)
-        self._local_arrays = tuple((k, np.dtype(_DTYPE[code]), count)
-                                   for k, (_path, code, count, _off) in enumerate(self._layout) if count)
+        # local(): the array fields (index in the values, length), made tuples (a publisher may
+        # reuse its arrays); the scalars pass as given (Python or numpy numbers)
+        self._local_arrays = tuple((k, count) for k, (_path, _code, count, _off) in enumerate(self._layout) if count)
 
     def _scalar_runs(self, gaps: bool) -> list:
         """(Struct, offset, number of fields) per run of scalars, (Struct, offset, count, "array")
@@ -229,7 +228,7 @@ class Codec:
         if not self._local_arrays:
             return LocalSample((self.layout_id, values, self, None))
         out = list(values)
-        for k, _dtype, count in self._local_arrays:
+        for k, count in self._local_arrays:
             v = out[k]
             if type(v) is not tuple:
                 v = out[k] = tuple(v.tolist()) if type(v) is np.ndarray else tuple(v)
