@@ -27,6 +27,28 @@ def test_good_command_accepted():
     assert validate_command(np.zeros(N_JOINTS)) is None
 
 
+def test_a_list_or_tuple_is_judged_as_its_array_would_be():
+    """validate_command's shortcut for lists and tuples (a sum, no numpy) refuses exactly what the
+    array path refuses, with the same reason: seeded, 20 000 commands of 11-13 values mixing
+    ordinary, huge, zero and negative numbers, ints, bools, NaN, +-inf, strings and None."""
+    import collections
+    import random
+
+    class Other(collections.UserList):                # a sequence that is neither: the array path
+        pass
+
+    rng = random.Random(41)
+    pool = [0.0, -0.0, 1.5, -2.25, 1e308, -1e308, 7, True, float("nan"), float("inf"), float("-inf"), "a", None]
+    refused = 0
+    for _ in range(20_000):
+        n = rng.choice((11, 12, 12, 12, 13))
+        values = [rng.choice(pool) if rng.random() < 0.05 else rng.uniform(-3.0, 3.0) for _ in range(n)]
+        want = validate_command(Other(values))
+        assert validate_command(values) == want and validate_command(tuple(values)) == want, values
+        refused += want is not None
+    assert 5_000 < refused < 15_000                   # both outcomes drawn often
+
+
 def test_velocity_limit(limiter, robot):
     q = robot.theta0("standing")
     out, flags = limiter.limit(q + 0.3, q, q)
